@@ -1,0 +1,31 @@
+"""``etamp bench [NAME] ...``: each benchmark is ``bench/<name>.py`` with ``main(argv) -> int``."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+
+import bench
+
+
+def available() -> list[str]:
+    return sorted(m.name for m in pkgutil.iter_modules(bench.__path__) if m.name not in ("cli", "common"))
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("name", nargs="?", default="plan", help=f"benchmark to run (default: plan); one of: {', '.join(available())}")
+    parser.add_argument("rest", nargs=argparse.REMAINDER, help="arguments for that benchmark")
+
+
+def run(args: argparse.Namespace) -> int:
+    from services.cli import CliError
+
+    rest = list(args.rest)
+    name = args.name
+    if name.startswith("-"):  # `etamp bench --suite paper`: options of the default benchmark
+        rest.insert(0, name)
+        name = "paper" if "--suite" in rest else "plan"
+    if name not in available():
+        raise CliError(f"unknown benchmark {name!r}; choose from {', '.join(available())}")
+    return int(importlib.import_module(f"bench.{name}").main(rest) or 0)

@@ -1,0 +1,63 @@
+"""The ``etamp`` command: one entry point, subcommands implemented in the module that owns them.
+
+Each subcommand module exposes ``add_arguments(parser)`` and ``run(args) -> int``; it is imported only when
+its subcommand runs, so ``etamp --help`` stays fast and a missing optional part never breaks the others.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# subcommand -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "skeletons": ("services.planner.skeletons.cli", "print the top-k skeletons of a task"),
+    "plan": ("services.coordinator.cli_plan", "plan a task end to end and write a plan file"),
+    "validate": ("worker.validate_cli", "replay a plan file densely in a fresh world"),
+    "worker": ("worker.cli", "run a stream-evaluation worker"),
+    "router": ("services.bus.router_cli", "run a Zenoh router for multi-host deployments"),
+    "serve": ("api.cli", "run the HTTP job service (API, coordinator, local workers)"),
+    "submit": ("api.client_cli", "submit a job to a running service and follow it"),
+    "bench": ("bench.cli", "run a benchmark (etamp bench --help)"),
+}
+
+
+class CliError(Exception):
+    """An error a user can fix; printed as one line, exit code 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="etamp", description="eTAMP task and motion planning service")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_module, help_text) in COMMANDS.items():
+        sub.add_parser(name, help=help_text, add_help=False)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
+        if argv and argv[0] not in ("-h", "--help"):
+            parser.print_usage(sys.stderr)
+            print(f"etamp: error: unknown command {argv[0]!r}; choose from {', '.join(COMMANDS)}", file=sys.stderr)
+            return 2
+        parser.print_help()
+        return 0
+    name = argv[0]
+    module = importlib.import_module(COMMANDS[name][0])
+    sub = argparse.ArgumentParser(prog=f"etamp {name}", description=COMMANDS[name][1])
+    module.add_arguments(sub)
+    args = sub.parse_args(argv[1:])
+    try:
+        return int(module.run(args) or 0)
+    except CliError as exc:
+        print(f"etamp {name}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,56 @@
+"""Asynchronous stream evaluation: the contract between the tree search and whoever evaluates streams.
+
+The search submits a request and gets a future; the in-process evaluator (tests, ``etamp plan``) and the
+Zenoh worker pool (``services/bus``) both implement :class:`StreamEvaluator`. Every value that crosses this
+interface is JSON-able (numbers, strings, lists, dicts), so a request can travel to any worker.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+JSON = Any  # a JSON-able value
+
+
+@dataclass(frozen=True)
+class EvalRequest:
+    """Evaluate ``stream`` on concrete ``inputs`` in world ``state``.
+
+    ``samples`` > 1 asks a decision (free-generator) stream for several candidate outputs at once, from which
+    the search picks the one farthest from the existing siblings (Voronoi-style, Alg. 5). ``seed`` makes
+    the evaluation reproducible wherever it runs.
+    """
+
+    stream: str
+    inputs: tuple[JSON, ...]
+    state: JSON
+    seed: int
+    samples: int = 1
+
+
+@dataclass
+class EvalResult:
+    """``ok`` with one output tuple per candidate (values in the stream's declared output order), or a
+    failure with a ``reason``. ``cost`` is the motion cost this evaluation adds (eq. 13's motionCost)."""
+
+    ok: bool
+    outputs: list[list[JSON]] = field(default_factory=list)
+    cost: float = 0.0
+    reason: str | None = None
+    elapsed_s: float = 0.0
+    worker: str | None = None  # who evaluated it (for statistics)
+
+
+class StreamEvaluator(Protocol):
+    def submit(self, request: EvalRequest) -> Future[EvalResult]:
+        """Start evaluating; the future resolves to an EvalResult (failures are results, not exceptions)."""
+        ...
+
+    @property
+    def capacity(self) -> int:
+        """How many evaluations in flight keep this evaluator busy (sizes the playouts in flight)."""
+        ...
+
+    def close(self) -> None: ...
