@@ -1,0 +1,1 @@
+"""The cook task family."""

@@ -1,0 +1,1 @@
+"""The regrasp task family."""

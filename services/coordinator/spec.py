@@ -1,0 +1,63 @@
+"""A planning job as data: what a user asks for (HTTP body, CLI flags) and what the coordinator returns.
+
+The API validates requests against these models (422 names the field); the coordinator runs them.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+MAX_K = 1000
+MAX_BUDGET_S = 3600.0
+
+
+class _Task(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the random scene instance")
+
+
+class TransportTask(_Task):
+    family: Literal["transport"] = "transport"
+    bodies: int = Field(2, ge=1, le=4, description="1 target plus up to 3 taller blockers")
+
+
+class CookTask(_Task):
+    family: Literal["cook"] = "cook"
+    bodies: int = Field(2, ge=1, le=6, description="bodies to clean on the sink and cook on the stove")
+
+
+class RegraspTask(_Task):
+    family: Literal["regrasp"] = "regrasp"
+
+
+class CustomTask(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    family: Literal["custom"] = "custom"
+    scene: dict[str, Any] = Field(description="a scene description (GET /tasks has its JSON schema)")
+
+
+TaskSpec = Annotated[TransportTask | CookTask | RegraspTask | CustomTask, Field(discriminator="family")]
+
+
+class JobSpec(BaseModel):
+    """One planning job: the task plus the planner's hyperparameters."""
+
+    model_config = ConfigDict(extra="forbid")
+    task: TaskSpec
+    k: int = Field(50, ge=1, le=MAX_K, description="number of top-k skeletons")
+    budget_s: float = Field(60.0, gt=0, le=MAX_BUDGET_S, description="wall-clock budget of the whole job")
+    stop: Literal["first", "budget"] = Field("first", description="stop at the first plan, or improve until the budget ends")
+    seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the search")
+    in_flight: int | None = Field(None, ge=1, le=256, description="playouts in flight (default: sized to the workers)")
+
+
+JobStatus = Literal["succeeded", "failed", "cancelled"]
+
+
+class JobOutcome(BaseModel):
+    status: JobStatus
+    reason: str | None = None  # for failed: what went wrong and what to try
+    plan: dict[str, Any] | None = None  # the plan file (see `etamp plan --out`)
+    stats: dict[str, Any] = Field(default_factory=dict)
