@@ -1,0 +1,60 @@
+"""Stream results shared by every skeleton, and the seeds that make them reproducible.
+
+A result is keyed by ``(stream, concrete inputs, state digest, sample number, samples)``: the same stream
+on the same values in the same world state is the same question, whichever skeleton asks it, so a
+skeleton sharing a prefix with another pays nothing for it. The sample number (which new child of the
+node this is) keeps stochastic transitions stochastic: the n-th sample of a motion is shared, the
+(n+1)-th is new. The request's seed is derived from the config seed and that key, so equal keys get equal
+answers wherever they are evaluated, and no two playouts share a random generator.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from concurrent.futures import Future
+from typing import Any
+
+from ..evaluation import EvalRequest, EvalResult, StreamEvaluator
+
+
+def canonical(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), default=repr)
+
+
+def digest(state: Any) -> str:
+    """A canonical digest of a JSON-able world state."""
+    return hashlib.blake2b(canonical(state).encode(), digest_size=12).hexdigest()
+
+
+def derive_seed(seed: int, *parts: Any) -> int:
+    h = hashlib.blake2b(canonical([seed, *parts]).encode(), digest_size=8)
+    return int.from_bytes(h.digest(), "big") >> 1
+
+
+class EvalCache:
+    def __init__(self, evaluator: StreamEvaluator, seed: int) -> None:
+        self._evaluator = evaluator
+        self._seed = seed
+        self._futures: dict[tuple[str, str, str, int, int], Future[EvalResult]] = {}
+        self.hits = 0
+        self.evaluations = 0
+
+    def request(self, stream: str, inputs: tuple[Any, ...], state: Any, state_digest: str, n: int, samples: int = 1) -> Future[EvalResult]:
+        key = (stream, canonical(inputs), state_digest, n, samples)
+        future = self._futures.get(key)
+        if future is not None:
+            self.hits += 1
+            return future
+        seed = derive_seed(self._seed, *key)
+        request = EvalRequest(stream=stream, inputs=inputs, state=state, seed=seed, samples=samples)
+        future = self._evaluator.submit(request)
+        self.evaluations += 1
+        self._futures[key] = future
+        return future
+
+    def pending(self) -> list[Future[EvalResult]]:
+        return [f for f in self._futures.values() if not f.done()]
+
+    def __len__(self) -> int:
+        return len(self._futures)

@@ -1,0 +1,63 @@
+"""Hyperparameters of the tree search, with the reason for each default."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any, Literal
+
+STOPS = ("first", "budget")
+
+
+@dataclass
+class SearchConfig:
+    """PW-UCT hyperparameters (paper Sec. V; Alg. 8 for ``alpha``, eq. 14 for ``ucb_c``).
+
+    - ``alpha = 0.5``: progressive-widening exponent. A node with ``M`` visits may have ``floor(M**alpha)``
+      children; 0.5 (a new child at visits 1, 4, 9, ...) is the usual PW-UCT choice [28] and the
+      reference's: it keeps refining good children while still sampling new bindings and skeletons.
+    - ``ucb_c = sqrt(2)``: UCB1's exploration constant (eq. 14), matched to rewards in [0, 1.2].
+    - ``budget_s = 60``: wall-clock limit of the search alone; the job's own budget minus skeleton time.
+    - ``stop = "first"``: return the first concrete plan (the reference's behaviour); ``"budget"`` keeps
+      improving the plan's cost until the budget ends (the paper's anytime variant).
+    - ``in_flight = 1``: playouts in flight at once. 1 with a seed is fully deterministic; 0 means "as many
+      as the evaluator's capacity" (tree parallelism with virtual loss).
+    - ``seed = 0``: every random choice derives from it and the request's content, never a shared RNG.
+    - ``voronoi_candidates = 8``: candidates asked of a continuous decision stream per new child; the one
+      farthest from the siblings is kept (Alg. 5). 8 spreads samples well at the cost of 8 cheap samples.
+    - ``motion_scale = 1.0``: the motion cost (domain units: path length) that halves eq. 13's motion term;
+      see :mod:`.reward`.
+    - ``max_iterations = None``: optional cap on playouts (tests use it for time-independent results).
+    """
+
+    alpha: float = 0.5
+    ucb_c: float = math.sqrt(2)
+    budget_s: float = 60.0
+    stop: Literal["first", "budget"] = "first"
+    in_flight: int = 1
+    seed: int = 0
+    voronoi_candidates: int = 8
+    motion_scale: float = 1.0
+    max_iterations: int | None = None
+
+    def validate(self) -> None:
+        """Raise ValueError naming the bad field and its allowed range."""
+        if not 0.0 < self.alpha < 1.0:
+            raise ValueError(f"alpha must be in (0, 1), got {self.alpha}")
+        if self.ucb_c < 0:
+            raise ValueError(f"ucb_c must be >= 0, got {self.ucb_c}")
+        if not self.budget_s > 0:
+            raise ValueError(f"budget_s must be > 0, got {self.budget_s}")
+        if self.stop not in STOPS:
+            raise ValueError(f"stop must be one of {STOPS}, got {self.stop!r}")
+        if self.in_flight < 0:
+            raise ValueError(f"in_flight must be >= 0 (0 = evaluator capacity), got {self.in_flight}")
+        if self.voronoi_candidates < 1:
+            raise ValueError(f"voronoi_candidates must be >= 1, got {self.voronoi_candidates}")
+        if not self.motion_scale > 0:
+            raise ValueError(f"motion_scale must be > 0, got {self.motion_scale}")
+        if self.max_iterations is not None and self.max_iterations < 1:
+            raise ValueError(f"max_iterations must be >= 1 or None, got {self.max_iterations}")
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
