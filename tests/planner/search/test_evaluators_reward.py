@@ -1,0 +1,36 @@
+"""The in-process evaluator and the reward (eq. 13)."""
+
+from __future__ import annotations
+
+from services.planner.evaluation import EvalRequest, EvalResult
+from services.planner.evaluators import InProcessEvaluator
+from services.planner.search import reward
+
+
+def _echo(request: EvalRequest) -> EvalResult:
+    if request.stream == "boom":
+        raise ZeroDivisionError("division by zero")
+    return EvalResult(ok=True, outputs=[[request.seed]])
+
+
+def test_synchronous_evaluator_returns_done_futures_and_turns_exceptions_into_failures():
+    ev = InProcessEvaluator(_echo)
+    fut = ev.submit(EvalRequest("s", (), {}, seed=5))
+    assert fut.done() and fut.result().outputs == [[5]] and ev.capacity == 1
+    bad = ev.submit(EvalRequest("boom", (), {}, seed=0)).result()
+    assert not bad.ok and "ZeroDivisionError" in bad.reason and bad.worker == "in-process"
+
+
+def test_thread_pool_evaluator_runs_requests_concurrently():
+    with InProcessEvaluator(_echo, workers=3) as ev:
+        futures = [ev.submit(EvalRequest("s", (), {}, seed=i)) for i in range(20)]
+        assert [f.result().outputs[0][0] for f in futures] == list(range(20))
+        assert ev.capacity == 3
+
+
+def test_reward_orders_failures_below_plans_and_cheaper_plans_above_dearer_ones():
+    deep_fail = reward(3, 4, 2.0, False)
+    shallow_fail = reward(1, 4, 2.0, False)
+    cheap, dear = reward(4, 4, 1.0, True), reward(4, 4, 3.0, True)
+    assert 0 <= shallow_fail < deep_fail <= 0.2 < 1.1 < dear < cheap <= 1.2
+    assert reward(0, 0, 0.0, False) == 0.1  # no decisions, no motion: bounded, no division by zero
