@@ -17,9 +17,18 @@ from typing import Any
 
 from ..evaluation import EvalRequest, EvalResult, StreamEvaluator
 
+_PRIMITIVE = (str, int, float, bool, type(None))
+
 
 def canonical(value: Any) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"), default=repr)
+
+
+def inputs_key(inputs: tuple[Any, ...]) -> Any:
+    """A hashable, canonical key for concrete inputs (primitives as they are: the common, cheap case)."""
+    if all(type(x) in _PRIMITIVE for x in inputs):
+        return inputs
+    return canonical(inputs)
 
 
 def digest(state: Any) -> str:
@@ -36,17 +45,17 @@ class EvalCache:
     def __init__(self, evaluator: StreamEvaluator, seed: int) -> None:
         self._evaluator = evaluator
         self._seed = seed
-        self._futures: dict[tuple[str, str, str, int, int], Future[EvalResult]] = {}
+        self._futures: dict[tuple[Any, ...], Future[EvalResult]] = {}
         self.hits = 0
         self.evaluations = 0
 
     def request(self, stream: str, inputs: tuple[Any, ...], state: Any, state_digest: str, n: int, samples: int = 1) -> Future[EvalResult]:
-        key = (stream, canonical(inputs), state_digest, n, samples)
+        key = (stream, inputs_key(inputs), state_digest, n, samples)
         future = self._futures.get(key)
         if future is not None:
             self.hits += 1
             return future
-        seed = derive_seed(self._seed, *key)
+        seed = derive_seed(self._seed, stream, canonical(inputs), state_digest, n, samples)
         request = EvalRequest(stream=stream, inputs=inputs, state=state, seed=seed, samples=samples)
         future = self._evaluator.submit(request)
         self.evaluations += 1

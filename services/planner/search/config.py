@@ -28,6 +28,9 @@ class SearchConfig:
     - ``motion_scale = 1.0``: the motion cost (domain units: path length) that halves eq. 13's motion term;
       see :mod:`.reward`.
     - ``max_iterations = None``: optional cap on playouts (tests use it for time-independent results).
+    - ``max_nodes = 500_000``: a memory guard (a node costs about 2 KB): the search stops when its tree
+      reaches this size, keeping its best plan. The toy family grows ~20k nodes/s; pybullet families are
+      bounded by stream time long before this.
     """
 
     alpha: float = 0.5
@@ -39,6 +42,7 @@ class SearchConfig:
     voronoi_candidates: int = 8
     motion_scale: float = 1.0
     max_iterations: int | None = None
+    max_nodes: int = 500_000
 
     def validate(self) -> None:
         """Raise ValueError naming the bad field and its allowed range."""
@@ -56,6 +60,8 @@ class SearchConfig:
             raise ValueError(f"voronoi_candidates must be >= 1, got {self.voronoi_candidates}")
         if not self.motion_scale > 0:
             raise ValueError(f"motion_scale must be > 0, got {self.motion_scale}")
+        if self.max_nodes < 10:
+            raise ValueError(f"max_nodes must be >= 10, got {self.max_nodes}")
         if self.max_iterations is not None and self.max_iterations < 1:
             raise ValueError(f"max_iterations must be >= 1 or None, got {self.max_iterations}")
 

@@ -14,7 +14,7 @@ import math
 import random
 import threading
 import time
-from collections.abc import Generator, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from typing import Any
 
@@ -29,6 +29,7 @@ from .reward import reward
 from .segments import split
 from .tree import DECISION, FAILURE, ROOT, SUCCESS, TRANSITION, Node, SkeletonEntry
 
+CANCEL_POLL_S = 0.05  # while every playout waits on a worker, look at the budget and cancel this often
 Playout = Generator[Future[EvalResult], EvalResult, bool]  # yields futures; returns False if it stalled
 
 
@@ -57,7 +58,7 @@ class Search:
         self.entries: list[SkeletonEntry] = []
         self.nodes = 0
         state = model.initial_state()
-        self.root = self._node(ROOT, None, None, -1, state, digest(state), {}, 0.0, 0, "skeletons")
+        self.root = self._node(ROOT, None, None, -1, state, digest(state), {}, 0.0, 0, lambda: "skeletons")
         self.iterations = 0
         self.stalls = 0
         self.best: ConcretePlan | None = None
@@ -68,7 +69,7 @@ class Search:
 
     # ---- helpers --------------------------------------------------------------------------------
     def _node(self, kind: str, parent: Node | None, entry: SkeletonEntry | None, seg: int, state: Any,
-              state_digest: str, bindings: dict[str, Any], cost: float, depth: int, label: str) -> Node:
+              state_digest: str, bindings: dict[str, Any], cost: float, depth: int, label: Callable[[], str]) -> Node:
         node = Node(self.nodes, kind, parent, entry, seg, state, state_digest, bindings, cost, depth)
         self.nodes += 1
         if parent is not None:
@@ -76,7 +77,7 @@ class Search:
         if entry is not None and depth > entry.report.deepest:
             entry.report.deepest = depth
         if self.notify.active:
-            self.notify("on_node_added", node.id, parent.id if parent else None, kind, label)
+            self.notify("on_node_added", node.id, parent.id if parent else None, kind, label())
         return node
 
     def _kind(self, stream: str) -> Any:
@@ -99,7 +100,7 @@ class Search:
         self.failures[(stream, reason)] = self.failures.get((stream, reason), 0) + 1
         self.notify("on_failure", stream, reason)
         node = self._node(FAILURE, parent, entry, parent.seg, parent.state, parent.state_digest, parent.bindings,
-                          cost, parent.depth, f"{stream}: {reason}")
+                          cost, parent.depth, lambda: f"{stream}: {reason}")
         node.reason = f"{stream}: {reason}"
         node.records = records
         node.reward = reward(parent.depth, entry.decisions, cost, False, self.config.motion_scale)
@@ -117,7 +118,7 @@ class Search:
             step = segment.steps[0]
             if self._kind(step.stream) == "discrete":
                 choices = self._choices(node, step)
-                return len(node.tried) < len(choices)
+                return len(node.tried or ()) < len(choices)
             return node.widening_allows(alpha)
         if not segment.streams:  # only actions: deterministic, one child
             return not node.children and not node.pending
@@ -175,7 +176,7 @@ class Search:
         self.entries.append(entry)
         self.notify("on_skeleton_added", index, skeleton)
         return self._node(TRANSITION, root, entry, 0, root.state, root.state_digest, {}, 0.0, 0,
-                          f"skeleton {index} (cost {skeleton.cost:g})")
+                          lambda: f"skeleton {index} (cost {skeleton.cost:g})")
 
     def _new_decision(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node]:
         entry = node.entry
@@ -185,12 +186,13 @@ class Search:
         inputs = tuple(self._value(x, node.bindings) for x in step.inputs)
         if self._kind(step.stream) == "discrete":
             choices = self._choices(node, step)
-            untried = [c for c in choices if canonical(c) not in node.tried]
+            tried = node.tried = node.tried or set()
+            untried = [c for c in choices if canonical(c) not in tried]
             if not untried:
                 return self._fail(node, step.stream, "no choices", node.cost, ())
             rng = random.Random(derive_seed(self.config.seed, "choice", entry.index, self._path(node), n))
             chosen = rng.choice(untried)
-            node.tried.add(canonical(chosen))
+            tried.add(canonical(chosen))
             cost = 0.0
         else:
             samples = self.config.voronoi_candidates
@@ -206,7 +208,7 @@ class Search:
         bindings.update(zip(step.outputs, chosen, strict=True))
         record = ConcreteStep("stream", step.stream, step.inputs, inputs, tuple(chosen), step.outputs, cost)
         child = self._node(TRANSITION, node, entry, node.seg + 1, node.state, node.state_digest, bindings,
-                           node.cost + cost, node.depth + 1, f"{step.stream} = {canonical(chosen)[:40]}")
+                           node.cost + cost, node.depth + 1, lambda: f"{step.stream} = {canonical(chosen)[:60]}")
         child.decision = chosen
         child.records = (record,)
         return child
@@ -271,12 +273,12 @@ class Search:
         last = node.seg == len(entry.segments) - 1
         if last:
             child = self._node(SUCCESS, node, entry, node.seg, state, state_digest, bindings, cost, node.depth,
-                               f"plan, cost {cost:.3f}")
+                               lambda: f"plan, cost {cost:.3f}")
             child.reward = reward(entry.decisions, entry.decisions, cost, True, self.config.motion_scale)
         else:
-            label = str(entry.segments[node.seg + 1].steps[0])
+            nxt = entry.segments[node.seg + 1].steps[0]
             child = self._node(DECISION, node, entry, node.seg + 1, state, state_digest, bindings, cost, node.depth,
-                               label)
+                               lambda: str(nxt))
         child.records = tuple(records)
         if last:
             self._found(child)
@@ -347,6 +349,8 @@ class Search:
             return "iterations"
         if self._skeletons_done and not self.entries:
             return "no skeletons"
+        if self.nodes >= self.config.max_nodes:
+            return "node limit"
         return None
 
     def _advance(self, playout: Playout, value: EvalResult | None, waiting: dict[Future[EvalResult], list[Playout]]) -> str:
@@ -377,7 +381,7 @@ class Search:
                 break
             if not waiting:
                 continue
-            timeout = max(0.0, self.config.budget_s - self.elapsed())
+            timeout = min(CANCEL_POLL_S, max(0.0, self.config.budget_s - self.elapsed()))
             done, _ = wait(list(waiting), timeout=timeout, return_when=FIRST_COMPLETED)
             for future in done:
                 for playout in waiting.pop(future):
@@ -435,8 +439,8 @@ class Search:
     def _explain(self, why: str, reports: list[SkeletonReport]) -> str:
         if not reports:
             return "no skeleton to search: the skeleton stage found no symbolic plan (check the goal and the PDDL)"
-        limit = {"budget": f"within {self.config.budget_s:g} s", "iterations": f"in {self.iterations} playouts"}.get(
-            why, f"({why})")
+        limit = {"budget": f"within {self.config.budget_s:g} s", "iterations": f"in {self.iterations} playouts",
+                 "node limit": f"before the tree reached max_nodes={self.config.max_nodes}"}.get(why, f"({why})")
         more = "" if self._skeletons_done else " (more were available: a longer budget widens further)"
         deepest = max(reports, key=lambda r: (r.deepest / max(1, r.decisions), r.visits))
         line = (f"no concrete plan {limit}: tried {len(reports)} skeleton(s){more}; the deepest, skeleton "

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 
 from ..skeleton import ActionStep, Skeleton, Step, StreamStep, is_optimistic
 
@@ -21,7 +22,7 @@ class Segment:
     kind: str  # "decision" | "transition"
     steps: tuple[Step, ...]
 
-    @property
+    @cached_property
     def streams(self) -> tuple[StreamStep, ...]:
         return tuple(s for s in self.steps if isinstance(s, StreamStep))
 

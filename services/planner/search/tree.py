@@ -60,7 +60,7 @@ class Node:
         self.pending = 0  # children being created by playouts in flight
         self.expansions = 0  # expansions started here (the sample number of the next one)
         self.choices: list[Any] | None = None  # discrete decisions: the whole output space
-        self.tried: set[str] = set()  # discrete decisions: choices already taken (never repeated)
+        self.tried: set[str] | None = None  # discrete decisions: choices already taken (never repeated)
         self.decision: Any = None  # transition nodes under a decision: the chosen output tuple
         self.records: tuple[ConcreteStep, ...] = ()  # concrete steps bound on the edge into this node
         self.reward = 0.0  # terminal nodes

@@ -186,6 +186,13 @@ def test_observer_sees_a_consistent_tree_and_a_broken_observer_does_not_break_th
     assert skeletons == list(range(len(s.root.children))) and improved == [result.cost]
 
 
+def test_node_limit_stops_the_search_with_its_best_plan():
+    world, model, ev = toy(2)
+    result = search(two_body_skeletons(), model, ev, SearchConfig(budget_s=10, stop="budget", max_nodes=400))
+    assert result.stats["stopped_by"] == "node limit" and 400 <= result.stats["tree_nodes"] < 420
+    assert result.status == "succeeded" and check_plan(world, result.plan.actions) == []
+
+
 def test_bad_config_names_the_field():
     _world, model, ev = toy(1)
     with pytest.raises(ValueError, match="alpha must be in"):
