@@ -1,0 +1,89 @@
+"""The task families' symbolic side: family name -> PDDL files + problem generator.
+
+``symbolic_task("transport", 2)`` parses ``domains/transport/domain.pddl`` and ``stream.pddl`` and the
+problem that ``domains/transport/problem.py``'s ``problem_pddl(bodies, ...)`` generates. Bodies are named
+``body1 .. bodyN``; ``body1`` is the target (domains/CONTRACT.md).
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+_NAME = re.compile(r"^[a-z][a-z0-9_\-]*$")
+
+
+@dataclass(frozen=True)
+class Family:
+    name: str
+    domain: Path
+    stream: Path
+    problem_module: str  # module with ``problem_pddl(bodies, **kw) -> str``
+    default_bodies: int
+    min_level: int = 0  # lowest expansion level worth planning at (see the regrasp entry)
+
+    def problem_pddl(self, bodies: Sequence[str] | int, **kw: object) -> str:
+        return importlib.import_module(self.problem_module).problem_pddl(bodies, **kw)
+
+
+def _family(name: str, default_bodies: int, min_level: int = 0) -> Family:
+    return Family(name, HERE / name / "domain.pddl", HERE / name / "stream.pddl", f"domains.{name}.problem",
+                  default_bodies, min_level)
+
+
+FAMILIES: dict[str, Family] = {
+    "transport": _family("transport", 2),
+    "cook": _family("cook", 3),
+    # A regrasp with a *new* grasp direction needs the grasp sampled at the intermediate table pose
+    # (level 2), its IK (3) and the holding motion to the shelf (4); the goal is already reachable at
+    # level 3 with one grasp, so plan from level 4 so that Table IV's skeleton is among the top k.
+    "regrasp": _family("regrasp", 1, min_level=4),
+}
+
+
+def symbolic_task(family: str, bodies: Sequence[str] | int | None = None, **kw: object):
+    """Parse ``family``'s domain and streams with a generated problem for ``bodies`` (count or names)."""
+    from services.planner.skeletons import SymbolicTask
+
+    fam = FAMILIES.get(family)
+    if fam is None:
+        raise KeyError(f"unknown task family {family!r}; choose from {', '.join(FAMILIES)}")
+    bodies = fam.default_bodies if bodies is None else bodies
+    problem = fam.problem_pddl(bodies, **kw)
+    n = bodies if isinstance(bodies, int) else len(bodies)
+    task = SymbolicTask.from_texts(fam.domain.read_text(), fam.stream.read_text(), problem, name=f"{family}-{n}")
+    task.files = (str(fam.domain), str(fam.stream), f"<{fam.problem_module}.problem_pddl({bodies!r})>")
+    task.min_level = fam.min_level
+    return task
+
+
+# ---- helpers for the families' problem generators ---------------------------------------------------------
+
+
+def body_names(bodies: Sequence[str] | int) -> list[str]:
+    """``3`` -> ``[body1, body2, body3]``; a list of names is checked and returned (the first is the target)."""
+    if isinstance(bodies, int):
+        if bodies < 1:
+            raise ValueError(f"bodies must be at least 1, got {bodies}")
+        return [f"body{i}" for i in range(1, bodies + 1)]
+    names = [str(b).lower() for b in bodies]
+    if not names:
+        raise ValueError("bodies must name at least one body")
+    for n in names:
+        if not _NAME.match(n):
+            raise ValueError(f"body name {n!r} is not a PDDL name (letters, digits, '_' or '-', starting with a letter)")
+    if len(set(names)) != len(names):
+        raise ValueError(f"body names must be distinct, got {names}")
+    return names
+
+
+def facts_block(name: str, domain: str, objects: list[str], init: list[str], goal: str) -> str:
+    """A PDDL problem with action costs from its parts (strings)."""
+    lines = [f"(define (problem {name}) (:domain {domain})", "  (:objects " + " ".join(objects) + ")", "  (:init"]
+    lines += [f"    {f}" for f in init]
+    lines += ["    (= (total-cost) 0))", f"  (:goal {goal})", "  (:metric minimize (total-cost)))"]
+    return "\n".join(lines) + "\n"

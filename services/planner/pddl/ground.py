@@ -1,0 +1,214 @@
+"""Matching formulas against a set of ground facts, and delete-relaxed reachability.
+
+Used twice by the skeleton stage: to find which stream instances are applicable (a stream's ``:domain``
+is a conjunction of atoms), and to tell cheaply, without calling a planner, whether the goal can be
+reached at all at a given expansion level (the delete relaxation: negative conditions and deletes are
+ignored, so "unreachable" here means unreachable for real).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterable, Iterator
+
+from services.planner.pddl.model import Domain, Formula
+
+Fact = tuple[str, ...]
+Env = dict[str, str]
+
+
+class FactIndex:
+    """Ground facts by predicate, with a per-argument-position index for joins."""
+
+    def __init__(self, facts: Iterable[Fact] = ()) -> None:
+        self.facts: set[Fact] = set()
+        self.order: list[Fact] = []  # insertion order: written PDDL must not depend on hash seeds
+        self.by_pred: dict[str, list[tuple[str, ...]]] = defaultdict(list)
+        self.by_arg: dict[tuple[str, int, str], list[tuple[str, ...]]] = defaultdict(list)
+        for f in facts:
+            self.add(f)
+
+    def add(self, fact: Fact) -> bool:
+        if fact in self.facts:
+            return False
+        self.facts.add(fact)
+        self.order.append(fact)
+        args = fact[1:]
+        self.by_pred[fact[0]].append(args)
+        for i, a in enumerate(args):
+            self.by_arg[(fact[0], i, a)].append(args)
+        return True
+
+    def __contains__(self, fact: Fact) -> bool:
+        return fact in self.facts
+
+    def candidates(self, atom: Fact, env: Env) -> list[tuple[str, ...]]:
+        best: list[tuple[str, ...]] | None = None
+        for i, a in enumerate(atom[1:]):
+            v = env.get(a, a) if a.startswith("?") else a
+            if not v.startswith("?"):
+                lst = self.by_arg.get((atom[0], i, v), [])
+                if best is None or len(lst) < len(best):
+                    best = lst
+        return self.by_pred.get(atom[0], []) if best is None else best
+
+
+def _bound(term: str, env: Env) -> str | None:
+    if term.startswith("?"):
+        return env.get(term)
+    return term
+
+
+def match_atom(atom: Fact, index: FactIndex, env: Env) -> Iterator[Env]:
+    terms = atom[1:]
+    for args in index.candidates(atom, env):
+        if len(args) != len(terms):
+            continue
+        new: Env | None = None
+        ok = True
+        for t, a in zip(terms, args, strict=True):
+            b = _bound(t, env) if new is None else _bound(t, new)
+            if b is None:
+                if new is None:
+                    new = dict(env)
+                new[t] = a
+            elif b != a:
+                ok = False
+                break
+        if ok:
+            yield env if new is None else new
+
+
+def match_conjunction(atoms: tuple[Fact, ...], index: FactIndex, env: Env | None = None) -> Iterator[Env]:
+    """All bindings that make every atom true in ``index`` (most-bound atom first)."""
+    env = env or {}
+    if not atoms:
+        yield env
+        return
+    best_i = max(range(len(atoms)), key=lambda i: sum(1 for t in atoms[i][1:] if _bound(t, env) is not None))
+    rest = atoms[:best_i] + atoms[best_i + 1 :]
+    for e in match_atom(atoms[best_i], index, env):
+        yield from match_conjunction(rest, index, e)
+
+
+class Relaxed:
+    """Delete-relaxed evaluation of a domain's formulas over typed objects."""
+
+    def __init__(self, dom: Domain, objects: dict[str, str]) -> None:
+        self.dom = dom
+        self.by_type: dict[str, list[str]] = defaultdict(list)
+        for o, t in objects.items():
+            for anc in self._ancestors(t):
+                self.by_type[anc].append(o)
+        self.all_objects = list(objects)
+
+    def _ancestors(self, t: str) -> list[str]:
+        out = [t]
+        seen = {t}
+        while t in self.dom.types and self.dom.types[t] and self.dom.types[t] not in seen:
+            t = self.dom.types[t]
+            seen.add(t)
+            out.append(t)
+        if "object" not in seen:
+            out.append("object")
+        return out
+
+    def objects_of(self, typ: str) -> list[str]:
+        return self.all_objects if typ == "object" or not self.dom.typed else self.by_type.get(typ, [])
+
+    def satisfy(self, f: Formula, env: Env, index: FactIndex) -> Iterator[Env]:
+        head = f[0] if f else "and"
+        if head == "and":
+            parts = list(f[1:])
+            # plain atoms first: they bind variables cheaply
+            parts.sort(key=lambda p: 0 if p and p[0] not in ("and", "or", "not", "exists", "forall", "imply", "=") else 1)
+            yield from self._conj(parts, env, index)
+        elif head == "or":
+            for p in f[1:]:
+                yield from self.satisfy(p, env, index)
+        elif head in ("not", "forall", "imply"):
+            yield env  # relaxed: negative and universal conditions are assumed satisfiable
+        elif head == "=":
+            a, b = _bound(f[1], env), _bound(f[2], env)
+            if a is None or b is None or a == b:
+                yield env
+        elif head == "exists":
+            local = [v for v, _ in _vars(f[1])]
+            for e in self.satisfy(f[2], env, index):
+                yield {k: v for k, v in e.items() if k not in local or k in env}
+        else:
+            yield from match_atom(f, index, env)
+
+    def _conj(self, parts: list, env: Env, index: FactIndex) -> Iterator[Env]:
+        if not parts:
+            yield env
+            return
+        for e in self.satisfy(parts[0], env, index):
+            yield from self._conj(parts[1:], e, index)
+
+    def complete(self, params: tuple[tuple[str, str], ...], env: Env) -> Iterator[Env]:
+        """Bind the parameters a precondition left free to every object of their type."""
+        free = [(v, t) for v, t in params if v not in env]
+        if not free:
+            yield env
+            return
+        v, t = free[0]
+        for o in self.objects_of(t):
+            yield from self.complete(params, {**env, v: o})
+
+    def adds(self, eff: Formula, env: Env, index: FactIndex) -> Iterator[Fact]:
+        head = eff[0] if eff else "and"
+        if head == "and":
+            for e in eff[1:]:
+                yield from self.adds(e, env, index)
+        elif head in ("not", "increase", "decrease", "assign", "scale-up", "scale-down"):
+            return
+        elif head == "when":
+            for e in self.satisfy(eff[1], env, index):
+                yield from self.adds(eff[2], e, index)
+        elif head == "forall":
+            for e in self.complete(_vars(eff[1]), env):
+                yield from self.adds(eff[2], e, index)
+        else:
+            yield (eff[0], *(env.get(t, t) for t in eff[1:]))
+
+    def reachable(self, init: Iterable[Fact], goal: Formula) -> bool:
+        """Is ``goal`` true in the delete-relaxed fixpoint of ``init`` under the domain's actions and axioms?"""
+        index = FactIndex(init)
+        ops = [(a.params, a.precondition, a.effect) for a in self.dom.actions.values()]
+        ops += [(ax.params, ax.body, (ax.name, *(v for v, _ in ax.params))) for ax in self.dom.axioms]
+        fired: set[tuple] = set()
+        changed = True
+        while changed:
+            if next(self.satisfy(goal, {}, index), None) is not None:
+                return True
+            changed = False
+            new: list[Fact] = []
+            for i, (params, pre, eff) in enumerate(ops):
+                for env in self.satisfy(pre, {}, index):
+                    for full in self.complete(params, env):
+                        key = (i, *(full[v] for v, _ in params))
+                        if key in fired:
+                            continue
+                        fired.add(key)
+                        new.extend(self.adds(eff, full, index))
+            for fact in new:
+                changed |= index.add(fact)
+        return next(self.satisfy(goal, {}, index), None) is not None
+
+
+def _vars(items) -> tuple[tuple[str, str], ...]:
+    """``(?a ?b - t)`` as a tuple of strings -> ((?a, t), (?b, t))."""
+    out, pending = [], []
+    i = 0
+    items = list(items)
+    while i < len(items):
+        if items[i] == "-":
+            typ = items[i + 1] if isinstance(items[i + 1], str) else "object"
+            out += [(p, typ) for p in pending]
+            pending = []
+            i += 2
+        else:
+            pending.append(items[i])
+            i += 1
+    return tuple(out + [(p, "object") for p in pending])

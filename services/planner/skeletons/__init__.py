@@ -1,0 +1,227 @@
+"""Top-k skeletons (paper Sec. IV, Alg. 2): optimistic expansion, top-k action plans, retracing.
+
+>>> task = SymbolicTask.from_files(Path("domains/transport/domain.pddl"),
+...                                Path("domains/transport/stream.pddl"), Path("problem.pddl"))
+>>> result = top_k_skeletons(task, k=50)
+>>> result.status, len(result.skeletons), result.skeletons[0]
+
+The level search starts at the first expansion level at which the goal is reachable in the delete
+relaxation (a pure-Python check, no planner call), and raises the level only while fewer than ``k``
+distinct skeletons exist. Plans equal up to renaming of optimistic objects count once; when duplicates
+leave fewer than ``k``, the planner is asked for more plans at the same level first.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from services.planner.pddl.ground import Relaxed
+from services.planner.pddl.model import (
+    Domain,
+    PddlWarning,
+    Problem,
+    Stream,
+    check_problem,
+    parse_domain,
+    parse_problem,
+    parse_streams,
+    read_text,
+)
+from services.planner.pddl.sexpr import PddlSyntaxError
+from services.planner.pddl.writer import domain_text, problem_text, stop_at_goal, uses_costs
+from services.planner.skeleton import Skeleton
+from services.planner.skeletons.expansion import Expansion
+from services.planner.skeletons.retrace import skeleton_of
+from services.planner.skeletons.topk import PLANNERS, run_topk
+
+__all__ = ["PLANNERS", "PddlSyntaxError", "PlannerError", "SkeletonResult", "SymbolicTask", "top_k_skeletons"]
+
+MAX_REQUEST_FACTOR = 8  # ask the planner for at most k * this many plans per level when deduplicating
+
+
+class PlannerError(RuntimeError):
+    """The top-k planner crashed or rejected the generated PDDL (not: no plan, not: out of time)."""
+
+
+@dataclass
+class SymbolicTask:
+    """A parsed PDDLStream task: domain, stream declarations and problem."""
+
+    name: str
+    domain: Domain
+    streams: list[Stream]
+    problem: Problem
+    files: tuple[str, str, str] = ("domain.pddl", "stream.pddl", "problem.pddl")
+    min_level: int = 0  # never plan below this expansion level (a family may want deeper expansions)
+    warnings: list[str] = field(default_factory=list)
+
+    @staticmethod
+    def from_files(domain: Path, stream: Path, problem: Path) -> SymbolicTask:
+        texts = [read_text(Path(p)) for p in (domain, stream, problem)]
+        return SymbolicTask._build(*texts, name=Path(problem).stem, files=(str(domain), str(stream), str(problem)))
+
+    @staticmethod
+    def from_texts(domain: str, stream: str, problem: str, *, name: str = "task") -> SymbolicTask:
+        return SymbolicTask._build(domain, stream, problem, name=name,
+                                   files=(f"{name}/domain.pddl", f"{name}/stream.pddl", f"{name}/problem.pddl"))
+
+    @staticmethod
+    def _build(domain: str, stream: str, problem: str, *, name: str, files: tuple[str, str, str]) -> SymbolicTask:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", PddlWarning)
+            dom = parse_domain(domain, files[0])
+            streams = parse_streams(stream, files[1])
+            prob = parse_problem(problem, files[2])
+            check_problem(dom, streams, prob, files)
+            seen: set[str] = set()
+            for s in streams:
+                if s.name in seen:
+                    raise PddlSyntaxError(files[1], 1, f"stream {s.name!r} is declared twice")
+                seen.add(s.name)
+            domain_text(dom)  # surfaces the cost warnings now, not at planning time
+        return SymbolicTask(name, dom, streams, prob, files,
+                            warnings=[str(w.message) for w in caught if issubclass(w.category, PddlWarning)])
+
+
+@dataclass
+class SkeletonResult:
+    status: str  # "ok" | "unsolvable" | "level-limit" | "timeout"
+    skeletons: list[Skeleton]  # distinct, in cost order, index set 0..n-1
+    level: int  # expansion level used
+    timings: dict[str, float]  # seconds per stage: expansion, topk, retrace, total
+    message: str  # human-readable summary / reason
+    stats: dict[str, int] = field(default_factory=dict)  # objects, facts, stream instances, plans, calls
+
+    def to_json(self) -> dict:
+        return {
+            "status": self.status,
+            "level": self.level,
+            "message": self.message,
+            "timings": {k: round(v, 4) for k, v in self.timings.items()},
+            "stats": self.stats,
+            "skeletons": [s.to_json() for s in self.skeletons],
+        }
+
+
+def top_k_skeletons(
+    task: SymbolicTask,
+    k: int = 50,
+    *,
+    planner: str = "symk",
+    max_level: int = 8,
+    timeout_s: float = 60.0,
+    fresh_per_level: bool = False,
+) -> SkeletonResult:
+    """The ``k`` cheapest distinct skeletons of ``task`` (Alg. 2), raising the expansion level up to
+    ``max_level``. ``fresh_per_level`` selects the paper's expansion that re-fires every stream at
+    every level (more plans equal up to renaming; see :mod:`.expansion`)."""
+    if k < 1:
+        raise ValueError(f"k must be at least 1, got {k}")
+    if planner not in PLANNERS:
+        raise ValueError(f"unknown planner {planner!r}; choose from {', '.join(PLANNERS)}")
+    start = time.perf_counter()
+    deadline = start + timeout_s
+    timings = {"expansion": 0.0, "topk": 0.0, "retrace": 0.0, "total": 0.0}
+    stats = {"planner_calls": 0, "plans": 0, "duplicates": 0, "extensions": 0}
+    dom, costs = task.domain, uses_costs(task.domain)
+    exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level)
+    guarded, goal_consts = stop_at_goal(dom, task.problem.goal, exp.objects)
+    dtext = domain_text_quiet(guarded)
+    skeletons: list[Skeleton] = []
+    reached_once = False
+
+    def finish(status: str, message: str) -> SkeletonResult:
+        timings["total"] = time.perf_counter() - start
+        stats.update(objects=len(exp.objects), optimistic=exp.optimistic, facts=len(exp.facts.order),
+                     stream_instances=len(exp.instances))
+        ranked = [Skeleton(s.steps, s.cost, i, s.level, s.extra) for i, s in enumerate(skeletons)]
+        return SkeletonResult(status, ranked, exp.level, timings, message, stats)
+
+    while True:
+        t = time.perf_counter()
+        reachable = Relaxed(dom, exp.objects).reachable(exp.facts.order, task.problem.goal)
+        timings["expansion"] += time.perf_counter() - t
+        if reachable and exp.level >= task.min_level:
+            reached_once = True
+            status, exhausted = _plan_level(task, exp, dtext, goal_consts, costs, k, planner, deadline, timings, stats, skeletons)
+            if status == "timeout":
+                return finish("timeout", f"the top-k planner ran out of time ({timeout_s:g} s) at level {exp.level}; "
+                                         f"{len(skeletons)} skeletons so far")
+            if status == "error":
+                raise PlannerError(f"{planner} failed at level {exp.level}: {stats.pop('error_message', '')}")
+            if len(skeletons) >= k:
+                del skeletons[k:]
+                return finish("ok", f"{k} distinct skeletons at level {exp.level} "
+                                    f"(costs {skeletons[0].cost:g}..{skeletons[-1].cost:g})")
+        if exp.level >= max_level:
+            if not reached_once:
+                return finish("level-limit", f"the goal is not reachable with streams expanded to level {max_level}; "
+                                             "raise --max-level")
+            return finish("level-limit", f"only {len(skeletons)} distinct skeletons up to level {max_level} "
+                                         f"(asked for {k}); raise --max-level")
+        if time.perf_counter() > deadline:
+            return finish("timeout", f"ran out of time ({timeout_s:g} s) at level {exp.level}")
+        t = time.perf_counter()
+        fired = exp.next_layer()
+        timings["expansion"] += time.perf_counter() - t
+        if fired == 0:  # the expansion is complete: no higher level adds anything
+            exp.level -= 1
+            if not reached_once:
+                return finish("unsolvable", "the goal is unreachable: no sequence of actions achieves it even "
+                                            "with every stream's optimistic outputs (delete relaxation)")
+            if not skeletons:
+                return finish("unsolvable", "the goal is unreachable: the top-k planner proved the fully "
+                                            "expanded symbolic problem has no plan")
+            return finish("ok", f"only {len(skeletons)} distinct skeletons exist (asked for {k}); "
+                                f"the expansion is complete at level {exp.level}")
+
+
+def domain_text_quiet(dom: Domain) -> str:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PddlWarning)
+        return domain_text(dom)
+
+
+def _plan_level(task, exp, dtext, goal_consts, costs, k, planner, deadline, timings, stats, skeletons) -> tuple[str, bool]:
+    """Collect distinct skeletons at the current level; returns (status, planner exhausted)."""
+    ptext = problem_text(task.problem.name or task.name, task.domain.name, [(o, t) for o, t in exp.objects.items() if o not in goal_consts], exp.facts.order,
+                         task.problem.goal, typed=task.domain.typed, costs=costs)
+    request = k
+    while True:
+        remaining = deadline - time.perf_counter()
+        if remaining <= 0:
+            return "timeout", False
+        t = time.perf_counter()
+        out = run_topk(planner, dtext, ptext, request, remaining)
+        timings["topk"] += time.perf_counter() - t
+        stats["planner_calls"] += 1
+        if out.status in ("timeout", "error"):
+            stats["error_message"] = out.message  # type: ignore[assignment]
+            return out.status, False
+        t = time.perf_counter()
+        skeletons.clear()  # the plans of a higher level or a bigger request include the earlier ones
+        seen: set = set()
+        plans_seen: set = set()
+        dups = extensions = 0
+        for plan in out.plans:
+            plans_seen.add(plan.actions)
+            if any(plan.actions[:i] in plans_seen for i in range(1, len(plan.actions))):
+                extensions += 1  # a cheaper plan is a prefix: the rest of it acts after the goal holds
+                continue
+            sk = skeleton_of(plan, exp, task.domain, exp.level)
+            if sk.steps in seen:
+                dups += 1
+                continue
+            seen.add(sk.steps)
+            skeletons.append(sk)
+        stats["plans"] = len(out.plans)
+        stats["duplicates"] = dups
+        stats["extensions"] = extensions
+        timings["retrace"] += time.perf_counter() - t
+        exhausted = len(out.plans) < request
+        if len(skeletons) >= k or exhausted or request >= k * MAX_REQUEST_FACTOR:
+            return "ok", exhausted
+        request = min(request * 2, k * MAX_REQUEST_FACTOR)

@@ -1,0 +1,123 @@
+"""Optimistic expansion (paper Alg. 1, OPTMS-EXPD), incremental by level, with a provenance record.
+
+Level 0 is the original objects and initial facts. NEXT-LAYER fires, at once, every stream instance whose
+``:domain`` holds in the facts of the previous level and that has not fired yet; each instance creates
+one optimistic object per output and adds its ``:certified`` facts. Raising the level extends the same
+expansion (no rebuild). Every optimistic object remembers the instance that produced it, and every
+certified fact the first instance that certified it: retracing (eq. 10-11) reads the skeleton's stream
+steps from this record instead of solving another planning problem.
+
+``fresh_per_level=True`` is the paper's variant (eq. 8: ``#pose11a`` and ``#pose11b``): an instance fires
+again at every level with new outputs. It multiplies plans that are equal up to renaming, so it is off by
+default; the skeleton stage removes those duplicates either way.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+from services.planner.pddl.ground import Fact, FactIndex, match_conjunction
+from services.planner.pddl.model import Domain, Problem, Stream
+
+OPT_PREFIX = "opt-"  # PDDL name prefix of optimistic objects (the planners' lexers dislike '#')
+
+
+@dataclass(frozen=True)
+class StreamInstance:
+    stream: str
+    inputs: tuple[str, ...]  # PDDL object names
+    outputs: tuple[str, ...]  # PDDL names of the optimistic objects it produced
+    certified: tuple[Fact, ...]
+    level: int
+
+
+def stem(var: str) -> str:
+    """``?q2`` -> ``q``: the display stem of a stream output (placeholders become ``#q1``, ``#q2``...)."""
+    s = re.sub(r"\d+$", "", var.lstrip("?")) or "o"
+    return re.sub(r"[^a-z0-9_]", "_", s.lower())
+
+
+@dataclass
+class Expansion:
+    domain: Domain
+    streams: list[Stream]
+    problem: Problem
+    fresh_per_level: bool = False
+    level: int = 0
+    objects: dict[str, str] = field(default_factory=dict)  # name -> type
+    facts: FactIndex = field(default_factory=FactIndex)
+    instances: list[StreamInstance] = field(default_factory=list)
+    producer: dict[str, StreamInstance] = field(default_factory=dict)  # optimistic object -> instance
+    certifier: dict[Fact, StreamInstance] = field(default_factory=dict)  # certified fact -> first instance
+    display: dict[str, str] = field(default_factory=dict)  # optimistic object -> stem
+    _fired: set[tuple] = field(default_factory=set)
+    _counter: int = 0
+
+    def __post_init__(self) -> None:
+        self.objects = {n: t for n, t in (*self.domain.constants, *self.problem.objects)}
+        self.facts = FactIndex(self.problem.init)
+        self._out_types = {s.name: tuple(self._output_type(s, o) for o in s.outputs) for s in self.streams}
+
+    def _output_type(self, stream: Stream, var: str) -> str:
+        """The type of an output in a typed domain: the declared type of a certified predicate's slot."""
+        if not self.domain.typed:
+            return "object"
+        for atom in stream.certified:
+            pred = self.domain.predicates.get(atom[0])
+            if pred is None:
+                continue
+            for arg, (_, typ) in zip(atom[1:], pred.params, strict=False):
+                if arg == var and typ != "object":
+                    return typ
+        return "object"
+
+    @property
+    def optimistic(self) -> int:
+        return len(self.producer)
+
+    def next_layer(self) -> int:
+        """Expand one level; returns how many stream instances fired (0: the expansion is complete)."""
+        self.level += 1
+        pending: list[tuple[Stream, tuple[str, ...]]] = []
+        for s in self.streams:
+            free = [v for v in s.inputs if not any(v in a[1:] for a in s.domain)]
+            for env in match_conjunction(tuple(s.domain), self.facts):
+                for full in self._complete(free, env):
+                    inputs = tuple(full[v] for v in s.inputs)
+                    key = (s.name, inputs, self.level if (self.fresh_per_level and s.outputs) else 0)
+                    if key not in self._fired:
+                        self._fired.add(key)
+                        pending.append((s, inputs))
+        for s, inputs in pending:  # all at once: this layer only sees the previous one
+            self._fire(s, inputs)
+        return len(pending)
+
+    def _complete(self, free: list[str], env: dict[str, str]):
+        if not free:
+            yield env
+            return
+        for o in self.objects:
+            yield from self._complete(free[1:], {**env, free[0]: o})
+
+    def _fire(self, s: Stream, inputs: tuple[str, ...]) -> None:
+        env = dict(zip(s.inputs, inputs, strict=True))
+        outs = []
+        for var, typ in zip(s.outputs, self._out_types[s.name], strict=True):
+            self._counter += 1
+            name = f"{OPT_PREFIX}{self._counter}"
+            env[var] = name
+            self.objects[name] = typ
+            self.display[name] = stem(var)
+            outs.append(name)
+        certified = tuple((a[0], *(env.get(t, t) for t in a[1:])) for a in s.certified)
+        inst = StreamInstance(s.name, inputs, tuple(outs), certified, self.level)
+        self.instances.append(inst)
+        for o in outs:
+            self.producer[o] = inst
+        for f in certified:
+            if self.facts.add(f):
+                self.certifier[f] = inst
+
+    def is_optimistic(self, name: str) -> bool:
+        return name in self.producer
