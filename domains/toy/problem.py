@@ -42,7 +42,7 @@ def problem_pddl(world: ToyWorld) -> str:
     lines = "\n    ".join(init)
     return f"""(define (problem toy-{len(world.bodies)}-bodies)
   (:domain toy-transport)
-  (:objects {bodies} - body {regions} - region {poses} q0)
+  (:objects {bodies} - body {regions} - region {poses} - pose q0 - conf)
   (:init
     {lines}
     (= (total-cost) 0))

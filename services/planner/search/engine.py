@@ -441,7 +441,8 @@ class Search:
             return "no skeleton to search: the skeleton stage found no symbolic plan (check the goal and the PDDL)"
         limit = {"budget": f"within {self.config.budget_s:g} s", "iterations": f"in {self.iterations} playouts",
                  "node limit": f"before the tree reached max_nodes={self.config.max_nodes}"}.get(why, f"({why})")
-        more = "" if self._skeletons_done else " (more were available: a longer budget widens further)"
+        more = (" (all that were given: a larger k may offer other strategies)" if self._skeletons_done
+                else " (more were available: a longer budget widens further)")
         deepest = max(reports, key=lambda r: (r.deepest / max(1, r.decisions), r.visits))
         line = (f"no concrete plan {limit}: tried {len(reports)} skeleton(s){more}; the deepest, skeleton "
                 f"{deepest.index}, bound {deepest.deepest} of {deepest.decisions} decisions")
