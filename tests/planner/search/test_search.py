@@ -199,3 +199,41 @@ def test_bad_config_names_the_field():
         search([], model, ev, SearchConfig(alpha=1.5))
     with pytest.raises(ValueError, match="stop must be one of"):
         search([], model, ev, SearchConfig(stop="never"))
+
+
+def test_slow_workers_many_in_flight_keep_the_tree_laws():
+    """Playouts wait on a slow pool: virtual loss spreads them, creations in flight are never duplicated."""
+    import time as _time
+
+    from domains.toy.streams import make_evaluate
+    from services.planner.evaluators import InProcessEvaluator
+
+    world, model, _ = toy(2)
+    evaluate = make_evaluate(world)
+
+    def slow(request):
+        _time.sleep(0.001)
+        return evaluate(request)
+
+    with InProcessEvaluator(slow, workers=4) as ev:
+        s = Search(two_body_skeletons(), model, ev, SearchConfig(budget_s=1.0, stop="budget", in_flight=8, seed=5))
+        result = s.run()
+    assert result.status == "succeeded" and check_plan(world, result.plan.actions) == []
+    assert result.stats["stalls"] > 0  # some playouts found every child still in creation and waited
+    for node in walk(s.root):
+        assert node.pending == 0
+        if node.kind == DECISION and node.entry.segments[node.seg].steps[0].stream == "sample-grasp":
+            decisions = [tuple(c.decision) for c in node.children if c.decision is not None]
+            assert len(decisions) == len(set(decisions))
+        elif node.kind in (DECISION, TRANSITION) and node.entry.segments[node.seg].streams:
+            assert len(node.children) <= math.floor(node.visits**0.5)
+
+
+def test_one_in_flight_is_deterministic_whatever_the_evaluator():
+    plans = []
+    for workers in (0, 2):
+        _world, model, ev = toy(2, workers=workers)
+        with ev:
+            r = search(two_body_skeletons(), model, ev, SearchConfig(budget_s=5, seed=9, in_flight=1))
+        plans.append(r.plan.to_json())
+    assert plans[0] == plans[1]
