@@ -1,0 +1,365 @@
+"""A scene description as data: what the coordinator, the worker and the API share (JSON, pydantic).
+
+A scene has movable bodies (boxes or cylinders), fixed surfaces (boxes), named regions (areas on top of a
+surface where bodies can be supported), the robot and its base pose, a fixed camera, the goal and the
+symbolic object list. :func:`validate_scene` checks what pydantic cannot: overlapping bodies, floating
+bodies, regions out of the robot's reach. Poses are ``[x, y, z, yaw]`` (bodies stand upright).
+
+Also here: the pure-Python pose math (quaternions ``[x, y, z, w]`` like pybullet) and the grasp
+definitions, which the domain models use without pybullet.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+Vec3 = tuple[float, float, float]
+Pose4 = tuple[float, float, float, float]  # x, y, z, yaw
+RGBA = tuple[float, float, float, float]
+ROBOT_KINDS = ("panda", "mobile_panda")
+PANDA_REACH = 0.85  # metres from the shoulder axis the Panda's grasp frame can reach (top grasps)
+TOUCH_TOL = 2e-3  # how far a body may float above / sink into its support and still count as resting
+FAMILIES = ("transport", "cook", "regrasp", "custom")
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Body(_Model):
+    """A movable body standing upright at ``pose`` (its centre)."""
+
+    name: str
+    shape: Literal["box", "cylinder"] = "box"
+    size: Vec3 = Field(description="box: x, y, z extents; cylinder: diameter, diameter, height (metres)")
+    pose: Pose4
+    color: RGBA = (0.6, 0.6, 0.6, 1.0)
+    mass: float = Field(0.2, gt=0)
+
+    @field_validator("name")
+    @classmethod
+    def _no_hash(cls, v: str) -> str:
+        if not v or "#" in v or " " in v:
+            raise ValueError(f"body name {v!r} must be non-empty without '#' or spaces")
+        return v
+
+    @field_validator("size")
+    @classmethod
+    def _positive(cls, v: Vec3) -> Vec3:
+        if min(v) <= 0:
+            raise ValueError(f"size {v} must be positive in every dimension")
+        return v
+
+
+class Surface(_Model):
+    """A fixed box (table top, counter, wall, drawer side, shelf board)."""
+
+    name: str
+    size: Vec3
+    pose: Pose4
+    color: RGBA = (0.8, 0.7, 0.55, 1.0)
+
+
+class Region(_Model):
+    """A named area on top of ``surface``: bodies supported there have their bottom at the surface top and
+    their footprint inside ``size`` (x, y) around ``center`` (x, y, axis-aligned)."""
+
+    name: str
+    surface: str
+    center: tuple[float, float]
+    size: tuple[float, float]
+    color: RGBA = (0.5, 0.5, 0.9, 1.0)
+
+
+class Robot(_Model):
+    kind: str = Field("panda", description=f"one of {', '.join(ROBOT_KINDS)}")
+    base: Pose4 = (0.0, 0.0, 0.0, 0.0)
+
+    @field_validator("kind")
+    @classmethod
+    def _known(cls, v: str) -> str:
+        if v not in ROBOT_KINDS:
+            raise ValueError(f"unknown robot {v!r}; use one of {', '.join(ROBOT_KINDS)}")
+        return v
+
+
+class Camera(_Model):
+    name: str = "camera"
+    position: Vec3 = (0.5, 0.0, 1.5)
+    target: Vec3 = (0.5, 0.0, 0.0)
+    fov_deg: float = Field(60.0, gt=0, lt=180)
+
+
+class Scene(_Model):
+    family: str = Field(description=f"one of {', '.join(FAMILIES)}")
+    name: str = ""
+    bodies: list[Body]
+    surfaces: list[Surface] = Field(default_factory=list)
+    regions: list[Region] = Field(default_factory=list)
+    robot: Robot = Field(default_factory=Robot)
+    camera: Camera | None = None
+    goal: list[list[str]] = Field(description='atoms, e.g. [["On", "body1", "region2"]]')
+    objects: list[str] = Field(
+        default_factory=list, description="symbolic objects (default: bodies, regions)"
+    )
+
+    def body(self, name: str) -> Body:
+        for b in self.bodies:
+            if b.name == name:
+                return b
+        raise KeyError(f"no body {name!r}")
+
+    def region(self, name: str) -> Region:
+        for r in self.regions:
+            if r.name == name:
+                return r
+        raise KeyError(f"no region {name!r}")
+
+    def surface(self, name: str) -> Surface:
+        for s in self.surfaces:
+            if s.name == name:
+                return s
+        raise KeyError(f"no surface {name!r}")
+
+    def region_top(self, name: str) -> float:
+        s = self.surface(self.region(name).surface)
+        return s.pose[2] + s.size[2] / 2
+
+
+class SceneError(ValueError):
+    """An invalid scene; the message says what is wrong and how to fix it."""
+
+
+# ---------------------------------------------------------------- geometry (pure Python)
+
+
+def footprint(size: Vec3, yaw: float) -> tuple[float, float]:
+    """Half extents in x, y of the axis-aligned box around a yawed footprint."""
+    c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
+    return (c * size[0] + s * size[1]) / 2, (s * size[0] + c * size[1]) / 2
+
+
+def aabb(size: Vec3, pose: Pose4) -> tuple[Vec3, Vec3]:
+    hx, hy = footprint(size, pose[3])
+    hz = size[2] / 2
+    return (pose[0] - hx, pose[1] - hy, pose[2] - hz), (pose[0] + hx, pose[1] + hy, pose[2] + hz)
+
+
+def aabb_overlap(a: tuple[Vec3, Vec3], b: tuple[Vec3, Vec3], tol: float = TOUCH_TOL) -> bool:
+    return all(a[0][i] < b[1][i] - tol and b[0][i] < a[1][i] - tol for i in range(3))
+
+
+def quat_mul(a: list[float] | tuple, b: list[float] | tuple) -> tuple[float, float, float, float]:
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    )
+
+
+def quat_rotate(q: list[float] | tuple, v: list[float] | tuple) -> Vec3:
+    x, y, z, w = quat_mul(quat_mul(q, (v[0], v[1], v[2], 0.0)), (-q[0], -q[1], -q[2], q[3]))
+    return (x, y, z)
+
+
+def yaw_quat(yaw: float) -> tuple[float, float, float, float]:
+    return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+
+
+def pose_quat(pose: Pose4 | list[float]) -> tuple[Vec3, tuple[float, float, float, float]]:
+    return (pose[0], pose[1], pose[2]), yaw_quat(pose[3])
+
+
+def compose(a: tuple, b: tuple) -> tuple[Vec3, tuple]:
+    """(pos, quat) a * b."""
+    pa, qa = a
+    pb, qb = b
+    r = quat_rotate(qa, pb)
+    return (pa[0] + r[0], pa[1] + r[1], pa[2] + r[2]), quat_mul(qa, qb)
+
+
+def invert(a: tuple) -> tuple[Vec3, tuple]:
+    p, q = a
+    qi = (-q[0], -q[1], -q[2], q[3])
+    r = quat_rotate(qi, p)
+    return (-r[0], -r[1], -r[2]), qi
+
+
+def wrap_angle(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+# ---------------------------------------------------------------- grasps
+
+# Approach direction (unit vector in the body frame along which the hand moves in) -> hand z axis.
+GRASP_DIRECTIONS = ("top", "front", "back", "left", "right")
+GRASP_DEPTH = 0.025  # how far the fingertips reach past the top face (top grasps)
+
+
+def _quat_from_axes(xa: Vec3, ya: Vec3, za: Vec3) -> tuple[float, float, float, float]:
+    m = ((xa[0], ya[0], za[0]), (xa[1], ya[1], za[1]), (xa[2], ya[2], za[2]))
+    tr = m[0][0] + m[1][1] + m[2][2]
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        return ((m[2][1] - m[1][2]) / s, (m[0][2] - m[2][0]) / s, (m[1][0] - m[0][1]) / s, 0.25 * s)
+    if m[0][0] > m[1][1] and m[0][0] > m[2][2]:
+        s = math.sqrt(1.0 + m[0][0] - m[1][1] - m[2][2]) * 2
+        return (0.25 * s, (m[0][1] + m[1][0]) / s, (m[0][2] + m[2][0]) / s, (m[2][1] - m[1][2]) / s)
+    if m[1][1] > m[2][2]:
+        s = math.sqrt(1.0 + m[1][1] - m[0][0] - m[2][2]) * 2
+        return ((m[0][1] + m[1][0]) / s, 0.25 * s, (m[1][2] + m[2][1]) / s, (m[0][2] - m[2][0]) / s)
+    s = math.sqrt(1.0 + m[2][2] - m[0][0] - m[1][1]) * 2
+    return ((m[0][2] + m[2][0]) / s, (m[1][2] + m[2][1]) / s, 0.25 * s, (m[1][0] - m[0][1]) / s)
+
+
+def grasp(size: Vec3, direction: str, spin: int = 0) -> dict[str, Any]:
+    """A grasp as JSON: the grasp frame (between the fingertips, z out of the hand) in the body frame.
+
+    ``top``: hand z points down, fingertips ``GRASP_DEPTH`` below the top face; ``spin`` 0/1 turns the
+    fingers' closing axis from the body's y to its x axis. Side grasps close at mid height: ``front``
+    approaches along +x (from the body's -x side), ``back`` along -x, ``left`` along -y, ``right`` along +y.
+    """
+    h = size[2] / 2
+    if direction == "top":
+        za: Vec3 = (0.0, 0.0, -1.0)
+        ya: Vec3 = (0.0, 1.0, 0.0) if spin == 0 else (1.0, 0.0, 0.0)
+        pos: Vec3 = (0.0, 0.0, h - GRASP_DEPTH)
+    else:
+        za = {
+            "front": (1.0, 0.0, 0.0),
+            "back": (-1.0, 0.0, 0.0),
+            "left": (0.0, -1.0, 0.0),
+            "right": (0.0, 1.0, 0.0),
+        }[direction]
+        ya = (0.0, 0.0, 1.0) if spin == 1 else ((0.0, 1.0, 0.0) if za[0] else (1.0, 0.0, 0.0))
+        depth = min(GRASP_DEPTH, (size[0] if za[0] else size[1]) / 2)
+        half = size[0] / 2 if za[0] else size[1] / 2
+        pos = (-za[0] * (half - depth), -za[1] * (half - depth), 0.0)
+    xa = (ya[1] * za[2] - ya[2] * za[1], ya[2] * za[0] - ya[0] * za[2], ya[0] * za[1] - ya[1] * za[0])
+    q = _quat_from_axes(xa, ya, za)
+    name = direction if spin == 0 else f"{direction}{spin}"
+    return {"name": name, "tf": [round(v, 9) for v in (*pos, *q)]}
+
+
+def grasp_tf(g: dict[str, Any]) -> tuple[Vec3, tuple]:
+    t = g["tf"]
+    return (t[0], t[1], t[2]), (t[3], t[4], t[5], t[6])
+
+
+def hand_pose(body_pose: Pose4 | list[float], g: dict[str, Any]) -> tuple[Vec3, tuple]:
+    """World pose of the grasp frame when body (at ``body_pose``) is held with grasp ``g``."""
+    return compose(pose_quat(body_pose), grasp_tf(g))
+
+
+def body_pose_from_hand(hand: tuple, g: dict[str, Any]) -> tuple[Vec3, tuple]:
+    return compose(hand, invert(grasp_tf(g)))
+
+
+# ---------------------------------------------------------------- validation
+
+
+def _err(msg: str) -> SceneError:
+    return SceneError(msg)
+
+
+def parse_scene(data: dict[str, Any] | str) -> Scene:
+    """Parse and validate a scene (dict or JSON text); raises SceneError with a readable message."""
+    try:
+        scene = Scene.model_validate_json(data) if isinstance(data, str) else Scene.model_validate(data)
+    except ValidationError as exc:
+        parts = []
+        for e in exc.errors():
+            loc = ".".join(str(x) for x in e["loc"])
+            parts.append(f"{loc}: {e['msg']}")
+        raise _err("invalid scene: " + "; ".join(parts)) from None
+    validate_scene(scene)
+    return scene
+
+
+def validate_scene(scene: Scene) -> None:
+    """Geometric sanity checks; raises SceneError naming the offending objects and the fix."""
+    if scene.family not in FAMILIES:
+        raise _err(f"unknown family {scene.family!r}; use one of {', '.join(FAMILIES)}")
+    names = (
+        [b.name for b in scene.bodies] + [s.name for s in scene.surfaces] + [r.name for r in scene.regions]
+    )
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise _err(f"duplicate names {dup}: every body, surface and region needs its own name")
+    if not scene.bodies:
+        raise _err("the scene has no bodies: add at least one movable body")
+    surfaces = {s.name: s for s in scene.surfaces}
+    for r in scene.regions:
+        if r.surface not in surfaces:
+            raise _err(f"region {r.name!r} lies on unknown surface {r.surface!r}; known: {sorted(surfaces)}")
+    known = set(names) | {"camera"}
+    for atom in scene.goal:
+        if not atom:
+            raise _err("an empty goal atom: write atoms like ['On', 'body1', 'region2']")
+        for arg in atom[1:]:
+            if arg not in known:
+                raise _err(f"goal atom {atom} names unknown object {arg!r}")
+    boxes = [(b.name, aabb(b.size, b.pose)) for b in scene.bodies]
+    fixed = [(s.name, aabb(s.size, s.pose)) for s in scene.surfaces]
+    for i, (na, a) in enumerate(boxes):
+        for nb, b in boxes[i + 1 :] + fixed:
+            if aabb_overlap(a, b):
+                raise _err(f"bodies {na!r} and {nb!r} overlap: move one of them apart")
+    for b in scene.bodies:
+        bottom = b.pose[2] - b.size[2] / 2
+        lo, hi = aabb(b.size, b.pose)
+        supported = False
+        for _, (slo, shi) in fixed:
+            inside = (
+                slo[0] - TOUCH_TOL <= b.pose[0] <= shi[0] + TOUCH_TOL
+                and slo[1] - TOUCH_TOL <= b.pose[1] <= shi[1] + TOUCH_TOL
+            )
+            if inside and abs(bottom - shi[2]) <= TOUCH_TOL:
+                supported = True
+        if not supported:
+            raise _err(
+                f"body {b.name!r} floats: its bottom (z={bottom:.3f}) rests on no surface below its centre; "
+                "set its z to a surface top plus half its height"
+            )
+    if scene.robot.kind == "panda":
+        bx, by, bz, _ = scene.robot.base
+        for r in scene.regions:
+            top = scene.region_top(r.name)
+            # nearest point of the region to the shoulder (0.333 m above the base)
+            dx = max(abs(r.center[0] - bx) - r.size[0] / 2, 0.0)
+            dy = max(abs(r.center[1] - by) - r.size[1] / 2, 0.0)
+            d = math.sqrt(dx * dx + dy * dy + (top + 0.1 - (bz + 0.333)) ** 2)
+            if d > PANDA_REACH:
+                raise _err(
+                    f"region {r.name!r} is out of reach: its nearest point is {d:.2f} m from the Panda's shoulder "
+                    f"(reach {PANDA_REACH} m); move it closer to the robot base at ({bx:.2f}, {by:.2f})"
+                )
+
+
+def scene_json_schema() -> dict[str, Any]:
+    return Scene.model_json_schema()
+
+
+def scene_to_json(scene: Scene) -> dict[str, Any]:
+    return json.loads(scene.model_dump_json())
+
+
+def supported_in(scene: Scene, body: str, pose: Sequence[float], region: str, tol: float = 5e-3) -> bool:
+    """Whether ``body`` at ``pose`` rests on ``region``: bottom at the surface top, footprint inside."""
+    b = scene.body(body)
+    r = scene.region(region)
+    hx, hy = footprint(b.size, pose[3])
+    if abs(pose[2] - b.size[2] / 2 - scene.region_top(region)) > tol:
+        return False
+    return (
+        abs(pose[0] - r.center[0]) <= r.size[0] / 2 - hx + tol
+        and abs(pose[1] - r.center[1]) <= r.size[1] / 2 - hy + tol
+    )

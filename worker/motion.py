@@ -1,0 +1,124 @@
+"""Motion planning: straight line first, else OMPL RRTConnect; then seeded shortcutting and a dense final
+check of every path.
+
+Validity checking resolution: OMPL checks edges at ``RESOLUTION`` (radians, or metres for the base) by
+setting the fraction of the space extent explicitly (the default, 1% of the extent, let simplified paths
+through obstacles). Every returned path is re-checked at ``DENSE_STEP`` (0.01 rad per joint / 0.01 m, as `etamp validate`)
+and rejected if any interpolated state collides. Motion cost (eq. 13) is the joint-space path length, a
+documented proxy for the swept volume (base paths: metres plus 0.3 x radians of yaw).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+ou.setLogLevel(ou.LogLevel.LOG_NONE)  # setSeed after first use logs an error but stays deterministic
+
+RESOLUTION = 0.025
+DENSE_STEP = 0.01  # the validator replays at 0.01 too
+YAW_WEIGHT = 0.3
+
+Path = list[list[float]]
+Valid = Callable[[Sequence[float]], bool]
+
+
+def interpolate(path: Sequence[Sequence[float]], step: float = DENSE_STEP) -> Path:
+    """Insert states so that no coordinate changes by more than ``step`` between neighbours."""
+    if not path:
+        return []
+    out = [list(path[0])]
+    for a, b in zip(path, path[1:], strict=False):
+        a_ = np.asarray(a, float)
+        b_ = np.asarray(b, float)
+        n = max(1, math.ceil(float(np.max(np.abs(b_ - a_))) / step))
+        for i in range(1, n + 1):
+            out.append(list(a_ + (b_ - a_) * (i / n)))
+    return out
+
+
+def first_invalid(path: Sequence[Sequence[float]], valid: Valid, step: float = DENSE_STEP) -> int | None:
+    """Index (in the densified path) of the first invalid state, or None."""
+    for i, q in enumerate(interpolate(path, step)):
+        if not valid(q):
+            return i
+    return None
+
+
+def path_length(path: Sequence[Sequence[float]], base: bool = False) -> float:
+    total = 0.0
+    for a, b in zip(path, path[1:], strict=False):
+        d = np.asarray(b, float) - np.asarray(a, float)
+        if base:
+            total += math.hypot(d[0], d[1]) + YAW_WEIGHT * abs(d[2]) + float(np.linalg.norm(d[3:]))
+        else:
+            total += float(np.linalg.norm(d))
+    return total
+
+
+def _shortcut(path: Path, valid: Valid, rng: np.random.Generator, tries: int = 30) -> Path:
+    path = [list(q) for q in path]
+    for _ in range(tries):
+        if len(path) <= 2:
+            break
+        i, j = sorted(rng.choice(len(path), 2, replace=False))
+        if j - i < 2:
+            continue
+        if first_invalid([path[i], path[j]], valid) is None:
+            path = path[: i + 1] + path[j:]
+    return path
+
+
+def plan(
+    start: Sequence[float],
+    goal: Sequence[float],
+    lower: Sequence[float],
+    upper: Sequence[float],
+    valid: Valid,
+    seed: int,
+    timeout_s: float = 2.0,
+) -> tuple[Path | None, str]:
+    """A densely checked collision-free path from start to goal, or (None, why)."""
+    if not valid(start):
+        return None, "start configuration in collision"
+    if not valid(goal):
+        return None, "goal configuration in collision"
+    if first_invalid([start, goal], valid) is None:
+        return [list(start), list(goal)], ""
+    dim = len(start)
+    space = ob.RealVectorStateSpace(dim)
+    bounds = ob.RealVectorBounds(dim)
+    for i in range(dim):
+        bounds.setLow(i, float(min(lower[i], start[i], goal[i])))
+        bounds.setHigh(i, float(max(upper[i], start[i], goal[i])))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    si.setStateValidityChecker(lambda s: valid([s[i] for i in range(dim)]))
+    si.setStateValidityCheckingResolution(RESOLUTION / space.getMaximumExtent())
+    si.setup()
+    rng = np.random.default_rng(seed)
+    for attempt in range(3):
+        ou.RNG.setSeed(int(seed * 2 + attempt) % (2**31 - 1) + 1)
+        pdef = ob.ProblemDefinition(si)
+        s, g = space.allocState(), space.allocState()
+        for i in range(dim):
+            s[i] = float(start[i])
+            g[i] = float(goal[i])
+        pdef.setStartAndGoalStates(s, g)
+        planner = og.RRTConnect(si)
+        planner.setProblemDefinition(pdef)
+        planner.setup()
+        status = planner.solve(timeout_s)
+        if not pdef.hasExactSolution():
+            return None, f"RRTConnect found no path in {timeout_s:.1f} s ({status})"
+        sol = pdef.getSolutionPath()
+        path = [[sol.getState(k)[i] for i in range(dim)] for k in range(sol.getStateCount())]
+        path = _shortcut(path, valid, rng)
+        if first_invalid(path, valid) is None:
+            return path, ""
+    return None, "every RRTConnect path failed the dense re-check"

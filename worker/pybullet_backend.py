@@ -1,0 +1,47 @@
+"""The pybullet + OMPL backend of the workers: builds a world from a scene, evaluates one stream request.
+
+Failures (geometric or bad input) come back as ``EvalResult(ok=False, reason=...)``, never as exceptions.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from domains.scene import SceneError, parse_scene
+from services.planner.evaluation import EvalRequest, EvalResult
+from worker.streams import STREAMS
+from worker.world import World
+
+
+class PybulletBackend:
+    def build_world(self, scene: dict[str, Any]) -> World:
+        """Raises SceneError (a ValueError) with a readable message for an invalid scene."""
+        return World(parse_scene(scene))
+
+    def evaluate(self, world: World, request: EvalRequest) -> EvalResult:
+        start = time.perf_counter()
+        fn = STREAMS.get(request.stream)
+        if fn is None:
+            return EvalResult(
+                False, reason=f"unknown stream {request.stream!r}; known: {', '.join(sorted(STREAMS))}"
+            )
+        rng = np.random.default_rng(request.seed)
+        try:
+            result = fn(
+                world, request.state, list(request.inputs), rng, max(1, request.samples), request.seed
+            )
+        except (KeyError, TypeError, ValueError, IndexError) as exc:  # malformed inputs or state
+            result = EvalResult(
+                False, reason=f"{request.stream}: bad inputs or state ({type(exc).__name__}: {exc})"
+            )
+        result.elapsed_s = time.perf_counter() - start
+        return result
+
+    def close_world(self, world: World) -> None:
+        world.close()
+
+
+__all__ = ["PybulletBackend", "SceneError"]

@@ -1,0 +1,136 @@
+"""inverse-kinematics: a grasp configuration and the approach/retreat path.
+
+Fixed Panda (transport, regrasp): outputs ``(q, t)`` where ``q`` is the pre-grasp configuration (grasp
+frame ``APPROACH`` metres back along the approach direction) and ``t = {"path": [q, q_grasp, q],
+"grasp_index": 1}``. Mobile Panda (cook): outputs ``(bq, t)`` where ``bq = [x, y, yaw]`` is a base pose
+from which the arm reaches, and ``t`` runs tuck -> pre-grasp -> grasp -> pre-grasp -> tuck with the base
+parked (10-DOF waypoints). The path is collision-checked both with the body left at ``p`` (the pick's
+approach, the place's retreat) and with the body in the hand (the pick's retreat, the place's approach),
+so the same ``t`` serves pick and place.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from domains.scene import compose, hand_pose
+from services.planner.evaluation import EvalResult
+from worker import motion
+from worker.ik import solve_ik
+from worker.robots import HOME, TUCK
+from worker.world import World
+
+APPROACH = 0.1  # metres
+APPROACH_STEPS = 4
+BASE_TRIES = 12
+
+
+def _both_modes(
+    world: World, body: str, pose: Sequence[float], grasp: dict
+) -> Callable[[Sequence[float]], str | None]:
+    """Collision with the body resting at ``pose`` (hand contact excused) or with the body in the hand."""
+
+    def hit(conf: Sequence[float]) -> str | None:
+        world.attach(body, grasp)
+        world.set_body_pose(body, pose)
+        world.set_conf(conf, follow=False)  # body left at its pose
+        why = world.collision()
+        if why is None:
+            world.set_conf(conf)  # body follows the hand
+            why = world.collision()
+        return why
+
+    return hit
+
+
+def _both_modes_valid(world: World, body: str, pose: Sequence[float], grasp: dict) -> motion.Valid:
+    hit = _both_modes(world, body, pose, grasp)
+    return lambda conf: hit(conf) is None
+
+
+def _arm_ik(
+    world: World, body: str, pose: Sequence[float], grasp: dict, rng, base: list[float]
+) -> tuple[Any, str]:
+    """Arm path pre-grasp -> grasp (list of joint vectors), or (None, why). ``base`` is [] for the fixed Panda."""
+    world.attach(body, grasp)
+    world.set_body_pose(body, pose)
+    target = hand_pose(pose, grasp)
+    seed = list(TUCK if world.mobile else HOME)
+    hit = _both_modes(world, body, pose, grasp)
+    qg, why = solve_ik(world, target[0], target[1], rng, seed, collision=lambda q: hit([*base, *q]))
+    if qg is None:
+        return None, f"grasp: {why}"
+    valid = _both_modes_valid(world, body, pose, grasp)
+    # the approach is a straight line of the grasp frame, solved backwards from the grasp in small steps
+    path = [qg]
+    for i in range(1, APPROACH_STEPS + 1):
+        way = compose(target, ((0.0, 0.0, -APPROACH * i / APPROACH_STEPS), (0.0, 0.0, 0.0, 1.0)))
+        q, why = solve_ik(
+            world, way[0], way[1], rng, path[-1], restarts=0, collision=lambda q: hit([*base, *q])
+        )
+        if q is None:
+            return None, f"approach: {why}"
+        path.append(q)
+    path.reverse()
+    if motion.first_invalid([[*base, *q] for q in path], valid) is not None:
+        return None, "approach path in collision"
+    return path, ""
+
+
+def inverse_kinematics(
+    world: World, state: dict, inputs: list[Any], rng: np.random.Generator, samples: int, seed: int
+) -> EvalResult:
+    body, pose, grasp = inputs
+    world.set_state(state)
+    if world.mobile:
+        return _mobile_ik(world, state, body, pose, grasp, rng, seed)
+    why = ""
+    for _ in range(3):
+        sol, why = _arm_ik(world, body, pose, grasp, rng, [])
+        if sol is not None:
+            approach = [[round(v, 6) for v in q] for q in sol]
+            qp = approach[0]
+            t = {"path": approach + approach[-2::-1], "grasp_index": len(approach) - 1}
+            return EvalResult(True, outputs=[[qp, t]], cost=motion.path_length(t["path"]))
+    return EvalResult(False, reason=f"inverse-kinematics({body}): {why}")
+
+
+def _mobile_ik(world: World, state: dict, body: str, pose, grasp: dict, rng, seed: int) -> EvalResult:
+    why = "no base pose tried"
+    # the base stands 0.55-0.75 m from the body, facing it, on the side the body is seen from
+    for attempt in range(BASE_TRIES):
+        ang = rng.uniform(-math.pi, math.pi)
+        d = rng.uniform(0.55, 0.75)
+        bx, by = pose[0] - d * math.cos(ang), pose[1] - d * math.sin(ang)
+        yaw = ang + rng.uniform(-0.3, 0.3)
+        base = [float(bx), float(by), float((yaw + math.pi) % (2 * math.pi) - math.pi)]
+        tuck = [*base, *TUCK]
+        valid = _both_modes_valid(world, body, pose, grasp)
+        world.attach(None)
+        world.set_body_pose(body, pose)
+        world.set_conf(tuck)
+        hit = world.collision()
+        if hit is not None:
+            why = f"base pose in collision: {hit}"
+            continue
+        world.set_base(*base)
+        sol, why = _arm_ik(world, body, pose, grasp, rng, base)
+        if sol is None:
+            continue
+        approach = [[*base, *q] for q in sol]
+        to_pre, why = motion.plan(
+            tuck, approach[0], [*base, *world.lower], [*base, *world.upper], valid, seed + attempt, 1.0
+        )
+        if to_pre is None:
+            why = f"arm to pre-grasp: {why}"
+            continue
+        there = [*to_pre, *approach[1:]]
+        path = [[round(v, 6) for v in q] for q in [*there, *there[-2::-1]]]
+        t = {"path": path, "grasp_index": len(there) - 1}
+        bq = [round(v, 6) for v in base]
+        return EvalResult(True, outputs=[[bq, t]], cost=motion.path_length(path, base=True))
+    return EvalResult(False, reason=f"inverse-kinematics({body}): {why}")

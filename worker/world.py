@@ -1,0 +1,161 @@
+"""A pybullet world built from a scene, and the explicit world state that travels with every request.
+
+State (JSON): ``{"bodies": {name: [x, y, z, yaw]}, "robot": [conf], "held": null | {"body", "grasp"}}``.
+``conf`` is the 7 arm joints for the fixed Panda, ``[x, y, yaw, 7 arm joints]`` for the mobile Panda.
+:meth:`World.set_state` sets every pose by hand (tens of microseconds) instead of ``saveState`` (ms).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import pybullet as p
+
+from domains.scene import Scene, body_pose_from_hand, pose_quat, yaw_quat
+from worker.collision import CollisionChecker
+from worker.robots import FINGER_OPEN, HOME, TUCK, robot_spec
+
+Conf = list[float]
+
+
+class World:
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.cid = p.connect(p.DIRECT)
+        self.spec = robot_spec(scene.robot.kind)
+        self.mobile = self.spec.mobile
+        self.ids: dict[str, int] = {}
+        self.fixed: dict[str, int] = {}
+        names: dict[int, str] = {}
+        for s in scene.surfaces:
+            shape = p.createCollisionShape(
+                p.GEOM_BOX, halfExtents=[v / 2 for v in s.size], physicsClientId=self.cid
+            )
+            pos, q = pose_quat(s.pose)
+            uid = p.createMultiBody(0, shape, -1, pos, q, physicsClientId=self.cid)
+            self.fixed[s.name] = uid
+            names[uid] = s.name
+        for b in scene.bodies:
+            if b.shape == "box":
+                shape = p.createCollisionShape(
+                    p.GEOM_BOX, halfExtents=[v / 2 for v in b.size], physicsClientId=self.cid
+                )
+            else:
+                shape = p.createCollisionShape(
+                    p.GEOM_CYLINDER, radius=b.size[0] / 2, height=b.size[2], physicsClientId=self.cid
+                )
+            pos, q = pose_quat(b.pose)
+            uid = p.createMultiBody(b.mass, shape, -1, pos, q, physicsClientId=self.cid)
+            self.ids[b.name] = uid
+            names[uid] = b.name
+        base = scene.robot.base
+        self.base_z = base[2]
+        self.robot = p.loadURDF(
+            self.spec.urdf,
+            [base[0], base[1], base[2]],
+            yaw_quat(base[3]),
+            useFixedBase=True,
+            flags=p.URDF_USE_SELF_COLLISION,
+            physicsClientId=self.cid,
+        )
+        names[self.robot] = "robot"
+        self.arm = list(self.spec.arm_joints)
+        info = [p.getJointInfo(self.robot, j, physicsClientId=self.cid) for j in self.arm]
+        self.lower = [i[8] for i in info]
+        self.upper = [i[9] for i in info]
+        for f in self.spec.fingers:
+            p.resetJointState(self.robot, f, FINGER_OPEN, physicsClientId=self.cid)
+        self.checker = CollisionChecker(self.cid, self.robot, self.spec.hand_links, names)
+        for conf in (HOME, TUCK):
+            self.set_arm(conf)
+            self.checker.allow_current_self_contacts()
+        self.set_arm(HOME if not self.mobile else TUCK)
+        self._model: Any = None
+        self.held: int | None = None
+        self.held_grasp: dict[str, Any] | None = None
+
+    def model(self) -> Any:
+        """The family's pure-Python DomainModel of this scene (cached)."""
+        if self._model is None:
+            from domains.registry import make_model
+
+            self._model = make_model(self.scene)
+        return self._model
+
+    # ------------------------------------------------------------ configuration
+
+    @property
+    def dof(self) -> int:
+        return 10 if self.mobile else 7
+
+    def initial_conf(self) -> Conf:
+        if self.mobile:
+            b = self.scene.robot.base
+            return [b[0], b[1], b[3], *TUCK]
+        return list(HOME)
+
+    def set_arm(self, q: Sequence[float]) -> None:
+        for j, v in zip(self.arm, q, strict=True):
+            p.resetJointState(self.robot, j, v, physicsClientId=self.cid)
+
+    def set_base(self, x: float, y: float, yaw: float) -> None:
+        p.resetBasePositionAndOrientation(
+            self.robot, [x, y, self.base_z], yaw_quat(yaw), physicsClientId=self.cid
+        )
+
+    def set_conf(self, conf: Sequence[float], follow: bool = True) -> None:
+        """Set the robot and (``follow``) move the held body with the hand."""
+        if self.mobile:
+            self.set_base(conf[0], conf[1], conf[2])
+            self.set_arm(conf[3:])
+        else:
+            self.set_arm(conf)
+        if follow and self.held is not None:
+            self._follow()
+
+    def hand_pose(self) -> tuple[tuple, tuple]:
+        s = p.getLinkState(
+            self.robot, self.spec.grasp_link, computeForwardKinematics=True, physicsClientId=self.cid
+        )
+        return tuple(s[4]), tuple(s[5])
+
+    def _follow(self) -> None:
+        pos, q = body_pose_from_hand(self.hand_pose(), self.held_grasp)
+        p.resetBasePositionAndOrientation(self.held, pos, q, physicsClientId=self.cid)
+
+    def held_body_pose(self) -> list[float]:
+        """[x, y, z, yaw] of the held body (after set_conf)."""
+        pos, q = p.getBasePositionAndOrientation(self.held, physicsClientId=self.cid)
+        yaw = math.atan2(2 * (q[3] * q[2] + q[0] * q[1]), 1 - 2 * (q[1] ** 2 + q[2] ** 2))
+        return [pos[0], pos[1], pos[2], yaw]
+
+    def body_orientation(self, name: str) -> tuple:
+        return p.getBasePositionAndOrientation(self.ids[name], physicsClientId=self.cid)
+
+    # ------------------------------------------------------------ state
+
+    def set_body_pose(self, name: str, pose: Sequence[float]) -> None:
+        pos, q = pose_quat(pose)
+        p.resetBasePositionAndOrientation(self.ids[name], pos, q, physicsClientId=self.cid)
+
+    def attach(self, name: str | None, grasp: dict[str, Any] | None = None) -> None:
+        self.held = self.ids[name] if name else None
+        self.held_grasp = grasp if name else None
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        for name, pose in state["bodies"].items():
+            self.set_body_pose(name, pose)
+        held = state.get("held")
+        self.attach(held["body"] if held else None, held["grasp"] if held else None)
+        self.set_conf(state["robot"])
+
+    def collision(self, ignore: Sequence[str] = ()) -> str | None:
+        ign = frozenset(self.ids[n] for n in ignore)
+        return self.checker.collision(self.held, ign)
+
+    def close(self) -> None:
+        if self.cid is not None and p.isConnected(self.cid):
+            p.disconnect(self.cid)
+        self.cid = None
