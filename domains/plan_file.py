@@ -7,6 +7,7 @@ joint-space trajectory (its ``?t`` argument) is lifted out into ``trajectory``. 
 
 from __future__ import annotations
 
+import itertools
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -119,6 +120,6 @@ def build_plan_file(
 
 def _length(path: list[list[float]]) -> float:
     total = 0.0
-    for a, b in zip(path, path[1:], strict=False):
+    for a, b in itertools.pairwise(path):
         total += sum((x - y) ** 2 for x, y in zip(a, b, strict=True)) ** 0.5
     return total

@@ -166,7 +166,7 @@ def quat_mul(a: list[float] | tuple, b: list[float] | tuple) -> tuple[float, flo
 
 
 def quat_rotate(q: list[float] | tuple, v: list[float] | tuple) -> Vec3:
-    x, y, z, w = quat_mul(quat_mul(q, (v[0], v[1], v[2], 0.0)), (-q[0], -q[1], -q[2], q[3]))
+    x, y, z, _w = quat_mul(quat_mul(q, (v[0], v[1], v[2], 0.0)), (-q[0], -q[1], -q[2], q[3]))
     return (x, y, z)
 
 
@@ -315,7 +315,6 @@ def validate_scene(scene: Scene) -> None:
                 raise _err(f"bodies {na!r} and {nb!r} overlap: move one of them apart")
     for b in scene.bodies:
         bottom = b.pose[2] - b.size[2] / 2
-        lo, hi = aabb(b.size, b.pose)
         supported = False
         for _, (slo, shi) in fixed:
             inside = (

@@ -10,6 +10,7 @@ documented proxy for the swept volume (base paths: metres plus 0.3 x radians of 
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Sequence
 
@@ -33,7 +34,7 @@ def interpolate(path: Sequence[Sequence[float]], step: float = DENSE_STEP) -> Pa
     if not path:
         return []
     out = [list(path[0])]
-    for a, b in zip(path, path[1:], strict=False):
+    for a, b in itertools.pairwise(path):
         a_ = np.asarray(a, float)
         b_ = np.asarray(b, float)
         n = max(1, math.ceil(float(np.max(np.abs(b_ - a_))) / step))
@@ -52,7 +53,7 @@ def first_invalid(path: Sequence[Sequence[float]], valid: Valid, step: float = D
 
 def path_length(path: Sequence[Sequence[float]], base: bool = False) -> float:
     total = 0.0
-    for a, b in zip(path, path[1:], strict=False):
+    for a, b in itertools.pairwise(path):
         d = np.asarray(b, float) - np.asarray(a, float)
         if base:
             total += math.hypot(d[0], d[1]) + YAW_WEIGHT * abs(d[2]) + float(np.linalg.norm(d[3:]))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 from domains.scene import GRASP_DIRECTIONS, grasp
 from domains.transport.model import PickPlaceModel
@@ -10,7 +10,10 @@ from services.planner.domain_model import DecisionKind
 
 
 class RegraspModel(PickPlaceModel):
-    DECISIONS: dict[str, DecisionKind] = {"sample-place": "continuous", "sample-grasp-direction": "discrete"}
+    DECISIONS: ClassVar[dict[str, DecisionKind]] = {
+        "sample-place": "continuous",
+        "sample-grasp-direction": "discrete",
+    }
 
     def grasps(self, body: str) -> list[dict[str, Any]]:
         return [grasp(self._sizes[body], d) for d in GRASP_DIRECTIONS]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 from domains.scene import Scene, grasp, parse_scene
 from services.planner.domain_model import DecisionKind
@@ -32,7 +32,7 @@ def _copy_state(state: dict[str, Any]) -> dict[str, Any]:
 class PickPlaceModel:
     """DomainModel for a fixed-base Panda picking and placing upright bodies (transport)."""
 
-    DECISIONS: dict[str, DecisionKind] = {"sample-pose": "continuous", "sample-grasp": "discrete"}
+    DECISIONS: ClassVar[dict[str, DecisionKind]] = {"sample-pose": "continuous", "sample-grasp": "discrete"}
 
     def __init__(self, scene: Scene | dict[str, Any]):
         self.scene = scene if isinstance(scene, Scene) else parse_scene(scene)
