@@ -31,3 +31,13 @@ def visible(world: World, body: str, pose) -> bool:
         p.resetBasePositionAndOrientation(m, pos, q, physicsClientId=world.cid)
     return any(h[0] == uid for h in hits)
 
+
+
+def test_visible(world: World, state: dict, inputs: list[Any], rng: np.random.Generator, samples: int, seed: int) -> EvalResult:
+    body, pose, camera = inputs
+    world.set_state(state)
+    if world.held == world.ids.get(body):
+        world.attach(None)
+    if visible(world, body, pose):
+        return EvalResult(True, outputs=[[]])
+    return EvalResult(False, reason=f"{body} at {pose[:3]} is not visible from {camera}")
