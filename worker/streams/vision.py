@@ -32,8 +32,9 @@ def visible(world: World, body: str, pose) -> bool:
     return any(h[0] == uid for h in hits)
 
 
-
-def test_visible(world: World, state: dict, inputs: list[Any], rng: np.random.Generator, samples: int, seed: int) -> EvalResult:
+def test_visible(
+    world: World, state: dict, inputs: list[Any], rng: np.random.Generator, samples: int, seed: int
+) -> EvalResult:
     body, pose, camera = inputs
     world.set_state(state)
     if world.held == world.ids.get(body):
