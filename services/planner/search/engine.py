@@ -26,7 +26,7 @@ from .config import SearchConfig
 from .observer import Notifier
 from .result import ConcretePlan, ConcreteStep, SearchResult, SkeletonReport
 from .reward import reward
-from .segments import split
+from .segments import split, unbound_placeholder
 from .tree import DECISION, FAILURE, ROOT, SUCCESS, TRANSITION, Node, SkeletonEntry
 
 CANCEL_POLL_S = 0.05  # while every playout waits on a worker, look at the budget and cancel this often
@@ -118,7 +118,8 @@ class Search:
             step = segment.steps[0]
             if self._kind(step.stream) == "discrete":
                 choices = self._choices(node, step)
-                return len(node.tried or ()) < len(choices)
+                # untried choices left; an empty output space still gets one (failure) child
+                return len(node.tried or ()) < len(choices) or not (node.children or node.pending)
             return node.widening_allows(alpha)
         if not segment.streams:  # only actions: deterministic, one child
             return not node.children and not node.pending
@@ -135,7 +136,11 @@ class Search:
     def _choices(self, node: Node, step: StreamStep) -> list[Any]:
         if node.choices is None:
             inputs = tuple(self._value(n, node.bindings) for n in step.inputs)
-            node.choices = [list(c) for c in self.model.discrete_choices(step.stream, inputs, node.state)]
+            try:
+                node.choices = [list(c) for c in self.model.discrete_choices(step.stream, inputs, node.state)]
+            except Exception as exc:  # a model bug fails this decision, with its cause, not the search
+                node.choices = []
+                node.reason = f"discrete_choices raised {type(exc).__name__}: {exc}"
         return node.choices
 
     # ---- CHILD-SELECT (Alg. 4, eq. 14) ------------------------------------------------------------
@@ -172,7 +177,7 @@ class Search:
         index = len(self.entries)
         segments = split(skeleton, lambda s: self._kind(s) is not None)
         report = SkeletonReport(index=index, cost=skeleton.cost, decisions=len(segments) // 2)
-        entry = SkeletonEntry(index, skeleton, segments, report)
+        entry = SkeletonEntry(index, skeleton, segments, report, problem=unbound_placeholder(segments))
         self.entries.append(entry)
         self.notify("on_skeleton_added", index, skeleton)
         return self._node(TRANSITION, root, entry, 0, root.state, root.state_digest, {}, 0.0, 0,
@@ -189,7 +194,7 @@ class Search:
             tried = node.tried = node.tried or set()
             untried = [c for c in choices if canonical(c) not in tried]
             if not untried:
-                return self._fail(node, step.stream, "no choices", node.cost, ())
+                return self._fail(node, step.stream, node.reason or "no choices", node.cost, ())
             rng = random.Random(derive_seed(self.config.seed, "choice", entry.index, self._path(node), n))
             chosen = rng.choice(untried)
             tried.add(canonical(chosen))
@@ -235,6 +240,8 @@ class Search:
     def _new_transition(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node]:
         entry = node.entry
         assert entry is not None
+        if entry.problem:
+            return self._fail(node, "skeleton", entry.problem, node.cost, ())
         segment = entry.segments[node.seg]
         state, state_digest = node.state, node.state_digest
         bindings = node.bindings
@@ -375,6 +382,8 @@ class Search:
                 if outcome == "waiting":
                     active += 1
                 elif outcome == "stalled":
+                    if not waiting:  # nothing in flight can unblock it: a bug, never spin on it
+                        why = "no progress"
                     break  # wait for a creation in flight to finish before starting more
                 why = self._should_stop()
             if why is not None:

@@ -77,3 +77,16 @@ def split(skeleton: Skeleton, is_decision: Callable[[str], bool]) -> tuple[Segme
             current.append(step)
     segments.append(Segment("transition", tuple(current)))
     return tuple(segments)
+
+
+def unbound_placeholder(segments: tuple[Segment, ...]) -> str | None:
+    """A message naming the first placeholder used before any stream produces it, else None."""
+    produced: set[str] = set()
+    for segment in segments:
+        for step in segment.steps:
+            for name in _inputs(step):
+                if is_optimistic(name) and name not in produced:
+                    return f"malformed skeleton: {name} is used by {step} before any stream produces it"
+            if isinstance(step, StreamStep):
+                produced.update(step.outputs)
+    return None

@@ -22,6 +22,7 @@ class SkeletonEntry:
     skeleton: Skeleton
     segments: tuple[Segment, ...]
     report: SkeletonReport
+    problem: str | None = None  # why the skeleton cannot be bound at all (malformed), else None
     failure_counts: dict[str, int] = field(default_factory=dict)
     reason_counts: dict[tuple[str, str], int] = field(default_factory=dict)
 

@@ -237,3 +237,25 @@ def test_one_in_flight_is_deterministic_whatever_the_evaluator():
             r = search(two_body_skeletons(), model, ev, SearchConfig(budget_s=5, seed=9, in_flight=1))
         plans.append(r.plan.to_json())
     assert plans[0] == plans[1]
+
+
+def test_a_malformed_skeleton_fails_with_its_reason_and_the_next_one_is_still_searched():
+    from services.planner.skeleton import ActionStep, Skeleton
+
+    broken = Skeleton((ActionStep("move_free", ("q0", "#nowhere", "#t")),), 1.0, 0)
+    _world, model, ev = toy(1)
+    result = search([broken, plan(("body1", "region2"), index=1)], model, ev, SearchConfig(budget_s=2))
+    assert result.status == "succeeded" and result.plan.skeleton_index == 1
+    assert result.skeletons[0].top_stream == "skeleton" and "#nowhere" in result.skeletons[0].top_reason
+
+
+def test_an_empty_discrete_output_space_fails_the_branch_without_spinning():
+    class NoGrasps(type(toy(1)[1])):
+        def discrete_choices(self, stream, inputs, state):
+            return []
+
+    world, _model, ev = toy(1)
+    result = search([plan(("body1", "region2"))], NoGrasps(world), ev, SearchConfig(budget_s=0.3))
+    assert result.status == "failed" and result.stats["stopped_by"] == "budget"
+    assert result.skeletons[0].top_stream == "sample-grasp" and result.skeletons[0].top_reason == "no choices"
+    assert result.stats["iterations"] > 100 and result.stats["tree_nodes"] == 4  # root, T0, the decision, its failure
