@@ -10,6 +10,10 @@ import argparse
 import importlib
 import sys
 
+from services.errors import CliError
+
+__all__ = ["COMMANDS", "CliError", "main"]
+
 # subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "skeletons": ("services.planner.skeletons.cli", "print the top-k skeletons of a task"),
@@ -21,10 +25,6 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "submit": ("api.client_cli", "submit a job to a running service and follow it"),
     "bench": ("bench.cli", "run a benchmark (etamp bench --help)"),
 }
-
-
-class CliError(Exception):
-    """An error a user can fix; printed as one line, exit code 2."""
 
 
 def build_parser() -> argparse.ArgumentParser:
