@@ -1,0 +1,142 @@
+"""One planning job, end to end: scene -> top-k skeletons -> PW-UCT search -> plan file (paper Alg. 7).
+
+Shared by ``etamp plan`` (one process) and the job service (workers over Zenoh): the caller supplies the
+stream evaluator, so the pipeline neither knows nor cares where streams run.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from services.coordinator.problem import JobInputError, prepare
+from services.coordinator.spec import JobOutcome, JobSpec
+from services.planner.evaluation import StreamEvaluator
+
+log = logging.getLogger(__name__)
+
+Progress = Callable[[dict[str, Any]], None]
+EvaluatorFactory = Callable[[dict[str, Any]], StreamEvaluator]  # scene dict -> evaluator bound to its world
+SKELETON_SHARE = 0.5  # at most this share of the budget goes to the skeleton stage (Alg. 7: t_ts = t_b - t)
+
+
+def run_pipeline(
+    spec: JobSpec,
+    evaluator_factory: EvaluatorFactory,
+    *,
+    progress: Progress | None = None,
+    cancel: threading.Event | None = None,
+    recorder: Any | None = None,
+    planner: str = "symk",
+    in_flight: int | None = None,
+) -> JobOutcome:
+    """Run one job within ``spec.budget_s``. A planning failure is an outcome, never an exception."""
+    from domains.plan_file import build_plan_file
+    from services.planner.search import SearchConfig, search
+    from services.planner.skeletons import top_k_skeletons
+
+    started = time.monotonic()
+    cancel = cancel or threading.Event()
+    emit = progress or (lambda _p: None)
+
+    def elapsed() -> float:
+        return time.monotonic() - started
+
+    try:
+        job = prepare(spec.task)
+    except JobInputError as exc:
+        return JobOutcome(status="failed", reason=f"invalid task: {exc}")
+    if recorder is not None:
+        recorder.world(job.scene_dict)
+
+    emit({"phase": "skeletons", "elapsed_s": elapsed()})
+    sk = top_k_skeletons(job.symbolic, k=spec.k, planner=planner, timeout_s=max(1.0, spec.budget_s * SKELETON_SHARE))
+    stats: dict[str, Any] = {
+        "skeleton_stage": {"status": sk.status, "count": len(sk.skeletons), "level": sk.level, "timings": sk.timings}
+    }
+    if not sk.skeletons:
+        reason = f"no skeleton: {sk.message}"
+        if recorder is not None:
+            recorder.failure("skeletons", reason)
+        return JobOutcome(status="failed", reason=reason, stats=stats)
+    if recorder is not None:
+        recorder.skeletons(sk.skeletons)
+    if cancel.is_set():
+        return JobOutcome(status="cancelled", reason="cancelled before the search started", stats=stats)
+
+    remaining = spec.budget_s - elapsed()
+    if remaining <= 0:
+        reason = f"the budget of {spec.budget_s:g} s was spent in the skeleton stage; raise budget_s"
+        return JobOutcome(status="failed", reason=reason, stats=stats)
+    evaluator = evaluator_factory(job.scene_dict)
+    config = SearchConfig(
+        budget_s=remaining,
+        stop=spec.stop,
+        seed=spec.seed,
+        in_flight=spec.in_flight or in_flight or evaluator.capacity,
+    )
+    emit({"phase": "search", "elapsed_s": elapsed(), "skeletons": len(sk.skeletons)})
+    observer = ProgressObserver(emit, started, recorder)
+    try:
+        result = search(sk.skeletons, job.model, evaluator, config, observer=observer, cancel=cancel)
+    finally:
+        evaluator.close()
+    stats["search"] = result.stats
+    stats["elapsed_s"] = elapsed()
+    stats["best_over_time"] = [list(p) for p in result.best_over_time]
+    if result.status != "succeeded" or result.plan is None:
+        stats["skeletons"] = [s.to_json() for s in result.skeletons]
+        if result.status == "cancelled":
+            return JobOutcome(status="cancelled", reason="cancelled by request", stats=stats)
+        return JobOutcome(status="failed", reason=result.reason or "no concrete plan found", stats=stats)
+    skeleton = sk.skeletons[result.plan.skeleton_index]
+    actions = [(s.name, list(s.values), list(s.symbols)) for s in result.plan.steps if s.type == "action"]
+    plan = build_plan_file(
+        job.scene,
+        actions,
+        time_s=elapsed(),
+        cost=result.plan.cost,
+        skeleton=skeleton.to_json(),
+        stats=stats,
+    )
+    plan_json = plan.model_dump(mode="json")
+    if recorder is not None:
+        recorder.plan(plan_json)
+    return JobOutcome(status="succeeded", plan=plan_json, stats=stats)
+
+
+class ProgressObserver:
+    """Turns search events into throttled progress dicts and forwards every tree event to the recorder."""
+
+    def __init__(self, emit: Progress, started: float, recorder: Any | None, every_s: float = 0.25) -> None:
+        self._emit = emit
+        self._started = started
+        self._recorder = recorder
+        self._every = every_s
+        self._last = 0.0
+        self.best_cost: float | None = None
+
+    def __getattr__(self, name: str) -> Any:
+        # Tree events the recorder understands go to it; the rest are not observed at all.
+        if name.startswith("on_") and self._recorder is not None:
+            target = getattr(self._recorder, name, None)
+            if callable(target):
+                return target
+        raise AttributeError(name)
+
+    def on_improved(self, cost: float, plan: Any) -> None:
+        self.best_cost = cost
+        if self._recorder is not None and hasattr(self._recorder, "on_improved"):
+            self._recorder.on_improved(cost, plan)
+
+    def on_iteration(self, iteration: int, stats: dict[str, Any]) -> None:
+        if self._recorder is not None and hasattr(self._recorder, "on_iteration"):
+            self._recorder.on_iteration(iteration, stats)
+        now = time.monotonic()
+        if now - self._last >= self._every:
+            self._last = now
+            self._emit({"phase": "search", "iterations": iteration, **stats, "best_cost": self.best_cost,
+                        "elapsed_s": now - self._started})
