@@ -96,7 +96,7 @@ def _replay(world: World, scene: Scene, plan: PlanFile, step: float, report: Rep
     state = model.initial_state()
     cleaned: set[str] = set()
     cooked: set[str] = set()
-    detected: set[str] = set()
+    detected: list[tuple[str, list[float]]] = []  # (body, pose) pairs: Detected ?b ?p
     for i, act in enumerate(plan.actions):
         where = f"action {i} {act.name}"
         if act.name not in ACTION_PARAMS or any(k not in act.values for k in ACTION_PARAMS[act.name]):
@@ -146,7 +146,7 @@ def _replay(world: World, scene: Scene, plan: PlanFile, step: float, report: Rep
             b, pose = v["b"], v["p"]
             if math.dist(state["bodies"][b][:3], pose[:3]) > POSE_TOL or not visible(world, b, pose):
                 report.fail(where, f"{b} is not visible at {pose[:3]} from the camera")
-            detected.add(b)
+            detected.append((b, list(pose)))
         state = model.apply_action(state, act.name, [v[k] for k in ACTION_PARAMS[act.name]])
     _check_goal(scene, state, cleaned, cooked, report)
 
@@ -162,7 +162,9 @@ def _pick_place(world, scene, name, v, traj, gi, state, step, report: Report, wh
             report.fail(where, f"hand already holds {held['body']}")
         if math.dist(state["bodies"][b][:3], pose[:3]) > POSE_TOL:
             report.fail(where, f"{b} is not at the pose it is picked from")
-        if scene.family == "regrasp" and b not in detected:
+        if scene.family == "regrasp" and not any(
+            d == b and math.dist(dp[:3], pose[:3]) <= POSE_TOL for d, dp in detected
+        ):
             report.fail(where, f"{b} picked before it was detected")
         world.set_body_pose(b, pose)
         world.attach(b, g)  # contact of the open hand with the body is allowed on the approach

@@ -1,5 +1,5 @@
 """Seeded cook instances (paper Fig. 4): bodies start on the table; each must be cleaned on the sink,
-then cooked on the stove, which is tight (its side grows only 4 cm per body). The three counters stand
+then cooked on the stove, which is tight (its side grows only 3 cm per body). The three counters stand
 around the mobile Panda's start so the base must drive between them.
 """
 
@@ -25,7 +25,7 @@ COLORS = [
 
 
 def stove_side(bodies: int) -> float:
-    return 0.1 + 0.04 * bodies
+    return 0.08 + 0.03 * bodies
 
 
 def generate(bodies: int = 2, seed: int = 0) -> Scene:

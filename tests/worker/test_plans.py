@@ -1,0 +1,172 @@
+"""Hand-composed plans (stream call sequences, no search) replayed by `etamp validate`."""
+
+from __future__ import annotations
+
+import copy
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from domains.plan_file import PlanFile, build_plan_file
+from domains.registry import make_scene
+from tests.worker.compose import Composer, StreamFailed
+from worker.validate import validate_plan
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _transport(bodies: int, seed: int) -> PlanFile:
+    c = Composer(make_scene("transport", bodies, seed), seed=seed)
+    rest = [f"body{k}" for k in range(2, bodies + 1)]
+    while rest:  # move the blockers in whatever order geometry allows
+        for b in rest:
+            try:
+                c.transfer(b, "region2")
+            except StreamFailed:
+                continue
+            rest.remove(b)
+            break
+        else:
+            pytest.fail(f"no blocker of transport-{bodies} seed {seed} can be moved")
+    c.transfer("body1", "region2")
+    plan = c.plan_file()
+    c.close()
+    return plan
+
+
+@pytest.fixture(scope="module")
+def transport1() -> PlanFile:
+    return _transport(1, 0)
+
+
+@pytest.fixture(scope="module")
+def transport2() -> PlanFile:
+    return _transport(2, 1)
+
+
+def test_transport1_plan_valid(transport1: PlanFile) -> None:
+    assert [a.name for a in transport1.actions] == ["move_free", "pick", "move_holding", "place"]
+    report = validate_plan(transport1)
+    assert report.ok, report.text()
+    assert report.states_checked > 100
+
+
+def test_transport2_moves_body2_first_and_is_valid(transport2: PlanFile) -> None:
+    picks = [a.values["b"] for a in transport2.actions if a.name == "pick"]
+    assert picks == ["body2", "body1"]
+    report = validate_plan(transport2.model_dump())
+    assert report.ok, report.text()
+
+
+def test_transport2_without_moving_body2_cannot_be_composed() -> None:
+    c = Composer(make_scene("transport", 2, 1))
+    with pytest.raises(StreamFailed, match="no grasp of body1"):
+        c.transfer("body1", "region2")
+
+
+def test_plan_file_round_trip(tmp_path: Path, transport2: PlanFile) -> None:
+    path = tmp_path / "plan.json"
+    transport2.save(path)
+    again = PlanFile.load(path)
+    assert again == transport2
+    assert again.robot_dof == 7 and again.scene["family"] == "transport"
+    assert all(a.trajectory for a in again.actions)
+    assert again.cost > 0
+
+
+def test_corrupted_trajectory_fails(transport2: PlanFile) -> None:
+    bad = copy.deepcopy(transport2.model_dump())
+    # drive the arm of the first free motion down through region1's slab
+    move = bad["actions"][0]
+    mid = list(move["trajectory"][-1])
+    mid[1] += 0.9  # shoulder forward and down
+    move["trajectory"].insert(len(move["trajectory"]) - 1, mid)
+    report = validate_plan(bad)
+    assert not report.ok and any("collision" in i for i in report.issues), report.text()
+
+
+def test_discontinuous_plan_fails(transport1: PlanFile) -> None:
+    bad = copy.deepcopy(transport1.model_dump())
+    bad["actions"][2]["trajectory"][0] = [v + 0.05 for v in bad["actions"][2]["trajectory"][0]]
+    report = validate_plan(bad)
+    assert not report.ok and any("discontinuous" in i for i in report.issues)
+
+
+def test_goal_not_reached_fails(transport1: PlanFile) -> None:
+    short = build_plan_file(transport1.scene, transport1.bound_actions()[:2])
+    report = validate_plan(short)
+    assert not report.ok and any("On" in i and "does not hold" in i for i in report.issues)
+
+
+def test_wrong_grasp_fails(transport1: PlanFile) -> None:
+    bad = copy.deepcopy(transport1.model_dump())
+    pick = bad["actions"][1]
+    pick["values"]["p"] = [pick["values"]["p"][0] + 0.03, *pick["values"]["p"][1:]]
+    report = validate_plan(bad)
+    assert not report.ok and any("not at the pose it is picked from" in i for i in report.issues)
+
+
+def test_regrasp_plan_valid() -> None:
+    c = Composer(make_scene("regrasp", 1, 0), seed=0)
+    p = c.state["bodies"]["body1"]
+    c.call("test-visible", "body1", p, "camera")
+    c.act("detect-body", "body1", p, "camera")
+    top, _ = c.pick("body1")
+    assert top["name"] == "top"
+    for _ in range(10):
+        state, n = c.state, len(c.actions)
+        try:
+            pose = c.place("body1", "table", top)
+            c.call("test-visible", "body1", pose, "camera")
+            c.act("detect-body", "body1", pose, "camera")
+            side, _ = c.pick("body1", c.model.grasps("body1")[1])
+            c.place("body1", "shelf", side)
+            break
+        except StreamFailed:
+            c.state, c.actions = state, c.actions[:n]
+    plan = c.plan_file()
+    report = validate_plan(plan)
+    assert report.ok, report.text()
+    assert [a.name for a in plan.actions].count("pick") == 2
+    # skipping the detection of the regrasp pose is caught
+    bad = plan.model_dump()
+    bad["actions"] = [a for k, a in enumerate(bad["actions"]) if not (a["name"] == "detect-body" and k > 0)]
+    assert any("before it was detected" in i for i in validate_plan(bad).issues)
+
+
+def test_cook2_plan_valid() -> None:
+    c = Composer(make_scene("cook", 2, 0), seed=0)
+    for b in ("body1", "body2"):
+        c.transfer(b, "sink")
+        c.act("clean", b, "sink")
+        c.transfer(b, "stove")
+        c.act("cook", b, "stove")
+    plan = c.plan_file()
+    assert plan.robot_dof == 10
+    report = validate_plan(plan)
+    assert report.ok, report.text()
+    # cooking before cleaning is caught
+    bad = plan.model_dump()
+    bad["actions"] = [a for a in bad["actions"] if not (a["name"] == "clean" and a["values"]["b"] == "body2")]
+    assert any("cooked before it was cleaned" in i for i in validate_plan(bad).issues)
+
+
+def test_validate_cli(tmp_path: Path, transport1: PlanFile) -> None:
+    good = tmp_path / "good.json"
+    transport1.save(good)
+    bad = tmp_path / "bad.json"
+    data = transport1.model_dump()
+    data["actions"] = data["actions"][:2]
+    bad.write_text(json.dumps(data))
+    # like the `etamp` console script (services.cli:main); `python -m services.cli` would make a second
+    # CliError class in __main__ that the dispatcher does not catch
+    cmd = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())", "validate"]
+    ok = subprocess.run([*cmd, str(good)], cwd=REPO, capture_output=True, text=True)
+    assert ok.returncode == 0 and ok.stdout.startswith("VALID"), ok.stdout + ok.stderr
+    no = subprocess.run([*cmd, str(bad)], cwd=REPO, capture_output=True, text=True)
+    assert no.returncode == 1 and "INVALID" in no.stdout and "does not hold" in no.stdout
+    missing = subprocess.run([*cmd, str(tmp_path / "none.json")], cwd=REPO, capture_output=True, text=True)
+    assert missing.returncode == 2 and "no such plan file" in missing.stderr

@@ -1,0 +1,247 @@
+"""Every stream on every family with real pybullet + OMPL: works, and fails for geometric reasons."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from domains.registry import make_model, make_scene
+from domains.scene import hand_pose, scene_to_json, supported_in
+from services.planner.evaluation import EvalRequest
+from worker.ik import solve_ik
+from worker.pybullet_backend import PybulletBackend
+from worker.robots import HOME
+
+BACKEND = PybulletBackend()
+
+
+class Fam:
+    def __init__(self, family: str, bodies: int, seed: int = 0):
+        self.scene = make_scene(family, bodies, seed)
+        self.world = BACKEND.build_world(scene_to_json(self.scene))
+        self.model = make_model(self.scene)
+        self.state = self.model.initial_state()
+
+    def ev(self, stream: str, *inputs, state=None, seed: int = 1, samples: int = 1):
+        return BACKEND.evaluate(
+            self.world, EvalRequest(stream, tuple(inputs), state or self.state, seed, samples)
+        )
+
+
+@pytest.fixture(scope="module")
+def t2() -> Fam:
+    return Fam("transport", 2)
+
+
+@pytest.fixture(scope="module")
+def rg() -> Fam:
+    return Fam("regrasp", 1)
+
+
+@pytest.fixture(scope="module")
+def ck() -> Fam:
+    return Fam("cook", 2)
+
+
+def _moved(f: Fam, body: str, pose) -> dict:
+    state = f.model.initial_state()
+    state["bodies"][body] = list(pose)
+    return state
+
+
+def test_sample_pose_candidates_are_stable_and_free(t2: Fam) -> None:
+    res = t2.ev("sample-pose", "body2", "region2", samples=5)
+    assert res.ok and len(res.outputs) == 5
+    for (pose,) in res.outputs:
+        assert supported_in(t2.scene, "body2", pose, "region2")
+    # region1 has the bodies in it: candidates avoid them
+    res = t2.ev("sample-pose", "body2", "region1", samples=20)
+    b1 = t2.state["bodies"]["body1"]
+    for (pose,) in res.outputs:
+        assert max(abs(pose[0] - b1[0]), abs(pose[1] - b1[1])) > 0.05
+
+
+def test_sample_pose_fails_when_region_is_full() -> None:
+    # a custom scene: a 14 cm square region holding five 4.5 cm bodies in an X; a sixth cannot fit
+    cells = [(0.0, 0.0), (0.045, 0.045), (0.045, -0.045), (-0.045, 0.045), (-0.045, -0.045)]
+    bodies = [{"name": "body1", "size": [0.045, 0.045, 0.07], "pose": [0.3, -0.4, 0.035, 0.0]}]
+    bodies += [
+        {"name": f"body{i + 2}", "size": [0.045, 0.045, 0.07], "pose": [0.5 + x, y, 0.035, 0.0]}
+        for i, (x, y) in enumerate(cells)
+    ]
+    scene = {
+        "family": "custom",
+        "bodies": bodies,
+        "surfaces": [
+            {"name": "slab", "size": [0.14, 0.14, 0.02], "pose": [0.5, 0.0, -0.01, 0.0]},
+            {"name": "side", "size": [0.2, 0.2, 0.02], "pose": [0.3, -0.4, -0.01, 0.0]},
+        ],
+        "regions": [
+            {"name": "tight", "surface": "slab", "center": [0.5, 0.0], "size": [0.14, 0.14]},
+            {"name": "free", "surface": "side", "center": [0.3, -0.4], "size": [0.2, 0.2]},
+        ],
+        "goal": [["On", "body1", "tight"]],
+    }
+    world = BACKEND.build_world(scene)
+    state = make_model(scene).initial_state()
+    res = BACKEND.evaluate(world, EvalRequest("sample-pose", ("body1", "tight"), state, 1, 1))
+    assert not res.ok and "no collision-free placement of body1 in tight" in res.reason
+    state["bodies"].pop("body2")  # empty the centre cell: now it fits
+    state["bodies"]["body2"] = [0.3, -0.35, 0.035, 0.0]
+    assert BACKEND.evaluate(world, EvalRequest("sample-pose", ("body1", "tight"), state, 1, 1)).ok
+    assert not BACKEND.evaluate(world, EvalRequest("sample-pose", ("body1", "nowhere"), state, 1, 1)).ok
+    BACKEND.close_world(world)
+
+
+def test_sample_grasp_lists_discrete_choices(t2: Fam, rg: Fam) -> None:
+    res = t2.ev("sample-grasp", "body1", samples=5)
+    assert sorted(o[0]["name"] for o in res.outputs) == ["top", "top1"]
+    res = rg.ev("sample-grasp-direction", "body1", rg.state["bodies"]["body1"], samples=5)
+    assert sorted(o[0]["name"] for o in res.outputs) == sorted(["top", "front", "back", "left", "right"])
+
+
+def test_transport2_top_grasp_blocked_until_body2_moves(t2: Fam) -> None:
+    p1 = t2.state["bodies"]["body1"]
+    for g in t2.model.grasps("body1"):
+        res = t2.ev("inverse-kinematics", "body1", p1, g)
+        assert not res.ok and "inverse-kinematics(body1)" in res.reason
+    moved = _moved(t2, "body2", [0.45, -0.35, 0.11, 0.0])
+    res = [t2.ev("inverse-kinematics", "body1", p1, g, state=moved) for g in t2.model.grasps("body1")]
+    assert any(r.ok for r in res)
+    q, t = next(r for r in res if r.ok).outputs[0]
+    assert len(q) == 7 and t["path"][0] == q and t["path"][-1] == q
+    assert 0 < t["grasp_index"] < len(t["path"]) - 1
+
+
+def test_blocker_itself_is_graspable(t2: Fam) -> None:
+    p2 = t2.state["bodies"]["body2"]
+    assert any(t2.ev("inverse-kinematics", "body2", p2, g).ok for g in t2.model.grasps("body2"))
+
+
+def test_free_motion_plans_and_fails_into_obstacles(t2: Fam) -> None:
+    moved = _moved(t2, "body2", [0.45, -0.35, 0.11, 0.0])
+    g = t2.model.grasps("body1")[0]
+    q, t = t2.ev("inverse-kinematics", "body1", t2.state["bodies"]["body1"], g, state=moved).outputs[0]
+    res = t2.ev("plan-free-motion", list(HOME), q, state=moved)
+    assert res.ok and res.outputs[0][0]["path"][0] == list(HOME) and res.outputs[0][0]["path"][-1] == q
+    assert res.cost > 0
+    # with body2 back where it stood, the grasp configuration is in collision
+    res = t2.ev("plan-free-motion", list(HOME), t["path"][t["grasp_index"]])
+    assert not res.ok and "goal configuration in collision" in res.reason
+
+
+def test_holding_motion_checks_the_held_body(t2: Fam) -> None:
+    one = Fam("transport", 1)
+    p1 = one.state["bodies"]["body1"]
+    g = one.model.grasps("body1")[0]
+    q, t = one.ev("inverse-kinematics", "body1", p1, g).outputs[0]
+    held = one.model.apply_action(one.state, "pick", ["body1", p1, g, q, t])
+    (pose,) = one.ev("sample-pose", "body1", "region2").outputs[0]
+    q2, _ = one.ev("inverse-kinematics", "body1", pose, g, state=held).outputs[0]
+    res = one.ev("plan-holding-motion", q, q2, "body1", g, state=held)
+    assert res.ok
+    # 2 cm below the grasp: the empty hand is still clear of the slab, the held body is in it
+    pos, quat = hand_pose(p1, g)
+    one.world.set_state(one.state)
+    low, why = solve_ik(
+        one.world,
+        (pos[0], pos[1], pos[2] - 0.02),
+        quat,
+        np.random.default_rng(0),
+        t["path"][1],
+        collision=lambda q: None,
+    )
+    assert low is not None, why
+    away = _moved(one, "body1", pose)  # hand empty, body1 elsewhere: the low configuration is free
+    assert one.ev("plan-free-motion", q, low, state=away).ok
+    res = one.ev("plan-holding-motion", q, low, "body1", g, state=held)
+    assert not res.ok and "goal configuration in collision" in res.reason
+
+
+def test_regrasp_grasps_where_the_paper_says(rg: Fam) -> None:
+    p = rg.state["bodies"]["body1"]
+    ok = {g["name"] for g in rg.model.grasps("body1") if rg.ev("inverse-kinematics", "body1", p, g).ok}
+    assert ok == {"top"}  # in the drawer, between the blocks
+    shelf = [o[0] for o in rg.ev("sample-place", "body1", "shelf", samples=6).outputs]
+    for pose in shelf:
+        assert not rg.ev("inverse-kinematics", "body1", pose, rg.model.grasps("body1")[0]).ok  # top: ceiling
+    assert any(
+        rg.ev("inverse-kinematics", "body1", pose, g).ok
+        for pose in shelf
+        for g in rg.model.grasps("body1")[1:]
+    )
+
+
+def test_test_visible(rg: Fam) -> None:
+    p = rg.state["bodies"]["body1"]
+    assert rg.ev("test-visible", "body1", p, "camera").ok
+    (shelf,) = rg.ev("sample-place", "body1", "shelf").outputs[0]
+    res = rg.ev("test-visible", "body1", shelf, "camera")
+    assert not res.ok and "not visible" in res.reason  # under the shelf's ceiling
+
+
+def test_cook_ik_gives_a_base_pose_and_base_motions(ck: Fam) -> None:
+    p = ck.state["bodies"]["body1"]
+    res = next(r for g in ck.model.grasps("body1") if (r := ck.ev("inverse-kinematics", "body1", p, g)).ok)
+    bq, t = res.outputs[0]
+    assert len(bq) == 3 and all(len(q) == 10 for q in t["path"]) and t["path"][0][:3] == bq
+    q0 = ck.model.initial_values()["q0"]
+    move = ck.ev("plan-base-motion", q0, bq)
+    assert move.ok and move.outputs[0][0]["path"][-1][:3] == bq
+    # a base pose inside the sink counter is rejected
+    sink = ck.scene.surface("sink_counter").pose
+    bad = ck.ev("plan-base-motion", q0, [sink[0], sink[1], 0.0])
+    assert not bad.ok and "collision" in bad.reason
+
+
+def test_cook_holding_base_motion(ck: Fam) -> None:
+    p = ck.state["bodies"]["body1"]
+    g = ck.model.grasps("body1")[0]
+    res = ck.ev("inverse-kinematics", "body1", p, g, seed=3)
+    assert res.ok, res.reason
+    bq, t = res.outputs[0]
+    s = ck.model.apply_action(ck.state, "move_base", [None, bq, {"path": [t["path"][0]]}])
+    s = ck.model.apply_action(s, "pick", ["body1", p, g, bq, t])
+    (pose,) = ck.ev("sample-pose", "body1", "sink", state=s).outputs[0]
+    res2 = next(
+        r for k in range(5) if (r := ck.ev("inverse-kinematics", "body1", pose, g, state=s, seed=10 + k)).ok
+    )
+    bq2, _ = res2.outputs[0]
+    move = ck.ev("plan-holding-base-motion", bq, bq2, "body1", g, state=s)
+    assert move.ok, move.reason
+
+
+@pytest.mark.parametrize(
+    ("stream", "inputs"),
+    [
+        ("sample-pose", ("body2", "region2")),
+        ("inverse-kinematics", ("body2", None, None)),
+        ("plan-free-motion", (list(HOME), [0.3, 0.2, 0.0, -2.0, 0.0, 2.2, 0.7])),
+    ],
+)
+def test_same_seed_same_output(t2: Fam, stream: str, inputs) -> None:
+    if stream == "inverse-kinematics":
+        inputs = ("body2", t2.state["bodies"]["body2"], t2.model.grasps("body2")[1])
+    a = t2.ev(stream, *inputs, seed=42, samples=3)
+    fresh = Fam("transport", 2)
+    b = fresh.ev(stream, *inputs, seed=42, samples=3)
+    c = t2.ev(stream, *inputs, seed=42, samples=3)
+    assert a.ok and a.outputs == b.outputs == c.outputs
+    if stream == "sample-pose":
+        assert t2.ev(stream, *inputs, seed=43, samples=3).outputs != a.outputs
+
+
+def test_rrt_path_deterministic_per_seed(t2: Fam) -> None:
+    # a goal that needs RRTConnect (straight line blocked by body2)
+    moved = _moved(t2, "body2", [0.45, -0.35, 0.11, 0.0])
+    g = t2.model.grasps("body1")[0]
+    q, _ = t2.ev("inverse-kinematics", "body1", t2.state["bodies"]["body1"], g, state=moved).outputs[0]
+    other = [0.9, 0.3, 0.0, -2.0, 0.0, 2.3, 0.7]
+    runs = [t2.ev("plan-free-motion", other, q, state=moved, seed=7).outputs for _ in range(2)]
+    assert runs[0] == runs[1]
+
+
+def test_bad_requests_are_results_not_exceptions(t2: Fam) -> None:
+    assert "unknown stream" in t2.ev("fly", "body1").reason
+    res = t2.ev("inverse-kinematics", "body9", [0, 0, 0, 0], {"name": "x", "tf": [0] * 7})
+    assert not res.ok and "bad inputs" in res.reason
