@@ -44,9 +44,11 @@ def interpolate(path: Sequence[Sequence[float]], step: float = DENSE_STEP) -> Pa
 
 
 def first_invalid(path: Sequence[Sequence[float]], valid: Valid, step: float = DENSE_STEP) -> int | None:
-    """Index (in the densified path) of the first invalid state, or None."""
-    for i, q in enumerate(interpolate(path, step)):
-        if not valid(q):
+    """Index (in the densified path) of an invalid state, or None. Every 5th state is checked first so a
+    colliding path fails fast; a valid one costs the same as a plain sweep."""
+    states = interpolate(path, step)
+    for i in [*range(0, len(states), 5), *(k for k in range(len(states)) if k % 5)]:
+        if not valid(states[i]):
             return i
     return None
 

@@ -9,6 +9,7 @@ import time
 from typing import Any
 
 import numpy as np
+import pybullet as p
 
 from domains.scene import SceneError, parse_scene
 from services.planner.evaluation import EvalRequest, EvalResult
@@ -33,7 +34,7 @@ class PybulletBackend:
             result = fn(
                 world, request.state, list(request.inputs), rng, max(1, request.samples), request.seed
             )
-        except (KeyError, TypeError, ValueError, IndexError) as exc:  # malformed inputs or state
+        except (KeyError, TypeError, ValueError, IndexError, p.error) as exc:  # malformed inputs or state
             result = EvalResult(
                 False, reason=f"{request.stream}: bad inputs or state ({type(exc).__name__}: {exc})"
             )

@@ -97,8 +97,7 @@ class World:
         return list(HOME)
 
     def set_arm(self, q: Sequence[float]) -> None:
-        for j, v in zip(self.arm, q, strict=True):
-            p.resetJointState(self.robot, j, v, physicsClientId=self.cid)
+        p.resetJointStatesMultiDof(self.robot, self.arm, [[float(v)] for v in q], physicsClientId=self.cid)
 
     def set_base(self, x: float, y: float, yaw: float) -> None:
         p.resetBasePositionAndOrientation(

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from domains.registry import make_model, make_scene
-from domains.scene import hand_pose, scene_to_json, supported_in
+from domains.scene import SceneError, hand_pose, scene_to_json, supported_in
 from services.planner.evaluation import EvalRequest
 from worker.ik import solve_ik
 from worker.pybullet_backend import PybulletBackend
@@ -245,3 +245,18 @@ def test_bad_requests_are_results_not_exceptions(t2: Fam) -> None:
     assert "unknown stream" in t2.ev("fly", "body1").reason
     res = t2.ev("inverse-kinematics", "body9", [0, 0, 0, 0], {"name": "x", "tf": [0] * 7})
     assert not res.ok and "bad inputs" in res.reason
+
+
+def test_backend_rejects_invalid_scene() -> None:
+    scene = scene_to_json(make_scene("transport", 1))
+    scene["robot"]["kind"] = "ur5"
+    with pytest.raises(SceneError, match="unknown robot 'ur5'"):
+        BACKEND.build_world(scene)
+
+
+def test_streams_follow_the_state_not_the_world_history(t2: Fam) -> None:
+    # evaluations in other states in between do not change the answer for a given state and seed
+    a = t2.ev("sample-pose", "body2", "region1", seed=5, samples=4)
+    t2.ev("sample-pose", "body1", "region2", state=_moved(t2, "body2", [0.45, -0.35, 0.11, 0.0]), seed=9)
+    t2.ev("plan-free-motion", list(HOME), [0.5, 0.1, 0.0, -2.0, 0.0, 2.1, 0.7], seed=2)
+    assert t2.ev("sample-pose", "body2", "region1", seed=5, samples=4).outputs == a.outputs

@@ -1,0 +1,119 @@
+"""Measure stream evaluation times, world build time and memory per cached world (not a test).
+
+Run: ``python -m tests.worker.measure_streams [--n 15]``. Figures are medians on this machine; compare
+them as ratios within one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import time
+
+from domains.registry import make_scene
+from domains.scene import scene_to_json
+from tests.worker.compose import Composer, StreamFailed
+from worker.pybullet_backend import PybulletBackend
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+_RSS_CHILD = """
+import sys
+from domains.registry import make_scene
+from domains.scene import scene_to_json
+from tests.worker.measure_streams import _rss_mb
+from worker.pybullet_backend import PybulletBackend
+be = PybulletBackend()
+scene = scene_to_json(make_scene(sys.argv[1], int(sys.argv[2]), 0))
+be.build_world(scene)  # the first world pays for imports and shared caches
+before = _rss_mb()
+worlds = [be.build_world(scene) for _ in range(10)]
+print((_rss_mb() - before) / 10)
+"""
+
+
+def _rss_per_world(family: str, bodies: int) -> float:
+    """Resident memory each further cached world adds, measured in a fresh process (MB)."""
+    out = subprocess.run(
+        [sys.executable, "-c", _RSS_CHILD, family, str(bodies)], capture_output=True, text=True, check=True
+    )
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def build_figures(n: int) -> None:
+    be = PybulletBackend()
+    for family, bodies in [("transport", 2), ("regrasp", 1), ("cook", 3)]:
+        scene = scene_to_json(make_scene(family, bodies, 0))
+        be.close_world(be.build_world(scene))  # warm: URDF cache, imports
+        times = []
+        for _ in range(n):
+            t = time.perf_counter()
+            w = be.build_world(scene)
+            times.append(time.perf_counter() - t)
+            be.close_world(w)
+        per_world = _rss_per_world(family, bodies)
+        print(
+            f"{family}-{bodies}: world build median {statistics.median(times) * 1000:.1f} ms, RSS per cached world {per_world:.1f} MB"
+        )
+
+
+def stream_figures(n: int) -> None:
+    times: dict[str, list[float]] = {}
+    fails: dict[str, int] = {}
+
+    def record(c: Composer) -> None:
+        for stream, res in c.calls:
+            key = f"{c.scene.family}:{stream}"
+            times.setdefault(key, []).append(res.elapsed_s)
+            fails[key] = fails.get(key, 0) + (not res.ok)
+
+    for seed in range(n):
+        for family, bodies in [("transport", 2), ("cook", 2)]:
+            c = Composer(make_scene(family, bodies, seed), seed=seed)
+            try:
+                for b in [f"body{k}" for k in range(bodies, 0, -1)]:
+                    c.transfer(b, "region2" if family == "transport" else "sink")
+            except StreamFailed:
+                pass
+            c.eval("sample-grasp", "body1")
+            record(c)
+            c.close()
+        c = Composer(make_scene("regrasp", 1, seed), seed=seed)
+        p = c.state["bodies"]["body1"]
+        c.eval("test-visible", "body1", p, "camera")
+        c.eval("sample-grasp-direction", "body1", p)
+        try:
+            g, _ = c.pick("body1")
+            c.place("body1", "table", g)
+        except StreamFailed:
+            pass
+        record(c)
+        c.close()
+    print(f"{'family:stream':42s} {'calls':>5s} {'fail':>5s} {'median ms':>10s} {'p90 ms':>8s}")
+    for key in sorted(times):
+        ts = sorted(times[key])
+        p90 = ts[min(len(ts) - 1, int(0.9 * len(ts)))]
+        print(
+            f"{key:42s} {len(ts):5d} {fails[key]:5d} {statistics.median(ts) * 1000:10.2f} {p90 * 1000:8.2f}"
+        )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--n", type=int, default=10, help="seeds / repetitions")
+    args = parser.parse_args()
+    build_figures(args.n)
+    stream_figures(args.n)
+
+
+if __name__ == "__main__":
+    main()
