@@ -31,6 +31,8 @@ class Report:
     issues: list[str] = field(default_factory=list)
     actions: int = 0
     states_checked: int = 0
+    step: float = 0.01
+    goal: list[list[str]] = field(default_factory=list)
 
     def fail(self, where: str, msg: str) -> None:
         self.ok = False
@@ -38,7 +40,9 @@ class Report:
 
     def text(self) -> str:
         head = "VALID" if self.ok else "INVALID"
-        lines = [f"{head}: {self.actions} actions, {self.states_checked} states checked densely"]
+        lines = [f"{head}: {self.actions} actions, {self.states_checked} states checked at {self.step} rad/m steps"]
+        if self.ok:
+            lines.append(f"  goal reached: {self.goal}")
         lines += [f"  - {i}" for i in self.issues]
         return "\n".join(lines)
 
@@ -67,7 +71,7 @@ def _angle(q1, q2) -> float:
 
 
 def validate_plan(plan: PlanFile | dict[str, Any], step: float = 0.01) -> Report:
-    report = Report()
+    report = Report(step=step)
     if isinstance(plan, dict):
         try:
             plan = PlanFile.model_validate(plan)
@@ -83,6 +87,7 @@ def validate_plan(plan: PlanFile | dict[str, Any], step: float = 0.01) -> Report
     except SceneError as exc:
         report.fail("scene", str(exc))
         return report
+    report.goal = scene.goal
     world = World(scene)
     try:
         _replay(world, scene, plan, step, report)
