@@ -150,8 +150,29 @@ def aabb(size: Vec3, pose: Pose4) -> tuple[Vec3, Vec3]:
     return (pose[0] - hx, pose[1] - hy, pose[2] - hz), (pose[0] + hx, pose[1] + hy, pose[2] + hz)
 
 
-def aabb_overlap(a: tuple[Vec3, Vec3], b: tuple[Vec3, Vec3], tol: float = TOUCH_TOL) -> bool:
-    return all(a[0][i] < b[1][i] - tol and b[0][i] < a[1][i] - tol for i in range(3))
+def _corners(size: Vec3, pose: Sequence[float]) -> list[tuple[float, float]]:
+    c, s = math.cos(pose[3]), math.sin(pose[3])
+    hx, hy = size[0] / 2, size[1] / 2
+    return [
+        (pose[0] + c * x - s * y, pose[1] + s * x + c * y)
+        for x, y in ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))
+    ]
+
+
+def boxes_overlap(
+    sa: Vec3, pa: Sequence[float], sb: Vec3, pb: Sequence[float], tol: float = TOUCH_TOL
+) -> bool:
+    """Whether two upright yawed boxes overlap by more than ``tol`` (separating axes in the plane, then z)."""
+    if pa[2] - sa[2] / 2 >= pb[2] + sb[2] / 2 - tol or pb[2] - sb[2] / 2 >= pa[2] + sa[2] / 2 - tol:
+        return False
+    ca, cb = _corners(sa, pa), _corners(sb, pb)
+    for yaw in (pa[3], pb[3]):
+        for ax in ((math.cos(yaw), math.sin(yaw)), (-math.sin(yaw), math.cos(yaw))):
+            a = [x * ax[0] + y * ax[1] for x, y in ca]
+            b = [x * ax[0] + y * ax[1] for x, y in cb]
+            if max(a) <= min(b) + tol or max(b) <= min(a) + tol:
+                return False
+    return True
 
 
 def quat_mul(a: list[float] | tuple, b: list[float] | tuple) -> tuple[float, float, float, float]:
@@ -307,12 +328,13 @@ def validate_scene(scene: Scene) -> None:
         for arg in atom[1:]:
             if arg not in known:
                 raise _err(f"goal atom {atom} names unknown object {arg!r}")
-    boxes = [(b.name, aabb(b.size, b.pose)) for b in scene.bodies]
-    fixed = [(s.name, aabb(s.size, s.pose)) for s in scene.surfaces]
-    for i, (na, a) in enumerate(boxes):
-        for nb, b in boxes[i + 1 :] + fixed:
-            if aabb_overlap(a, b):
+    solids = [(b.name, b.size, b.pose) for b in scene.bodies]
+    fixed_solids = [(f.name, f.size, f.pose) for f in scene.surfaces]
+    for i, (na, sa, pa) in enumerate(solids):
+        for nb, sb, pb in solids[i + 1 :] + fixed_solids:
+            if boxes_overlap(sa, pa, sb, pb):
                 raise _err(f"bodies {na!r} and {nb!r} overlap: move one of them apart")
+    fixed = [(f.name, aabb(f.size, f.pose)) for f in scene.surfaces]
     for b in scene.bodies:
         bottom = b.pose[2] - b.size[2] / 2
         supported = False
@@ -362,3 +384,7 @@ def supported_in(scene: Scene, body: str, pose: Sequence[float], region: str, to
         abs(pose[0] - r.center[0]) <= r.size[0] / 2 - hx + tol
         and abs(pose[1] - r.center[1]) <= r.size[1] / 2 - hy + tol
     )
+
+
+if __name__ == "__main__":  # python -m domains.scene > scene.schema.json
+    print(json.dumps(scene_json_schema(), indent=1))

@@ -40,7 +40,9 @@ class Report:
 
     def text(self) -> str:
         head = "VALID" if self.ok else "INVALID"
-        lines = [f"{head}: {self.actions} actions, {self.states_checked} states checked at {self.step} rad/m steps"]
+        lines = [
+            f"{head}: {self.actions} actions, {self.states_checked} states checked at {self.step} rad/m steps"
+        ]
         if self.ok:
             lines.append(f"  goal reached: {self.goal}")
         lines += [f"  - {i}" for i in self.issues]

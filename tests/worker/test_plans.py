@@ -170,3 +170,22 @@ def test_validate_cli(tmp_path: Path, transport1: PlanFile) -> None:
     assert no.returncode == 1 and "INVALID" in no.stdout and "does not hold" in no.stdout
     missing = subprocess.run([*cmd, str(tmp_path / "none.json")], cwd=REPO, capture_output=True, text=True)
     assert missing.returncode == 2 and "no such plan file" in missing.stderr
+
+
+def test_release_in_mid_air_fails(transport1: PlanFile) -> None:
+    bad = copy.deepcopy(transport1.model_dump())
+    place = bad["actions"][3]
+    place["values"]["p"] = [
+        *place["values"]["p"][:2],
+        place["values"]["p"][2] + 0.05,
+        place["values"]["p"][3],
+    ]
+    issues = validate_plan(bad).issues
+    assert any("not resting on any region" in i for i in issues)
+    assert any("from the grasp of body1" in i for i in issues)
+
+
+def test_failed_plan_file_is_not_replayed(transport1: PlanFile) -> None:
+    failed = build_plan_file(transport1.scene, [], status="failed", reason="budget exhausted")
+    report = validate_plan(failed)
+    assert not report.ok and "budget exhausted" in report.issues[0]

@@ -98,3 +98,20 @@ def test_json_schema_exported() -> None:
     assert {"bodies", "goal", "family"} <= set(schema["required"])
     assert "Body" in schema["$defs"]
     json.dumps(schema)
+
+
+def test_many_seeds_generate_valid_scenes() -> None:
+    for seed in range(60):
+        for bodies in (1, 2, 3, 4):
+            make_scene("transport", bodies, seed)
+        make_scene("cook", 1 + seed % 6, seed)
+        make_scene("regrasp", 1, seed)
+
+
+def test_yawed_neighbours_are_not_false_overlaps() -> None:
+    # two boxes 7 cm apart along a diagonal: their axis-aligned bounding boxes overlap, the boxes do not
+    bodies = [
+        {"name": "body1", "size": [0.05, 0.05, 0.1], "pose": [0.5, 0.0, 0.05, 0.7]},
+        {"name": "body2", "size": [0.05, 0.05, 0.1], "pose": [0.55, 0.05, 0.05, 0.0]},
+    ]
+    parse_scene(_custom(bodies=bodies))
