@@ -260,3 +260,21 @@ def test_streams_follow_the_state_not_the_world_history(t2: Fam) -> None:
     t2.ev("sample-pose", "body1", "region2", state=_moved(t2, "body2", [0.45, -0.35, 0.11, 0.0]), seed=9)
     t2.ev("plan-free-motion", list(HOME), [0.5, 0.1, 0.0, -2.0, 0.0, 2.1, 0.7], seed=2)
     assert t2.ev("sample-pose", "body2", "region1", seed=5, samples=4).outputs == a.outputs
+
+
+@pytest.mark.parametrize("bodies", [2, 3, 4])
+def test_every_blocker_alone_blocks_the_target(bodies: int) -> None:
+    """The instances genuinely need the blockers moved: any one of them in place makes every top grasp of
+    body1 fail (transport-3 needs two relocations, as in the paper's Fig. 8); with none, it succeeds."""
+    away = [[0.4 + 0.08 * k, -0.38, 0.11, 0.0] for k in range(3)]
+    for seed in range(4):
+        f = Fam("transport", bodies, seed)
+        p1 = f.state["bodies"]["body1"]
+        for keep in [*range(2, bodies + 1), None]:
+            state = f.model.initial_state()
+            for k in range(2, bodies + 1):
+                if k != keep:
+                    state["bodies"][f"body{k}"] = away[k - 2]
+            ok = [f.ev("inverse-kinematics", "body1", p1, g, state=state).ok for g in f.model.grasps("body1")]
+            assert any(ok) if keep is None else not any(ok), (seed, keep, ok)
+        BACKEND.close_world(f.world)
