@@ -278,3 +278,17 @@ def test_every_blocker_alone_blocks_the_target(bodies: int) -> None:
             ok = [f.ev("inverse-kinematics", "body1", p1, g, state=state).ok for g in f.model.grasps("body1")]
             assert any(ok) if keep is None else not any(ok), (seed, keep, ok)
         BACKEND.close_world(f.world)
+
+
+def test_world_pool_serves_threads() -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    from worker.pybullet_backend import WorldPool
+
+    f = Fam("transport", 1)
+    pool = WorldPool(scene_to_json(f.scene), size=2)
+    reqs = [EvalRequest("sample-pose", ("body1", "region2"), f.state, s, 2) for s in range(8)]
+    with ThreadPoolExecutor(2) as ex:
+        threaded = list(ex.map(pool.evaluate, reqs))
+    assert [r.outputs for r in threaded] == [pool.evaluate(r).outputs for r in reqs]
+    pool.close()
