@@ -13,7 +13,7 @@ from typing import Any
 
 import pybullet as p
 
-from domains.scene import Scene, body_pose_from_hand, pose_quat, yaw_quat
+from domains.scene import Scene, pose_quat, yaw_quat
 from worker.collision import CollisionChecker
 from worker.robots import FINGER_OPEN, HOME, TUCK, robot_spec
 
@@ -121,7 +121,8 @@ class World:
         return tuple(s[4]), tuple(s[5])
 
     def _follow(self) -> None:
-        pos, q = body_pose_from_hand(self.hand_pose(), self.held_grasp)
+        hp, hq = self.hand_pose()
+        pos, q = p.multiplyTransforms(hp, hq, *self._hand_to_body, physicsClientId=self.cid)
         p.resetBasePositionAndOrientation(self.held, pos, q, physicsClientId=self.cid)
 
     def held_body_pose(self) -> list[float]:
@@ -142,6 +143,9 @@ class World:
     def attach(self, name: str | None, grasp: dict[str, Any] | None = None) -> None:
         self.held = self.ids[name] if name else None
         self.held_grasp = grasp if name else None
+        if name:
+            t = grasp["tf"]
+            self._hand_to_body = p.invertTransform(t[:3], t[3:], physicsClientId=self.cid)
 
     def set_state(self, state: dict[str, Any]) -> None:
         for name, pose in state["bodies"].items():
