@@ -21,7 +21,9 @@ from ompl import util as ou
 
 ou.setLogLevel(ou.LogLevel.LOG_NONE)  # setSeed after first use logs an error but stays deterministic
 
-RESOLUTION = 0.05  # measured: 18% less CPU than 0.025 on regrasp holding motions, no extra dense-check failures
+RESOLUTION = (
+    0.05  # measured: 18% less CPU than 0.025 on regrasp holding motions, no extra dense-check failures
+)
 DENSE_STEP = 0.01  # the validator replays at 0.01 too
 YAW_WEIGHT = 0.3
 

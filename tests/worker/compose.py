@@ -7,6 +7,7 @@ in the state that the previous actions produced (the mobile variant uses the bas
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from domains.plan_file import PlanFile, build_plan_file
@@ -31,12 +32,14 @@ class Composer:
         self.actions: list[tuple[str, list[Any]]] = []
         self.seed = seed
         self.calls: list[tuple[str, EvalResult]] = []
+        self.cpu_s: list[float] = []
 
     def eval(self, stream: str, *inputs: Any, samples: int = 1) -> EvalResult:
         self.seed += 1
-        res = self.backend.evaluate(
-            self.world, EvalRequest(stream, tuple(inputs), self.state, self.seed, samples)
-        )
+        cpu = time.process_time()
+        request = EvalRequest(stream, tuple(inputs), self.state, self.seed, samples)
+        res = self.backend.evaluate(self.world, request)
+        self.cpu_s.append(time.process_time() - cpu)  # this process's CPU: robust to a loaded machine
         self.calls.append((stream, res))
         return res
 

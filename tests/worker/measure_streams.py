@@ -54,26 +54,29 @@ def build_figures(n: int) -> None:
     for family, bodies in [("transport", 2), ("regrasp", 1), ("cook", 3)]:
         scene = scene_to_json(make_scene(family, bodies, 0))
         be.close_world(be.build_world(scene))  # warm: URDF cache, imports
-        times = []
+        times, cpus = [], []
         for _ in range(n):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             w = be.build_world(scene)
             times.append(time.perf_counter() - t)
+            cpus.append(time.process_time() - c)
             be.close_world(w)
         per_world = _rss_per_world(family, bodies)
         print(
-            f"{family}-{bodies}: world build median {statistics.median(times) * 1000:.1f} ms, RSS per cached world {per_world:.1f} MB"
+            f"{family}-{bodies}: world build median {statistics.median(times) * 1000:.1f} ms wall, {statistics.median(cpus) * 1000:.1f} ms CPU, RSS per cached world {per_world:.1f} MB"
         )
 
 
 def stream_figures(n: int) -> None:
     times: dict[str, list[float]] = {}
+    cpu: dict[str, list[float]] = {}
     fails: dict[str, int] = {}
 
     def record(c: Composer) -> None:
-        for stream, res in c.calls:
+        for (stream, res), cpu_s in zip(c.calls, c.cpu_s, strict=True):
             key = f"{c.scene.family}:{stream}"
             times.setdefault(key, []).append(res.elapsed_s)
+            cpu.setdefault(key, []).append(cpu_s)
             fails[key] = fails.get(key, 0) + (not res.ok)
 
     for seed in range(n):
@@ -98,13 +101,13 @@ def stream_figures(n: int) -> None:
             pass
         record(c)
         c.close()
-    print(f"{'family:stream':42s} {'calls':>5s} {'fail':>5s} {'median ms':>10s} {'p90 ms':>8s}")
+    head = f"{'family:stream':36s} {'calls':>5s} {'fail':>5s} {'wall med ms':>11s} {'wall p90':>9s} {'cpu med ms':>10s}"
+    print(head)
     for key in sorted(times):
         ts = sorted(times[key])
-        p90 = ts[min(len(ts) - 1, int(0.9 * len(ts)))]
-        print(
-            f"{key:42s} {len(ts):5d} {fails[key]:5d} {statistics.median(ts) * 1000:10.2f} {p90 * 1000:8.2f}"
-        )
+        p90 = ts[min(len(ts) - 1, int(0.9 * len(ts)))] * 1000
+        med, cmed = statistics.median(ts) * 1000, statistics.median(cpu[key]) * 1000
+        print(f"{key:36s} {len(ts):5d} {fails[key]:5d} {med:11.2f} {p90:9.2f} {cmed:10.2f}")
 
 
 def main() -> None:
