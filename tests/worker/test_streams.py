@@ -305,3 +305,53 @@ def test_cook_bodies_are_out_of_reach_from_the_start_base(ck: Fam) -> None:
         for g in ck.model.grasps(b):
             path, why = _arm_ik(ck.world, b, ck.state["bodies"][b], g, rng, list(q0))
             assert path is None and ("did not converge" in why or "outside the joint limits" in why), why
+
+
+_CHILD = """
+import json, sys
+from domains.registry import make_model, make_scene
+from domains.scene import scene_to_json
+from services.planner.evaluation import EvalRequest
+from worker.pybullet_backend import PybulletBackend
+be = PybulletBackend()
+scene = make_scene("transport", 2, 0)
+world = be.build_world(scene_to_json(scene))
+model = make_model(scene)
+state = model.initial_state()
+req = json.loads(sys.argv[1])
+res = be.evaluate(world, EvalRequest(req["stream"], tuple(req["inputs"]), state, req["seed"], req["samples"]))
+print(json.dumps(res.outputs))
+"""
+
+
+def test_another_process_gives_the_same_output(t2: Fam) -> None:
+    """Any worker can serve any request: a fresh process returns the same outputs for the same seed."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    g = t2.model.grasps("body2")[1]
+
+    def low(pose):  # the grasp configuration of body1 at pose: the hand down among the bodies
+        _, t = t2.ev("inverse-kinematics", "body1", pose, t2.model.grasps("body1")[0]).outputs[0]
+        return t["path"][t["grasp_index"]]
+
+    a, b = low([0.45, -0.35, 0.04, 0.0]), low([0.62, 0.42, 0.04, 0.0])
+    rrt = t2.ev("plan-free-motion", a, b, seed=11).outputs[0][0]["path"]
+    assert len(rrt) > 2  # the straight line is blocked: this one is RRTConnect's
+    for stream, inputs in [
+        ("sample-pose", ["body2", "region2"]),
+        ("inverse-kinematics", ["body2", t2.state["bodies"]["body2"], g]),
+        ("plan-free-motion", [a, b]),
+    ]:
+        req = {"stream": stream, "inputs": inputs, "seed": 11, "samples": 2}
+        out = subprocess.run(
+            [sys.executable, "-c", _CHILD, json.dumps(req)],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).resolve().parents[2],
+        )
+        here = t2.ev(stream, *inputs, seed=11, samples=2).outputs
+        assert json.loads(out.stdout.strip().splitlines()[-1]) == json.loads(json.dumps(here)), stream
