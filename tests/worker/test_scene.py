@@ -115,3 +115,15 @@ def test_yawed_neighbours_are_not_false_overlaps() -> None:
         {"name": "body2", "size": [0.05, 0.05, 0.1], "pose": [0.55, 0.05, 0.05, 0.0]},
     ]
     parse_scene(_custom(bodies=bodies))
+
+
+def test_job_spec_tasks_become_scenes() -> None:
+    from services.coordinator.spec import JobSpec
+
+    for task, n in [
+        ({"family": "transport", "bodies": 3, "seed": 2}, 3),
+        ({"family": "cook", "bodies": 6}, 6),
+        ({"family": "regrasp"}, 1),
+    ]:
+        scene = scene_from_task(JobSpec(task=task).task)
+        assert scene.family == task["family"] and len(scene.bodies) == n
