@@ -23,7 +23,7 @@ from ..evaluation import EvalResult, StreamEvaluator
 from ..skeleton import ActionStep, Skeleton, StreamStep, is_optimistic
 from .cache import EvalCache, canonical, derive_seed, digest
 from .config import SearchConfig
-from .observer import Notifier
+from .observer import Notifier, SearchObserver
 from .result import ConcretePlan, ConcreteStep, SearchResult, SkeletonReport
 from .reward import reward
 from .segments import split, unbound_placeholder
@@ -462,5 +462,12 @@ class Search:
 
 
 def search(skeletons: Iterable[Skeleton], model: DomainModel, evaluator: StreamEvaluator, config: SearchConfig,
-           *, observer: object | None = None, cancel: threading.Event | None = None) -> SearchResult:
+           *, observer: SearchObserver | None = None, cancel: threading.Event | None = None) -> SearchResult:
+    """Bind ``skeletons`` (read lazily, cheapest first) to a concrete plan within ``config.budget_s``.
+
+    ``observer`` may implement any subset of :class:`SearchObserver`; ``cancel`` stops the search within
+    ``CANCEL_POLL_S`` (status ``cancelled``, best plan kept). The caller owns and closes ``evaluator``.
+    Deterministic for one playout in flight and a fixed seed (up to where the time budget cuts it: use
+    ``max_iterations`` for a time-independent run).
+    """
     return Search(skeletons, model, evaluator, config, observer, cancel).run()
