@@ -4,7 +4,7 @@
     :inputs (?b ?p)
     :domain (and (Graspable ?b) (Pose ?b ?p))
     :outputs (?g)
-    :certified (Grasp ?b ?g))
+    :certified (and (Grasp ?b ?g) (GraspAt ?b ?p ?g)))
   (:stream sample-place
     :inputs (?b ?r)
     :domain (and (Graspable ?b) (Region ?r))

@@ -183,10 +183,7 @@ def _conjuncts(reader: _Reader, expr: SExpr | None, what: str) -> tuple[Formula,
     lst = reader.expect_list(expr, what)
     if not lst:
         return ()
-    if lst[0] == "and":
-        atoms = lst[1:]
-    else:
-        atoms = [lst]
+    atoms = lst[1:] if lst[0] == "and" else [lst]
     out = []
     for a in atoms:
         a = reader.expect_list(a, f"an atom in {what}")

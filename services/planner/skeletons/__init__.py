@@ -34,6 +34,7 @@ from services.planner.pddl.sexpr import PddlSyntaxError
 from services.planner.pddl.writer import domain_text, problem_text, stop_at_goal, uses_costs
 from services.planner.skeleton import Skeleton
 from services.planner.skeletons.expansion import Expansion
+from services.planner.skeletons.loops import is_loopless
 from services.planner.skeletons.retrace import skeleton_of
 from services.planner.skeletons.topk import PLANNERS, run_topk
 
@@ -125,13 +126,14 @@ def top_k_skeletons(
     start = time.perf_counter()
     deadline = start + timeout_s
     timings = {"expansion": 0.0, "topk": 0.0, "retrace": 0.0, "total": 0.0}
-    stats = {"planner_calls": 0, "plans": 0, "duplicates": 0, "extensions": 0}
+    stats = {"planner_calls": 0, "plans": 0, "duplicates": 0, "extensions": 0, "loops": 0}
     dom, costs = task.domain, uses_costs(task.domain)
     exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level)
     guarded, goal_consts = stop_at_goal(dom, task.problem.goal, exp.objects)
     dtext = domain_text_quiet(guarded)
     skeletons: list[Skeleton] = []
     reached_once = False
+    exhausted = True  # did the last planner call return fewer plans than asked (all there are)?
 
     def finish(status: str, message: str) -> SkeletonResult:
         timings["total"] = time.perf_counter() - start
@@ -175,6 +177,9 @@ def top_k_skeletons(
             if not skeletons:
                 return finish("unsolvable", "the goal is unreachable: the top-k planner proved the fully "
                                             "expanded symbolic problem has no plan")
+            if not exhausted:
+                return finish("ok", f"only {len(skeletons)} distinct loop-free skeletons among the first "
+                                    f"{stats['plans']} plans (asked for {k}); the expansion is complete at level {exp.level}")
             return finish("ok", f"only {len(skeletons)} distinct skeletons exist (asked for {k}); "
                                 f"the expansion is complete at level {exp.level}")
 
@@ -205,11 +210,15 @@ def _plan_level(task, exp, dtext, goal_consts, costs, k, planner, deadline, timi
         skeletons.clear()  # the plans of a higher level or a bigger request include the earlier ones
         seen: set = set()
         plans_seen: set = set()
-        dups = extensions = 0
+        objs = Relaxed(task.domain, exp.objects)
+        dups = extensions = loops = 0
         for plan in out.plans:
             plans_seen.add(plan.actions)
             if any(plan.actions[:i] in plans_seen for i in range(1, len(plan.actions))):
                 extensions += 1  # a cheaper plan is a prefix: the rest of it acts after the goal holds
+                continue
+            if not is_loopless(plan, task.domain, exp.facts.order, objs):
+                loops += 1
                 continue
             sk = skeleton_of(plan, exp, task.domain, exp.level)
             if sk.steps in seen:
@@ -220,6 +229,7 @@ def _plan_level(task, exp, dtext, goal_consts, costs, k, planner, deadline, timi
         stats["plans"] = len(out.plans)
         stats["duplicates"] = dups
         stats["extensions"] = extensions
+        stats["loops"] = loops
         timings["retrace"] += time.perf_counter() - t
         exhausted = len(out.plans) < request
         if len(skeletons) >= k or exhausted or request >= k * MAX_REQUEST_FACTOR:

@@ -79,7 +79,7 @@ def run_symk(domain: str, problem: str, k: int, timeout_s: float) -> TopKOutcome
             sys.executable, str(symk_driver()), "--plan-file", "sas_plan",
             "domain.pddl", "problem.pddl",
             "--translate-options", "--keep-unimportant-variables", "--keep-no-ops",
-            "--search-options", "--search", f"symk_bd(simple=true, plan_selection=top_k(num_plans={k}))",
+            "--search-options", "--search", f"symk_bd(plan_selection=top_k(num_plans={k}))",
         ]  # fmt: skip
         try:
             proc = subprocess.run(cmd, cwd=d, capture_output=True, text=True, timeout=max(timeout_s, 0.1))

@@ -1,0 +1,59 @@
+"""Loopless plans: an action plan that visits a symbolic state twice is a costlier copy of a loop-free one.
+
+Both planners enumerate plans with loops (SymK's ``simple=true`` search cannot stop while fewer than k
+loopless plans exist: there are infinitely many with loops), so plans are simulated here and those that
+revisit a state are dropped, the same way for both. The families' domains are loop-free by construction
+(``Visited``, ``CanMove``); this matters for PDDLStream domains written elsewhere.
+"""
+
+from __future__ import annotations
+
+from services.planner.pddl.ground import Relaxed
+from services.planner.pddl.model import Domain, Formula
+from services.planner.skeletons.topk import ActionPlan
+
+State = frozenset
+
+
+def _effects(eff: Formula, env: dict[str, str], objs: Relaxed, adds: set, dels: set) -> None:
+    head = eff[0] if eff else "and"
+    if head == "and":
+        for e in eff[1:]:
+            _effects(e, env, objs, adds, dels)
+    elif head == "not":
+        a = eff[1]
+        dels.add((a[0], *(env.get(t, t) for t in a[1:])))
+    elif head == "forall":
+        from services.planner.pddl.ground import _vars
+
+        for e in objs.complete(_vars(eff[1]), env):
+            _effects(eff[2], e, objs, adds, dels)
+    elif head == "when":
+        raise NotImplementedError("conditional effects")
+    elif head in ("increase", "decrease", "assign", "scale-up", "scale-down"):
+        return
+    else:
+        adds.add((eff[0], *(env.get(t, t) for t in eff[1:])))
+
+
+def is_loopless(plan: ActionPlan, domain: Domain, init: list[tuple[str, ...]], objs: Relaxed) -> bool:
+    """True when no two states along ``plan`` (from ``init``) are equal; unknown effects count as loopless.
+    ``objs`` supplies the typed objects that ``forall`` effects range over."""
+    state: State = State(init)
+    seen = {state}
+    for name, args in plan.actions:
+        act = domain.actions.get(name)
+        if act is None:
+            return True
+        env = {v: a for (v, _), a in zip(act.params, args, strict=False)}
+        adds: set = set()
+        dels: set = set()
+        try:
+            _effects(act.effect, env, objs, adds, dels)
+        except NotImplementedError:
+            return True
+        state = State((state - dels) | adds)
+        if state in seen:
+            return False
+        seen.add(state)
+    return True
