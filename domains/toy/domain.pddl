@@ -11,13 +11,14 @@
     (FreeMotion ?q1 - conf ?q2 - conf ?t - traj)
     (HoldingMotion ?q1 - conf ?q2 - conf ?b - body ?g - grasp ?t - traj)
     (AtPose ?b - body ?p - pose) (AtGrasp ?b - body ?g - grasp) (AtConf ?q - conf)
-    (HandEmpty) (CanMove) (PickedFrom ?b - body ?p - pose)
+    (HandEmpty) (CanMove) (Visited ?b - body ?p - pose)
     (On ?b - body ?r - region))
   (:functions (total-cost) - number)
   (:derived (On ?b - body ?r - region)
     (exists (?p - pose) (and (AtPose ?b ?p) (Supported ?b ?p ?r))))
 
-  ; CanMove alternates motions with picks and places; PickedFrom forbids putting a body back where it was.
+  ; CanMove alternates motions with picks and places; Visited keeps a body from returning to a pose it held
+  ; (as in domains/transport: plans are loop-free and the plan space finite).
   (:action move_free
     :parameters (?q1 - conf ?q2 - conf ?t - traj)
     :precondition (and (FreeMotion ?q1 ?q2 ?t) (AtConf ?q1) (HandEmpty) (CanMove) (not (= ?q1 ?q2)))
@@ -29,11 +30,11 @@
   (:action pick
     :parameters (?b - body ?p - pose ?g - grasp ?q - conf ?t - traj)
     :precondition (and (Kin ?b ?p ?g ?q ?t) (AtPose ?b ?p) (HandEmpty) (AtConf ?q))
-    :effect (and (AtGrasp ?b ?g) (CanMove) (PickedFrom ?b ?p) (not (AtPose ?b ?p)) (not (HandEmpty))
+    :effect (and (AtGrasp ?b ?g) (CanMove) (Visited ?b ?p) (not (AtPose ?b ?p)) (not (HandEmpty))
                  (increase (total-cost) 1)))
   (:action place
     :parameters (?b - body ?p - pose ?g - grasp ?q - conf ?t - traj)
-    :precondition (and (Kin ?b ?p ?g ?q ?t) (AtGrasp ?b ?g) (AtConf ?q) (not (PickedFrom ?b ?p)))
-    :effect (and (AtPose ?b ?p) (HandEmpty) (CanMove) (not (AtGrasp ?b ?g))
-                 (forall (?p0 - pose) (not (PickedFrom ?b ?p0))) (increase (total-cost) 1)))
+    :precondition (and (Kin ?b ?p ?g ?q ?t) (AtGrasp ?b ?g) (AtConf ?q) (not (Visited ?b ?p)))
+    :effect (and (AtPose ?b ?p) (HandEmpty) (CanMove) (Visited ?b ?p) (not (AtGrasp ?b ?g))
+                 (increase (total-cost) 1)))
 )

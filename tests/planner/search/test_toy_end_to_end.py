@@ -38,7 +38,7 @@ def test_one_body_from_real_skeletons(skeletons):
 
 
 def test_blocked_two_body_task_is_solved_with_k50_and_not_with_k1(skeletons):
-    assert len(skeletons(2, 1)) == 1 and len(skeletons(2, 50)) == 50
+    assert len(skeletons(2, 1)) == 1 and len(skeletons(2, 50)) > 5  # the loop-free plan space is small
     world, model, ev = toy(2)
     one = search(skeletons(2, 1), model, ev, SearchConfig(budget_s=BUDGET_S))
     assert one.status == "failed" and one.stats["stopped_by"] == "budget"
@@ -50,7 +50,7 @@ def test_blocked_two_body_task_is_solved_with_k50_and_not_with_k1(skeletons):
     assert check_plan(world, many.plan.actions) == []
     picked = [args[0] for name, args in many.plan.actions if name == "pick"]
     assert picked[0] == "body2" and picked[-1] == "body1"  # the blocker moves first (Fig. 1b)
-    assert many.stats["skeletons_tried"] < 50  # widening admitted only what it needed
+    assert many.stats["skeletons_tried"] < len(skeletons(2, 50))  # widening admitted only what it needed
 
 
 def test_budget_mode_on_real_skeletons_is_no_worse_than_first(skeletons):
