@@ -73,6 +73,7 @@ class Search:
         node = Node(self.nodes, kind, parent, entry, seg, state, state_digest, bindings, cost, depth)
         self.nodes += 1
         if parent is not None:
+            node.rank = len(parent.children)
             parent.children.append(node)
         if entry is not None and depth > entry.report.deepest:
             entry.report.deepest = depth
@@ -231,9 +232,10 @@ class Search:
         return list(best)
 
     def _path(self, node: Node) -> list[int]:
+        """Child ranks from the root: a node's stable address, whatever the creation order elsewhere."""
         path: list[int] = []
         while node.parent is not None:
-            path.append(node.parent.children.index(node) if node in node.parent.children else -1)
+            path.append(node.rank)
             node = node.parent
         return path[::-1]
 

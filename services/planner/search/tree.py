@@ -39,7 +39,7 @@ class SkeletonEntry:
 class Node:
     __slots__ = (
         "bindings", "children", "choices", "cost", "decision", "depth", "entry", "expansions", "id", "kind",
-        "parent", "pending", "reason", "records", "reward", "seg", "state", "state_digest", "tried",
+        "parent", "pending", "rank", "reason", "records", "reward", "seg", "state", "state_digest", "tried",
         "value_sum", "visits",
     )
 
@@ -56,6 +56,7 @@ class Node:
         self.cost = cost  # motion cost accumulated on the path
         self.depth = depth  # decisions bound on the path
         self.children: list[Node] = []
+        self.rank = 0  # position among the parent's children
         self.visits = 0
         self.value_sum = 0.0
         self.pending = 0  # children being created by playouts in flight

@@ -35,6 +35,8 @@ def test_blocked_two_body_task_needs_more_than_the_best_skeleton():
     report = one.skeletons[0]
     assert report.top_stream == "inverse-kinematics" and "blocked by body2" in report.top_reason
     assert report.deepest == 1 and report.decisions == 2 and not report.solved
+    failed = json.loads(json.dumps(one.to_json()))
+    assert failed["plan"] is None and failed["skeletons"][0]["top_stream"] == "inverse-kinematics"
 
     world, model, ev = toy(2)
     many = search(two_body_skeletons(), model, ev, SearchConfig(budget_s=1.0))
