@@ -69,11 +69,27 @@ class ToyWorld:
 
     def to_json(self) -> dict[str, Any]:
         return {
+            "family": "toy",
             "bodies": [vars(b) for b in self.bodies],
             "regions": [vars(r) for r in self.regions],
             "q0": self.q0,
             "goal": [self.goal_body, self.goal_region],
         }
+
+    @staticmethod
+    def from_json(scene: dict[str, Any]) -> ToyWorld:
+        """The world of a scene written by :meth:`to_json`; a malformed scene raises ValueError saying what."""
+        try:
+            bodies = tuple(Body(str(b["name"]), float(b["x"]), float(b["width"]), float(b["height"]))
+                           for b in scene["bodies"])
+            regions = tuple(Region(str(r["name"]), float(r["lo"]), float(r["hi"])) for r in scene["regions"])
+            goal_body, goal_region = scene.get("goal", ["body1", "region2"])
+            world = ToyWorld(bodies, regions, float(scene.get("q0", -0.3)), str(goal_body), str(goal_region))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"bad toy scene ({type(exc).__name__}: {exc}); expected ToyWorld.to_json()'s shape: "
+                             "bodies [{name, x, width, height}], regions [{name, lo, hi}], q0, goal") from exc
+        world.body(world.goal_body), world.region(world.goal_region)  # both must exist (KeyError names them)
+        return world
 
 
 def supported(world: ToyWorld, body: str, x: float, region: str) -> bool:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from domains.toy.model import ToyModel, check_plan
@@ -94,3 +96,18 @@ def test_pddl_texts_name_the_contract_vocabulary():
     assert "(On body1 region2)" in problem and "p_body2" in problem
     with pytest.raises(ValueError, match="1 to 4 bodies"):
         make_world(9)
+
+
+def test_scene_json_round_trips_and_the_backend_evaluates_against_it():
+    from domains.toy.backend import ToyBackend
+    from domains.toy.world import ToyWorld
+
+    world = make_world(3, seed=5)
+    assert ToyWorld.from_json(json.loads(json.dumps(world.to_json()))) == world
+    backend = ToyBackend()
+    built = backend.build_world(world.to_json())
+    res = backend.evaluate(built, EvalRequest("inverse-kinematics", ("body1", world.body("body1").x, "top"),
+                                              world.initial_state(), 0))
+    assert not res.ok and "blocked by" in res.reason
+    with pytest.raises(ValueError, match="bad toy scene"):
+        ToyWorld.from_json({"bodies": [{"name": "body1"}], "regions": []})
