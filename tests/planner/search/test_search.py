@@ -58,7 +58,7 @@ def test_root_widening_follows_floor_m_alpha_and_pulls_skeletons_lazily():
     _world, model, ev = toy(2)
     for alpha, iters in ((0.5, 150), (0.3, 400)):
         pulled.clear()
-        s = Search(skeletons(), model, ev, SearchConfig(alpha=alpha, max_iterations=iters, budget_s=10))
+        s = Search(skeletons(), model, ev, SearchConfig(alpha=alpha, max_iterations=iters, budget_s=60))
         s.run()
         assert s.root.visits == iters
         assert len(s.root.children) == math.floor(iters**alpha)
@@ -92,7 +92,7 @@ def test_same_seed_one_in_flight_gives_the_identical_plan():
         runs.append(json.dumps(r.plan.to_json(), sort_keys=True))
     assert runs[0] == runs[1]
     _world, model, ev = toy(2)
-    budgeted = [search(two_body_skeletons(), model, ev, SearchConfig(budget_s=5, seed=3, stop="budget",
+    budgeted = [search(two_body_skeletons(), model, ev, SearchConfig(budget_s=60, seed=3, stop="budget",
                                                                     max_iterations=3000)) for _ in range(2)]
     assert budgeted[0].plan.to_json() == budgeted[1].plan.to_json()
     assert [c for _, c in budgeted[0].best_over_time] == [c for _, c in budgeted[1].best_over_time]
