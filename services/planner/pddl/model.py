@@ -352,28 +352,33 @@ def parse_problem(text: str, file: str = "problem.pddl") -> Problem:
 
 
 def check_problem(dom: Domain, streams: list[Stream], prob: Problem, files: tuple[str, str, str]) -> None:
-    """Cross-file checks: every predicate a stream or the problem uses is declared with the right arity."""
+    """Cross-file checks. As in PDDLStream, a predicate that only streams or the problem use need not be
+    declared in the domain: it is declared here with the arity of its first use; arities must agree."""
     dfile, sfile, pfile = files
 
     def check(atom: Formula, file: str, what: str) -> None:
         pred = dom.predicates.get(atom[0])
         if pred is None:
-            raise PddlSyntaxError(file, 1, f"{what} uses predicate {atom[0]!r}, which {dfile} does not declare in :predicates")
+            dom.predicates[atom[0]] = Predicate(atom[0], tuple((f"?x{i}", "object") for i in range(len(atom) - 1)))
+            return
         if pred.arity != len(atom) - 1:
-            raise PddlSyntaxError(file, 1, f"{what}: {atom[0]} expects {pred.arity} arguments, got {len(atom) - 1}")
+            raise PddlSyntaxError(file, 1, f"{what}: {atom[0]} expects {pred.arity} arguments "
+                                           f"(as declared in {dfile}), got {len(atom) - 1}")
 
     for s in streams:
         for atom in (*s.domain, *s.certified):
             check(atom, sfile, f"stream {s.name}")
     for atom in prob.init:
-        check(atom, pfile, "the initial state")
+        check(atom, pfile, f"the initial fact {to_text(atom)}")
     for atom in _atoms(prob.goal):
+        if atom[0] not in dom.predicates:
+            raise PddlSyntaxError(pfile, 1, f"the goal uses predicate {atom[0]!r}, which neither {dfile} nor the streams declare")
         check(atom, pfile, "the goal")
     names = {o for o, _ in (*dom.constants, *prob.objects)}
-    for atom in prob.init:
+    for atom in (*prob.init, *_atoms(prob.goal)):
         for arg in atom[1:]:
-            if arg not in names:
-                raise PddlSyntaxError(pfile, 1, f"the initial fact {to_text(atom)} uses {arg!r}, which is not in :objects")
+            if not arg.startswith("?") and arg not in names:
+                raise PddlSyntaxError(pfile, 1, f"{to_text(atom)} uses {arg!r}, which is not in :objects")
 
 
 def read_text(path: Path) -> str:
