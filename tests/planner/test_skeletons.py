@@ -161,3 +161,16 @@ def test_bad_arguments():
         top_k_skeletons(task, planner="ff")
     with pytest.raises(KeyError, match="unknown task family"):
         symbolic_task("juggle", 1)
+
+
+@pytest.mark.parametrize(("family", "bodies", "k"), [("transport", 2, 50), ("cook", 1, 20), ("regrasp", 1, 10)])
+def test_own_grounding_matches_the_planners_translator(family, bodies, k):
+    # the SAS+ task written by services.planner.skeletons.sas must describe the same plans as the PDDL
+    # that SymK's own translator grounds
+    task = symbolic_task(family, bodies)
+    own = top_k_skeletons(task, k=k, planner="kstar", grounder="own")
+    fd = top_k_skeletons(task, k=k, planner="kstar", grounder="translator")
+    assert "translator_fallback" not in own.stats
+    assert [sk.cost for sk in own.skeletons] == [sk.cost for sk in fd.skeletons]
+    assert {sk.steps for sk in own.skeletons if sk.cost < own.skeletons[-1].cost} == \
+        {sk.steps for sk in fd.skeletons if sk.cost < fd.skeletons[-1].cost}

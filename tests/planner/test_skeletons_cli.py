@@ -16,7 +16,7 @@ def test_family_json_has_skeletons_costs_and_stage_times(capsys):
     assert main(["skeletons", "transport", "--bodies", "2", "--k", "3", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["status"] == "ok" and data["task"] == "transport-2" and data["planner"] == "symk"
-    assert set(data["timings"]) == {"expansion", "topk", "retrace", "total"}
+    assert {"expansion", "topk", "retrace", "total"} <= set(data["timings"])
     assert [s["index"] for s in data["skeletons"]] == [0, 1, 2]
     first = data["skeletons"][0]
     assert first["cost"] == 4 and first["steps"][0] == {"type": "stream", "name": "sample-grasp",

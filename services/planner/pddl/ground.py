@@ -174,14 +174,21 @@ class Relaxed:
 
     def reachable(self, init: Iterable[Fact], goal: Formula) -> bool:
         """Is ``goal`` true in the delete-relaxed fixpoint of ``init`` under the domain's actions and axioms?"""
+        return self._run(init, goal)[0]
+
+    def closure(self, init: Iterable[Fact]) -> FactIndex:
+        """Every fact true in the delete-relaxed fixpoint (actions and axioms), for grounding."""
+        return self._run(init, None)[1]
+
+    def _run(self, init: Iterable[Fact], goal: Formula | None) -> tuple[bool, FactIndex]:
         index = FactIndex(init)
         ops = [(a.params, a.precondition, a.effect) for a in self.dom.actions.values()]
         ops += [(ax.params, ax.body, (ax.name, *(v for v, _ in ax.params))) for ax in self.dom.axioms]
         fired: set[tuple] = set()
         changed = True
         while changed:
-            if next(self.satisfy(goal, {}, index), None) is not None:
-                return True
+            if goal is not None and next(self.satisfy(goal, {}, index), None) is not None:
+                return True, index
             changed = False
             new: list[Fact] = []
             for i, (params, pre, eff) in enumerate(ops):
@@ -194,7 +201,7 @@ class Relaxed:
                         new.extend(self.adds(eff, full, index))
             for fact in new:
                 changed |= index.add(fact)
-        return next(self.satisfy(goal, {}, index), None) is not None
+        return goal is not None and next(self.satisfy(goal, {}, index), None) is not None, index
 
 
 def _vars(items) -> tuple[tuple[str, str], ...]:

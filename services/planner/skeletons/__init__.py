@@ -36,7 +36,8 @@ from services.planner.skeleton import Skeleton
 from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.loops import is_loopless
 from services.planner.skeletons.retrace import skeleton_of
-from services.planner.skeletons.topk import PLANNERS, run_topk
+from services.planner.skeletons.sas import Unsupported, write_sas
+from services.planner.skeletons.topk import PLANNERS, run_sas, run_topk
 
 __all__ = ["PLANNERS", "PddlSyntaxError", "PlannerError", "SkeletonResult", "SymbolicTask", "top_k_skeletons"]
 
@@ -92,7 +93,7 @@ class SkeletonResult:
     status: str  # "ok" | "unsolvable" | "level-limit" | "timeout"
     skeletons: list[Skeleton]  # distinct, in cost order, index set 0..n-1
     level: int  # expansion level used
-    timings: dict[str, float]  # seconds per stage: expansion, topk, retrace, total
+    timings: dict[str, float]  # seconds per stage: expansion, topk (incl. ground), retrace, total; ground
     message: str  # human-readable summary / reason
     stats: dict[str, int] = field(default_factory=dict)  # objects, facts, stream instances, plans, calls
 
@@ -115,17 +116,23 @@ def top_k_skeletons(
     max_level: int = 8,
     timeout_s: float = 60.0,
     fresh_per_level: bool = False,
+    grounder: str = "own",
 ) -> SkeletonResult:
     """The ``k`` cheapest distinct skeletons of ``task`` (Alg. 2), raising the expansion level up to
     ``max_level``. ``fresh_per_level`` selects the paper's expansion that re-fires every stream at
-    every level (more plans equal up to renaming; see :mod:`.expansion`)."""
+    every level (more plans equal up to renaming; see :mod:`.expansion`). ``grounder="own"`` writes the
+    SAS+ task directly (:mod:`.sas`) and runs the search binary alone; ``"translator"`` writes PDDL and
+    runs the planner's driver (used automatically for constructs :mod:`.sas` does not ground)."""
+    if grounder not in ("own", "translator"):
+        raise ValueError(f"unknown grounder {grounder!r}; choose 'own' or 'translator'")
     if k < 1:
         raise ValueError(f"k must be at least 1, got {k}")
     if planner not in PLANNERS:
         raise ValueError(f"unknown planner {planner!r}; choose from {', '.join(PLANNERS)}")
     start = time.perf_counter()
     deadline = start + timeout_s
-    timings = {"expansion": 0.0, "topk": 0.0, "retrace": 0.0, "total": 0.0}
+    # "ground" (writing the top-k problem) is part of the top-k stage; reported apart as well
+    timings = {"expansion": 0.0, "topk": 0.0, "retrace": 0.0, "total": 0.0, "ground": 0.0}
     stats = {"planner_calls": 0, "plans": 0, "duplicates": 0, "extensions": 0, "loops": 0}
     dom, costs = task.domain, uses_costs(task.domain)
     exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level)
@@ -148,7 +155,7 @@ def top_k_skeletons(
         timings["expansion"] += time.perf_counter() - t
         if reachable and exp.level >= task.min_level:
             reached_once = True
-            status, exhausted = _plan_level(task, exp, dtext, goal_consts, costs, k, planner, deadline, timings, stats, skeletons)
+            status, exhausted = _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, planner, deadline, timings, stats, skeletons)
             if status == "timeout":
                 return finish("timeout", f"the top-k planner ran out of time ({timeout_s:g} s) at level {exp.level}; "
                                          f"{len(skeletons)} skeletons so far")
@@ -190,17 +197,32 @@ def domain_text_quiet(dom: Domain) -> str:
         return domain_text(dom)
 
 
-def _plan_level(task, exp, dtext, goal_consts, costs, k, planner, deadline, timings, stats, skeletons) -> tuple[str, bool]:
+def _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, planner, deadline, timings, stats, skeletons) -> tuple[str, bool]:
     """Collect distinct skeletons at the current level; returns (status, planner exhausted)."""
-    ptext = problem_text(task.problem.name or task.name, task.domain.name, [(o, t) for o, t in exp.objects.items() if o not in goal_consts], exp.facts.order,
-                         task.problem.goal, typed=task.domain.typed, costs=costs)
+    t = time.perf_counter()
+    sas = None
+    if grounder == "own":
+        try:
+            closure = Relaxed(guarded, exp.objects).closure(exp.facts.order)
+            sas = write_sas(guarded, exp.objects, exp.facts.order, closure).text
+        except Unsupported as exc:
+            stats["translator_fallback"] = str(exc)  # type: ignore[assignment]
+    if sas is None:
+        ptext = problem_text(task.problem.name or task.name, task.domain.name,
+                             [(o, ty) for o, ty in exp.objects.items() if o not in goal_consts], exp.facts.order,
+                             task.problem.goal, typed=task.domain.typed, costs=costs)
+    timings["ground"] += time.perf_counter() - t
+    timings["topk"] += time.perf_counter() - t
     request = k
     while True:
         remaining = deadline - time.perf_counter()
         if remaining <= 0:
             return "timeout", False
         t = time.perf_counter()
-        out = run_topk(planner, dtext, ptext, request, remaining)
+        if sas is not None:
+            out = run_sas(planner, sas, request, remaining)
+        else:
+            out = run_topk(planner, dtext, ptext, request, remaining)
         timings["topk"] += time.perf_counter() - t
         stats["planner_calls"] += 1
         if out.status in ("timeout", "error"):

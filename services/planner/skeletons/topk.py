@@ -82,7 +82,8 @@ def run_symk(domain: str, problem: str, k: int, timeout_s: float) -> TopKOutcome
             "--search-options", "--search", f"symk_bd(plan_selection=top_k(num_plans={k}))",
         ]  # fmt: skip
         try:
-            proc = subprocess.run(cmd, cwd=d, capture_output=True, text=True, timeout=max(timeout_s, 0.1))
+            proc = subprocess.run(cmd, cwd=d, capture_output=True, text=True, timeout=max(timeout_s, 0.1),
+                                  env=_search_env())
         except subprocess.TimeoutExpired:
             return TopKOutcome("timeout", [], time.perf_counter() - start, f"SymK ran past {timeout_s:.1f} s")
         plans = _read_symk_plans(d, k)
@@ -92,6 +93,50 @@ def run_symk(domain: str, problem: str, k: int, timeout_s: float) -> TopKOutcome
         if proc.returncode == SYMK_UNSOLVABLE:
             return TopKOutcome("unsolvable", [], elapsed, "SymK: the symbolic problem has no plan")
         return TopKOutcome("error", [], elapsed, f"SymK exited {proc.returncode}: {_tail(proc.stdout + proc.stderr)}")
+
+
+def _search_env() -> dict[str, str]:
+    # SymK's CUDD initialises a 16M-node table (~450 MB) on every call: with transparent huge pages
+    # (glibc's malloc asks for them when told to) that costs a fraction of the page faults.
+    import os
+
+    return {**os.environ, "GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}
+
+
+def run_sas(planner: str, sas: str, k: int, timeout_s: float) -> TopKOutcome:
+    """Run the search binary alone on a ready SAS+ task (see :mod:`.sas`): no driver, no translator."""
+    start = time.perf_counter()
+    if planner == "symk":
+        binary = _package_dir("up_symk") / "symk" / "builds" / "release" / "bin" / "downward"
+        search = f"symk_bd(plan_selection=top_k(num_plans={k}))"
+    else:
+        binary = _package_dir("kstar_planner") / "builds" / "release" / "bin" / "downward"
+        search = f"kstar(blind(), k={k}, dump_plan_files=false, json_file_to_dump=plans.json)"
+    with tempfile.TemporaryDirectory(prefix=f"etamp-{planner}-") as tmp:
+        d = Path(tmp)
+        cmd = [str(binary), "--search", search, "--internal-plan-file", "sas_plan"]
+        try:
+            proc = subprocess.run(cmd, cwd=d, input=sas, capture_output=True, text=True,
+                                  timeout=max(timeout_s, 0.1), env=_search_env())
+        except subprocess.TimeoutExpired:
+            return TopKOutcome("timeout", [], time.perf_counter() - start, f"{planner} ran past {timeout_s:.1f} s")
+        plans = _read_symk_plans(d, k) if planner == "symk" else _read_kstar_plans(d)
+        elapsed = time.perf_counter() - start
+        if plans:
+            return TopKOutcome("ok", plans, elapsed)
+        if proc.returncode in (SYMK_UNSOLVABLE, 0):
+            return TopKOutcome("unsolvable", [], elapsed, f"{planner}: the symbolic problem has no plan")
+        return TopKOutcome("error", [], elapsed, f"{planner} search exited {proc.returncode}: {_tail(proc.stdout + proc.stderr)}")
+
+
+def _read_kstar_plans(d: Path) -> list[ActionPlan]:
+    pfile = d / "plans.json"
+    plans: list[ActionPlan] = []
+    if pfile.is_file() and pfile.stat().st_size > 0:
+        for p in json.loads(pfile.read_text())["plans"]:
+            acts = tuple((a.split()[0].lower(), tuple(x.lower() for x in a.split()[1:])) for a in p["actions"])
+            plans.append(ActionPlan(acts, float(p["cost"])))
+    return plans
 
 
 def _read_symk_plans(d: Path, k: int) -> list[ActionPlan]:
@@ -127,12 +172,7 @@ def run_kstar(domain: str, problem: str, k: int, timeout_s: float) -> TopKOutcom
         except subprocess.TimeoutExpired:
             return TopKOutcome("timeout", [], time.perf_counter() - start, f"K* ran past {timeout_s:.1f} s")
         elapsed = time.perf_counter() - start
-        pfile = d / "plans.json"
-        plans: list[ActionPlan] = []
-        if pfile.is_file() and pfile.stat().st_size > 0:
-            for p in json.loads(pfile.read_text())["plans"]:
-                acts = tuple((a.split()[0].lower(), tuple(x.lower() for x in a.split()[1:])) for a in p["actions"])
-                plans.append(ActionPlan(acts, float(p["cost"])))
+        plans = _read_kstar_plans(d)
         if plans:
             return TopKOutcome("ok", plans, elapsed)
         if proc.returncode in (SYMK_UNSOLVABLE, 0):

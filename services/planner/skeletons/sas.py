@@ -1,0 +1,251 @@
+"""Ground the optimistic top-k problem ourselves and write Fast Downward's SAS+ file directly.
+
+Why: the planners' Python translator re-parses and re-grounds a problem whose facts we already hold and
+whose reachable part we have just computed (the delete-relaxed fixpoint of the level check); it costs
+0.1-0.3 s per call here, a large share of the skeleton stage. The task written here is what the
+translator writes with ``--keep-unimportant-variables --keep-no-ops``: one binary variable per reachable
+fluent atom (nothing pruned, so plans that move bodies the goal does not name survive), derived
+variables with axiom layers, the goal as the derived ``etamp-goal-reached``. Static atoms (everything
+streams certified) are evaluated during grounding and vanish.
+
+Supported: conjunctions, disjunctions, negation of atoms and equality, ``exists``, ``forall`` effects,
+derived predicates without negative cycles, constant action costs. Anything else
+(conditional effects, ``forall``/``imply`` conditions) raises :class:`Unsupported` and the caller falls
+back to the translator.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+from services.planner.pddl.ground import Fact, FactIndex, Relaxed, _vars, match_conjunction
+from services.planner.pddl.model import Domain, Formula
+from services.planner.pddl.writer import GOAL_REACHED
+
+Lit = tuple[bool, tuple[str, ...]]  # (positive, atom) ; equality atoms are ("=", a, b)
+
+
+class Unsupported(Exception):
+    """A construct this grounder does not handle; use the planners' own translator."""
+
+
+_fresh = itertools.count()
+
+
+def dnf(f: Formula, types: dict[str, str]) -> list[list[Lit]]:
+    """Disjunctive normal form of a condition; ``exists`` variables are renamed apart (types recorded)."""
+    head = f[0] if f else "and"
+    if head == "and":
+        out: list[list[Lit]] = [[]]
+        for part in f[1:]:
+            out = [a + b for a in out for b in dnf(part, types)]
+        return out
+    if head == "or":
+        return [c for part in f[1:] for c in dnf(part, types)]
+    if head == "not":
+        g = f[1]
+        if g and g[0] == "not":
+            return dnf(g[1], types)
+        if g and g[0] in ("and", "or", "exists", "forall", "imply"):
+            if g[0] == "and":
+                return dnf(("or", *(("not", x) for x in g[1:])), types)
+            if g[0] == "or":
+                return dnf(("and", *(("not", x) for x in g[1:])), types)
+            raise Unsupported(f"negated {g[0]}")
+        return [[(False, tuple(g))]]
+    if head == "exists":
+        ren = {}
+        for v, t in _vars(f[1]):
+            new = f"{v}~{next(_fresh)}"
+            ren[v] = new
+            types[new] = t
+        return dnf(_rename(f[2], ren), types)
+    if head in ("forall", "imply", "when"):
+        raise Unsupported(head)
+    return [[(True, tuple(f))]]
+
+
+def _rename(f, ren: dict[str, str]):
+    if isinstance(f, tuple):
+        return tuple(_rename(x, ren) for x in f)
+    return ren.get(f, f)
+
+
+@dataclass
+class SasTask:
+    text: str
+    operators: int
+    variables: int
+
+
+class _Grounder:
+    def __init__(self, dom: Domain, objects: dict[str, str], index: FactIndex, init: set[Fact]) -> None:
+        self.dom, self.index, self.init = dom, index, init
+        self.relaxed = Relaxed(dom, objects)
+        self.fluent = _fluent_predicates(dom)
+        self.derived = dom.derived
+        self.var: dict[Fact, int] = {}
+        self.names: list[str] = []
+        self.layers: list[int] = []
+        layer = _layers(dom)
+        for fact in index.order:
+            if fact[0] in self.fluent and fact[0] not in self.derived:
+                self._new_var(fact, -1)
+        for fact in index.order:
+            if fact[0] in self.derived:
+                self._new_var(fact, layer[fact[0]])
+
+    def _new_var(self, fact: Fact, layer: int) -> None:
+        self.var[fact] = len(self.names)
+        self.names.append(" ".join(fact))
+        self.layers.append(layer)
+
+    def ground(self, conj: list[Lit], env: dict[str, str], params: list[tuple[str, str]]) -> Iterator[tuple[dict, dict[int, int]]]:
+        """Bindings and SAS conditions {var: value} of one conjunction; static literals are checked here."""
+        pos = tuple(a for p, a in conj if p and a[0] != "=")
+        for e in match_conjunction(pos, self.index, env):
+            for full in self.relaxed.complete(tuple(params), e):
+                conds: dict[int, int] = {}
+                ok = True
+                for positive, atom in conj:
+                    g = (atom[0], *(full.get(t, t) for t in atom[1:]))
+                    if atom[0] == "=":
+                        if (g[1] == g[2]) != positive:
+                            ok = False
+                            break
+                        continue
+                    v = self.var.get(g)
+                    if v is None:  # static, or a fluent that is never reachable
+                        if positive:
+                            if g[0] in self.fluent or g[0] in self.derived or g not in self.init:
+                                ok = False
+                                break
+                        elif g[0] not in self.fluent and g[0] not in self.derived and g in self.init:
+                            ok = False
+                            break
+                        continue
+                    want = 0 if positive else 1
+                    if conds.get(v, want) != want:
+                        ok = False
+                        break
+                    conds[v] = want
+                if ok:
+                    yield full, conds
+
+    def effects(self, eff: Formula, env: dict[str, str], adds: set[int], dels: set[int], cost: list[int]) -> None:
+        head = eff[0] if eff else "and"
+        if head == "and":
+            for e in eff[1:]:
+                self.effects(e, env, adds, dels, cost)
+        elif head == "not":
+            v = self.var.get((eff[1][0], *(env.get(t, t) for t in eff[1][1:])))
+            if v is not None:
+                dels.add(v)
+        elif head == "forall":
+            for e in self.relaxed.complete(_vars(eff[1]), env):
+                self.effects(eff[2], e, adds, dels, cost)
+        elif head == "increase":
+            amount = eff[2]
+            try:
+                cost[0] += int(float(amount))
+            except (TypeError, ValueError):
+                cost[0] += 1
+        elif head == "when":
+            raise Unsupported("conditional effects")
+        else:
+            v = self.var.get((eff[0], *(env.get(t, t) for t in eff[1:])))
+            if v is None:
+                raise Unsupported(f"add effect {eff} outside the relaxed fixpoint")
+            adds.add(v)
+
+
+def _fluent_predicates(dom: Domain) -> set[str]:
+    out: set[str] = set()
+
+    def walk(e) -> None:
+        if not isinstance(e, tuple) or not e:
+            return
+        if e[0] in ("and",):
+            for x in e[1:]:
+                walk(x)
+        elif e[0] == "not":
+            out.add(e[1][0])
+        elif e[0] == "forall":
+            walk(e[2])
+        elif e[0] == "when":
+            walk(e[2])
+        elif e[0] not in ("increase", "decrease", "assign"):
+            out.add(e[0])
+
+    for a in dom.actions.values():
+        walk(a.effect)
+    return out
+
+
+def _layers(dom: Domain) -> dict[str, int]:
+    """Axiom layers: a derived predicate is at least as high as those it uses, higher than negated ones."""
+    deps: dict[str, list[tuple[str, bool]]] = {}
+    for ax in dom.axioms:
+        lits = [lit for conj in dnf(ax.body, {}) for lit in conj]
+        deps.setdefault(ax.name, []).extend((a[0], p) for p, a in lits if a[0] in dom.derived)
+    layer = dict.fromkeys(deps, 0)
+    for _ in range(len(deps) + 1):
+        changed = False
+        for p, ds in deps.items():
+            want = max([layer[q] + (0 if pos else 1) for q, pos in ds] + [0])
+            if want > layer[p]:
+                layer[p], changed = want, True
+        if not changed:
+            return layer
+    raise Unsupported("derived predicates with a negative cycle")
+
+
+def write_sas(dom: Domain, objects: dict[str, str], init: list[Fact], relaxed_index: FactIndex) -> SasTask:
+    """The SAS+ task of ``dom`` (already guarded with ``etamp-goal-reached``) from the full relaxed fixpoint."""
+    init_set = set(init)
+    g = _Grounder(dom, objects, relaxed_index, init_set)
+    goal_var = g.var.get((GOAL_REACHED,))
+    if goal_var is None:
+        raise Unsupported("the goal is not in the relaxed fixpoint")
+    ops: list[str] = []
+    for act in dom.actions.values():
+        types = dict(act.params)
+        for conj in dnf(act.precondition, types):
+            conj_vars = {t for _, a in conj for t in a[1:] if t.startswith("?")}
+            extra = [(v, types.get(v, "object")) for v in sorted(conj_vars) if v not in types or v not in dict(act.params)]
+            for env, conds in g.ground(conj, {}, [*act.params, *extra]):
+                adds: set[int] = set()
+                dels: set[int] = set()
+                cost = [0]
+                g.effects(act.effect, env, adds, dels, cost)
+                args = " ".join(env[v] for v, _ in act.params)
+                effs = []
+                for v in sorted(adds | dels):
+                    post = 0 if v in adds else 1  # an atom both added and deleted ends up true (PDDL)
+                    effs.append(f"0 {v} {conds.get(v, -1)} {post}")
+                prevail = [f"{v} {val}" for v, val in sorted(conds.items()) if v not in adds and v not in dels]
+                has_cost = any("increase" in str(x) for x in [act.effect])
+                ops.append("\n".join(["begin_operator", f"{act.name} {args}".rstrip(), str(len(prevail)), *prevail,
+                                      str(len(effs)), *effs, str(cost[0] if has_cost else 1), "end_operator"]))
+    rules: list[str] = []
+    for ax in dom.axioms:
+        types = dict(ax.params)
+        for conj in dnf(ax.body, types):
+            conj_vars = {t for _, a in conj for t in a[1:] if t.startswith("?")}
+            params = [*ax.params, *((v, types.get(v, "object")) for v in sorted(conj_vars) if v not in dict(ax.params))]
+            for env, conds in g.ground(conj, {}, params):
+                head = (ax.name, *(env[v] for v, _ in ax.params))
+                hv = g.var.get(head)
+                if hv is None or conds.get(hv) == 0:
+                    continue
+                body = [f"{v} {val}" for v, val in sorted(conds.items())]
+                rules.append("\n".join(["begin_rule", str(len(body)), *body, f"{hv} 1 0", "end_rule"]))
+    out = ["begin_version", "3", "end_version", "begin_metric", "1", "end_metric", str(len(g.names))]
+    for i, (name, layer) in enumerate(zip(g.names, g.layers, strict=True)):
+        out += ["begin_variable", f"var{i}", str(layer), "2", f"Atom {name}", f"NegatedAtom {name}", "end_variable"]
+    out += ["0", "begin_state"]
+    out += ["0" if (fact in init_set and g.layers[v] < 0) else "1" for fact, v in g.var.items()]
+    out += ["end_state", "begin_goal", "1", f"{goal_var} 0", "end_goal", str(len(ops)), *ops, str(len(rules)), *rules]
+    return SasTask("\n".join(out) + "\n", len(ops), len(g.names))
