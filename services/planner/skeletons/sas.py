@@ -172,9 +172,7 @@ def _fluent_predicates(dom: Domain) -> set[str]:
                 walk(x)
         elif e[0] == "not":
             out.add(e[1][0])
-        elif e[0] == "forall":
-            walk(e[2])
-        elif e[0] == "when":
+        elif e[0] in ("forall", "when"):
             walk(e[2])
         elif e[0] not in ("increase", "decrease", "assign"):
             out.add(e[0])
