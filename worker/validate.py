@@ -31,6 +31,8 @@ class Report:
     issues: list[str] = field(default_factory=list)
     actions: int = 0
     states_checked: int = 0
+    step: float = 0.01
+    goal: list[list[str]] = field(default_factory=list)
 
     def fail(self, where: str, msg: str) -> None:
         self.ok = False
@@ -38,7 +40,11 @@ class Report:
 
     def text(self) -> str:
         head = "VALID" if self.ok else "INVALID"
-        lines = [f"{head}: {self.actions} actions, {self.states_checked} states checked densely"]
+        lines = [
+            f"{head}: {self.actions} actions, {self.states_checked} states checked at {self.step} rad/m steps"
+        ]
+        if self.ok:
+            lines.append(f"  goal reached: {self.goal}")
         lines += [f"  - {i}" for i in self.issues]
         return "\n".join(lines)
 
@@ -67,7 +73,7 @@ def _angle(q1, q2) -> float:
 
 
 def validate_plan(plan: PlanFile | dict[str, Any], step: float = 0.01) -> Report:
-    report = Report()
+    report = Report(step=step)
     if isinstance(plan, dict):
         try:
             plan = PlanFile.model_validate(plan)
@@ -83,6 +89,7 @@ def validate_plan(plan: PlanFile | dict[str, Any], step: float = 0.01) -> Report
     except SceneError as exc:
         report.fail("scene", str(exc))
         return report
+    report.goal = scene.goal
     world = World(scene)
     try:
         _replay(world, scene, plan, step, report)
@@ -96,7 +103,7 @@ def _replay(world: World, scene: Scene, plan: PlanFile, step: float, report: Rep
     state = model.initial_state()
     cleaned: set[str] = set()
     cooked: set[str] = set()
-    detected: set[str] = set()
+    detected: list[tuple[str, list[float]]] = []  # (body, pose) pairs: Detected ?b ?p
     for i, act in enumerate(plan.actions):
         where = f"action {i} {act.name}"
         if act.name not in ACTION_PARAMS or any(k not in act.values for k in ACTION_PARAMS[act.name]):
@@ -146,7 +153,7 @@ def _replay(world: World, scene: Scene, plan: PlanFile, step: float, report: Rep
             b, pose = v["b"], v["p"]
             if math.dist(state["bodies"][b][:3], pose[:3]) > POSE_TOL or not visible(world, b, pose):
                 report.fail(where, f"{b} is not visible at {pose[:3]} from the camera")
-            detected.add(b)
+            detected.append((b, list(pose)))
         state = model.apply_action(state, act.name, [v[k] for k in ACTION_PARAMS[act.name]])
     _check_goal(scene, state, cleaned, cooked, report)
 
@@ -162,7 +169,9 @@ def _pick_place(world, scene, name, v, traj, gi, state, step, report: Report, wh
             report.fail(where, f"hand already holds {held['body']}")
         if math.dist(state["bodies"][b][:3], pose[:3]) > POSE_TOL:
             report.fail(where, f"{b} is not at the pose it is picked from")
-        if scene.family == "regrasp" and b not in detected:
+        if scene.family == "regrasp" and not any(
+            d == b and math.dist(dp[:3], pose[:3]) <= POSE_TOL for d, dp in detected
+        ):
             report.fail(where, f"{b} picked before it was detected")
         world.set_body_pose(b, pose)
         world.attach(b, g)  # contact of the open hand with the body is allowed on the approach

@@ -23,7 +23,7 @@ from ..evaluation import EvalResult, StreamEvaluator
 from ..skeleton import ActionStep, Skeleton, StreamStep, is_optimistic
 from .cache import EvalCache, canonical, derive_seed, digest
 from .config import SearchConfig
-from .observer import Notifier
+from .observer import Notifier, SearchObserver
 from .result import ConcretePlan, ConcreteStep, SearchResult, SkeletonReport
 from .reward import reward
 from .segments import split, unbound_placeholder
@@ -73,6 +73,7 @@ class Search:
         node = Node(self.nodes, kind, parent, entry, seg, state, state_digest, bindings, cost, depth)
         self.nodes += 1
         if parent is not None:
+            node.rank = len(parent.children)
             parent.children.append(node)
         if entry is not None and depth > entry.report.deepest:
             entry.report.deepest = depth
@@ -231,9 +232,10 @@ class Search:
         return list(best)
 
     def _path(self, node: Node) -> list[int]:
+        """Child ranks from the root: a node's stable address, whatever the creation order elsewhere."""
         path: list[int] = []
         while node.parent is not None:
-            path.append(node.parent.children.index(node) if node in node.parent.children else -1)
+            path.append(node.rank)
             node = node.parent
         return path[::-1]
 
@@ -462,5 +464,12 @@ class Search:
 
 
 def search(skeletons: Iterable[Skeleton], model: DomainModel, evaluator: StreamEvaluator, config: SearchConfig,
-           *, observer: object | None = None, cancel: threading.Event | None = None) -> SearchResult:
+           *, observer: SearchObserver | None = None, cancel: threading.Event | None = None) -> SearchResult:
+    """Bind ``skeletons`` (read lazily, cheapest first) to a concrete plan within ``config.budget_s``.
+
+    ``observer`` may implement any subset of :class:`SearchObserver`; ``cancel`` stops the search within
+    ``CANCEL_POLL_S`` (status ``cancelled``, best plan kept). The caller owns and closes ``evaluator``.
+    Deterministic for one playout in flight and a fixed seed (up to where the time budget cuts it: use
+    ``max_iterations`` for a time-independent run).
+    """
     return Search(skeletons, model, evaluator, config, observer, cancel).run()
