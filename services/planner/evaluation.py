@@ -43,6 +43,14 @@ class EvalResult:
     worker: str | None = None  # who evaluated it (for statistics)
 
 
+class EvaluatorUnavailable(RuntimeError):
+    """Raised through a future when no evaluation can happen at all (e.g. no live worker for too long).
+
+    Unlike a failed stream (an ``EvalResult`` with ``ok=False``), this ends the whole search: the message
+    says what is missing and how to fix it.
+    """
+
+
 class StreamEvaluator(Protocol):
     def submit(self, request: EvalRequest) -> Future[EvalResult]:
         """Start evaluating; the future resolves to an EvalResult (failures are results, not exceptions)."""

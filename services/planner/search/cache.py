@@ -52,9 +52,10 @@ class EvalCache:
     def request(self, stream: str, inputs: tuple[Any, ...], state: Any, state_digest: str, n: int, samples: int = 1) -> Future[EvalResult]:
         key = (stream, inputs_key(inputs), state_digest, n, samples)
         future = self._futures.get(key)
-        if future is not None:
+        if future is not None and not (future.done() and (future.cancelled() or future.exception() is not None)):
             self.hits += 1
             return future
+        # new, or lost to an infrastructure error (a worker died): evaluate again
         seed = derive_seed(self._seed, stream, canonical(inputs), state_digest, n, samples)
         request = EvalRequest(stream=stream, inputs=inputs, state=state, seed=seed, samples=samples)
         future = self._evaluator.submit(request)

@@ -19,7 +19,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, wait
 from typing import Any
 
 from ..domain_model import DomainModel
-from ..evaluation import EvalResult, StreamEvaluator
+from ..evaluation import EvalResult, EvaluatorUnavailable, StreamEvaluator
 from ..skeleton import ActionStep, Skeleton, StreamStep, is_optimistic
 from .cache import EvalCache, canonical, derive_seed, digest
 from .config import SearchConfig
@@ -36,6 +36,8 @@ Playout = Generator[Future[EvalResult], EvalResult, bool]  # yields futures; ret
 def _result_of(future: Future[EvalResult]) -> EvalResult:
     try:
         return future.result()
+    except EvaluatorUnavailable:
+        raise  # nothing can be evaluated any more: the search ends (see Search.run)
     except Exception as exc:  # an evaluator that breaks its contract still only fails this stream
         return EvalResult(ok=False, reason=f"evaluator error {type(exc).__name__}: {exc}")
 
@@ -44,6 +46,7 @@ class Search:
     def __init__(self, skeletons: Iterable[Skeleton], model: DomainModel, evaluator: StreamEvaluator,
                  config: SearchConfig, observer: object | None = None, cancel: threading.Event | None = None) -> None:
         config.validate()
+        self.unavailable: str | None = None  # why the evaluator stopped serving, if it did
         self.config = config
         self.model = model
         self.cache = EvalCache(evaluator, config.seed)
@@ -375,6 +378,15 @@ class Search:
         return "waiting"
 
     def run(self) -> SearchResult:
+        try:
+            return self._run()
+        except EvaluatorUnavailable as exc:
+            self.unavailable = str(exc)
+            for future in self.cache.pending():
+                future.cancel()
+            return self._result("evaluator unavailable")
+
+    def _run(self) -> SearchResult:
         waiting: dict[Future[EvalResult], list[Playout]] = {}
         active = 0  # playouts waiting on a future
         while True:
@@ -448,6 +460,8 @@ class Search:
         return result
 
     def _explain(self, why: str, reports: list[SkeletonReport]) -> str:
+        if why == "evaluator unavailable":
+            return f"stream evaluation stopped: {self.unavailable}"
         if not reports:
             return "no skeleton to search: the skeleton stage found no symbolic plan (check the goal and the PDDL)"
         limit = {"budget": f"within {self.config.budget_s:g} s", "iterations": f"in {self.iterations} playouts",
