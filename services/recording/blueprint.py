@@ -1,0 +1,32 @@
+"""The default layout of a job recording: 3D scene left, search tree right, metrics and logs below it."""
+
+from __future__ import annotations
+
+import rerun.blueprint as rrb
+
+from services.recording import paths
+
+
+def default_blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial3DView(name="Scene and plan", origin=paths.WORLD),
+                rrb.TextLogView(name="Plan", origin=paths.LOG_PLAN),
+                row_shares=[4, 1],
+            ),
+            rrb.Vertical(
+                rrb.GraphView(name="Search tree", origin=paths.TREE),
+                rrb.Tabs(
+                    rrb.TimeSeriesView(name="Metrics", origin=paths.METRICS),
+                    rrb.TextDocumentView(name="Skeletons", origin=paths.SKELETONS),
+                    rrb.BarChartView(name="Skeleton costs", origin=paths.SKELETON_COSTS),
+                ),
+                rrb.TextLogView(name="Log", origin=paths.LOG),
+                row_shares=[3, 2, 2],
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(timeline=paths.SEARCH_TIME),
+        collapse_panels=False,
+    )

@@ -1,0 +1,376 @@
+"""One job's Rerun recording, written while the job runs.
+
+:class:`JobRecording` is the only thing the coordinator needs: it is a search observer (pass it as
+``observer=`` to :func:`services.planner.search.search`) and has verbs for the world, the skeletons, the
+metrics, the failures and the plan. It knows the entity paths (:mod:`.paths`); its callers do not.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+import rerun as rr
+
+from services.recording import paths
+from services.recording.blueprint import default_blueprint
+from services.recording.tree import TreeMirror
+from services.recording.world import HOME, log_robot_meshes, log_world, robot_pose_columns
+
+log = logging.getLogger(__name__)
+
+F = TypeVar("F", bound=Callable[..., Any])
+FAILURE_LINES_PER_S = 20.0  # stream failures can come by the thousand: log a sample, count them all
+METRIC_INTERVAL_S = 0.1
+
+
+def _guarded(fn: F) -> F:
+    """Instrumentation never hurts the host: an exception is logged once per verb and swallowed."""
+
+    @functools.wraps(fn)
+    def wrapper(self: JobRecording, *args: Any, **kwargs: Any) -> Any:
+        if self._closed and fn.__name__ != "close":
+            return None
+        try:
+            with self._lock:
+                return fn(self, *args, **kwargs)
+        except Exception as exc:
+            if fn.__name__ not in self._warned:
+                self._warned.add(fn.__name__)
+                log.warning("recording %s: %s failed (%s: %s); the job goes on, further errors of this verb are silent",
+                            self.path, fn.__name__, type(exc).__name__, exc, exc_info=True)
+            self.errors += 1
+            return None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def _to_dict(obj: Any) -> dict[str, Any]:
+    if isinstance(obj, dict):
+        return obj
+    if hasattr(obj, "model_dump"):  # pydantic models (Scene, PlanFile)
+        return obj.model_dump(mode="json")
+    if hasattr(obj, "to_json"):
+        return obj.to_json()
+    raise TypeError(f"expected a dict or a pydantic model, got {type(obj).__name__}")
+
+
+class JobRecording:
+    """The Rerun recording of one planning job, streamed to ``path`` as the job runs.
+
+    Everything is written through a file sink while the job runs, so a job that fails, is cancelled or
+    is killed still leaves a readable ``.rrd`` (without its footer if the process died; ``close()``
+    writes it). Open it with ``rerun path.rrd``.
+
+    Example, the whole life of a job::
+
+        from services.recording import JobRecording
+
+        rec = JobRecording(Path("recordings/job42.rrd"), "job42")
+        rec.world(scene)                    # a domains.scene.Scene or its JSON dict
+        rec.skeletons(skeletons)            # list[Skeleton] from the skeleton stage
+        result = search(skeletons, model, evaluator, config, observer=rec)  # the tree grows live
+        rec.metric("busy_workers", 3)       # any scalar, on the search timelines
+        rec.plan(plan_file)                 # a domains.plan_file.PlanFile or its JSON dict
+        rec.close()
+
+    or as a context manager (``with JobRecording(path, job_id) as rec: ...``), which closes it.
+
+    Timelines: ``iteration`` (playouts finished) and ``search_time`` (seconds since the recording
+    opened) for the search, metrics and logs; ``plan`` (seconds) for the animated plan.
+
+    Misuse or a Rerun failure never reaches the caller: each verb catches its own exceptions, logs a
+    warning the first time, counts it in :attr:`errors`, and the job goes on. Verbs after
+    :meth:`close` do nothing. The verbs are thread-safe.
+
+    ``tree_interval_s`` is the shortest gap between two snapshots of the search tree (see
+    :class:`~services.recording.tree.TreeMirror`); ``max_graph_nodes`` caps the nodes a snapshot shows.
+    """
+
+    def __init__(self, path: Path | str, job_id: str, *, application_id: str = "etamp",
+                 tree_interval_s: float = 0.1, max_graph_nodes: int = 5000) -> None:
+        self.path = Path(path)
+        self.job_id = job_id
+        self.errors = 0
+        self._warned: set[str] = set()
+        self._lock = threading.RLock()
+        self._closed = False
+        self._t0 = time.monotonic()
+        self._iteration = 0
+        self.tree = TreeMirror(min_interval_s=tree_interval_s, max_nodes=max_graph_nodes)
+        self._scene: dict[str, Any] | None = None
+        self._last_metric_t = float("-inf")
+        self._last_stats: tuple[float, float, float] | None = None  # (t, iterations, evaluations)
+        self._failures: dict[str, int] = {}
+        self._failure_tokens = FAILURE_LINES_PER_S
+        self._failure_t = self._t0
+        self._failures_untold = 0
+        self.rec: rr.RecordingStream | None = None
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.rec = rr.RecordingStream(application_id, recording_id=job_id)
+            self.rec.save(str(self.path))
+            self.rec.send_blueprint(default_blueprint())
+        except Exception as exc:  # a recording that cannot open must not stop the job
+            log.warning("recording %s could not be opened (%s); the job runs without it", self.path, exc)
+            self._closed = True
+
+    # ------------------------------------------------------------------ plumbing
+
+    def __enter__(self) -> JobRecording:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _elapsed(self) -> float:
+        return time.monotonic() - self._t0
+
+    def _search_time(self) -> None:
+        """Put the next logs on the search timelines only (and not on ``plan``)."""
+        assert self.rec is not None
+        self.rec.reset_time()
+        self.rec.set_time(paths.ITERATION, sequence=self._iteration)
+        self.rec.set_time(paths.SEARCH_TIME, duration=self._elapsed())
+
+    def _text(self, entity: str, text: str, level: str = "INFO") -> None:
+        self._search_time()
+        self.rec.log(entity, rr.TextLog(text, level=level))  # type: ignore[union-attr]
+
+    def _flush_tree(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if not (force and self.tree._dirty) and not self.tree.due(now):
+            return
+        snap = self.tree.snapshot(now)
+        self._search_time()
+        self.rec.log(  # type: ignore[union-attr]
+            paths.TREE,
+            rr.GraphNodes(snap.node_ids, labels=snap.labels, colors=snap.colors, radii=snap.radii),
+            rr.GraphEdges(snap.edges, graph_type="directed"),
+        )
+        self.rec.log(paths.metric("search/tree_nodes"), rr.Scalars(float(snap.total_nodes)))  # type: ignore[union-attr]
+
+    # ------------------------------------------------------------------ world and skeletons
+
+    @_guarded
+    def world(self, scene: Any) -> None:
+        """Log the scene: surfaces, regions, bodies with their colours, the robot's meshes at its initial
+        configuration, the camera.
+
+        ``scene`` is a ``domains.scene.Scene`` or its JSON dict::
+
+            rec.world({"family": "transport", "bodies": [{"name": "body1", "size": [0.05, 0.05, 0.1],
+                       "pose": [0.5, 0.0, 0.05, 0.0], "color": [1, 0, 0, 1]}], "goal": [...], ...})
+
+        Geometry is static; the moving parts' poses (bodies, robot links) are logged at time 0 of every
+        timeline so that the plan's animation can move them later.
+        """
+        scene = _to_dict(scene)
+        self._scene = scene
+        log_world(self.rec, scene)
+        log_robot_meshes(self.rec, scene)
+        q0 = HOME[scene.get("robot", {}).get("kind", "panda")](scene)
+        self._log_robot_at_zero(scene, q0)
+
+    def _log_robot_at_zero(self, scene: dict[str, Any], q0: list[float]) -> None:
+        from services.recording.robot import Kinematics
+
+        robot = scene.get("robot", {}) or {}
+        with Kinematics(robot.get("kind", "panda"), tuple(robot.get("base", (0, 0, 0, 0)))) as kin:
+            names, pos, quat = kin.link_poses(q0)
+            plat = kin.platform_pose(np.asarray(q0)) if kin.mobile else None
+        zero = self._zero_indexes()
+        for i, name in enumerate(names):
+            self.rec.send_columns(paths.link(name), indexes=zero,  # type: ignore[union-attr]
+                                  columns=rr.Transform3D.columns(translation=pos[i : i + 1], quaternion=quat[i : i + 1]))
+        if plat is not None:
+            self.rec.send_columns(paths.link("platform"), indexes=zero,  # type: ignore[union-attr]
+                                  columns=rr.Transform3D.columns(translation=plat[0][None], quaternion=plat[1][None]))
+
+    def _zero_indexes(self) -> list[rr.TimeColumn]:
+        return [rr.TimeColumn(paths.PLAN, duration=[0.0]), rr.TimeColumn(paths.SEARCH_TIME, duration=[0.0]),
+                rr.TimeColumn(paths.ITERATION, sequence=[0])]
+
+    @_guarded
+    def skeletons(self, skeletons: Iterable[Any]) -> None:
+        """Log the skeletons the search will try (``services.planner.skeleton.Skeleton``), with their costs:
+        a Markdown table under ``search/skeletons`` and a bar chart of the costs::
+
+            rec.skeletons(top_k_skeletons)  # str(skeleton) gives each row's steps
+        """
+        skels = list(skeletons)
+        rows = ["| # | cost | actions | steps |", "|---:|---:|---:|---|"]
+        for i, s in enumerate(skels):
+            idx = getattr(s, "index", i)
+            actions = ", ".join(str(a) for a in getattr(s, "actions", ()))
+            rows.append(f"| {idx} | {float(getattr(s, 'cost', math.nan)):g} | {len(getattr(s, 'actions', ()))} | {actions} |")
+        self._search_time()
+        self.rec.log(paths.SKELETONS, rr.TextDocument("\n".join(rows), media_type="text/markdown"))  # type: ignore[union-attr]
+        if skels:
+            self.rec.log(paths.SKELETON_COSTS, rr.BarChart([float(getattr(s, "cost", math.nan)) for s in skels]))  # type: ignore[union-attr]
+        self._text(paths.LOG_SEARCH, f"{len(skels)} skeletons from the skeleton stage")
+
+    # ------------------------------------------------------------------ the search observer
+
+    @_guarded
+    def on_node_added(self, node_id: int, parent_id: int | None, kind: str, label: str) -> None:
+        """A tree node appeared (``kind``: root | decision | transition | success | failure)."""
+        self.tree.add(node_id, parent_id, kind, label)
+        self._flush_tree()
+
+    @_guarded
+    def on_visit(self, node_id: int, visits: int, value: float) -> None:
+        self.tree.update(node_id, visits, value)
+
+    @_guarded
+    def on_backup(self, node_id: int, visits: int, value: float) -> None:
+        self.tree.update(node_id, visits, value)
+
+    @_guarded
+    def on_iteration(self, iteration: int, stats: dict[str, Any]) -> None:
+        """A playout finished: advance the ``iteration`` timeline, log the search's numbers (throttled)."""
+        self._iteration = int(iteration)
+        self._flush_tree()
+        now = time.monotonic()
+        if now - self._last_metric_t < METRIC_INTERVAL_S:
+            return
+        self._last_metric_t = now
+        self._search_time()
+        for key, value in stats.items():
+            if isinstance(value, bool) or not isinstance(value, int | float) or key == "tree_nodes":
+                continue
+            self.rec.log(paths.metric(f"search/{key}"), rr.Scalars(float(value)))  # type: ignore[union-attr]
+        evaluations = float(stats.get("evaluations", 0) or 0)
+        if self._last_stats is not None and now > self._last_stats[0]:
+            t, it, ev = self._last_stats
+            self.rec.log(paths.metric("search/iterations_per_s"), rr.Scalars((self._iteration - it) / (now - t)))  # type: ignore[union-attr]
+            self.rec.log(paths.metric("search/evaluations_per_s"), rr.Scalars((evaluations - ev) / (now - t)))  # type: ignore[union-attr]
+        self._last_stats = (now, float(self._iteration), evaluations)
+        root = self.tree.nodes.get(0)
+        if root is not None:
+            self.rec.log(paths.metric("search/root_value"), rr.Scalars(float(root.value)))  # type: ignore[union-attr]
+
+    @_guarded
+    def on_skeleton_added(self, index: int, skeleton: Any) -> None:
+        """Progressive widening admitted a skeleton at the root."""
+        cost = getattr(skeleton, "cost", math.nan)
+        self._text(paths.LOG_SEARCH, f"skeleton {index} admitted (cost {float(cost):g}): {skeleton}")
+        self._search_time()
+        self.rec.log(paths.metric("search/skeletons_admitted"), rr.Scalars(float(index + 1)))  # type: ignore[union-attr]
+
+    @_guarded
+    def on_failure(self, stream: str, reason: str) -> None:
+        """A stream evaluation failed. Every failure is counted (``metrics/failures/<stream>``); the log
+        gets at most ``FAILURE_LINES_PER_S`` lines a second, then a line saying how many it left out."""
+        self._failures[stream] = self._failures.get(stream, 0) + 1
+        now = time.monotonic()
+        self._failure_tokens = min(FAILURE_LINES_PER_S, self._failure_tokens + (now - self._failure_t) * FAILURE_LINES_PER_S)
+        self._failure_t = now
+        if self._failure_tokens < 1.0:
+            self._failures_untold += 1
+            return
+        self._failure_tokens -= 1.0
+        if self._failures_untold:
+            self._text(paths.LOG_FAILURES, f"({self._failures_untold} more failures not shown)", "DEBUG")
+            self._failures_untold = 0
+        self._text(paths.LOG_FAILURES, f"{stream}: {reason}", "WARN")
+        self.rec.log(paths.metric(f"failures/{stream}"), rr.Scalars(float(self._failures[stream])))  # type: ignore[union-attr]
+
+    @_guarded
+    def on_improved(self, cost: float, plan: Any) -> None:
+        """A cheaper concrete plan was found."""
+        self._text(paths.LOG_SEARCH, f"plan found, cost {float(cost):.3f}")
+        self.rec.log(paths.metric("search/best_cost"), rr.Scalars(float(cost)))  # type: ignore[union-attr]
+
+    # ------------------------------------------------------------------ the coordinator's verbs
+
+    @_guarded
+    def metric(self, name: str, value: float) -> None:
+        """Log one scalar under ``metrics/<name>`` on the search timelines::
+
+            rec.metric("busy_workers", 3)
+            rec.metric("search/best_reward", 1.07)
+        """
+        self._search_time()
+        self.rec.log(paths.metric(name), rr.Scalars(float(value)))  # type: ignore[union-attr]
+
+    @_guarded
+    def failure(self, stage: str, reason: str) -> None:
+        """A job-level failure (``stage``: skeletons, search, plan, ...) for the log, as an error::
+
+            rec.failure("skeletons", "the symbolic problem is unsolvable")
+        """
+        self._text(paths.LOG_JOB, f"{stage}: {reason}", "ERROR")
+
+    @_guarded
+    def event(self, text: str, level: str = "INFO") -> None:
+        """A line in the job's log (``level``: TRACE, DEBUG, INFO, WARN, ERROR, CRITICAL)::
+
+            rec.event("job started with 4 workers")
+        """
+        self._text(paths.LOG_JOB, text, level)
+
+    @_guarded
+    def plan(self, plan_file: Any, *, speed: float = 1.0) -> None:
+        """Animate a plan file (``domains.plan_file.PlanFile`` or its JSON dict) on the ``plan`` timeline:
+        every link of the robot along every trajectory (forward kinematics, one transform per link per
+        frame), the held body following the hand, and each action's name as it starts (``log/plan``).
+
+        ``speed`` is in radians (base: metres) per second. Calls :meth:`world` first if the scene was not
+        logged yet (the plan file carries the scene)::
+
+            rec.plan(PlanFile.load("plan.json"))
+        """
+        from services.recording.plan import animate
+        from services.recording.robot import Kinematics
+
+        plan = _to_dict(plan_file)
+        scene = plan.get("scene") or self._scene
+        if scene is None:
+            raise ValueError("the plan file has no scene and world() was not called")
+        if self._scene is None:
+            self.world.__wrapped__(self, scene)  # type: ignore[attr-defined]
+        robot = scene.get("robot", {}) or {}
+        q0 = HOME[robot.get("kind", "panda")](scene)
+        with Kinematics(robot.get("kind", "panda"), tuple(robot.get("base", (0, 0, 0, 0)))) as kin:
+            anim = animate({**plan, "scene": scene}, kin, q0, speed=speed)
+            robot_pose_columns(self.rec, kin, anim)
+        for name, track in anim.bodies.items():
+            self.rec.send_columns(paths.body(name), indexes=[rr.TimeColumn(paths.PLAN, duration=track.times)],  # type: ignore[union-attr]
+                                  columns=rr.Transform3D.columns(translation=np.asarray(track.positions),
+                                                                 quaternion=np.asarray(track.quats)))
+        if anim.actions:
+            starts = [t for t, _ in anim.actions]
+            self.rec.send_columns(paths.LOG_PLAN, indexes=[rr.TimeColumn(paths.PLAN, duration=starts)],  # type: ignore[union-attr]
+                                  columns=rr.TextLog.columns(text=[s for _, s in anim.actions], level=["INFO"] * len(starts)))
+        status = plan.get("status", "succeeded")
+        self._text(paths.LOG_JOB, f"plan {status}: {len(anim.actions)} actions, {anim.duration:.1f} s of motion, "
+                                  f"cost {float(plan.get('cost', 0.0)):.3f}")
+
+    @_guarded
+    def close(self) -> None:
+        """Write the last tree snapshot and the file's footer. Safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        if self.rec is None:
+            return
+        try:
+            if len(self.tree):
+                self._flush_tree(force=True)
+            if self._failures_untold:
+                self._text(paths.LOG_FAILURES, f"({self._failures_untold} more failures not shown)", "DEBUG")
+        finally:
+            self.rec.flush()
+            self.rec.disconnect()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed

@@ -1,0 +1,82 @@
+"""Reading a job recording back (tests, benchmarks, the API's checks): rows per entity and component.
+
+Works on complete files and on files whose writer died before the footer (chunks are streamed).
+
+>>> content = read_recording("recordings/job42.rrd")        # doctest: +SKIP
+>>> content.latest("search/tree", "GraphNodes:node_ids")      # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+from rerun.chunk import RrdReader
+
+CONTROL_COLUMNS = ("rerun.controls.RowId",)
+
+
+@dataclass
+class Row:
+    times: dict[str, Any]  # timeline -> value (durations as numpy timedelta/ints, sequences as ints)
+    components: dict[str, Any]  # "Archetype:field" -> python value (list per instance)
+    static: bool
+
+
+@dataclass
+class RecordingContent:
+    application_id: str
+    recording_id: str
+    rows: dict[str, list[Row]] = field(default_factory=dict)  # entity path (no leading /) -> rows
+
+    @property
+    def entities(self) -> set[str]:
+        return set(self.rows)
+
+    def column(self, entity: str, component: str, timeline: str | None = None) -> list[tuple[Any, Any]]:
+        """(time on ``timeline`` or None, value) for every row of ``entity`` holding ``component``,
+        sorted by time (static rows first)."""
+        out = [(r.times.get(timeline) if timeline else None, r.components[component])
+               for r in self.rows.get(entity, []) if component in r.components and r.components[component] is not None
+               and (timeline is None or timeline in r.times or r.static)]
+        return sorted(out, key=lambda tv: (tv[0] is not None, tv[0] if tv[0] is not None else 0))
+
+    def latest(self, entity: str, component: str, timeline: str | None = None) -> Any:
+        col = self.column(entity, component, timeline)
+        return col[-1][1] if col else None
+
+
+def _seconds(value: Any) -> Any:
+    return value
+
+
+def _pylist(col: pa.Array) -> list[Any]:
+    """Python values; durations and timestamps become seconds (float), as the SDK's ``duration=``."""
+    if pa.types.is_duration(col.type) or pa.types.is_timestamp(col.type):
+        scale = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}[col.type.unit]
+        return [None if v is None else v * scale for v in col.cast(pa.int64()).to_pylist()]
+    return col.to_pylist()
+
+
+def read_recording(path: Path | str) -> RecordingContent:
+    """All rows of the first recording store in ``path`` (a ``.rrd``)."""
+    reader = RrdReader(path)
+    recs = reader.recordings()
+    if not recs:
+        raise ValueError(f"{path} holds no recording")
+    content = RecordingContent(recs[0].application_id, recs[0].recording_id)
+    rows: dict[str, list[Row]] = defaultdict(list)
+    for chunk in reader.stream(store=recs[0]):
+        batch = chunk.to_record_batch()
+        timelines = set(chunk.timeline_names)
+        data = {name: _pylist(batch.column(name)) for name in batch.schema.names}
+        entity = chunk.entity_path.lstrip("/")
+        for i in range(batch.num_rows):
+            times = {t: _seconds(data[t][i]) for t in timelines if t in data}
+            comps = {k: v[i] for k, v in data.items() if k not in timelines and k not in CONTROL_COLUMNS}
+            rows[entity].append(Row(times, comps, chunk.is_static))
+    content.rows = dict(rows)
+    return content

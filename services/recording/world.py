@@ -1,0 +1,115 @@
+"""Logging the scene and the robot: static geometry once, moving poses as columns.
+
+Every moving thing (a body, a robot link) is an entity whose ``Transform3D`` is its world pose, with
+its geometry in a child entity (static). Surfaces and regions are static boxes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import rerun as rr
+
+from services.recording import paths
+from services.recording.meshes import load_mesh
+from services.recording.robot import PLATFORM, link_visuals, panda_urdf, yaw_quat
+
+if TYPE_CHECKING:
+    from services.recording.plan import PlanAnimation
+    from services.recording.robot import Kinematics
+
+# the robot's configuration before the plan: the workers' HOME (fixed Panda) and TUCK (mobile Panda),
+# the same numbers as worker/robots.py
+PANDA_HOME = (0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.785)
+PANDA_TUCK = (0.0, -1.2, 0.0, -2.9, 0.0, 1.8, 0.785)
+
+
+def _mobile_q0(scene: dict[str, Any]) -> list[float]:
+    b = (scene.get("robot") or {}).get("base", (0, 0, 0, 0))
+    return [float(b[0]), float(b[1]), float(b[3]), *PANDA_TUCK]
+
+
+HOME: dict[str, Callable[[dict[str, Any]], list[float]]] = {
+    "panda": lambda scene: list(PANDA_HOME),
+    "mobile_panda": _mobile_q0,
+}
+
+
+def rgb(color: Any) -> list[int]:
+    """[r, g, b, a] in 0..1 (the scene's convention) -> 0..255 ints."""
+    c = list(color) if color is not None else [0.6, 0.6, 0.6, 1.0]
+    c = (c + [1.0] * 4)[:4]
+    return [round(max(0.0, min(1.0, float(v))) * 255) for v in c]
+
+
+def _pose(pose: Any) -> tuple[list[float], list[float]]:
+    x, y, z, yaw = (float(v) for v in pose)
+    return [x, y, z], yaw_quat(yaw).tolist()
+
+
+def log_world(rec: rr.RecordingStream, scene: dict[str, Any]) -> None:
+    rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    surfaces = {s["name"]: s for s in scene.get("surfaces", [])}
+    for s in surfaces.values():
+        center, quat = _pose(s["pose"])
+        rec.log(f"{paths.SURFACES}/{s['name']}", rr.Boxes3D(
+            half_sizes=[[v / 2 for v in s["size"]]], centers=[center], quaternions=[quat],
+            colors=[rgb(s.get("color"))], fill_mode="solid", labels=[s["name"]], show_labels=False), static=True)
+    for r in scene.get("regions", []):
+        surf = surfaces.get(r.get("surface"))
+        top = surf["pose"][2] + surf["size"][2] / 2 if surf else 0.0
+        color = rgb(r.get("color"))
+        color[3] = min(color[3], 140)  # translucent: the surface shows through
+        rec.log(f"{paths.REGIONS}/{r['name']}", rr.Boxes3D(
+            half_sizes=[[r["size"][0] / 2, r["size"][1] / 2, 0.002]], centers=[[r["center"][0], r["center"][1], top + 0.002]],
+            colors=[color], fill_mode="solid", labels=[r["name"]]), static=True)
+    zero = [rr.TimeColumn(paths.PLAN, duration=[0.0]), rr.TimeColumn(paths.SEARCH_TIME, duration=[0.0]),
+            rr.TimeColumn(paths.ITERATION, sequence=[0])]
+    for b in scene.get("bodies", []):
+        center, quat = _pose(b["pose"])
+        rec.send_columns(paths.body(b["name"]), indexes=zero,
+                         columns=rr.Transform3D.columns(translation=[center], quaternion=[quat]))
+        size = [float(v) for v in b["size"]]
+        geometry = f"{paths.body(b['name'])}/geometry"
+        if b.get("shape", "box") == "cylinder":
+            rec.log(geometry, rr.Cylinders3D(lengths=[size[2]], radii=[size[0] / 2], colors=[rgb(b.get("color"))],
+                                             fill_mode="solid", labels=[b["name"]]), static=True)
+        else:
+            rec.log(geometry, rr.Boxes3D(half_sizes=[[v / 2 for v in size]], colors=[rgb(b.get("color"))],
+                                         fill_mode="solid", labels=[b["name"]]), static=True)
+    cam = scene.get("camera")
+    if cam:
+        rec.log(paths.CAMERA, rr.Points3D([cam["position"]], radii=[0.02], colors=[[40, 40, 40]], labels=[cam.get("name", "camera")]),
+                static=True)
+        rec.log(f"{paths.CAMERA}/view", rr.Arrows3D(origins=[cam["position"]],
+                vectors=[np.subtract(cam["target"], cam["position"]) * 0.3]), static=True)
+
+
+def log_robot_meshes(rec: rr.RecordingStream, scene: dict[str, Any]) -> None:
+    """The Panda's visual meshes under each link entity (static), and the mobile platform's box."""
+    robot = scene.get("robot") or {}
+    for link_name, visuals in link_visuals(panda_urdf()).items():
+        for i, v in enumerate(visuals):
+            mesh = load_mesh(v.mesh)
+            entity = f"{paths.link(link_name)}/visual_{i}"
+            rec.log(entity, rr.Transform3D(translation=v.xyz, quaternion=v.quat, scale=v.scale), static=True)
+            rec.log(entity, rr.Mesh3D(vertex_positions=mesh.positions, triangle_indices=mesh.triangles,
+                                      vertex_normals=mesh.normals, vertex_colors=mesh.colors), static=True)
+    if robot.get("kind") == "mobile_panda":
+        rec.log(f"{paths.link('platform')}/geometry", rr.Boxes3D(half_sizes=[[v / 2 for v in PLATFORM]], colors=[[90, 90, 100]],
+                                                               fill_mode="solid"), static=True)
+
+
+def robot_pose_columns(rec: rr.RecordingStream, kin: Kinematics, anim: PlanAnimation) -> None:
+    """One ``Transform3D`` per link per frame, sent as one column batch per link (cheap to log)."""
+    index = [rr.TimeColumn(paths.PLAN, duration=anim.times)]
+    for i, name in enumerate(anim.link_names):
+        rec.send_columns(paths.link(name), indexes=index,
+                         columns=rr.Transform3D.columns(translation=anim.link_positions[:, i], quaternion=anim.link_quats[:, i]))
+    if kin.mobile:
+        poses = [kin.platform_pose(q) for q in anim.confs]
+        rec.send_columns(paths.link("platform"), indexes=index,
+                         columns=rr.Transform3D.columns(translation=np.stack([p for p, _ in poses]),
+                                                        quaternion=np.stack([q for _, q in poses])))
