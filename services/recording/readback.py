@@ -8,6 +8,7 @@ Works on complete files and on files whose writer died before the footer (chunks
 
 from __future__ import annotations
 
+import warnings
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +32,7 @@ class RecordingContent:
     application_id: str
     recording_id: str
     rows: dict[str, list[Row]] = field(default_factory=dict)  # entity path (no leading /) -> rows
+    complete: bool = True  # False: the writer died before the footer (the rows it wrote are still here)
 
     @property
     def entities(self) -> set[str]:
@@ -63,11 +65,14 @@ def _pylist(col: pa.Array) -> list[Any]:
 
 def read_recording(path: Path | str) -> RecordingContent:
     """All rows of the first recording store in ``path`` (a ``.rrd``)."""
-    reader = RrdReader(path)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        reader = RrdReader(path)
+    complete = not any("no footer" in str(w.message) for w in caught)
     recs = reader.recordings()
     if not recs:
         raise ValueError(f"{path} holds no recording")
-    content = RecordingContent(recs[0].application_id, recs[0].recording_id)
+    content = RecordingContent(recs[0].application_id, recs[0].recording_id, complete=complete)
     rows: dict[str, list[Row]] = defaultdict(list)
     for chunk in reader.stream(store=recs[0]):
         batch = chunk.to_record_batch()

@@ -1,0 +1,157 @@
+"""The search as recorded: the tree graph, the metrics and the logs, read back with the rerun-sdk."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import pytest
+import rerun as rr
+
+from services.planner.search import Search, SearchConfig
+from services.recording import JobRecording, read_recording
+from tests.planner.search.helpers import toy
+from tests.planner.search.toy_skeletons import two_body_skeletons
+
+from .fixtures import scene
+
+
+def _binary_tree(rec: JobRecording, n: int) -> None:
+    for i in range(n):
+        rec.on_node_added(i, None if i == 0 else (i - 1) // 2, "root" if i == 0 else "decision", f"sample-pose {i}")
+        rec.on_visit(i, 1, 0.1)
+        rec.on_backup(0, i + 1, 0.5)
+        rec.on_iteration(i + 1, {"iterations": i + 1, "tree_nodes": i + 1, "evaluations": 2 * i, "stopped_by": "x"})
+
+
+def test_tree_graph_has_every_node_the_observer_was_told(tmp_path):
+    path = tmp_path / "tree.rrd"
+    rec = JobRecording(path, "job-tree", tree_interval_s=0.0)
+    _binary_tree(rec, 300)
+    rec.on_visit(7, 12, 0.75)  # a late update: the final snapshot carries it
+    rec.close()
+    content = read_recording(path)
+    snapshots = content.column("search/tree", "GraphNodes:node_ids", "iteration")
+    assert len(snapshots) >= 3, "the graph must grow in steps as the search runs, not only at the end"
+    sizes = [len(v) for _, v in snapshots]
+    assert sizes == sorted(sizes) and sizes[-1] == 300
+    assert set(snapshots[-1][1]) == {str(i) for i in range(300)}
+    edges = content.latest("search/tree", "GraphEdges:edges")
+    assert len(edges) == 299 and {"first": "3", "second": "7"} in edges
+    assert content.latest("search/tree", "GraphEdges:graph_type") == [rr.components.GraphType.Directed.value]
+    labels = dict(zip(snapshots[-1][1], content.latest("search/tree", "GraphNodes:labels"), strict=True))
+    assert labels["7"] == "sample-pose 7\nN=12 V=0.75"
+    assert content.latest("metrics/search/tree_nodes", "Scalars:scalars") == [300.0]
+    assert content.latest("metrics/search/root_value", "Scalars:scalars") == [0.5]
+    assert "metrics/search/stopped_by" not in content.entities  # non-numeric stats are not scalars
+
+
+def test_tree_snapshots_are_throttled(tmp_path):
+    path = tmp_path / "throttled.rrd"
+    rec = JobRecording(path, "job-throttle")  # default: at most one snapshot per 100 ms
+    _binary_tree(rec, 2000)
+    rec.close()
+    content = read_recording(path)
+    snapshots = content.column("search/tree", "GraphNodes:node_ids", "iteration")
+    assert 1 <= len(snapshots) < 50 and len(snapshots[-1][1]) == 2000
+
+
+def test_real_toy_search_tree_size_matches_the_search(tmp_path):
+    path = tmp_path / "toy.rrd"
+    rec = JobRecording(path, "job-toy", tree_interval_s=0.01)
+    _world, model, ev = toy(2)
+    with ev:
+        s = Search(two_body_skeletons(), model, ev, SearchConfig(budget_s=10, seed=3), rec)
+        result = s.run()
+    rec.skeletons(two_body_skeletons())
+    rec.close()
+    assert result.status == "succeeded" and rec.errors == 0
+    content = read_recording(path)
+    nodes = content.latest("search/tree", "GraphNodes:node_ids")
+    assert len(nodes) == result.stats["tree_nodes"] == s.nodes
+    assert len(content.latest("search/tree", "GraphEdges:edges")) == s.nodes - 1
+    assert content.latest("metrics/search/best_cost", "Scalars:scalars") == [pytest.approx(result.cost)]
+    admitted = [v[0] for _, v in content.column("log/search", "TextLog:text", "iteration") if "admitted" in v[0]]
+    assert len(admitted) == len(s.root.children) >= 2  # the blocked task needs more than the best skeleton
+    failures = content.column("log/failures", "TextLog:text", "iteration")
+    assert any("blocked by body2" in v[0] for _, v in failures)
+    iters = [t for t, _ in content.column("search/tree", "GraphNodes:node_ids", "iteration")]
+    assert iters == sorted(iters) and iters[-1] <= result.stats["iterations"]
+    doc = content.latest("search/skeletons", "TextDocument:text")[0]
+    assert doc.count("\n| ") == len(two_body_skeletons()) and "pick(body1" in doc
+    assert content.latest("search/skeleton_costs", "BarChart:values") is not None
+
+
+def test_failures_are_logged_but_rate_limited_and_all_counted(tmp_path):
+    path = tmp_path / "fail.rrd"
+    rec = JobRecording(path, "job-fail")
+    for i in range(500):
+        rec.on_failure("inverse-kinematics", f"no solution {i}")
+    rec.failure("search", "budget exhausted")
+    rec.close()
+    content = read_recording(path)
+    lines = [v[0] for _, v in content.column("log/failures", "TextLog:text")]
+    shown = [x for x in lines if x.startswith("inverse-kinematics")]
+    assert 1 <= len(shown) <= 40
+    assert any(x.startswith(f"({500 - len(shown)} more failures") for x in lines)
+    assert content.latest("log/job", "TextLog:text") == ["search: budget exhausted"]
+    assert content.latest("log/job", "TextLog:level") == ["ERROR"]
+
+
+def test_a_recording_closed_mid_way_is_readable(tmp_path):
+    """A job cancelled during the search: no plan, but the world and the tree so far are there."""
+    path = tmp_path / "cancelled.rrd"
+    rec = JobRecording(path, "job-cancelled", tree_interval_s=0.0)
+    rec.world(scene())
+    _binary_tree(rec, 40)
+    rec.failure("job", "cancelled by the user")
+    rec.close()
+    rec.on_node_added(99, 0, "decision", "after close")  # verbs after close are no-ops
+    content = read_recording(path)
+    assert len(content.latest("search/tree", "GraphNodes:node_ids")) == 40 and content.complete
+    assert "world/robot/panda_hand/visual_0" in content.entities and "log/plan" not in content.entities
+
+
+def test_a_killed_job_leaves_what_it_wrote_while_running(tmp_path):
+    """The file is written as the job runs: SIGKILL after the logging leaves a readable, footer-less file."""
+    path = tmp_path / "killed.rrd"
+    script = textwrap.dedent(f"""
+        import sys, time
+        sys.path.insert(0, {os.getcwd()!r})
+        from services.recording import JobRecording
+        from tests.recording.fixtures import scene
+        rec = JobRecording({str(path)!r}, "job-killed", tree_interval_s=0.0)
+        rec.world(scene())
+        for i in range(25):
+            rec.on_node_added(i, None if i == 0 else i - 1, "decision", f"n{{i}}")
+            rec.on_iteration(i, {{"iterations": i}})
+        time.sleep(1.0)  # the SDK's batcher flushes on its own (every 200 ms by default)
+        print("ready", flush=True)
+        time.sleep(60)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True,
+                            env={**os.environ, "RERUN_TELEMETRY": "false"})
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    content = read_recording(path)
+    assert content.recording_id == "job-killed" and not content.complete
+    # the last snapshot before the kill (throttling may hold back the newest few nodes)
+    nodes = content.latest("search/tree", "GraphNodes:node_ids")
+    assert 20 <= len(nodes) <= 25 and nodes == [str(i) for i in range(len(nodes))]
+    assert "world/bodies/body1/geometry" in content.entities
+
+
+def test_a_recording_that_cannot_be_opened_does_not_stop_the_job(tmp_path, caplog):
+    blocker = tmp_path / "not-a-dir"
+    blocker.write_text("")
+    rec = JobRecording(blocker / "job.rrd", "job-nowhere")
+    _binary_tree(rec, 5)
+    rec.metric("x", 1.0)
+    rec.close()
+    assert rec.closed and any("could not be opened" in r.getMessage() for r in caplog.records)
