@@ -29,6 +29,7 @@ log = logging.getLogger(__name__)
 F = TypeVar("F", bound=Callable[..., Any])
 FAILURE_LINES_PER_S = 20.0  # stream failures can come by the thousand: log a sample, count them all
 METRIC_INTERVAL_S = 0.1
+SNAPSHOT_DUTY = 20.0  # tree snapshots take at most about 1/20 of the search's wall time
 
 
 def _guarded(fn: F) -> F:
@@ -91,11 +92,14 @@ class JobRecording:
     :meth:`close` do nothing. The verbs are thread-safe.
 
     ``tree_interval_s`` is the shortest gap between two snapshots of the search tree (see
-    :class:`~services.recording.tree.TreeMirror`); ``max_graph_nodes`` caps the nodes a snapshot shows.
+    :class:`~services.recording.tree.TreeMirror`); the gap also grows to ``snapshot_duty`` times the
+    last snapshot's own cost (0 turns that off), so that snapshots of a big tree stay under about 5% of
+    the search's time; ``max_graph_nodes`` caps the nodes a snapshot shows.
     """
 
     def __init__(self, path: Path | str, job_id: str, *, application_id: str = "etamp",
-                 tree_interval_s: float = 0.1, max_graph_nodes: int = 5000) -> None:
+                 tree_interval_s: float = 0.1, max_graph_nodes: int = 5000,
+                 snapshot_duty: float = SNAPSHOT_DUTY) -> None:
         self.path = Path(path)
         self.job_id = job_id
         self.errors = 0
@@ -104,6 +108,8 @@ class JobRecording:
         self._closed = False
         self._t0 = time.monotonic()
         self._iteration = 0
+        self._tree_interval_s = tree_interval_s
+        self._snapshot_duty = snapshot_duty
         self.tree = TreeMirror(min_interval_s=tree_interval_s, max_nodes=max_graph_nodes)
         self._scene: dict[str, Any] | None = None
         self._last_metric_t = float("-inf")
@@ -146,16 +152,23 @@ class JobRecording:
 
     def _flush_tree(self, force: bool = False) -> None:
         now = time.monotonic()
-        if not (force and self.tree._dirty) and not self.tree.due(now):
+        if not (force and self.tree.dirty) and not self.tree.due(now):
             return
         snap = self.tree.snapshot(now)
         self._search_time()
+        # nodes as column arrays and edges as an (n, 2) string array take the SDK's vectorised paths
+        # (a list of edge pairs costs about 30 us per edge)
         self.rec.log(  # type: ignore[union-attr]
             paths.TREE,
-            rr.GraphNodes(snap.node_ids, labels=snap.labels, colors=snap.colors, radii=snap.radii),
-            rr.GraphEdges(snap.edges, graph_type="directed"),
+            rr.GraphNodes(snap.node_ids, labels=snap.labels, colors=np.asarray(snap.colors, np.uint8).reshape(-1, 3),
+                          radii=np.asarray(snap.radii, np.float32)),
+            rr.GraphEdges(np.asarray(snap.edges, dtype=str).reshape(-1, 2), graph_type="directed"),
         )
         self.rec.log(paths.metric("search/tree_nodes"), rr.Scalars(float(snap.total_nodes)))  # type: ignore[union-attr]
+        # adaptive throttle: a big tree's snapshot costs milliseconds; keep snapshots under 1/snapshot_duty
+        # of the search's time by spacing them at least snapshot_duty times their own cost apart
+        cost = time.monotonic() - now
+        self.tree.min_interval_s = max(self._tree_interval_s, self._snapshot_duty * cost)
 
     # ------------------------------------------------------------------ world and skeletons
 
@@ -225,12 +238,21 @@ class JobRecording:
         self.tree.add(node_id, parent_id, kind, label)
         self._flush_tree()
 
-    @_guarded
+    # visits and backups come several times per playout: they only touch the mirror (no lock, no Rerun
+    # call; the search calls its observer from one thread) and are logged with the next snapshot
     def on_visit(self, node_id: int, visits: int, value: float) -> None:
-        self.tree.update(node_id, visits, value)
+        node = self.tree.nodes.get(node_id)
+        if node is not None:
+            node.visits, node.value = visits, value
+            self.tree.changed.add(node_id)
+            self.tree.dirty = True
+        elif not self._closed:
+            self._update_unknown(node_id, visits, value)
+
+    on_backup = on_visit
 
     @_guarded
-    def on_backup(self, node_id: int, visits: int, value: float) -> None:
+    def _update_unknown(self, node_id: int, visits: int, value: float) -> None:
         self.tree.update(node_id, visits, value)
 
     @_guarded

@@ -45,35 +45,58 @@ class Snapshot:
 @dataclass
 class TreeMirror:
     """Nodes by id, in creation order; ``max_nodes`` caps what a snapshot shows (the viewer's layout
-    slows down beyond a few thousand nodes); the count of all nodes is kept regardless."""
+    slows down beyond a few thousand nodes); the count of all nodes is kept regardless.
+
+    A snapshot formats only the nodes added or changed since the previous one (a playout touches one
+    path of the tree), so its cost is a list copy plus those nodes.
+    """
+
+    @staticmethod
+    def _label(n: NodeInfo) -> str:
+        return f"{n.label}\nN={n.visits} V={n.value:.2f}"
+
+    @staticmethod
+    def _radius(n: NodeInfo) -> float:
+        return 4.0 + min(n.visits, 400) ** 0.5  # busier nodes are drawn bigger
 
     min_interval_s: float = 0.1
     max_interval_s: float = 2.0
-    growth: float = 0.1
+    growth: float = 0.25
     max_nodes: int = 5000
     nodes: dict[int, NodeInfo] = field(default_factory=dict)
-    _dirty: bool = False
+    dirty: bool = False
     _last_flush_t: float = float("-inf")
     _last_flush_n: int = 0
+    _order: dict[int, int] = field(default_factory=dict)  # node id -> position in the snapshot lists
+    _ids: list[str] = field(default_factory=list)
+    _labels: list[str] = field(default_factory=list)
+    _colors: list[tuple[int, int, int]] = field(default_factory=list)
+    _radii: list[float] = field(default_factory=list)
+    _edges: list[tuple[str, str]] = field(default_factory=list)
+    _new: list[int] = field(default_factory=list)  # added since the last snapshot
+    changed: set[int] = field(default_factory=set)  # visits or value changed since the last snapshot
 
     def add(self, node_id: int, parent_id: int | None, kind: str, label: str) -> None:
         self.nodes[node_id] = NodeInfo(parent_id, kind, label)
-        self._dirty = True
+        self._new.append(node_id)
+        self.dirty = True
 
     def update(self, node_id: int, visits: int, value: float) -> None:
         node = self.nodes.get(node_id)
         if node is None:  # an event for a node we never saw: keep it visible rather than drop it
-            node = self.nodes[node_id] = NodeInfo(None, "unknown", str(node_id))
+            self.add(node_id, None, "unknown", str(node_id))
+            node = self.nodes[node_id]
         node.visits = visits
         node.value = value
-        self._dirty = True
+        self.changed.add(node_id)
+        self.dirty = True
 
     def __len__(self) -> int:
         return len(self.nodes)
 
     def due(self, now: float) -> bool:
         """Whether a snapshot should be logged at time ``now`` (seconds, monotonic)."""
-        if not self._dirty:
+        if not self.dirty:
             return False
         since = now - self._last_flush_t
         if since < self.min_interval_s:
@@ -83,18 +106,27 @@ class TreeMirror:
 
     def snapshot(self, now: float) -> Snapshot:
         """The graph to log now; marks the mirror clean."""
-        self._dirty = False
+        self.dirty = False
         self._last_flush_t = now
         self._last_flush_n = len(self.nodes)
-        shown = list(self.nodes.items())[: self.max_nodes]
-        shown_ids = {i for i, _ in shown}
-        ids, labels, colors, radii, edges = [], [], [], [], []
-        for i, n in shown:
-            sid = str(i)
-            ids.append(sid)
-            labels.append(f"{n.label}\nN={n.visits} V={n.value:.2f}")
-            colors.append(KIND_COLORS.get(n.kind, OTHER_COLOR))
-            radii.append(4.0 + min(n.visits, 400) ** 0.5)  # busier nodes are drawn bigger
-            if n.parent is not None and n.parent in shown_ids:
-                edges.append((str(n.parent), sid))
-        return Snapshot(ids, labels, colors, radii, edges, len(self.nodes))
+        for i in self._new:
+            if len(self._ids) >= self.max_nodes:
+                break
+            n = self.nodes[i]
+            self._order[i] = len(self._ids)
+            self._ids.append(str(i))
+            self._labels.append(self._label(n))
+            self._colors.append(KIND_COLORS.get(n.kind, OTHER_COLOR))
+            self._radii.append(self._radius(n))
+            if n.parent is not None and n.parent in self._order:
+                self._edges.append((str(n.parent), str(i)))
+        self._new.clear()
+        for i in self.changed:
+            pos = self._order.get(i)
+            if pos is not None:
+                n = self.nodes[i]
+                self._labels[pos] = self._label(n)
+                self._radii[pos] = self._radius(n)
+        self.changed.clear()
+        return Snapshot(list(self._ids), list(self._labels), list(self._colors), list(self._radii), list(self._edges),
+                        len(self.nodes))

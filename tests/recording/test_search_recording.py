@@ -29,7 +29,7 @@ def _binary_tree(rec: JobRecording, n: int) -> None:
 
 def test_tree_graph_has_every_node_the_observer_was_told(tmp_path):
     path = tmp_path / "tree.rrd"
-    rec = JobRecording(path, "job-tree", tree_interval_s=0.0)
+    rec = JobRecording(path, "job-tree", tree_interval_s=0.0, snapshot_duty=0)
     _binary_tree(rec, 300)
     rec.on_visit(7, 12, 0.75)  # a late update: the final snapshot carries it
     rec.close()
@@ -104,7 +104,7 @@ def test_failures_are_logged_but_rate_limited_and_all_counted(tmp_path):
 def test_a_recording_closed_mid_way_is_readable(tmp_path):
     """A job cancelled during the search: no plan, but the world and the tree so far are there."""
     path = tmp_path / "cancelled.rrd"
-    rec = JobRecording(path, "job-cancelled", tree_interval_s=0.0)
+    rec = JobRecording(path, "job-cancelled", tree_interval_s=0.0, snapshot_duty=0)
     rec.world(scene())
     _binary_tree(rec, 40)
     rec.failure("job", "cancelled by the user")
@@ -123,7 +123,7 @@ def test_a_killed_job_leaves_what_it_wrote_while_running(tmp_path):
         sys.path.insert(0, {os.getcwd()!r})
         from services.recording import JobRecording
         from tests.recording.fixtures import scene
-        rec = JobRecording({str(path)!r}, "job-killed", tree_interval_s=0.0)
+        rec = JobRecording({str(path)!r}, "job-killed", tree_interval_s=0.0, snapshot_duty=0)
         rec.world(scene())
         for i in range(25):
             rec.on_node_added(i, None if i == 0 else i - 1, "decision", f"n{{i}}")

@@ -1,0 +1,158 @@
+"""``etamp bench recording``: what a job's Rerun recording costs.
+
+1. Observer overhead per 10k tree events (node added / visit / backup / iteration in the mix a search
+   produces), against a no-op observer.
+2. Logging a plan (world + animated plan of a 5-action pick-and-place) and the recording's size.
+3. The toy-domain search (2 bodies, fixed playout count) with and without the recording as observer:
+   median wall time of each and their ratio, plus the recording's size. The toy's streams are pure Python
+   (about 20k playouts/s), so this is the worst case: with pybullet streams a playout costs milliseconds
+   and the recording's share shrinks accordingly.
+
+Run: ``python -m services.cli bench recording [--repeats 5] [--iterations 3000] [--json out.json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from services.recording import JobRecording
+
+
+class _NoOp:
+    """The cheapest observer: what the search pays for calling anything at all."""
+
+    def on_node_added(self, node_id, parent_id, kind, label):  # noqa: D401
+        pass
+
+    def on_visit(self, node_id, visits, value):
+        pass
+
+    def on_backup(self, node_id, visits, value):
+        pass
+
+    def on_iteration(self, iteration, stats):
+        pass
+
+
+def _events(observer: Any, n: int) -> float:
+    """Feed ``n`` events: per playout one new node, 4 visits, 4 backups, one iteration (10 events)."""
+    stats = {"iterations": 0, "tree_nodes": 0, "evaluations": 0}
+    t = time.perf_counter()
+    node = 0
+    for it in range(n // 10):
+        observer.on_node_added(node, None if node == 0 else node // 2, "decision", f"sample-pose #{node}")
+        for d in range(4):
+            observer.on_visit(node >> d, it, 0.5)
+        for d in range(4):
+            observer.on_backup(node >> d, it + 1, 0.5)
+        stats["iterations"] = it
+        stats["tree_nodes"] = node + 1
+        observer.on_iteration(it, stats)
+        node += 1
+    return time.perf_counter() - t
+
+
+def observer_overhead(tmp: Path, events: int) -> dict[str, float]:
+    bare = min(_events(_NoOp(), events) for _ in range(3))
+    rec = JobRecording(tmp / "events.rrd", "bench-events")
+    with_rec = _events(rec, events)
+    t = time.perf_counter()
+    rec.close()
+    close_s = time.perf_counter() - t
+    return {
+        "events": events,
+        "noop_us_per_10k": bare / events * 1e4 * 1e6,
+        "recording_ms_per_10k": with_rec / events * 1e4 * 1e3,
+        "close_s": close_s,
+        "size_kb": (tmp / "events.rrd").stat().st_size / 1024,
+        "nodes": events // 10,
+    }
+
+
+def plan_logging(tmp: Path) -> dict[str, float]:
+    from tests.recording.fixtures import plan_file, scene
+
+    plan = plan_file()
+    out = {}
+    for label in ("first", "second"):  # the first pays for parsing the meshes (cached per process)
+        path = tmp / f"plan-{label}.rrd"
+        rec = JobRecording(path, f"bench-plan-{label}")
+        t = time.perf_counter()
+        rec.world(scene())
+        t_world = time.perf_counter() - t
+        t = time.perf_counter()
+        rec.plan(plan)
+        t_plan = time.perf_counter() - t
+        rec.close()
+        out[f"world_s_{label}"] = t_world
+        out[f"plan_s_{label}"] = t_plan
+        out["size_kb"] = path.stat().st_size / 1024
+    return out
+
+
+def _toy_search(iterations: int, observer: Any) -> tuple[float, Any]:
+    from services.planner.search import Search, SearchConfig
+    from tests.planner.search.helpers import toy
+    from tests.planner.search.toy_skeletons import two_body_skeletons
+
+    _world, model, ev = toy(2)
+    with ev:
+        config = SearchConfig(budget_s=120, seed=1, stop="budget", max_iterations=iterations)
+        t = time.perf_counter()
+        result = Search(two_body_skeletons(), model, ev, config, observer).run()
+        return time.perf_counter() - t, result
+
+
+def toy_search(tmp: Path, iterations: int, repeats: int) -> dict[str, float]:
+    bare, noop, recorded, sizes, nodes = [], [], [], [], 0
+    for r in range(repeats):  # interleaved so that machine noise hits all three alike
+        bare.append(_toy_search(iterations, None)[0])
+        noop.append(_toy_search(iterations, _NoOp())[0])
+        path = tmp / f"toy-{r}.rrd"
+        rec = JobRecording(path, f"bench-toy-{r}")
+        dt, result = _toy_search(iterations, rec)
+        t = time.perf_counter()
+        rec.close()
+        recorded.append(dt + (time.perf_counter() - t))
+        sizes.append(path.stat().st_size / 1024)
+        nodes = result.stats["tree_nodes"]
+    mb, mn, mr = statistics.median(bare), statistics.median(noop), statistics.median(recorded)
+    return {"iterations": iterations, "tree_nodes": nodes, "median_s_without": mb, "median_s_noop": mn,
+            "median_s_with": mr, "ratio": mr / mb, "ratio_vs_noop": mr / mn, "size_kb": statistics.median(sizes)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="etamp bench recording", description=__doc__.splitlines()[0])
+    parser.add_argument("--events", type=int, default=100_000, help="tree events for the overhead figure")
+    parser.add_argument("--iterations", type=int, default=3000, help="playouts per toy search")
+    parser.add_argument("--repeats", type=int, default=5, help="toy searches with and without the recording")
+    parser.add_argument("--json", type=Path, help="also write the figures as JSON here")
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="etamp-bench-rec-") as d:
+        tmp = Path(d)
+        figures = {
+            "observer": observer_overhead(tmp, args.events),
+            "plan": plan_logging(tmp),
+            "toy_search": toy_search(tmp, args.iterations, args.repeats),
+        }
+    o, p, s = figures["observer"], figures["plan"], figures["toy_search"]
+    print(f"observer   {o['recording_ms_per_10k']:.1f} ms per 10k tree events (no-op observer: {o['noop_us_per_10k']:.0f} us); "
+          f"{o['nodes']} nodes -> {o['size_kb']:.0f} KiB, close {o['close_s'] * 1e3:.0f} ms")
+    print(f"plan       world {p['world_s_first']:.2f} s first / {p['world_s_second']:.2f} s cached meshes; "
+          f"plan {p['plan_s_second'] * 1e3:.0f} ms; recording {p['size_kb']:.0f} KiB")
+    print(f"toy search {s['iterations']} playouts, {s['tree_nodes']} nodes: {s['median_s_without'] * 1e3:.0f} ms without an observer, "
+          f"{s['median_s_noop'] * 1e3:.0f} ms with a no-op one, {s['median_s_with'] * 1e3:.0f} ms with the recording "
+          f"(ratio {s['ratio']:.2f}; {s['ratio_vs_noop']:.2f} against the no-op); recording {s['size_kb']:.0f} KiB")
+    if args.json:
+        args.json.write_text(json.dumps(figures, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
