@@ -14,7 +14,7 @@ import math
 import random
 import threading
 import time
-from collections.abc import Generator, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from typing import Any
 
@@ -23,12 +23,13 @@ from ..evaluation import EvalResult, StreamEvaluator
 from ..skeleton import ActionStep, Skeleton, StreamStep, is_optimistic
 from .cache import EvalCache, canonical, derive_seed, digest
 from .config import SearchConfig
-from .observer import Notifier
+from .observer import Notifier, SearchObserver
 from .result import ConcretePlan, ConcreteStep, SearchResult, SkeletonReport
 from .reward import reward
-from .segments import split
+from .segments import split, unbound_placeholder
 from .tree import DECISION, FAILURE, ROOT, SUCCESS, TRANSITION, Node, SkeletonEntry
 
+CANCEL_POLL_S = 0.05  # while every playout waits on a worker, look at the budget and cancel this often
 Playout = Generator[Future[EvalResult], EvalResult, bool]  # yields futures; returns False if it stalled
 
 
@@ -57,7 +58,7 @@ class Search:
         self.entries: list[SkeletonEntry] = []
         self.nodes = 0
         state = model.initial_state()
-        self.root = self._node(ROOT, None, None, -1, state, digest(state), {}, 0.0, 0, "skeletons")
+        self.root = self._node(ROOT, None, None, -1, state, digest(state), {}, 0.0, 0, lambda: "skeletons")
         self.iterations = 0
         self.stalls = 0
         self.best: ConcretePlan | None = None
@@ -68,15 +69,16 @@ class Search:
 
     # ---- helpers --------------------------------------------------------------------------------
     def _node(self, kind: str, parent: Node | None, entry: SkeletonEntry | None, seg: int, state: Any,
-              state_digest: str, bindings: dict[str, Any], cost: float, depth: int, label: str) -> Node:
+              state_digest: str, bindings: dict[str, Any], cost: float, depth: int, label: Callable[[], str]) -> Node:
         node = Node(self.nodes, kind, parent, entry, seg, state, state_digest, bindings, cost, depth)
         self.nodes += 1
         if parent is not None:
+            node.rank = len(parent.children)
             parent.children.append(node)
         if entry is not None and depth > entry.report.deepest:
             entry.report.deepest = depth
         if self.notify.active:
-            self.notify("on_node_added", node.id, parent.id if parent else None, kind, label)
+            self.notify("on_node_added", node.id, parent.id if parent else None, kind, label())
         return node
 
     def _kind(self, stream: str) -> Any:
@@ -99,7 +101,7 @@ class Search:
         self.failures[(stream, reason)] = self.failures.get((stream, reason), 0) + 1
         self.notify("on_failure", stream, reason)
         node = self._node(FAILURE, parent, entry, parent.seg, parent.state, parent.state_digest, parent.bindings,
-                          cost, parent.depth, f"{stream}: {reason}")
+                          cost, parent.depth, lambda: f"{stream}: {reason}")
         node.reason = f"{stream}: {reason}"
         node.records = records
         node.reward = reward(parent.depth, entry.decisions, cost, False, self.config.motion_scale)
@@ -117,7 +119,8 @@ class Search:
             step = segment.steps[0]
             if self._kind(step.stream) == "discrete":
                 choices = self._choices(node, step)
-                return len(node.tried) < len(choices)
+                # untried choices left; an empty output space still gets one (failure) child
+                return len(node.tried or ()) < len(choices) or not (node.children or node.pending)
             return node.widening_allows(alpha)
         if not segment.streams:  # only actions: deterministic, one child
             return not node.children and not node.pending
@@ -134,7 +137,11 @@ class Search:
     def _choices(self, node: Node, step: StreamStep) -> list[Any]:
         if node.choices is None:
             inputs = tuple(self._value(n, node.bindings) for n in step.inputs)
-            node.choices = [list(c) for c in self.model.discrete_choices(step.stream, inputs, node.state)]
+            try:
+                node.choices = [list(c) for c in self.model.discrete_choices(step.stream, inputs, node.state)]
+            except Exception as exc:  # a model bug fails this decision, with its cause, not the search
+                node.choices = []
+                node.reason = f"discrete_choices raised {type(exc).__name__}: {exc}"
         return node.choices
 
     # ---- CHILD-SELECT (Alg. 4, eq. 14) ------------------------------------------------------------
@@ -171,11 +178,11 @@ class Search:
         index = len(self.entries)
         segments = split(skeleton, lambda s: self._kind(s) is not None)
         report = SkeletonReport(index=index, cost=skeleton.cost, decisions=len(segments) // 2)
-        entry = SkeletonEntry(index, skeleton, segments, report)
+        entry = SkeletonEntry(index, skeleton, segments, report, problem=unbound_placeholder(segments))
         self.entries.append(entry)
         self.notify("on_skeleton_added", index, skeleton)
         return self._node(TRANSITION, root, entry, 0, root.state, root.state_digest, {}, 0.0, 0,
-                          f"skeleton {index} (cost {skeleton.cost:g})")
+                          lambda: f"skeleton {index} (cost {skeleton.cost:g})")
 
     def _new_decision(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node]:
         entry = node.entry
@@ -185,12 +192,13 @@ class Search:
         inputs = tuple(self._value(x, node.bindings) for x in step.inputs)
         if self._kind(step.stream) == "discrete":
             choices = self._choices(node, step)
-            untried = [c for c in choices if canonical(c) not in node.tried]
+            tried = node.tried = node.tried or set()
+            untried = [c for c in choices if canonical(c) not in tried]
             if not untried:
-                return self._fail(node, step.stream, "no choices", node.cost, ())
+                return self._fail(node, step.stream, node.reason or "no choices", node.cost, ())
             rng = random.Random(derive_seed(self.config.seed, "choice", entry.index, self._path(node), n))
             chosen = rng.choice(untried)
-            node.tried.add(canonical(chosen))
+            tried.add(canonical(chosen))
             cost = 0.0
         else:
             samples = self.config.voronoi_candidates
@@ -206,7 +214,7 @@ class Search:
         bindings.update(zip(step.outputs, chosen, strict=True))
         record = ConcreteStep("stream", step.stream, step.inputs, inputs, tuple(chosen), step.outputs, cost)
         child = self._node(TRANSITION, node, entry, node.seg + 1, node.state, node.state_digest, bindings,
-                           node.cost + cost, node.depth + 1, f"{step.stream} = {canonical(chosen)[:40]}")
+                           node.cost + cost, node.depth + 1, lambda: f"{step.stream} = {canonical(chosen)[:60]}")
         child.decision = chosen
         child.records = (record,)
         return child
@@ -224,15 +232,18 @@ class Search:
         return list(best)
 
     def _path(self, node: Node) -> list[int]:
+        """Child ranks from the root: a node's stable address, whatever the creation order elsewhere."""
         path: list[int] = []
         while node.parent is not None:
-            path.append(node.parent.children.index(node) if node in node.parent.children else -1)
+            path.append(node.rank)
             node = node.parent
         return path[::-1]
 
     def _new_transition(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node]:
         entry = node.entry
         assert entry is not None
+        if entry.problem:
+            return self._fail(node, "skeleton", entry.problem, node.cost, ())
         segment = entry.segments[node.seg]
         state, state_digest = node.state, node.state_digest
         bindings = node.bindings
@@ -271,12 +282,12 @@ class Search:
         last = node.seg == len(entry.segments) - 1
         if last:
             child = self._node(SUCCESS, node, entry, node.seg, state, state_digest, bindings, cost, node.depth,
-                               f"plan, cost {cost:.3f}")
+                               lambda: f"plan, cost {cost:.3f}")
             child.reward = reward(entry.decisions, entry.decisions, cost, True, self.config.motion_scale)
         else:
-            label = str(entry.segments[node.seg + 1].steps[0])
+            nxt = entry.segments[node.seg + 1].steps[0]
             child = self._node(DECISION, node, entry, node.seg + 1, state, state_digest, bindings, cost, node.depth,
-                               label)
+                               lambda: str(nxt))
         child.records = tuple(records)
         if last:
             self._found(child)
@@ -347,6 +358,8 @@ class Search:
             return "iterations"
         if self._skeletons_done and not self.entries:
             return "no skeletons"
+        if self.nodes >= self.config.max_nodes:
+            return "node limit"
         return None
 
     def _advance(self, playout: Playout, value: EvalResult | None, waiting: dict[Future[EvalResult], list[Playout]]) -> str:
@@ -371,13 +384,15 @@ class Search:
                 if outcome == "waiting":
                     active += 1
                 elif outcome == "stalled":
+                    if not waiting:  # nothing in flight can unblock it: a bug, never spin on it
+                        why = "no progress"
                     break  # wait for a creation in flight to finish before starting more
                 why = self._should_stop()
             if why is not None:
                 break
             if not waiting:
                 continue
-            timeout = max(0.0, self.config.budget_s - self.elapsed())
+            timeout = min(CANCEL_POLL_S, max(0.0, self.config.budget_s - self.elapsed()))
             done, _ = wait(list(waiting), timeout=timeout, return_when=FIRST_COMPLETED)
             for future in done:
                 for playout in waiting.pop(future):
@@ -435,9 +450,10 @@ class Search:
     def _explain(self, why: str, reports: list[SkeletonReport]) -> str:
         if not reports:
             return "no skeleton to search: the skeleton stage found no symbolic plan (check the goal and the PDDL)"
-        limit = {"budget": f"within {self.config.budget_s:g} s", "iterations": f"in {self.iterations} playouts"}.get(
-            why, f"({why})")
-        more = "" if self._skeletons_done else " (more were available: a longer budget widens further)"
+        limit = {"budget": f"within {self.config.budget_s:g} s", "iterations": f"in {self.iterations} playouts",
+                 "node limit": f"before the tree reached max_nodes={self.config.max_nodes}"}.get(why, f"({why})")
+        more = (" (all that were given: a larger k may offer other strategies)" if self._skeletons_done
+                else " (more were available: a longer budget widens further)")
         deepest = max(reports, key=lambda r: (r.deepest / max(1, r.decisions), r.visits))
         line = (f"no concrete plan {limit}: tried {len(reports)} skeleton(s){more}; the deepest, skeleton "
                 f"{deepest.index}, bound {deepest.deepest} of {deepest.decisions} decisions")
@@ -448,5 +464,12 @@ class Search:
 
 
 def search(skeletons: Iterable[Skeleton], model: DomainModel, evaluator: StreamEvaluator, config: SearchConfig,
-           *, observer: object | None = None, cancel: threading.Event | None = None) -> SearchResult:
+           *, observer: SearchObserver | None = None, cancel: threading.Event | None = None) -> SearchResult:
+    """Bind ``skeletons`` (read lazily, cheapest first) to a concrete plan within ``config.budget_s``.
+
+    ``observer`` may implement any subset of :class:`SearchObserver`; ``cancel`` stops the search within
+    ``CANCEL_POLL_S`` (status ``cancelled``, best plan kept). The caller owns and closes ``evaluator``.
+    Deterministic for one playout in flight and a fixed seed (up to where the time budget cuts it: use
+    ``max_iterations`` for a time-independent run).
+    """
     return Search(skeletons, model, evaluator, config, observer, cancel).run()

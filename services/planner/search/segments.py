@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 
 from ..skeleton import ActionStep, Skeleton, Step, StreamStep, is_optimistic
 
@@ -21,7 +22,7 @@ class Segment:
     kind: str  # "decision" | "transition"
     steps: tuple[Step, ...]
 
-    @property
+    @cached_property
     def streams(self) -> tuple[StreamStep, ...]:
         return tuple(s for s in self.steps if isinstance(s, StreamStep))
 
@@ -76,3 +77,16 @@ def split(skeleton: Skeleton, is_decision: Callable[[str], bool]) -> tuple[Segme
             current.append(step)
     segments.append(Segment("transition", tuple(current)))
     return tuple(segments)
+
+
+def unbound_placeholder(segments: tuple[Segment, ...]) -> str | None:
+    """A message naming the first placeholder used before any stream produces it, else None."""
+    produced: set[str] = set()
+    for segment in segments:
+        for step in segment.steps:
+            for name in _inputs(step):
+                if is_optimistic(name) and name not in produced:
+                    return f"malformed skeleton: {name} is used by {step} before any stream produces it"
+            if isinstance(step, StreamStep):
+                produced.update(step.outputs)
+    return None

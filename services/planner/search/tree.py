@@ -22,6 +22,7 @@ class SkeletonEntry:
     skeleton: Skeleton
     segments: tuple[Segment, ...]
     report: SkeletonReport
+    problem: str | None = None  # why the skeleton cannot be bound at all (malformed), else None
     failure_counts: dict[str, int] = field(default_factory=dict)
     reason_counts: dict[tuple[str, str], int] = field(default_factory=dict)
 
@@ -38,7 +39,7 @@ class SkeletonEntry:
 class Node:
     __slots__ = (
         "bindings", "children", "choices", "cost", "decision", "depth", "entry", "expansions", "id", "kind",
-        "parent", "pending", "reason", "records", "reward", "seg", "state", "state_digest", "tried",
+        "parent", "pending", "rank", "reason", "records", "reward", "seg", "state", "state_digest", "tried",
         "value_sum", "visits",
     )
 
@@ -55,12 +56,13 @@ class Node:
         self.cost = cost  # motion cost accumulated on the path
         self.depth = depth  # decisions bound on the path
         self.children: list[Node] = []
+        self.rank = 0  # position among the parent's children
         self.visits = 0
         self.value_sum = 0.0
         self.pending = 0  # children being created by playouts in flight
         self.expansions = 0  # expansions started here (the sample number of the next one)
         self.choices: list[Any] | None = None  # discrete decisions: the whole output space
-        self.tried: set[str] = set()  # discrete decisions: choices already taken (never repeated)
+        self.tried: set[str] | None = None  # discrete decisions: choices already taken (never repeated)
         self.decision: Any = None  # transition nodes under a decision: the chosen output tuple
         self.records: tuple[ConcreteStep, ...] = ()  # concrete steps bound on the edge into this node
         self.reward = 0.0  # terminal nodes

@@ -35,6 +35,8 @@ def test_blocked_two_body_task_needs_more_than_the_best_skeleton():
     report = one.skeletons[0]
     assert report.top_stream == "inverse-kinematics" and "blocked by body2" in report.top_reason
     assert report.deepest == 1 and report.decisions == 2 and not report.solved
+    failed = json.loads(json.dumps(one.to_json()))
+    assert failed["plan"] is None and failed["skeletons"][0]["top_stream"] == "inverse-kinematics"
 
     world, model, ev = toy(2)
     many = search(two_body_skeletons(), model, ev, SearchConfig(budget_s=1.0))
@@ -186,9 +188,76 @@ def test_observer_sees_a_consistent_tree_and_a_broken_observer_does_not_break_th
     assert skeletons == list(range(len(s.root.children))) and improved == [result.cost]
 
 
+def test_node_limit_stops_the_search_with_its_best_plan():
+    world, model, ev = toy(2)
+    result = search(two_body_skeletons(), model, ev, SearchConfig(budget_s=10, stop="budget", max_nodes=400))
+    assert result.stats["stopped_by"] == "node limit" and 400 <= result.stats["tree_nodes"] < 420
+    assert result.status == "succeeded" and check_plan(world, result.plan.actions) == []
+
+
 def test_bad_config_names_the_field():
     _world, model, ev = toy(1)
     with pytest.raises(ValueError, match="alpha must be in"):
         search([], model, ev, SearchConfig(alpha=1.5))
     with pytest.raises(ValueError, match="stop must be one of"):
         search([], model, ev, SearchConfig(stop="never"))
+
+
+def test_slow_workers_many_in_flight_keep_the_tree_laws():
+    """Playouts wait on a slow pool: virtual loss spreads them, creations in flight are never duplicated."""
+    import time as _time
+
+    from domains.toy.streams import make_evaluate
+    from services.planner.evaluators import InProcessEvaluator
+
+    world, model, _ = toy(2)
+    evaluate = make_evaluate(world)
+
+    def slow(request):
+        _time.sleep(0.001)
+        return evaluate(request)
+
+    with InProcessEvaluator(slow, workers=4) as ev:
+        s = Search(two_body_skeletons(), model, ev, SearchConfig(budget_s=1.0, stop="budget", in_flight=8, seed=5))
+        result = s.run()
+    assert result.status == "succeeded" and check_plan(world, result.plan.actions) == []
+    assert result.stats["stalls"] > 0  # some playouts found every child still in creation and waited
+    for node in walk(s.root):
+        assert node.pending == 0
+        if node.kind == DECISION and node.entry.segments[node.seg].steps[0].stream == "sample-grasp":
+            decisions = [tuple(c.decision) for c in node.children if c.decision is not None]
+            assert len(decisions) == len(set(decisions))
+        elif node.kind in (DECISION, TRANSITION) and node.entry.segments[node.seg].streams:
+            assert len(node.children) <= math.floor(node.visits**0.5)
+
+
+def test_one_in_flight_is_deterministic_whatever_the_evaluator():
+    plans = []
+    for workers in (0, 2):
+        _world, model, ev = toy(2, workers=workers)
+        with ev:
+            r = search(two_body_skeletons(), model, ev, SearchConfig(budget_s=5, seed=9, in_flight=1))
+        plans.append(r.plan.to_json())
+    assert plans[0] == plans[1]
+
+
+def test_a_malformed_skeleton_fails_with_its_reason_and_the_next_one_is_still_searched():
+    from services.planner.skeleton import ActionStep, Skeleton
+
+    broken = Skeleton((ActionStep("move_free", ("q0", "#nowhere", "#t")),), 1.0, 0)
+    _world, model, ev = toy(1)
+    result = search([broken, plan(("body1", "region2"), index=1)], model, ev, SearchConfig(budget_s=2))
+    assert result.status == "succeeded" and result.plan.skeleton_index == 1
+    assert result.skeletons[0].top_stream == "skeleton" and "#nowhere" in result.skeletons[0].top_reason
+
+
+def test_an_empty_discrete_output_space_fails_the_branch_without_spinning():
+    class NoGrasps(type(toy(1)[1])):
+        def discrete_choices(self, stream, inputs, state):
+            return []
+
+    world, _model, ev = toy(1)
+    result = search([plan(("body1", "region2"))], NoGrasps(world), ev, SearchConfig(budget_s=0.3))
+    assert result.status == "failed" and result.stats["stopped_by"] == "budget"
+    assert result.skeletons[0].top_stream == "sample-grasp" and result.skeletons[0].top_reason == "no choices"
+    assert result.stats["iterations"] > 100 and result.stats["tree_nodes"] == 4  # root, T0, the decision, its failure
