@@ -27,7 +27,7 @@ from services.recording import JobRecording
 class _NoOp:
     """The cheapest observer: what the search pays for calling anything at all."""
 
-    def on_node_added(self, node_id, parent_id, kind, label):  # noqa: D401
+    def on_node_added(self, node_id, parent_id, kind, label):
         pass
 
     def on_visit(self, node_id, visits, value):
@@ -44,8 +44,8 @@ def _events(observer: Any, n: int) -> float:
     """Feed ``n`` events: per playout one new node, 4 visits, 4 backups, one iteration (10 events)."""
     stats = {"iterations": 0, "tree_nodes": 0, "evaluations": 0}
     t = time.perf_counter()
-    node = 0
     for it in range(n // 10):
+        node = it  # one new node per playout, a binary tree
         observer.on_node_added(node, None if node == 0 else node // 2, "decision", f"sample-pose #{node}")
         for d in range(4):
             observer.on_visit(node >> d, it, 0.5)
@@ -54,7 +54,6 @@ def _events(observer: Any, n: int) -> float:
         stats["iterations"] = it
         stats["tree_nodes"] = node + 1
         observer.on_iteration(it, stats)
-        node += 1
     return time.perf_counter() - t
 
 
@@ -104,27 +103,34 @@ def _toy_search(iterations: int, observer: Any) -> tuple[float, Any]:
     _world, model, ev = toy(2)
     with ev:
         config = SearchConfig(budget_s=120, seed=1, stop="budget", max_iterations=iterations)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         result = Search(two_body_skeletons(), model, ev, config, observer).run()
-        return time.perf_counter() - t, result
+        if isinstance(observer, JobRecording):
+            observer.close()  # the footer and the last snapshot are part of the cost
+        return time.perf_counter() - t, time.process_time() - c, result
 
 
 def toy_search(tmp: Path, iterations: int, repeats: int) -> dict[str, float]:
-    bare, noop, recorded, sizes, nodes = [], [], [], [], 0
+    """Wall and CPU time (all threads of the process: the SDK's encoder and file writer included).
+    The CPU figure is the steadier one on a shared machine."""
+    runs: dict[str, list[tuple[float, float]]] = {"without": [], "noop": [], "with": []}
+    sizes, nodes = [], 0
     for r in range(repeats):  # interleaved so that machine noise hits all three alike
-        bare.append(_toy_search(iterations, None)[0])
-        noop.append(_toy_search(iterations, _NoOp())[0])
+        runs["without"].append(_toy_search(iterations, None)[:2])
+        runs["noop"].append(_toy_search(iterations, _NoOp())[:2])
         path = tmp / f"toy-{r}.rrd"
-        rec = JobRecording(path, f"bench-toy-{r}")
-        dt, result = _toy_search(iterations, rec)
-        t = time.perf_counter()
-        rec.close()
-        recorded.append(dt + (time.perf_counter() - t))
+        wall, cpu, result = _toy_search(iterations, JobRecording(path, f"bench-toy-{r}"))
+        runs["with"].append((wall, cpu))
         sizes.append(path.stat().st_size / 1024)
         nodes = result.stats["tree_nodes"]
-    mb, mn, mr = statistics.median(bare), statistics.median(noop), statistics.median(recorded)
-    return {"iterations": iterations, "tree_nodes": nodes, "median_s_without": mb, "median_s_noop": mn,
-            "median_s_with": mr, "ratio": mr / mb, "ratio_vs_noop": mr / mn, "size_kb": statistics.median(sizes)}
+    out: dict[str, float] = {"iterations": iterations, "tree_nodes": nodes, "size_kb": statistics.median(sizes)}
+    for name, values in runs.items():
+        out[f"wall_s_{name}"] = statistics.median(v[0] for v in values)
+        out[f"cpu_s_{name}"] = statistics.median(v[1] for v in values)
+    for kind in ("wall", "cpu"):
+        out[f"{kind}_ratio"] = out[f"{kind}_s_with"] / out[f"{kind}_s_without"]
+        out[f"{kind}_ratio_vs_noop"] = out[f"{kind}_s_with"] / out[f"{kind}_s_noop"]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -146,9 +152,11 @@ def main(argv: list[str] | None = None) -> int:
           f"{o['nodes']} nodes -> {o['size_kb']:.0f} KiB, close {o['close_s'] * 1e3:.0f} ms")
     print(f"plan       world {p['world_s_first']:.2f} s first / {p['world_s_second']:.2f} s cached meshes; "
           f"plan {p['plan_s_second'] * 1e3:.0f} ms; recording {p['size_kb']:.0f} KiB")
-    print(f"toy search {s['iterations']} playouts, {s['tree_nodes']} nodes: {s['median_s_without'] * 1e3:.0f} ms without an observer, "
-          f"{s['median_s_noop'] * 1e3:.0f} ms with a no-op one, {s['median_s_with'] * 1e3:.0f} ms with the recording "
-          f"(ratio {s['ratio']:.2f}; {s['ratio_vs_noop']:.2f} against the no-op); recording {s['size_kb']:.0f} KiB")
+    print(f"toy search {s['iterations']} playouts, {s['tree_nodes']} nodes, medians of {args.repeats}; recording {s['size_kb']:.0f} KiB")
+    for kind in ("cpu", "wall"):
+        print(f"  {kind:4s}  without observer {s[f'{kind}_s_without'] * 1e3:6.0f} ms   no-op observer {s[f'{kind}_s_noop'] * 1e3:6.0f} ms   "
+              f"recording {s[f'{kind}_s_with'] * 1e3:6.0f} ms   ratio {s[f'{kind}_ratio']:.2f} "
+              f"({s[f'{kind}_ratio_vs_noop']:.2f} against the no-op)")
     if args.json:
         args.json.write_text(json.dumps(figures, indent=1))
     return 0
