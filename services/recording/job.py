@@ -29,6 +29,7 @@ log = logging.getLogger(__name__)
 F = TypeVar("F", bound=Callable[..., Any])
 FAILURE_LINES_PER_S = 20.0  # stream failures can come by the thousand: log a sample, count them all
 METRIC_INTERVAL_S = 0.1
+LABELLED_NODES = 60
 SNAPSHOT_DUTY = 20.0  # tree snapshots take at most about 1/20 of the search's wall time
 
 
@@ -161,10 +162,12 @@ class JobRecording:
         self.rec.log(  # type: ignore[union-attr]
             paths.TREE,
             rr.GraphNodes(snap.node_ids, labels=snap.labels, colors=np.asarray(snap.colors, np.uint8).reshape(-1, 3),
-                          radii=np.asarray(snap.radii, np.float32)),
+                          radii=np.asarray(snap.radii, np.float32),
+                          # beyond a few dozen nodes the labels overlap into a blur: hover shows them
+                          show_labels=len(snap.node_ids) <= LABELLED_NODES),
             rr.GraphEdges(np.asarray(snap.edges, dtype=str).reshape(-1, 2), graph_type="directed"),
         )
-        self.rec.log(paths.metric("search/tree_nodes"), rr.Scalars(float(snap.total_nodes)))  # type: ignore[union-attr]
+        self.rec.log("metrics/progress/tree_nodes", rr.Scalars(float(snap.total_nodes)))  # type: ignore[union-attr]
         # adaptive throttle: a big tree's snapshot costs milliseconds; keep snapshots under 1/snapshot_duty
         # of the search's time by spacing them at least snapshot_duty times their own cost apart
         cost = time.monotonic() - now
@@ -268,16 +271,18 @@ class JobRecording:
         for key, value in stats.items():
             if isinstance(value, bool) or not isinstance(value, int | float) or key == "tree_nodes":
                 continue
-            self.rec.log(paths.metric(f"search/{key}"), rr.Scalars(float(value)))  # type: ignore[union-attr]
+            entity = paths.metric(key, default_group="progress")
+            if entity is not None:
+                self.rec.log(entity, rr.Scalars(float(value)))  # type: ignore[union-attr]
         evaluations = float(stats.get("evaluations", 0) or 0)
         if self._last_stats is not None and now > self._last_stats[0]:
             t, it, ev = self._last_stats
-            self.rec.log(paths.metric("search/iterations_per_s"), rr.Scalars((self._iteration - it) / (now - t)))  # type: ignore[union-attr]
-            self.rec.log(paths.metric("search/evaluations_per_s"), rr.Scalars((evaluations - ev) / (now - t)))  # type: ignore[union-attr]
+            self.rec.log("metrics/rates/iterations_per_s", rr.Scalars((self._iteration - it) / (now - t)))  # type: ignore[union-attr]
+            self.rec.log("metrics/rates/evaluations_per_s", rr.Scalars((evaluations - ev) / (now - t)))  # type: ignore[union-attr]
         self._last_stats = (now, float(self._iteration), evaluations)
         root = self.tree.nodes.get(0)
         if root is not None:
-            self.rec.log(paths.metric("search/root_value"), rr.Scalars(float(root.value)))  # type: ignore[union-attr]
+            self.rec.log("metrics/quality/root_value", rr.Scalars(float(root.value)))  # type: ignore[union-attr]
 
     @_guarded
     def on_skeleton_added(self, index: int, skeleton: Any) -> None:
@@ -285,7 +290,7 @@ class JobRecording:
         cost = getattr(skeleton, "cost", math.nan)
         self._text(paths.LOG_SEARCH, f"skeleton {index} admitted (cost {float(cost):g}): {skeleton}")
         self._search_time()
-        self.rec.log(paths.metric("search/skeletons_admitted"), rr.Scalars(float(index + 1)))  # type: ignore[union-attr]
+        self.rec.log("metrics/progress/skeletons_admitted", rr.Scalars(float(index + 1)))  # type: ignore[union-attr]
 
     @_guarded
     def on_failure(self, stream: str, reason: str) -> None:
@@ -309,19 +314,25 @@ class JobRecording:
     def on_improved(self, cost: float, plan: Any) -> None:
         """A cheaper concrete plan was found."""
         self._text(paths.LOG_SEARCH, f"plan found, cost {float(cost):.3f}")
-        self.rec.log(paths.metric("search/best_cost"), rr.Scalars(float(cost)))  # type: ignore[union-attr]
+        self.rec.log("metrics/quality/best_cost", rr.Scalars(float(cost)))  # type: ignore[union-attr]
 
     # ------------------------------------------------------------------ the coordinator's verbs
 
     @_guarded
     def metric(self, name: str, value: float) -> None:
-        """Log one scalar under ``metrics/<name>`` on the search timelines::
+        """Log one scalar on the search timelines, under ``metrics/<group>/<name>``. Known names find their
+        group (``best_reward`` -> quality, ``busy_workers`` -> workers, ``*_per_s`` -> rates), others go to
+        ``job``; ``"group/name"`` picks the group (one plot per group in the default layout)::
 
             rec.metric("busy_workers", 3)
-            rec.metric("search/best_reward", 1.07)
+            rec.metric("best_reward", 1.07)
+            rec.metric("workers/queue_depth", 12)
         """
+        entity = paths.metric(name)
+        if entity is None:
+            return
         self._search_time()
-        self.rec.log(paths.metric(name), rr.Scalars(float(value)))  # type: ignore[union-attr]
+        self.rec.log(entity, rr.Scalars(float(value)))  # type: ignore[union-attr]
 
     @_guarded
     def failure(self, stage: str, reason: str) -> None:

@@ -63,15 +63,15 @@ def _pylist(col: pa.Array) -> list[Any]:
     return col.to_pylist()
 
 
-def read_recording(path: Path | str) -> RecordingContent:
-    """All rows of the first recording store in ``path`` (a ``.rrd``)."""
+def read_recording(path: Path | str, *, blueprint: bool = False) -> RecordingContent:
+    """All rows of the first recording store in ``path`` (a ``.rrd``), or of its blueprint (the layout)."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         reader = RrdReader(path)
     complete = not any("no footer" in str(w.message) for w in caught)
-    recs = reader.recordings()
+    recs = reader.blueprints() if blueprint else reader.recordings()
     if not recs:
-        raise ValueError(f"{path} holds no recording")
+        raise ValueError(f"{path} holds no {'blueprint' if blueprint else 'recording'}")
     content = RecordingContent(recs[0].application_id, recs[0].recording_id, complete=complete)
     rows: dict[str, list[Row]] = defaultdict(list)
     for chunk in reader.stream(store=recs[0]):

@@ -142,4 +142,4 @@ def test_a_bad_plan_is_a_warning_and_the_recording_goes_on(tmp_path, caplog):
     warnings = [r for r in caplog.records if r.levelname == "WARNING" and "plan failed" in r.getMessage()]
     assert len(warnings) == 1 and "7 values" in warnings[0].getMessage()
     content = read_recording(path)
-    assert content.latest("metrics/after", "Scalars:scalars") == [1.0]
+    assert content.latest("metrics/job/after", "Scalars:scalars") == [1.0]

@@ -44,9 +44,9 @@ def test_tree_graph_has_every_node_the_observer_was_told(tmp_path):
     assert content.latest("search/tree", "GraphEdges:graph_type") == [rr.components.GraphType.Directed.value]
     labels = dict(zip(snapshots[-1][1], content.latest("search/tree", "GraphNodes:labels"), strict=True))
     assert labels["7"] == "sample-pose 7\nN=12 V=0.75"
-    assert content.latest("metrics/search/tree_nodes", "Scalars:scalars") == [300.0]
-    assert content.latest("metrics/search/root_value", "Scalars:scalars") == [0.5]
-    assert "metrics/search/stopped_by" not in content.entities  # non-numeric stats are not scalars
+    assert content.latest("metrics/progress/tree_nodes", "Scalars:scalars") == [300.0]
+    assert content.latest("metrics/quality/root_value", "Scalars:scalars") == [0.5]
+    assert "metrics/progress/stopped_by" not in content.entities  # non-numeric stats are not scalars
 
 
 def test_tree_snapshots_are_throttled(tmp_path):
@@ -73,7 +73,7 @@ def test_real_toy_search_tree_size_matches_the_search(tmp_path):
     nodes = content.latest("search/tree", "GraphNodes:node_ids")
     assert len(nodes) == result.stats["tree_nodes"] == s.nodes
     assert len(content.latest("search/tree", "GraphEdges:edges")) == s.nodes - 1
-    assert content.latest("metrics/search/best_cost", "Scalars:scalars") == [pytest.approx(result.cost)]
+    assert content.latest("metrics/quality/best_cost", "Scalars:scalars") == [pytest.approx(result.cost)]
     admitted = [v[0] for _, v in content.column("log/search", "TextLog:text", "iteration") if "admitted" in v[0]]
     assert len(admitted) == len(s.root.children) >= 2  # the blocked task needs more than the best skeleton
     failures = content.column("log/failures", "TextLog:text", "iteration")
@@ -155,3 +155,32 @@ def test_a_recording_that_cannot_be_opened_does_not_stop_the_job(tmp_path, caplo
     rec.metric("x", 1.0)
     rec.close()
     assert rec.closed and any("could not be opened" in r.getMessage() for r in caplog.records)
+
+
+def test_the_default_layout_shows_scene_tree_metrics_and_log(tmp_path):
+    path = tmp_path / "layout.rrd"
+    JobRecording(path, "job-layout").close()
+    layout = read_recording(path, blueprint=True)
+    views = {
+        (r.components["ViewBlueprint:class_identifier"][0], r.components["ViewBlueprint:space_origin"][0])
+        for rows in layout.rows.values() for r in rows if r.components.get("ViewBlueprint:class_identifier")
+    }
+    assert {("3D", "world"), ("Graph", "search/tree"), ("TextLog", "log"), ("TextLog", "log/plan"),
+            ("TimeSeries", "metrics/quality"), ("TimeSeries", "metrics/workers")} <= views
+
+
+def test_metrics_land_in_their_group(tmp_path):
+    path = tmp_path / "metrics.rrd"
+    rec = JobRecording(path, "job-metrics")
+    rec.metric("busy_workers", 3)
+    rec.metric("best_reward", 1.1)
+    rec.metric("workers/queue_depth", 7)
+    rec.metric("elapsed_s", 1.0)  # the search_time timeline already says it
+    rec.metric("tea", 2)
+    _binary_tree(rec, 3)
+    rec.close()
+    content = read_recording(path)
+    metrics = {e for e in content.entities if e.startswith("metrics/")}
+    assert {"metrics/workers/busy_workers", "metrics/quality/best_reward", "metrics/workers/queue_depth",
+            "metrics/job/tea", "metrics/progress/iterations", "metrics/progress/evaluations"} <= metrics
+    assert not any("elapsed" in e for e in metrics)
