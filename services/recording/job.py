@@ -384,8 +384,9 @@ class JobRecording:
             self.rec.send_columns(paths.LOG_PLAN, indexes=[rr.TimeColumn(paths.PLAN, duration=starts)],  # type: ignore[union-attr]
                                   columns=rr.TextLog.columns(text=[s for _, s in anim.actions], level=["INFO"] * len(starts)))
         status = plan.get("status", "succeeded")
-        self._text(paths.LOG_JOB, f"plan {status}: {len(anim.actions)} actions, {anim.duration:.1f} s of motion, "
-                                  f"cost {float(plan.get('cost', 0.0)):.3f}")
+        why = f" ({plan['reason']})" if plan.get("reason") else ""
+        self._text(paths.LOG_JOB, f"plan {status}{why}: {len(anim.actions)} actions, {anim.duration:.1f} s of motion, "
+                                  f"cost {float(plan.get('cost', 0.0)):.3f}", "INFO" if status == "succeeded" else "WARN")
 
     @_guarded
     def close(self) -> None:

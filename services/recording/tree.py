@@ -109,7 +109,10 @@ class TreeMirror:
         self.dirty = False
         self._last_flush_t = now
         self._last_flush_n = len(self.nodes)
-        for i in self._new:
+        # swap the pending sets first: an observer call from another thread then lands in the fresh ones
+        new, self._new = self._new, []
+        changed, self.changed = self.changed, set()
+        for i in new:
             if len(self._ids) >= self.max_nodes:
                 break
             n = self.nodes[i]
@@ -120,13 +123,11 @@ class TreeMirror:
             self._radii.append(self._radius(n))
             if n.parent is not None and n.parent in self._order:
                 self._edges.append((str(n.parent), str(i)))
-        self._new.clear()
-        for i in self.changed:
+        for i in changed:
             pos = self._order.get(i)
             if pos is not None:
                 n = self.nodes[i]
                 self._labels[pos] = self._label(n)
                 self._radii[pos] = self._radius(n)
-        self.changed.clear()
         return Snapshot(list(self._ids), list(self._labels), list(self._colors), list(self._radii), list(self._edges),
                         len(self.nodes))

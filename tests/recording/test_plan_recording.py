@@ -143,3 +143,16 @@ def test_a_bad_plan_is_a_warning_and_the_recording_goes_on(tmp_path, caplog):
     assert len(warnings) == 1 and "7 values" in warnings[0].getMessage()
     content = read_recording(path)
     assert content.latest("metrics/job/after", "Scalars:scalars") == [1.0]
+
+
+def test_a_failed_plan_file_without_actions_is_logged(tmp_path):
+    path = tmp_path / "failed.rrd"
+    failed = {**plan_file(), "status": "failed", "reason": "budget exhausted", "actions": []}
+    with JobRecording(path, "job-failed") as rec:
+        rec.plan(failed)
+    assert rec.errors == 0
+    content = read_recording(path)
+    assert "log/plan" not in content.entities
+    assert content.latest("log/job", "TextLog:text")[0].startswith("plan failed (budget exhausted): 0 actions")
+    assert content.latest("log/job", "TextLog:level") == ["WARN"]
+    assert "world/bodies/body1/geometry" in content.entities  # the scene from the plan file is there

@@ -184,3 +184,34 @@ def test_metrics_land_in_their_group(tmp_path):
     assert {"metrics/workers/busy_workers", "metrics/quality/best_reward", "metrics/workers/queue_depth",
             "metrics/job/tea", "metrics/progress/iterations", "metrics/progress/evaluations"} <= metrics
     assert not any("elapsed" in e for e in metrics)
+
+
+def test_closing_from_another_thread_while_the_search_still_reports(tmp_path):
+    """A cancelled job: the coordinator closes the recording while the search thread is still calling it."""
+    import threading
+
+    path = tmp_path / "race.rrd"
+    rec = JobRecording(path, "job-race", tree_interval_s=0.0, snapshot_duty=0)
+    _binary_tree(rec, 50)
+    stop = threading.Event()
+
+    def search_thread():
+        i = 50
+        while not stop.is_set():
+            rec.on_node_added(i, i // 2, "transition", f"t{i}")
+            for k in range(5):
+                rec.on_visit(i >> k, i, 0.2)
+            rec.on_iteration(i, {"iterations": i})
+            i += 1
+
+    t = threading.Thread(target=search_thread)
+    t.start()
+    try:
+        rec.close()
+    finally:
+        stop.set()
+        t.join(timeout=10)
+    assert rec.errors == 0
+    content = read_recording(path)
+    nodes = content.latest("search/tree", "GraphNodes:node_ids")
+    assert content.complete and len(nodes) >= 50 and nodes[:50] == [str(i) for i in range(50)]
