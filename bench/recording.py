@@ -5,10 +5,12 @@
 2. Logging a plan (world + animated plan of a 5-action pick-and-place) and the recording's size.
 3. The toy-domain search (2 bodies, fixed playout count) with and without the recording as observer:
    median wall time of each and their ratio, plus the recording's size. The toy's streams are pure Python
-   (about 20k playouts/s), so this is the worst case: with pybullet streams a playout costs milliseconds
-   and the recording's share shrinks accordingly.
+   (about 20k playouts/s), so this is the worst case for the observer.
+4. Real tasks (``--tasks transport-2,cook-3``: top-50 skeletons, pybullet streams in-process, seed 1):
+   the search without a recording against the search with the recording as observer, and against the
+   whole recording of the job (world, skeletons, observer, plan animation, close).
 
-Run: ``python -m services.cli bench recording [--repeats 5] [--iterations 3000] [--json out.json]``.
+Run: ``python -m services.cli bench recording [--repeats 5] [--iterations 3000] [--tasks ...] [--json out.json]``.
 """
 
 from __future__ import annotations
@@ -84,9 +86,11 @@ def plan_logging(tmp: Path) -> dict[str, float]:
         rec = JobRecording(path, f"bench-plan-{label}")
         t = time.perf_counter()
         rec.world(scene())
+        rec.wait()  # world() returns at once; the logging runs on the recording's thread
         t_world = time.perf_counter() - t
         t = time.perf_counter()
         rec.plan(plan)
+        rec.wait()
         t_plan = time.perf_counter() - t
         rec.close()
         out[f"world_s_{label}"] = t_world
@@ -133,11 +137,79 @@ def toy_search(tmp: Path, iterations: int, repeats: int) -> dict[str, float]:
     return out
 
 
+def _real_setup(family: str, bodies: int) -> tuple[Any, list[Any]]:
+    from domains.registry import make_scene
+    from domains.symbolic import symbolic_task
+    from services.planner.skeletons import top_k_skeletons
+
+    result = top_k_skeletons(symbolic_task(family, bodies), k=50)
+    if result.status != "ok":
+        raise RuntimeError(f"{family}-{bodies}: no skeletons ({result.message})")
+    return make_scene(family, bodies, 1), list(result.skeletons)
+
+
+def _real_run(scene: Any, skeletons: list[Any], record: Path | None) -> dict[str, float]:
+    """One real search (pybullet streams in-process, seed 1, first plan). With ``record``, the job's
+    recording verbs too: world, skeletons, the observer, the plan and close (which waits for the plan)."""
+    from domains.plan_file import build_plan_file
+    from domains.registry import make_model
+    from domains.scene import scene_to_json
+    from services.planner.evaluators import InProcessEvaluator
+    from services.planner.search import Search, SearchConfig
+    from worker.pybullet_backend import PybulletBackend
+
+    backend = PybulletBackend()
+    world = backend.build_world(scene_to_json(scene))
+    model = make_model(scene)
+    try:
+        with InProcessEvaluator(lambda r: backend.evaluate(world, r)) as ev:
+            t, c = time.perf_counter(), time.process_time()
+            rec = JobRecording(record, record.stem) if record else None
+            if rec:
+                rec.world(scene)
+                rec.skeletons(skeletons)
+            result = Search(skeletons, model, ev, SearchConfig(budget_s=60, seed=1), rec).run()
+            search_wall, search_cpu = time.perf_counter() - t, time.process_time() - c
+            if result.status != "succeeded":
+                raise RuntimeError(f"{scene.family}: the search failed ({result.reason})")
+            plan = build_plan_file(scene, result.plan.actions, cost=result.cost)
+            if rec:
+                rec.plan(plan)
+                rec.close()
+            return {"search_wall": search_wall, "search_cpu": search_cpu, "wall": time.perf_counter() - t,
+                    "cpu": time.process_time() - c, "nodes": result.stats["tree_nodes"], "actions": len(plan.actions)}
+    finally:
+        backend.close_world(world)
+
+
+def real_search(tmp: Path, family: str, bodies: int, repeats: int) -> dict[str, Any]:
+    """Median search time without a recording; with it, the search alone and the whole job's share."""
+    scene, skeletons = _real_setup(family, bodies)
+    without, with_rec, sizes = [], [], []
+    for r in range(repeats):
+        without.append(_real_run(scene, skeletons, None))
+        path = tmp / f"{family}{bodies}-{r}.rrd"
+        with_rec.append(_real_run(scene, skeletons, path))
+        sizes.append(path.stat().st_size / 1024)
+    med = lambda runs, key: statistics.median(x[key] for x in runs)  # noqa: E731
+    out: dict[str, Any] = {"task": f"{family}-{bodies}", "nodes": with_rec[0]["nodes"], "actions": with_rec[0]["actions"],
+                           "size_kb": statistics.median(sizes)}
+    for kind in ("wall", "cpu"):
+        base = med(without, f"search_{kind}")
+        out[f"{kind}_s_without"] = base
+        out[f"{kind}_s_search_with"] = med(with_rec, f"search_{kind}")
+        out[f"{kind}_s_job_with"] = med(with_rec, kind)
+        out[f"{kind}_ratio_search"] = out[f"{kind}_s_search_with"] / base
+        out[f"{kind}_ratio_job"] = out[f"{kind}_s_job_with"] / base
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="etamp bench recording", description=__doc__.splitlines()[0])
     parser.add_argument("--events", type=int, default=100_000, help="tree events for the overhead figure")
     parser.add_argument("--iterations", type=int, default=3000, help="playouts per toy search")
     parser.add_argument("--repeats", type=int, default=5, help="toy searches with and without the recording")
+    parser.add_argument("--tasks", default="transport-2,cook-3", help="real tasks (pybullet streams), comma-separated; '' for none")
     parser.add_argument("--json", type=Path, help="also write the figures as JSON here")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="etamp-bench-rec-") as d:
@@ -146,6 +218,8 @@ def main(argv: list[str] | None = None) -> int:
             "observer": observer_overhead(tmp, args.events),
             "plan": plan_logging(tmp),
             "toy_search": toy_search(tmp, args.iterations, args.repeats),
+            "real": [real_search(tmp, t.rsplit("-", 1)[0], int(t.rsplit("-", 1)[1]), args.repeats)
+                     for t in args.tasks.split(",") if t],
         }
     o, p, s = figures["observer"], figures["plan"], figures["toy_search"]
     print(f"observer   {o['recording_ms_per_10k']:.1f} ms per 10k tree events (no-op observer: {o['noop_us_per_10k']:.0f} us); "
@@ -157,6 +231,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {kind:4s}  without observer {s[f'{kind}_s_without'] * 1e3:6.0f} ms   no-op observer {s[f'{kind}_s_noop'] * 1e3:6.0f} ms   "
               f"recording {s[f'{kind}_s_with'] * 1e3:6.0f} ms   ratio {s[f'{kind}_ratio']:.2f} "
               f"({s[f'{kind}_ratio_vs_noop']:.2f} against the no-op)")
+    for r in figures["real"]:
+        print(f"{r['task']:12s} {r['nodes']} nodes, {r['actions']} actions, medians of {args.repeats}; recording {r['size_kb']:.0f} KiB")
+        for kind in ("cpu", "wall"):
+            print(f"  {kind:4s}  search without {r[f'{kind}_s_without'] * 1e3:6.0f} ms   search with {r[f'{kind}_s_search_with'] * 1e3:6.0f} ms "
+                  f"(ratio {r[f'{kind}_ratio_search']:.2f})   whole job's recording incl. plan and close "
+                  f"{r[f'{kind}_s_job_with'] * 1e3:6.0f} ms (ratio {r[f'{kind}_ratio_job']:.2f})")
     if args.json:
         args.json.write_text(json.dumps(figures, indent=1))
     return 0

@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import logging
 import math
+import queue
 import threading
 import time
 from collections.abc import Callable, Iterable
@@ -30,6 +31,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 FAILURE_LINES_PER_S = 20.0  # stream failures can come by the thousand: log a sample, count them all
 METRIC_INTERVAL_S = 0.1
 LABELLED_NODES = 60
+CLOSE_WAIT_S = 60.0  # how long close() waits for queued world/plan logging
 SNAPSHOT_DUTY = 20.0  # tree snapshots take at most about 1/20 of the search's wall time
 
 
@@ -38,17 +40,13 @@ def _guarded(fn: F) -> F:
 
     @functools.wraps(fn)
     def wrapper(self: JobRecording, *args: Any, **kwargs: Any) -> Any:
-        if self._closed and fn.__name__ != "close":
+        if self._closed:
             return None
         try:
             with self._lock:
                 return fn(self, *args, **kwargs)
         except Exception as exc:
-            if fn.__name__ not in self._warned:
-                self._warned.add(fn.__name__)
-                log.warning("recording %s: %s failed (%s: %s); the job goes on, further errors of this verb are silent",
-                            self.path, fn.__name__, type(exc).__name__, exc, exc_info=True)
-            self.errors += 1
+            self._failed(fn.__name__, exc)
             return None
 
     return wrapper  # type: ignore[return-value]
@@ -100,7 +98,7 @@ class JobRecording:
 
     def __init__(self, path: Path | str, job_id: str, *, application_id: str = "etamp",
                  tree_interval_s: float = 0.1, max_graph_nodes: int = 5000,
-                 snapshot_duty: float = SNAPSHOT_DUTY) -> None:
+                 snapshot_duty: float = SNAPSHOT_DUTY, background: bool = True) -> None:
         self.path = Path(path)
         self.job_id = job_id
         self.errors = 0
@@ -119,6 +117,9 @@ class JobRecording:
         self._failure_tokens = FAILURE_LINES_PER_S
         self._failure_t = self._t0
         self._failures_untold = 0
+        self._background = background
+        self._tasks: queue.Queue[tuple[str, Callable[[], None]] | None] = queue.Queue()
+        self._worker: threading.Thread | None = None
         self.rec: rr.RecordingStream | None = None
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -130,6 +131,42 @@ class JobRecording:
             self._closed = True
 
     # ------------------------------------------------------------------ plumbing
+
+    def _failed(self, verb: str, exc: BaseException) -> None:
+        if verb not in self._warned:
+            self._warned.add(verb)
+            log.warning("recording %s: %s failed (%s: %s); the job goes on, further errors of this verb are silent",
+                        self.path, verb, type(exc).__name__, exc, exc_info=True)
+        self.errors += 1
+
+    def _submit(self, verb: str, task: Callable[[], None]) -> None:
+        """Run ``task`` on the recording's own thread (in order), or now when ``background=False``."""
+        if not self._background:
+            try:
+                task()
+            except Exception as exc:
+                self._failed(verb, exc)
+            return
+        if self._worker is None:
+            self._worker = threading.Thread(target=self._run_tasks, name=f"etamp-recording-{self.job_id}", daemon=True)
+            self._worker.start()
+        self._tasks.put((verb, task))
+
+    def _run_tasks(self) -> None:
+        while (item := self._tasks.get()) is not None:
+            verb, task = item
+            try:
+                task()
+            except Exception as exc:
+                self._failed(verb, exc)
+            finally:
+                self._tasks.task_done()
+        self._tasks.task_done()
+
+    def wait(self) -> None:
+        """Block until the world and plan logging queued so far is written (``close`` waits too)."""
+        if self._worker is not None:
+            self._tasks.join()
 
     def __enter__(self) -> JobRecording:
         return self
@@ -186,13 +223,17 @@ class JobRecording:
                        "pose": [0.5, 0.0, 0.05, 0.0], "color": [1, 0, 0, 1]}], "goal": [...], ...})
 
         Geometry is static; the moving parts' poses (bodies, robot links) are logged at time 0 of every
-        timeline so that the plan's animation can move them later.
+        timeline so that the plan's animation can move them later. The logging itself (meshes, forward
+        kinematics: tens of milliseconds) runs on the recording's own thread; the call returns at once.
         """
         scene = _to_dict(scene)
         self._scene = scene
+        self._submit("world", lambda: self._world_now(scene))
+
+    def _world_now(self, scene: dict[str, Any]) -> None:
         log_world(self.rec, scene)
         log_robot_meshes(self.rec, scene)
-        q0 = HOME[scene.get("robot", {}).get("kind", "panda")](scene)
+        q0 = HOME[(scene.get("robot") or {}).get("kind", "panda")](scene)
         self._log_robot_at_zero(scene, q0)
 
     def _log_robot_at_zero(self, scene: dict[str, Any], q0: list[float]) -> None:
@@ -357,19 +398,23 @@ class JobRecording:
         frame), the held body following the hand, and each action's name as it starts (``log/plan``).
 
         ``speed`` is in radians (base: metres) per second. Calls :meth:`world` first if the scene was not
-        logged yet (the plan file carries the scene)::
+        logged yet (the plan file carries the scene). Like :meth:`world`, the work (forward kinematics of
+        every frame) runs on the recording's own thread; :meth:`close` (or :meth:`wait`) waits for it::
 
             rec.plan(PlanFile.load("plan.json"))
         """
-        from services.recording.plan import animate
-        from services.recording.robot import Kinematics
-
         plan = _to_dict(plan_file)
         scene = plan.get("scene") or self._scene
         if scene is None:
             raise ValueError("the plan file has no scene and world() was not called")
         if self._scene is None:
             self.world.__wrapped__(self, scene)  # type: ignore[attr-defined]
+        self._submit("plan", lambda: self._plan_now(plan, scene, speed))
+
+    def _plan_now(self, plan: dict[str, Any], scene: dict[str, Any], speed: float) -> None:
+        from services.recording.plan import animate
+        from services.recording.robot import Kinematics
+
         robot = scene.get("robot", {}) or {}
         q0 = HOME[robot.get("kind", "panda")](scene)
         with Kinematics(robot.get("kind", "panda"), tuple(robot.get("base", (0, 0, 0, 0)))) as kin:
@@ -385,25 +430,39 @@ class JobRecording:
                                   columns=rr.TextLog.columns(text=[s for _, s in anim.actions], level=["INFO"] * len(starts)))
         status = plan.get("status", "succeeded")
         why = f" ({plan['reason']})" if plan.get("reason") else ""
-        self._text(paths.LOG_JOB, f"plan {status}{why}: {len(anim.actions)} actions, {anim.duration:.1f} s of motion, "
-                                  f"cost {float(plan.get('cost', 0.0)):.3f}", "INFO" if status == "succeeded" else "WARN")
+        with self._lock:
+            self._text(paths.LOG_JOB, f"plan {status}{why}: {len(anim.actions)} actions, {anim.duration:.1f} s of motion, "
+                                      f"cost {float(plan.get('cost', 0.0)):.3f}", "INFO" if status == "succeeded" else "WARN")
 
-    @_guarded
     def close(self) -> None:
-        """Write the last tree snapshot and the file's footer. Safe to call twice."""
-        if self._closed:
-            return
-        self._closed = True
+        """Wait for queued world/plan logging, write the last tree snapshot and the file's footer.
+        Safe to call twice, and from another thread than the search's (a cancelled job)."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True  # from now on the verbs do nothing
         if self.rec is None:
             return
         try:
-            if len(self.tree):
-                self._flush_tree(force=True)
-            if self._failures_untold:
-                self._text(paths.LOG_FAILURES, f"({self._failures_untold} more failures not shown)", "DEBUG")
+            if self._worker is not None:  # not under the lock: the worker takes it to log its last line
+                self._tasks.put(None)
+                self._worker.join(timeout=CLOSE_WAIT_S)
+                if self._worker.is_alive():
+                    log.warning("recording %s: world/plan logging still running after %.0f s; closing without it",
+                                self.path, CLOSE_WAIT_S)
+            with self._lock:
+                if len(self.tree):
+                    self._flush_tree(force=True)
+                if self._failures_untold:
+                    self._text(paths.LOG_FAILURES, f"({self._failures_untold} more failures not shown)", "DEBUG")
+        except Exception as exc:
+            self._failed("close", exc)
         finally:
-            self.rec.flush()
-            self.rec.disconnect()
+            try:
+                self.rec.flush()
+                self.rec.disconnect()
+            except Exception as exc:
+                self._failed("close", exc)
 
     @property
     def closed(self) -> bool:

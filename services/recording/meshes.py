@@ -9,6 +9,8 @@ white/grey bands while cutting the size by about half.
 
 from __future__ import annotations
 
+import hashlib
+import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -101,8 +103,25 @@ def vertex_normals(pos: np.ndarray, tri: np.ndarray) -> np.ndarray:
 
 @lru_cache(maxsize=64)
 def load_mesh(path: str, cell: float = DEFAULT_CELL) -> Mesh:
-    """Read and simplify an OBJ once per process (a Panda's meshes take about a second to parse)."""
-    return simplify(read_obj(Path(path)), cell)
+    """Read and simplify an OBJ, cached in memory and on disk (parsing the Panda's meshes takes about a
+    second; loading the simplified arrays a few milliseconds)."""
+    from services.recording.robot import cache_dir
+
+    src = Path(path)
+    stat = src.stat()
+    key = hashlib.sha1(f"{src.resolve()}|{stat.st_size}|{stat.st_mtime_ns}|{cell}".encode()).hexdigest()[:16]
+    cached = cache_dir() / f"mesh-{src.stem}-{key}.npz"
+    if cached.exists():
+        try:
+            with np.load(cached) as z:
+                return Mesh(z["positions"], z["triangles"], z["normals"], z["colors"])
+        except (OSError, KeyError, ValueError):  # a damaged cache file: rebuild it
+            pass
+    mesh = simplify(read_obj(src), cell)
+    tmp = cached.with_suffix(f".{os.getpid()}.tmp.npz")
+    np.savez(tmp, positions=mesh.positions, triangles=mesh.triangles, normals=mesh.normals, colors=mesh.colors)
+    os.replace(tmp, cached)
+    return mesh
 
 
 def box_mesh(size: tuple[float, float, float]) -> Mesh:

@@ -129,11 +129,7 @@ def animate(plan: dict[str, Any], kin: Kinematics, q0: list[float], *, step: flo
             times.append(t)
             confs.append(path[0])
     conf_arr = np.stack(confs)
-    names = kin.link_names
-    positions = np.empty((len(conf_arr), len(names), 3))
-    quats = np.empty((len(conf_arr), len(names), 4))
-    for f, q in enumerate(conf_arr):
-        _, positions[f], quats[f] = kin.link_poses(q)
+    names, positions, quats = kin.link_poses_batch(conf_arr)
     g_idx = kin.grasp_index
     relative: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     last_frame: dict[str, int] = {}

@@ -1,7 +1,7 @@
 """The robot as the recording draws it: link meshes from the visual URDF and forward kinematics.
 
-Forward kinematics runs in a private pybullet ``DIRECT`` client with the Panda of ``pybullet_data``
-(visual URDF; the stripped copy the workers use has no meshes). Configurations follow the worlds'
+The Panda is the one of ``pybullet_data`` (visual URDF); the forward kinematics are computed in numpy
+from its joints, checked against the workers' pybullet world in the tests. Configurations follow the worlds'
 convention: 7 arm joints for ``panda``; ``[x, y, yaw, 7 arm joints]`` for ``mobile_panda``, whose arm
 stands on a box platform (``PLATFORM``, the same numbers as ``worker/robots.py``) that the base pose moves.
 """
@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import math
 import os
+import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +29,12 @@ def panda_urdf() -> Path:
     import pybullet_data
 
     return Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
+
+
+def cache_dir() -> Path:
+    path = Path(os.environ.get("ETAMP_CACHE", Path(tempfile.gettempdir()) / "etamp-cache")) / "recording"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
 
 
 @dataclass(frozen=True)
@@ -93,40 +101,63 @@ def yaw_quat(yaw: float) -> np.ndarray:
     return np.array([0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)])
 
 
+@dataclass(frozen=True)
+class Joint:
+    name: str
+    kind: str  # revolute | continuous | prismatic | fixed
+    parent: str
+    child: str
+    xyz: np.ndarray
+    quat: np.ndarray  # origin rotation, xyzw
+    axis: np.ndarray
+
+
+@lru_cache(maxsize=8)
+def urdf_joints(urdf: Path) -> tuple[str, tuple[Joint, ...]]:
+    """(root link, joints in file order) of a URDF: the file order of the Panda is parent-first."""
+    root = ET.parse(urdf).getroot()
+    joints = []
+    for j in root.findall("joint"):
+        origin = j.find("origin")
+        axis = j.find("axis")
+        xyz = [float(x) for x in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
+        rpy = [float(x) for x in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+        ax = np.array([float(x) for x in (axis.get("xyz", "1 0 0") if axis is not None else "1 0 0").split()])
+        joints.append(Joint(j.get("name", ""), j.get("type", "fixed"), j.find("parent").get("link"),  # type: ignore[union-attr]
+                            j.find("child").get("link"), np.array(xyz), np.array(rpy_quat(*rpy)),  # type: ignore[union-attr]
+                            ax / (np.linalg.norm(ax) or 1.0)))
+    children = {j.child for j in joints}
+    roots = [link.get("name", "") for link in root.findall("link") if link.get("name") not in children]
+    return roots[0], tuple(joints)
+
+
 class Kinematics:
-    """Link poses of a robot configuration, in the world frame.
+    """Link poses of robot configurations in the world frame: batched forward kinematics in numpy from the
+    URDF's joint origins and axes (a plan's thousands of frames in milliseconds; pybullet would need a
+    call per frame). The fingers stay open (``FINGER_OPEN``), as in the workers' kinematic grasps.
 
     >>> kin = Kinematics("panda", base=(0, 0, 0, 0))
     >>> names, pos, quat = kin.link_poses([0, -0.6, 0, -2.2, 0, 1.6, 0.785])
     >>> names[0], pos.shape
-    ('panda_link0', (12, 3))
-
-    Call :meth:`close` (or use it as a context manager) to free the pybullet client.
+    ('panda_link0', (13, 3))
     """
 
     def __init__(self, kind: str, base: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)) -> None:
-        import pybullet as p
-
         if kind not in ROBOT_KINDS:
             raise ValueError(f"unknown robot {kind!r}; use one of {', '.join(ROBOT_KINDS)}")
-        self._p = p
         self.kind = kind
         self.mobile = kind == "mobile_panda"
         self.base = tuple(float(v) for v in base)
         self.urdf = panda_urdf()
-        self.cid = p.connect(p.DIRECT)
-        self.robot = p.loadURDF(str(self.urdf), [0, 0, 0], [0, 0, 0, 1], useFixedBase=True, physicsClientId=self.cid)
-        n = p.getNumJoints(self.robot, physicsClientId=self.cid)
-        info = [p.getJointInfo(self.robot, j, physicsClientId=self.cid) for j in range(n)]
-        self.link_names = [p.getBodyInfo(self.robot, physicsClientId=self.cid)[0].decode()] + [i[12].decode() for i in info]
-        movable = [j for j in range(n) if info[j][2] != p.JOINT_FIXED]
+        root, self.joints = urdf_joints(self.urdf)
+        self.link_names = [root] + [j.child for j in self.joints]
+        movable = [i for i, j in enumerate(self.joints) if j.kind != "fixed"]
         self.arm = movable[:ARM_JOINTS]
         self.fingers = movable[ARM_JOINTS:]
-        for f in self.fingers:
-            p.resetJointState(self.robot, f, FINGER_OPEN, physicsClientId=self.cid)
         self.grasp_index = self.link_names.index(GRASP_LINK_NAME) if GRASP_LINK_NAME in self.link_names else len(self.link_names) - 1
         self.dof = ARM_JOINTS + (3 if self.mobile else 0)
 
+    # kept for callers that used the pybullet version as a context manager
     def __enter__(self) -> Kinematics:
         return self
 
@@ -134,36 +165,53 @@ class Kinematics:
         self.close()
 
     def close(self) -> None:
-        if self.cid is not None and self._p.isConnected(self.cid):
-            self._p.disconnect(self.cid)
-        self.cid = None
+        pass
 
     def arm_base(self, conf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World pose of ``panda_link0``: the fixed base, or the platform's top for the mobile Panda."""
+        """World pose of ``panda_link0`` for one configuration (see :meth:`arm_bases`)."""
+        pos, quat = self.arm_bases(np.asarray(conf, float)[None])
+        return pos[0], quat[0]
+
+    def arm_bases(self, confs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World poses of ``panda_link0``: the fixed base, or the platform's top for the mobile Panda."""
         bx, by, bz, byaw = self.base
+        n = len(confs)
         if not self.mobile:
-            return np.array([bx, by, bz]), yaw_quat(byaw)
-        return np.array([conf[0], conf[1], bz + PLATFORM[2]]), yaw_quat(conf[2])
+            return np.tile([bx, by, bz], (n, 1)).astype(float), np.tile(yaw_quat(byaw), (n, 1))
+        pos = np.column_stack([confs[:, 0], confs[:, 1], np.full(n, bz + PLATFORM[2])])
+        half = confs[:, 2] / 2
+        quat = np.column_stack([np.zeros(n), np.zeros(n), np.sin(half), np.cos(half)])
+        return pos, quat
 
     def platform_pose(self, conf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return np.array([conf[0], conf[1], self.base[2] + PLATFORM[2] / 2]), yaw_quat(conf[2])
 
     def link_poses(self, conf: list[float] | np.ndarray) -> tuple[list[str], np.ndarray, np.ndarray]:
         """(link names, positions (n, 3), quaternions xyzw (n, 4)) of every link frame (URDF frames)."""
-        p = self._p
-        q = np.asarray(conf, float)
-        if len(q) != self.dof:
-            raise ValueError(f"{self.kind} configurations have {self.dof} values, got {len(q)}")
-        for j, v in zip(self.arm, q[-ARM_JOINTS:], strict=True):
-            p.resetJointState(self.robot, j, float(v), physicsClientId=self.cid)
-        states = p.getLinkStates(
-            self.robot, list(range(len(self.link_names) - 1)), computeForwardKinematics=True, physicsClientId=self.cid
-        )
-        # the pybullet base stays where it was loaded (link0's URDF frame at the origin): resetting the base
-        # would place its inertial frame, not its link frame. Compose with the real base pose here instead.
-        local_pos = np.array([[0.0, 0.0, 0.0]] + [s[4] for s in states])
-        local_quat = np.array([[0.0, 0.0, 0.0, 1.0]] + [s[5] for s in states])
-        pos, orn = self.arm_base(q)
-        positions = pos + quat_rotate(orn, local_pos)
-        quats = quat_mul(orn, local_quat)
-        return self.link_names, positions, quats
+        names, pos, quat = self.link_poses_batch(np.asarray(conf, float)[None])
+        return names, pos[0], quat[0]
+
+    def link_poses_batch(self, confs: np.ndarray) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Link frames of ``F`` configurations at once: positions (F, n, 3), quaternions (F, n, 4)."""
+        confs = np.asarray(confs, float)
+        if confs.ndim != 2 or confs.shape[1] != self.dof:
+            raise ValueError(f"{self.kind} configurations have {self.dof} values, got shape {confs.shape}")
+        f = len(confs)
+        values = np.zeros((f, len(self.joints)))
+        values[:, self.arm] = confs[:, -ARM_JOINTS:]
+        values[:, self.fingers] = FINGER_OPEN
+        index = {name: i for i, name in enumerate(self.link_names)}
+        pos = np.empty((f, len(self.link_names), 3))
+        quat = np.empty((f, len(self.link_names), 4))
+        pos[:, 0], quat[:, 0] = self.arm_bases(confs)
+        for k, j in enumerate(self.joints):
+            pp, pq = pos[:, index[j.parent]], quat[:, index[j.parent]]
+            p = pp + quat_rotate(pq, j.xyz)
+            q = quat_mul(pq, j.quat)
+            if j.kind in ("revolute", "continuous"):
+                half = values[:, k, None] / 2
+                q = quat_mul(q, np.concatenate([j.axis * np.sin(half), np.cos(half)], axis=1))
+            elif j.kind == "prismatic":
+                p = p + quat_rotate(q, j.axis * values[:, k, None])
+            pos[:, k + 1], quat[:, k + 1] = p, q
+        return self.link_names, pos, quat
