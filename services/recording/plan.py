@@ -131,26 +131,31 @@ def animate(plan: dict[str, Any], kin: Kinematics, q0: list[float], *, step: flo
     conf_arr = np.stack(confs)
     names, positions, quats = kin.link_poses_batch(conf_arr)
     g_idx = kin.grasp_index
-    relative: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    last_frame: dict[str, int] = {}
-    for f, body, grasp in held_frames:
-        hand_p, hand_q = positions[f, g_idx], quats[f, g_idx]
+    # runs of consecutive frames that hold one body with one grasp, each done as one batch
+    runs: list[list[tuple[int, str, Any]]] = []
+    for item in held_frames:
+        last = runs[-1][-1] if runs else None
+        if last is not None and last[0] == item[0] - 1 and last[1] == item[1] and last[2] is item[2]:
+            runs[-1].append(item)
+        else:
+            runs.append([item])
+    for run in runs:
+        frames = np.array([f for f, _, _ in run])
+        body, grasp = run[0][1], run[0][2]
+        hand_p, hand_q = positions[frames, g_idx], quats[frames, g_idx]
         if grasp is None:  # no grasp transform in the plan file: keep the pose relative to the hand
-            if last_frame.get(body) != f - 1 or body not in relative:
-                bp, bq = pose[body]
-                inv = quat_conj(hand_q)
-                relative[body] = (quat_rotate(inv, bp - hand_p), quat_mul(inv, bq))
-            rel_p, rel_q = relative[body]
-            bp, bq = hand_p + quat_rotate(hand_q, rel_p), quat_mul(hand_q, rel_q)
+            bp0, bq0 = pose[body]
+            inv = quat_conj(hand_q[0])
+            rel_p, rel_q = quat_rotate(inv, bp0 - hand_p[0]), quat_mul(inv, bq0)
         else:  # body = hand * inverse(grasp)
             gp, gq = grasp
-            inv = quat_conj(gq)
-            rel_p = quat_rotate(inv, -gp)
-            bp, bq = hand_p + quat_rotate(hand_q, rel_p), quat_mul(hand_q, inv)
-        pose[body] = (bp, bq)
-        last_frame[body] = f
+            rel_q = quat_conj(gq)
+            rel_p = quat_rotate(rel_q, -gp)
+        bp = hand_p + quat_rotate(hand_q, np.broadcast_to(rel_p, hand_p.shape))
+        bq = quat_mul(hand_q, np.broadcast_to(rel_q, hand_q.shape))
+        pose[body] = (bp[-1], bq[-1])
         track = bodies.setdefault(body, BodyTrack())
-        track.times.append(float(times[f]))
-        track.positions.append(bp)
-        track.quats.append(bq)
+        track.times.extend(float(times[f]) for f in frames)
+        track.positions.extend(bp)
+        track.quats.extend(bq)
     return PlanAnimation(list(names), np.asarray(times), positions, quats, conf_arr, bodies, actions, t)
