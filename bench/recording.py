@@ -137,15 +137,17 @@ def toy_search(tmp: Path, iterations: int, repeats: int) -> dict[str, float]:
     return out
 
 
-def _real_setup(family: str, bodies: int) -> tuple[Any, list[Any]]:
+def _real_setup(family: str, bodies: int) -> tuple[Any, list[Any], float]:
     from domains.registry import make_scene
     from domains.symbolic import symbolic_task
     from services.planner.skeletons import top_k_skeletons
 
+    t = time.perf_counter()
     result = top_k_skeletons(symbolic_task(family, bodies), k=50)
+    elapsed = time.perf_counter() - t
     if result.status != "ok":
         raise RuntimeError(f"{family}-{bodies}: no skeletons ({result.message})")
-    return make_scene(family, bodies, 1), list(result.skeletons)
+    return make_scene(family, bodies, 1), list(result.skeletons), elapsed
 
 
 def _real_run(scene: Any, skeletons: list[Any], record: Path | None) -> dict[str, float]:
@@ -184,7 +186,7 @@ def _real_run(scene: Any, skeletons: list[Any], record: Path | None) -> dict[str
 
 def real_search(tmp: Path, family: str, bodies: int, repeats: int) -> dict[str, Any]:
     """Median search time without a recording; with it, the search alone and the whole job's share."""
-    scene, skeletons = _real_setup(family, bodies)
+    scene, skeletons, skeleton_s = _real_setup(family, bodies)
     without, with_rec, sizes = [], [], []
     for r in range(repeats):
         without.append(_real_run(scene, skeletons, None))
@@ -193,7 +195,7 @@ def real_search(tmp: Path, family: str, bodies: int, repeats: int) -> dict[str, 
         sizes.append(path.stat().st_size / 1024)
     med = lambda runs, key: statistics.median(x[key] for x in runs)  # noqa: E731
     out: dict[str, Any] = {"task": f"{family}-{bodies}", "nodes": with_rec[0]["nodes"], "actions": with_rec[0]["actions"],
-                           "size_kb": statistics.median(sizes)}
+                           "size_kb": statistics.median(sizes), "skeleton_wall_s": skeleton_s}
     for kind in ("wall", "cpu"):
         base = med(without, f"search_{kind}")
         out[f"{kind}_s_without"] = base
@@ -201,6 +203,9 @@ def real_search(tmp: Path, family: str, bodies: int, repeats: int) -> dict[str, 
         out[f"{kind}_s_job_with"] = med(with_rec, kind)
         out[f"{kind}_ratio_search"] = out[f"{kind}_s_search_with"] / base
         out[f"{kind}_ratio_job"] = out[f"{kind}_s_job_with"] / base
+    # planning time as a job sees it: the skeleton stage (SymK, a subprocess: wall time, the same work
+    # with and without a recording, measured once) plus the search
+    out["planning_ratio"] = (skeleton_s + out["wall_s_job_with"]) / (skeleton_s + out["wall_s_without"])
     return out
 
 
@@ -232,7 +237,8 @@ def main(argv: list[str] | None = None) -> int:
               f"recording {s[f'{kind}_s_with'] * 1e3:6.0f} ms   ratio {s[f'{kind}_ratio']:.2f} "
               f"({s[f'{kind}_ratio_vs_noop']:.2f} against the no-op)")
     for r in figures["real"]:
-        print(f"{r['task']:12s} {r['nodes']} nodes, {r['actions']} actions, medians of {args.repeats}; recording {r['size_kb']:.0f} KiB")
+        print(f"{r['task']:12s} {r['nodes']} nodes, {r['actions']} actions, medians of {args.repeats}; recording {r['size_kb']:.0f} KiB; "
+              f"planning time (skeletons {r['skeleton_wall_s']:.2f} s + search) with / without the recording: {r['planning_ratio']:.2f}")
         for kind in ("cpu", "wall"):
             print(f"  {kind:4s}  search without {r[f'{kind}_s_without'] * 1e3:6.0f} ms   search with {r[f'{kind}_s_search_with'] * 1e3:6.0f} ms "
                   f"(ratio {r[f'{kind}_ratio_search']:.2f})   whole job's recording incl. plan and close "

@@ -3,8 +3,8 @@
 The Panda's visual meshes in ``pybullet_data`` hold 52k vertices (9 MB of text). Each job's recording
 carries them once, so they are simplified by vertex clustering (vertices within ``cell`` metres merge,
 collapsed triangles are dropped), coloured per vertex from the ``.mtl`` diffuse colours, and given
-area-weighted normals so the viewer shades them. A 5 mm cell keeps the silhouette and the Panda's
-white/grey bands while cutting the size by about half.
+area-weighted normals so the viewer shades them. An 8 mm cell keeps the silhouette and the Panda's
+white/grey bands with 9k of the 52k vertices (about 0.6 MB of a recording instead of 4.5 MB as OBJ assets).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-DEFAULT_CELL = 0.005  # metres
+DEFAULT_CELL = 0.008  # metres
 
 
 @dataclass(frozen=True)
