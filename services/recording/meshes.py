@@ -4,7 +4,7 @@ The Panda's visual meshes in ``pybullet_data`` hold 52k vertices (9 MB of text).
 carries them once, so they are simplified by vertex clustering (vertices within ``cell`` metres merge,
 collapsed triangles are dropped), coloured per vertex from the ``.mtl`` diffuse colours, and given
 area-weighted normals so the viewer shades them. An 8 mm cell keeps the silhouette and the Panda's
-white/grey bands with 9k of the 52k vertices (about 0.6 MB of a recording instead of 4.5 MB as OBJ assets).
+white/grey bands with about a fifth of the 52k vertices; small parts get finer cells (about 0.6 MB of a recording instead of 4.5 MB as OBJ assets).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 DEFAULT_CELL = 0.008  # metres
+MIN_CELLS = 20  # a mesh spans at least this many cells along its longest side
 
 
 @dataclass(frozen=True)
@@ -109,7 +110,7 @@ def load_mesh(path: str, cell: float = DEFAULT_CELL) -> Mesh:
 
     src = Path(path)
     stat = src.stat()
-    key = hashlib.sha1(f"{src.resolve()}|{stat.st_size}|{stat.st_mtime_ns}|{cell}".encode()).hexdigest()[:16]
+    key = hashlib.sha1(f"{src.resolve()}|{stat.st_size}|{stat.st_mtime_ns}|{cell}|{MIN_CELLS}".encode()).hexdigest()[:16]
     cached = cache_dir() / f"mesh-{src.stem}-{key}.npz"
     if cached.exists():
         try:
@@ -117,7 +118,9 @@ def load_mesh(path: str, cell: float = DEFAULT_CELL) -> Mesh:
                 return Mesh(z["positions"], z["triangles"], z["normals"], z["colors"])
         except (OSError, KeyError, ValueError):  # a damaged cache file: rebuild it
             pass
-    mesh = simplify(read_obj(src), cell)
+    full = read_obj(src)
+    extent = float(np.ptp(full.positions, axis=0).max()) if len(full.positions) else 0.0
+    mesh = simplify(full, min(cell, extent / MIN_CELLS))  # small parts (fingers) keep their shape
     tmp = cached.with_suffix(f".{os.getpid()}.tmp.npz")
     np.savez(tmp, positions=mesh.positions, triangles=mesh.triangles, normals=mesh.normals, colors=mesh.colors)
     os.replace(tmp, cached)
