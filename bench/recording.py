@@ -203,9 +203,10 @@ def real_search(tmp: Path, family: str, bodies: int, repeats: int) -> dict[str, 
         out[f"{kind}_s_job_with"] = med(with_rec, kind)
         out[f"{kind}_ratio_search"] = out[f"{kind}_s_search_with"] / base
         out[f"{kind}_ratio_job"] = out[f"{kind}_s_job_with"] / base
-    # planning time as a job sees it: the skeleton stage (SymK, a subprocess: wall time, the same work
-    # with and without a recording, measured once) plus the search
-    out["planning_ratio"] = (skeleton_s + out["wall_s_job_with"]) / (skeleton_s + out["wall_s_without"])
+    # planning time as a job sees it: the skeleton stage (SymK, a subprocess: its wall time, the same work
+    # with and without a recording, measured once) plus the search's CPU time (single-threaded, so its wall
+    # time on an idle machine; the CPU figure does not drift with the load of a shared machine)
+    out["planning_ratio"] = (skeleton_s + out["cpu_s_job_with"]) / (skeleton_s + out["cpu_s_without"])
     return out
 
 
@@ -238,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
               f"({s[f'{kind}_ratio_vs_noop']:.2f} against the no-op)")
     for r in figures["real"]:
         print(f"{r['task']:12s} {r['nodes']} nodes, {r['actions']} actions, medians of {args.repeats}; recording {r['size_kb']:.0f} KiB; "
-              f"planning time (skeletons {r['skeleton_wall_s']:.2f} s + search) with / without the recording: {r['planning_ratio']:.2f}")
+              f"planning time (skeletons {r['skeleton_wall_s']:.2f} s + search CPU) with / without the recording: {r['planning_ratio']:.2f}")
         for kind in ("cpu", "wall"):
             print(f"  {kind:4s}  search without {r[f'{kind}_s_without'] * 1e3:6.0f} ms   search with {r[f'{kind}_s_search_with'] * 1e3:6.0f} ms "
                   f"(ratio {r[f'{kind}_ratio_search']:.2f})   whole job's recording incl. plan and close "
