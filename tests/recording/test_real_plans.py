@@ -89,8 +89,10 @@ def test_hand_and_held_body_match_the_workers_world(tmp_path, request, which):
     assert end == pytest.approx(place.values["p"][:3], abs=2e-3)
     steps = np.linalg.norm(np.diff(np.array([v[0] for _, v in body]), axis=0), axis=1)
     assert steps.max() < 0.06  # no teleporting: the body follows the hand frame by frame
-    names = [v[0].split(":")[1].split("(")[0].strip() for _, v in content.column("log/plan", "TextLog:text", "plan")]
-    assert names == [a.name for a in plan.actions]
+    texts = [v[0] for _, v in content.column("log/plan", "TextLog:text", "plan")]
+    assert [t.split(": ", 1)[1].split("(")[0] for t in texts] == [a.name for a in plan.actions]
+    # without symbolic arguments the plan file's object names stand in: "1: pick(body1)"
+    assert all(("(body1" in t) == ("b" in a.values) for t, a in zip(texts, plan.actions, strict=True))
 
 
 def test_scene_json_and_entities(tmp_path, cook1):
