@@ -260,3 +260,98 @@ def test_streams_follow_the_state_not_the_world_history(t2: Fam) -> None:
     t2.ev("sample-pose", "body1", "region2", state=_moved(t2, "body2", [0.45, -0.35, 0.11, 0.0]), seed=9)
     t2.ev("plan-free-motion", list(HOME), [0.5, 0.1, 0.0, -2.0, 0.0, 2.1, 0.7], seed=2)
     assert t2.ev("sample-pose", "body2", "region1", seed=5, samples=4).outputs == a.outputs
+
+
+@pytest.mark.parametrize("bodies", [2, 3, 4])
+def test_every_blocker_alone_blocks_the_target(bodies: int) -> None:
+    """The instances genuinely need the blockers moved: any one of them in place makes every top grasp of
+    body1 fail (transport-3 needs two relocations, as in the paper's Fig. 8); with none, it succeeds."""
+    away = [[0.4 + 0.08 * k, -0.38, 0.11, 0.0] for k in range(3)]
+    for seed in range(4):
+        f = Fam("transport", bodies, seed)
+        p1 = f.state["bodies"]["body1"]
+        for keep in [*range(2, bodies + 1), None]:
+            state = f.model.initial_state()
+            for k in range(2, bodies + 1):
+                if k != keep:
+                    state["bodies"][f"body{k}"] = away[k - 2]
+            ok = [f.ev("inverse-kinematics", "body1", p1, g, state=state).ok for g in f.model.grasps("body1")]
+            assert any(ok) if keep is None else not any(ok), (seed, keep, ok)
+        BACKEND.close_world(f.world)
+
+
+def test_world_pool_serves_threads() -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    from worker.pybullet_backend import WorldPool
+
+    f = Fam("transport", 1)
+    pool = WorldPool(scene_to_json(f.scene), size=2)
+    reqs = [EvalRequest("sample-pose", ("body1", "region2"), f.state, s, 2) for s in range(8)]
+    with ThreadPoolExecutor(2) as ex:
+        threaded = list(ex.map(pool.evaluate, reqs))
+    assert [r.outputs for r in threaded] == [pool.evaluate(r).outputs for r in reqs]
+    pool.close()
+
+
+def test_cook_bodies_are_out_of_reach_from_the_start_base(ck: Fam) -> None:
+    """The base must drive: from q0 the arm reaches none of the bodies on the table."""
+    from worker.streams.kinematics import _arm_ik
+
+    q0 = ck.model.initial_values()["q0"]
+    ck.world.set_state(ck.state)
+    rng = np.random.default_rng(0)
+    for b in ("body1", "body2"):
+        for g in ck.model.grasps(b):
+            path, why = _arm_ik(ck.world, b, ck.state["bodies"][b], g, rng, list(q0))
+            assert path is None and ("did not converge" in why or "outside the joint limits" in why), why
+
+
+_CHILD = """
+import json, sys
+from domains.registry import make_model, make_scene
+from domains.scene import scene_to_json
+from services.planner.evaluation import EvalRequest
+from worker.pybullet_backend import PybulletBackend
+be = PybulletBackend()
+scene = make_scene("transport", 2, 0)
+world = be.build_world(scene_to_json(scene))
+model = make_model(scene)
+state = model.initial_state()
+req = json.loads(sys.argv[1])
+res = be.evaluate(world, EvalRequest(req["stream"], tuple(req["inputs"]), state, req["seed"], req["samples"]))
+print(json.dumps(res.outputs))
+"""
+
+
+def test_another_process_gives_the_same_output(t2: Fam) -> None:
+    """Any worker can serve any request: a fresh process returns the same outputs for the same seed."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    g = t2.model.grasps("body2")[1]
+
+    def low(pose):  # the grasp configuration of body1 at pose: the hand down among the bodies
+        _, t = t2.ev("inverse-kinematics", "body1", pose, t2.model.grasps("body1")[0]).outputs[0]
+        return t["path"][t["grasp_index"]]
+
+    a, b = low([0.45, -0.35, 0.04, 0.0]), low([0.62, 0.42, 0.04, 0.0])
+    rrt = t2.ev("plan-free-motion", a, b, seed=11).outputs[0][0]["path"]
+    assert len(rrt) > 2  # the straight line is blocked: this one is RRTConnect's
+    for stream, inputs in [
+        ("sample-pose", ["body2", "region2"]),
+        ("inverse-kinematics", ["body2", t2.state["bodies"]["body2"], g]),
+        ("plan-free-motion", [a, b]),
+    ]:
+        req = {"stream": stream, "inputs": inputs, "seed": 11, "samples": 2}
+        out = subprocess.run(
+            [sys.executable, "-c", _CHILD, json.dumps(req)],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).resolve().parents[2],
+        )
+        here = t2.ev(stream, *inputs, seed=11, samples=2).outputs
+        assert json.loads(out.stdout.strip().splitlines()[-1]) == json.loads(json.dumps(here)), stream
