@@ -245,6 +245,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"(ratio {r[f'{kind}_ratio_search']:.2f})   whole job's recording incl. plan and close "
                   f"{r[f'{kind}_s_job_with'] * 1e3:6.0f} ms (ratio {r[f'{kind}_ratio_job']:.2f})")
     if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(figures, indent=1))
     return 0
 
