@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "skeletons": ("services.planner.skeletons.cli", "print the top-k skeletons of a task"),
     "plan": ("services.coordinator.cli_plan", "plan a task end to end and write a plan file"),
     "validate": ("worker.validate_cli", "replay a plan file densely in a fresh world"),
+    "record": ("services.recording.cli", "write a Rerun recording (.rrd) of a plan file"),
     "worker": ("worker.cli", "run a stream-evaluation worker"),
     "router": ("services.bus.router_cli", "run a Zenoh router for multi-host deployments"),
     "serve": ("api.cli", "run the HTTP job service (API, coordinator, local workers)"),
