@@ -1,0 +1,255 @@
+"""The stream-evaluation worker: a Zenoh session, a liveliness token, its own queryable, its own executor.
+
+Zenoh runs query callbacks on its own threads; a slow handler there would stall the whole session, so the
+callback only decodes the request and hands it to this worker's thread pool, which evaluates and replies.
+Each executor thread keeps its own small LRU cache of worlds (a pybullet client must not be used by two
+threads at once), keyed by (job, scene digest). On a miss the thread fetches the job's scene from the
+coordinator's scene queryable, builds the world once via the family's backend, and reuses it; the state of
+every request travels with it, so any worker can serve any request.
+
+Shutdown (SIGTERM): drop the liveliness token first (the pool stops sending), answer late arrivals with a
+``draining`` error (the pool re-sends them elsewhere), finish the evaluations already held, then close.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import threading
+import time
+from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import zenoh
+
+from services.bus import codec, keys
+from services.bus.config import BusConfig
+from worker.backends import BACKENDS, WorldBackend, get_backend
+
+log = logging.getLogger("etamp.worker")
+
+
+def default_worker_id() -> str:
+    host = "".join(c if c.isalnum() or c in "-_." else "-" for c in socket.gethostname())[:60] or "host"
+    return f"{host}-{os.getpid()}"
+
+
+def rss_mb() -> float:
+    """Resident memory of this process in MiB (Linux), 0 where unknown."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return 0.0
+
+
+class _World:
+    __slots__ = ("backend", "world")
+
+    def __init__(self, backend: WorldBackend, world: Any) -> None:
+        self.backend, self.world = backend, world
+
+
+class WorkerServer:
+    def __init__(self, config: BusConfig, deployment: str = "default", worker_id: str | None = None,
+                 concurrency: int = 1, max_worlds: int = 4, scene_timeout_s: float = 10.0) -> None:
+        if concurrency < 1:
+            raise ValueError(f"concurrency must be at least 1, got {concurrency}")
+        if max_worlds < 1:
+            raise ValueError(f"max_worlds must be at least 1, got {max_worlds}")
+        self.config = config
+        self.deployment = keys.check_name("deployment", deployment)
+        self.worker_id = keys.check_name("worker id", worker_id or default_worker_id())
+        self.concurrency = concurrency
+        self.max_worlds = max_worlds
+        self.scene_timeout_s = scene_timeout_s
+        self._executor = ThreadPoolExecutor(max_workers=concurrency, thread_name_prefix="etamp-eval")
+        self._local = threading.local()
+        self._lock = threading.Lock()
+        self._draining = False
+        self._busy = 0
+        self._served = 0
+        self._errors = 0
+        self._worlds_built = 0
+        self._all_worlds: list[OrderedDict[tuple[str, str], _World]] = []  # every thread's cache, for close
+        self._session: zenoh.Session | None = None
+        self._queryable: Any = None
+        self._token: Any = None
+
+    # -- lifecycle --------------------------------------------------------------------------------------
+    def start(self) -> None:
+        self._session = self.config.open()
+        # queryable before token: when the pool sees the token, the queryable is already reachable
+        self._queryable = self._session.declare_queryable(keys.worker_eval(self.deployment, self.worker_id),
+                                                          self._on_query)
+        self._token = self._session.liveliness().declare_token(keys.worker_token(self.deployment, self.worker_id))
+        log.info("worker %s serving deployment %r (concurrency %d)", self.worker_id, self.deployment,
+                 self.concurrency)
+
+    def shutdown(self, timeout_s: float = 60.0) -> None:
+        """Graceful stop: stop taking work, finish what is held, close the session."""
+        with self._lock:
+            self._draining = True
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
+        self._executor.shutdown(wait=True, cancel_futures=False)
+        if self._queryable is not None:
+            self._queryable.undeclare()
+            self._queryable = None
+        for cache in self._all_worlds:
+            for w in cache.values():
+                _close_world(w)
+            cache.clear()
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+        log.info("worker %s stopped after %d evaluations", self.worker_id, self._served)
+
+    def info(self) -> dict[str, Any]:
+        with self._lock:
+            return {"v": codec.VERSION, "type": "hello", "worker": self.worker_id, "concurrency": self.concurrency,
+                    "pid": os.getpid(), "host": socket.gethostname(), "families": sorted(BACKENDS),
+                    "busy": self._busy, "served": self._served, "errors": self._errors,
+                    "worlds": sum(len(c) for c in self._all_worlds), "worlds_built": self._worlds_built,
+                    "rss_mb": round(rss_mb(), 1), "draining": self._draining}
+
+    # -- Zenoh callback thread: decode and hand off ---------------------------------------------------
+    def _on_query(self, query: zenoh.Query) -> None:
+        data = query.payload.to_bytes() if query.payload is not None else b""
+        try:
+            msg = codec.decode_request(data)
+        except codec.ProtocolError as exc:
+            self._reply_error(query, exc.code, exc.reason, exc.task)
+            return
+        if isinstance(msg, codec.HelloRequest):
+            query.reply(query.key_expr, codec.dumps(self.info()))
+            query.drop()
+            return
+        with self._lock:
+            if self._draining:
+                draining = True
+            else:
+                draining = False
+                self._busy += 1
+        if draining:
+            self._reply_error(query, codec.DRAINING, f"worker {self.worker_id} is shutting down", msg.task)
+            return
+        try:
+            self._executor.submit(self._evaluate, query, msg)
+        except RuntimeError:  # executor already shut down
+            with self._lock:
+                self._busy -= 1
+            self._reply_error(query, codec.DRAINING, f"worker {self.worker_id} is shutting down", msg.task)
+
+    def _reply_error(self, query: zenoh.Query, code: str, reason: str, task: str | None) -> None:
+        with self._lock:
+            self._errors += 1
+        try:
+            query.reply_err(codec.error_message(code, reason, task))
+        finally:
+            query.drop()
+
+    # -- executor thread: evaluate and reply ----------------------------------------------------------
+    def _evaluate(self, query: zenoh.Query, msg: codec.EvalMessage) -> None:
+        try:
+            try:
+                world = self._world(msg.job, msg.digest)
+            except codec.ProtocolError as exc:
+                self._reply_error(query, exc.code, exc.reason, msg.task)
+                return
+            try:
+                result = world.backend.evaluate(world.world, msg.to_request())
+            except Exception as exc:  # a bug in a stream implementation: report it, keep serving
+                log.exception("stream %s raised", msg.stream)
+                self._reply_error(query, codec.BACKEND,
+                                  f"stream {msg.stream!r} raised on worker {self.worker_id}: "
+                                  f"{type(exc).__name__}: {exc}", msg.task)
+                return
+            result.worker = self.worker_id
+            try:
+                payload = codec.result_message(msg.task, result)
+            except (TypeError, ValueError) as exc:
+                self._reply_error(query, codec.BACKEND,
+                                  f"stream {msg.stream!r} returned a value that is not JSON: {exc}", msg.task)
+                return
+            query.reply(query.key_expr, payload)
+            query.drop()
+            with self._lock:
+                self._served += 1
+        finally:
+            with self._lock:
+                self._busy -= 1
+
+    def _cache(self) -> OrderedDict[tuple[str, str], _World]:
+        cache = getattr(self._local, "worlds", None)
+        if cache is None:
+            cache = self._local.worlds = OrderedDict()
+            with self._lock:
+                self._all_worlds.append(cache)
+        return cache
+
+    def _world(self, job: str, digest: str) -> _World:
+        cache = self._cache()
+        key = (job, digest)
+        if key in cache:
+            cache.move_to_end(key)
+            return cache[key]
+        scene = self._fetch_scene(job, digest)
+        family = scene.get("family")
+        try:
+            backend = get_backend(str(family))
+        except KeyError as exc:
+            raise codec.ProtocolError(codec.SCENE, f"job {job}: {exc.args[0]}") from None
+        except Exception as exc:  # the backend module failed to import (missing dependency)
+            raise codec.ProtocolError(codec.SCENE, f"job {job}: backend for family {family!r} unavailable on "
+                                      f"worker {self.worker_id}: {type(exc).__name__}: {exc}") from None
+        t0 = time.perf_counter()
+        try:
+            world = _World(backend, backend.build_world(scene))
+        except Exception as exc:
+            log.exception("building the world of job %s failed", job)
+            raise codec.ProtocolError(codec.SCENE, f"job {job}: the scene could not be built on worker "
+                                      f"{self.worker_id}: {type(exc).__name__}: {exc}") from None
+        log.info("built world of job %s (%s) in %.3f s", job, family, time.perf_counter() - t0)
+        cache[key] = world
+        with self._lock:
+            self._worlds_built += 1
+        while len(cache) > self.max_worlds:
+            _, old = cache.popitem(last=False)
+            _close_world(old)
+        return world
+
+    def _fetch_scene(self, job: str, digest: str) -> dict[str, Any]:
+        assert self._session is not None
+        reasons: list[str] = []
+        for reply in self._session.get(keys.job_scene(self.deployment, job), timeout=self.scene_timeout_s):
+            if reply.ok is None:
+                reasons.append(reply.err.payload.to_bytes().decode(errors="replace"))
+                continue
+            try:
+                msg = codec.decode_reply(reply.ok.payload.to_bytes())
+            except codec.ProtocolError as exc:
+                reasons.append(exc.reason)
+                continue
+            if not isinstance(msg, codec.SceneReply) or msg.digest != digest:
+                reasons.append("scene reply does not match the request's digest")
+                continue
+            if codec.scene_digest(msg.scene) != digest:
+                reasons.append("scene content does not match its digest")
+                continue
+            return msg.scene
+        why = "; ".join(reasons) or f"no reply within {self.scene_timeout_s:g} s (is the job still running?)"
+        raise codec.ProtocolError(codec.SCENE, f"job {job}: could not fetch its scene: {why}")
+
+
+def _close_world(w: _World) -> None:
+    try:
+        w.backend.close_world(w.world)
+    except Exception:
+        log.exception("closing a world failed")
