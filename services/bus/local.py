@@ -1,6 +1,6 @@
 """The embedded default: N local worker processes (``etamp worker``) next to the coordinator.
 
-``LocalWorkers`` spawns ``python -m services.cli worker --connect <endpoint> ...`` subprocesses, waits until
+``LocalWorkers`` spawns ``etamp worker --connect <endpoint> ...`` subprocesses, waits until
 the pool sees them live (when given a pool), and stops them with SIGTERM (graceful), then SIGKILL.
 ``embedded_pool`` is the one-call form used by ``etamp serve`` / ``etamp plan --workers N``: a loopback
 peer session, a pool on it and N local workers; ``connected_pool`` joins a router instead.
@@ -22,6 +22,9 @@ from services.bus.config import coordinator_config, listen_endpoint
 from services.bus.pool import WorkerPool, WorkersUnavailable
 
 REPO = Path(__file__).resolve().parents[2]
+# `python -m services.cli` would run the CLI as __main__, whose CliError is not the one subcommands raise
+# (their errors would show as tracebacks); importing the module keeps one CliError.
+ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())"]
 
 
 class LocalWorkers:
@@ -51,7 +54,7 @@ class LocalWorkers:
     def add(self) -> str:
         """Start one more worker process; return its id (not waiting for it to join)."""
         wid = f"{self.id_prefix}-w{len(self.ids)}"
-        cmd = [sys.executable, "-m", "services.cli", "worker", "--connect", self.endpoint, "--mode", self.mode,
+        cmd = [*ETAMP, "worker", "--connect", self.endpoint, "--mode", self.mode,
                "--deployment", self.deployment, "--id", wid, "--concurrency", str(self.concurrency),
                "--log-level", "WARNING", *self.extra_args]
         out: Any = subprocess.DEVNULL

@@ -485,7 +485,7 @@ class WorkerPool:
         elif w is not None and not w.alive:
             reason = f"{wid} died"
         else:
-            reason = f"{wid} gave no reply"
+            reason = f"{wid} ended the query without a reply (crashed, exited or lost its link)"
         if w is not None:
             w.lost += 1
         self._lose(task, reason)
