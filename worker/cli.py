@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 import threading
@@ -16,12 +17,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"Zenoh router or coordinator to join (repeatable; default {DEFAULT_ROUTER_ENDPOINT})")
     parser.add_argument("--mode", choices=("client", "peer"), default="client",
                         help="client of a router (default) or peer of a coordinator on loopback")
-    parser.add_argument("--deployment", default="default", help="deployment name (default: default)")
+    parser.add_argument("--deployment", default=os.environ.get("ETAMP_DEPLOYMENT", "default"),
+                        help="deployment name (default: $ETAMP_DEPLOYMENT or 'default')")
     parser.add_argument("--id", dest="worker_id", default=None, help="worker id (default: <hostname>-<pid>)")
     parser.add_argument("--concurrency", type=int, default=1,
                         help="evaluations run at once, one thread and world cache each (default 1)")
     parser.add_argument("--max-worlds", type=int, default=4, help="worlds cached per thread (default 4)")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    parser.add_argument("--health-check", action="store_true",
+                        help="do not serve: exit 0 if a worker of this host is live and answers (container health)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,6 +45,9 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CliError(str(exc)) from None
 
+    if args.health_check:
+        return health_check(endpoints, args.deployment, args.worker_id)
+
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
@@ -51,3 +58,28 @@ def run(args: argparse.Namespace) -> int:
         pass
     server.shutdown()
     return 0
+
+
+def health_check(endpoints: list[str], deployment: str, worker_id: str | None, timeout_s: float = 5.0) -> int:
+    """Exit 0 if this host's worker (``--id``, else any ``<hostname>-*``) holds its token and answers hello."""
+    import socket
+
+    from services.bus import codec, keys
+    from services.bus.config import BusConfig
+
+    session = BusConfig(mode="client", connect=tuple(endpoints), wait_for_connect=False).open()
+    try:
+        host = socket.gethostname()
+        live = [keys.worker_id_of(str(r.ok.key_expr))
+                for r in session.liveliness().get(keys.workers_alive_pattern(deployment), timeout=timeout_s)
+                if r.ok is not None]
+        mine = [w for w in live if w == worker_id or (worker_id is None and w.startswith(f"{host}-"))]
+        for wid in mine:
+            for reply in session.get(keys.worker_eval(deployment, wid), payload=codec.HELLO, timeout=timeout_s):
+                if reply.ok is not None:
+                    print(f"healthy: worker {wid}", file=sys.stderr)
+                    return 0
+        print(f"unhealthy: no live worker of host {host!r} in deployment {deployment!r}", file=sys.stderr)
+        return 1
+    finally:
+        session.close()

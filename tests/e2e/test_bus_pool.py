@@ -155,6 +155,10 @@ def test_router_mode_workers_and_coordinator_as_clients() -> None:
                     other.wait_for_workers(1, timeout_s=1.0)
             finally:
                 other.close()
+        # the container health check: live and answering, or not
+        check = ["worker", "--health-check", "--connect", router, "--deployment", "t-router", "--id"]
+        assert spawn([*check, "rw0"]).wait(timeout=30) == 0
+        assert spawn([*check, "no-such-worker"]).wait(timeout=30) == 1
         for p in procs[1:]:
             p.send_signal(signal.SIGTERM)
         assert [p.wait(timeout=10) for p in procs[1:]] == [0, 0]

@@ -1,0 +1,84 @@
+"""compose.yaml and docker/Dockerfile, checked without a Docker engine: structure, and the commands they
+run parse with etamp's own argument parsers; `docker-compose config` validates the file where installed."""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+import yaml
+
+from services.bus import router_cli
+from worker import cli as worker_cli
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def compose() -> dict:
+    return yaml.safe_load((REPO / "compose.yaml").read_text())
+
+
+def parse(module, argv: list[str]) -> argparse.Namespace:  # type: ignore[no-untyped-def]
+    p = argparse.ArgumentParser(exit_on_error=False)
+    module.add_arguments(p)
+    return p.parse_args(argv)
+
+
+def test_services_and_shape(compose: dict) -> None:
+    assert "name" not in compose, "Debian's docker-compose 1.29 rejects a top-level name:"
+    services = compose["services"]
+    assert set(services) == {"router", "api", "worker"}
+    for name, svc in services.items():
+        assert svc["image"] == "etamp:latest", name
+        assert svc["build"]["dockerfile"] == "docker/Dockerfile"
+        assert (REPO / svc["build"]["context"] / svc["build"]["dockerfile"]).is_file()
+        hc = svc["healthcheck"]
+        assert hc["test"][0] == "CMD" and len(hc["test"]) > 1, name
+    for name in ("api", "worker"):
+        assert services[name]["depends_on"]["router"]["condition"] == "service_healthy"
+
+
+def test_worker_scales(compose: dict) -> None:
+    worker = compose["services"]["worker"]
+    assert "container_name" not in worker and "ports" not in worker, "--scale worker=N needs neither"
+    args = parse(worker_cli, worker["command"][1:])
+    assert worker["command"][0] == "worker" and args.connect == ["tcp/router:7447"] and args.mode == "client"
+    hc = parse(worker_cli, worker["healthcheck"]["test"][3:])
+    assert worker["healthcheck"]["test"][1:3] == ["etamp", "worker"] and hc.health_check
+    assert worker["stop_signal"] == "SIGTERM"
+
+
+def test_router_and_api(compose: dict) -> None:
+    router = compose["services"]["router"]
+    assert router["command"][0] == "router"
+    assert parse(router_cli, router["command"][1:]).listen == ["tcp/0.0.0.0:7447"]
+    assert "7447:7447" in router["ports"]
+    api = compose["services"]["api"]
+    assert api["command"][:3] == ["serve", "--connect", "tcp/router:7447"]
+    assert "--host" in api["command"] and "0.0.0.0" in api["command"]
+    mounts = {v.split(":")[1] for v in api["volumes"]}
+    assert {"/var/lib/etamp", "/var/lib/etamp/recordings"} <= mounts
+    assert set(compose["volumes"]) == {v.split(":")[0] for v in api["volumes"]}
+
+
+def test_dockerfile() -> None:
+    text = (REPO / "docker" / "Dockerfile").read_text()
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    assert lines[0] == "FROM python:3.11-slim"
+    users = [ln.split()[1] for ln in lines if ln.startswith("USER ")]
+    assert users and users[-1] not in ("root", "0")
+    assert any(ln.startswith("HEALTHCHECK") for ln in lines)
+    assert 'ENTRYPOINT ["etamp"]' in lines
+    assert any("pip install" in ln for ln in lines)
+
+
+@pytest.mark.skipif(shutil.which("docker-compose") is None, reason="docker-compose is not installed")
+def test_docker_compose_validates() -> None:
+    out = subprocess.run(["docker-compose", "-f", "compose.yaml", "config", "--services"], cwd=REPO,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert sorted(out.stdout.split()) == ["api", "router", "worker"]
