@@ -85,8 +85,10 @@ class WorkerServer:
     def start(self) -> None:
         self._session = self.config.open()
         # queryable before token: when the pool sees the token, the queryable is already reachable
+        # indirect=False: _on_query only decodes and hands off, so it runs on Zenoh's thread directly
+        # (the default routes every query through one more Python thread)
         self._queryable = self._session.declare_queryable(keys.worker_eval(self.deployment, self.worker_id),
-                                                          self._on_query)
+                                                          zenoh.handlers.Callback(self._on_query, indirect=False))
         self._token = self._session.liveliness().declare_token(keys.worker_token(self.deployment, self.worker_id))
         log.info("worker %s serving deployment %r (concurrency %d)", self.worker_id, self.deployment,
                  self.concurrency)
@@ -178,10 +180,10 @@ class WorkerServer:
                 self._reply_error(query, codec.BACKEND,
                                   f"stream {msg.stream!r} returned a value that is not JSON: {exc}", msg.task)
                 return
+            with self._lock:  # count before replying, so a hello right after the reply sees it
+                self._served += 1
             query.reply(query.key_expr, payload)
             query.drop()
-            with self._lock:
-                self._served += 1
         finally:
             with self._lock:
                 self._busy -= 1

@@ -52,7 +52,8 @@ class SleepBackend:
                 return EvalResult(ok=False, reason=f"sleep expects a number of milliseconds, got {request.inputs[0]!r}")
             if not 0 <= ms <= MAX_SLEEP_MS:
                 return EvalResult(ok=False, reason=f"sleep of {ms} ms is outside 0..{MAX_SLEEP_MS} ms")
-            time.sleep(ms / 1000.0)
+            if ms > 0:  # time.sleep(0) still costs a syscall and a reschedule
+                time.sleep(ms / 1000.0)
             rng = random.Random(_seed(world.seed, request))
             outputs = [[ms, rng.random()] for _ in range(request.samples)]
             return EvalResult(ok=True, outputs=outputs, cost=ms / 1000.0, elapsed_s=time.perf_counter() - t0)

@@ -113,7 +113,7 @@ class WorkerPool:
 
     def __init__(self, session: zenoh.Session | None = None, *, config: BusConfig | None = None,
                  deployment: str = "default", request_timeout_s: float = 60.0, no_worker_grace_s: float = 10.0,
-                 per_slot: int = 2, max_attempts: int = 3, lost_grace_s: float = 1.0,
+                 per_slot: int = 2, max_attempts: int = 3, lost_grace_s: float = 5.0,
                  connect_hint: str | None = None) -> None:
         if (session is None) == (config is None):
             raise ValueError("give exactly one of session= or config=")
@@ -145,8 +145,11 @@ class WorkerPool:
                        "redispatched": 0, "timeouts": 0, "duplicates": 0, "errors": 0, "failed": 0}
         self._thread = threading.Thread(target=self._loop, name="etamp-pool", daemon=True)
         self._thread.start()
+        # indirect=False: run the (enqueue-only) callbacks on Zenoh's thread; the default hands each one to a
+        # fresh Python thread, which cost ~3.5 ms per evaluation here
         self._liveliness = self._session.liveliness().declare_subscriber(
-            keys.workers_alive_pattern(self.deployment), self._on_liveliness, history=True)
+            keys.workers_alive_pattern(self.deployment),
+            zenoh.handlers.Callback(self._on_liveliness, indirect=False), history=True)
 
     # -- public API -------------------------------------------------------------------------------------
     def bind_job(self, job_id: str, scene: dict[str, Any]) -> JobEvaluator:
@@ -366,7 +369,9 @@ class WorkerPool:
         for tid, attempt in list(w.in_flight):
             task = self._tasks.get(tid)
             if task is not None and task.attempt == attempt and task.worker == wid:
-                task.orphaned_at = now  # re-sent when its query ends, or after lost_grace_s at the latest
+                # Its query ends by itself when the worker is gone (SIGKILL: ms; lease expiry: ~2 s) and the task
+                # is re-sent then; a draining worker still answers. lost_grace_s is only the backstop.
+                task.orphaned_at = now
         if not any(x.alive for x in self._workers.values()):
             self._no_workers_since = now
 
@@ -379,7 +384,7 @@ class WorkerPool:
                 self._events.put(("hello", wid, reply.ok.payload.to_bytes()))
 
         try:
-            self._session.get(w.key, zenoh.handlers.Callback(on_reply, lambda: None), payload=codec.HELLO,
+            self._session.get(w.key, zenoh.handlers.Callback(on_reply, lambda: None, indirect=False), payload=codec.HELLO,
                               timeout=5.0)
         except Exception as exc:
             log.warning("hello to %s failed: %s", wid, exc)
@@ -420,7 +425,7 @@ class WorkerPool:
             self._events.put(("done", tid, attempt, wid))
 
         try:
-            self._session.get(w.key, zenoh.handlers.Callback(on_reply, on_done), payload=task.payload,
+            self._session.get(w.key, zenoh.handlers.Callback(on_reply, on_done, indirect=False), payload=task.payload,
                               timeout=self.request_timeout_s, consolidation=zenoh.ConsolidationMode.NONE)
         except Exception as exc:  # session closing: treat as a lost dispatch
             w.in_flight.pop((tid, attempt), None)

@@ -85,6 +85,22 @@ def test_sigkill_one_of_three_mid_run_loses_nothing() -> None:
         assert sum(stats["per_worker_completed"].values()) == 150
 
 
+def test_sigterm_mid_run_hands_nothing_back_twice() -> None:
+    with embedded_pool(2, "t-term", request_timeout_s=10) as (pool, workers):
+        job = pool.bind_job("job-t", SLEEP_SCENE)
+        reqs = sleeps(30, 100)
+        futs = [job.submit(r) for r in reqs]
+        wait_until(lambda: pool.stats()["completed"] >= 4, 20, "some completions")
+        workers.procs[0].send_signal(signal.SIGTERM)
+        assert workers.procs[0].wait(timeout=20) == 0
+        results = [f.result(timeout=30) for f in futs]
+        assert all(r.ok for r in results)
+        stats = pool.stats()
+        # what the leaving worker held it finished; nothing was lost, re-run or delivered twice
+        assert stats["redispatched"] == 0 and stats["duplicates"] == 0, stats
+        assert stats["per_worker_completed"][workers.ids[0]] >= 2
+
+
 def test_kill_all_workers_fails_outstanding_with_a_clear_reason() -> None:
     with embedded_pool(2, "t-all", request_timeout_s=10, no_worker_grace_s=1.5) as (pool, workers):
         job = pool.bind_job("job-x", SLEEP_SCENE)

@@ -1,0 +1,163 @@
+"""``etamp bench dispatch``: how well the Zenoh worker pool spreads stream evaluations over processes.
+
+1. Capacity: evaluations/s through the pool with the CPU-free 20 ms ``sleep`` stream for 1, 2, 4, 8 local
+   worker processes (concurrency 1 each), and the speed-up against 1 worker (target >= 0.8 x N).
+2. Overhead: the cost per evaluation of going through Zenoh against calling the backend in-process, both
+   one at a time (round trip) and pipelined (the pool keeps 2 in flight per worker).
+3. Memory: worker RSS idle and after building worlds (``--world-family`` picks the backend).
+
+Medians over ``--repeats`` runs; this machine is shared, so read the ratios, not the absolute numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from services.bus.local import embedded_pool
+from services.bus.pool import PoolError
+from services.planner.evaluation import EvalRequest
+from worker.backends import get_backend
+
+RESULTS = Path(__file__).resolve().parent / "results"
+SLEEP_SCENE = {"family": "sleep", "seed": 0}
+
+
+def capacity(n_workers: int, evals_per_worker: int, ms: float, repeats: int) -> dict[str, Any]:
+    """Throughput of ``n_workers`` processes on the ``ms`` sleep stream (median of ``repeats``)."""
+    rates = []
+    with embedded_pool(n_workers, f"bench-cap{n_workers}", request_timeout_s=60) as (pool, _):
+        job = pool.bind_job("bench", SLEEP_SCENE)
+        _run(job, 2 * n_workers, ms)  # warm: every worker builds its world
+        for _ in range(repeats):
+            n = evals_per_worker * n_workers
+            t0 = time.perf_counter()
+            _run(job, n, ms)
+            rates.append(n / (time.perf_counter() - t0))
+        stats = pool.stats()
+        job.close()
+    rate = statistics.median(rates)
+    return {"workers": n_workers, "evals_per_s": rate, "ideal_per_s": n_workers * 1000.0 / ms,
+            "efficiency": rate / (n_workers * 1000.0 / ms), "redispatched": stats["redispatched"],
+            "per_worker_completed": sorted(stats["per_worker_completed"].values())}
+
+
+def _run(job: Any, n: int, ms: float) -> None:
+    futs = [job.submit(EvalRequest("sleep", (ms,), None, seed=i)) for i in range(n)]
+    for f in futs:
+        if not f.result(timeout=120).ok:
+            raise RuntimeError("a sleep evaluation failed")
+
+
+def overhead(n: int, repeats: int) -> dict[str, Any]:
+    """Per-evaluation cost of the 0 ms stream: in-process vs one worker over Zenoh (sequential, pipelined)."""
+    backend = get_backend("sleep")
+    world = backend.build_world(SLEEP_SCENE)
+    req = [EvalRequest("sleep", (0,), None, seed=i) for i in range(n)]
+    direct = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for r in req:
+            backend.evaluate(world, r)
+        direct.append((time.perf_counter() - t0) / n)
+    seq, piped = [], []
+    with embedded_pool(1, "bench-ovh", request_timeout_s=60) as (pool, _):
+        job = pool.bind_job("bench", SLEEP_SCENE)
+        _run(job, 10, 0)
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            for r in req:
+                job.submit(r).result(timeout=30)
+            seq.append((time.perf_counter() - t0) / n)
+            t0 = time.perf_counter()
+            _run(job, n, 0)
+            piped.append((time.perf_counter() - t0) / n)
+        job.close()
+    d, s, p = (statistics.median(x) for x in (direct, seq, piped))
+    return {"direct_us": d * 1e6, "zenoh_round_trip_us": s * 1e6, "zenoh_pipelined_us": p * 1e6,
+            "overhead_round_trip_us": (s - d) * 1e6, "overhead_pipelined_us": (p - d) * 1e6}
+
+
+def memory(family: str, scenes: list[dict[str, Any]]) -> dict[str, Any]:
+    """Worker RSS idle, then after building one world per scene (probed over the bus)."""
+    with embedded_pool(1, "bench-mem", request_timeout_s=120) as (pool, workers):
+        wid = workers.ids[0]
+        idle = pool.probe(wid)["rss_mb"]
+        rows = []
+        for i, scene in enumerate(scenes):
+            job = pool.bind_job(f"mem{i}", scene)
+            # any stream triggers the build; a stream failure is fine, we only want the world
+            with contextlib.suppress(PoolError):  # a backend that raises on an unknown stream still built it
+                job.submit(EvalRequest("__build__", (), None, seed=0)).result(timeout=120)
+            rows.append(pool.probe(wid)["rss_mb"])
+        per_world = (rows[-1] - idle) / len(rows) if rows else 0.0
+    return {"family": family, "idle_rss_mb": idle, "rss_after_worlds_mb": rows, "per_world_mb": per_world}
+
+
+def _scenes(family: str, count: int) -> list[dict[str, Any]]:
+    if family == "sleep":
+        return [{"family": "sleep", "seed": i} for i in range(count)]
+    from domains.registry import make_scene  # type: ignore[import-not-found]  # provided by the worlds branch
+
+    return [make_scene(family, seed=i) for i in range(count)]
+
+
+def table(rows: list[dict[str, Any]], cols: list[tuple[str, str, str]]) -> str:
+    head = "| " + " | ".join(t for _, t, _ in cols) + " |"
+    sep = "|" + "|".join("---:" for _ in cols) + "|"
+    body = ["| " + " | ".join(format(r[k], f) for k, _, f in cols) + " |" for r in rows]
+    return "\n".join([head, sep, *body])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="etamp bench dispatch", description=__doc__.splitlines()[0])
+    ap.add_argument("--workers", default="1,2,4,8", help="worker counts (default 1,2,4,8)")
+    ap.add_argument("--ms", type=float, default=20.0, help="sleep per evaluation in ms (default 20)")
+    ap.add_argument("--evals-per-worker", type=int, default=100)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--overhead-evals", type=int, default=300)
+    ap.add_argument("--world-family", default="sleep", help="backend for the memory rows (sleep, transport, cook)")
+    ap.add_argument("--worlds", type=int, default=2, help="worlds to build for the memory rows")
+    ap.add_argument("--write", action="store_true", help="also write bench/results/dispatch.{md,json}")
+    args = ap.parse_args(argv)
+    counts = [int(x) for x in args.workers.split(",") if x.strip()]
+
+    cap = [capacity(n, args.evals_per_worker, args.ms, args.repeats) for n in counts]
+    base = next((r["evals_per_s"] for r in cap if r["workers"] == 1), cap[0]["evals_per_s"] / cap[0]["workers"])
+    for r in cap:
+        r["speedup"] = r["evals_per_s"] / base
+        r["target"] = 0.8 * r["workers"]
+        r["meets"] = "yes" if r["speedup"] >= r["target"] else "NO"
+    ovh = overhead(args.overhead_evals, args.repeats)
+    mem = memory(args.world_family, _scenes(args.world_family, args.worlds))
+
+    md = [f"## Dispatch capacity ({args.ms:g} ms sleep stream, concurrency 1 per worker, median of {args.repeats})", "",
+          table(cap, [("workers", "workers", "d"), ("evals_per_s", "evals/s", ".1f"), ("ideal_per_s", "ideal", ".0f"),
+                      ("efficiency", "of ideal", ".2f"), ("speedup", "speed-up", ".2f"), ("target", "target", ".1f"),
+                      ("meets", "meets", "s")]), "",
+          "## Per-evaluation overhead (0 ms stream, 1 worker)", "",
+          table([ovh], [("direct_us", "in-process us", ".1f"), ("zenoh_round_trip_us", "Zenoh one at a time us", ".0f"),
+                        ("zenoh_pipelined_us", "Zenoh pipelined us", ".0f"),
+                        ("overhead_round_trip_us", "overhead RT us", ".0f"),
+                        ("overhead_pipelined_us", "overhead pipelined us", ".0f")]), "",
+          f"## Worker memory ({mem['family']} worlds)", "",
+          f"idle RSS {mem['idle_rss_mb']:.1f} MiB; after {len(mem['rss_after_worlds_mb'])} worlds: "
+          f"{', '.join(f'{x:.1f}' for x in mem['rss_after_worlds_mb'])} MiB; per world {mem['per_world_mb']:.1f} MiB"]
+    text = "\n".join(md)
+    print(text)
+    if args.write:
+        RESULTS.mkdir(exist_ok=True)
+        (RESULTS / "dispatch.md").write_text(text + "\n")
+        (RESULTS / "dispatch.json").write_text(json.dumps({"capacity": cap, "overhead": ovh, "memory": mem,
+                                                           "args": vars(args)}, indent=2) + "\n")
+    return 0 if all(r["meets"] == "yes" for r in cap) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
