@@ -5,6 +5,8 @@
 2. Overhead: the cost per evaluation of going through Zenoh against calling the backend in-process, both
    one at a time (round trip) and pipelined (the pool keeps 2 in flight per worker).
 3. Memory: worker RSS idle and after building worlds (``--world-family`` picks the backend).
+4. Real streams: a batch of transport / cook stream evaluations (IK and motions) in-process vs through
+   the pool with 1 and 2 workers: the Zenoh overhead (target < 10%) and the 2-worker speed-up.
 
 Medians over ``--repeats`` runs; this machine is shared, so read the ratios, not the absolute numbers.
 """
@@ -96,16 +98,85 @@ def memory(family: str, scenes: list[dict[str, Any]]) -> dict[str, Any]:
             with contextlib.suppress(PoolError):  # a backend that raises on an unknown stream still built it
                 job.submit(EvalRequest("__build__", (), None, seed=0)).result(timeout=120)
             rows.append(pool.probe(wid)["rss_mb"])
-        per_world = (rows[-1] - idle) / len(rows) if rows else 0.0
-    return {"family": family, "idle_rss_mb": idle, "rss_after_worlds_mb": rows, "per_world_mb": per_world}
+    # the first world also pays for importing the backend (pybullet, OMPL); later ones are the world alone
+    first = rows[0] - idle if rows else 0.0
+    per_world = (rows[-1] - rows[0]) / (len(rows) - 1) if len(rows) > 1 else first
+    return {"family": family, "idle_rss_mb": idle, "rss_after_worlds_mb": rows, "first_world_mb": first,
+            "per_world_mb": per_world}
 
 
 def _scenes(family: str, count: int) -> list[dict[str, Any]]:
     if family == "sleep":
         return [{"family": "sleep", "seed": i} for i in range(count)]
-    from domains.registry import make_scene  # type: ignore[import-not-found]  # provided by the worlds branch
+    from domains.registry import make_scene
+    from domains.scene import scene_to_json
 
-    return [make_scene(family, seed=i) for i in range(count)]
+    return [scene_to_json(make_scene(family, bodies=2, seed=i)) for i in range(count)]
+
+
+GOAL_REGION = {"transport": "region2", "cook": "sink"}
+
+
+def real_workload(family: str, bodies: int, n_poses: int) -> tuple[dict[str, Any], list[EvalRequest]]:
+    """A realistic batch of a family's streams: inverse kinematics at sampled goal poses, and motions
+    from the initial configuration to the reachable ones (what a tree search sends most)."""
+    from domains.registry import make_model, make_scene
+    from domains.scene import scene_to_json
+
+    scene = scene_to_json(make_scene(family, bodies=bodies, seed=0))
+    state = make_model(scene).initial_state()
+    backend = get_backend(family)
+    world = backend.build_world(scene)
+    try:
+        grasp = backend.evaluate(world, EvalRequest("sample-grasp", ("body1",), state, seed=0)).outputs[0][0]
+        poses = backend.evaluate(world, EvalRequest("sample-pose", ("body1", GOAL_REGION[family]), state, seed=0,
+                                                    samples=n_poses)).outputs
+        iks = [EvalRequest("inverse-kinematics", ("body1", p[0], grasp), state, seed=i) for i, p in enumerate(poses)]
+        reqs = list(iks)
+        mobile = family == "cook"
+        start = state["robot"][:3] if mobile else state["robot"]
+        for r in iks:
+            res = backend.evaluate(world, r)
+            if res.ok:
+                stream = "plan-base-motion" if mobile else "plan-free-motion"
+                reqs.append(EvalRequest(stream, (start, res.outputs[0][0]), state, seed=r.seed))
+    finally:
+        backend.close_world(world)
+    return scene, reqs
+
+
+def real(family: str, bodies: int, n_poses: int, repeats: int) -> dict[str, Any]:
+    """Wall time of a real stream batch: in-process (sequential) vs the pool with 1 and 2 workers.
+
+    The three are interleaved within each repeat, so load from other processes hits them alike."""
+    scene, reqs = real_workload(family, bodies, n_poses)
+    backend = get_backend(family)
+    world = backend.build_world(scene)
+    times: dict[str, list[float]] = {"in_process_s": [], "pool1_s": [], "pool2_s": []}
+    with embedded_pool(1, "bench-real1", request_timeout_s=120) as (p1, _), \
+            embedded_pool(2, "bench-real2", request_timeout_s=120) as (p2, _):
+        jobs = {"pool1_s": p1.bind_job("bench", scene), "pool2_s": p2.bind_job("bench", scene)}
+        for job in jobs.values():  # warm: every worker builds its world
+            for f in [job.submit(r) for r in reqs[:4]]:
+                f.result(timeout=120)
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            for r in reqs:
+                backend.evaluate(world, r)
+            times["in_process_s"].append(time.perf_counter() - t0)
+            for name, job in jobs.items():
+                t0 = time.perf_counter()
+                for f in [job.submit(r) for r in reqs]:
+                    f.result(timeout=120)
+                times[name].append(time.perf_counter() - t0)
+        for job in jobs.values():
+            job.close()
+    backend.close_world(world)
+    row: dict[str, Any] = {"task": f"{family}-{bodies}", "evals": len(reqs),
+                           **{k: statistics.median(v) for k, v in times.items()}}
+    row["overhead_1_worker"] = row["pool1_s"] / row["in_process_s"] - 1.0
+    row["speedup_2_workers"] = row["pool1_s"] / row["pool2_s"]
+    return row
 
 
 def table(rows: list[dict[str, Any]], cols: list[tuple[str, str, str]]) -> str:
@@ -122,8 +193,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--evals-per-worker", type=int, default=100)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--overhead-evals", type=int, default=300)
-    ap.add_argument("--world-family", default="sleep", help="backend for the memory rows (sleep, transport, cook)")
-    ap.add_argument("--worlds", type=int, default=2, help="worlds to build for the memory rows")
+    ap.add_argument("--world-family", default="transport", help="backend for the memory rows (sleep, transport, cook)")
+    ap.add_argument("--worlds", type=int, default=3, help="worlds to build for the memory rows (default 3)")
+    ap.add_argument("--real", default="transport:2,cook:3",
+                    help="real stream batches FAMILY:BODIES,... ('' to skip; default transport:2,cook:3)")
+    ap.add_argument("--real-poses", type=int, default=24, help="goal poses per real batch (default 24)")
     ap.add_argument("--write", action="store_true", help="also write bench/results/dispatch.{md,json}")
     args = ap.parse_args(argv)
     counts = [int(x) for x in args.workers.split(",") if x.strip()]
@@ -136,6 +210,10 @@ def main(argv: list[str] | None = None) -> int:
         r["meets"] = "yes" if r["speedup"] >= r["target"] else "NO"
     ovh = overhead(args.overhead_evals, args.repeats)
     mem = memory(args.world_family, _scenes(args.world_family, args.worlds))
+    reals = [real(spec.split(":")[0], int(spec.split(":")[1]), args.real_poses, args.repeats)
+             for spec in args.real.split(",") if spec.strip()]
+    for r in reals:  # the batch times are noisy here; the per-evaluation cost is the steadier estimate
+        r["overhead_est"] = ovh["overhead_pipelined_us"] * 1e-6 * r["evals"] / r["in_process_s"]
 
     md = [f"## Dispatch capacity ({args.ms:g} ms sleep stream, concurrency 1 per worker, median of {args.repeats})", "",
           table(cap, [("workers", "workers", "d"), ("evals_per_s", "evals/s", ".1f"), ("ideal_per_s", "ideal", ".0f"),
@@ -148,13 +226,21 @@ def main(argv: list[str] | None = None) -> int:
                         ("overhead_pipelined_us", "overhead pipelined us", ".0f")]), "",
           f"## Worker memory ({mem['family']} worlds)", "",
           f"idle RSS {mem['idle_rss_mb']:.1f} MiB; after {len(mem['rss_after_worlds_mb'])} worlds: "
-          f"{', '.join(f'{x:.1f}' for x in mem['rss_after_worlds_mb'])} MiB; per world {mem['per_world_mb']:.1f} MiB"]
+          f"{', '.join(f'{x:.1f}' for x in mem['rss_after_worlds_mb'])} MiB; first world (with the backend's "
+          f"imports) +{mem['first_world_mb']:.1f} MiB; each further world +{mem['per_world_mb']:.1f} MiB"]
+    if reals:
+        md += ["", f"## Real stream batches (IK at sampled goal poses + motions; median of {args.repeats})", "",
+               table(reals, [("task", "task", "s"), ("evals", "evals", "d"), ("in_process_s", "in-process s", ".3f"),
+                             ("pool1_s", "1 worker s", ".3f"), ("pool2_s", "2 workers s", ".3f"),
+                             ("overhead_1_worker", "Zenoh overhead (1 worker)", "+.1%"),
+                             ("overhead_est", "overhead from per-eval cost", ".1%"),
+                             ("speedup_2_workers", "speed-up 2 vs 1", ".2f")])]
     text = "\n".join(md)
     print(text)
     if args.write:
         RESULTS.mkdir(exist_ok=True)
         (RESULTS / "dispatch.md").write_text(text + "\n")
-        (RESULTS / "dispatch.json").write_text(json.dumps({"capacity": cap, "overhead": ovh, "memory": mem,
+        (RESULTS / "dispatch.json").write_text(json.dumps({"capacity": cap, "overhead": ovh, "memory": mem, "real": reals,
                                                            "args": vars(args)}, indent=2) + "\n")
     return 0 if all(r["meets"] == "yes" for r in cap) else 1
 
