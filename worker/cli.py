@@ -51,7 +51,10 @@ def run(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    server.start()
+    try:
+        server.start()
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
     print(f"etamp worker {server.worker_id}: deployment {args.deployment!r}, connected to {', '.join(endpoints)}, "
           f"concurrency {args.concurrency}", file=sys.stderr, flush=True)
     while not stop.wait(0.5):

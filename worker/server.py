@@ -84,12 +84,19 @@ class WorkerServer:
     # -- lifecycle --------------------------------------------------------------------------------------
     def start(self) -> None:
         self._session = self.config.open()
+        token_key = keys.worker_token(self.deployment, self.worker_id)
+        # two workers with one id would share a queryable key: every request would run on both
+        if any(r.ok is not None for r in self._session.liveliness().get(token_key, timeout=2.0)):
+            self._session.close()
+            self._session = None
+            raise ValueError(f"worker id {self.worker_id!r} is already live in deployment {self.deployment!r}: "
+                             "give this worker another --id")
         # queryable before token: when the pool sees the token, the queryable is already reachable
         # indirect=False: _on_query only decodes and hands off, so it runs on Zenoh's thread directly
         # (the default routes every query through one more Python thread)
         self._queryable = self._session.declare_queryable(keys.worker_eval(self.deployment, self.worker_id),
                                                           zenoh.handlers.Callback(self._on_query, indirect=False))
-        self._token = self._session.liveliness().declare_token(keys.worker_token(self.deployment, self.worker_id))
+        self._token = self._session.liveliness().declare_token(token_key)
         log.info("worker %s serving deployment %r (concurrency %d)", self.worker_id, self.deployment,
                  self.concurrency)
 

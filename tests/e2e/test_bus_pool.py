@@ -47,6 +47,19 @@ def test_two_workers_complete_everything_deterministically() -> None:
         job.close()
 
 
+def test_worker_concurrency_runs_evaluations_side_by_side() -> None:
+    with embedded_pool(1, "t-conc", concurrency=3, request_timeout_s=10) as (pool, workers):
+        job = pool.bind_job("job-c", SLEEP_SCENE)
+        assert job.capacity == 6  # 3 slots x 2 in flight, learnt from the worker's hello
+        t0 = time.monotonic()
+        results = [f.result(timeout=30) for f in [job.submit(r) for r in sleeps(6, 400)]]
+        wall = time.monotonic() - t0
+        assert all(r.ok for r in results)
+        # 2.4 s of sleeping done in well under 2.4 s: the three threads overlapped
+        assert wall < 0.75 * sum(r.elapsed_s for r in results)
+        assert pool.workers()[0]["concurrency"] == 3
+
+
 def test_two_jobs_share_one_pool() -> None:
     other = {"family": "sleep", "seed": 99}
     with embedded_pool(2, "t-jobs", request_timeout_s=10) as (pool, workers):
@@ -126,6 +139,7 @@ def test_a_request_that_crashes_workers_is_given_up_after_max_attempts() -> None
         job = pool.bind_job("job-c", SLEEP_SCENE)
         with pytest.raises(EvaluationLost, match=r"lost 2 times: .*(died|without a reply).*; .*(died|without a reply)"):
             job.submit(EvalRequest("crash", (70,), None, seed=0)).result(timeout=20)
+        wait_until(lambda: sum(p.poll() is not None for p in workers.procs) == 2, 10, "two crashed workers")
         assert sorted(p.poll() for p in workers.procs if p.poll() is not None) == [70, 70]
         assert job.submit(sleeps(1, 1)[0]).result(timeout=10).ok  # the third worker still serves
         assert pool.stats()["redispatched"] == 1

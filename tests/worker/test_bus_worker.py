@@ -11,6 +11,7 @@ import pytest
 import zenoh
 
 from services.bus import codec, keys
+from services.bus.config import BusConfig, free_port
 from services.planner.evaluation import EvalRequest
 from tests.e2e.bus_support import SLEEP_SCENE, loopback_peer, processes, spawn, wait_until, worker_args
 
@@ -114,3 +115,37 @@ def test_sigterm_finishes_held_work_then_exits(harness: Harness) -> None:
         assert len(got) == 1 and json.loads(got[0][1])["task"] == "slow"
         gone = [t for t, k in harness.events if k == "DELETE"]
         assert gone and gone[0] < got[0][0], "the token must disappear before the held work finishes"
+
+
+def test_a_second_worker_with_a_live_id_refuses_to_start(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    router = f"tcp/127.0.0.1:{free_port()}"
+    with processes() as procs:
+        procs.append(spawn(["router", "--listen", router]))
+        procs.append(spawn(worker_args(router, DEP, "w0", mode="client")))
+        session = BusConfig(mode="client", connect=(router,)).open()
+        try:
+            wait_until(lambda: any(r.ok is not None for r in session.liveliness().get(
+                keys.worker_token(DEP, "w0"), timeout=1.0)), 30, "the first worker")
+            log = tmp_path / "dup.log"
+            dup = spawn(worker_args(router, DEP, "w0", mode="client"), log=log)
+            procs.append(dup)
+            assert dup.wait(timeout=30) == 2
+            text = log.read_text()
+            assert "worker id 'w0' is already live in deployment 't-worker'" in text and "Traceback" not in text
+            hello = list(session.get(keys.worker_eval(DEP, "w0"), payload=codec.HELLO, timeout=5))
+            assert len(hello) == 1 and hello[0].ok is not None  # the first one serves on, alone
+        finally:
+            session.close()
+
+
+def test_router_reports_a_busy_port(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import socket
+
+    with socket.socket() as s, processes() as procs:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        log = tmp_path / "router.log"
+        procs.append(spawn(["router", "--listen", f"tcp/127.0.0.1:{s.getsockname()[1]}"], log=log))
+        assert procs[0].wait(timeout=30) == 2
+        text = log.read_text()
+        assert "cannot listen on" in text and "--listen" in text and "Traceback" not in text
