@@ -48,7 +48,7 @@ def test_two_workers_complete_everything_deterministically() -> None:
 
 
 def test_worker_concurrency_runs_evaluations_side_by_side() -> None:
-    with embedded_pool(1, "t-conc", concurrency=3, request_timeout_s=10) as (pool, workers):
+    with embedded_pool(1, "t-conc", concurrency=3, request_timeout_s=10) as (pool, _):
         job = pool.bind_job("job-c", SLEEP_SCENE)
         assert job.capacity == 6  # 3 slots x 2 in flight, learnt from the worker's hello
         t0 = time.monotonic()
