@@ -114,7 +114,7 @@ class WorkerPool:
     def __init__(self, session: zenoh.Session | None = None, *, config: BusConfig | None = None,
                  deployment: str = "default", request_timeout_s: float = 60.0, no_worker_grace_s: float = 10.0,
                  per_slot: int = 2, max_attempts: int = 3, lost_grace_s: float = 5.0,
-                 connect_hint: str | None = None) -> None:
+                 connect_hint: str | None = None, refresh_s: float = 5.0) -> None:
         if (session is None) == (config is None):
             raise ValueError("give exactly one of session= or config=")
         self.deployment = keys.check_name("deployment", deployment)
@@ -123,6 +123,7 @@ class WorkerPool:
         self.per_slot = max(1, per_slot)
         self.max_attempts = max(1, max_attempts)
         self.lost_grace_s = lost_grace_s
+        self.refresh_s = refresh_s
         if connect_hint is None and config is not None:
             eps = config.connect or config.listen
             connect_hint = eps[0].replace("0.0.0.0", "<this host>") if eps else None
@@ -209,7 +210,8 @@ class WorkerPool:
                      "in_flight": len(w.in_flight), "dispatched": w.dispatched, "completed": w.completed,
                      "redispatched_from": w.lost, "timeouts": w.timeouts, "errors": w.errors,
                      "busy_s": round(w.busy_s, 4), "host": (w.info or {}).get("host"),
-                     "pid": (w.info or {}).get("pid"), "joined_at": w.joined_at, "left_at": w.left_at}
+                     "pid": (w.info or {}).get("pid"), "rss_mb": (w.info or {}).get("rss_mb"),
+                     "worlds": (w.info or {}).get("worlds"), "joined_at": w.joined_at, "left_at": w.left_at}
                     for w in self._workers.values()]
         return sorted(rows, key=lambda r: (not r["alive"], r["id"]))
 
@@ -520,8 +522,8 @@ class WorkerPool:
                 self._lose(task, f"{task.worker} left the deployment")
             elif now - task.sent_at > self.request_timeout_s + 2.0:  # Zenoh's own timeout never fired
                 self._lose(task, f"{task.worker} timed out after {now - task.sent_at:.1f} s")
-        for w in self._workers.values():
-            if w.alive and w.info is None and now - w.hello_sent_at > 1.0:
+        for w in self._workers.values():  # greet new workers; refresh the others' load and memory now and then
+            if w.alive and now - w.hello_sent_at > (1.0 if w.info is None else self.refresh_s):
                 self._hello(w)
         # forget workers that left long ago
         for wid in [w.wid for w in self._workers.values() if not w.alive and w.left_at and time.time() - w.left_at > 300]:

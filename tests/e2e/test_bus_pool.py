@@ -44,6 +44,9 @@ def test_two_workers_complete_everything_deterministically() -> None:
         assert set(stats["per_worker_completed"]) == set(workers.ids)
         assert min(stats["per_worker_completed"].values()) >= 15  # both took a share
         assert {r.worker for r in results} == set(workers.ids)
+        rows = pool.workers()
+        assert [r["alive"] for r in rows] == [True, True] and all(r["rss_mb"] > 10 for r in rows)
+        assert sum(r["completed"] for r in rows) == 60 and all(r["in_flight"] == 0 for r in rows)
         job.close()
 
 
