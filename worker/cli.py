@@ -48,13 +48,15 @@ def run(args: argparse.Namespace) -> int:
     if args.health_check:
         return health_check(endpoints, args.deployment, args.worker_id)
 
-    stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
+    # Until it serves, SIGTERM keeps its default (exit at once): opening the session may wait for the router.
+    print(f"etamp worker: connecting to {', '.join(endpoints)} (waits until reachable)", file=sys.stderr, flush=True)
     try:
         server.start()
     except ValueError as exc:
         raise CliError(str(exc)) from None
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
     print(f"etamp worker {server.worker_id}: deployment {args.deployment!r}, connected to {', '.join(endpoints)}, "
           f"concurrency {args.concurrency}", file=sys.stderr, flush=True)
     while not stop.wait(0.5):

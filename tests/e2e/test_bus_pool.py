@@ -205,3 +205,15 @@ def test_local_workers_report_a_worker_that_cannot_start() -> None:
             lw.__enter__()
     finally:
         pool.close()
+
+
+def test_a_worker_started_before_its_router_joins_when_the_router_comes_up() -> None:
+    router = f"tcp/127.0.0.1:{free_port()}"
+    with processes() as procs:
+        procs.append(spawn(worker_args(router, "t-early", "early", mode="client")))
+        time.sleep(1.0)  # the worker is waiting for the router
+        assert procs[0].poll() is None
+        procs.append(spawn(["router", "--listen", router]))
+        with connected_pool([router], "t-early", wait_for=1, wait_s=40) as pool:
+            job = pool.bind_job("job-e", SLEEP_SCENE)
+            assert job.submit(sleeps(1, 1)[0]).result(timeout=20).worker == "early"
