@@ -21,7 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="deployment name (default: $ETAMP_DEPLOYMENT or 'default')")
     parser.add_argument("--id", dest="worker_id", default=None, help="worker id (default: <hostname>-<pid>)")
     parser.add_argument("--concurrency", type=int, default=1,
-                        help="evaluations run at once, one thread and world cache each (default 1)")
+                        help="evaluations run at once, one thread and world cache each (default 1; threads share "
+                             "OMPL's process-global seed, so keep 1 for reproducible motions and scale with processes)")
     parser.add_argument("--max-worlds", type=int, default=4, help="worlds cached per thread (default 4)")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     parser.add_argument("--health-check", action="store_true",
