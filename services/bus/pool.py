@@ -12,7 +12,8 @@
   :class:`WorkersUnavailable`, whose message says how to start one: a job never hangs on dead workers.
 
 All state belongs to one dispatcher thread fed by an event queue (Zenoh callbacks only enqueue), so there
-is no lock juggling between Zenoh's threads; futures resolve on that thread, so done-callbacks must be short.
+is no lock juggling between Zenoh's threads; futures resolve on that thread (outside its lock, so a done-callback may submit more), and
+done-callbacks should be short.
 Several jobs share one pool: ``bind_job(job_id, scene)`` returns that job's evaluator view.
 """
 
@@ -142,6 +143,7 @@ class WorkerPool:
         self._default_job: JobEvaluator | None = None
         self._no_workers_since: float | None = time.monotonic()
         self._closed = False
+        self._resolved: list[tuple[Future[EvalResult], EvalResult | None, BaseException | None]] = []
         self._stats = {"submitted": 0, "dispatched": 0, "completed": 0, "stream_failures": 0,
                        "redispatched": 0, "timeouts": 0, "duplicates": 0, "errors": 0, "failed": 0}
         self._thread = threading.Thread(target=self._loop, name="etamp-pool", daemon=True)
@@ -288,13 +290,13 @@ class WorkerPool:
     # -- dispatcher thread ------------------------------------------------------------------------------
     def _loop(self) -> None:
         last_timers = 0.0
-        while True:
+        stop = False
+        while not stop:
             try:
                 ev = self._events.get(timeout=0.05)
             except queue.Empty:
                 ev = None
             with self._changed:
-                stop = False
                 while ev is not None:
                     if ev[0] == "close":
                         stop = True
@@ -309,21 +311,28 @@ class WorkerPool:
                         ev = None
                 if stop:
                     self._fail_all(PoolClosed("the worker pool was closed"))
-                    self._changed.notify_all()
-                    return
-                now = time.monotonic()
-                if now - last_timers >= 0.05:
-                    self._timers(now)
-                    last_timers = now
-                self._dispatch()
+                else:
+                    now = time.monotonic()
+                    if now - last_timers >= 0.05:
+                        self._timers(now)
+                        last_timers = now
+                    self._dispatch()
                 self._changed.notify_all()
+                resolved, self._resolved = self._resolved, []
+            # outside the lock: a done-callback may call back into the pool (submit, stats, capacity)
+            for fut, result, exc in resolved:
+                with contextlib.suppress(InvalidStateError):  # cancelled by the caller meanwhile
+                    if exc is not None:
+                        fut.set_exception(exc)
+                    else:
+                        fut.set_result(result)  # type: ignore[arg-type]
 
     def _handle(self, ev: tuple[Any, ...]) -> None:
         kind = ev[0]
         if kind == "submit":
             task: _Task = ev[1]
             if task.job.job_id not in self._jobs:
-                _fail(task.future, PoolClosed(f"job {task.job.job_id} is closed"))
+                self._resolved.append((task.future, None, PoolClosed(f"job {task.job.job_id} is closed")))
                 return
             self._stats["submitted"] += 1
             self._tasks[task.tid] = task
@@ -443,6 +452,9 @@ class WorkerPool:
         try:
             msg = codec.decode_reply(data)
         except codec.ProtocolError as exc:
+            if not ok:  # Zenoh's own error reply (e.g. b"Timeout"): the query's end decides, in _on_done
+                log.debug("zenoh error reply for %s from %s: %r", tid, wid, data[:80])
+                return
             msg = codec.ErrorReply(code=exc.code, reason=f"bad reply from {wid}: {exc.reason}")
         if isinstance(msg, codec.ResultReply):
             result = msg.to_result()
@@ -536,13 +548,11 @@ class WorkerPool:
                     self._finish(task, exc=WorkersUnavailable(reason))
 
     def _finish(self, task: _Task, result: EvalResult | None = None, exc: BaseException | None = None) -> None:
+        """Settle a task; its future resolves once the dispatcher lets go of the lock."""
         self._drop(task)
         if exc is not None:
             self._stats["failed"] += 1
-            _fail(task.future, exc)
-        else:
-            with contextlib.suppress(InvalidStateError):  # cancelled by the caller meanwhile
-                task.future.set_result(result)  # type: ignore[arg-type]
+        self._resolved.append((task.future, result, exc))
 
     def _drop(self, task: _Task) -> None:
         self._tasks.pop(task.tid, None)
@@ -554,11 +564,6 @@ class WorkerPool:
     def _fail_all(self, exc: BaseException) -> None:
         for task in list(self._tasks.values()):
             self._finish(task, exc=exc)
-
-
-def _fail(fut: Future[EvalResult], exc: BaseException) -> None:
-    with contextlib.suppress(InvalidStateError):
-        fut.set_exception(exc)
 
 
 class JobEvaluator:

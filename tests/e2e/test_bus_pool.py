@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import random
 import signal
+import threading
 import time
 from concurrent.futures import wait
 
@@ -61,6 +62,42 @@ def test_worker_concurrency_runs_evaluations_side_by_side() -> None:
         # 2.4 s of sleeping done in well under 2.4 s: the three threads overlapped
         assert wall < 0.75 * sum(r.elapsed_s for r in results)
         assert pool.workers()[0]["concurrency"] == 3
+
+
+def test_done_callbacks_may_call_back_into_the_pool() -> None:
+    """A search that submits the next evaluation from a done-callback (and reads capacity) must not deadlock."""
+    with embedded_pool(1, "t-chain", request_timeout_s=10) as (pool, _):
+        job = pool.bind_job("job-chain", SLEEP_SCENE)
+        seen: list[tuple[int, int]] = []
+        finished = threading.Event()
+
+        def step(i: int) -> None:
+            def on_done(fut) -> None:  # type: ignore[no-untyped-def]
+                assert fut.result().ok
+                seen.append((i, pool.stats()["completed"] + job.capacity * 0))
+                if i < 9:
+                    step(i + 1)
+                else:
+                    finished.set()
+
+            job.submit(EvalRequest("sleep", (1,), None, seed=i)).add_done_callback(on_done)
+
+        step(0)
+        assert finished.wait(20), f"chain stalled after {len(seen)} steps"
+        assert [i for i, _ in seen] == list(range(10))
+
+
+def test_a_slow_evaluation_times_out_and_is_retried_elsewhere_then_given_up() -> None:
+    with embedded_pool(2, "t-timeout", request_timeout_s=0.6, max_attempts=2) as (pool, workers):
+        job = pool.bind_job("job-t", SLEEP_SCENE)
+        with pytest.raises(EvaluationLost, match=r"lost 2 times: .*timed out after .*timed out after"):
+            job.submit(EvalRequest("sleep", (1500,), None, seed=0)).result(timeout=20)
+        stats = pool.stats()
+        assert stats["timeouts"] == 2 and stats["redispatched"] == 1
+        rows = {w["id"]: w for w in pool.workers()}
+        assert [rows[w]["timeouts"] for w in workers.ids] == [1, 1]  # tried on both, not twice on one
+        time.sleep(1.2)  # let the workers finish the abandoned sleeps
+        assert job.submit(sleeps(1, 1)[0]).result(timeout=10).ok
 
 
 def test_two_jobs_share_one_pool() -> None:
