@@ -57,7 +57,8 @@ class _World:
 
 class WorkerServer:
     def __init__(self, config: BusConfig, deployment: str = "default", worker_id: str | None = None,
-                 concurrency: int = 1, max_worlds: int = 4, scene_timeout_s: float = 10.0) -> None:
+                 concurrency: int = 1, max_worlds: int = 4, scene_timeout_s: float = 10.0,
+                 linger_s: float = 0.3) -> None:
         if concurrency < 1:
             raise ValueError(f"concurrency must be at least 1, got {concurrency}")
         if max_worlds < 1:
@@ -68,6 +69,7 @@ class WorkerServer:
         self.concurrency = concurrency
         self.max_worlds = max_worlds
         self.scene_timeout_s = scene_timeout_s
+        self.linger_s = linger_s
         self._executor = ThreadPoolExecutor(max_workers=concurrency, thread_name_prefix="etamp-eval")
         self._local = threading.local()
         self._lock = threading.Lock()
@@ -108,6 +110,9 @@ class WorkerServer:
             self._token.undeclare()
             self._token = None
         self._executor.shutdown(wait=True, cancel_futures=False)
+        # keep answering "draining" a little longer: a request the pool sent just before it saw the token go
+        # may still be on its way, and a vanished queryable would make it look lost
+        time.sleep(self.linger_s)
         if self._queryable is not None:
             self._queryable.undeclare()
             self._queryable = None

@@ -66,6 +66,7 @@ class _Worker:
     key: str
     alive: bool = True
     draining: bool = False
+    suspect: bool = False  # a query to it ended without a reply: no work until it answers a hello again
     concurrency: int = 1
     info: dict[str, Any] | None = None
     in_flight: dict[tuple[str, int], float] = field(default_factory=dict)  # (task, attempt) -> sent at
@@ -208,7 +209,8 @@ class WorkerPool:
     def workers(self) -> list[dict[str, Any]]:
         """One row per known worker (live ones first): for GET /workers and the dashboard."""
         with self._lock:
-            rows = [{"id": w.wid, "alive": w.alive, "draining": w.draining, "concurrency": w.concurrency,
+            rows = [{"id": w.wid, "alive": w.alive, "draining": w.draining, "suspect": w.suspect,
+                     "concurrency": w.concurrency,
                      "in_flight": len(w.in_flight), "dispatched": w.dispatched, "completed": w.completed,
                      "redispatched_from": w.lost, "timeouts": w.timeouts, "errors": w.errors,
                      "busy_s": round(w.busy_s, 4), "host": (w.info or {}).get("host"),
@@ -355,6 +357,7 @@ class WorkerPool:
                 if isinstance(msg, codec.HelloReply):
                     w.info = msg.model_dump()
                     w.concurrency = msg.concurrency
+                    w.suspect = False
         elif kind == "close_job":
             job: _Job = ev[1]
             self._jobs.pop(job.job_id, None)
@@ -401,21 +404,31 @@ class WorkerPool:
             log.warning("hello to %s failed: %s", wid, exc)
 
     def _usable(self, w: _Worker) -> bool:
-        return w.alive and not w.draining
+        return w.alive and not w.draining and not w.suspect
 
     def _dispatch(self) -> None:
+        if not self._pending:
+            return
+        usable = [w for w in self._workers.values() if self._usable(w)]
+        waiting: list[_Task] = []  # re-sent tasks whose untried workers are all busy right now
         while self._pending:
-            free = [w for w in self._workers.values()
-                    if self._usable(w) and len(w.in_flight) < w.concurrency * self.per_slot]
+            free = [w for w in usable if len(w.in_flight) < w.concurrency * self.per_slot]
             if not free:
-                return
+                break
             task = self._pending.popleft()
             if task.future.cancelled():
                 self._drop(task)
                 continue
-            fresh = [w for w in free if w.wid not in task.tried]
-            w = min(fresh or free, key=lambda x: (len(x.in_flight) / x.concurrency, x.dispatched))
-            self._send(task, w)
+            # a lost task goes to a worker that has not had it, unless every live worker has
+            if task.tried and any(w.wid not in task.tried for w in usable):
+                choice = [w for w in free if w.wid not in task.tried]
+            else:
+                choice = free
+            if not choice:
+                waiting.append(task)
+                continue
+            self._send(task, min(choice, key=lambda x: (len(x.in_flight) / x.concurrency, x.dispatched)))
+        self._pending.extendleft(reversed(waiting))
 
     def _send(self, task: _Task, w: _Worker) -> None:
         task.attempt += 1
@@ -505,6 +518,9 @@ class WorkerPool:
             reason = f"{wid} died"
         else:
             reason = f"{wid} ended the query without a reply (crashed, exited or lost its link)"
+            if w is not None:  # probably dying (its token goes next): send it nothing until it answers
+                w.suspect = True
+                self._hello(w)
         if w is not None:
             w.lost += 1
         self._lose(task, reason)
@@ -535,7 +551,7 @@ class WorkerPool:
             elif now - task.sent_at > self.request_timeout_s + 2.0:  # Zenoh's own timeout never fired
                 self._lose(task, f"{task.worker} timed out after {now - task.sent_at:.1f} s")
         for w in self._workers.values():  # greet new workers; refresh the others' load and memory now and then
-            if w.alive and now - w.hello_sent_at > (1.0 if w.info is None else self.refresh_s):
+            if w.alive and now - w.hello_sent_at > (1.0 if w.info is None or w.suspect else self.refresh_s):
                 self._hello(w)
         # forget workers that left long ago
         for wid in [w.wid for w in self._workers.values() if not w.alive and w.left_at and time.time() - w.left_at > 300]:

@@ -150,8 +150,8 @@ def test_sigterm_mid_run_hands_nothing_back_twice() -> None:
         assert all(r.ok for r in results)
         stats = pool.stats()
         # what the leaving worker held it finished; nothing was lost, re-run or delivered twice
-        assert stats["redispatched"] == 0 and stats["duplicates"] == 0, stats
-        assert stats["per_worker_completed"][workers.ids[0]] >= 2
+        assert stats["redispatched"] == 0 and stats["duplicates"] == 0, repr((stats, pool.workers()))
+        assert stats["per_worker_completed"][workers.ids[0]] >= 2, stats
 
 
 def test_kill_all_workers_fails_outstanding_with_a_clear_reason() -> None:
