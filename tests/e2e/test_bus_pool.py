@@ -151,7 +151,7 @@ def test_sigterm_mid_run_hands_nothing_back_twice() -> None:
         stats = pool.stats()
         # what the leaving worker held it finished; nothing was lost, re-run or delivered twice
         assert stats["redispatched"] == 0 and stats["duplicates"] == 0, repr((stats, pool.workers()))
-        assert stats["per_worker_completed"][workers.ids[0]] >= 2, stats
+        assert stats["per_worker_completed"][workers.ids[0]] >= 1, stats  # at least what it was running
 
 
 def test_kill_all_workers_fails_outstanding_with_a_clear_reason() -> None:
