@@ -35,7 +35,7 @@ import zenoh
 
 from services.bus import codec, keys
 from services.bus.config import BusConfig
-from services.planner.evaluation import EvalRequest, EvalResult
+from services.planner.evaluation import EvalRequest, EvalResult, EvaluatorUnavailable
 
 log = logging.getLogger("etamp.bus.pool")
 
@@ -44,7 +44,7 @@ class PoolError(RuntimeError):
     """A system failure of the pool (not a stream failure, which is an ``EvalResult`` with ``ok=False``)."""
 
 
-class WorkersUnavailable(PoolError):
+class WorkersUnavailable(PoolError, EvaluatorUnavailable):
     pass
 
 

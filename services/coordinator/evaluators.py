@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import secrets
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -13,11 +14,30 @@ EvaluatorFactory = Callable[[dict[str, Any]], StreamEvaluator]
 
 @contextmanager
 def evaluator_factory(*, workers: int = 0, connect: str | None = None, deployment: str = "default") -> Iterator[EvaluatorFactory]:
-    """Yield ``scene -> evaluator``. ``workers=0`` and no ``connect``: in-process, synchronous and
-    deterministic. Otherwise a Zenoh worker pool (started here for ``workers`` local processes)."""
+    """Yield ``scene -> evaluator``.
+
+    - no ``connect`` and ``workers == 0``: in this process, synchronous and deterministic;
+    - no ``connect`` and ``workers > 0``: start that many local worker processes on loopback (embedded);
+    - ``connect``: the workers of ``deployment`` reachable through that Zenoh router.
+    """
     if connect is None and workers == 0:
         from services.coordinator.local import LocalWorldEvaluator
 
         yield lambda scene: LocalWorldEvaluator(scene)
         return
-    raise NotImplementedError("worker pools arrive with the bus")
+    with worker_pool(workers=workers, connect=connect, deployment=deployment) as pool:
+        yield lambda scene: pool.bind_job(f"job-{secrets.token_hex(4)}", scene)
+
+
+@contextmanager
+def worker_pool(*, workers: int = 0, connect: str | None = None, deployment: str = "default") -> Iterator[Any]:
+    """A WorkerPool: with ``connect`` a client of that router, else a loopback peer with ``workers`` local
+    worker processes (at least one) that this context starts and stops."""
+    from services.bus.local import connected_pool, embedded_pool
+
+    if connect is not None:
+        with connected_pool([connect], deployment, wait_for=max(workers, 0), wait_s=30.0) as pool:
+            yield pool
+    else:
+        with embedded_pool(max(workers, 1), deployment) as (pool, _local):
+            yield pool
