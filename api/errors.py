@@ -1,0 +1,124 @@
+"""Error responses: validation problems as 422 naming each field, oversized bodies as 413 before
+parsing, and any unexpected error as a JSON 500 carrying an id that is also in the log."""
+
+from __future__ import annotations
+
+import json
+import logging
+import uuid
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+log = logging.getLogger(__name__)
+
+
+def field_errors(errors: Any, *, content_type: str = "application/json") -> list[dict[str, Any]]:
+    """Pydantic/FastAPI errors reduced to loc, msg, type (never echo the input: it may be 1 MiB)."""
+    out = []
+    for err in errors:
+        loc = [p if isinstance(p, int) else str(p) for p in err.get("loc", ())]
+        kind = str(err.get("type", "value_error"))
+        msg = str(err.get("msg", "invalid value"))
+        if kind == "json_invalid":
+            position = loc[1] if len(loc) > 1 else "?"
+            cause = (err.get("ctx") or {}).get("error")
+            msg = f"malformed JSON at character {position}" + (f": {cause}" if cause else "")
+            loc = ["body"]
+        elif loc == ["body"] and kind == "model_attributes_type" and "json" not in content_type:
+            msg = f"the body must be a JSON object sent with Content-Type: application/json (got {content_type or 'none'!r})"
+        elif loc == ["body"] and kind == "model_attributes_type":
+            msg = "the body must be a JSON object (a job: {\"task\": {\"family\": ...}, ...})"
+        out.append({"loc": loc, "msg": msg, "type": kind})
+    return out
+
+
+def summary(errors: list[dict[str, Any]]) -> str:
+    parts = []
+    for err in errors:
+        loc = ".".join(str(p) for p in err["loc"]) or "request"
+        parts.append(f"{loc}: {err['msg']}")
+    return "; ".join(parts)
+
+
+def validation_response(errors: list[dict[str, Any]]) -> JSONResponse:
+    return JSONResponse(status_code=422, content={"detail": errors, "message": summary(errors)})
+
+
+async def _on_validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+    content_type = request.headers.get("content-type", "")
+    return validation_response(field_errors(exc.errors(), content_type=content_type))
+
+
+async def _on_unexpected(request: Request, exc: Exception) -> JSONResponse:
+    error_id = uuid.uuid4().hex[:12]
+    log.error("error %s in %s %s", error_id, request.method, request.url.path, exc_info=exc)
+    return JSONResponse(
+        status_code=500,
+        content={"detail": f"internal error {error_id}; the service log has the details", "error_id": error_id},
+    )
+
+
+def install(app: FastAPI) -> None:
+    app.add_exception_handler(RequestValidationError, _on_validation_error)  # type: ignore[arg-type]
+    app.add_exception_handler(Exception, _on_unexpected)
+
+
+class BodyTooLarge(HTTPException):
+    def __init__(self, limit: int, size: int | None = None) -> None:
+        got = f"{size} bytes" if size is not None else f"over {limit} bytes"
+        super().__init__(413, f"request body too large: {got}; the limit is {limit} bytes (make the scene smaller)")
+
+
+class BodyLimit:
+    """Reject request bodies over ``limit`` bytes with a JSON 413: at once from Content-Length, or while
+    reading a chunked body (then raised as an HTTPException inside the app, which the app turns into 413)."""
+
+    def __init__(self, app: ASGIApp, limit: int) -> None:
+        self.app = app
+        self.limit = limit
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        length = None
+        for name, value in scope.get("headers", ()):
+            if name == b"content-length":
+                try:
+                    length = int(value)
+                except ValueError:
+                    await _send_json(send, 400, {"detail": "invalid Content-Length header"})
+                    return
+        if length is not None and length > self.limit:
+            await _send_json(send, 413, {"detail": BodyTooLarge(self.limit, length).detail})
+            return
+        seen = 0
+
+        async def limited() -> Message:
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > self.limit:
+                    raise BodyTooLarge(self.limit)
+            return message
+
+        await self.app(scope, limited, send)
+
+
+async def _send_json(send: Send, status: int, content: dict[str, Any]) -> None:
+    body = json.dumps(content).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
+                        (b"connection", b"close")],
+        }
+    )
+    await send({"type": "http.response.body", "body": body})

@@ -1,0 +1,268 @@
+"""The job queue: jobs wait in submission order; ``max_running`` slot threads run them with the runner.
+
+The runner blocks, so each slot is a thread. The store is the truth: a job is taken off the queue only by
+the conditional update queued -> running, and a queued job is cancelled by queued -> cancelled, so a
+cancelled job never starts. Progress goes to SSE subscribers (throttled to ``event_interval_s``) and to
+the store (every ``persist_interval_s``); the last one is saved with the outcome.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import logging
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from api.events import EventHub
+from api.runner import JobRunner
+from api.store import JobRecord, JobStore, to_json
+from services.coordinator.spec import JobOutcome, JobSpec
+
+log = logging.getLogger(__name__)
+
+CANCELLED_REASON = "cancelled by request"
+
+
+class JobNotFound(LookupError):
+    pass
+
+
+class JobFinished(RuntimeError):
+    """The job already ended; the message says how."""
+
+
+@dataclass
+class _Live:
+    """A running job's in-memory side: its cancel event and its newest progress."""
+
+    cancel: threading.Event = field(default_factory=threading.Event)
+    user_cancelled: bool = False
+    progress: dict[str, Any] = field(default_factory=dict)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    last_event: float = 0.0
+    last_persist: float = 0.0
+    last_phase: Any = None
+
+
+class JobQueue:
+    def __init__(
+        self,
+        store: JobStore,
+        runner: JobRunner,
+        hub: EventHub,
+        *,
+        max_running: int = 1,
+        recordings_dir: Path | None = None,
+        persist_interval_s: float = 1.0,
+        event_interval_s: float = 0.2,
+    ) -> None:
+        self.store = store
+        self.runner = runner
+        self.hub = hub
+        self.max_running = max_running
+        self.recordings_dir = recordings_dir
+        self.persist_interval_s = persist_interval_s
+        self.event_interval_s = event_interval_s
+        self._pending: collections.deque[str] = collections.deque()
+        self._live: dict[str, _Live] = {}
+        self._cond = threading.Condition()
+        self._stopping = False
+        self._threads: list[threading.Thread] = []
+
+    # -- life cycle -------------------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Load the queued jobs from the store (oldest first) and start the slots."""
+        with self._cond:
+            self._pending.extend(self.store.ids_in_state("queued"))
+        if self.recordings_dir is not None:
+            self.recordings_dir.mkdir(parents=True, exist_ok=True)
+        for i in range(self.max_running):
+            t = threading.Thread(target=self._slot, name=f"etamp-job-slot-{i}", daemon=True)
+            t.start()
+            self._threads.append(t)
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """Stop taking jobs and ask running ones to stop. Jobs that do not finish with a result stay
+        'running' in the store, and the next start applies the on-restart policy to them."""
+        with self._cond:
+            self._stopping = True
+            for live in self._live.values():
+                live.cancel.set()
+            self._cond.notify_all()
+        deadline = time.monotonic() + timeout
+        for t in self._threads:
+            t.join(max(0.0, deadline - time.monotonic()))
+        alive = [t.name for t in self._threads if t.is_alive()]
+        if alive:
+            log.warning("job slots still busy at shutdown: %s (their jobs resume per --on-restart)", alive)
+
+    # -- requests ---------------------------------------------------------------------------------------
+
+    def submit(self, spec: JobSpec) -> JobRecord:
+        job_id = uuid.uuid4().hex[:16]
+        with self._cond:
+            record = self.store.create(job_id, spec.model_dump(mode="json"), time.time())
+            self._pending.append(job_id)
+            self._cond.notify()
+        return record
+
+    def cancel(self, job_id: str) -> JobRecord:
+        """Cancel a queued job (it never starts) or signal a running one; raises JobNotFound/JobFinished."""
+        with self._cond:
+            record = self.store.get(job_id)
+            if record is None:
+                raise JobNotFound(job_id)
+            if record.state == "queued":
+                if self.store.finish(job_id, "cancelled", time.time(), reason=CANCELLED_REASON, from_states=("queued",)):
+                    try:
+                        self._pending.remove(job_id)
+                    except ValueError:
+                        pass
+                    self.hub.publish(job_id, "end", {"state": "cancelled"})
+            elif record.state == "running":
+                live = self._live.get(job_id)
+                if live is not None:
+                    live.user_cancelled = True
+                    live.cancel.set()
+            else:
+                raise JobFinished(f"job {job_id} already {record.state}; only queued or running jobs can be cancelled")
+        record = self.store.get(job_id)
+        assert record is not None
+        return record
+
+    def live_progress(self, job_id: str) -> dict[str, Any] | None:
+        live = self._live.get(job_id)
+        if live is None:
+            return None
+        with live.lock:
+            return dict(live.progress)
+
+    def cancel_requested(self, job_id: str) -> bool:
+        live = self._live.get(job_id)
+        return bool(live and live.user_cancelled)
+
+    def counts(self) -> dict[str, int]:
+        with self._cond:
+            return {"queued": len(self._pending), "running": len(self._live)}
+
+    # -- the slots --------------------------------------------------------------------------------------
+
+    def _slot(self) -> None:
+        while True:
+            with self._cond:
+                while not self._pending and not self._stopping:
+                    self._cond.wait()
+                if self._stopping:
+                    return
+                job_id = self._pending.popleft()
+                if not self.store.mark_running(job_id, time.time()):
+                    continue  # cancelled (or removed) while it waited
+                live = self._live[job_id] = _Live()
+            try:
+                self._run(job_id, live)
+            except Exception:  # never lose a job or a slot to a bug here
+                log.exception("job %s: unexpected error in the job slot", job_id)
+                self.store.finish(job_id, "failed", time.time(), reason="internal error in the job service; see its log")
+                self.hub.publish(job_id, "end", {"state": "failed"})
+            finally:
+                with self._cond:
+                    self._live.pop(job_id, None)
+
+    def _run(self, job_id: str, live: _Live) -> None:
+        record = self.store.get(job_id)
+        assert record is not None
+        self.hub.publish(job_id, "state", {"state": "running", "started_at": record.started_at})
+        try:
+            spec = JobSpec.model_validate(record.spec)
+        except ValidationError as exc:
+            self.store.finish(job_id, "failed", time.time(), reason=f"the stored job is no longer valid: {exc}")
+            self.hub.publish(job_id, "end", {"state": "failed"})
+            return
+        recording = self.recordings_dir / f"{job_id}.rrd" if self.recordings_dir is not None else None
+        outcome = self._call_runner(job_id, spec, live, recording)
+
+        with live.lock:
+            progress = dict(live.progress)
+        if live.cancel.is_set() and not live.user_cancelled and outcome.status != "succeeded":
+            # stopped by shutdown, not by a user: leave it 'running' for the on-restart policy
+            self.store.save_progress(job_id, progress)
+            log.info("job %s: stopped by shutdown; it resumes per --on-restart", job_id)
+            return
+        state = outcome.status
+        reason = outcome.reason
+        if live.user_cancelled and state != "succeeded":
+            state, reason = "cancelled", reason or CANCELLED_REASON
+        elif state == "failed" and not reason:
+            reason = "the planner failed without giving a reason; see the service log"
+        self.store.finish(
+            job_id,
+            state,
+            time.time(),
+            reason=reason,
+            plan=outcome.plan,
+            stats=outcome.stats,
+            summary=plan_summary(outcome),
+            progress=progress,
+        )
+        self.hub.publish(job_id, "end", {"state": state})
+
+    def _call_runner(self, job_id: str, spec: JobSpec, live: _Live, recording: Path | None) -> JobOutcome:
+        def progress(update: dict[str, Any]) -> None:
+            try:
+                self._on_progress(job_id, live, update)
+            except Exception:  # a progress report must never break the run
+                log.exception("job %s: bad progress report %r", job_id, update)
+
+        try:
+            result = self.runner.run(job_id, spec, progress=progress, cancel=live.cancel, recording_path=recording)
+        except Exception as exc:
+            log.exception("job %s: the runner raised", job_id)
+            return JobOutcome(status="failed", reason=str(exc) or type(exc).__name__)
+        if isinstance(result, JobOutcome):
+            return result
+        try:
+            return JobOutcome.model_validate(result)
+        except ValidationError as exc:
+            log.error("job %s: the runner returned an invalid outcome: %s", job_id, exc)
+            return JobOutcome(status="failed", reason=f"the coordinator returned an invalid outcome: {exc}")
+
+    def _on_progress(self, job_id: str, live: _Live, update: dict[str, Any]) -> None:
+        now = time.monotonic()
+        with live.lock:
+            live.progress.update(update)
+            snapshot = dict(live.progress)
+            phase_changed = snapshot.get("phase") != live.last_phase
+            send = phase_changed or now - live.last_event >= self.event_interval_s
+            persist = now - live.last_persist >= self.persist_interval_s
+            if send:
+                live.last_event, live.last_phase = now, snapshot.get("phase")
+            if persist:
+                live.last_persist = now
+        if send:
+            self.hub.publish(job_id, "progress", json.loads(to_json(snapshot)))
+        if persist:
+            self.store.save_progress(job_id, snapshot)
+
+
+def plan_summary(outcome: JobOutcome) -> dict[str, Any]:
+    """Cost and length of the plan, kept beside it so listings need not load plans.
+
+    The plan file's layout belongs to the coordinator; this reads ``cost`` and ``actions`` when present and
+    falls back to the outcome's ``stats`` (``best_cost``)."""
+    plan = outcome.plan or {}
+    summary: dict[str, Any] = {}
+    cost = plan.get("cost", outcome.stats.get("best_cost"))
+    if isinstance(cost, int | float) and not isinstance(cost, bool):
+        summary["cost"] = cost
+    actions = plan.get("actions")
+    if isinstance(actions, list):
+        summary["actions"] = len(actions)
+    return summary

@@ -1,0 +1,170 @@
+"""/jobs: submit, list, inspect, follow (server-sent events), cancel, and fetch a job's plan and recording."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from typing import Annotated, Any
+
+from fastapi import APIRouter, HTTPException, Query, Response
+from fastapi.responses import FileResponse, JSONResponse
+from fastapi.sse import EventSourceResponse, ServerSentEvent
+
+from api.errors import validation_response
+from api.limits import check_job
+from api.queue import JobFinished, JobNotFound
+from api.schemas import ErrorBody, JobCreated, JobPage, JobView, ValidationErrorBody, job_view, links_for
+from api.service import JobDep, Service, ServiceDep
+from api.store import JobRecord, JobState
+from services.coordinator.spec import JobSpec
+
+router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+NOT_FOUND = {404: {"model": ErrorBody, "description": "no such job"}}
+INVALID = {422: {"model": ValidationErrorBody, "description": "invalid request; each problem names its field"}}
+
+
+def view(service: Service, record: JobRecord) -> JobView:
+    live = service.queue.live_progress(record.id) if record.state == "running" else None
+    return job_view(
+        record,
+        live_progress=live,
+        has_recording=service.has_recording(record.id),
+        cancel_requested=service.queue.cancel_requested(record.id),
+    )
+
+
+@router.post(
+    "",
+    status_code=202,
+    response_model=JobCreated,
+    responses={**INVALID, 413: {"model": ErrorBody, "description": "request body too large"}},
+    summary="submit a planning job",
+)
+def submit_job(spec: JobSpec, service: ServiceDep, response: Response) -> Any:
+    errors = check_job(spec, service.settings)
+    if errors:
+        return validation_response(errors)
+    record = service.queue.submit(spec)
+    response.headers["Location"] = f"/jobs/{record.id}"
+    return JobCreated(id=record.id, state=record.state, links=links_for(record, has_recording=False))
+
+
+@router.get("", response_model=JobPage, responses=INVALID, summary="list jobs, newest first")
+def list_jobs(
+    service: ServiceDep,
+    state: Annotated[list[JobState] | None, Query(description="only jobs in these states (repeatable)")] = None,
+    limit: Annotated[int, Query(ge=1, le=200)] = 50,
+    offset: Annotated[int, Query(ge=0, le=2**31)] = 0,
+    cursor: Annotated[
+        str | None, Query(pattern=r"^[0-9]{1,18}$", description="next_cursor of the previous page")
+    ] = None,
+) -> JobPage:
+    page = service.store.list(
+        states=state or (), limit=limit, offset=offset, before=int(cursor) if cursor is not None else None
+    )
+    return JobPage(
+        items=[view(service, r) for r in page.items],
+        total=page.total,
+        limit=limit,
+        offset=0 if cursor is not None else offset,
+        next_cursor=None if page.next_cursor is None else str(page.next_cursor),
+    )
+
+
+@router.get("/{job_id}", response_model=JobView, responses=NOT_FOUND, summary="a job's state and progress")
+def get_job(record: JobDep, service: ServiceDep) -> JobView:
+    return view(service, record)
+
+
+@router.post(
+    "/{job_id}/cancel",
+    response_model=JobView,
+    responses={**NOT_FOUND, 409: {"model": ErrorBody, "description": "the job already finished"}},
+    summary="cancel a queued or running job",
+)
+def cancel_job(record: JobDep, service: ServiceDep) -> JobView:
+    try:
+        updated = service.queue.cancel(record.id)
+    except JobNotFound:
+        raise HTTPException(404, f"no job with id {record.id!r}") from None
+    except JobFinished as exc:
+        raise HTTPException(409, str(exc)) from None
+    return view(service, updated)
+
+
+@router.get(
+    "/{job_id}/plan",
+    responses={
+        200: {"description": "the plan file (as written by `etamp plan --out`)", "content": {"application/json": {}}},
+        **NOT_FOUND,
+        409: {"model": ErrorBody, "description": "the job ended without a plan"},
+    },
+    summary="the job's plan",
+)
+def get_plan(record: JobDep, service: ServiceDep) -> Any:
+    if record.has_plan:
+        plan = service.store.get_plan(record.id)
+        if plan is not None:
+            return JSONResponse(plan)
+    if record.state in ("queued", "running"):
+        raise HTTPException(
+            404, f"job {record.id} is {record.state} and has no plan yet; follow {links_for(record, has_recording=False).events}"
+        )
+    reason = f": {record.reason}" if record.reason else ""
+    raise HTTPException(409, f"job {record.id} {record.state} without a plan{reason}")
+
+
+@router.get(
+    "/{job_id}/recording",
+    response_class=FileResponse,
+    responses={
+        200: {"description": "the Rerun recording (.rrd)", "content": {"application/octet-stream": {}}},
+        **NOT_FOUND,
+    },
+    summary="the job's Rerun recording",
+)
+def get_recording(record: JobDep, service: ServiceDep) -> FileResponse:
+    path = service.recording_path(record.id)
+    if not path.is_file():
+        detail = (
+            f"job {record.id} has no recording yet ({record.state})"
+            if record.state in ("queued", "running")
+            else f"job {record.id} has no recording (recording off, or the job ended before writing one)"
+        )
+        raise HTTPException(404, detail)
+    return FileResponse(
+        path,
+        media_type="application/octet-stream",
+        filename=f"{record.id}.rrd",
+        headers={"X-Etamp-Complete": "true" if record.finished else "false"},
+    )
+
+
+@router.get(
+    "/{job_id}/events",
+    response_class=EventSourceResponse,
+    responses=NOT_FOUND,
+    summary="follow a job: server-sent events until it ends",
+    description=(
+        "Events: `snapshot` (the job as it is on connecting), `state` (it started), `progress` (the "
+        "coordinator's newest progress, throttled), and a final `end` with the finished job; then the "
+        "stream closes. A client that connects after the end gets `end` at once."
+    ),
+)
+async def job_events(record: JobDep, service: ServiceDep) -> AsyncIterator[ServerSentEvent]:
+    with service.hub.subscribe(record.id) as sub:
+        # read the state after subscribing: an end between the two is then in the subscription
+        current = service.store.get(record.id) or record
+        if current.finished:
+            yield ServerSentEvent(event="end", data=view(service, current).model_dump(mode="json"))
+            return
+        yield ServerSentEvent(event="snapshot", data=view(service, current).model_dump(mode="json"))
+        while True:
+            event = await sub.get()
+            if event is None:
+                continue
+            if event.kind == "end":
+                final = service.store.get(record.id) or current
+                yield ServerSentEvent(event="end", data=view(service, final).model_dump(mode="json"))
+                return
+            yield ServerSentEvent(event=event.kind, data=event.data)

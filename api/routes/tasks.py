@@ -1,0 +1,49 @@
+"""/tasks: the task families a job can name, their parameters, and the JSON schema of a custom scene."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from api.limits import scene_model
+from api.schemas import TaskFamily, TasksView
+from api.service import ServiceDep
+from services.coordinator.spec import MAX_BUDGET_S, MAX_K, CookTask, CustomTask, JobSpec, RegraspTask, TransportTask
+
+router = APIRouter(tags=["tasks"])
+
+_FAMILIES = (
+    (TransportTask, "move body1 from region1 onto region2; taller blockers may stand in the way (Panda, fixed base)"),
+    (CookTask, "clean every body on the sink and cook it on the stove (Panda on a mobile base)"),
+    (RegraspTask, "take body1 out of a drawer, regrasp it on the table if needed, put it on the shelf"),
+    (CustomTask, "your own scene and goal (see scene_schema)"),
+)
+
+
+@router.get("/tasks", response_model=TasksView, summary="task families, their parameters, the scene schema")
+def list_tasks(service: ServiceDep) -> TasksView:
+    model = scene_model()
+    if model is not None:
+        scene_schema, source = model.model_json_schema(), "domains.scene"
+    else:
+        scene_schema, source = CustomTask.model_json_schema()["properties"]["scene"], "fallback"
+    families = []
+    for cls, description in _FAMILIES:
+        family = cls.model_fields["family"].default
+        example = {"family": family} if cls is not CustomTask else {"family": family, "scene": {}}
+        families.append(
+            TaskFamily(family=family, description=description, parameters=cls.model_json_schema(), example=example)
+        )
+    s = service.settings
+    return TasksView(
+        families=families,
+        job_parameters=JobSpec.model_json_schema(),
+        scene_schema=scene_schema,
+        scene_schema_source=source,
+        limits={
+            "k": {"min": 1, "max": MAX_K},
+            "budget_s": {"exclusive_min": 0, "max": MAX_BUDGET_S},
+            "request_body_bytes": s.max_body_bytes,
+            "scene_bytes": s.max_scene_bytes,
+            "scene_bodies": s.max_scene_bodies,
+        },
+    )

@@ -1,0 +1,173 @@
+"""Request and response shapes of the HTTP API, apart from the stored records (api.store.JobRecord).
+
+The request body of POST /jobs is ``services.coordinator.spec.JobSpec`` itself (one definition shared with
+the CLI and the coordinator); everything here is what the API answers.
+"""
+
+from __future__ import annotations
+
+import time
+from datetime import UTC, datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from api.store import JobRecord, JobState
+from services.coordinator.spec import JobSpec
+
+
+class ErrorBody(BaseModel):
+    detail: str = Field(description="what went wrong and how to fix it")
+
+
+class FieldError(BaseModel):
+    loc: list[str | int]
+    msg: str
+    type: str
+
+
+class ValidationErrorBody(BaseModel):
+    detail: list[FieldError]
+    message: str = Field(description="all problems in one line, each naming its field")
+
+
+class Progress(BaseModel):
+    """The newest progress report of the coordinator. Keys not listed here are passed through as is."""
+
+    model_config = ConfigDict(extra="allow")
+    phase: str | None = Field(None, description="skeletons | search | ...")
+    iterations: int | None = None
+    tree_nodes: int | None = None
+    evaluations: int | None = None
+    skeletons_tried: int | None = None
+    best_cost: float | None = None
+    best_reward: float | None = None
+    elapsed_s: float | None = None
+    busy_workers: int | None = None
+
+
+class JobLinks(BaseModel):
+    self: str
+    events: str
+    cancel: str
+    plan: str | None = Field(None, description="set once the job has a plan")
+    recording: str | None = Field(None, description="set once the recording file exists")
+
+
+class JobResultSummary(BaseModel):
+    cost: float | None = None
+    actions: int | None = Field(None, description="number of actions in the plan")
+
+
+class JobView(BaseModel):
+    id: str
+    state: JobState
+    family: str
+    spec: JobSpec
+    progress: Progress
+    reason: str | None = Field(None, description="why it failed or was cancelled, and what to try")
+    created_at: datetime
+    started_at: datetime | None = None
+    finished_at: datetime | None = None
+    elapsed_s: float | None = Field(None, description="running time so far (or in total, once finished)")
+    attempts: int = Field(description="how many times it started (more than 1 after a re-queue on restart)")
+    result: JobResultSummary | None = None
+    cancel_requested: bool = Field(False, description="a cancel was asked for and the job is stopping")
+    links: JobLinks
+
+
+class JobCreated(BaseModel):
+    id: str
+    state: JobState
+    links: JobLinks
+
+
+class JobPage(BaseModel):
+    items: list[JobView]
+    total: int = Field(description="jobs matching the filter")
+    limit: int
+    offset: int
+    next_cursor: str | None = Field(None, description="pass as ?cursor= for the next (older) page")
+
+
+class TaskFamily(BaseModel):
+    family: str
+    description: str
+    parameters: dict[str, Any] = Field(description="JSON schema of the task object for this family")
+    example: dict[str, Any]
+
+
+class TasksView(BaseModel):
+    families: list[TaskFamily]
+    job_parameters: dict[str, Any] = Field(description="JSON schema of the whole POST /jobs body")
+    scene_schema: dict[str, Any] = Field(description="JSON schema of a custom task's scene")
+    scene_schema_source: Literal["domains.scene", "fallback"]
+    limits: dict[str, Any]
+
+
+class WorkersView(BaseModel):
+    count: int
+    workers: list[dict[str, Any]]
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    version: str
+    queued: int
+    running: int
+    max_running: int
+    jobs: dict[str, int] = Field(description="jobs in the store by state")
+
+
+def _ts(value: float | None) -> datetime | None:
+    return None if value is None else datetime.fromtimestamp(value, tz=UTC)
+
+
+def links_for(record: JobRecord, *, has_recording: bool) -> JobLinks:
+    base = f"/jobs/{record.id}"
+    return JobLinks(
+        self=base,
+        events=f"{base}/events",
+        cancel=f"{base}/cancel",
+        plan=f"{base}/plan" if record.has_plan else None,
+        recording=f"{base}/recording" if has_recording else None,
+    )
+
+
+def job_view(
+    record: JobRecord,
+    *,
+    live_progress: dict[str, Any] | None = None,
+    has_recording: bool = False,
+    cancel_requested: bool = False,
+) -> JobView:
+    if record.started_at is None:
+        elapsed = None
+    else:
+        elapsed = round((record.finished_at or time.time()) - record.started_at, 3)
+    result = None
+    if record.state == "succeeded" or record.summary:
+        result = JobResultSummary(**{k: record.summary.get(k) for k in ("cost", "actions")})
+    return JobView(
+        id=record.id,
+        state=record.state,
+        family=str(record.spec.get("task", {}).get("family", "?")),
+        spec=JobSpec.model_validate(record.spec),
+        progress=_progress(live_progress if live_progress is not None else record.progress),
+        reason=record.reason,
+        created_at=_ts(record.created_at),
+        started_at=_ts(record.started_at),
+        finished_at=_ts(record.finished_at),
+        elapsed_s=elapsed,
+        attempts=record.attempts,
+        result=result,
+        cancel_requested=cancel_requested and not record.finished,
+        links=links_for(record, has_recording=has_recording),
+    )
+
+
+def _progress(raw: dict[str, Any]) -> Progress:
+    try:
+        return Progress.model_validate(raw)
+    except ValidationError:  # a runner reported an odd type: show it as is rather than fail the request
+        return Progress.model_construct(**raw)
