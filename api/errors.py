@@ -9,9 +9,11 @@ import uuid
 from typing import Any
 
 from fastapi import FastAPI, Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from starlette.exceptions import HTTPException
+from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 log = logging.getLogger(__name__)
@@ -32,7 +34,7 @@ def field_errors(errors: Any, *, content_type: str = "application/json") -> list
         elif loc == ["body"] and kind == "model_attributes_type" and "json" not in content_type:
             msg = f"the body must be a JSON object sent with Content-Type: application/json (got {content_type or 'none'!r})"
         elif loc == ["body"] and kind == "model_attributes_type":
-            msg = "the body must be a JSON object (a job: {\"task\": {\"family\": ...}, ...})"
+            msg = 'the body must be a JSON object (a job: {"task": {"family": ...}, ...})'
         out.append({"loc": loc, "msg": msg, "type": kind})
     return out
 
@@ -59,19 +61,57 @@ async def _on_unexpected(request: Request, exc: Exception) -> JSONResponse:
     log.error("error %s in %s %s", error_id, request.method, request.url.path, exc_info=exc)
     return JSONResponse(
         status_code=500,
-        content={"detail": f"internal error {error_id}; the service log has the details", "error_id": error_id},
+        content={
+            "detail": f"internal error {error_id}; the service log has the details",
+            "error_id": error_id,
+        },
     )
+
+
+async def _on_http_error(request: Request, exc: HTTPException) -> Response:
+    if exc.status_code == 400 and request.method in ("POST", "PUT", "PATCH"):
+        # FastAPI's "There was an error parsing the body": bytes that are not text (e.g. not UTF-8)
+        return validation_response(
+            [
+                {
+                    "loc": ["body"],
+                    "msg": "the body could not be read as JSON text (send UTF-8 JSON)",
+                    "type": "json_invalid",
+                }
+            ]
+        )
+    if exc.status_code == 405:
+        # Starlette names only the first route of the path in Allow; name the methods of all of them
+        allowed = sorted(_allowed_methods(request))
+        return JSONResponse(
+            {"detail": f"method {request.method} not allowed here; use {', '.join(allowed)}"},
+            status_code=405,
+            headers={"Allow": ", ".join(allowed)},
+        )
+    return await http_exception_handler(request, exc)
+
+
+def _allowed_methods(request: Request) -> set[str]:
+    methods: set[str] = set()
+    for route in request.app.router.routes:
+        match, _ = route.matches(request.scope)
+        if match != Match.NONE:
+            methods |= set(getattr(route, "methods", None) or ())
+    return methods
 
 
 def install(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, _on_validation_error)  # type: ignore[arg-type]
+    app.add_exception_handler(HTTPException, _on_http_error)  # type: ignore[arg-type]
     app.add_exception_handler(Exception, _on_unexpected)
 
 
 class BodyTooLarge(HTTPException):
     def __init__(self, limit: int, size: int | None = None) -> None:
         got = f"{size} bytes" if size is not None else f"over {limit} bytes"
-        super().__init__(413, f"request body too large: {got}; the limit is {limit} bytes (make the scene smaller)")
+        super().__init__(
+            413, f"request body too large: {got}; the limit is {limit} bytes (make the scene smaller)"
+        )
 
 
 class BodyLimit:
@@ -117,8 +157,11 @@ async def _send_json(send: Send, status: int, content: dict[str, Any]) -> None:
         {
             "type": "http.response.start",
             "status": status,
-            "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-                        (b"connection", b"close")],
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+                (b"connection", b"close"),
+            ],
         }
     )
     await send({"type": "http.response.body", "body": body})

@@ -37,7 +37,13 @@ def check_job(spec: JobSpec, settings: Settings) -> list[dict[str, Any]]:
     errors: list[dict[str, Any]] = []
     size = len(to_json(scene).encode())
     if size > settings.max_scene_bytes:
-        errors.append(_error(SCENE_LOC, f"the scene is {size} bytes of JSON; the limit is {settings.max_scene_bytes}", "too_long"))
+        errors.append(
+            _error(
+                SCENE_LOC,
+                f"the scene is {size} bytes of JSON; the limit is {settings.max_scene_bytes}",
+                "too_long",
+            )
+        )
         return errors
     bodies = scene.get("bodies")
     if isinstance(bodies, list | dict) and len(bodies) > settings.max_scene_bodies:

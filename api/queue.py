@@ -9,6 +9,7 @@ the store (every ``persist_interval_s``); the last one is saved with the outcome
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import logging
 import threading
@@ -46,9 +47,9 @@ class _Live:
     user_cancelled: bool = False
     progress: dict[str, Any] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
-    last_event: float = 0.0
-    last_persist: float = 0.0
     last_phase: Any = None
+    unsent: bool = False  # progress newer than the last event
+    unsaved: bool = False  # progress newer than the store's
 
 
 class JobQueue:
@@ -75,6 +76,10 @@ class JobQueue:
         self._cond = threading.Condition()
         self._stopping = False
         self._threads: list[threading.Thread] = []
+        self._stop_flush = threading.Event()
+        self._flush_thread = threading.Thread(
+            target=self._flusher, name="etamp-progress-flusher", daemon=True
+        )
 
     # -- life cycle -------------------------------------------------------------------------------------
 
@@ -88,6 +93,7 @@ class JobQueue:
             t = threading.Thread(target=self._slot, name=f"etamp-job-slot-{i}", daemon=True)
             t.start()
             self._threads.append(t)
+        self._flush_thread.start()
 
     def stop(self, timeout: float = 10.0) -> None:
         """Stop taking jobs and ask running ones to stop. Jobs that do not finish with a result stay
@@ -100,6 +106,9 @@ class JobQueue:
         deadline = time.monotonic() + timeout
         for t in self._threads:
             t.join(max(0.0, deadline - time.monotonic()))
+        self._stop_flush.set()
+        if self._flush_thread.is_alive():
+            self._flush_thread.join(1.0)
         alive = [t.name for t in self._threads if t.is_alive()]
         if alive:
             log.warning("job slots still busy at shutdown: %s (their jobs resume per --on-restart)", alive)
@@ -121,11 +130,11 @@ class JobQueue:
             if record is None:
                 raise JobNotFound(job_id)
             if record.state == "queued":
-                if self.store.finish(job_id, "cancelled", time.time(), reason=CANCELLED_REASON, from_states=("queued",)):
-                    try:
+                if self.store.finish(
+                    job_id, "cancelled", time.time(), reason=CANCELLED_REASON, from_states=("queued",)
+                ):
+                    with contextlib.suppress(ValueError):
                         self._pending.remove(job_id)
-                    except ValueError:
-                        pass
                     self.hub.publish(job_id, "end", {"state": "cancelled"})
             elif record.state == "running":
                 live = self._live.get(job_id)
@@ -133,7 +142,9 @@ class JobQueue:
                     live.user_cancelled = True
                     live.cancel.set()
             else:
-                raise JobFinished(f"job {job_id} already {record.state}; only queued or running jobs can be cancelled")
+                raise JobFinished(
+                    f"job {job_id} already {record.state}; only queued or running jobs can be cancelled"
+                )
         record = self.store.get(job_id)
         assert record is not None
         return record
@@ -170,7 +181,9 @@ class JobQueue:
                 self._run(job_id, live)
             except Exception:  # never lose a job or a slot to a bug here
                 log.exception("job %s: unexpected error in the job slot", job_id)
-                self.store.finish(job_id, "failed", time.time(), reason="internal error in the job service; see its log")
+                self.store.finish(
+                    job_id, "failed", time.time(), reason="internal error in the job service; see its log"
+                )
                 self.hub.publish(job_id, "end", {"state": "failed"})
             finally:
                 with self._cond:
@@ -183,7 +196,9 @@ class JobQueue:
         try:
             spec = JobSpec.model_validate(record.spec)
         except ValidationError as exc:
-            self.store.finish(job_id, "failed", time.time(), reason=f"the stored job is no longer valid: {exc}")
+            self.store.finish(
+                job_id, "failed", time.time(), reason=f"the stored job is no longer valid: {exc}"
+            )
             self.hub.publish(job_id, "end", {"state": "failed"})
             return
         recording = self.recordings_dir / f"{job_id}.rrd" if self.recordings_dir is not None else None
@@ -222,7 +237,9 @@ class JobQueue:
                 log.exception("job %s: bad progress report %r", job_id, update)
 
         try:
-            result = self.runner.run(job_id, spec, progress=progress, cancel=live.cancel, recording_path=recording)
+            result = self.runner.run(
+                job_id, spec, progress=progress, cancel=live.cancel, recording_path=recording
+            )
         except Exception as exc:
             log.exception("job %s: the runner raised", job_id)
             return JobOutcome(status="failed", reason=str(exc) or type(exc).__name__)
@@ -235,21 +252,41 @@ class JobQueue:
             return JobOutcome(status="failed", reason=f"the coordinator returned an invalid outcome: {exc}")
 
     def _on_progress(self, job_id: str, live: _Live, update: dict[str, Any]) -> None:
-        now = time.monotonic()
+        """Runs on the runner's thread: cheap. A new phase is sent at once; the rest by the flusher."""
         with live.lock:
             live.progress.update(update)
+            live.unsaved = True
+            phase = live.progress.get("phase")
+            if phase == live.last_phase:
+                live.unsent = True
+                return
+            live.last_phase, live.unsent = phase, False
             snapshot = dict(live.progress)
-            phase_changed = snapshot.get("phase") != live.last_phase
-            send = phase_changed or now - live.last_event >= self.event_interval_s
-            persist = now - live.last_persist >= self.persist_interval_s
-            if send:
-                live.last_event, live.last_phase = now, snapshot.get("phase")
-            if persist:
-                live.last_persist = now
-        if send:
-            self.hub.publish(job_id, "progress", json.loads(to_json(snapshot)))
-        if persist:
-            self.store.save_progress(job_id, snapshot)
+        self.hub.publish(job_id, "progress", json.loads(to_json(snapshot)))
+
+    def _flusher(self) -> None:
+        """Sends the newest progress every event_interval_s and saves it every persist_interval_s, so a
+        runner that reports 1000 times a second costs neither 1000 events nor 1000 writes."""
+        tick = max(0.02, min(self.event_interval_s, self.persist_interval_s))
+        last_save = time.monotonic()
+        while not self._stop_flush.wait(tick):
+            save = time.monotonic() - last_save >= self.persist_interval_s
+            if save:
+                last_save = time.monotonic()
+            with self._cond:
+                lives = list(self._live.items())
+            for job_id, live in lives:
+                with live.lock:
+                    send, live.unsent = live.unsent, False
+                    store, live.unsaved = save and live.unsaved, live.unsaved and not save
+                    snapshot = dict(live.progress) if send or store else None
+                try:
+                    if send:
+                        self.hub.publish(job_id, "progress", json.loads(to_json(snapshot)))
+                    if store:
+                        self.store.save_progress(job_id, snapshot)
+                except Exception:  # keep flushing the other jobs
+                    log.exception("job %s: saving progress failed", job_id)
 
 
 def plan_summary(outcome: JobOutcome) -> dict[str, Any]:

@@ -26,7 +26,9 @@ class Settings(BaseModel):
     host: str = Field("127.0.0.1", description="address to bind; loopback unless told otherwise")
     port: int = Field(8000, ge=0, le=65535, description="TCP port (0: any free port)")
     data_dir: Path = Field(Path("data"), description="holds jobs.sqlite3 and recordings/<job>.rrd")
-    workers: int | None = Field(None, ge=0, le=1024, description="local worker processes (default: CPU count)")
+    workers: int | None = Field(
+        None, ge=0, le=1024, description="local worker processes (default: CPU count)"
+    )
     connect: str | None = Field(None, description="Zenoh endpoint of remote workers, e.g. tcp/10.0.0.5:7447")
     deployment: str = Field("default", pattern=r"^[A-Za-z0-9_-]{1,64}$", description="Zenoh key namespace")
     max_running: int = Field(1, ge=1, le=64, description="jobs running at once; the rest wait in order")

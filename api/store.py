@@ -232,7 +232,12 @@ class JobStore:
         from_states = tuple(from_states)
         sets = ["state=?", "finished_at=?", "reason=?", "plan=?", "stats=?", "summary=?"]
         args: list[Any] = [
-            state, now, reason, None if plan is None else to_json(plan), to_json(stats or {}), to_json(summary or {})
+            state,
+            now,
+            reason,
+            None if plan is None else to_json(plan),
+            to_json(stats or {}),
+            to_json(summary or {}),
         ]
         if progress is not None:
             sets.append("progress=?")
@@ -250,7 +255,8 @@ class JobStore:
         for job_id in running:
             if policy == "requeue":
                 self._update(
-                    "UPDATE jobs SET state='queued', started_at=NULL WHERE id=? AND state='running'", (job_id,)
+                    "UPDATE jobs SET state='queued', started_at=NULL WHERE id=? AND state='running'",
+                    (job_id,),
                 )
             else:
                 self.finish(job_id, "failed", now, reason=INTERRUPTED_REASON)
@@ -262,7 +268,21 @@ class JobStore:
 
 
 def _record(row: Sequence[Any]) -> JobRecord:
-    seq, job_id, state, spec, progress, reason, has_plan, stats, summary, attempts, created, started, finished = row
+    (
+        seq,
+        job_id,
+        state,
+        spec,
+        progress,
+        reason,
+        has_plan,
+        stats,
+        summary,
+        attempts,
+        created,
+        started,
+        finished,
+    ) = row
     return JobRecord(
         seq=seq,
         id=job_id,

@@ -20,7 +20,9 @@ from services.coordinator.spec import JobSpec
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
 NOT_FOUND = {404: {"model": ErrorBody, "description": "no such job"}}
-INVALID = {422: {"model": ValidationErrorBody, "description": "invalid request; each problem names its field"}}
+INVALID = {
+    422: {"model": ValidationErrorBody, "description": "invalid request; each problem names its field"}
+}
 
 
 def view(service: Service, record: JobRecord) -> JobView:
@@ -52,7 +54,9 @@ def submit_job(spec: JobSpec, service: ServiceDep, response: Response) -> Any:
 @router.get("", response_model=JobPage, responses=INVALID, summary="list jobs, newest first")
 def list_jobs(
     service: ServiceDep,
-    state: Annotated[list[JobState] | None, Query(description="only jobs in these states (repeatable)")] = None,
+    state: Annotated[
+        list[JobState] | None, Query(description="only jobs in these states (repeatable)")
+    ] = None,
     limit: Annotated[int, Query(ge=1, le=200)] = 50,
     offset: Annotated[int, Query(ge=0, le=2**31)] = 0,
     cursor: Annotated[
@@ -95,7 +99,10 @@ def cancel_job(record: JobDep, service: ServiceDep) -> JobView:
 @router.get(
     "/{job_id}/plan",
     responses={
-        200: {"description": "the plan file (as written by `etamp plan --out`)", "content": {"application/json": {}}},
+        200: {
+            "description": "the plan file (as written by `etamp plan --out`)",
+            "content": {"application/json": {}},
+        },
         **NOT_FOUND,
         409: {"model": ErrorBody, "description": "the job ended without a plan"},
     },
@@ -108,7 +115,8 @@ def get_plan(record: JobDep, service: ServiceDep) -> Any:
             return JSONResponse(plan)
     if record.state in ("queued", "running"):
         raise HTTPException(
-            404, f"job {record.id} is {record.state} and has no plan yet; follow {links_for(record, has_recording=False).events}"
+            404,
+            f"job {record.id} is {record.state} and has no plan yet; follow {links_for(record, has_recording=False).events}",
         )
     reason = f": {record.reason}" if record.reason else ""
     raise HTTPException(409, f"job {record.id} {record.state} without a plan{reason}")
@@ -143,7 +151,12 @@ def get_recording(record: JobDep, service: ServiceDep) -> FileResponse:
 @router.get(
     "/{job_id}/events",
     response_class=EventSourceResponse,
-    responses=NOT_FOUND,
+    responses={  # the route's media type is text/event-stream; its 404 is JSON
+        404: {
+            "description": "no such job",
+            "content": {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}},
+        }
+    },
     summary="follow a job: server-sent events until it ends",
     description=(
         "Events: `snapshot` (the job as it is on connecting), `state` (it started), `progress` (the "

@@ -7,12 +7,23 @@ from fastapi import APIRouter
 from api.limits import scene_model
 from api.schemas import TaskFamily, TasksView
 from api.service import ServiceDep
-from services.coordinator.spec import MAX_BUDGET_S, MAX_K, CookTask, CustomTask, JobSpec, RegraspTask, TransportTask
+from services.coordinator.spec import (
+    MAX_BUDGET_S,
+    MAX_K,
+    CookTask,
+    CustomTask,
+    JobSpec,
+    RegraspTask,
+    TransportTask,
+)
 
 router = APIRouter(tags=["tasks"])
 
 _FAMILIES = (
-    (TransportTask, "move body1 from region1 onto region2; taller blockers may stand in the way (Panda, fixed base)"),
+    (
+        TransportTask,
+        "move body1 from region1 onto region2; taller blockers may stand in the way (Panda, fixed base)",
+    ),
     (CookTask, "clean every body on the sink and cook it on the stove (Panda on a mobile base)"),
     (RegraspTask, "take body1 out of a drawer, regrasp it on the table if needed, put it on the shelf"),
     (CustomTask, "your own scene and goal (see scene_schema)"),
@@ -31,7 +42,9 @@ def list_tasks(service: ServiceDep) -> TasksView:
         family = cls.model_fields["family"].default
         example = {"family": family} if cls is not CustomTask else {"family": family, "scene": {}}
         families.append(
-            TaskFamily(family=family, description=description, parameters=cls.model_json_schema(), example=example)
+            TaskFamily(
+                family=family, description=description, parameters=cls.model_json_schema(), example=example
+            )
         )
     s = service.settings
     return TasksView(
