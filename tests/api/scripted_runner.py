@@ -67,7 +67,9 @@ class ScriptedRunner:
                 return JobOutcome(status="cancelled", stats={"iterations": i - 1})
             elapsed = time.monotonic() - t0
             if elapsed > spec.budget_s:
-                return JobOutcome(status="failed", reason=f"budget of {spec.budget_s} s exhausted after {i} iterations")
+                return JobOutcome(
+                    status="failed", reason=f"budget of {spec.budget_s} s exhausted after {i} iterations"
+                )
             progress(
                 {
                     "phase": "search",
@@ -93,9 +95,15 @@ class ScriptedRunner:
             return JobOutcome(status="failed", reason="no skeleton reached the goal; raise k or the budget")
         if recording_path is not None:
             recording_path.write_bytes(recording_bytes(job_id))
-        actions = [{"name": "move_free"}, {"name": "pick", "args": ["body1"]}, {"name": "place", "args": ["body1"]}]
+        actions = [
+            {"name": "move_free"},
+            {"name": "pick", "args": ["body1"]},
+            {"name": "place", "args": ["body1"]},
+        ]
         plan = {"task": spec.task.model_dump(mode="json"), "actions": actions, "cost": 10.0 + spec.seed}
-        return JobOutcome(status="succeeded", plan=plan, stats={"best_cost": 10.0 + spec.seed, "iterations": self.steps})
+        return JobOutcome(
+            status="succeeded", plan=plan, stats={"best_cost": 10.0 + spec.seed, "iterations": self.steps}
+        )
 
     def workers(self) -> list[dict[str, Any]]:
         return [{"id": "scripted-0", "host": "localhost", "busy": self.running, "alive": True}]
@@ -109,7 +117,9 @@ def recording_bytes(job_id: str) -> bytes:
     return b"scripted recording of " + job_id.encode() + bytes(range(256))
 
 
-def make_runner(*, workers: int | None = None, connect: str | None = None, deployment: str = "default") -> ScriptedRunner:
+def make_runner(
+    *, workers: int | None = None, connect: str | None = None, deployment: str = "default"
+) -> ScriptedRunner:
     """The factory ``etamp serve --runner-factory tests.api.scripted_runner:make_runner`` uses in the
     restart tests; ETAMP_TEST_STEPS / ETAMP_TEST_STEP_S set the duration of each job."""
     return ScriptedRunner(

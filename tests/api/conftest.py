@@ -1,0 +1,52 @@
+"""Fixtures of the service tests. ``runner`` is the coordinator stand-in; an end-to-end suite overrides
+that one fixture with the real coordinator (services.coordinator.runner.make_runner) and reuses the rest."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from api.runner import JobRunner
+from api.settings import Settings
+from tests.api.live import LiveService, start_service
+from tests.api.scripted_runner import ScriptedRunner
+
+
+@pytest.fixture
+def runner() -> Iterator[JobRunner]:
+    r = ScriptedRunner(steps=4, step_s=0.01)
+    yield r
+    r.close()
+
+
+@pytest.fixture
+def data_dir(tmp_path: Path) -> Path:
+    return tmp_path / "data"
+
+
+@pytest.fixture
+def make_service(data_dir: Path, runner: JobRunner) -> Iterator[Callable[..., LiveService]]:
+    """make_service(runner=None, **settings) starts a service; all are stopped at the end of the test."""
+    started: list[LiveService] = []
+
+    def make(runner_: JobRunner | None = None, **overrides: Any) -> LiveService:
+        overrides.setdefault("data_dir", data_dir)
+        overrides.setdefault("persist_interval_s", 0.05)
+        overrides.setdefault("event_interval_s", 0.02)
+        settings = Settings.load({}, **overrides)
+        live = start_service(settings, runner_ or runner)
+        started.append(live)
+        return live
+
+    yield make
+    for live in started:
+        if live.thread.is_alive():
+            live.stop()
+
+
+@pytest.fixture
+def service(make_service: Callable[..., LiveService]) -> LiveService:
+    return make_service()
