@@ -181,10 +181,13 @@ class JobQueue:
                 self._run(job_id, live)
             except Exception:  # never lose a job or a slot to a bug here
                 log.exception("job %s: unexpected error in the job slot", job_id)
-                self.store.finish(
-                    job_id, "failed", time.time(), reason="internal error in the job service; see its log"
-                )
-                self.hub.publish(job_id, "end", {"state": "failed"})
+                try:
+                    self.store.finish(
+                        job_id, "failed", time.time(), reason="internal error in the job service; see its log"
+                    )
+                    self.hub.publish(job_id, "end", {"state": "failed"})
+                except Exception:  # the store is gone (shutdown): the job stays 'running' for --on-restart
+                    log.exception("job %s: could not record the failure", job_id)
             finally:
                 with self._cond:
                     self._live.pop(job_id, None)

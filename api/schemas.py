@@ -152,7 +152,7 @@ def job_view(
         id=record.id,
         state=record.state,
         family=str(record.spec.get("task", {}).get("family", "?")),
-        spec=JobSpec.model_validate(record.spec),
+        spec=_spec(record.spec),
         progress=_progress(live_progress if live_progress is not None else record.progress),
         reason=record.reason,
         created_at=_ts(record.created_at),
@@ -164,6 +164,13 @@ def job_view(
         cancel_requested=cancel_requested and not record.finished,
         links=links_for(record, has_recording=has_recording),
     )
+
+
+def _spec(raw: dict[str, Any]) -> JobSpec:
+    try:
+        return JobSpec.model_validate(raw)
+    except ValidationError:  # stored by an older version of the spec: show it rather than fail the request
+        return JobSpec.model_construct(**raw)
 
 
 def _progress(raw: dict[str, Any]) -> Progress:

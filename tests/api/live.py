@@ -11,6 +11,7 @@ from typing import Any
 
 import httpx
 import uvicorn
+from fastapi import FastAPI
 
 from api.app import create_app
 from api.runner import JobRunner
@@ -34,8 +35,8 @@ class LiveService:
         assert not self.thread.is_alive(), "the server did not stop"
 
 
-def start_service(settings: Settings, runner: JobRunner) -> LiveService:
-    app = create_app(settings, runner)
+def start_service(settings: Settings, runner: JobRunner, app: FastAPI | None = None) -> LiveService:
+    app = app or create_app(settings, runner)
     sock = socket.socket()
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]

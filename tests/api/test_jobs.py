@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import threading
+import time
 
 import httpx
 
-from tests.api.live import read_events, submit, wait_state
+from api.app import create_app
+from api.settings import Settings
+from tests.api.live import read_events, start_service, submit, wait_state
 from tests.api.scripted_runner import ScriptedRunner, recording_bytes
 
 
@@ -221,3 +224,51 @@ def test_tasks_workers_health_docs(service):
     assert service.client.get("/docs").status_code == 200
     schema = service.client.get("/openapi.json").json()
     assert schema["components"]["schemas"]["TransportTask"]["required"] == ["family"]
+
+
+def test_a_client_that_leaves_the_event_stream_is_unsubscribed(make_service):
+    runner = ScriptedRunner(steps=1)
+    runner.hold = threading.Event()
+    live = make_service(runner)
+    job_id = submit(live.client)
+    hub = live.server.config.app.state.service.hub
+    with httpx.Client(base_url=live.url, timeout=10) as c, c.stream("GET", f"/jobs/{job_id}/events") as resp:
+        lines = resp.iter_lines()  # keep a reference: a dropped iterator closes the response
+        assert next(lines) == "event: snapshot"
+        assert hub.subscribers(job_id) == 1
+    deadline = time.monotonic() + 10
+    while hub.subscribers(job_id):
+        assert time.monotonic() < deadline, "the subscription outlived its client"
+        time.sleep(0.02)
+    runner.hold.set()
+    wait_state(live.client, job_id, "succeeded")
+
+
+def test_an_unexpected_error_is_a_json_500_with_an_id(runner, data_dir, caplog):
+    settings = Settings.load({}, data_dir=data_dir)
+    app = create_app(settings, runner)
+
+    @app.get("/boom")
+    def boom() -> None:
+        raise RuntimeError("a bug")
+
+    live = start_service(settings, runner, app)
+    try:
+        resp = live.client.get("/boom")
+        assert resp.status_code == 500
+        body = resp.json()
+        assert body["error_id"] in body["detail"]
+        assert any(body["error_id"] in r.getMessage() for r in caplog.records)
+    finally:
+        live.stop()
+
+
+class _NoPool(ScriptedRunner):
+    def workers(self):
+        raise ConnectionError("router unreachable")
+
+
+def test_workers_unavailable_is_503(make_service):
+    live = make_service(_NoPool())
+    resp = live.client.get("/workers")
+    assert resp.status_code == 503 and "router unreachable" in resp.json()["detail"]
