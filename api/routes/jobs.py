@@ -5,12 +5,12 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Query, Response
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 
 from api.errors import validation_response
-from api.limits import check_job
+from api.limits import boolean_number_errors, check_job
 from api.queue import JobFinished, JobNotFound
 from api.schemas import ErrorBody, JobCreated, JobPage, JobView, ValidationErrorBody, job_view, links_for
 from api.service import JobDep, Service, ServiceDep
@@ -18,6 +18,17 @@ from api.store import JobRecord, JobState
 from services.coordinator.spec import JobSpec
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+
+async def _raw_body(request: Request) -> Any:
+    """The request's JSON as sent (FastAPI has read and validated it already; this reads the cached body)."""
+    try:
+        return await request.json()
+    except ValueError:
+        return None
+
+
+RawBody = Annotated[Any, Depends(_raw_body)]
 
 NOT_FOUND = {404: {"model": ErrorBody, "description": "no such job"}}
 INVALID = {
@@ -42,8 +53,8 @@ def view(service: Service, record: JobRecord) -> JobView:
     responses={**INVALID, 413: {"model": ErrorBody, "description": "request body too large"}},
     summary="submit a planning job",
 )
-def submit_job(spec: JobSpec, service: ServiceDep, response: Response) -> Any:
-    errors = check_job(spec, service.settings)
+def submit_job(spec: JobSpec, raw: RawBody, service: ServiceDep, response: Response) -> Any:
+    errors = boolean_number_errors(raw) or check_job(spec, service.settings)
     if errors:
         return validation_response(errors)
     record = service.queue.submit(spec)

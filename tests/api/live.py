@@ -38,6 +38,7 @@ class LiveService:
 def start_service(settings: Settings, runner: JobRunner, app: FastAPI | None = None) -> LiveService:
     app = app or create_app(settings, runner)
     sock = socket.socket()
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # as `etamp serve` does (api.cli._bind)
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
     server = uvicorn.Server(uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=2))

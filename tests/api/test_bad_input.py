@@ -25,6 +25,14 @@ CASES = [
     ("budget not a number", _body(budget_s="soon"), 422, "body.budget_s"),
     ("stop unknown", _body(stop="never"), 422, "body.stop"),
     ("seed negative", _body(seed=-1), 422, "body.seed"),
+    ("seed a boolean", _body(seed=True), 422, "body.seed"),
+    ("budget a boolean", _body(budget_s=False), 422, "body.budget_s"),
+    (
+        "task seed a boolean",
+        json.dumps({"task": {"family": "transport", "seed": False}}).encode(),
+        422,
+        "body.task.transport.seed",
+    ),
     ("unknown top-level field", _body(kk=3), 422, "body.kk"),
     (
         "bodies too many",
