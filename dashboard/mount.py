@@ -1,7 +1,9 @@
 """``mount_dashboard(app)``: the dashboard pages at ``/`` and the Rerun web viewer at ``/viewer/``.
 
 Pages: ``/`` (jobs, submit form, workers) and ``/ui/jobs/{id}`` (one job); their scripts and styles under
-``/ui/static/``; ``/ui/config.json`` tells the scripts where recordings are. The viewer's files are
+``/ui/static/``; ``/ui/config.json`` tells the scripts where recordings are. The viewer opens a URL only
+when its path ends in ``.rrd``, so ``/viewer/recordings/{id}.rrd`` redirects to the job's recording (the
+iframe gets its absolute URL). The viewer's files are
 extracted from the rerun binary into a cache at the first request to ``/viewer/`` (or ahead of time with
 ``python -m dashboard.viewer fetch``) and served from there, so nothing is loaded from the internet.
 """
@@ -51,7 +53,19 @@ def mount_dashboard(
 
     @app.get("/ui/config.json", include_in_schema=False)
     def config() -> dict[str, Any]:
-        return {"recordings_url": recordings_url, "viewer_url": "/viewer/", "job_page": "/ui/jobs/{id}"}
+        return {
+            "recordings_url": recordings_url,
+            "viewer_url": "/viewer/",
+            "viewer_recording_url": "/viewer/recordings/{id}.rrd",
+            "job_page": "/ui/jobs/{id}",
+        }
+
+    @app.get("/viewer/recordings/{job_id}.rrd", include_in_schema=False)
+    def viewer_recording(job_id: str) -> RedirectResponse:
+        # the viewer opens a URL only if its path ends in .rrd; the API's recording URL does not
+        if not _JOB_ID.match(job_id):
+            raise HTTPException(404, f"no recording for {job_id!r}")
+        return RedirectResponse(recordings_url.replace("{id}", job_id), status_code=307)
 
     @app.get("/viewer", include_in_schema=False)
     def viewer_slash(request: Request) -> RedirectResponse:

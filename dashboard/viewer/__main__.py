@@ -14,7 +14,9 @@ from dashboard.viewer.extract import ViewerUnavailable
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m dashboard.viewer", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    fetch = sub.add_parser("fetch", help="extract the viewer's files from the rerun binary (once per version)")
+    fetch = sub.add_parser(
+        "fetch", help="extract the viewer's files from the rerun binary (once per version)"
+    )
     fetch.add_argument("--dir", type=Path, default=None, help="target directory (default: the cache)")
     fetch.add_argument("--force", action="store_true", help="extract again even if the cache is complete")
     sub.add_parser("path", help="print the cache directory of the installed rerun version")
@@ -29,8 +31,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     total = sum(manifest.files.values())
-    print(f"Rerun web viewer {manifest.rerun_version}: {len(manifest.files)} files, "
-          f"{total / 2**20:.1f} MiB in {directory}")
+    print(
+        f"Rerun web viewer {manifest.rerun_version}: {len(manifest.files)} files, "
+        f"{total / 2**20:.1f} MiB in {directory}"
+    )
     return 0
 
 

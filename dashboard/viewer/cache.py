@@ -8,7 +8,6 @@ last marks a complete extraction; a directory without one (a crash mid-way) is e
 from __future__ import annotations
 
 import fcntl
-import json
 import os
 import shutil
 import threading
@@ -72,8 +71,10 @@ def ensure_viewer(directory: Path | None = None, *, force: bool = False, timeout
     try:
         directory.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise ViewerUnavailable(f"cannot create {directory.parent} for the viewer cache ({exc}); "
-                                "set ETAMP_VIEWER_DIR to a writable directory") from exc
+        raise ViewerUnavailable(
+            f"cannot create {directory.parent} for the viewer cache ({exc}); "
+            "set ETAMP_VIEWER_DIR to a writable directory"
+        ) from exc
     with _local_lock, open(directory.parent / f".{directory.name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # another process may be extracting the same version right now
         manifest = None if force else load_manifest(directory)

@@ -8,6 +8,7 @@ an offline page makes no failing requests (the viewer falls back to its own embe
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import os
 import re
@@ -114,9 +115,22 @@ def extract_viewer(dest: Path, *, binary: Path | None = None, timeout_s: float =
         web_port, grpc_port = _free_port(), _free_port()
         with tempfile.TemporaryFile() as log:
             proc = subprocess.Popen(
-                [str(binary), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port),
-                 "--port", str(grpc_port), "--hide-welcome-screen"],
-                stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, env=_env(), start_new_session=True,
+                [
+                    str(binary),
+                    "--serve-web",
+                    "--bind",
+                    "127.0.0.1",
+                    "--web-viewer-port",
+                    str(web_port),
+                    "--port",
+                    str(grpc_port),
+                    "--hide-welcome-screen",
+                ],
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=_env(),
+                start_new_session=True,
             )
             try:
                 base = f"http://127.0.0.1:{web_port}/"
@@ -143,7 +157,9 @@ def _download_all(base: str, index: bytes, dest: Path, timeout_s: float) -> dict
             body = _get(base + name, timeout_s)
         except urllib.error.HTTPError as exc:
             if name in REQUIRED:
-                raise ViewerUnavailable(f"the rerun binary's web server has no {name} (HTTP {exc.code})") from exc
+                raise ViewerUnavailable(
+                    f"the rerun binary's web server has no {name} (HTTP {exc.code})"
+                ) from exc
             continue  # an optional reference (an icon) that this build lacks
         if name.endswith(".wasm") and not body.startswith(WASM_MAGIC):
             raise ViewerUnavailable(f"{name} from the rerun binary is not a WebAssembly module")
@@ -186,10 +202,8 @@ def _stop(proc: subprocess.Popen[bytes]) -> None:
         os.killpg(proc.pid, signal.SIGTERM)  # its own session: only the binary and its children
         proc.wait(5)
     except (ProcessLookupError, subprocess.TimeoutExpired):
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
         proc.wait(5)
 
 

@@ -1,0 +1,191 @@
+"""The dashboard in a real browser (Debian's chromium via Playwright) against a real uvicorn server.
+
+Screenshots go to artifacts/dashboard/ (gitignored)."""
+
+from __future__ import annotations
+
+import io
+import time
+from urllib.parse import parse_qs, urlsplit
+
+import httpx
+import pytest
+
+from tests.dashboard.runner import FAIL_REASON
+
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
+
+
+def expect():
+    from playwright.sync_api import expect as playwright_expect
+
+    return playwright_expect
+
+
+def wait_state(server, job_id: str, states: set[str], timeout_s: float = 30.0) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        job = httpx.get(f"{server.url}/jobs/{job_id}").json()
+        if job["state"] in states:
+            return job
+        assert time.monotonic() < deadline, f"job {job_id} stayed {job['state']}"
+        time.sleep(0.05)
+
+
+def open_index(page, server) -> None:
+    page.goto(server.url + "/")
+    expect()(page.locator("#f-family option[value=transport]")).to_be_attached()
+
+
+def fill_form(page, **fields: str) -> None:
+    page.select_option("#f-family", fields.pop("family", "transport"))
+    ids = {
+        "bodies": "#f-bodies",
+        "task_seed": "#f-task-seed",
+        "k": "#f-k",
+        "budget_s": "#f-budget",
+        "seed": "#f-seed",
+    }
+    for name, value in fields.items():
+        if name == "stop":
+            page.select_option("#f-stop", value)
+        else:
+            page.fill(ids[name], value)
+
+
+def not_blank(png: bytes) -> float:
+    """Standard deviation of a screenshot's pixels: near 0 for an empty (one-colour) canvas."""
+    import matplotlib.image
+
+    return float(matplotlib.image.imread(io.BytesIO(png), format="png")[..., :3].std())
+
+
+def test_submit_watch_succeed_and_open_the_recording(server, page, artifacts) -> None:
+    recordings: list[tuple[str, int]] = []
+    page.on("response", lambda r: recordings.append((r.url, r.status)) if "recording" in r.url else None)
+    open_index(page, server)
+    page.evaluate("window.__sameDocument = true")  # gone if the page reloads
+    fill_form(
+        page, family="transport", bodies="2", task_seed="3", k="50", budget_s="60", stop="first", seed="0"
+    )
+    page.click("#f-submit")
+    job_id = page.locator("#form-ok a").inner_text()
+    row = page.locator(f'tr[data-job-id="{job_id}"]')
+    expect()(row.locator("td.state .badge")).to_have_text("succeeded", timeout=30_000)
+    expect()(row.locator("td.cost")).to_have_text("10")
+    expect()(row.locator("td.task")).to_have_text("transport · 2 bodies · seed 3")
+    assert page.evaluate("window.__sameDocument") is True  # the table updated itself
+    spec = httpx.get(f"{server.url}/jobs/{job_id}").json()["spec"]
+    assert spec == {
+        "task": {"family": "transport", "bodies": 2, "seed": 3},
+        "k": 50,
+        "budget_s": 60.0,
+        "stop": "first",
+        "seed": 0,
+        "in_flight": None,
+    }
+    page.screenshot(path=str(artifacts / "jobs.png"))
+
+    row.locator("td.task").click()
+    page.wait_for_url(f"**/ui/jobs/{job_id}")
+    expect()(page.locator("#job-state .badge")).to_have_text("succeeded")
+    steps = page.locator("#plan-steps tbody tr")
+    expect()(steps).to_have_count(5)
+    expect()(steps.nth(1).locator("td").nth(1)).to_have_text("pick")
+    expect()(page.locator("#plan-meta")).to_contain_text("cost 10 · 5 actions")
+    expect()(page.locator('[data-tile="skeletons_tried"]')).to_have_text("3 / 50")
+    expect()(page.locator("#skeletons .steps li")).to_have_count(5)
+    expect()(page.locator("#cancel")).to_be_hidden()
+
+    # the embedded viewer: same-origin files, an absolute .rrd URL, the recording loaded, a canvas drawn
+    frame_el = page.locator("#viewer-frame")
+    expect()(frame_el).to_be_visible()
+    src = frame_el.get_attribute("src")
+    assert urlsplit(src).path == "/viewer/"
+    assert parse_qs(urlsplit(src).query)["url"] == [f"{server.url}/viewer/recordings/{job_id}.rrd"]
+    frame = next(f for f in page.frames if "/viewer/" in f.url)
+    frame.wait_for_function("window._handle !== undefined", timeout=60_000)
+    frame.wait_for_function(
+        "(() => { try { return window._handle.save_recording().length > 1000 } catch (e) { return false } })()",
+        timeout=60_000,
+    )
+    assert (f"{server.url}/jobs/{job_id}/recording", 200) in recordings
+    expect()(frame.locator("canvas")).to_be_visible()
+    time.sleep(2.0)  # a few frames on the software rasterizer
+    assert not_blank(frame_el.screenshot()) > 0.05
+    page.screenshot(path=str(artifacts / "job.png"), full_page=True)
+    assert page.errors == []
+
+
+def test_invalid_form_shows_the_apis_messages_next_to_the_fields(server, page, artifacts) -> None:
+    before = httpx.get(f"{server.url}/jobs").json()["total"]
+    open_index(page, server)
+    fill_form(page, family="transport", bodies="9", k="0")
+    page.click("#f-submit")
+    k_error = page.locator(".field:has(#f-k) .field-error")
+    bodies_error = page.locator(".field:has(#f-bodies) .field-error")
+    expect()(k_error).to_have_text("Input should be greater than or equal to 1")
+    expect()(bodies_error).to_have_text("Input should be less than or equal to 4")
+    expect()(page.locator("#f-k")).to_have_attribute("aria-invalid", "true")
+    expect()(page.locator(".field:has(#f-budget) .field-error")).to_be_hidden()
+    expect()(page.locator("#form-error")).to_be_hidden()
+    page.screenshot(path=str(artifacts / "invalid-form.png"))
+    assert httpx.get(f"{server.url}/jobs").json()["total"] == before  # nothing was queued
+
+    page.fill("#f-k", "5")  # editing a field clears its message, not the others
+    expect()(k_error).to_be_hidden()
+    expect()(bodies_error).to_be_visible()
+    # the only console error is the browser's own note of the 422 response
+    assert [e for e in page.errors if "status of 422" not in e] == []
+
+
+def test_live_progress_chart_then_cancel(server, page, artifacts) -> None:
+    server.runner.hold_seeds.add(77)
+    body = {"task": {"family": "cook", "bodies": 2, "seed": 1}, "seed": 77, "budget_s": 120}
+    job_id = httpx.post(f"{server.url}/jobs", json=body).json()["id"]
+    wait_state(server, job_id, {"running"})
+    page.goto(f"{server.url}/ui/jobs/{job_id}")
+    expect()(page.locator("#job-state .badge")).to_have_text("running")
+    # progress arrives over server-sent events: the chart grows while the page stays open
+    page.wait_for_function(
+        "(document.querySelector('path[data-series=tree_nodes]')?.getAttribute('d') ?? '').split('L').length > 5",
+        timeout=30_000,
+    )
+    expect()(page.locator('[data-tile="phase"]')).to_have_text("search")
+    first = int(page.locator('[data-tile="iterations"]').inner_text().replace(",", ""))
+    page.wait_for_function(
+        f"Number(document.querySelector('[data-tile=iterations]').textContent.replace(/,/g, '')) > {first}"
+    )
+    page.screenshot(path=str(artifacts / "running.png"), full_page=True)
+    page.click("#cancel")
+    expect()(page.locator("#job-state .badge")).to_have_text("cancelled", timeout=15_000)
+    expect()(page.locator("#job-reason")).to_contain_text("cancelled by request")
+    expect()(page.locator("#cancel")).to_be_hidden()
+    assert httpx.get(f"{server.url}/jobs/{job_id}").json()["state"] == "cancelled"
+    assert page.errors == []
+
+
+def test_failed_job_shows_its_reason(server, page) -> None:
+    body = {"task": {"family": "regrasp", "seed": 2}, "seed": 13}
+    job_id = httpx.post(f"{server.url}/jobs", json=body).json()["id"]
+    wait_state(server, job_id, {"failed"})
+    page.goto(f"{server.url}/ui/jobs/{job_id}")
+    expect()(page.locator("#job-reason")).to_contain_text(FAIL_REASON)
+    expect()(page.locator("#plan")).to_contain_text("No plan: the job failed.")
+    expect()(page.locator("#viewer")).to_contain_text("no recording")
+    assert page.errors == []
+
+
+def test_workers_panel_and_state_filter(server, page) -> None:
+    job_id = httpx.post(f"{server.url}/jobs", json={"task": {"family": "transport"}, "seed": 13}).json()["id"]
+    wait_state(server, job_id, {"failed"})
+    open_index(page, server)
+    expect()(page.locator("#workers-count")).to_have_text("2")
+    expect()(page.locator(".worker-list li")).to_have_count(2)
+    page.click('#state-filter .chip[data-state="failed"]')
+    expect()(page.locator(f'tr[data-job-id="{job_id}"]')).to_be_visible()
+    states = page.locator("#jobs-table tbody tr").evaluate_all("rows => rows.map(r => r.dataset.state)")
+    assert states and set(states) == {"failed"}
+    page.click('#state-filter .chip[data-state="cancelled"]')
+    expect()(page.locator(f'tr[data-job-id="{job_id}"]')).to_have_count(0)
+    assert page.errors == []
