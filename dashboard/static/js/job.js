@@ -110,7 +110,7 @@ function renderSkeletons() {
     const head = ["Skeleton of the plan"];
     if (typeof s.index === "number") head.push(`#${s.index}`);
     if (typeof s.cost === "number") head.push(`optimistic cost ${fmtNumber(s.cost)}`);
-    parts.push(h("div", { class: "hint", style: "margin: 4px 0 6px" }, head.join(" · ")), skeletonSteps(s));
+    parts.push(h("div", { class: "subhead" }, head.join(" · ")), skeletonSteps(s));
   }
   if (parts.length === 0) {
     const text = FINISHED.has(job.state)

@@ -59,7 +59,7 @@ export class JobsTable {
       window.location.href = href;
     });
     row.append(
-      h("td", {}, h("a", { href, class: "mono" }, id)),
+      h("td", {}, h("a", { href, class: "mono", title: id }, id.length > 10 ? `${id.slice(0, 8)}…` : id)),
       h("td", { class: "task" }),
       h("td", { class: "state" }),
       h("td", { class: "phase" }),
