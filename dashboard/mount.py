@@ -60,6 +60,15 @@ def mount_dashboard(
             "job_page": "/ui/jobs/{id}",
         }
 
+    @app.get("/ui/viewer.json", include_in_schema=False)
+    async def viewer_status() -> dict[str, Any]:
+        # the job page asks first, so a missing viewer is a sentence on the page, not JSON in an iframe
+        try:
+            _, manifest = await run_in_threadpool(viewer.ready)
+        except ViewerUnavailable as exc:
+            return {"available": False, "detail": str(exc)}
+        return {"available": True, "rerun_version": manifest.rerun_version}
+
     @app.get("/viewer/recordings/{job_id}.rrd", include_in_schema=False)
     def viewer_recording(job_id: str) -> RedirectResponse:
         # the viewer opens a URL only if its path ends in .rrd; the API's recording URL does not

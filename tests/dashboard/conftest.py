@@ -8,6 +8,7 @@ import socket
 import threading
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,20 +57,20 @@ def runner() -> RecordingRunner:
     return RecordingRunner()
 
 
-@pytest.fixture(scope="module")
-def server(runner: RecordingRunner, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+@contextmanager
+def serve(runner: RecordingRunner, data_dir: Path, viewer: Path) -> Iterator[Server]:
+    """The API (create_app) with the dashboard mounted, on a real uvicorn server on a free loopback port."""
     import uvicorn
 
     from api.app import create_app
     from api.settings import Settings
     from dashboard.mount import mount_dashboard
 
-    data_dir = tmp_path_factory.mktemp("service")
     settings = Settings(
         data_dir=data_dir, max_running=2, persist_interval_s=0.2, event_interval_s=0.05, shutdown_grace_s=2.0
     )
     app = create_app(settings, runner)
-    mount_dashboard(app, viewer_directory=viewer_directory())
+    mount_dashboard(app, viewer_directory=viewer)
     port = _free_port()
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, name="dashboard-test-server", daemon=True)
@@ -84,6 +85,12 @@ def server(runner: RecordingRunner, tmp_path_factory: pytest.TempPathFactory) ->
     finally:
         server.should_exit = True
         thread.join(15)
+
+
+@pytest.fixture(scope="module")
+def server(runner: RecordingRunner, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    with serve(runner, tmp_path_factory.mktemp("service"), viewer_directory()) as running:
+        yield running
 
 
 @pytest.fixture(scope="module")

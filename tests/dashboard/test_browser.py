@@ -11,7 +11,8 @@ from urllib.parse import parse_qs, urlsplit
 import httpx
 import pytest
 
-from tests.dashboard.runner import FAIL_REASON
+from tests.dashboard.conftest import serve
+from tests.dashboard.runner import FAIL_REASON, RecordingRunner
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
 
@@ -189,3 +190,21 @@ def test_workers_panel_and_state_filter(server, page) -> None:
     page.click('#state-filter .chip[data-state="cancelled"]')
     expect()(page.locator(f'tr[data-job-id="{job_id}"]')).to_have_count(0)
     assert page.errors == []
+
+
+def test_an_unavailable_viewer_is_explained_on_the_job_page(page, tmp_path, monkeypatch) -> None:
+    from dashboard.viewer.extract import ViewerUnavailable
+
+    def no_binary() -> None:
+        raise ViewerUnavailable("no `rerun` binary found; install the rerun-sdk wheel")
+
+    monkeypatch.setattr("dashboard.viewer.cache.find_rerun_binary", no_binary)
+    with serve(RecordingRunner(steps=2, step_s=0.01), tmp_path / "service", tmp_path / "no-viewer") as server:
+        job_id = httpx.post(f"{server.url}/jobs", json={"task": {"family": "transport"}}).json()["id"]
+        wait_state(server, job_id, {"succeeded"})
+        page.goto(f"{server.url}/ui/jobs/{job_id}")
+        expect()(page.locator("#viewer")).to_contain_text("The Rerun viewer is unavailable here.")
+        expect()(page.locator("#viewer")).to_contain_text("install the rerun-sdk wheel")
+        expect()(page.locator("#recording-download")).to_have_attribute("href", f"/jobs/{job_id}/recording")
+        expect()(page.locator("#viewer-frame")).to_have_count(0)
+        assert page.errors == []

@@ -68,6 +68,7 @@ def test_viewer_files_are_served_from_the_cache(client: TestClient) -> None:
     index = client.get("/viewer/")
     assert index.status_code == 200 and OFFLINE_GUARD in index.text and "re_viewer.js" in index.text
     assert client.get("/viewer/index.html").text == index.text
+    assert client.get("/ui/viewer.json").json() == {"available": True, "rerun_version": "0.41.0"}
     wasm = client.get("/viewer/re_viewer_bg.wasm")
     assert wasm.headers["content-type"] == "application/wasm" and wasm.content[:4] == b"\0asm"
     assert "javascript" in client.get("/viewer/re_viewer.js").headers["content-type"]
@@ -107,6 +108,8 @@ def test_an_unavailable_viewer_is_a_clear_503(tmp_path, monkeypatch: pytest.Monk
     response = TestClient(app).get("/viewer/")
     assert response.status_code == 503
     assert "rerun-sdk" in response.json()["detail"]
+    status = TestClient(app).get("/ui/viewer.json").json()
+    assert status["available"] is False and "rerun-sdk" in status["detail"]
     assert TestClient(app).get("/").status_code == 200  # the pages still work
 
 

@@ -170,7 +170,17 @@ async function showRecording() {
     box.replaceChildren(h("div", { class: "viewer-placeholder" }, "This job has no recording (recording is off, or it ended before writing one)."));
     return;
   }
-  const cfg = await config();
+  const [cfg, status] = await Promise.all([config(), api("/ui/viewer.json").catch((err) => ({ available: false, detail: err.message }))]);
+  $("recording-download").href = job.links.recording;
+  $("recording-download").hidden = false;
+  if (!status.available) {
+    box.replaceChildren(
+      h("div", { class: "viewer-placeholder" },
+        h("div", {}, h("strong", {}, "The Rerun viewer is unavailable here. "), status.detail,
+          h("br", {}), "Download the .rrd and open it with ", h("code", {}, "rerun <file>.rrd"), ".")),
+    );
+    return;
+  }
   // the viewer needs an absolute URL that ends in .rrd: /viewer/recordings/{id}.rrd redirects to the recording
   const rrd = new URL(cfg.viewer_recording_url.replace("{id}", encodeURIComponent(job.id)), window.location.origin);
   const src = `${cfg.viewer_url}?url=${encodeURIComponent(rrd.href)}&persist=0&notebook=0&hide_welcome_screen=1`;
@@ -178,8 +188,7 @@ async function showRecording() {
   box.replaceChildren(frame);
   $("viewer-tab").href = src;
   $("viewer-tab").hidden = false;
-  $("recording-download").href = job.links.recording;
-  $("recording-download").hidden = false;
+  $("viewer-version").textContent = `Rerun viewer ${status.rerun_version}`;
 }
 
 function follow() {
