@@ -208,3 +208,28 @@ def test_an_unavailable_viewer_is_explained_on_the_job_page(page, tmp_path, monk
         expect()(page.locator("#recording-download")).to_have_attribute("href", f"/jobs/{job_id}/recording")
         expect()(page.locator("#viewer-frame")).to_have_count(0)
         assert page.errors == []
+
+
+def test_form_error_locations_and_chart_ticks(server, page) -> None:
+    """The page's pure helpers, run in the browser: which field an API error names; axis ticks."""
+    page.goto(server.url + "/ui/static/style.css")  # any same-origin page can import the modules
+    result = page.evaluate(
+        """async () => {
+            const { fieldFor } = await import("/ui/static/js/form.js");
+            const { ticks } = await import("/ui/static/js/chart.js");
+            const families = new Set(["transport", "cook", "regrasp", "custom"]);
+            return {
+                bodies: fieldFor(["body", "task", "transport", "bodies"], families),
+                taskSeed: fieldFor(["body", "task", "cook", "seed"], families),
+                family: fieldFor(["body", "task"], families),
+                k: fieldFor(["body", "k"], families),
+                body: fieldFor(["body"], families),
+                ticks: ticks(0, 0.93, 4),
+                flat: ticks(5, 5, 4),
+            };
+        }"""
+    )
+    assert result["bodies"] == "task.bodies" and result["taskSeed"] == "task.seed"
+    assert result["family"] == "task.family" and result["k"] == "k" and result["body"] is None
+    assert result["ticks"] == [0, 0.2, 0.4, 0.6, 0.8]
+    assert result["flat"][0] <= 5 <= result["flat"][-1]
