@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI, HTTPException, Request
-from fastapi.responses import FileResponse, JSONResponse, RedirectResponse
+from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 from starlette.concurrency import run_in_threadpool
 
@@ -83,7 +83,7 @@ def mount_dashboard(
         return RedirectResponse(f"/viewer/{query}", status_code=307)
 
     @app.get("/viewer/{name:path}", include_in_schema=False)
-    async def viewer_file(name: str) -> Any:
+    async def viewer_file(name: str, request: Request) -> Any:
         try:
             directory, manifest = await run_in_threadpool(viewer.ready)
         except ViewerUnavailable as exc:
@@ -92,8 +92,14 @@ def mount_dashboard(
         name = name or "index.html"
         if name == "manifest.json" or name not in manifest.files:  # serve only what was extracted
             raise HTTPException(404, f"the Rerun web viewer has no file {name!r}")
-        media = _TYPES.get(Path(name).suffix)
-        return FileResponse(directory / name, media_type=media, headers=NO_CACHE)
+        path = directory / name
+        response = FileResponse(
+            path, media_type=_TYPES.get(Path(name).suffix), headers=NO_CACHE, stat_result=path.stat()
+        )
+        if request.headers.get("if-none-match") == response.headers["etag"]:
+            # unchanged: spare the browser the 41 MiB wasm on every job page
+            return Response(status_code=304, headers={"etag": response.headers["etag"], **NO_CACHE})
+        return response
 
     app.mount("/ui/static", StaticFiles(directory=STATIC), name="dashboard-static")
 

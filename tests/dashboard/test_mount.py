@@ -71,7 +71,13 @@ def test_viewer_files_are_served_from_the_cache(client: TestClient) -> None:
     assert client.get("/ui/viewer.json").json() == {"available": True, "rerun_version": "0.41.0"}
     wasm = client.get("/viewer/re_viewer_bg.wasm")
     assert wasm.headers["content-type"] == "application/wasm" and wasm.content[:4] == b"\0asm"
-    assert "javascript" in client.get("/viewer/re_viewer.js").headers["content-type"]
+    js = client.get("/viewer/re_viewer.js")
+    assert "javascript" in js.headers["content-type"]
+    again = client.get("/viewer/re_viewer_bg.wasm", headers={"If-None-Match": wasm.headers["etag"]})
+    assert again.status_code == 304 and again.content == b""  # revalidated, not downloaded again
+    assert (
+        client.get("/viewer/re_viewer.js", headers={"If-None-Match": wasm.headers["etag"]}).status_code == 200
+    )
     redirect = client.get("/viewer?url=http%3A%2F%2Fx%2Fa.rrd", follow_redirects=False)
     assert (
         redirect.status_code == 307 and redirect.headers["location"] == "/viewer/?url=http%3A%2F%2Fx%2Fa.rrd"
