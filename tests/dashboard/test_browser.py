@@ -233,3 +233,23 @@ def test_form_error_locations_and_chart_ticks(server, page) -> None:
     assert result["family"] == "task.family" and result["k"] == "k" and result["body"] is None
     assert result["ticks"] == [0, 0.2, 0.4, 0.6, 0.8]
     assert result["flat"][0] <= 5 <= result["flat"][-1]
+
+
+def test_older_jobs_on_request(page, tmp_path) -> None:
+    with serve(RecordingRunner(steps=1, step_s=0.001), tmp_path / "service", tmp_path / "unused") as server:
+        with httpx.Client(base_url=server.url) as client:
+            ids = [
+                client.post("/jobs", json={"task": {"family": "regrasp", "seed": i}}).json()["id"]
+                for i in range(53)
+            ]
+        open_index(page, server)
+        rows = page.locator("#jobs-table tbody tr")
+        expect()(rows).to_have_count(50)
+        expect()(page.locator(f'tr[data-job-id="{ids[-1]}"]')).to_be_visible()  # newest first
+        expect()(page.locator("#jobs-count")).to_have_text("newest 50 of 53")
+        page.click("#jobs-more")
+        expect()(rows).to_have_count(53)
+        expect()(page.locator(f'tr[data-job-id="{ids[0]}"]')).to_be_attached()
+        expect()(page.locator("#jobs-more")).to_be_hidden()
+        expect()(page.locator("#jobs-count")).to_have_text("53")
+        assert page.errors == []

@@ -7,7 +7,7 @@ import { refreshWorkers } from "./workers.js";
 
 const $ = (id) => document.getElementById(id);
 
-const table = new JobsTable($("jobs-table"), { empty: $("jobs-empty"), count: $("jobs-count") });
+const table = new JobsTable($("jobs-table"), { empty: $("jobs-empty"), count: $("jobs-count"), more: $("jobs-more") });
 const form = new JobForm($("job-form"), { onSubmitted: () => table.refresh() });
 
 for (const chip of document.querySelectorAll("#state-filter .chip")) {

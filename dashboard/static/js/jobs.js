@@ -2,22 +2,32 @@
 
 import { api, badge, bestCost, fmtAgo, fmtNumber, fmtSeconds, h, taskLabel } from "./api.js";
 
+const PAGE = 50;
+const MOST = 200; // the API's largest page
+
 export class JobsTable {
-  constructor(table, { empty, count }) {
+  constructor(table, { empty, count, more }) {
     this.tbody = table.querySelector("tbody");
     this.empty = empty;
     this.count = count;
+    this.more = more;
     this.rows = new Map(); // job id -> <tr>
     this.state = "";
+    this.limit = PAGE;
+    more.addEventListener("click", () => {
+      this.limit = Math.min(MOST, this.limit + PAGE);
+      this.refresh();
+    });
   }
 
   setFilter(state) {
     this.state = state;
+    this.limit = PAGE;
     return this.refresh();
   }
 
   async refresh() {
-    const query = new URLSearchParams({ limit: "50" });
+    const query = new URLSearchParams({ limit: String(this.limit) });
     if (this.state) query.append("state", this.state);
     const page = await api(`/jobs?${query}`);
     this.render(page);
@@ -48,7 +58,8 @@ export class JobsTable {
     this.empty.hidden = page.items.length > 0;
     this.empty.textContent = this.state ? `No ${this.state} jobs.` : "No jobs yet: submit one with the form.";
     const shown = page.items.length;
-    this.count.textContent = page.total > shown ? `${shown} of ${page.total}` : `${page.total}`;
+    this.count.textContent = page.total > shown ? `newest ${shown} of ${page.total}` : `${page.total}`;
+    this.more.hidden = !(page.total > shown && this.limit < MOST);
   }
 
   newRow(id) {
