@@ -32,14 +32,18 @@ NO_CACHE = {"Cache-Control": "no-cache"}  # revalidate (ETag) so an upgrade is p
 
 
 def mount_dashboard(
-    app: FastAPI, *, recordings_url: str = "/jobs/{id}/recording", viewer_directory: Path | None = None
+    app: FastAPI,
+    *,
+    recordings_url: str = "/jobs/{id}/recording",
+    data_dir: Path | None = None,
+    viewer_directory: Path | None = None,
 ) -> None:
     """Add the dashboard and the viewer to ``app``. ``recordings_url`` is the path template of a job's
-    recording (``{id}`` is replaced); ``viewer_directory`` overrides the viewer cache (see
-    ``dashboard.viewer.viewer_dir``)."""
+    recording (``{id}`` is replaced). The viewer is cached under ``data_dir`` (the service's data
+    directory; see ``dashboard.viewer.viewer_dir``) unless ``viewer_directory`` names the directory."""
     if "{id}" not in recordings_url:
         raise ValueError(f"recordings_url must contain '{{id}}', got {recordings_url!r}")
-    viewer = _ViewerFiles(viewer_directory)
+    viewer = _ViewerFiles(viewer_directory, data_dir)
 
     @app.get("/", include_in_schema=False)
     def index() -> FileResponse:
@@ -107,13 +111,14 @@ def mount_dashboard(
 class _ViewerFiles:
     """The viewer cache, checked once per process (then remembered) and extracted on first use."""
 
-    def __init__(self, directory: Path | None) -> None:
+    def __init__(self, directory: Path | None, data_dir: Path | None) -> None:
         self._directory = directory
+        self._data_dir = data_dir
         self._ready: tuple[Path, Manifest] | None = None
 
     def ready(self) -> tuple[Path, Manifest]:
         if self._ready is None:
-            directory = self._directory or viewer_dir()
+            directory = self._directory or viewer_dir(data_dir=self._data_dir)
             manifest = ensure_viewer(directory)
             self._ready = (directory, manifest)
         return self._ready

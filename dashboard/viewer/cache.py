@@ -39,11 +39,13 @@ def rerun_version() -> str:
         raise ViewerUnavailable("rerun-sdk is not installed; pip install rerun-sdk==0.41.0") from exc
 
 
-def viewer_dir(version: str | None = None) -> Path:
+def viewer_dir(version: str | None = None, *, data_dir: Path | None = None) -> Path:
+    """``$ETAMP_VIEWER_DIR``, else ``<data dir>/cache/rerun-web-viewer/<version>`` (data dir: ``data_dir``,
+    else ``$ETAMP_DATA_DIR``, else ``data``)."""
     explicit = os.environ.get("ETAMP_VIEWER_DIR")
     if explicit:
         return Path(explicit)
-    data = Path(os.environ.get("ETAMP_DATA_DIR") or "data")
+    data = data_dir or Path(os.environ.get("ETAMP_DATA_DIR") or "data")
     return data / "cache" / "rerun-web-viewer" / (version or rerun_version())
 
 

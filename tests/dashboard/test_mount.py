@@ -131,3 +131,11 @@ def test_custom_recordings_url(tmp_path) -> None:
     assert client.get("/ui/config.json").json()["recordings_url"] == "/files/{id}.rrd"
     response = client.get("/viewer/recordings/j1.rrd", follow_redirects=False)
     assert response.headers["location"] == "/files/j1.rrd"
+
+
+def test_viewer_cache_goes_under_the_services_data_dir(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("ETAMP_VIEWER_DIR", raising=False)
+    app = FastAPI()
+    mount_dashboard(app, data_dir=tmp_path)
+    assert TestClient(app).get("/ui/viewer.json").json()["available"] is True
+    assert (tmp_path / "cache" / "rerun-web-viewer" / "0.41.0" / "re_viewer_bg.wasm").is_file()

@@ -42,6 +42,10 @@ def test_viewer_dir_is_keyed_by_version_and_overridable(monkeypatch: pytest.Monk
     monkeypatch.delenv("ETAMP_VIEWER_DIR", raising=False)
     monkeypatch.setenv("ETAMP_DATA_DIR", str(tmp_path))
     assert viewer_dir("0.41.0") == tmp_path / "cache" / "rerun-web-viewer" / "0.41.0"
+    assert (
+        viewer_dir("0.41.0", data_dir=tmp_path / "d")
+        == tmp_path / "d" / "cache" / "rerun-web-viewer" / "0.41.0"
+    )
     monkeypatch.setenv("ETAMP_VIEWER_DIR", str(tmp_path / "v"))
     assert viewer_dir() == tmp_path / "v"
 
