@@ -70,6 +70,9 @@ def create_app(settings: Settings, runner: JobRunner) -> FastAPI:
     for module in (jobs, tasks, workers, health):
         app.include_router(module.router)
     _complete_openapi(app)
+    from dashboard.mount import mount_dashboard  # after the API routes: the pages never shadow them
+
+    mount_dashboard(app, data_dir=settings.data_dir)
     return app
 
 

@@ -20,6 +20,7 @@ log = logging.getLogger(__name__)
 
 Progress = Callable[[dict[str, Any]], None]
 EvaluatorFactory = Callable[[dict[str, Any]], StreamEvaluator]  # scene dict -> evaluator bound to its world
+MAX_LISTED_SKELETONS = 50  # skeletons listed in the progress report (the dashboard's table)
 SKELETON_SHARE = 0.5  # at most this share of the budget goes to the skeleton stage (Alg. 7: t_ts = t_b - t)
 
 
@@ -78,7 +79,8 @@ def run_pipeline(
         seed=spec.seed,
         in_flight=spec.in_flight or in_flight or evaluator.capacity,
     )
-    emit({"phase": "search", "elapsed_s": elapsed(), "skeletons": len(sk.skeletons)})
+    emit({"phase": "search", "elapsed_s": elapsed(), "skeletons_found": len(sk.skeletons),
+          "skeletons": [skeleton_summary(s) for s in sk.skeletons[:MAX_LISTED_SKELETONS]]})
     observer = ProgressObserver(emit, started, recorder)
     try:
         result = search(sk.skeletons, job.model, evaluator, config, observer=observer, cancel=cancel)
@@ -106,6 +108,16 @@ def run_pipeline(
     if recorder is not None:
         recorder.plan(plan_json)
     return JobOutcome(status="succeeded", plan=plan_json, stats=stats)
+
+
+def skeleton_summary(skeleton: Any) -> dict[str, Any]:
+    """A skeleton in one table row: its rank, cost and actions (objects only, no placeholders)."""
+    actions = " ".join(
+        f"{a.action}({','.join(x for x in a.args if not x.startswith('#'))})"
+        for a in skeleton.actions
+        if not a.action.startswith("move")
+    )
+    return {"index": skeleton.index, "cost": skeleton.cost, "level": skeleton.level, "actions": actions}
 
 
 class ProgressObserver:

@@ -13,21 +13,12 @@ import threading
 from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 from services.coordinator.pipeline import run_pipeline
 from services.coordinator.spec import JobOutcome, JobSpec
 
 log = logging.getLogger(__name__)
-
-
-class JobRunner(Protocol):
-    def run(self, job_id: str, spec: JobSpec, *, progress: Callable[[dict[str, Any]], None],
-            cancel: threading.Event, recording_path: Path | None) -> JobOutcome: ...
-
-    def workers(self) -> list[dict[str, Any]]: ...
-
-    def close(self) -> None: ...
 
 
 class PipelineRunner:
@@ -88,7 +79,7 @@ class PipelineRunner:
         self._stack.close()
 
 
-def make_runner(*, workers: int | None = None, connect: str | None = None, deployment: str = "default") -> JobRunner:
+def make_runner(*, workers: int | None = None, connect: str | None = None, deployment: str = "default") -> PipelineRunner:
     """The production runner: ``workers`` local worker processes (default: CPU count; 0 = evaluate in the
     service's own process), or the workers of ``deployment`` behind the router at ``connect``."""
     return PipelineRunner(workers=workers, connect=connect, deployment=deployment)
