@@ -20,6 +20,7 @@ log = logging.getLogger(__name__)
 
 Progress = Callable[[dict[str, Any]], None]
 EvaluatorFactory = Callable[[dict[str, Any]], StreamEvaluator]  # scene dict -> evaluator bound to its world
+POOL_COUNTERS = ("submitted", "dispatched", "completed", "stream_failures", "redispatched", "timeouts", "failed")
 MAX_LISTED_SKELETONS = 50  # skeletons listed in the progress report (the dashboard's table)
 SKELETON_SHARE = 0.5  # at most this share of the budget goes to the skeleton stage (Alg. 7: t_ts = t_b - t)
 
@@ -82,11 +83,18 @@ def run_pipeline(
     emit({"phase": "search", "elapsed_s": elapsed(), "skeletons_found": len(sk.skeletons),
           "skeletons": [skeleton_summary(s) for s in sk.skeletons[:MAX_LISTED_SKELETONS]]})
     observer = ProgressObserver(emit, started, recorder)
+    pool = getattr(evaluator, "pool", None)  # a worker pool reports dispatches, losses and re-dispatches
+    before = pool.stats() if pool is not None else None
     try:
         result = search(sk.skeletons, job.model, evaluator, config, observer=observer, cancel=cancel)
     finally:
         evaluator.close()
     stats["search"] = result.stats
+    # the last word on progress: throttled reports during the search may lag behind its end
+    emit({"phase": "search", **result.stats, "best_cost": result.cost, "best_reward": result.reward,
+          "elapsed_s": elapsed()})
+    if pool is not None:
+        stats["workers"] = _pool_delta(before, pool.stats())
     stats["elapsed_s"] = elapsed()
     stats["best_over_time"] = [list(p) for p in result.best_over_time]
     if result.status != "succeeded" or result.plan is None:
@@ -108,6 +116,17 @@ def run_pipeline(
     if recorder is not None:
         recorder.plan(plan_json)
     return JobOutcome(status="succeeded", plan=plan_json, stats=stats)
+
+
+def _pool_delta(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:
+    """The pool's counters during this job (pool-wide: jobs that ran at the same time are included)."""
+    delta: dict[str, Any] = {k: after[k] - before.get(k, 0) for k in POOL_COUNTERS if k in after}
+    old = before.get("per_worker_completed") or {}
+    delta["per_worker_completed"] = {
+        w: n - old.get(w, 0) for w, n in (after.get("per_worker_completed") or {}).items() if n - old.get(w, 0)
+    }
+    delta["workers_alive"] = after.get("workers_alive")
+    return delta
 
 
 def skeleton_summary(skeleton: Any) -> dict[str, Any]:

@@ -1,0 +1,79 @@
+"""The job service with the real coordinator: SymK, PW-UCT search, two pybullet workers over Zenoh."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+
+from domains.plan_file import PlanFile
+from services.coordinator.runner import make_runner
+from services.recording.readback import read_recording
+from tests.api.live import read_events, submit, wait_state
+from worker.validate import validate_plan
+
+pytestmark = pytest.mark.timeout(240)
+
+
+@pytest.fixture(scope="module")
+def real_runner() -> Iterator[object]:
+    runner = make_runner(workers=2, deployment="t-api-real")
+    yield runner
+    runner.close()
+
+
+@pytest.fixture
+def runner(real_runner: object) -> object:  # overrides the scripted stand-in of conftest.py
+    return real_runner
+
+
+def test_submit_follow_and_validate(service, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    job_id = submit(service.client, task={"family": "transport", "bodies": 2, "seed": 2}, k=50, budget_s=90)
+    events = read_events(service.url, job_id, timeout=120)
+    kinds = [k for k, _ in events]
+    assert "progress" in kinds
+    final = events[-1][1]
+    assert final["state"] == "succeeded", final
+    phases = {d.get("phase") for k, d in events if k == "progress"}
+    assert {"skeletons", "search"} <= phases
+    plan = service.client.get(f"/jobs/{job_id}/plan")
+    assert plan.status_code == 200
+    report = validate_plan(PlanFile.model_validate(plan.json()))
+    assert report.ok, report
+    rrd = service.client.get(f"/jobs/{job_id}/recording")
+    assert rrd.status_code == 200
+    path = tmp_path / "job.rrd"
+    path.write_bytes(rrd.content)
+    content = read_recording(path)
+    assert content.complete
+    job = service.client.get(f"/jobs/{job_id}").json()
+    nodes = content.latest("search/tree", "GraphNodes:node_ids")
+    assert len(nodes) == job["progress"]["tree_nodes"]
+
+
+def test_cancel_a_running_job_leaves_a_readable_recording(service, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    job_id = submit(service.client, task={"family": "cook", "bodies": 3, "seed": 1}, k=50, budget_s=200, stop="budget")
+    wait_state(service.client, job_id, "running", timeout=30)
+    # wait until the search runs, so that the cancel stops the tree search itself
+    deadline = time.monotonic() + 60
+    while service.client.get(f"/jobs/{job_id}").json()["progress"].get("phase") != "search":
+        assert time.monotonic() < deadline, "the job never reached the search"
+        time.sleep(0.05)
+    assert service.client.post(f"/jobs/{job_id}/cancel").status_code in (200, 202)
+    job = wait_state(service.client, job_id, "cancelled", timeout=60)
+    assert job["state"] == "cancelled"
+    rrd = service.client.get(f"/jobs/{job_id}/recording")
+    assert rrd.status_code == 200
+    path = tmp_path / "cancelled.rrd"
+    path.write_bytes(rrd.content)
+    content = read_recording(path)
+    assert content.complete and any(e.startswith("world/") for e in content.entities)
+
+
+def test_workers_lists_the_pool(service) -> None:  # type: ignore[no-untyped-def]
+    body = httpx.get(f"{service.url}/workers", timeout=10).json()
+    assert body["count"] == 2
+    assert all(w["alive"] for w in body["workers"])
