@@ -20,7 +20,8 @@ FAMILIES = ("transport", "cook", "regrasp", "custom")
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("family", choices=FAMILIES, help="task family (custom: --scene FILE)")
     p.add_argument("--bodies", type=int, default=None, help="number of bodies (transport 1-4, cook 1-6)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the instance and of the search")
+    p.add_argument("--seed", type=int, default=0, help="scene instance of the family (default 0)")
+    p.add_argument("--search-seed", type=int, default=0, help="seed of the search (default 0)")
     p.add_argument("--scene", type=Path, help="scene JSON for the custom family")
     p.add_argument("--k", type=int, default=50, help="number of top-k skeletons (default 50)")
     p.add_argument("--budget", type=float, default=60.0, help="wall-clock budget in seconds (default 60)")
@@ -53,10 +54,10 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
         elif args.bodies not in (None, 1):
             raise CliError("regrasp has exactly one body; drop --bodies")
     try:
-        return JobSpec(task=task, k=args.k, budget_s=args.budget, stop=args.stop, seed=args.seed,
+        return JobSpec(task=task, k=args.k, budget_s=args.budget, stop=args.stop, seed=args.search_seed,
                        in_flight=args.in_flight)
     except ValidationError as exc:
-        flags = {"k": "--k", "budget_s": "--budget", "bodies": "--bodies", "seed": "--seed", "in_flight": "--in-flight"}
+        flags = {"k": "--k", "budget_s": "--budget", "bodies": "--bodies", "in_flight": "--in-flight"}
         parts = []
         for err in exc.errors():
             field = str(err["loc"][-1]) if err["loc"] else "?"
@@ -94,7 +95,7 @@ def _open_recorder(path: Path | None, spec: JobSpec) -> Any:
         return None
     from services.recording import JobRecording
 
-    return JobRecording(path, job_id=f"plan-{spec.task.family}-{spec.seed}")
+    return JobRecording(path, job_id=f"plan-{spec.task.family}-{getattr(spec.task, 'seed', 0)}-{spec.seed}")
 
 
 def _log_progress(p: dict[str, Any]) -> None:
