@@ -8,7 +8,9 @@ and planners within one run, not across machines.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
+import resource
 import statistics
 import sys
 import time
@@ -21,26 +23,37 @@ def measure(family: str, bodies: int, k: int, planner: str, repeats: int) -> dic
     from domains.symbolic import symbolic_task
     from services.planner.skeletons import top_k_skeletons
 
-    walls, stages, result = [], [], None
+    walls, cpus, stages, result = [], [], [], None
     for _ in range(repeats):
+        c0 = _cpu()
         start = time.perf_counter()
         task = symbolic_task(family, bodies)  # parsing is part of the stage a job pays for
         result = top_k_skeletons(task, k, planner=planner)
         walls.append(time.perf_counter() - start)
+        cpus.append(_cpu() - c0)
         stages.append(result.timings)
     assert result is not None
     med = {s: statistics.median(t[s] for t in stages) for s in ("expansion", "topk", "retrace")}
-    return {"task": f"{family} {bodies}", "wall": statistics.median(walls), "min": min(walls), **med,
+    return {"task": f"{family} {bodies}", "wall": statistics.median(walls), "min": min(walls),
+            "cpu": statistics.median(cpus), **med,
             "skeletons": len(result.skeletons), "level": result.level, "status": result.status,
             "objects": result.stats.get("objects", 0)}
 
 
+def _cpu() -> float:
+    """CPU seconds of this process and its finished children (the planners): on a shared machine this
+    is steadier than wall time, which also counts waiting for a core."""
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+
 def table(rows: list[dict], planner: str, k: int, repeats: int) -> str:
     head = (f"Skeleton stage, k={k}, planner={planner}, median of {repeats} "
-            f"({platform.machine()}, {platform.python_version()})\n\n"
-            "| task | wall (s) | min (s) | expansion (s) | top-k (s) | retrace (s) | skeletons | level | objects |\n"
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    lines = [f"| {r['task']} | {r['wall']:.3f} | {r['min']:.3f} | {r['expansion']:.3f} | {r['topk']:.3f} | "
+            f"({platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, "
+            f"Python {platform.python_version()})\n\n"
+            "| task | wall (s) | min wall (s) | CPU (s) | expansion (s) | top-k (s) | retrace (s) | skeletons | level | objects |\n"
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    lines = [f"| {r['task']} | {r['wall']:.3f} | {r['min']:.3f} | {r['cpu']:.3f} | {r['expansion']:.3f} | {r['topk']:.3f} | "
              f"{r['retrace']:.3f} | {r['skeletons']} | {r['level']} | {r['objects']} |" for r in rows]
     return head + "\n" + "\n".join(lines) + "\n"
 

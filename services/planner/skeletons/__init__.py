@@ -37,7 +37,7 @@ from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.loops import is_loopless
 from services.planner.skeletons.retrace import skeleton_of
 from services.planner.skeletons.sas import Unsupported, write_sas
-from services.planner.skeletons.topk import PLANNERS, run_sas, run_topk
+from services.planner.skeletons.topk import PLANNERS, run_sas, translate
 
 __all__ = ["PLANNERS", "PddlSyntaxError", "PlannerError", "SkeletonResult", "SymbolicTask", "top_k_skeletons"]
 
@@ -116,15 +116,19 @@ def top_k_skeletons(
     max_level: int = 8,
     timeout_s: float = 60.0,
     fresh_per_level: bool = False,
-    grounder: str = "own",
+    grounder: str = "auto",
 ) -> SkeletonResult:
     """The ``k`` cheapest distinct skeletons of ``task`` (Alg. 2), raising the expansion level up to
     ``max_level``. ``fresh_per_level`` selects the paper's expansion that re-fires every stream at
     every level (more plans equal up to renaming; see :mod:`.expansion`). ``grounder="own"`` writes the
-    SAS+ task directly (:mod:`.sas`) and runs the search binary alone; ``"translator"`` writes PDDL and
-    runs the planner's driver (used automatically for constructs :mod:`.sas` does not ground)."""
+    SAS+ task directly (:mod:`.sas`); ``"translator"`` writes PDDL and runs the planner's translator
+    (also the fallback for constructs :mod:`.sas` does not ground); either way the search binary runs
+    alone. ``"auto"``: the translator for SymK (its multi-valued variables make SymK's BDDs several
+    times smaller on cook 5), our own for K* (explicit-state search does not care; no translator cost)."""
+    if grounder == "auto":
+        grounder = "translator" if planner == "symk" else "own"
     if grounder not in ("own", "translator"):
-        raise ValueError(f"unknown grounder {grounder!r}; choose 'own' or 'translator'")
+        raise ValueError(f"unknown grounder {grounder!r}; choose 'auto', 'own' or 'translator'")
     if k < 1:
         raise ValueError(f"k must be at least 1, got {k}")
     if planner not in PLANNERS:
@@ -211,6 +215,12 @@ def _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, plan
         ptext = problem_text(task.problem.name or task.name, task.domain.name,
                              [(o, ty) for o, ty in exp.objects.items() if o not in goal_consts], exp.facts.order,
                              task.problem.goal, typed=task.domain.typed, costs=costs)
+        sas, why = translate(planner, dtext, ptext, deadline - time.perf_counter())
+        if sas is None and why == "timeout":
+            return "timeout", False
+        if sas is None:
+            stats["error_message"] = why  # type: ignore[assignment]
+            return "error", False
     timings["ground"] += time.perf_counter() - t
     timings["topk"] += time.perf_counter() - t
     request = k
@@ -219,10 +229,7 @@ def _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, plan
         if remaining <= 0:
             return "timeout", False
         t = time.perf_counter()
-        if sas is not None:
-            out = run_sas(planner, sas, request, remaining)
-        else:
-            out = run_topk(planner, dtext, ptext, request, remaining)
+        out = run_sas(planner, sas, request, remaining)
         timings["topk"] += time.perf_counter() - t
         stats["planner_calls"] += 1
         if out.status in ("timeout", "error"):

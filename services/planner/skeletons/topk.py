@@ -1,9 +1,12 @@
 """Top-k action plans (paper eq. 9) with SymK (default) or K*, each call a subprocess in its own temp dir.
 
-Both planners write fixed file names into their working directory, so every call gets a fresh temporary
-directory. Both prune variables the goal does not mention unless told otherwise, which would drop every
-"move the blocker first" plan: SymK runs with ``--keep-unimportant-variables --keep-no-ops`` and without
-the h2 preprocessor, K* with ``--keep-unimportant-variables``.
+The planners' drivers (``fast-downward.py``, ``kstar_planner.planners``) run a translator and a search
+binary; we run the two directly, which saves a Python start per call and lets the skeleton stage hand
+over a SAS+ task it grounded itself (:mod:`.sas`). Both write fixed file names into their working
+directory, so every call gets a fresh temporary directory and a time limit. Both translators drop
+variables the goal does not mention unless told otherwise, which would lose every "move the blocker
+first" plan: SymK's translator runs with ``--keep-unimportant-variables --keep-no-ops`` (and no h2
+preprocessing), K*'s with ``--keep-unimportant-variables``. Exit code 12 means no plan.
 """
 
 from __future__ import annotations
@@ -45,10 +48,6 @@ def _package_dir(name: str) -> Path:
     return Path(spec.origin).parent
 
 
-def symk_driver() -> Path:
-    return _package_dir("up_symk") / "symk" / "fast-downward.py"
-
-
 def parse_plan_text(text: str) -> ActionPlan:
     actions: list[tuple[str, tuple[str, ...]]] = []
     cost = None
@@ -67,32 +66,6 @@ def parse_plan_text(text: str) -> ActionPlan:
 def _tail(text: str, n: int = 300) -> str:
     text = text.strip().replace("\n", " | ")
     return text[-n:]
-
-
-def run_symk(domain: str, problem: str, k: int, timeout_s: float) -> TopKOutcome:
-    start = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="etamp-symk-") as tmp:
-        d = Path(tmp)
-        (d / "domain.pddl").write_text(domain)
-        (d / "problem.pddl").write_text(problem)
-        cmd = [
-            sys.executable, str(symk_driver()), "--plan-file", "sas_plan",
-            "domain.pddl", "problem.pddl",
-            "--translate-options", "--keep-unimportant-variables", "--keep-no-ops",
-            "--search-options", "--search", f"symk_bd(plan_selection=top_k(num_plans={k}))",
-        ]  # fmt: skip
-        try:
-            proc = subprocess.run(cmd, cwd=d, capture_output=True, text=True, timeout=max(timeout_s, 0.1),
-                                  env=_search_env())
-        except subprocess.TimeoutExpired:
-            return TopKOutcome("timeout", [], time.perf_counter() - start, f"SymK ran past {timeout_s:.1f} s")
-        plans = _read_symk_plans(d, k)
-        elapsed = time.perf_counter() - start
-        if plans:
-            return TopKOutcome("ok", plans, elapsed)
-        if proc.returncode == SYMK_UNSOLVABLE:
-            return TopKOutcome("unsolvable", [], elapsed, "SymK: the symbolic problem has no plan")
-        return TopKOutcome("error", [], elapsed, f"SymK exited {proc.returncode}: {_tail(proc.stdout + proc.stderr)}")
 
 
 def _search_env() -> dict[str, str]:
@@ -150,39 +123,28 @@ def _read_symk_plans(d: Path, k: int) -> list[ActionPlan]:
     return plans
 
 
-def run_kstar(domain: str, problem: str, k: int, timeout_s: float) -> TopKOutcome:
-    """K* through kstar_planner's own driver (what ``kstar_planner.planners.plan_topk`` runs), with the
-    translator told to keep unimportant variables and a working directory of its own. Blind search: the
-    default lmcut heuristic does not support derived predicates (``On``)."""
-    start = time.perf_counter()
-    build = _package_dir("kstar_planner") / "builds" / "release" / "bin"
-    with tempfile.TemporaryDirectory(prefix="etamp-kstar-") as tmp:
+def translate(planner: str, domain: str, problem: str, timeout_s: float) -> tuple[str | None, str]:
+    """The planner's own PDDL -> SAS+ translator, run directly (not through the driver) in a temp dir,
+    keeping every variable. Returns (SAS text or None, message)."""
+    import os
+
+    pkg = ("up_symk", "symk") if planner == "symk" else ("kstar_planner",)
+    bin_dir = _package_dir(pkg[0]).joinpath(*pkg[1:], "builds", "release", "bin")
+    opts = ["--keep-unimportant-variables"] + (["--keep-no-ops"] if planner == "symk" else [])
+    with tempfile.TemporaryDirectory(prefix=f"etamp-translate-{planner}-") as tmp:
         d = Path(tmp)
         (d / "domain.pddl").write_text(domain)
         (d / "problem.pddl").write_text(problem)
-        cmd = [
-            sys.executable, "-B", "-m", "kstar_planner.driver.main", "--build", str(build),
-            "domain.pddl", "problem.pddl",
-            "--translate-options", "--keep-unimportant-variables",
-            "--search-options", "--search",
-            f"kstar(blind(), k={k}, dump_plan_files=false, json_file_to_dump=plans.json)",
-        ]  # fmt: skip
+        if (bin_dir / "translate" / "translate.py").is_file():  # K*'s older layout: a script
+            env, entry = dict(os.environ), [str(bin_dir / "translate" / "translate.py")]
+        else:  # SymK's: a package run with -m
+            env, entry = {**os.environ, "PYTHONPATH": str(bin_dir)}, ["-m", "translate"]
+        cmd = [sys.executable, "-B", *entry, "domain.pddl", "problem.pddl", *opts, "--sas-file", "output.sas"]
         try:
-            proc = subprocess.run(cmd, cwd=d, capture_output=True, text=True, timeout=max(timeout_s, 0.1))
+            proc = subprocess.run(cmd, cwd=d, capture_output=True, text=True, timeout=max(timeout_s, 0.1), env=env)
         except subprocess.TimeoutExpired:
-            return TopKOutcome("timeout", [], time.perf_counter() - start, f"K* ran past {timeout_s:.1f} s")
-        elapsed = time.perf_counter() - start
-        plans = _read_kstar_plans(d)
-        if plans:
-            return TopKOutcome("ok", plans, elapsed)
-        if proc.returncode in (SYMK_UNSOLVABLE, 0):
-            return TopKOutcome("unsolvable", [], elapsed, "K*: the symbolic problem has no plan")
-        return TopKOutcome("error", [], elapsed, f"K* exited {proc.returncode}: {_tail(proc.stdout + proc.stderr)}")
-
-
-def run_topk(planner: str, domain: str, problem: str, k: int, timeout_s: float) -> TopKOutcome:
-    if planner == "symk":
-        return run_symk(domain, problem, k, timeout_s)
-    if planner == "kstar":
-        return run_kstar(domain, problem, k, timeout_s)
-    raise ValueError(f"unknown planner {planner!r}; choose from {', '.join(PLANNERS)}")
+            return None, "timeout"
+        out = d / "output.sas"
+        if proc.returncode != 0 or not out.is_file():
+            return None, f"translator exited {proc.returncode}: {_tail(proc.stdout + proc.stderr)}"
+        return out.read_text(), ""
