@@ -19,7 +19,7 @@ from pathlib import Path
 ROWS: list[tuple[str, int]] = [("transport", 1), ("transport", 2), ("transport", 3), ("cook", 3), ("cook", 5), ("regrasp", 1)]
 
 
-def measure(family: str, bodies: int, k: int, planner: str, repeats: int) -> dict:
+def measure(family: str, bodies: int, k: int, planner: str, repeats: int, timeout_s: float = 60.0) -> dict:
     from domains.symbolic import symbolic_task
     from services.planner.skeletons import top_k_skeletons
 
@@ -28,7 +28,7 @@ def measure(family: str, bodies: int, k: int, planner: str, repeats: int) -> dic
         c0 = _cpu()
         start = time.perf_counter()
         task = symbolic_task(family, bodies)  # parsing is part of the stage a job pays for
-        result = top_k_skeletons(task, k, planner=planner)
+        result = top_k_skeletons(task, k, planner=planner, timeout_s=timeout_s)
         walls.append(time.perf_counter() - start)
         cpus.append(_cpu() - c0)
         stages.append(result.timings)
@@ -36,7 +36,8 @@ def measure(family: str, bodies: int, k: int, planner: str, repeats: int) -> dic
     med = {s: statistics.median(t[s] for t in stages) for s in ("expansion", "topk", "retrace")}
     return {"task": f"{family} {bodies}", "wall": statistics.median(walls), "min": min(walls),
             "cpu": statistics.median(cpus), **med,
-            "skeletons": len(result.skeletons), "level": result.level, "status": result.status,
+            "skeletons": len(result.skeletons) if result.status != "timeout" else "timeout",
+            "level": result.level, "status": result.status,
             "objects": result.stats.get("objects", 0)}
 
 
@@ -64,6 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--planner", choices=("symk", "kstar", "both"), default="symk")
     parser.add_argument("--only", help="one row, e.g. 'transport 2'")
+    parser.add_argument("--timeout", type=float, default=60.0, help="time limit per run in seconds")
     parser.add_argument("--out", type=Path, help="also write the table(s) to this markdown file")
     args = parser.parse_args(argv)
     rows = ROWS
@@ -73,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     planners = ("symk", "kstar") if args.planner == "both" else (args.planner,)
     out = []
     for planner in planners:
-        measured = [measure(f, n, args.k, planner, args.repeats) for f, n in rows]
+        measured = [measure(f, n, args.k, planner, args.repeats, args.timeout) for f, n in rows]
         text = table(measured, planner, args.k, args.repeats)
         print(text)
         sys.stdout.flush()

@@ -42,6 +42,7 @@ from services.planner.skeletons.topk import PLANNERS, run_sas, translate
 __all__ = ["PLANNERS", "PddlSyntaxError", "PlannerError", "SkeletonResult", "SymbolicTask", "top_k_skeletons"]
 
 MAX_REQUEST_FACTOR = 8  # ask the planner for at most k * this many plans per level when deduplicating
+OWN_SAS_MAX_OPERATORS = 150  # grounder="auto" with SymK: above this, use the translator (see top_k_skeletons)
 
 
 class PlannerError(RuntimeError):
@@ -123,11 +124,12 @@ def top_k_skeletons(
     every level (more plans equal up to renaming; see :mod:`.expansion`). ``grounder="own"`` writes the
     SAS+ task directly (:mod:`.sas`); ``"translator"`` writes PDDL and runs the planner's translator
     (also the fallback for constructs :mod:`.sas` does not ground); either way the search binary runs
-    alone. ``"auto"``: the translator for SymK (its multi-valued variables make SymK's BDDs several
-    times smaller on cook 5), our own for K* (explicit-state search does not care; no translator cost)."""
-    if grounder == "auto":
-        grounder = "translator" if planner == "symk" else "own"
-    if grounder not in ("own", "translator"):
+    alone. ``"auto"``: our own for K* (explicit-state search does not care; no translator cost) and for
+    small tasks; the translator for SymK on tasks above ``OWN_SAS_MAX_OPERATORS`` ground operators, where
+    the translator's multi-valued variables and mutexes make SymK's BDDs several times smaller (cook 5:
+    3.7 s instead of 18.7 s of search; cook 3: 0.8 s instead of 4 s). On small tasks with fewer than k plans, SymK's bidirectional
+    search over the translator's task was seen not to terminate (transport 1); over ours it does."""
+    if grounder not in ("auto", "own", "translator"):
         raise ValueError(f"unknown grounder {grounder!r}; choose 'auto', 'own' or 'translator'")
     if k < 1:
         raise ValueError(f"k must be at least 1, got {k}")
@@ -205,10 +207,13 @@ def _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, plan
     """Collect distinct skeletons at the current level; returns (status, planner exhausted)."""
     t = time.perf_counter()
     sas = None
-    if grounder == "own":
+    if grounder in ("own", "auto"):
         try:
             closure = Relaxed(guarded, exp.objects).closure(exp.facts.order)
-            sas = write_sas(guarded, exp.objects, exp.facts.order, closure).text
+            own = write_sas(guarded, exp.objects, exp.facts.order, closure)
+            stats["ground_operators"] = own.operators
+            if grounder == "own" or planner == "kstar" or own.operators <= OWN_SAS_MAX_OPERATORS:
+                sas = own.text
         except Unsupported as exc:
             stats["translator_fallback"] = str(exc)  # type: ignore[assignment]
     if sas is None:
@@ -232,7 +237,7 @@ def _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, plan
         out = run_sas(planner, sas, request, remaining)
         timings["topk"] += time.perf_counter() - t
         stats["planner_calls"] += 1
-        if out.status in ("timeout", "error"):
+        if out.status == "error" or (out.status == "timeout" and not out.plans):
             stats["error_message"] = out.message  # type: ignore[assignment]
             return out.status, False
         t = time.perf_counter()
@@ -260,6 +265,8 @@ def _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, plan
         stats["extensions"] = extensions
         stats["loops"] = loops
         timings["retrace"] += time.perf_counter() - t
+        if out.status == "timeout":  # the planner's partial list: every plan cheaper than where it stopped
+            return "timeout", False
         exhausted = len(out.plans) < request
         if len(skeletons) >= k or exhausted or request >= k * MAX_REQUEST_FACTOR:
             return "ok", exhausted

@@ -92,7 +92,9 @@ def run_sas(planner: str, sas: str, k: int, timeout_s: float) -> TopKOutcome:
             proc = subprocess.run(cmd, cwd=d, input=sas, capture_output=True, text=True,
                                   timeout=max(timeout_s, 0.1), env=_search_env())
         except subprocess.TimeoutExpired:
-            return TopKOutcome("timeout", [], time.perf_counter() - start, f"{planner} ran past {timeout_s:.1f} s")
+            # SymK writes each plan as it finds it: keep what it had (cost order, a prefix of the top k)
+            partial = _read_symk_plans(d, k) if planner == "symk" else []
+            return TopKOutcome("timeout", partial, time.perf_counter() - start, f"{planner} ran past {timeout_s:.1f} s")
         plans = _read_symk_plans(d, k) if planner == "symk" else _read_kstar_plans(d)
         elapsed = time.perf_counter() - start
         if plans:
