@@ -42,7 +42,7 @@ from services.planner.skeletons.topk import PLANNERS, run_sas, translate
 __all__ = ["PLANNERS", "PddlSyntaxError", "PlannerError", "SkeletonResult", "SymbolicTask", "top_k_skeletons"]
 
 MAX_REQUEST_FACTOR = 8  # ask the planner for at most k * this many plans per level when deduplicating
-OWN_SAS_MAX_OPERATORS = 150  # grounder="auto" with SymK: above this, use the translator (see top_k_skeletons)
+OWN_SAS_MAX_FACTS = 300  # grounder="auto" with SymK: above this many facts, use the translator (see top_k_skeletons)
 
 
 class PlannerError(RuntimeError):
@@ -125,7 +125,7 @@ def top_k_skeletons(
     SAS+ task directly (:mod:`.sas`); ``"translator"`` writes PDDL and runs the planner's translator
     (also the fallback for constructs :mod:`.sas` does not ground); either way the search binary runs
     alone. ``"auto"``: our own for K* (explicit-state search does not care; no translator cost) and for
-    small tasks; the translator for SymK on tasks above ``OWN_SAS_MAX_OPERATORS`` ground operators, where
+    small tasks; the translator for SymK on tasks above ``OWN_SAS_MAX_FACTS`` expanded facts, where
     the translator's multi-valued variables and mutexes make SymK's BDDs several times smaller (cook 5:
     3.7 s instead of 18.7 s of search; cook 3: 0.8 s instead of 4 s). On small tasks with fewer than k plans, SymK's bidirectional
     search over the translator's task was seen not to terminate (transport 1); over ours it does."""
@@ -207,13 +207,13 @@ def _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, plan
     """Collect distinct skeletons at the current level; returns (status, planner exhausted)."""
     t = time.perf_counter()
     sas = None
-    if grounder in ("own", "auto"):
+    small = len(exp.facts.order) <= OWN_SAS_MAX_FACTS
+    if grounder == "own" or (grounder == "auto" and (planner == "kstar" or small)):
         try:
             closure = Relaxed(guarded, exp.objects).closure(exp.facts.order)
             own = write_sas(guarded, exp.objects, exp.facts.order, closure)
             stats["ground_operators"] = own.operators
-            if grounder == "own" or planner == "kstar" or own.operators <= OWN_SAS_MAX_OPERATORS:
-                sas = own.text
+            sas = own.text
         except Unsupported as exc:
             stats["translator_fallback"] = str(exc)  # type: ignore[assignment]
     if sas is None:

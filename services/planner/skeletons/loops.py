@@ -38,8 +38,12 @@ def _effects(eff: Formula, env: dict[str, str], objs: Relaxed, adds: set, dels: 
 
 def is_loopless(plan: ActionPlan, domain: Domain, init: list[tuple[str, ...]], objs: Relaxed) -> bool:
     """True when no two states along ``plan`` (from ``init``) are equal; unknown effects count as loopless.
-    ``objs`` supplies the typed objects that ``forall`` effects range over."""
-    state: State = State(init)
+    ``objs`` supplies the typed objects that ``forall`` effects range over. Only fluent atoms are kept in
+    the states (static facts, thousands of stream certificates, never change)."""
+    from services.planner.skeletons.sas import _fluent_predicates
+
+    fluent = _fluent_predicates(domain)
+    state: State = State(f for f in init if f[0] in fluent)
     seen = {state}
     for name, args in plan.actions:
         act = domain.actions.get(name)
