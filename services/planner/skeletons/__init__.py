@@ -37,11 +37,12 @@ from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.loops import is_loopless
 from services.planner.skeletons.retrace import skeleton_of
 from services.planner.skeletons.sas import Unsupported, write_sas
-from services.planner.skeletons.topk import PLANNERS, run_sas, run_topk
+from services.planner.skeletons.topk import PLANNERS, run_sas, translate
 
 __all__ = ["PLANNERS", "PddlSyntaxError", "PlannerError", "SkeletonResult", "SymbolicTask", "top_k_skeletons"]
 
 MAX_REQUEST_FACTOR = 8  # ask the planner for at most k * this many plans per level when deduplicating
+OWN_SAS_MAX_FACTS = 300  # grounder="auto" with SymK: above this many facts, use the translator (see top_k_skeletons)
 
 
 class PlannerError(RuntimeError):
@@ -116,15 +117,20 @@ def top_k_skeletons(
     max_level: int = 8,
     timeout_s: float = 60.0,
     fresh_per_level: bool = False,
-    grounder: str = "own",
+    grounder: str = "auto",
 ) -> SkeletonResult:
     """The ``k`` cheapest distinct skeletons of ``task`` (Alg. 2), raising the expansion level up to
     ``max_level``. ``fresh_per_level`` selects the paper's expansion that re-fires every stream at
     every level (more plans equal up to renaming; see :mod:`.expansion`). ``grounder="own"`` writes the
-    SAS+ task directly (:mod:`.sas`) and runs the search binary alone; ``"translator"`` writes PDDL and
-    runs the planner's driver (used automatically for constructs :mod:`.sas` does not ground)."""
-    if grounder not in ("own", "translator"):
-        raise ValueError(f"unknown grounder {grounder!r}; choose 'own' or 'translator'")
+    SAS+ task directly (:mod:`.sas`); ``"translator"`` writes PDDL and runs the planner's translator
+    (also the fallback for constructs :mod:`.sas` does not ground); either way the search binary runs
+    alone. ``"auto"``: our own for K* (explicit-state search does not care; no translator cost) and for
+    small tasks; the translator for SymK on tasks above ``OWN_SAS_MAX_FACTS`` expanded facts, where
+    the translator's multi-valued variables and mutexes make SymK's BDDs several times smaller (cook 5:
+    3.7 s instead of 18.7 s of search; cook 3: 0.8 s instead of 4 s). On small tasks with fewer than k plans, SymK's bidirectional
+    search over the translator's task was seen not to terminate (transport 1); over ours it does."""
+    if grounder not in ("auto", "own", "translator"):
+        raise ValueError(f"unknown grounder {grounder!r}; choose 'auto', 'own' or 'translator'")
     if k < 1:
         raise ValueError(f"k must be at least 1, got {k}")
     if planner not in PLANNERS:
@@ -201,16 +207,25 @@ def _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, plan
     """Collect distinct skeletons at the current level; returns (status, planner exhausted)."""
     t = time.perf_counter()
     sas = None
-    if grounder == "own":
+    small = len(exp.facts.order) <= OWN_SAS_MAX_FACTS
+    if grounder == "own" or (grounder == "auto" and (planner == "kstar" or small)):
         try:
             closure = Relaxed(guarded, exp.objects).closure(exp.facts.order)
-            sas = write_sas(guarded, exp.objects, exp.facts.order, closure).text
+            own = write_sas(guarded, exp.objects, exp.facts.order, closure)
+            stats["ground_operators"] = own.operators
+            sas = own.text
         except Unsupported as exc:
             stats["translator_fallback"] = str(exc)  # type: ignore[assignment]
     if sas is None:
         ptext = problem_text(task.problem.name or task.name, task.domain.name,
                              [(o, ty) for o, ty in exp.objects.items() if o not in goal_consts], exp.facts.order,
                              task.problem.goal, typed=task.domain.typed, costs=costs)
+        sas, why = translate(planner, dtext, ptext, deadline - time.perf_counter())
+        if sas is None and why == "timeout":
+            return "timeout", False
+        if sas is None:
+            stats["error_message"] = why  # type: ignore[assignment]
+            return "error", False
     timings["ground"] += time.perf_counter() - t
     timings["topk"] += time.perf_counter() - t
     request = k
@@ -219,13 +234,10 @@ def _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, plan
         if remaining <= 0:
             return "timeout", False
         t = time.perf_counter()
-        if sas is not None:
-            out = run_sas(planner, sas, request, remaining)
-        else:
-            out = run_topk(planner, dtext, ptext, request, remaining)
+        out = run_sas(planner, sas, request, remaining)
         timings["topk"] += time.perf_counter() - t
         stats["planner_calls"] += 1
-        if out.status in ("timeout", "error"):
+        if out.status == "error" or (out.status == "timeout" and not out.plans):
             stats["error_message"] = out.message  # type: ignore[assignment]
             return out.status, False
         t = time.perf_counter()
@@ -253,6 +265,8 @@ def _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, plan
         stats["extensions"] = extensions
         stats["loops"] = loops
         timings["retrace"] += time.perf_counter() - t
+        if out.status == "timeout":  # the planner's partial list: every plan cheaper than where it stopped
+            return "timeout", False
         exhausted = len(out.plans) < request
         if len(skeletons) >= k or exhausted or request >= k * MAX_REQUEST_FACTOR:
             return "ok", exhausted
