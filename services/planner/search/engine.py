@@ -114,7 +114,7 @@ class Search:
     def _expand_test(self, node: Node) -> bool:
         alpha = self.config.alpha
         if node.kind == ROOT:
-            return node.widening_allows(alpha) and self._peek_skeleton() is not None
+            return node.widening_allows(self.config.root_alpha) and self._peek_skeleton() is not None
         entry = node.entry
         assert entry is not None
         segment = entry.segments[node.seg]
@@ -127,7 +127,7 @@ class Search:
             return node.widening_allows(alpha)
         if not segment.streams:  # only actions: deterministic, one child
             return not node.children and not node.pending
-        return node.widening_allows(alpha)
+        return node.widening_allows(self.config.transition_alpha)
 
     def _peek_skeleton(self) -> Skeleton | None:
         if self._next_skeleton is None and not self._skeletons_done:

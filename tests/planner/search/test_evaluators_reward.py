@@ -33,4 +33,11 @@ def test_reward_orders_failures_below_plans_and_cheaper_plans_above_dearer_ones(
     shallow_fail = reward(1, 4, 2.0, False)
     cheap, dear = reward(4, 4, 1.0, True), reward(4, 4, 3.0, True)
     assert 0 <= shallow_fail < deep_fail <= 0.2 < 1.1 < dear < cheap <= 1.2
-    assert reward(0, 0, 0.0, False) == 0.1  # no decisions, no motion: bounded, no division by zero
+    assert reward(0, 0, 0.0, False) == 0.0  # no decisions bound: no progress, no division by zero
+
+
+def test_a_deeper_failure_never_scores_below_a_shallower_one_whatever_the_motion():
+    # eq. 13 taken literally rewards failing before the robot moves; progress must dominate
+    assert reward(4, 4, 50.0, False) > reward(1, 4, 0.0, False)
+    assert reward(2, 4, 1e9, False) >= reward(1, 4, 0.0, False)
+    assert reward(2, 4, 1.0, False) > reward(2, 4, 3.0, False)  # at equal depth, less motion is better

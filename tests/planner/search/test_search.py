@@ -56,19 +56,24 @@ def test_root_widening_follows_floor_m_alpha_and_pulls_skeletons_lazily():
             yield plan(("body1", "region2"), index=i)  # all infeasible in the blocked world
 
     _world, model, ev = toy(2)
-    for alpha, iters in ((0.5, 150), (0.3, 400)):
+    # the root, decisions and transitions each follow their own exponent (Alg. 8 uses one for all)
+    for alpha, alpha_root, alpha_t, iters in ((0.5, 0.5, 0.5, 150), (0.3, 0.3, 0.3, 400), (0.5, 0.7, 0.3, 150)):
         pulled.clear()
-        s = Search(skeletons(), model, ev, SearchConfig(alpha=alpha, max_iterations=iters, budget_s=60))
+        config = SearchConfig(alpha=alpha, alpha_root=alpha_root, alpha_transition=alpha_t, max_iterations=iters,
+                              budget_s=60)
+        s = Search(skeletons(), model, ev, config)
         s.run()
         assert s.root.visits == iters
-        assert len(s.root.children) == math.floor(iters**alpha)
+        assert len(s.root.children) == math.floor(iters**alpha_root)
         assert len(pulled) <= len(s.root.children) + 1  # at most one skeleton read ahead
         for node in walk(s.root):
             segment = node.entry.segments[node.seg] if node.entry else None
             continuous = node.kind == DECISION and segment.steps[0].stream == "sample-pose"
             stochastic = node.kind == TRANSITION and segment.streams
-            if continuous or stochastic:
+            if continuous:
                 assert len(node.children) == math.floor(node.visits**alpha), node.id
+            if stochastic:
+                assert len(node.children) == math.floor(node.visits**alpha_t), node.id
 
 
 def test_discrete_choices_are_exhausted_and_never_repeated():
@@ -133,12 +138,12 @@ def test_a_skeleton_sharing_a_prefix_reuses_the_cached_results():
     # the very request plan1 already made.
     skeletons = [two_body_skeletons()[0], two_body_skeletons()[2]]
     _world, model, ev = toy(2)
-    s = Search(skeletons, model, ev, SearchConfig(max_iterations=3, budget_s=10))
+    s = Search(skeletons, model, ev, SearchConfig(max_iterations=3, budget_s=10, alpha_root=0.5))
     s.run()
     assert len(s.root.children) == 1 and s.cache.hits == 0
     assert ev.submitted == 2  # the IK of body1's pick, for each of the two grasps (both blocked)
     _world, model, ev = toy(2)
-    s = Search(skeletons, model, ev, SearchConfig(max_iterations=4, budget_s=10))
+    s = Search(skeletons, model, ev, SearchConfig(max_iterations=4, budget_s=10, alpha_root=0.5))
     s.run()
     assert len(s.root.children) == 2 and s.cache.hits == 1
     assert ev.submitted == 2  # plan3's first IK was answered from the cache
