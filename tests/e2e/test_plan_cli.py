@@ -23,7 +23,7 @@ def etamp(*args: str, timeout: float = 200) -> subprocess.CompletedProcess[str]:
     return subprocess.run([*ETAMP, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout)
 
 
-@pytest.mark.parametrize(("family", "bodies"), [("transport", 1), ("transport", 2), ("cook", 2)])
+@pytest.mark.parametrize(("family", "bodies"), [("transport", 1), ("transport", 2), ("cook", 2), ("regrasp", 1)])
 def test_plan_writes_a_plan_that_validates(tmp_path: Path, family: str, bodies: int) -> None:
     out = tmp_path / "plan.json"
     res = etamp("plan", family, "--bodies", str(bodies), "--seed", "1", "--budget", "120", "--out", str(out))
