@@ -37,8 +37,9 @@ def test_submit_follow_and_validate(service, tmp_path: Path) -> None:  # type: i
     assert "progress" in kinds
     final = events[-1][1]
     assert final["state"] == "succeeded", final
-    phases = {d.get("phase") for k, d in events if k == "progress"}
-    assert {"skeletons", "search"} <= phases
+    # the skeleton stage may be over before the stream opens; the search's reports must be there
+    searched = [d for k, d in events if k == "progress" and d.get("phase") == "search"]
+    assert searched and searched[-1]["tree_nodes"] > 0 and searched[-1]["evaluations"] > 0
     plan = service.client.get(f"/jobs/{job_id}/plan")
     assert plan.status_code == 200
     report = validate_plan(PlanFile.model_validate(plan.json()))

@@ -24,8 +24,14 @@ from worker.validate import validate_plan
 pytestmark = pytest.mark.timeout(180)
 
 
-def _spec(family: str, bodies: int, seed: int, budget: float = 90.0) -> JobSpec:
-    return JobSpec(task={"family": family, "bodies": bodies, "seed": seed}, k=50, budget_s=budget, seed=seed)
+def _spec(family: str, bodies: int, seed: int, budget: float = 90.0, stop: str = "first") -> JobSpec:
+    return JobSpec(task={"family": family, "bodies": bodies, "seed": seed}, k=50, budget_s=budget, seed=seed,
+                   stop=stop)
+
+
+# A first plan can take a dozen evaluations, all answered by whichever worker built its world first; the
+# anytime mode keeps several playouts evaluating for the whole budget, so every live worker takes part.
+SPREAD = {"budget": 8.0, "stop": "budget"}
 
 
 def _valid(outcome: JobOutcome) -> None:
@@ -36,7 +42,7 @@ def _valid(outcome: JobOutcome) -> None:
 
 def test_a_job_through_two_workers_gives_a_valid_plan() -> None:
     with embedded_pool(2, "t-job2") as (pool, _workers):
-        outcome = run_pipeline(_spec("transport", 2, 1), lambda scene: pool.bind_job("job-two", scene))
+        outcome = run_pipeline(_spec("transport", 2, 1, **SPREAD), lambda scene: pool.bind_job("job-two", scene))
     _valid(outcome)
     used = outcome.stats["workers"]["per_worker_completed"]
     assert len(used) == 2, used  # both workers evaluated streams of this job
@@ -91,7 +97,7 @@ def test_a_job_uses_workers_on_two_hosts(hosts) -> None:  # type: ignore[no-unty
                                           env={**os.environ, "PYTHONPATH": str(REPO)}, stdout=subprocess.DEVNULL,
                                           stderr=subprocess.STDOUT, start_new_session=True))
         with connected_pool([f"tcp/127.0.0.1:{port}"], "t-hosts-job", wait_for=2, wait_s=60) as pool:
-            outcome = run_pipeline(_spec("transport", 2, 3), lambda scene: pool.bind_job("job-hosts", scene))
+            outcome = run_pipeline(_spec("transport", 2, 3, **SPREAD), lambda scene: pool.bind_job("job-hosts", scene))
     _valid(outcome)
     used = outcome.stats["workers"]["per_worker_completed"]
     assert set(used) == {f"{ns}-w" for ns, *_ in hosts}, used
