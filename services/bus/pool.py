@@ -314,11 +314,14 @@ class WorkerPool:
                 if stop:
                     self._fail_all(PoolClosed("the worker pool was closed"))
                 else:
-                    now = time.monotonic()
-                    if now - last_timers >= 0.05:
-                        self._timers(now)
-                        last_timers = now
-                    self._dispatch()
+                    try:
+                        now = time.monotonic()
+                        if now - last_timers >= 0.05:
+                            self._timers(now)
+                            last_timers = now
+                        self._dispatch()
+                    except Exception:  # the dispatcher must outlive any one bad task, or every job hangs
+                        log.exception("pool dispatch failed; continuing")
                 self._changed.notify_all()
                 resolved, self._resolved = self._resolved, []
             # outside the lock: a done-callback may call back into the pool (submit, stats, capacity)
@@ -417,7 +420,7 @@ class WorkerPool:
                 break
             task = self._pending.popleft()
             if task.future.cancelled():
-                self._drop(task)
+                self._drop(task, queued=False)  # already popped: no O(n) search of the queue
                 continue
             # a lost task goes to a worker that has not had it, unless every live worker has
             if task.tried and any(w.wid not in task.tried for w in usable):
@@ -570,10 +573,10 @@ class WorkerPool:
             self._stats["failed"] += 1
         self._resolved.append((task.future, result, exc))
 
-    def _drop(self, task: _Task) -> None:
+    def _drop(self, task: _Task, *, queued: bool = True) -> None:
         self._tasks.pop(task.tid, None)
         task.job.outstanding.discard(task.tid)
-        if task.worker is None:  # only undispatched tasks can sit in the queue
+        if queued and task.worker is None:  # only undispatched tasks can sit in the queue
             with contextlib.suppress(ValueError):
                 self._pending.remove(task)
 
