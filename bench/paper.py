@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from bench import report
-from bench.runs import PLANNERS, Run, Task, parse_task, read_csv, run_series
+from bench.runs import PLANNERS, Run, Task, parse_task, read_csv, run_series, write_csv
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SUITE = ["transport-1", "transport-2", "transport-3", "cook-1", "cook-2", "cook-3", "cook-4", "cook-5", "regrasp"]
@@ -38,7 +38,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help="a small subset (transport-1/2, cook-1, 2 instances, workers 1, 20 s budget): a few minutes")
     p.add_argument("--out", type=Path, default=None, help="results directory (default bench/results/<date>)")
-    p.add_argument("--from-csv", type=Path, default=None, help="rebuild table and plot from this runs.csv; plan nothing")
+    p.add_argument("--from-csv", type=Path, nargs="+", default=None, metavar="CSV",
+                   help="rebuild table and plot from these runs.csv files (merged); plan nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -85,12 +86,16 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     command = "etamp bench " + " ".join(argv if argv is not None else sys.argv[1:])
     if args.from_csv is not None:
-        if not args.from_csv.is_file():
-            print(f"error: no such runs.csv: {args.from_csv}", file=sys.stderr)
+        missing = [str(f) for f in args.from_csv if not f.is_file()]
+        if missing:
+            print(f"error: no such runs.csv: {', '.join(missing)}", file=sys.stderr)
             return 2
-        out = args.out or args.from_csv.parent
+        out = args.out or args.from_csv[0].parent
         out.mkdir(parents=True, exist_ok=True)
-        print(write_report(read_csv(args.from_csv), out, command))
+        rows = [row for f in args.from_csv for row in read_csv(f)]
+        if len(args.from_csv) > 1:  # keep the merged rows beside the table they make
+            write_csv(rows, out / "runs.csv")
+        print(write_report(rows, out, command))
         return 0
     quick = QUICK if args.quick else {}
     try:

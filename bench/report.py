@@ -63,8 +63,19 @@ def summarize(rows: list[dict[str, Any]], keys: Sequence[str] = ("task", "planne
 
 
 def _short_reason(reason: str) -> str:
-    # The first clause is the kind of failure; the rest (counts, bodies) differs per instance.
-    return reason.split(":")[0].split(" within ")[0].strip()[:80]
+    """The kind of failure without what differs per instance (times, counts, objects).
+
+    ``no concrete plan within 19.7 s: ...; most failures at inverse-kinematics: inverse-kinematics(body1):
+    grasp: in collision: robot link 4 collides with body2 (481x)`` ->
+    ``no concrete plan; most at inverse-kinematics: grasp: in collision``.
+    """
+    kind = reason.split(" within ")[0].split(":")[0].strip()
+    _, found, tail = reason.partition("most failures at ")
+    if not found:
+        return reason.split(" within ")[0].strip()[:80]
+    parts = [x.strip() for x in tail.split(": ")]
+    detail = ": ".join(p.split(" (")[0] for p in [parts[0], *parts[2:4]] if p)
+    return f"{kind}; most at {detail}"[:120]
 
 
 def _fmt(x: float | None) -> str:

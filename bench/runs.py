@@ -125,7 +125,7 @@ def outcome_fields(outcome: Any, wall: float) -> dict[str, Any]:
         "evaluations": se.get("evaluations"),
         "cache_hits": se.get("cache_hits"),
         "stopped_by": se.get("stopped_by"),
-        "reason": (outcome.reason or "")[:300],
+        "reason": (outcome.reason or "")[:600],
     }
 
 
@@ -177,6 +177,13 @@ class _CsvAppender:
     def write(self, row: dict[str, Any]) -> None:
         self._writer.writerow(row)
         self._file.flush()
+
+
+def write_csv(rows: list[dict[str, Any]], path: Path) -> None:
+    """All ``rows`` to ``path`` in the runs.csv layout."""
+    writer = _CsvAppender(path)
+    for row in rows:
+        writer.write(row)
 
 
 def read_csv(path: Path) -> list[dict[str, Any]]:
