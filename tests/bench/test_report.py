@@ -92,3 +92,14 @@ def test_outcome_fields_and_csv_round_trip(tmp_path) -> None:
     back = read_csv(path)
     assert back[0]["time_s"] == 1.25 and back[0]["iterations"] == 3 and back[1]["cost"] is None
     assert back[1]["reason"] == "no skeleton: x" and back[0]["workers"] == 0
+
+
+def test_plan_table_targets_met_only_with_full_success() -> None:
+    from bench.plan import table
+
+    rows = [row("transport-1", "eTAMP", True, 0.3, workers=0), row("transport-2", "eTAMP", True, 1.0, workers=0),
+            row("transport-2", "eTAMP", False, 10.0, workers=0), row("transport-1", "single-skeleton", True, 0.4)]
+    text = table(rows, "etamp bench plan")
+    assert "| transport-1 | eTAMP | 50 | 1 | 100% | 0.30 | 0.30 | 0.5 | yes | 3.94 |" in text
+    assert "| transport-2 | eTAMP | 50 | 2 | 50% | 1.00 | 1.00 | 2 | no | 11.95 |" in text
+    assert "| transport-1 | single-skeleton | 1 | 1 | 100% | 0.40 | 0.40 |  |  |  |" in text
