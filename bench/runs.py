@@ -138,9 +138,16 @@ def factories(worker_counts: Iterable[int]) -> Iterator[dict[int, Any]]:
         yield {w: stack.enter_context(evaluator_factory(workers=w)) for w in sorted(set(worker_counts))}
 
 
+WARMUP = Run(Task("transport", 1), 0, "single-skeleton", 0, 10.0)  # imports, first SymK call, first world
+
+
 def run_series(runs: list[Run], *, csv_path: Path | None = None, progress: bool = True,
-               title: str = "planning") -> list[dict[str, Any]]:
-    """Run ``runs`` in order (grouped by workers), appending each row to ``csv_path`` as it finishes."""
+               title: str = "planning", warmup: bool = True) -> list[dict[str, Any]]:
+    """Run ``runs`` in order (grouped by workers), appending each row to ``csv_path`` as it finishes.
+
+    With ``warmup`` one unrecorded transport-1 job runs first on each factory: the first job of a process
+    otherwise pays about a second of one-off costs (imports, the first planner call, worker worlds).
+    """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     rows: list[dict[str, Any]] = []
@@ -151,6 +158,8 @@ def run_series(runs: list[Run], *, csv_path: Path | None = None, progress: bool 
         job = bar.add_task(title, total=len(runs))
         for workers in sorted({r.workers for r in runs}):
             with factories([workers]) as facs:
+                if warmup:
+                    run_one(facs[workers], Run(WARMUP.task, 0, WARMUP.planner, workers, WARMUP.budget_s))
                 for run in (r for r in runs if r.workers == workers):
                     bar.update(job, description=f"{run.task.name} #{run.instance} {run.planner} w={workers}")
                     row = run_one(facs[workers], run)
