@@ -30,7 +30,7 @@ def test_a_real_job_from_the_form_to_the_viewer(server, page, artifacts) -> None
     expect()(row.locator("td.state .badge")).to_have_text("succeeded", timeout=120_000)
     job = httpx.get(f"{server.url}/jobs/{job_id}").json()
     plan = httpx.get(f"{server.url}/jobs/{job_id}/plan").json()
-    assert [a["args"][0] for a in plan["actions"] if a["name"] == "pick"][0] == "body2"  # the blocker first
+    assert next(a["args"][0] for a in plan["actions"] if a["name"] == "pick") == "body2"  # the blocker first
 
     row.locator("td.task").click()
     page.wait_for_url(f"**/ui/jobs/{job_id}")
