@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import importlib
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -79,6 +79,33 @@ def body_names(bodies: Sequence[str] | int) -> list[str]:
     if len(set(names)) != len(names):
         raise ValueError(f"body names must be distinct, got {names}")
     return names
+
+
+def pick_place_problem(
+    domain: str,
+    bodies: Sequence[str] | int,
+    regions: Sequence[str],
+    *,
+    supports: Mapping[str, str | None] | str,
+    goal: Sequence[Sequence[str]],
+    extra_init: Sequence[str] = (),
+    name: str | None = None,
+) -> str:
+    """The problem of a pick-and-place family: each body at its initial pose ``p_<body>`` (supported by
+    ``supports[body]``, or by one region for all; None: on no region), the robot at ``q0``, hand empty."""
+    bs = body_names(bodies)
+    objects = [f"{b} - body" for b in bs] + [f"p_{b} - pose" for b in bs]
+    objects += [" ".join(regions) + " - region", "q0 - conf"]
+    init = [f"(Region {r})" for r in regions] + [*extra_init, "(Conf q0)", "(AtConf q0)", "(HandEmpty)", "(CanMove)"]
+    for b in bs:
+        init += [f"(Graspable {b})", f"(Pose {b} p_{b})", f"(AtPose {b} p_{b})"]
+        region = supports if isinstance(supports, str) else supports.get(b)
+        if region is not None:
+            init.append(f"(Supported {b} p_{b} {region})")
+    if not goal:
+        raise ValueError('the goal is empty; give atoms such as [["On", "body1", "region2"]]')
+    atoms = " ".join("(" + " ".join(atom) + ")" for atom in goal)
+    return facts_block(name or f"{domain}-{len(bs)}", domain, objects, init, f"(and {atoms})")
 
 
 def facts_block(name: str, domain: str, objects: list[str], init: list[str], goal: str) -> str:

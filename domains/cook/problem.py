@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
-from domains.symbolic import body_names, facts_block
+from domains.symbolic import body_names, pick_place_problem
 
 
-def problem_pddl(bodies: Sequence[str] | int = 1, *, name: str | None = None, **_geometry: object) -> str:
-    """The PDDL problem for ``bodies`` (a count or names). Geometry keywords (``seed``...) are ignored."""
+def problem_pddl(
+    bodies: Sequence[str] | int = 1,
+    *,
+    name: str | None = None,
+    regions: Sequence[str] = ("table", "sink", "stove"),
+    supports: Mapping[str, str | None] | str = "table",
+    goal: Sequence[Sequence[str]] | None = None,
+    **_geometry: object,
+) -> str:
+    """The PDDL problem for ``bodies`` (a count or names): by default all on the table, every one to be
+    cooked; regions named like ``sink``/``stove`` wash/cook. Geometry keywords (``seed``...) are ignored."""
     bs = body_names(bodies)
-    objects = [f"{b} - body" for b in bs] + [f"p_{b} - pose" for b in bs]
-    objects += ["table sink stove - region", "q0 - conf"]
-    init = ["(Region table)", "(Region sink)", "(Region stove)", "(Sink sink)", "(Stove stove)",
-            "(Conf q0)", "(AtConf q0)", "(HandEmpty)", "(CanMove)"]
-    for b in bs:
-        init += [f"(Graspable {b})", f"(Pose {b} p_{b})", f"(Supported {b} p_{b} table)", f"(AtPose {b} p_{b})"]
-    goal = "(and " + " ".join(f"(Cooked {b})" for b in bs) + ")"
-    return facts_block(name or f"cook-{len(bs)}", "cook", objects, init, goal)
+    kinds = [f"(Sink {r})" for r in regions if "sink" in r] + [f"(Stove {r})" for r in regions if "stove" in r]
+    return pick_place_problem("cook", bs, regions, supports=supports, goal=goal or [["Cooked", b] for b in bs],
+                              extra_init=kinds, name=name)

@@ -2,18 +2,23 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
-from domains.symbolic import body_names, facts_block
+from domains.symbolic import body_names, pick_place_problem
 
 
-def problem_pddl(bodies: Sequence[str] | int = 1, *, name: str | None = None, **_geometry: object) -> str:
-    """The PDDL problem for ``bodies`` (a count or names; the first is the target). Geometry keywords such
-    as ``seed`` only shape the concrete scene, not the symbolic problem, and are accepted and ignored."""
+def problem_pddl(
+    bodies: Sequence[str] | int = 1,
+    *,
+    name: str | None = None,
+    regions: Sequence[str] = ("region1", "region2"),
+    supports: Mapping[str, str | None] | str = "region1",
+    goal: Sequence[Sequence[str]] | None = None,
+    **_geometry: object,
+) -> str:
+    """The PDDL problem for ``bodies`` (a count or names; the first is the target): by default all on
+    region1, goal ``(On body1 region2)``; a custom scene gives its own regions, supports and goal. Geometry
+    keywords such as ``seed`` only shape the concrete scene and are accepted and ignored."""
     bs = body_names(bodies)
-    objects = [f"{b} - body" for b in bs] + [f"p_{b} - pose" for b in bs]
-    objects += ["region1 region2 - region", "q0 - conf"]
-    init = ["(Region region1)", "(Region region2)", "(Conf q0)", "(AtConf q0)", "(HandEmpty)", "(CanMove)"]
-    for b in bs:
-        init += [f"(Graspable {b})", f"(Pose {b} p_{b})", f"(Supported {b} p_{b} region1)", f"(AtPose {b} p_{b})"]
-    return facts_block(name or f"transport-{len(bs)}", "transport", objects, init, f"(On {bs[0]} region2)")
+    return pick_place_problem("transport", bs, regions, supports=supports, goal=goal or [["On", bs[0], "region2"]],
+                              name=name)

@@ -7,7 +7,7 @@ from typing import Any
 
 from domains import registry
 from domains.scene import Scene, SceneError
-from domains.symbolic import FAMILIES, facts_block, symbolic_task
+from domains.symbolic import FAMILIES, symbolic_task
 
 # A custom scene plans with the PDDL of the family whose robot it uses.
 CUSTOM_PDDL = {"panda": "transport", "mobile_panda": "cook"}
@@ -43,29 +43,18 @@ def symbolic_task_for_scene(scene: Scene) -> Any:
 
 
 def _custom_symbolic_task(scene: Scene) -> Any:
-    """A user's scene: its bodies, regions and goal over the PDDL of the family its robot belongs to."""
-    from services.planner.skeletons import SymbolicTask
-
+    """A user's scene: its bodies, regions, supports and goal over the PDDL of its robot's family."""
     family = CUSTOM_PDDL.get(scene.robot.kind)
     if family is None:
         raise JobInputError(f"no PDDL domain for robot {scene.robot.kind!r}; use one of {', '.join(CUSTOM_PDDL)}")
-    fam = FAMILIES[family]
-    regions = [r.name for r in scene.regions]
-    objects = [f"{b.name} - body" for b in scene.bodies] + [f"p_{b.name} - pose" for b in scene.bodies]
-    objects += [" ".join(regions) + " - region", "q0 - conf"]
-    init = [f"(Region {r})" for r in regions] + ["(Conf q0)", "(AtConf q0)", "(HandEmpty)", "(CanMove)"]
-    if family == "cook":
-        init += [f"(Sink {r})" for r in regions if "sink" in r] + [f"(Stove {r})" for r in regions if "stove" in r]
-    for b in scene.bodies:
-        init += [f"(Graspable {b.name})", f"(Pose {b.name} p_{b.name})", f"(AtPose {b.name} p_{b.name})"]
-        support = _support_region(scene, b)
-        if support is not None:
-            init.append(f"(Supported {b.name} p_{b.name} {support})")
-    if not scene.goal:
-        raise JobInputError("the scene's goal is empty; give atoms such as [[\"On\", \"body1\", \"region2\"]]")
-    goal = "(and " + " ".join("(" + " ".join(atom) + ")" for atom in scene.goal) + ")"
-    problem = facts_block(scene.name or "custom", family, objects, init, goal)
-    return SymbolicTask.from_texts(fam.domain.read_text(), fam.stream.read_text(), problem, name=scene.name or "custom")
+    return symbolic_task(
+        family,
+        [b.name for b in scene.bodies],
+        name=scene.name or "custom",
+        regions=[r.name for r in scene.regions],
+        supports={b.name: _support_region(scene, b) for b in scene.bodies},
+        goal=scene.goal,
+    )
 
 
 def _support_region(scene: Scene, body: Any) -> str | None:
