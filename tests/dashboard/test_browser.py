@@ -54,6 +54,15 @@ def fill_form(page, **fields: str) -> None:
             page.fill(ids[name], value)
 
 
+def viewer_frame(page, timeout_s: float = 30.0):  # type: ignore[no-untyped-def]
+    """The embedded viewer's frame, once the iframe has navigated to it (it is in the page before that)."""
+    deadline = time.monotonic() + timeout_s
+    while not (frames := [f for f in page.frames if "/viewer/" in f.url]):
+        assert time.monotonic() < deadline, "the viewer's frame never loaded"
+        page.wait_for_timeout(100)
+    return frames[0]
+
+
 def not_blank(png: bytes) -> float:
     """Standard deviation of a screenshot's pixels: near 0 for an empty (one-colour) canvas."""
     import matplotlib.image
@@ -104,7 +113,7 @@ def test_submit_watch_succeed_and_open_the_recording(server, page, artifacts) ->
     src = frame_el.get_attribute("src")
     assert urlsplit(src).path == "/viewer/"
     assert parse_qs(urlsplit(src).query)["url"] == [f"{server.url}/viewer/recordings/{job_id}.rrd"]
-    frame = next(f for f in page.frames if "/viewer/" in f.url)
+    frame = viewer_frame(page)
     frame.wait_for_function("window._handle !== undefined", timeout=60_000)
     frame.wait_for_function(
         "(() => { try { return window._handle.save_recording().length > 1000 } catch (e) { return false } })()",

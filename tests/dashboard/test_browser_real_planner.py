@@ -9,7 +9,7 @@ import httpx
 import pytest
 
 from services.coordinator.runner import make_runner
-from tests.dashboard.test_browser import expect, fill_form, not_blank, open_index
+from tests.dashboard.test_browser import expect, fill_form, not_blank, open_index, viewer_frame
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
 
@@ -39,7 +39,7 @@ def test_a_real_job_from_the_form_to_the_viewer(server, page, artifacts) -> None
     expect()(page.locator('[data-tile="tree_nodes"]')).to_have_text(f"{job['progress']['tree_nodes']:,}")
     frame_el = page.locator("#viewer-frame")
     expect()(frame_el).to_be_visible()
-    frame = next(f for f in page.frames if "/viewer/" in f.url)
+    frame = viewer_frame(page)
     frame.wait_for_function(
         "(() => { try { return window._handle.save_recording().length > 1000 } catch (e) { return false } })()",
         timeout=90_000,
