@@ -18,10 +18,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from domains.scene import FAMILIES
 from services.cli import CliError
 
 DEFAULT_URL = "http://127.0.0.1:8000"
-FAMILIES = ("transport", "cook", "regrasp", "custom")
 # request field -> the flag that sets it, to point at the flag in the service's 422 messages
 FLAG_OF = {
     "k": "--k",

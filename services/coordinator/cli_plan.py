@@ -5,16 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import sys
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
+from domains.scene import FAMILIES
 from services.cli import CliError
 from services.coordinator.spec import JobOutcome, JobSpec
-
-FAMILIES = ("transport", "cook", "regrasp", "custom")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -128,7 +126,3 @@ def summary(outcome: JobOutcome, args: argparse.Namespace) -> str:
     if args.record is not None:
         lines.append(f"recording: {args.record}  (open it with: rerun {args.record})")
     return "\n".join(lines)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(1)
