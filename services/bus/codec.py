@@ -2,8 +2,8 @@
 
 Requests (coordinator -> worker ``.../eval``):
     {"v":1,"type":"hello"}                                   -> hello reply (worker id, concurrency, ...)
-    {"v":1,"type":"eval","task":..,"job":..,"digest":..,"stream":..,"inputs":[..],"state":..,"seed":..,"samples":..}
-                                                             -> result reply
+    {"v":1,"type":"eval","task":..,"job":..,"digest":..,"stream":..,"inputs":[..],"state":..,"seed":..,"samples":..,
+     "verify"?:[..]}                                         -> result reply (a failure may add "blockers", "certain")
 Replies: ``{"v":1,"type":"result",...}``, ``{"v":1,"type":"hello",...}``, ``{"v":1,"type":"scene",...}``, and
 errors ``{"v":1,"type":"error","code":..,"reason":..,"task":..}`` sent with ``reply_err``.
 
@@ -58,10 +58,11 @@ class EvalMessage(_Msg):
     state: Any = None
     seed: int
     samples: int = Field(1, ge=1, le=1000)
+    verify: list[Any] | None = None
 
     def to_request(self) -> EvalRequest:
         return EvalRequest(stream=self.stream, inputs=tuple(self.inputs), state=self.state, seed=self.seed,
-                           samples=self.samples)
+                           samples=self.samples, verify=None if self.verify is None else tuple(self.verify))
 
 
 class HelloReply(_Msg):
@@ -83,10 +84,13 @@ class ResultReply(_Msg):
     reason: str | None = None
     elapsed_s: float = 0.0
     worker: str | None = None
+    blockers: list[str] = Field(default_factory=list)
+    certain: bool = False
 
     def to_result(self) -> EvalResult:
         return EvalResult(ok=self.ok, outputs=self.outputs, cost=self.cost, reason=self.reason,
-                          elapsed_s=self.elapsed_s, worker=self.worker)
+                          elapsed_s=self.elapsed_s, worker=self.worker, blockers=list(self.blockers),
+                          certain=self.certain)
 
 
 class ErrorReply(_Msg):
@@ -167,15 +171,19 @@ def decode_reply(data: bytes) -> ResultReply | HelloReply | ErrorReply | SceneRe
 
 
 def eval_message(task: str, job: str, digest: str, request: EvalRequest) -> bytes:
-    return dumps({"v": VERSION, "type": "eval", "task": task, "job": job, "digest": digest,
-                  "stream": request.stream, "inputs": list(request.inputs), "state": request.state,
-                  "seed": request.seed, "samples": request.samples})
+    msg = {"v": VERSION, "type": "eval", "task": task, "job": job, "digest": digest, "stream": request.stream,
+           "inputs": list(request.inputs), "state": request.state, "seed": request.seed, "samples": request.samples}
+    if request.verify is not None:
+        msg["verify"] = list(request.verify)
+    return dumps(msg)
 
 
 def result_message(task: str, result: EvalResult) -> bytes:
-    return dumps({"v": VERSION, "type": "result", "task": task, "ok": result.ok, "outputs": result.outputs,
-                  "cost": result.cost, "reason": result.reason, "elapsed_s": result.elapsed_s,
-                  "worker": result.worker})
+    msg = {"v": VERSION, "type": "result", "task": task, "ok": result.ok, "outputs": result.outputs,
+           "cost": result.cost, "reason": result.reason, "elapsed_s": result.elapsed_s, "worker": result.worker}
+    if not result.ok:
+        msg.update(blockers=list(result.blockers), certain=result.certain)
+    return dumps(msg)
 
 
 def error_message(code: str, reason: str, task: str | None = None) -> bytes:

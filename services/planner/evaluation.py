@@ -20,7 +20,9 @@ class EvalRequest:
 
     ``samples`` > 1 asks a decision (free-generator) stream for several candidate outputs at once, from which
     the search picks the one farthest from the existing siblings (Voronoi-style, Alg. 5). ``seed`` makes
-    the evaluation reproducible wherever it runs.
+    the evaluation reproducible wherever it runs. ``verify`` asks instead whether an output tuple that an
+    earlier evaluation of the same stream and inputs produced (in another state) is still valid in
+    ``state``: the answer is ``ok`` with ``outputs=[verify]``, or a failure saying what is in the way now.
     """
 
     stream: str
@@ -28,12 +30,14 @@ class EvalRequest:
     state: JSON
     seed: int
     samples: int = 1
+    verify: tuple[JSON, ...] | None = None
 
 
 @dataclass
 class EvalResult:
     """``ok`` with one output tuple per candidate (values in the stream's declared output order), or a
-    failure with a ``reason``. ``cost`` is the motion cost this evaluation adds (eq. 13's motionCost)."""
+    failure with a ``reason``. ``cost`` is the motion cost this evaluation adds (eq. 13's motionCost).
+    A failure may name its ``blockers`` and say it is ``certain`` (e.g. a body larger than the region)."""
 
     ok: bool
     outputs: list[list[JSON]] = field(default_factory=list)
@@ -41,6 +45,10 @@ class EvalResult:
     reason: str | None = None
     elapsed_s: float = 0.0
     worker: str | None = None  # who evaluated it (for statistics)
+    # failures only: the scene objects that were in the way (the failure-directed skeleton choice moves
+    # them first), and whether the failure is certain: no output exists for these inputs in any state
+    blockers: list[str] = field(default_factory=list)
+    certain: bool = False
 
 
 class EvaluatorUnavailable(RuntimeError):

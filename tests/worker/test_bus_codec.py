@@ -26,6 +26,13 @@ def test_result_round_trip() -> None:
     assert reply.to_result() == res
 
 
+def test_verify_request_and_failure_details_round_trip() -> None:
+    req = EvalRequest("inverse-kinematics", ("body1", [0, 0, 0, 0]), None, seed=1, verify=([1.0], {"path": []}))
+    assert codec.decode_request(codec.eval_message("t", "j", "d", req)).to_request() == req
+    res = EvalResult(ok=False, reason="blocked", blockers=["body2", "body3"], certain=True, worker="w0")
+    assert codec.decode_reply(codec.result_message("t", res)).to_result() == res
+
+
 @pytest.mark.parametrize(
     ("data", "code", "words"),
     [
