@@ -31,18 +31,17 @@ from services.planner.pddl.model import (
     read_text,
 )
 from services.planner.pddl.sexpr import PddlSyntaxError
-from services.planner.pddl.writer import domain_text, problem_text, stop_at_goal, uses_costs
+from services.planner.pddl.writer import domain_text, stop_at_goal
 from services.planner.skeleton import Skeleton
+from services.planner.skeletons.collect import Collector
 from services.planner.skeletons.expansion import Expansion
-from services.planner.skeletons.loops import is_loopless
-from services.planner.skeletons.retrace import skeleton_of
-from services.planner.skeletons.sas import Unsupported, write_sas
-from services.planner.skeletons.topk import PLANNERS, run_sas, translate
+from services.planner.skeletons.grounding import GROUNDERS, OWN_SAS_MAX_FACTS, domain_text_quiet, ground
+from services.planner.skeletons.topk import PLANNERS, run_sas
 
-__all__ = ["PLANNERS", "PddlSyntaxError", "PlannerError", "SkeletonResult", "SymbolicTask", "top_k_skeletons"]
+__all__ = ["OWN_SAS_MAX_FACTS", "PLANNERS", "PddlSyntaxError", "PlannerError", "SkeletonResult", "SymbolicTask",
+           "domain_text_quiet", "top_k_skeletons"]
 
 MAX_REQUEST_FACTOR = 8  # ask the planner for at most k * this many plans per level when deduplicating
-OWN_SAS_MAX_FACTS = 300  # grounder="auto" with SymK: above this many facts, use the translator (see top_k_skeletons)
 
 
 class PlannerError(RuntimeError):
@@ -129,7 +128,7 @@ def top_k_skeletons(
     the translator's multi-valued variables and mutexes make SymK's BDDs several times smaller (cook 5:
     3.7 s instead of 18.7 s of search; cook 3: 0.8 s instead of 4 s). On small tasks with fewer than k plans, SymK's bidirectional
     search over the translator's task was seen not to terminate (transport 1); over ours it does."""
-    if grounder not in ("auto", "own", "translator"):
+    if grounder not in GROUNDERS:
         raise ValueError(f"unknown grounder {grounder!r}; choose 'auto', 'own' or 'translator'")
     if k < 1:
         raise ValueError(f"k must be at least 1, got {k}")
@@ -140,10 +139,9 @@ def top_k_skeletons(
     # "ground" (writing the top-k problem) is part of the top-k stage; reported apart as well
     timings = {"expansion": 0.0, "topk": 0.0, "retrace": 0.0, "total": 0.0, "ground": 0.0}
     stats = {"planner_calls": 0, "plans": 0, "duplicates": 0, "extensions": 0, "loops": 0}
-    dom, costs = task.domain, uses_costs(task.domain)
+    dom = task.domain
     exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level)
     guarded, goal_consts = stop_at_goal(dom, task.problem.goal, exp.objects)
-    dtext = domain_text_quiet(guarded)
     skeletons: list[Skeleton] = []
     reached_once = False
     exhausted = True  # did the last planner call return fewer plans than asked (all there are)?
@@ -161,7 +159,7 @@ def top_k_skeletons(
         timings["expansion"] += time.perf_counter() - t
         if reachable and exp.level >= task.min_level:
             reached_once = True
-            status, exhausted = _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, planner, deadline, timings, stats, skeletons)
+            status, exhausted = _plan_level(task, exp, guarded, goal_consts, grounder, k, planner, deadline, timings, stats, skeletons)
             if status == "timeout":
                 return finish("timeout", f"the top-k planner ran out of time ({timeout_s:g} s) at level {exp.level}; "
                                          f"{len(skeletons)} skeletons so far")
@@ -197,73 +195,37 @@ def top_k_skeletons(
                                 f"the expansion is complete at level {exp.level}")
 
 
-def domain_text_quiet(dom: Domain) -> str:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", PddlWarning)
-        return domain_text(dom)
-
-
-def _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, planner, deadline, timings, stats, skeletons) -> tuple[str, bool]:
+def _plan_level(task, exp, guarded, goal_consts, grounder, k, planner, deadline, timings, stats, skeletons) -> tuple[str, bool]:
     """Collect distinct skeletons at the current level; returns (status, planner exhausted)."""
-    t = time.perf_counter()
-    sas = None
-    small = len(exp.facts.order) <= OWN_SAS_MAX_FACTS
-    if grounder == "own" or (grounder == "auto" and (planner == "kstar" or small)):
-        try:
-            closure = Relaxed(guarded, exp.objects).closure(exp.facts.order)
-            own = write_sas(guarded, exp.objects, exp.facts.order, closure)
-            stats["ground_operators"] = own.operators
-            sas = own.text
-        except Unsupported as exc:
-            stats["translator_fallback"] = str(exc)  # type: ignore[assignment]
-    if sas is None:
-        ptext = problem_text(task.problem.name or task.name, task.domain.name,
-                             [(o, ty) for o, ty in exp.objects.items() if o not in goal_consts], exp.facts.order,
-                             task.problem.goal, typed=task.domain.typed, costs=costs)
-        sas, why = translate(planner, dtext, ptext, deadline - time.perf_counter())
-        if sas is None and why == "timeout":
+    grounded = ground(task, exp, guarded, goal_consts, planner=planner, grounder=grounder, deadline=deadline)
+    timings["ground"] += grounded.seconds
+    timings["topk"] += grounded.seconds
+    if grounded.operators is not None:
+        stats["ground_operators"] = grounded.operators
+    if grounded.fallback:
+        stats["translator_fallback"] = grounded.fallback  # type: ignore[assignment]
+    if grounded.sas is None:
+        if grounded.error == "timeout":
             return "timeout", False
-        if sas is None:
-            stats["error_message"] = why  # type: ignore[assignment]
-            return "error", False
-    timings["ground"] += time.perf_counter() - t
-    timings["topk"] += time.perf_counter() - t
+        stats["error_message"] = grounded.error  # type: ignore[assignment]
+        return "error", False
     request = k
     while True:
         remaining = deadline - time.perf_counter()
         if remaining <= 0:
             return "timeout", False
         t = time.perf_counter()
-        out = run_sas(planner, sas, request, remaining)
+        out = run_sas(planner, grounded.sas, request, remaining)
         timings["topk"] += time.perf_counter() - t
         stats["planner_calls"] += 1
         if out.status == "error" or (out.status == "timeout" and not out.plans):
             stats["error_message"] = out.message  # type: ignore[assignment]
             return out.status, False
         t = time.perf_counter()
-        skeletons.clear()  # the plans of a higher level or a bigger request include the earlier ones
-        seen: set = set()
-        plans_seen: set = set()
-        objs = Relaxed(task.domain, exp.objects)
-        dups = extensions = loops = 0
-        for plan in out.plans:
-            plans_seen.add(plan.actions)
-            if any(plan.actions[:i] in plans_seen for i in range(1, len(plan.actions))):
-                extensions += 1  # a cheaper plan is a prefix: the rest of it acts after the goal holds
-                continue
-            if not is_loopless(plan, task.domain, exp.facts.order, objs):
-                loops += 1
-                continue
-            sk = skeleton_of(plan, exp, task.domain, exp.level)
-            if sk.steps in seen:
-                dups += 1
-                continue
-            seen.add(sk.steps)
-            skeletons.append(sk)
-        stats["plans"] = len(out.plans)
-        stats["duplicates"] = dups
-        stats["extensions"] = extensions
-        stats["loops"] = loops
+        # the plans of a higher level or a bigger request include the earlier ones: collect afresh
+        collector = Collector(task.domain)
+        skeletons[:] = collector.add(out.plans, exp)
+        stats.update(collector.counts)
         timings["retrace"] += time.perf_counter() - t
         if out.status == "timeout":  # the planner's partial list: every plan cheaper than where it stopped
             return "timeout", False

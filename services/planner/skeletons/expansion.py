@@ -9,7 +9,10 @@ steps from this record instead of solving another planning problem.
 
 ``fresh_per_level=True`` is the paper's variant (eq. 8: ``#pose11a`` and ``#pose11b``): an instance fires
 again at every level with new outputs. It multiplies plans that are equal up to renaming, so it is off by
-default; the skeleton stage removes those duplicates either way.
+default; the skeleton stage removes those duplicates either way. ``fresh_streams`` limits the refiring to
+some streams (the skeleton producer turns it on for the continuous decision streams once the single-output
+expansion is complete, so that a body may again take two poses in one region). ``dead`` names stream
+instances (stream, inputs) known never to produce anything (a certain failure): they never fire.
 """
 
 from __future__ import annotations
@@ -44,6 +47,8 @@ class Expansion:
     streams: list[Stream]
     problem: Problem
     fresh_per_level: bool = False
+    fresh_streams: frozenset[str] | None = None  # with fresh_per_level: which streams refire (None: all)
+    dead: frozenset[tuple[str, tuple[str, ...]]] = frozenset()
     level: int = 0
     objects: dict[str, str] = field(default_factory=dict)  # name -> type
     facts: FactIndex = field(default_factory=FactIndex)
@@ -85,13 +90,18 @@ class Expansion:
             for env in match_conjunction(tuple(s.domain), self.facts):
                 for full in self._complete(free, env):
                     inputs = tuple(full[v] for v in s.inputs)
-                    key = (s.name, inputs, self.level if (self.fresh_per_level and s.outputs) else 0)
+                    if (s.name, inputs) in self.dead:
+                        continue
+                    key = (s.name, inputs, self.level if self._refires(s) else 0)
                     if key not in self._fired:
                         self._fired.add(key)
                         pending.append((s, inputs))
         for s, inputs in pending:  # all at once: this layer only sees the previous one
             self._fire(s, inputs)
         return len(pending)
+
+    def _refires(self, s: Stream) -> bool:
+        return self.fresh_per_level and bool(s.outputs) and (self.fresh_streams is None or s.name in self.fresh_streams)
 
     def _complete(self, free: list[str], env: dict[str, str]):
         if not free:

@@ -76,26 +76,62 @@ def _search_env() -> dict[str, str]:
     return {**os.environ, "GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}
 
 
-def run_sas(planner: str, sas: str, k: int, timeout_s: float) -> TopKOutcome:
-    """Run the search binary alone on a ready SAS+ task (see :mod:`.sas`): no driver, no translator."""
-    start = time.perf_counter()
+GREEDY = "greedy"  # not a top-k planner: randomized greedy best-first search, one plan per call
+FIRST_PLAN_SEARCH = "lazy_greedy([ff()], preferred=[ff()])"  # Fast Downward's GBFS with the FF heuristic
+
+
+def _binary(planner: str) -> Path:
+    if planner == "kstar":
+        return _package_dir("kstar_planner") / "builds" / "release" / "bin" / "downward"
+    return _package_dir("up_symk") / "symk" / "builds" / "release" / "bin" / "downward"
+
+
+def greedy_search(seed: int | None = None) -> str:
+    """GBFS with FF; a seed randomizes the order of successors (each seed a possibly different plan)."""
+    if seed is None:
+        return FIRST_PLAN_SEARCH
+    return (f"lazy_greedy([ff()], preferred=[ff()], randomize_successors=true, "
+            f"random_seed={int(seed) % (2**31 - 1)})")
+
+
+def _niced(nice: int):
+    if nice <= 0:
+        return None
+    import os
+
+    return lambda: os.nice(nice)
+
+
+def run_sas(planner: str, sas: str, k: int, timeout_s: float, *, nice: int = 0) -> TopKOutcome:
+    """Run the search binary alone on a ready SAS+ task (see :mod:`.sas`): no driver, no translator.
+    ``nice`` lowers the subprocess's CPU priority (a background batch must not slow the tree search)."""
     if planner == "symk":
-        binary = _package_dir("up_symk") / "symk" / "builds" / "release" / "bin" / "downward"
         search = f"symk_bd(plan_selection=top_k(num_plans={k}))"
     else:
-        binary = _package_dir("kstar_planner") / "builds" / "release" / "bin" / "downward"
         search = f"kstar(blind(), k={k}, dump_plan_files=false, json_file_to_dump=plans.json)"
+    return _run(planner, search, sas, timeout_s, nice,
+                lambda d: _read_symk_plans(d, k) if planner == "symk" else _read_kstar_plans(d))
+
+
+def first_plan(sas: str, timeout_s: float, *, seed: int | None = None, nice: int = 0) -> TopKOutcome:
+    """One plan, fast: greedy best-first search with FF (SymK's Fast Downward build). Not cost-optimal; on
+    a finite state space it also proves that no plan exists (status ``unsolvable``)."""
+    return _run("symk", greedy_search(seed), sas, timeout_s, nice, lambda d: _read_symk_plans(d, 1))
+
+
+def _run(planner: str, search: str, sas: str, timeout_s: float, nice: int, read) -> TopKOutcome:
+    start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"etamp-{planner}-") as tmp:
         d = Path(tmp)
-        cmd = [str(binary), "--search", search, "--internal-plan-file", "sas_plan"]
+        cmd = [str(_binary(planner)), "--search", search, "--internal-plan-file", "sas_plan"]
         try:
             proc = subprocess.run(cmd, cwd=d, input=sas, capture_output=True, text=True,
-                                  timeout=max(timeout_s, 0.1), env=_search_env())
+                                  timeout=max(timeout_s, 0.1), env=_search_env(), preexec_fn=_niced(nice))
         except subprocess.TimeoutExpired:
             # SymK writes each plan as it finds it: keep what it had (cost order, a prefix of the top k)
-            partial = _read_symk_plans(d, k) if planner == "symk" else []
+            partial = read(d) if planner == "symk" else []
             return TopKOutcome("timeout", partial, time.perf_counter() - start, f"{planner} ran past {timeout_s:.1f} s")
-        plans = _read_symk_plans(d, k) if planner == "symk" else _read_kstar_plans(d)
+        plans = read(d)
         elapsed = time.perf_counter() - start
         if plans:
             return TopKOutcome("ok", plans, elapsed)
