@@ -37,6 +37,19 @@ class CollisionChecker:
         base = self.names.get(body, f"body#{body}")
         return base if body != self.robot else f"robot link {link}"
 
+    def touching(self, movers: Iterable[int], candidates: Iterable[int]) -> set[int]:
+        """Which ``candidates`` the ``movers`` (robot, held body) penetrate now: the blockers of a failure."""
+        cid = self.client
+        wanted = set(candidates)
+        p.performCollisionDetection(physicsClientId=cid)
+        out: set[int] = set()
+        for m in movers:
+            for c in p.getContactPoints(bodyA=m, physicsClientId=cid):
+                other = c[2] if c[1] == m else c[1]
+                if other in wanted and c[8] < -PENETRATION_TOL:
+                    out.add(other)
+        return out
+
     def collision(self, held: int | None = None, ignore: frozenset[int] = frozenset()) -> str | None:
         """None when the robot (and the held body) is collision-free, else a short description."""
         cid = self.client

@@ -154,6 +154,13 @@ class World:
         self.attach(held["body"] if held else None, held["grasp"] if held else None)
         self.set_conf(state["robot"])
 
+    def blockers(self, exclude: Sequence[str] = ()) -> list[str]:
+        """The movable bodies the robot or the held body penetrates in the current configuration."""
+        skip = {self.ids[n] for n in exclude if n in self.ids} | ({self.held} if self.held is not None else set())
+        movers = [self.robot] + ([self.held] if self.held is not None else [])
+        hit = self.checker.touching(movers, [uid for uid in self.ids.values() if uid not in skip])
+        return sorted(self.checker.names[uid] for uid in hit)
+
     def collision(self, ignore: Sequence[str] = ()) -> str | None:
         ign = frozenset(self.ids[n] for n in ignore)
         return self.checker.collision(self.held, ign)

@@ -32,6 +32,10 @@ class ToyModel:
         values["q0"] = self.world.q0
         return values
 
+    def world_key(self, state: Any) -> str:
+        """What stream results depend on besides their inputs: where the bodies are."""
+        return repr(sorted(state["poses"].items()))
+
     def decision_kind(self, stream: str) -> DecisionKind | None:
         return {"sample-pose": "continuous", "sample-grasp": "discrete"}.get(stream)  # type: ignore[return-value]
 

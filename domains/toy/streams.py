@@ -19,8 +19,10 @@ from .world import (
     REST_HEIGHT,
     ToyWorld,
     clearance_needed,
+    grasp_approach,
     overlapping,
     path_length,
+    reach_blockers,
     reach_failure,
 )
 
@@ -33,8 +35,8 @@ def _sample_pose(world: ToyWorld, inputs: Sequence[Any], state: Any, rng: random
     body, region = inputs
     b, r = world.body(body), world.region(region)
     lo, hi = r.lo + b.width / 2, r.hi - b.width / 2
-    if lo > hi:
-        return EvalResult(ok=False, reason=f"{body} is wider than {region}")
+    if lo > hi:  # no state changes that: the stream instance is dead
+        return EvalResult(ok=False, reason=f"{body} is wider than {region}", certain=True)
     return EvalResult(ok=True, outputs=[[round(rng.uniform(lo, hi), 4)] for _ in range(max(1, samples))])
 
 
@@ -47,7 +49,8 @@ def _inverse_kinematics(world: ToyWorld, inputs: Sequence[Any], state: Any, rng:
     x = float(x)
     blocked = reach_failure(world, state, body, x, grasp)
     if blocked:
-        return EvalResult(ok=False, reason=blocked)
+        blockers = reach_blockers(world, state, body, grasp_approach(world, body, x, grasp)) if grasp in GRASPS else []
+        return EvalResult(ok=False, reason=blocked, blockers=blockers)
     other = overlapping(world, state, body, x)
     if other:
         return EvalResult(ok=False, reason=f"{body} would overlap {other}")
@@ -87,6 +90,27 @@ STREAMS: dict[str, Callable[..., EvalResult]] = {
 }
 
 
+def _verify(world: ToyWorld, request: EvalRequest) -> EvalResult:
+    """Are the outputs of an earlier evaluation still valid in ``request.state``?"""
+    outputs = list(request.verify or ())
+    if request.stream == "inverse-kinematics":
+        body, x, grasp = request.inputs
+        blocked = reach_failure(world, request.state, body, float(x), grasp)
+        if blocked:
+            return EvalResult(ok=False, reason=blocked,
+                              blockers=reach_blockers(world, request.state, body, grasp_approach(world, body, float(x), grasp)))
+        other = overlapping(world, request.state, body, float(x))
+        if other:
+            return EvalResult(ok=False, reason=f"{body} would overlap {other}", blockers=[other])
+    elif request.stream in ("plan-free-motion", "plan-holding-motion"):
+        q1, q2 = float(request.inputs[0]), float(request.inputs[1])
+        held = request.inputs[2] if request.stream == "plan-holding-motion" else None
+        via = outputs[0]["path"][1][1]
+        if via < clearance_needed(world, request.state, q1, q2, held):
+            return EvalResult(ok=False, reason="the motion now passes through a body that moved in between")
+    return EvalResult(ok=True, outputs=[outputs])
+
+
 def make_evaluate(world: ToyWorld) -> Callable[[EvalRequest], EvalResult]:
     """The evaluation function for ``world`` (hand it to ``InProcessEvaluator``)."""
 
@@ -94,6 +118,8 @@ def make_evaluate(world: ToyWorld) -> Callable[[EvalRequest], EvalResult]:
         fn = STREAMS.get(request.stream)
         if fn is None:
             return EvalResult(ok=False, reason=f"unknown stream {request.stream!r}; toy streams: {sorted(STREAMS)}")
+        if request.verify is not None:
+            return _verify(world, request)
         return fn(world, request.inputs, request.state, random.Random(request.seed), request.samples)
 
     return evaluate

@@ -143,13 +143,30 @@ def reach_failure(world: ToyWorld, state: dict[str, Any], body: str, x: float, g
     dist = ((hand[0] - SHOULDER[0]) ** 2 + (hand[1] - SHOULDER[1]) ** 2) ** 0.5
     if dist > REACH:
         return f"{body} at x={x:.3f} is out of reach ({dist:.2f} > {REACH})"
+    blocking = reach_blockers(world, state, body, approach)
+    if blocking:
+        return f"{grasp} grasp of {body} blocked by {blocking[0]}"
+    return None
+
+
+def grasp_approach(world: ToyWorld, body: str, x: float, grasp: str) -> tuple[tuple[float, float], tuple[float, float]]:
+    b = world.body(body)
+    if grasp == "top":
+        return SHOULDER, (x, b.height + GRASP_MARGIN)
+    hand = (x - b.width / 2, b.height / 2)
+    return (hand[0] - SIDE_APPROACH, hand[1]), hand
+
+
+def reach_blockers(world: ToyWorld, state: dict[str, Any], body: str, approach) -> list[str]:
+    """Every other body that the arm's approach segment passes through (sorted by name)."""
+    out = []
     for other, ox in sorted(state["poses"].items()):
         if other == body or ox is None:
             continue
         o = world.body(other)
         if _segment_hits_box(*approach, ox - o.width / 2, ox + o.width / 2, o.height):
-            return f"{grasp} grasp of {body} blocked by {other}"
-    return None
+            out.append(other)
+    return out
 
 
 def clearance_needed(world: ToyWorld, state: dict[str, Any], x0: float, x1: float, held: str | None) -> float:

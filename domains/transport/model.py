@@ -52,6 +52,11 @@ class PickPlaceModel:
     def decision_kind(self, stream: str) -> DecisionKind | None:
         return self.DECISIONS.get(stream)
 
+    def world_key(self, state: Any) -> str:
+        """What a stream result depends on besides its inputs: where the bodies are (not the robot's
+        configuration or what it holds: IK and motion results are checked in both hand modes)."""
+        return repr(sorted((name, tuple(pose)) for name, pose in state["bodies"].items()))
+
     def grasps(self, body: str) -> list[dict[str, Any]]:
         size = self._sizes[body]
         return [grasp(size, "top", 0), grasp(size, "top", 1)]

@@ -14,6 +14,8 @@ from domains.scene import FAMILIES
 from services.cli import CliError
 from services.coordinator.spec import JobOutcome, JobSpec
 
+PLANNER_CHOICES = ("auto", "symk", "kstar", "greedy")  # services.planner.skeletons.producer.CHOICES
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("family", choices=FAMILIES, help="task family (custom: --scene FILE)")
@@ -21,10 +23,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="scene instance of the family (default 0)")
     p.add_argument("--search-seed", type=int, default=0, help="seed of the search (default 0)")
     p.add_argument("--scene", type=Path, help="scene JSON for the custom family")
-    p.add_argument("--k", type=int, default=50, help="number of top-k skeletons (default 50)")
+    p.add_argument("--k", type=int, default=50, help="size of the first top-k batch of skeletons; more follow on "
+                                                     "demand (default 50)")
+    p.add_argument("--max-skeletons", type=int, default=None,
+                   help="produce at most this many skeletons (default: no ceiling; --max-skeletons equal to --k is "
+                        "the paper's fixed top-k)")
     p.add_argument("--budget", type=float, default=60.0, help="wall-clock budget in seconds (default 60)")
     p.add_argument("--stop", choices=("first", "budget"), default="first", help="first plan, or best within the budget")
-    p.add_argument("--planner", choices=("symk", "kstar"), default="symk", help="top-k planner (default symk)")
+    p.add_argument("--planner", choices=PLANNER_CHOICES, default="auto",
+                   help="skeleton planner: auto (default: K* for short plans, SymK for longer ones, randomized greedy "
+                        "plans for very long ones), symk, kstar or greedy")
     p.add_argument("--in-flight", type=int, default=None, help="playouts in flight (default: evaluator capacity)")
     p.add_argument("--workers", type=int, default=0,
                    help="0 (default): evaluate streams in this process; N: start N local worker processes")
@@ -53,9 +61,10 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
             raise CliError("regrasp has exactly one body; drop --bodies")
     try:
         return JobSpec(task=task, k=args.k, budget_s=args.budget, stop=args.stop, seed=args.search_seed,
-                       in_flight=args.in_flight)
+                       in_flight=args.in_flight, max_skeletons=args.max_skeletons)
     except ValidationError as exc:
-        flags = {"k": "--k", "budget_s": "--budget", "bodies": "--bodies", "in_flight": "--in-flight"}
+        flags = {"k": "--k", "budget_s": "--budget", "bodies": "--bodies", "in_flight": "--in-flight",
+                 "max_skeletons": "--max-skeletons"}
         parts = []
         for err in exc.errors():
             field = str(err["loc"][-1]) if err["loc"] else "?"
@@ -110,7 +119,10 @@ def summary(outcome: JobOutcome, args: argparse.Namespace) -> str:
     se = st.get("search", {})
     lines = [f"status: {outcome.status}" + (f" ({outcome.reason})" if outcome.reason else "")]
     if sk:
-        lines.append(f"skeletons: {sk.get('count')} at level {sk.get('level')} in {sk.get('timings', {}).get('total', 0):.2f} s")
+        first = sk.get("first_skeleton_s")
+        lines.append(f"skeletons: {sk.get('produced')} produced by {sk.get('planner')} ({sk.get('planner_calls')} planner "
+                     f"calls, {sk.get('planner_s', 0):.2f} s), the first after {first:.2f} s" if isinstance(first, float)
+                     and first >= 0 else f"skeletons: none ({sk.get('exhausted') or 'no plan'})")
     if se:
         lines.append(
             f"search: {se.get('iterations')} iterations, {se.get('tree_nodes')} nodes, {se.get('evaluations')} evaluations "

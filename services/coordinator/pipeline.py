@@ -22,7 +22,6 @@ Progress = Callable[[dict[str, Any]], None]
 EvaluatorFactory = Callable[[dict[str, Any]], StreamEvaluator]  # scene dict -> evaluator bound to its world
 POOL_COUNTERS = ("submitted", "dispatched", "completed", "stream_failures", "redispatched", "timeouts", "failed")
 MAX_LISTED_SKELETONS = 50  # skeletons listed in the progress report (the dashboard's table)
-SKELETON_SHARE = 0.5  # at most this share of the budget goes to the skeleton stage (Alg. 7: t_ts = t_b - t)
 
 
 def run_pipeline(
@@ -32,13 +31,16 @@ def run_pipeline(
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
     recorder: Any | None = None,
-    planner: str = "symk",
+    planner: str = "auto",
     in_flight: int | None = None,
 ) -> JobOutcome:
-    """Run one job within ``spec.budget_s``. A planning failure is an outcome, never an exception."""
+    """Run one job within ``spec.budget_s``. A planning failure is an outcome, never an exception.
+
+    The skeleton producer starts at once and keeps planning in the background; the search starts with its
+    first skeleton and asks it for more as the root widens (Alg. 7 with the skeleton stage on demand)."""
     from domains.plan_file import build_plan_file
-    from services.planner.search import SearchConfig, search
-    from services.planner.skeletons import top_k_skeletons
+    from services.planner.search import Search, SearchConfig
+    from services.planner.skeletons.producer import SkeletonProducer
 
     started = time.monotonic()
     cancel = cancel or threading.Event()
@@ -55,44 +57,30 @@ def run_pipeline(
         recorder.world(job.scene_dict)
 
     emit({"phase": "skeletons", "elapsed_s": elapsed()})
-    sk = top_k_skeletons(job.symbolic, k=spec.k, planner=planner, timeout_s=max(1.0, spec.budget_s * SKELETON_SHARE))
-    stats: dict[str, Any] = {
-        "skeleton_stage": {"status": sk.status, "count": len(sk.skeletons), "level": sk.level, "timings": sk.timings}
-    }
-    if not sk.skeletons:
-        reason = f"no skeleton: {sk.message}"
-        if recorder is not None:
-            recorder.failure("skeletons", reason)
-        return JobOutcome(status="failed", reason=reason, stats=stats)
-    if recorder is not None:
-        recorder.skeletons(sk.skeletons)
-    if cancel.is_set():
-        return JobOutcome(status="cancelled", reason="cancelled before the search started", stats=stats)
-
-    remaining = spec.budget_s - elapsed()
-    if remaining <= 0:
-        reason = f"the budget of {spec.budget_s:g} s was spent in the skeleton stage; raise budget_s"
-        return JobOutcome(status="failed", reason=reason, stats=stats)
+    producer = SkeletonProducer(job.symbolic, k=spec.k, planner=planner, max_skeletons=spec.max_skeletons,
+                                fresh_streams=continuous_streams(job), budget_s=spec.budget_s).start()
     evaluator = evaluator_factory(job.scene_dict)
     config = SearchConfig(
-        budget_s=remaining,
+        budget_s=max(0.001, spec.budget_s - elapsed()),
         stop=spec.stop,
         seed=spec.seed,
         in_flight=spec.in_flight or in_flight or evaluator.capacity,
     )
-    emit({"phase": "search", "elapsed_s": elapsed(), "skeletons_found": len(sk.skeletons),
-          "skeletons": [skeleton_summary(s) for s in sk.skeletons[:MAX_LISTED_SKELETONS]]})
     observer = ProgressObserver(emit, started, recorder)
     pool = getattr(evaluator, "pool", None)  # a worker pool reports dispatches, losses and re-dispatches
     before = pool.stats() if pool is not None else None
+    emit({"phase": "search", "elapsed_s": elapsed()})
     try:
-        result = search(sk.skeletons, job.model, evaluator, config, observer=observer, cancel=cancel)
+        searcher = Search(producer, job.model, evaluator, config, observer, cancel)
+        result = searcher.run()
     finally:
+        producer.close()
         evaluator.close()
+    stats: dict[str, Any] = {"skeleton_stage": skeleton_stage_stats(producer, searcher)}
     stats["search"] = result.stats
     # the last word on progress: throttled reports during the search may lag behind its end
     emit({"phase": "search", **result.stats, "best_cost": result.cost, "best_reward": result.reward,
-          "elapsed_s": elapsed()})
+          "elapsed_s": elapsed(), "skeletons": observer.skeleton_rows})
     if pool is not None:
         stats["workers"] = _pool_delta(before, pool.stats())
     stats["elapsed_s"] = elapsed()
@@ -101,8 +89,10 @@ def run_pipeline(
         stats["skeletons"] = [s.to_json() for s in result.skeletons]
         if result.status == "cancelled":
             return JobOutcome(status="cancelled", reason="cancelled by request", stats=stats)
+        if recorder is not None and not searcher.entries:
+            recorder.failure("skeletons", result.reason or "no skeleton")
         return JobOutcome(status="failed", reason=result.reason or "no concrete plan found", stats=stats)
-    skeleton = sk.skeletons[result.plan.skeleton_index]
+    skeleton = searcher.entries[result.plan.skeleton_index].skeleton
     actions = [(s.name, list(s.values), list(s.symbols)) for s in result.plan.steps if s.type == "action"]
     plan = build_plan_file(
         job.scene,
@@ -116,6 +106,28 @@ def run_pipeline(
     if recorder is not None:
         recorder.plan(plan_json)
     return JobOutcome(status="succeeded", plan=plan_json, stats=stats)
+
+
+def continuous_streams(job: Any) -> list[str]:
+    """The streams whose outputs the producer refreshes per level once the plain expansion is complete."""
+    return [s.name for s in job.symbolic.streams if job.model.decision_kind(s.name) == "continuous"]
+
+
+def skeleton_stage_stats(producer: Any, searcher: Any) -> dict[str, Any]:
+    """What the skeleton producer did for the job: when the first skeleton came, which planner, how much."""
+    return {
+        "planner": producer.planner or producer.requested_planner,
+        "first_skeleton_s": producer.stats["first_skeleton_s"],
+        "produced": producer.produced,
+        "count": producer.produced,
+        "level": producer.stats["levels"],
+        "planner_calls": producer.stats["planner_calls"],
+        "planner_s": producer.stats["planner_s"],
+        "exhausted": producer.exhausted_reason or None,
+        "dead": [f"{s}({', '.join(i)}): {r}" for (s, i), r in producer.dead.items()],
+        "hints": [str(h) for h in producer.hints],
+        "requests": searcher.source_log,
+    }
 
 
 def _pool_delta(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:
@@ -149,6 +161,7 @@ class ProgressObserver:
         self._every = every_s
         self._last = 0.0
         self.best_cost: float | None = None
+        self.skeleton_rows: list[dict[str, Any]] = []  # the skeletons admitted so far (the dashboard's table)
 
     def __getattr__(self, name: str) -> Any:
         # Tree events the recorder understands go to it; the rest are not observed at all.
@@ -157,6 +170,14 @@ class ProgressObserver:
             if callable(target):
                 return target
         raise AttributeError(name)
+
+    def on_skeleton_added(self, index: int, skeleton: Any) -> None:
+        if len(self.skeleton_rows) < MAX_LISTED_SKELETONS:
+            self.skeleton_rows.append(skeleton_summary(skeleton))
+        if self._recorder is not None and hasattr(self._recorder, "on_skeleton_added"):
+            self._recorder.on_skeleton_added(index, skeleton)
+        self._emit({"phase": "search", "skeletons_found": index + 1, "skeletons": list(self.skeleton_rows),
+                    "elapsed_s": time.monotonic() - self._started})
 
     def on_improved(self, cost: float, plan: Any) -> None:
         self.best_cost = cost

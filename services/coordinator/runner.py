@@ -25,7 +25,7 @@ class PipelineRunner:
     """Runs jobs through :func:`run_pipeline` on a shared evaluator (pool or in-process)."""
 
     def __init__(self, *, workers: int | None = None, connect: str | None = None, deployment: str = "default",
-                 planner: str = "symk") -> None:
+                 planner: str = "auto") -> None:
         self._stack = ExitStack()
         self._pool: Any | None = None
         self.planner = planner

@@ -46,7 +46,10 @@ class JobSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     task: TaskSpec
-    k: int = Field(50, ge=1, le=MAX_K, description="number of top-k skeletons")
+    k: int = Field(50, ge=1, le=MAX_K, description="size of the first top-k batch of skeletons (more follow on demand)")
+    max_skeletons: int | None = Field(None, ge=1, le=100_000,
+                                      description="stop producing skeletons after this many (default: no ceiling; "
+                                                  "equal to k reproduces the paper's fixed top-k)")
     budget_s: float = Field(60.0, gt=0, le=MAX_BUDGET_S, description="wall-clock budget of the whole job")
     stop: Literal["first", "budget"] = Field("first", description="stop at the first plan, or improve until the budget ends")
     seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the search")

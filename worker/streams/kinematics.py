@@ -52,15 +52,32 @@ def _both_modes_valid(world: World, body: str, pose: Sequence[float], grasp: dic
     return lambda conf: hit(conf) is None
 
 
+def _recording(hit: Callable[[Sequence[float]], str | None], world: World, body: str,
+               blockers: set[str]) -> Callable[[Sequence[float]], str | None]:
+    """``hit`` that also collects the movable bodies in the way of every rejected configuration."""
+
+    def check(conf: Sequence[float]) -> str | None:
+        why = hit(conf)
+        if why is not None:
+            blockers.update(world.blockers(exclude=[body]))
+        return why
+
+    return check
+
+
 def _arm_ik(
-    world: World, body: str, pose: Sequence[float], grasp: dict, rng, base: list[float]
+    world: World, body: str, pose: Sequence[float], grasp: dict, rng, base: list[float],
+    blockers: set[str] | None = None,
 ) -> tuple[Any, str]:
-    """Arm path pre-grasp -> grasp (list of joint vectors), or (None, why). ``base`` is [] for the fixed Panda."""
+    """Arm path pre-grasp -> grasp (list of joint vectors), or (None, why). ``base`` is [] for the fixed Panda.
+    ``blockers`` collects the movable bodies that rejected configurations ran into."""
     world.attach(body, grasp)
     world.set_body_pose(body, pose)
     target = hand_pose(pose, grasp)
     seed = list(TUCK if world.mobile else HOME)
     hit = _both_modes(world, body, pose, grasp)
+    if blockers is not None:
+        hit = _recording(hit, world, body, blockers)
     qg, why = solve_ik(world, target[0], target[1], rng, seed, collision=lambda q: hit([*base, *q]))
     if qg is None:
         return None, f"grasp: {why}"
@@ -89,18 +106,20 @@ def inverse_kinematics(
     if world.mobile:
         return _mobile_ik(world, state, body, pose, grasp, rng, seed)
     why = ""
+    blockers: set[str] = set()
     for _ in range(3):
-        sol, why = _arm_ik(world, body, pose, grasp, rng, [])
+        sol, why = _arm_ik(world, body, pose, grasp, rng, [], blockers)
         if sol is not None:
             approach = [[round(v, 6) for v in q] for q in sol]
             qp = approach[0]
             t = {"path": approach + approach[-2::-1], "grasp_index": len(approach) - 1}
             return EvalResult(True, outputs=[[qp, t]], cost=motion.path_length(t["path"]))
-    return EvalResult(False, reason=f"inverse-kinematics({body}): {why}")
+    return EvalResult(False, reason=f"inverse-kinematics({body}): {why}", blockers=sorted(blockers))
 
 
 def _mobile_ik(world: World, state: dict, body: str, pose, grasp: dict, rng, seed: int) -> EvalResult:
     why = "no base pose tried"
+    blockers: set[str] = set()
     # the base stands 0.55-0.75 m from the body, facing it, on the side the body is seen from
     for attempt in range(BASE_TRIES):
         ang = rng.uniform(-math.pi, math.pi)
@@ -116,9 +135,10 @@ def _mobile_ik(world: World, state: dict, body: str, pose, grasp: dict, rng, see
         hit = world.collision()
         if hit is not None:
             why = f"base pose in collision: {hit}"
+            blockers.update(world.blockers(exclude=[body]))
             continue
         world.set_base(*base)
-        sol, why = _arm_ik(world, body, pose, grasp, rng, base)
+        sol, why = _arm_ik(world, body, pose, grasp, rng, base, blockers)
         if sol is None:
             continue
         approach = [[*base, *q] for q in sol]
@@ -133,4 +153,4 @@ def _mobile_ik(world: World, state: dict, body: str, pose, grasp: dict, rng, see
         t = {"path": path, "grasp_index": len(there) - 1}
         bq = [round(v, 6) for v in base]
         return EvalResult(True, outputs=[[bq, t]], cost=motion.path_length(path, base=True))
-    return EvalResult(False, reason=f"inverse-kinematics({body}): {why}")
+    return EvalResult(False, reason=f"inverse-kinematics({body}): {why}", blockers=sorted(blockers))

@@ -190,17 +190,19 @@ class Relaxed:
             if goal is not None and next(self.satisfy(goal, {}, index), None) is not None:
                 return True, index
             changed = False
-            new: list[Fact] = []
             for i, (params, pre, eff) in enumerate(ops):
-                for env in self.satisfy(pre, {}, index):
+                new: list[Fact] = []
+                for env in list(self.satisfy(pre, {}, index)):
                     for full in self.complete(params, env):
                         key = (i, *(full[v] for v, _ in params))
                         if key in fired:
                             continue
                         fired.add(key)
                         new.extend(self.adds(eff, full, index))
-            for fact in new:
-                changed |= index.add(fact)
+                # added at once, so the operators after this one already see them: the fixpoint is the
+                # same, reached in a few rounds instead of one round per relaxed plan step (cook 8: 20)
+                for fact in new:
+                    changed |= index.add(fact)
         return goal is not None and next(self.satisfy(goal, {}, index), None) is not None, index
 
 

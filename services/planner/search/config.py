@@ -36,6 +36,10 @@ class SearchConfig:
     - ``motion_scale = 1.0``: the motion cost (domain units: path length) that halves eq. 13's motion term;
       see :mod:`.reward`.
     - ``max_iterations = None``: optional cap on playouts (tests use it for time-independent results).
+    - ``directed = True``: failure-directed skeleton choice. A failure that names its blockers (IK of body1
+      blocked by body2) puts the skeletons that move the blockers before the blocked step first in line at
+      the root, and asks the skeleton source for skeletons planned under that constraint (see
+      :mod:`services.planner.skeletons.hints`). Measured in bench/results/.../directed.md.
     - ``max_nodes = 500_000``: a memory guard (a node costs about 2 KB): the search stops when its tree
       reaches this size, keeping its best plan. The toy family grows ~20k nodes/s; pybullet families are
       bounded by stream time long before this.
@@ -53,6 +57,7 @@ class SearchConfig:
     motion_scale: float = 1.0
     max_iterations: int | None = None
     max_nodes: int = 500_000
+    directed: bool = True
 
     @property
     def root_alpha(self) -> float:

@@ -10,26 +10,35 @@ and every random choice derives from the seed and the node, so the search is det
 
 from __future__ import annotations
 
+import logging
 import math
 import random
 import threading
 import time
-from collections.abc import Callable, Generator, Iterable, Iterator
+from collections import deque
+from collections.abc import Callable, Generator, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from typing import Any
 
 from ..domain_model import DomainModel
 from ..evaluation import EvalResult, EvaluatorUnavailable, StreamEvaluator
 from ..skeleton import ActionStep, Skeleton, StreamStep, is_optimistic
+from ..skeletons.hints import Hint, score
 from .cache import EvalCache, canonical, derive_seed, digest
 from .config import SearchConfig
 from .observer import Notifier, SearchObserver
 from .result import ConcretePlan, ConcreteStep, SearchResult, SkeletonReport
 from .reward import reward
 from .segments import split, unbound_placeholder
+from .source import SkeletonSource, SourceBatch, StaticSource
 from .tree import DECISION, FAILURE, ROOT, SUCCESS, TRANSITION, Node, SkeletonEntry
 
+log = logging.getLogger(__name__)
+
 CANCEL_POLL_S = 0.05  # while every playout waits on a worker, look at the budget and cancel this often
+LOW_WATER = 2  # ask the source for the next batch once fewer skeletons than this wait to be admitted
+REFRESH_PATIENCE = 400  # evaluations (see Search._refresh_due)
+MAX_DIRECTED = 8  # failure-directed requests per search (each one plans under the hints so far)
 Playout = Generator[Future[EvalResult], EvalResult, bool]  # yields futures; returns False if it stalled
 
 
@@ -43,8 +52,9 @@ def _result_of(future: Future[EvalResult]) -> EvalResult:
 
 
 class Search:
-    def __init__(self, skeletons: Iterable[Skeleton], model: DomainModel, evaluator: StreamEvaluator,
-                 config: SearchConfig, observer: object | None = None, cancel: threading.Event | None = None) -> None:
+    def __init__(self, skeletons: Iterable[Skeleton] | SkeletonSource, model: DomainModel,
+                 evaluator: StreamEvaluator, config: SearchConfig, observer: object | None = None,
+                 cancel: threading.Event | None = None) -> None:
         config.validate()
         self.unavailable: str | None = None  # why the evaluator stopped serving, if it did
         self.config = config
@@ -53,9 +63,18 @@ class Search:
         self.notify = Notifier(observer)
         self.cancel = cancel
         self.in_flight = config.in_flight or max(1, evaluator.capacity)
-        self._skeletons: Iterator[Skeleton] = iter(skeletons)
-        self._next_skeleton: Skeleton | None = None
-        self._skeletons_done = False
+        self.source: SkeletonSource = skeletons if hasattr(skeletons, "take") else StaticSource(skeletons)  # type: ignore[arg-type]
+        self._pending: list[tuple[int, Skeleton]] = []  # answered, not yet admitted: (arrival, skeleton)
+        self._arrivals = 0
+        self._outstanding: deque[tuple[int, str]] = deque()  # requests asked and not yet taken, in order
+        self._ask("first")
+        self.unsolvable: str | None = None  # the source proved that no skeleton can work, and why
+        self.dead_instances: dict[tuple[str, tuple[str, ...]], str] = {}
+        self.hints: dict[tuple, tuple[Hint, int]] = {}  # (action, fixed) -> (hint with all blockers, failures)
+        self.directed_requests = 0
+        self.deterministic = self.in_flight == 1  # answers are taken in the order asked, waiting for each
+        self._refreshable_at: int | None = None
+        self.source_log: list[dict[str, Any]] = []  # what every answer brought (for the job's statistics)
         self._values = dict(model.initial_values())
         self._decision_kinds: dict[str, Any] = {}
         self.entries: list[SkeletonEntry] = []
@@ -110,11 +129,156 @@ class Search:
         node.reward = reward(parent.depth, entry.decisions, cost, False, self.config.motion_scale)
         return node
 
+    # ---- the skeleton source ----------------------------------------------------------------------
+    def _ask(self, kind: str, *args: Any) -> None:
+        self._outstanding.append((self.source.request(kind, *args), kind))
+
+    def _asking(self, kind: str) -> bool:
+        return any(k == kind for _, k in self._outstanding)
+
+    def _sync(self, block: bool = True) -> None:
+        """Take the outstanding answers, oldest first. Blocking (the deterministic mode), the admitted
+        skeletons depend on what was asked, not on how fast it was answered; otherwise only the answers
+        that are in."""
+        while self._outstanding and not self._interrupted():
+            rid, _kind = self._outstanding[0]
+            batch = self.source.take(rid, timeout=CANCEL_POLL_S if block else 0.0)
+            if batch is None:
+                if not block:
+                    return
+                continue
+            self._outstanding.popleft()
+            self._receive(batch)
+
+    def _interrupted(self) -> bool:
+        return (self.cancel is not None and self.cancel.is_set()) or self.elapsed() >= self.config.budget_s
+
+    def _receive(self, batch: SourceBatch) -> None:
+        fresh = [sk for sk in batch.skeletons if self._dead_reason(sk) is None]
+        for sk in fresh:
+            self._pending.append((self._arrivals, sk))
+            self._arrivals += 1
+        self.source_log.append({"kind": batch.kind, "status": batch.status, "skeletons": len(batch.skeletons),
+                                "at_s": round(self.elapsed(), 4), "message": batch.message[:300]})
+        if batch.status == "unsolvable":
+            self.unsolvable = batch.message
+        elif batch.status in ("error", "timeout"):
+            log.warning("skeleton source: %s request %s: %s", batch.kind, batch.status, batch.message)
+
+    def _widen_root(self) -> bool:
+        """Is a skeleton ready to be admitted? Takes the answers in, and asks for more when nothing is left
+        to admit (or soon: asking ahead). The deterministic mode (one playout in flight) waits for the
+        answers it asked for; otherwise the search waits only when no skeleton it has can still succeed."""
+        stuck = not self._live(self.root)
+        block = self.deterministic or stuck
+        self._sync(block)
+        if not self._pending and not self.source.exhausted and not self._outstanding:
+            kind = "more"
+            if self.source.refreshable:
+                # a refresh round grows the task several times: only when the search is stuck or patience is up
+                if not (stuck or self.cache.evaluations >= self._refresh_due()):
+                    return False
+                kind = "refresh"
+            self._ask(kind)
+            self._sync(block)
+        if len(self._pending) < LOW_WATER and not self.source.exhausted and not self.source.refreshable \
+                and not self._asking("more"):
+            self._ask("more")
+        return bool(self._pending)
+
+    def _refresh_due(self) -> int:
+        """Evaluations after which a refresh round is asked for: twice as many as when the plain expansion's
+        skeletons ran out, plus REFRESH_PATIENCE (deterministic: counted in the search's own work)."""
+        if self._refreshable_at is None:
+            self._refreshable_at = self.cache.evaluations
+        return 2 * self._refreshable_at + REFRESH_PATIENCE
+
+    def _take_skeleton(self) -> Skeleton:
+        """The pending skeleton with the most failure evidence in its favour, earliest first."""
+        if not self.hints:
+            best = 0
+        else:
+            weighted = list(self.hints.values())
+            scores = [score(sk, weighted, self.source.touch) for _, sk in self._pending]
+            best = max(range(len(self._pending)), key=lambda i: (scores[i], -self._pending[i][0]))
+        return self._pending.pop(best)[1]
+
+    def _dead_reason(self, skeleton: Skeleton) -> str | None:
+        for step in skeleton.streams:
+            reason = self.dead_instances.get((step.stream, step.inputs))
+            if reason is not None:
+                return f"{step} can never succeed: {reason}"
+        return None
+
+    def _live(self, node: Node) -> list[Node]:
+        return [c for c in node.children if c.entry is None or c.entry.dead is None]
+
+    # ---- learning from failures ---------------------------------------------------------------------
+    def _learn(self, entry: SkeletonEntry, step: StreamStep, result: EvalResult) -> None:
+        """A certain failure over original objects kills every skeleton with that stream instance; named
+        blockers become a hint for skeletons that move them first."""
+        if result.certain and not any(is_optimistic(x) for x in step.inputs):
+            self._kill((step.stream, step.inputs), result.reason or "no output exists")
+        if result.blockers and self.config.directed:
+            self._hint(entry, step, result.blockers)
+
+    def _kill(self, instance: tuple[str, tuple[str, ...]], reason: str) -> None:
+        if instance in self.dead_instances:
+            return
+        self.dead_instances[instance] = reason
+        for entry in self.entries:
+            if entry.dead is None:
+                entry.dead = self._dead_reason(entry.skeleton)
+        self._pending = [(i, sk) for i, sk in self._pending if self._dead_reason(sk) is None]
+        self._ask("dead", instance[0], instance[1], reason)
+
+    def _hint(self, entry: SkeletonEntry, step: StreamStep, blockers: list[str]) -> None:
+        """Turn "``step`` failed, blocked by these objects" into a hint for the action it served. Only a step
+        pinned down by the original objects (and discrete choices) is evidence about the skeleton: IK of
+        body1 at its initial pose, not IK of body3 at a sampled placement (another sample may be free)."""
+        action = self._blocked_action(entry, step)
+        if action is None:
+            return
+        fixed = tuple((i, a) for i, a in enumerate(action.args) if not is_optimistic(a))
+        objects = getattr(self.source, "objects", None)
+        named = {b for b in blockers if objects is None or b in objects} - {a for _, a in fixed}
+        if not named:
+            return
+        key = (action.action, fixed)
+        old, weight = self.hints.get(key, (None, 0))
+        union = frozenset(named | (old.blockers if old else frozenset()))
+        hint = Hint(action.action, fixed, union)
+        self.hints[key] = (hint, weight + 1)
+        if (old is None or union != old.blockers) and self.directed_requests < MAX_DIRECTED:
+            self.directed_requests += 1
+            self._ask("directed", [hint])
+
+    def _blocked_action(self, entry: SkeletonEntry, step: StreamStep) -> ActionStep | None:
+        """The action the failed stream was for: the first to use its outputs and every original object among
+        its inputs; None when an input is a continuous decision (the failure is about that sample)."""
+        steps = [s for seg in entry.segments for s in seg.steps]
+        if step not in steps:
+            return None
+        producer = {o: s for s in steps if isinstance(s, StreamStep) for o in s.outputs}
+        for x in step.inputs:
+            if is_optimistic(x) and (x not in producer or self._kind(producer[x].stream) != "discrete"):
+                return None
+        originals = {x for x in step.inputs if not is_optimistic(x)}
+        outputs = set(step.outputs)
+        for s in steps[steps.index(step) + 1:]:
+            if isinstance(s, ActionStep) and (outputs & set(s.args) or not outputs) and originals <= set(s.args):
+                return s
+        return None
+
     # ---- EXPAND-TEST (Alg. 3, Alg. 8) -------------------------------------------------------------
     def _expand_test(self, node: Node) -> bool:
         alpha = self.config.alpha
         if node.kind == ROOT:
-            return node.widening_allows(self.config.root_alpha) and self._peek_skeleton() is not None
+            # PW over the skeletons that can still succeed; a dead one makes room for the next
+            live = len(self._live(node))
+            if live and live + node.pending >= math.floor(node.visits**self.config.root_alpha):
+                return False
+            return self._widen_root()
         entry = node.entry
         assert entry is not None
         segment = entry.segments[node.seg]
@@ -129,14 +293,6 @@ class Search:
             return not node.children and not node.pending
         return node.widening_allows(self.config.transition_alpha)
 
-    def _peek_skeleton(self) -> Skeleton | None:
-        if self._next_skeleton is None and not self._skeletons_done:
-            try:
-                self._next_skeleton = next(self._skeletons)
-            except StopIteration:
-                self._skeletons_done = True
-        return self._next_skeleton
-
     def _choices(self, node: Node, step: StreamStep) -> list[Any]:
         if node.choices is None:
             inputs = tuple(self._value(n, node.bindings) for n in step.inputs)
@@ -149,7 +305,7 @@ class Search:
 
     # ---- CHILD-SELECT (Alg. 4, eq. 14) ------------------------------------------------------------
     def _select(self, node: Node) -> Node | None:
-        children = node.children
+        children = self._live(node) if node.kind == ROOT else node.children
         if not children:
             return None
         if node.kind == TRANSITION:  # LEAST-SELECT
@@ -175,9 +331,7 @@ class Search:
         return (yield from self._new_transition(node, n))
 
     def _new_skeleton(self, root: Node) -> Node:
-        skeleton = self._peek_skeleton()
-        assert skeleton is not None
-        self._next_skeleton = None
+        skeleton = self._take_skeleton()
         index = len(self.entries)
         segments = split(skeleton, lambda s: self._kind(s) is not None)
         report = SkeletonReport(index=index, cost=skeleton.cost, decisions=len(segments) // 2)
@@ -207,6 +361,7 @@ class Search:
             samples = self.config.voronoi_candidates
             result = yield self.cache.request(step.stream, inputs, node.state, node.state_digest, n, samples)
             if not result.ok or not result.outputs:
+                self._learn(entry, step, result)
                 return self._fail(node, step.stream, result.reason or "no output", node.cost, ())
             chosen = self._farthest(node, step.stream, result.outputs)
             cost = result.cost
@@ -249,30 +404,44 @@ class Search:
             return self._fail(node, "skeleton", entry.problem, node.cost, ())
         segment = entry.segments[node.seg]
         state, state_digest = node.state, node.state_digest
-        bindings = node.bindings
+        bindings, origins = node.bindings, node.origins
         cost = node.cost
         records: list[ConcreteStep] = []
         copied = False
         for step in segment.steps:
+            if state_digest is None:
+                state_digest = digest(state)
             if isinstance(step, StreamStep):
                 inputs = tuple(self._value(x, bindings) for x in step.inputs)
-                if state_digest is None:
-                    state_digest = digest(state)
                 result = yield self.cache.request(step.stream, inputs, state, state_digest, n)
                 if not result.ok or not result.outputs:
+                    self._learn(entry, step, result)
                     return self._fail(node, step.stream, result.reason or "no output", cost, tuple(records))
                 out = result.outputs[0]
                 if len(out) != len(step.outputs):
                     return self._fail(node, step.stream, f"returned {len(out)} outputs, expected {len(step.outputs)}",
                                       cost, tuple(records))
                 if not copied:
-                    bindings, copied = dict(bindings), True
+                    bindings, origins, copied = dict(bindings), dict(origins), True
                 bindings.update(zip(step.outputs, out, strict=True))
+                origins.update(dict.fromkeys(step.outputs, (step, inputs, self._world_key(state, state_digest))))
                 cost += result.cost
                 records.append(ConcreteStep("stream", step.stream, step.inputs, inputs, tuple(out), step.outputs,
                                             result.cost))
             else:
                 assert isinstance(step, ActionStep)
+                world = self._world_key(state, state_digest)
+                for ostep, oinputs in self._reused(step, origins, world):
+                    outs = tuple(bindings[o] for o in ostep.outputs)
+                    result = yield self.cache.request(ostep.stream, oinputs, state, state_digest, 0, verify=outs)
+                    if not result.ok:
+                        if result.blockers and self.config.directed:
+                            self._hint(entry, ostep, result.blockers)
+                        why = f"reused in a changed world: {result.reason or 'no longer valid'}"
+                        return self._fail(node, ostep.stream, why, cost, tuple(records))
+                    if not copied:
+                        bindings, origins, copied = dict(bindings), dict(origins), True
+                    origins.update(dict.fromkeys(ostep.outputs, (ostep, oinputs, world)))
                 args = tuple(self._value(x, bindings) for x in step.args)
                 try:
                     state = self.model.apply_action(state, step.action, args)
@@ -292,9 +461,29 @@ class Search:
             child = self._node(DECISION, node, entry, node.seg + 1, state, state_digest, bindings, cost, node.depth,
                                lambda: str(nxt))
         child.records = tuple(records)
+        child.origins = origins
         if last:
             self._found(child)
         return child
+
+    def _world_key(self, state: Any, state_digest: str) -> str:
+        """What stream results depend on besides their inputs (the model may narrow it: the bodies' poses,
+        not the robot's own configuration); by default the whole state."""
+        key = getattr(self.model, "world_key", None)
+        return state_digest if key is None else key(state)
+
+    def _reused(self, action: ActionStep, origins: dict[str, Any], world: str) -> list[tuple[StreamStep, Any]]:
+        """Stream results this action uses that were computed in another world (each stream step once)."""
+        out: list[tuple[StreamStep, Any]] = []
+        dependent = getattr(self.model, "state_dependent", None)
+        for x in action.args:
+            origin = origins.get(x)
+            if origin is None or origin[2] == world or any(o[0] is origin[0] for o in out):
+                continue
+            if dependent is not None and not dependent(origin[0].stream):
+                continue
+            out.append((origin[0], origin[1]))
+        return out
 
     def _found(self, leaf: Node) -> None:
         entry = leaf.entry
@@ -359,8 +548,8 @@ class Search:
             return "budget"
         if self.config.max_iterations is not None and self.iterations >= self.config.max_iterations:
             return "iterations"
-        if self._skeletons_done and not self.entries:
-            return "no skeletons"
+        if not self._outstanding and not self._pending and self.source.exhausted and not self._live(self.root):
+            return "unsolvable" if self.unsolvable else "exhausted" if self.entries else "no skeletons"
         if self.nodes >= self.config.max_nodes:
             return "node limit"
         return None
@@ -396,8 +585,8 @@ class Search:
                 if outcome == "waiting":
                     active += 1
                 elif outcome == "stalled":
-                    if not waiting:  # nothing in flight can unblock it: a bug, never spin on it
-                        why = "no progress"
+                    if not waiting:  # nothing in flight can unblock it: never spin on it
+                        why = self._should_stop() or "no progress"
                     break  # wait for a creation in flight to finish before starting more
                 why = self._should_stop()
             if why is not None:
@@ -426,6 +615,9 @@ class Search:
             "evaluations": self.cache.evaluations,
             "cache_hits": self.cache.hits,
             "skeletons_tried": len(self.entries),
+            "skeletons_received": self._arrivals,
+            "skeletons_dead": sum(1 for e in self.entries if e.dead is not None),
+            "hints": [str(h) for h, _ in self.hints.values()],
             "stalls": self.stalls,
             "in_flight": self.in_flight,
             "elapsed_s": round(self.elapsed(), 6),
@@ -462,12 +654,24 @@ class Search:
     def _explain(self, why: str, reports: list[SkeletonReport]) -> str:
         if why == "evaluator unavailable":
             return f"stream evaluation stopped: {self.unavailable}"
+        if why == "unsolvable":
+            return f"no plan can exist: {self.unsolvable}"
         if not reports:
+            if self.unsolvable:
+                return f"no plan can exist: {self.unsolvable}"
             return "no skeleton to search: the skeleton stage found no symbolic plan (check the goal and the PDDL)"
+        if why == "exhausted":
+            dead = sorted({e.dead for e in self.entries if e.dead})
+            return (f"no plan can exist among the {len(reports)} skeleton(s): "
+                    f"{'; '.join(dead) if dead else 'every one failed'}; {self.source.exhausted_reason}")
         limit = {"budget": f"within {self.config.budget_s:g} s", "iterations": f"in {self.iterations} playouts",
                  "node limit": f"before the tree reached max_nodes={self.config.max_nodes}"}.get(why, f"({why})")
-        more = (" (all that were given: a larger k may offer other strategies)" if self._skeletons_done
-                else " (more were available: a longer budget widens further)")
+        if isinstance(self.source, StaticSource):
+            more = (" (all that were given: a larger k may offer other strategies)" if self.source.exhausted
+                    else " (more were available: a longer budget widens further)")
+        else:
+            more = (f" (no more exist: {self.source.exhausted_reason})" if self.source.exhausted
+                    else " (more are planned on demand: a longer budget reaches further)")
         deepest = max(reports, key=lambda r: (r.deepest / max(1, r.decisions), r.visits))
         line = (f"no concrete plan {limit}: tried {len(reports)} skeleton(s){more}; the deepest, skeleton "
                 f"{deepest.index}, bound {deepest.deepest} of {deepest.decisions} decisions")
@@ -477,9 +681,11 @@ class Search:
         return line
 
 
-def search(skeletons: Iterable[Skeleton], model: DomainModel, evaluator: StreamEvaluator, config: SearchConfig,
-           *, observer: SearchObserver | None = None, cancel: threading.Event | None = None) -> SearchResult:
-    """Bind ``skeletons`` (read lazily, cheapest first) to a concrete plan within ``config.budget_s``.
+def search(skeletons: Iterable[Skeleton] | SkeletonSource, model: DomainModel, evaluator: StreamEvaluator,
+           config: SearchConfig, *, observer: SearchObserver | None = None,
+           cancel: threading.Event | None = None) -> SearchResult:
+    """Bind ``skeletons`` (a list, read lazily in order, or a :class:`SkeletonSource` that plans more on
+    demand) to a concrete plan within ``config.budget_s``.
 
     ``observer`` may implement any subset of :class:`SearchObserver`; ``cancel`` stops the search within
     ``CANCEL_POLL_S`` (status ``cancelled``, best plan kept). The caller owns and closes ``evaluator``.

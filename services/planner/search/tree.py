@@ -23,6 +23,7 @@ class SkeletonEntry:
     segments: tuple[Segment, ...]
     report: SkeletonReport
     problem: str | None = None  # why the skeleton cannot be bound at all (malformed), else None
+    dead: str | None = None  # why no binding can ever succeed (a certain failure), else None
     failure_counts: dict[str, int] = field(default_factory=dict)
     reason_counts: dict[tuple[str, str], int] = field(default_factory=dict)
 
@@ -39,8 +40,8 @@ class SkeletonEntry:
 class Node:
     __slots__ = (
         "bindings", "children", "choices", "cost", "decision", "depth", "entry", "expansions", "id", "kind",
-        "parent", "pending", "rank", "reason", "records", "reward", "seg", "state", "state_digest", "tried",
-        "value_sum", "visits",
+        "origins", "parent", "pending", "rank", "reason", "records", "reward", "seg", "state", "state_digest",
+        "tried", "value_sum", "visits",
     )
 
     def __init__(self, node_id: int, kind: str, parent: Node | None, entry: SkeletonEntry | None, seg: int,
@@ -53,6 +54,9 @@ class Node:
         self.state = state
         self.state_digest = state_digest
         self.bindings = bindings  # placeholder -> concrete value, everything bound on the path
+        # placeholder -> (stream step, concrete inputs, digest of the state it was evaluated in): an action
+        # that uses it in another state has it verified first (a trajectory checked before bodies moved)
+        self.origins: dict[str, tuple[Any, tuple[Any, ...], str]] = parent.origins if parent is not None else {}
         self.cost = cost  # motion cost accumulated on the path
         self.depth = depth  # decisions bound on the path
         self.children: list[Node] = []

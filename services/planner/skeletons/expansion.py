@@ -58,11 +58,13 @@ class Expansion:
     display: dict[str, str] = field(default_factory=dict)  # optimistic object -> stem
     _fired: set[tuple] = field(default_factory=set)
     _counter: int = 0
+    _rounds: int = 0
 
     def __post_init__(self) -> None:
         self.objects = {n: t for n, t in (*self.domain.constants, *self.problem.objects)}
         self.facts = FactIndex(self.problem.init)
         self._out_types = {s.name: tuple(self._output_type(s, o) for o in s.outputs) for s in self.streams}
+        self._by_name = {s.name: s for s in self.streams}
 
     def _output_type(self, stream: Stream, var: str) -> str:
         """The type of an output in a typed domain: the declared type of a certified predicate's slot."""
@@ -97,6 +99,25 @@ class Expansion:
                         self._fired.add(key)
                         pending.append((s, inputs))
         for s, inputs in pending:  # all at once: this layer only sees the previous one
+            self._fire(s, inputs)
+        return len(pending)
+
+    def refresh(self, streams: frozenset[str] | None = None) -> int:
+        """One level at which every instance of ``streams`` (None: all with outputs) that has fired fires
+        again with new outputs; the next ``next_layer`` calls then build on them as usual. Returns how many
+        instances fired."""
+        self.level += 1
+        self._rounds += 1
+        pending = []
+        for inst in list(self.instances):
+            s = self._by_name[inst.stream]
+            if not s.outputs or (streams is not None and s.name not in streams):
+                continue
+            key = (s.name, inst.inputs, "round", self._rounds)
+            if key not in self._fired:
+                self._fired.add(key)
+                pending.append((s, inst.inputs))
+        for s, inputs in pending:
             self._fire(s, inputs)
         return len(pending)
 

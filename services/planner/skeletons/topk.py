@@ -76,8 +76,16 @@ def _search_env() -> dict[str, str]:
     return {**os.environ, "GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}
 
 
-GREEDY = "greedy"  # not a top-k planner: randomized greedy best-first search, one plan per call
-FIRST_PLAN_SEARCH = "lazy_greedy([ff()], preferred=[ff()])"  # Fast Downward's GBFS with the FF heuristic
+GREEDY = "greedy"  # not a top-k planner: greedy best-first search on shuffled operators, one plan per call
+# Greedy best-first search with FF, most eager first. Lazy GBFS finds cook 8's first plan in 0.1 s but is
+# brittle: with the operators in another order it timed out on 5 of 6 shuffles of cook 6 and 8; eager GBFS
+# with FF and the context-enhanced additive heuristic solved every shuffle in 0.3-2.2 s. Each try gets the
+# time cap beside it (None: whatever is left).
+FIRST_PLAN_PORTFOLIO: tuple[tuple[str, float | None], ...] = (
+    ("lazy_greedy([ff()], preferred=[ff()])", 1.0),
+    ("eager_greedy([ff()], preferred=[ff()])", 2.0),
+    ("eager_greedy([ff(), cea()], preferred=[ff(), cea()])", None),
+)
 
 
 def _binary(planner: str) -> Path:
@@ -86,12 +94,19 @@ def _binary(planner: str) -> Path:
     return _package_dir("up_symk") / "symk" / "builds" / "release" / "bin" / "downward"
 
 
-def greedy_search(seed: int | None = None) -> str:
-    """GBFS with FF; a seed randomizes the order of successors (each seed a possibly different plan)."""
-    if seed is None:
-        return FIRST_PLAN_SEARCH
-    return (f"lazy_greedy([ff()], preferred=[ff()], randomize_successors=true, "
-            f"random_seed={int(seed) % (2**31 - 1)})")
+def shuffle_operators(sas: str, seed: int) -> str:
+    """The same SAS+ task with its operators in a seeded random order: greedy search breaks ties by
+    operator order, so each order may give another plan (FD's own ``randomize_successors`` made lazy
+    GBFS 700x slower on cook 6)."""
+    import random
+
+    head, sep, rest = sas.partition("begin_operator\n")
+    if not sep:
+        return sas
+    blocks = (sep + rest).split("end_operator\n")
+    ops, tail = [b + "end_operator\n" for b in blocks[:-1]], blocks[-1]
+    random.Random(seed).shuffle(ops)
+    return head + "".join(ops) + tail
 
 
 def _niced(nice: int):
@@ -114,9 +129,22 @@ def run_sas(planner: str, sas: str, k: int, timeout_s: float, *, nice: int = 0) 
 
 
 def first_plan(sas: str, timeout_s: float, *, seed: int | None = None, nice: int = 0) -> TopKOutcome:
-    """One plan, fast: greedy best-first search with FF (SymK's Fast Downward build). Not cost-optimal; on
-    a finite state space it also proves that no plan exists (status ``unsolvable``)."""
-    return _run("symk", greedy_search(seed), sas, timeout_s, nice, lambda d: _read_symk_plans(d, 1))
+    """One plan, fast: greedy best-first search (SymK's Fast Downward build, :data:`FIRST_PLAN_PORTFOLIO`).
+    Not cost-optimal; a complete search of a finite state space also proves that no plan exists (status
+    ``unsolvable``). ``seed`` shuffles the operators first (another plan, maybe)."""
+    task = sas if seed is None else shuffle_operators(sas, seed)
+    start = time.perf_counter()
+    out = TopKOutcome("timeout", [], 0.0, "no time left for a first plan")
+    for search, cap in FIRST_PLAN_PORTFOLIO:
+        left = timeout_s - (time.perf_counter() - start)
+        if left <= 0:
+            break
+        out = _run("symk", search, task, left if cap is None else min(cap, left), nice,
+                   lambda d: _read_symk_plans(d, 1))
+        if out.status != "timeout":
+            break
+    out.elapsed_s = time.perf_counter() - start
+    return out
 
 
 def _run(planner: str, search: str, sas: str, timeout_s: float, nice: int, read) -> TopKOutcome:

@@ -1,0 +1,119 @@
+"""Failure-directed skeletons: "move these obstacles before that step", as a hard constraint for the
+top-k planner and as a score for skeletons already found.
+
+A stream failure may name its blockers (IK of body1 blocked by body2 and body3). That is evidence for the
+skeletons that *touch* the blockers before the blocked step: an action touches an object when the object
+is one of its arguments and appears in one of its effects (``pick body2`` deletes ``AtPose body2 ...``;
+``move_holding`` carries body2 but changes only the robot's facts, so it does not). A :class:`Hint` names
+the blocked action (its schema and the original objects among its arguments) and the blockers.
+
+``constrained(domain, hints, objects)`` is a copy of the domain whose plans obey every hint: each action
+records what it touched in ``etamp-touched``, and the blocked action may only apply once every blocker
+has been touched. Its plans are plans of the original domain (the added facts only restrict), so the
+skeletons they retrace to are ordinary skeletons of the task.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
+
+from services.planner.pddl.model import Action, Domain, Predicate
+from services.planner.skeleton import ActionStep, Skeleton, is_optimistic
+
+TOUCHED = "etamp-touched"
+
+
+@dataclass(frozen=True)
+class Hint:
+    action: str  # the blocked action's schema
+    fixed: tuple[tuple[int, str], ...]  # (argument position, original object) that identify it
+    blockers: frozenset[str]
+
+    def matches(self, step: ActionStep) -> bool:
+        return step.action == self.action and all(
+            i < len(step.args) and step.args[i] == obj for i, obj in self.fixed)
+
+    def __str__(self) -> str:
+        args = ", ".join(obj for _, obj in self.fixed)
+        return f"move {', '.join(sorted(self.blockers))} before {self.action}({args})"
+
+
+def _effect_terms(effect) -> set[str]:
+    out: set[str] = set()
+    if not isinstance(effect, tuple) or not effect:
+        return out
+    head = effect[0]
+    if head == "and":
+        for e in effect[1:]:
+            out |= _effect_terms(e)
+    elif head == "not":
+        out |= _effect_terms(effect[1])
+    elif head in ("forall", "when"):
+        out |= _effect_terms(effect[2])
+    elif head in ("increase", "decrease", "assign", "scale-up", "scale-down"):
+        return out
+    else:
+        out |= {t for t in effect[1:] if isinstance(t, str) and t.startswith("?")}
+    return out
+
+
+def touch_positions(domain: Domain) -> dict[str, tuple[int, ...]]:
+    """Per action, the argument positions whose objects the action changes (they occur in an effect)."""
+    out = {}
+    for act in domain.actions.values():
+        terms = _effect_terms(act.effect)
+        out[act.name] = tuple(i for i, (v, _) in enumerate(act.params) if v in terms)
+    return out
+
+
+def touched_by(step: ActionStep, touch: dict[str, tuple[int, ...]]) -> set[str]:
+    return {step.args[i] for i in touch.get(step.action, ()) if i < len(step.args) and not is_optimistic(step.args[i])}
+
+
+def satisfied(skeleton: Skeleton, hint: Hint, touch: dict[str, tuple[int, ...]]) -> bool:
+    """Does the skeleton touch every blocker before its first action that the hint blocks (if it has one)?"""
+    done: set[str] = set()
+    for step in skeleton.actions:
+        if hint.matches(step):
+            return hint.blockers <= done
+        done |= touched_by(step, touch)
+    return False
+
+
+def score(skeleton: Skeleton, hints: Iterable[tuple[Hint, int]], touch: dict[str, tuple[int, ...]]) -> int:
+    """Evidence in favour of a skeleton: the weights of the hints it satisfies."""
+    return sum(weight for hint, weight in hints if satisfied(skeleton, hint, touch))
+
+
+def merge(hints: Sequence[Hint]) -> list[Hint]:
+    """One hint per blocked action, with the union of its blockers."""
+    by_key: dict[tuple, set[str]] = {}
+    for h in hints:
+        by_key.setdefault((h.action, h.fixed), set()).update(h.blockers)
+    return [Hint(a, f, frozenset(b)) for (a, f), b in by_key.items()]
+
+
+def constrained(domain: Domain, hints: Sequence[Hint], objects: dict[str, str]) -> tuple[Domain, set[str]]:
+    """A copy of ``domain`` whose plans obey every hint; returns it and the objects it made constants."""
+    touch = touch_positions(domain)
+    hints = merge(hints)
+    names = {obj for h in hints for _, obj in h.fixed} | {b for h in hints for b in h.blockers}
+    consts = dict(domain.constants)
+    added = {n for n in names if n not in consts and n in objects}
+    for n in sorted(added):
+        consts[n] = objects[n]
+    actions: dict[str, Action] = {}
+    for name, act in domain.actions.items():
+        marks = tuple((TOUCHED, act.params[i][0]) for i in touch.get(name, ()))
+        effect = ("and", act.effect, *marks) if marks else act.effect
+        pre = act.precondition
+        for h in hints:
+            if h.action != name:
+                continue
+            escape = tuple(("not", ("=", act.params[i][0], obj)) for i, obj in h.fixed if i < len(act.params))
+            need = tuple((TOUCHED, b) for b in sorted(h.blockers))
+            pre = ("and", pre, ("or", *escape, ("and", *need)))
+        actions[name] = Action(act.name, act.params, pre, effect)
+    preds = {**domain.predicates, TOUCHED: Predicate(TOUCHED, (("?o", "object"),))}
+    return replace(domain, constants=tuple(consts.items()), predicates=preds, actions=actions), added
