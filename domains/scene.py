@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Sequence
 from typing import Any, Literal
 
@@ -132,7 +133,12 @@ class Scene(_Model):
 
 
 class SceneError(ValueError):
-    """An invalid scene; the message says what is wrong and how to fix it."""
+    """An invalid scene; the message says what is wrong and how to fix it. ``loc`` is where in the scene
+    (e.g. ``("bodies", 1, "pose", 0)``; empty when the scene as a whole is wrong)."""
+
+    def __init__(self, message: str, loc: tuple[str | int, ...] = ()) -> None:
+        super().__init__(message)
+        self.loc = loc
 
 
 # ---------------------------------------------------------------- geometry (pure Python)
@@ -287,8 +293,27 @@ def body_pose_from_hand(hand: tuple, g: dict[str, Any]) -> tuple[Vec3, tuple]:
 # ---------------------------------------------------------------- validation
 
 
-def _err(msg: str) -> SceneError:
-    return SceneError(msg)
+def _err(msg: str, *loc: str | int) -> SceneError:
+    return SceneError(msg, tuple(loc))
+
+
+MAX_MAGNITUDE = 1000.0  # metres, radians, kilograms, degrees: anything beyond is a typo or an overflow
+PDDL_NAME = re.compile(r"^[a-z][a-z0-9_-]*$")  # body and region names become PDDL objects as they are
+
+
+def _check_numbers(value: Any, loc: tuple[str | int, ...]) -> None:
+    """Every number finite and within +-MAX_MAGNITUDE (a JSON reader may let NaN, Infinity or 1e308 in)."""
+    if isinstance(value, float | int) and not isinstance(value, bool):
+        if not math.isfinite(value) or abs(value) > MAX_MAGNITUDE:
+            where = ".".join(str(p) for p in loc)
+            raise _err(f"{where} = {value!r} is out of range: every coordinate, size, angle and mass must be a "
+                       f"finite number within +-{MAX_MAGNITUDE:g}", *loc)
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            _check_numbers(v, (*loc, k))
+    elif isinstance(value, list | tuple):
+        for i, v in enumerate(value):
+            _check_numbers(v, (*loc, i))
 
 
 def parse_scene(data: dict[str, Any] | str) -> Scene:
@@ -308,34 +333,43 @@ def parse_scene(data: dict[str, Any] | str) -> Scene:
 def validate_scene(scene: Scene) -> None:
     """Geometric sanity checks; raises SceneError naming the offending objects and the fix."""
     if scene.family not in FAMILIES:
-        raise _err(f"unknown family {scene.family!r}; use one of {', '.join(FAMILIES)}")
-    names = (
-        [b.name for b in scene.bodies] + [s.name for s in scene.surfaces] + [r.name for r in scene.regions]
-    )
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise _err(f"duplicate names {dup}: every body, surface and region needs its own name")
+        raise _err(f"unknown family {scene.family!r}; use one of {', '.join(FAMILIES)}", "family")
+    _check_numbers(scene.model_dump(include={"bodies", "surfaces", "regions", "robot", "camera"}), ())
     if not scene.bodies:
-        raise _err("the scene has no bodies: add at least one movable body")
+        raise _err("the scene has no bodies: add at least one movable body", "bodies")
+    seen: dict[str, str] = {}
+    for kind, items in (("bodies", scene.bodies), ("surfaces", scene.surfaces), ("regions", scene.regions)):
+        for i, item in enumerate(items):
+            if item.name in seen:
+                raise _err(f"duplicate name {item.name!r} (also in {seen[item.name]}): every body, surface and "
+                           "region needs its own name", kind, i, "name")
+            seen[item.name] = kind
+            if kind != "surfaces" and not PDDL_NAME.match(item.name):
+                raise _err(f"{kind[:-1] if kind == 'regions' else 'body'} name {item.name!r} is not a valid "
+                           "object name: use lower-case letters, digits, '_' and '-', starting with a letter",
+                           kind, i, "name")
     surfaces = {s.name: s for s in scene.surfaces}
-    for r in scene.regions:
+    for i, r in enumerate(scene.regions):
         if r.surface not in surfaces:
-            raise _err(f"region {r.name!r} lies on unknown surface {r.surface!r}; known: {sorted(surfaces)}")
-    known = set(names) | {"camera"}
-    for atom in scene.goal:
+            raise _err(f"region {r.name!r} lies on unknown surface {r.surface!r}; known: {sorted(surfaces)}",
+                       "regions", i, "surface")
+    if not scene.goal:
+        raise _err('the goal is empty: give at least one atom, e.g. [["On", "body1", "region2"]]', "goal")
+    known = set(seen) | {"camera"}
+    for i, atom in enumerate(scene.goal):
         if not atom:
-            raise _err("an empty goal atom: write atoms like ['On', 'body1', 'region2']")
-        for arg in atom[1:]:
+            raise _err("an empty goal atom: write atoms like ['On', 'body1', 'region2']", "goal", i)
+        for j, arg in enumerate(atom[1:], start=1):
             if arg not in known:
-                raise _err(f"goal atom {atom} names unknown object {arg!r}")
+                raise _err(f"goal atom {atom} names unknown object {arg!r}", "goal", i, j)
     solids = [(b.name, b.size, b.pose) for b in scene.bodies]
     fixed_solids = [(f.name, f.size, f.pose) for f in scene.surfaces]
     for i, (na, sa, pa) in enumerate(solids):
         for nb, sb, pb in solids[i + 1 :] + fixed_solids:
             if boxes_overlap(sa, pa, sb, pb):
-                raise _err(f"bodies {na!r} and {nb!r} overlap: move one of them apart")
+                raise _err(f"bodies {na!r} and {nb!r} overlap: move one of them apart", "bodies", i, "pose")
     fixed = [(f.name, aabb(f.size, f.pose)) for f in scene.surfaces]
-    for b in scene.bodies:
+    for index, b in enumerate(scene.bodies):
         bottom = b.pose[2] - b.size[2] / 2
         supported = False
         for _, (slo, shi) in fixed:
@@ -348,11 +382,14 @@ def validate_scene(scene: Scene) -> None:
         if not supported:
             raise _err(
                 f"body {b.name!r} floats: its bottom (z={bottom:.3f}) rests on no surface below its centre; "
-                "set its z to a surface top plus half its height"
+                "set its z to a surface top plus half its height",
+                "bodies",
+                index,
+                "pose",
             )
     if scene.robot.kind == "panda":
         bx, by, bz, _ = scene.robot.base
-        for r in scene.regions:
+        for ri, r in enumerate(scene.regions):
             top = scene.region_top(r.name)
             # nearest point of the region to the shoulder (0.333 m above the base)
             dx = max(abs(r.center[0] - bx) - r.size[0] / 2, 0.0)
@@ -361,7 +398,10 @@ def validate_scene(scene: Scene) -> None:
             if d > PANDA_REACH:
                 raise _err(
                     f"region {r.name!r} is out of reach: its nearest point is {d:.2f} m from the Panda's shoulder "
-                    f"(reach {PANDA_REACH} m); move it closer to the robot base at ({bx:.2f}, {by:.2f})"
+                    f"(reach {PANDA_REACH} m); move it closer to the robot base at ({bx:.2f}, {by:.2f})",
+                    "regions",
+                    ri,
+                    "center",
                 )
 
 

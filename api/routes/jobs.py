@@ -5,19 +5,22 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
+from fastapi import APIRouter, Body, Depends, HTTPException, Query, Request, Response
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.sse import EventSourceResponse, ServerSentEvent
+from pydantic import BaseModel, ConfigDict
 
 from api.errors import validation_response
-from api.limits import boolean_number_errors, check_job
+from api.limits import check_job, strict_spec
 from api.queue import JobFinished, JobNotFound
+from api.recordings import is_complete
 from api.schemas import ErrorBody, JobCreated, JobPage, JobView, ValidationErrorBody, job_view, links_for
 from api.service import JobDep, Service, ServiceDep
 from api.store import JobRecord, JobState
+from api.strict_route import StrictJsonRoute
 from services.coordinator.spec import JobSpec
 
-router = APIRouter(prefix="/jobs", tags=["jobs"])
+router = APIRouter(prefix="/jobs", tags=["jobs"], route_class=StrictJsonRoute)
 
 
 async def _raw_body(request: Request) -> Any:
@@ -54,7 +57,11 @@ def view(service: Service, record: JobRecord) -> JobView:
     summary="submit a planning job",
 )
 def submit_job(spec: JobSpec, raw: RawBody, service: ServiceDep, response: Response) -> Any:
-    errors = boolean_number_errors(raw) or check_job(spec, service.settings)
+    # FastAPI validated `spec` in pydantic's lax mode ("20" -> 20.0, true -> 1); the strict pass refuses that
+    strict, errors = strict_spec(raw)
+    if strict is not None:
+        spec = strict
+        errors = check_job(spec, service.settings)
     if errors:
         return validation_response(errors)
     record = service.queue.submit(spec)
@@ -91,13 +98,29 @@ def get_job(record: JobDep, service: ServiceDep) -> JobView:
     return view(service, record)
 
 
+class CancelRequest(BaseModel):
+    """The body of a cancel: an empty JSON object (its Content-Type is what matters, see the description)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
 @router.post(
     "/{job_id}/cancel",
     response_model=JobView,
-    responses={**NOT_FOUND, 409: {"model": ErrorBody, "description": "the job already finished"}},
+    responses={
+        **NOT_FOUND,
+        409: {"model": ErrorBody, "description": "the job already finished"},
+        415: {"model": ErrorBody, "description": "neither a JSON body nor an X-Requested-With header"},
+    },
     summary="cancel a queued or running job",
+    description=(
+        "Send `{}` with `Content-Type: application/json` (or any body with an `X-Requested-With` header): a "
+        "plain form or text POST, which another web site can make a browser send, is refused."
+    ),
 )
-def cancel_job(record: JobDep, service: ServiceDep) -> JobView:
+def cancel_job(
+    record: JobDep, service: ServiceDep, body: Annotated[CancelRequest | None, Body()] = None
+) -> JobView:
     try:
         updated = service.queue.cancel(record.id)
     except JobNotFound:
@@ -155,7 +178,9 @@ def get_recording(record: JobDep, service: ServiceDep) -> FileResponse:
         path,
         media_type="application/octet-stream",
         filename=f"{record.id}.rrd",
-        headers={"X-Etamp-Complete": "true" if record.finished else "false"},
+        # true only for a finished job's file with its footer: a killed service's file lacks one until the
+        # next start closes it (api.recordings.close_partial)
+        headers={"X-Etamp-Complete": "true" if record.finished and is_complete(path) else "false"},
     )
 
 
@@ -187,6 +212,8 @@ async def job_events(record: JobDep, service: ServiceDep) -> AsyncIterator[Serve
             event = await sub.get()
             if event is None:
                 continue
+            if event.kind == "closed":  # the service is stopping; the client reconnects to the next one
+                return
             if event.kind == "end":
                 final = service.store.get(record.id) or current
                 yield ServerSentEvent(event="end", data=view(service, final).model_dump(mode="json"))

@@ -19,6 +19,7 @@ def problem_pddl(
     """The PDDL problem for ``bodies`` (a count or names): by default all on the table, every one to be
     cooked; regions named like ``sink``/``stove`` wash/cook. Geometry keywords (``seed``...) are ignored."""
     bs = body_names(bodies)
+    goal = [["Cooked", b] for b in bs] if goal is None else goal  # an empty goal stays empty: an error
     kinds = [f"(Sink {r})" for r in regions if "sink" in r] + [f"(Stove {r})" for r in regions if "stove" in r]
-    return pick_place_problem("cook", bs, regions, supports=supports, goal=goal or [["Cooked", b] for b in bs],
+    return pick_place_problem("cook", bs, regions, supports=supports, goal=goal,
                               extra_init=kinds, name=name)

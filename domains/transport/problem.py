@@ -20,5 +20,6 @@ def problem_pddl(
     region1, goal ``(On body1 region2)``; a custom scene gives its own regions, supports and goal. Geometry
     keywords such as ``seed`` only shape the concrete scene and are accepted and ignored."""
     bs = body_names(bodies)
-    return pick_place_problem("transport", bs, regions, supports=supports, goal=goal or [["On", bs[0], "region2"]],
-                              name=name)
+    # None means "the family's goal"; an empty goal given by a user is an error (pick_place_problem says so)
+    goal = [["On", bs[0], "region2"]] if goal is None else goal
+    return pick_place_problem("transport", bs, regions, supports=supports, goal=goal, name=name)

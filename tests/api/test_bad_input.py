@@ -119,12 +119,14 @@ def test_malformed_json_says_where(service):
     assert "malformed JSON at character 8" in resp.json()["message"]
 
 
-def test_wrong_content_type_says_to_send_json(service):
-    resp = service.client.post(
-        "/jobs", content=b'{"task": {"family": "transport"}}', headers={"content-type": "text/plain"}
-    )
-    assert resp.status_code == 422
-    assert "Content-Type: application/json" in resp.json()["message"]
+@pytest.mark.parametrize("content_type", ["text/plain", "application/x-www-form-urlencoded", None])
+def test_wrong_content_type_says_to_send_json(service, content_type):
+    # what a cross-site form or fetch can send without a CORS preflight: refused before any parsing
+    headers = {"content-type": content_type} if content_type else {}
+    resp = service.client.post("/jobs", content=b'{"task": {"family": "transport"}}', headers=headers)
+    assert resp.status_code == 415
+    assert "Content-Type: application/json" in resp.json()["detail"]
+    assert service.client.get("/jobs").json()["total"] == 0
 
 
 def test_oversized_chunked_body_is_413(service):
@@ -148,7 +150,7 @@ def test_oversized_chunked_body_is_413(service):
     ],
 )
 def test_unknown_job_is_404(service, method, path):
-    resp = service.client.request(method, path)
+    resp = service.client.request(method, path, json={} if method == "POST" else None)
     assert resp.status_code == 404
     assert resp.headers["content-type"] == "application/json"
     assert "no job with id 'nosuchjob'" in resp.json()["detail"]

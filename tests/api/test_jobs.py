@@ -81,7 +81,7 @@ def test_cancel_a_running_job(make_service):
     job_id = submit(live.client)
     wait_state(live.client, job_id, "running")
 
-    resp = live.client.post(f"/jobs/{job_id}/cancel")
+    resp = live.client.post(f"/jobs/{job_id}/cancel", json={})
     assert resp.status_code == 200
     assert resp.json()["state"] in ("running", "cancelled")
     job = wait_state(live.client, job_id, "cancelled")
@@ -100,7 +100,7 @@ def test_a_cancelled_queued_job_never_starts(make_service):
     second = submit(live.client)
     assert live.client.get(f"/jobs/{second}").json()["state"] == "queued"
 
-    resp = live.client.post(f"/jobs/{second}/cancel")
+    resp = live.client.post(f"/jobs/{second}/cancel", json={})
     assert resp.status_code == 200 and resp.json()["state"] == "cancelled"
     runner.hold.set()
     wait_state(live.client, first, "succeeded")
@@ -111,7 +111,7 @@ def test_a_cancelled_queued_job_never_starts(make_service):
 def test_cancel_a_finished_job_is_409(service):
     job_id = submit(service.client)
     wait_state(service.client, job_id, "succeeded")
-    resp = service.client.post(f"/jobs/{job_id}/cancel")
+    resp = service.client.post(f"/jobs/{job_id}/cancel", json={})
     assert resp.status_code == 409
     assert "already succeeded" in resp.json()["detail"]
 

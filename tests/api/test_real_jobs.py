@@ -63,7 +63,7 @@ def test_cancel_a_running_job_leaves_a_readable_recording(service, tmp_path: Pat
     while service.client.get(f"/jobs/{job_id}").json()["progress"].get("phase") != "search":
         assert time.monotonic() < deadline, "the job never reached the search"
         time.sleep(0.05)
-    assert service.client.post(f"/jobs/{job_id}/cancel").status_code in (200, 202)
+    assert service.client.post(f"/jobs/{job_id}/cancel", json={}).status_code in (200, 202)
     job = wait_state(service.client, job_id, "cancelled", timeout=60)
     assert job["state"] == "cancelled"
     rrd = service.client.get(f"/jobs/{job_id}/recording")
