@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "record": ("services.recording.cli", "write a Rerun recording (.rrd) of a plan file"),
     "worker": ("worker.cli", "run a stream-evaluation worker"),
     "router": ("services.bus.router_cli", "run a Zenoh router for multi-host deployments"),
+    "certs": ("services.bus.certs_cli", "make the TLS certificates and credentials of a deployment"),
     "serve": ("api.cli", "run the HTTP job service (API, coordinator, local workers)"),
     "submit": ("api.client_cli", "submit a job to a running service and follow it"),
     "bench": ("bench.cli", "run a benchmark (etamp bench --help)"),

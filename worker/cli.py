@@ -1,4 +1,10 @@
-"""``etamp worker --connect tcp/host:7447 [--deployment NAME] [--id ID] [--concurrency N]``."""
+"""``etamp worker --connect tcp/host:7447 [--deployment NAME] [--id ID] [--concurrency N]``.
+
+A worker stops by itself, as on SIGTERM (it drains first), when the process that started it is gone
+(``--parent-pid``: the service's local workers, even after a ``kill -9`` of the service), and exits with
+status 3 when it has had no connection to its router or coordinator for ``--router-grace`` seconds (a
+supervisor such as compose's restart policy starts it again).
+"""
 
 from __future__ import annotations
 
@@ -8,8 +14,13 @@ import os
 import signal
 import sys
 import threading
+import time
 
-from services.bus.config import DEFAULT_ROUTER_ENDPOINT, check_endpoint, worker_config
+from services.bus.config import DEFAULT_ROUTER_ENDPOINT, SecurityError, check_endpoint, worker_config
+from services.bus.security_cli import add_security_arguments, security_from_args
+
+ROUTER_LOST = 3  # exit status: the router stayed unreachable past --router-grace
+WATCH_S = 0.25  # how often the worker looks at its parent and its links
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,6 +38,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     parser.add_argument("--health-check", action="store_true",
                         help="do not serve: exit 0 if a worker of this host is live and answers (container health)")
+    parser.add_argument("--parent-pid", type=int, metavar="PID",
+                        help="stop when process PID is no longer this worker's parent (set by `etamp serve` "
+                             "for its local workers)")
+    parser.add_argument("--router-grace", type=float, default=30.0, metavar="SECONDS",
+                        help=f"exit with status {ROUTER_LOST} after this long without a connection to the router "
+                             "or coordinator (default 30)")
+    add_security_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,13 +59,24 @@ def run(args: argparse.Namespace) -> int:
             check_endpoint(ep)
         if args.concurrency < 1 or args.max_worlds < 1:
             raise ValueError("--concurrency and --max-worlds must be at least 1")
-        server = WorkerServer(worker_config(endpoints, mode=args.mode), deployment=args.deployment,
-                              worker_id=args.worker_id, concurrency=args.concurrency, max_worlds=args.max_worlds)
-    except ValueError as exc:
+        if not args.router_grace > 0:
+            raise ValueError(f"--router-grace must be a positive number of seconds, got {args.router_grace:g}")
+        if args.parent_pid is not None and args.parent_pid < 1:
+            raise ValueError(f"--parent-pid must be a process id, got {args.parent_pid}")
+        security = security_from_args(args)
+        config = worker_config(endpoints, mode=args.mode, security=security)
+        config.to_zenoh()  # reject bad security settings here, not after waiting for the router
+        server = WorkerServer(config, deployment=args.deployment, worker_id=args.worker_id,
+                              concurrency=args.concurrency, max_worlds=args.max_worlds)
+    except (SecurityError, ValueError) as exc:
         raise CliError(str(exc)) from None
+    if args.parent_pid is not None and os.getppid() != args.parent_pid:
+        print(f"etamp worker: process {args.parent_pid} that started this worker is gone; not starting",
+              file=sys.stderr)
+        return 0
 
     if args.health_check:
-        return health_check(endpoints, args.deployment, args.worker_id)
+        return health_check(config, args.deployment, args.worker_id)
 
     # Until it serves, SIGTERM keeps its default (exit at once): opening the session may wait for the router.
     print(f"etamp worker: connecting to {', '.join(endpoints)} (waits until reachable)", file=sys.stderr, flush=True)
@@ -60,20 +89,42 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(sig, lambda *_: stop.set())
     print(f"etamp worker {server.worker_id}: deployment {args.deployment!r}, connected to {', '.join(endpoints)}, "
           f"concurrency {args.concurrency}", file=sys.stderr, flush=True)
-    while not stop.wait(0.5):
-        pass
-    server.shutdown()
+    code = watch(server, stop, parent_pid=args.parent_pid, router_grace_s=args.router_grace,
+                 endpoints=endpoints)
+    server.shutdown(timeout_s=10.0 if code == 0 else 2.0)
+    return code
+
+
+def watch(server: object, stop: threading.Event, *, parent_pid: int | None, router_grace_s: float,
+          endpoints: list[str]) -> int:
+    """Serve until a signal (0), the parent's death (0) or the router's absence past the grace (3)."""
+    lost_since: float | None = None
+    while not stop.wait(WATCH_S):
+        if parent_pid is not None and os.getppid() != parent_pid:
+            print(f"etamp worker: process {parent_pid} that started this worker is gone; stopping",
+                  file=sys.stderr, flush=True)
+            return 0
+        if server.connected():  # type: ignore[attr-defined]
+            lost_since = None
+        elif lost_since is None:
+            lost_since = time.monotonic()
+        elif time.monotonic() - lost_since > router_grace_s:
+            print(f"etamp worker: error: no connection to {', '.join(endpoints)} for {router_grace_s:g} s; "
+                  f"exiting with status {ROUTER_LOST} (raise --router-grace to wait longer)",
+                  file=sys.stderr, flush=True)
+            return ROUTER_LOST
     return 0
 
 
-def health_check(endpoints: list[str], deployment: str, worker_id: str | None, timeout_s: float = 5.0) -> int:
+def health_check(config: object, deployment: str, worker_id: str | None, timeout_s: float = 5.0) -> int:
     """Exit 0 if this host's worker (``--id``, else any ``<hostname>-*``) holds its token and answers hello."""
+    import dataclasses
     import socket
 
     from services.bus import codec, keys
-    from services.bus.config import BusConfig
 
-    session = BusConfig(mode="client", connect=tuple(endpoints), wait_for_connect=False).open()
+    probe = dataclasses.replace(config, lease_ms=None, wait_for_connect=False)  # type: ignore[type-var]
+    session = probe.open()
     try:
         host = socket.gethostname()
         live = [keys.worker_id_of(str(r.ok.key_expr))

@@ -103,20 +103,22 @@ class WorkerServer:
                  self.concurrency)
 
     def shutdown(self, timeout_s: float = 60.0) -> None:
-        """Graceful stop: stop taking work, finish what is held, close the session."""
+        """Graceful stop: stop taking work, finish what is held (for at most ``timeout_s``), close the session."""
         with self._lock:
             self._draining = True
         if self._token is not None:
             self._token.undeclare()
             self._token = None
-        self._executor.shutdown(wait=True, cancel_futures=False)
+        drained = threading.Thread(target=self._executor.shutdown, kwargs={"wait": True}, daemon=True)
+        drained.start()
+        drained.join(timeout_s)  # an evaluation still running after this is abandoned (the process exits)
         # keep answering "draining" a little longer: a request the pool sent just before it saw the token go
         # may still be on its way, and a vanished queryable would make it look lost
         time.sleep(self.linger_s)
         if self._queryable is not None:
             self._queryable.undeclare()
             self._queryable = None
-        for cache in self._all_worlds:
+        for cache in self._all_worlds if not drained.is_alive() else ():  # never under a running evaluation
             for w in cache.values():
                 _close_world(w)
             cache.clear()
@@ -124,6 +126,16 @@ class WorkerServer:
             self._session.close()
             self._session = None
         log.info("worker %s stopped after %d evaluations", self.worker_id, self._served)
+
+    def connected(self) -> bool:
+        """Whether the session has a link to a router or a peer (the coordinator) right now."""
+        session = self._session
+        if session is None:
+            return False
+        try:
+            return bool(list(session.info.routers_zid()) or list(session.info.peers_zid()))
+        except Exception:  # the session is closing
+            return False
 
     def info(self) -> dict[str, Any]:
         with self._lock:

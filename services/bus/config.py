@@ -3,21 +3,139 @@
 Every endpoint is explicit and multicast scouting is off, so a session only ever talks to the addresses it
 was given (loopback by default). Workers set a short link lease so that a hung or unplugged worker's
 liveliness token disappears in about 2 s instead of Zenoh's default 10 s.
+
+:class:`BusSecurity` adds what keeps strangers out of a deployment: TLS on the links (``tls/host:port``
+endpoints; the router presents a certificate, the others check it against a CA) and Zenoh's user/password
+authentication (a listening node admits only the users of its dictionary file). A Zenoh json5 file given
+with ``--zenoh-config`` is the starting point of a session's configuration; the explicit settings here are
+written over it.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import secrets
+import shutil
 import socket
+import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Literal
 
 import zenoh
 
 Mode = Literal["peer", "client", "router"]
 DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
+DEFAULT_ROUTER_LISTEN = "tcp/127.0.0.1:7447"  # loopback unless told: a router on 0.0.0.0 is a choice
 WORKER_LEASE_MS = 2000
+PROTOCOLS = ("tcp", "udp", "tls", "quic", "unixsock-stream", "ws")
+LOCAL_WORKER_USER = "local-worker"
+
+
+class SecurityError(ValueError):
+    """A TLS or authentication setting a person must fix; the message names the flag."""
+
+
+@dataclass(frozen=True)
+class BusSecurity:
+    """TLS and user/password authentication of a session's links; every part is optional.
+
+    - ``tls_ca``: the CA certificate (PEM) that signed the router's certificate; a node that connects to a
+      ``tls/`` endpoint checks the other side with it.
+    - ``tls_cert`` / ``tls_key``: this node's certificate and key (PEM), presented on its ``tls/`` listeners
+      (the router; the coordinator's embedded peer).
+    - ``user`` / ``password``: the credentials this node presents when it connects.
+    - ``users_file``: ``user:password`` lines; a listening node admits only these users.
+    - ``config_file``: a Zenoh json5 configuration to start from (anything Zenoh supports, e.g. mTLS, ACLs).
+    """
+
+    tls_ca: Path | None = None
+    tls_cert: Path | None = None
+    tls_key: Path | None = None
+    user: str | None = None
+    password: str | None = field(default=None, repr=False)
+    users_file: Path | None = None
+    config_file: Path | None = None
+    scratch: Path | None = field(default=None, repr=False)  # a directory this object made and removes
+
+    def __post_init__(self) -> None:
+        if (self.tls_cert is None) != (self.tls_key is None):
+            raise SecurityError("--tls-cert and --tls-key go together: give both (the certificate and its key)")
+        if (self.user is None) != (self.password is None):
+            raise SecurityError("--zenoh-user needs a password (--zenoh-password-file or ETAMP_ZENOH_PASSWORD) "
+                                "and a password needs --zenoh-user")
+        if self.user is not None and (not self.user or ":" in self.user or self.user.strip() != self.user):
+            raise SecurityError(f"invalid --zenoh-user {self.user!r}: non-empty, no ':' and no surrounding spaces")
+        if self.password is not None and not self.password:
+            raise SecurityError("the Zenoh password is empty: put the password in the file (one line)")
+        for flag, path in (("--tls-ca", self.tls_ca), ("--tls-cert", self.tls_cert), ("--tls-key", self.tls_key),
+                           ("--zenoh-users", self.users_file), ("--zenoh-config", self.config_file)):
+            if path is not None and not Path(path).is_file():
+                raise SecurityError(f"{flag} {path}: no such file")
+
+    @property
+    def enabled(self) -> bool:
+        return any(v is not None for v in (self.tls_ca, self.tls_cert, self.user, self.users_file, self.config_file))
+
+    @classmethod
+    def ephemeral(cls) -> BusSecurity:
+        """For the embedded default: a random password for the local workers, in a private users file."""
+        scratch = Path(tempfile.mkdtemp(prefix="etamp-bus-"))
+        password = secrets.token_urlsafe(24)
+        users = scratch / "users.txt"
+        fd = os.open(users, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(f"{LOCAL_WORKER_USER}:{password}\n")
+        return cls(user=LOCAL_WORKER_USER, password=password, users_file=users, scratch=scratch)
+
+    def for_workers(self) -> BusSecurity:
+        """What a worker of this (listening) node needs: the same CA and credentials, no listener parts."""
+        return replace(self, tls_cert=None, tls_key=None, users_file=None, scratch=None)
+
+    def worker_args(self) -> list[str]:
+        """``etamp worker`` flags for :meth:`for_workers` (the password goes in :meth:`worker_env`)."""
+        args: list[str] = []
+        if self.tls_ca is not None:
+            args += ["--tls-ca", str(self.tls_ca)]
+        if self.user is not None:
+            args += ["--zenoh-user", self.user]
+        if self.config_file is not None:
+            args += ["--zenoh-config", str(self.config_file)]
+        return args
+
+    def worker_env(self) -> dict[str, str]:
+        return {"ETAMP_ZENOH_PASSWORD": self.password} if self.password is not None else {}
+
+    def cleanup(self) -> None:
+        if self.scratch is not None:
+            shutil.rmtree(self.scratch, ignore_errors=True)
+
+    def apply(self, c: zenoh.Config) -> None:
+        if self.tls_ca is not None:
+            c.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(str(self.tls_ca)))
+        if self.tls_cert is not None and self.tls_key is not None:
+            c.insert_json5("transport/link/tls/listen_certificate", json.dumps(str(self.tls_cert)))
+            c.insert_json5("transport/link/tls/listen_private_key", json.dumps(str(self.tls_key)))
+        if self.user is not None and self.password is not None:
+            c.insert_json5("transport/auth/usrpwd/user", json.dumps(self.user))
+            c.insert_json5("transport/auth/usrpwd/password", json.dumps(self.password))
+        if self.users_file is not None:
+            c.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(self.users_file)))
+
+    def check_endpoints(self, connect: Sequence[str], listen: Sequence[str]) -> None:
+        """A ``tls/`` endpoint needs its certificate: say so before Zenoh fails with a vaguer message."""
+        if self.config_file is not None:
+            return  # the file may hold them
+        if any(ep.startswith("tls/") for ep in listen) and self.tls_cert is None:
+            raise SecurityError("listening on a tls/ endpoint needs --tls-cert FILE and --tls-key FILE")
+        if any(ep.startswith("tls/") for ep in connect) and self.tls_ca is None:
+            raise SecurityError("connecting to a tls/ endpoint needs --tls-ca FILE (the CA that signed the "
+                                "router's certificate)")
+
+
+NO_SECURITY = BusSecurity()
 
 
 @dataclass(frozen=True)
@@ -30,13 +148,21 @@ class BusConfig:
     lease_ms: int | None = None  # transport/link/tx/lease; None: Zenoh's default (10 s)
     wait_for_connect: bool = True  # a client that starts before its router waits for it
     extra: dict[str, object] = field(default_factory=dict)  # more json5 settings, key path -> value
+    security: BusSecurity = NO_SECURITY
 
     def to_zenoh(self) -> zenoh.Config:
         for ep in (*self.connect, *self.listen):
             check_endpoint(ep)
         if self.mode == "client" and not self.connect:
             raise ValueError("a client session needs --connect ENDPOINT (e.g. tcp/127.0.0.1:7447)")
-        c = zenoh.Config()
+        self.security.check_endpoints(self.connect, self.listen)
+        if self.security.config_file is not None:
+            try:
+                c = zenoh.Config.from_file(str(self.security.config_file))
+            except Exception as exc:  # Zenoh's parse error names the line
+                raise SecurityError(f"--zenoh-config {self.security.config_file}: {exc}") from None
+        else:
+            c = zenoh.Config()
         c.insert_json5("mode", json.dumps(self.mode))
         c.insert_json5("scouting/multicast/enabled", "false")
         c.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
@@ -46,6 +172,7 @@ class BusConfig:
             c.insert_json5("connect/timeout_ms", json.dumps({"router": -1, "peer": -1, "client": -1}))
         if self.lease_ms is not None:
             c.insert_json5("transport/link/tx/lease", str(int(self.lease_ms)))
+        self.security.apply(c)
         for key, value in self.extra.items():
             c.insert_json5(key, json.dumps(value))
         return c
@@ -57,7 +184,7 @@ class BusConfig:
 def check_endpoint(endpoint: str) -> str:
     """``tcp/host:port`` (or udp/quic/tls/unixsock-stream); raise ValueError with an example otherwise."""
     proto, sep, rest = endpoint.partition("/")
-    ok = bool(sep) and proto in ("tcp", "udp", "tls", "quic", "unixsock-stream", "ws") and bool(rest)
+    ok = bool(sep) and proto in PROTOCOLS and bool(rest)
     if ok and proto != "unixsock-stream":
         host, colon, port = rest.rpartition(":")
         ok = bool(colon) and bool(host) and port.isdigit() and 0 <= int(port) < 65536
@@ -66,24 +193,27 @@ def check_endpoint(endpoint: str) -> str:
     return endpoint
 
 
-def router_config(listen: Sequence[str] = ("tcp/0.0.0.0:7447",)) -> BusConfig:
-    return BusConfig(mode="router", listen=tuple(listen), wait_for_connect=False)
+def router_config(listen: Sequence[str] = (DEFAULT_ROUTER_LISTEN,), security: BusSecurity | None = None) -> BusConfig:
+    return BusConfig(mode="router", listen=tuple(listen), wait_for_connect=False, security=security or NO_SECURITY)
 
 
-def coordinator_config(connect: Sequence[str] = (), listen: Sequence[str] = ()) -> BusConfig:
+def coordinator_config(connect: Sequence[str] = (), listen: Sequence[str] = (),
+                       security: BusSecurity | None = None) -> BusConfig:
     """Client of a router when ``connect`` is given, else a loopback peer that local workers connect to."""
+    sec = security or NO_SECURITY
     if connect:
-        return BusConfig(mode="client", connect=tuple(connect))
-    return BusConfig(mode="peer", listen=tuple(listen) or (f"tcp/127.0.0.1:{free_port()}",), wait_for_connect=False)
+        return BusConfig(mode="client", connect=tuple(connect), security=sec)
+    return BusConfig(mode="peer", listen=tuple(listen) or (f"tcp/127.0.0.1:{free_port()}",), wait_for_connect=False,
+                     security=sec)
 
 
-def worker_config(connect: Sequence[str], mode: Mode = "client") -> BusConfig:
+def worker_config(connect: Sequence[str], mode: Mode = "client", security: BusSecurity | None = None) -> BusConfig:
     """A worker dials out only (no listening socket) and uses a short lease so a hang is seen in ~2 s."""
     if not connect:
         raise ValueError("a worker needs --connect ENDPOINT (a router or a coordinator), e.g. tcp/127.0.0.1:7447")
     if mode == "router":
         raise ValueError("a worker runs as client or peer, not router (start `etamp router` for that)")
-    return BusConfig(mode=mode, connect=tuple(connect), lease_ms=WORKER_LEASE_MS)
+    return BusConfig(mode=mode, connect=tuple(connect), lease_ms=WORKER_LEASE_MS, security=security or NO_SECURITY)
 
 
 def free_port(host: str = "127.0.0.1") -> int:

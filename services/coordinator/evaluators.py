@@ -30,14 +30,17 @@ def evaluator_factory(*, workers: int = 0, connect: str | None = None, deploymen
 
 
 @contextmanager
-def worker_pool(*, workers: int = 0, connect: str | None = None, deployment: str = "default") -> Iterator[Any]:
-    """A WorkerPool: with ``connect`` a client of that router, else a loopback peer with ``workers`` local
-    worker processes (at least one) that this context starts and stops."""
+def worker_pool(*, workers: int = 0, connect: str | None = None, deployment: str = "default",
+                respawn: bool = False, security: Any | None = None) -> Iterator[Any]:
+    """A WorkerPool: with ``connect`` a client of that router (``security``: TLS and credentials), else a
+    loopback peer with ``workers`` local worker processes (at least one) that this context starts and stops
+    (and starts again when one dies, with ``respawn``)."""
     from services.bus.local import connected_pool, embedded_pool
 
     if connect is not None:
-        with connected_pool([connect], deployment, wait_for=max(workers, 0), wait_s=30.0) as pool:
+        with connected_pool([connect], deployment, wait_for=max(workers, 0), wait_s=30.0,
+                            security=security) as pool:
             yield pool
     else:
-        with embedded_pool(max(workers, 1), deployment) as (pool, _local):
+        with embedded_pool(max(workers, 1), deployment, respawn=respawn) as (pool, _local):
             yield pool

@@ -25,7 +25,7 @@ class PipelineRunner:
     """Runs jobs through :func:`run_pipeline` on a shared evaluator (pool or in-process)."""
 
     def __init__(self, *, workers: int | None = None, connect: str | None = None, deployment: str = "default",
-                 planner: str = "symk") -> None:
+                 planner: str = "symk", security: Any | None = None) -> None:
         self._stack = ExitStack()
         self._pool: Any | None = None
         self.planner = planner
@@ -33,7 +33,9 @@ class PipelineRunner:
         if connect is not None or n > 0:
             from services.coordinator.evaluators import worker_pool
 
-            self._pool = self._stack.enter_context(worker_pool(workers=n, connect=connect, deployment=deployment))
+            # local workers that die are started again (respawn); security: TLS and credentials for the router
+            self._pool = self._stack.enter_context(worker_pool(workers=n, connect=connect, deployment=deployment,
+                                                               respawn=True, security=security))
 
     def _evaluator(self, job_id: str) -> Callable[[dict[str, Any]], Any]:
         if self._pool is None:
@@ -79,7 +81,9 @@ class PipelineRunner:
         self._stack.close()
 
 
-def make_runner(*, workers: int | None = None, connect: str | None = None, deployment: str = "default") -> PipelineRunner:
+def make_runner(*, workers: int | None = None, connect: str | None = None, deployment: str = "default",
+                security: Any | None = None) -> PipelineRunner:
     """The production runner: ``workers`` local worker processes (default: CPU count; 0 = evaluate in the
-    service's own process), or the workers of ``deployment`` behind the router at ``connect``."""
-    return PipelineRunner(workers=workers, connect=connect, deployment=deployment)
+    service's own process), or the workers of ``deployment`` behind the router at ``connect`` (with
+    ``security``, a ``services.bus.config.BusSecurity``: TLS and credentials)."""
+    return PipelineRunner(workers=workers, connect=connect, deployment=deployment, security=security)
