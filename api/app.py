@@ -8,14 +8,17 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import threading
 import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI
 
-from api import errors
+from api import errors, limits, recordings, security
+from api.docs import install_docs
 from api.events import EventHub
 from api.limits import scene_model
 from api.queue import JobQueue
@@ -43,6 +46,12 @@ def create_app(settings: Settings, runner: JobRunner) -> FastAPI:
                 len(changed),
                 "re-queued" if settings.on_restart == "requeue" else "marked failed (interrupted)",
             )
+        if changed and settings.on_restart == "interrupt" and settings.record:
+            # their files lack the footer (the service died while writing): close them in the background
+            paths = [settings.recordings_dir / f"{job_id}.rrd" for job_id in changed]
+            threading.Thread(target=_close_partials, args=(paths,), name="etamp-close-recordings",
+                             daemon=True).start()
+        threading.Thread(target=_warm_up, name="etamp-warm-up", daemon=True).start()
         hub = EventHub()
         hub.bind(asyncio.get_running_loop())
         queue = JobQueue(
@@ -63,12 +72,22 @@ def create_app(settings: Settings, runner: JobRunner) -> FastAPI:
             store.close()
 
     app = FastAPI(
-        title="eTAMP job service", version=health.version(), description=DESCRIPTION, lifespan=lifespan
+        title="eTAMP job service",
+        version=health.version(),
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        docs_url=None,  # served by install_docs, from local files instead of a CDN
+        redoc_url=None,
     )
+    app.state.settings = settings
     errors.install(app)
+    # the last added runs first: the host check, then the body limit, then the cross-site rule and the token
+    app.add_middleware(security.AccessGuard, settings=settings)
     app.add_middleware(errors.BodyLimit, limit=settings.max_body_bytes)
-    for module in (jobs, tasks, workers, health):
+    app.add_middleware(security.HostGuard, allowed_hosts=security.allowed_hosts(settings), www_redirect=False)
+    for module in (jobs, tasks, workers, health, security):
         app.include_router(module.router)
+    install_docs(app)
     _complete_openapi(app)
     from dashboard.mount import mount_dashboard  # after the API routes: the pages never shadow them
 
@@ -102,7 +121,26 @@ def _complete_openapi(app: FastAPI) -> None:
                     "$ref": f"#/components/schemas/{model.__name__}",
                     "description": description,
                 }
+            components["securitySchemes"] = {"bearer": {
+                "type": "http", "scheme": "bearer",
+                "description": "the service's API token (etamp serve --token-file / ETAMP_TOKEN), when it has one",
+            }}
+            schema["security"] = [{}, {"bearer": []}]  # optional: a loopback service without a token needs none
             app.openapi_schema = schema
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]
+
+
+def _close_partials(paths: list[Path]) -> None:
+    for path in paths:
+        if path.is_file() and not recordings.is_complete(path):
+            closed = recordings.close_partial(path)
+            log.info("recording %s of an interrupted job: %s", path.name, "closed" if closed else "left partial")
+
+
+def _warm_up() -> None:
+    try:
+        limits.warm_up()
+    except Exception:  # only a speed-up of the first check; the check itself reports real problems
+        log.exception("warming up the submission checks failed")

@@ -1,23 +1,43 @@
 """``etamp serve``: the HTTP job service with its coordinator and workers, in one process tree.
 
 Flags override ``ETAMP_*`` environment variables (see api.settings.Settings). Stopping the service
-(Ctrl-C, SIGTERM) asks running jobs to stop; at the next start they are re-queued or marked interrupted
-(``--on-restart``), and queued jobs run in their order.
+(Ctrl-C, SIGTERM: ``docker stop``, systemd) stops taking requests, asks running jobs to stop, stops the
+local workers and exits; at the next start the jobs it left running are re-queued or marked interrupted
+(``--on-restart``), and queued jobs run in their order. Local workers also stop by themselves when the
+service is killed outright (``kill -9``).
+
+On an address other than loopback the service refuses to start without an API token (``--token-file`` or
+``ETAMP_TOKEN``); with one, every request but the health probes, the docs and the dashboard's files needs it.
 """
 
 from __future__ import annotations
 
 import argparse
-import ipaddress
+import contextlib
 import logging
+import signal
 import socket
 import sys
+import time
 from pathlib import Path
+from typing import Any
+
+import uvicorn
 
 from api.runner import RunnerUnavailable, make_runner_from
 from api.settings import Settings, SettingsError
 from api.store import JobStore, StoreLocked
+from services.bus.config import SecurityError
+from services.bus.security_cli import add_security_arguments, security_from_args
 from services.cli import CliError
+
+log = logging.getLogger("etamp.serve")
+GRACEFUL_HTTP_S = 2.0  # open connections get this long to finish once the service stops
+
+
+class Terminated(BaseException):
+    """SIGTERM outside the HTTP server's own handling (while starting, or after it stopped). A
+    BaseException like KeyboardInterrupt, so no ``except Exception`` on the way swallows it."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,9 +63,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-record", dest="record", action="store_const", const=False, help="write no recordings"
     )
     parser.add_argument(
+        "--token-file",
+        type=Path,
+        metavar="FILE",
+        help="file holding the API's bearer token (or ETAMP_TOKEN); needed to listen beyond loopback",
+    )
+    parser.add_argument(
+        "--allowed-host",
+        dest="allowed_hosts",
+        action="append",
+        metavar="NAME",
+        help="a Host name clients use to reach the service (repeatable; default: loopback names, plus this "
+        "machine's names and addresses when --host is not loopback; '*' allows any)",
+    )
+    parser.add_argument(
         "--runner-factory", metavar="MODULE:FUNC", help=argparse.SUPPRESS
     )  # for tests and tools
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    add_security_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,9 +100,20 @@ def run(args: argparse.Namespace) -> int:
             deployment=args.deployment,
             record=args.record,
             runner_factory=args.runner_factory,
+            token_file=args.token_file,
+            allowed_hosts=tuple(args.allowed_hosts) if args.allowed_hosts else None,
         )
-    except SettingsError as exc:
+        security = security_from_args(args)
+        if security.enabled and settings.connect is None:
+            raise SecurityError("the Zenoh security flags are for --connect (a router); local workers are "
+                                "admitted with a password made for each start")
+    except (SettingsError, SecurityError) as exc:
         raise CliError(str(exc)) from None
+    if not settings.loopback_only and settings.api_token is None:
+        raise CliError(
+            f"--host {settings.host} is reachable from other machines and the API has no token: give "
+            "--token-file FILE or ETAMP_TOKEN (make one with `etamp certs --out DIR`), or keep --host 127.0.0.1"
+        )
     logging.basicConfig(
         level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
@@ -75,31 +121,78 @@ def run(args: argparse.Namespace) -> int:
     _check_data_dir(settings)
     sock = _bind(settings.host, settings.port)
     port = sock.getsockname()[1]
-    if not _is_loopback(settings.host):
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)  # until (and after) the server handles it
+    runner = None
+    try:
+        try:
+            extra: dict[str, Any] = {"security": security} if security.enabled else {}
+            runner = make_runner_from(
+                settings.runner_factory,
+                workers=settings.workers,
+                connect=settings.connect,
+                deployment=settings.deployment,
+                **extra,
+            )
+        except RunnerUnavailable as exc:
+            sock.close()
+            raise CliError(str(exc)) from None
+        app = create_app(settings, runner)
+        config = uvicorn.Config(app, log_level=args.log_level, timeout_graceful_shutdown=GRACEFUL_HTTP_S)
+        server = _Server(config)
+        shown = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
+        auth = "token required" if settings.api_token else "no token (loopback only)"
         print(
-            f"etamp serve: warning: listening on {settings.host}: the API has no authentication",
-            file=sys.stderr,
+            f"etamp serve: http://{shown}:{port} (API docs at /docs, {auth}), jobs in {settings.db_path}",
+            flush=True,
         )
-    try:
-        runner = make_runner_from(
-            settings.runner_factory,
-            workers=settings.workers,
-            connect=settings.connect,
-            deployment=settings.deployment,
-        )
-    except RunnerUnavailable as exc:
-        sock.close()
-        raise CliError(str(exc)) from None
-    app = create_app(settings, runner)
-    config = uvicorn.Config(app, log_level=args.log_level, timeout_graceful_shutdown=3)
-    server = uvicorn.Server(config)
-    shown = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
-    print(f"etamp serve: http://{shown}:{port} (API docs at /docs), jobs in {settings.db_path}", flush=True)
-    try:
-        server.run(sockets=[sock])
+        # uvicorn re-raises the SIGTERM it handled once it stopped gracefully: then we are done
+        with contextlib.suppress(Terminated):
+            server.run(sockets=[sock])
+        return 0 if server.started else 1
+    except Terminated:
+        print("etamp serve: stopped by SIGTERM while starting", file=sys.stderr)
+        return 0
     finally:
-        runner.close()
-    return 0 if server.started else 1
+        t0 = time.monotonic()
+        if runner is not None:
+            runner.close()
+        _stop_children()
+        signal.signal(signal.SIGTERM, previous)
+        log.info("stopped the workers and helpers in %.1f s", time.monotonic() - t0)
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
+class _Server(uvicorn.Server):
+    """uvicorn's server, ending the event streams first when it stops (an open stream would hold the
+    shutdown for the whole graceful timeout)."""
+
+    async def shutdown(self, sockets: Any = None) -> None:
+        service = getattr(getattr(self.config.app, "state", None), "service", None)
+        if service is not None:
+            service.hub.close()
+        await super().shutdown(sockets=sockets)
+
+
+def _stop_children(timeout_s: float = 3.0) -> None:
+    """Whatever this process started and still runs (a planner subprocess of a job that did not stop in
+    time): SIGTERM, then SIGKILL. The local workers are gone already (runner.close)."""
+    try:
+        import psutil
+    except ImportError:
+        return
+    children = psutil.Process().children(recursive=True)
+    for child in children:
+        with contextlib.suppress(psutil.Error):
+            child.terminate()
+    _, alive = psutil.wait_procs(children, timeout=timeout_s)
+    for child in alive:
+        with contextlib.suppress(psutil.Error):
+            child.kill()
+    if alive:
+        psutil.wait_procs(alive, timeout=2.0)
 
 
 def _check_data_dir(settings: Settings) -> None:
@@ -127,12 +220,3 @@ def _bind(host: str, port: int) -> socket.socket:
         raise CliError(f"cannot listen on {host}:{port}: {exc.strerror}; {hint}") from None
     sock.listen(2048)
     return sock
-
-
-def _is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False

@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 log = logging.getLogger(__name__)
 
-EventKind = Literal["progress", "state", "end"]
+EventKind = Literal["progress", "state", "end", "closed"]  # closed: the service is stopping
 BUFFER = 64
 
 
@@ -96,6 +96,19 @@ class EventHub:
             try:
                 loop.call_soon_threadsafe(sub._push, event)
             except RuntimeError:  # loop closed: the service is stopping
+                return
+
+    def close(self) -> None:
+        """The service is stopping: end every stream now (clients reconnect), so none holds up the shutdown."""
+        loop = self._loop
+        with self._lock:
+            subs = [sub for group in self._subs.values() for sub in group]
+        if loop is None:
+            return
+        for sub in subs:
+            try:
+                loop.call_soon_threadsafe(sub._push, Event("closed", {}))
+            except RuntimeError:  # loop closed already
                 return
 
     def _remove(self, sub: Subscription) -> None:

@@ -305,4 +305,6 @@ def plan_summary(outcome: JobOutcome) -> dict[str, Any]:
     actions = plan.get("actions")
     if isinstance(actions, list):
         summary["actions"] = len(actions)
+    if outcome.status == "succeeded" and outcome.warning:
+        summary["warning"] = outcome.warning  # kept beside cost and length: listings and views show it
     return summary

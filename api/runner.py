@@ -45,9 +45,15 @@ class RunnerUnavailable(RuntimeError):
 
 
 def make_runner_from(
-    factory: str, *, workers: int | None = None, connect: str | None = None, deployment: str = "default"
+    factory: str,
+    *,
+    workers: int | None = None,
+    connect: str | None = None,
+    deployment: str = "default",
+    **options: Any,
 ) -> JobRunner:
-    """Import ``module:function`` and call it with the pool options (the production wiring)."""
+    """Import ``module:function`` and call it with the pool options (the production wiring); ``options``
+    (e.g. ``security``, the Zenoh TLS and credentials) are passed on only when given."""
     module_name, _, func_name = factory.partition(":")
     try:
         module = importlib.import_module(module_name)
@@ -60,7 +66,7 @@ def make_runner_from(
     if not callable(make):
         raise RunnerUnavailable(f"{module_name} has no callable {func_name!r}")
     try:
-        runner = make(workers=workers, connect=connect, deployment=deployment)
+        runner = make(workers=workers, connect=connect, deployment=deployment, **options)
     except Exception as exc:
         raise RunnerUnavailable(f"starting the job runner failed: {type(exc).__name__}: {exc}") from exc
     if not isinstance(runner, JobRunner):

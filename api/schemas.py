@@ -66,6 +66,9 @@ class JobView(BaseModel):
     spec: JobSpec
     progress: Progress
     reason: str | None = Field(None, description="why it failed or was cancelled, and what to try")
+    warning: str | None = Field(
+        None, description="a succeeded job whose search stopped early (e.g. the workers became unreachable): why"
+    )
     created_at: datetime
     started_at: datetime | None = None
     finished_at: datetime | None = None
@@ -111,11 +114,13 @@ class WorkersView(BaseModel):
 
 
 class Health(BaseModel):
-    status: Literal["ok"]
+    status: Literal["ok", "degraded"] = Field(description="degraded: no live worker (see problems)")
     version: str
     queued: int
     running: int
     max_running: int
+    workers_live: int = Field(description="workers that can take evaluations now")
+    problems: list[str] = Field(default_factory=list, description="why the service is degraded")
     jobs: dict[str, int] = Field(description="jobs in the store by state")
 
 
@@ -146,7 +151,7 @@ def job_view(
     else:
         elapsed = round((record.finished_at or time.time()) - record.started_at, 3)
     result = None
-    if record.state == "succeeded" or record.summary:
+    if record.state == "succeeded" or record.summary.keys() & {"cost", "actions"}:
         result = JobResultSummary(**{k: record.summary.get(k) for k in ("cost", "actions")})
     return JobView(
         id=record.id,
@@ -155,6 +160,7 @@ def job_view(
         spec=_spec(record.spec),
         progress=_progress(live_progress if live_progress is not None else record.progress),
         reason=record.reason,
+        warning=record.summary.get("warning") if isinstance(record.summary.get("warning"), str) else None,
         created_at=_ts(record.created_at),
         started_at=_ts(record.started_at),
         finished_at=_ts(record.finished_at),

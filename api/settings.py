@@ -5,12 +5,13 @@ build a service from one value.
 
 from __future__ import annotations
 
+import ipaddress
 import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, SecretStr, ValidationError, field_validator
 
 ENV_PREFIX = "ETAMP_"
 MIB = 1024 * 1024
@@ -41,12 +42,49 @@ class Settings(BaseModel):
     max_scene_bodies: int = Field(32, ge=1, description="most movable bodies in a custom scene")
     persist_interval_s: float = Field(1.0, gt=0, description="how often a running job's progress is saved")
     event_interval_s: float = Field(0.2, ge=0, description="least time between two progress events")
-    shutdown_grace_s: float = Field(10.0, ge=0, description="how long stopping waits for running jobs")
+    shutdown_grace_s: float = Field(5.0, ge=0, description="how long stopping waits for running jobs")
+    token: SecretStr | None = Field(
+        None, description="bearer token of the API (ETAMP_TOKEN); when set, every write needs it"
+    )
+    token_file: Path | None = Field(None, description="file holding the bearer token (--token-file)")
+    allowed_hosts: tuple[str, ...] = Field(
+        (), description="Host header values served (default: loopback names, plus this machine's for 0.0.0.0)"
+    )
     runner_factory: str = Field(
         "services.coordinator.runner:make_runner",
         pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",
         description="module:function that builds the job runner",
     )
+
+    @field_validator("allowed_hosts", mode="before")
+    @classmethod
+    def _split_hosts(cls, v: Any) -> Any:
+        if isinstance(v, str):  # ETAMP_ALLOWED_HOSTS=a,b
+            return tuple(h.strip() for h in v.split(","))
+        return v
+
+    @field_validator("allowed_hosts")
+    @classmethod
+    def _no_empty_host(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        if any(not h or " " in h or "/" in h for h in v):
+            raise ValueError(f"host names must be non-empty without spaces or '/', got {list(v)}")
+        return v
+
+    @field_validator("token")
+    @classmethod
+    def _token_strength(cls, v: SecretStr | None) -> SecretStr | None:
+        if v is not None:
+            check_token(v.get_secret_value())
+        return v
+
+    @property
+    def api_token(self) -> str | None:
+        return None if self.token is None else self.token.get_secret_value()
+
+    @property
+    def loopback_only(self) -> bool:
+        """Whether the service is reachable from this machine only (then reads need no token)."""
+        return is_loopback(self.host)
 
     @property
     def db_path(self) -> Path:
@@ -73,11 +111,48 @@ class Settings(BaseModel):
             if value is not None:
                 values[name] = value
                 origin[name] = "--" + name.replace("_", "-")
+        if values.get("token_file") is not None:
+            if "token" in values and origin.get("token_file", "").startswith(ENV_PREFIX):
+                raise SettingsError("both ETAMP_TOKEN and ETAMP_TOKEN_FILE are set: keep one")
+            values["token"] = _read_token(Path(values["token_file"]), origin["token_file"])
+            origin["token"] = origin["token_file"]
         try:
             return cls.model_validate(values)
         except ValidationError as exc:
             problems = []
             for err in exc.errors():
                 field = str(err["loc"][0]) if err["loc"] else "?"
-                problems.append(f"{origin.get(field, field)}={values.get(field)!r}: {err['msg']}")
+                shown = "***" if field == "token" else repr(values.get(field))
+                problems.append(f"{origin.get(field, field)}={shown}: {err['msg']}")
             raise SettingsError("invalid configuration: " + "; ".join(problems)) from None
+
+
+MIN_TOKEN_CHARS = 16
+
+
+def check_token(token: str) -> str:
+    if len(token) < MIN_TOKEN_CHARS or token.strip() != token or any(c.isspace() for c in token):
+        raise ValueError(
+            f"the API token must be at least {MIN_TOKEN_CHARS} characters without spaces; make one with "
+            "`python -c 'import secrets; print(secrets.token_urlsafe(32))'` (or `etamp certs`)"
+        )
+    return token
+
+
+def _read_token(path: Path, origin: str) -> str:
+    try:
+        text = path.read_text().strip()
+    except OSError as exc:
+        raise SettingsError(f"cannot read {origin} {path}: {exc.strerror or exc}") from None
+    if not text:
+        raise SettingsError(f"{origin} {path} is empty: put the token in it (one line)")
+    return text
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False

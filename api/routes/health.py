@@ -1,13 +1,18 @@
-"""/health: liveness and the queue at a glance."""
+"""/health: liveness and the queue at a glance; /health/ready: 503 while the service cannot run jobs."""
 
 from __future__ import annotations
 
+import logging
+from typing import Any
+
 from fastapi import APIRouter
+from fastapi.responses import JSONResponse
 
 from api.schemas import Health
-from api.service import ServiceDep
+from api.service import Service, ServiceDep
 
 router = APIRouter(tags=["health"])
+log = logging.getLogger(__name__)
 
 
 def version() -> str:
@@ -19,14 +24,45 @@ def version() -> str:
         return "0.1.0"
 
 
-@router.get("/health", response_model=Health, summary="is the service up")
-def health(service: ServiceDep) -> Health:
+def health_of(service: Service) -> Health:
+    """``degraded`` (with the reasons) while no worker is live: a job submitted now would wait or fail."""
     counts = service.queue.counts()
+    problems: list[str] = []
+    live = 0
+    try:
+        workers: list[dict[str, Any]] = service.runner.workers()
+        live = sum(1 for w in workers if w.get("alive", True) and not w.get("draining", False))
+        if live == 0:
+            problems.append(f"no live worker ({len(workers)} known); jobs cannot evaluate streams until one joins"
+)
+    except Exception as exc:
+        log.warning("reading the worker pool for /health failed: %s", exc)
+        problems.append(f"the worker pool cannot be read: {exc}")
     return Health(
-        status="ok",
+        status="degraded" if problems else "ok",
         version=version(),
         queued=counts["queued"],
         running=counts["running"],
         max_running=service.settings.max_running,
+        workers_live=live,
+        problems=problems,
         jobs=service.store.counts(),
     )
+
+
+@router.get("/health", response_model=Health, summary="is the service up (always 200 while it answers)")
+def health(service: ServiceDep) -> Health:
+    return health_of(service)
+
+
+@router.get(
+    "/health/ready",
+    response_model=Health,
+    responses={503: {"model": Health, "description": "degraded: no live worker, jobs would not run"}},
+    summary="readiness probe: 200 when jobs can run, 503 while degraded",
+)
+def ready(service: ServiceDep) -> Any:
+    state = health_of(service)
+    if state.status != "ok":
+        return JSONResponse(state.model_dump(mode="json"), status_code=503)
+    return state

@@ -115,7 +115,24 @@ def run_pipeline(
     plan_json = plan.model_dump(mode="json")
     if recorder is not None:
         recorder.plan(plan_json)
-    return JobOutcome(status="succeeded", plan=plan_json, stats=stats)
+    return JobOutcome(status="succeeded", plan=plan_json, stats=stats, warning=early_stop_warning(result.stats, spec))
+
+
+EARLY_STOPS = {
+    "evaluator unavailable": "the stream evaluations stopped (workers unreachable)",
+    "node limit": "the search tree reached its node limit",
+    "no progress": "the search could not make progress",
+}
+
+
+def early_stop_warning(search_stats: dict[str, Any], spec: JobSpec) -> str | None:
+    """Why a successful search ended before it was meant to (its budget, or its first plan), or None."""
+    why = search_stats.get("stopped_by")
+    if why not in EARLY_STOPS:
+        return None
+    detail = f": {search_stats['unavailable']}" if search_stats.get("unavailable") else ""
+    return (f"stopped early after {search_stats.get('elapsed_s', 0):.1f} s of the {spec.budget_s:g} s budget: "
+            f"{EARLY_STOPS[why]}{detail}; the plan is the best found until then, a full run may find a cheaper one")
 
 
 def _pool_delta(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:

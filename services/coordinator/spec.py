@@ -59,5 +59,8 @@ JobStatus = Literal["succeeded", "failed", "cancelled"]
 class JobOutcome(BaseModel):
     status: JobStatus
     reason: str | None = None  # for failed: what went wrong and what to try
+    # for succeeded: set when the search stopped before its budget or first plan for a reason other than
+    # the user's (workers unreachable, the node limit), so a degraded result is never a plain success
+    warning: str | None = None
     plan: dict[str, Any] | None = None  # the plan file (see `etamp plan --out`)
     stats: dict[str, Any] = Field(default_factory=dict)

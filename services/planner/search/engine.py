@@ -449,6 +449,8 @@ class Search:
         reports = self._reports()
         stats = self.stats()
         stats["stopped_by"] = why
+        if self.unavailable:
+            stats["unavailable"] = self.unavailable  # why the evaluator gave up (the job's warning says it)
         status = "cancelled" if why == "cancelled" else "succeeded" if self.best is not None else "failed"
         result = SearchResult(status=status, plan=self.best, cost=self.best.cost if self.best else None,
                               reward=self.best_reward, best_over_time=list(self.best_over_time), stats=stats,
