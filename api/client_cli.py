@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from domains.scene import FAMILIES
+from services import strict_json
 from services.cli import CliError
 
 DEFAULT_URL = "http://127.0.0.1:8000"
@@ -52,6 +53,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--url", default=os.environ.get("ETAMP_URL", DEFAULT_URL), help=f"service URL (default {DEFAULT_URL})"
     )
+    parser.add_argument(
+        "--token-file",
+        type=Path,
+        metavar="FILE",
+        help="file holding the service's API token (or set ETAMP_TOKEN); needed when the service has one",
+    )
     parser.add_argument("--no-follow", action="store_true", help="submit, print the job id and return")
     parser.add_argument("--out", type=Path, help="write the plan to this file when the job succeeds")
 
@@ -62,11 +69,12 @@ def build_request(args: argparse.Namespace) -> dict[str, Any]:
         if args.scene is None:
             raise CliError("custom needs --scene FILE (a JSON scene; GET /tasks has its schema)")
         try:
-            task["scene"] = json.loads(args.scene.read_text())
+            task["scene"] = strict_json.loads(args.scene.read_bytes())
         except OSError as exc:
             raise CliError(f"cannot read --scene {args.scene}: {exc.strerror or exc}") from None
-        except json.JSONDecodeError as exc:
-            raise CliError(f"--scene {args.scene} is not valid JSON: {exc}") from None
+        except strict_json.JsonInputError as exc:
+            where = ".".join(str(p) for p in exc.path)
+            raise CliError(f"--scene {args.scene}: {where + ': ' if where else ''}{exc.message}") from None
         for flag, value in (("--bodies", args.bodies), ("--seed", args.seed)):
             if value is not None:
                 raise CliError(f"{flag} does not apply to a custom scene")
@@ -99,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--out {args.out}: the directory {args.out.parent} does not exist")
     body = build_request(args)
     url = args.url.rstrip("/")
-    with httpx.Client(base_url=url, timeout=httpx.Timeout(10.0, read=30.0)) as client:
+    headers = {"Authorization": f"Bearer {token}"} if (token := api_token(args.token_file)) else {}
+    with httpx.Client(base_url=url, timeout=httpx.Timeout(10.0, read=30.0), headers=headers) as client:
         job_id = submit(client, url, body)
         if args.no_follow:
             print(f"job {job_id} queued: {url}/jobs/{job_id} (events: {url}/jobs/{job_id}/events)")
@@ -114,6 +123,19 @@ def run(args: argparse.Namespace) -> int:
             )
             return 130
         return report(client, url, final, args.out)
+
+
+def api_token(token_file: Path | None) -> str | None:
+    """--token-file, else ETAMP_TOKEN, else none (a loopback service without a token needs none)."""
+    if token_file is not None:
+        try:
+            token = token_file.read_text().strip()
+        except OSError as exc:
+            raise CliError(f"cannot read --token-file {token_file}: {exc.strerror or exc}") from None
+        if not token:
+            raise CliError(f"--token-file {token_file} is empty: put the service's token in it")
+        return token
+    return os.environ.get("ETAMP_TOKEN") or None
 
 
 def submit(client: Any, url: str, body: dict[str, Any]) -> str:
@@ -137,6 +159,8 @@ def rejection(resp: Any) -> str:
     except ValueError:
         return f"the service answered {resp.status_code}: {resp.text[:200]}"
     detail = payload.get("detail") if isinstance(payload, dict) else None
+    if resp.status_code == 401:
+        return f"the service refused the token: {detail} (give --token-file FILE or set ETAMP_TOKEN)"
     if resp.status_code == 422 and isinstance(detail, list):
         lines = [f"the service rejected the job ({len(detail)} problem(s)):"]
         for err in detail:
@@ -247,6 +271,8 @@ def report(client: Any, url: str, job: dict[str, Any], out: Path | None) -> int:
             f"job {job_id} succeeded{took}: "
             f"cost {cost if cost is not None else '?'}, {actions if actions is not None else '?'} actions"
         )
+        if job.get("warning"):
+            print(f"warning: {job['warning']}")
     else:
         print(f"job {job_id} {state}{took}: {job.get('reason') or 'no reason given'}")
     links = job.get("links") or {}

@@ -23,11 +23,13 @@ class ScriptedRunner:
         step_s: float = 0.01,
         raise_seeds: frozenset[int] = frozenset(),
         fail_seeds: frozenset[int] = frozenset(),
+        warn_seeds: frozenset[int] = frozenset(),
     ) -> None:
         self.steps = steps
         self.step_s = step_s
         self.raise_seeds = raise_seeds  # spec.seed values whose run raises
         self.fail_seeds = fail_seeds  # spec.seed values whose run fails with a reason
+        self.warn_seeds = warn_seeds  # spec.seed values whose run succeeds with an early-stop warning
         self.hold: threading.Event | None = None  # when set to an Event, runs wait for it before finishing
         self.started: list[str] = []
         self.cancelled: list[str] = []
@@ -101,8 +103,12 @@ class ScriptedRunner:
             {"name": "place", "args": ["body1"]},
         ]
         plan = {"task": spec.task.model_dump(mode="json"), "actions": actions, "cost": 10.0 + spec.seed}
+        warning = "stopped early: the workers became unreachable" if spec.seed in self.warn_seeds else None
         return JobOutcome(
-            status="succeeded", plan=plan, stats={"best_cost": 10.0 + spec.seed, "iterations": self.steps}
+            status="succeeded",
+            plan=plan,
+            stats={"best_cost": 10.0 + spec.seed, "iterations": self.steps},
+            warning=warning,
         )
 
     def workers(self) -> list[dict[str, Any]]:

@@ -10,7 +10,8 @@ export class ApiError extends Error {
 
 // JSON request; a non-2xx answer becomes an ApiError carrying the parsed body (422: {detail: [...]}).
 export async function api(path, { method = "GET", body } = {}) {
-  const init = { method, headers: { Accept: "application/json" } };
+  // X-Requested-With: the service refuses a POST without it (or a JSON body), as a cross-site page would send
+  const init = { method, headers: { Accept: "application/json", "X-Requested-With": "etamp-dashboard" } };
   if (body !== undefined) {
     init.headers["Content-Type"] = "application/json";
     init.body = JSON.stringify(body);
@@ -27,6 +28,9 @@ export async function api(path, { method = "GET", body } = {}) {
     data = text ? JSON.parse(text) : null;
   } catch {
     data = text;
+  }
+  if (response.status === 401 && !location.pathname.startsWith("/login")) {
+    location.href = `/login?next=${encodeURIComponent(location.pathname + location.search)}`;
   }
   if (!response.ok) {
     throw new ApiError(response.status, data, errorMessage(response.status, data));

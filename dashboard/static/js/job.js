@@ -91,6 +91,10 @@ function render() {
     reason.replaceChildren(h("strong", {}, job.state === "cancelled" ? "Cancelled: " : "Failed: "), job.reason);
     reason.className = job.state === "cancelled" ? "alert info" : "alert error";
     reason.hidden = false;
+  } else if (job.warning) {
+    reason.replaceChildren(h("strong", {}, "Succeeded with a warning: "), job.warning);
+    reason.className = "alert info";
+    reason.hidden = false;
   } else {
     reason.hidden = true;
   }

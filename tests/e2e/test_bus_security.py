@@ -1,0 +1,138 @@
+"""A deployment behind an authenticated router (TLS + Zenoh user/password, certificates made by
+``etamp certs``): its workers serve, a rogue worker or session is refused, and a worker whose router is gone
+past its grace exits."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from services.bus import keys
+from services.bus.certs_cli import make_all
+from services.bus.config import DEFAULT_ROUTER_LISTEN, BusConfig, BusSecurity, free_port
+from services.bus.local import connected_pool
+from services.coordinator.pipeline import run_pipeline
+from services.coordinator.spec import JobSpec
+from services.planner.evaluation import EvalRequest
+from tests.e2e.bus_support import SLEEP_SCENE, processes, spawn, wait_until, worker_args
+
+pytestmark = pytest.mark.timeout(120)
+DEP = "t-secure"
+
+
+@pytest.fixture
+def certs(tmp_path: Path) -> Path:
+    out = tmp_path / "certs"
+    out.mkdir()
+    make_all(out, ["localhost", "127.0.0.1"], ["api", "worker"])
+    (out / "wrong.password").write_text("not-the-password\n")
+    return out
+
+
+def _router_args(certs: Path, endpoint: str) -> list[str]:
+    return ["router", "--listen", endpoint, "--tls-cert", str(certs / "router.pem"),
+            "--tls-key", str(certs / "router.key"), "--zenoh-users", str(certs / "users.txt")]
+
+
+def _worker(certs: Path, endpoint: str, wid: str, password: str | None, *extra: str) -> list[str]:
+    args = [*worker_args(endpoint, DEP, wid, mode="client"), "--tls-ca", str(certs / "ca.pem"), *extra]
+    if password is not None:
+        args += ["--zenoh-user", "worker", "--zenoh-password-file", str(certs / password)]
+    return args
+
+
+def _api(certs: Path) -> BusSecurity:
+    return BusSecurity(tls_ca=certs / "ca.pem", user="api", password=(certs / "api.password").read_text().strip())
+
+
+def test_only_workers_with_the_credentials_join(certs: Path) -> None:
+    port = free_port()
+    endpoint = f"tls/localhost:{port}"
+    with processes() as procs:
+        procs.append(spawn(_router_args(certs, f"tls/127.0.0.1:{port}")))
+        procs.append(spawn(_worker(certs, endpoint, "good", "worker.password")))
+        procs.append(spawn(_worker(certs, endpoint, "rogue-nopass", None)))
+        procs.append(spawn(_worker(certs, endpoint, "rogue-wrongpass", "wrong.password")))
+        with connected_pool([endpoint], DEP, wait_for=1, wait_s=40, security=_api(certs)) as pool:
+            job = pool.bind_job("job-s", SLEEP_SCENE)
+            results = [f.result(timeout=20) for f in [job.submit(EvalRequest("sleep", (2,), None, seed=i))
+                                                        for i in range(20)]]
+            assert {r.worker for r in results} == {"good"}
+            time.sleep(3.0)  # the rogues keep trying to connect; they never get in
+            assert {w["id"] for w in pool.workers()} == {"good"}
+            assert procs[2].poll() is None and procs[3].poll() is None, "the rogues wait, refused"
+
+            # a session without credentials cannot open, so it can neither list workers nor read scenes
+            stranger = BusConfig(mode="client", connect=(endpoint,), wait_for_connect=False,
+                                 security=BusSecurity(tls_ca=certs / "ca.pem"))
+            with pytest.raises(zenoh.ZError):
+                stranger.open()
+            # plain TCP to the TLS port is not a way in either
+            with pytest.raises(zenoh.ZError):
+                BusConfig(mode="client", connect=(f"tcp/127.0.0.1:{port}",), wait_for_connect=False,
+                          security=BusSecurity(user="worker",
+                                               password=(certs / "worker.password").read_text().strip())).open()
+            # the legitimate side sees what it should (the same query from the stranger never ran)
+            seen = pool.session.liveliness().get(keys.workers_alive_pattern(DEP), timeout=5)
+            assert [keys.worker_id_of(str(r.ok.key_expr)) for r in seen if r.ok is not None] == ["good"]
+
+
+def test_a_job_plans_through_the_authenticated_router(certs: Path) -> None:
+    port = free_port()
+    endpoint = f"tls/localhost:{port}"
+    with processes() as procs:
+        procs.append(spawn(_router_args(certs, f"tls/127.0.0.1:{port}")))
+        procs.append(spawn(_worker(certs, endpoint, "w1", "worker.password")))
+        with connected_pool([endpoint], DEP, wait_for=1, wait_s=40, security=_api(certs)) as pool:
+            spec = JobSpec(task={"family": "transport", "bodies": 1, "seed": 0}, k=10, budget_s=60)
+            outcome = run_pipeline(spec, lambda scene: pool.bind_job("job-tls", scene))
+    assert outcome.status == "succeeded", outcome.reason
+    assert outcome.stats["workers"]["per_worker_completed"] == {"w1": outcome.stats["workers"]["completed"]}
+
+
+def test_a_worker_exits_when_its_router_is_gone_past_the_grace(certs: Path) -> None:
+    port = free_port()
+    endpoint = f"tls/localhost:{port}"
+    with processes() as procs:
+        router = spawn(_router_args(certs, f"tls/127.0.0.1:{port}"))
+        procs.append(router)
+        worker = spawn(_worker(certs, endpoint, "w-grace", "worker.password", "--router-grace", "1"))
+        procs.append(worker)
+        with connected_pool([endpoint], DEP, wait_for=1, wait_s=40, security=_api(certs)):
+            pass
+        router.kill()
+        router.wait(5)
+        assert worker.wait(timeout=30) == 3  # ROUTER_LOST: a supervisor (compose, systemd) restarts it
+
+
+def test_bad_security_flags_are_refused_with_a_message(certs: Path) -> None:
+    cases = [
+        (["worker", "--connect", "tls/localhost:1"], "needs --tls-ca"),
+        (["worker", "--connect", "tcp/localhost:1", "--zenoh-user", "worker"], "needs a password"),
+        (["worker", "--connect", "tcp/localhost:1", "--tls-ca", str(certs / "nope.pem")], "no such file"),
+        (["router", "--listen", "tls/127.0.0.1:1"], "needs --tls-cert"),
+        (["router", "--listen", "tcp/127.0.0.1:1", "--tls-cert", str(certs / "router.pem")], "go together"),
+    ]
+    for args, words in cases:
+        result = subprocess.run(spawn_cmd(args), capture_output=True, text=True, timeout=60)
+        assert result.returncode == 2, (args, result.stderr)
+        assert words in result.stderr and "Traceback" not in result.stderr, (args, result.stderr)
+
+
+def spawn_cmd(args: list[str]) -> list[str]:
+    from services.bus.local import ETAMP
+
+    return [*ETAMP, *args]
+
+
+def test_the_router_listens_on_loopback_unless_told_and_warns_when_open(tmp_path: Path) -> None:
+    assert DEFAULT_ROUTER_LISTEN.startswith("tcp/127.0.0.1:")
+    log = tmp_path / "router.log"
+    with processes() as procs:
+        procs.append(spawn(["router", "--listen", f"tcp/0.0.0.0:{free_port()}"], log=log))
+        wait_until(lambda: "listening on" in log.read_text(), 30, "the router to listen")
+        assert "reachable from other machines and admits anyone" in log.read_text()
