@@ -27,10 +27,11 @@ RUN pip install --no-deps . && etamp --help > /dev/null
 
 # non-root; the job database and recordings live in /var/lib/etamp (a volume in compose.yaml)
 RUN useradd --create-home --uid 10001 --shell /usr/sbin/nologin etamp \
-    && mkdir -p /var/lib/etamp/recordings && chown -R etamp:etamp /var/lib/etamp
+    && mkdir -p /var/lib/etamp/recordings /certs && chown -R etamp:etamp /var/lib/etamp /certs
 USER etamp
 WORKDIR /var/lib/etamp
 VOLUME ["/var/lib/etamp"]
+# /certs: TLS certificates and credentials (`etamp certs --out /certs`; the `certs` volume in compose.yaml)
 EXPOSE 7447 8000
 
 # The image-level check fits every role: the etamp process (PID 1) is alive. compose.yaml adds a check

@@ -28,8 +28,8 @@ VALID_DAYS = 825
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="directory for the files (created if missing)")
     parser.add_argument("--host", action="append", metavar="NAME",
-                        help="DNS name or IP address the router is reached at (repeatable; default: localhost, "
-                             "127.0.0.1 and this machine's name)")
+                        help="DNS names or IP addresses the router is reached at (repeatable or comma-separated; "
+                             "default: localhost, 127.0.0.1 and this machine's name)")
     parser.add_argument("--user", action="append", metavar="NAME",
                         help=f"Zenoh user to create (repeatable; default {', '.join(DEFAULT_USERS)})")
     parser.add_argument("--force", action="store_true", help="replace existing files")
@@ -38,7 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from services.cli import CliError
 
-    hosts = args.host or ["localhost", "127.0.0.1", _hostname()]
+    # --host a,b,c is the same as --host a --host b --host c (one compose argument for several names)
+    hosts = [h.strip() for arg in args.host for h in arg.split(",") if h.strip()] if args.host else []
+    hosts = hosts or ["localhost", "127.0.0.1", _hostname()]
     users = args.user or list(DEFAULT_USERS)
     for user in users:
         if not user or ":" in user or user != user.strip() or "/" in user:

@@ -31,7 +31,7 @@ def parse(module, argv: list[str]) -> argparse.Namespace:  # type: ignore[no-unt
 def test_services_and_shape(compose: dict) -> None:
     assert "name" not in compose, "Debian's docker-compose 1.29 rejects a top-level name:"
     services = compose["services"]
-    assert set(services) == {"router", "api", "worker"}
+    assert set(services) == {"certs", "router", "api", "worker"}
     for name, svc in services.items():
         assert svc["image"] == "etamp:latest", name
         assert svc["build"]["dockerfile"] == "docker/Dockerfile"
@@ -46,7 +46,7 @@ def test_worker_scales(compose: dict) -> None:
     worker = compose["services"]["worker"]
     assert "container_name" not in worker and "ports" not in worker, "--scale worker=N needs neither"
     args = parse(worker_cli, worker["command"][1:])
-    assert worker["command"][0] == "worker" and args.connect == ["tcp/router:7447"] and args.mode == "client"
+    assert worker["command"][0] == "worker" and args.connect == ["tls/router:7447"] and args.mode == "client"
     hc = parse(worker_cli, worker["healthcheck"]["test"][3:])
     assert worker["healthcheck"]["test"][1:3] == ["etamp", "worker"] and hc.health_check
     assert worker["stop_signal"] == "SIGTERM"
@@ -55,14 +55,33 @@ def test_worker_scales(compose: dict) -> None:
 def test_router_and_api(compose: dict) -> None:
     router = compose["services"]["router"]
     assert router["command"][0] == "router"
-    assert parse(router_cli, router["command"][1:]).listen == ["tcp/0.0.0.0:7447"]
+    args = parse(router_cli, router["command"][1:])
+    assert args.listen == ["tls/0.0.0.0:7447"]
     assert "7447:7447" in router["ports"]
     api = compose["services"]["api"]
-    assert api["command"][:3] == ["serve", "--connect", "tcp/router:7447"]
+    assert api["command"][:3] == ["serve", "--connect", "tls/router:7447"]
     assert "--host" in api["command"] and "0.0.0.0" in api["command"]
     mounts = {v.split(":")[1] for v in api["volumes"]}
     assert {"/var/lib/etamp", "/var/lib/etamp/recordings"} <= mounts
     assert set(compose["volumes"]) == {v.split(":")[0] for v in api["volumes"]}
+
+
+def test_secure_by_default(compose: dict) -> None:
+    """TLS and a users file on the router, credentials for the API and the workers, the API's token: all
+    from the `certs` service's files, which exist before anyone starts."""
+    services = compose["services"]
+    certs = services["certs"]
+    assert certs["command"][:3] == ["certs", "--out", "/certs"]
+    router = parse(router_cli, services["router"]["command"][1:])
+    assert (router.tls_cert, router.tls_key, router.zenoh_users) == (
+        Path("/certs/router.pem"), Path("/certs/router.key"), Path("/certs/users.txt"))
+    assert services["router"]["depends_on"]["certs"]["condition"] == "service_completed_successfully"
+    for name, user in (("api", "api"), ("worker", "worker")):
+        env = services[name]["environment"]
+        assert env["ETAMP_TLS_CA"] == "/certs/ca.pem" and env["ETAMP_ZENOH_USER"] == user, name
+        assert env["ETAMP_ZENOH_PASSWORD_FILE"] == f"/certs/{user}.password", name
+        assert "certs:/certs:ro" in services[name]["volumes"], name
+    assert services["api"]["environment"]["ETAMP_TOKEN_FILE"] == "/certs/api.token"
 
 
 def test_dockerfile() -> None:
@@ -81,4 +100,4 @@ def test_docker_compose_validates() -> None:
     out = subprocess.run(["docker-compose", "-f", "compose.yaml", "config", "--services"], cwd=REPO,
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
-    assert sorted(out.stdout.split()) == ["api", "router", "worker"]
+    assert sorted(out.stdout.split()) == ["api", "certs", "router", "worker"]
