@@ -179,6 +179,86 @@ def real(family: str, bodies: int, n_poses: int, repeats: int) -> dict[str, Any]
     return row
 
 
+@contextlib.contextmanager
+def _router_deployment(secure: bool, certs: Path, n_workers: int, tag: str) -> Any:
+    """A router in this process, ``n_workers`` worker processes and a pool, all clients of the router: plain
+    TCP without authentication, or TLS with user/password authentication (the compose deployment)."""
+    from services.bus.config import BusSecurity, free_port, router_config
+    from services.bus.local import LocalWorkers, connected_pool
+
+    port = free_port()
+    if secure:
+        listen, endpoint = f"tls/127.0.0.1:{port}", f"tls/localhost:{port}"
+        router_sec = BusSecurity(tls_cert=certs / "router.pem", tls_key=certs / "router.key",
+                                 users_file=certs / "users.txt")
+        worker_sec = BusSecurity(tls_ca=certs / "ca.pem", user="worker",
+                                 password=(certs / "worker.password").read_text().strip())
+        pool_sec = BusSecurity(tls_ca=certs / "ca.pem", user="api",
+                               password=(certs / "api.password").read_text().strip())
+    else:
+        listen = endpoint = f"tcp/127.0.0.1:{port}"
+        router_sec = worker_sec = pool_sec = BusSecurity()
+    router = router_config([listen], security=router_sec).open()
+    try:
+        with connected_pool([endpoint], tag, security=pool_sec, request_timeout_s=60) as pool, \
+                LocalWorkers(n_workers, endpoint, tag, pool=pool, mode="client", extra_args=worker_sec.worker_args(),
+                             env=worker_sec.worker_env()):
+            yield pool
+    finally:
+        router.close()
+
+
+def security_cost(n_workers: int, evals: int, ms: float, repeats: int) -> dict[str, Any]:
+    """Plain vs authenticated (TLS + user/password) deployments through a router, interleaved per repeat:
+    the 0 ms stream pipelined (the per-evaluation cost) and the ``ms`` stream on ``n_workers`` (throughput)."""
+    import tempfile
+
+    from services.bus.certs_cli import make_all
+
+    times: dict[str, list[float]] = {"plain_0ms_s": [], "secure_0ms_s": [], "plain_sleep_s": [], "secure_sleep_s": []}
+    with tempfile.TemporaryDirectory(prefix="etamp-bench-certs-") as d, contextlib.ExitStack() as stack:
+        certs = Path(d)
+        make_all(certs, ["localhost", "127.0.0.1"], ["api", "worker"])
+        jobs = {}
+        for name in ("plain", "secure"):
+            pool = stack.enter_context(_router_deployment(name == "secure", certs, n_workers, f"bench-sec-{name}"))
+            jobs[name] = pool.bind_job("bench", SLEEP_SCENE)
+            _run(jobs[name], 4 * n_workers, 0)  # warm: every worker builds its world
+        for _ in range(repeats):
+            for name, job in jobs.items():
+                t0 = time.perf_counter()
+                _run(job, evals, 0)
+                times[f"{name}_0ms_s"].append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                _run(job, 20 * n_workers, ms)
+                times[f"{name}_sleep_s"].append(time.perf_counter() - t0)
+    row: dict[str, Any] = {k: statistics.median(v) for k, v in times.items()}
+    row["workers"], row["evals"], row["ms"] = n_workers, evals, ms
+    row["per_eval_plain_us"] = row["plain_0ms_s"] / evals * 1e6
+    row["per_eval_secure_us"] = row["secure_0ms_s"] / evals * 1e6
+    row["cost_0ms"] = row["secure_0ms_s"] / row["plain_0ms_s"] - 1.0
+    row["cost_sleep"] = row["secure_sleep_s"] / row["plain_sleep_s"] - 1.0
+    return row
+
+
+def security_main(args: argparse.Namespace) -> int:
+    row = security_cost(args.security_workers, args.overhead_evals, args.ms, args.repeats)
+    text = "\n".join([
+        f"## Authenticated Zenoh (TLS + user/password) vs plain TCP, through a router, median of {args.repeats}", "",
+        table([row], [("workers", "workers", "d"), ("per_eval_plain_us", "plain us/eval (0 ms, pipelined)", ".0f"),
+                      ("per_eval_secure_us", "secure us/eval", ".0f"), ("cost_0ms", "cost (0 ms stream)", "+.1%"),
+                      ("plain_sleep_s", f"plain s ({20 * row['workers']} x {args.ms:g} ms)", ".3f"),
+                      ("secure_sleep_s", "secure s", ".3f"), ("cost_sleep", f"cost ({args.ms:g} ms stream)", "+.1%")]),
+        "", "Target (issue 17): under +10% on the stream workload. Both deployments run in the same process, "
+        "interleaved within each repeat."])
+    print(text)
+    if args.write:
+        RESULTS.mkdir(exist_ok=True)
+        (RESULTS / "dispatch-security.md").write_text(text + "\n")
+        (RESULTS / "dispatch-security.json").write_text(json.dumps({"security": row, "args": vars(args)}, indent=2) + "\n")
+    return 0 if row["cost_sleep"] < 0.10 else 1
+
+
 def table(rows: list[dict[str, Any]], cols: list[tuple[str, str, str]]) -> str:
     head = "| " + " | ".join(t for _, t, _ in cols) + " |"
     sep = "|" + "|".join("---:" for _ in cols) + "|"
@@ -198,8 +278,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--real", default="transport:2,cook:3",
                     help="real stream batches FAMILY:BODIES,... ('' to skip; default transport:2,cook:3)")
     ap.add_argument("--real-poses", type=int, default=24, help="goal poses per real batch (default 24)")
+    ap.add_argument("--security", action="store_true",
+                    help="only compare plain and authenticated (TLS + user/password) deployments through a router; "
+                         "--write writes bench/results/dispatch-security.{md,json}")
+    ap.add_argument("--security-workers", type=int, default=2, help="worker processes for --security (default 2)")
     ap.add_argument("--write", action="store_true", help="also write bench/results/dispatch.{md,json}")
     args = ap.parse_args(argv)
+    if args.security:
+        return security_main(args)
     counts = [int(x) for x in args.workers.split(",") if x.strip()]
 
     cap = [capacity(n, args.evals_per_worker, args.ms, args.repeats) for n in counts]
