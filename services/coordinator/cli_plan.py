@@ -11,6 +11,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from domains.scene import FAMILIES
+from services import strict_json
 from services.cli import CliError
 from services.coordinator.spec import JobOutcome, JobSpec
 
@@ -41,10 +42,11 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
     if args.family == "custom":
         if args.scene is None:
             raise CliError("the custom family needs --scene FILE (a scene JSON; `GET /tasks` has its schema)")
-        try:
-            task: dict[str, Any] = {"family": "custom", "scene": json.loads(args.scene.read_text())}
-        except (OSError, json.JSONDecodeError) as exc:
-            raise CliError(f"cannot read scene {args.scene}: {exc}") from exc
+        try:  # the service's strict JSON rule: no NaN/Infinity, no duplicate keys (services.strict_json)
+            task: dict[str, Any] = {"family": "custom", "scene": strict_json.loads(args.scene.read_bytes())}
+        except (OSError, strict_json.JsonInputError) as exc:
+            where = ".".join(str(p) for p in getattr(exc, "path", []))
+            raise CliError(f"cannot read scene {args.scene}: {where + ': ' if where else ''}{exc}") from exc
     else:
         task = {"family": args.family, "seed": args.seed}
         if args.family != "regrasp":
