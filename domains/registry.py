@@ -18,7 +18,7 @@ from domains.scene import Scene, SceneError, parse_scene
 
 class FamilyParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    bodies: int = Field(1, ge=1, le=6)
+    bodies: int = Field(1, ge=1, le=8)
     seed: int = Field(0, ge=0, le=2**31 - 1)
 
 
@@ -36,14 +36,14 @@ FAMILIES: dict[str, Family] = {
         "transport",
         "domains.transport.scene:generate",
         "domains.transport.model:TransportModel",
-        4,
+        6,
         "move the short green body1 from region1 to region2; taller bodies block the way",
     ),
     "cook": Family(
         "cook",
         "domains.cook.scene:generate",
         "domains.cook.model:CookModel",
-        6,
+        8,
         "clean every body on the sink, then cook it on the tight stove; the base must move",
     ),
     "regrasp": Family(

@@ -21,7 +21,26 @@ COLORS = [
     (0.9, 0.7, 0.1, 1),
     (0.7, 0.2, 0.8, 1),
     (0.1, 0.8, 0.8, 1),
+    (0.95, 0.45, 0.1, 1),
+    (0.5, 0.35, 0.2, 1),
 ]
+MAX_BODIES = 8
+
+
+def _spread(table: Region, bodies: int, rng: np.random.Generator, tries: int = 200) -> list[Body]:
+    """Bodies at random spots of the table at least SPACING apart; a jammed attempt (random sequential
+    packing stalls around 7 of these on the table) starts over, with the same generator."""
+    for _ in range(100):
+        spots: list[tuple[float, float]] = []
+        for _ in range(tries):
+            x = table.center[0] + rng.uniform(-(table.size[0] - 0.07) / 2, (table.size[0] - 0.07) / 2)
+            y = table.center[1] + rng.uniform(-(table.size[1] - 0.07) / 2, (table.size[1] - 0.07) / 2)
+            if all(math.dist((x, y), s) >= SPACING for s in spots):
+                spots.append((x, y))
+                if len(spots) == bodies:
+                    return [Body(name=f"body{i + 1}", size=BODY, pose=(x, y, COUNTER_H + BODY[2] / 2, 0.0),
+                                 color=COLORS[i]) for i, (x, y) in enumerate(spots)]
+    raise ValueError(f"could not spread {bodies} bodies on the table")
 
 
 def stove_side(bodies: int) -> float:
@@ -29,8 +48,8 @@ def stove_side(bodies: int) -> float:
 
 
 def generate(bodies: int = 2, seed: int = 0) -> Scene:
-    if not 1 <= bodies <= 6:
-        raise ValueError(f"cook has 1-6 bodies, not {bodies}")
+    if not 1 <= bodies <= MAX_BODIES:
+        raise ValueError(f"cook has 1-{MAX_BODIES} bodies, not {bodies}")
     rng = np.random.default_rng(seed)
     table = (1.0 + rng.uniform(-0.05, 0.05), rng.uniform(-0.1, 0.1))
     sink = (rng.uniform(-0.1, 0.1), 1.0 + rng.uniform(-0.05, 0.05))
@@ -66,18 +85,7 @@ def generate(bodies: int = 2, seed: int = 0) -> Scene:
             size=(side, side),
         ),
     ]
-    objs: list[Body] = []
-    tr = regions[0]
-    while len(objs) < bodies:
-        x = tr.center[0] + rng.uniform(-(tr.size[0] - 0.07) / 2, (tr.size[0] - 0.07) / 2)
-        y = tr.center[1] + rng.uniform(-(tr.size[1] - 0.07) / 2, (tr.size[1] - 0.07) / 2)
-        if all(math.dist((x, y), b.pose[:2]) >= SPACING for b in objs):
-            i = len(objs)
-            objs.append(
-                Body(
-                    name=f"body{i + 1}", size=BODY, pose=(x, y, COUNTER_H + BODY[2] / 2, 0.0), color=COLORS[i]
-                )
-            )
+    objs = _spread(regions[0], bodies, rng)
     scene = Scene(
         family="cook",
         name=f"cook-{bodies}-seed{seed}",

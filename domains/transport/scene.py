@@ -1,10 +1,11 @@
 """Seeded transport instances (paper Fig. 1, Fig. 8): the short green target ``body1`` in region1 behind
 taller blockers; goal ``(On body1 region2)``.
 
-Blockers stand next to the target on the robot's side (body2), then on its flank (body3) and far side
-(body4), close enough that the hand coming down on body1 hits them (tests check that each blocker alone
-makes every top grasp of body1 fail and that moving them makes it succeed). Seeds jitter the whole
-arrangement and the bodies' yaw a little.
+Blockers stand next to the target on the robot's side (body2), then on its flank (body3), far side
+(body4) and other flank (body5), close enough that the hand coming down on body1 hits them (tests check
+that each blocker alone makes every top grasp of body1 fail and that moving them makes it succeed); body6
+stands diagonally between the robot-side blocker and the flank, in the way of reaching those. Seeds jitter
+the whole arrangement and the bodies' yaw a little.
 """
 
 from __future__ import annotations
@@ -19,12 +20,17 @@ TARGET = (0.05, 0.05, 0.08)
 BLOCKER = (0.06, 0.06, 0.22)
 GAP = 0.075  # centre distance target-blocker
 SLAB = 0.02
-COLORS = [(0.1, 0.8, 0.1, 1.0), (0.85, 0.1, 0.1, 1.0), (0.1, 0.2, 0.85, 1.0), (0.9, 0.7, 0.1, 1.0)]
+COLORS = [(0.1, 0.8, 0.1, 1.0), (0.85, 0.1, 0.1, 1.0), (0.1, 0.2, 0.85, 1.0), (0.9, 0.7, 0.1, 1.0),
+          (0.7, 0.2, 0.8, 1.0), (0.1, 0.8, 0.8, 1.0)]
+MAX_BODIES = 6
+# where the blockers stand around the target: (angle from the robot-to-target heading, centre distance)
+BLOCKER_SPOTS = ((math.pi, GAP), (math.pi / 2, GAP), (0.0, GAP), (-math.pi / 2, GAP),
+                 (3 * math.pi / 4, 0.13))
 
 
 def generate(bodies: int = 2, seed: int = 0) -> Scene:
-    if not 1 <= bodies <= 4:
-        raise ValueError(f"transport has 1-4 bodies, not {bodies}")
+    if not 1 <= bodies <= MAX_BODIES:
+        raise ValueError(f"transport has 1-{MAX_BODIES} bodies, not {bodies}")
     rng = np.random.default_rng(seed)
     r1c = (0.5, 0.3)
     r2c = (0.45, -0.35)
@@ -51,10 +57,10 @@ def generate(bodies: int = 2, seed: int = 0) -> Scene:
         )
     ]
     # body2 between robot and target, body3 on the flank away from region2, body4 beyond the target
-    offsets = [heading + math.pi, heading + math.pi / 2, heading]
     for i in range(1, bodies):
-        a = offsets[i - 1] + rng.uniform(-0.1, 0.1)
-        x, y = tx + GAP * math.cos(a), ty + GAP * math.sin(a)
+        angle, gap = BLOCKER_SPOTS[i - 1]
+        a = heading + angle + rng.uniform(-0.1, 0.1)
+        x, y = tx + gap * math.cos(a), ty + gap * math.sin(a)
         objs.append(
             Body(
                 name=f"body{i + 1}",

@@ -20,7 +20,7 @@ PLANNER_CHOICES = ("auto", "symk", "kstar", "greedy")  # services.planner.skelet
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("family", choices=FAMILIES, help="task family (custom: --scene FILE)")
-    p.add_argument("--bodies", type=int, default=None, help="number of bodies (transport 1-4, cook 1-6)")
+    p.add_argument("--bodies", type=int, default=None, help="number of bodies (transport 1-6, cook 1-8)")
     p.add_argument("--seed", type=int, default=0, help="scene instance of the family (default 0)")
     p.add_argument("--search-seed", type=int, default=0, help="seed of the search (default 0)")
     p.add_argument("--scene", type=Path, help="scene JSON for the custom family")

@@ -20,12 +20,12 @@ class _Task(BaseModel):
 
 class TransportTask(_Task):
     family: Literal["transport"] = "transport"
-    bodies: int = Field(2, ge=1, le=4, description="1 target plus up to 3 taller blockers")
+    bodies: int = Field(2, ge=1, le=6, description="1 target plus up to 5 taller blockers")
 
 
 class CookTask(_Task):
     family: Literal["cook"] = "cook"
-    bodies: int = Field(2, ge=1, le=6, description="bodies to clean on the sink and cook on the stove")
+    bodies: int = Field(2, ge=1, le=8, description="bodies to clean on the sink and cook on the stove")
 
 
 class RegraspTask(_Task):

@@ -89,8 +89,8 @@ def test_bad_fields_named() -> None:
         parse_scene(_custom(goal=[["On", "body9", "region1"]]))
     with pytest.raises(SceneError, match="unknown surface 'nowhere'"):
         parse_scene(_custom(regions=[{"name": "r", "surface": "nowhere", "center": [0, 0], "size": [1, 1]}]))
-    with pytest.raises(SceneError, match="takes 1-4 bodies"):
-        make_scene("transport", 5)
+    with pytest.raises(SceneError, match="takes 1-6 bodies"):
+        make_scene("transport", 7)
 
 
 def test_json_schema_exported() -> None:

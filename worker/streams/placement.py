@@ -24,6 +24,16 @@ def _yaw(world: World, rng: np.random.Generator) -> float:
     return float(rng.uniform(-math.pi, math.pi))
 
 
+def _never_fits(size, region_size) -> bool:
+    """Whether the body's footprint fits the region at no yaw (checked every degree; bodies are boxes or
+    upright cylinders, whose footprint ``footprint`` bounds)."""
+    for deg in range(0, 180):
+        hx, hy = footprint(size, math.radians(deg))
+        if hx * 2 <= region_size[0] and hy * 2 <= region_size[1]:
+            return False
+    return True
+
+
 def placement_free(world: World, body: str) -> str | None:
     """None if ``body`` (at its current pose) touches no other body or fixed object deeper than the tolerance."""
     uid = world.ids[body]
@@ -50,6 +60,8 @@ def sample_pose(
     world.set_state(state)
     if world.held == world.ids[body]:
         world.attach(None)  # the body is being placed: it no longer follows the hand here
+    if _never_fits(b.size, r.size):  # no state can change that: the stream instance is dead
+        return EvalResult(False, reason=f"{body} does not fit in {region} at any yaw", certain=True)
     z = scene.region_top(region) + b.size[2] / 2
     out: list[list[Any]] = []
     for _ in range(max(1, samples) * TRIES_PER_SAMPLE):
@@ -57,7 +69,7 @@ def sample_pose(
         hx, hy = footprint(b.size, yaw)
         mx, my = r.size[0] / 2 - hx, r.size[1] / 2 - hy
         if mx < 0 or my < 0:
-            return EvalResult(False, reason=f"{body} does not fit in {region}")
+            continue
         pose = [float(r.center[0] + rng.uniform(-mx, mx)), float(r.center[1] + rng.uniform(-my, my)), z, yaw]
         world.set_body_pose(body, pose)
         if placement_free(world, body) is None:

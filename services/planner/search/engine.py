@@ -23,7 +23,7 @@ from typing import Any
 from ..domain_model import DomainModel
 from ..evaluation import EvalResult, EvaluatorUnavailable, StreamEvaluator
 from ..skeleton import ActionStep, Skeleton, StreamStep, is_optimistic
-from ..skeletons.hints import Hint, score
+from ..skeletons.hints import Hint, minimal, score, touched_by
 from .cache import EvalCache, canonical, derive_seed, digest
 from .config import SearchConfig
 from .observer import Notifier, SearchObserver
@@ -38,7 +38,7 @@ log = logging.getLogger(__name__)
 CANCEL_POLL_S = 0.05  # while every playout waits on a worker, look at the budget and cancel this often
 LOW_WATER = 2  # ask the source for the next batch once fewer skeletons than this wait to be admitted
 REFRESH_PATIENCE = 400  # evaluations (see Search._refresh_due)
-MAX_DIRECTED = 8  # failure-directed requests per search (each one plans under the hints so far)
+MAX_DIRECTED = 16  # failure-directed requests per search (each one plans under the hints so far)
 Playout = Generator[Future[EvalResult], EvalResult, bool]  # yields futures; returns False if it stalled
 
 
@@ -71,6 +71,9 @@ class Search:
         self.unsolvable: str | None = None  # the source proved that no skeleton can work, and why
         self.dead_instances: dict[tuple[str, tuple[str, ...]], str] = {}
         self.hints: dict[tuple, tuple[Hint, int]] = {}  # (action, fixed) -> (hint with all blockers, failures)
+        self._alternatives: dict[tuple, set[frozenset[str]]] = {}  # hint key -> sets seen to free the action
+        self._sites: dict[tuple, Any] = {}
+        self._blocker_names: set[str] = set()  # every object a failure was blocked by
         self.directed_requests = 0
         self.deterministic = self.in_flight == 1  # answers are taken in the order asked, waiting for each
         self._refreshable_at: int | None = None
@@ -214,7 +217,7 @@ class Search:
         return [c for c in node.children if c.entry is None or c.entry.dead is None]
 
     # ---- learning from failures ---------------------------------------------------------------------
-    def _learn(self, entry: SkeletonEntry, step: StreamStep, result: EvalResult) -> None:
+    def _learn(self, entry: SkeletonEntry, step: StreamStep, result: EvalResult, inputs: tuple[Any, ...]) -> None:
         """A certain failure over original objects kills every skeleton with that stream instance; named
         blockers become a hint for skeletons that move them first."""
         if result.certain and not any(is_optimistic(x) for x in step.inputs):
@@ -232,26 +235,57 @@ class Search:
         self._pending = [(i, sk) for i, sk in self._pending if self._dead_reason(sk) is None]
         self._ask("dead", instance[0], instance[1], reason)
 
-    def _hint(self, entry: SkeletonEntry, step: StreamStep, blockers: list[str]) -> None:
-        """Turn "``step`` failed, blocked by these objects" into a hint for the action it served. Only a step
-        pinned down by the original objects (and discrete choices) is evidence about the skeleton: IK of
-        body1 at its initial pose, not IK of body3 at a sampled placement (another sample may be free)."""
-        action = self._blocked_action(entry, step)
-        if action is None:
+    def _hint(self, entry: SkeletonEntry, step: StreamStep, blockers: list[str] | None) -> None:
+        """Evidence about the action ``step`` serves: touching ``blockers`` (as well as what the skeleton
+        touched before the step) would free it; ``None``: the step worked with just what was touched before.
+        Each observation is an alternative; the smallest ones make the hint. Only a step pinned down by the
+        original objects and discrete choices is evidence about the skeleton: IK of body1 at its initial
+        pose, not IK of body3 at a sampled placement (another sample may be free)."""
+        site = self._hint_site(entry, step)
+        if site is None:
             return
-        fixed = tuple((i, a) for i, a in enumerate(action.args) if not is_optimistic(a))
-        objects = getattr(self.source, "objects", None)
-        named = {b for b in blockers if objects is None or b in objects} - {a for _, a in fixed}
-        if not named:
+        key, touched = site
+        if blockers is None:
+            if key not in self.hints:
+                return
+            named: set[str] = set()
+        else:
+            objects = getattr(self.source, "objects", None)
+            named = {b for b in blockers if objects is None or b in objects} - {a for _, a in key[1]}
+            self._blocker_names |= named
+        before = touched & self._blocker_names  # what was moved out of the way (not the robot's own moves)
+        if blockers is not None and not named - before:
             return
-        key = (action.action, fixed)
+        alternative = frozenset(before | named)
+        seen = self._alternatives.setdefault(key, set())
+        if alternative in seen:
+            return
+        seen.add(alternative)
         old, weight = self.hints.get(key, (None, 0))
-        union = frozenset(named | (old.blockers if old else frozenset()))
-        hint = Hint(action.action, fixed, union)
+        hint = Hint(key[0], key[1], minimal(seen))
         self.hints[key] = (hint, weight + 1)
-        if (old is None or union != old.blockers) and self.directed_requests < MAX_DIRECTED:
-            self.directed_requests += 1
+        if old is None and frozenset() in hint.alternatives:
+            return  # nothing was ever in the way
+        if (old is None or hint.alternatives != old.alternatives) and self.directed_requests < MAX_DIRECTED:
+            self.directed_requests += 1  # also when it became free: the source must forget what it asked
             self._ask("directed", [hint])
+
+    def _hint_site(self, entry: SkeletonEntry, step: StreamStep) -> tuple[tuple, frozenset[str]] | None:
+        """(hint key, the original objects the skeleton touched before ``step``), cached per skeleton step."""
+        cache_key = (entry.index, step)
+        if cache_key not in self._sites:
+            action = self._blocked_action(entry, step)
+            site = None
+            if action is not None:
+                fixed = tuple((i, a) for i, a in enumerate(action.args) if not is_optimistic(a))
+                before: set[str] = set()
+                for s in entry.skeleton.actions:
+                    if s is action or s == action:
+                        break
+                    before |= touched_by(s, self.source.touch)
+                site = ((action.action, fixed), frozenset(before - {a for _, a in fixed}))
+            self._sites[cache_key] = site
+        return self._sites[cache_key]
 
     def _blocked_action(self, entry: SkeletonEntry, step: StreamStep) -> ActionStep | None:
         """The action the failed stream was for: the first to use its outputs and every original object among
@@ -361,7 +395,7 @@ class Search:
             samples = self.config.voronoi_candidates
             result = yield self.cache.request(step.stream, inputs, node.state, node.state_digest, n, samples)
             if not result.ok or not result.outputs:
-                self._learn(entry, step, result)
+                self._learn(entry, step, result, inputs)
                 return self._fail(node, step.stream, result.reason or "no output", node.cost, ())
             chosen = self._farthest(node, step.stream, result.outputs)
             cost = result.cost
@@ -415,12 +449,14 @@ class Search:
                 inputs = tuple(self._value(x, bindings) for x in step.inputs)
                 result = yield self.cache.request(step.stream, inputs, state, state_digest, n)
                 if not result.ok or not result.outputs:
-                    self._learn(entry, step, result)
+                    self._learn(entry, step, result, inputs)
                     return self._fail(node, step.stream, result.reason or "no output", cost, tuple(records))
                 out = result.outputs[0]
                 if len(out) != len(step.outputs):
                     return self._fail(node, step.stream, f"returned {len(out)} outputs, expected {len(step.outputs)}",
                                       cost, tuple(records))
+                if self.hints:
+                    self._hint(entry, step, None)
                 if not copied:
                     bindings, origins, copied = dict(bindings), dict(origins), True
                 bindings.update(zip(step.outputs, out, strict=True))

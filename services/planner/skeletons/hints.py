@@ -5,7 +5,10 @@ A stream failure may name its blockers (IK of body1 blocked by body2 and body3).
 skeletons that *touch* the blockers before the blocked step: an action touches an object when the object
 is one of its arguments and appears in one of its effects (``pick body2`` deletes ``AtPose body2 ...``;
 ``move_holding`` carries body2 but changes only the robot's facts, so it does not). A :class:`Hint` names
-the blocked action (its schema and the original objects among its arguments) and the blockers.
+the blocked action (its schema and the original objects among its arguments) and its alternatives: one
+set of blockers per discrete choice the failures were seen with (the top grasp turned one way is blocked
+by the bodies on the flanks, turned the other way by those in front and behind): touching every blocker
+of one alternative frees the action.
 
 ``constrained(domain, hints, objects)`` is a copy of the domain whose plans obey every hint: each action
 records what it touched in ``etamp-touched``, and the blocked action may only apply once every blocker
@@ -28,15 +31,30 @@ TOUCHED = "etamp-touched"
 class Hint:
     action: str  # the blocked action's schema
     fixed: tuple[tuple[int, str], ...]  # (argument position, original object) that identify it
-    blockers: frozenset[str]
+    alternatives: frozenset[frozenset[str]]  # touch every blocker of one of these sets first
+
+    @property
+    def blockers(self) -> frozenset[str]:
+        return frozenset().union(*self.alternatives) if self.alternatives else frozenset()
 
     def matches(self, step: ActionStep) -> bool:
         return step.action == self.action and all(
             i < len(step.args) and step.args[i] == obj for i, obj in self.fixed)
 
+    def freed_by(self, touched: set[str]) -> bool:
+        return any(alt <= touched for alt in self.alternatives)
+
     def __str__(self) -> str:
         args = ", ".join(obj for _, obj in self.fixed)
-        return f"move {', '.join(sorted(self.blockers))} before {self.action}({args})"
+        alts = " or ".join(", ".join(sorted(a)) for a in sorted(self.alternatives, key=sorted))
+        return f"move {alts} before {self.action}({args})"
+
+
+def minimal(alternatives) -> frozenset[frozenset[str]]:
+    """Drop alternatives that contain another (touching the smaller set is enough). An empty alternative
+    means the action was seen to work with nothing touched first: the hint then asks for nothing."""
+    alts = {frozenset(a) for a in alternatives}
+    return frozenset(a for a in alts if not any(b < a for b in alts))
 
 
 def _effect_terms(effect) -> set[str]:
@@ -76,7 +94,7 @@ def satisfied(skeleton: Skeleton, hint: Hint, touch: dict[str, tuple[int, ...]])
     done: set[str] = set()
     for step in skeleton.actions:
         if hint.matches(step):
-            return hint.blockers <= done
+            return hint.freed_by(done)
         done |= touched_by(step, touch)
     return False
 
@@ -87,11 +105,11 @@ def score(skeleton: Skeleton, hints: Iterable[tuple[Hint, int]], touch: dict[str
 
 
 def merge(hints: Sequence[Hint]) -> list[Hint]:
-    """One hint per blocked action, with the union of its blockers."""
-    by_key: dict[tuple, set[str]] = {}
+    """One hint per blocked action: the later hint of an action replaces the earlier (it has seen more)."""
+    by_key: dict[tuple, Hint] = {}
     for h in hints:
-        by_key.setdefault((h.action, h.fixed), set()).update(h.blockers)
-    return [Hint(a, f, frozenset(b)) for (a, f), b in by_key.items()]
+        by_key[(h.action, h.fixed)] = h
+    return list(by_key.values())
 
 
 def constrained(domain: Domain, hints: Sequence[Hint], objects: dict[str, str]) -> tuple[Domain, set[str]]:
@@ -112,8 +130,8 @@ def constrained(domain: Domain, hints: Sequence[Hint], objects: dict[str, str]) 
             if h.action != name:
                 continue
             escape = tuple(("not", ("=", act.params[i][0], obj)) for i, obj in h.fixed if i < len(act.params))
-            need = tuple((TOUCHED, b) for b in sorted(h.blockers))
-            pre = ("and", pre, ("or", *escape, ("and", *need)))
+            need = tuple(("and", *((TOUCHED, b) for b in sorted(alt))) for alt in sorted(h.alternatives, key=sorted))
+            pre = ("and", pre, ("or", *escape, *need))
         actions[name] = Action(act.name, act.params, pre, effect)
     preds = {**domain.predicates, TOUCHED: Predicate(TOUCHED, (("?o", "object"),))}
     return replace(domain, constants=tuple(consts.items()), predicates=preds, actions=actions), added

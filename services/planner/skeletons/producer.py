@@ -269,12 +269,11 @@ class SkeletonProducer:
         return None
 
     def _unreachable_reason(self) -> str:
-        base = ("the goal is unreachable: no sequence of actions achieves it even with every stream's "
-                "optimistic outputs (delete relaxation)")
         if self.dead:
-            why = "; ".join(f"{s}({', '.join(i)}) can never succeed: {r}" for (s, i), r in self.dead.items())
-            base += f", once these stream instances are known to fail: {why}"
-        return base
+            why = "; ".join(f"{s}({', '.join(i)}), which can never succeed: {r}" for (s, i), r in self.dead.items())
+            return f"the goal cannot be reached without {why}"
+        return ("the goal is unreachable: no sequence of actions achieves it even with every stream's "
+                "optimistic outputs (delete relaxation)")
 
     def _sas(self, hints: Sequence[Hint] = ()) -> Grounded:
         key = (self._exp.level, self.planner, tuple(hints))
@@ -406,6 +405,12 @@ class SkeletonProducer:
         if sas.sas is None:
             return self._ground_failure(rid, "directed", sas)
         out = self._call(first_plan, sas.sas, self._left(), nice=self.nice)
+        if out.status == "unsolvable" and len(self.hints) > 1:  # hints at odds with each other: the newest alone
+            self.hints = merge(hints)
+            sas = self._sas(tuple(self.hints))
+            if sas.sas is None:
+                return self._ground_failure(rid, "directed", sas)
+            out = self._call(first_plan, sas.sas, self._left(), nice=self.nice)
         new = self.collector.add(out.plans, self._exp) if out.status == "ok" else []
         if out.status == "ok" and self.planner in PLANNERS:
             top = self._call(run_sas, self.planner, sas.sas, DIRECTED_K, self._left(), nice=self.nice)
