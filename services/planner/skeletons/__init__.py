@@ -27,12 +27,13 @@ from services.planner.pddl.model import (
     check_problem,
     parse_domain,
     parse_problem,
-    parse_streams,
+    parse_stream_file,
     read_text,
 )
 from services.planner.pddl.sexpr import PddlSyntaxError
-from services.planner.pddl.writer import domain_text, problem_text, stop_at_goal, uses_costs
+from services.planner.pddl.writer import domain_text, planner_goal, problem_text, stop_at_goal, uses_costs
 from services.planner.skeleton import Skeleton
+from services.planner.skeletons.costs import CostSpec
 from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.loops import is_loopless
 from services.planner.skeletons.retrace import skeleton_of
@@ -60,6 +61,7 @@ class SymbolicTask:
     files: tuple[str, str, str] = ("domain.pddl", "stream.pddl", "problem.pddl")
     min_level: int = 0  # never plan below this expansion level (a family may want deeper expansions)
     warnings: list[str] = field(default_factory=list)
+    costs: CostSpec = field(default_factory=CostSpec)  # (:function ...)s, their values, optimistic values
 
     @staticmethod
     def from_files(domain: Path, stream: Path, problem: Path) -> SymbolicTask:
@@ -76,16 +78,17 @@ class SymbolicTask:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", PddlWarning)
             dom = parse_domain(domain, files[0])
-            streams = parse_streams(stream, files[1])
+            sfile = parse_stream_file(stream, files[1])
+            streams = sfile.streams
             prob = parse_problem(problem, files[2])
-            check_problem(dom, streams, prob, files)
+            check_problem(dom, streams, prob, files, sfile.functions)
             seen: set[str] = set()
             for s in streams:
                 if s.name in seen:
                     raise PddlSyntaxError(files[1], 1, f"stream {s.name!r} is declared twice")
                 seen.add(s.name)
             domain_text(dom)  # surfaces the cost warnings now, not at planning time
-        return SymbolicTask(name, dom, streams, prob, files,
+        return SymbolicTask(name, dom, streams, prob, files, costs=CostSpec(functions=sfile.functions),
                             warnings=[str(w.message) for w in caught if issubclass(w.category, PddlWarning)])
 
 
@@ -141,8 +144,8 @@ def top_k_skeletons(
     timings = {"expansion": 0.0, "topk": 0.0, "retrace": 0.0, "total": 0.0, "ground": 0.0}
     stats = {"planner_calls": 0, "plans": 0, "duplicates": 0, "extensions": 0, "loops": 0}
     dom, costs = task.domain, uses_costs(task.domain)
-    exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level)
-    guarded, goal_consts = stop_at_goal(dom, task.problem.goal, exp.objects)
+    exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level, cost_spec=task.costs)
+    guarded, goal_consts = stop_at_goal(dom, task.problem.goal, exp.objects, exp.uncertain)
     dtext = domain_text_quiet(guarded)
     skeletons: list[Skeleton] = []
     reached_once = False
@@ -211,7 +214,7 @@ def _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, plan
     if grounder == "own" or (grounder == "auto" and (planner == "kstar" or small)):
         try:
             closure = Relaxed(guarded, exp.objects).closure(exp.facts.order)
-            own = write_sas(guarded, exp.objects, exp.facts.order, closure)
+            own = write_sas(guarded, exp.objects, exp.facts.order, closure, exp.costs)
             stats["ground_operators"] = own.operators
             sas = own.text
         except Unsupported as exc:
@@ -219,7 +222,8 @@ def _plan_level(task, exp, guarded, dtext, goal_consts, grounder, costs, k, plan
     if sas is None:
         ptext = problem_text(task.problem.name or task.name, task.domain.name,
                              [(o, ty) for o, ty in exp.objects.items() if o not in goal_consts], exp.facts.order,
-                             task.problem.goal, typed=task.domain.typed, costs=costs)
+                             planner_goal(guarded, task.problem.goal), typed=task.domain.typed, costs=costs,
+                             numeric=exp.costs.translator_values(guarded, exp.objects, exp.facts))
         sas, why = translate(planner, dtext, ptext, deadline - time.perf_counter())
         if sas is None and why == "timeout":
             return "timeout", False

@@ -7,6 +7,10 @@ expansion (no rebuild). Every optimistic object remembers the instance that prod
 certified fact the first instance that certified it: retracing (eq. 10-11) reads the skeleton's stream
 steps from this record instead of solving another planning problem.
 
+Rules (``(:rule ...)``: streams without outputs that always hold) fire like streams; retracing never makes
+them steps. For goals that may rest on a test stream's facts (:mod:`services.planner.pddl.certainty`),
+the expansion also asserts ``etamp-sure-P`` for each fact of such a predicate that is certain.
+
 ``fresh_per_level=True`` is the paper's variant (eq. 8: ``#pose11a`` and ``#pose11b``): an instance fires
 again at every level with new outputs. It multiplies plans that are equal up to renaming, so it is off by
 default; the skeleton stage removes those duplicates either way.
@@ -17,8 +21,10 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
+from services.planner.pddl.certainty import dependencies, sure_predicate, uncertain_predicates
 from services.planner.pddl.ground import Fact, FactIndex, match_conjunction
 from services.planner.pddl.model import Domain, Problem, Stream
+from services.planner.skeletons.costs import CostModel, CostSpec
 
 OPT_PREFIX = "opt-"  # PDDL name prefix of optimistic objects (the planners' lexers dislike '#')
 
@@ -30,6 +36,7 @@ class StreamInstance:
     outputs: tuple[str, ...]  # PDDL names of the optimistic objects it produced
     certified: tuple[Fact, ...]
     level: int
+    is_rule: bool = False  # a rule: holds whenever its domain does, never a skeleton step
 
 
 def stem(var: str) -> str:
@@ -44,6 +51,7 @@ class Expansion:
     streams: list[Stream]
     problem: Problem
     fresh_per_level: bool = False
+    cost_spec: CostSpec | None = None  # external functions, their values and optimistic values
     level: int = 0
     objects: dict[str, str] = field(default_factory=dict)  # name -> type
     facts: FactIndex = field(default_factory=FactIndex)
@@ -51,6 +59,11 @@ class Expansion:
     producer: dict[str, StreamInstance] = field(default_factory=dict)  # optimistic object -> instance
     certifier: dict[Fact, StreamInstance] = field(default_factory=dict)  # certified fact -> first instance
     display: dict[str, str] = field(default_factory=dict)  # optimistic object -> stem
+    uncertain: set[str] = field(default_factory=set)  # predicates a test may certify (certainty module)
+    sure_predicates: set[str] = field(default_factory=set)  # those the goal depends on: etamp-sure-P facts
+    sure: set[Fact] = field(default_factory=set)  # certain facts of sure_predicates (and rules' inputs)
+    _tracked: set[str] = field(default_factory=set)
+    costs: CostModel = field(init=False)
     _fired: set[tuple] = field(default_factory=set)
     _counter: int = 0
 
@@ -58,6 +71,22 @@ class Expansion:
         self.objects = {n: t for n, t in (*self.domain.constants, *self.problem.objects)}
         self.facts = FactIndex(self.problem.init)
         self._out_types = {s.name: tuple(self._output_type(s, o) for o in s.outputs) for s in self.streams}
+        self.uncertain = uncertain_predicates(self.domain, self.streams)
+        self.sure_predicates = self.uncertain & dependencies(self.domain, self.problem.goal)
+        self._tracked = set(self.sure_predicates)  # and what rules deriving them depend on
+        changed = True
+        while changed:
+            changed = False
+            for s in self.streams:
+                if s.is_rule and any(a[0] in self._tracked for a in s.certified):
+                    for a in s.domain:
+                        if a[0] in self.uncertain and a[0] not in self._tracked:
+                            self._tracked.add(a[0])
+                            changed = True
+        for f in self.problem.init:
+            if f[0] in self._tracked:
+                self._add_sure(f)
+        self.costs = CostModel(self.domain, self.problem, self.cost_spec, self.is_optimistic)
 
     def _output_type(self, stream: Stream, var: str) -> str:
         """The type of an output in a typed domain: the declared type of a certified predicate's slot."""
@@ -111,13 +140,28 @@ class Expansion:
             self.display[name] = stem(var)
             outs.append(name)
         certified = tuple((a[0], *(env.get(t, t) for t in a[1:])) for a in s.certified)
-        inst = StreamInstance(s.name, inputs, tuple(outs), certified, self.level)
+        inst = StreamInstance(s.name, inputs, tuple(outs), certified, self.level, s.is_rule)
         self.instances.append(inst)
         for o in outs:
             self.producer[o] = inst
         for f in certified:
             if self.facts.add(f):
                 self.certifier[f] = inst
+            if f[0] in self._tracked and f not in self.sure and self._certain(s, inst, env, f):
+                self._add_sure(f)
+
+    def _certain(self, s: Stream, inst: StreamInstance, env: dict[str, str], fact: Fact) -> bool:
+        """Is ``fact`` certain once ``inst`` ran? A generator's facts about its outputs are; a rule's are when
+        its domain's are; a test's are not."""
+        if s.is_rule:
+            domain = [(a[0], *(env.get(t, t) for t in a[1:])) for a in s.domain]
+            return all(d[0] not in self.uncertain or d in self.sure for d in domain)
+        return any(o in fact[1:] for o in inst.outputs)
+
+    def _add_sure(self, fact: Fact) -> None:
+        self.sure.add(fact)
+        if fact[0] in self.sure_predicates:
+            self.facts.add((sure_predicate(fact[0]), *fact[1:]))
 
     def is_optimistic(self, name: str) -> bool:
         return name in self.producer

@@ -8,8 +8,10 @@ revisit a state are dropped, the same way for both. The families' domains are lo
 
 from __future__ import annotations
 
+from services.planner.pddl.certainty import fluent_predicates
 from services.planner.pddl.ground import Relaxed
 from services.planner.pddl.model import Domain, Formula
+from services.planner.pddl.writer import base_action
 from services.planner.skeletons.topk import ActionPlan
 
 State = frozenset
@@ -40,24 +42,38 @@ def is_loopless(plan: ActionPlan, domain: Domain, init: list[tuple[str, ...]], o
     """True when no two states along ``plan`` (from ``init``) are equal; unknown effects count as loopless.
     ``objs`` supplies the typed objects that ``forall`` effects range over. Only fluent atoms are kept in
     the states (static facts, thousands of stream certificates, never change)."""
-    from services.planner.skeletons.sas import _fluent_predicates
-
-    fluent = _fluent_predicates(domain)
-    state: State = State(f for f in init if f[0] in fluent)
-    seen = {state}
+    # the plans of one request share prefixes: walk them over one tree of states, kept on ``objs``
+    root = objs.__dict__.get("_loop_root")
+    if root is None or root[0] is not domain:
+        fluent = fluent_predicates(domain)
+        root = objs.__dict__["_loop_root"] = (domain, _Node(State(f for f in init if f[0] in fluent)))
+    node = root[1]
+    seen = {node.state}
     for name, args in plan.actions:
-        act = domain.actions.get(name)
-        if act is None:
-            return True
-        env = {v: a for (v, _), a in zip(act.params, args, strict=False)}
-        adds: set = set()
-        dels: set = set()
-        try:
-            _effects(act.effect, env, objs, adds, dels)
-        except NotImplementedError:
-            return True
-        state = State((state - dels) | adds)
-        if state in seen:
+        key = (name, args)
+        nxt = node.next.get(key)
+        if nxt is None:
+            act = domain.actions.get(base_action(name))
+            if act is None:
+                return True
+            env = {v: a for (v, _), a in zip(act.params, args, strict=False)}
+            adds: set = set()
+            dels: set = set()
+            try:
+                _effects(act.effect, env, objs, adds, dels)
+            except NotImplementedError:
+                return True
+            nxt = node.next[key] = _Node(State((node.state - dels) | adds))
+        node = nxt
+        if node.state in seen:
             return False
-        seen.add(state)
+        seen.add(node.state)
     return True
+
+
+class _Node:
+    __slots__ = ("next", "state")
+
+    def __init__(self, state: State) -> None:
+        self.state = state
+        self.next: dict[tuple, _Node] = {}

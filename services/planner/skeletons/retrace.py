@@ -3,9 +3,12 @@
 Eq. (10) recovers a skeleton by solving one more planning problem per action plan with streams as extra
 operators and the plan's action order as goal (eq. 11). The expansion already knows which stream instance
 produced every optimistic object and certified every fact, so the same skeleton comes out of a walk over
-the plan: before each action, schedule the producer of every optimistic object it consumes (and of every
-stream-certified fact its precondition names, e.g. test streams), producers of a stream's inputs first.
-Each stream step appears once, right before its first consumer, as in eq. (12).
+the plan's states: before each action, schedule the producer of every optimistic object it consumes, then
+the certifier of every fact its precondition relies on in the state it is applied in (following derived
+predicates, negation and quantifiers: :mod:`.support`); after the last action, what the goal relies on
+in the final state. Scheduling an instance first schedules what its own inputs and ``:domain`` need.
+Each stream step appears once, right before its first consumer, as in eq. (12); rules are followed but are
+never steps (nothing evaluates them).
 
 Placeholders are then renamed by first appearance (``#p1``, ``#g1``, ``#q1``, ``#t1``, ``#t2``...), so two
 plans that are equal up to a renaming of optimistic objects give the same skeleton.
@@ -13,53 +16,81 @@ plans that are equal up to a renaming of optimistic objects give the same skelet
 
 from __future__ import annotations
 
-from services.planner.pddl.model import Domain, Formula
+from services.planner.pddl.model import Domain, Formula, Stream
+from services.planner.pddl.writer import base_action
 from services.planner.skeleton import ActionStep, Skeleton, Step, StreamStep
 from services.planner.skeletons.expansion import Expansion, StreamInstance
+from services.planner.skeletons.support import Support
 from services.planner.skeletons.topk import ActionPlan
 
 
-def _certified_atoms(pre: Formula, env: dict[str, str], exp: Expansion) -> list[tuple[str, ...]]:
-    """Ground atoms in the positive, quantifier-free part of a precondition that a stream certified."""
-    out: list[tuple[str, ...]] = []
-    if not isinstance(pre, tuple) or not pre:
-        return out
-    head = pre[0]
-    if head == "and":
-        for p in pre[1:]:
-            out += _certified_atoms(p, env, exp)
-    elif head in ("not", "or", "exists", "forall", "imply", "="):
-        return out
-    else:
-        fact = (head, *(env.get(t, t) for t in pre[1:]))
-        if fact in exp.certifier:
-            out.append(fact)
-    return out
+def _support_for(exp: Expansion, domain: Domain) -> Support:
+    """One :class:`Support` per expansion state and domain (plans of one level share it)."""
+    key = (id(domain), len(exp.facts.order), len(exp.objects))
+    cached = getattr(exp, "_support", None)
+    if cached is None or cached[0] != key:
+        cached = (key, Support(domain, exp.facts, exp.certifier, exp.objects))
+        exp._support = cached  # type: ignore[attr-defined]
+    return cached[1]
 
 
-def retrace(plan: ActionPlan, exp: Expansion, domain: Domain) -> list[Step]:
+def _prerequisites(exp: Expansion):
+    """``inst -> instances to schedule before it``: the producers of its inputs, then the certifiers of its
+    ``:domain`` facts (a test a generator needs, a rule's inputs); memoised on the expansion."""
+    memo: dict[int, tuple[StreamInstance, ...]] = exp.__dict__.setdefault("_prerequisites", {})
+    streams: dict[str, Stream] = {s.name: s for s in exp.streams}
+
+    def get(inst: StreamInstance) -> tuple[StreamInstance, ...]:
+        out = memo.get(id(inst))
+        if out is None:
+            before = [exp.producer[x] for x in inst.inputs if x in exp.producer]
+            stream = streams.get(inst.stream)
+            if stream is not None:
+                env = dict(zip(stream.inputs, inst.inputs, strict=True))
+                for atom in stream.domain:
+                    fact = (atom[0], *(env.get(t, t) for t in atom[1:]))
+                    if fact in exp.certifier and exp.certifier[fact] not in before:
+                        before.append(exp.certifier[fact])
+            out = memo[id(inst)] = tuple(before)
+        return out
+
+    return get
+
+
+def retrace(plan: ActionPlan, exp: Expansion, domain: Domain, goal: Formula | None = None) -> list[Step]:
+    """The stream and action steps of ``plan``; ``goal`` (default: the problem's) adds what the goal
+    relies on after the last action."""
+    sup = _support_for(exp, domain)
+    prerequisites = _prerequisites(exp)
     steps: list[Step] = []
     done: set[int] = set()  # id() of instances already scheduled
 
     def schedule(inst: StreamInstance) -> None:
         if id(inst) in done:
             return
-        for x in inst.inputs:  # recursively: producers of the inputs come first
-            if x in exp.producer:
-                schedule(exp.producer[x])
         done.add(id(inst))
-        steps.append(StreamStep(inst.stream, inst.inputs, inst.outputs))
+        for before in prerequisites(inst):
+            schedule(before)
+        if not inst.is_rule:
+            steps.append(StreamStep(inst.stream, inst.inputs, inst.outputs))
 
+    def relied_on(facts) -> None:
+        for fact in facts or ():
+            schedule(exp.certifier[fact])
+
+    state = sup.initial(exp.problem.init)
     for name, args in plan.actions:
-        act = domain.actions.get(name)
+        name = base_action(name)
         for a in args:
             if a in exp.producer:
                 schedule(exp.producer[a])
+        act = domain.actions.get(name)
         if act is not None:
             env = {v: a for (v, _), a in zip(act.params, args, strict=False)}
-            for fact in _certified_atoms(act.precondition, env, exp):
-                schedule(exp.certifier[fact])
+            relied_on(sup.precondition(state, act, args, env))
+            state = sup.successor(state, act, args, env)
         steps.append(ActionStep(name, args))
+    relied_on(sup.of(state, exp.problem.goal if goal is None else goal, {}))
     return steps
 
 
@@ -87,4 +118,4 @@ def canonical(steps: list[Step], exp: Expansion) -> tuple[Step, ...]:
 
 
 def skeleton_of(plan: ActionPlan, exp: Expansion, domain: Domain, level: int) -> Skeleton:
-    return Skeleton(canonical(retrace(plan, exp, domain), exp), plan.cost, 0, level)
+    return Skeleton(canonical(retrace(plan, exp, domain), exp), exp.costs.skeleton_cost(plan.cost), 0, level)

@@ -9,9 +9,9 @@ variables with axiom layers, the goal as the derived ``etamp-goal-reached``. Sta
 streams certified) are evaluated during grounding and vanish.
 
 Supported: conjunctions, disjunctions, negation of atoms and equality, ``exists``, ``forall`` effects,
-derived predicates without negative cycles, constant action costs. Anything else
-(conditional effects, ``forall``/``imply`` conditions) raises :class:`Unsupported` and the caller falls
-back to the translator.
+derived predicates without negative cycles, action costs (:class:`~.costs.CostModel`). ``forall`` /
+``imply`` conditions arrive compiled into derived predicates (:func:`~services.planner.pddl.rewrite.compile_universals`).
+Anything else (conditional effects) raises :class:`Unsupported` and the caller falls back to the translator.
 """
 
 from __future__ import annotations
@@ -20,9 +20,12 @@ import itertools
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+from services.planner.pddl.certainty import fluent_predicates
 from services.planner.pddl.ground import Fact, FactIndex, Relaxed, _vars, match_conjunction
 from services.planner.pddl.model import Domain, Formula
-from services.planner.pddl.writer import GOAL_REACHED
+from services.planner.pddl.rewrite import AUX_PREFIX
+from services.planner.pddl.writer import GOAL_REACHED, PLAN_END, base_action
+from services.planner.skeletons.costs import CostModel
 
 Lit = tuple[bool, tuple[str, ...]]  # (positive, atom) ; equality atoms are ("=", a, b)
 
@@ -134,24 +137,20 @@ class _Grounder:
                 if ok:
                     yield full, conds
 
-    def effects(self, eff: Formula, env: dict[str, str], adds: set[int], dels: set[int], cost: list[int]) -> None:
+    def effects(self, eff: Formula, env: dict[str, str], adds: set[int], dels: set[int]) -> None:
         head = eff[0] if eff else "and"
         if head == "and":
             for e in eff[1:]:
-                self.effects(e, env, adds, dels, cost)
+                self.effects(e, env, adds, dels)
         elif head == "not":
             v = self.var.get((eff[1][0], *(env.get(t, t) for t in eff[1][1:])))
             if v is not None:
                 dels.add(v)
         elif head == "forall":
             for e in self.relaxed.complete(_vars(eff[1]), env):
-                self.effects(eff[2], e, adds, dels, cost)
-        elif head == "increase":
-            amount = eff[2]
-            try:
-                cost[0] += int(float(amount))
-            except (TypeError, ValueError):
-                cost[0] += 1
+                self.effects(eff[2], e, adds, dels)
+        elif head in ("increase", "decrease", "assign", "scale-up", "scale-down"):
+            return  # costs: CostModel.action_cost
         elif head == "when":
             raise Unsupported("conditional effects")
         else:
@@ -162,24 +161,7 @@ class _Grounder:
 
 
 def _fluent_predicates(dom: Domain) -> set[str]:
-    out: set[str] = set()
-
-    def walk(e) -> None:
-        if not isinstance(e, tuple) or not e:
-            return
-        if e[0] in ("and",):
-            for x in e[1:]:
-                walk(x)
-        elif e[0] == "not":
-            out.add(e[1][0])
-        elif e[0] in ("forall", "when"):
-            walk(e[2])
-        elif e[0] not in ("increase", "decrease", "assign"):
-            out.add(e[0])
-
-    for a in dom.actions.values():
-        walk(a.effect)
-    return out
+    return fluent_predicates(dom)
 
 
 def _layers(dom: Domain) -> dict[str, int]:
@@ -200,14 +182,17 @@ def _layers(dom: Domain) -> dict[str, int]:
     raise Unsupported("derived predicates with a negative cycle")
 
 
-def write_sas(dom: Domain, objects: dict[str, str], init: list[Fact], relaxed_index: FactIndex) -> SasTask:
-    """The SAS+ task of ``dom`` (already guarded with ``etamp-goal-reached``) from the full relaxed fixpoint."""
+def write_sas(dom: Domain, objects: dict[str, str], init: list[Fact], relaxed_index: FactIndex,
+              costs: CostModel | None = None) -> SasTask:
+    """The SAS+ task of ``dom`` (from :func:`~services.planner.pddl.writer.stop_at_goal`) from the full relaxed
+    fixpoint; ``costs`` gives each ground action's cost (default: the domain's constants, unit without)."""
     init_set = set(init)
+    costs = costs or CostModel(dom, None, None, lambda _name: False)
     g = _Grounder(dom, objects, relaxed_index, init_set)
-    goal_var = g.var.get((GOAL_REACHED,))
+    goal_var = g.var.get((PLAN_END if PLAN_END in dom.predicates else GOAL_REACHED,))
     if goal_var is None:
         raise Unsupported("the goal is not in the relaxed fixpoint")
-    ops: list[str] = []
+    ops: list[tuple[str, dict[int, int], list[tuple[int, int, int]], int]] = []
     for act in dom.actions.values():
         types = dict(act.params)
         for conj in dnf(act.precondition, types):
@@ -216,18 +201,14 @@ def write_sas(dom: Domain, objects: dict[str, str], init: list[Fact], relaxed_in
             for env, conds in g.ground(conj, {}, [*act.params, *extra]):
                 adds: set[int] = set()
                 dels: set[int] = set()
-                cost = [0]
-                g.effects(act.effect, env, adds, dels, cost)
+                g.effects(act.effect, env, adds, dels)
+                cost = costs.action_cost(act, env)
                 args = " ".join(env[v] for v, _ in act.params)
-                effs = []
-                for v in sorted(adds | dels):
-                    post = 0 if v in adds else 1  # an atom both added and deleted ends up true (PDDL)
-                    effs.append(f"0 {v} {conds.get(v, -1)} {post}")
-                prevail = [f"{v} {val}" for v, val in sorted(conds.items()) if v not in adds and v not in dels]
-                has_cost = any("increase" in str(x) for x in [act.effect])
-                ops.append("\n".join(["begin_operator", f"{act.name} {args}".rstrip(), str(len(prevail)), *prevail,
-                                      str(len(effs)), *effs, str(cost[0] if has_cost else 1), "end_operator"]))
-    rules: list[str] = []
+                # an atom both added and deleted ends up true (PDDL)
+                effs = [(v, conds.get(v, -1), 0 if v in adds else 1) for v in sorted(adds | dels)]
+                prevail = {v: val for v, val in conds.items() if v not in adds and v not in dels}
+                ops.append((f"{base_action(act.name)} {args}".rstrip(), prevail, effs, cost))
+    rules: list[tuple[dict[int, int], int]] = []
     for ax in dom.axioms:
         types = dict(ax.params)
         for conj in dnf(ax.body, types):
@@ -238,12 +219,48 @@ def write_sas(dom: Domain, objects: dict[str, str], init: list[Fact], relaxed_in
                 hv = g.var.get(head)
                 if hv is None or conds.get(hv) == 0:
                     continue
-                body = [f"{v} {val}" for v, val in sorted(conds.items())]
-                rules.append("\n".join(["begin_rule", str(len(body)), *body, f"{hv} 1 0", "end_rule"]))
-    out = ["begin_version", "3", "end_version", "begin_metric", "1", "end_metric", str(len(g.names))]
-    for i, (name, layer) in enumerate(zip(g.names, g.layers, strict=True)):
-        out += ["begin_variable", f"var{i}", str(layer), "2", f"Atom {name}", f"NegatedAtom {name}", "end_variable"]
+                rules.append((conds, hv))
+    keep = _relevant(g, ops, rules, goal_var)
+    new = {old: i for i, old in enumerate(keep)}
+    out = ["begin_version", "3", "end_version", "begin_metric", "1", "end_metric", str(len(keep))]
+    for i, old in enumerate(keep):
+        name = g.names[old]
+        out += ["begin_variable", f"var{i}", str(g.layers[old]), "2", f"Atom {name}", f"NegatedAtom {name}", "end_variable"]
     out += ["0", "begin_state"]
-    out += ["0" if (fact in init_set and g.layers[v] < 0) else "1" for fact, v in g.var.items()]
-    out += ["end_state", "begin_goal", "1", f"{goal_var} 0", "end_goal", str(len(ops)), *ops, str(len(rules)), *rules]
-    return SasTask("\n".join(out) + "\n", len(ops), len(g.names))
+    facts = list(g.var)
+    out += ["0" if (facts[old] in init_set and g.layers[old] < 0) else "1" for old in keep]
+    out += ["end_state", "begin_goal", "1", f"{new[goal_var]} 0", "end_goal", str(len(ops))]
+    for name, prevail, effs, cost in ops:
+        out += ["begin_operator", name, str(len(prevail)), *(f"{new[v]} {val}" for v, val in sorted(prevail.items())),
+                str(len(effs)), *(f"0 {new[v]} {pre} {post}" for v, pre, post in effs), str(cost), "end_operator"]
+    kept_rules = [(body, hv) for body, hv in rules if hv in new]
+    out.append(str(len(kept_rules)))
+    for body, hv in kept_rules:
+        out += ["begin_rule", str(len(body)), *(f"{new[v]} {val}" for v, val in sorted(body.items())), f"{new[hv]} 1 0",
+                "end_rule"]
+    return SasTask("\n".join(out) + "\n", len(ops), len(keep))
+
+
+def _relevant(g: _Grounder, ops, rules, goal_var: int) -> list[int]:
+    """Every variable but the auxiliary derived ones (``forall`` conditions compiled by
+    :func:`~services.planner.pddl.rewrite.compile_universals`) that no operator, goal or rule of a kept
+    variable needs: those predicates are grounded over all objects of their parameters' types, which would
+    hand the planner thousands of variables no operator reads (SymK's BDDs pay for each). Other variables
+    stay as they are, so the families' tasks are what they were."""
+    needed = {goal_var}
+    for _name, prevail, effs, _cost in ops:
+        needed.update(prevail)
+        needed.update(v for v, pre, _post in effs if pre != -1)
+    body_of: dict[int, list[dict[int, int]]] = {}
+    for body, hv in rules:
+        body_of.setdefault(hv, []).append(body)
+    todo = [v for v in needed if g.layers[v] >= 0]
+    while todo:
+        v = todo.pop()
+        for body in body_of.get(v, ()):
+            for u in body:
+                if u not in needed:
+                    needed.add(u)
+                    if g.layers[u] >= 0:
+                        todo.append(u)
+    return [v for v in range(len(g.names)) if v in needed or not g.names[v].startswith(AUX_PREFIX)]
