@@ -2,17 +2,39 @@
 
     etamp skeletons transport --bodies 2 --k 50 --json
     etamp skeletons --domain D.pddl --stream S.pddl --problem P.pddl --k 50 --planner kstar
+
+Exit codes tell a script what happened (:data:`EXIT_CODES`); the message on stderr says why.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
+EXIT_OK = 0  # skeletons (all k, or all that exist)
+EXIT_NONE = 1  # none exist: the goal is unreachable, proved
+EXIT_BAD_INPUT = 2  # bad input: arguments, files, PDDL (what services.cli does for every CliError)
+EXIT_TIMEOUT = 3  # out of time (--timeout); any skeletons found are printed
+EXIT_LEVEL_LIMIT = 4  # --max-level reached before k skeletons (or any) were found; those found are printed
+EXIT_PLANNER = 5  # the top-k planner failed (crashed or rejected the generated task)
+
+EXIT_CODES = {
+    EXIT_OK: "skeletons found (k of them, or all that exist)",
+    EXIT_NONE: "no skeleton exists: the goal is unreachable (proved)",
+    EXIT_BAD_INPUT: "bad input: arguments or PDDL files (the message names the file and line)",
+    EXIT_TIMEOUT: "out of time (--timeout); the skeletons found so far are printed",
+    EXIT_LEVEL_LIMIT: "--max-level reached with fewer than k skeletons; those found are printed",
+    EXIT_PLANNER: "the top-k planner failed",
+}
+_BY_STATUS = {"ok": EXIT_OK, "unsolvable": EXIT_NONE, "timeout": EXIT_TIMEOUT, "level-limit": EXIT_LEVEL_LIMIT}
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = "exit codes:\n" + "\n".join(f"  {code}  {what}" for code, what in EXIT_CODES.items())
     parser.add_argument("family", nargs="?", help="task family (transport, cook, regrasp); or use --domain/--stream/--problem")
     parser.add_argument("--bodies", type=int, default=None, help="number of bodies (body1 is the target)")
     parser.add_argument("--domain", type=Path, help="PDDL domain file (PDDLStream style)")
@@ -22,7 +44,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--planner", choices=("symk", "kstar"), default="symk", help="top-k planner (default symk)")
     parser.add_argument("--max-level", type=int, default=8, help="highest optimistic-expansion level (default 8)")
     parser.add_argument("--timeout", type=float, default=60.0, help="time limit in seconds (default 60)")
+    parser.add_argument("--optimistic-value", action="append", default=[], metavar="FUNCTION=VALUE",
+                        help="the value a cost function takes before the streams run (over optimistic objects, or a "
+                             "stream file's (:function ...) without an implementation); default 1; repeatable")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+
+
+def _optimistic_values(items: list[str], task) -> dict[str, float]:
+    from services.cli import CliError
+
+    declared = (set(task.domain.function_params) | {f.name for f in task.costs.functions}) - {"total-cost"}
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip().lower()
+        if not sep or not name:
+            raise CliError(f"--optimistic-value {item!r}: expected FUNCTION=VALUE, e.g. Distance=0.5")
+        if name not in declared:
+            known = ", ".join(sorted(declared)) or "none"
+            raise CliError(f"--optimistic-value {item!r}: {name!r} is not a declared function (declared: {known})")
+        try:
+            number = float(value)
+        except ValueError:
+            raise CliError(f"--optimistic-value {item!r}: {value!r} is not a number") from None
+        if not math.isfinite(number) or number < 0:
+            raise CliError(f"--optimistic-value {item!r}: the value must be a non-negative number")
+        out[name] = number
+    return out
 
 
 def _task(args: argparse.Namespace):
@@ -53,9 +101,15 @@ def _task(args: argparse.Namespace):
         raise CliError(str(exc)) from None
 
 
+def _error(message: str, code: int) -> int:
+    print(f"etamp skeletons: error: {message}", file=sys.stderr)
+    return code
+
+
 def run(args: argparse.Namespace) -> int:
     from services.cli import CliError
-    from services.planner.skeletons import PlannerError, top_k_skeletons
+    from services.planner.skeletons import PddlSyntaxError, PlannerError, top_k_skeletons
+    from services.planner.skeletons.costs import UNIT, CostError
 
     if args.k < 1:
         raise CliError(f"--k must be at least 1, got {args.k}")
@@ -64,11 +118,20 @@ def run(args: argparse.Namespace) -> int:
     if args.timeout <= 0:
         raise CliError(f"--timeout must be positive, got {args.timeout}")
     task = _task(args)
+    task.costs.optimistic.update(_optimistic_values(args.optimistic_value, task))
     for w in task.warnings:
         print(f"etamp skeletons: warning: {w}", file=sys.stderr)
+    if task.costs.values is None:
+        for fn in task.costs.functions:
+            value = task.costs.optimistic.get(fn.name, UNIT)
+            print(f"etamp skeletons: note: {task.files[1]}:{fn.line}: function {fn.name} is computed by the domain's "
+                  f"Python functions, not given here: costs use its optimistic value {value:g} "
+                  f"(--optimistic-value {fn.name}=V to change it)", file=sys.stderr)
     try:
         result = top_k_skeletons(task, args.k, planner=args.planner, max_level=args.max_level, timeout_s=args.timeout)
     except PlannerError as exc:
+        return _error(str(exc), EXIT_PLANNER)
+    except (CostError, PddlSyntaxError) as exc:  # what only grounding finds (a cost without a value)
         raise CliError(str(exc)) from None
     if args.json:
         data = {"task": task.name, "planner": args.planner, "k": args.k, **result.to_json()}
@@ -82,6 +145,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"\nskeleton {sk.index}  cost {sk.cost:g}  level {sk.level}")
             for step in sk.steps:
                 print(f"  {step}")
-    if not result.skeletons:
-        raise CliError(f"{result.status}: {result.message}")
-    return 0
+    code = _BY_STATUS.get(result.status, EXIT_PLANNER)
+    if code == EXIT_OK and not result.skeletons:  # "ok" always carries skeletons; never report none as success
+        code = EXIT_NONE
+    if code != EXIT_OK:
+        return _error(f"{result.status}: {result.message}", code)
+    return EXIT_OK
