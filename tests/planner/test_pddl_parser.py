@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 from pathlib import Path
 
 import pytest
 
 from services.planner.pddl import PddlSyntaxError, PddlWarning, parse_domain, parse_problem, parse_streams
+from services.planner.pddl.model import ExternalFunction, check_problem, parse_stream_file
+from services.planner.pddl.sexpr import read_source
 from services.planner.pddl.writer import domain_text
 
 REPO = Path(__file__).resolve().parents[2]
 FIXTURES = Path(__file__).parent / "fixtures" / "kuka_style"
+RULE = Path(__file__).parent / "fixtures" / "rule"
 
 
 def test_transport_domain_parses_typed_costs_derived_negation_equality():
@@ -40,20 +44,24 @@ def test_test_stream_without_outputs():
     assert streams["test-visible"].certified == (("visible", "?b", "?p", "?c"),)
 
 
-def test_fluents_and_functions_are_ignored_with_a_warning():
+def test_fluents_are_ignored_with_a_warning_functions_and_rules_are_parsed():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        streams = parse_streams((FIXTURES / "stream.pddl").read_text(), "stream.pddl")
+        sfile = parse_stream_file((FIXTURES / "stream.pddl").read_text(), "stream.pddl")
     messages = [str(w.message) for w in caught if issubclass(w.category, PddlWarning)]
     assert any("plan-free-motion: :fluents ignored" in m and m.startswith("stream.pddl:22:") for m in messages)
-    assert any(":function" in m for m in messages)
-    assert "plan-free-motion" in {s.name for s in streams}
+    assert "plan-free-motion" in {s.name for s in sfile.streams}
+    assert sfile.functions == (ExternalFunction("distance", ("?q1", "?q2"), (("conf", "?q1"), ("conf", "?q2")), 35),)
+    rules = parse_streams((RULE / "stream.pddl").read_text())
+    assert [(r.name, r.inputs, r.outputs, r.is_rule, r.is_test) for r in rules if r.is_rule] == [
+        ("rule-1", ("?w", "?s"), (), True, False), ("rule-2", ("?w", "?s"), (), True, False)]
+    assert [s.name for s in rules if s.is_test] == ["test-dry"]
 
 
 @pytest.mark.parametrize(
     ("text", "line", "expected"),
     [
-        ("(define (domain d)\n  (:predicates (p))\n  (:action a :parameters () :effect (p))\n", 1, "expected ')'"),
+        ("(define (domain d)\n  (:predicates (p))\n  (:action a :parameters () :effect (p))\n", 1, "'(define' opened on line 1 is not closed"),
         ("(define (domain d))\n)", 2, "unexpected ')'"),
         ("(define (problem d))", 1, "expected '(domain NAME)'"),
         ("(define (domain d)\n (:predicates (p))\n (:action a :parameters (x) :effect (p)))", 3, "expected a variable"),
@@ -86,3 +94,102 @@ def test_problem_parses_objects_init_goal_metric():
     assert prob.goal == ("cooked", "celery")
     with pytest.raises(PddlSyntaxError, match=r"expected a '\(:goal \.\.\.\)' section"):
         parse_problem("(define (problem p) (:domain d) (:objects a) (:init))", "p.pddl")
+
+
+# ---- errors at the offending line (issue 13) ----------------------------------------------------------
+
+TWO_ACTIONS = """(define (domain d)
+  (:predicates (p ?x) (q ?x))
+  (:action a :parameters (?x)
+    :precondition PRE
+    :effect (q ?x)CLOSE
+  (:action b :parameters (?x)
+    :precondition (q ?x)
+    :effect (p ?x))
+)
+"""
+
+
+@pytest.mark.parametrize(
+    ("pre", "close", "line", "expected"),
+    [
+        ("(p ?x)", "", 3, "'(:action a' opened on line 3 is not closed before ':action' on line 6: a ')' is missing"),
+        ("(and (p ?x)", ")", 4, "'(and' opened on line 4 is not closed before ':effect' on line 5: a ')' is missing"),
+        ("(p ?x))", ")", 4, "a ')' too many: '(:action a' (opened on line 3) is closed on line 4, before ':effect' on line 5"),
+    ],
+)
+def test_unbalanced_parentheses_point_at_the_form_not_the_file_end(pre, close, line, expected):
+    with pytest.raises(PddlSyntaxError) as info:
+        parse_domain(TWO_ACTIONS.replace("PRE", pre).replace("CLOSE", close), "d.pddl")
+    assert info.value.line == line and str(info.value) == f"d.pddl:{line}: {expected}"
+
+
+def test_a_non_utf8_file_names_the_file_and_the_line(tmp_path):
+    bad = tmp_path / "domain.pddl"
+    bad.write_bytes(b"(define (domain d)\n  (:predicates (p))\n  ; caf\xe9\n)\n")
+    with pytest.raises(PddlSyntaxError, match=rf"^{bad}:3: the file is not UTF-8 text: byte 0xe9 at column 8"):
+        read_source(bad)
+
+
+def _cross(domain: str, stream: str, problem: str):
+    dom = parse_domain(domain, "d.pddl")
+    sfile = parse_stream_file(stream, "s.pddl")
+    prob = parse_problem(problem, "p.pddl")
+    check_problem(dom, sfile.streams, prob, ("d.pddl", "s.pddl", "p.pddl"), sfile.functions)
+
+
+DOM = """(define (domain d)
+  (:requirements :strips :action-costs)
+  (:predicates (p ?x) (q ?x))
+  (:functions (Cost ?x))
+  (:action a :parameters (?x)
+    :precondition (and (p ?x)
+                       (r ?x))
+    :effect (and (q ?x) (increase (total-cost) (Cost ?x)))))"""
+NO_STREAMS = "(define (stream s))"
+PROB = "(define (problem x)\n (:domain d)\n (:objects o)\n (:init (p o)\n  (= (Cost o) 2))\n (:goal (q o)))"
+
+
+@pytest.mark.parametrize(
+    ("domain", "stream", "problem", "where", "expected"),
+    [
+        (DOM, NO_STREAMS, PROB.replace("(:domain d)", "(:domain other)"), "p.pddl:2",
+         "the problem is for domain 'other', but d.pddl defines 'd'"),
+        (DOM, NO_STREAMS, PROB, "d.pddl:7", "action a uses predicate 'r', which neither d.pddl's :predicates nor the streams"),
+        (DOM.replace("(r ?x)", "(p ?x ?x)"), NO_STREAMS, PROB, "d.pddl:7", "action a: p expects 1 arguments, got 2"),
+        (DOM.replace("(r ?x)", "(p ?y)"), NO_STREAMS, PROB, "d.pddl:7", "action a uses ?y, which is neither one of its parameters"),
+        (DOM.replace("(r ?x)", "(p ?x)").replace("(Cost ?x)))))", "(Time ?x)))))"), NO_STREAMS, PROB, "d.pddl:8",
+         "action a: the cost uses function 'time', which is declared neither"),
+        (DOM.replace("(r ?x)", "(p ?x)"), NO_STREAMS, PROB.replace("(= (Cost o) 2)", "(= (Cots o) 2)"), "p.pddl:5",
+         "(= (cots o) 2) gives a value to 'cots', which is not a declared function"),
+        (DOM.replace("(r ?x)", "(p ?x)"), NO_STREAMS, PROB.replace("(:goal (q o))", "(:goal (q z))"), "p.pddl:6",
+         "(q z) uses 'z', which is not in :objects"),
+        (DOM.replace("(r ?x)", "(p ?x)"), "(define (stream s)\n (:stream f :inputs (?a) :domain (p ?a)\n   :outputs (?b) :certified (p ?a ?b)))",
+         PROB, "s.pddl:3", "stream f: p expects 1 arguments (as declared in d.pddl), got 2"),
+    ],
+)
+def test_cross_file_errors_name_the_file_and_line(domain, stream, problem, where, expected):
+    with pytest.raises(PddlSyntaxError) as info:
+        _cross(domain, stream, problem)
+    assert str(info.value).startswith(f"{where}: {expected}")
+
+
+@pytest.mark.parametrize(
+    ("effect", "expected"),
+    [
+        ("(increase (total-cost) -1)", "the cost -1 is negative"),
+        ("(when (p ?x) (increase (total-cost) 1))", "an action cost inside a conditional or universal effect"),
+        ("(increase (fuel) 1)", "only (increase (total-cost) ...) is supported"),
+    ],
+)
+def test_unsupported_costs_are_refused_at_their_line(effect, expected):
+    text = f"(define (domain d)\n (:predicates (p ?x))\n (:action a :parameters (?x)\n  :effect\n   {effect}))"
+    with pytest.raises(PddlSyntaxError, match=rf"^bad.pddl:5: action a: .*{re.escape(expected)}"):
+        parse_domain(text, "bad.pddl")
+
+
+def test_problem_needs_its_domain_and_a_supported_metric():
+    with pytest.raises(PddlSyntaxError, match=r"p.pddl:1: expected a '\(:domain NAME\)' section"):
+        parse_problem("(define (problem p) (:objects a) (:init) (:goal (q a)))", "p.pddl")
+    with pytest.raises(PddlSyntaxError, match=r"p.pddl:2: unsupported metric .*only '\(:metric minimize \(total-cost\)\)'"):
+        parse_problem("(define (problem p) (:domain d) (:goal (q a))\n (:metric maximize (total-cost)))", "p.pddl")

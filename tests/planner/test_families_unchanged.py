@@ -1,0 +1,31 @@
+"""The built-in families' skeletons after issue 13 (PDDLStream semantics): the same counts and costs as
+before it (tests/planner/fixtures/families_before_issue13.json, written by the code of commit 0f361f1 with
+k=50). Which of several equal-cost skeletons fill the last places can differ between runs of either
+version (the planners' tie order depends on hash seeds), so the steps are not compared."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from domains.symbolic import symbolic_task
+from services.planner.skeletons import top_k_skeletons
+
+BEFORE = json.loads((Path(__file__).parent / "fixtures" / "families_before_issue13.json").read_text())
+
+# SymK regrasp is left out: its bidirectional search sometimes does not stop before the time limit, with
+# the code before issue 13 as after it (1 run in 6 here); K* covers regrasp
+ROWS = ["symk transport 1", "symk transport 2", "symk transport 3", "symk cook 1", "symk cook 2",
+        "kstar transport 2", "kstar cook 2", "kstar regrasp 1"]
+
+
+@pytest.mark.parametrize("row", ROWS)
+def test_counts_and_costs_as_before(row):
+    planner, family, bodies = row.split()
+    result = top_k_skeletons(symbolic_task(family, int(bodies)), k=50, planner=planner)
+    before = BEFORE[row]
+    assert result.status == before["status"]
+    assert [sk.cost for sk in result.skeletons] == before["costs"]
+    assert len(result.skeletons) == before["count"]
