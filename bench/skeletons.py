@@ -3,18 +3,27 @@
 Median of ``--repeats`` runs per row, printed as a markdown table (``--out FILE`` also writes it).
 Rows: transport 1/2/3, cook 3/5, regrasp 1 (the paper's tasks). Times are for this machine; compare rows
 and planners within one run, not across machines.
+
+``--against SRC`` compares this checkout with another source tree of the project (e.g. ``git archive main |
+tar -x -C /tmp/main``): each run is a fresh process of either tree (this one's and SRC's alternate, so
+both see the same load), timed from parsing to the last skeleton (imports excluded), and the table gives
+the ratios this / SRC of the medians.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import resource
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
+
+HERE = Path(__file__).resolve().parents[1]
 
 ROWS: list[tuple[str, int]] = [("transport", 1), ("transport", 2), ("transport", 3), ("cook", 3), ("cook", 5), ("regrasp", 1)]
 
@@ -59,6 +68,53 @@ def table(rows: list[dict], planner: str, k: int, repeats: int) -> str:
     return head + "\n" + "\n".join(lines) + "\n"
 
 
+_ONE_RUN = """
+import json, resource, sys, time
+def cpu():
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+from domains.symbolic import symbolic_task
+from services.planner.skeletons import top_k_skeletons
+family, bodies, k, planner, timeout = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], float(sys.argv[5])
+c0, t0 = cpu(), time.perf_counter()
+r = top_k_skeletons(symbolic_task(family, bodies), k, planner=planner, timeout_s=timeout)
+print(json.dumps({"wall": time.perf_counter() - t0, "cpu": cpu() - c0, "status": r.status,
+                  "costs": [s.cost for s in r.skeletons]}))
+"""
+
+
+def _run_in(tree: Path, family: str, bodies: int, k: int, planner: str, timeout_s: float) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    proc = subprocess.run([sys.executable, "-c", _ONE_RUN, family, str(bodies), str(k), planner, str(timeout_s)],
+                          cwd=tree, env=env, capture_output=True, text=True, timeout=timeout_s + 120)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{tree}: {family} {bodies} failed: {proc.stderr.strip()[-500:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def compare(rows: list[tuple[str, int]], against: Path, k: int, planner: str, repeats: int, timeout_s: float) -> str:
+    head = (f"Skeleton stage, this tree / {against}, k={k}, planner={planner}, median of {repeats} runs each, "
+            f"alternating ({platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, "
+            f"Python {platform.python_version()})\n\n"
+            "| task | wall (s) | wall, other (s) | wall ratio | CPU (s) | CPU, other (s) | CPU ratio | skeletons | same costs |\n"
+            "|---|---:|---:|---:|---:|---:|---:|---:|---|")
+    lines = []
+    for family, bodies in rows:
+        mine, other = [], []
+        for _ in range(repeats):
+            mine.append(_run_in(HERE, family, bodies, k, planner, timeout_s))
+            other.append(_run_in(against, family, bodies, k, planner, timeout_s))
+        w = [statistics.median(r["wall"] for r in runs) for runs in (mine, other)]
+        c = [statistics.median(r["cpu"] for r in runs) for runs in (mine, other)]
+        statuses = {r["status"] for r in (*mine, *other)}
+        same = all(r["costs"] == other[0]["costs"] for r in (*mine, *other)) and statuses == {"ok"}
+        note = "yes" if same else f"no ({', '.join(sorted(statuses))})"
+        lines.append(f"| {family} {bodies} | {w[0]:.3f} | {w[1]:.3f} | {w[0] / w[1]:.2f} | {c[0]:.3f} | {c[1]:.3f} | "
+                     f"{c[0] / c[1]:.2f} | {len(mine[-1]['costs'])} | {note} |")
+        print(lines[-1], file=sys.stderr)
+    return head + "\n" + "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="etamp bench skeletons", description=__doc__.splitlines()[0])
     parser.add_argument("--k", type=int, default=50)
@@ -67,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", help="one row, e.g. 'transport 2'")
     parser.add_argument("--timeout", type=float, default=60.0, help="time limit per run in seconds")
     parser.add_argument("--out", type=Path, help="also write the table(s) to this markdown file")
+    parser.add_argument("--against", type=Path, metavar="SRC", help="another source tree to compare with (ratios)")
     args = parser.parse_args(argv)
     rows = ROWS
     if args.only:
@@ -74,6 +131,18 @@ def main(argv: list[str] | None = None) -> int:
         rows = [(fam, int(n or 1))]
     planners = ("symk", "kstar") if args.planner == "both" else (args.planner,)
     out = []
+    if args.against is not None:
+        if not (args.against / "services" / "planner").is_dir():
+            print(f"etamp bench skeletons: error: {args.against} is not a source tree of this project", file=sys.stderr)
+            return 2
+        for planner in planners:
+            text = compare(rows, args.against.resolve(), args.k, planner, args.repeats, args.timeout)
+            print(text)
+            out.append(text)
+        if args.out:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text("\n".join(out))
+        return 0
     for planner in planners:
         measured = [measure(f, n, args.k, planner, args.repeats, args.timeout) for f, n in rows]
         text = table(measured, planner, args.k, args.repeats)

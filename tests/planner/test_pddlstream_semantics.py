@@ -78,8 +78,9 @@ def test_forall_imply_preconditions_schedule_their_tests(grounder):
         assert "translator_fallback" not in result.stats  # forall/imply are compiled, not handed over
 
 
-def test_a_goal_certified_by_a_test_keeps_its_test_and_its_alternatives():
-    result = top_k_skeletons(load("goal_test"), k=3, planner="kstar")
+@pytest.mark.parametrize("grounder", ["own", "translator"])
+def test_a_goal_certified_by_a_test_keeps_its_test_and_its_alternatives(grounder):
+    result = top_k_skeletons(load("goal_test"), k=3, planner="kstar", grounder=grounder)
     assert result.status == "ok" and len(result.skeletons) == 3
     first, second = result.skeletons[:2]
     # the parcel may already be in the red zone: that is a test, not a free success
