@@ -209,15 +209,21 @@ def variables(items) -> TypedList:
     return tuple(out + [(p, "object") for p in pending])
 
 
-def cost_expressions(effect: Formula) -> Iterator[Formula | str]:
-    """The ``E`` of every ``(increase (total-cost) E)`` in an effect (outside conditional effects)."""
+def cost_effects(effect: Formula) -> Iterator[Formula]:
+    """Every ``(increase (total-cost) E)`` of an effect (outside conditional effects)."""
     if not isinstance(effect, tuple) or not effect:
         return
     if effect[0] == "and":
         for e in effect[1:]:
-            yield from cost_expressions(e)
+            yield from cost_effects(e)
     elif effect[0] == "increase" and len(effect) == 3 and _is_total_cost(effect[1]):
-        yield effect[2]
+        yield effect
+
+
+def cost_expressions(effect: Formula) -> Iterator[Formula | str]:
+    """The ``E`` of every ``(increase (total-cost) E)`` of an effect (outside conditional effects)."""
+    for e in cost_effects(effect):
+        yield e[2]
 
 
 def _is_total_cost(term: object) -> bool:
@@ -506,8 +512,8 @@ def _check_domain(r: _Reader, dom: Domain, sections: list[SList]) -> None:
             for var, inner in _free_variables(f, params):
                 raise PddlSyntaxError(r.file, line_of(inner, where), f"{owner} uses {var}, which is neither one of its "
                                                                      "parameters nor bound by exists/forall")
-        for expr in cost_expressions(act.effect):
-            _check_cost(r, dom, expr, owner, line_of(expr, where))
+        for inc in cost_effects(act.effect):
+            _check_cost(r, dom, inc[2], owner, line_of(inc[2], line_of(inc, where)))
     for ax in dom.axioms:
         for var, inner in _free_variables(ax.body, frozenset(v for v, _ in ax.params)):
             raise PddlSyntaxError(r.file, line_of(inner, 1), f"derived predicate {ax.name} uses {var}, which is "
