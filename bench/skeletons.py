@@ -5,9 +5,10 @@ Rows: transport 1/2/3, cook 3/5, regrasp 1 (the paper's tasks). Times are for th
 and planners within one run, not across machines.
 
 ``--against SRC`` compares this checkout with another source tree of the project (e.g. ``git archive main |
-tar -x -C /tmp/main``): each run is a fresh process of either tree (this one's and SRC's alternate, so
-both see the same load), timed from parsing to the last skeleton (imports excluded), and the table gives
-the ratios this / SRC of the medians.
+tar -x -C /tmp/main``): each run is a fresh process of either tree (the two alternate, ABBA, so both see
+the same load), timed from parsing to the last skeleton (imports excluded), and the table gives the
+ratios this / SRC of the medians, for the wall time and apart for the CPU of the Python process and of
+the planners' subprocesses.
 """
 
 from __future__ import annotations
@@ -70,16 +71,17 @@ def table(rows: list[dict], planner: str, k: int, repeats: int) -> str:
 
 _ONE_RUN = """
 import json, resource, sys, time
-def cpu():
-    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+def cpu(who):
+    a = resource.getrusage(who)
+    return a.ru_utime + a.ru_stime
 from domains.symbolic import symbolic_task
 from services.planner.skeletons import top_k_skeletons
 family, bodies, k, planner, timeout = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], float(sys.argv[5])
-c0, t0 = cpu(), time.perf_counter()
+s0, c0, t0 = cpu(resource.RUSAGE_SELF), cpu(resource.RUSAGE_CHILDREN), time.perf_counter()
 r = top_k_skeletons(symbolic_task(family, bodies), k, planner=planner, timeout_s=timeout)
-print(json.dumps({"wall": time.perf_counter() - t0, "cpu": cpu() - c0, "status": r.status,
-                  "costs": [s.cost for s in r.skeletons]}))
+own, children = cpu(resource.RUSAGE_SELF) - s0, cpu(resource.RUSAGE_CHILDREN) - c0
+print(json.dumps({"wall": time.perf_counter() - t0, "cpu": own + children, "own": own, "children": children,
+                  "status": r.status, "costs": [s.cost for s in r.skeletons]}))
 """
 
 
@@ -94,23 +96,29 @@ def _run_in(tree: Path, family: str, bodies: int, k: int, planner: str, timeout_
 
 def compare(rows: list[tuple[str, int]], against: Path, k: int, planner: str, repeats: int, timeout_s: float) -> str:
     head = (f"Skeleton stage, this tree / {against}, k={k}, planner={planner}, median of {repeats} runs each, "
-            f"alternating ({platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, "
+            f"alternating ABBA ({platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, "
             f"Python {platform.python_version()})\n\n"
-            "| task | wall (s) | wall, other (s) | wall ratio | CPU (s) | CPU, other (s) | CPU ratio | skeletons | same costs |\n"
-            "|---|---:|---:|---:|---:|---:|---:|---:|---|")
+            "Python: CPU of the process itself (parsing, expansion, grounding, retracing); planner: CPU of its "
+            "subprocesses (translator, search), whose run time on one and the same input varies by 2x here.\n\n"
+            "| task | wall (s) | wall, other (s) | wall ratio | Python CPU (s) | other (s) | Python ratio | planner CPU (s) "
+            "| other (s) | planner ratio | skeletons | same costs |\n"
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     lines = []
     for family, bodies in rows:
         mine, other = [], []
-        for _ in range(repeats):
-            mine.append(_run_in(HERE, family, bodies, k, planner, timeout_s))
-            other.append(_run_in(against, family, bodies, k, planner, timeout_s))
+        for i in range(repeats):  # ABBA: neither tree always runs first (after the other's memory use)
+            order = ((HERE, mine), (against, other)) if i % 2 == 0 else ((against, other), (HERE, mine))
+            for tree, runs in order:
+                runs.append(_run_in(tree, family, bodies, k, planner, timeout_s))
         w = [statistics.median(r["wall"] for r in runs) for runs in (mine, other)]
-        c = [statistics.median(r["cpu"] for r in runs) for runs in (mine, other)]
+        c = [statistics.median(r["own"] for r in runs) for runs in (mine, other)]
+        p = [statistics.median(r["children"] for r in runs) for runs in (mine, other)]
         statuses = {r["status"] for r in (*mine, *other)}
         same = all(r["costs"] == other[0]["costs"] for r in (*mine, *other)) and statuses == {"ok"}
         note = "yes" if same else f"no ({', '.join(sorted(statuses))})"
         lines.append(f"| {family} {bodies} | {w[0]:.3f} | {w[1]:.3f} | {w[0] / w[1]:.2f} | {c[0]:.3f} | {c[1]:.3f} | "
-                     f"{c[0] / c[1]:.2f} | {len(mine[-1]['costs'])} | {note} |")
+                     f"{c[0] / c[1]:.2f} | {p[0]:.3f} | {p[1]:.3f} | {p[0] / max(p[1], 1e-9):.2f} | "
+                     f"{len(mine[-1]['costs'])} | {note} |")
         print(lines[-1], file=sys.stderr)
     return head + "\n" + "\n".join(lines) + "\n"
 
