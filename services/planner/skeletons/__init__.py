@@ -27,13 +27,14 @@ from services.planner.pddl.model import (
     check_problem,
     parse_domain,
     parse_problem,
-    parse_streams,
+    parse_stream_file,
     read_text,
 )
 from services.planner.pddl.sexpr import PddlSyntaxError
 from services.planner.pddl.writer import domain_text, stop_at_goal
 from services.planner.skeleton import Skeleton
 from services.planner.skeletons.collect import Collector
+from services.planner.skeletons.costs import CostSpec
 from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.grounding import GROUNDERS, OWN_SAS_MAX_FACTS, domain_text_quiet, ground
 from services.planner.skeletons.topk import PLANNERS, run_sas
@@ -59,6 +60,7 @@ class SymbolicTask:
     files: tuple[str, str, str] = ("domain.pddl", "stream.pddl", "problem.pddl")
     min_level: int = 0  # never plan below this expansion level (a family may want deeper expansions)
     warnings: list[str] = field(default_factory=list)
+    costs: CostSpec = field(default_factory=CostSpec)  # (:function ...)s, their values, optimistic values
 
     @staticmethod
     def from_files(domain: Path, stream: Path, problem: Path) -> SymbolicTask:
@@ -75,16 +77,17 @@ class SymbolicTask:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", PddlWarning)
             dom = parse_domain(domain, files[0])
-            streams = parse_streams(stream, files[1])
+            sfile = parse_stream_file(stream, files[1])
+            streams = sfile.streams
             prob = parse_problem(problem, files[2])
-            check_problem(dom, streams, prob, files)
+            check_problem(dom, streams, prob, files, sfile.functions)
             seen: set[str] = set()
             for s in streams:
                 if s.name in seen:
                     raise PddlSyntaxError(files[1], 1, f"stream {s.name!r} is declared twice")
                 seen.add(s.name)
             domain_text(dom)  # surfaces the cost warnings now, not at planning time
-        return SymbolicTask(name, dom, streams, prob, files,
+        return SymbolicTask(name, dom, streams, prob, files, costs=CostSpec(functions=sfile.functions),
                             warnings=[str(w.message) for w in caught if issubclass(w.category, PddlWarning)])
 
 
@@ -140,8 +143,8 @@ def top_k_skeletons(
     timings = {"expansion": 0.0, "topk": 0.0, "retrace": 0.0, "total": 0.0, "ground": 0.0}
     stats = {"planner_calls": 0, "plans": 0, "duplicates": 0, "extensions": 0, "loops": 0}
     dom = task.domain
-    exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level)
-    guarded, goal_consts = stop_at_goal(dom, task.problem.goal, exp.objects)
+    exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level, cost_spec=task.costs)
+    guarded, goal_consts = stop_at_goal(dom, task.problem.goal, exp.objects, exp.uncertain)
     skeletons: list[Skeleton] = []
     reached_once = False
     exhausted = True  # did the last planner call return fewer plans than asked (all there are)?

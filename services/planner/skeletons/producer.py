@@ -207,8 +207,8 @@ class SkeletonProducer:
 
     # ---- expansion levels -------------------------------------------------------------------------------
     def _expansion(self) -> Expansion:
-        return Expansion(self.task.domain, self.task.streams, self.task.problem,
-                         fresh_streams=self.fresh_streams, dead=frozenset(self.dead))
+        return Expansion(self.task.domain, self.task.streams, self.task.problem, fresh_streams=self.fresh_streams,
+                         dead=frozenset(self.dead), cost_spec=self.task.costs)
 
     def _reachable(self) -> bool:
         return Relaxed(self.task.domain, self._exp.objects).reachable(self._exp.facts.order, self.task.problem.goal)
@@ -278,7 +278,8 @@ class SkeletonProducer:
     def _sas(self, hints: Sequence[Hint] = ()) -> Grounded:
         key = (self._exp.level, self.planner, tuple(hints))
         if key not in self._grounded:
-            guarded, consts = stop_at_goal(self.task.domain, self.task.problem.goal, self._exp.objects)
+            guarded, consts = stop_at_goal(self.task.domain, self.task.problem.goal, self._exp.objects,
+                                           self._exp.uncertain)
             if hints:
                 guarded, more = constrained(guarded, hints, self._exp.objects)
                 consts |= more
