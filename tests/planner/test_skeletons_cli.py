@@ -15,7 +15,7 @@ FIXTURES = Path(__file__).parent / "fixtures" / "kuka_style"
 def test_family_json_has_skeletons_costs_and_stage_times(capsys):
     assert main(["skeletons", "transport", "--bodies", "2", "--k", "3", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["status"] == "ok" and data["task"] == "transport-2" and data["planner"] == "symk"
+    assert data["status"] == "ok" and data["task"] == "transport-2" and data["planner"] == "kstar"  # auto: 4-action first plan
     assert {"expansion", "topk", "retrace", "total"} <= set(data["timings"])
     assert [s["index"] for s in data["skeletons"]] == [0, 1, 2]
     first = data["skeletons"][0]

@@ -37,12 +37,21 @@ from services.planner.skeletons.collect import Collector
 from services.planner.skeletons.costs import CostSpec
 from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.grounding import GROUNDERS, OWN_SAS_MAX_FACTS, domain_text_quiet, ground
-from services.planner.skeletons.topk import PLANNERS, run_sas
+from services.planner.skeletons.topk import PLANNERS, first_plan, run_sas
 
 __all__ = ["OWN_SAS_MAX_FACTS", "PLANNERS", "PddlSyntaxError", "PlannerError", "SkeletonResult", "SymbolicTask",
            "domain_text_quiet", "top_k_skeletons"]
 
 MAX_REQUEST_FACTOR = 8  # ask the planner for at most k * this many plans per level when deduplicating
+
+
+def resolve_auto(first_plan_steps: int) -> str:
+    """``planner="auto"`` for the batch API: the producer's rule, with SymK where it would plan greedily
+    (a batch is a cost-ordered top-k)."""
+    from services.planner.skeletons.producer import GREEDY, choose_planner
+
+    choice = choose_planner(first_plan_steps)
+    return "symk" if choice == GREEDY else choice
 
 
 class PlannerError(RuntimeError):
@@ -115,7 +124,7 @@ def top_k_skeletons(
     task: SymbolicTask,
     k: int = 50,
     *,
-    planner: str = "symk",
+    planner: str = "auto",
     max_level: int = 8,
     timeout_s: float = 60.0,
     fresh_per_level: bool = False,
@@ -135,8 +144,8 @@ def top_k_skeletons(
         raise ValueError(f"unknown grounder {grounder!r}; choose 'auto', 'own' or 'translator'")
     if k < 1:
         raise ValueError(f"k must be at least 1, got {k}")
-    if planner not in PLANNERS:
-        raise ValueError(f"unknown planner {planner!r}; choose from {', '.join(PLANNERS)}")
+    if planner not in (*PLANNERS, "auto"):
+        raise ValueError(f"unknown planner {planner!r}; choose from auto, {', '.join(PLANNERS)}")
     start = time.perf_counter()
     deadline = start + timeout_s
     # "ground" (writing the top-k problem) is part of the top-k stage; reported apart as well
@@ -212,6 +221,17 @@ def _plan_level(task, exp, guarded, goal_consts, grounder, k, planner, deadline,
             return "timeout", False
         stats["error_message"] = grounded.error  # type: ignore[assignment]
         return "error", False
+    if planner == "symk" or stats.get("planner") is None:
+        # a first plan by greedy search: it picks the planner for "auto", and a level without any plan is
+        # proved so at once (SymK's top-k search does not stop on it)
+        first = first_plan(grounded.sas, deadline - time.perf_counter())
+        stats["planner_calls"] += 1
+        if first.status == "unsolvable":
+            skeletons.clear()
+            return "ok", True
+        if first.status == "ok" and stats.get("planner") is None:
+            stats["planner"] = planner if planner != "auto" else resolve_auto(len(first.plans[0].actions))  # type: ignore[assignment]
+    planner = str(stats.get("planner") or planner)
     request = k
     while True:
         remaining = deadline - time.perf_counter()

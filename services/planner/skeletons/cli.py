@@ -41,7 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stream", type=Path, help="PDDLStream stream declarations")
     parser.add_argument("--problem", type=Path, help="PDDL problem file")
     parser.add_argument("--k", "-k", type=int, default=50, help="number of skeletons (default 50)")
-    parser.add_argument("--planner", choices=("symk", "kstar"), default="symk", help="top-k planner (default symk)")
+    parser.add_argument("--planner", choices=("auto", "symk", "kstar"), default="auto",
+                        help="top-k planner: auto (default: K* while the first greedy plan is short, else SymK), "
+                             "symk or kstar")
     parser.add_argument("--max-level", type=int, default=8, help="highest optimistic-expansion level (default 8)")
     parser.add_argument("--timeout", type=float, default=60.0, help="time limit in seconds (default 60)")
     parser.add_argument("--optimistic-value", action="append", default=[], metavar="FUNCTION=VALUE",
@@ -134,13 +136,14 @@ def run(args: argparse.Namespace) -> int:
     except (CostError, PddlSyntaxError) as exc:  # what only grounding finds (a cost without a value)
         raise CliError(str(exc)) from None
     if args.json:
-        data = {"task": task.name, "planner": args.planner, "k": args.k, **result.to_json()}
+        data = {"task": task.name, "planner": result.stats.get("planner", args.planner), "k": args.k,
+                **result.to_json()}
         print(json.dumps(data, indent=1))
     else:
         t = result.timings
         print(f"{task.name}: {result.status}: {result.message}")
         print(f"time: expansion {t['expansion']:.3f} s, top-k {t['topk']:.3f} s, retrace {t['retrace']:.3f} s, "
-              f"total {t['total']:.3f} s ({args.planner}, level {result.level})")
+              f"total {t['total']:.3f} s ({result.stats.get('planner', args.planner)}, level {result.level})")
         for sk in result.skeletons:
             print(f"\nskeleton {sk.index}  cost {sk.cost:g}  level {sk.level}")
             for step in sk.steps:
