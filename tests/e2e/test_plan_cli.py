@@ -102,3 +102,33 @@ def test_invalid_custom_scene_fails_with_a_reason(tmp_path: Path) -> None:
     res = etamp("plan", "custom", "--scene", str(scene_file), timeout=60)
     assert res.returncode == 1
     assert "invalid task" in res.stdout and "overlap" in res.stdout
+
+
+def test_four_body_transport_plans_past_the_first_batch(tmp_path: Path) -> None:
+    # one body more than the paper: the feasible skeletons lie beyond the first top-k batch; the IK
+    # failures of body1 name its blockers and the producer plans skeletons that move them first
+    out = tmp_path / "plan.json"
+    res = etamp("plan", "transport", "--bodies", "4", "--seed", "1", "--budget", "120", "--out", str(out), "--json")
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    outcome = json.loads(res.stdout)
+    picks = [a["args"][0] for a in outcome["plan"]["actions"] if a["name"] == "pick"]
+    assert picks[-1] == "body1" and {"body2", "body3", "body4"} <= set(picks[:-1])
+    assert any("before pick(body1, p_body1)" in h for h in outcome["stats"]["search"]["hints"])
+    check = etamp("validate", str(out))
+    assert check.returncode == 0 and "VALID" in check.stdout, check.stdout + check.stderr
+
+
+def test_a_goal_region_smaller_than_the_body_fails_at_once_naming_both(tmp_path: Path) -> None:
+    scene = make_scene("transport", 1, seed=0).model_dump(mode="json")
+    scene["family"] = "custom"
+    for region in scene["regions"]:
+        if region["name"] == "region2":
+            region["size"] = [0.03, 0.03]  # body1 is 5 x 5 cm
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps(scene))
+    res = etamp("plan", "custom", "--scene", str(path), "--budget", "90", "--json")
+    assert res.returncode == 1, res.stdout[-2000:] + res.stderr[-2000:]
+    outcome = json.loads(res.stdout)
+    assert outcome["status"] == "failed"
+    assert "sample-pose(body1, region2)" in outcome["reason"] and "does not fit in region2" in outcome["reason"]
+    assert outcome["stats"]["search"]["stopped_by"] == "unsolvable"
