@@ -30,8 +30,8 @@ def parser() -> argparse.ArgumentParser:
                    help=f"tasks to run, e.g. transport-2 cook-5 regrasp (default: {' '.join(SUITE)})")
     p.add_argument("--instances", type=int, default=None, help="seeded instances per task (default 20)")
     p.add_argument("--workers", type=int, nargs="+", default=None, help="worker-process counts (default: 1 2)")
-    p.add_argument("--planners", nargs="+", choices=tuple(PLANNERS), default=list(PLANNERS),
-                   help="planners (default: both)")
+    p.add_argument("--planners", nargs="+", choices=tuple(PLANNERS), default=["eTAMP", "single-skeleton"],
+                   help="planners (default: eTAMP and the single-skeleton baseline)")
     p.add_argument("--budget", type=float, default=None, help="budget per run in seconds (default 300)")
     p.add_argument("--regrasp-once", action="store_true",
                    help="run regrasp once per instance only (eTAMP, the first workers count): while it cannot plan")

@@ -1,8 +1,11 @@
-"""``etamp bench plan``: the planning benchmark of issue 4, in one process (workers 0), k=50 and k=1.
+"""``etamp bench plan``: the planning benchmark, in one process (workers 0): eTAMP and its variants.
 
 Per row ``--seeds`` seeded instances (seed i: scene and search), ``--budget`` seconds each (default 120):
-success rate, median and p90 wall time, against the targets for this machine. Writes ``runs.csv``,
-``machine.json`` and ``table.md`` to ``bench/results/<date>/plan/`` (or ``--out``).
+success rate, median and p90 wall time and the median time to the first skeleton (when the search could
+start), against the targets of issues 4 and 12 for this machine. Writes ``runs.csv``, ``machine.json`` and
+``table.md`` to ``bench/results/<date>/plan/`` (or ``--out``). Planners (``--planners``): ``eTAMP`` (the
+default), ``eTAMP-undirected`` (no failure-directed skeletons), ``eTAMP-fixed-k`` (the paper's fixed top-50)
+and ``single-skeleton`` (k=1).
 """
 
 from __future__ import annotations
@@ -17,19 +20,26 @@ from bench import report
 from bench.runs import PLANNERS, Run, parse_task, read_csv, run_series
 
 RESULTS = Path(__file__).resolve().parent / "results"
-ROWS = ["transport-1", "transport-2", "transport-3", "cook-2", "cook-3", "cook-5", "regrasp"]
-TARGETS_S = {"transport-1": 0.5, "transport-2": 2.0, "transport-3": 8.0, "regrasp-1": 20.0, "cook-3": 20.0,
-             "cook-5": 90.0}
+ROWS = ["transport-1", "transport-2", "transport-3", "transport-4", "transport-5", "transport-6",
+        "cook-1", "cook-2", "cook-3", "cook-4", "cook-5", "cook-6", "cook-7", "cook-8", "regrasp"]
+# (success at least, median below) per row: issue 12's targets, and the medians committed before it for the
+# rows that must be no slower (bench/results/2026-12-12/plan, `etamp bench plan --seeds 5 --budget 20`)
+TARGETS: dict[str, tuple[float, float | None]] = {
+    "transport-1": (1.0, 0.3), "transport-2": (1.0, 0.5), "transport-3": (1.0, 2.46), "transport-4": (1.0, 5.0),
+    "transport-5": (0.9, None), "transport-6": (0.8, None), "cook-3": (1.0, 1.78), "cook-5": (1.0, 11.3),
+    "cook-6": (1.0, 10.0), "cook-8": (0.9, None), "regrasp-1": (1.0, 3.58),
+}
+FIRST_SKELETON_TARGET_S = 1.0
 PAPER_S = {"transport-1": 3.94, "transport-2": 11.95, "transport-3": 157.7, "regrasp-1": 235.63}
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="etamp bench plan", description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, default=20, help="seeded instances per row (default 20)")
+    p.add_argument("--seeds", type=int, default=10, help="seeded instances per row (default 10)")
     p.add_argument("--budget", type=float, default=120.0, help="budget per run in seconds (default 120)")
     p.add_argument("--tasks", nargs="+", default=ROWS, metavar="TASK", help=f"rows (default: {' '.join(ROWS)})")
-    p.add_argument("--planners", nargs="+", choices=tuple(PLANNERS), default=list(PLANNERS),
-                   help="eTAMP (k=50) and/or single-skeleton (k=1); default both")
+    p.add_argument("--planners", nargs="+", choices=tuple(PLANNERS), default=["eTAMP"],
+                   help="eTAMP (default) and/or its variants: eTAMP-undirected, eTAMP-fixed-k, single-skeleton")
     p.add_argument("--regrasp-once", action="store_true", help="regrasp with k=50 only (while it cannot plan)")
     p.add_argument("--out", type=Path, default=None, help="results directory (default bench/results/<date>/plan)")
     p.add_argument("--from-csv", type=Path, default=None, help="rebuild the table from this runs.csv; plan nothing")
@@ -39,20 +49,31 @@ def parser() -> argparse.ArgumentParser:
 
 def table(rows: list[dict[str, Any]], command: str) -> str:
     summaries = report.summarize(rows, ("task", "planner"))
-    head = ("| task | planner | k | seeds | success | median (s) | p90 (s) | target (s) | met | paper (s) |\n"
-            "|---|---|---:|---:|---:|---:|---:|---:|---|---:|")
+    head = ("| task | planner | seeds | success | median (s) | p90 (s) | first skeleton (s) | skeleton planner | "
+            "target | met | paper (s) |\n|---|---|---:|---:|---:|---:|---:|---|---|---|---:|")
     lines = []
     for s in summaries:
-        target = TARGETS_S.get(s["task"]) if s["planner"] == "eTAMP" else None
-        met = "" if target is None else ("yes" if s["success_rate"] == 1 and s["median_s"] <= target else "no")
+        runs = [r for r in rows if r["task"] == s["task"] and r["planner"] == s["planner"]]
+        firsts = sorted(float(r["skeleton_s"]) for r in runs if r.get("skeleton_s") is not None)
+        first = firsts[len(firsts) // 2] if firsts else None
+        used = sorted({str(r["skeleton_planner"]) for r in runs if r.get("skeleton_planner")})
+        target = TARGETS.get(s["task"]) if s["planner"] == "eTAMP" else None
+        met, want = "", ""
+        if target is not None:
+            rate, median = target
+            want = f">= {rate:.0%}" + (f", < {median:g} s" if median is not None else "")
+            ok = s["success_rate"] >= rate and (median is None or (s["median_s"] or 1e9) < median)
+            ok = ok and first is not None and first < FIRST_SKELETON_TARGET_S
+            met = "yes" if ok else "no"
         paper = PAPER_S.get(s["task"]) if s["planner"] == "eTAMP" else None
-        lines.append(f"| {s['task']} | {s['planner']} | {PLANNERS[s['planner']]} | {s['runs']} | "
-                     f"{s['success_rate']:.0%} | {report._fmt(s['median_s'])} | {report._fmt(s['p90_s'])} | "
-                     f"{'' if target is None else f'{target:g}'} | {met} | {'' if paper is None else f'{paper:g}'} |")
+        lines.append(f"| {s['task']} | {s['planner']} | {s['runs']} | {s['success_rate']:.0%} | "
+                     f"{report._fmt(s['median_s'])} | {report._fmt(s['p90_s'])} | {report._fmt(first)} | "
+                     f"{', '.join(used)} | {want} | {met} | {'' if paper is None else f'{paper:g}'} |")
     notes = report.failure_notes(summaries)
-    return (f"# Planning benchmark (issue 4): one process, workers 0\n\nCommand: `{command}`\n\n"
-            "Times are time to a plan over the successful runs; 'met' needs 100% success and the median\n"
-            "under the target. Budget per run: "
+    return (f"# Planning benchmark: one process, workers 0\n\nCommand: `{command}`\n\n"
+            "Times are time to a plan over the successful runs, skeleton stage included; 'first skeleton' is\n"
+            "when the search could start. 'met' needs the success rate, the median under the target and the\n"
+            f"first skeleton under {FIRST_SKELETON_TARGET_S:g} s. Budget per run: "
             f"{max(float(r['budget_s']) for r in rows):g} s.\n\n" + head + "\n" + "\n".join(lines) + "\n"
             + (f"\nFailures by kind:\n\n{notes}\n" if notes else ""))
 

@@ -17,13 +17,21 @@ from pathlib import Path
 from typing import Any
 
 PLANNERS: dict[str, int] = {"eTAMP": 50, "single-skeleton": 1}  # planner name -> k (the paper's baseline: one skeleton)
+# variants of eTAMP measured against it: without failure-directed skeletons (issue 12), and the paper's fixed top-k
+VARIANTS: dict[str, dict[str, Any]] = {
+    "eTAMP": {},
+    "eTAMP-undirected": {"directed": False},
+    "eTAMP-fixed-k": {"max_skeletons": 50},
+    "single-skeleton": {"max_skeletons": 1},
+}
+PLANNERS.update({"eTAMP-undirected": 50, "eTAMP-fixed-k": 50})
 CANCEL_GRACE_S = 10.0  # after the budget, how long a job may run before it is cancelled
 ABANDON_GRACE_S = 20.0  # after the cancel, how long before the run is abandoned as hung
 
 FIELDS = [
     "task", "family", "bodies", "instance", "planner", "k", "workers", "budget_s", "status", "success",
     "time_s", "wall_s", "cost", "skeleton_s", "skeletons", "skeletons_tried", "iterations", "evaluations",
-    "cache_hits", "stopped_by", "reason",
+    "cache_hits", "stopped_by", "skeleton_planner", "reason",
 ]
 
 
@@ -50,9 +58,12 @@ def parse_task(text: str) -> Task:
     family, _, n = text.strip().partition("-")
     if family == "regrasp" and n in ("", "1"):
         return Task("regrasp", 1)
-    limits = {"transport": 4, "cook": 6}
+    from domains.registry import FAMILIES
+
+    limits = {name: fam.max_bodies for name, fam in FAMILIES.items() if name != "regrasp"}
     if family not in limits or not n.isdigit() or not 1 <= int(n) <= limits[family]:
-        raise ValueError(f"unknown task {text!r}: use transport-1..4, cook-1..6 or regrasp")
+        ranges = ", ".join(f"{name}-1..{m}" for name, m in limits.items())
+        raise ValueError(f"unknown task {text!r}: use {ranges} or regrasp")
     return Task(family, int(n))
 
 
@@ -73,7 +84,7 @@ def run_one(factory: Any, run: Run) -> dict[str, Any]:
     from services.coordinator.spec import JobSpec
 
     spec = JobSpec(task=run.task.spec(run.instance), k=PLANNERS[run.planner], budget_s=run.budget_s,
-                   stop="first", seed=run.instance)
+                   stop="first", seed=run.instance, **VARIANTS.get(run.planner, {}))
     cancel = threading.Event()
     box: dict[str, Any] = {}
 
@@ -118,15 +129,24 @@ def outcome_fields(outcome: Any, wall: float) -> dict[str, Any]:
         "time_s": float(st.get("elapsed_s", wall)),
         "wall_s": wall,
         "cost": plan.get("cost") if ok else None,
-        "skeleton_s": (sk.get("timings") or {}).get("total"),
+        "skeleton_s": _first_skeleton_s(sk),
         "skeletons": sk.get("count"),
         "skeletons_tried": se.get("skeletons_tried"),
         "iterations": se.get("iterations"),
         "evaluations": se.get("evaluations"),
         "cache_hits": se.get("cache_hits"),
         "stopped_by": se.get("stopped_by"),
+        "skeleton_planner": sk.get("planner"),
         "reason": (outcome.reason or "")[:600],
     }
+
+
+def _first_skeleton_s(stage: dict[str, Any]) -> float | None:
+    """When the search could start: the first skeleton's time (the whole stage's, for older results)."""
+    first = stage.get("first_skeleton_s")
+    if isinstance(first, int | float) and first >= 0:
+        return float(first)
+    return (stage.get("timings") or {}).get("total")
 
 
 @contextmanager

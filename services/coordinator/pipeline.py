@@ -65,6 +65,7 @@ def run_pipeline(
         stop=spec.stop,
         seed=spec.seed,
         in_flight=spec.in_flight or in_flight or evaluator.capacity,
+        directed=spec.directed,
     )
     observer = ProgressObserver(emit, started, recorder)
     pool = getattr(evaluator, "pool", None)  # a worker pool reports dispatches, losses and re-dispatches

@@ -54,6 +54,8 @@ class JobSpec(BaseModel):
     stop: Literal["first", "budget"] = Field("first", description="stop at the first plan, or improve until the budget ends")
     seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the search")
     in_flight: int | None = Field(None, ge=1, le=256, description="playouts in flight (default: sized to the workers)")
+    directed: bool = Field(True, description="failure-directed skeleton choice: skeletons that move the objects "
+                                             "a failure names first (issue 12; off: the paper's cost order)")
 
 
 JobStatus = Literal["succeeded", "failed", "cancelled"]

@@ -23,7 +23,7 @@ def test_parse_task_names_and_errors() -> None:
     assert parse_task("regrasp").spec(7) == {"family": "regrasp", "seed": 7}
     assert parse_task("cook-5").spec(2) == {"family": "cook", "seed": 2, "bodies": 5}
     for bad in ("transport-9", "cook", "kitchen-2", "cook-x"):
-        with pytest.raises(ValueError, match=r"transport-1\.\.4"):
+        with pytest.raises(ValueError, match=r"transport-1\.\.6, cook-1\.\.8"):
             parse_task(bad)
 
 
@@ -99,7 +99,11 @@ def test_plan_table_targets_met_only_with_full_success() -> None:
 
     rows = [row("transport-1", "eTAMP", True, 0.3, workers=0), row("transport-2", "eTAMP", True, 1.0, workers=0),
             row("transport-2", "eTAMP", False, 10.0, workers=0), row("transport-1", "single-skeleton", True, 0.4)]
+    for r in rows:
+        r.update(skeleton_s=0.1, skeleton_planner="kstar")
     text = table(rows, "etamp bench plan")
-    assert "| transport-1 | eTAMP | 50 | 1 | 100% | 0.30 | 0.30 | 0.5 | yes | 3.94 |" in text
-    assert "| transport-2 | eTAMP | 50 | 2 | 50% | 1.00 | 1.00 | 2 | no | 11.95 |" in text
-    assert "| transport-1 | single-skeleton | 1 | 1 | 100% | 0.40 | 0.40 |  |  |  |" in text
+    assert "| transport-1 | eTAMP | 1 | 100% | 0.30 | 0.30 | 0.10 | kstar | >= 100%, < 0.3 s | no | 3.94 |" in text
+    assert "| transport-2 | eTAMP | 2 | 50% | 1.00 | 1.00 | 0.10 | kstar | >= 100%, < 0.5 s | no | 11.95 |" in text
+    assert "| transport-1 | single-skeleton | 1 | 100% | 0.40 | 0.40 | 0.10 | kstar |  |  |  |" in text
+    rows[0]["time_s"] = 0.25
+    assert "| transport-1 | eTAMP | 1 | 100% | 0.25 | 0.25 | 0.10 | kstar | >= 100%, < 0.3 s | yes |" in table(rows, "x")
