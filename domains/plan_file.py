@@ -54,7 +54,8 @@ class PlanFile(BaseModel):
     skeleton: dict[str, Any] | None = None
     stats: dict[str, Any] = Field(default_factory=dict)
     scene: dict[str, Any]
-    robot_dof: int = Field(description="7: arm joints; 10: [x, y, yaw] base + 7 arm joints")
+    robot_dof: int = Field(description="7: arm joints; 10: [x, y, yaw] base + 7 arm joints; 0: a domain package's "
+                                       "plan (no built-in robot)")
     actions: list[PlanAction] = Field(default_factory=list)
 
     def bound_actions(self) -> list[tuple[str, list[Any]]]:
@@ -123,3 +124,19 @@ def _length(path: list[list[float]]) -> float:
     for a, b in itertools.pairwise(path):
         total += sum((x - y) ** 2 for x, y in zip(a, b, strict=True)) ** 0.5
     return total
+
+
+def build_package_plan_file(
+    scene: dict[str, Any],
+    params: dict[str, Sequence[str]],
+    actions: Sequence[tuple[str, Sequence[Any], Sequence[str]]],
+    **fields: Any,
+) -> PlanFile:
+    """The plan file of a domain package's problem: each action's ``values`` are the concrete values of its
+    parameters by name (``params``: action -> parameter names, from the domain), ``args`` the symbols."""
+    bound = []
+    for name, values, names in actions:
+        keys = [p.lstrip("?") for p in params[name]]
+        bound.append(PlanAction(name=name, args=list(names), values=dict(zip(keys, values, strict=True))))
+    return PlanFile(status=fields.pop("status", "succeeded"), scene=dict(scene), robot_dof=0, actions=bound,
+                    **fields)

@@ -30,6 +30,7 @@ BACKENDS: dict[str, str] = {
     "cook": "worker.pybullet_backend:PybulletBackend",
     "regrasp": "worker.pybullet_backend:PybulletBackend",
     "custom": "worker.pybullet_backend:PybulletBackend",
+    "package": "domains.package_eval:PackageBackend",  # a domain package's streams (domains/package.py)
     "sleep": "worker.sleep_backend:SleepBackend",  # CPU-free test streams (dispatch benchmark, fault tests)
 }
 

@@ -55,10 +55,10 @@ class WorldPool:
     other's generator. Use ``workers=0`` (or worker processes) for bit-reproducible runs.
     """
 
-    def __init__(self, scene: dict[str, Any], size: int = 1):
+    def __init__(self, scene: dict[str, Any], size: int = 1, backend: Any | None = None):
         import queue
 
-        self.backend = PybulletBackend()
+        self.backend = backend if backend is not None else PybulletBackend()
         self._free: queue.Queue[World] = queue.Queue()
         self._all = [self.backend.build_world(scene) for _ in range(max(1, size))]
         for w in self._all:

@@ -59,10 +59,13 @@ class EvalMessage(_Msg):
     seed: int
     samples: int = Field(1, ge=1, le=1000)
     verify: list[Any] | None = None
+    index: int = Field(0, ge=0)
+    instance_seed: int = 0
 
     def to_request(self) -> EvalRequest:
         return EvalRequest(stream=self.stream, inputs=tuple(self.inputs), state=self.state, seed=self.seed,
-                           samples=self.samples, verify=None if self.verify is None else tuple(self.verify))
+                           samples=self.samples, verify=None if self.verify is None else tuple(self.verify),
+                           index=self.index, instance_seed=self.instance_seed)
 
 
 class HelloReply(_Msg):
@@ -175,6 +178,8 @@ def eval_message(task: str, job: str, digest: str, request: EvalRequest) -> byte
            "inputs": list(request.inputs), "state": request.state, "seed": request.seed, "samples": request.samples}
     if request.verify is not None:
         msg["verify"] = list(request.verify)
+    if request.index or request.instance_seed:
+        msg.update(index=request.index, instance_seed=request.instance_seed)
     return dumps(msg)
 
 

@@ -19,7 +19,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -207,8 +207,10 @@ class LocalWorkers:
 
 @contextlib.contextmanager
 def embedded_pool(n: int, deployment: str = "default", *, concurrency: int = 1, respawn: bool = False,
-                  security: BusSecurity | None = None, **pool_kwargs: Any) -> Iterator[tuple[WorkerPool, LocalWorkers]]:
-    """A pool on a loopback peer session with ``n`` local workers connected to it.
+                  security: BusSecurity | None = None, packages: Sequence[str] = (),
+                  **pool_kwargs: Any) -> Iterator[tuple[WorkerPool, LocalWorkers]]:
+    """A pool on a loopback peer session with ``n`` local workers connected to it (serving the domain
+    ``packages`` as well as the built-in families).
 
     The session admits only peers that know a password made for this pool (Zenoh user/password
     authentication), so another local process cannot join as a worker; ``security`` replaces that."""
@@ -216,8 +218,9 @@ def embedded_pool(n: int, deployment: str = "default", *, concurrency: int = 1, 
     config = coordinator_config(security=security)
     pool = WorkerPool(config=config, deployment=deployment, **pool_kwargs)
     try:
+        extra = [*security.worker_args(), *(a for name in packages for a in ("--package", name))]
         with LocalWorkers(n, listen_endpoint(config), deployment, pool=pool, concurrency=concurrency,
-                          respawn=respawn, extra_args=security.worker_args(), env=security.worker_env()) as workers:
+                          respawn=respawn, extra_args=extra, env=security.worker_env()) as workers:
             yield pool, workers
     finally:
         pool.close()

@@ -52,8 +52,9 @@ class EvaluationLost(PoolError):
     pass
 
 
-class EvaluationError(PoolError):
-    """The workers cannot evaluate this request at all (scene does not build, a stream raised)."""
+class EvaluationError(PoolError, EvaluatorUnavailable):
+    """The workers cannot evaluate this request at all (the scene does not build, a stream broke its
+    contract): the search ends with this message rather than searching on around it."""
 
 
 class PoolClosed(PoolError):

@@ -1,4 +1,5 @@
-"""``etamp plan FAMILY ...``: plan one task end to end and write a plan file anyone can replay."""
+"""``etamp plan FAMILY ...`` or ``etamp plan --package MODULE --problem P.pddl --values V.json``: plan one
+task end to end and write a plan file anyone can replay."""
 
 from __future__ import annotations
 
@@ -19,7 +20,12 @@ PLANNER_CHOICES = ("auto", "symk", "kstar", "greedy")  # services.planner.skelet
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("family", choices=FAMILIES, help="task family (custom: --scene FILE)")
+    p.add_argument("family", nargs="?", choices=FAMILIES, help="task family (custom: --scene FILE); or --package")
+    p.add_argument("--package", default=None, metavar="MODULE",
+                   help="a domain package (an importable module, see domains/package.py), with --problem and --values")
+    p.add_argument("--problem", type=Path, default=None, help="the PDDL problem of --package")
+    p.add_argument("--values", type=Path, default=None,
+                   help="JSON object: the concrete values of the problem's objects (default: none)")
     p.add_argument("--bodies", type=int, default=None, help="number of bodies (transport 1-6, cook 1-8)")
     p.add_argument("--seed", type=int, default=0, help="scene instance of the family (default 0)")
     p.add_argument("--search-seed", type=int, default=0, help="seed of the search (default 0)")
@@ -45,9 +51,37 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-v", "--verbose", action="store_true", help="log progress")
 
 
+def package_task(args: argparse.Namespace) -> dict[str, Any]:
+    """The task of ``--package MODULE --problem P.pddl [--values V.json]``; a CliError says what is missing."""
+    if args.family is not None:
+        raise CliError("give either a task family or --package MODULE, not both")
+    if args.problem is None:
+        raise CliError("--package needs --problem P.pddl (a PDDL problem of that domain)")
+    try:
+        problem = args.problem.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CliError(f"cannot read --problem {args.problem}: {exc}") from exc
+    values: Any = {}
+    if args.values is not None:
+        try:
+            values = strict_json.loads(args.values.read_bytes())
+        except (OSError, strict_json.JsonInputError) as exc:
+            where = ".".join(str(p) for p in getattr(exc, "path", []))
+            raise CliError(f"cannot read --values {args.values}: {where + ': ' if where else ''}{exc}") from exc
+        if not isinstance(values, dict):
+            raise CliError(f"--values {args.values} must hold a JSON object (object name -> value)")
+    return {"family": "package", "package": args.package, "problem": problem, "values": values}
+
+
 def job_spec(args: argparse.Namespace) -> JobSpec:
     """The JobSpec these flags describe; a bad value is a CliError naming the flag."""
-    if args.family == "custom":
+    if getattr(args, "package", None) is not None:
+        task = package_task(args)
+    elif args.family is None:
+        raise CliError("name a task family (transport, cook, regrasp, custom) or give --package MODULE")
+    elif args.problem is not None or args.values is not None:
+        raise CliError("--problem and --values go with --package MODULE")
+    elif args.family == "custom":
         if args.scene is None:
             raise CliError("the custom family needs --scene FILE (a scene JSON; `GET /tasks` has its schema)")
         try:  # the service's strict JSON rule: no NaN/Infinity, no duplicate keys (services.strict_json)
@@ -66,7 +100,8 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
                        in_flight=args.in_flight, max_skeletons=args.max_skeletons)
     except ValidationError as exc:
         flags = {"k": "--k", "budget_s": "--budget", "bodies": "--bodies", "in_flight": "--in-flight",
-                 "max_skeletons": "--max-skeletons"}
+                 "max_skeletons": "--max-skeletons", "package": "--package", "problem": "--problem",
+                 "values": "--values"}
         parts = []
         for err in exc.errors():
             field = str(err["loc"][-1]) if err["loc"] else "?"
@@ -82,9 +117,12 @@ def run(args: argparse.Namespace) -> int:
     spec = job_spec(args)
     if args.workers < 0:
         raise CliError("--workers must be >= 0")
+    check_task(spec)
     recorder = _open_recorder(args.record, spec)
+    packages = [spec.task.package] if spec.task.family == "package" else []
     try:
-        with evaluator_factory(workers=args.workers, connect=args.connect, deployment=args.deployment) as factory:
+        with evaluator_factory(workers=args.workers, connect=args.connect, deployment=args.deployment,
+                               packages=packages) as factory:
             outcome = run_pipeline(spec, factory, planner=args.planner, recorder=recorder,
                                    progress=_log_progress if args.verbose else None)
     finally:
@@ -97,6 +135,17 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(summary(outcome, args))
     return 0 if outcome.status == "succeeded" else 1
+
+
+def check_task(spec: JobSpec) -> None:
+    """Bad input is exit 2 with its message before anything starts (a job that cannot run, exit 1, is
+    for tasks that are well formed but have no plan)."""
+    from services.coordinator.problem import JobInputError, prepare
+
+    try:
+        prepare(spec.task)
+    except JobInputError as exc:
+        raise CliError(f"invalid task: {exc}") from None
 
 
 def _open_recorder(path: Path | None, spec: JobSpec) -> Any:

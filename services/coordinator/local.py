@@ -12,9 +12,10 @@ class LocalWorldEvaluator(InProcessEvaluator):
     deterministic with ``threads=0``, else one world per evaluation thread (worker.pybullet_backend)."""
 
     def __init__(self, scene: dict[str, Any], threads: int = 0) -> None:
+        from worker.backends import get_backend
         from worker.pybullet_backend import WorldPool
 
-        self._worlds = WorldPool(scene, max(1, threads))
+        self._worlds = WorldPool(scene, max(1, threads), backend=get_backend(str(scene.get("family"))))
         super().__init__(self._worlds.evaluate, workers=threads)
 
     def close(self) -> None:

@@ -38,7 +38,7 @@ def run_pipeline(
 
     The skeleton producer starts at once and keeps planning in the background; the search starts with its
     first skeleton and asks it for more as the root widens (Alg. 7 with the skeleton stage on demand)."""
-    from domains.plan_file import build_plan_file
+    from domains.plan_file import build_package_plan_file, build_plan_file
     from services.planner.search import Search, SearchConfig
     from services.planner.skeletons.producer import SkeletonProducer
 
@@ -54,7 +54,10 @@ def run_pipeline(
     except JobInputError as exc:
         return JobOutcome(status="failed", reason=f"invalid task: {exc}")
     if recorder is not None:
-        recorder.world(job.scene_dict)
+        if job.scene is not None:
+            recorder.world(job.scene_dict)
+        else:
+            recorder.event(f"domain package {job.scene_dict['package']}: problem {job.symbolic.problem.name}")
 
     emit({"phase": "skeletons", "elapsed_s": elapsed()})
     producer = SkeletonProducer(job.symbolic, k=spec.k, planner=planner, max_skeletons=spec.max_skeletons,
@@ -95,17 +98,19 @@ def run_pipeline(
         return JobOutcome(status="failed", reason=result.reason or "no concrete plan found", stats=stats)
     skeleton = searcher.entries[result.plan.skeleton_index].skeleton
     actions = [(s.name, list(s.values), list(s.symbols)) for s in result.plan.steps if s.type == "action"]
-    plan = build_plan_file(
-        job.scene,
-        actions,
-        time_s=elapsed(),
-        cost=result.plan.cost,
-        skeleton=skeleton.to_json(),
-        stats=stats,
-    )
+    fields = {"time_s": elapsed(), "cost": result.plan.cost, "skeleton": skeleton.to_json(), "stats": stats}
+    if job.scene is None:  # a domain package's problem
+        params = {a.name: [v for v, _ in a.params] for a in job.symbolic.domain.actions.values()}
+        plan = build_package_plan_file(job.scene_dict, params, actions, **fields)
+    else:
+        plan = build_plan_file(job.scene, actions, **fields)
     plan_json = plan.model_dump(mode="json")
     if recorder is not None:
-        recorder.plan(plan_json)
+        if job.scene is not None:
+            recorder.plan(plan_json)
+        else:
+            recorder.event("plan:\n" + "\n".join(f"{i + 1}. {a['name']}({', '.join(a['args'])})"
+                                                  for i, a in enumerate(plan_json["actions"])))
     return JobOutcome(status="succeeded", plan=plan_json, stats=stats, warning=early_stop_warning(result.stats, spec))
 
 

@@ -38,7 +38,24 @@ class CustomTask(BaseModel):
     scene: dict[str, Any] = Field(description="a scene description (GET /tasks has its JSON schema)")
 
 
-TaskSpec = Annotated[TransportTask | CookTask | RegraspTask | CustomTask, Field(discriminator="family")]
+MAX_PROBLEM_CHARS = 200_000
+
+
+class PackageTask(BaseModel):
+    """A problem of a domain package (``domains/package.py``): PDDL problem text plus the concrete values of
+    its objects. Only packages on the service's allow-list run (``GET /tasks`` lists them)."""
+
+    model_config = ConfigDict(extra="forbid")
+    family: Literal["package"] = "package"
+    package: str = Field(min_length=1, max_length=200, pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$",
+                         description="the domain package's module name, e.g. examples.blocks1d")
+    problem: str = Field(min_length=1, max_length=MAX_PROBLEM_CHARS, description="the PDDL problem text")
+    values: dict[str, Any] = Field(default_factory=dict,
+                                   description="concrete values of the problem's objects by name (any JSON); "
+                                               "an object without one stands for itself")
+
+
+TaskSpec = Annotated[TransportTask | CookTask | RegraspTask | CustomTask | PackageTask, Field(discriminator="family")]
 
 
 class JobSpec(BaseModel):

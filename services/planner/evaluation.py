@@ -31,6 +31,10 @@ class EvalRequest:
     seed: int
     samples: int = 1
     verify: tuple[JSON, ...] | None = None
+    # which sample of the stream instance this is (0, 1, ...), and the seed of the instance itself (the same
+    # for all its samples): a generator-style stream gives item ``index`` of one seeded generator
+    index: int = 0
+    instance_seed: int = 0
 
 
 @dataclass

@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 
-from .evaluation import EvalRequest, EvalResult
+from .evaluation import EvalRequest, EvalResult, EvaluatorUnavailable
 
 
 class InProcessEvaluator:
@@ -32,6 +32,8 @@ class InProcessEvaluator:
         start = time.perf_counter()
         try:
             result = self._evaluate(request)
+        except EvaluatorUnavailable:
+            raise  # nothing can be evaluated (or a stream broke its contract): the search ends, with why
         except Exception as exc:  # a stream bug is a failed evaluation, reported with its cause
             result = EvalResult(ok=False, reason=f"{request.stream} raised {type(exc).__name__}: {exc}")
         result.elapsed_s = time.perf_counter() - start
@@ -43,7 +45,10 @@ class InProcessEvaluator:
         self.submitted += 1
         if self._pool is None:
             future: Future[EvalResult] = Future()
-            future.set_result(self._run(request))
+            try:
+                future.set_result(self._run(request))
+            except EvaluatorUnavailable as exc:
+                future.set_exception(exc)
             return future
         return self._pool.submit(self._run, request)
 

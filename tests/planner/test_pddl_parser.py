@@ -44,13 +44,14 @@ def test_test_stream_without_outputs():
     assert streams["test-visible"].certified == (("visible", "?b", "?p", "?c"),)
 
 
-def test_fluents_are_ignored_with_a_warning_functions_and_rules_are_parsed():
+def test_fluents_functions_and_rules_are_parsed():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sfile = parse_stream_file((FIXTURES / "stream.pddl").read_text(), "stream.pddl")
     messages = [str(w.message) for w in caught if issubclass(w.category, PddlWarning)]
-    assert any("plan-free-motion: :fluents ignored" in m and m.startswith("stream.pddl:22:") for m in messages)
-    assert "plan-free-motion" in {s.name for s in sfile.streams}
+    assert not any(":fluents" in m for m in messages)  # used: the stream's implementation gets those facts
+    streams = {s.name: s for s in sfile.streams}
+    assert streams["plan-free-motion"].fluents and not streams["sample-pose"].fluents
     assert sfile.functions == (ExternalFunction("distance", ("?q1", "?q2"), (("conf", "?q1"), ("conf", "?q2")), 35),)
     rules = parse_streams((RULE / "stream.pddl").read_text())
     assert [(r.name, r.inputs, r.outputs, r.is_rule, r.is_test) for r in rules if r.is_rule] == [

@@ -38,7 +38,7 @@ def test_pddlstream_files_written_elsewhere(capsys):
     assert data["status"] == "ok" and data["skeletons"]
     names = [s["name"] for s in data["skeletons"][0]["steps"]]
     assert names.index("clean") < names.index("cook")
-    assert ":fluents ignored" in captured.err  # PDDLStream's fluent streams: accepted, with a warning
+    assert ":fluents" not in captured.err  # PDDLStream's fluent streams: accepted (their facts go to the stream)
 
 
 @pytest.mark.parametrize(

@@ -127,6 +127,9 @@ class Stream:
     outputs: tuple[str, ...]
     certified: tuple[Formula, ...]  # conjunction of atoms over inputs and outputs
     is_rule: bool = False
+    # ``:fluents (AtPose ...)``: predicates whose current facts the stream's implementation is given (the
+    # optimistic expansion still treats the stream as fluent-free, as PDDLStream's does)
+    fluents: tuple[str, ...] = ()
 
     @property
     def is_test(self) -> bool:
@@ -594,10 +597,7 @@ def parse_stream_file(text: str, file: str = "stream.pddl") -> StreamFile:
         kw = _keyword_args(r, rest, sec)
         allowed = (":inputs", ":domain", ":certified") if key == ":rule" else (":inputs", ":domain", ":outputs", ":certified", ":fluents")
         for k in kw:
-            if k == ":fluents" and key == ":stream":
-                warnings.warn(f"{file}:{line_of(kw[k], sec.line)}: stream {name}: :fluents ignored "
-                              "(the optimistic expansion treats the stream as fluent-free)", PddlWarning, stacklevel=2)
-            elif k not in allowed:
+            if k not in allowed:
                 raise r.fail(kw[k] if isinstance(kw[k], SList) else sec,
                              f"{what}: unknown keyword {k}; expected {', '.join(allowed)}")
         inputs = tuple(v for v, _ in r.typed_list(r.expect_list(kw.get(":inputs", SList([], sec.line)), f"{what} ':inputs (...)'"), "input", var=True))
@@ -619,7 +619,11 @@ def parse_stream_file(text: str, file: str = "stream.pddl") -> StreamFile:
         if not certified:
             warnings.warn(f"{file}:{sec.line}: {what} certifies nothing (no :certified), so no plan can use it",
                           PddlWarning, stacklevel=2)
-        streams.append(Stream(name, inputs, domain, outputs, certified, is_rule=key == ":rule"))
+        fluents: tuple[str, ...] = ()
+        if ":fluents" in kw:
+            flist = r.expect_list(kw[":fluents"], f"{what} ':fluents (Predicate ...)'")
+            fluents = tuple(str(r.expect_sym(x, "a predicate name in :fluents")) for x in flist)
+        streams.append(Stream(name, inputs, domain, outputs, certified, is_rule=key == ":rule", fluents=fluents))
     return StreamFile(streams, tuple(functions))
 
 
@@ -730,6 +734,10 @@ def check_problem(dom: Domain, streams: list[Stream], prob: Problem, files: tupl
     for s in streams:
         for atom in (*s.domain, *s.certified):
             check(atom, sfile, "a rule" if s.is_rule else f"stream {s.name}")
+        for pred in s.fluents:
+            if pred not in dom.predicates:
+                raise PddlSyntaxError(sfile, 1, f"stream {s.name}: :fluents names {pred!r}, which {dfile} does not "
+                                                "declare; list predicates of the domain")
     for fn in functions:
         for atom in fn.domain:
             check(atom, sfile, f"function {fn.name}")

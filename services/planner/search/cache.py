@@ -59,7 +59,9 @@ class EvalCache:
             return future
         # new, or lost to an infrastructure error (a worker died): evaluate again
         seed = derive_seed(self._seed, stream, canonical(inputs), state_digest, n, samples)
-        request = EvalRequest(stream=stream, inputs=inputs, state=state, seed=seed, samples=samples, verify=verify)
+        instance = derive_seed(self._seed, stream, canonical(inputs), state_digest)
+        request = EvalRequest(stream=stream, inputs=inputs, state=state, seed=seed, samples=samples, verify=verify,
+                              index=n * samples, instance_seed=instance)
         future = self._evaluator.submit(request)
         self.evaluations += 1
         self._futures[key] = future

@@ -393,7 +393,8 @@ class Search:
             cost = 0.0
         else:
             samples = self.config.voronoi_candidates
-            result = yield self.cache.request(step.stream, inputs, node.state, node.state_digest, n, samples)
+            result = yield self.cache.request(step.stream, inputs, *self._where(step.stream, node.state,
+                                                                                 node.state_digest), n, samples)
             if not result.ok or not result.outputs:
                 self._learn(entry, step, result, inputs)
                 return self._fail(node, step.stream, result.reason or "no output", node.cost, ())
@@ -447,7 +448,7 @@ class Search:
                 state_digest = digest(state)
             if isinstance(step, StreamStep):
                 inputs = tuple(self._value(x, bindings) for x in step.inputs)
-                result = yield self.cache.request(step.stream, inputs, state, state_digest, n)
+                result = yield self.cache.request(step.stream, inputs, *self._where(step.stream, state, state_digest), n)
                 if not result.ok or not result.outputs:
                     self._learn(entry, step, result, inputs)
                     return self._fail(node, step.stream, result.reason or "no output", cost, tuple(records))
@@ -501,6 +502,14 @@ class Search:
         if last:
             self._found(child)
         return child
+
+    def _where(self, stream: str, state: Any, state_digest: str) -> tuple[Any, str]:
+        """The state a stream's evaluation sees: none at all for a stream the model says is a function of
+        its inputs (its results are then shared across states)."""
+        dependent = getattr(self.model, "state_dependent", None)
+        if dependent is not None and not dependent(stream):
+            return None, "-"
+        return state, state_digest
 
     def _world_key(self, state: Any, state_digest: str) -> str:
         """What stream results depend on besides their inputs (the model may narrow it: the bodies' poses,

@@ -77,9 +77,11 @@ class SymbolicTask:
         return SymbolicTask._build(*texts, name=Path(problem).stem, files=(str(domain), str(stream), str(problem)))
 
     @staticmethod
-    def from_texts(domain: str, stream: str, problem: str, *, name: str = "task") -> SymbolicTask:
-        return SymbolicTask._build(domain, stream, problem, name=name,
-                                   files=(f"{name}/domain.pddl", f"{name}/stream.pddl", f"{name}/problem.pddl"))
+    def from_texts(domain: str, stream: str, problem: str, *, name: str = "task",
+                   files: tuple[str, str, str] | None = None) -> SymbolicTask:
+        """Parse texts; ``files`` names them in error messages (default ``NAME/domain.pddl``...)."""
+        return SymbolicTask._build(domain, stream, problem, name=name, files=files or (
+            f"{name}/domain.pddl", f"{name}/stream.pddl", f"{name}/problem.pddl"))
 
     @staticmethod
     def _build(domain: str, stream: str, problem: str, *, name: str, files: tuple[str, str, str]) -> SymbolicTask:

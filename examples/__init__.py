@@ -1,0 +1,1 @@
+"""Example domain packages (see each package's README)."""
