@@ -100,8 +100,8 @@ def test_invalid_custom_scene_fails_with_a_reason(tmp_path: Path) -> None:
     scene_file = tmp_path / "scene.json"
     scene_file.write_text(json.dumps(scene))
     res = etamp("plan", "custom", "--scene", str(scene_file), timeout=60)
-    assert res.returncode == 1
-    assert "invalid task" in res.stdout and "overlap" in res.stdout
+    assert res.returncode == 2  # bad input (1 is for a well-formed task without a plan)
+    assert "invalid task" in res.stderr and "overlap" in res.stderr and "Traceback" not in res.stderr
 
 
 def test_four_body_transport_plans_past_the_first_batch(tmp_path: Path) -> None:
