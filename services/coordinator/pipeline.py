@@ -53,6 +53,8 @@ def run_pipeline(
         return JobOutcome(status="failed", reason=f"invalid task: {exc}")
     if recorder is not None:
         recorder.world(job.scene_dict)
+        if hasattr(recorder, "plans_from"):  # animate each plan the moment the search finds it
+            recorder.plans_from(lambda plan: recorded_plan(job.scene, plan))
 
     emit({"phase": "skeletons", "elapsed_s": elapsed()})
     sk = top_k_skeletons(job.symbolic, k=spec.k, planner=planner, timeout_s=max(1.0, spec.budget_s * SKELETON_SHARE))
@@ -127,6 +129,14 @@ def _pool_delta(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]
     }
     delta["workers_alive"] = after.get("workers_alive")
     return delta
+
+
+def recorded_plan(scene: Any, plan: Any) -> dict[str, Any]:
+    """A plan the search found (a ``ConcretePlan``) as a plan file, for the recording's animation."""
+    from domains.plan_file import build_plan_file
+
+    actions = [(s.name, list(s.values), list(s.symbols)) for s in plan.steps if s.type == "action"]
+    return build_plan_file(scene, actions, cost=plan.cost).model_dump(mode="json")
 
 
 def skeleton_summary(skeleton: Any) -> dict[str, Any]:

@@ -1,4 +1,6 @@
-"""The default layout of a job recording: 3D scene left, search tree right, metrics and logs below it."""
+"""The default layout of a job recording: 3D scene and plan left, search tree right, metrics and logs below it.
+
+The legend (``search/legend``) says what the colours, sizes and timelines mean."""
 
 from __future__ import annotations
 
@@ -12,7 +14,10 @@ def default_blueprint() -> rrb.Blueprint:
         rrb.Horizontal(
             rrb.Vertical(
                 rrb.Spatial3DView(name="Scene and plan", origin=paths.WORLD),
-                rrb.TextLogView(name="Plan", origin=paths.LOG_PLAN),
+                rrb.Tabs(
+                    rrb.TextDocumentView(name="Plan", origin=paths.PLAN_STEPS),
+                    rrb.TextLogView(name="Plan log", origin=paths.LOG_PLAN),
+                ),
                 row_shares=[4, 1],
             ),
             rrb.Vertical(
@@ -21,6 +26,7 @@ def default_blueprint() -> rrb.Blueprint:
                     *(rrb.TimeSeriesView(name=group.capitalize(), origin=f"{paths.METRICS}/{group}") for group in paths.METRIC_GROUPS),
                     rrb.TextDocumentView(name="Skeletons", origin=paths.SKELETONS),
                     rrb.BarChartView(name="Skeleton costs", origin=paths.SKELETON_COSTS),
+                    rrb.TextDocumentView(name="Legend", origin=paths.LEGEND),
                 ),
                 rrb.TextLogView(name="Log", origin=paths.LOG),
                 row_shares=[3, 2, 2],

@@ -22,6 +22,7 @@ import rerun as rr
 
 from services.recording import paths
 from services.recording.blueprint import default_blueprint
+from services.recording.skeletons import SkeletonTable
 from services.recording.tree import TreeMirror
 from services.recording.world import HOME, log_robot_meshes, log_world, robot_pose_columns
 
@@ -33,6 +34,21 @@ METRIC_INTERVAL_S = 0.1
 LABELLED_NODES = 60
 CLOSE_WAIT_S = 60.0  # how long close() waits for queued world/plan logging
 SNAPSHOT_DUTY = 20.0  # tree snapshots take at most about 1/20 of the search's wall time
+SKELETON_TABLE_INTERVAL_S = 0.25  # the skeletons table is re-logged whole: at most this often
+
+LEGEND = """**Reading this recording**
+
+- **Search tree** (graph): one node per tree node, in its kind's colour: grey the root (one child per
+  skeleton), blue decisions (a sampled placement or grasp), orange transitions (inverse kinematics and
+  motions between decisions), green a playout that reached the goal, red one that failed. The shade is the
+  node's mean reward: pale when playouts through it failed early, full colour when they got deep (reward
+  up to 0.2), dark when a plan was found below it (reward above 1). Bigger nodes had more visits; hover a
+  node for its label, visits N and value V.
+- **Skeletons**: the table grows as skeletons arrive and enter the search (the root widens over them).
+- **Plan**: the newest plan's steps; in anytime mode each cheaper plan replaces the previous one.
+- **Timelines**: `search_time` (seconds since the job started) and `iteration` (playouts done) show the
+  search as it went; `plan` plays the newest plan's motion (pick it in the time panel and press play).
+"""
 
 
 def _guarded(fn: F) -> F:
@@ -50,6 +66,14 @@ def _guarded(fn: F) -> F:
             return None
 
     return wrapper  # type: ignore[return-value]
+
+
+def _plan_key(plan: dict[str, Any]) -> str:
+    """What makes two plan files the same motion: their actions (names, arguments, trajectories)."""
+    import json
+
+    return json.dumps([[a.get("name"), a.get("args"), a.get("trajectory")] for a in plan.get("actions", [])],
+                      sort_keys=True, default=str)
 
 
 def _to_dict(obj: Any) -> dict[str, Any]:
@@ -118,6 +142,14 @@ class JobRecording:
         self._failure_t = self._t0
         self._failures_untold = 0
         self._background = background
+        self.skeleton_table = SkeletonTable()
+        self._skeletons_logged_t = float("-inf")
+        self._plan_builder: Callable[[Any], Any] | None = None
+        self._plans = 0  # plans animated so far
+        self._plan_key: str | None = None  # the animated plan's actions, to skip animating it twice
+        self._robot_times: np.ndarray | None = None  # plan-timeline times the robot was logged at so far
+        self._body_times: dict[str, np.ndarray] = {}  # the same per body
+        self._last_anim: Any = None
         self._tasks: queue.Queue[tuple[str, Callable[[], None]] | None] = queue.Queue()
         self._worker: threading.Thread | None = None
         self.rec: rr.RecordingStream | None = None
@@ -126,6 +158,7 @@ class JobRecording:
             self.rec = rr.RecordingStream(application_id, recording_id=job_id)
             self.rec.save(str(self.path))
             self.rec.send_blueprint(default_blueprint())
+            self.rec.log(paths.LEGEND, rr.TextDocument(LEGEND, media_type="text/markdown"), static=True)
         except Exception as exc:  # a recording that cannot open must not stop the job
             log.warning("recording %s could not be opened (%s); the job runs without it", self.path, exc)
             self._closed = True
@@ -261,18 +294,26 @@ class JobRecording:
         a Markdown table under ``search/skeletons`` and a bar chart of the costs::
 
             rec.skeletons(top_k_skeletons)  # str(skeleton) gives each row's steps
+
+        Skeletons that arrive one by one go through :meth:`on_skeleton_added` instead; both fill one table.
         """
         skels = list(skeletons)
-        rows = ["| # | cost | actions | steps |", "|---:|---:|---:|---|"]
-        for i, s in enumerate(skels):
-            idx = getattr(s, "index", i)
-            actions = ", ".join(str(a) for a in getattr(s, "actions", ()))
-            rows.append(f"| {idx} | {float(getattr(s, 'cost', math.nan)):g} | {len(getattr(s, 'actions', ()))} | {actions} |")
-        self._search_time()
-        self.rec.log(paths.SKELETONS, rr.TextDocument("\n".join(rows), media_type="text/markdown"))  # type: ignore[union-attr]
-        if skels:
-            self.rec.log(paths.SKELETON_COSTS, rr.BarChart([float(getattr(s, "cost", math.nan)) for s in skels]))  # type: ignore[union-attr]
+        self.skeleton_table.found(skels)
+        self._flush_skeletons(force=True)
         self._text(paths.LOG_SEARCH, f"{len(skels)} skeletons from the skeleton stage")
+
+    def _flush_skeletons(self, force: bool = False) -> None:
+        """Re-log the skeletons table and the cost chart when they changed (throttled: the table is whole)."""
+        table = self.skeleton_table
+        now = time.monotonic()
+        if not table.dirty or (not force and now - self._skeletons_logged_t < SKELETON_TABLE_INTERVAL_S):
+            return
+        table.dirty = False
+        self._skeletons_logged_t = now
+        self._search_time()
+        self.rec.log(paths.SKELETONS, rr.TextDocument(table.markdown(), media_type="text/markdown"))  # type: ignore[union-attr]
+        if len(table):
+            self.rec.log(paths.SKELETON_COSTS, rr.BarChart(table.costs()))  # type: ignore[union-attr]
 
     # ------------------------------------------------------------------ the search observer
 
@@ -324,14 +365,18 @@ class JobRecording:
         root = self.tree.nodes.get(0)
         if root is not None:
             self.rec.log("metrics/quality/root_value", rr.Scalars(float(root.value)))  # type: ignore[union-attr]
+        self._flush_skeletons()
 
     @_guarded
     def on_skeleton_added(self, index: int, skeleton: Any) -> None:
-        """Progressive widening admitted a skeleton at the root."""
+        """Skeleton ``index`` entered the search (the root's progressive widening admitted it, or a streaming
+        skeleton stage delivered it): its row joins the skeletons table, or is marked as searched."""
         cost = getattr(skeleton, "cost", math.nan)
         self._text(paths.LOG_SEARCH, f"skeleton {index} admitted (cost {float(cost):g}): {skeleton}")
         self._search_time()
         self.rec.log("metrics/progress/skeletons_admitted", rr.Scalars(float(index + 1)))  # type: ignore[union-attr]
+        self.skeleton_table.searched(int(index), skeleton, self._elapsed())
+        self._flush_skeletons()
 
     @_guarded
     def on_failure(self, stream: str, reason: str) -> None:
@@ -353,9 +398,23 @@ class JobRecording:
 
     @_guarded
     def on_improved(self, cost: float, plan: Any) -> None:
-        """A cheaper concrete plan was found."""
+        """A cheaper concrete plan was found. With :meth:`plans_from` set, it is animated at once (on the
+        recording's thread), replacing the previous plan's animation."""
         self._text(paths.LOG_SEARCH, f"plan found, cost {float(cost):.3f}")
         self.rec.log("metrics/quality/best_cost", rr.Scalars(float(cost)))  # type: ignore[union-attr]
+        builder = self._plan_builder
+        if builder is not None:
+            found_at = self._elapsed()
+            self._submit("plan", lambda: self._plan_now(_to_dict(builder(plan)), None, 1.0, final=False, found_at=found_at))
+
+    def plans_from(self, builder: Callable[[Any], Any]) -> None:
+        """Animate every plan the search finds as soon as it is found: ``builder`` turns the search's
+        ``ConcretePlan`` (what :meth:`on_improved` receives) into a plan file (a ``PlanFile`` or its dict).
+        It runs on the recording's thread, not the search's. The coordinator sets it::
+
+            rec.plans_from(lambda plan: build_plan_file(scene, plan.actions, cost=plan.cost))
+        """
+        self._plan_builder = builder
 
     # ------------------------------------------------------------------ the coordinator's verbs
 
@@ -409,21 +468,28 @@ class JobRecording:
             raise ValueError("the plan file has no scene and world() was not called")
         if self._scene is None:
             self.world.__wrapped__(self, scene)  # type: ignore[attr-defined]
-        self._submit("plan", lambda: self._plan_now(plan, scene, speed))
+        self._submit("plan", lambda: self._plan_now(plan, scene, speed, final=True))
 
-    def _plan_now(self, plan: dict[str, Any], scene: dict[str, Any], speed: float) -> None:
-        from services.recording.plan import animate
-        from services.recording.robot import Kinematics
-
-        robot = scene.get("robot", {}) or {}
-        q0 = HOME[robot.get("kind", "panda")](scene)
-        with Kinematics(robot.get("kind", "panda"), tuple(robot.get("base", (0, 0, 0, 0)))) as kin:
-            anim = animate({**plan, "scene": scene}, kin, q0, speed=speed)
-            robot_pose_columns(self.rec, kin, anim)
-        for name, track in anim.bodies.items():
-            self.rec.send_columns(paths.body(name), indexes=[rr.TimeColumn(paths.PLAN, duration=track.times)],  # type: ignore[union-attr]
-                                  columns=rr.Transform3D.columns(translation=np.asarray(track.positions),
-                                                                 quaternion=np.asarray(track.quats)))
+    def _plan_now(self, plan: dict[str, Any], scene: dict[str, Any] | None, speed: float, *, final: bool,
+                  found_at: float | None = None) -> None:
+        """Animate ``plan`` on the ``plan`` timeline, replacing any earlier plan's animation; the final plan
+        also gets its action lines (``log/plan``) and the job's closing line. The final plan is usually the
+        last one animated already (the search found it): then only its lines are logged."""
+        scene = scene or plan.get("scene") or self._scene
+        if scene is None:
+            raise ValueError("the plan file has no scene and world() was not called")
+        key = _plan_key(plan)
+        if key != self._plan_key:
+            anim = self._animate(plan, scene, speed)
+            self._plan_key = key
+            self._plans += 1
+            self._log_plan_steps(plan, anim, found_at)
+        elif not final:
+            return
+        else:
+            anim = self._last_anim
+        if not final:
+            return
         if anim.actions:
             starts = [t for t, _ in anim.actions]
             self.rec.send_columns(paths.LOG_PLAN, indexes=[rr.TimeColumn(paths.PLAN, duration=starts)],  # type: ignore[union-attr]
@@ -433,6 +499,54 @@ class JobRecording:
         with self._lock:
             self._text(paths.LOG_JOB, f"plan {status}{why}: {len(anim.actions)} actions, {anim.duration:.1f} s of motion, "
                                       f"cost {float(plan.get('cost', 0.0)):.3f}", "INFO" if status == "succeeded" else "WARN")
+
+    def _animate(self, plan: dict[str, Any], scene: dict[str, Any], speed: float) -> Any:
+        """Log the robot's links and the moved bodies along ``plan``, at its own frame times and at every
+        frame time of earlier plans (there the new pose hides the old one: see ``replacement_grid``)."""
+        from services.recording.plan import animate, replacement_grid, step_index
+        from services.recording.robot import Kinematics, yaw_quat
+
+        robot = scene.get("robot", {}) or {}
+        q0 = HOME[robot.get("kind", "panda")](scene)
+        with Kinematics(robot.get("kind", "panda"), tuple(robot.get("base", (0, 0, 0, 0)))) as kin:
+            anim = animate({**plan, "scene": scene}, kin, q0, speed=speed)
+            grid = replacement_grid(anim.times, self._robot_times)
+            robot_pose_columns(self.rec, kin, anim, times=grid, frames=step_index(anim.times, grid))
+        self._robot_times = grid
+        start = {b["name"]: b["pose"] for b in scene.get("bodies", [])}
+        for name in sorted(set(anim.bodies) | set(self._body_times)):
+            track = anim.bodies.get(name)
+            times = np.asarray(track.times if track else [], float)
+            positions = np.asarray(track.positions, float).reshape(-1, 3) if track else np.zeros((0, 3))
+            quats = np.asarray(track.quats, float).reshape(-1, 4) if track else np.zeros((0, 4))
+            body_grid = replacement_grid(times, self._body_times.get(name))
+            if len(body_grid) == 0:
+                continue
+            if name in start and (len(times) == 0 or times[0] > 0.0):  # before it moves: where it started
+                x, y, z, yaw = (float(v) for v in start[name])
+                times = np.concatenate([[0.0], times])
+                positions = np.concatenate([[[x, y, z]], positions])
+                quats = np.concatenate([[yaw_quat(yaw)], quats])
+            frames = step_index(times, body_grid)
+            self.rec.send_columns(paths.body(name), indexes=[rr.TimeColumn(paths.PLAN, duration=body_grid)],  # type: ignore[union-attr]
+                                  columns=rr.Transform3D.columns(translation=positions[frames], quaternion=quats[frames]))
+            self._body_times[name] = body_grid
+        self._last_anim = anim
+        return anim
+
+    def _log_plan_steps(self, plan: dict[str, Any], anim: Any, found_at: float | None) -> None:
+        """The plan's steps as a document on the search timelines (the plan known at that time) and at 0 on
+        the ``plan`` timeline (the newest one wins there)."""
+        cost = float(plan.get("cost", math.nan))
+        when = f", found at {found_at:.2f} s" if found_at is not None else ""
+        lines = [f"**Plan {self._plans}**: cost {cost:.3f}, {len(anim.actions)} actions, {anim.duration:.1f} s of motion{when}",
+                 "", *(f"{i + 1}. {text.split(': ', 1)[-1]}" for i, (_, text) in enumerate(anim.actions))]
+        with self._lock:
+            self._search_time()
+            self.rec.set_time(paths.PLAN, duration=0.0)  # type: ignore[union-attr]
+            self.rec.log(paths.PLAN_STEPS, rr.TextDocument("\n".join(lines), media_type="text/markdown"))  # type: ignore[union-attr]
+            if self._plans > 1:
+                self._text(paths.LOG_SEARCH, f"plan {self._plans} (cost {cost:.3f}) replaces the animation of plan {self._plans - 1}")
 
     def close(self) -> None:
         """Wait for queued world/plan logging, write the last tree snapshot and the file's footer.
@@ -453,6 +567,7 @@ class JobRecording:
             with self._lock:
                 if len(self.tree):
                     self._flush_tree(force=True)
+                self._flush_skeletons(force=True)
                 if self._failures_untold:
                     self._text(paths.LOG_FAILURES, f"({self._failures_untold} more failures not shown)", "DEBUG")
         except Exception as exc:

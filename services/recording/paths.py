@@ -11,6 +11,7 @@ CAMERA = "world/camera"
 TREE = "search/tree"
 SKELETONS = "search/skeletons"
 SKELETON_COSTS = "search/skeleton_costs"
+LEGEND = "search/legend"
 METRICS = "metrics"
 LOG = "log"
 LOG_SEARCH = "log/search"
@@ -18,11 +19,12 @@ LOG_FAILURES = "log/failures"
 LOG_JOB = "log/job"
 LOG_PLAN = "log/plan"
 PLAN_TEXT = "plan/action"
+PLAN_STEPS = "plan/steps"  # the newest plan's steps (replaced by each cheaper plan)
 
 # timelines
 ITERATION = "iteration"  # sequence: playouts finished
 SEARCH_TIME = "search_time"  # duration: seconds since the recording opened (the job's elapsed time)
-PLAN = "plan"  # duration: seconds into the plan's animation
+PLAN = "plan"  # duration: seconds into the animation of the newest plan (each cheaper plan replaces it)
 
 
 def body(name: str) -> str:

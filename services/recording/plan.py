@@ -85,6 +85,23 @@ def _action_text(i: int, action: dict[str, Any]) -> str:
     return f"{i}: {action.get('name', '?')}({', '.join(map(str, args))})"
 
 
+def step_index(times: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """For each time in ``at``, the index of the frame shown then: the last of ``times`` (sorted) at or
+    before it, as the viewer's latest-at query picks it (0 before the first frame)."""
+    idx = np.searchsorted(np.asarray(times, float), np.asarray(at, float), side="right") - 1
+    return np.clip(idx, 0, max(0, len(times) - 1))
+
+
+def replacement_grid(new_times: np.ndarray, old_times: np.ndarray | None) -> np.ndarray:
+    """The times to log a new animation at so that it fully replaces an older one on the same timeline:
+    its own frames plus every older frame time (where the older rows would otherwise still win the
+    latest-at query). At equal times the newer row wins, so re-logging the new value there hides the old."""
+    new_times = np.asarray(new_times, float)
+    if old_times is None or len(old_times) == 0:
+        return new_times
+    return np.union1d(new_times, np.asarray(old_times, float))
+
+
 def animate(plan: dict[str, Any], kin: Kinematics, q0: list[float], *, step: float = 0.05, speed: float = 1.0) -> PlanAnimation:
     """Frames of every action's trajectory, in order; ``q0`` is the configuration before the plan."""
     scene = plan.get("scene") or {}

@@ -25,6 +25,7 @@ class Row:
     times: dict[str, Any]  # timeline -> value (durations as numpy timedelta/ints, sequences as ints)
     components: dict[str, Any]  # "Archetype:field" -> python value (list per instance)
     static: bool
+    row_id: bytes = b""  # the SDK's row id: later rows compare greater (it starts with a timestamp)
 
 
 @dataclass
@@ -49,6 +50,24 @@ class RecordingContent:
     def latest(self, entity: str, component: str, timeline: str | None = None) -> Any:
         col = self.column(entity, component, timeline)
         return col[-1][1] if col else None
+
+    def latest_at(self, entity: str, component: str, timeline: str, t: float) -> Any:
+        """What the viewer shows at ``t`` on ``timeline``: the value of the row with the greatest time at
+        or before ``t``, the later-logged one among rows at that time (a static row wins outright)."""
+        best: tuple[float, bytes] | None = None
+        value = None
+        for r in self.rows.get(entity, []):
+            if r.components.get(component) is None:
+                continue
+            if r.static:
+                return r.components[component]
+            rt = r.times.get(timeline)
+            if rt is None or rt > t + 1e-9:
+                continue
+            key = (rt, r.row_id)
+            if best is None or key > best:
+                best, value = key, r.components[component]
+        return value
 
 
 def _seconds(value: Any) -> Any:
@@ -79,9 +98,10 @@ def read_recording(path: Path | str, *, blueprint: bool = False) -> RecordingCon
         timelines = set(chunk.timeline_names)
         data = {name: _pylist(batch.column(name)) for name in batch.schema.names}
         entity = chunk.entity_path.lstrip("/")
+        ids = data.get(CONTROL_COLUMNS[0]) or [b""] * batch.num_rows
         for i in range(batch.num_rows):
             times = {t: _seconds(data[t][i]) for t in timelines if t in data}
             comps = {k: v[i] for k, v in data.items() if k not in timelines and k not in CONTROL_COLUMNS}
-            rows[entity].append(Row(times, comps, chunk.is_static))
+            rows[entity].append(Row(times, comps, chunk.is_static, ids[i] or b""))
     content.rows = dict(rows)
     return content

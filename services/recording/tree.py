@@ -1,5 +1,8 @@
 """The search tree as the recording sees it: a cheap mirror of the observer's events, flushed in batches.
 
+Each node is drawn in its kind's colour (:data:`KIND_COLORS`), shaded by its mean reward
+(:func:`node_color`), sized by its visits and labelled with both.
+
 The search can add thousands of nodes and visits per second; logging the graph on every event would
 cost more than the search. :class:`TreeMirror` only updates dictionaries on each event and says when a
 snapshot is due: at most every ``min_interval_s``, and then only when the tree grew by ``growth`` (a
@@ -19,6 +22,22 @@ KIND_COLORS: dict[str, tuple[int, int, int]] = {
     "failure": (220, 60, 60),
 }
 OTHER_COLOR = (160, 160, 160)
+# the search's rewards (services/planner/search/reward.py): failed playouts score in [0, 0.2] (deeper is
+# higher), playouts that found a plan above 1.1. A node's shade says which: pale (shallow failures only),
+# its kind's full colour (playouts through it got deep), darker (a plan was found below it).
+DEEP_VALUE = 0.2
+PLAN_VALUE = 1.0
+PALEST = 0.3  # share of the kind's colour in the palest shade (the rest is white)
+PLAN_DARKEN = 0.35  # share of black mixed into a node that has a plan below it
+
+
+def node_color(kind: str, value: float) -> tuple[int, int, int]:
+    """The node's kind as its hue, its mean reward as its shade (see ``DEEP_VALUE`` and ``PLAN_VALUE``)."""
+    base = KIND_COLORS.get(kind, OTHER_COLOR)
+    if value > PLAN_VALUE:
+        return tuple(round(c * (1.0 - PLAN_DARKEN)) for c in base)  # type: ignore[return-value]
+    share = PALEST + (1.0 - PALEST) * min(1.0, max(0.0, value) / DEEP_VALUE)
+    return tuple(round(255 - (255 - c) * share) for c in base)  # type: ignore[return-value]
 
 
 @dataclass
@@ -119,7 +138,7 @@ class TreeMirror:
             self._order[i] = len(self._ids)
             self._ids.append(str(i))
             self._labels.append(self._label(n))
-            self._colors.append(KIND_COLORS.get(n.kind, OTHER_COLOR))
+            self._colors.append(node_color(n.kind, n.value))
             self._radii.append(self._radius(n))
             if n.parent is not None and n.parent in self._order:
                 self._edges.append((str(n.parent), str(i)))
@@ -129,5 +148,6 @@ class TreeMirror:
                 n = self.nodes[i]
                 self._labels[pos] = self._label(n)
                 self._radii[pos] = self._radius(n)
+                self._colors[pos] = node_color(n.kind, n.value)
         return Snapshot(list(self._ids), list(self._labels), list(self._colors), list(self._radii), list(self._edges),
                         len(self.nodes))

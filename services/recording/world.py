@@ -102,14 +102,21 @@ def log_robot_meshes(rec: rr.RecordingStream, scene: dict[str, Any]) -> None:
                                                                fill_mode="solid"), static=True)
 
 
-def robot_pose_columns(rec: rr.RecordingStream, kin: Kinematics, anim: PlanAnimation) -> None:
-    """One ``Transform3D`` per link per frame, sent as one column batch per link (cheap to log)."""
-    index = [rr.TimeColumn(paths.PLAN, duration=anim.times)]
+def robot_pose_columns(rec: rr.RecordingStream, kin: Kinematics, anim: PlanAnimation,
+                       times: np.ndarray | None = None, frames: np.ndarray | None = None) -> None:
+    """One ``Transform3D`` per link per frame, sent as one column batch per link (cheap to log).
+
+    ``times`` and ``frames`` (same length) log frame ``frames[i]`` at ``times[i]`` instead of each frame at
+    its own time: how a newer plan overwrites the rows of an older one (see ``plan.replacement_grid``)."""
+    if times is None or frames is None:
+        times, frames = anim.times, np.arange(len(anim.times))
+    index = [rr.TimeColumn(paths.PLAN, duration=times)]
     for i, name in enumerate(anim.link_names):
         rec.send_columns(paths.link(name), indexes=index,
-                         columns=rr.Transform3D.columns(translation=anim.link_positions[:, i], quaternion=anim.link_quats[:, i]))
+                         columns=rr.Transform3D.columns(translation=anim.link_positions[frames, i],
+                                                        quaternion=anim.link_quats[frames, i]))
     if kin.mobile:
-        poses = [kin.platform_pose(q) for q in anim.confs]
+        poses = [kin.platform_pose(q) for q in anim.confs[frames]]
         rec.send_columns(paths.link("platform"), indexes=index,
                          columns=rr.Transform3D.columns(translation=np.stack([p for p, _ in poses]),
                                                         quaternion=np.stack([q for _, q in poses])))

@@ -11,7 +11,7 @@ import pytest
 from services.recording.meshes import box_mesh, read_obj, simplify
 from services.recording.plan import densify
 from services.recording.robot import Kinematics, link_visuals, panda_urdf, quat_mul, quat_rotate, yaw_quat
-from services.recording.tree import KIND_COLORS, TreeMirror
+from services.recording.tree import KIND_COLORS, TreeMirror, node_color
 
 
 def test_tree_mirror_snapshots_on_growth_or_after_max_interval():
@@ -29,9 +29,28 @@ def test_tree_mirror_snapshots_on_growth_or_after_max_interval():
     assert tree.due(2.3)  # changed, and 2 s since the last snapshot
     snap = tree.snapshot(2.3)
     assert snap.node_ids == ["0", "1", "2"] and snap.edges == [("0", "1"), ("0", "2")]
-    assert snap.colors == [KIND_COLORS["root"], KIND_COLORS["decision"], KIND_COLORS["transition"]]
+    assert snap.colors == [node_color("root", 0.0), node_color("decision", 0.3), node_color("transition", 0.0)]
     assert snap.labels[1] == "sample-pose\nN=5 V=0.30" and snap.radii[1] > snap.radii[0]
     assert not tree.due(10.0)  # nothing changed since
+
+
+def test_node_colour_is_the_kind_shaded_by_the_value():
+    blue = KIND_COLORS["decision"]
+    pale, deep, plan = node_color("decision", 0.0), node_color("decision", 0.2), node_color("decision", 1.15)
+    assert deep == blue and node_color("decision", 0.5) == blue  # failures saturate at the deepest reward
+    assert all(p > d for p, d in zip(pale, deep, strict=True))  # paler: nearer white
+    assert all(x < d for x, d in zip(plan, deep, strict=True))  # a plan below: darker
+    assert node_color("decision", 0.1) not in (pale, deep)  # a shade in between
+    assert node_color("mystery", 0.2) != deep  # unknown kinds are grey
+
+
+def test_a_nodes_colour_follows_its_value_in_the_next_snapshot():
+    tree = TreeMirror(min_interval_s=0.0)
+    tree.add(0, None, "root", "root")
+    tree.add(1, 0, "transition", "ik")
+    assert tree.snapshot(0.0).colors[1] == node_color("transition", 0.0)
+    tree.update(1, 3, 1.12)
+    assert tree.snapshot(1.0).colors[1] == node_color("transition", 1.12)
 
 
 def test_tree_mirror_caps_what_it_shows_but_counts_everything():

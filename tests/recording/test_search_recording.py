@@ -81,7 +81,8 @@ def test_real_toy_search_tree_size_matches_the_search(tmp_path):
     iters = [t for t, _ in content.column("search/tree", "GraphNodes:node_ids", "iteration")]
     assert iters == sorted(iters) and iters[-1] <= result.stats["iterations"]
     doc = content.latest("search/skeletons", "TextDocument:text")[0]
-    assert doc.count("\n| ") == len(two_body_skeletons()) and "pick(body1" in doc
+    rows = [line for line in doc.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    assert len(rows) == len(two_body_skeletons()) and "pick(body1" in doc
     assert content.latest("search/skeleton_costs", "BarChart:values") is not None
 
 
