@@ -18,8 +18,9 @@ from fastapi import FastAPI
 from api import errors
 from api.events import EventHub
 from api.limits import scene_model
+from api.live import LiveRelay
 from api.queue import JobQueue
-from api.routes import health, jobs, tasks, workers
+from api.routes import health, jobs, live, tasks, workers
 from api.runner import JobRunner
 from api.service import Service
 from api.settings import Settings
@@ -67,7 +68,8 @@ def create_app(settings: Settings, runner: JobRunner) -> FastAPI:
     )
     errors.install(app)
     app.add_middleware(errors.BodyLimit, limit=settings.max_body_bytes)
-    for module in (jobs, tasks, workers, health):
+    app.state.live_relay = LiveRelay()
+    for module in (jobs, live, tasks, workers, health):
         app.include_router(module.router)
     _complete_openapi(app)
     from dashboard.mount import mount_dashboard  # after the API routes: the pages never shadow them

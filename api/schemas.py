@@ -52,6 +52,12 @@ class JobLinks(BaseModel):
     cancel: str
     plan: str | None = Field(None, description="set once the job has a plan")
     recording: str | None = Field(None, description="set once the recording file exists")
+    live: str | None = Field(
+        None,
+        description="while the job is queued or running (and recordings are on): its recording streamed live, "
+        "the URL a Rerun viewer opens (`rerun <service URL>/jobs/{id}/live.rrd`)",
+    )
+    progress: str = Field(description="the job's stored progress history (the whole curve)")
 
 
 class JobResultSummary(BaseModel):
@@ -123,7 +129,8 @@ def _ts(value: float | None) -> datetime | None:
     return None if value is None else datetime.fromtimestamp(value, tz=UTC)
 
 
-def links_for(record: JobRecord, *, has_recording: bool) -> JobLinks:
+def links_for(record: JobRecord, *, has_recording: bool, live: bool = False) -> JobLinks:
+    """``live``: recordings are on (the live link is then given while the job is queued or running)."""
     base = f"/jobs/{record.id}"
     return JobLinks(
         self=base,
@@ -131,6 +138,8 @@ def links_for(record: JobRecord, *, has_recording: bool) -> JobLinks:
         cancel=f"{base}/cancel",
         plan=f"{base}/plan" if record.has_plan else None,
         recording=f"{base}/recording" if has_recording else None,
+        live=f"{base}/live.rrd" if live and not record.finished else None,
+        progress=f"{base}/progress",
     )
 
 
@@ -140,6 +149,7 @@ def job_view(
     live_progress: dict[str, Any] | None = None,
     has_recording: bool = False,
     cancel_requested: bool = False,
+    live: bool = False,
 ) -> JobView:
     if record.started_at is None:
         elapsed = None
@@ -162,7 +172,7 @@ def job_view(
         attempts=record.attempts,
         result=result,
         cancel_requested=cancel_requested and not record.finished,
-        links=links_for(record, has_recording=has_recording),
+        links=links_for(record, has_recording=has_recording, live=live),
     )
 
 

@@ -43,6 +43,7 @@ def view(service: Service, record: JobRecord) -> JobView:
         live_progress=live,
         has_recording=service.has_recording(record.id),
         cancel_requested=service.queue.cancel_requested(record.id),
+        live=service.settings.record,
     )
 
 
@@ -59,7 +60,9 @@ def submit_job(spec: JobSpec, raw: RawBody, service: ServiceDep, response: Respo
         return validation_response(errors)
     record = service.queue.submit(spec)
     response.headers["Location"] = f"/jobs/{record.id}"
-    return JobCreated(id=record.id, state=record.state, links=links_for(record, has_recording=False))
+    return JobCreated(
+        id=record.id, state=record.state, links=links_for(record, has_recording=False, live=service.settings.record)
+    )
 
 
 @router.get("", response_model=JobPage, responses=INVALID, summary="list jobs, newest first")
