@@ -20,7 +20,7 @@ from api.events import EventHub
 from api.limits import scene_model
 from api.live import LiveRelay
 from api.queue import JobQueue
-from api.routes import health, jobs, live, tasks, workers
+from api.routes import health, jobs, live, progress, tasks, workers
 from api.runner import JobRunner
 from api.service import Service
 from api.settings import Settings
@@ -54,6 +54,8 @@ def create_app(settings: Settings, runner: JobRunner) -> FastAPI:
             recordings_dir=settings.recordings_dir if settings.record else None,
             persist_interval_s=settings.persist_interval_s,
             event_interval_s=settings.event_interval_s,
+            progress_interval_s=settings.progress_interval_s,
+            max_progress_samples=settings.max_progress_samples,
         )
         app.state.service = Service(settings=settings, runner=runner, store=store, hub=hub, queue=queue)
         queue.start()
@@ -69,7 +71,7 @@ def create_app(settings: Settings, runner: JobRunner) -> FastAPI:
     errors.install(app)
     app.add_middleware(errors.BodyLimit, limit=settings.max_body_bytes)
     app.state.live_relay = LiveRelay()
-    for module in (jobs, live, tasks, workers, health):
+    for module in (jobs, live, progress, tasks, workers, health):
         app.include_router(module.router)
     _complete_openapi(app)
     from dashboard.mount import mount_dashboard  # after the API routes: the pages never shadow them

@@ -23,6 +23,7 @@ BUFFER = 64
 class Event:
     kind: EventKind
     data: dict[str, Any]
+    id: int | None = None  # progress events that carry a stored sample: its seq (SSE Last-Event-ID)
 
 
 class Subscription:
@@ -84,14 +85,14 @@ class EventHub:
         with self._lock:
             return len(self._subs.get(job_id, ()))
 
-    def publish(self, job_id: str, kind: EventKind, data: dict[str, Any]) -> None:
+    def publish(self, job_id: str, kind: EventKind, data: dict[str, Any], *, event_id: int | None = None) -> None:
         """Thread-safe; never raises (a job must not fail because nobody can listen)."""
         loop = self._loop
         with self._lock:
             subs = list(self._subs.get(job_id, ()))
         if not subs or loop is None:
             return
-        event = Event(kind, data)
+        event = Event(kind, data, event_id)
         for sub in subs:
             try:
                 loop.call_soon_threadsafe(sub._push, event)

@@ -22,6 +22,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from api.events import EventHub
+from api.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
 from api.runner import JobRunner
 from api.store import JobRecord, JobStore, to_json
 from services.coordinator.spec import JobOutcome, JobSpec
@@ -50,6 +51,9 @@ class _Live:
     last_phase: Any = None
     unsent: bool = False  # progress newer than the last event
     unsaved: bool = False  # progress newer than the store's
+    unsampled: bool = False  # progress newer than the last stored sample (api.history)
+    sampler: ProgressSampler | None = None
+    attempt: int = 0
 
 
 class JobQueue:
@@ -63,6 +67,8 @@ class JobQueue:
         recordings_dir: Path | None = None,
         persist_interval_s: float = 1.0,
         event_interval_s: float = 0.2,
+        progress_interval_s: float = MIN_INTERVAL_S,
+        max_progress_samples: int = MAX_SAMPLES,
     ) -> None:
         self.store = store
         self.runner = runner
@@ -71,6 +77,8 @@ class JobQueue:
         self.recordings_dir = recordings_dir
         self.persist_interval_s = persist_interval_s
         self.event_interval_s = event_interval_s
+        self.progress_interval_s = progress_interval_s
+        self.max_progress_samples = max_progress_samples
         self._pending: collections.deque[str] = collections.deque()
         self._live: dict[str, _Live] = {}
         self._cond = threading.Condition()
@@ -204,6 +212,11 @@ class JobQueue:
             )
             self.hub.publish(job_id, "end", {"state": "failed"})
             return
+        with live.lock:
+            live.attempt = record.attempts
+            live.sampler = ProgressSampler(
+                spec.budget_s, min_interval_s=self.progress_interval_s, max_samples=self.max_progress_samples
+            )
         recording = self.recordings_dir / f"{job_id}.rrd" if self.recordings_dir is not None else None
         outcome = self._call_runner(job_id, spec, live, recording)
 
@@ -220,6 +233,9 @@ class JobQueue:
             state, reason = "cancelled", reason or CANCELLED_REASON
         elif state == "failed" and not reason:
             reason = "the planner failed without giving a reason; see the service log"
+        if progress:  # the run's last report closes its curve (and, like every sample, is an event)
+            seq = self.store.append_progress(job_id, live.attempt, sample_of(progress))
+            self.hub.publish(job_id, "progress", json.loads(to_json(progress)), event_id=seq)
         self.store.finish(
             job_id,
             state,
@@ -259,6 +275,7 @@ class JobQueue:
         with live.lock:
             live.progress.update(update)
             live.unsaved = True
+            live.unsampled = True
             phase = live.progress.get("phase")
             if phase == live.last_phase:
                 live.unsent = True
@@ -278,14 +295,21 @@ class JobQueue:
                 last_save = time.monotonic()
             with self._cond:
                 lives = list(self._live.items())
+            now = time.monotonic()
             for job_id, live in lives:
                 with live.lock:
                     send, live.unsent = live.unsent, False
                     store, live.unsaved = save and live.unsaved, live.unsaved and not save
-                    snapshot = dict(live.progress) if send or store else None
+                    sample = live.unsampled and live.sampler is not None and live.sampler.due(now)
+                    if sample:
+                        live.unsampled = False
+                        live.sampler.take(now)  # type: ignore[union-attr]
+                    snapshot = dict(live.progress) if send or store or sample else None
                 try:
-                    if send:
-                        self.hub.publish(job_id, "progress", json.loads(to_json(snapshot)))
+                    # a stored sample's seq is the id of the event that carries it (SSE Last-Event-ID)
+                    event_id = self.store.append_progress(job_id, live.attempt, sample_of(snapshot)) if sample else None
+                    if send or sample:
+                        self.hub.publish(job_id, "progress", json.loads(to_json(snapshot)), event_id=event_id)
                     if store:
                         self.store.save_progress(job_id, snapshot)
                 except Exception:  # keep flushing the other jobs

@@ -42,6 +42,12 @@ class Settings(BaseModel):
     persist_interval_s: float = Field(1.0, gt=0, description="how often a running job's progress is saved")
     event_interval_s: float = Field(0.2, ge=0, description="least time between two progress events")
     shutdown_grace_s: float = Field(10.0, ge=0, description="how long stopping waits for running jobs")
+    progress_interval_s: float = Field(
+        0.5, gt=0, description="least time between two stored progress samples (a job's progress history)"
+    )
+    max_progress_samples: int = Field(
+        2000, ge=10, description="most stored progress samples per run of a job (longer budgets sample sparser)"
+    )
     runner_factory: str = Field(
         "services.coordinator.runner:make_runner",
         pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",

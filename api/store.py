@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from api.history import ProgressSample
+
 JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 STATES: tuple[JobState, ...] = ("queued", "running", "succeeded", "failed", "cancelled")
 FINISHED: frozenset[str] = frozenset({"succeeded", "failed", "cancelled"})
@@ -27,7 +29,7 @@ INTERRUPTED_REASON = (
     "(or start the service with --on-restart requeue to re-run such jobs automatically)"
 )
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: progress_samples (a job's progress history)
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS jobs (
     seq INTEGER PRIMARY KEY AUTOINCREMENT,
@@ -45,6 +47,14 @@ CREATE TABLE IF NOT EXISTS jobs (
     finished_at REAL
 );
 CREATE INDEX IF NOT EXISTS jobs_state_seq ON jobs (state, seq);
+CREATE TABLE IF NOT EXISTS progress_samples (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT,
+    job_id TEXT NOT NULL,
+    attempt INTEGER NOT NULL,
+    elapsed_s REAL,
+    data TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS progress_samples_job ON progress_samples (job_id, attempt, seq);
 """
 _COLUMNS = "seq, id, state, spec, progress, reason, plan IS NOT NULL, stats, summary, attempts, created_at, started_at, finished_at"
 
@@ -261,6 +271,35 @@ class JobStore:
             else:
                 self.finish(job_id, "failed", now, reason=INTERRUPTED_REASON)
         return running
+
+    # -- progress history (api.history) ---------------------------------------------------------------
+
+    def append_progress(self, job_id: str, attempt: int, sample: dict[str, Any]) -> int:
+        """Store one progress sample of run ``attempt`` of a job; returns its seq (increasing store-wide)."""
+        elapsed = sample.get("elapsed_s")
+        elapsed = float(elapsed) if isinstance(elapsed, int | float) and not isinstance(elapsed, bool) else None
+        with self._lock:
+            cur = self._db.execute(
+                "INSERT INTO progress_samples (job_id, attempt, elapsed_s, data) VALUES (?, ?, ?, ?)",
+                (job_id, attempt, elapsed, to_json({k: v for k, v in sample.items() if k != "elapsed_s"})),
+            )
+        return int(cur.lastrowid)
+
+    def progress_history(
+        self, job_id: str, attempt: int, *, after: int = 0, limit: int | None = None
+    ) -> list[ProgressSample]:
+        """Samples of run ``attempt`` of a job with seq > ``after``, oldest first."""
+        sql = (
+            "SELECT seq, attempt, elapsed_s, data FROM progress_samples "
+            "WHERE job_id = ? AND attempt = ? AND seq > ? ORDER BY seq"
+        )
+        args: list[Any] = [job_id, attempt, after]
+        if limit is not None:
+            sql += " LIMIT ?"
+            args.append(limit)
+        with self._lock:
+            rows = self._db.execute(sql, args).fetchall()
+        return [ProgressSample(seq, att, elapsed, json.loads(data)) for seq, att, elapsed, data in rows]
 
     def _update(self, sql: str, args: Sequence[Any]) -> bool:
         with self._lock:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
+from fastapi import APIRouter, Depends, Header, HTTPException, Query, Request, Response
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 
@@ -175,17 +175,32 @@ def get_recording(record: JobDep, service: ServiceDep) -> FileResponse:
     description=(
         "Events: `snapshot` (the job as it is on connecting), `state` (it started), `progress` (the "
         "coordinator's newest progress, throttled), and a final `end` with the finished job; then the "
-        "stream closes. A client that connects after the end gets `end` at once."
+        "stream closes. A client that connects after the end gets `end` at once. Progress events that "
+        "were stored in the job's progress history (`GET /jobs/{id}/progress`) carry its `seq` as their "
+        "id: a client that reconnects with `Last-Event-ID` (browsers do it by themselves) first gets the "
+        "stored samples it missed, as `progress` events, then the stream goes on."
     ),
 )
-async def job_events(record: JobDep, service: ServiceDep) -> AsyncIterator[ServerSentEvent]:
+async def job_events(
+    record: JobDep,
+    service: ServiceDep,
+    last_event_id: Annotated[
+        str | None, Header(description="resume after this event (the id of the last progress event seen)")
+    ] = None,
+) -> AsyncIterator[ServerSentEvent]:
     with service.hub.subscribe(record.id) as sub:
         # read the state after subscribing: an end between the two is then in the subscription
         current = service.store.get(record.id) or record
+        replayed = 0
+        resume = _event_id(last_event_id)
+        if resume is not None:
+            for sample in service.store.progress_history(record.id, current.attempts, after=resume):
+                replayed = sample.seq
+                yield ServerSentEvent(event="progress", data=sample.to_json(), id=str(sample.seq))
         if current.finished:
             yield ServerSentEvent(event="end", data=view(service, current).model_dump(mode="json"))
             return
-        yield ServerSentEvent(event="snapshot", data=view(service, current).model_dump(mode="json"))
+        yield ServerSentEvent(event="snapshot", data=view(service, current).model_dump(mode="json"), retry=2000)
         while True:
             event = await sub.get()
             if event is None:
@@ -194,4 +209,15 @@ async def job_events(record: JobDep, service: ServiceDep) -> AsyncIterator[Serve
                 final = service.store.get(record.id) or current
                 yield ServerSentEvent(event="end", data=view(service, final).model_dump(mode="json"))
                 return
-            yield ServerSentEvent(event=event.kind, data=event.data)
+            if event.id is not None and event.id <= replayed:
+                continue  # sent already, from the stored history
+            yield ServerSentEvent(
+                event=event.kind, data=event.data, id=None if event.id is None else str(event.id)
+            )
+
+
+def _event_id(raw: str | None) -> int | None:
+    """A Last-Event-ID this service sent (a sample's seq); anything else starts the stream afresh."""
+    if raw is None or not raw.strip().isdigit():
+        return None
+    return int(raw.strip())

@@ -1,0 +1,156 @@
+"""A job's stored progress history: GET /jobs/{id}/progress during and after a real job, SSE resume with
+Last-Event-ID, and the store's and sampler's bounds."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterator
+
+import httpx
+import pytest
+
+from api.history import ProgressSampler, sample_of
+from api.store import JobStore
+from services.coordinator.runner import make_runner
+from tests.api.live import submit, wait_state
+
+pytestmark = pytest.mark.timeout(240)
+
+ANYTIME = {"task": {"family": "transport", "bodies": 1, "seed": 0}, "k": 10, "budget_s": 6, "stop": "budget",
+           "in_flight": 1}
+
+
+@pytest.fixture(scope="module")
+def real_runner() -> Iterator[object]:
+    runner = make_runner(workers=0)
+    yield runner
+    runner.close()
+
+
+@pytest.fixture
+def runner(real_runner: object) -> object:  # the real coordinator instead of the scripted stand-in
+    return real_runner
+
+
+def _events(resp: httpx.Response, stop_after: int | None = None) -> list[tuple[str, str | None, dict]]:
+    """(event, id, data) of an SSE response, until it ends or ``stop_after`` progress events with an id."""
+    out: list[tuple[str, str | None, dict]] = []
+    kind, eid, data = "message", None, []
+    for line in resp.iter_lines():
+        if line == "":
+            if data:
+                out.append((kind, eid, json.loads("\n".join(data))))
+                if stop_after is not None and sum(1 for k, i, _ in out if k == "progress" and i) >= stop_after:
+                    return out
+            kind, eid, data = "message", None, []
+        elif line.startswith("event:"):
+            kind = line[6:].strip()
+        elif line.startswith("id:"):
+            eid = line[3:].strip()
+        elif line.startswith("data:"):
+            data.append(line[5:].strip())
+    return out
+
+
+def test_the_history_of_a_real_job_is_its_whole_curve(service) -> None:  # type: ignore[no-untyped-def]
+    job_id = submit(service.client, **ANYTIME)
+    wait_state(service.client, job_id, "running", timeout=30)
+    deadline = time.monotonic() + 30
+    while True:  # part of the curve, while the job runs
+        during = service.client.get(f"/jobs/{job_id}/progress").json()
+        if sum(1 for s in during["samples"] if s.get("phase") == "search") >= 2:
+            break
+        assert time.monotonic() < deadline and during["state"] == "running", during
+        time.sleep(0.2)
+    assert during["state"] == "running" and not during["complete"] and during["attempt"] == 1
+    job = wait_state(service.client, job_id, {"succeeded", "failed"}, timeout=60)
+    assert job["state"] == "succeeded", job["reason"]
+    assert job["links"]["progress"] == f"/jobs/{job_id}/progress"
+    history = service.client.get(job["links"]["progress"]).json()
+    samples = history["samples"]
+    assert history["complete"] and history["interval_s"] == pytest.approx(0.5)
+    # throttled: about one sample per interval over the run, not one per report
+    run_s = job["progress"]["elapsed_s"]
+    assert 0.5 * run_s / history["interval_s"] <= len(samples) <= run_s / history["interval_s"] + 6
+    seqs = [s["seq"] for s in samples]
+    assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
+    elapsed = [s["elapsed_s"] for s in samples]
+    assert elapsed == sorted(elapsed) and elapsed[-1] == pytest.approx(job["progress"]["elapsed_s"])
+    assert samples[-1]["iterations"] == job["progress"]["iterations"]  # the curve reaches the job's end
+    assert any(s.get("phase") == "search" and (s.get("tree_nodes") or 0) > 0 for s in samples)
+    assert all("skeletons" not in s for s in samples)  # scalars only
+    assert samples[: len(during["samples"])] == during["samples"]  # the same samples, kept
+    newer = service.client.get(f"/jobs/{job_id}/progress", params={"after": during["next_after"]}).json()
+    assert newer["samples"] == samples[len(during["samples"]) :]
+    assert service.client.get(f"/jobs/{job_id}/progress", params={"after": -1}).status_code == 422
+    assert service.client.get("/jobs/nope/progress").status_code == 404
+
+
+def test_events_resume_after_the_last_event_id(service) -> None:  # type: ignore[no-untyped-def]
+    job_id = submit(service.client, **ANYTIME)
+    wait_state(service.client, job_id, "running", timeout=30)
+    with httpx.Client(base_url=service.url, timeout=30) as client:
+        with client.stream("GET", f"/jobs/{job_id}/events") as resp:
+            first = _events(resp, stop_after=2)  # then the connection drops
+        ids = [int(i) for k, i, _ in first if k == "progress" and i]
+        assert first[0][0] == "snapshot" and len(ids) == 2
+        time.sleep(1.5)  # samples are stored meanwhile
+        with client.stream("GET", f"/jobs/{job_id}/events", headers={"Last-Event-ID": str(ids[-1])}) as resp:
+            resumed = _events(resp)
+    assert resumed[-1][0] == "end"
+    stored = [s["seq"] for s in service.client.get(f"/jobs/{job_id}/progress").json()["samples"]]
+    got = [int(i) for k, i, _ in resumed if k == "progress" and i]
+    assert got and got == sorted(set(got))  # in order, none twice
+    assert got == [s for s in stored if s > ids[-1]]  # every stored sample after the last seen, no gap
+    replayed = next(d for k, i, d in resumed if k == "progress" and i)
+    assert "iterations" in replayed and replayed["seq"] == got[0]
+    # a client that resumes after the end gets what it missed, then the end
+    with httpx.Client(base_url=service.url, timeout=30) as client, client.stream(
+        "GET", f"/jobs/{job_id}/events", headers={"Last-Event-ID": str(stored[-3])}
+    ) as resp:
+        late = _events(resp)
+    assert [k for k, _, _ in late] == ["progress", "progress", "end"]
+    # an id this service never sent starts afresh
+    with httpx.Client(base_url=service.url, timeout=30) as client, client.stream(
+        "GET", f"/jobs/{job_id}/events", headers={"Last-Event-ID": "not-a-number"}
+    ) as resp:
+        assert [k for k, _, _ in _events(resp)] == ["end"]
+
+
+def test_the_store_keeps_runs_apart(tmp_path) -> None:
+    store = JobStore(tmp_path / "jobs.sqlite3")
+    try:
+        a = [store.append_progress("j1", 1, {"elapsed_s": float(i), "iterations": i}) for i in range(3)]
+        b = store.append_progress("j1", 2, {"elapsed_s": 0.1, "iterations": 1})  # re-queued: a new run
+        store.append_progress("j2", 1, {"elapsed_s": 9.0})
+        first = store.progress_history("j1", 1)
+        assert [s.seq for s in first] == a and [s.data["iterations"] for s in first] == [0, 1, 2]
+        assert [s.elapsed_s for s in first] == [0.0, 1.0, 2.0] and "elapsed_s" not in first[0].data
+        assert [s.seq for s in store.progress_history("j1", 2)] == [b]
+        assert [s.seq for s in store.progress_history("j1", 1, after=a[0], limit=1)] == [a[1]]
+    finally:
+        store.close()
+    reopened = JobStore(tmp_path / "jobs.sqlite3")  # the history survives a restart
+    try:
+        assert len(reopened.progress_history("j1", 1)) == 3
+    finally:
+        reopened.close()
+
+
+def test_the_sampler_bounds_a_run() -> None:
+    short = ProgressSampler(60.0, min_interval_s=0.5, max_samples=2000)
+    assert short.interval_s == 0.5
+    long = ProgressSampler(3600.0, min_interval_s=0.5, max_samples=2000)
+    assert long.interval_s == pytest.approx(1.8)  # 3600 s / 2000 samples
+    capped = ProgressSampler(1.0, min_interval_s=0.001, max_samples=3)
+    t, taken = 0.0, 0
+    while t < 10.0:
+        if capped.due(t):
+            capped.take(t)
+            taken += 1
+        t += 0.01
+    assert taken == 3
+    assert sample_of({"a": 1, "b": float("nan"), "c": [1, 2], "d": {"x": 1}, "e": "search", "f": None}) == {
+        "a": 1, "b": None, "e": "search", "f": None,
+    }
