@@ -20,7 +20,7 @@ from api.events import EventHub
 from api.limits import scene_model
 from api.live import LiveRelay
 from api.queue import JobQueue
-from api.routes import health, jobs, live, progress, tasks, workers
+from api.routes import health, jobs, live, preview, progress, tasks, workers
 from api.runner import JobRunner
 from api.service import Service
 from api.settings import Settings
@@ -71,7 +71,7 @@ def create_app(settings: Settings, runner: JobRunner) -> FastAPI:
     errors.install(app)
     app.add_middleware(errors.BodyLimit, limit=settings.max_body_bytes)
     app.state.live_relay = LiveRelay()
-    for module in (jobs, live, progress, tasks, workers, health):
+    for module in (jobs, live, progress, tasks, preview, workers, health):
         app.include_router(module.router)
     _complete_openapi(app)
     from dashboard.mount import mount_dashboard  # after the API routes: the pages never shadow them
