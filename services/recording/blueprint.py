@@ -33,6 +33,8 @@ def default_blueprint() -> rrb.Blueprint:
             ),
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(timeline=paths.SEARCH_TIME),
+        # following: a viewer of a running job stays at the newest data (the tree as it grows); a finished
+        # recording opens at its end (the final tree, the plan); scrub or press play to go back in time
+        rrb.TimePanel(timeline=paths.SEARCH_TIME, play_state="following"),
         collapse_panels=False,
     )

@@ -262,3 +262,45 @@ def test_older_jobs_on_request(page, tmp_path) -> None:
         expect()(page.locator("#jobs-more")).to_be_hidden()
         expect()(page.locator("#jobs-count")).to_have_text("53")
         assert page.errors == []
+
+
+def test_json_documents_are_checked_against_their_schema_in_the_page(server, page) -> None:
+    """The form's checker (schema.js), run in the browser against the scene schema GET /tasks serves."""
+    page.goto(server.url + "/ui/static/style.css")
+    result = page.evaluate(
+        """async () => {
+            const { validate, pathText, parseJson } = await import("/ui/static/js/schema.js");
+            const { locate } = await import("/ui/static/js/form.js");
+            const schema = (await (await fetch("/tasks")).json()).scene_schema;
+            const body = { name: "b1", size: [0.1, 0.1, 0.2], pose: [0.5, 0, 0.1, 0] };
+            const ok = { family: "custom", bodies: [body], goal: [["On", "b1", "r"]] };
+            const errs = (v) => validate(v, schema).map((e) => `${pathText(e.path)}: ${e.msg}`);
+            const families = new Set(["transport", "custom"]);
+            return {
+                ok: errs(ok),
+                missing: errs({ bodies: [] }),
+                short: errs({ ...ok, bodies: [{ ...body, size: [0.1] }] }),
+                wrongType: errs({ ...ok, bodies: [{ ...body, shape: "sphere", mass: -1 }] }),
+                extra: errs({ ...ok, colour: 1 }),
+                nullable: errs({ ...ok, camera: null }),
+                camera: errs({ ...ok, camera: { fov_deg: 200 } }),
+                json: parseJson('{"a": [1, 2,\\n  }').error,
+                trailing: parseJson('{"a": 1} x').error,
+                good: parseJson('{"a": [1, {"b": null}]}').value,
+                scene: locate(["body", "task", "custom", "scene", "bodies", 0, "size"], families),
+                preview: locate(["body", "task", "scene"], families),
+            };
+        }"""
+    )
+    assert result["ok"] == [] and result["nullable"] == []
+    assert result["missing"] == ['family: missing: "family" is required', 'goal: missing: "goal" is required']
+    assert result["short"] == ["bodies[0].size: expected at least 3 items, got 1"]
+    assert 'bodies[0].shape: must be one of "box", "cylinder"' in result["wrongType"]
+    assert "bodies[0].mass: must be > 0" in result["wrongType"]
+    assert result["extra"] == ['colour: unknown field "colour"']
+    assert result["camera"] == ["camera.fov_deg: must be < 180"]
+    assert result["json"] == "line 2, column 3: expected a value, found '}'"
+    assert result["trailing"] == "line 1, column 10: unexpected 'x' after the end of the document"
+    assert result["good"] == {"a": [1, {"b": None}]}
+    assert result["scene"] == {"key": "task.scene", "sub": ["bodies", 0, "size"]}
+    assert result["preview"] == {"key": "task.scene", "sub": []}

@@ -40,12 +40,15 @@ export class DualChart {
     this.points = []; // {x, [key]: value}
   }
 
-  add(point) {
-    const last = this.points[this.points.length - 1];
-    if (last && point.x < last.x) return; // out of order (a late event): drop it
-    if (last && point.x === last.x) this.points[this.points.length - 1] = { ...last, ...point };
-    else this.points.push(point);
-    this.draw();
+  // Points stay sorted by x: a late one (a stored sample sent again after a reconnect) goes where it
+  // belongs; one at an existing x updates that point.
+  add(point, { draw = true } = {}) {
+    const pts = this.points;
+    let i = pts.length;
+    while (i > 0 && pts[i - 1].x > point.x) i--;
+    if (i > 0 && pts[i - 1].x === point.x) pts[i - 1] = { ...pts[i - 1], ...point };
+    else pts.splice(i, 0, point);
+    if (draw) this.draw();
   }
 
   draw() {

@@ -1,5 +1,6 @@
-// One job: live progress over server-sent events (polling if they fail), chart, skeletons, plan,
-// failure reason, cancel, and the recording in the embedded Rerun web viewer.
+// One job: live progress over server-sent events (resumed after a drop, polling if they fail), the whole
+// progress curve from the stored history, skeletons, plan, failure reason, cancel, and the recording in
+// the embedded Rerun web viewer: the live stream while the job runs, the finished file once it ends.
 
 import { api, ApiError, badge, config, every, FINISHED, fmtNumber, fmtSeconds, h, refreshHealth, taskLabel } from "./api.js";
 import { DualChart } from "./chart.js";
@@ -12,19 +13,27 @@ const KNOWN = new Set(["phase", "iterations", "tree_nodes", "evaluations", "skel
 let job = null;
 let plan = null;
 let finishedShown = false;
+let historyAfter = 0; // seq of the newest stored progress sample drawn
 const chart = new DualChart($("chart"), [
   { key: "best_reward", name: "best reward", color: "#2f6fed" },
   { key: "tree_nodes", name: "tree nodes", color: "#e0892b" },
 ]);
-const history = `etamp-chart-${jobId}`; // chart points survive a reload of this tab
+// the embedded viewer: which stream it shows ("live" while the job runs, then "recording")
+const viewer = { frame: null, source: null, ready: false };
 
-function restoreChart() {
-  try {
-    for (const p of JSON.parse(sessionStorage.getItem(history) ?? "[]")) chart.points.push(p);
-  } catch {
-    sessionStorage.removeItem(history);
+// The stored progress history (GET /jobs/{id}/progress): the whole curve, whenever the page is opened.
+async function loadHistory() {
+  const url = job.links?.progress ?? `/jobs/${encodeURIComponent(jobId)}/progress`;
+  for (let page = 0; page < 20; page++) {
+    const h = await api(`${url}?after=${historyAfter}`);
+    for (const sample of h.samples) addPoint(sample, { draw: false });
+    historyAfter = h.next_after;
+    if (h.samples.length === 0 || h.complete) break;
   }
   chart.draw();
+  const n = chart.points.length;
+  $("chart-note").textContent = n ? "" : "No progress was recorded for this job.";
+  $("chart").dataset.points = String(n);
 }
 
 function elapsedNow() {
@@ -33,18 +42,15 @@ function elapsedNow() {
   return Math.max(0, (Date.now() - new Date(job.started_at).getTime()) / 1000);
 }
 
-function addPoint(progress) {
+function addPoint(progress, { draw = true } = {}) {
   if (!progress) return;
+  if (typeof progress.seq === "number") historyAfter = Math.max(historyAfter, progress.seq);
   const reward = progress.best_reward;
   const nodes = progress.tree_nodes;
   if (typeof reward !== "number" && typeof nodes !== "number") return;
   const x = typeof progress.elapsed_s === "number" ? progress.elapsed_s : elapsedNow() ?? 0;
-  chart.add({ x, best_reward: reward ?? null, tree_nodes: nodes ?? null });
-  try {
-    sessionStorage.setItem(history, JSON.stringify(chart.points.slice(-2000)));
-  } catch {
-    /* storage full: the chart still works */
-  }
+  chart.add({ x, best_reward: reward ?? null, tree_nodes: nodes ?? null }, { draw });
+  $("chart").dataset.points = String(chart.points.length);
 }
 
 // Take a newer view of the job, unless it would undo its end: the answer to a cancel request can arrive
@@ -145,10 +151,7 @@ function renderDetails() {
 async function onFinished() {
   if (finishedShown) return;
   finishedShown = true;
-  addPoint(job.progress);
-  if (chart.points.length < 3) {
-    $("chart-note").textContent = "The chart shows the progress received while this page was open; the recording has the whole run.";
-  }
+  await loadHistory().catch(() => addPoint(job.progress)); // anything the events did not bring
   if (job.links?.plan) {
     try {
       plan = await api(job.links.plan);
@@ -164,15 +167,47 @@ async function onFinished() {
   await showRecording();
 }
 
+let viewerStatus = null;
+function viewerAvailable() {
+  viewerStatus ??= api("/ui/viewer.json").catch((err) => ({ available: false, detail: err.message }));
+  return viewerStatus;
+}
+
+// The viewer needs an absolute URL whose path ends in .rrd: the live stream's, or
+// /viewer/recordings/{id}.rrd (which redirects to the finished recording).
+async function streamUrl(source) {
+  const cfg = await config();
+  const path = source === "live" ? job.links.live : cfg.viewer_recording_url.replace("{id}", encodeURIComponent(job.id));
+  return new URL(path, window.location.origin).href;
+}
+
+function setSource(source, url, src) {
+  viewer.source = source;
+  $("viewer").dataset.source = source;
+  $("viewer").dataset.url = url;
+  $("viewer-live").hidden = source !== "live";
+  $("viewer-tab").href = src ?? $("viewer-tab").href;
+  $("viewer-tab").hidden = false;
+}
+
+// Open the embedded viewer on the live stream (a running job) or on the finished recording. A viewer
+// already showing the live stream switches to the file in place: the same viewer opens the file as a
+// second source (it already holds most of its chunks and skips those), so nothing reloads.
 async function showRecording() {
   const box = $("viewer");
-  if (!job.links?.recording) {
-    box.replaceChildren(h("div", { class: "viewer-placeholder" }, "This job has no recording (recording is off, or it ended before writing one)."));
+  const source = !FINISHED.has(job.state) && job.links?.live ? "live" : job.links?.recording ? "recording" : null;
+  if (source === null) {
+    if (FINISHED.has(job.state)) {
+      box.replaceChildren(h("div", { class: "viewer-placeholder" }, "This job has no recording (recording is off, or it ended before writing one)."));
+    }
     return;
   }
-  const [cfg, status] = await Promise.all([config(), api("/ui/viewer.json").catch((err) => ({ available: false, detail: err.message }))]);
-  $("recording-download").href = job.links.recording;
-  $("recording-download").hidden = false;
+  if (source === "recording") {
+    $("recording-download").href = job.links.recording;
+    $("recording-download").hidden = false;
+  }
+  if (viewer.source === source) return;
+  const status = await viewerAvailable();
   if (!status.available) {
     box.replaceChildren(
       h("div", { class: "viewer-placeholder" },
@@ -181,24 +216,42 @@ async function showRecording() {
     );
     return;
   }
-  // the viewer needs an absolute URL that ends in .rrd: /viewer/recordings/{id}.rrd redirects to the recording
-  const rrd = new URL(cfg.viewer_recording_url.replace("{id}", encodeURIComponent(job.id)), window.location.origin);
-  const src = `${cfg.viewer_url}?url=${encodeURIComponent(rrd.href)}&persist=0&notebook=0&hide_welcome_screen=1`;
-  const frame = h("iframe", { class: "viewer-frame", id: "viewer-frame", src, title: `Rerun recording of job ${job.id}`, allow: "fullscreen" });
-  box.replaceChildren(frame);
-  $("viewer-tab").href = src;
-  $("viewer-tab").hidden = false;
+  const cfg = await config();
+  const url = await streamUrl(source);
+  const src = `${cfg.viewer_url}?url=${encodeURIComponent(url)}&persist=0&notebook=0&hide_welcome_screen=1`;
+  const handle = viewer.frame?.contentWindow?._handle;
+  if (viewer.source === "live" && source === "recording" && handle) {
+    try {
+      handle.add_receiver(url); // switch in place: no reload, the view the user set up stays
+      setSource(source, url, src);
+      return;
+    } catch (err) {
+      console.warn("the viewer could not open the recording in place; reloading it", err);
+    }
+  }
+  if (viewer.frame) {
+    viewer.frame.src = src; // the viewer had not started yet: load the file instead
+  } else {
+    viewer.frame = h("iframe", { class: "viewer-frame", id: "viewer-frame", src, title: `Rerun recording of job ${job.id}`, allow: "fullscreen" });
+    box.replaceChildren(viewer.frame);
+  }
+  setSource(source, url, src);
   $("viewer-version").textContent = `Rerun viewer ${status.rerun_version}`;
 }
 
 function follow() {
   if (!window.EventSource) return poll();
+  // on a dropped connection the browser reconnects by itself with Last-Event-ID: the service then sends
+  // the stored samples this page missed, so the curve has no gap
   const source = new EventSource(job.links.events);
   const update = (data) => {
     setJob(data);
     render();
     addPoint(job.progress);
   };
+  source.addEventListener("open", () => {
+    $("chart-note").textContent = "";
+  });
   source.addEventListener("snapshot", (e) => update(JSON.parse(e.data)));
   source.addEventListener("state", (e) => {
     if (FINISHED.has(job.state)) return;
@@ -208,8 +261,16 @@ function follow() {
   });
   source.addEventListener("progress", (e) => {
     if (FINISHED.has(job.state)) return;
-    job.progress = JSON.parse(e.data);
-    if (job.state === "queued") job.state = "running";
+    const data = JSON.parse(e.data);
+    if (typeof data.seq === "number") {
+      addPoint(data); // a stored sample sent again after a reconnect: a point of the curve
+      return;
+    }
+    job.progress = data;
+    if (job.state === "queued") {
+      job.state = "running";
+      showRecording();
+    }
     render();
     addPoint(job.progress);
   });
@@ -220,8 +281,12 @@ function follow() {
   });
   source.onerror = () => {
     if (job && FINISHED.has(job.state)) return;
+    if (source.readyState === EventSource.CONNECTING) {
+      $("chart-note").textContent = "Connection lost; reconnecting…";
+      return;
+    }
     source.close();
-    poll(); // a proxy that buffers or drops the stream: fall back to polling
+    poll(); // the stream was refused (a proxy that buffers or drops it): fall back to polling
   };
 }
 
@@ -229,7 +294,7 @@ function poll() {
   const stop = every(1000, async () => {
     setJob(await api(`/jobs/${encodeURIComponent(jobId)}`));
     render();
-    addPoint(job.progress);
+    await loadHistory().catch(() => addPoint(job.progress));
     if (FINISHED.has(job.state)) {
       stop();
       onFinished();
@@ -251,7 +316,6 @@ $("cancel").addEventListener("click", async () => {
 });
 
 async function start() {
-  restoreChart();
   try {
     job = await api(`/jobs/${encodeURIComponent(jobId)}`);
   } catch (err) {
@@ -260,9 +324,13 @@ async function start() {
     return;
   }
   render();
-  addPoint(job.progress);
-  if (FINISHED.has(job.state)) onFinished();
-  else follow();
+  if (FINISHED.has(job.state)) {
+    onFinished();
+  } else {
+    showRecording(); // the live stream, at once
+    await loadHistory().catch((err) => console.warn("no progress history", err));
+    follow();
+  }
   every(1000, () => tile("elapsed", fmtSeconds(elapsedNow())));
   every(5000, () => refreshHealth($("service-status")));
   window.addEventListener("resize", () => chart.draw());
