@@ -10,6 +10,7 @@ the job (the messages name the flag to fix).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -54,6 +55,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-follow", action="store_true", help="submit, print the job id and return")
     parser.add_argument("--out", type=Path, help="write the plan to this file when the job succeeds")
+    parser.add_argument(
+        "--view",
+        action="store_true",
+        help="watch the job live in the native Rerun viewer (its live stream, links.live); "
+        "the command ends when the job has ended and the viewer is closed",
+    )
+    parser.add_argument(
+        "--viewer",
+        metavar="CMD",
+        help="the viewer command for --view (default: the rerun-sdk wheel's rerun), e.g. 'rerun --memory-limit 2GB'",
+    )
 
 
 def build_request(args: argparse.Namespace) -> dict[str, Any]:
@@ -97,26 +109,50 @@ def run(args: argparse.Namespace) -> int:
 
     if args.out is not None and not args.out.parent.is_dir():
         raise CliError(f"--out {args.out}: the directory {args.out.parent} does not exist")
+    if args.view and args.no_follow:
+        raise CliError("--view follows the job to its end; drop --no-follow (or open links.live in a viewer yourself)")
+    if args.viewer is not None and not args.view:
+        raise CliError("--viewer is the viewer command of --view; add --view")
     body = build_request(args)
     url = args.url.rstrip("/")
     with httpx.Client(base_url=url, timeout=httpx.Timeout(10.0, read=30.0)) as client:
-        job_id = submit(client, url, body)
+        job_id, links = submit(client, url, body, with_links=True)
         if args.no_follow:
             print(f"job {job_id} queued: {url}/jobs/{job_id} (events: {url}/jobs/{job_id}/events)")
             return 0
-        try:
-            final = follow(client, url, job_id, budget_s=float(body.get("budget_s", 60.0)))
-        except KeyboardInterrupt:
-            print(
-                f"\nstopped following; the job goes on: {url}/jobs/{job_id} "
-                f"(cancel it with POST {url}/jobs/{job_id}/cancel)",
-                file=sys.stderr,
-            )
-            return 130
-        return report(client, url, final, args.out)
+        with contextlib.ExitStack() as stack:
+            viewer = None
+            if args.view:
+                viewer = _open_viewer(stack, url, job_id, links, args.viewer)
+            try:
+                final = follow(client, url, job_id, budget_s=float(body.get("budget_s", 60.0)))
+            except KeyboardInterrupt:
+                print(
+                    f"\nstopped following; the job goes on: {url}/jobs/{job_id} "
+                    f"(cancel it with POST {url}/jobs/{job_id}/cancel)",
+                    file=sys.stderr,
+                )
+                return 130
+            code = report(client, url, final, args.out)
+            if viewer is not None:
+                viewer.wait()
+            return code
 
 
-def submit(client: Any, url: str, body: dict[str, Any]) -> str:
+def _open_viewer(stack: contextlib.ExitStack, url: str, job_id: str, links: dict[str, Any], viewer: str | None) -> Any:
+    """The native viewer on the job's live stream, for the rest of ``stack`` (see services.recording.native)."""
+    from services.recording.native import ViewerUnavailable, watch
+
+    if not links.get("live"):
+        raise CliError(f"job {job_id} has no live view: the service at {url} writes no recordings (--no-record)")
+    try:
+        return stack.enter_context(watch(url + links["live"], viewer))
+    except ViewerUnavailable as exc:
+        raise CliError(str(exc)) from None
+
+
+def submit(client: Any, url: str, body: dict[str, Any], *, with_links: bool = False) -> Any:
+    """The new job's id (and, ``with_links``, its links: ``live`` among them)."""
     import httpx
 
     try:
@@ -126,7 +162,8 @@ def submit(client: Any, url: str, body: dict[str, Any]) -> str:
             f"cannot reach the service at {url} ({exc}); is `etamp serve` running there?"
         ) from None
     if resp.status_code == 202:
-        return resp.json()["id"]
+        created = resp.json()
+        return (created["id"], created.get("links") or {}) if with_links else created["id"]
     raise CliError(rejection(resp))
 
 

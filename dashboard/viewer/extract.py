@@ -9,14 +9,11 @@ an offline page makes no failing requests (the viewer falls back to its own embe
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import os
 import re
-import shutil
 import signal
 import socket
 import subprocess
-import sys
 import tempfile
 import time
 import urllib.error
@@ -37,21 +34,13 @@ class ViewerUnavailable(RuntimeError):
 
 def find_rerun_binary() -> Path:
     """The ``rerun`` binary of the installed rerun-sdk wheel (package ``rerun_cli``), else one on PATH."""
-    spec = importlib.util.find_spec("rerun_cli")
-    candidates: list[Path] = []
-    if spec is not None and spec.origin:
-        candidates.append(Path(spec.origin).parent / "rerun")
-    candidates.append(Path(sys.executable).parent / "rerun")
-    found = shutil.which("rerun")
-    if found:
-        candidates.append(Path(found))
-    for path in candidates:
-        if path.is_file() and os.access(path, os.X_OK):
-            return path
-    raise ViewerUnavailable(
-        "no `rerun` binary found (looked in the rerun_cli package, next to Python, and on PATH); "
-        "install the rerun-sdk wheel (pip install rerun-sdk==0.41.0)"
-    )
+    from services.recording.native import ViewerUnavailable as NoBinary
+    from services.recording.native import rerun_binary
+
+    try:
+        return rerun_binary()
+    except NoBinary as exc:
+        raise ViewerUnavailable(str(exc)) from None
 
 
 def binary_version(binary: Path) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 from pathlib import Path
@@ -32,6 +33,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--deployment", default="default", help="deployment name of the workers (with --connect)")
     p.add_argument("--out", type=Path, default=None, help="write the plan file here (JSON)")
     p.add_argument("--record", type=Path, default=None, help="write a Rerun recording (.rrd) here")
+    p.add_argument("--view", action="store_true",
+                   help="watch the job live in the native Rerun viewer (served from this process; with --record "
+                        "the file is written too); the command ends when the viewer is closed")
+    p.add_argument("--viewer", default=None, metavar="CMD",
+                   help="the viewer command for --view (default: the rerun-sdk wheel's rerun), e.g. 'rerun --memory-limit 2GB'")
     p.add_argument("--json", action="store_true", help="print the outcome as JSON instead of a summary")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress")
 
@@ -66,34 +72,50 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
 def run(args: argparse.Namespace) -> int:
     from services.coordinator.evaluators import evaluator_factory
     from services.coordinator.pipeline import run_pipeline
+    from services.recording.native import ViewerUnavailable, watch
 
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s")
     spec = job_spec(args)
     if args.workers < 0:
         raise CliError("--workers must be >= 0")
-    recorder = _open_recorder(args.record, spec)
-    try:
-        with evaluator_factory(workers=args.workers, connect=args.connect, deployment=args.deployment) as factory:
-            outcome = run_pipeline(spec, factory, planner=args.planner, recorder=recorder,
-                                   progress=_log_progress if args.verbose else None)
-    finally:
-        if recorder is not None:
-            recorder.close()
-    if args.out is not None:
-        args.out.write_text(json.dumps(outcome.plan if outcome.plan is not None else _failed_plan(outcome), indent=1))
-    if args.json:
-        print(outcome.model_dump_json(indent=1))
-    else:
-        print(summary(outcome, args))
+    if args.viewer is not None and not args.view:
+        raise CliError("--viewer is the viewer command of --view; add --view")
+    recorder = _open_recorder(args.record, spec, live=args.view)
+    with contextlib.ExitStack() as stack:
+        viewer = None
+        if args.view:
+            if recorder.live_url is None:
+                raise CliError("the recording could not be served live (see the warning above); drop --view")
+            try:
+                viewer = stack.enter_context(watch(recorder.live_url, args.viewer))
+            except ViewerUnavailable as exc:
+                recorder.close()
+                raise CliError(str(exc)) from None
+        try:
+            with evaluator_factory(workers=args.workers, connect=args.connect, deployment=args.deployment) as factory:
+                outcome = run_pipeline(spec, factory, planner=args.planner, recorder=recorder,
+                                       progress=_log_progress if args.verbose else None)
+        finally:
+            if recorder is not None:
+                recorder.close()
+        if args.out is not None:
+            args.out.write_text(json.dumps(outcome.plan if outcome.plan is not None else _failed_plan(outcome), indent=1))
+        if args.json:
+            print(outcome.model_dump_json(indent=1))
+        else:
+            print(summary(outcome, args), flush=True)
+        if viewer is not None:
+            viewer.wait()  # the live server lives in this process: it serves the viewer until it is closed
     return 0 if outcome.status == "succeeded" else 1
 
 
-def _open_recorder(path: Path | None, spec: JobSpec) -> Any:
-    if path is None:
+def _open_recorder(path: Path | None, spec: JobSpec, *, live: bool = False) -> Any:
+    if path is None and not live:
         return None
     from services.recording import JobRecording
 
-    return JobRecording(path, job_id=f"plan-{spec.task.family}-{getattr(spec.task, 'seed', 0)}-{spec.seed}")
+    job_id = f"plan-{spec.task.family}-{getattr(spec.task, 'seed', 0)}-{spec.seed}"
+    return JobRecording(path, job_id=job_id, live=live)
 
 
 def _log_progress(p: dict[str, Any]) -> None:

@@ -68,6 +68,22 @@ def _guarded(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+def _grpc_server_sink(memory_limit: str) -> Any:
+    """Rerun's gRPC server sink on a free loopback port (port 0 is not resolved by the SDK: pick one)."""
+    import socket
+
+    last: Exception | None = None
+    for _ in range(3):  # the port can be taken between choosing it and the server binding it
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        try:
+            return rr.GrpcServerSink(bind_ip="127.0.0.1", port=port, server_memory_limit=memory_limit)
+        except Exception as exc:  # the SDK raises its own types
+            last = exc
+    raise RuntimeError(f"cannot serve the recording live: {last}")
+
+
 def _plan_key(plan: dict[str, Any]) -> str:
     """What makes two plan files the same motion: their actions (names, arguments, trajectories)."""
     import json
@@ -118,12 +134,22 @@ class JobRecording:
     :class:`~services.recording.tree.TreeMirror`); the gap also grows to ``snapshot_duty`` times the
     last snapshot's own cost (0 turns that off), so that snapshots of a big tree stay under about 5% of
     the search's time; ``max_graph_nodes`` caps the nodes a snapshot shows.
+
+    ``live=True`` also serves the recording from this process as it is written (Rerun's gRPC server sink
+    on a free loopback port, :attr:`live_url`): ``rerun <live_url>`` watches the job, and a viewer that
+    connects late gets everything from the start (the server keeps it, up to ``live_memory_limit``).
+    ``path`` may then be None (nothing written to disk). The job service does not use this: it relays
+    the file itself (``api.live``), so the planner's process pays for no second sink.
     """
 
-    def __init__(self, path: Path | str, job_id: str, *, application_id: str = "etamp",
+    def __init__(self, path: Path | str | None, job_id: str, *, application_id: str = "etamp",
                  tree_interval_s: float = 0.1, max_graph_nodes: int = 5000,
-                 snapshot_duty: float = SNAPSHOT_DUTY, background: bool = True) -> None:
-        self.path = Path(path)
+                 snapshot_duty: float = SNAPSHOT_DUTY, background: bool = True, live: bool = False,
+                 live_memory_limit: str = "1GiB") -> None:
+        if path is None and not live:
+            raise ValueError("a recording needs a path, or live=True to be served without a file")
+        self.path = Path(path) if path is not None else Path(f"<live {job_id}>")
+        self.live_url: str | None = None
         self.job_id = job_id
         self.errors = 0
         self._warned: set[str] = set()
@@ -154,9 +180,16 @@ class JobRecording:
         self._worker: threading.Thread | None = None
         self.rec: rr.RecordingStream | None = None
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
             self.rec = rr.RecordingStream(application_id, recording_id=job_id)
-            self.rec.save(str(self.path))
+            sinks: list[Any] = []
+            if path is not None:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                sinks.append(rr.FileSink(str(self.path)))
+            if live:
+                server = _grpc_server_sink(live_memory_limit)
+                self.live_url = server.uri
+                sinks.append(server)
+            self.rec.set_sinks(*sinks)
             self.rec.send_blueprint(default_blueprint())
             self.rec.log(paths.LEGEND, rr.TextDocument(LEGEND, media_type="text/markdown"), static=True)
         except Exception as exc:  # a recording that cannot open must not stop the job
