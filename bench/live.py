@@ -5,9 +5,11 @@
    on) through the real service (API, queue, store, live relay on uvicorn in this process), each with 0, 1
    and 5 viewers reading ``/jobs/{id}/live.rrd`` from its start (readers in another process, as viewers
    are). Runs are interleaved (0, 1, 5, 0, 1, 5, ...) so machine noise hits all alike. Reported: the
-   median planning time (the job's own ``elapsed_s``) and the median CPU time of the service's process
-   over the job (the planner, the API and the relay together: the steadier figure on a shared machine),
-   each as a ratio to 0 viewers. Every viewer must receive the finished file byte for byte.
+   median planning time (the job's own ``elapsed_s``) as a ratio to 0 viewers, and, steadier on a shared
+   machine, CPU time: the event loop's thread (the API and the relay: all the relay's work runs there)
+   and the planning (every other thread of the process plus the SymK subprocess); the relay's cost is
+   the event loop's extra CPU time with viewers, as a share of the planning's CPU time. Every viewer must
+   receive the finished file byte for byte.
 2. **Latency** from a logged event to the browser: a job whose recording (the real ``JobRecording``,
    file sink and relay) logs one line every ``--latency-gap`` seconds, watched on its dashboard page in
    chromium (Playwright with /usr/bin/chromium); the page records when each piece of the live stream
@@ -60,6 +62,19 @@ for t in threads: t.start()
 for t in threads: t.join()
 print(json.dumps(got), flush=True)
 """
+
+
+def _thread_cpu(thread: threading.Thread) -> float:
+    """CPU seconds another thread of this process has used (its POSIX CPU-time clock: ns resolution)."""
+    return time.clock_gettime(time.pthread_getcpuclockid(thread.ident))  # type: ignore[arg-type]
+
+
+def _cpu() -> tuple[float, float]:
+    """(CPU seconds of this process, of its finished children: the SymK runs)."""
+    import resource
+
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time(), children.ru_utime + children.ru_stime
 
 
 class LatencyProbe:
@@ -162,14 +177,21 @@ def relay_cost(tasks: list[str], viewers: list[int], repeats: int, tmp: Path) ->
     out = []
     for task in tasks:
         base = rows[(task, 0)]
-        base_plan = statistics.median(x["planning_s"] for x in base)
-        base_cpu = statistics.median(x["cpu_s"] for x in base)
         for n in [0, *viewers]:
             runs = rows[(task, n)]
-            plan = statistics.median(x["planning_s"] for x in runs)
-            cpu = statistics.median(x["cpu_s"] for x in runs)
-            out.append({"task": task, "viewers": n, "runs": len(runs), "planning_s": plan, "cpu_s": cpu,
-                        "planning_ratio": plan / base_plan, "cpu_ratio": cpu / base_cpu,
+            # paired: each run against the 0-viewer run of its own round (a shared machine's load drifts
+            # between rounds far more than between the three runs of one round)
+            paired = {k: statistics.median(x[k] / b[k] for x, b in zip(runs, base, strict=True)) for k in ("planning_s", "cpu_s")}
+            loop_base = statistics.median(x["loop_cpu_s"] for x in base)
+            loop = statistics.median(x["loop_cpu_s"] for x in runs)
+            planning_cpu = statistics.median(x["planning_cpu_s"] for x in base)
+            out.append({"task": task, "viewers": n, "runs": len(runs),
+                        "planning_s": statistics.median(x["planning_s"] for x in runs),
+                        "cpu_s": statistics.median(x["cpu_s"] for x in runs),
+                        "planning_ratio": paired["planning_s"], "cpu_ratio": paired["cpu_s"],
+                        "loop_cpu_s": loop, "planning_cpu_s": statistics.median(x["planning_cpu_s"] for x in runs),
+                        "relay_share": (loop - loop_base) / planning_cpu,
+                        "planning_all_s": [x["planning_s"] for x in runs], "cpu_all_s": [x["cpu_s"] for x in runs],
                         "recording_kb": statistics.median(x["bytes"] for x in runs) / 1024,
                         "relayed_mb": statistics.median(x["relayed"] for x in runs) / 2**20})
     return out
@@ -182,14 +204,15 @@ def _run_job(service: Any, body: dict[str, Any], viewers: int) -> dict[str, floa
                                    stdout=subprocess.PIPE, text=True)
         if readers.stdout.readline().strip() != "ready":  # type: ignore[union-attr]
             raise RuntimeError("the viewers' process did not start")
-    cpu0 = time.process_time()
+    loop0, (cpu0, kids0) = _thread_cpu(service.thread), _cpu()
     job_id = service.client.post("/jobs", json=body).json()["id"]
     if readers is not None:
         readers.stdin.write(f"{service.url}/jobs/{job_id}/live.rrd\n")  # type: ignore[union-attr]
         readers.stdin.flush()  # type: ignore[union-attr]
     while (job := service.client.get(f"/jobs/{job_id}").json())["state"] in ("queued", "running"):
         time.sleep(0.05)
-    cpu = time.process_time() - cpu0
+    loop = _thread_cpu(service.thread) - loop0
+    cpu, kids = (now - then for now, then in zip(_cpu(), (cpu0, kids0), strict=True))
     if job["state"] != "succeeded":
         raise RuntimeError(f"job {job_id} {job['state']}: {job['reason']}")
     size = (service.settings.recordings_dir / f"{job_id}.rrd").stat().st_size
@@ -199,7 +222,8 @@ def _run_job(service: Any, body: dict[str, Any], viewers: int) -> dict[str, floa
         if got != [size] * viewers:
             raise RuntimeError(f"a viewer of job {job_id} got {got} bytes, the file has {size}")
         relayed = sum(got)
-    return {"planning_s": float(job["progress"]["elapsed_s"]), "cpu_s": cpu, "bytes": size, "relayed": relayed}
+    return {"planning_s": float(job["progress"]["elapsed_s"]), "cpu_s": cpu, "loop_cpu_s": loop,
+            "planning_cpu_s": cpu - loop + kids, "bytes": size, "relayed": relayed}
 
 
 def latency(events: int, gap_s: float, tmp: Path, browser: bool) -> dict[str, Any]:
@@ -286,14 +310,19 @@ def _browser_arrivals(service: Any, job_id: str, probe: LatencyProbe) -> list[fl
 
 def table(cost: list[dict[str, Any]], lat: list[dict[str, Any]], command: str) -> str:
     lines = ["# The live view's cost and latency (issue 16)", "", f"Command: `{command}`", "",
-             "Planning time: the job's own elapsed_s (skeletons + search + plan file), median; CPU: the service",
-             "process's CPU time over the job (planner, API, relay), median; ratios against 0 viewers of the same",
-             "task, measured in the same run. Targets: the relay adds < 5% (1 viewer), 5 viewers < 5%.", "",
-             "| task | viewers | runs | planning (s) | ratio | CPU (s) | ratio | recording (KiB) | relayed (MiB) |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "Planning (wall): the job's own elapsed_s (the skeleton stage and the search), median, and its ratio:",
+             "the median over rounds of each run against the 0-viewer run of its round (runs go 0, 1, 5 viewers per",
+             "round). CPU: the event loop's thread (API and relay: the relay's work all runs there) and the",
+             "planning (the process's other threads plus the SymK subprocess), medians; relay share: the loop's",
+             "extra CPU with viewers over the planning's CPU. All in this one run. Targets: the relay adds < 5%",
+             "(1 viewer), 5 viewers < 5%.", "",
+             "| task | viewers | runs | planning (s) | ratio | planning CPU (s) | loop CPU (s) | relay share | "
+             "recording (KiB) | relayed (MiB) |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in cost:
         lines.append(f"| {r['task']} | {r['viewers']} | {r['runs']} | {r['planning_s']:.2f} | {r['planning_ratio']:.3f} | "
-                     f"{r['cpu_s']:.2f} | {r['cpu_ratio']:.3f} | {r['recording_kb']:.0f} | {r['relayed_mb']:.1f} |")
+                     f"{r['planning_cpu_s']:.2f} | {r['loop_cpu_s']:.3f} | {r['relay_share']:+.2%} | "
+                     f"{r['recording_kb']:.0f} | {r['relayed_mb']:.1f} |")
     lines += ["", "Latency from a logged event (its log call) to the first piece of the live stream after it, at an",
               "HTTP client and in chromium (the dashboard's job page; a piece counts when the embedded viewer",
               "takes it from the stream, so a viewer busy drawing adds its delay). Target < 1 s.", "",

@@ -19,7 +19,7 @@ const chart = new DualChart($("chart"), [
   { key: "tree_nodes", name: "tree nodes", color: "#e0892b" },
 ]);
 // the embedded viewer: which stream it shows ("live" while the job runs, then "recording")
-const viewer = { frame: null, source: null, ready: false };
+const viewer = { frame: null, source: null, queue: Promise.resolve() };
 
 // The stored progress history (GET /jobs/{id}/progress): the whole curve, whenever the page is opened.
 async function loadHistory() {
@@ -192,8 +192,14 @@ function setSource(source, url, src) {
 
 // Open the embedded viewer on the live stream (a running job) or on the finished recording. A viewer
 // already showing the live stream switches to the file in place: the same viewer opens the file as a
-// second source (it already holds most of its chunks and skips those), so nothing reloads.
-async function showRecording() {
+// second source (it already holds most of its chunks and skips those), so nothing reloads. Calls run one
+// after the other (the page may ask for the live view and, the job ending meanwhile, for the file).
+function showRecording() {
+  viewer.queue = viewer.queue.then(openViewer).catch((err) => console.warn("the viewer could not be opened", err));
+  return viewer.queue;
+}
+
+async function openViewer() {
   const box = $("viewer");
   const source = !FINISHED.has(job.state) && job.links?.live ? "live" : job.links?.recording ? "recording" : null;
   if (source === null) {
