@@ -104,7 +104,10 @@ def test_a_late_viewer_gets_everything_from_the_start(service, tmp_path) -> None
     path = service.settings.recordings_dir / f"{job_id}.rrd"
     deadline = time.monotonic() + 30
     while True:  # wait until the search has logged a tree of some size: the late viewers miss all of that
-        early = _rows(path.read_bytes(), tmp_path, "before") if path.is_file() else None
+        try:
+            early = _rows(path.read_bytes(), tmp_path, "before") if path.is_file() else None
+        except ValueError:  # just opened: no recording in it yet
+            early = None
         if early is not None and len(early.latest("search/tree", "GraphNodes:node_ids") or ()) >= 20:
             break
         assert time.monotonic() < deadline, "the recording did not grow"
