@@ -21,8 +21,9 @@ from api import errors, limits, recordings, security
 from api.docs import install_docs
 from api.events import EventHub
 from api.limits import scene_model
+from api.live import LiveRelay
 from api.queue import JobQueue
-from api.routes import health, jobs, tasks, workers
+from api.routes import health, jobs, live, preview, progress, tasks, workers
 from api.runner import JobRunner
 from api.service import Service
 from api.settings import Settings
@@ -62,6 +63,8 @@ def create_app(settings: Settings, runner: JobRunner) -> FastAPI:
             recordings_dir=settings.recordings_dir if settings.record else None,
             persist_interval_s=settings.persist_interval_s,
             event_interval_s=settings.event_interval_s,
+            progress_interval_s=settings.progress_interval_s,
+            max_progress_samples=settings.max_progress_samples,
         )
         app.state.service = Service(settings=settings, runner=runner, store=store, hub=hub, queue=queue)
         queue.start()
@@ -85,7 +88,8 @@ def create_app(settings: Settings, runner: JobRunner) -> FastAPI:
     app.add_middleware(security.AccessGuard, settings=settings)
     app.add_middleware(errors.BodyLimit, limit=settings.max_body_bytes)
     app.add_middleware(security.HostGuard, allowed_hosts=security.allowed_hosts(settings), www_redirect=False)
-    for module in (jobs, tasks, workers, health, security):
+    app.state.live_relay = LiveRelay()
+    for module in (jobs, live, progress, tasks, preview, workers, health, security):
         app.include_router(module.router)
     install_docs(app)
     _complete_openapi(app)

@@ -50,6 +50,12 @@ class Settings(BaseModel):
     allowed_hosts: tuple[str, ...] = Field(
         (), description="Host header values served (default: loopback names, plus this machine's for 0.0.0.0)"
     )
+    progress_interval_s: float = Field(
+        0.5, gt=0, description="least time between two stored progress samples (a job's progress history)"
+    )
+    max_progress_samples: int = Field(
+        2000, ge=10, description="most stored progress samples per run of a job (longer budgets sample sparser)"
+    )
     runner_factory: str = Field(
         "services.coordinator.runner:make_runner",
         pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",

@@ -56,6 +56,8 @@ def run_pipeline(
     if recorder is not None:
         if job.scene is not None:
             recorder.world(job.scene_dict)
+            if hasattr(recorder, "plans_from"):  # animate each plan the moment the search finds it
+                recorder.plans_from(lambda plan: recorded_plan(job.scene, plan))
         else:
             recorder.event(f"domain package {job.scene_dict['package']}: problem {job.symbolic.problem.name}")
 
@@ -162,6 +164,14 @@ def _pool_delta(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]
     }
     delta["workers_alive"] = after.get("workers_alive")
     return delta
+
+
+def recorded_plan(scene: Any, plan: Any) -> dict[str, Any]:
+    """A plan the search found (a ``ConcretePlan``) as a plan file, for the recording's animation."""
+    from domains.plan_file import build_plan_file
+
+    actions = [(s.name, list(s.values), list(s.symbols)) for s in plan.steps if s.type == "action"]
+    return build_plan_file(scene, actions, cost=plan.cost).model_dump(mode="json")
 
 
 def skeleton_summary(skeleton: Any) -> dict[str, Any]:
