@@ -46,7 +46,7 @@ def test_submit_shows_the_rejected_fields(service, capsys):
     rc = main(["submit", "transport", "--bodies", "9", "--k", "0", "--url", service.url])
     err = capsys.readouterr().err
     assert rc == 2
-    assert "--bodies (task.bodies): Input should be less than or equal to 4" in err
+    assert "--bodies (task.bodies): Input should be less than or equal to 6" in err
     assert "--k (k): Input should be greater than or equal to 1" in err
 
 

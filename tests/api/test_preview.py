@@ -39,7 +39,8 @@ def test_problems_name_their_field(service) -> None:  # type: ignore[no-untyped-
     resp = service.client.post("/tasks/preview", json={"family": "custom", "scene": floating})
     assert resp.status_code == 422
     [problem] = resp.json()["detail"]
-    assert problem["loc"] == ["body", "scene"] and "floats" in problem["msg"] and "body1" in problem["msg"]
+    assert problem["loc"] == ["body", "scene", "bodies", 0, "pose"]  # the field that is wrong (issue 17)
+    assert "floats" in problem["msg"] and "body1" in problem["msg"]
     resp = service.client.post("/tasks/preview", json={"family": "transport", "bodies": 9})
     assert resp.status_code == 422 and resp.json()["detail"][0]["loc"] == ["body", "transport", "bodies"]
     assert service.client.get("/tasks/previews/0123456789abcdef.rrd").status_code == 404

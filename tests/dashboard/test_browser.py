@@ -135,7 +135,7 @@ def test_invalid_form_shows_the_apis_messages_next_to_the_fields(server, page, a
     k_error = page.locator(".field:has(#f-k) .field-error")
     bodies_error = page.locator(".field:has(#f-bodies) .field-error")
     expect()(k_error).to_have_text("Input should be greater than or equal to 1")
-    expect()(bodies_error).to_have_text("Input should be less than or equal to 4")
+    expect()(bodies_error).to_have_text("Input should be less than or equal to 6")
     expect()(page.locator("#f-k")).to_have_attribute("aria-invalid", "true")
     expect()(page.locator(".field:has(#f-budget) .field-error")).to_be_hidden()
     expect()(page.locator("#form-error")).to_be_hidden()
