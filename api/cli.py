@@ -79,6 +79,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--runner-factory", metavar="MODULE:FUNC", help=argparse.SUPPRESS
     )  # for tests and tools
+    parser.add_argument("--package", action="append", default=None, metavar="MODULE",
+                        help="allow jobs of this domain package (repeatable; see domains/package.py); local workers "
+                             "serve it")
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     add_security_arguments(parser)
 
@@ -100,6 +103,7 @@ def run(args: argparse.Namespace) -> int:
             deployment=args.deployment,
             record=args.record,
             runner_factory=args.runner_factory,
+            packages=tuple(args.package) if args.package else None,
             token_file=args.token_file,
             allowed_hosts=tuple(args.allowed_hosts) if args.allowed_hosts else None,
         )
@@ -126,6 +130,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         try:
             extra: dict[str, Any] = {"security": security} if security.enabled else {}
+            if settings.packages:
+                extra["packages"] = settings.packages
             runner = make_runner_from(
                 settings.runner_factory,
                 workers=settings.workers,

@@ -18,7 +18,7 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from api.settings import Settings
-from services.coordinator.spec import CustomTask, JobSpec
+from services.coordinator.spec import CustomTask, JobSpec, PackageTask
 from services.strict_json import describe
 
 SCENE_LOC: tuple[str, ...] = ("body", "task", "custom", "scene")
@@ -57,6 +57,8 @@ def strict_spec(raw: Any) -> tuple[JobSpec | None, list[dict[str, Any]]]:
 
 def check_job(spec: JobSpec, settings: Settings) -> list[dict[str, Any]]:
     """Problems as FastAPI validation errors (loc, msg, type); empty when the job is acceptable."""
+    if isinstance(spec.task, PackageTask):
+        return package_errors(spec.task, settings)
     if not isinstance(spec.task, CustomTask):
         return []
     scene = spec.task.scene
@@ -94,6 +96,28 @@ def _prepare_errors(task: CustomTask) -> list[dict[str, Any]]:
         if not loc and "goal" in msg:
             loc = _goal_loc(task.scene, msg)
         return [_error((*SCENE_LOC, *loc), msg, "scene_invalid")]
+    return []
+
+
+PACKAGE_LOC: tuple[str, ...] = ("body", "task", "package")
+
+
+def package_errors(task: PackageTask, settings: Settings) -> list[dict[str, Any]]:
+    """A package task: the package on the allow-list, its problem parsed against its domain, the values
+    naming objects of the problem, every stream implemented (the coordinator's own preparation)."""
+    from services.coordinator.problem import JobInputError, prepare
+
+    allowed = settings.allowed_packages
+    if task.package not in allowed:
+        hint = f"allowed here: {', '.join(allowed)}" if allowed else "this service allows none (etamp serve --package M)"
+        return [_error((*PACKAGE_LOC, "package"), f"domain package {task.package!r} is not served here; {hint}",
+                       "package_not_allowed")]
+    try:
+        prepare(task)
+    except JobInputError as exc:
+        msg = str(exc)
+        field = "values" if msg.startswith("values ") else "problem" if "problem.pddl:" in msg else "package"
+        return [_error((*PACKAGE_LOC, field), msg, "package_invalid")]
     return []
 
 

@@ -56,18 +56,29 @@ class Settings(BaseModel):
     max_progress_samples: int = Field(
         2000, ge=10, description="most stored progress samples per run of a job (longer budgets sample sparser)"
     )
+    packages: tuple[str, ...] = Field(
+        (), description="domain packages jobs may name (ETAMP_PACKAGES, comma-separated; those registered "
+                        "under the etamp.domains entry points are allowed too); local workers serve them"
+    )
     runner_factory: str = Field(
         "services.coordinator.runner:make_runner",
         pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",
         description="module:function that builds the job runner",
     )
 
-    @field_validator("allowed_hosts", mode="before")
+    @field_validator("allowed_hosts", "packages", mode="before")
     @classmethod
     def _split_hosts(cls, v: Any) -> Any:
-        if isinstance(v, str):  # ETAMP_ALLOWED_HOSTS=a,b
-            return tuple(h.strip() for h in v.split(","))
+        if isinstance(v, str):  # ETAMP_ALLOWED_HOSTS=a,b / ETAMP_PACKAGES=a,b
+            return tuple(h.strip() for h in v.split(",") if h.strip())
         return v
+
+    @property
+    def allowed_packages(self) -> list[str]:
+        """The packages jobs may name: these and the ``etamp.domains`` entry points."""
+        from domains.package import allow_list
+
+        return allow_list(self.packages)
 
     @field_validator("allowed_hosts")
     @classmethod

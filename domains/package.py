@@ -214,6 +214,18 @@ def resolve_values(problem_objects: Iterable[str], values: Mapping[str, Any], pr
     return out
 
 
+def example_problem(package: DomainPackage) -> tuple[str, dict[str, Any]] | None:
+    """(problem text, values) of the package's ``EXAMPLE = ("problem.pddl", "values.json")``, if it has one."""
+    import json
+
+    example = getattr(package.module, "EXAMPLE", None)
+    if not example:
+        return None
+    base = package.domain_pddl.parent
+    problem, values = (base / example[0]).read_text(), json.loads((base / example[1]).read_text())
+    return problem, values
+
+
 def allow_list(configured: Iterable[str] | None = None) -> list[str]:
     """The packages a service runs: the configured names, plus those registered under the
     ``etamp.domains`` entry-point group by installed distributions."""

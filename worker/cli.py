@@ -41,6 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--parent-pid", type=int, metavar="PID",
                         help="stop when process PID is no longer this worker's parent (set by `etamp serve` "
                              "for its local workers)")
+    parser.add_argument("--package", action="append", default=[], metavar="MODULE",
+                        help="also serve this domain package (repeatable; packages registered under the "
+                             "etamp.domains entry points are served anyway)")
     parser.add_argument("--router-grace", type=float, default=30.0, metavar="SECONDS",
                         help=f"exit with status {ROUTER_LOST} after this long without a connection to the router "
                              "or coordinator (default 30)")
@@ -66,8 +69,9 @@ def run(args: argparse.Namespace) -> int:
         security = security_from_args(args)
         config = worker_config(endpoints, mode=args.mode, security=security)
         config.to_zenoh()  # reject bad security settings here, not after waiting for the router
+        packages = served_packages(args.package)
         server = WorkerServer(config, deployment=args.deployment, worker_id=args.worker_id,
-                              concurrency=args.concurrency, max_worlds=args.max_worlds)
+                              concurrency=args.concurrency, max_worlds=args.max_worlds, packages=packages)
     except (SecurityError, ValueError) as exc:
         raise CliError(str(exc)) from None
     if args.parent_pid is not None and os.getppid() != args.parent_pid:
@@ -93,6 +97,17 @@ def run(args: argparse.Namespace) -> int:
                  endpoints=endpoints)
     server.shutdown(timeout_s=10.0 if code == 0 else 2.0)
     return code
+
+
+def served_packages(named: list[str]) -> list[str]:
+    """The domain packages this worker serves: ``--package`` ones and the registered ones, each loaded now so
+    a package that cannot be imported stops the worker with its reason instead of failing jobs later."""
+    from domains.package import allow_list, load
+
+    names = allow_list(named)
+    for name in names:
+        load(name)  # PackageError (a ValueError) says what is wrong
+    return names
 
 
 def watch(server: object, stop: threading.Event, *, parent_pid: int | None, router_grace_s: float,

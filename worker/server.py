@@ -58,7 +58,7 @@ class _World:
 class WorkerServer:
     def __init__(self, config: BusConfig, deployment: str = "default", worker_id: str | None = None,
                  concurrency: int = 1, max_worlds: int = 4, scene_timeout_s: float = 10.0,
-                 linger_s: float = 0.3) -> None:
+                 linger_s: float = 0.3, packages: list[str] | None = None) -> None:
         if concurrency < 1:
             raise ValueError(f"concurrency must be at least 1, got {concurrency}")
         if max_worlds < 1:
@@ -67,6 +67,7 @@ class WorkerServer:
         self.deployment = keys.check_name("deployment", deployment)
         self.worker_id = keys.check_name("worker id", worker_id or default_worker_id())
         self.concurrency = concurrency
+        self.packages = sorted(packages or [])  # domain packages served besides the built-in families
         self.max_worlds = max_worlds
         self.scene_timeout_s = scene_timeout_s
         self.linger_s = linger_s
@@ -141,6 +142,7 @@ class WorkerServer:
         with self._lock:
             return {"v": codec.VERSION, "type": "hello", "worker": self.worker_id, "concurrency": self.concurrency,
                     "pid": os.getpid(), "host": socket.gethostname(), "families": sorted(BACKENDS),
+                    "packages": self.packages,
                     "busy": self._busy, "served": self._served, "errors": self._errors,
                     "worlds": sum(len(c) for c in self._all_worlds), "worlds_built": self._worlds_built,
                     "rss_mb": round(rss_mb(), 1), "draining": self._draining}
@@ -228,6 +230,9 @@ class WorkerServer:
             return cache[key]
         scene = self._fetch_scene(job, digest)
         family = scene.get("family")
+        if family == "package" and scene.get("package") not in self.packages:
+            raise codec.ProtocolError(codec.SCENE, f"job {job}: worker {self.worker_id} does not serve domain package "
+                                      f"{scene.get('package')!r} (start it with --package {scene.get('package')})")
         try:
             backend = get_backend(str(family))
         except KeyError as exc:

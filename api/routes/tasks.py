@@ -13,6 +13,7 @@ from services.coordinator.spec import (
     CookTask,
     CustomTask,
     JobSpec,
+    PackageTask,
     RegraspTask,
     TransportTask,
 )
@@ -47,6 +48,9 @@ def list_tasks(service: ServiceDep) -> TasksView:
             )
         )
     s = service.settings
+    package = _package_family(s.allowed_packages)
+    if package is not None:
+        families.append(package)
     return TasksView(
         families=families,
         job_parameters=JobSpec.model_json_schema(),
@@ -60,3 +64,29 @@ def list_tasks(service: ServiceDep) -> TasksView:
             "scene_bodies": s.max_scene_bodies,
         },
     )
+
+
+def _package_family(allowed: list[str]) -> TaskFamily | None:
+    """The ``package`` family when this service allows any domain package: the allowed names as an enum,
+    each package's first line of documentation, and an example problem when the package ships one."""
+    if not allowed:
+        return None
+    from domains.package import PackageError, example_problem, load
+
+    schema = PackageTask.model_json_schema()
+    props = schema["properties"]
+    props["package"]["enum"] = list(allowed)
+    props["problem"]["contentMediaType"] = "text/x-pddl"
+    described, example = [], None
+    for name in allowed:
+        try:
+            pkg = load(name)
+        except PackageError as exc:
+            described.append(f"{name}: unavailable ({exc})")
+            continue
+        described.append(f"{name}: {pkg.description}" if pkg.description else name)
+        if example is None and (found := example_problem(pkg)) is not None:
+            example = {"family": "package", "package": name, "problem": found[0], "values": found[1]}
+    return TaskFamily(family="package", description="a problem of a domain package: " + "; ".join(described),
+                      parameters=schema, example=example or {"family": "package", "package": allowed[0],
+                                                              "problem": "", "values": {}})

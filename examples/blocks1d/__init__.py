@@ -12,6 +12,7 @@ import random
 DOMAIN_PDDL = "domain.pddl"
 STREAM_PDDL = "stream.pddl"
 DECISIONS = {"sample-pose": "continuous"}
+EXAMPLE = ("problems/blocked.pddl", "problems/blocked.json")  # what GET /tasks offers as an example
 
 
 def sample_pose(block, region):

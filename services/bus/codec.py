@@ -76,6 +76,7 @@ class HelloReply(_Msg):
     pid: int = 0
     host: str = ""
     families: list[str] = Field(default_factory=list)
+    packages: list[str] = Field(default_factory=list)  # domain packages served (besides the families)
 
 
 class ResultReply(_Msg):

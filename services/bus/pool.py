@@ -89,6 +89,7 @@ class _Job:
     scene_reply: bytes
     queryable: Any = None
     outstanding: set[str] = field(default_factory=set)
+    package: str | None = None  # a domain package's job: only workers that serve it get its evaluations
 
 
 @dataclass(eq=False)
@@ -105,6 +106,7 @@ class _Task:
     orphaned_at: float | None = None  # its worker's token vanished at this time
     tried: list[str] = field(default_factory=list)
     reasons: list[str] = field(default_factory=list)
+    created_at: float = field(default_factory=time.monotonic)
 
 
 class WorkerPool:
@@ -162,7 +164,8 @@ class WorkerPool:
         keys.check_name("job id", job_id)
         digest = codec.scene_digest(scene)
         job = _Job(job_id, digest, codec.dumps({"v": codec.VERSION, "type": "scene", "job": job_id,
-                                                "digest": digest, "scene": scene}))
+                                                "digest": digest, "scene": scene}),
+                   package=str(scene["package"]) if scene.get("family") == "package" else None)
         with self._lock:
             if self._closed:
                 raise PoolClosed("the worker pool is closed")
@@ -188,8 +191,13 @@ class WorkerPool:
 
     @property
     def capacity(self) -> int:
+        return self.capacity_for(None)
+
+    def capacity_for(self, package: str | None) -> int:
+        """Evaluation slots of the workers that can serve a job (of ``package``, or of the built-in families)."""
         with self._lock:
-            return max(1, sum(w.concurrency * self.per_slot for w in self._workers.values() if self._usable(w)))
+            return max(1, sum(w.concurrency * self.per_slot for w in self._workers.values()
+                              if self._usable(w) and self._serves(w, package)))
 
     def wait_for_workers(self, n: int = 1, timeout_s: float = 30.0) -> list[str]:
         """Block until ``n`` workers are live and have answered ``hello``; return their ids."""
@@ -410,6 +418,10 @@ class WorkerPool:
     def _usable(self, w: _Worker) -> bool:
         return w.alive and not w.draining and not w.suspect
 
+    @staticmethod
+    def _serves(w: _Worker, package: str | None) -> bool:
+        return package is None or package in ((w.info or {}).get("packages") or ())
+
     def _dispatch(self) -> None:
         if not self._pending:
             return
@@ -423,11 +435,13 @@ class WorkerPool:
             if task.future.cancelled():
                 self._drop(task, queued=False)  # already popped: no O(n) search of the queue
                 continue
+            able = [w for w in usable if self._serves(w, task.job.package)]
+            fits = [w for w in free if self._serves(w, task.job.package)]
             # a lost task goes to a worker that has not had it, unless every live worker has
-            if task.tried and any(w.wid not in task.tried for w in usable):
-                choice = [w for w in free if w.wid not in task.tried]
+            if task.tried and any(w.wid not in task.tried for w in able):
+                choice = [w for w in fits if w.wid not in task.tried]
             else:
-                choice = free
+                choice = fits
             if not choice:
                 waiting.append(task)
                 continue
@@ -566,6 +580,22 @@ class WorkerPool:
             for task in list(self._tasks.values()):
                 if task.worker is None:
                     self._finish(task, exc=WorkersUnavailable(reason))
+        self._fail_unserved(now)
+
+    def _fail_unserved(self, now: float) -> None:
+        """A domain package's evaluations that no live worker serves fail after the grace period, saying so."""
+        unserved: dict[str, bool] = {}
+        for task in list(self._tasks.values()):
+            package = task.job.package
+            if package is None or task.worker is not None or now - task.created_at < self.no_worker_grace_s:
+                continue
+            if package not in unserved:
+                unserved[package] = not any(self._usable(w) and self._serves(w, package)
+                                            for w in self._workers.values())
+            if unserved[package]:
+                self._finish(task, exc=WorkersUnavailable(
+                    f"no live worker of deployment {self.deployment!r} serves domain package {package!r}: start "
+                    f"`etamp worker --connect {self.connect_hint} --deployment {self.deployment} --package {package}`"))
 
     def _finish(self, task: _Task, result: EvalResult | None = None, exc: BaseException | None = None) -> None:
         """Settle a task; its future resolves once the dispatcher lets go of the lock."""
@@ -603,7 +633,7 @@ class JobEvaluator:
 
     @property
     def capacity(self) -> int:
-        return self.pool.capacity
+        return self.pool.capacity_for(self._job.package)
 
     def close(self) -> None:
         if not self._closed:

@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("--workers must be >= 0")
     if args.viewer is not None and not args.view:
         raise CliError("--viewer is the viewer command of --view; add --view")
-    check_task(spec)
+    check_task(spec, problem_file=str(args.problem) if args.problem is not None else None)
     packages = [spec.task.package] if spec.task.family == "package" else []
     recorder = _open_recorder(args.record, spec, live=args.view)
     with contextlib.ExitStack() as stack:
@@ -158,13 +158,17 @@ def run(args: argparse.Namespace) -> int:
     return 0 if outcome.status == "succeeded" else 1
 
 
-def check_task(spec: JobSpec) -> None:
+def check_task(spec: JobSpec, problem_file: str | None = None) -> None:
     """Bad input is exit 2 with its message before anything starts (a job that cannot run, exit 1, is
-    for tasks that are well formed but have no plan)."""
-    from services.coordinator.problem import JobInputError, prepare
+    for tasks that are well formed but have no plan). ``problem_file`` names --problem in messages."""
+    from services.coordinator.problem import JobInputError, prepare, prepare_package
 
     try:
-        prepare(spec.task)
+        task = spec.task
+        if task.family == "package" and problem_file is not None:
+            prepare_package(task.package, task.problem, task.values, problem_file=problem_file)
+        else:
+            prepare(task)
     except JobInputError as exc:
         raise CliError(f"invalid task: {exc}") from None
 

@@ -25,7 +25,7 @@ class PipelineRunner:
     """Runs jobs through :func:`run_pipeline` on a shared evaluator (pool or in-process)."""
 
     def __init__(self, *, workers: int | None = None, connect: str | None = None, deployment: str = "default",
-                 planner: str = "auto", security: Any | None = None) -> None:
+                 planner: str = "auto", security: Any | None = None, packages: tuple[str, ...] = ()) -> None:
         self._stack = ExitStack()
         self._pool: Any | None = None
         self.planner = planner
@@ -35,7 +35,8 @@ class PipelineRunner:
 
             # local workers that die are started again (respawn); security: TLS and credentials for the router
             self._pool = self._stack.enter_context(worker_pool(workers=n, connect=connect, deployment=deployment,
-                                                               respawn=True, security=security))
+                                                               respawn=True, security=security,
+                                                               packages=packages))
 
     def _evaluator(self, job_id: str) -> Callable[[dict[str, Any]], Any]:
         if self._pool is None:
@@ -82,8 +83,9 @@ class PipelineRunner:
 
 
 def make_runner(*, workers: int | None = None, connect: str | None = None, deployment: str = "default",
-                security: Any | None = None) -> PipelineRunner:
+                security: Any | None = None, packages: tuple[str, ...] = ()) -> PipelineRunner:
     """The production runner: ``workers`` local worker processes (default: CPU count; 0 = evaluate in the
     service's own process), or the workers of ``deployment`` behind the router at ``connect`` (with
     ``security``, a ``services.bus.config.BusSecurity``: TLS and credentials)."""
-    return PipelineRunner(workers=workers, connect=connect, deployment=deployment, security=security)
+    return PipelineRunner(workers=workers, connect=connect, deployment=deployment, security=security,
+                          packages=tuple(packages))

@@ -78,3 +78,29 @@ def test_workers_lists_the_pool(service) -> None:  # type: ignore[no-untyped-def
     body = httpx.get(f"{service.url}/workers", timeout=10).json()
     assert body["count"] == 2
     assert all(w["alive"] for w in body["workers"])
+
+
+def test_a_domain_package_job_plans_through_the_workers(service) -> None:  # type: ignore[no-untyped-def]
+    # examples.blocks1d is registered under the etamp.domains entry points: allowed, and served by the workers
+    from domains.package_replay import replay
+
+    example = Path(__file__).resolve().parents[2] / "examples" / "blocks1d" / "problems"
+    import json
+
+    task = {"family": "package", "package": "examples.blocks1d", "problem": (example / "blocked.pddl").read_text(),
+            "values": json.loads((example / "blocked.json").read_text())}
+    tasks = service.client.get("/tasks").json()
+    package = next(f for f in tasks["families"] if f["family"] == "package")
+    assert package["parameters"]["properties"]["package"]["enum"] == ["examples.blocks1d"]
+    assert package["example"]["problem"] == task["problem"]
+    job_id = submit(service.client, task=task, budget_s=60)
+    final = wait_state(service.client, job_id, {"succeeded", "failed"}, timeout=90)
+    assert final["state"] == "succeeded", final
+    plan = service.client.get(f"/jobs/{job_id}/plan").json()
+    assert [a["args"][0] for a in plan["actions"] if a["name"] == "pick"] == ["b", "a"]
+    assert replay(plan) == []
+    rejected = service.client.post("/jobs", json={"task": {**task, "package": "examples.other"}})
+    assert rejected.status_code == 422
+    assert rejected.json()["detail"][0]["loc"] == ["body", "task", "package", "package"]
+    bad = service.client.post("/jobs", json={"task": {**task, "values": {"zz": 1}}})
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "task", "package", "values"]
