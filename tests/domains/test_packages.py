@@ -157,3 +157,15 @@ def test_interface_checks_name_what_to_fix(tmp_path: Path) -> None:
     with pytest.raises(StreamBroken, match="not in STREAMS"):
         PackageWorld({"package": "examples.blocks1d", "values": {}}).evaluate(
             EvalRequest("teleport", (), None, seed=0))
+
+
+def test_skeletons_of_a_package_problem(capsys) -> None:
+    from services.cli import main
+
+    args = ["skeletons", "--package", "examples.blocks1d", "--problem", str(EXAMPLE / "problems" / "blocked.pddl"),
+            "--values", str(EXAMPLE / "problems" / "blocked.json"), "--k", "5", "--json"]
+    assert main(args) == 0
+    data = json.loads(capsys.readouterr().out)
+    steps = [[s["name"] for s in sk["steps"]] for sk in data["skeletons"]]
+    assert any("test-cfree" in names and names.index("test-cfree") < names.index("place") for names in steps)
+    assert main(["skeletons", "--package", "examples.blocks1d", "--problem", "nope.pddl"]) == 2

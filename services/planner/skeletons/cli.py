@@ -40,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--domain", type=Path, help="PDDL domain file (PDDLStream style)")
     parser.add_argument("--stream", type=Path, help="PDDLStream stream declarations")
     parser.add_argument("--problem", type=Path, help="PDDL problem file")
+    parser.add_argument("--package", metavar="MODULE", help="a domain package (its domain and stream files; its "
+                                                            "FUNCTIONS give the costs), with --problem [--values]")
+    parser.add_argument("--values", type=Path, help="with --package: JSON values of the problem's objects")
     parser.add_argument("--k", "-k", type=int, default=50, help="number of skeletons (default 50)")
     parser.add_argument("--planner", choices=("auto", "symk", "kstar"), default="auto",
                         help="top-k planner: auto (default: K* while the first greedy plan is short, else SymK), "
@@ -81,6 +84,10 @@ def _task(args: argparse.Namespace):
 
     files = (args.domain, args.stream, args.problem)
     try:
+        if getattr(args, "package", None):
+            return _package_task(args)
+        if args.values is not None:
+            raise CliError("--values goes with --package MODULE")
         if any(files):
             if args.family:
                 raise CliError("give either a family or --domain/--stream/--problem, not both")
@@ -100,6 +107,28 @@ def _task(args: argparse.Namespace):
     except PddlSyntaxError as exc:
         raise CliError(str(exc)) from None
     except ValueError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _package_task(args: argparse.Namespace):
+    """The symbolic task of a domain package's problem, costs from its FUNCTIONS on the given values."""
+    from services import strict_json
+    from services.cli import CliError
+    from services.coordinator.problem import JobInputError, prepare_package
+
+    if args.family or args.domain or args.stream:
+        raise CliError("--package brings its own domain and streams: drop the family, --domain and --stream")
+    if args.problem is None or not args.problem.is_file():
+        raise CliError("--package needs --problem P.pddl (an existing file)")
+    values = {}
+    if args.values is not None:
+        try:
+            values = strict_json.loads(args.values.read_bytes())
+        except (OSError, strict_json.JsonInputError) as exc:
+            raise CliError(f"cannot read --values {args.values}: {exc}") from None
+    try:
+        return prepare_package(args.package, args.problem.read_text(), values, problem_file=str(args.problem)).symbolic
+    except JobInputError as exc:
         raise CliError(str(exc)) from None
 
 
