@@ -95,6 +95,7 @@ class Relaxed:
     """Delete-relaxed evaluation of a domain's formulas over typed objects."""
 
     def __init__(self, dom: Domain, objects: dict[str, str]) -> None:
+        self._sites: dict[str, list[tuple[tuple[str, ...], dict[str, list[tuple[str, int]]]]]] | None = None
         self.dom = dom
         self.by_type: dict[str, list[str]] = defaultdict(list)
         for o, t in objects.items():
@@ -146,15 +147,49 @@ class Relaxed:
         for e in self.satisfy(parts[0], env, index):
             yield from self._conj(parts[1:], e, index)
 
-    def complete(self, params: tuple[tuple[str, str], ...], env: Env) -> Iterator[Env]:
-        """Bind the parameters a precondition left free to every object of their type."""
+    def complete(self, params: tuple[tuple[str, str], ...], env: Env,
+                 ranges: dict[str, set[str]] | None = None) -> Iterator[Env]:
+        """Bind the parameters a precondition left free to every object of their type (or of ``ranges``)."""
         free = [(v, t) for v, t in params if v not in env]
         if not free:
             yield env
             return
         v, t = free[0]
-        for o in self.objects_of(t):
-            yield from self.complete(params, {**env, v: o})
+        values = ranges.get(v) if ranges else None
+        for o in self.objects_of(t) if values is None else values:
+            yield from self.complete(params, {**env, v: o}, ranges)
+
+    def _head_ranges(self, name: str, params: tuple[tuple[str, str], ...], index: FactIndex,
+                     goal: Formula | None = None) -> dict[str, set[str]]:
+        """For a derived predicate's head variables, the objects any use of it can ask about.
+
+        A head variable its body leaves free (PDDLStream's ``UnsafePose(?o ?p)`` is ``exists (?o2 ?p2) ...
+        (not (CFree ?o ?p ?o2 ?p2))``) would range over every object, and in an untyped domain that is every
+        pair of objects. Each use, ``(not (UnsafePose ?o ?p))`` in ``place``, binds its arguments by the
+        plain atoms beside it (``Kin ?o ?p ...``): only objects in those positions of facts can be asked."""
+        if self._sites is None:
+            self._sites = _demand_sites(self.dom, goal)
+        out: dict[str, set[str]] = {}
+        for pos, (var, _) in enumerate(params):
+            values: set[str] | None = set()
+            for terms, binders in self._sites.get(name, ()):
+                term = terms[pos] if pos < len(terms) else None
+                if term is None:
+                    continue
+                if not term.startswith("?"):
+                    values.add(term)  # type: ignore[union-attr]
+                    continue
+                if term not in binders:
+                    values = None  # a free parameter of the user: any object
+                    break
+                candidates = None
+                for pred, j in binders[term]:
+                    found = {args[j] for args in index.by_pred.get(pred, []) if j < len(args)}
+                    candidates = found if candidates is None else candidates & found
+                values |= candidates or set()  # type: ignore[operator]
+            if values is not None and self._sites.get(name):
+                out[var] = values
+        return out
 
     def adds(self, eff: Formula, env: Env, index: FactIndex) -> Iterator[Fact]:
         head = eff[0] if eff else "and"
@@ -183,6 +218,7 @@ class Relaxed:
     def _run(self, init: Iterable[Fact], goal: Formula | None) -> tuple[bool, FactIndex]:
         index = FactIndex(init)
         ops = [(a.params, a.precondition, a.effect) for a in self.dom.actions.values()]
+        n_actions = len(ops)
         ops += [(ax.params, ax.body, (ax.name, *(v for v, _ in ax.params))) for ax in self.dom.axioms]
         fired: set[tuple] = set()
         changed = True
@@ -192,8 +228,9 @@ class Relaxed:
             changed = False
             for i, (params, pre, eff) in enumerate(ops):
                 new: list[Fact] = []
+                ranges = self._head_ranges(eff[0], params, index, goal) if i >= n_actions else None
                 for env in list(self.satisfy(pre, {}, index)):
-                    for full in self.complete(params, env):
+                    for full in self.complete(params, env, ranges):
                         key = (i, *(full[v] for v, _ in params))
                         if key in fired:
                             continue
@@ -204,6 +241,54 @@ class Relaxed:
                 for fact in new:
                     changed |= index.add(fact)
         return goal is not None and next(self.satisfy(goal, {}, index), None) is not None, index
+
+
+def _demand_sites(dom: Domain, goal: Formula | None = None
+                  ) -> dict[str, list[tuple[tuple[str, ...], dict[str, list[tuple[str, int]]]]]]:
+    """Derived predicate -> its uses: (argument terms, variable -> the (predicate, position) of plain atoms of
+    the same conjunction that bind it). A use under a quantifier binds nothing here (its variables are free)."""
+    derived = dom.derived
+    sites: dict[str, list] = {}
+
+    def conjuncts(f) -> list:
+        if isinstance(f, tuple) and f and f[0] == "and":
+            return [x for part in f[1:] for x in conjuncts(part)]
+        return [f]
+
+    def visit(formula) -> None:
+        parts = conjuncts(formula)
+        binders: dict[str, list[tuple[str, int]]] = {}
+        for a in parts:
+            if isinstance(a, tuple) and a and a[0] not in ("not", "or", "exists", "forall", "imply", "=", "when") \
+                    and a[0] not in derived:
+                for j, t in enumerate(a[1:]):
+                    if isinstance(t, str) and t.startswith("?"):
+                        binders.setdefault(t, []).append((a[0], j))
+        for a in parts:
+            uses = _derived_atoms(a, derived)
+            for atom, quantified in uses:
+                sites.setdefault(atom[0], []).append((tuple(atom[1:]), {} if quantified else binders))
+
+    for act in dom.actions.values():
+        visit(act.precondition)
+    for ax in dom.axioms:
+        visit(ax.body)
+    if goal is not None:
+        visit(goal)
+    return sites
+
+
+def _derived_atoms(f, derived: set[str], quantified: bool = False) -> list[tuple[tuple, bool]]:
+    if not isinstance(f, tuple) or not f:
+        return []
+    head = f[0]
+    if head in ("not", "and", "or", "imply"):
+        return [x for part in f[1:] for x in _derived_atoms(part, derived, quantified)]
+    if head in ("exists", "forall"):
+        return _derived_atoms(f[2], derived, True)
+    if head == "when":
+        return _derived_atoms(f[1], derived, quantified)
+    return [(f, quantified)] if head in derived else []
 
 
 def _vars(items) -> tuple[tuple[str, str], ...]:

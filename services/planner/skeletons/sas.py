@@ -211,10 +211,14 @@ def write_sas(dom: Domain, objects: dict[str, str], init: list[Fact], relaxed_in
     rules: list[tuple[dict[int, int], int]] = []
     for ax in dom.axioms:
         types = dict(ax.params)
+        # rules only for the head facts the relaxed fixpoint holds (a body that leaves head variables free,
+        # like UnsafePose(?o ?p)'s, would otherwise be ground for every tuple of objects): each head fixed first
+        heads = [dict(zip((v for v, _ in ax.params), args, strict=True))
+                 for args in relaxed_index.by_pred.get(ax.name, []) if len(args) == len(ax.params)]
         for conj in dnf(ax.body, types):
             conj_vars = {t for _, a in conj for t in a[1:] if t.startswith("?")}
             params = [*ax.params, *((v, types.get(v, "object")) for v in sorted(conj_vars) if v not in dict(ax.params))]
-            for env, conds in g.ground(conj, {}, params):
+            for env, conds in (pair for head_env in heads for pair in g.ground(conj, head_env, params)):
                 head = (ax.name, *(env[v] for v, _ in ax.params))
                 hv = g.var.get(head)
                 if hv is None or conds.get(hv) == 0:
