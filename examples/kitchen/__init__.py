@@ -33,6 +33,7 @@ SLAB = 0.02  # thickness of a region's surface
 APPROACH = 0.1  # the hand comes down onto the block from this high above its grasp
 STEP = 0.05  # radians between checked states along a path
 MARGIN = 0.005  # placed blocks keep this far apart
+READY = (0.0, 0.4, 0.0, -1.6, 0.0, 1.1, 0.0)  # elbow up, the flange over the table: the first IK seed
 
 
 class Kitchen:
@@ -218,8 +219,8 @@ def _ik(world: Kitchen, block, pose, grasp, seed) -> Iterator[Any]:
     above = world.flange(block["name"], pose, grasp, APPROACH)
     at = world.flange(block["name"], pose, grasp)
     hit = None
-    for _ in range(3):
-        start = [rng.uniform(lo, hi) * 0.5 for lo, hi in zip(world.lower, world.upper, strict=True)]
+    for attempt in range(3):
+        start = READY if attempt == 0 else [v + rng.uniform(-0.5, 0.5) for v in READY]
         q_above = world.ik(*above, start)
         q_at = world.ik(*at, q_above) if q_above is not None else None
         if q_at is None:
@@ -276,3 +277,43 @@ STREAMS = {
     "plan-holding-motion": plan_holding_motion,
     "test-cfree": test_cfree,
 }
+
+
+def validate(plan: dict[str, Any]) -> list[str]:
+    """Replays the plan's trajectories in a fresh world: every motion and every approach free of collisions
+    with the blocks where they stand at that moment, starting where the previous one ended."""
+    values = plan["scene"]["values"]
+    world = Kitchen(values)
+    try:
+        where = {v["name"]: values[f"p{v['name']}"] for v in values.values()
+                 if isinstance(v, dict) and "name" in v and f"p{v['name']}" in values}
+        held: tuple[str, dict[str, Any]] | None = None
+        conf = list(values.get("q0", READY))
+        problems = []
+        for i, action in enumerate(plan["actions"]):
+            name, v = action["name"], action["values"]
+            world.arrange([("atpose", {"name": b}, pose) for b, pose in where.items()])
+            path = v["t"]["path"] if isinstance(v.get("t"), dict) else None
+            if path is not None and math.dist(path[0], conf) > 1e-4:
+                problems.append(f"action {i} ({name}): starts {math.dist(path[0], conf):.4f} rad away from the arm")
+            if name in ("move_free", "move_holding"):
+                hit = world.free_path(path, held)
+                if hit:
+                    problems.append(f"action {i} ({name}): the arm runs into {hit}")
+                conf = list(path[-1])
+            elif name in ("pick", "place"):
+                block = v["o"]["name"]
+                if name == "pick":
+                    where.pop(block, None)
+                world.arrange([("atpose", {"name": b}, pose) for b, pose in where.items()])
+                world.set_pose(block, v["p"])
+                hit = _approach_hit(world, v["o"], v["g"], path)
+                if hit:
+                    problems.append(f"action {i} ({name} {block}): the approach runs into {hit}")
+                held = (block, v["g"]) if name == "pick" else None
+                if name == "place":
+                    where[block] = v["p"]
+                conf = list(path[-1])
+        return problems
+    finally:
+        world.close()
