@@ -1,8 +1,9 @@
 """A scene description as data: what the coordinator, the worker and the API share (JSON, pydantic).
 
 A scene has movable bodies (boxes or cylinders), fixed surfaces (boxes), named regions (areas on top of a
-surface where bodies can be supported), the robot and its base pose, a fixed camera, the goal and the
-symbolic object list. :func:`validate_scene` checks what pydantic cannot: overlapping bodies, floating
+surface where bodies can be supported), the robot and its base pose, a fixed camera, the floor (a plane at
+``floor.z``, default 0, that nothing may reach below), the goal and the symbolic object list.
+:func:`validate_scene` checks what pydantic cannot: overlapping bodies, floating
 bodies, regions out of the robot's reach. Poses are ``[x, y, z, yaw]`` (bodies stand upright).
 
 Also here: the pure-Python pose math (quaternions ``[x, y, z, w]`` like pybullet) and the grasp
@@ -95,6 +96,12 @@ class Camera(_Model):
     fov_deg: float = Field(60.0, gt=0, lt=180)
 
 
+class Floor(_Model):
+    """The plane the robot stands on: nothing (robot link, held body) may reach below it."""
+
+    z: float = Field(0.0, description="height of the floor plane (metres); the robot base must not be below it")
+
+
 class Scene(_Model):
     family: str = Field(description=f"one of {', '.join(FAMILIES)}")
     name: str = ""
@@ -103,6 +110,10 @@ class Scene(_Model):
     regions: list[Region] = Field(default_factory=list)
     robot: Robot = Field(default_factory=Robot)
     camera: Camera | None = None
+    floor: Floor | None = Field(
+        default_factory=Floor,
+        description="the floor plane (default: at z = 0); null only for a robot that may reach below its base",
+    )
     goal: list[list[str]] = Field(description='atoms, e.g. [["On", "body1", "region2"]]')
     objects: list[str] = Field(
         default_factory=list, description="symbolic objects (default: bodies, regions)"
@@ -328,6 +339,17 @@ def validate_scene(scene: Scene) -> None:
         for arg in atom[1:]:
             if arg not in known:
                 raise _err(f"goal atom {atom} names unknown object {arg!r}")
+    if scene.floor is not None:
+        if scene.robot.base[2] < scene.floor.z - TOUCH_TOL:
+            raise _err(
+                f"the robot base (z={scene.robot.base[2]:.3f}) is below the floor (z={scene.floor.z:.3f}): "
+                "raise the base or lower floor.z"
+            )
+        for b in scene.bodies:
+            if b.pose[2] - b.size[2] / 2 < scene.floor.z - TOUCH_TOL:
+                raise _err(
+                    f"body {b.name!r} reaches below the floor (z={scene.floor.z:.3f}): raise it onto a surface"
+                )
     solids = [(b.name, b.size, b.pose) for b in scene.bodies]
     fixed_solids = [(f.name, f.size, f.pose) for f in scene.surfaces]
     for i, (na, sa, pa) in enumerate(solids):

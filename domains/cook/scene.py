@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from domains.scene import Body, Camera, Region, Robot, Scene, Surface, validate_scene
+from domains.scene import Body, Camera, Floor, Region, Robot, Scene, Surface, validate_scene
 
 COUNTER_H = 0.4
 BODY = (0.045, 0.045, 0.07)
@@ -86,6 +86,7 @@ def generate(bodies: int = 2, seed: int = 0) -> Scene:
         regions=regions,
         robot=Robot(kind="mobile_panda", base=(0.0, 0.0, 0.0, 0.0)),
         camera=Camera(position=(0.0, 0.0, 3.0), target=(0.0, 0.0, 0.0)),
+        floor=Floor(z=0.0),  # the plane the robot stands on: no link may reach below it
         goal=[["Cooked", b.name] for b in objs],
         objects=[b.name for b in objs] + ["table", "sink", "stove"],
     )

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from domains.scene import Body, Camera, Region, Robot, Scene, Surface, validate_scene
+from domains.scene import Body, Camera, Floor, Region, Robot, Scene, Surface, validate_scene
 
 CUBOID = (0.05, 0.05, 0.15)
 WOOD = (0.65, 0.5, 0.35, 1.0)
@@ -61,6 +61,7 @@ def generate(seed: int = 0) -> Scene:
         regions=regions,
         robot=Robot(kind="panda", base=(0.0, 0.0, 0.0, 0.0)),
         camera=Camera(name="camera", position=(0.45, 0.0, 1.4), target=(0.45, 0.0, 0.0)),
+        floor=Floor(z=0.0),  # the plane the robot stands on: no link may reach below it
         goal=[["On", "body1", "shelf"]],
         objects=["body1", "drawer", "table", "shelf", "camera"],
     )

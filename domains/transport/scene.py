@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from domains.scene import Body, Camera, Region, Robot, Scene, Surface, validate_scene
+from domains.scene import Body, Camera, Floor, Region, Robot, Scene, Surface, validate_scene
 
 TARGET = (0.05, 0.05, 0.08)
 BLOCKER = (0.06, 0.06, 0.22)
@@ -71,6 +71,7 @@ def generate(bodies: int = 2, seed: int = 0) -> Scene:
         regions=regions,
         robot=Robot(kind="panda", base=(0.0, 0.0, 0.0, 0.0)),
         camera=Camera(position=(1.2, 0.0, 1.2), target=(0.45, 0.0, 0.0)),
+        floor=Floor(z=0.0),  # the plane the robot stands on: no link may reach below it
         goal=[["On", "body1", "region2"]],
         objects=[b.name for b in objs] + ["region1", "region2"],
     )
