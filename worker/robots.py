@@ -41,8 +41,9 @@ class RobotSpec:
     arm_joints: tuple[int, ...]
     fingers: tuple[int, ...]
     grasp_link: int
-    hand_links: tuple[int, ...]  # links that may touch a held body (hand, fingers, grasp frame)
+    hand_links: tuple[int, ...]  # the hand assembly (wrist flange, palm, fingers, grasp frame): may touch each other
     mobile: bool
+    hand_link: int = HAND_LINK  # the palm; its y axis is the fingers' closing axis
 
 
 def _cache_dir() -> Path:
@@ -102,6 +103,6 @@ def robot_spec(kind: str) -> RobotSpec:
     if kind == "mobile_panda":
         # the fixed mount joint comes first: every Panda joint index shifts by one
         return RobotSpec(
-            kind, mobile_panda_urdf(), tuple(range(1, 8)), (10, 11), 12, (8, 9, 10, 11, 12), True
+            kind, mobile_panda_urdf(), tuple(range(1, 8)), (10, 11), 12, (8, 9, 10, 11, 12), True, HAND_LINK + 1
         )
     raise ValueError(f"unknown robot {kind!r}; known: {', '.join(ROBOTS)}")

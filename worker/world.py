@@ -13,8 +13,8 @@ from typing import Any
 
 import pybullet as p
 
-from domains.scene import Scene, pose_quat, yaw_quat
-from worker.collision import CollisionChecker
+from domains.scene import Scene, hand_pose, pose_quat, yaw_quat
+from worker.collision import CollisionChecker, Target
 from worker.robots import FINGER_OPEN, HOME, TUCK, robot_spec
 
 Conf = list[float]
@@ -29,6 +29,11 @@ class World:
         self.ids: dict[str, int] = {}
         self.fixed: dict[str, int] = {}
         names: dict[int, str] = {}
+        self.floor: int | None = None
+        if scene.floor is not None:  # a plane: nothing may reach below the floor the robot stands on
+            plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=self.cid)
+            self.floor = p.createMultiBody(0, plane, -1, [0, 0, scene.floor.z], physicsClientId=self.cid)
+            names[self.floor] = "floor"
         for s in scene.surfaces:
             shape = p.createCollisionShape(
                 p.GEOM_BOX, halfExtents=[v / 2 for v in s.size], physicsClientId=self.cid
@@ -52,11 +57,13 @@ class World:
             names[uid] = b.name
         base = scene.robot.base
         self.base_z = base[2]
+        # the mobile base is loaded free (it is only ever posed, never simulated): Bullet skips contacts
+        # between two static objects, so a fixed platform would pass through the counters unnoticed
         self.robot = p.loadURDF(
             self.spec.urdf,
             [base[0], base[1], base[2]],
             yaw_quat(base[3]),
-            useFixedBase=True,
+            useFixedBase=not self.mobile,
             flags=p.URDF_USE_SELF_COLLISION,
             physicsClientId=self.cid,
         )
@@ -67,7 +74,10 @@ class World:
         self.upper = [i[9] for i in info]
         for f in self.spec.fingers:
             p.resetJointState(self.robot, f, FINGER_OPEN, physicsClientId=self.cid)
-        self.checker = CollisionChecker(self.cid, self.robot, self.spec.hand_links, names)
+        self.checker = CollisionChecker(
+            self.cid, self.robot, self.spec.hand_links, names, fingers=self.spec.fingers,
+            hand_link=self.spec.hand_link, grasp_link=self.spec.grasp_link, floor=self.floor,
+        )
         for conf in (HOME, TUCK):
             self.set_arm(conf)
             self.checker.allow_current_self_contacts()
@@ -75,6 +85,7 @@ class World:
         self._model: Any = None
         self.held: int | None = None
         self.held_grasp: dict[str, Any] | None = None
+        self.target: Target | None = None
 
     def model(self) -> Any:
         """The family's pure-Python DomainModel of this scene (cached)."""
@@ -140,7 +151,16 @@ class World:
         pos, q = pose_quat(pose)
         p.resetBasePositionAndOrientation(self.ids[name], pos, q, physicsClientId=self.cid)
 
+    def set_target(self, name: str, pose: Sequence[float], grasp: dict[str, Any]) -> None:
+        """``name`` rests at ``pose`` while the hand approaches or leaves its ``grasp``: an obstacle that only
+        the finger pads may touch, and only with the hand at the grasp. Nothing is held."""
+        self.attach(None)
+        self.set_body_pose(name, pose)
+        gp, gq = hand_pose(pose, grasp)
+        self.target = Target(self.ids[name], tuple(gp), tuple(gq))
+
     def attach(self, name: str | None, grasp: dict[str, Any] | None = None) -> None:
+        self.target = None
         self.held = self.ids[name] if name else None
         self.held_grasp = grasp if name else None
         if name:
@@ -156,7 +176,13 @@ class World:
 
     def collision(self, ignore: Sequence[str] = ()) -> str | None:
         ign = frozenset(self.ids[n] for n in ignore)
-        return self.checker.collision(self.held, ign)
+        return self.checker.collision(self.held, ign, self.target)
+
+    def last_blocker(self) -> str | None:
+        """The movable body the last collision reported by :meth:`collision` was with (None: a fixed object,
+        the floor, the robot itself)."""
+        other = self.checker.last_other
+        return next((n for n, uid in self.ids.items() if uid == other), None) if other is not None else None
 
     def close(self) -> None:
         if self.cid is not None and p.isConnected(self.cid):

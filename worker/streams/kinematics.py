@@ -5,8 +5,9 @@ frame ``APPROACH`` metres back along the approach direction) and ``t = {"path": 
 "grasp_index": 1}``. Mobile Panda (cook): outputs ``(bq, t)`` where ``bq = [x, y, yaw]`` is a base pose
 from which the arm reaches, and ``t`` runs tuck -> pre-grasp -> grasp -> pre-grasp -> tuck with the base
 parked (10-DOF waypoints). The path is collision-checked both with the body left at ``p`` (the pick's
-approach, the place's retreat) and with the body in the hand (the pick's retreat, the place's approach),
-so the same ``t`` serves pick and place.
+approach, the place's retreat: an ordinary obstacle that only the finger pads may touch, and only at the
+grasp) and with the body in the hand (the pick's retreat, the place's approach), so the same ``t`` serves
+pick and place.
 """
 
 from __future__ import annotations
@@ -32,14 +33,15 @@ BASE_TRIES = 12
 def _both_modes(
     world: World, body: str, pose: Sequence[float], grasp: dict
 ) -> Callable[[Sequence[float]], str | None]:
-    """Collision with the body resting at ``pose`` (hand contact excused) or with the body in the hand."""
+    """Collision with the body resting at ``pose`` (an obstacle that only the finger pads may touch, at the
+    grasp) or with the body in the hand."""
 
     def hit(conf: Sequence[float]) -> str | None:
-        world.attach(body, grasp)
-        world.set_body_pose(body, pose)
-        world.set_conf(conf, follow=False)  # body left at its pose
+        world.set_target(body, pose, grasp)  # body left at its pose, nothing held
+        world.set_conf(conf)
         why = world.collision()
         if why is None:
+            world.attach(body, grasp)
             world.set_conf(conf)  # body follows the hand
             why = world.collision()
         return why
