@@ -1,6 +1,7 @@
 """The pybullet + OMPL backend of the workers: builds a world from a scene, evaluates one stream request.
 
 Failures (geometric or bad input) come back as ``EvalResult(ok=False, reason=...)``, never as exceptions.
+A request with ``verify`` re-checks that earlier output in the request's state (``worker/streams/verify.py``).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import pybullet as p
 from domains.scene import SceneError, parse_scene
 from services.planner.evaluation import EvalRequest, EvalResult
 from worker.streams import STREAMS
+from worker.streams.verify import verify
 from worker.world import World
 
 
@@ -31,9 +33,12 @@ class PybulletBackend:
             )
         rng = np.random.default_rng(request.seed)
         try:
-            result = fn(
-                world, request.state, list(request.inputs), rng, max(1, request.samples), request.seed
-            )
+            if request.verify is not None:  # re-check an earlier output in this state
+                result = verify(world, request)
+            else:
+                result = fn(
+                    world, request.state, list(request.inputs), rng, max(1, request.samples), request.seed
+                )
         except (KeyError, TypeError, ValueError, IndexError, p.error) as exc:  # malformed inputs or state
             result = EvalResult(
                 False, reason=f"{request.stream}: bad inputs or state ({type(exc).__name__}: {exc})"
