@@ -55,6 +55,9 @@ class PlanFile(BaseModel):
     stats: dict[str, Any] = Field(default_factory=dict)
     scene: dict[str, Any]
     robot_dof: int = Field(description="7: arm joints; 10: [x, y, yaw] base + 7 arm joints")
+    start: list[float] | None = Field(
+        None, description="the robot's configuration before the first action (robot_dof values)"
+    )
     actions: list[PlanAction] = Field(default_factory=list)
 
     def bound_actions(self) -> list[tuple[str, list[Any]]]:
@@ -96,15 +99,25 @@ def build_plan_file(
     cost: float | None = None,
     skeleton: dict[str, Any] | None = None,
     stats: dict[str, Any] | None = None,
+    start: Sequence[float] | None = None,
 ) -> PlanFile:
     """A plan file from a scene and bound actions ``(name, values[, symbolic names])``.
 
-    ``cost`` defaults to the joint-space length of all trajectories (the motion cost proxy)."""
+    ``cost`` defaults to the joint-space length of all trajectories (the motion cost proxy); ``start`` (the
+    robot's configuration before the first action) to the family's initial configuration."""
     scene_json = scene_to_json(scene) if isinstance(scene, Scene) else dict(scene)
     bound = [bind_action(a[0], a[1], a[2] if len(a) > 2 else ()) for a in actions]
     if cost is None:
         cost = sum(_length(a.trajectory) for a in bound if a.trajectory)
     dof = 10 if scene_json.get("robot", {}).get("kind") == "mobile_panda" else 7
+    if start is None:
+        from domains.registry import make_model  # the family's model knows where its robot starts
+        from domains.scene import SceneError
+
+        try:
+            start = make_model(scene_json).initial_state()["robot"]
+        except (SceneError, KeyError):
+            start = None  # an unreadable scene: the plan file says so in its status, not here
     return PlanFile(
         status=status,
         reason=reason,
@@ -114,6 +127,7 @@ def build_plan_file(
         stats=stats or {},
         scene=scene_json,
         robot_dof=dof,
+        start=None if start is None else [float(v) for v in start],
         actions=bound,
     )
 
