@@ -1,4 +1,5 @@
-"""Replay a plan file densely in a fresh world, without the planner.
+"""Replay a plan file densely in the planner's own pybullet world: the second opinion behind
+``etamp validate --pybullet`` (the independent validator is ``services/validator``).
 
 Checks: every trajectory starts where the robot is (continuity); no collision at any interpolated state
 (robot vs world, held body vs world, self-collision), at ``step`` (0.01 rad / m) between states; picks
@@ -58,7 +59,13 @@ def _same_grasp(a: dict | None, b: dict | None) -> bool:
 def _check_path(
     world: World, path: list[list[float]], follow: bool, step: float, report: Report, where: str
 ) -> bool:
+    lower = [-math.inf] * (world.dof - 7) + list(world.lower)
+    upper = [math.inf] * (world.dof - 7) + list(world.upper)
     for k, q in enumerate(motion.interpolate(path, step)):
+        out = [j for j, (v, lo, hi) in enumerate(zip(q, lower, upper, strict=True)) if not lo - 1e-6 <= v <= hi + 1e-6]
+        if out:
+            report.fail(where, f"joint {out[0]} = {q[out[0]]:.4f} outside its limits at interpolated state {k}")
+            return False
         world.set_conf(q, follow=follow)
         report.states_checked += 1
         hit = world.collision()
@@ -155,6 +162,8 @@ def _replay(world: World, scene: Scene, plan: PlanFile, step: float, report: Rep
                 report.fail(where, f"{b} is not visible at {pose[:3]} from the camera")
             detected.append((b, list(pose)))
         state = model.apply_action(state, act.name, [v[k] for k in ACTION_PARAMS[act.name]])
+        if traj:
+            state["robot"] = list(traj[-1])  # the robot ends where its trajectory does, whatever values.t says
     _check_goal(scene, state, cleaned, cooked, report)
 
 
@@ -173,8 +182,7 @@ def _pick_place(world, scene, name, v, traj, gi, state, step, report: Report, wh
             d == b and math.dist(dp[:3], pose[:3]) <= POSE_TOL for d, dp in detected
         ):
             report.fail(where, f"{b} picked before it was detected")
-        world.set_body_pose(b, pose)
-        world.attach(b, g)  # contact of the open hand with the body is allowed on the approach
+        world.set_target(b, pose, g)  # an obstacle that only the finger pads may touch, at the grasp
         _check_path(world, traj[: gi + 1], False, step, report, where)
     else:
         if held is None or held["body"] != b or not _same_grasp(held["grasp"], g):
@@ -192,8 +200,7 @@ def _pick_place(world, scene, name, v, traj, gi, state, step, report: Report, wh
     if name == "place":
         if not any(supported_in(scene, b, pose, r.name) for r in scene.regions):
             report.fail(where, f"{b} is released at {pose[:3]}, not resting on any region")
-        world.set_body_pose(b, pose)
-        world.attach(b, g)
+        world.set_target(b, pose, g)
         _check_path(world, traj[gi:], False, step, report, where)
     else:
         world.attach(b, g)

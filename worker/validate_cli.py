@@ -1,12 +1,20 @@
-"""``etamp validate plan.json``: replay a plan file densely in a fresh world; exit 1 if it is invalid."""
+"""``etamp validate plan.json``: check a plan file with the independent validator (``services/validator``).
+
+Exit status: 0 valid, 1 invalid, 2 a usage error (no such file, not JSON, a bad flag). With ``--pybullet``
+the plan is also replayed in the planner's own pybullet world (``worker/validate.py``) as a second
+opinion; when the two disagree that is a bug in one of them, reported on stderr with exit status 3.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from services.cli import CliError
+
+EXIT_DISAGREE = 3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -14,6 +22,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--step", type=float, default=0.01, help="interpolation step in rad / m (default 0.01)"
     )
+    parser.add_argument("--pybullet", action="store_true",
+                        help="also replay the plan in the planner's pybullet world (a second opinion); "
+                        "exit 3 when the two disagree")
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -24,10 +36,33 @@ def run(args: argparse.Namespace) -> int:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise CliError(f"{path} is not JSON: {exc}") from None
-    if args.step <= 0:
+    except UnicodeDecodeError:
+        raise CliError(f"{path} is not a text file") from None
+    if not args.step > 0:
         raise CliError("--step must be positive")
-    from worker.validate import validate_plan
+    from services.validator import validate_plan
 
     report = validate_plan(data, step=args.step)
-    print(report.text())
+    second = None
+    if args.pybullet:
+        from worker.validate import validate_plan as replay_in_pybullet
+
+        second = replay_in_pybullet(data, step=args.step)
+    if args.json:
+        out = report.to_json()
+        if second is not None:
+            out["pybullet"] = {"ok": second.ok, "issues": list(second.issues), "states_checked": second.states_checked}
+        print(json.dumps(out, indent=1))
+    else:
+        print(report.text())
+        if second is not None:
+            print(f"second opinion (pybullet replay): {'VALID' if second.ok else 'INVALID'}, "
+                  f"{second.states_checked} states checked")
+            for issue in second.issues:
+                print(f"  - {issue}")
+    if second is not None and second.ok != report.ok:
+        verdict = "valid" if report.ok else "invalid"
+        print(f"etamp validate: the independent validator finds the plan {verdict}, the pybullet replay does "
+              "not: one of them has a bug; please report it with this plan file", file=sys.stderr)
+        return EXIT_DISAGREE
     return 0 if report.ok else 1

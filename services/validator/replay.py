@@ -116,10 +116,10 @@ class Replay:
         else:
             self.report.add(Issue(kind, message, act.index, act.name, step, objects))
 
-    def hit(self, act: ActionInfo, hit: Hit | None) -> bool:
-        if hit is not None:
-            self.issue(act, hit.kind, hit.message, hit.step, hit.objects)
-        return hit is not None
+    def hit(self, act: ActionInfo, hits: list[Hit]) -> bool:
+        for h in hits:
+            self.issue(act, h.kind, h.message, h.step, h.objects)
+        return bool(hits)
 
     # ------------------------------------------------------------ run
 
@@ -163,8 +163,7 @@ class Replay:
             self.report.notes.append("the plan file does not say where the robot starts (no 'start'); "
                                      "the first trajectory's first waypoint is taken as the start")
         self.conf = np.asarray(start, float)
-        hit = self.sweeper.sweep(self.conf[None], self.obstacles())
-        if hit is not None:
+        for hit in self.sweeper.sweep(self.conf[None], self.obstacles()):
             self.issue(None, hit.kind, f"the start configuration: {hit.message}", objects=hit.objects, where=where)
 
     # ------------------------------------------------------------ actions
@@ -267,9 +266,9 @@ class Replay:
             shift = float(np.linalg.norm(claimed[:3, 3] - grasp[:3, 3]))
             turn = spatial.rotation_angle(claimed, grasp)
             if shift > tolerances.GRASP_CHANGE or turn > tolerances.GRASP_CHANGE:
-                self.issue(act, "held", f"claims {body} in grasp {_grasp_name(g)}, but it was picked with grasp "
-                           f"{_grasp_name(value)}: the held body would be {shift * 1000:.1f} mm / {turn:.3f} rad "
-                           "away from where the hand holds it", 0, ("the hand", body))
+                self.issue(act, "held", f"claims a grasp of {body} ({_grasp_name(g)}) {shift * 1000:.1f} mm and "
+                           f"{turn:.3f} rad away from the one it was picked with ({_grasp_name(value)}): the held "
+                           "body cannot move in the hand", 0, ("the hand", body))
         return Grip(self.bodies[name], grasp)
 
     def _carry(self, grip: Grip, conf: list[float]) -> None:
@@ -318,8 +317,9 @@ class Replay:
         if self.scene.family == "regrasp":
             seen = self.detected.get(body_name)
             if seen is None or float(np.linalg.norm(seen[:3, 3] - body.pose[:3, 3])) > tolerances.POSE:
-                self.issue(act, "order", f"{body_name} is picked before it was detected where it stands", 0,
-                           ("camera", body_name))
+                camera = self.scene.camera.name if self.scene.camera else "camera"
+                self.issue(act, "order", f"{body_name} is picked before {camera} detected it where it stands", 0,
+                           (camera, body_name))
         self._grasp_inside(act, body, grasp, g)
         approach = interpolate(traj[: gi + 1], self.step)
         grip = Grip(body, grasp)
@@ -413,12 +413,12 @@ class Replay:
     def _clean_cook(self, act: ActionInfo, body: str, region: str) -> None:
         kind = "sink" if act.name == "clean" else "stove"
         if kind not in region:
-            self.issue(act, "order", f"{act.name} needs a {kind} region, {region!r} is not one", None, (body, region))
+            self.issue(act, "order", f"{act.name} needs a {kind} region, {region!r} is not one", 0, (body, region))
         ok, why = self._on(body, region)
         if not ok:
-            self.issue(act, "order", f"{body} is not on {region}: {why}", None, (body, region))
+            self.issue(act, "order", f"{body} is not on {region}: {why}", 0, (body, region))
         if act.name == "cook" and body not in self.cleaned:
-            self.issue(act, "order", f"{body} is cooked before it was cleaned", None, (body, region))
+            self.issue(act, "order", f"{body} is cooked on {region} before it was cleaned", 0, (body, region))
         (self.cleaned if act.name == "clean" else self.cooked).add(body)
 
     def _detect(self, act: ActionInfo, body: str, p: Any) -> None:
@@ -426,22 +426,24 @@ class Replay:
         solid = self.bodies[body]
         cam = str(act.values.get("c"))
         if camera is None:
-            self.issue(act, "visibility", "the scene has no camera to detect with", None, (cam, body))
+            self.issue(act, "visibility", "the scene has no camera to detect with", 0, (cam, body))
             return
         pose = spatial.from_pose4(_pose4(p))
         if float(np.linalg.norm(pose[:3, 3] - solid.pose[:3, 3])) > tolerances.POSE or (
             self.held is not None and self.held[0] == body
         ):
-            self.issue(act, "visibility", f"{body} is not at the pose it is detected at", None, (camera.name, body))
+            self.issue(act, "visibility", f"{body} is not at the pose it is detected at", 0, (camera.name, body))
             return
         held = self.held[0] if self.held is not None else None
         seen, why = visible(camera, solid, [s for s in self.obstacles(body) if s.name != held])
         if not seen:
-            self.issue(act, "visibility", f"{body} is not visible: {why}", None, (camera.name, body))
+            self.issue(act, "visibility", f"{body} is not visible: {why}", 0, (camera.name, body))
             return
         self.detected[body] = solid.pose.copy()
 
     def _check_goal(self) -> None:
+        last = self.plan.actions[-1] if self.plan.actions else None
+        where = f"goal, after action {last.index} {last.name}" if last else "goal, with no actions"
         for atom in self.scene.goal:
             pred, args = atom[0], atom[1:]
             why = ""
@@ -454,11 +456,11 @@ class Replay:
             elif pred == "Holding" and args:
                 ok = self.held is not None and self.held[0] == args[0]
             else:
-                self.issue(None, "goal", f"cannot check goal atom {atom}", where="goal")
+                self.issue(None, "goal", f"cannot check goal atom {atom}", where=where)
                 continue
             if not ok:
                 self.issue(None, "goal", f"{atom} does not hold at the end of the plan" + (f": {why}" if why else ""),
-                           objects=tuple(args), where="goal")
+                           objects=tuple(args), where=where)
 
 
 def _pose4(p: Any) -> list[float]:

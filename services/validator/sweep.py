@@ -87,8 +87,9 @@ class Sweeper:
     # ------------------------------------------------------------ entry point
 
     def sweep(self, confs: np.ndarray, obstacles: Sequence[Solid], held: Grip | None = None,
-              target: Grip | None = None, offset: int = 0) -> Hit | None:
-        """The earliest violation along ``confs`` (N, dof), or None. ``obstacles`` stay put; ``held`` moves
+              target: Grip | None = None, offset: int = 0) -> list[Hit]:
+        """The violations along ``confs`` (N, dof), earliest first: the first of each kind and obstacle
+        (so one collision does not hide another further on). ``obstacles`` stay put; ``held`` moves
         rigidly with the grasp frame; ``target`` rests where it is and may be touched by the finger pads
         while the hand is at its grasp. Step numbers start at ``offset``."""
         confs = np.atleast_2d(np.asarray(confs, float))
@@ -102,21 +103,14 @@ class Sweeper:
         closing = frames[HAND][:, :3, 1]  # the fingers move along the hand's y axis
         held_tf = hand @ held.body_from_hand if held is not None else None
         self._set: dict[int, int] = {}
-        hits = [
-            self._limits(confs),
-            self._floor(lo, held, held_tf),
-            self._world(tf, lo, hi, obstacles),
-            self._self(tf, lo, hi),
-        ]
+        hits = [self._limits(confs), *self._floor(lo, held, held_tf), *self._world(tf, lo, hi, obstacles),
+                self._self(tf, lo, hi)]
         if held is not None and held_tf is not None:
-            hits += [self._held_world(held, held_tf, obstacles), self._held_robot(held, held_tf, tf, lo, hi, closing)]
+            hits += [*self._held_world(held, held_tf, obstacles), self._held_robot(held, held_tf, tf, lo, hi, closing)]
         if target is not None:
             hits.append(self._target(target, tf, lo, hi, hand, closing))
-        found = [h for h in hits if h is not None]
-        if not found:
-            return None
-        first = min(found, key=lambda h: h.step)
-        return Hit(first.step + offset, first.kind, first.objects, first.message)
+        found = sorted((h for h in hits if h is not None), key=lambda h: h.step)
+        return [Hit(h.step + offset, h.kind, h.objects, h.message) for h in found]
 
     # ------------------------------------------------------------ helpers
 
@@ -139,9 +133,9 @@ class Sweeper:
                    f"joint {name} = {confs[n, j]:.4f} rad is outside its limits "
                    f"[{self.robot.lower[j]:.4f}, {self.robot.upper[j]:.4f}]")
 
-    def _floor(self, lo: np.ndarray, held: Grip | None, held_tf: np.ndarray | None) -> Hit | None:
+    def _floor(self, lo: np.ndarray, held: Grip | None, held_tf: np.ndarray | None) -> list[Hit]:
         if self.floor_z is None:
-            return None
+            return []
         limit = self.floor_z - tolerances.FLOOR
         low = lo[:, :, 2] < limit
         low[:, self.root] = False  # the root link stands on the floor
@@ -158,22 +152,26 @@ class Sweeper:
                 n = int(np.argmax(z < limit))
                 hits.append(Hit(n, "floor", (f"held {held.solid.name}", "the floor"),
                                 f"held {held.solid.name} reaches {(self.floor_z - z[n]) * 1000:.1f} mm below the floor"))
-        return min(hits, key=lambda h: h.step) if hits else None
+        return hits
 
-    def _world(self, tf: np.ndarray, lo: np.ndarray, hi: np.ndarray, obstacles: Sequence[Solid]) -> Hit | None:
+    def _world(self, tf: np.ndarray, lo: np.ndarray, hi: np.ndarray, obstacles: Sequence[Solid]) -> list[Hit]:
+        """The first collision of the robot with each obstacle."""
         if not obstacles:
-            return None
+            return []
         olo = np.stack([o.aabb()[0] for o in obstacles])
         ohi = np.stack([o.aabb()[1] for o in obstacles])
         cand = _overlap(lo[:, :, None, :], hi[:, :, None, :], olo[None, None], ohi[None, None])  # (N, P, O)
+        hits: dict[int, Hit] = {}
         for n, i, k in zip(*np.nonzero(cand), strict=True):
+            if k in hits:
+                continue
             obj = self._pose_part(tf, int(n), int(i))
             depth = penetration(obj, obstacles[k].obj)
             if depth > tolerances.PENETRATION:
                 link, other = self.parts[i].link, obstacles[k].name
-                return Hit(int(n), "collision", (_label(link), other),
-                           f"{_label(link)} collides with {other} ({depth * 1000:.1f} mm deep)")
-        return None
+                hits[int(k)] = Hit(int(n), "collision", (_label(link), other),
+                                   f"{_label(link)} collides with {other} ({depth * 1000:.1f} mm deep)")
+        return list(hits.values())
 
     def _self(self, tf: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Hit | None:
         if not len(self.self_pairs):
@@ -189,9 +187,10 @@ class Sweeper:
                            f"self-collision: {_label(la)} with {_label(lb)} ({depth * 1000:.1f} mm deep)")
         return None
 
-    def _held_world(self, held: Grip, held_tf: np.ndarray, obstacles: Sequence[Solid]) -> Hit | None:
+    def _held_world(self, held: Grip, held_tf: np.ndarray, obstacles: Sequence[Solid]) -> list[Hit]:
+        """The first collision of the held body with each obstacle."""
         if not obstacles:
-            return None
+            return []
         corners = held.solid.corners
         hlo, hhi = _aabbs(held_tf, corners)
         olo = np.stack([o.aabb()[0] for o in obstacles])
@@ -199,16 +198,19 @@ class Sweeper:
         cand = _overlap(hlo[:, None], hhi[:, None], olo[None], ohi[None])  # (N, O)
         obj = fcl.CollisionObject(held.solid.geometry, fcl.Transform())
         last = -1
+        hits: dict[int, Hit] = {}
         for n, k in zip(*np.nonzero(cand), strict=True):
+            if k in hits:
+                continue
             if n != last:
                 obj.setTransform(fcl.Transform(held_tf[n, :3, :3], held_tf[n, :3, 3]))
                 last = n
             depth = penetration(obj, obstacles[k].obj)
             if depth > tolerances.HELD_PENETRATION:
                 name, other = held.solid.name, obstacles[k].name
-                return Hit(int(n), "collision", (f"held {name}", other),
-                           f"held {name} collides with {other} ({depth * 1000:.1f} mm deep)")
-        return None
+                hits[int(k)] = Hit(int(n), "collision", (f"held {name}", other),
+                                   f"held {name} collides with {other} ({depth * 1000:.1f} mm deep)")
+        return list(hits.values())
 
     def _pad_ok(self, got: tuple[float, np.ndarray], axis: np.ndarray) -> bool:
         depth, normal = got

@@ -102,7 +102,8 @@ def support_gap(body: Solid, pose: np.ndarray, surface: SurfaceInfo) -> float:
 
 def resting_region(scene: SceneInfo, body: Solid, pose: np.ndarray) -> tuple[str | None, str, str]:
     """(region, "", region) where the body rests at ``pose`` (bottom on the surface's top, footprint inside),
-    or (None, why not, the nearest surface) naming what is off."""
+    or (None, why not, the object concerned) for the nearest region: floating above or sunk into its surface,
+    or reaching outside it."""
     best: tuple[float, str, str] | None = None
     for r in scene.regions.values():
         surface = scene.surfaces[r.surface]
@@ -110,15 +111,13 @@ def resting_region(scene: SceneInfo, body: Solid, pose: np.ndarray) -> tuple[str
         out = footprint_inside(body, pose, r, tolerances.SUPPORT)
         if abs(gap) <= tolerances.SUPPORT and out <= 0:
             return r.name, "", r.name
-        # the most plausible region: footprint over it; say what is off
+        if out > 0:
+            why, near = f"reaches {(out + tolerances.SUPPORT) * 1000:.1f} mm outside region {r.name}", r.name
+        elif gap > 0:
+            why, near = f"floats {gap * 1000:.1f} mm above {surface.name} (region {r.name})", surface.name
+        else:
+            why, near = f"is sunk {-gap * 1000:.1f} mm into {surface.name} (region {r.name})", surface.name
         score = max(out, 0.0) + abs(gap)
-        if out <= 0.05:
-            if gap > tolerances.SUPPORT:
-                why = f"floats {gap * 1000:.1f} mm above {surface.name} (region {r.name})"
-            elif gap < -tolerances.SUPPORT:
-                why = f"is sunk {-gap * 1000:.1f} mm into {surface.name} (region {r.name})"
-            else:
-                why = f"reaches {(out + tolerances.SUPPORT) * 1000:.1f} mm outside region {r.name}"
-            if best is None or score < best[0]:
-                best = (score, why, surface.name if abs(gap) > tolerances.SUPPORT else r.name)
-    return (None, best[1], best[2]) if best else (None, "is over no region", "any region")
+        if best is None or score < best[0]:
+            best = (score, why, near)
+    return (None, best[1], best[2]) if best else (None, "finds no region in the scene", "any region")
