@@ -1,4 +1,5 @@
-"""Hand-composed plans (stream call sequences, no search) replayed by `etamp validate`."""
+"""Hand-composed plans (stream call sequences, no search) checked by `etamp validate` (the independent
+validator) and by the pybullet replay (the second opinion): the two must agree."""
 
 from __future__ import annotations
 
@@ -12,10 +13,24 @@ import pytest
 
 from domains.plan_file import PlanFile, build_plan_file
 from domains.registry import make_scene
+from services.validator import Report
+from services.validator import validate_plan as independent
 from tests.worker.compose import Composer, StreamFailed
-from worker.validate import validate_plan
+from worker.validate import validate_plan as replay_in_pybullet
 
 REPO = Path(__file__).resolve().parents[2]
+
+
+def validate_plan(plan) -> Report:  # type: ignore[no-untyped-def]
+    """The independent validator's report; the pybullet replay must reach the same verdict."""
+    report = independent(plan)
+    second = replay_in_pybullet(plan)
+    assert second.ok == report.ok, f"the checkers disagree:\n{report.text()}\n{second.text()}"
+    return report
+
+
+def texts(report: Report) -> list[str]:
+    return [i.text() for i in report.issues]
 
 
 def _transport(bodies: int, seed: int) -> PlanFile:
@@ -85,20 +100,20 @@ def test_corrupted_trajectory_fails(transport2: PlanFile) -> None:
     mid[1] += 0.9  # shoulder forward and down
     move["trajectory"].insert(len(move["trajectory"]) - 1, mid)
     report = validate_plan(bad)
-    assert not report.ok and any("collision" in i for i in report.issues), report.text()
+    assert not report.ok and any(i.kind == "collision" for i in report.issues), report.text()
 
 
 def test_discontinuous_plan_fails(transport1: PlanFile) -> None:
     bad = copy.deepcopy(transport1.model_dump())
     bad["actions"][2]["trajectory"][0] = [v + 0.05 for v in bad["actions"][2]["trajectory"][0]]
     report = validate_plan(bad)
-    assert not report.ok and any("discontinuous" in i for i in report.issues)
+    assert not report.ok and any(i.kind == "continuity" and i.action == 2 for i in report.issues), report.text()
 
 
 def test_goal_not_reached_fails(transport1: PlanFile) -> None:
     short = build_plan_file(transport1.scene, transport1.bound_actions()[:2])
     report = validate_plan(short)
-    assert not report.ok and any("On" in i and "does not hold" in i for i in report.issues)
+    assert not report.ok and any("On" in i and "does not hold" in i for i in texts(report))
 
 
 def test_wrong_grasp_fails(transport1: PlanFile) -> None:
@@ -106,7 +121,7 @@ def test_wrong_grasp_fails(transport1: PlanFile) -> None:
     pick = bad["actions"][1]
     pick["values"]["p"] = [pick["values"]["p"][0] + 0.03, *pick["values"]["p"][1:]]
     report = validate_plan(bad)
-    assert not report.ok and any("not at the pose it is picked from" in i for i in report.issues)
+    assert not report.ok and any("not at the pose it is picked from" in i for i in texts(report))
 
 
 def test_regrasp_plan_valid() -> None:
@@ -134,7 +149,7 @@ def test_regrasp_plan_valid() -> None:
     # skipping the detection of the regrasp pose is caught
     bad = plan.model_dump()
     bad["actions"] = [a for k, a in enumerate(bad["actions"]) if not (a["name"] == "detect-body" and k > 0)]
-    assert any("before it was detected" in i for i in validate_plan(bad).issues)
+    assert any("picked before camera detected it" in i for i in texts(validate_plan(bad)))
 
 
 def test_cook2_plan_valid() -> None:
@@ -151,7 +166,7 @@ def test_cook2_plan_valid() -> None:
     # cooking before cleaning is caught
     bad = plan.model_dump()
     bad["actions"] = [a for a in bad["actions"] if not (a["name"] == "clean" and a["values"]["b"] == "body2")]
-    assert any("cooked before it was cleaned" in i for i in validate_plan(bad).issues)
+    assert any("before it was cleaned" in i for i in texts(validate_plan(bad)))
 
 
 def test_validate_cli(tmp_path: Path, transport1: PlanFile) -> None:
@@ -170,6 +185,23 @@ def test_validate_cli(tmp_path: Path, transport1: PlanFile) -> None:
     assert no.returncode == 1 and "INVALID" in no.stdout and "does not hold" in no.stdout
     missing = subprocess.run([*cmd, str(tmp_path / "none.json")], cwd=REPO, capture_output=True, text=True)
     assert missing.returncode == 2 and "no such plan file" in missing.stderr
+    as_json = subprocess.run([*cmd, str(bad), "--json"], cwd=REPO, capture_output=True, text=True)
+    out = json.loads(as_json.stdout)
+    assert as_json.returncode == 1 and not out["ok"] and out["issues"][0]["kind"] == "goal", as_json.stdout
+    second = subprocess.run([*cmd, str(good), "--pybullet"], cwd=REPO, capture_output=True, text=True)
+    assert second.returncode == 0 and "second opinion (pybullet replay): VALID" in second.stdout, second.stdout
+
+
+def test_validate_cli_reports_a_disagreement(tmp_path: Path, transport1: PlanFile) -> None:
+    # values.t.path contradicts the trajectory: only the independent validator reads both
+    data = transport1.model_dump()
+    data["actions"][0]["values"]["t"]["path"][-1][0] += 0.3
+    path = tmp_path / "contradicts.json"
+    path.write_text(json.dumps(data))
+    cmd = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())", "validate"]
+    res = subprocess.run([*cmd, str(path), "--pybullet"], cwd=REPO, capture_output=True, text=True)
+    assert res.returncode == 3, res.stdout + res.stderr
+    assert "contradicts itself" in res.stdout and "one of them has a bug" in res.stderr
 
 
 def test_release_in_mid_air_fails(transport1: PlanFile) -> None:
@@ -180,12 +212,12 @@ def test_release_in_mid_air_fails(transport1: PlanFile) -> None:
         place["values"]["p"][2] + 0.05,
         place["values"]["p"][3],
     ]
-    issues = validate_plan(bad).issues
-    assert any("not resting on any region" in i for i in issues)
-    assert any("from the grasp of body1" in i for i in issues)
+    issues = texts(validate_plan(bad))
+    assert any("resting on no region: it floats 50.0 mm above table2" in i for i in issues), issues
+    assert any("the hand releases body1 50.0 mm" in i for i in issues), issues
 
 
 def test_failed_plan_file_is_not_replayed(transport1: PlanFile) -> None:
     failed = build_plan_file(transport1.scene, [], status="failed", reason="budget exhausted")
     report = validate_plan(failed)
-    assert not report.ok and "budget exhausted" in report.issues[0]
+    assert not report.ok and "budget exhausted" in report.issues[0].text()
