@@ -69,7 +69,8 @@ def write_report(rows: list[dict[str, Any]], out: Path, command: str) -> str:
         f"# Paper suite: eTAMP (k=50) vs single-skeleton baseline (k=1)\n\n"
         f"Command: `{command}`\n\n"
         "Times are the job's time to a plan (skeleton stage + search) over the *successful* runs; success is\n"
-        "the share of runs that returned a plan within the budget. Paper figures: eTAMP from Table II/III\n"
+        "the share of runs that returned a plan within the budget *and* whose plan the independent validator\n"
+        f"accepted ({report.invalid_note(rows)}). Paper figures: eTAMP from Table II/III\n"
         "(cook: the paper gives only Fig. 6), Adaptive PDDLStream from the same tables (700 s timeout).\n"
         "The machine is described in machine.json.\n\n"
         + report.paper_table(summaries)

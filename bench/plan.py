@@ -51,7 +51,8 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
                      f"{'' if target is None else f'{target:g}'} | {met} | {'' if paper is None else f'{paper:g}'} |")
     notes = report.failure_notes(summaries)
     return (f"# Planning benchmark (issue 4): one process, workers 0\n\nCommand: `{command}`\n\n"
-            "Times are time to a plan over the successful runs; 'met' needs 100% success and the median\n"
+            "Times are time to a plan over the successful runs (a success: a plan the independent validator\n"
+            f"accepts; {report.invalid_note(rows)}); 'met' needs 100% success and the median\n"
             "under the target. Budget per run: "
             f"{max(float(r['budget_s']) for r in rows):g} s.\n\n" + head + "\n" + "\n".join(lines) + "\n"
             + (f"\nFailures by kind:\n\n{notes}\n" if notes else ""))

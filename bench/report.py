@@ -62,6 +62,15 @@ def summarize(rows: list[dict[str, Any]], keys: Sequence[str] = ("task", "planne
     return out
 
 
+def invalid_note(rows: list[dict[str, Any]]) -> str:
+    """How many returned plans the validator checked and rejected, in words."""
+    checked = [r for r in rows if r.get("valid") is not None]
+    if not checked:
+        return "no plan of these rows went through the validator"
+    bad = sum(1 for r in checked if not r["valid"])
+    return f"{len(checked)} plans checked, {bad} rejected"
+
+
 def _short_reason(reason: str) -> str:
     """The kind of failure without what differs per instance (times, counts, objects).
 

@@ -3,6 +3,10 @@
 ``etamp bench paper`` and ``etamp bench plan`` both build their tables from these rows, so a row means
 the same thing in both. A run is bounded twice: the job's own budget, and a hard guard that cancels the
 job and, if it still does not return, abandons it and records ``status="hung"`` so a suite never hangs.
+
+A run succeeds only when the planner returned a plan *and* the independent validator
+(``services/validator``) accepts it: ``valid`` (1/0, empty without a plan) and the validator's first issue
+are in every row; the validation is not part of ``time_s``.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ ABANDON_GRACE_S = 20.0  # after the cancel, how long before the run is abandoned
 FIELDS = [
     "task", "family", "bodies", "instance", "planner", "k", "workers", "budget_s", "status", "success",
     "time_s", "wall_s", "cost", "skeleton_s", "skeletons", "skeletons_tried", "iterations", "evaluations",
-    "cache_hits", "stopped_by", "reason",
+    "cache_hits", "stopped_by", "valid", "validation_s", "validation_issue", "reason",
 ]
 
 
@@ -97,7 +101,28 @@ def run_one(factory: Any, run: Run) -> dict[str, Any]:
                 "reason": f"did not return {ABANDON_GRACE_S:g} s after being cancelled at the budget"}
     if "error" in box:
         return {**row, "status": "error", "success": 0, "time_s": wall, "wall_s": wall, "reason": box["error"]}
-    return {**row, **outcome_fields(box["outcome"], wall)}
+    return {**row, **outcome_fields(box["outcome"], wall, validate(box["outcome"]))}
+
+
+@dataclass(frozen=True)
+class Validation:
+    ok: bool
+    first_issue: str
+    elapsed_s: float
+
+
+def validate(outcome: Any) -> Validation | None:
+    """The independent validator's verdict on the outcome's plan (None when there is no plan)."""
+    if outcome.status != "succeeded" or outcome.plan is None:
+        return None
+    from services.validator import validate_plan
+
+    started = time.perf_counter()
+    try:
+        report = validate_plan(outcome.plan)
+    except Exception as exc:  # a validator crash is a bug to report, and never a success
+        return Validation(False, f"the validator crashed: {type(exc).__name__}: {exc}", time.perf_counter() - started)
+    return Validation(report.ok, report.first_issue, time.perf_counter() - started)
 
 
 def _base_row(run: Run) -> dict[str, Any]:
@@ -105,16 +130,21 @@ def _base_row(run: Run) -> dict[str, Any]:
             "planner": run.planner, "k": PLANNERS[run.planner], "workers": run.workers, "budget_s": run.budget_s}
 
 
-def outcome_fields(outcome: Any, wall: float) -> dict[str, Any]:
-    """The measured columns of a row from a JobOutcome (pure: unit-testable)."""
+def outcome_fields(outcome: Any, wall: float, validation: Validation | None = None) -> dict[str, Any]:
+    """The measured columns of a row from a JobOutcome and the validator's verdict on its plan (pure:
+    unit-testable). A plan the validator rejects (or did not see) is no success."""
     st = outcome.stats or {}
     sk = st.get("skeleton_stage") or {}
     se = st.get("search") or {}
     plan = outcome.plan or {}
     ok = outcome.status == "succeeded"
+    valid = ok and validation is not None and validation.ok
+    reason = (outcome.reason or "")[:600]
+    if ok and not valid:
+        reason = f"invalid plan: {validation.first_issue if validation else 'not validated'}"[:600]
     return {
         "status": outcome.status,
-        "success": int(ok),
+        "success": int(valid),
         "time_s": float(st.get("elapsed_s", wall)),
         "wall_s": wall,
         "cost": plan.get("cost") if ok else None,
@@ -125,7 +155,10 @@ def outcome_fields(outcome: Any, wall: float) -> dict[str, Any]:
         "evaluations": se.get("evaluations"),
         "cache_hits": se.get("cache_hits"),
         "stopped_by": se.get("stopped_by"),
-        "reason": (outcome.reason or "")[:600],
+        "valid": None if not ok else int(valid),
+        "validation_s": validation.elapsed_s if validation else None,
+        "validation_issue": (validation.first_issue if validation else "")[:300],
+        "reason": reason,
     }
 
 
@@ -166,7 +199,7 @@ def run_series(runs: list[Run], *, csv_path: Path | None = None, progress: bool 
                     rows.append(row)
                     if writer is not None:
                         writer.write(row)
-                    ok = "ok" if row["success"] else row["status"]
+                    ok = "ok" if row["success"] else ("invalid" if row.get("valid") == 0 else row["status"])
                     bar.console.print(f"{row['task']:12} #{row['instance']:<3} {row['planner']:16} w={workers} "
                                       f"{ok:9} {row['time_s']:7.2f} s")
                     bar.advance(job)
@@ -198,8 +231,8 @@ def write_csv(rows: list[dict[str, Any]], path: Path) -> None:
 def read_csv(path: Path) -> list[dict[str, Any]]:
     """Rows of a runs.csv with numbers as numbers (empty cells -> None)."""
     ints = {"bodies", "instance", "k", "workers", "success", "skeletons", "skeletons_tried", "iterations",
-            "evaluations", "cache_hits"}
-    floats = {"budget_s", "time_s", "wall_s", "cost", "skeleton_s"}
+            "evaluations", "cache_hits", "valid"}
+    floats = {"budget_s", "time_s", "wall_s", "cost", "skeleton_s", "validation_s"}
     rows = []
     with path.open(newline="") as f:
         for raw in csv.DictReader(f):

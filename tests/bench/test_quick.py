@@ -23,6 +23,9 @@ def test_quick_suite_writes_consistent_results(tmp_path, capsys) -> None:
     for r in rows:
         assert r["status"] in ("succeeded", "failed") and r["success"] in ("0", "1")
         assert 0 < float(r["time_s"]) <= float(r["budget_s"]) + 15
+        # every returned plan went through the independent validator, and it accepted every one
+        assert r["valid"] == ("1" if r["status"] == "succeeded" else ""), r
+        assert r["success"] == ("1" if r["status"] == "succeeded" else "0") and not r["validation_issue"], r
     table = (out / "table.md").read_text()
     assert "paper eTAMP (s)" in table and "| transport-1 | eTAMP | 1 | 2 |" in table
     body = [line for line in table.splitlines() if line.startswith("| transport") or line.startswith("| cook")]

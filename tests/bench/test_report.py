@@ -6,7 +6,7 @@ import pytest
 
 from bench import report
 from bench.paper import plan_runs
-from bench.runs import Task, outcome_fields, parse_task, read_csv, write_csv
+from bench.runs import Task, Validation, outcome_fields, parse_task, read_csv, write_csv
 from services.coordinator.spec import JobOutcome
 
 
@@ -80,11 +80,12 @@ def test_outcome_fields_and_csv_round_trip(tmp_path) -> None:
     ok = JobOutcome(status="succeeded", plan={"cost": 4.5}, stats={
         "elapsed_s": 1.25, "skeleton_stage": {"count": 50, "timings": {"total": 0.5}},
         "search": {"iterations": 3, "evaluations": 9, "cache_hits": 1, "skeletons_tried": 2, "stopped_by": "first"}})
-    fields = outcome_fields(ok, wall=1.3)
+    fields = outcome_fields(ok, wall=1.3, validation=Validation(True, "", 0.2))
     assert fields["success"] == 1 and fields["time_s"] == 1.25 and fields["cost"] == 4.5
+    assert fields["valid"] == 1 and fields["validation_s"] == 0.2 and fields["validation_issue"] == ""
     assert fields["skeleton_s"] == 0.5 and fields["skeletons_tried"] == 2
     bad = outcome_fields(JobOutcome(status="failed", reason="no skeleton: x"), wall=2.0)
-    assert bad["success"] == 0 and bad["time_s"] == 2.0 and bad["cost"] is None
+    assert bad["success"] == 0 and bad["time_s"] == 2.0 and bad["cost"] is None and bad["valid"] is None
     base = {"task": "cook-2", "family": "cook", "bodies": 2, "instance": 1, "planner": "eTAMP", "k": 50,
             "workers": 0, "budget_s": 30.0}
     path = tmp_path / "runs.csv"
@@ -92,6 +93,22 @@ def test_outcome_fields_and_csv_round_trip(tmp_path) -> None:
     back = read_csv(path)
     assert back[0]["time_s"] == 1.25 and back[0]["iterations"] == 3 and back[1]["cost"] is None
     assert back[1]["reason"] == "no skeleton: x" and back[0]["workers"] == 0
+    assert back[0]["valid"] == 1 and back[1]["valid"] is None and back[0]["validation_s"] == 0.2
+
+
+def test_a_plan_the_validator_rejects_is_no_success() -> None:
+    plan = JobOutcome(status="succeeded", plan={"cost": 1.0}, stats={"elapsed_s": 1.0})
+    issue = "action 3 place, step 23: body3 is placed overlapping body2 (60.0 mm)"
+    rejected = outcome_fields(plan, wall=1.0, validation=Validation(False, issue, 0.1))
+    assert rejected["success"] == 0 and rejected["valid"] == 0 and rejected["status"] == "succeeded"
+    assert rejected["reason"] == f"invalid plan: {issue}" and rejected["validation_issue"] == issue
+    unchecked = outcome_fields(plan, wall=1.0)
+    assert unchecked["success"] == 0 and unchecked["reason"] == "invalid plan: not validated"
+    rows = [{**rejected, "task": "transport-2", "family": "transport", "bodies": 2, "planner": "eTAMP",
+             "workers": 1, "budget_s": 10.0}]
+    summary = report.summarize(rows)[0]
+    assert summary["success_rate"] == 0 and summary["failures"][0].startswith("invalid plan: action 3 place")
+    assert report.invalid_note(rows) == "1 plans checked, 1 rejected"
 
 
 def test_plan_table_targets_met_only_with_full_success() -> None:
