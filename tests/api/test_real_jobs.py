@@ -13,7 +13,7 @@ from domains.plan_file import PlanFile
 from services.coordinator.runner import make_runner
 from services.recording.readback import read_recording
 from tests.api.live import read_events, submit, wait_state
-from worker.validate import validate_plan
+from tests.validator.check import assert_valid
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -42,8 +42,7 @@ def test_submit_follow_and_validate(service, tmp_path: Path) -> None:  # type: i
     assert searched and searched[-1]["tree_nodes"] > 0 and searched[-1]["evaluations"] > 0
     plan = service.client.get(f"/jobs/{job_id}/plan")
     assert plan.status_code == 200
-    report = validate_plan(PlanFile.model_validate(plan.json()))
-    assert report.ok, report
+    assert_valid(PlanFile.model_validate(plan.json()))
     rrd = service.client.get(f"/jobs/{job_id}/recording")
     assert rrd.status_code == 200
     path = tmp_path / "job.rrd"

@@ -10,6 +10,7 @@ import pytest
 
 from services.coordinator.runner import make_runner
 from tests.dashboard.test_browser import expect, fill_form, not_blank, open_index, viewer_frame
+from tests.validator.check import assert_valid
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
 
@@ -31,6 +32,7 @@ def test_a_real_job_from_the_form_to_the_viewer(server, page, artifacts) -> None
     job = httpx.get(f"{server.url}/jobs/{job_id}").json()
     plan = httpx.get(f"{server.url}/jobs/{job_id}/plan").json()
     assert next(a["args"][0] for a in plan["actions"] if a["name"] == "pick") == "body2"  # the blocker first
+    assert_valid(plan)
 
     row.locator("td.task").click()
     page.wait_for_url(f"**/ui/jobs/{job_id}")

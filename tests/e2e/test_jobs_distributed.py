@@ -19,7 +19,7 @@ from services.coordinator.pipeline import run_pipeline
 from services.coordinator.spec import JobOutcome, JobSpec
 from tests.e2e.bus_support import REPO, processes, spawn, wait_until, worker_args
 from tests.e2e.test_bus_netns import hosts  # noqa: F401  (the fixture)
-from worker.validate import validate_plan
+from tests.validator.check import assert_valid
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -36,8 +36,7 @@ SPREAD = {"budget": 8.0, "stop": "budget"}
 
 def _valid(outcome: JobOutcome) -> None:
     assert outcome.status == "succeeded", outcome.reason
-    report = validate_plan(PlanFile.model_validate(outcome.plan))
-    assert report.ok, report
+    assert_valid(PlanFile.model_validate(outcome.plan))
 
 
 def test_a_job_through_two_workers_gives_a_valid_plan() -> None:

@@ -15,6 +15,7 @@ from domains.scene import Scene, scene_to_json
 from services.recording import JobRecording, read_recording
 from services.recording import robot as rec_robot
 from services.recording import world as rec_world
+from tests.validator.check import assert_valid
 from tests.worker.compose import Composer
 from worker import robots
 from worker.world import World
@@ -30,6 +31,7 @@ def transport1() -> PlanFile:
     c.transfer("body1", "region2")
     plan = c.plan_file()
     c.close()
+    assert_valid(plan)
     return plan
 
 
@@ -40,6 +42,7 @@ def cook1() -> PlanFile:
     c.act("clean", "body1", "sink")
     plan = c.plan_file()
     c.close()
+    assert_valid(plan.model_copy(update={"scene": {**plan.scene, "goal": [["Cleaned", "body1"]]}}))  # half of cook
     return plan
 
 
