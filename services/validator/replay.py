@@ -147,6 +147,10 @@ class Replay:
             self.issue(None, "floor", f"the robot base (z = {self.scene.base[2]:g}) is below the floor "
                        f"(z = {floor:g})", objects=("robot", "the floor"), where=where)
         names = list(self.bodies)
+        for a in names:
+            why = self._unsupported(self.bodies[a])
+            if why:
+                self.issue(None, "placement", f"{a} {why}", objects=(a, "its support"), where=where)
         for i, a in enumerate(names):
             body = self.bodies[a]
             for other in [self.bodies[n] for n in names[i + 1:]] + self.surfaces:
@@ -165,6 +169,20 @@ class Replay:
         self.conf = np.asarray(start, float)
         for hit in self.sweeper.sweep(self.conf[None], self.obstacles()):
             self.issue(None, hit.kind, f"the start configuration: {hit.message}", objects=hit.objects, where=where)
+
+    def _unsupported(self, body: Solid) -> str:
+        """Why ``body`` (upright, at its pose) does not stand on a surface or the floor ("" when it does)."""
+        bottom = float(body.lowest(body.pose[None])[0])
+        x, y = body.pose[0, 3], body.pose[1, 3]
+        floor = self.scene.floor_z
+        if floor is not None and abs(bottom - floor) <= tolerances.SUPPORT:
+            return ""
+        for s in self.scene.surfaces.values():
+            local = spatial.invert(spatial.from_pose4(s.pose)) @ np.array([x, y, s.pose[2], 1.0])
+            over = abs(local[0]) <= s.size[0] / 2 + tolerances.SUPPORT and abs(local[1]) <= s.size[1] / 2 + tolerances.SUPPORT
+            if over and abs(bottom - s.top) <= tolerances.SUPPORT:
+                return ""
+        return f"stands on nothing: its bottom (z = {bottom:.3f}) is on no surface under its centre"
 
     # ------------------------------------------------------------ actions
 

@@ -150,3 +150,12 @@ def test_a_plan_without_start_says_what_it_assumed() -> None:
     plan["start"] = [0.0, 0.3, 0.0, -2.2, 0.0, 1.6, 0.785]  # not where the first motion begins
     report = validate_plan(plan)
     assert not report.ok and report.issues[0].kind == "continuity" and report.issues[0].action == 0
+
+
+def test_the_initial_scene_is_checked_too() -> None:
+    plan = fixture("transport3.json")
+    plan["scene"]["bodies"][1]["pose"][2] += 0.05  # body2 floats 5 cm above region1
+    plan["scene"]["bodies"][2]["pose"][:2] = plan["scene"]["bodies"][0]["pose"][:2]  # body3 inside body1
+    texts = [i.text() for i in validate_plan(plan).issues]
+    assert any(t.startswith("initial state: body2 stands on nothing") for t in texts), texts
+    assert any(t.startswith("initial state: body1 overlaps body3") for t in texts), texts
