@@ -149,10 +149,11 @@ class Sweeper:
             depth = self.floor_z - lo[n, i, 2]
             hits.append(Hit(n, "floor", (_label(link), "the floor"),
                             f"{_label(link)} reaches {depth * 1000:.1f} mm below the floor (z = {self.floor_z:g})"))
-        if held is not None and held_tf is not None:
+        if held is not None and held_tf is not None:  # at the grasp it still rests where it stood
             z = held.solid.lowest(held_tf)
-            if (z < limit).any():
-                n = int(np.argmax(z < limit))
+            low_held = z < self.floor_z - tolerances.HELD_PENETRATION
+            if low_held.any():
+                n = int(np.argmax(low_held))
                 hits.append(Hit(n, "floor", (f"held {held.solid.name}", "the floor"),
                                 f"held {held.solid.name} reaches {(self.floor_z - z[n]) * 1000:.1f} mm below the floor"))
         return hits
