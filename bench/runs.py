@@ -121,7 +121,8 @@ def validate(outcome: Any) -> Validation | None:
     try:
         report = validate_plan(outcome.plan)
     except Exception as exc:  # a validator crash is a bug to report, and never a success
-        return Validation(False, f"the validator crashed: {type(exc).__name__}: {exc}", time.perf_counter() - started)
+        why = f"the validator crashed: {type(exc).__name__}: {exc}"
+        return Validation(False, why, time.perf_counter() - started)
     return Validation(report.ok, report.first_issue, time.perf_counter() - started)
 
 

@@ -24,7 +24,9 @@ TARGET_S = {"transport3.json": 2.0}  # issue 15: a transport-3 plan validates in
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="etamp bench validate", description=__doc__.splitlines()[0])
-    p.add_argument("plans", nargs="*", type=Path, help="plan files (default: tests/validator/fixtures/*.json)")
+    p.add_argument(
+        "plans", nargs="*", type=Path, help="plan files (default: tests/validator/fixtures/*.json)"
+    )
     p.add_argument("--repeat", type=int, default=5, help="runs per plan and checker (default 5)")
     p.add_argument("--step", type=float, default=0.01, help="interpolation step (default 0.01)")
     p.add_argument("--out", type=Path, default=None, help=f"results directory (default {RESULTS})")
@@ -46,8 +48,10 @@ def main(argv: list[str] | None = None) -> int:
     plans = args.plans or sorted(FIXTURES.glob("*.json"))
     missing = [str(p) for p in plans if not p.is_file()]
     if missing or args.repeat < 1 or args.step <= 0:
-        print(f"error: {'no such plan file: ' + ', '.join(missing) if missing else '--repeat >= 1, --step > 0'}",
-              file=sys.stderr)
+        print(
+            f"error: {'no such plan file: ' + ', '.join(missing) if missing else '--repeat >= 1, --step > 0'}",
+            file=sys.stderr,
+        )
         return 2
     from services.validator import validate_plan
     from worker.validate import validate_plan as replay_in_pybullet
@@ -62,23 +66,42 @@ def main(argv: list[str] | None = None) -> int:
             cold = time.perf_counter() - started
         ours, rep = _time(validate_plan, plan, args.step, args.repeat)
         theirs, second = _time(replay_in_pybullet, plan, args.step, args.repeat)
-        rows.append({"plan": path.name, "actions": len(plan.get("actions", [])), "states": rep.states_checked,
-                     "valid": rep.ok, "pybullet_valid": second.ok, "independent_s": ours, "pybullet_s": theirs,
-                     "ratio": ours / theirs if theirs else None, "target_s": TARGET_S.get(path.name)})
+        rows.append(
+            {
+                "plan": path.name,
+                "actions": len(plan.get("actions", [])),
+                "states": rep.states_checked,
+                "valid": rep.ok,
+                "pybullet_valid": second.ok,
+                "independent_s": ours,
+                "pybullet_s": theirs,
+                "ratio": ours / theirs if theirs else None,
+                "target_s": TARGET_S.get(path.name),
+            }
+        )
     out = args.out or RESULTS
     out.mkdir(parents=True, exist_ok=True)
     report.write_machine(out / "machine.json")
-    lines = ["| plan | actions | states | valid (independent / pybullet) | independent (s) | pybullet replay (s) "
-             "| ratio | target (s) |", "|---|---:|---:|---|---:|---:|---:|---:|"]
+    lines = [
+        "| plan | actions | states | valid (independent / pybullet) | independent (s) | pybullet replay (s) "
+        "| ratio | target (s) |",
+        "|---|---:|---:|---|---:|---:|---:|---:|",
+    ]
     for r in rows:
         target = "" if r["target_s"] is None else f"< {r['target_s']:g}"
-        lines.append(f"| {r['plan']} | {r['actions']} | {r['states']} | {r['valid']} / {r['pybullet_valid']} | "
-                     f"{r['independent_s']:.3f} | {r['pybullet_s']:.3f} | {r['ratio']:.2f} | {target} |")
-    text = (f"# Plan validation time\n\nCommand: `{command}`\n\nMedians of {args.repeat} runs per plan and checker "
-            f"in one process, step {args.step}; the validator's first call in the process (URDF and meshes "
-            f"read) took {cold:.2f} s. Machine: machine.json.\n\n" + "\n".join(lines) + "\n")
+        lines.append(
+            f"| {r['plan']} | {r['actions']} | {r['states']} | {r['valid']} / {r['pybullet_valid']} | "
+            f"{r['independent_s']:.3f} | {r['pybullet_s']:.3f} | {r['ratio']:.2f} | {target} |"
+        )
+    text = (
+        f"# Plan validation time\n\nCommand: `{command}`\n\nMedians of {args.repeat} runs per plan and checker "
+        f"in one process, step {args.step}; the validator's first call in the process (URDF and meshes "
+        f"read) took {cold:.2f} s. Machine: machine.json.\n\n" + "\n".join(lines) + "\n"
+    )
     (out / "table.md").write_text(text)
-    (out / "results.json").write_text(json.dumps({"command": command, "cold_s": cold, "rows": rows}, indent=1) + "\n")
+    (out / "results.json").write_text(
+        json.dumps({"command": command, "cold_s": cold, "rows": rows}, indent=1) + "\n"
+    )
     print(text)
     return 0
 

@@ -99,7 +99,7 @@ class Camera(_Model):
 class Floor(_Model):
     """The plane the robot stands on: nothing (robot link, held body) may reach below it."""
 
-    z: float = Field(0.0, description="height of the floor plane (metres); the robot base must not be below it")
+    z: float = Field(0.0, description="height of the floor plane (metres); the robot base may not be below")
 
 
 class Scene(_Model):
@@ -112,7 +112,7 @@ class Scene(_Model):
     camera: Camera | None = None
     floor: Floor | None = Field(
         default_factory=Floor,
-        description="the floor plane (default: at z = 0); null only for a robot that may reach below its base",
+        description="the floor plane (default: at z = 0); null for a robot that may reach below its base",
     )
     goal: list[list[str]] = Field(description='atoms, e.g. [["On", "body1", "region2"]]')
     objects: list[str] = Field(

@@ -42,9 +42,18 @@ def _angle(q1: Iterable[float], q2: Iterable[float]) -> float:
 
 
 class CollisionChecker:
-    def __init__(self, client: int, robot: int, hand_links: Iterable[int], names: dict[int, str],
-                 fingers: Iterable[int] = (), hand_link: int = -1, grasp_link: int = -1,
-                 floor: int | None = None, root_link: int = -1):
+    def __init__(
+        self,
+        client: int,
+        robot: int,
+        hand_links: Iterable[int],
+        names: dict[int, str],
+        fingers: Iterable[int] = (),
+        hand_link: int = -1,
+        grasp_link: int = -1,
+        floor: int | None = None,
+        root_link: int = -1,
+    ):
         self.client = client
         self.robot = robot
         self.hand_links = frozenset(hand_links)
@@ -75,16 +84,24 @@ class CollisionChecker:
         """A finger pushing no deeper than FINGER_PAD along the closing axis (the hand's y axis)."""
         if link not in self.fingers or depth > FINGER_PAD:
             return False
-        q = p.getLinkState(self.robot, self.hand_link, computeForwardKinematics=True, physicsClientId=self.client)[5]
+        q = p.getLinkState(
+            self.robot, self.hand_link, computeForwardKinematics=True, physicsClientId=self.client
+        )[5]
         y_axis = p.getMatrixFromQuaternion(q)[1::3]
         return abs(sum(a * b for a, b in zip(y_axis, normal, strict=True))) >= PAD_NORMAL_COS
 
     def _at_grasp(self, target: Target) -> bool:
-        s = p.getLinkState(self.robot, self.grasp_link, computeForwardKinematics=True, physicsClientId=self.client)
-        return math.dist(s[4], target.grasp_pos) <= GRASP_POS_TOL and _angle(s[5], target.grasp_quat) <= GRASP_ANG_TOL
+        s = p.getLinkState(
+            self.robot, self.grasp_link, computeForwardKinematics=True, physicsClientId=self.client
+        )
+        return (
+            math.dist(s[4], target.grasp_pos) <= GRASP_POS_TOL
+            and _angle(s[5], target.grasp_quat) <= GRASP_ANG_TOL
+        )
 
-    def collision(self, held: int | None = None, ignore: frozenset[int] = frozenset(),
-                  target: Target | None = None) -> str | None:
+    def collision(
+        self, held: int | None = None, ignore: frozenset[int] = frozenset(), target: Target | None = None
+    ) -> str | None:
         """None when the robot (and the held body) is collision-free, else a short description."""
         cid = self.client
         self.last_other = None
@@ -103,7 +120,12 @@ class CollisionChecker:
                 continue  # the base stands on the floor
             if b == held and self._pad_contact(la, -c[8], c[7]):
                 continue
-            if target is not None and b == target.uid and self._pad_contact(la, -c[8], c[7]) and self._at_grasp(target):
+            if (
+                target is not None
+                and b == target.uid
+                and self._pad_contact(la, -c[8], c[7])
+                and self._at_grasp(target)
+            ):
                 continue
             self.last_other = b
             return f"robot link {la} collides with {self._name(b, lb)}"

@@ -41,7 +41,7 @@ class RobotSpec:
     arm_joints: tuple[int, ...]
     fingers: tuple[int, ...]
     grasp_link: int
-    hand_links: tuple[int, ...]  # the hand assembly (wrist flange, palm, fingers, grasp frame): may touch each other
+    hand_links: tuple[int, ...]  # the hand assembly (flange, palm, fingers, grasp frame): touch each other
     mobile: bool
     hand_link: int = HAND_LINK  # the palm; its y axis is the fingers' closing axis
 
@@ -103,6 +103,7 @@ def robot_spec(kind: str) -> RobotSpec:
     if kind == "mobile_panda":
         # the fixed mount joint comes first: every Panda joint index shifts by one
         return RobotSpec(
-            kind, mobile_panda_urdf(), tuple(range(1, 8)), (10, 11), 12, (8, 9, 10, 11, 12), True, HAND_LINK + 1
+            kind, mobile_panda_urdf(), tuple(range(1, 8)), (10, 11), 12, (8, 9, 10, 11, 12), True,
+            HAND_LINK + 1,
         )
     raise ValueError(f"unknown robot {kind!r}; known: {', '.join(ROBOTS)}")

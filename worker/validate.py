@@ -62,9 +62,11 @@ def _check_path(
     lower = [-math.inf] * (world.dof - 7) + list(world.lower)
     upper = [math.inf] * (world.dof - 7) + list(world.upper)
     for k, q in enumerate(motion.interpolate(path, step)):
-        out = [j for j, (v, lo, hi) in enumerate(zip(q, lower, upper, strict=True)) if not lo - 1e-6 <= v <= hi + 1e-6]
-        if out:
-            report.fail(where, f"joint {out[0]} = {q[out[0]]:.4f} outside its limits at interpolated state {k}")
+        bounds = zip(q, lower, upper, strict=True)
+        out = [j for j, (v, lo, hi) in enumerate(bounds) if not lo - 1e-6 <= v <= hi + 1e-6]
+        if out:  # joint limits of the URDF (the planner rounds to 1e-6)
+            j = out[0]
+            report.fail(where, f"joint {j} = {q[j]:.4f} outside its limits at interpolated state {k}")
             return False
         world.set_conf(q, follow=follow)
         report.states_checked += 1

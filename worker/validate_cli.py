@@ -22,9 +22,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--step", type=float, default=0.01, help="interpolation step in rad / m (default 0.01)"
     )
-    parser.add_argument("--pybullet", action="store_true",
-                        help="also replay the plan in the planner's pybullet world (a second opinion); "
-                        "exit 3 when the two disagree")
+    parser.add_argument(
+        "--pybullet",
+        action="store_true",
+        help="also replay the plan in the planner's pybullet world (a second opinion); "
+        "exit 3 when the two disagree",
+    )
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
@@ -51,18 +54,27 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         out = report.to_json()
         if second is not None:
-            out["pybullet"] = {"ok": second.ok, "issues": list(second.issues), "states_checked": second.states_checked}
+            out["pybullet"] = {
+                "ok": second.ok,
+                "issues": list(second.issues),
+                "states_checked": second.states_checked,
+            }
         print(json.dumps(out, indent=1))
     else:
         print(report.text())
         if second is not None:
-            print(f"second opinion (pybullet replay): {'VALID' if second.ok else 'INVALID'}, "
-                  f"{second.states_checked} states checked")
+            print(
+                f"second opinion (pybullet replay): {'VALID' if second.ok else 'INVALID'}, "
+                f"{second.states_checked} states checked"
+            )
             for issue in second.issues:
                 print(f"  - {issue}")
     if second is not None and second.ok != report.ok:
         verdict = "valid" if report.ok else "invalid"
-        print(f"etamp validate: the independent validator finds the plan {verdict}, the pybullet replay does "
-              "not: one of them has a bug; please report it with this plan file", file=sys.stderr)
+        print(
+            f"etamp validate: the independent validator finds the plan {verdict}, the pybullet replay does "
+            "not: one of them has a bug; please report it with this plan file",
+            file=sys.stderr,
+        )
         return EXIT_DISAGREE
     return 0 if report.ok else 1

@@ -135,13 +135,17 @@ def read_scene(data: dict[str, Any]) -> SceneInfo:
             raise PlanFormatError(f"{w}.shape: {shape!r} is neither 'box' nor 'cylinder'")
         size = _numbers(_get(b, "size", w), 3, f"{w}.size")
         _positive(size, f"{w}.size")
-        bodies[str(_get(b, "name", w))] = BodyInfo(str(b["name"]), shape, size, _numbers(_get(b, "pose", w), 4, f"{w}.pose"))  # type: ignore[arg-type]
+        bodies[str(_get(b, "name", w))] = BodyInfo(
+            str(b["name"]), shape, size, _numbers(_get(b, "pose", w), 4, f"{w}.pose")
+        )  # type: ignore[arg-type]
     surfaces = {}
     for k, s in enumerate(data.get("surfaces") or []):
         w = f"scene.surfaces[{k}]"
         size = _numbers(_get(s, "size", w), 3, f"{w}.size")
         _positive(size, f"{w}.size")
-        surfaces[str(_get(s, "name", w))] = SurfaceInfo(str(s["name"]), size, _numbers(_get(s, "pose", w), 4, f"{w}.pose"))  # type: ignore[arg-type]
+        surfaces[str(_get(s, "name", w))] = SurfaceInfo(
+            str(s["name"]), size, _numbers(_get(s, "pose", w), 4, f"{w}.pose")
+        )  # type: ignore[arg-type]
     regions = {}
     for k, r in enumerate(data.get("regions") or []):
         w = f"scene.regions[{k}]"
@@ -149,7 +153,9 @@ def read_scene(data: dict[str, Any]) -> SceneInfo:
         if surface not in surfaces:
             raise PlanFormatError(f"{w}.surface: unknown surface {surface!r}; known: {sorted(surfaces)}")
         regions[str(_get(r, "name", w))] = RegionInfo(
-            str(r["name"]), surface, _numbers(_get(r, "center", w), 2, f"{w}.center"),  # type: ignore[arg-type]
+            str(r["name"]),
+            surface,
+            _numbers(_get(r, "center", w), 2, f"{w}.center"),  # type: ignore[arg-type]
             _numbers(_get(r, "size", w), 2, f"{w}.size"),  # type: ignore[arg-type]
         )
     robot = data.get("robot") or {}
@@ -158,18 +164,32 @@ def read_scene(data: dict[str, Any]) -> SceneInfo:
     cam = data.get("camera")
     camera = None
     if cam is not None:
-        camera = CameraInfo(str(cam.get("name", "camera")), _numbers(_get(cam, "position", "scene.camera"), 3, "scene.camera.position"),  # type: ignore[arg-type]
-                            _numbers(_get(cam, "target", "scene.camera"), 3, "scene.camera.target"),  # type: ignore[arg-type]
-                            float(cam.get("fov_deg", 60.0)))
+        camera = CameraInfo(
+            str(cam.get("name", "camera")),
+            _numbers(_get(cam, "position", "scene.camera"), 3, "scene.camera.position"),  # type: ignore[arg-type]
+            _numbers(_get(cam, "target", "scene.camera"), 3, "scene.camera.target"),  # type: ignore[arg-type]
+            float(cam.get("fov_deg", 60.0)),
+        )
     floor_z: float | None = DEFAULT_FLOOR_Z
     if "floor" in data:
         floor = data["floor"]
         floor_z = None if floor is None else float(_get(floor, "z", "scene.floor"))
     goal = _get(data, "goal", where)
     if not isinstance(goal, list) or not all(isinstance(a, list) and a for a in goal):
-        raise PlanFormatError(f"scene.goal: expected a list of atoms like ['On', 'body1', 'region2'], got {goal!r}")
-    return SceneInfo(str(_get(data, "family", where)), bodies, surfaces, regions, kind, base, camera,  # type: ignore[arg-type]
-                     [[str(x) for x in a] for a in goal], floor_z)
+        raise PlanFormatError(
+            f"scene.goal: expected a list of atoms like ['On', 'body1', 'region2'], got {goal!r}"
+        )
+    return SceneInfo(
+        str(_get(data, "family", where)),
+        bodies,
+        surfaces,
+        regions,
+        kind,
+        base,
+        camera,  # type: ignore[arg-type]
+        [[str(x) for x in a] for a in goal],
+        floor_z,
+    )
 
 
 def read_plan(data: Any) -> PlanInfo:

@@ -70,8 +70,13 @@ def validate_plan(plan: Any, step: float = 0.01) -> Report:
     report.actions = len(info.actions)
     report.goal = info.scene.goal
     if info.status != "succeeded":
-        report.add(Issue("plan", f"status is {info.status!r} ({info.reason or 'no reason'}): nothing to replay",
-                         name="plan"))
+        report.add(
+            Issue(
+                "plan",
+                f"status is {info.status!r} ({info.reason or 'no reason'}): nothing to replay",
+                name="plan",
+            )
+        )
         return report
     if step <= 0:
         raise ValueError("step must be positive")
@@ -109,8 +114,15 @@ class Replay:
 
     # ------------------------------------------------------------ reporting
 
-    def issue(self, act: ActionInfo | None, kind: str, message: str, step: int | None = None,
-              objects: tuple[str, ...] = (), where: str | None = None) -> None:
+    def issue(
+        self,
+        act: ActionInfo | None,
+        kind: str,
+        message: str,
+        step: int | None = None,
+        objects: tuple[str, ...] = (),
+        where: str | None = None,
+    ) -> None:
         if act is None:
             self.report.add(Issue(kind, message, None, where or "plan", step, objects))
         else:
@@ -125,8 +137,13 @@ class Replay:
 
     def run(self) -> None:
         if self.plan.robot_dof != self.robot.dof:
-            self.issue(None, "plan", f"robot_dof is {self.plan.robot_dof}, but a {self.robot.kind} has "
-                       f"{self.robot.dof} ({', '.join(self.robot.joint_names)})", where="plan file")
+            self.issue(
+                None,
+                "plan",
+                f"robot_dof is {self.plan.robot_dof}, but a {self.robot.kind} has "
+                f"{self.robot.dof} ({', '.join(self.robot.joint_names)})",
+                where="plan file",
+            )
             return
         try:
             self._check_initial()
@@ -144,8 +161,13 @@ class Replay:
         where = "initial state"
         floor = self.scene.floor_z
         if floor is not None and self.scene.base[2] < floor - tolerances.FLOOR:
-            self.issue(None, "floor", f"the robot base (z = {self.scene.base[2]:g}) is below the floor "
-                       f"(z = {floor:g})", objects=("robot", "the floor"), where=where)
+            self.issue(
+                None,
+                "floor",
+                f"the robot base (z = {self.scene.base[2]:g}) is below the floor (z = {floor:g})",
+                objects=("robot", "the floor"),
+                where=where,
+            )
         names = list(self.bodies)
         for a in names:
             why = self._unsupported(self.bodies[a])
@@ -153,22 +175,31 @@ class Replay:
                 self.issue(None, "placement", f"{a} {why}", objects=(a, "its support"), where=where)
         for i, a in enumerate(names):
             body = self.bodies[a]
-            for other in [self.bodies[n] for n in names[i + 1:]] + self.surfaces:
+            for other in [self.bodies[n] for n in names[i + 1 :]] + self.surfaces:
                 depth = penetration(body.obj, other.obj)
                 if depth > tolerances.OVERLAP:
-                    self.issue(None, "placement", f"{a} overlaps {other.name} ({depth * 1000:.1f} mm)",
-                               objects=(a, other.name), where=where)
+                    self.issue(
+                        None,
+                        "placement",
+                        f"{a} overlaps {other.name} ({depth * 1000:.1f} mm)",
+                        objects=(a, other.name),
+                        where=where,
+                    )
         start = self.plan.start
         if start is None:
             first = next((a.trajectory[0] for a in self.plan.actions if a.trajectory), None)
             if first is None:
                 return
             start = first
-            self.report.notes.append("the plan file does not say where the robot starts (no 'start'); "
-                                     "the first trajectory's first waypoint is taken as the start")
+            self.report.notes.append(
+                "the plan file does not say where the robot starts (no 'start'); "
+                "the first trajectory's first waypoint is taken as the start"
+            )
         self.conf = np.asarray(start, float)
         for hit in self.sweeper.sweep(self.conf[None], self.obstacles()):
-            self.issue(None, hit.kind, f"the start configuration: {hit.message}", objects=hit.objects, where=where)
+            self.issue(
+                None, hit.kind, f"the start configuration: {hit.message}", objects=hit.objects, where=where
+            )
 
     def _unsupported(self, body: Solid) -> str:
         """Why ``body`` (upright, at its pose) does not stand on a surface or the floor ("" when it does)."""
@@ -179,7 +210,10 @@ class Replay:
             return ""
         for s in self.scene.surfaces.values():
             local = spatial.invert(spatial.from_pose4(s.pose)) @ np.array([x, y, s.pose[2], 1.0])
-            over = abs(local[0]) <= s.size[0] / 2 + tolerances.SUPPORT and abs(local[1]) <= s.size[1] / 2 + tolerances.SUPPORT
+            over = (
+                abs(local[0]) <= s.size[0] / 2 + tolerances.SUPPORT
+                and abs(local[1]) <= s.size[1] / 2 + tolerances.SUPPORT
+            )
             if over and abs(bottom - s.top) <= tolerances.SUPPORT:
                 return ""
         return f"stands on nothing: its bottom (z = {bottom:.3f}) is on no surface under its centre"
@@ -215,14 +249,26 @@ class Replay:
         path = t.get("path") if isinstance(t, dict) else None
         if isinstance(path, list) and len(path) == len(traj):
             for k, (a, b) in enumerate(zip(path, traj, strict=True)):
-                if len(a) != len(b) or np.max(np.abs(np.asarray(a, float) - np.asarray(b, float))) > VALUES_TOL:
-                    self.issue(act, "plan", f"values.t.path differs from the trajectory at waypoint {k}: the "
-                               "file contradicts itself (the trajectory is what is checked and executed)",
-                               objects=("values.t", "trajectory"))
+                if (
+                    len(a) != len(b)
+                    or np.max(np.abs(np.asarray(a, float) - np.asarray(b, float))) > VALUES_TOL
+                ):
+                    self.issue(
+                        act,
+                        "plan",
+                        f"values.t.path differs from the trajectory at waypoint {k}: the "
+                        "file contradicts itself (the trajectory is what is checked and executed)",
+                        objects=("values.t", "trajectory"),
+                    )
                     break
         elif path is not None:
-            self.issue(act, "plan", f"values.t.path has {len(path) if isinstance(path, list) else '?'} waypoints, "
-                       f"the trajectory {len(traj)}: the file contradicts itself", objects=("values.t", "trajectory"))
+            self.issue(
+                act,
+                "plan",
+                f"values.t.path has {len(path) if isinstance(path, list) else '?'} waypoints, "
+                f"the trajectory {len(traj)}: the file contradicts itself",
+                objects=("values.t", "trajectory"),
+            )
         self._continuity(act, traj[0])
         return traj
 
@@ -236,18 +282,31 @@ class Replay:
         j = int(np.argmax(d))
         if d[j] > self.step + tolerances.STEP_SLACK:
             name = self.robot.joint_names[j]
-            self.issue(act, "continuity", f"the trajectory starts {d[j]:.4f} away from where the robot is "
-                       f"({name}): the robot would jump (more than the {self.step:g} step)", 0,
-                       (name, "the previous configuration"))
+            self.issue(
+                act,
+                "continuity",
+                f"the trajectory starts {d[j]:.4f} away from where the robot is "
+                f"({name}): the robot would jump (more than the {self.step:g} step)",
+                0,
+                (name, "the previous configuration"),
+            )
 
     def _check_values(self, act: ActionInfo, key: str, conf: list[float], step: int, what: str) -> None:
         value = act.values.get(key)
         if not isinstance(value, list):
             return
         mine = conf[:3] if self.robot.mobile and len(value) == 3 else conf
-        if len(value) != len(mine) or np.max(np.abs(np.asarray(value, float) - np.asarray(mine, float))) > VALUES_TOL:
-            self.issue(act, "plan", f"values.{key} is not the trajectory's {what}: the file contradicts itself",
-                       step, (f"values.{key}", "trajectory"))
+        if (
+            len(value) != len(mine)
+            or np.max(np.abs(np.asarray(value, float) - np.asarray(mine, float))) > VALUES_TOL
+        ):
+            self.issue(
+                act,
+                "plan",
+                f"values.{key} is not the trajectory's {what}: the file contradicts itself",
+                step,
+                (f"values.{key}", "trajectory"),
+            )
 
     def _motion(self, act: ActionInfo) -> bool:
         traj = self._trajectory(act)
@@ -258,10 +317,18 @@ class Replay:
         if act.name in HOLDING_MOTIONS:
             grip = self._holding(act, v["b"], v["g"])
         elif self.held is not None:
-            self.issue(act, "held", f"moves with an empty hand but holds {self.held[0]}", 0, ("the hand", self.held[0]))
+            self.issue(
+                act,
+                "held",
+                f"moves with an empty hand but holds {self.held[0]}",
+                0,
+                ("the hand", self.held[0]),
+            )
             grip = Grip(self.bodies[self.held[0]], self.held[1])
         dense = interpolate(traj, self.step)
-        self.hit(act, self.sweeper.sweep(dense, self.obstacles(*([grip.solid.name] if grip else [])), held=grip))
+        self.hit(
+            act, self.sweeper.sweep(dense, self.obstacles(*([grip.solid.name] if grip else [])), held=grip)
+        )
         self._check_values(act, "q1" if "q1" in v else "bq1", traj[0], 0, "first waypoint")
         self._check_values(act, "q2" if "q2" in v else "bq2", traj[-1], len(dense) - 1, "last waypoint")
         self.conf = np.asarray(traj[-1], float)
@@ -284,9 +351,15 @@ class Replay:
             shift = float(np.linalg.norm(claimed[:3, 3] - grasp[:3, 3]))
             turn = spatial.rotation_angle(claimed, grasp)
             if shift > tolerances.GRASP_CHANGE or turn > tolerances.GRASP_CHANGE:
-                self.issue(act, "held", f"claims a grasp of {body} ({_grasp_name(g)}) {shift * 1000:.1f} mm and "
-                           f"{turn:.3f} rad away from the one it was picked with ({_grasp_name(value)}): the held "
-                           "body cannot move in the hand", 0, ("the hand", body))
+                self.issue(
+                    act,
+                    "held",
+                    f"claims a grasp of {body} ({_grasp_name(g)}) {shift * 1000:.1f} mm and "
+                    f"{turn:.3f} rad away from the one it was picked with ({_grasp_name(value)}): the held "
+                    "body cannot move in the hand",
+                    0,
+                    ("the hand", body),
+                )
         return Grip(self.bodies[name], grasp)
 
     def _carry(self, grip: Grip, conf: list[float]) -> None:
@@ -297,19 +370,28 @@ class Replay:
     def _grasp_index(self, act: ActionInfo, traj: list[list[float]]) -> int | None:
         gi = act.grasp_index
         if gi is None or not 0 <= gi < len(traj):
-            self.issue(act, "plan", f"grasp_index {gi} is not a waypoint of the {len(traj)}-waypoint trajectory")
+            self.issue(
+                act, "plan", f"grasp_index {gi} is not a waypoint of the {len(traj)}-waypoint trajectory"
+            )
             return None
         return gi
 
-    def _hand_at_grasp(self, act: ActionInfo, conf: list[float], body: Solid, grasp: np.ndarray, g: Any,
-                       step: int, verb: str) -> None:
+    def _hand_at_grasp(
+        self, act: ActionInfo, conf: list[float], body: Solid, grasp: np.ndarray, g: Any, step: int, verb: str
+    ) -> None:
         hand = self.robot.forward(np.asarray(conf, float)[None], self.scene.base)[GRASP_FRAME][0]
         want = body.pose @ grasp
         off = float(np.linalg.norm(hand[:3, 3] - want[:3, 3]))
         turn = spatial.rotation_angle(hand, want)
         if off > tolerances.GRASP_POSITION or turn > tolerances.GRASP_ANGLE:
-            self.issue(act, "grasp", f"at the {verb} waypoint the hand is {off * 1000:.1f} mm and {turn:.3f} rad "
-                       f"from grasp {_grasp_name(g)} of {body.name}", step, ("the hand", body.name))
+            self.issue(
+                act,
+                "grasp",
+                f"at the {verb} waypoint the hand is {off * 1000:.1f} mm and {turn:.3f} rad "
+                f"from grasp {_grasp_name(g)} of {body.name}",
+                step,
+                ("the hand", body.name),
+            )
 
     def _pick(self, act: ActionInfo) -> bool:
         v = act.values
@@ -325,19 +407,37 @@ class Replay:
         if gi is None:
             return False
         if self.held is not None:
-            self.issue(act, "held", f"picks {body_name} but the hand already holds {self.held[0]}", 0,
-                       ("the hand", self.held[0]))
+            self.issue(
+                act,
+                "held",
+                f"picks {body_name} but the hand already holds {self.held[0]}",
+                0,
+                ("the hand", self.held[0]),
+            )
         pose = spatial.from_pose4(_pose4(v["p"]))
         off = float(np.linalg.norm(pose[:3, 3] - body.pose[:3, 3]))
-        if off > tolerances.POSE or abs(spatial.wrap(spatial.yaw_of(pose) - spatial.yaw_of(body.pose))) > tolerances.POSE_ANGLE:
-            self.issue(act, "grasp", f"{body_name} is not at the pose it is picked from ({off * 1000:.1f} mm away)",
-                       0, ("the hand", body_name))
+        if (
+            off > tolerances.POSE
+            or abs(spatial.wrap(spatial.yaw_of(pose) - spatial.yaw_of(body.pose))) > tolerances.POSE_ANGLE
+        ):
+            self.issue(
+                act,
+                "grasp",
+                f"{body_name} is not at the pose it is picked from ({off * 1000:.1f} mm away)",
+                0,
+                ("the hand", body_name),
+            )
         if self.scene.family == "regrasp":
             seen = self.detected.get(body_name)
             if seen is None or float(np.linalg.norm(seen[:3, 3] - body.pose[:3, 3])) > tolerances.POSE:
                 camera = self.scene.camera.name if self.scene.camera else "camera"
-                self.issue(act, "order", f"{body_name} is picked before {camera} detected it where it stands", 0,
-                           (camera, body_name))
+                self.issue(
+                    act,
+                    "order",
+                    f"{body_name} is picked before {camera} detected it where it stands",
+                    0,
+                    (camera, body_name),
+                )
         self._grasp_inside(act, body, grasp, g)
         approach = interpolate(traj[: gi + 1], self.step)
         grip = Grip(body, grasp)
@@ -346,7 +446,9 @@ class Replay:
         self.held = (body_name, grasp, g)
         self.detected.pop(body_name, None)
         retreat = interpolate(traj[gi:], self.step)
-        self.hit(act, self.sweeper.sweep(retreat, self.obstacles(body_name), held=grip, offset=len(approach) - 1))
+        self.hit(
+            act, self.sweeper.sweep(retreat, self.obstacles(body_name), held=grip, offset=len(approach) - 1)
+        )
         last = len(approach) + len(retreat) - 2
         self._check_values(act, "q" if "q" in v else "bq", traj[0], 0, "first waypoint")
         self._check_values(act, "q" if "q" in v else "bq", traj[-1], last, "last waypoint")
@@ -362,8 +464,13 @@ class Replay:
         else:
             out = float(np.max(np.abs(grasp[:3, 3]) - half))
         if out > tolerances.GRASP_POSITION:
-            self.issue(act, "grasp", f"grasp {_grasp_name(g)} puts the grasp frame {out * 1000:.1f} mm outside "
-                       f"{body.name}", 0, ("the hand", body.name))
+            self.issue(
+                act,
+                "grasp",
+                f"grasp {_grasp_name(g)} puts the grasp frame {out * 1000:.1f} mm outside {body.name}",
+                0,
+                ("the hand", body.name),
+            )
 
     def _place(self, act: ActionInfo) -> bool:
         v = act.values
@@ -389,21 +496,43 @@ class Replay:
         off = float(np.linalg.norm(actual[:3, 3] - declared[:3, 3]))
         turn = spatial.rotation_angle(actual, declared)
         if off > tolerances.GRASP_POSITION or turn > tolerances.GRASP_ANGLE:
-            self.issue(act, "grasp", f"the hand releases {body_name} {off * 1000:.1f} mm and {turn:.3f} rad from "
-                       "the pose the plan places it at", release, ("the hand", body_name))
+            self.issue(
+                act,
+                "grasp",
+                f"the hand releases {body_name} {off * 1000:.1f} mm and {turn:.3f} rad from "
+                "the pose the plan places it at",
+                release,
+                ("the hand", body_name),
+            )
         if spatial.tilt_of(actual) > tolerances.UPRIGHT:
-            self.issue(act, "placement", f"{body_name} is released tilted by {spatial.tilt_of(actual):.3f} rad",
-                       release, (body_name, "the vertical"))
+            self.issue(
+                act,
+                "placement",
+                f"{body_name} is released tilted by {spatial.tilt_of(actual):.3f} rad",
+                release,
+                (body_name, "the vertical"),
+            )
         body.place(declared)
         region, why, near = resting_region(self.scene, body, declared)
         if region is None:
-            self.issue(act, "placement", f"{body_name} is released at {np.round(declared[:3, 3], 3).tolist()} "
-                       f"resting on no region: it {why}", release, (body_name, near))
+            self.issue(
+                act,
+                "placement",
+                f"{body_name} is released at {np.round(declared[:3, 3], 3).tolist()} "
+                f"resting on no region: it {why}",
+                release,
+                (body_name, near),
+            )
         for other in self.obstacles(body_name):
             depth = penetration(body.obj, other.obj)
             if depth > tolerances.OVERLAP:
-                self.issue(act, "placement", f"{body_name} is placed overlapping {other.name} ({depth * 1000:.1f} mm)",
-                           release, (body_name, other.name))
+                self.issue(
+                    act,
+                    "placement",
+                    f"{body_name} is placed overlapping {other.name} ({depth * 1000:.1f} mm)",
+                    release,
+                    (body_name, other.name),
+                )
         self.held = None
         retreat = interpolate(traj[gi:], self.step)
         self.hit(act, self.sweeper.sweep(retreat, self.obstacles(body_name), target=grip, offset=release))
@@ -431,7 +560,9 @@ class Replay:
     def _clean_cook(self, act: ActionInfo, body: str, region: str) -> None:
         kind = "sink" if act.name == "clean" else "stove"
         if kind not in region:
-            self.issue(act, "order", f"{act.name} needs a {kind} region, {region!r} is not one", 0, (body, region))
+            self.issue(
+                act, "order", f"{act.name} needs a {kind} region, {region!r} is not one", 0, (body, region)
+            )
         ok, why = self._on(body, region)
         if not ok:
             self.issue(act, "order", f"{body} is not on {region}: {why}", 0, (body, region))
@@ -450,7 +581,9 @@ class Replay:
         if float(np.linalg.norm(pose[:3, 3] - solid.pose[:3, 3])) > tolerances.POSE or (
             self.held is not None and self.held[0] == body
         ):
-            self.issue(act, "visibility", f"{body} is not at the pose it is detected at", 0, (camera.name, body))
+            self.issue(
+                act, "visibility", f"{body} is not at the pose it is detected at", 0, (camera.name, body)
+            )
             return
         held = self.held[0] if self.held is not None else None
         seen, why = visible(camera, solid, [s for s in self.obstacles(body) if s.name != held])
@@ -477,8 +610,13 @@ class Replay:
                 self.issue(None, "goal", f"cannot check goal atom {atom}", where=where)
                 continue
             if not ok:
-                self.issue(None, "goal", f"{atom} does not hold at the end of the plan" + (f": {why}" if why else ""),
-                           objects=tuple(args), where=where)
+                self.issue(
+                    None,
+                    "goal",
+                    f"{atom} does not hold at the end of the plan" + (f": {why}" if why else ""),
+                    objects=tuple(args),
+                    where=where,
+                )
 
 
 def _pose4(p: Any) -> list[float]:

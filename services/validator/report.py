@@ -63,6 +63,14 @@ class Report:
         return "\n".join(lines)
 
     def to_json(self) -> dict[str, Any]:
-        return {"ok": self.ok, "actions": self.actions, "states_checked": self.states_checked, "step": self.step,
-                "goal": self.goal, "elapsed_s": self.elapsed_s, "checker": self.checker, "notes": self.notes,
-                "issues": [{**asdict(i), "objects": list(i.objects), "text": i.text()} for i in self.issues]}
+        return {
+            "ok": self.ok,
+            "actions": self.actions,
+            "states_checked": self.states_checked,
+            "step": self.step,
+            "goal": self.goal,
+            "elapsed_s": self.elapsed_s,
+            "checker": self.checker,
+            "notes": self.notes,
+            "issues": [{**asdict(i), "objects": list(i.objects), "text": i.text()} for i in self.issues],
+        }

@@ -50,7 +50,9 @@ def _convex(vertices: np.ndarray) -> tuple[fcl.Convex, np.ndarray]:
     """An FCL convex of the hull of ``vertices``, and the hull's vertices."""
     hull = trimesh.Trimesh(vertices=vertices, process=True).convex_hull
     faces = np.hstack([np.full((len(hull.faces), 1), 3), hull.faces]).astype(np.int32).ravel()
-    return fcl.Convex(np.asarray(hull.vertices, float), len(hull.faces), faces), np.asarray(hull.vertices, float)
+    return fcl.Convex(np.asarray(hull.vertices, float), len(hull.faces), faces), np.asarray(
+        hull.vertices, float
+    )
 
 
 @functools.lru_cache(maxsize=32)
@@ -74,7 +76,9 @@ def _link_parts(link: Link) -> list[Part]:
         elif c.kind == "box":
             local = _box_corners(c.size)
         else:
-            raise UrdfError(f"link {link.name}: {c.kind} collision geometry is not supported by the validator")
+            raise UrdfError(
+                f"link {link.name}: {c.kind} collision geometry is not supported by the validator"
+            )
         verts = local @ c.origin[:3, :3].T + c.origin[:3, 3]
         geometry, hull = _convex(verts)
         parts.append(Part(link.name, hull, geometry))
@@ -108,7 +112,9 @@ class RobotModel:
             raise UrdfError(f"expected a 7-joint arm, the URDF has {len(self.arm_joints)} revolute joints")
         # the gripper is open: prismatic joints at their upper limit
         self.fixed_motion = {j.name: j.upper for j in self.chain if j.kind == "prismatic"}
-        self.joint_names = (["base_x", "base_y", "base_yaw"] if self.mobile else []) + [j.name for j in self.arm_joints]
+        self.joint_names = (["base_x", "base_y", "base_yaw"] if self.mobile else []) + [
+            j.name for j in self.arm_joints
+        ]
         arm_lo = [j.lower for j in self.arm_joints]
         arm_hi = [j.upper for j in self.arm_joints]
         self.lower = np.array(([-np.inf] * 3 if self.mobile else []) + arm_lo)
@@ -141,7 +147,7 @@ class RobotModel:
         return frozenset(pairs)  # type: ignore[arg-type]
 
     def self_pairs(self) -> list[tuple[int, int]]:
-        """Indices into ``parts`` of the pairs checked for self-collision (not the same link, not adjacent)."""
+        """Indices into ``parts`` of the pairs checked for self-collision (other links, not adjacent)."""
         out = []
         for i, a in enumerate(self.parts):
             for k in range(i + 1, len(self.parts)):

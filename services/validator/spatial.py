@@ -1,4 +1,4 @@
-"""Rigid transforms as 4x4 numpy matrices (single or batched ``(..., 4, 4)``); quaternions are ``[x, y, z, w]``.
+"""Rigid transforms as 4x4 numpy matrices (single or batched ``(..., 4, 4)``); quaternions ``[x, y, z, w]``.
 
 The validator's own pose math: nothing here is shared with the planner's geometry.
 """
@@ -14,12 +14,21 @@ Matrix = np.ndarray
 
 def rotation_rpy(roll: float, pitch: float, yaw: float) -> Matrix:
     """URDF's fixed-axis roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    cr, sr, cp, sp, cy, sy = (
+        np.cos(roll),
+        np.sin(roll),
+        np.cos(pitch),
+        np.sin(pitch),
+        np.cos(yaw),
+        np.sin(yaw),
+    )
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def rotation_quat(q: Sequence[float]) -> Matrix:
@@ -28,11 +37,13 @@ def rotation_quat(q: Sequence[float]) -> Matrix:
     if n < 1e-12:
         raise ValueError(f"quaternion {list(q)} has zero length")
     s = 2.0 / n
-    return np.array([
-        [1 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
-        [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
-        [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
+            [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
+            [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)],
+        ]
+    )
 
 
 def transform(rotation: Matrix | None = None, translation: Sequence[float] = (0.0, 0.0, 0.0)) -> Matrix:

@@ -89,8 +89,14 @@ class Sweeper:
 
     # ------------------------------------------------------------ entry point
 
-    def sweep(self, confs: np.ndarray, obstacles: Sequence[Solid], held: Grip | None = None,
-              target: Grip | None = None, offset: int = 0) -> list[Hit]:
+    def sweep(
+        self,
+        confs: np.ndarray,
+        obstacles: Sequence[Solid],
+        held: Grip | None = None,
+        target: Grip | None = None,
+        offset: int = 0,
+    ) -> list[Hit]:
         """The violations along ``confs`` (N, dof), earliest first: the first of each kind and obstacle
         (so one collision does not hide another further on). ``obstacles`` stay put; ``held`` moves
         rigidly with the grasp frame; ``target`` rests where it is and may be touched by the finger pads
@@ -106,10 +112,17 @@ class Sweeper:
         closing = frames[HAND][:, :3, 1]  # the fingers move along the hand's y axis
         held_tf = hand @ held.body_from_hand if held is not None else None
         self._set: dict[int, int] = {}
-        hits = [self._limits(confs), *self._floor(lo, held, held_tf), *self._world(tf, lo, hi, obstacles),
-                self._self(tf, lo, hi)]
+        hits = [
+            self._limits(confs),
+            *self._floor(lo, held, held_tf),
+            *self._world(tf, lo, hi, obstacles),
+            self._self(tf, lo, hi),
+        ]
         if held is not None and held_tf is not None:
-            hits += [*self._held_world(held, held_tf, obstacles), self._held_robot(held, held_tf, tf, lo, hi, closing)]
+            hits += [
+                *self._held_world(held, held_tf, obstacles),
+                self._held_robot(held, held_tf, tf, lo, hi, closing),
+            ]
         if target is not None:
             hits.append(self._target(target, tf, lo, hi, hand, closing))
         found = sorted((h for h in hits if h is not None), key=lambda h: h.step)
@@ -127,14 +140,20 @@ class Sweeper:
     # ------------------------------------------------------------ checks
 
     def _limits(self, confs: np.ndarray) -> Hit | None:
-        bad = (confs < self.robot.lower - tolerances.JOINT_LIMIT) | (confs > self.robot.upper + tolerances.JOINT_LIMIT)
+        bad = (confs < self.robot.lower - tolerances.JOINT_LIMIT) | (
+            confs > self.robot.upper + tolerances.JOINT_LIMIT
+        )
         if not bad.any():
             return None
         n, j = (int(v[0]) for v in np.nonzero(bad))
         name = self.robot.joint_names[j]
-        return Hit(n, "joint-limit", (name, "its limit"),
-                   f"joint {name} = {confs[n, j]:.4f} rad is outside its limits "
-                   f"[{self.robot.lower[j]:.4f}, {self.robot.upper[j]:.4f}]")
+        return Hit(
+            n,
+            "joint-limit",
+            (name, "its limit"),
+            f"joint {name} = {confs[n, j]:.4f} rad is outside its limits "
+            f"[{self.robot.lower[j]:.4f}, {self.robot.upper[j]:.4f}]",
+        )
 
     def _floor(self, lo: np.ndarray, held: Grip | None, held_tf: np.ndarray | None) -> list[Hit]:
         if self.floor_z is None:
@@ -147,15 +166,28 @@ class Sweeper:
             n, i = (int(v[0]) for v in np.nonzero(low))
             link = self.parts[i].link
             depth = self.floor_z - lo[n, i, 2]
-            hits.append(Hit(n, "floor", (_label(link), "the floor"),
-                            f"{_label(link)} reaches {depth * 1000:.1f} mm below the floor (z = {self.floor_z:g})"))
+            hits.append(
+                Hit(
+                    n,
+                    "floor",
+                    (_label(link), "the floor"),
+                    f"{_label(link)} reaches {depth * 1000:.1f} mm below the floor (z = {self.floor_z:g})",
+                )
+            )
         if held is not None and held_tf is not None:  # at the grasp it still rests where it stood
             z = held.solid.lowest(held_tf)
             low_held = z < self.floor_z - tolerances.HELD_PENETRATION
             if low_held.any():
                 n = int(np.argmax(low_held))
-                hits.append(Hit(n, "floor", (f"held {held.solid.name}", "the floor"),
-                                f"held {held.solid.name} reaches {(self.floor_z - z[n]) * 1000:.1f} mm below the floor"))
+                hits.append(
+                    Hit(
+                        n,
+                        "floor",
+                        (f"held {held.solid.name}", "the floor"),
+                        f"held {held.solid.name} reaches {(self.floor_z - z[n]) * 1000:.1f} mm below the "
+                        "floor",
+                    )
+                )
         return hits
 
     def _world(self, tf: np.ndarray, lo: np.ndarray, hi: np.ndarray, obstacles: Sequence[Solid]) -> list[Hit]:
@@ -173,8 +205,12 @@ class Sweeper:
             depth = penetration(obj, obstacles[k].obj)
             if depth > tolerances.PENETRATION:
                 link, other = self.parts[i].link, obstacles[k].name
-                hits[int(k)] = Hit(int(n), "collision", (_label(link), other),
-                                   f"{_label(link)} collides with {other} ({depth * 1000:.1f} mm deep)")
+                hits[int(k)] = Hit(
+                    int(n),
+                    "collision",
+                    (_label(link), other),
+                    f"{_label(link)} collides with {other} ({depth * 1000:.1f} mm deep)",
+                )
         return list(hits.values())
 
     def _self(self, tf: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Hit | None:
@@ -187,8 +223,12 @@ class Sweeper:
             depth = penetration(self._pose_part(tf, int(n), i), self._pose_part(tf, int(n), j))
             if depth > tolerances.PENETRATION:
                 la, lb = self.parts[i].link, self.parts[j].link
-                return Hit(int(n), "collision", (_label(la), _label(lb)),
-                           f"self-collision: {_label(la)} with {_label(lb)} ({depth * 1000:.1f} mm deep)")
+                return Hit(
+                    int(n),
+                    "collision",
+                    (_label(la), _label(lb)),
+                    f"self-collision: {_label(la)} with {_label(lb)} ({depth * 1000:.1f} mm deep)",
+                )
         return None
 
     def _held_world(self, held: Grip, held_tf: np.ndarray, obstacles: Sequence[Solid]) -> list[Hit]:
@@ -212,16 +252,27 @@ class Sweeper:
             depth = penetration(obj, obstacles[k].obj)
             if depth > tolerances.HELD_PENETRATION:
                 name, other = held.solid.name, obstacles[k].name
-                hits[int(k)] = Hit(int(n), "collision", (f"held {name}", other),
-                                   f"held {name} collides with {other} ({depth * 1000:.1f} mm deep)")
+                hits[int(k)] = Hit(
+                    int(n),
+                    "collision",
+                    (f"held {name}", other),
+                    f"held {name} collides with {other} ({depth * 1000:.1f} mm deep)",
+                )
         return list(hits.values())
 
     def _pad_ok(self, got: tuple[float, np.ndarray], axis: np.ndarray) -> bool:
         depth, normal = got
         return depth <= tolerances.FINGER_PAD and abs(float(normal @ axis)) >= tolerances.PAD_NORMAL_COS
 
-    def _held_robot(self, held: Grip, held_tf: np.ndarray, tf: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                    closing: np.ndarray) -> Hit | None:
+    def _held_robot(
+        self,
+        held: Grip,
+        held_tf: np.ndarray,
+        tf: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        closing: np.ndarray,
+    ) -> Hit | None:
         hlo, hhi = _aabbs(held_tf, held.solid.corners)
         cand = _overlap(lo, hi, hlo[:, None], hhi[:, None])  # (N, P)
         obj = fcl.CollisionObject(held.solid.geometry, fcl.Transform())
@@ -238,20 +289,37 @@ class Sweeper:
             if self.finger[i]:
                 if self._pad_ok(got, closing[n]) or got[0] <= tolerances.PENETRATION:
                     continue
-                return Hit(int(n), "grasp", (_label(link), f"held {name}"),
-                           f"{_label(link)} is {got[0] * 1000:.1f} mm inside held {name} (only the finger pads "
-                           f"may touch it, up to {tolerances.FINGER_PAD * 1000:.0f} mm)")
+                return Hit(
+                    int(n),
+                    "grasp",
+                    (_label(link), f"held {name}"),
+                    f"{_label(link)} is {got[0] * 1000:.1f} mm inside held {name} (only the finger pads "
+                    f"may touch it, up to {tolerances.FINGER_PAD * 1000:.0f} mm)",
+                )
             if got[0] > tolerances.PENETRATION:
-                return Hit(int(n), "collision", (_label(link), f"held {name}"),
-                           f"{_label(link)} collides with held {name} ({got[0] * 1000:.1f} mm deep)")
+                return Hit(
+                    int(n),
+                    "collision",
+                    (_label(link), f"held {name}"),
+                    f"{_label(link)} collides with held {name} ({got[0] * 1000:.1f} mm deep)",
+                )
         return None
 
-    def _target(self, target: Grip, tf: np.ndarray, lo: np.ndarray, hi: np.ndarray, hand: np.ndarray,
-                closing: np.ndarray) -> Hit | None:
+    def _target(
+        self,
+        target: Grip,
+        tf: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        hand: np.ndarray,
+        closing: np.ndarray,
+    ) -> Hit | None:
         want = target.solid.pose @ target.grasp  # where the grasp frame is at the grasp
         err_pos = np.linalg.norm(hand[:, :3, 3] - want[:3, 3], axis=1)
         cos = (np.einsum("nij,ij->n", hand[:, :3, :3], want[:3, :3]) - 1.0) / 2.0
-        at_grasp = (err_pos <= tolerances.GRASP_POSITION) & (np.arccos(np.clip(cos, -1, 1)) <= tolerances.GRASP_ANGLE)
+        at_grasp = (err_pos <= tolerances.GRASP_POSITION) & (
+            np.arccos(np.clip(cos, -1, 1)) <= tolerances.GRASP_ANGLE
+        )
         tlo, thi = target.solid.aabb()
         cand = _overlap(lo, hi, tlo[None, None], thi[None, None])  # (N, P)
         name = target.solid.name
@@ -264,6 +332,10 @@ class Sweeper:
                 continue
             if got[0] > tolerances.PENETRATION:
                 where = "at the grasp" if at_grasp[n] else f"{err_pos[n] * 1000:.0f} mm from the grasp"
-                return Hit(int(n), "collision", (_label(link), name),
-                           f"{_label(link)} collides with {name} ({got[0] * 1000:.1f} mm deep, hand {where})")
+                return Hit(
+                    int(n),
+                    "collision",
+                    (_label(link), name),
+                    f"{_label(link)} collides with {name} ({got[0] * 1000:.1f} mm deep, hand {where})",
+                )
         return None

@@ -6,7 +6,9 @@ They are the validator's own: chosen for a robot executing the plan, not copied 
 from __future__ import annotations
 
 PENETRATION = 1e-3  # a robot link may touch anything, but not sink in deeper than this
-HELD_PENETRATION = 2.5e-3  # the held body vs the world: at the grasp it still rests on its support (IK residual)
+HELD_PENETRATION = (
+    2.5e-3  # the held body vs the world: at the grasp it still rests on its support (IK residual)
+)
 FINGER_PAD = 3e-3  # how deep a finger pad may press into the body it grasps
 PAD_NORMAL_COS = 0.7  # a pad contact pushes along the fingers' closing axis (within about 45 degrees)
 FLOOR = 1e-3  # how far below the floor plane a link or a body may reach

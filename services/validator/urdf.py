@@ -89,7 +89,9 @@ def _floats(text: str | None, n: int, default: float, where: str) -> tuple[float
 def _origin(elem: ET.Element | None, where: str) -> np.ndarray:
     if elem is None:
         return np.eye(4)
-    return spatial.from_xyz_rpy(_floats(elem.get("xyz"), 3, 0.0, where), _floats(elem.get("rpy"), 3, 0.0, where))
+    return spatial.from_xyz_rpy(
+        _floats(elem.get("xyz"), 3, 0.0, where), _floats(elem.get("rpy"), 3, 0.0, where)
+    )
 
 
 def _mesh_path(filename: str, base: str) -> str:
@@ -105,11 +107,14 @@ def _collision(elem: ET.Element, base: str, where: str) -> Collision:
     shape = geom[0]
     if shape.tag == "mesh":
         scale = _floats(shape.get("scale"), 3, 1.0, where)
-        return Collision(origin, "mesh", mesh=_mesh_path(shape.get("filename", ""), base), scale=scale)  # type: ignore[arg-type]
+        mesh = _mesh_path(shape.get("filename", ""), base)
+        return Collision(origin, "mesh", mesh=mesh, scale=scale)  # type: ignore[arg-type]
     if shape.tag == "box":
         return Collision(origin, "box", size=_floats(shape.get("size"), 3, 0.0, where))
     if shape.tag == "cylinder":
-        return Collision(origin, "cylinder", size=(float(shape.get("radius", 0)), float(shape.get("length", 0))))
+        return Collision(
+            origin, "cylinder", size=(float(shape.get("radius", 0)), float(shape.get("length", 0)))
+        )
     if shape.tag == "sphere":
         return Collision(origin, "sphere", size=(float(shape.get("radius", 0)),))
     raise UrdfError(f"{where}: unsupported geometry <{shape.tag}>")
@@ -139,12 +144,20 @@ def parse_urdf(text: str, base: str, name: str = "robot") -> Urdf:
         lower = float(limit.get("lower", "-inf")) if limit is not None and kind != "continuous" else -np.inf
         upper = float(limit.get("upper", "inf")) if limit is not None and kind != "continuous" else np.inf
         axis = je.find("axis")
-        joints.append(Joint(
-            jname, kind, parent.get("link", ""), child.get("link", ""), _origin(je.find("origin"), where),
-            _floats(axis.get("xyz") if axis is not None else None, 3, 0.0, where) if axis is not None
-            else (1.0, 0.0, 0.0),  # type: ignore[arg-type]
-            lower, upper,
-        ))
+        joints.append(
+            Joint(
+                jname,
+                kind,
+                parent.get("link", ""),
+                child.get("link", ""),
+                _origin(je.find("origin"), where),
+                _floats(axis.get("xyz") if axis is not None else None, 3, 0.0, where)
+                if axis is not None
+                else (1.0, 0.0, 0.0),  # type: ignore[arg-type]
+                lower,
+                upper,
+            )
+        )
     for j in joints:
         for link in (j.parent, j.child):
             if link not in links:

@@ -69,7 +69,9 @@ def visible(camera: CameraInfo, body: Solid, others: Sequence[Solid]) -> tuple[b
         if own is None:
             why = f"the ray from {camera.name} misses {body.name}"
             continue
-        blockers = [(t, o.name) for o in others if (t := ray_entry(origin, direction, o)) is not None and t < own]
+        blockers = [
+            (t, o.name) for o in others if (t := ray_entry(origin, direction, o)) is not None and t < own
+        ]
         if not blockers:
             return True, ""
         why = f"{min(blockers)[1]} hides {body.name} from {camera.name}"

@@ -72,7 +72,9 @@ def _lower_hand(plan: Plan, pick: int, dz: float) -> Plan:
     goal[2, 3] -= dz
     for _ in range(30):  # damped least squares on position and orientation
         t = robot.forward(q[None], base)[GRASP_FRAME][0]
-        err = np.concatenate([goal[:3, 3] - t[:3, 3], 0.5 * np.cross(t[:3, :3], goal[:3, :3], axis=0).sum(axis=1)])
+        err = np.concatenate(
+            [goal[:3, 3] - t[:3, 3], 0.5 * np.cross(t[:3, :3], goal[:3, :3], axis=0).sum(axis=1)]
+        )
         if np.linalg.norm(err) < 1e-6:
             break
         jac = np.zeros((6, len(q)))
@@ -185,33 +187,98 @@ class Mutation:
 T3, COOK, REGRASP = "transport3.json", "cook1.json", "regrasp.json"
 MUTATIONS = [
     Mutation("joint past its limit", T3, _joint_past_limit, "joint-limit", 0, ("panda_joint7",)),
-    Mutation("waypoint jump", T3, _waypoint_jump, "continuity", 3, ("panda_joint1", "previous configuration")),
-    Mutation("palm inside the target", T3, lambda p: _lower_hand(p, 9, 0.036), "collision", 9,
-             ("panda_hand", "body1")),
-    Mutation("held body offset during a holding motion", T3, lambda p: _grasp_shifted(p, 10, 0.02), "held", 10,
-             ("the hand", "body1")),
-    Mutation("held body rotated during a holding motion", T3, lambda p: _grasp_rotated(p, 6), "held", 6,
-             ("the hand", "body2")),
-    Mutation("body placed floating", T3, lambda p: _place_z(p, 11, 0.03), "placement", 11, ("body1", "table2")),
-    Mutation("body placed sunk into the table", T3, lambda p: _place_z(p, 3, -0.02), "placement", 3,
-             ("body3", "table2")),
+    Mutation(
+        "waypoint jump", T3, _waypoint_jump, "continuity", 3, ("panda_joint1", "previous configuration")
+    ),
+    Mutation(
+        "palm inside the target",
+        T3,
+        lambda p: _lower_hand(p, 9, 0.036),
+        "collision",
+        9,
+        ("panda_hand", "body1"),
+    ),
+    Mutation(
+        "held body offset during a holding motion",
+        T3,
+        lambda p: _grasp_shifted(p, 10, 0.02),
+        "held",
+        10,
+        ("the hand", "body1"),
+    ),
+    Mutation(
+        "held body rotated during a holding motion",
+        T3,
+        lambda p: _grasp_rotated(p, 6),
+        "held",
+        6,
+        ("the hand", "body2"),
+    ),
+    Mutation(
+        "body placed floating", T3, lambda p: _place_z(p, 11, 0.03), "placement", 11, ("body1", "table2")
+    ),
+    Mutation(
+        "body placed sunk into the table",
+        T3,
+        lambda p: _place_z(p, 3, -0.02),
+        "placement",
+        3,
+        ("body3", "table2"),
+    ),
     Mutation("body placed outside its region", T3, _region_moved, "placement", 3, ("body3", "region2")),
     Mutation("body placed overlapping another", T3, _placed_on_another, "placement", 7, ("body2", "body3")),
     Mutation("arm link through the table", T3, _arm_through_table, "collision", 0, ("robot link", "table1")),
     Mutation("arm link through a blocker", T3, _arm_through_blocker, "collision", 0, ("robot link", "body")),
-    Mutation("link below the floor", T3, lambda p: _insert(p, 0, BELOW_FLOOR), "floor", 0,
-             ("robot link", "the floor")),
-    Mutation("wrong grasp at pick", T3, lambda p: _grasp_shifted(p, 9, 0.03), "grasp", 9, ("the hand", "body1")),
-    Mutation("missing action (a holding motion)", T3, lambda p: _drop_action(p, 2), "continuity", 2,
-             ("previous configuration",)),
-    Mutation("goal not reached", T3, lambda p: _drop_where(p, lambda k, _a: k >= 8), "goal", None,
-             ("body1", "region2")),
+    Mutation(
+        "link below the floor",
+        T3,
+        lambda p: _insert(p, 0, BELOW_FLOOR),
+        "floor",
+        0,
+        ("robot link", "the floor"),
+    ),
+    Mutation(
+        "wrong grasp at pick", T3, lambda p: _grasp_shifted(p, 9, 0.03), "grasp", 9, ("the hand", "body1")
+    ),
+    Mutation(
+        "missing action (a holding motion)",
+        T3,
+        lambda p: _drop_action(p, 2),
+        "continuity",
+        2,
+        ("previous configuration",),
+    ),
+    Mutation(
+        "goal not reached",
+        T3,
+        lambda p: _drop_where(p, lambda k, _a: k >= 8),
+        "goal",
+        None,
+        ("body1", "region2"),
+    ),
     Mutation("self-collision", T3, _self_collision, "collision", 0, ("robot link", "robot link")),
-    Mutation("cooked before cleaned", COOK, lambda p: _drop_where(p, lambda _k, a: a["name"] == "clean"), "order",
-             7, ("body1", "stove")),
-    Mutation("mobile base through a counter", COOK, _base_through_counter, "collision", 0,
-             ("mobile_base", "table_counter")),
-    Mutation("picked before detected (regrasp)", REGRASP,
-             lambda p: _drop_where(p, lambda k, a: a["name"] == "detect-body" and k > 1), "order", 6,
-             ("camera", "body1")),
+    Mutation(
+        "cooked before cleaned",
+        COOK,
+        lambda p: _drop_where(p, lambda _k, a: a["name"] == "clean"),
+        "order",
+        7,
+        ("body1", "stove"),
+    ),
+    Mutation(
+        "mobile base through a counter",
+        COOK,
+        _base_through_counter,
+        "collision",
+        0,
+        ("mobile_base", "table_counter"),
+    ),
+    Mutation(
+        "picked before detected (regrasp)",
+        REGRASP,
+        lambda p: _drop_where(p, lambda k, a: a["name"] == "detect-body" and k > 1),
+        "order",
+        6,
+        ("camera", "body1"),
+    ),
 ]

@@ -22,8 +22,11 @@ def test_no_forbidden_import_in_the_source() -> None:
     found = []
     for path in SOURCE.glob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
-                [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else ([node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            )
             found += [f"{path.name}: {n}" for n in names if _forbidden(n)]
     assert not found, found
 
@@ -38,8 +41,14 @@ print(json.dumps({"ok": report.ok, "modules": sorted(sys.modules)}))
 
 def test_no_forbidden_module_is_loaded_while_validating() -> None:
     plan = REPO / "tests" / "validator" / "fixtures" / "cook1.json"
-    out = subprocess.run([sys.executable, "-c", _CHILD, str(plan)], cwd=REPO, capture_output=True, text=True,
-                         check=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(plan)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=120,
+    )
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert result["ok"]
     assert not [m for m in result["modules"] if _forbidden(m)]

@@ -21,8 +21,11 @@ def test_the_real_plans_are_valid(name: str) -> None:
 
 
 def _matches(issue: Issue, m: Mutation) -> bool:
-    return (issue.kind == m.kind and issue.action == m.action
-            and all(any(want in obj for obj in issue.objects) for want in m.objects))
+    return (
+        issue.kind == m.kind
+        and issue.action == m.action
+        and all(any(want in obj for obj in issue.objects) for want in m.objects)
+    )
 
 
 def test_the_table_is_big_enough() -> None:
@@ -44,7 +47,10 @@ def test_mutation_is_rejected_naming_action_step_and_objects(m: Mutation) -> Non
         assert issue.text().startswith("goal, after action ")
     for obj in issue.objects:
         assert obj.removeprefix("robot link ").removeprefix("held ") in issue.message or obj in (
-            "the previous configuration", "its limit", "the hand"), issue.text()
+            "the previous configuration",
+            "its limit",
+            "the hand",
+        ), issue.text()
 
 
 @pytest.mark.parametrize("name", FIXTURES)

@@ -29,13 +29,18 @@ def test_forward_kinematics_matches_pybullet(kind: str) -> None:
     robot = robot_model(kind)
     world = World(make_scene("cook" if kind == "mobile_panda" else "transport", 1, 0))
     rng = np.random.default_rng(0)
-    confs = [([0.3, -0.2, 0.7] if robot.mobile else []) + list(rng.uniform(world.lower, world.upper)) for _ in range(10)]
+    confs = [
+        ([0.3, -0.2, 0.7] if robot.mobile else []) + list(rng.uniform(world.lower, world.upper))
+        for _ in range(10)
+    ]
     frames = robot.forward(np.array(confs), world.scene.robot.base)
     for n, q in enumerate(confs):
         world.set_conf(q, follow=False)
         for link in range(p.getNumJoints(world.robot, physicsClientId=world.cid)):
             name = p.getJointInfo(world.robot, link, physicsClientId=world.cid)[12].decode()
-            state = p.getLinkState(world.robot, link, computeForwardKinematics=True, physicsClientId=world.cid)
+            state = p.getLinkState(
+                world.robot, link, computeForwardKinematics=True, physicsClientId=world.cid
+            )
             assert np.allclose(frames[name][n][:3, 3], state[4], atol=1e-6), (kind, name)
             rot = np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
             assert np.allclose(frames[name][n][:3, :3], rot, atol=1e-6), (kind, name)
@@ -47,7 +52,10 @@ def test_the_panda_model_from_its_urdf() -> None:
     assert robot.dof == 7 and robot.joint_names[-1] == "panda_joint7"
     assert robot.upper[6] == pytest.approx(2.9671) and robot.lower[3] == pytest.approx(-3.1416)
     # link8 has no geometry: the hand's neighbour is link7; the two fingers are not each other's
-    assert ("panda_hand", "panda_link7") in robot.adjacent and ("panda_leftfinger", "panda_rightfinger") not in robot.adjacent
+    assert ("panda_hand", "panda_link7") in robot.adjacent and (
+        "panda_leftfinger",
+        "panda_rightfinger",
+    ) not in robot.adjacent
     assert len(robot.adjacent) == 10 and len(robot.geometric_links) == 11
     mobile = robot_model("mobile_panda")
     assert mobile.dof == 10 and ("mobile_base", "panda_link0") in mobile.adjacent
@@ -56,7 +64,10 @@ def test_the_panda_model_from_its_urdf() -> None:
 def test_urdf_errors_name_the_element() -> None:
     with pytest.raises(UrdfError, match="not XML"):
         parse_urdf("<robot", "/tmp")
-    bad = '<robot name="r"><link name="a"/><joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint></robot>'
+    bad = (
+        '<robot name="r"><link name="a"/><joint name="j" type="fixed"><parent link="a"/><child link="b"/>'
+        "</joint></robot>"
+    )
     with pytest.raises(UrdfError, match="joint j names unknown link 'b'"):
         parse_urdf(bad, "/tmp")
 
@@ -79,7 +90,11 @@ def test_start_configurations_are_free_and_the_grasp_frame_is_known() -> None:
 def _box(name: str, size, pose, kind: str = "body"):  # type: ignore[no-untyped-def]
     from services.validator.plan import BodyInfo, SurfaceInfo
 
-    return make_body(BodyInfo(name, "box", size, pose)) if kind == "body" else make_surface(SurfaceInfo(name, size, pose))
+    return (
+        make_body(BodyInfo(name, "box", size, pose))
+        if kind == "body"
+        else make_surface(SurfaceInfo(name, size, pose))
+    )
 
 
 def test_rays_enter_boxes_and_cylinders() -> None:
@@ -101,8 +116,11 @@ def test_visibility_sees_the_drawer_body_and_not_under_the_shelf() -> None:
     others = [make_surface(s) for s in scene.surfaces.values()]
     assert scene.camera is not None and visible(scene.camera, body, others)[0]
     shelf = scene.regions["shelf"]
-    body.place(np.array([[1, 0, 0, shelf.center[0]], [0, 1, 0, shelf.center[1]], [0, 0, 1, 0.25 + 0.075],
-                         [0, 0, 0, 1.0]]))
+    body.place(
+        np.array(
+            [[1, 0, 0, shelf.center[0]], [0, 1, 0, shelf.center[1]], [0, 0, 1, 0.25 + 0.075], [0, 0, 0, 1.0]]
+        )
+    )
     seen, why = visible(scene.camera, body, others)
     assert not seen and "shelf_ceiling hides body1" in why
     assert not in_view(scene.camera, (5.0, 0.0, 0.0))
@@ -118,14 +136,17 @@ def test_resting_region_says_what_is_off() -> None:
     assert region is None and why.startswith("floats 10.0 mm above table1") and near == "table1"
 
 
-@pytest.mark.parametrize(("change", "message"), [
-    (lambda p: p.pop("scene"), "plan file: missing 'scene'"),
-    (lambda p: p["actions"][0].update(name="teleport"), "unknown action 'teleport'"),
-    (lambda p: p["actions"][1]["values"].pop("g"), "values lack ['g']"),
-    (lambda p: p["actions"][0]["trajectory"][0].pop(), "expected 7 numbers"),
-    (lambda p: p["scene"]["bodies"][0].update(size=[0.05, 0.0, 0.08]), "every size must be positive"),
-])
-def test_a_malformed_plan_file_is_an_issue_naming_the_field(change, message: str) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda p: p.pop("scene"), "plan file: missing 'scene'"),
+        (lambda p: p["actions"][0].update(name="teleport"), "unknown action 'teleport'"),
+        (lambda p: p["actions"][1]["values"].pop("g"), "values lack ['g']"),
+        (lambda p: p["actions"][0]["trajectory"][0].pop(), "expected 7 numbers"),
+        (lambda p: p["scene"]["bodies"][0].update(size=[0.05, 0.0, 0.08]), "every size must be positive"),
+    ],
+)
+def test_a_malformed_plan_file_is_an_issue_naming_the_field(change, message: str) -> None:  # type: ignore
     plan = fixture("transport3.json")
     change(plan)
     report = validate_plan(plan)

@@ -49,8 +49,14 @@ def test_the_palm_inside_the_held_body_is_a_collision(one) -> None:  # type: ign
     for grasp, free in ((g, True), (_deeper(g, 0.036), False)):  # 3.6 cm deeper: the palm 2.2 cm inside
         world.set_state(state)
         target = hand_pose(pose, grasp)
-        q, why = solve_ik(world, target[0], target[1], np.random.default_rng(0), list(state["robot"]),
-                          collision=lambda _q: None)
+        q, why = solve_ik(
+            world,
+            target[0],
+            target[1],
+            np.random.default_rng(0),
+            list(state["robot"]),
+            collision=lambda _q: None,
+        )
         assert q is not None, why
         world.attach("body1", grasp)
         world.set_conf(q)  # the body follows the hand
@@ -66,7 +72,9 @@ def test_a_grasp_that_drives_the_palm_into_the_body_has_no_ik(one) -> None:  # t
     pose = state["bodies"]["body1"]
     g = model.grasps("body1")[0]
     assert BACKEND.evaluate(world, EvalRequest("inverse-kinematics", ("body1", pose, g), state, 1)).ok
-    deep = BACKEND.evaluate(world, EvalRequest("inverse-kinematics", ("body1", pose, _deeper(g, 0.036)), state, 1))
+    deep = BACKEND.evaluate(
+        world, EvalRequest("inverse-kinematics", ("body1", pose, _deeper(g, 0.036)), state, 1)
+    )
     assert not deep.ok and "collides with body1" in deep.reason, deep.reason
 
 
@@ -89,7 +97,9 @@ def test_no_collision_free_configuration_reaches_below_the_floor(one) -> None:  
     for part in robot.parts:
         if part.link != robot.root:
             t = frames[part.link]
-            lowest.append((np.einsum("nij,vj->nvi", t[:, :3, :3], part.vertices)[..., 2] + t[:, None, 2, 3]).min(1))
+            lowest.append(
+                (np.einsum("nij,vj->nvi", t[:, :3, :3], part.vertices)[..., 2] + t[:, None, 2, 3]).min(1)
+            )
     below = int((np.min(lowest, axis=0) < -0.002).sum())
     assert len(free) > 100 and below == 0, (len(free), below)
 
@@ -111,7 +121,9 @@ def test_the_mobile_platform_collides_with_a_counter() -> None:
     scene = make_scene("cook", 1, 0)
     world = World(scene)
     counter = scene.surface("table_counter")
-    world.set_conf([counter.pose[0] - counter.size[0] / 2 - 0.1, counter.pose[1], 0.0, *TUCK])  # platform 15 cm in
+    world.set_conf(
+        [counter.pose[0] - counter.size[0] / 2 - 0.1, counter.pose[1], 0.0, *TUCK]
+    )  # platform 15 cm in
     hit = world.collision()
     assert hit is not None and "robot link -1 collides with table_counter" in hit, hit
     world.set_conf([0.0, 0.0, 0.0, *TUCK])  # the start: free

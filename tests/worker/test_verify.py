@@ -26,9 +26,10 @@ class Env:
         self.model = make_model(self.scene)
         self.state = self.model.initial_state()
 
-    def ev(self, stream: str, *inputs, state=None, seed: int = 1, verify=None) -> EvalResult:  # type: ignore[no-untyped-def]
-        req = EvalRequest(stream, tuple(inputs), state or self.state, seed, 1,
-                          None if verify is None else tuple(verify))
+    def ev(self, stream: str, *inputs, state=None, seed: int = 1, verify=None) -> EvalResult:  # type: ignore
+        req = EvalRequest(
+            stream, tuple(inputs), state or self.state, seed, 1, None if verify is None else tuple(verify)
+        )
         return BACKEND.evaluate(self.world, req)
 
     def moved(self, body: str, pose: list[float]) -> dict:
@@ -45,7 +46,9 @@ def t2() -> Env:
 def test_ik_verified_where_it_was_found_and_blocked_where_the_blocker_stands(t2: Env) -> None:
     free = t2.moved("body2", AWAY)
     p1 = t2.state["bodies"]["body1"]
-    g = next(g for g in t2.model.grasps("body1") if t2.ev("inverse-kinematics", "body1", p1, g, state=free).ok)
+    g = next(
+        g for g in t2.model.grasps("body1") if t2.ev("inverse-kinematics", "body1", p1, g, state=free).ok
+    )
     out = t2.ev("inverse-kinematics", "body1", p1, g, state=free).outputs[0]
     again = t2.ev("inverse-kinematics", "body1", p1, g, state=free, verify=out)
     assert again.ok and again.outputs == [out]
@@ -57,7 +60,9 @@ def test_ik_verified_where_it_was_found_and_blocked_where_the_blocker_stands(t2:
 def test_free_motion_verified_and_blocked(t2: Env) -> None:
     free = t2.moved("body2", AWAY)
     p1 = t2.state["bodies"]["body1"]
-    g = next(g for g in t2.model.grasps("body1") if t2.ev("inverse-kinematics", "body1", p1, g, state=free).ok)
+    g = next(
+        g for g in t2.model.grasps("body1") if t2.ev("inverse-kinematics", "body1", p1, g, state=free).ok
+    )
     _, t = t2.ev("inverse-kinematics", "body1", p1, g, state=free).outputs[0]
     q = t["path"][t["grasp_index"]]  # the hand down at body1, where body2 stood
     motion = t2.ev("plan-free-motion", list(HOME), q, state=free)
@@ -145,7 +150,11 @@ def test_every_trajectory_of_a_real_plan_verifies_in_the_state_it_is_used() -> N
     assert checked == len(plan["actions"])
     pick1 = next(a for a in plan["actions"] if a["name"] == "pick" and a["values"]["b"] == "body1")
     v = pick1["values"]
-    early = BACKEND.evaluate(world, EvalRequest("inverse-kinematics", (v["b"], v["p"], v["g"]),
-                                                model.initial_state(), 0, 1, (v["q"], v["t"])))
+    early = BACKEND.evaluate(
+        world,
+        EvalRequest(
+            "inverse-kinematics", (v["b"], v["p"], v["g"]), model.initial_state(), 0, 1, (v["q"], v["t"])
+        ),
+    )
     assert not early.ok and set(early.blockers) <= {"body2", "body3"} and early.blockers, early
     world.close()

@@ -50,8 +50,11 @@ def _dense_check(world: World, path: list[list[float]], hit: Hit, name: str) -> 
     if k is None:
         return None
     why, blocker = found[-1]
-    return EvalResult(False, reason=f"{name}: the reused path is blocked at state {k}: {why}",
-                      blockers=[blocker] if blocker else [])
+    return EvalResult(
+        False,
+        reason=f"{name}: the reused path is blocked at state {k}: {why}",
+        blockers=[blocker] if blocker else [],
+    )
 
 
 def _verify_ik(world: World, state: dict, inputs: list[Any], out: list[Any]) -> EvalResult | None:
@@ -61,8 +64,9 @@ def _verify_ik(world: World, state: dict, inputs: list[Any], out: list[Any]) -> 
     return _dense_check(world, path, _both_modes(world, body, pose, grasp), f"inverse-kinematics({body})")
 
 
-def _verify_motion(world: World, state: dict, held: tuple[str, dict] | None, out: list[Any],
-                   name: str) -> EvalResult | None:
+def _verify_motion(
+    world: World, state: dict, held: tuple[str, dict] | None, out: list[Any], name: str
+) -> EvalResult | None:
     path = _path(out[0])
     world.set_state(state)
     world.attach(*held) if held else world.attach(None)
@@ -89,8 +93,11 @@ def _verify_pose(world: World, state: dict, inputs: list[Any], out: list[Any]) -
             continue
         name = world.checker.names.get(other, str(other))
         blockers = [name] if name in world.ids else []
-        return EvalResult(False, reason=f"the placement of {body} at {list(pose[:3])} overlaps {name} now",
-                          blockers=blockers)
+        return EvalResult(
+            False,
+            reason=f"the placement of {body} at {list(pose[:3])} overlaps {name} now",
+            blockers=blockers,
+        )
     return None
 
 
