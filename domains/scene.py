@@ -339,6 +339,12 @@ def validate_scene(scene: Scene) -> None:
         for arg in atom[1:]:
             if arg not in known:
                 raise _err(f"goal atom {atom} names unknown object {arg!r}")
+    solids = [(b.name, b.size, b.pose) for b in scene.bodies]
+    fixed_solids = [(f.name, f.size, f.pose) for f in scene.surfaces]
+    for i, (na, sa, pa) in enumerate(solids):
+        for nb, sb, pb in solids[i + 1 :] + fixed_solids:
+            if boxes_overlap(sa, pa, sb, pb):
+                raise _err(f"bodies {na!r} and {nb!r} overlap: move one of them apart")
     if scene.floor is not None:
         if scene.robot.base[2] < scene.floor.z - TOUCH_TOL:
             raise _err(
@@ -350,12 +356,6 @@ def validate_scene(scene: Scene) -> None:
                 raise _err(
                     f"body {b.name!r} reaches below the floor (z={scene.floor.z:.3f}): raise it onto a surface"
                 )
-    solids = [(b.name, b.size, b.pose) for b in scene.bodies]
-    fixed_solids = [(f.name, f.size, f.pose) for f in scene.surfaces]
-    for i, (na, sa, pa) in enumerate(solids):
-        for nb, sb, pb in solids[i + 1 :] + fixed_solids:
-            if boxes_overlap(sa, pa, sb, pb):
-                raise _err(f"bodies {na!r} and {nb!r} overlap: move one of them apart")
     fixed = [(f.name, aabb(f.size, f.pose)) for f in scene.surfaces]
     for b in scene.bodies:
         bottom = b.pose[2] - b.size[2] / 2
