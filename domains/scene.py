@@ -15,13 +15,14 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator
 
-Vec3 = tuple[float, float, float]
-Pose4 = tuple[float, float, float, float]  # x, y, z, yaw
-RGBA = tuple[float, float, float, float]
+Real = Annotated[float, Strict()]  # a number: not a boolean, not a numeric string (the schema says number)
+Vec3 = tuple[Real, Real, Real]
+Pose4 = tuple[Real, Real, Real, Real]  # x, y, z, yaw
+RGBA = tuple[Real, Real, Real, Real]
 ROBOT_KINDS = ("panda", "mobile_panda")
 PANDA_REACH = 0.85  # metres from the shoulder axis the Panda's grasp frame can reach (top grasps)
 TOUCH_TOL = 2e-3  # how far a body may float above / sink into its support and still count as resting
@@ -40,7 +41,7 @@ class Body(_Model):
     size: Vec3 = Field(description="box: x, y, z extents; cylinder: diameter, diameter, height (metres)")
     pose: Pose4
     color: RGBA = (0.6, 0.6, 0.6, 1.0)
-    mass: float = Field(0.2, gt=0)
+    mass: Real = Field(0.2, gt=0)
 
     @field_validator("name")
     @classmethod
@@ -72,8 +73,8 @@ class Region(_Model):
 
     name: str
     surface: str
-    center: tuple[float, float]
-    size: tuple[float, float]
+    center: tuple[Real, Real]
+    size: tuple[Real, Real]
     color: RGBA = (0.5, 0.5, 0.9, 1.0)
 
 
@@ -93,13 +94,13 @@ class Camera(_Model):
     name: str = "camera"
     position: Vec3 = (0.5, 0.0, 1.5)
     target: Vec3 = (0.5, 0.0, 0.0)
-    fov_deg: float = Field(60.0, gt=0, lt=180)
+    fov_deg: Real = Field(60.0, gt=0, lt=180)
 
 
 class Floor(_Model):
     """The plane the robot stands on: nothing (robot link, held body) may reach below it."""
 
-    z: float = Field(0.0, description="height of the floor plane (metres); the robot base may not be below")
+    z: Real = Field(0.0, description="height of the floor plane (metres); the robot base may not be below")
 
 
 class Scene(_Model):
