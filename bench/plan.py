@@ -71,9 +71,10 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
                      f"{', '.join(used)} | {want} | {met} | {'' if paper is None else f'{paper:g}'} |")
     notes = report.failure_notes(summaries)
     return (f"# Planning benchmark: one process, workers 0\n\nCommand: `{command}`\n\n"
-            "Times are time to a plan over the successful runs, skeleton stage included; 'first skeleton' is\n"
-            "when the search could start. 'met' needs the success rate, the median under the target and the\n"
-            f"first skeleton under {FIRST_SKELETON_TARGET_S:g} s. Budget per run: "
+            "Times are time to a plan over the successful runs, skeleton stage included (a success: a plan the\n"
+            f"independent validator accepts; {report.invalid_note(rows)}); 'first skeleton' is when the search\n"
+            "could start. 'met' needs the success rate, the median under the target and the first skeleton\n"
+            f"under {FIRST_SKELETON_TARGET_S:g} s. Budget per run: "
             f"{max(float(r['budget_s']) for r in rows):g} s.\n\n" + head + "\n" + "\n".join(lines) + "\n"
             + (f"\nFailures by kind:\n\n{notes}\n" if notes else ""))
 

@@ -1,8 +1,9 @@
 """A scene description as data: what the coordinator, the worker and the API share (JSON, pydantic).
 
 A scene has movable bodies (boxes or cylinders), fixed surfaces (boxes), named regions (areas on top of a
-surface where bodies can be supported), the robot and its base pose, a fixed camera, the goal and the
-symbolic object list. :func:`validate_scene` checks what pydantic cannot: overlapping bodies, floating
+surface where bodies can be supported), the robot and its base pose, a fixed camera, the floor (a plane at
+``floor.z``, default 0, that nothing may reach below), the goal and the symbolic object list.
+:func:`validate_scene` checks what pydantic cannot: overlapping bodies, floating
 bodies, regions out of the robot's reach. Poses are ``[x, y, z, yaw]`` (bodies stand upright).
 
 Also here: the pure-Python pose math (quaternions ``[x, y, z, w]`` like pybullet) and the grasp
@@ -15,13 +16,14 @@ import json
 import math
 import re
 from collections.abc import Sequence
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator
 
-Vec3 = tuple[float, float, float]
-Pose4 = tuple[float, float, float, float]  # x, y, z, yaw
-RGBA = tuple[float, float, float, float]
+Real = Annotated[float, Strict()]  # a number: not a boolean, not a numeric string (the schema says number)
+Vec3 = tuple[Real, Real, Real]
+Pose4 = tuple[Real, Real, Real, Real]  # x, y, z, yaw
+RGBA = tuple[Real, Real, Real, Real]
 ROBOT_KINDS = ("panda", "mobile_panda")
 PANDA_REACH = 0.85  # metres from the shoulder axis the Panda's grasp frame can reach (top grasps)
 TOUCH_TOL = 2e-3  # how far a body may float above / sink into its support and still count as resting
@@ -40,7 +42,7 @@ class Body(_Model):
     size: Vec3 = Field(description="box: x, y, z extents; cylinder: diameter, diameter, height (metres)")
     pose: Pose4
     color: RGBA = (0.6, 0.6, 0.6, 1.0)
-    mass: float = Field(0.2, gt=0)
+    mass: Real = Field(0.2, gt=0)
 
     @field_validator("name")
     @classmethod
@@ -72,8 +74,8 @@ class Region(_Model):
 
     name: str
     surface: str
-    center: tuple[float, float]
-    size: tuple[float, float]
+    center: tuple[Real, Real]
+    size: tuple[Real, Real]
     color: RGBA = (0.5, 0.5, 0.9, 1.0)
 
 
@@ -93,7 +95,13 @@ class Camera(_Model):
     name: str = "camera"
     position: Vec3 = (0.5, 0.0, 1.5)
     target: Vec3 = (0.5, 0.0, 0.0)
-    fov_deg: float = Field(60.0, gt=0, lt=180)
+    fov_deg: Real = Field(60.0, gt=0, lt=180)
+
+
+class Floor(_Model):
+    """The plane the robot stands on: nothing (robot link, held body) may reach below it."""
+
+    z: Real = Field(0.0, description="height of the floor plane (metres); the robot base may not be below")
 
 
 class Scene(_Model):
@@ -104,6 +112,10 @@ class Scene(_Model):
     regions: list[Region] = Field(default_factory=list)
     robot: Robot = Field(default_factory=Robot)
     camera: Camera | None = None
+    floor: Floor | None = Field(
+        default_factory=Floor,
+        description="the floor plane (default: at z = 0); null for a robot that may reach below its base",
+    )
     goal: list[list[str]] = Field(description='atoms, e.g. [["On", "body1", "region2"]]')
     objects: list[str] = Field(
         default_factory=list, description="symbolic objects (default: bodies, regions)"
@@ -368,6 +380,18 @@ def validate_scene(scene: Scene) -> None:
         for nb, sb, pb in solids[i + 1 :] + fixed_solids:
             if boxes_overlap(sa, pa, sb, pb):
                 raise _err(f"bodies {na!r} and {nb!r} overlap: move one of them apart", "bodies", i, "pose")
+    if scene.floor is not None:
+        if scene.robot.base[2] < scene.floor.z - TOUCH_TOL:
+            raise _err(
+                f"the robot base (z={scene.robot.base[2]:.3f}) is below the floor (z={scene.floor.z:.3f}): "
+                "raise the base or lower floor.z", "robot", "base"
+            )
+        for index, b in enumerate(scene.bodies):
+            if b.pose[2] - b.size[2] / 2 < scene.floor.z - TOUCH_TOL:
+                raise _err(
+                    f"body {b.name!r} reaches below the floor (z={scene.floor.z:.3f}): raise it onto a surface",
+                    "bodies", index, "pose"
+                )
     fixed = [(f.name, aabb(f.size, f.pose)) for f in scene.surfaces]
     for index, b in enumerate(scene.bodies):
         bottom = b.pose[2] - b.size[2] / 2
