@@ -43,6 +43,8 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"{path} is not a text file") from None
     if not args.step > 0:
         raise CliError("--step must be positive")
+    if isinstance(data, dict) and (data.get("scene") or {}).get("family") == "package":
+        return _package_plan(data, args)
     from services.validator import validate_plan
 
     report = validate_plan(data, step=args.step)
@@ -78,3 +80,28 @@ def run(args: argparse.Namespace) -> int:
         )
         return EXIT_DISAGREE
     return 0 if report.ok else 1
+
+
+def _package_plan(data: dict, args: argparse.Namespace) -> int:
+    """A domain package's plan: replayed with the package's semantics (domains/package_replay.py) and
+    checked by its ``validate`` hook, when it has one."""
+    from domains.package import PackageError
+    from domains.package_replay import replay
+
+    if args.pybullet:
+        raise CliError("--pybullet replays the built-in families' plans; a domain package's plan is checked by its "
+                       "own semantics and validate hook")
+    try:
+        issues = replay(data)
+    except (PackageError, KeyError, TypeError, ValueError) as exc:
+        raise CliError(f"cannot replay the plan of domain package {data['scene'].get('package')!r}: {exc}") from None
+    ok = not issues
+    if args.json:
+        print(json.dumps({"ok": ok, "issues": issues, "actions": len(data.get("actions", [])),
+                          "package": data["scene"].get("package")}, indent=1))
+    else:
+        print(f"{'VALID' if ok else 'INVALID'}: {len(data.get('actions', []))} actions of domain package "
+              f"{data['scene'].get('package')} replayed")
+        for issue in issues:
+            print(f"  - {issue}")
+    return 0 if ok else 1

@@ -90,7 +90,7 @@ def test_a_domain_package_job_plans_through_the_workers(service) -> None:  # typ
             "values": json.loads((example / "blocked.json").read_text())}
     tasks = service.client.get("/tasks").json()
     package = next(f for f in tasks["families"] if f["family"] == "package")
-    assert package["parameters"]["properties"]["package"]["enum"] == ["examples.blocks1d"]
+    assert package["parameters"]["properties"]["package"]["enum"] == ["examples.blocks1d", "examples.kitchen"]
     assert package["example"]["problem"] == task["problem"]
     job_id = submit(service.client, task=task, budget_s=60)
     final = wait_state(service.client, job_id, {"succeeded", "failed"}, timeout=90)
@@ -103,3 +103,17 @@ def test_a_domain_package_job_plans_through_the_workers(service) -> None:  # typ
     assert rejected.json()["detail"][0]["loc"] == ["body", "task", "package", "package"]
     bad = service.client.post("/jobs", json={"task": {**task, "values": {"zz": 1}}})
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "task", "package", "values"]
+
+
+def test_the_pybullet_kitchen_package_through_the_job_api(service) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from domains.package_replay import replay
+
+    kitchen = Path(__file__).resolve().parents[2] / "examples" / "kitchen" / "problems"
+    task = {"family": "package", "package": "examples.kitchen", "problem": (kitchen / "cook2.pddl").read_text(),
+            "values": json.loads((kitchen / "cook2.json").read_text())}
+    job_id = submit(service.client, task=task, budget_s=120)
+    final = wait_state(service.client, job_id, {"succeeded", "failed"}, timeout=150)
+    assert final["state"] == "succeeded", final
+    assert replay(service.client.get(f"/jobs/{job_id}/plan").json()) == []
