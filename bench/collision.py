@@ -43,8 +43,8 @@ def main(argv: list[str] | None = None) -> int:
     import numpy as np
 
     from bench.runs import parse_task
+    from domains.pybullet.world import World
     from domains.registry import make_scene
-    from worker.world import World
 
     rows = []
     for name in args.tasks:

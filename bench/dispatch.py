@@ -22,10 +22,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from domains.backends import get_backend
 from services.bus.local import embedded_pool
 from services.bus.pool import PoolError
 from services.planner.evaluation import EvalRequest
-from worker.backends import get_backend
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SLEEP_SCENE = {"family": "sleep", "seed": 0}

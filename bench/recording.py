@@ -154,11 +154,11 @@ def _real_run(scene: Any, skeletons: list[Any], record: Path | None) -> dict[str
     """One real search (pybullet streams in-process, seed 1, first plan). With ``record``, the job's
     recording verbs too: world, skeletons, the observer, the plan and close (which waits for the plan)."""
     from domains.plan_file import build_plan_file
+    from domains.pybullet.backend import PybulletBackend
     from domains.registry import make_model
     from domains.scene import scene_to_json
     from services.planner.evaluators import InProcessEvaluator
     from services.planner.search import Search, SearchConfig
-    from worker.pybullet_backend import PybulletBackend
 
     backend = PybulletBackend()
     world = backend.build_world(scene_to_json(scene))

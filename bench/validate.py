@@ -53,8 +53,8 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    from domains.pybullet.replay import validate_plan as replay_in_pybullet
     from services.validator import validate_plan
-    from worker.validate import validate_plan as replay_in_pybullet
 
     rows = []
     cold = None

@@ -276,7 +276,7 @@ def _broken(package: str, stream: str, inputs: Any, exc: BaseException) -> str:
 
 
 class PackageBackend:
-    """The worker backend of the ``package`` family (worker/backends.py)."""
+    """The worker backend of the ``package`` family (domains/backends.py)."""
 
     def build_world(self, scene: dict[str, Any]) -> PackageWorld:
         try:

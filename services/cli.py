@@ -18,7 +18,7 @@ __all__ = ["COMMANDS", "CliError", "main"]
 COMMANDS: dict[str, tuple[str, str]] = {
     "skeletons": ("services.planner.skeletons.cli", "print the top-k skeletons of a task"),
     "plan": ("services.coordinator.cli_plan", "plan a task end to end and write a plan file"),
-    "validate": ("worker.validate_cli", "check a plan file with the independent validator"),
+    "validate": ("services.coordinator.cli_validate", "check a plan file with the independent validator"),
     "record": ("services.recording.cli", "write a Rerun recording (.rrd) of a plan file"),
     "worker": ("worker.cli", "run a stream-evaluation worker"),
     "router": ("services.bus.router_cli", "run a Zenoh router for multi-host deployments"),

@@ -24,9 +24,9 @@ from typing import Any
 
 import zenoh
 
+from domains.backends import BACKENDS, WorldBackend, get_backend
 from services.bus import codec, keys
 from services.bus.config import BusConfig
-from worker.backends import BACKENDS, WorldBackend, get_backend
 
 log = logging.getLogger("etamp.worker")
 

@@ -7,7 +7,7 @@ from typing import Any
 
 from domains.transport.model import PickPlaceModel
 
-TUCK = [0.0, -1.2, 0.0, -2.9, 0.0, 1.8, 0.785]  # same as worker.robots.TUCK
+TUCK = [0.0, -1.2, 0.0, -2.9, 0.0, 1.8, 0.785]  # same as domains.pybullet.robots.TUCK
 
 
 class CookModel(PickPlaceModel):

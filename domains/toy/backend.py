@@ -1,4 +1,4 @@
-"""The toy family as a worker backend (``worker/backends.py``'s ``WorldBackend``), so the distributed
+"""The toy family as a worker backend (``domains/backends.py``'s ``WorldBackend``), so the distributed
 path (Zenoh workers) can be exercised without pybullet. Register it as
 ``"toy": "domains.toy.backend:ToyBackend"``."""
 

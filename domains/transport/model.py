@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 from domains.scene import Scene, grasp, parse_scene
 from services.planner.domain_model import DecisionKind
 
-HOME = [0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.785]  # same as worker.robots.HOME (no pybullet import here)
+HOME = [0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.785]  # same as domains.pybullet.robots.HOME (no pybullet import here)
 YAW_WEIGHT = 0.1  # metres per radian in the pose distance
 
 

@@ -9,11 +9,11 @@ from services.planner.evaluators import InProcessEvaluator
 
 class LocalWorldEvaluator(InProcessEvaluator):
     """An InProcessEvaluator whose streams run in pybullet worlds of ``scene``: synchronous and
-    deterministic with ``threads=0``, else one world per evaluation thread (worker.pybullet_backend)."""
+    deterministic with ``threads=0``, else one world per evaluation thread (domains.pybullet.backend)."""
 
     def __init__(self, scene: dict[str, Any], threads: int = 0) -> None:
-        from worker.backends import get_backend
-        from worker.pybullet_backend import WorldPool
+        from domains.backends import get_backend
+        from domains.pybullet.backend import WorldPool
 
         self._worlds = WorldPool(scene, max(1, threads), backend=get_backend(str(scene.get("family"))))
         super().__init__(self._worlds.evaluate, workers=threads)

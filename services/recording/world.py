@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from services.recording.robot import Kinematics
 
 # the robot's configuration before the plan: the workers' HOME (fixed Panda) and TUCK (mobile Panda),
-# the same numbers as worker/robots.py
+# the same numbers as domains/pybullet/robots.py
 PANDA_HOME = (0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.785)
 PANDA_TUCK = (0.0, -1.2, 0.0, -2.9, 0.0, 1.8, 0.785)
 

@@ -11,12 +11,12 @@ from concurrent.futures import wait
 
 import pytest
 
+from domains.sleep_backend import SleepBackend, _seed
 from services.bus.config import coordinator_config, free_port
 from services.bus.local import LocalWorkers, connected_pool, embedded_pool
 from services.bus.pool import EvaluationLost, WorkerPool, WorkersUnavailable
 from services.planner.evaluation import EvalRequest
 from tests.e2e.bus_support import SLEEP_SCENE, processes, spawn, wait_until, worker_args
-from worker.sleep_backend import SleepBackend, _seed
 
 pytestmark = pytest.mark.timeout(90)
 

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import pytest
 
+from domains.backends import get_backend
 from domains.registry import make_model, make_scene
 from domains.scene import scene_to_json
 from services.bus.local import embedded_pool
 from services.planner.evaluation import EvalRequest, EvalResult
+from tests.domains.pybullet.compose import Composer
 from tests.e2e.bus_support import spawn
-from tests.worker.compose import Composer
-from worker.backends import get_backend
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -1,7 +1,7 @@
 """Recordings of real plans (hand-composed from the pybullet streams), checked against the workers' world.
 
 The recording's forward kinematics (visual Panda URDF, its own pybullet client) must put the hand and the
-held body where ``worker.world.World`` (the stripped URDF the streams plan with) puts them.
+held body where ``domains.pybullet.world.World`` (the stripped URDF the streams plan with) puts them.
 """
 
 from __future__ import annotations
@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 
 from domains.plan_file import PlanFile
+from domains.pybullet import robots
+from domains.pybullet.world import World
 from domains.registry import make_scene
 from domains.scene import Scene, scene_to_json
 from services.recording import JobRecording, read_recording
 from services.recording import robot as rec_robot
 from services.recording import world as rec_world
+from tests.domains.pybullet.compose import Composer
 from tests.validator.check import assert_valid
-from tests.worker.compose import Composer
-from worker import robots
-from worker.world import World
 
 
 def _by_time(rows):

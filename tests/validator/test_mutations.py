@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import pytest
 
+from domains.pybullet.replay import validate_plan as replay_in_pybullet
 from services.validator import Issue, validate_plan
 from tests.validator.mutations import MUTATIONS, Mutation, fixture
-from worker.validate import validate_plan as replay_in_pybullet
 
 FIXTURES = ("transport3.json", "cook1.json", "regrasp.json")
 

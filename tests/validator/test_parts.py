@@ -23,8 +23,8 @@ from tests.validator.mutations import fixture
 def test_forward_kinematics_matches_pybullet(kind: str) -> None:
     import pybullet as p
 
+    from domains.pybullet.world import World
     from domains.registry import make_scene
-    from worker.world import World
 
     robot = robot_model(kind)
     world = World(make_scene("cook" if kind == "mobile_panda" else "transport", 1, 0))

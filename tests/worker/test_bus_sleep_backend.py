@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
+from domains.backends import get_backend
+from domains.sleep_backend import SleepBackend
 from services.planner.evaluation import EvalRequest
-from worker.backends import get_backend
-from worker.sleep_backend import SleepBackend
 
 
 def test_registered_under_family_sleep() -> None:

@@ -7,17 +7,17 @@ from typing import Any
 
 import numpy as np
 
-from services.planner.evaluation import EvalResult
-from worker.streams.kinematics import inverse_kinematics
-from worker.streams.motions import (
+from domains.pybullet.streams.kinematics import inverse_kinematics
+from domains.pybullet.streams.motions import (
     plan_base_motion,
     plan_free_motion,
     plan_holding_base_motion,
     plan_holding_motion,
 )
-from worker.streams.placement import sample_grasp, sample_pose
-from worker.streams.vision import test_visible
-from worker.world import World
+from domains.pybullet.streams.placement import sample_grasp, sample_pose
+from domains.pybullet.streams.vision import test_visible
+from domains.pybullet.world import World
+from services.planner.evaluation import EvalResult
 
 StreamFn = Callable[[World, dict, list[Any], np.random.Generator, int, int], EvalResult]
 

@@ -1,6 +1,6 @@
 """Measure stream evaluation times, world build time and memory per cached world (not a test).
 
-Run: ``python -m tests.worker.measure_streams [--n 15]``. Figures are medians on this machine; compare
+Run: ``python -m tests.domains.pybullet.measure_streams [--n 15]``. Figures are medians on this machine; compare
 them as ratios within one run.
 """
 
@@ -12,10 +12,10 @@ import subprocess
 import sys
 import time
 
+from domains.pybullet.backend import PybulletBackend
 from domains.registry import make_scene
 from domains.scene import scene_to_json
-from tests.worker.compose import Composer, StreamFailed
-from worker.pybullet_backend import PybulletBackend
+from tests.domains.pybullet.compose import Composer, StreamFailed
 
 
 def _rss_mb() -> float:
@@ -30,8 +30,8 @@ _RSS_CHILD = """
 import sys
 from domains.registry import make_scene
 from domains.scene import scene_to_json
-from tests.worker.measure_streams import _rss_mb
-from worker.pybullet_backend import PybulletBackend
+from tests.domains.pybullet.measure_streams import _rss_mb
+from domains.pybullet.backend import PybulletBackend
 be = PybulletBackend()
 scene = scene_to_json(make_scene(sys.argv[1], int(sys.argv[2]), 0))
 be.build_world(scene)  # the first world pays for imports and shared caches

@@ -26,12 +26,12 @@ class WorldBackend(Protocol):
 
 # family -> "module:Class"
 BACKENDS: dict[str, str] = {
-    "transport": "worker.pybullet_backend:PybulletBackend",
-    "cook": "worker.pybullet_backend:PybulletBackend",
-    "regrasp": "worker.pybullet_backend:PybulletBackend",
-    "custom": "worker.pybullet_backend:PybulletBackend",
+    "transport": "domains.pybullet.backend:PybulletBackend",
+    "cook": "domains.pybullet.backend:PybulletBackend",
+    "regrasp": "domains.pybullet.backend:PybulletBackend",
+    "custom": "domains.pybullet.backend:PybulletBackend",
     "package": "domains.package_eval:PackageBackend",  # a domain package's streams (domains/package.py)
-    "sleep": "worker.sleep_backend:SleepBackend",  # CPU-free test streams (dispatch benchmark, fault tests)
+    "sleep": "domains.sleep_backend:SleepBackend",  # CPU-free test streams (dispatch benchmark, fault tests)
 }
 
 _instances: dict[str, WorldBackend] = {}

@@ -8,10 +8,10 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
+from domains.pybullet.collision import PENETRATION_TOL
+from domains.pybullet.world import World
 from domains.scene import footprint
 from services.planner.evaluation import EvalResult
-from worker.collision import PENETRATION_TOL
-from worker.world import World
 
 TRIES_PER_SAMPLE = 40
 

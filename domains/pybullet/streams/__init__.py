@@ -5,6 +5,6 @@ the stream sets the state it needs (``world.set_state``) and overrides what its 
 body at the pose it reasons about, what is held during a holding motion).
 """
 
-from worker.streams.registry import STREAMS
+from domains.pybullet.streams.registry import STREAMS
 
 __all__ = ["STREAMS"]

@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
+from domains.pybullet.world import World
 from services.planner.evaluation import EvalResult
-from worker.world import World
 
 
 def visible(world: World, body: str, pose) -> bool:

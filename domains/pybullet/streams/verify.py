@@ -20,12 +20,12 @@ from typing import Any
 
 import pybullet as p
 
+from domains.pybullet import motion
+from domains.pybullet.collision import PENETRATION_TOL
+from domains.pybullet.streams.kinematics import _both_modes
+from domains.pybullet.streams.vision import test_visible
+from domains.pybullet.world import World
 from services.planner.evaluation import EvalRequest, EvalResult
-from worker import motion
-from worker.collision import PENETRATION_TOL
-from worker.streams.kinematics import _both_modes
-from worker.streams.vision import test_visible
-from worker.world import World
 
 Hit = Callable[[Sequence[float]], str | None]
 

@@ -13,9 +13,9 @@ from typing import Any
 
 import pybullet as p
 
+from domains.pybullet.collision import CollisionChecker, Target
+from domains.pybullet.robots import FINGER_OPEN, HOME, TUCK, robot_spec
 from domains.scene import Scene, hand_pose, pose_quat, yaw_quat
-from worker.collision import CollisionChecker, Target
-from worker.robots import FINGER_OPEN, HOME, TUCK, robot_spec
 
 Conf = list[float]
 

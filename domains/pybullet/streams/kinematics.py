@@ -18,12 +18,12 @@ from typing import Any
 
 import numpy as np
 
+from domains.pybullet import motion
+from domains.pybullet.ik import solve_ik
+from domains.pybullet.robots import HOME, TUCK
+from domains.pybullet.world import World
 from domains.scene import compose, hand_pose
 from services.planner.evaluation import EvalResult
-from worker import motion
-from worker.ik import solve_ik
-from worker.robots import HOME, TUCK
-from worker.world import World
 
 APPROACH = 0.1  # metres
 APPROACH_STEPS = 4

@@ -12,13 +12,13 @@ from pathlib import Path
 import pytest
 
 from domains.plan_file import PlanFile, build_plan_file
+from domains.pybullet.replay import validate_plan as replay_in_pybullet
 from domains.registry import make_scene
 from services.validator import Report
 from services.validator import validate_plan as independent
-from tests.worker.compose import Composer, StreamFailed
-from worker.validate import validate_plan as replay_in_pybullet
+from tests.domains.pybullet.compose import Composer, StreamFailed
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 
 
 def validate_plan(plan) -> Report:  # type: ignore[no-untyped-def]

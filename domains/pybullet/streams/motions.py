@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
+from domains.pybullet import motion
+from domains.pybullet.world import World
 from services.planner.evaluation import EvalResult
-from worker import motion
-from worker.world import World
 
 ARM_TIMEOUT_S = 2.0
 BASE_MARGIN = 1.0  # metres of floor around the fixed objects that the base may use

@@ -10,8 +10,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pybullet as p
 
-from worker.robots import FINGER_OPEN
-from worker.world import World
+from domains.pybullet.robots import FINGER_OPEN
+from domains.pybullet.world import World
 
 POS_TOL = 1e-3  # metres
 ANG_TOL = 0.01  # radians

@@ -1,7 +1,7 @@
 """``etamp validate plan.json``: check a plan file with the independent validator (``services/validator``).
 
 Exit status: 0 valid, 1 invalid, 2 a usage error (no such file, not JSON, a bad flag). With ``--pybullet``
-the plan is also replayed in the planner's own pybullet world (``worker/validate.py``) as a second
+the plan is also replayed in the planner's own pybullet world (``domains/pybullet/replay.py``) as a second
 opinion; when the two disagree that is a bug in one of them, reported on stderr with exit status 3.
 """
 
@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     report = validate_plan(data, step=args.step)
     second = None
     if args.pybullet:
-        from worker.validate import validate_plan as replay_in_pybullet
+        from domains.pybullet.replay import validate_plan as replay_in_pybullet
 
         second = replay_in_pybullet(data, step=args.step)
     if args.json:

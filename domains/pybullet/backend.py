@@ -1,7 +1,7 @@
 """The pybullet + OMPL backend of the workers: builds a world from a scene, evaluates one stream request.
 
 Failures (geometric or bad input) come back as ``EvalResult(ok=False, reason=...)``, never as exceptions.
-A request with ``verify`` re-checks that earlier output in the request's state (``worker/streams/verify.py``).
+A request with ``verify`` re-checks that earlier output in the request's state (``domains/pybullet/streams/verify.py``).
 """
 
 from __future__ import annotations
@@ -12,11 +12,11 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
+from domains.pybullet.streams import STREAMS
+from domains.pybullet.streams.verify import verify
+from domains.pybullet.world import World
 from domains.scene import SceneError, parse_scene
 from services.planner.evaluation import EvalRequest, EvalResult
-from worker.streams import STREAMS
-from worker.streams.verify import verify
-from worker.world import World
 
 
 class PybulletBackend:

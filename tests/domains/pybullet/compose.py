@@ -11,10 +11,10 @@ import time
 from typing import Any
 
 from domains.plan_file import PlanFile, build_plan_file
+from domains.pybullet.backend import PybulletBackend
 from domains.registry import make_model
 from domains.scene import Scene, scene_to_json
 from services.planner.evaluation import EvalRequest, EvalResult
-from worker.pybullet_backend import PybulletBackend
 
 
 class StreamFailed(AssertionError):

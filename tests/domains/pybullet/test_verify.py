@@ -8,12 +8,12 @@ import copy
 import pytest
 
 from domains.plan_file import ACTION_PARAMS
+from domains.pybullet.backend import PybulletBackend
+from domains.pybullet.robots import HOME
 from domains.registry import make_model, make_scene
 from domains.scene import scene_to_json
 from services.planner.evaluation import EvalRequest, EvalResult
 from tests.validator.mutations import fixture
-from worker.pybullet_backend import PybulletBackend
-from worker.robots import HOME
 
 BACKEND = PybulletBackend()
 AWAY = [0.45, -0.35, 0.11, 0.0]  # body2 moved onto region2, out of body1's way

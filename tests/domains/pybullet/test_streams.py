@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from domains.pybullet.backend import PybulletBackend
+from domains.pybullet.ik import solve_ik
+from domains.pybullet.robots import HOME
 from domains.registry import make_model, make_scene
 from domains.scene import SceneError, hand_pose, scene_to_json, supported_in
 from services.planner.evaluation import EvalRequest
-from worker.ik import solve_ik
-from worker.pybullet_backend import PybulletBackend
-from worker.robots import HOME
 
 BACKEND = PybulletBackend()
 
@@ -283,7 +283,7 @@ def test_every_blocker_alone_blocks_the_target(bodies: int) -> None:
 def test_world_pool_serves_threads() -> None:
     from concurrent.futures import ThreadPoolExecutor
 
-    from worker.pybullet_backend import WorldPool
+    from domains.pybullet.backend import WorldPool
 
     f = Fam("transport", 1)
     pool = WorldPool(scene_to_json(f.scene), size=2)
@@ -296,7 +296,7 @@ def test_world_pool_serves_threads() -> None:
 
 def test_cook_bodies_are_out_of_reach_from_the_start_base(ck: Fam) -> None:
     """The base must drive: from q0 the arm reaches none of the bodies on the table."""
-    from worker.streams.kinematics import _arm_ik
+    from domains.pybullet.streams.kinematics import _arm_ik
 
     q0 = ck.model.initial_values()["q0"]
     ck.world.set_state(ck.state)
@@ -312,7 +312,7 @@ import json, sys
 from domains.registry import make_model, make_scene
 from domains.scene import scene_to_json
 from services.planner.evaluation import EvalRequest
-from worker.pybullet_backend import PybulletBackend
+from domains.pybullet.backend import PybulletBackend
 be = PybulletBackend()
 scene = make_scene("transport", 2, 0)
 world = be.build_world(scene_to_json(scene))
@@ -351,7 +351,7 @@ def test_another_process_gives_the_same_output(t2: Fam) -> None:
             capture_output=True,
             text=True,
             check=True,
-            cwd=Path(__file__).resolve().parents[2],
+            cwd=Path(__file__).resolve().parents[3],
         )
         here = t2.ev(stream, *inputs, seed=11, samples=2).outputs
         assert json.loads(out.stdout.strip().splitlines()[-1]) == json.loads(json.dumps(here)), stream
