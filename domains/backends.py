@@ -9,6 +9,7 @@ from __future__ import annotations
 import importlib
 from typing import Any, Protocol
 
+from domains.families import SCENE_FAMILIES
 from services.planner.evaluation import EvalRequest, EvalResult
 
 
@@ -25,11 +26,9 @@ class WorldBackend(Protocol):
 
 
 # family -> "module:Class"
+PYBULLET = "domains.pybullet.backend:PybulletBackend"
 BACKENDS: dict[str, str] = {
-    "transport": "domains.pybullet.backend:PybulletBackend",
-    "cook": "domains.pybullet.backend:PybulletBackend",
-    "regrasp": "domains.pybullet.backend:PybulletBackend",
-    "custom": "domains.pybullet.backend:PybulletBackend",
+    **dict.fromkeys(SCENE_FAMILIES, PYBULLET),  # the built-in families and custom scenes, by their scenes
     "package": "domains.package_eval:PackageBackend",  # a domain package's streams (domains/package.py)
     "sleep": "domains.sleep_backend:SleepBackend",  # CPU-free test streams (dispatch benchmark, fault tests)
 }

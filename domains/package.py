@@ -21,7 +21,9 @@ never travels over HTTP or Zenoh), with:
   also gets ``world=``), ``close_world(world)``, ``distance(stream, a, b) -> float`` (Voronoi sampling of
   continuous decisions; default: Euclidean over the numbers of the output tuples), ``draw_state(
   recording, state)`` (the job's Rerun recording of a state), ``validate(plan) -> list[str]`` (problems
-  of a plan file, for ``etamp validate``).
+  of a plan file, for ``etamp validate``), ``state_model(values, task) -> DomainModel`` (the package's own
+  state model instead of the generic PDDL semantics), ``CONTEXT`` (names of values that are no object of
+  the problem, which ``make_world`` needs: the built-in families take their scene so).
 
 A problem is PDDL problem text plus ``values``: a JSON object from problem object names (matched
 case-insensitively, as PDDL names are) to their concrete values (any JSON); an object without a value
@@ -83,6 +85,7 @@ class DomainPackage:
     functions: dict[str, Callable[..., float]] = field(default_factory=dict)
     decisions: dict[str, DecisionKind] = field(default_factory=dict)
     description: str = ""
+    context: tuple[str, ...] = ()  # CONTEXT: values besides the objects' (a built-in family's scene)
 
     @property
     def domain_text(self) -> str:
@@ -154,9 +157,10 @@ def _load(name: str) -> DomainPackage:
             raise PackageError(f"domain package {name!r}: DECISIONS[{stream!r}] is {kind!r}; use 'continuous' or "
                                "'discrete'")
     doc = (getattr(module, "__doc__", None) or "").strip().splitlines()
+    context = tuple(str(c) for c in getattr(module, "CONTEXT", ()) or ())
     return DomainPackage(name, module, files[0], files[1], {k.lower(): v for k, v in streams.items()},
                          {k.lower(): v for k, v in functions.items()}, {k.lower(): v for k, v in decisions.items()},
-                         doc[0] if doc else "")
+                         doc[0] if doc else "", context)
 
 
 def _mapping(name: str, module: Any, attr: str, *, required: bool = False) -> dict[str, Any]:
@@ -197,13 +201,18 @@ def decision_kinds(package: DomainPackage, streams: Iterable[Any]) -> dict[str, 
             if s.outputs and not any(a[0] in certified for a in s.domain)}
 
 
-def resolve_values(problem_objects: Iterable[str], values: Mapping[str, Any], problem_file: str = "the problem"
-                   ) -> dict[str, Any]:
-    """``values`` keyed by the problem's (lower-cased) object names; a name the problem lacks is an error."""
+def resolve_values(problem_objects: Iterable[str], values: Mapping[str, Any], problem_file: str = "the problem",
+                   context: Iterable[str] = ()) -> dict[str, Any]:
+    """``values`` keyed by the problem's (lower-cased) object names; a name the problem lacks is an error,
+    unless the package names it in its ``CONTEXT`` (values its world needs that are no object: a scene)."""
     names = {o.lower() for o in problem_objects}
+    extra = {c.lower() for c in context}
     out: dict[str, Any] = {}
     for key, value in values.items():
         low = str(key).lower()
+        if low in extra:
+            out[low] = value
+            continue
         if low not in names:
             close = sorted(names)[:8]
             raise PackageError(f"values names {key!r}, which is not an object of {problem_file} "

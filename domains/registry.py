@@ -1,4 +1,4 @@
-"""Family name -> scene generator, DomainModel class and parameter schema.
+"""Scenes and state models of the families (the table is ``domains.families``).
 
 ``make_scene(family, **params)`` builds a seeded instance; ``make_model(scene)`` the family's pure-Python
 DomainModel; ``scene_from_task(task)`` turns a job spec's task (TransportTask, CookTask, RegraspTask,
@@ -8,57 +8,18 @@ CustomTask as dicts or models) into a validated scene.
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from domains.families import CUSTOM_FAMILY_OF_ROBOT, FAMILIES
 from domains.scene import Scene, SceneError, parse_scene
 
 
 class FamilyParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    bodies: int = Field(1, ge=1, le=8)
+    bodies: int = Field(1, ge=1, le=max(f.max_bodies for f in FAMILIES.values()))
     seed: int = Field(0, ge=0, le=2**31 - 1)
-
-
-@dataclass(frozen=True)
-class Family:
-    name: str
-    generator: str  # "module:function(bodies, seed) -> Scene"
-    model: str  # "module:Class(scene)"
-    max_bodies: int
-    description: str
-
-
-FAMILIES: dict[str, Family] = {
-    "transport": Family(
-        "transport",
-        "domains.transport.scene:generate",
-        "domains.transport.model:TransportModel",
-        6,
-        "move the short green body1 from region1 to region2; taller bodies block the way",
-    ),
-    "cook": Family(
-        "cook",
-        "domains.cook.scene:generate",
-        "domains.cook.model:CookModel",
-        8,
-        "clean every body on the sink, then cook it on the tight stove; the base must move",
-    ),
-    "regrasp": Family(
-        "regrasp",
-        "domains.regrasp.scene:generate",
-        "domains.regrasp.model:RegraspModel",
-        1,
-        "take the cuboid out of the drawer (top grasp) and stand it on the shelf (side grasp)",
-    ),
-}
-# a custom scene picks its semantics by the robot and the goal: cook-like if mobile, else transport-like
-CUSTOM_MODEL = {
-    "panda": "domains.transport.model:TransportModel",
-    "mobile_panda": "domains.cook.model:CookModel",
-}
 
 
 def _load(spec: str) -> Any:
@@ -70,17 +31,18 @@ def make_scene(family: str, bodies: int = 1, seed: int = 0) -> Scene:
     if family not in FAMILIES:
         raise SceneError(f"unknown family {family!r}; known: {', '.join(FAMILIES)} (or send a custom scene)")
     fam = FAMILIES[family]
-    if not 1 <= bodies <= fam.max_bodies:
-        raise SceneError(f"{family} takes 1-{fam.max_bodies} bodies, not {bodies}")
-    if family == "regrasp":
+    if not fam.min_bodies <= bodies <= fam.max_bodies:
+        raise SceneError(f"{family} takes {fam.min_bodies}-{fam.max_bodies} bodies, not {bodies}")
+    if fam.fixed_bodies:
         return _load(fam.generator)(seed=seed)
     return _load(fam.generator)(bodies=bodies, seed=seed)
 
 
 def make_model(scene: Scene | dict[str, Any]) -> Any:
+    """The state model of a scene: its family package's ``model`` hook (a custom scene: its robot's family)."""
     scene = scene if isinstance(scene, Scene) else parse_scene(scene)
-    spec = FAMILIES[scene.family].model if scene.family in FAMILIES else CUSTOM_MODEL[scene.robot.kind]
-    return _load(spec)(scene)
+    name = scene.family if scene.family in FAMILIES else CUSTOM_FAMILY_OF_ROBOT[scene.robot.kind]
+    return importlib.import_module(FAMILIES[name].package).state_model({"scene": scene})
 
 
 def scene_from_task(task: Any) -> Scene:
@@ -90,4 +52,6 @@ def scene_from_task(task: Any) -> Scene:
         scene = dict(data["scene"])
         scene.setdefault("family", "custom")
         return parse_scene(scene)
-    return make_scene(family, bodies=int(data.get("bodies", 1)), seed=int(data.get("seed", 0)))
+    fam = FAMILIES.get(str(family))
+    default = fam.default_bodies if fam is not None else 1
+    return make_scene(family, bodies=int(data.get("bodies", default)), seed=int(data.get("seed", 0)))

@@ -20,6 +20,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator
 
+from domains.families import SCENE_FAMILIES
+
 Real = Annotated[float, Strict()]  # a number: not a boolean, not a numeric string (the schema says number)
 Vec3 = tuple[Real, Real, Real]
 Pose4 = tuple[Real, Real, Real, Real]  # x, y, z, yaw
@@ -27,7 +29,7 @@ RGBA = tuple[Real, Real, Real, Real]
 ROBOT_KINDS = ("panda", "mobile_panda")
 PANDA_REACH = 0.85  # metres from the shoulder axis the Panda's grasp frame can reach (top grasps)
 TOUCH_TOL = 2e-3  # how far a body may float above / sink into its support and still count as resting
-FAMILIES = ("transport", "cook", "regrasp", "custom")
+FAMILIES = SCENE_FAMILIES  # what a scene's family may say (the table: domains.families)
 
 
 class _Model(BaseModel):

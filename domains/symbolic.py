@@ -1,4 +1,4 @@
-"""The task families' symbolic side: family name -> PDDL files + problem generator.
+"""The task families' symbolic side: their packages' PDDL files with a generated problem.
 
 ``symbolic_task("transport", 2)`` parses ``domains/transport/domain.pddl`` and ``stream.pddl`` and the
 problem that ``domains/transport/problem.py``'s ``problem_pddl(bodies, ...)`` generates. Bodies are named
@@ -10,39 +10,12 @@ from __future__ import annotations
 import importlib
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
+
+from domains.families import FAMILIES
 
 HERE = Path(__file__).resolve().parent
 _NAME = re.compile(r"^[a-z][a-z0-9_\-]*$")
-
-
-@dataclass(frozen=True)
-class Family:
-    name: str
-    domain: Path
-    stream: Path
-    problem_module: str  # module with ``problem_pddl(bodies, **kw) -> str``
-    default_bodies: int
-    min_level: int = 0  # lowest expansion level worth planning at (see the regrasp entry)
-
-    def problem_pddl(self, bodies: Sequence[str] | int, **kw: object) -> str:
-        return importlib.import_module(self.problem_module).problem_pddl(bodies, **kw)
-
-
-def _family(name: str, default_bodies: int, min_level: int = 0) -> Family:
-    return Family(name, HERE / name / "domain.pddl", HERE / name / "stream.pddl", f"domains.{name}.problem",
-                  default_bodies, min_level)
-
-
-FAMILIES: dict[str, Family] = {
-    "transport": _family("transport", 2),
-    "cook": _family("cook", 3),
-    # A regrasp with a *new* grasp direction needs the grasp sampled at the intermediate table pose
-    # (level 2), its IK (3) and the holding motion to the shelf (4); the goal is already reachable at
-    # level 3 with one grasp, so plan from level 4 so that Table IV's skeleton is among the top k.
-    "regrasp": _family("regrasp", 1, min_level=4),
-}
 
 
 def symbolic_task(family: str, bodies: Sequence[str] | int | None = None, **kw: object):
@@ -53,10 +26,12 @@ def symbolic_task(family: str, bodies: Sequence[str] | int | None = None, **kw: 
     if fam is None:
         raise KeyError(f"unknown task family {family!r}; choose from {', '.join(FAMILIES)}")
     bodies = fam.default_bodies if bodies is None else bodies
-    problem = fam.problem_pddl(bodies, **kw)
+    problem = importlib.import_module(fam.problem_module).problem_pddl(bodies, **kw)
+    package = importlib.import_module(fam.package)
+    domain, stream = (HERE / fam.name / package.DOMAIN_PDDL), (HERE / fam.name / package.STREAM_PDDL)
     n = bodies if isinstance(bodies, int) else len(bodies)
-    task = SymbolicTask.from_texts(fam.domain.read_text(), fam.stream.read_text(), problem, name=f"{family}-{n}")
-    task.files = (str(fam.domain), str(fam.stream), f"<{fam.problem_module}.problem_pddl({bodies!r})>")
+    task = SymbolicTask.from_texts(domain.read_text(), stream.read_text(), problem, name=f"{family}-{n}")
+    task.files = (str(domain), str(stream), f"<{fam.problem_module}.problem_pddl({bodies!r})>")
     task.min_level = fam.min_level
     return task
 

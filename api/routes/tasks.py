@@ -7,6 +7,7 @@ from fastapi import APIRouter
 from api.limits import scene_model
 from api.schemas import TaskFamily, TasksView
 from api.service import ServiceDep
+from domains.families import FAMILIES as BUILT_IN
 from services.coordinator.spec import (
     MAX_BUDGET_S,
     MAX_K,
@@ -21,12 +22,9 @@ from services.coordinator.spec import (
 router = APIRouter(tags=["tasks"])
 
 _FAMILIES = (
-    (
-        TransportTask,
-        "move body1 from region1 onto region2; taller blockers may stand in the way (Panda, fixed base)",
-    ),
-    (CookTask, "clean every body on the sink and cook it on the stove (Panda on a mobile base)"),
-    (RegraspTask, "take body1 out of a drawer, regrasp it on the table if needed, put it on the shelf"),
+    (TransportTask, BUILT_IN["transport"].description),
+    (CookTask, BUILT_IN["cook"].description),
+    (RegraspTask, BUILT_IN["regrasp"].description),
     (CustomTask, "your own scene and goal (see scene_schema)"),
 )
 

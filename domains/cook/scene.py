@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 
+from domains.families import FAMILIES
 from domains.scene import Body, Camera, Floor, Region, Robot, Scene, Surface, validate_scene
 
 COUNTER_H = 0.4
@@ -24,7 +25,6 @@ COLORS = [
     (0.95, 0.45, 0.1, 1),
     (0.5, 0.35, 0.2, 1),
 ]
-MAX_BODIES = 8
 
 
 def _spread(table: Region, bodies: int, rng: np.random.Generator, tries: int = 200) -> list[Body]:
@@ -48,8 +48,9 @@ def stove_side(bodies: int) -> float:
 
 
 def generate(bodies: int = 2, seed: int = 0) -> Scene:
-    if not 1 <= bodies <= MAX_BODIES:
-        raise ValueError(f"cook has 1-{MAX_BODIES} bodies, not {bodies}")
+    fam = FAMILIES["cook"]
+    if not fam.min_bodies <= bodies <= fam.max_bodies:
+        raise ValueError(f"cook has {fam.min_bodies}-{fam.max_bodies} bodies, not {bodies}")
     rng = np.random.default_rng(seed)
     table = (1.0 + rng.uniform(-0.05, 0.05), rng.uniform(-0.1, 0.1))
     sink = (rng.uniform(-0.1, 0.1), 1.0 + rng.uniform(-0.05, 0.05))

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from domains.families import FAMILIES
 from domains.scene import Body, Camera, Floor, Region, Robot, Scene, Surface, validate_scene
 
 TARGET = (0.05, 0.05, 0.08)
@@ -22,15 +23,15 @@ GAP = 0.075  # centre distance target-blocker
 SLAB = 0.02
 COLORS = [(0.1, 0.8, 0.1, 1.0), (0.85, 0.1, 0.1, 1.0), (0.1, 0.2, 0.85, 1.0), (0.9, 0.7, 0.1, 1.0),
           (0.7, 0.2, 0.8, 1.0), (0.1, 0.8, 0.8, 1.0)]
-MAX_BODIES = 6
 # where the blockers stand around the target: (angle from the robot-to-target heading, centre distance)
 BLOCKER_SPOTS = ((math.pi, GAP), (math.pi / 2, GAP), (0.0, GAP), (-math.pi / 2, GAP),
                  (3 * math.pi / 4, 0.13))
 
 
 def generate(bodies: int = 2, seed: int = 0) -> Scene:
-    if not 1 <= bodies <= MAX_BODIES:
-        raise ValueError(f"transport has 1-{MAX_BODIES} bodies, not {bodies}")
+    fam = FAMILIES["transport"]
+    if not fam.min_bodies <= bodies <= fam.max_bodies:
+        raise ValueError(f"transport has {fam.min_bodies}-{fam.max_bodies} bodies, not {bodies}")
     rng = np.random.default_rng(seed)
     r1c = (0.5, 0.3)
     r2c = (0.45, -0.35)

@@ -12,6 +12,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from domains.families import FAMILIES as BUILT_IN
 from domains.scene import FAMILIES
 from services import strict_json
 from services.cli import CliError
@@ -27,7 +28,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--problem", type=Path, default=None, help="the PDDL problem of --package")
     p.add_argument("--values", type=Path, default=None,
                    help="JSON object: the concrete values of the problem's objects (default: none)")
-    p.add_argument("--bodies", type=int, default=None, help="number of bodies (transport 1-6, cook 1-8)")
+    p.add_argument("--bodies", type=int, default=None, help="number of bodies: " + ", ".join(
+        f"{f.name} {f.min_bodies}-{f.max_bodies} (default {f.default_bodies})" for f in BUILT_IN.values()
+        if not f.fixed_bodies))
     p.add_argument("--seed", type=int, default=0, help="scene instance of the family (default 0)")
     p.add_argument("--search-seed", type=int, default=0, help="seed of the search (default 0)")
     p.add_argument("--scene", type=Path, help="scene JSON for the custom family")
@@ -97,10 +100,12 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
             raise CliError(f"cannot read scene {args.scene}: {where + ': ' if where else ''}{exc}") from exc
     else:
         task = {"family": args.family, "seed": args.seed}
-        if args.family != "regrasp":
-            task["bodies"] = args.bodies if args.bodies is not None else 2
-        elif args.bodies not in (None, 1):
-            raise CliError("regrasp has exactly one body; drop --bodies")
+        fam = BUILT_IN[args.family]
+        if not fam.fixed_bodies:
+            task["bodies"] = args.bodies if args.bodies is not None else fam.default_bodies
+        elif args.bodies not in (None, fam.min_bodies):
+            count = "one body" if fam.min_bodies == 1 else f"{fam.min_bodies} bodies"
+            raise CliError(f"{fam.name} has exactly {count}; drop --bodies")
     try:
         return JobSpec(task=task, k=args.k, budget_s=args.budget, stop=args.stop, seed=args.search_seed,
                        in_flight=args.in_flight, max_skeletons=args.max_skeletons)

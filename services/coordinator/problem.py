@@ -6,11 +6,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from domains import registry
+from domains.families import CUSTOM_FAMILY_OF_ROBOT, FAMILIES
 from domains.scene import Scene, SceneError
-from domains.symbolic import FAMILIES, symbolic_task
-
-# A custom scene plans with the PDDL of the family whose robot it uses.
-CUSTOM_PDDL = {"panda": "transport", "mobile_panda": "cook"}
+from domains.symbolic import symbolic_task
 
 
 class JobInputError(ValueError):
@@ -48,9 +46,10 @@ def symbolic_task_for_scene(scene: Scene) -> Any:
 
 def _custom_symbolic_task(scene: Scene) -> Any:
     """A user's scene: its bodies, regions, supports and goal over the PDDL of its robot's family."""
-    family = CUSTOM_PDDL.get(scene.robot.kind)
+    family = CUSTOM_FAMILY_OF_ROBOT.get(scene.robot.kind)
     if family is None:
-        raise JobInputError(f"no PDDL domain for robot {scene.robot.kind!r}; use one of {', '.join(CUSTOM_PDDL)}")
+        raise JobInputError(f"no PDDL domain for robot {scene.robot.kind!r}; use one of "
+                            f"{', '.join(CUSTOM_FAMILY_OF_ROBOT)}")
     return symbolic_task(
         family,
         [b.name for b in scene.bodies],
@@ -85,7 +84,7 @@ def prepare_package(name: str, problem: str, values: dict[str, Any], *, problem_
         sfile_functions = task.costs.functions
         check_streams(package, task.streams, sfile_functions)
         resolved = resolve_values([o for o, _ in (*task.domain.constants, *task.problem.objects)], values,
-                                  problem_file)
+                                  problem_file, package.context)
     except (PackageError, PddlSyntaxError) as exc:
         raise JobInputError(str(exc)) from exc
     task.costs.values = _function_values(package, resolved)
@@ -115,7 +114,7 @@ def _package_model(package: Any, task: Any, values: dict[str, Any], decisions: d
     from domains.package_eval import PackageWorld
     from services.planner.generic_model import GenericModel
 
-    own = package.hook("model")
+    own = package.hook("state_model")
     if own is not None:
         return own(values, task)
     discrete = [s for s, kind in decisions.items() if kind == "discrete"]

@@ -9,6 +9,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from domains.families import FAMILIES
+
 MAX_K = 1000
 MAX_BUDGET_S = 3600.0
 
@@ -18,14 +20,20 @@ class _Task(BaseModel):
     seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the random scene instance")
 
 
+def _bodies(name: str) -> Any:
+    """The ``bodies`` field of a family, from the one table (domains.families)."""
+    fam = FAMILIES[name]
+    return Field(fam.default_bodies, ge=fam.min_bodies, le=fam.max_bodies, description=fam.blurb)
+
+
 class TransportTask(_Task):
     family: Literal["transport"] = "transport"
-    bodies: int = Field(2, ge=1, le=6, description="1 target plus up to 5 taller blockers")
+    bodies: int = _bodies("transport")
 
 
 class CookTask(_Task):
     family: Literal["cook"] = "cook"
-    bodies: int = Field(2, ge=1, le=8, description="bodies to clean on the sink and cook on the stove")
+    bodies: int = _bodies("cook")
 
 
 class RegraspTask(_Task):

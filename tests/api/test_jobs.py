@@ -213,7 +213,7 @@ def test_one_slot_runs_jobs_in_submission_order(make_service):
 def test_tasks_workers_health_docs(service):
     tasks = service.client.get("/tasks").json()
     families = {f["family"]: f for f in tasks["families"]}
-    assert set(families) == {"transport", "cook", "regrasp", "custom"}
+    assert set(families) == {"transport", "cook", "regrasp", "custom", "package"}  # package: the examples
     assert families["transport"]["parameters"]["properties"]["bodies"]["maximum"] == 6
     assert tasks["scene_schema"]  # domains.scene's model, or the fallback
     assert tasks["limits"]["k"] == {"min": 1, "max": 1000}
