@@ -52,9 +52,13 @@ def close_world(world: Any) -> None:
 
 
 def validate(plan: dict[str, Any]) -> list[str]:
-    """The independent validator's issues with the plan, as a built-in plan file of the scene."""
+    """The independent validator's issues with the plan, rewritten as the built-in plan file of its scene
+    (the trajectories lifted out of the actions' values, which are in the schema's parameter order)."""
+    from domains.plan_file import build_plan_file
     from services.validator import validate_plan
 
     scene = plan["scene"]["values"]["scene"]
-    report = validate_plan({**plan, "scene": scene})
-    return [] if report.ok else [str(i) for i in report.issues]
+    actions = [(a["name"], list(a["values"].values()), a.get("args", [])) for a in plan["actions"]]
+    built = build_plan_file(scene, actions, status=plan.get("status", "succeeded")).model_dump(mode="json")
+    report = validate_plan(built)
+    return [] if report.ok else [i.message for i in report.issues]

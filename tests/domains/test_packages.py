@@ -169,3 +169,23 @@ def test_skeletons_of_a_package_problem(capsys) -> None:
     steps = [[s["name"] for s in sk["steps"]] for sk in data["skeletons"]]
     assert any("test-cfree" in names and names.index("test-cfree") < names.index("place") for names in steps)
     assert main(["skeletons", "--package", "examples.blocks1d", "--problem", "nope.pddl"]) == 2
+
+
+def test_a_built_in_family_is_a_package_of_the_same_interface(tmp_path: Path) -> None:
+    # transport through the generic package path: its PDDL, its values (the scene as CONTEXT), its pybullet
+    # streams in the package convention, its own state model; the plan the independent validator accepts
+    from domains.registry import make_model, make_scene
+    from domains.scene import scene_to_json
+    from domains.transport.problem import problem_pddl
+
+    scene = make_scene("transport", 1, seed=0)
+    values = {**make_model(scene).initial_values(), "scene": scene_to_json(scene)}
+    (tmp_path / "p.pddl").write_text(problem_pddl(1))
+    (tmp_path / "v.json").write_text(json.dumps(values))
+    out = tmp_path / "plan.json"
+    res = plan_example("--out", str(out), package="domains.transport", problem=tmp_path / "p.pddl",
+                       values=tmp_path / "v.json")
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    plan = json.loads(out.read_text())
+    assert [a["name"] for a in plan["actions"]] == ["move_free", "pick", "move_holding", "place"]
+    assert replay(plan) == []  # generic replay plus the family's validate hook (the independent validator)
