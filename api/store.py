@@ -1,22 +1,33 @@
-"""The job store: one SQLite file in WAL mode, so jobs and results survive a restart of the service.
+"""The job store: one interface, two implementations.
+
+- ``SqliteJobStore`` (api.store_sqlite): one SQLite file in WAL mode, owned by one ``etamp serve`` (the
+  embedded default: nothing to install).
+- ``PostgresJobStore`` (api.store_postgres): a PostgreSQL database shared by any number of API replicas and
+  ``etamp coordinator`` processes on any hosts; jobs are claimed with ``SELECT ... FOR UPDATE SKIP LOCKED``
+  and cancels, progress and new jobs travel between processes by LISTEN/NOTIFY.
 
 State changes are conditional updates (``... WHERE state = 'queued'``): whoever changes a job's state first
-wins, which makes "cancel a queued job" and "start the next job" safe against each other without a
-lock spanning the queue and the database. One connection is shared behind a lock; every statement is
-short, and a crash loses nothing committed (WAL keeps committed transactions across a process crash).
+wins, which makes "cancel a queued job" and "claim the next job" safe against each other without a lock
+spanning the processes. A running job belongs to one coordinator, which holds a *lease* on it and renews
+it; every write a coordinator makes about a job is fenced by its id and the attempt number it claimed, so
+a coordinator that lost its lease (it was cut off, another took the job over) can no longer change it. A job
+whose lease expired is re-queued (keeping its attempt count) or, after ``max_attempts`` starts, failed with
+the reason. Lease times use the store's own clock, so the coordinators' clocks need not agree.
 """
 
 from __future__ import annotations
 
-import fcntl
 import json
 import math
-import sqlite3
-import threading
+from abc import ABC, abstractmethod
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
+from urllib.parse import urlsplit, urlunsplit
+
+if TYPE_CHECKING:
+    from api.notify import Notifier
 
 JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 STATES: tuple[JobState, ...] = ("queued", "running", "succeeded", "failed", "cancelled")
@@ -26,31 +37,23 @@ INTERRUPTED_REASON = (
     "interrupted: the service stopped while this job was running; submit it again "
     "(or start the service with --on-restart requeue to re-run such jobs automatically)"
 )
+CANCELLED_REASON = "cancelled by request"
 
-SCHEMA_VERSION = 1
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS jobs (
-    seq INTEGER PRIMARY KEY AUTOINCREMENT,
-    id TEXT NOT NULL UNIQUE,
-    state TEXT NOT NULL CHECK (state IN ('queued','running','succeeded','failed','cancelled')),
-    spec TEXT NOT NULL,
-    progress TEXT NOT NULL DEFAULT '{}',
-    reason TEXT,
-    plan TEXT,
-    stats TEXT NOT NULL DEFAULT '{}',
-    summary TEXT NOT NULL DEFAULT '{}',
-    attempts INTEGER NOT NULL DEFAULT 0,
-    created_at REAL NOT NULL,
-    started_at REAL,
-    finished_at REAL
-);
-CREATE INDEX IF NOT EXISTS jobs_state_seq ON jobs (state, seq);
-"""
-_COLUMNS = "seq, id, state, spec, progress, reason, plan IS NOT NULL, stats, summary, attempts, created_at, started_at, finished_at"
+
+def lost_reason(attempts: int) -> str:
+    return (
+        f"its coordinator stopped renewing its lease on each of its {attempts} attempt(s) (killed, crashed or "
+        "cut off from the database), so it was not re-queued again; see the coordinators' logs (a job that "
+        "crashes its coordinator does so every time) and submit it again to retry"
+    )
 
 
 class StoreLocked(RuntimeError):
-    """Another service already uses this data directory."""
+    """Another service already uses this data directory (SQLite)."""
+
+
+class StoreUnavailable(RuntimeError):
+    """The database cannot be reached or refused the request; the message says which and what to check."""
 
 
 @dataclass(frozen=True)
@@ -70,6 +73,10 @@ class JobRecord:
     created_at: float
     started_at: float | None
     finished_at: float | None
+    coordinator: str | None = None  # the coordinator that runs (or last ran) it
+    lease_expires_at: float | None = None  # store clock; None unless running under a lease
+    cancel_requested: bool = False
+    recording: str | None = None  # its recording's file name, relative to the recordings directory
 
     @property
     def finished(self) -> bool:
@@ -81,6 +88,43 @@ class Page:
     items: list[JobRecord]
     total: int
     next_cursor: int | None = None
+
+
+LeaseStatus = Literal["held", "cancel", "lost"]
+
+
+@dataclass(frozen=True)
+class CancelResult:
+    """What a cancel did: ``cancelled`` (it was queued: it never starts), ``requested`` (it is running: its
+    coordinator stops it), ``finished`` (too late: it had ended), ``missing`` (no such job)."""
+
+    outcome: Literal["cancelled", "requested", "finished", "missing"]
+    record: JobRecord | None
+
+
+@dataclass(frozen=True)
+class Expired:
+    """A running job whose lease ran out, and what the sweep made of it."""
+
+    id: str
+    state: Literal["queued", "failed", "cancelled"]
+    attempts: int
+    coordinator: str | None
+
+
+@dataclass
+class CoordinatorInfo:
+    """A coordinator's heartbeat: who it is, what it runs, the workers it sees."""
+
+    id: str
+    host: str
+    pid: int
+    started_at: float
+    max_running: int
+    running: list[str] = field(default_factory=list)
+    workers: list[dict[str, Any]] = field(default_factory=list)
+    seen_at: float = 0.0  # store clock, set by the store
+    age_s: float = 0.0  # seconds since its last heartbeat (store clock), set by the store
 
 
 def to_json(value: Any) -> str:
@@ -113,107 +157,78 @@ def _fallback(value: Any) -> Any:
     return str(value)
 
 
-class JobStore:
-    def __init__(self, path: Path) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        # One service per data directory: a second one would run the same queued jobs twice.
-        self._lock_file = open(self.path.with_suffix(".lock"), "w")  # noqa: SIM115 (held until close)
-        try:
-            fcntl.flock(self._lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            self._lock_file.close()
-            raise StoreLocked(
-                f"{self.path.parent} is in use by another running service; stop it or choose --data-dir"
-            ) from None
-        self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None, timeout=10)
-        self._lock = threading.Lock()
-        with self._lock:
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute("PRAGMA synchronous=NORMAL")
-            self._db.executescript(_SCHEMA)
-            self._db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+class JobStore(ABC):
+    """Where jobs live. Thread-safe; every method is one short transaction."""
 
-    def close(self) -> None:
-        with self._lock:
-            self._db.close()
-        fcntl.flock(self._lock_file, fcntl.LOCK_UN)
-        self._lock_file.close()
+    dialect: Literal["sqlite", "postgresql"]
+    shared: bool  # whether other processes (coordinators, API replicas) may use it at the same time
+    where: str  # for messages: the file, or the database URL without its password
+
+    @property
+    @abstractmethod
+    def notifier(self) -> Notifier:
+        """Cross-process signals: new jobs, cancels, job events (api.notify)."""
+
+    @abstractmethod
+    def close(self) -> None: ...
 
     # -- reads ------------------------------------------------------------------------------------------
 
-    def get(self, job_id: str) -> JobRecord | None:
-        with self._lock:
-            row = self._db.execute(f"SELECT {_COLUMNS} FROM jobs WHERE id = ?", (job_id,)).fetchone()
-        return _record(row) if row else None
+    @abstractmethod
+    def get(self, job_id: str) -> JobRecord | None: ...
 
-    def get_plan(self, job_id: str) -> dict[str, Any] | None:
-        with self._lock:
-            row = self._db.execute("SELECT plan FROM jobs WHERE id = ?", (job_id,)).fetchone()
-        return json.loads(row[0]) if row and row[0] is not None else None
+    @abstractmethod
+    def get_plan(self, job_id: str) -> dict[str, Any] | None: ...
 
+    @abstractmethod
     def list(
         self, *, states: Sequence[str] = (), limit: int = 50, offset: int = 0, before: int | None = None
     ) -> Page:
         """Newest first. ``before`` (a cursor: the seq of the last item seen) takes precedence over offset."""
-        where, args = [], []
-        if states:
-            where.append(f"state IN ({','.join('?' * len(states))})")
-            args.extend(states)
-        clause = f"WHERE {' AND '.join(where)}" if where else ""
-        with self._lock:
-            total = self._db.execute(f"SELECT COUNT(*) FROM jobs {clause}", args).fetchone()[0]
-            page_where = list(where)
-            page_args = list(args)
-            if before is not None:
-                page_where.append("seq < ?")
-                page_args.append(before)
-                offset = 0
-            page_clause = f"WHERE {' AND '.join(page_where)}" if page_where else ""
-            rows = self._db.execute(
-                f"SELECT {_COLUMNS} FROM jobs {page_clause} ORDER BY seq DESC LIMIT ? OFFSET ?",
-                [*page_args, limit + 1, offset],
-            ).fetchall()
-        items = [_record(r) for r in rows[:limit]]
-        next_cursor = items[-1].seq if len(rows) > limit and items else None
-        return Page(items=items, total=total, next_cursor=next_cursor)
 
+    @abstractmethod
     def ids_in_state(self, state: JobState) -> list[str]:
         """Job ids in one state, oldest first (the queue's order)."""
-        with self._lock:
-            rows = self._db.execute("SELECT id FROM jobs WHERE state = ? ORDER BY seq", (state,)).fetchall()
-        return [r[0] for r in rows]
 
-    def counts(self) -> dict[str, int]:
-        with self._lock:
-            rows = self._db.execute("SELECT state, COUNT(*) FROM jobs GROUP BY state").fetchall()
-        counts = dict.fromkeys(STATES, 0)
-        counts.update({s: n for s, n in rows})
-        return counts
+    @abstractmethod
+    def counts(self) -> dict[str, int]: ...
 
-    # -- writes -----------------------------------------------------------------------------------------
+    # -- the API's writes -------------------------------------------------------------------------------
 
+    @abstractmethod
     def create(self, job_id: str, spec: dict[str, Any], now: float) -> JobRecord:
-        with self._lock:
-            self._db.execute(
-                "INSERT INTO jobs (id, state, spec, created_at) VALUES (?, 'queued', ?, ?)",
-                (job_id, to_json(spec), now),
-            )
-        record = self.get(job_id)
-        assert record is not None
-        return record
+        """A new queued job (it goes to the end of the queue)."""
 
+    @abstractmethod
+    def cancel(self, job_id: str, now: float, reason: str = CANCELLED_REASON) -> CancelResult:
+        """Cancel a queued job at once, or ask a running one's coordinator to stop it."""
+
+    # -- the coordinators' writes -----------------------------------------------------------------------
+
+    @abstractmethod
+    def claim(self, coordinator: str, lease_s: float, now: float) -> JobRecord | None:
+        """Take the oldest queued job: it becomes running, one more attempt, leased to ``coordinator`` for
+        ``lease_s`` seconds. None when nothing is queued. Two claims never get the same job."""
+
+    @abstractmethod
     def mark_running(self, job_id: str, now: float) -> bool:
-        """queued -> running; False if the job is no longer queued (cancelled meanwhile)."""
-        return self._update(
-            "UPDATE jobs SET state='running', started_at=?, finished_at=NULL, attempts=attempts+1 "
-            "WHERE id=? AND state='queued'",
-            (now, job_id),
-        )
+        """queued -> running for one job, without a lease; False if it is no longer queued."""
 
-    def save_progress(self, job_id: str, progress: dict[str, Any]) -> None:
-        self._update("UPDATE jobs SET progress=? WHERE id=? AND state='running'", (to_json(progress), job_id))
+    @abstractmethod
+    def renew(self, job_id: str, coordinator: str, attempt: int, lease_s: float) -> LeaseStatus:
+        """Extend the lease: ``held``; ``cancel`` when a cancel was requested (the lease is extended too);
+        ``lost`` when the job is no longer this coordinator's run (expired and taken over, or ended)."""
 
+    @abstractmethod
+    def set_recording(self, job_id: str, name: str, *, coordinator: str | None = None,
+                      attempt: int | None = None) -> bool:
+        """Record the file name (relative to the recordings directory) of the job's recording."""
+
+    @abstractmethod
+    def save_progress(self, job_id: str, progress: dict[str, Any], *, coordinator: str | None = None,
+                      attempt: int | None = None) -> bool: ...
+
+    @abstractmethod
     def finish(
         self,
         job_id: str,
@@ -226,75 +241,115 @@ class JobStore:
         summary: dict[str, Any] | None = None,
         progress: dict[str, Any] | None = None,
         from_states: Iterable[str] = ("running",),
+        coordinator: str | None = None,
+        attempt: int | None = None,
     ) -> bool:
-        """Move a job to a finished state, once; False if it was not in one of ``from_states``."""
-        assert state in FINISHED
-        from_states = tuple(from_states)
-        sets = ["state=?", "finished_at=?", "reason=?", "plan=?", "stats=?", "summary=?"]
-        args: list[Any] = [
-            state,
-            now,
-            reason,
-            None if plan is None else to_json(plan),
-            to_json(stats or {}),
-            to_json(summary or {}),
-        ]
-        if progress is not None:
-            sets.append("progress=?")
-            args.append(to_json(progress))
-        return self._update(
-            f"UPDATE jobs SET {', '.join(sets)} WHERE id=? AND state IN ({','.join('?' * len(from_states))})",
-            (*args, job_id, *from_states),
-        )
+        """Move a job to a finished state, once; False if it was not in one of ``from_states`` (or, with
+        ``coordinator`` and ``attempt``, no longer that coordinator's run)."""
 
-    def recover(self, policy: Literal["requeue", "interrupt"], now: float) -> list[str]:
-        """At start-up: jobs left 'running' by a stopped service are re-queued or marked failed.
+    @abstractmethod
+    def release(self, job_id: str, coordinator: str, attempt: int) -> bool:
+        """running -> queued, keeping its place: a coordinator that stops gives its unfinished job back."""
 
-        Returns the ids it changed. Re-queued jobs keep their place in line (their seq)."""
-        running = self.ids_in_state("running")
-        for job_id in running:
-            if policy == "requeue":
-                self._update(
-                    "UPDATE jobs SET state='queued', started_at=NULL WHERE id=? AND state='running'",
-                    (job_id,),
-                )
-            else:
-                self.finish(job_id, "failed", now, reason=INTERRUPTED_REASON)
-        return running
+    @abstractmethod
+    def expire_leases(self, now: float, max_attempts: int) -> list[Expired]:
+        """Sweep running jobs whose lease ran out: cancelled if a cancel was asked, failed after
+        ``max_attempts`` starts, else queued again (in their place)."""
 
-    def _update(self, sql: str, args: Sequence[Any]) -> bool:
-        with self._lock:
-            return self._db.execute(sql, args).rowcount > 0
+    @abstractmethod
+    def recover(self, policy: Literal["requeue", "interrupt"], now: float,
+                max_attempts: int | None = None) -> list[str]:
+        """At start-up of the one service that owns the store (SQLite): jobs left 'running' by a stopped
+        service are re-queued (failed once they reached ``max_attempts``) or marked interrupted. Returns
+        the ids it changed."""
+
+    # -- coordinators -----------------------------------------------------------------------------------
+
+    @abstractmethod
+    def heartbeat(self, info: CoordinatorInfo) -> None: ...
+
+    @abstractmethod
+    def coordinators(self, max_age_s: float) -> list[CoordinatorInfo]:
+        """Coordinators heard from within ``max_age_s`` seconds, oldest first."""
+
+    @abstractmethod
+    def remove_coordinator(self, coordinator: str) -> None: ...
+
+    @abstractmethod
+    def clock(self) -> float:
+        """The store's clock (seconds since the epoch) that leases are measured with."""
 
 
-def _record(row: Sequence[Any]) -> JobRecord:
-    (
-        seq,
-        job_id,
-        state,
-        spec,
-        progress,
-        reason,
-        has_plan,
-        stats,
-        summary,
-        attempts,
-        created,
-        started,
-        finished,
-    ) = row
-    return JobRecord(
-        seq=seq,
-        id=job_id,
-        state=state,
-        spec=json.loads(spec),
-        progress=json.loads(progress),
-        reason=reason,
-        has_plan=bool(has_plan),
-        stats=json.loads(stats),
-        summary=json.loads(summary),
-        attempts=attempts,
-        created_at=created,
-        started_at=started,
-        finished_at=finished,
-    )
+# -- URLs -------------------------------------------------------------------------------------------------
+
+DB_URL_FORMS = "postgresql://USER@HOST[:PORT]/DBNAME, sqlite:///ABSOLUTE/PATH or sqlite:RELATIVE/PATH"
+
+
+@dataclass(frozen=True)
+class DbUrl:
+    dialect: Literal["sqlite", "postgresql"]
+    url: str  # as given (PostgreSQL: passed to libpq)
+    path: Path | None = None  # SQLite
+
+    @property
+    def shown(self) -> str:
+        return redact(self.url)
+
+
+def parse_db_url(url: str) -> DbUrl:
+    """``postgresql://...`` (or ``postgres://``), ``sqlite:///abs/path``, ``sqlite:rel/path``; ValueError
+    naming the accepted forms otherwise."""
+    text = url.strip()
+    if not text:
+        raise ValueError(f"the database URL is empty; give one of {DB_URL_FORMS}")
+    scheme = text.split(":", 1)[0].lower() if ":" in text else ""
+    if scheme in ("postgresql", "postgres"):
+        parts = urlsplit(text)
+        if not parts.hostname and "host=" not in (parts.query or ""):
+            raise ValueError(f"{redact(text)!r} names no host; give {DB_URL_FORMS.split(',')[0]}")
+        if not parts.path.strip("/"):
+            raise ValueError(f"{redact(text)!r} names no database; end it with /DBNAME (e.g. /etamp)")
+        return DbUrl("postgresql", text)
+    if scheme == "sqlite":
+        rest = text[len("sqlite:"):]
+        if rest.startswith("//"):
+            rest = rest[2:]  # sqlite:///abs -> /abs
+            if not rest.startswith("/"):
+                raise ValueError(f"{text!r}: write sqlite:///ABSOLUTE/PATH (three slashes) or sqlite:RELATIVE/PATH")
+        if not rest or rest.endswith("/"):
+            raise ValueError(f"{text!r} names no file; give {DB_URL_FORMS.split(', ', 1)[1]}")
+        return DbUrl("sqlite", text, Path(rest))
+    raise ValueError(f"unknown database URL {redact(text)!r}; give one of {DB_URL_FORMS}")
+
+
+def redact(url: str) -> str:
+    """The URL without its password (for messages and logs)."""
+    try:
+        parts = urlsplit(url)
+    except ValueError:
+        return "<unparseable URL>"
+    if parts.password is None:
+        return url
+    netloc = parts.netloc.rsplit("@", 1)
+    user = netloc[0].split(":", 1)[0]
+    return urlunsplit(parts._replace(netloc=f"{user}:***@{netloc[1]}"))
+
+
+def open_store(url: str | Path, *, password: str | None = None, migrate: bool | None = None) -> JobStore:
+    """The store behind ``url`` (a ``DbUrl`` form, or a plain path to a SQLite file).
+
+    SQLite files are created and upgraded as they are opened; a PostgreSQL database must be at the current
+    schema version (``etamp db migrate``) unless ``migrate`` is true."""
+    if isinstance(url, Path):
+        from api.store_sqlite import SqliteJobStore
+
+        return SqliteJobStore(url)
+    db = parse_db_url(url)
+    if db.dialect == "sqlite":
+        from api.store_sqlite import SqliteJobStore
+
+        assert db.path is not None
+        return SqliteJobStore(db.path)
+    from api.store_postgres import PostgresJobStore
+
+    return PostgresJobStore(db.url, password=password, auto_migrate=bool(migrate))

@@ -8,7 +8,8 @@ import math
 import pytest
 
 from api.events import BUFFER, EventHub
-from api.store import INTERRUPTED_REASON, JobStore, StoreLocked
+from api.store import INTERRUPTED_REASON, StoreLocked
+from api.store_sqlite import SqliteJobStore as JobStore
 
 
 def test_state_changes_happen_once(tmp_path):

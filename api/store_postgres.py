@@ -1,0 +1,147 @@
+"""The shared job store: a PostgreSQL database (psycopg 3, a connection pool) for any number of API
+replicas and ``etamp coordinator`` processes.
+
+Claims use ``SELECT ... FOR UPDATE SKIP LOCKED``, so concurrent coordinators take different jobs without
+waiting on each other; leases use the server's clock. Signals between processes go by LISTEN/NOTIFY
+(api.notify). The schema is changed only by ``etamp db migrate`` (:func:`migrate`), which holds an advisory
+lock; opening a database at another version is refused with the command to run.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from typing import Any
+
+from api import migrations
+from api.notify import Notifier, PostgresNotifier
+from api.store import StoreUnavailable, redact
+from api.store_sql import Rows, SqlJobStore
+
+log = logging.getLogger(__name__)
+
+CONNECT_TIMEOUT_S = 5
+MIGRATE_LOCK = 0x6574616D70  # 'etamp': one migration at a time per database
+
+
+def _psycopg() -> Any:
+    try:
+        import psycopg
+    except ImportError as exc:  # pragma: no cover - a dependency of etamp
+        raise StoreUnavailable(f"the PostgreSQL driver is not installed ({exc}); pip install 'psycopg[binary,pool]'") from exc
+    return psycopg
+
+
+def connect(url: str, password: str | None = None) -> Any:
+    """One autocommit connection, or StoreUnavailable with the server's own words."""
+    psycopg = _psycopg()
+    kwargs: dict[str, Any] = {"autocommit": True, "connect_timeout": CONNECT_TIMEOUT_S,
+                              "application_name": "etamp"}
+    if password is not None:
+        kwargs["password"] = password
+    try:
+        return psycopg.connect(url, **kwargs)
+    except psycopg.Error as exc:
+        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise StoreUnavailable(
+            f"cannot connect to the job database {redact(url)}: {detail}; check that it is running and that "
+            "--db (ETAMP_DB) and the password (--db-password-file, ETAMP_DB_PASSWORD_FILE) are right"
+        ) from None
+
+
+def schema_version(conn: Any) -> int:
+    """0 for a database without etamp's tables."""
+    row = conn.execute("SELECT to_regclass('etamp_schema') IS NOT NULL").fetchone()
+    if not row[0]:
+        return 0
+    row = conn.execute("SELECT COALESCE(MAX(version), 0) FROM etamp_schema").fetchone()
+    return int(row[0])
+
+
+def migrate(url: str, password: str | None = None, *, target: int = migrations.LATEST) -> tuple[int, int]:
+    """Bring the database to ``target`` (default: the latest version); returns (before, after)."""
+    from api.routes.health import version as etamp_version
+
+    if target > migrations.LATEST:
+        raise ValueError(f"schema version {target} does not exist (latest {migrations.LATEST})")
+    conn = connect(url, password)
+    try:
+        with conn.transaction():
+            conn.execute("SELECT pg_advisory_xact_lock(%s)", (MIGRATE_LOCK,))
+            conn.execute(
+                "CREATE TABLE IF NOT EXISTS etamp_schema (version INTEGER PRIMARY KEY, "
+                "applied_at TIMESTAMPTZ NOT NULL DEFAULT now(), etamp_version TEXT NOT NULL)"
+            )
+            before = schema_version(conn)
+            if before > migrations.LATEST:
+                raise migrations.SchemaError(migrations.newer_store_message(f"the database {redact(url)}", before))
+            for version, statements in sorted(migrations.steps("postgresql").items()):
+                if before < version <= target:
+                    for statement in statements:
+                        conn.execute(statement)
+                    conn.execute("INSERT INTO etamp_schema (version, etamp_version) VALUES (%s, %s)",
+                                 (version, etamp_version()))
+            return before, max(before, target)
+    finally:
+        conn.close()
+
+
+class PostgresJobStore(SqlJobStore):
+    dialect = "postgresql"
+    shared = True
+    clock_sql = "EXTRACT(EPOCH FROM clock_timestamp())::double precision"
+    claim_lock = " FOR UPDATE SKIP LOCKED"
+
+    def __init__(self, url: str, *, password: str | None = None, auto_migrate: bool = False,
+                 min_size: int = 1, max_size: int = 8) -> None:
+        self.url = url
+        self.where = f"the database {redact(url)}"
+        self._password = password
+        if auto_migrate:
+            migrate(url, password)
+        conn = connect(url, password)  # a clear message when it cannot be reached, before the pool retries
+        try:
+            found = schema_version(conn)
+        finally:
+            conn.close()
+        if found > migrations.LATEST:
+            raise migrations.SchemaError(migrations.newer_store_message(self.where, found))
+        if found < migrations.LATEST:
+            raise migrations.SchemaError(migrations.older_store_message(
+                self.where, found, f"run `etamp db migrate --db {redact(url)}` (back the database up first)"))
+        from psycopg_pool import ConnectionPool
+
+        kwargs: dict[str, Any] = {"autocommit": True, "connect_timeout": CONNECT_TIMEOUT_S,
+                                  "application_name": "etamp"}
+        if password is not None:
+            kwargs["password"] = password
+        self._pool = ConnectionPool(url, kwargs=kwargs, min_size=min_size, max_size=max_size, open=False,
+                                    check=ConnectionPool.check_connection, name="etamp-store", timeout=10.0)
+        self._pool.open(wait=True, timeout=10.0)
+        self._notifier = PostgresNotifier(lambda: connect(url, password), self._notify)
+
+    @property
+    def notifier(self) -> Notifier:
+        return self._notifier
+
+    def _notify(self, channel: str, text: str) -> None:
+        self._run("SELECT pg_notify(?, ?)", (channel, text))
+
+    def _run(self, sql: str, args: Sequence[Any] = ()) -> tuple[Rows, int]:
+        psycopg = _psycopg()
+        from psycopg_pool import PoolTimeout
+
+        statement = self._fmt(sql).replace("?", "%s")
+        try:
+            with self._pool.connection() as conn:
+                cur = conn.execute(statement, tuple(args))
+                rows = cur.fetchall() if cur.description else []
+                return rows, cur.rowcount
+        except PoolTimeout as exc:
+            raise StoreUnavailable(f"{self.where} is unreachable (no connection within 10 s): {exc}") from None
+        except psycopg.OperationalError as exc:
+            raise StoreUnavailable(f"{self.where} failed: {str(exc).strip() or type(exc).__name__}") from None
+
+    def close(self) -> None:
+        self._notifier.close()
+        self._pool.close()

@@ -1,0 +1,288 @@
+"""One store test suite, run against both implementations: the SQLite file and PostgreSQL (a private
+cluster, tests/conftest.py). Every behaviour the queue and the coordinators rely on is here."""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+import time
+
+import pytest
+
+from api import migrations
+from api.store import CANCELLED_REASON, INTERRUPTED_REASON, CoordinatorInfo, JobStore, open_store
+from api.store_sqlite import SqliteJobStore
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def make_store(request, tmp_path):
+    """make_store() opens (another handle on) the same store; all are closed at the end."""
+    opened: list[JobStore] = []
+    if request.param == "sqlite":
+        path = tmp_path / "jobs.sqlite3"
+
+        def make() -> JobStore:
+            # one SQLite file has one owner: a second handle is the same object
+            if not opened:
+                opened.append(SqliteJobStore(path))
+            return opened[0]
+    else:
+        url = request.getfixturevalue("pg_url")
+
+        def make() -> JobStore:
+            store = open_store(url)
+            opened.append(store)
+            return store
+
+    yield make
+    for store in opened:
+        store.close()
+
+
+@pytest.fixture
+def store(make_store) -> JobStore:
+    return make_store()
+
+
+def _jobs(store: JobStore, *ids: str) -> None:
+    for i, job_id in enumerate(ids):
+        store.create(job_id, {"task": {"family": "transport"}, "n": i}, 1.0 + i)
+
+
+def test_create_read_list_and_count(store):
+    _jobs(store, "a", "b", "c")
+    rec = store.get("b")
+    assert rec.state == "queued" and rec.spec["n"] == 1 and rec.attempts == 0 and not rec.has_plan
+    assert store.get("nope") is None
+    page = store.list(limit=2)
+    assert [r.id for r in page.items] == ["c", "b"] and page.total == 3 and page.next_cursor is not None
+    assert [r.id for r in store.list(limit=2, before=page.next_cursor).items] == ["a"]
+    assert [r.id for r in store.list(limit=5, offset=1).items] == ["b", "a"]
+    assert store.ids_in_state("queued") == ["a", "b", "c"]
+    assert store.counts() == {"queued": 3, "running": 0, "succeeded": 0, "failed": 0, "cancelled": 0}
+    assert store.list(states=["running"]).total == 0
+
+
+def test_claims_take_the_oldest_job_once(store):
+    _jobs(store, "a", "b")
+    first = store.claim("c1", 30, 5.0)
+    assert first.id == "a" and first.state == "running" and first.attempts == 1 and first.coordinator == "c1"
+    assert first.started_at == 5.0 and first.lease_expires_at > store.clock() + 25
+    assert store.claim("c2", 30, 5.0).id == "b"
+    assert store.claim("c1", 30, 5.0) is None, "nothing left"
+    assert not store.mark_running("a", 6.0), "a running job is not started twice"
+
+
+def test_state_changes_happen_once_and_writes_are_fenced(store):
+    _jobs(store, "a")
+    job = store.claim("c1", 30, 2.0)
+    assert not store.save_progress("a", {"i": 1}, coordinator="c2", attempt=1), "not c2's run"
+    assert not store.save_progress("a", {"i": 1}, coordinator="c1", attempt=2), "not this attempt"
+    assert store.save_progress("a", {"i": 1}, coordinator="c1", attempt=job.attempts)
+    assert store.set_recording("a", "a.rrd", coordinator="c1", attempt=1)
+    assert not store.finish("a", "succeeded", 3.0, coordinator="c2", attempt=1)
+    assert store.finish("a", "succeeded", 3.0, plan={"actions": []}, summary={"cost": 1.5},
+                        coordinator="c1", attempt=1)
+    assert not store.finish("a", "failed", 4.0, reason="late"), "a finished job stays finished"
+    rec = store.get("a")
+    assert rec.state == "succeeded" and rec.has_plan and rec.summary == {"cost": 1.5}
+    assert rec.progress == {"i": 1} and rec.recording == "a.rrd" and rec.lease_expires_at is None
+    assert rec.coordinator == "c1", "the store remembers which coordinator ran it"
+    assert store.get_plan("a") == {"actions": []}
+
+
+def test_cancel_queued_running_finished_missing(store):
+    _jobs(store, "q", "r")
+    store.claim("c1", 30, 2.0)  # takes q
+    store.claim("c1", 30, 2.0)  # takes r
+    store.create("q2", {}, 3.0)
+    res = store.cancel("q2", 4.0)
+    assert res.outcome == "cancelled" and res.record.state == "cancelled" and res.record.reason == CANCELLED_REASON
+    assert store.claim("c2", 30, 5.0) is None, "a cancelled queued job never starts"
+    res = store.cancel("r", 5.0)
+    assert res.outcome == "requested" and res.record.state == "running" and res.record.cancel_requested
+    assert store.renew("r", "c1", 1, 30) == "cancel", "the coordinator hears of it at its next renewal"
+    assert store.renew("q", "c1", 1, 30) == "held"
+    store.finish("r", "cancelled", 6.0, reason=CANCELLED_REASON, coordinator="c1", attempt=1)
+    assert store.cancel("r", 7.0).outcome == "finished"
+    assert store.cancel("nope", 7.0).outcome == "missing"
+
+
+def test_an_expired_lease_requeues_the_job_in_its_place(make_store):
+    store = make_store()
+    _jobs(store, "a", "b")
+    assert store.claim("c1", 0.3, 2.0).id == "a"
+    assert store.expire_leases(3.0, max_attempts=3) == [], "the lease still runs"
+    time.sleep(0.5)
+    expired = store.expire_leases(3.0, max_attempts=3)
+    assert [(e.id, e.state, e.attempts, e.coordinator) for e in expired] == [("a", "queued", 1, "c1")]
+    assert store.ids_in_state("queued") == ["a", "b"], "re-queued in its place"
+    assert store.renew("a", "c1", 1, 30) == "lost", "the dead coordinator's lease is gone"
+    other = make_store()  # another process's handle (PostgreSQL), the same one (SQLite)
+    again = other.claim("c2", 30, 4.0)
+    assert again.id == "a" and again.attempts == 2 and again.coordinator == "c2"
+    assert not store.finish("a", "succeeded", 5.0, coordinator="c1", attempt=1), "a zombie cannot finish it"
+    assert other.finish("a", "succeeded", 5.0, coordinator="c2", attempt=2)
+
+
+def test_a_job_is_failed_after_max_attempts_and_cancel_wins_over_requeue(store):
+    _jobs(store, "a", "b")
+    for attempt in (1, 2):
+        assert store.claim("c1", 0.2, 2.0).id == "a"
+        time.sleep(0.3)
+        assert [e.state for e in store.expire_leases(3.0, max_attempts=2)] == (["queued"] if attempt == 1 else ["failed"])
+    rec = store.get("a")
+    assert rec.state == "failed" and rec.attempts == 2 and "2 attempt" in rec.reason and "coordinator" in rec.reason
+    assert store.claim("c1", 0.2, 4.0).id == "b"
+    store.cancel("b", 4.0)
+    time.sleep(0.3)
+    assert [(e.id, e.state) for e in store.expire_leases(5.0, max_attempts=3)] == [("b", "cancelled")]
+
+
+def test_release_gives_the_job_back_in_its_place(store):
+    _jobs(store, "a", "b")
+    job = store.claim("c1", 30, 2.0)
+    assert not store.release("a", "c2", job.attempts), "only its coordinator releases it"
+    assert store.release("a", "c1", job.attempts)
+    assert store.ids_in_state("queued") == ["a", "b"] and store.get("a").attempts == 1
+    assert store.claim("c2", 30, 3.0).attempts == 2
+
+
+def test_concurrent_claims_never_share_a_job(make_store):
+    seed = make_store()
+    _jobs(seed, *[f"j{i:02d}" for i in range(40)])
+    stores = [make_store() for _ in range(3)]
+    taken: list[str] = []
+    lock = threading.Lock()
+
+    def coordinator(n: int) -> None:
+        store = stores[n % len(stores)]
+        while (job := store.claim(f"c{n}", 30, 2.0)) is not None:
+            with lock:
+                taken.append(job.id)
+
+    threads = [threading.Thread(target=coordinator, args=(n,)) for n in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30)
+    assert sorted(taken) == [f"j{i:02d}" for i in range(40)], "each job claimed exactly once"
+
+
+def test_recover_requeues_or_interrupts(store):
+    _jobs(store, "a", "b", "c")
+    store.mark_running("b", 2.0)
+    assert store.recover("requeue", 3.0) == ["b"]
+    assert store.ids_in_state("queued") == ["a", "b", "c"], "re-queued in its place"
+    store.mark_running("a", 4.0)
+    assert store.recover("interrupt", 5.0) == ["a"]
+    assert store.get("a").state == "failed" and store.get("a").reason == INTERRUPTED_REASON
+    store.mark_running("b", 6.0)  # its second start
+    assert store.recover("requeue", 7.0, max_attempts=2) == ["b"]
+    assert store.get("b").state == "failed" and "2 attempt" in store.get("b").reason
+
+
+def test_progress_is_stored_as_browser_safe_json(store):
+    import math
+
+    _jobs(store, "a")
+    store.mark_running("a", 2.0)
+    store.save_progress("a", {"best_cost": math.inf, "nested": {"x": math.nan}, "obj": object.__new__(object)})
+    p = store.get("a").progress
+    assert p["best_cost"] is None and p["nested"]["x"] is None and isinstance(p["obj"], str)
+
+
+def test_coordinator_heartbeats(store):
+    info = CoordinatorInfo(id="c1", host="h", pid=42, started_at=1.0, max_running=2, running=["a"],
+                           workers=[{"id": "w1", "alive": True}])
+    store.heartbeat(info)
+    store.heartbeat(CoordinatorInfo(id="c2", host="h2", pid=43, started_at=2.0, max_running=1))
+    seen = store.coordinators(max_age_s=10)
+    assert [c.id for c in seen] == ["c1", "c2"] and seen[0].running == ["a"] and seen[0].workers[0]["id"] == "w1"
+    assert 0 <= seen[0].age_s < 5
+    info.running = []
+    store.heartbeat(info)
+    assert store.coordinators(10)[0].running == []
+    time.sleep(0.3)
+    assert store.coordinators(max_age_s=0.2) == [], "silent coordinators drop out"
+    store.remove_coordinator("c1")
+    assert [c.id for c in store.coordinators(10)] == ["c2"]
+
+
+def test_signals_reach_other_handles(make_store):
+    sender, listener = make_store(), make_store()
+    got: dict[str, list] = {"jobs": [], "cancel": [], "events": []}
+    for channel in got:
+        listener.notifier.subscribe(channel, got[channel].append)
+    sender.create("a", {}, 1.0)
+    sender.claim("c1", 30, 2.0)
+    sender.cancel("a", 3.0)
+    sender.notifier.event("a", "progress", {"iterations": 3})
+    sender.notifier.event("a", "progress", {"big": "x" * 10_000})  # over NOTIFY's limit: sent without data
+    deadline = time.monotonic() + 5
+    while len(got["events"]) < 2 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert got["jobs"] == [{"job": "a"}] and got["cancel"] == [{"job": "a"}]
+    assert got["events"][0] == {"job": "a", "kind": "progress", "data": {"iterations": 3}}
+    assert got["events"][1]["job"] == "a" and (got["events"][1].get("truncated") or "data" in got["events"][1])
+
+
+# -- schema versions ---------------------------------------------------------------------------------------
+
+
+def test_sqlite_file_of_the_first_release_is_upgraded(tmp_path):
+    path = tmp_path / "jobs.sqlite3"
+    db = sqlite3.connect(path)
+    for statement in migrations.steps("sqlite")[1]:
+        db.execute(statement)
+    db.execute("INSERT INTO jobs (id, state, spec, created_at) VALUES ('old', 'succeeded', '{}', 1.0)")
+    db.execute("PRAGMA user_version=1")
+    db.commit()
+    db.close()
+    store = SqliteJobStore(path)
+    assert store.schema_version() == migrations.LATEST
+    old = store.get("old")
+    assert old.state == "succeeded" and old.recording is None and not old.cancel_requested
+    store.close()
+
+
+def test_sqlite_file_of_a_newer_release_is_refused(tmp_path):
+    path = tmp_path / "jobs.sqlite3"
+    SqliteJobStore(path).close()
+    db = sqlite3.connect(path)
+    db.execute(f"PRAGMA user_version={migrations.LATEST + 1}")
+    db.commit()
+    db.close()
+    with pytest.raises(migrations.SchemaError, match="newer etamp"):
+        SqliteJobStore(path)
+    db = sqlite3.connect(path)
+    db.execute(f"PRAGMA user_version={migrations.LATEST}")
+    db.commit()
+    db.close()
+    SqliteJobStore(path).close()
+
+
+def test_postgres_schema_is_migrated_explicitly(pg_empty_url):
+    from api.store_postgres import migrate
+
+    with pytest.raises(migrations.SchemaError, match=r"no etamp tables.*etamp db migrate"):
+        open_store(pg_empty_url)
+    assert migrate(pg_empty_url, target=1) == (0, 1)
+    import psycopg
+
+    with psycopg.connect(pg_empty_url, autocommit=True) as conn:
+        conn.execute("INSERT INTO jobs (id, state, spec, created_at) VALUES ('old', 'queued', '{}', 1.0)")
+    with pytest.raises(migrations.SchemaError, match=r"schema version 1.*etamp db migrate"):
+        open_store(pg_empty_url)
+    assert migrate(pg_empty_url) == (1, migrations.LATEST)
+    assert migrate(pg_empty_url) == (migrations.LATEST, migrations.LATEST), "migrating twice changes nothing"
+    store = open_store(pg_empty_url)
+    assert store.claim("c1", 30, 2.0).id == "old", "the old queue survives the upgrade"
+    store.close()
+    with psycopg.connect(pg_empty_url, autocommit=True) as conn:
+        conn.execute("INSERT INTO etamp_schema (version, etamp_version) VALUES (%s, 'future')",
+                     (migrations.LATEST + 1,))
+    with pytest.raises(migrations.SchemaError, match="newer etamp"):
+        open_store(pg_empty_url)
+    with pytest.raises(migrations.SchemaError, match="newer etamp"):
+        migrate(pg_empty_url)
