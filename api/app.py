@@ -15,9 +15,11 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
 
 from api import errors, limits, recordings, security
+from api.board import JobBoard
 from api.docs import install_docs
 from api.events import EventHub
 from api.limits import scene_model
@@ -26,7 +28,7 @@ from api.routes import health, jobs, tasks, workers
 from api.runner import JobRunner
 from api.service import Service
 from api.settings import Settings
-from api.store import JobStore
+from api.store import JobStore, StoreUnavailable, open_store
 
 log = logging.getLogger(__name__)
 
@@ -35,40 +37,54 @@ follow them. `POST /jobs` queues a job; `GET /jobs/{id}/events` streams its prog
 and `GET /jobs/{id}/recording` return the plan and the Rerun recording once it is done."""
 
 
-def create_app(settings: Settings, runner: JobRunner) -> FastAPI:
+def create_app(settings: Settings, runner: JobRunner | None) -> FastAPI:
+    """``runner`` is None for an HTTP-only service (``--coordinators 0``): coordinators elsewhere run the jobs."""
+
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        store = JobStore(settings.db_path)
-        changed = store.recover(settings.on_restart, time.time())
-        if changed:
-            log.info(
-                "%d job(s) were running when the service stopped: %s",
-                len(changed),
-                "re-queued" if settings.on_restart == "requeue" else "marked failed (interrupted)",
-            )
-        if changed and settings.on_restart == "interrupt" and settings.record:
-            # their files lack the footer (the service died while writing): close them in the background
-            paths = [settings.recordings_dir / f"{job_id}.rrd" for job_id in changed]
-            threading.Thread(target=_close_partials, args=(paths,), name="etamp-close-recordings",
-                             daemon=True).start()
+        store = await asyncio.to_thread(open_store, settings.db or settings.db_path, password=settings.db_secret)
+        if not store.shared:  # the one owner of the file: what was running belongs to a stopped service
+            changed = store.recover(settings.on_restart, time.time(), max_attempts=settings.max_attempts)
+            if changed:
+                log.info(
+                    "%d job(s) were running when the service stopped: %s",
+                    len(changed),
+                    "re-queued" if settings.on_restart == "requeue" else "marked failed (interrupted)",
+                )
+            if changed and settings.record:
+                # the files of jobs that end here lack the footer (the service died while writing): close them
+                paths = [_recording_of(settings, store, job_id) for job_id in changed]
+                threading.Thread(target=_close_partials, args=(paths,), name="etamp-close-recordings",
+                                 daemon=True).start()
         threading.Thread(target=_warm_up, name="etamp-warm-up", daemon=True).start()
         hub = EventHub()
         hub.bind(asyncio.get_running_loop())
-        queue = JobQueue(
-            store,
-            runner,
-            hub,
-            max_running=settings.max_running,
-            recordings_dir=settings.recordings_dir if settings.record else None,
-            persist_interval_s=settings.persist_interval_s,
-            event_interval_s=settings.event_interval_s,
-        )
-        app.state.service = Service(settings=settings, runner=runner, store=store, hub=hub, queue=queue)
-        queue.start()
+        queue = None
+        if runner is not None and settings.coordinators > 0:
+            queue = JobQueue(
+                store,
+                runner,
+                coordinator_id=settings.coordinator_id,
+                max_running=settings.max_running,
+                recordings_dir=settings.recordings_path if settings.record else None,
+                persist_interval_s=settings.persist_interval_s,
+                event_interval_s=settings.event_interval_s,
+                lease_s=settings.lease_s,
+                max_attempts=settings.max_attempts,
+                poll_interval_s=settings.poll_interval_s,
+            )
+        board = JobBoard(store, hub, queue=queue, max_attempts=settings.max_attempts)
+        app.state.service = Service(settings=settings, store=store, hub=hub, board=board, queue=queue,
+                                    runner=runner)
+        board.start()
+        if queue is not None:
+            queue.start()
         try:
             yield
         finally:
-            await asyncio.to_thread(queue.stop, settings.shutdown_grace_s)
+            if queue is not None:
+                await asyncio.to_thread(queue.stop, settings.shutdown_grace_s)
+            board.stop()
             store.close()
 
     app = FastAPI(
@@ -81,6 +97,7 @@ def create_app(settings: Settings, runner: JobRunner) -> FastAPI:
     )
     app.state.settings = settings
     errors.install(app)
+    app.add_exception_handler(StoreUnavailable, _store_unavailable)
     # the last added runs first: the host check, then the body limit, then the cross-site rule and the token
     app.add_middleware(security.AccessGuard, settings=settings)
     app.add_middleware(errors.BodyLimit, limit=settings.max_body_bytes)
@@ -130,6 +147,18 @@ def _complete_openapi(app: FastAPI) -> None:
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]
+
+
+async def _store_unavailable(request: Request, exc: Exception) -> JSONResponse:
+    log.warning("%s %s: %s", request.method, request.url.path, exc)
+    return JSONResponse(status_code=503, content={"detail": f"the job store is unavailable: {exc}"},
+                        headers={"Retry-After": "2"})
+
+
+def _recording_of(settings: Settings, store: JobStore, job_id: str) -> Path:
+    record = store.get(job_id)
+    name = record.recording if record is not None and record.recording else f"{job_id}.rrd"
+    return settings.recordings_path / name
 
 
 def _close_partials(paths: list[Path]) -> None:

@@ -24,9 +24,9 @@ from typing import Any
 
 import uvicorn
 
+from api.db_args import add_db_arguments, open_checked
 from api.runner import RunnerUnavailable, make_runner_from
 from api.settings import Settings, SettingsError
-from api.store import JobStore, StoreLocked
 from services.bus.config import SecurityError
 from services.bus.security_cli import add_security_arguments, security_from_args
 from services.cli import CliError
@@ -52,6 +52,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--max-running", type=int, help="jobs running at once (default 1); the rest wait in order"
+    )
+    add_db_arguments(parser, required_hint="; default: DATA_DIR/jobs.sqlite3, owned by this service")
+    parser.add_argument(
+        "--coordinators", type=int, choices=(0, 1),
+        help="coordinators in this process: 1 (default: it runs jobs) or 0 (HTTP only; `etamp coordinator` "
+        "processes on the same --db run them)",
+    )
+    parser.add_argument(
+        "--recordings-dir", type=Path, metavar="DIR",
+        help="where recordings are written and served (default DATA_DIR/recordings); shared with the "
+        "coordinators when they run elsewhere",
+    )
+    parser.add_argument("--lease-s", type=float, help="the coordinator's lease on a running job (default 10 s)")
+    parser.add_argument(
+        "--max-attempts", type=int, help="starts of a job before a lost coordinator fails it (default 3)"
     )
     parser.add_argument(
         "--on-restart",
@@ -102,7 +117,14 @@ def run(args: argparse.Namespace) -> int:
             runner_factory=args.runner_factory,
             token_file=args.token_file,
             allowed_hosts=tuple(args.allowed_hosts) if args.allowed_hosts else None,
+            db=args.db,
+            db_password_file=args.db_password_file,
+            coordinators=args.coordinators,
+            recordings_dir=args.recordings_dir,
+            lease_s=args.lease_s,
+            max_attempts=args.max_attempts,
         )
+        _check_roles(settings, args)
         security = security_from_args(args)
         if security.enabled and settings.connect is None:
             raise SecurityError("the Zenoh security flags are for --connect (a router); local workers are "
@@ -126,13 +148,14 @@ def run(args: argparse.Namespace) -> int:
     try:
         try:
             extra: dict[str, Any] = {"security": security} if security.enabled else {}
-            runner = make_runner_from(
-                settings.runner_factory,
-                workers=settings.workers,
-                connect=settings.connect,
-                deployment=settings.deployment,
-                **extra,
-            )
+            if settings.coordinators > 0:
+                runner = make_runner_from(
+                    settings.runner_factory,
+                    workers=settings.workers,
+                    connect=settings.connect,
+                    deployment=settings.deployment,
+                    **extra,
+                )
         except RunnerUnavailable as exc:
             sock.close()
             raise CliError(str(exc)) from None
@@ -142,7 +165,9 @@ def run(args: argparse.Namespace) -> int:
         shown = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
         auth = "token required" if settings.api_token else "no token (loopback only)"
         print(
-            f"etamp serve: http://{shown}:{port} (API docs at /docs, {auth}), jobs in {settings.db_path}",
+            f"etamp serve: http://{shown}:{port} (API docs at /docs, {auth}), jobs in "
+            f"{settings.db_url.shown if settings.shared_store else settings.db_path}"
+            f"{'' if settings.coordinators else ' (HTTP only: coordinators run elsewhere)'}",
             flush=True,
         )
         # uvicorn re-raises the SIGTERM it handled once it stopped gracefully: then we are done
@@ -195,15 +220,33 @@ def _stop_children(timeout_s: float = 3.0) -> None:
         psutil.wait_procs(alive, timeout=2.0)
 
 
+def _check_roles(settings: Settings, args: argparse.Namespace) -> None:
+    """What an HTTP-only service cannot do, said before it starts."""
+    if settings.coordinators > 0:
+        return
+    if not settings.shared_store:
+        raise CliError(
+            "--coordinators 0 leaves nobody to run the jobs of a SQLite store (it belongs to this one "
+            "service): give --db postgresql://... shared with `etamp coordinator` processes, or drop "
+            "--coordinators 0"
+        )
+    for flag, value in (("--workers", args.workers), ("--connect", args.connect),
+                        ("--max-running", args.max_running)):
+        if value is not None:
+            raise CliError(f"{flag} is for a coordinator, and --coordinators 0 runs none in this process: "
+                           f"give it to `etamp coordinator` instead")
+
+
 def _check_data_dir(settings: Settings) -> None:
     try:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
-        store = JobStore(settings.db_path)  # also proves no other service holds this directory
-    except StoreLocked as exc:
-        raise CliError(str(exc)) from None
+        if settings.record or not settings.coordinators:
+            settings.recordings_path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise CliError(f"cannot use --data-dir {settings.data_dir}: {exc.strerror or exc}") from None
-    store.close()
+    # opening proves the store usable: no other service holds the SQLite file, the database answers
+    # and is at this etamp's schema version
+    open_checked(settings).close()
 
 
 def _bind(host: str, port: int) -> socket.socket:

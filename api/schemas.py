@@ -76,6 +76,7 @@ class JobView(BaseModel):
     attempts: int = Field(description="how many times it started (more than 1 after a re-queue on restart)")
     result: JobResultSummary | None = None
     cancel_requested: bool = Field(False, description="a cancel was asked for and the job is stopping")
+    coordinator: str | None = Field(None, description="the coordinator that runs (or last ran) the job")
     links: JobLinks
 
 
@@ -113,13 +114,33 @@ class WorkersView(BaseModel):
     workers: list[dict[str, Any]]
 
 
+class CoordinatorView(BaseModel):
+    id: str
+    host: str
+    pid: int
+    started_at: datetime
+    last_seen_s: float = Field(description="seconds since its last heartbeat")
+    max_running: int
+    running: list[str] = Field(description="ids of the jobs it runs")
+    workers_live: int
+    in_this_process: bool = Field(description="the coordinator inside this API process")
+
+
+class CoordinatorsView(BaseModel):
+    count: int
+    lease_s: float = Field(description="a coordinator silent for two leases is no longer listed")
+    coordinators: list[CoordinatorView]
+
+
 class Health(BaseModel):
     status: Literal["ok", "degraded"] = Field(description="degraded: no live worker (see problems)")
     version: str
     queued: int
     running: int
-    max_running: int
+    max_running: int = Field(description="jobs that can run at once, all live coordinators together")
     workers_live: int = Field(description="workers that can take evaluations now")
+    coordinators_live: int = Field(0, description="coordinators that run jobs (this process's and others')")
+    store: Literal["sqlite", "postgresql"] = Field("sqlite", description="the job store's kind")
     problems: list[str] = Field(default_factory=list, description="why the service is degraded")
     jobs: dict[str, int] = Field(description="jobs in the store by state")
 
@@ -168,6 +189,7 @@ def job_view(
         attempts=record.attempts,
         result=result,
         cancel_requested=cancel_requested and not record.finished,
+        coordinator=record.coordinator,
         links=links_for(record, has_recording=has_recording),
     )
 

@@ -9,9 +9,12 @@ import ipaddress
 import os
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, SecretStr, ValidationError, field_validator
+
+if TYPE_CHECKING:
+    from api.store import DbUrl
 
 ENV_PREFIX = "ETAMP_"
 MIB = 1024 * 1024
@@ -32,7 +35,35 @@ class Settings(BaseModel):
     )
     connect: str | None = Field(None, description="Zenoh endpoint of remote workers, e.g. tcp/10.0.0.5:7447")
     deployment: str = Field("default", pattern=r"^[A-Za-z0-9_-]{1,64}$", description="Zenoh key namespace")
-    max_running: int = Field(1, ge=1, le=64, description="jobs running at once; the rest wait in order")
+    max_running: int = Field(1, ge=1, le=64, description="jobs running at once per coordinator; the rest wait in order")
+    db: str | None = Field(
+        None,
+        description="the job store: postgresql://USER@HOST/DB (shared by API replicas and coordinators) or "
+        "sqlite:///PATH (default: DATA_DIR/jobs.sqlite3, owned by this one service)",
+    )
+    db_password: SecretStr | None = Field(None, description="password of the database user (ETAMP_DB_PASSWORD)")
+    db_password_file: Path | None = Field(None, description="file holding the database password (--db-password-file)")
+    coordinators: int = Field(
+        1, ge=0, le=1,
+        description="coordinators inside this process: 1 (runs jobs) or 0 (HTTP only; `etamp coordinator` "
+        "processes on a shared PostgreSQL store run the jobs)",
+    )
+    recordings_dir: Path | None = Field(
+        None, description="where recordings are written and served (default DATA_DIR/recordings); with several "
+        "processes, one directory they all share"
+    )
+    lease_s: float = Field(
+        10.0, ge=0.2, le=3600, description="a coordinator's lease on a running job; it renews it every third of it"
+    )
+    max_attempts: int = Field(
+        3, ge=1, le=100, description="starts of a job before a lost coordinator fails it instead of re-queueing it"
+    )
+    coordinator_id: str | None = Field(
+        None, pattern=r"^[A-Za-z0-9_.:-]{1,128}$", description="this coordinator's name (default HOST-PID-random)"
+    )
+    poll_interval_s: float = Field(
+        1.0, gt=0, le=60, description="how often an idle coordinator looks for jobs besides the new-job signal"
+    )
     on_restart: Literal["requeue", "interrupt"] = Field(
         "requeue", description="what happens at start-up to jobs that were running when the service stopped"
     )
@@ -70,6 +101,15 @@ class Settings(BaseModel):
             raise ValueError(f"host names must be non-empty without spaces or '/', got {list(v)}")
         return v
 
+    @field_validator("db")
+    @classmethod
+    def _db_url(cls, v: str | None) -> str | None:
+        if v is not None:
+            from api.store import parse_db_url
+
+            parse_db_url(v)  # ValueError names the accepted forms
+        return v
+
     @field_validator("token")
     @classmethod
     def _token_strength(cls, v: SecretStr | None) -> SecretStr | None:
@@ -87,12 +127,30 @@ class Settings(BaseModel):
         return is_loopback(self.host)
 
     @property
-    def db_path(self) -> Path:
-        return self.data_dir / "jobs.sqlite3"
+    def db_url(self) -> DbUrl:
+        """The store: ``--db``, else the SQLite file in the data directory."""
+        from api.store import DbUrl, parse_db_url
+
+        if self.db is None:
+            return DbUrl("sqlite", f"sqlite:{self.data_dir / 'jobs.sqlite3'}", self.data_dir / "jobs.sqlite3")
+        return parse_db_url(self.db)
 
     @property
-    def recordings_dir(self) -> Path:
-        return self.data_dir / "recordings"
+    def shared_store(self) -> bool:
+        return self.db_url.dialect == "postgresql"
+
+    @property
+    def db_path(self) -> Path:
+        """The SQLite file (with a PostgreSQL store: where it would be)."""
+        return self.db_url.path or self.data_dir / "jobs.sqlite3"
+
+    @property
+    def recordings_path(self) -> Path:
+        return self.recordings_dir or self.data_dir / "recordings"
+
+    @property
+    def db_secret(self) -> str | None:
+        return None if self.db_password is None else self.db_password.get_secret_value()
 
     @classmethod
     def load(cls, environ: Mapping[str, str] | None = None, **overrides: Any) -> Settings:
@@ -111,10 +169,15 @@ class Settings(BaseModel):
             if value is not None:
                 values[name] = value
                 origin[name] = "--" + name.replace("_", "-")
+        if values.get("db_password_file") is not None:
+            if "db_password" in values and origin.get("db_password_file", "").startswith(ENV_PREFIX):
+                raise SettingsError("both ETAMP_DB_PASSWORD and ETAMP_DB_PASSWORD_FILE are set: keep one")
+            values["db_password"] = _read_secret(Path(values["db_password_file"]), origin["db_password_file"])
+            origin["db_password"] = origin["db_password_file"]
         if values.get("token_file") is not None:
             if "token" in values and origin.get("token_file", "").startswith(ENV_PREFIX):
                 raise SettingsError("both ETAMP_TOKEN and ETAMP_TOKEN_FILE are set: keep one")
-            values["token"] = _read_token(Path(values["token_file"]), origin["token_file"])
+            values["token"] = _read_secret(Path(values["token_file"]), origin["token_file"])
             origin["token"] = origin["token_file"]
         try:
             return cls.model_validate(values)
@@ -122,7 +185,11 @@ class Settings(BaseModel):
             problems = []
             for err in exc.errors():
                 field = str(err["loc"][0]) if err["loc"] else "?"
-                shown = "***" if field == "token" else repr(values.get(field))
+                shown = "***" if field in ("token", "db_password") else repr(values.get(field))
+                if field == "db" and isinstance(values.get(field), str):
+                    from api.store import redact
+
+                    shown = repr(redact(values[field]))
                 problems.append(f"{origin.get(field, field)}={shown}: {err['msg']}")
             raise SettingsError("invalid configuration: " + "; ".join(problems)) from None
 
@@ -139,13 +206,13 @@ def check_token(token: str) -> str:
     return token
 
 
-def _read_token(path: Path, origin: str) -> str:
+def _read_secret(path: Path, origin: str) -> str:
     try:
         text = path.read_text().strip()
     except OSError as exc:
         raise SettingsError(f"cannot read {origin} {path}: {exc.strerror or exc}") from None
     if not text:
-        raise SettingsError(f"{origin} {path} is empty: put the token in it (one line)")
+        raise SettingsError(f"{origin} {path} is empty: put the secret in it (one line)")
     return text
 
 

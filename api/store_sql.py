@@ -139,7 +139,7 @@ class SqlJobStore(JobStore):
         rows = self._rows(
             self._fmt(
                 "UPDATE jobs SET state='running', started_at=?, finished_at=NULL, attempts=attempts+1, "
-                "coordinator=?, lease_expires_at={now} + ?, cancel_requested=FALSE, recording=NULL "
+                "coordinator=?, lease_expires_at={now} + ?, cancel_requested=FALSE "
                 "WHERE seq = (SELECT seq FROM jobs WHERE state='queued' ORDER BY seq LIMIT 1"
                 f"{self.claim_lock}) AND state='queued' RETURNING {COLUMNS}"
             ),
@@ -249,7 +249,9 @@ class SqlJobStore(JobStore):
         if any(job.state == "queued" for job in expired):
             self.notifier.publish("jobs", {})
         for job in expired:
-            if job.state != "queued":
+            if job.state == "queued":
+                self.notifier.event(job.id, "state", {"state": "queued", "requeued": True})
+            else:
                 self.notifier.event(job.id, "end", {"state": job.state})
         return expired
 

@@ -24,6 +24,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "router": ("services.bus.router_cli", "run a Zenoh router for multi-host deployments"),
     "certs": ("services.bus.certs_cli", "make the TLS certificates and credentials of a deployment"),
     "serve": ("api.cli", "run the HTTP job service (API, coordinator, local workers)"),
+    "coordinator": ("api.coordinator_cli", "claim and run queued jobs from a shared job store"),
+    "db": ("api.db_cli", "the job store: schema version and migrations"),
     "submit": ("api.client_cli", "submit a job to a running service and follow it"),
     "bench": ("bench.cli", "run a benchmark (etamp bench --help)"),
 }
@@ -56,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(module.run(args) or 0)
     except CliError as exc:
         print(f"etamp {name}: error: {exc}", file=sys.stderr)
-        return 2
+        return exc.code
     except KeyboardInterrupt:
         return 130
 

@@ -3,4 +3,9 @@
 
 
 class CliError(Exception):
-    """An error a user can fix; printed as one line, exit code 2."""
+    """An error a user can fix; printed as one line, exit code 2 (or ``code``, where a command documents a
+    distinct one)."""
+
+    def __init__(self, message: str, *, code: int = 2) -> None:
+        super().__init__(message)
+        self.code = code

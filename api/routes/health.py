@@ -10,6 +10,7 @@ from fastapi.responses import JSONResponse
 
 from api.schemas import Health
 from api.service import Service, ServiceDep
+from api.store import StoreUnavailable
 
 router = APIRouter(tags=["health"])
 log = logging.getLogger(__name__)
@@ -25,28 +26,41 @@ def version() -> str:
 
 
 def health_of(service: Service) -> Health:
-    """``degraded`` (with the reasons) while no worker is live: a job submitted now would wait or fail."""
-    counts = service.queue.counts()
+    """``degraded`` (with the reasons) while no coordinator or no worker is live: a job submitted now would
+    wait (or fail)."""
     problems: list[str] = []
+    coordinators = []
     live = 0
+    jobs: dict[str, int] = {}
     try:
-        workers: list[dict[str, Any]] = service.runner.workers()
+        jobs = service.store.counts()
+        coordinators = service.coordinators()
+        if not coordinators:
+            problems.append(
+                "no live coordinator: queued jobs wait until one runs (`etamp coordinator --db URL`, or "
+                "`etamp serve` without --coordinators 0)"
+            )
+    except StoreUnavailable as exc:
+        problems.append(f"the job store is unavailable: {exc}")
+    try:
+        workers: list[dict[str, Any]] = service.workers() if coordinators else []
         live = sum(1 for w in workers if w.get("alive", True) and not w.get("draining", False))
-        if live == 0:
-            problems.append(f"no live worker ({len(workers)} known); jobs cannot evaluate streams until one joins"
-)
+        if coordinators and live == 0:
+            problems.append(f"no live worker ({len(workers)} known); jobs cannot evaluate streams until one joins")
     except Exception as exc:
         log.warning("reading the worker pool for /health failed: %s", exc)
         problems.append(f"the worker pool cannot be read: {exc}")
     return Health(
         status="degraded" if problems else "ok",
         version=version(),
-        queued=counts["queued"],
-        running=counts["running"],
-        max_running=service.settings.max_running,
+        queued=jobs.get("queued", 0),
+        running=jobs.get("running", 0),
+        max_running=sum(c.max_running for c in coordinators),
         workers_live=live,
+        coordinators_live=len(coordinators),
+        store=service.store.dialect,
         problems=problems,
-        jobs=service.store.counts(),
+        jobs=jobs,
     )
 
 

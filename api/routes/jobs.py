@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import AsyncIterator
 from typing import Annotated, Any
 
@@ -10,9 +11,9 @@ from fastapi.responses import FileResponse, JSONResponse
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, ConfigDict
 
+from api.board import JobFinished, JobNotFound
 from api.errors import validation_response
 from api.limits import check_job, strict_spec
-from api.queue import JobFinished, JobNotFound
 from api.recordings import is_complete
 from api.schemas import ErrorBody, JobCreated, JobPage, JobView, ValidationErrorBody, job_view, links_for
 from api.service import JobDep, Service, ServiceDep
@@ -21,6 +22,7 @@ from api.strict_route import StrictJsonRoute
 from services.coordinator.spec import JobSpec
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], route_class=StrictJsonRoute)
+EVENT_SILENCE_S = 5.0  # an event stream re-reads its job after this long without an event
 
 
 async def _raw_body(request: Request) -> Any:
@@ -40,12 +42,12 @@ INVALID = {
 
 
 def view(service: Service, record: JobRecord) -> JobView:
-    live = service.queue.live_progress(record.id) if record.state == "running" else None
+    live = service.board.live_progress(record.id) if record.state == "running" else None
     return job_view(
         record,
         live_progress=live,
-        has_recording=service.has_recording(record.id),
-        cancel_requested=service.queue.cancel_requested(record.id),
+        has_recording=service.has_recording(record),
+        cancel_requested=record.cancel_requested,
     )
 
 
@@ -64,7 +66,7 @@ def submit_job(spec: JobSpec, raw: RawBody, service: ServiceDep, response: Respo
         errors = check_job(spec, service.settings)
     if errors:
         return validation_response(errors)
-    record = service.queue.submit(spec)
+    record = service.board.submit(spec)
     response.headers["Location"] = f"/jobs/{record.id}"
     return JobCreated(id=record.id, state=record.state, links=links_for(record, has_recording=False))
 
@@ -122,7 +124,7 @@ def cancel_job(
     record: JobDep, service: ServiceDep, body: Annotated[CancelRequest | None, Body()] = None
 ) -> JobView:
     try:
-        updated = service.queue.cancel(record.id)
+        updated = service.board.cancel(record.id)
     except JobNotFound:
         raise HTTPException(404, f"no job with id {record.id!r}") from None
     except JobFinished as exc:
@@ -166,7 +168,7 @@ def get_plan(record: JobDep, service: ServiceDep) -> Any:
     summary="the job's Rerun recording",
 )
 def get_recording(record: JobDep, service: ServiceDep) -> FileResponse:
-    path = service.recording_path(record.id)
+    path = service.recording_path(record)
     if not path.is_file():
         detail = (
             f"job {record.id} has no recording yet ({record.state})"
@@ -203,19 +205,25 @@ def get_recording(record: JobDep, service: ServiceDep) -> FileResponse:
 async def job_events(record: JobDep, service: ServiceDep) -> AsyncIterator[ServerSentEvent]:
     with service.hub.subscribe(record.id) as sub:
         # read the state after subscribing: an end between the two is then in the subscription
-        current = service.store.get(record.id) or record
+        current = await asyncio.to_thread(service.store.get, record.id) or record
         if current.finished:
             yield ServerSentEvent(event="end", data=view(service, current).model_dump(mode="json"))
             return
         yield ServerSentEvent(event="snapshot", data=view(service, current).model_dump(mode="json"))
         while True:
-            event = await sub.get()
+            event = await sub.get(timeout=EVENT_SILENCE_S)
             if event is None:
+                # nothing heard for a while: a signal may have been lost (a coordinator elsewhere, a dropped
+                # database connection); the store says whether the job ended meanwhile
+                latest = await asyncio.to_thread(service.store.get, record.id)
+                if latest is not None and latest.finished:
+                    yield ServerSentEvent(event="end", data=view(service, latest).model_dump(mode="json"))
+                    return
                 continue
             if event.kind == "closed":  # the service is stopping; the client reconnects to the next one
                 return
             if event.kind == "end":
-                final = service.store.get(record.id) or current
+                final = await asyncio.to_thread(service.store.get, record.id) or current
                 yield ServerSentEvent(event="end", data=view(service, final).model_dump(mode="json"))
                 return
             yield ServerSentEvent(event=event.kind, data=event.data)

@@ -87,7 +87,7 @@ def test_a_killed_services_recording_is_not_served_as_complete_and_is_closed_at_
     live = make_service(first)
     job_id = submit(live.client)
     wait_state(live.client, job_id, "running")
-    recording = live.settings.recordings_dir / f"{job_id}.rrd"
+    recording = live.settings.recordings_path / f"{job_id}.rrd"
     _write_recording(recording, "kill")
     live.server.should_exit = True  # stop the HTTP side; the job stays 'running' in the store, like a crash
     live.thread.join(30)

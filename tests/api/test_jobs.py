@@ -51,7 +51,7 @@ def test_submit_follow_events_to_the_final_state(service):
     assert rec.status_code == 200
     assert rec.headers["content-type"] == "application/octet-stream"
     assert rec.content == recording_bytes(job_id)
-    assert (service.settings.recordings_dir / f"{job_id}.rrd").is_file()
+    assert (service.settings.recordings_path / f"{job_id}.rrd").is_file()
 
 
 def test_progress_events_arrive_while_running(make_service):
