@@ -37,6 +37,7 @@ class ScriptedRunner:
         self.max_seen_running = 0
         self._lock = threading.Lock()
         self.closed = False
+        self.run_log: Path | None = None
 
     def run(
         self,
@@ -47,6 +48,9 @@ class ScriptedRunner:
         cancel: threading.Event,
         recording_path: Path | None,
     ) -> JobOutcome:
+        if self.run_log is not None:
+            with open(self.run_log, "a") as f:  # one short append per line: atomic between processes
+                f.write(f"{os.getpid()} {job_id}\n")
         with self._lock:
             self.started.append(job_id)
             self.running += 1
@@ -127,8 +131,14 @@ def make_runner(
     *, workers: int | None = None, connect: str | None = None, deployment: str = "default"
 ) -> ScriptedRunner:
     """The factory ``etamp serve --runner-factory tests.api.scripted_runner:make_runner`` uses in the
-    restart tests; ETAMP_TEST_STEPS / ETAMP_TEST_STEP_S set the duration of each job."""
-    return ScriptedRunner(
+    restart tests; ETAMP_TEST_STEPS / ETAMP_TEST_STEP_S set the duration of each job, and
+    ETAMP_TEST_RUN_LOG names a file that gets one line "<pid> <job id>" per run started (so tests of several
+    coordinator processes see which process ran what, and how often)."""
+    runner = ScriptedRunner(
         steps=int(os.environ.get("ETAMP_TEST_STEPS", "5")),
         step_s=float(os.environ.get("ETAMP_TEST_STEP_S", "0.01")),
     )
+    log_path = os.environ.get("ETAMP_TEST_RUN_LOG")
+    if log_path:
+        runner.run_log = Path(log_path)
+    return runner

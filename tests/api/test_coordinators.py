@@ -1,0 +1,180 @@
+"""Several processes on one PostgreSQL store: HTTP-only API replicas (``etamp serve --coordinators 0``) and
+``etamp coordinator`` processes, all real processes on a private cluster. The coordinators run the scripted
+runner (tests.api.scripted_runner), which logs each run it starts with its pid: the queue, the leases, the
+cancels and the events are what is under test here; tests/e2e/test_coordinators_planner.py runs the planner.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import threading
+import time
+
+import httpx
+import pytest
+
+from tests.api.live import submit
+from tests.api.procs import Procs, run_log, wait_for
+
+pytestmark = pytest.mark.timeout(180)
+
+
+@pytest.fixture
+def procs(tmp_path, pg_url):
+    p = Procs(tmp_path, pg_url, env={"ETAMP_TEST_RUN_LOG": str(tmp_path / "runs.log")})
+    yield p
+    p.close()
+
+
+def _job(url: str, job_id: str) -> dict:
+    return httpx.get(f"{url}/jobs/{job_id}", timeout=10).json()
+
+
+def _all_finished(url: str, ids: list[str]):
+    jobs = [_job(url, j) for j in ids]
+    return jobs if all(j["state"] in ("succeeded", "failed", "cancelled") for j in jobs) else None
+
+
+def _events(url: str, job_id: str, out: list, timeout: float = 60) -> threading.Thread:
+    """Read a job's server-sent events into ``out`` (kind, data) on a thread, until the stream ends."""
+
+    def read() -> None:
+        kind = None
+        with httpx.stream("GET", f"{url}/jobs/{job_id}/events", timeout=timeout) as resp:
+            for line in resp.iter_lines():
+                if line.startswith("event:"):
+                    kind = line.split(":", 1)[1].strip()
+                elif line.startswith("data:") and kind:
+                    out.append((kind, json.loads(line.split(":", 1)[1])))
+
+    t = threading.Thread(target=read, daemon=True)
+    t.start()
+    return t
+
+
+def test_two_coordinators_share_20_jobs_and_each_runs_once(procs, tmp_path):
+    env = {"ETAMP_TEST_STEPS": "5", "ETAMP_TEST_STEP_S": "0.03"}
+    a, b = procs.coordinator("ca", env=env), procs.coordinator("cb", env=env)
+    api = procs.api()
+    with httpx.Client(base_url=api.url, timeout=10) as client:
+        ids = [submit(client, seed=i) for i in range(20)]
+        jobs = wait_for(lambda: _all_finished(api.url, ids), 120, "20 jobs to finish")
+        assert [j["state"] for j in jobs] == ["succeeded"] * 20
+        assert all(j["attempts"] == 1 for j in jobs), "no job started twice"
+        runs = run_log(tmp_path / "runs.log")
+        assert sorted(job for _, job in runs) == sorted(ids), "each job ran exactly once"
+        by_pid = collections.Counter(pid for pid, _ in runs)
+        assert set(by_pid) == {a.popen.pid, b.popen.pid}, f"both coordinators took jobs: {by_pid}"
+        assert {j["coordinator"] for j in jobs} == {"ca", "cb"}
+        coordinators = client.get("/coordinators").json()
+        assert sorted(c["id"] for c in coordinators["coordinators"]) == ["ca", "cb"]
+        health = client.get("/health/ready").json()
+        assert health["status"] == "ok" and health["coordinators_live"] == 2 and health["store"] == "postgresql"
+        assert health["max_running"] == 2 and health["jobs"]["succeeded"] == 20
+        assert client.get("/workers").json()["count"] == 1, "the scripted worker, listed once for both"
+        plan = client.get(f"/jobs/{ids[0]}/plan")
+        assert plan.status_code == 200 and plan.json()["actions"]
+        rec = client.get(f"/jobs/{ids[0]}/recording")
+        assert rec.status_code == 200 and rec.content.startswith(b"scripted recording of " + ids[0].encode()), \
+            "the API serves the recording a coordinator wrote to the shared directory"
+
+
+def test_a_killed_coordinators_job_is_rerun_by_another_after_its_lease(procs, tmp_path):
+    env = {"ETAMP_TEST_STEPS": "60", "ETAMP_TEST_STEP_S": "0.05"}  # 3 s a job
+    first = procs.coordinator("c1", env=env, lease_s=1.5)
+    api = procs.api()
+    with httpx.Client(base_url=api.url, timeout=10) as client:
+        job_id = submit(client)
+        wait_for(lambda: _job(api.url, job_id).get("progress", {}).get("iterations"), 30, "the job to progress")
+        assert _job(api.url, job_id)["coordinator"] == "c1"
+        procs.coordinator("c2", env=env, lease_s=1.5)  # idle: it must not take c1's job while c1 lives
+        time.sleep(1.0)
+        assert _job(api.url, job_id)["attempts"] == 1
+        first.kill9()  # no shutdown code runs: the lease just stops being renewed
+        killed = time.monotonic()
+        again = wait_for(lambda: (j := _job(api.url, job_id))["attempts"] == 2 and j["state"] == "running" and j,
+                         30, "the job to run again")
+        rerun_after = time.monotonic() - killed
+        assert again["coordinator"] == "c2"
+        done = wait_for(lambda: _all_finished(api.url, [job_id]), 60, "the re-run to finish")[0]
+        assert done["state"] == "succeeded" and done["attempts"] == 2
+        assert [job for _, job in run_log(tmp_path / "runs.log")] == [job_id, job_id]
+        assert done["links"]["recording"] and client.get(f"/jobs/{job_id}/recording").status_code == 200
+        assert rerun_after < 30, rerun_after  # bounded by the wait above; the benchmark measures it
+
+
+def test_a_cancel_sent_to_one_api_replica_stops_the_job_on_a_coordinator(procs):
+    procs.coordinator("c1", env={"ETAMP_TEST_STEPS": "100000", "ETAMP_TEST_STEP_S": "0.02"})
+    front, other = procs.api("api1"), procs.api("api2")
+    with httpx.Client(base_url=front.url, timeout=10) as client:
+        job_id = submit(client)
+        wait_for(lambda: _job(front.url, job_id).get("progress", {}).get("iterations"), 30, "the job to progress")
+        events: list = []
+        reader = _events(front.url, job_id, events)
+        wait_for(lambda: any(k == "progress" for k, _ in events), 20, "progress events on the first replica")
+        resp = httpx.post(f"{other.url}/jobs/{job_id}/cancel", json={}, timeout=10)
+        assert resp.status_code == 200 and resp.json()["cancel_requested"] is True
+        reader.join(30)
+        assert not reader.is_alive(), "the first replica's stream ended"
+        kind, final = events[-1]
+        assert kind == "end" and final["state"] == "cancelled" and final["reason"] == "cancelled by request"
+        job = _job(other.url, job_id)
+        assert job["state"] == "cancelled" and job["progress"]["iterations"] < 100000
+
+
+def test_the_api_restarts_while_jobs_run_and_nothing_is_lost(procs):
+    procs.coordinator("c1", env={"ETAMP_TEST_STEPS": "20", "ETAMP_TEST_STEP_S": "0.05"})  # 1 s a job
+    api = procs.api("api")
+    with httpx.Client(base_url=api.url, timeout=10) as client:
+        ids = [submit(client, seed=i) for i in range(4)]
+    wait_for(lambda: _job(api.url, ids[0])["state"] == "running", 20, "the first job to start")
+    api.kill9()
+    port = int(api.url.rsplit(":", 1)[1])
+    time.sleep(0.5)
+    back = procs.api("api-again", port=port)  # the same address, as behind a load balancer
+    running = next(j for j in ids if _job(back.url, j)["state"] in ("running", "queued"))
+    events: list = []
+    _events(back.url, running, events).join(60)
+    assert events and events[-1][0] == "end" and events[-1][1]["state"] == "succeeded"
+    jobs = wait_for(lambda: _all_finished(back.url, ids), 60, "every job to finish")
+    assert [j["state"] for j in jobs] == ["succeeded"] * 4 and all(j["attempts"] == 1 for j in jobs)
+    assert back.url == api.url
+
+
+def test_a_stopping_coordinator_gives_its_job_back_at_once(procs):
+    env = {"ETAMP_TEST_STEPS": "100", "ETAMP_TEST_STEP_S": "0.05"}
+    first = procs.coordinator("c1", env=env, lease_s=60)  # a lease far longer than the test
+    api = procs.api()
+    job_id = submit(httpx.Client(base_url=api.url, timeout=10))
+    wait_for(lambda: _job(api.url, job_id).get("progress", {}).get("iterations"), 30, "the job to progress")
+    assert first.terminate() == 0, first.output()
+    job = _job(api.url, job_id)
+    assert job["state"] == "queued" and job["attempts"] == 1, job
+    procs.coordinator("c2", env=env, lease_s=60)
+    done = wait_for(lambda: _all_finished(api.url, [job_id]), 60, "the job to finish on c2")[0]
+    assert done["state"] == "succeeded" and done["attempts"] == 2 and done["coordinator"] == "c2"
+    assert "c1" not in [c["id"] for c in httpx.get(f"{api.url}/coordinators").json()["coordinators"]]
+
+
+def test_an_api_without_coordinators_is_degraded_and_jobs_wait(procs):
+    api = procs.api()
+    health = httpx.get(f"{api.url}/health/ready", timeout=10)
+    assert health.status_code == 503 and "no live coordinator" in " ".join(health.json()["problems"])
+    job_id = submit(httpx.Client(base_url=api.url, timeout=10))
+    time.sleep(0.5)
+    assert _job(api.url, job_id)["state"] == "queued"
+    procs.coordinator("late", env={"ETAMP_TEST_STEPS": "2"})
+    assert wait_for(lambda: _all_finished(api.url, [job_id]), 30, "the job to run")[0]["state"] == "succeeded"
+    assert httpx.get(f"{api.url}/health/ready", timeout=10).status_code == 200
+
+
+def test_embedded_coordinator_on_postgres_works_beside_external_ones(make_service, procs, pg_url, tmp_path):
+    procs.coordinator("ext", env={"ETAMP_TEST_STEPS": "3", "ETAMP_TEST_STEP_S": "0.05"})
+    live = make_service(db=pg_url, recordings_dir=procs.recordings, coordinator_id="embedded")
+    ids = [submit(live.client, seed=i) for i in range(8)]
+    jobs = wait_for(lambda: _all_finished(live.url, ids), 60, "8 jobs to finish")
+    assert [j["state"] for j in jobs] == ["succeeded"] * 8
+    assert {j["coordinator"] for j in jobs} <= {"ext", "embedded"} and all(j["attempts"] == 1 for j in jobs)
+    names = sorted(c["id"] for c in live.client.get("/coordinators").json()["coordinators"])
+    assert names == ["embedded", "ext"]
