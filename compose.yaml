@@ -1,14 +1,15 @@
-# eTAMP across containers: a Zenoh router, the API with its coordinator, and stream-evaluation workers.
-#   docker compose up --build --scale worker=8        (or: docker-compose up --scale worker=8)
+# eTAMP across containers: PostgreSQL (the shared job store and queue), a Zenoh router, the HTTP API (no
+# coordinator inside), coordinators that claim and run the jobs, and stream-evaluation workers.
+#   docker compose up --build --scale coordinator=2 --scale worker=8   (or: docker-compose up ...)
 #   TOKEN=$(docker compose exec api cat /certs/api.token)
 #   curl -X POST localhost:8000/jobs -H "authorization: Bearer $TOKEN" -H 'content-type: application/json' \
 #        -d '{"task": {"family": "transport", "bodies": 2, "seed": 7}}'
 # Secure by default: the `certs` service makes a CA, the router's TLS certificate, one Zenoh password per
-# role and the API token into the `certs` volume (once; kept across restarts). The router admits only those
-# users over TLS; the API needs its token. A worker on another host joins with a copy of ca.pem and
-# worker.password:  etamp worker --connect tls/<this host>:7447 --tls-ca ca.pem --zenoh-user worker \
-#   --zenoh-password-file worker.password   (start compose with ETAMP_ROUTER_HOST=<this host> so the
-# router's certificate names it).
+# role (api, coordinator, worker), the API token and the database password into the `certs` volume (once;
+# kept across restarts). The router admits only those users over TLS; the API needs its token; PostgreSQL
+# needs its password. `migrate` creates or upgrades the job store's schema before the API and the
+# coordinators start. Recordings: coordinators write them into the `recordings` volume, the API serves them
+# from it. Other hosts: see docker/README.md.
 # (No top-level `name:`: Debian's docker-compose 1.29 rejects it.)
 
 x-etamp-image: &etamp-image
@@ -19,8 +20,12 @@ x-etamp-image: &etamp-image
   restart: unless-stopped
   environment: &etamp-env
     RERUN_TELEMETRY: "false"
-    ETAMP_DEPLOYMENT: default  # workers and coordinator of one deployment share this name
+    ETAMP_DEPLOYMENT: default  # workers and coordinators of one deployment share this name
     ETAMP_TLS_CA: /certs/ca.pem
+
+x-etamp-db: &etamp-db
+  ETAMP_DB: postgresql://etamp@postgres:5432/etamp
+  ETAMP_DB_PASSWORD_FILE: /certs/db.password
 
 services:
   certs:
@@ -32,6 +37,44 @@ services:
     healthcheck:
       test: ["CMD", "test", "-s", "/certs/users.txt"]
       interval: 5s
+
+  postgres:
+    image: postgres:15
+    restart: unless-stopped
+    environment:
+      POSTGRES_USER: etamp
+      POSTGRES_DB: etamp
+      # read by the image's entrypoint (as root) when it creates the cluster on an empty volume
+      POSTGRES_PASSWORD_FILE: /certs/db.password
+    volumes:
+      - pgdata:/var/lib/postgresql/data
+      - certs:/certs:ro
+    depends_on:
+      certs:
+        condition: service_completed_successfully
+    stop_grace_period: 30s
+    healthcheck:
+      test: ["CMD", "pg_isready", "-U", "etamp", "-d", "etamp"]
+      interval: 5s
+      timeout: 5s
+      retries: 10
+      start_period: 10s
+
+  migrate:
+    <<: *etamp-image
+    restart: "no"
+    # creates the schema, or upgrades one made by an older etamp; the API and coordinators refuse any other
+    command: ["db", "migrate"]
+    environment:
+      <<: [*etamp-env, *etamp-db]
+    volumes:
+      - certs:/certs:ro
+    depends_on:
+      postgres:
+        condition: service_healthy
+    healthcheck:
+      test: ["CMD", "etamp", "db", "status"]
+      interval: 10s
 
   router:
     <<: *etamp-image
@@ -53,34 +96,60 @@ services:
 
   api:
     <<: *etamp-image
-    # the coordinator runs inside the API process; it uses the workers reachable through the router
-    # working directory /var/lib/etamp (the image's): the job database and recordings/ land in the volumes
-    command: ["serve", "--connect", "tls/router:7447", "--host", "0.0.0.0"]
+    # HTTP only: the jobs live in PostgreSQL and the coordinators run them, so replicas are interchangeable
+    # (put several behind one address with a load balancer); recordings are served from the shared volume
+    command: ["serve", "--coordinators", "0", "--host", "0.0.0.0"]
     environment:
-      <<: *etamp-env
-      ETAMP_ZENOH_USER: api
-      ETAMP_ZENOH_PASSWORD_FILE: /certs/api.password
+      <<: *etamp-db
+      RERUN_TELEMETRY: "false"
       ETAMP_TOKEN_FILE: /certs/api.token
+      ETAMP_RECORDINGS_DIR: /var/lib/etamp/recordings
       # the Host names clients use (the TLS/DNS-rebinding check); add yours, e.g. ETAMP_ALLOWED_HOSTS=...,etamp.lab
       ETAMP_ALLOWED_HOSTS: "${ETAMP_ALLOWED_HOSTS:-localhost,127.0.0.1,api}"
     ports:
       - "8000:8000"
     volumes:
-      - jobs:/var/lib/etamp
       - recordings:/var/lib/etamp/recordings
       - certs:/certs:ro
     depends_on:
-      router:
-        condition: service_healthy
+      migrate:
+        condition: service_completed_successfully
     stop_signal: SIGTERM
-    stop_grace_period: 20s  # running jobs are asked to stop, the rest resume at the next start
+    stop_grace_period: 10s
     healthcheck:
-      # readiness: 503 while no worker is live (python: the slim image has no curl)
+      # readiness: 503 while no coordinator or no worker is live (python: the slim image has no curl)
       test: ["CMD", "python", "-c", "import urllib.request as u; u.urlopen('http://127.0.0.1:8000/health/ready', timeout=3)"]
       interval: 10s
       timeout: 5s
       retries: 3
       start_period: 30s
+
+  coordinator:
+    <<: *etamp-image
+    # no container_name and no ports: `--scale coordinator=N` runs N identical replicas; each claims jobs
+    # from PostgreSQL (SKIP LOCKED) and holds a lease on the jobs it runs, so a dead one's job is re-run
+    command: ["coordinator", "--connect", "tls/router:7447"]
+    environment:
+      <<: [*etamp-env, *etamp-db]
+      ETAMP_ZENOH_USER: coordinator
+      ETAMP_ZENOH_PASSWORD_FILE: /certs/coordinator.password
+      ETAMP_RECORDINGS_DIR: /var/lib/etamp/recordings
+    volumes:
+      - recordings:/var/lib/etamp/recordings
+      - certs:/certs:ro
+    depends_on:
+      router:
+        condition: service_healthy
+      migrate:
+        condition: service_completed_successfully
+    stop_signal: SIGTERM
+    stop_grace_period: 20s  # running jobs are asked to stop and go back to the queue for another coordinator
+    healthcheck:
+      test: ["CMD", "python", "-c", "import sys; sys.exit(0 if b'coordinator' in open('/proc/1/cmdline','rb').read() else 1)"]
+      interval: 15s
+      timeout: 5s
+      retries: 3
+      start_period: 20s
 
   worker:
     <<: *etamp-image
@@ -105,6 +174,6 @@ services:
       start_period: 20s
 
 volumes:
-  jobs:
+  pgdata:
   recordings:
   certs:

@@ -27,7 +27,7 @@ import uvicorn
 from api.db_args import add_db_arguments, open_checked
 from api.runner import RunnerUnavailable, make_runner_from
 from api.settings import Settings, SettingsError
-from services.bus.config import SecurityError
+from services.bus.config import BusSecurity, SecurityError
 from services.bus.security_cli import add_security_arguments, security_from_args
 from services.cli import CliError
 
@@ -126,7 +126,9 @@ def run(args: argparse.Namespace) -> int:
         )
         _check_roles(settings, args)
         security = security_from_args(args)
-        if security.enabled and settings.connect is None:
+        if settings.coordinators == 0:
+            security = BusSecurity()  # no coordinator here: this process never joins the bus
+        elif security.enabled and settings.connect is None:
             raise SecurityError("the Zenoh security flags are for --connect (a router); local workers are "
                                 "admitted with a password made for each start")
     except (SettingsError, SecurityError) as exc:

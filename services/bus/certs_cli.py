@@ -6,7 +6,9 @@ Writes into DIR (files holding secrets are mode 0600):
 - ``router.pem`` / ``router.key``: the router's certificate, valid for every ``--host`` name and address;
 - ``users.txt``: the router's ``user:password`` dictionary (``--zenoh-users``), one random password per
   ``--user``, and ``<user>.password`` for each (``--zenoh-password-file``);
-- ``api.token``: a bearer token for the HTTP API (``etamp serve --token-file``, ``etamp submit --token-file``).
+- ``api.token``: a bearer token for the HTTP API (``etamp serve --token-file``, ``etamp submit --token-file``);
+- ``db.password``: a password for the job database's user (PostgreSQL's ``POSTGRES_PASSWORD_FILE``, etamp's
+  ``--db-password-file``).
 
 Existing files are kept (``--force`` replaces them), so ``etamp certs`` can run at every container start.
 """
@@ -21,7 +23,7 @@ import secrets
 import sys
 from pathlib import Path
 
-DEFAULT_USERS = ("api", "worker")
+DEFAULT_USERS = ("api", "coordinator", "worker")
 VALID_DAYS = 825
 
 
@@ -89,6 +91,9 @@ def make_all(out: Path, hosts: list[str], users: list[str], *, force: bool = Fal
     if force or not (out / "api.token").exists():
         _write(out / "api.token", (secrets.token_urlsafe(32) + "\n").encode(), secret=True)
         written.append("api.token")
+    if force or not (out / "db.password").exists():
+        _write(out / "db.password", (secrets.token_urlsafe(24) + "\n").encode(), secret=True)
+        written.append("db.password")
     return written
 
 

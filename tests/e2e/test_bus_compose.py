@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from api import cli as serve_cli
+from api import coordinator_cli, db_cli
 from services.bus import router_cli
 from worker import cli as worker_cli
 
@@ -31,15 +33,62 @@ def parse(module, argv: list[str]) -> argparse.Namespace:  # type: ignore[no-unt
 def test_services_and_shape(compose: dict) -> None:
     assert "name" not in compose, "Debian's docker-compose 1.29 rejects a top-level name:"
     services = compose["services"]
-    assert set(services) == {"certs", "router", "api", "worker"}
+    assert set(services) == {"certs", "postgres", "migrate", "router", "api", "coordinator", "worker"}
     for name, svc in services.items():
+        hc = svc["healthcheck"]
+        assert hc["test"][0] == "CMD" and len(hc["test"]) > 1, name
+        if name == "postgres":
+            continue
         assert svc["image"] == "etamp:latest", name
         assert svc["build"]["dockerfile"] == "docker/Dockerfile"
         assert (REPO / svc["build"]["context"] / svc["build"]["dockerfile"]).is_file()
-        hc = svc["healthcheck"]
-        assert hc["test"][0] == "CMD" and len(hc["test"]) > 1, name
-    for name in ("api", "worker"):
+    for name in ("coordinator", "worker"):
         assert services[name]["depends_on"]["router"]["condition"] == "service_healthy"
+    for name in ("api", "coordinator"):
+        assert services[name]["depends_on"]["migrate"]["condition"] == "service_completed_successfully"
+
+
+def test_postgres_is_the_shared_store(compose: dict) -> None:
+    """PostgreSQL with a volume and a health check; the schema is migrated before anyone uses it; the API
+    and the coordinators reach it with the same URL and the password from the certs volume."""
+    services = compose["services"]
+    pg = services["postgres"]
+    assert pg["image"].startswith("postgres:15")
+    assert any(v.startswith("pgdata:/var/lib/postgresql/data") for v in pg["volumes"])
+    assert pg["healthcheck"]["test"][1] == "pg_isready"
+    assert pg["environment"]["POSTGRES_PASSWORD_FILE"] == "/certs/db.password"
+    migrate = services["migrate"]
+    assert migrate["command"] == ["db", "migrate"] and parse_db(migrate["command"]).action == "migrate"
+    assert migrate["depends_on"]["postgres"]["condition"] == "service_healthy"
+    urls = set()
+    for name in ("migrate", "api", "coordinator"):
+        env = services[name]["environment"]
+        urls.add(env["ETAMP_DB"])
+        assert env["ETAMP_DB_PASSWORD_FILE"] == "/certs/db.password", name
+        assert "certs:/certs:ro" in services[name]["volumes"], name
+    assert urls == {f"postgresql://{pg['environment']['POSTGRES_USER']}@postgres:5432/{pg['environment']['POSTGRES_DB']}"}
+    assert "pgdata" in compose["volumes"]
+
+
+def parse_db(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(exit_on_error=False)
+    db_cli.add_arguments(p)
+    return p.parse_args(argv[1:])
+
+
+def test_coordinators_scale_and_share_recordings_with_the_api(compose: dict) -> None:
+    services = compose["services"]
+    coordinator = services["coordinator"]
+    assert "container_name" not in coordinator and "ports" not in coordinator, "--scale coordinator=N"
+    assert coordinator["command"][0] == "coordinator"
+    args = parse(coordinator_cli, coordinator["command"][1:])
+    assert args.connect == "tls/router:7447" and coordinator["stop_signal"] == "SIGTERM"
+    api = services["api"]
+    serve = parse(serve_cli, api["command"][1:])
+    assert api["command"][0] == "serve" and serve.coordinators == 0 and serve.connect is None
+    for name in ("api", "coordinator"):
+        assert services[name]["environment"]["ETAMP_RECORDINGS_DIR"] == "/var/lib/etamp/recordings"
+        assert "recordings:/var/lib/etamp/recordings" in services[name]["volumes"], name
 
 
 def test_worker_scales(compose: dict) -> None:
@@ -59,11 +108,12 @@ def test_router_and_api(compose: dict) -> None:
     assert args.listen == ["tls/0.0.0.0:7447"]
     assert "7447:7447" in router["ports"]
     api = compose["services"]["api"]
-    assert api["command"][:3] == ["serve", "--connect", "tls/router:7447"]
+    assert api["command"][:3] == ["serve", "--coordinators", "0"]
     assert "--host" in api["command"] and "0.0.0.0" in api["command"]
     mounts = {v.split(":")[1] for v in api["volumes"]}
-    assert {"/var/lib/etamp", "/var/lib/etamp/recordings"} <= mounts
-    assert set(compose["volumes"]) == {v.split(":")[0] for v in api["volumes"]}
+    assert {"/var/lib/etamp/recordings", "/certs"} <= mounts
+    used = {v.split(":")[0] for svc in compose["services"].values() for v in svc.get("volumes", [])}
+    assert set(compose["volumes"]) == used
 
 
 def test_secure_by_default(compose: dict) -> None:
@@ -76,12 +126,16 @@ def test_secure_by_default(compose: dict) -> None:
     assert (router.tls_cert, router.tls_key, router.zenoh_users) == (
         Path("/certs/router.pem"), Path("/certs/router.key"), Path("/certs/users.txt"))
     assert services["router"]["depends_on"]["certs"]["condition"] == "service_completed_successfully"
-    for name, user in (("api", "api"), ("worker", "worker")):
+    for name, user in (("coordinator", "coordinator"), ("worker", "worker")):
         env = services[name]["environment"]
         assert env["ETAMP_TLS_CA"] == "/certs/ca.pem" and env["ETAMP_ZENOH_USER"] == user, name
         assert env["ETAMP_ZENOH_PASSWORD_FILE"] == f"/certs/{user}.password", name
         assert "certs:/certs:ro" in services[name]["volumes"], name
     assert services["api"]["environment"]["ETAMP_TOKEN_FILE"] == "/certs/api.token"
+    from services.bus import certs_cli
+
+    assert "--user" not in certs["command"] and "coordinator" in certs_cli.DEFAULT_USERS, \
+        "the certs service makes the coordinators' Zenoh password"
 
 
 def test_dockerfile() -> None:
@@ -100,4 +154,4 @@ def test_docker_compose_validates() -> None:
     out = subprocess.run(["docker-compose", "-f", "compose.yaml", "config", "--services"], cwd=REPO,
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
-    assert sorted(out.stdout.split()) == ["api", "certs", "router", "worker"]
+    assert sorted(out.stdout.split()) == ["api", "certs", "coordinator", "migrate", "postgres", "router", "worker"]
