@@ -46,7 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--connect", metavar="ENDPOINT", help="use the workers behind this Zenoh router (tcp/HOST:7447)"
     )
-    parser.add_argument("--workers", type=int, help="local worker processes without --connect (default: CPU count)")
+    parser.add_argument("--workers", type=int, help="local worker processes (default: CPU count); with --connect, "
+                        "how many remote workers to wait for before claiming jobs (default 0: none)")
     parser.add_argument("--max-running", type=int, help="jobs this coordinator runs at once (default 1)")
     parser.add_argument("--deployment", help="Zenoh namespace shared with the workers (default 'default')")
     parser.add_argument("--data-dir", type=Path, help="base of the default --recordings-dir (default ./data)")
@@ -117,7 +118,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         try:
             extra: dict[str, Any] = {"security": security} if security.enabled else {}
-            runner = make_runner_from(settings.runner_factory, workers=settings.workers, connect=settings.connect,
+            # behind a router, --workers would be a number to wait for at start: a coordinator starts at once
+            # and uses the workers as they join (/health says when none is live)
+            workers = settings.workers if settings.connect is None else (settings.workers or 0)
+            runner = make_runner_from(settings.runner_factory, workers=workers, connect=settings.connect,
                                       deployment=settings.deployment, **extra)
         except RunnerUnavailable as exc:
             raise CliError(str(exc)) from None
@@ -136,9 +140,9 @@ def run(args: argparse.Namespace) -> int:
             poll_interval_s=settings.poll_interval_s,
         )
         queue.start()
-        workers = settings.connect or f"{settings.workers if settings.workers is not None else os.cpu_count()} local"
+        shown = settings.connect or f"{settings.workers if settings.workers is not None else os.cpu_count()} local"
         print(f"etamp coordinator {queue.id}: running up to {settings.max_running} job(s) at once from "
-              f"{store.where}, workers: {workers}, lease {settings.lease_s:g} s", flush=True)
+              f"{store.where}, workers: {shown}, lease {settings.lease_s:g} s", flush=True)
         while not stop.wait(0.5):
             if args.parent_pid is not None and os.getppid() != args.parent_pid:
                 log.warning("process %d that started this coordinator is gone; stopping", args.parent_pid)
