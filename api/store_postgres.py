@@ -115,9 +115,17 @@ class PostgresJobStore(SqlJobStore):
                                   "application_name": "etamp"}
         if password is not None:
             kwargs["password"] = password
+        # no check on each checkout (a round trip per statement): a connection found broken is replaced and
+        # the statement sent once more on a new one (_run)
         self._pool = ConnectionPool(url, kwargs=kwargs, min_size=min_size, max_size=max_size, open=False,
-                                    check=ConnectionPool.check_connection, name="etamp-store", timeout=10.0)
+                                    name="etamp-store", timeout=10.0)
+        # writes whose loss in a database crash is harmless (progress, renewals, heartbeats, signals) do not
+        # wait for the disk: a second pool whose sessions commit asynchronously
+        relaxed = {**kwargs, "options": "-c synchronous_commit=off"}
+        self._relaxed = ConnectionPool(url, kwargs=relaxed, min_size=1, max_size=max(2, max_size // 2), open=False,
+                                       name="etamp-store-relaxed", timeout=10.0)
         self._pool.open(wait=True, timeout=10.0)
+        self._relaxed.open(wait=True, timeout=10.0)
         self._notifier = PostgresNotifier(lambda: connect(url, password), self._notify)
 
     @property
@@ -125,23 +133,32 @@ class PostgresJobStore(SqlJobStore):
         return self._notifier
 
     def _notify(self, channel: str, text: str) -> None:
-        self._run("SELECT pg_notify(?, ?)", (channel, text))
+        self._run("SELECT pg_notify(?, ?)", (channel, text), durable=False)
 
-    def _run(self, sql: str, args: Sequence[Any] = ()) -> tuple[Rows, int]:
+    def _run(self, sql: str, args: Sequence[Any] = (), *, durable: bool = True) -> tuple[Rows, int]:
         psycopg = _psycopg()
         from psycopg_pool import PoolTimeout
 
         statement = self._fmt(sql).replace("?", "%s")
-        try:
-            with self._pool.connection() as conn:
-                cur = conn.execute(statement, tuple(args))
-                rows = cur.fetchall() if cur.description else []
-                return rows, cur.rowcount
-        except PoolTimeout as exc:
-            raise StoreUnavailable(f"{self.where} is unreachable (no connection within 10 s): {exc}") from None
-        except psycopg.OperationalError as exc:
-            raise StoreUnavailable(f"{self.where} failed: {str(exc).strip() or type(exc).__name__}") from None
+        pool = self._pool if durable else self._relaxed
+        for attempt in (1, 2):
+            try:
+                with pool.connection() as conn:
+                    try:
+                        cur = conn.execute(statement, tuple(args))
+                    except psycopg.OperationalError:
+                        if attempt == 1 and conn.broken:  # a connection from before a database restart
+                            continue
+                        raise
+                    rows = cur.fetchall() if cur.description else []
+                    return rows, cur.rowcount
+            except PoolTimeout as exc:
+                raise StoreUnavailable(f"{self.where} is unreachable (no connection within 10 s): {exc}") from None
+            except psycopg.OperationalError as exc:
+                raise StoreUnavailable(f"{self.where} failed: {str(exc).strip() or type(exc).__name__}") from None
+        raise StoreUnavailable(f"{self.where} dropped two connections in a row")
 
     def close(self) -> None:
         self._notifier.close()
         self._pool.close()
+        self._relaxed.close()

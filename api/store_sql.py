@@ -44,14 +44,16 @@ class SqlJobStore(JobStore):
     claim_lock: str = ""  # appended to the claim's inner SELECT
 
     @abstractmethod
-    def _run(self, sql: str, args: Sequence[Any] = ()) -> tuple[Rows, int]:
-        """Execute one statement (``?`` placeholders, ``{now}`` the clock); rows returned and rows changed."""
+    def _run(self, sql: str, args: Sequence[Any] = (), *, durable: bool = True) -> tuple[Rows, int]:
+        """Execute one statement (``?`` placeholders, ``{now}`` the clock); rows returned and rows changed.
+        ``durable=False``: a write whose loss in a crash of the database is harmless (progress, lease
+        renewals, heartbeats): it need not wait for its commit to reach the disk."""
 
-    def _rows(self, sql: str, args: Sequence[Any] = ()) -> Rows:
-        return self._run(sql, args)[0]
+    def _rows(self, sql: str, args: Sequence[Any] = (), *, durable: bool = True) -> Rows:
+        return self._run(sql, args, durable=durable)[0]
 
-    def _changed(self, sql: str, args: Sequence[Any] = ()) -> int:
-        return self._run(sql, args)[1]
+    def _changed(self, sql: str, args: Sequence[Any] = (), *, durable: bool = True) -> int:
+        return self._run(sql, args, durable=durable)[1]
 
     def _fmt(self, sql: str) -> str:
         return sql.replace("{now}", self.clock_sql)
@@ -161,6 +163,7 @@ class SqlJobStore(JobStore):
                 "WHERE id=? AND state='running' AND coordinator=? AND attempts=? RETURNING cancel_requested"
             ),
             (float(lease_s), job_id, coordinator, attempt),
+            durable=False,
         )
         if not rows:
             return "lost"
@@ -169,7 +172,8 @@ class SqlJobStore(JobStore):
     def set_recording(self, job_id: str, name: str, *, coordinator: str | None = None,
                       attempt: int | None = None) -> bool:
         fence, args = _fence(coordinator, attempt)
-        return self._changed(f"UPDATE jobs SET recording=? WHERE id=?{fence}", (name, job_id, *args)) > 0
+        return self._changed(f"UPDATE jobs SET recording=? WHERE id=?{fence}", (name, job_id, *args),
+                             durable=False) > 0
 
     def save_progress(self, job_id: str, progress: dict[str, Any], *, coordinator: str | None = None,
                       attempt: int | None = None) -> bool:
@@ -177,6 +181,7 @@ class SqlJobStore(JobStore):
         return self._changed(
             f"UPDATE jobs SET progress=? WHERE id=? AND state='running'{fence}",
             (to_json(progress), job_id, *args),
+            durable=False,
         ) > 0
 
     def finish(
@@ -282,6 +287,7 @@ class SqlJobStore(JobStore):
             ),
             (info.id, info.host, info.pid, info.started_at, info.max_running, to_json(info.running),
              to_json(info.workers)),
+            durable=False,
         )
 
     def coordinators(self, max_age_s: float) -> list[CoordinatorInfo]:

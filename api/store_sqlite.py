@@ -79,7 +79,8 @@ class SqliteJobStore(SqlJobStore):
                 self._db.execute("ROLLBACK")
                 raise
 
-    def _run(self, sql: str, args: Sequence[Any] = ()) -> tuple[Rows, int]:
+    def _run(self, sql: str, args: Sequence[Any] = (), *, durable: bool = True) -> tuple[Rows, int]:
+        # WAL with synchronous=NORMAL: no commit waits for the disk (a power cut may lose the last ones)
         with self._lock:
             cur = self._db.execute(self._fmt(sql), tuple(args))
             rows = cur.fetchall() if cur.description else []

@@ -10,7 +10,7 @@ import bench
 
 
 def available() -> list[str]:
-    return sorted(m.name for m in pkgutil.iter_modules(bench.__path__) if m.name not in ("cli", "common", "runs", "report"))
+    return sorted(m.name for m in pkgutil.iter_modules(bench.__path__) if m.name not in ("cli", "common", "runs", "report", "pgcluster"))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -178,3 +178,22 @@ def test_embedded_coordinator_on_postgres_works_beside_external_ones(make_servic
     assert {j["coordinator"] for j in jobs} <= {"ext", "embedded"} and all(j["attempts"] == 1 for j in jobs)
     names = sorted(c["id"] for c in live.client.get("/coordinators").json()["coordinators"])
     assert names == ["embedded", "ext"]
+
+
+def test_jobs_survive_a_database_restart(procs, pg_cluster):
+    procs.coordinator("c1", env={"ETAMP_TEST_STEPS": "60", "ETAMP_TEST_STEP_S": "0.05"}, lease_s=6)
+    api = procs.api()
+    job_id = submit(httpx.Client(base_url=api.url, timeout=10))
+    wait_for(lambda: _job(api.url, job_id).get("progress", {}).get("iterations"), 30, "the job to progress")
+    pg_cluster.restart()  # shorter than the lease: the job goes on
+    later = wait_for(lambda: _try_submit(api.url), 30, "the API to take jobs again")
+    jobs = wait_for(lambda: _all_finished(api.url, [job_id, later]), 60, "both jobs to finish")
+    assert [j["state"] for j in jobs] == ["succeeded", "succeeded"] and jobs[0]["attempts"] == 1
+
+
+def _try_submit(url: str) -> str | None:
+    try:
+        resp = httpx.post(f"{url}/jobs", json={"task": {"family": "transport", "bodies": 1}}, timeout=10)
+    except httpx.TransportError:
+        return None
+    return resp.json()["id"] if resp.status_code == 202 else None

@@ -286,3 +286,29 @@ def test_postgres_schema_is_migrated_explicitly(pg_empty_url):
         open_store(pg_empty_url)
     with pytest.raises(migrations.SchemaError, match="newer etamp"):
         migrate(pg_empty_url)
+
+
+def test_postgres_store_and_signals_survive_a_database_restart(pg_cluster, pg_url):
+    store = open_store(pg_url)
+    got: list = []
+    store.notifier.subscribe("events", got.append)
+    store.create("a", {}, 1.0)
+    pg_cluster.restart()
+    from api.store import StoreUnavailable
+
+    def retry(call):
+        for _ in range(20):
+            try:
+                return call()
+            except StoreUnavailable:
+                time.sleep(0.2)
+        raise AssertionError("the store did not come back")
+
+    assert retry(lambda: store.get("a")).state == "queued", "committed before the restart: kept"
+    retry(lambda: store.create("b", {}, 2.0))
+    deadline = time.monotonic() + 10
+    while not got and time.monotonic() < deadline:  # the listener reconnects by itself
+        store.notifier.event("b", "progress", {"i": 1})
+        time.sleep(0.3)
+    assert got and got[0]["job"] == "b"
+    store.close()
