@@ -266,7 +266,7 @@ def store_overhead(cluster: Any, *, jobs: int) -> dict[str, Any]:
         migrate(url)
         stores = {"sqlite": SqliteJobStore(Path(d) / "jobs.sqlite3"), "postgresql": PostgresJobStore(url)}
         try:
-            for name, store in stores.items():
+            for store in stores.values():
                 _store_ops(store, 20, "warm")  # connections, caches
             ops = {name: [] for name in stores}
             queue = {name: [] for name in stores}
