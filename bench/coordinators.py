@@ -128,10 +128,13 @@ class _Procs:
 
 
 def _wait_finished(client: httpx.Client, ids: list[str], timeout: float) -> list[dict[str, Any]]:
+    """Polls one listing (not one request per job: the API shares the machine with what it measures)."""
     deadline = time.monotonic() + timeout
+    wanted = set(ids)
     while True:
-        jobs = [client.get(f"/jobs/{j}").json() for j in ids]
-        if all(j["state"] in ("succeeded", "failed", "cancelled") for j in jobs):
+        page = client.get("/jobs", params={"limit": 200}).json()["items"]
+        jobs = [j for j in page if j["id"] in wanted]
+        if len(jobs) == len(wanted) and all(j["state"] in ("succeeded", "failed", "cancelled") for j in jobs):
             return jobs
         if time.monotonic() > deadline:
             raise RuntimeError(f"jobs unfinished after {timeout} s: {[j['state'] for j in jobs]}")
@@ -401,9 +404,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--store-jobs", type=int, default=400, help="jobs per store for the overhead (default 400)")
     ap.add_argument("--repeats", type=int, default=3, help="failover repeats (default 3)")
     ap.add_argument("--lease-s", type=float, default=10.0, help="coordinators' lease (default 10 s)")
-    ap.add_argument("--job-s", type=float, default=30.0, help="length of the failover job (default 30 s)")
+    ap.add_argument("--job-s", type=float, default=15.0, help="length of the failover job (default 15 s)")
     ap.add_argument("--write", action="store_true", help="also write bench/results/coordinators.{md,json}")
     args = ap.parse_args(argv)
+    if not 1 <= args.jobs <= 150:
+        ap.error("--jobs: 1 to 150 (one listing page holds a batch and its warm-ups)")
     from bench.pgcluster import running_cluster
     from bench.report import machine
 

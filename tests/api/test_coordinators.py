@@ -8,6 +8,10 @@ from __future__ import annotations
 
 import collections
 import json
+import signal
+import subprocess
+import sys
+import textwrap
 import threading
 import time
 
@@ -197,3 +201,43 @@ def _try_submit(url: str) -> str | None:
     except httpx.TransportError:
         return None
     return resp.json()["id"] if resp.status_code == 202 else None
+
+
+def test_sigint_stops_a_coordinator_like_sigterm_and_a_dead_parent_stops_it(procs, tmp_path):
+    env = {"ETAMP_TEST_STEPS": "200", "ETAMP_TEST_STEP_S": "0.05"}
+    first = procs.coordinator("c1", env=env, lease_s=60)
+    api = procs.api()
+    job_id = submit(httpx.Client(base_url=api.url, timeout=10))
+    wait_for(lambda: _job(api.url, job_id).get("progress", {}).get("iterations"), 30, "the job to progress")
+    first.popen.send_signal(signal.SIGINT)
+    assert first.popen.wait(20) == 0, first.output()
+    assert _job(api.url, job_id)["state"] == "queued", "given back, as on SIGTERM"
+
+    # a parent starts a coordinator with --parent-pid, then dies without a word
+    log = tmp_path / "orphan.log"
+    script = tmp_path / "parent.py"
+    script.write_text(textwrap.dedent(f"""
+        import os, subprocess, sys, time
+        args = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())",
+                "coordinator", "--db", {procs.db_url!r}, "--id", "orphan", "--parent-pid", str(os.getpid()),
+                "--runner-factory", "tests.api.scripted_runner:make_runner"]
+        child = subprocess.Popen(args, stdout=open({str(log)!r}, "wb"), stderr=subprocess.STDOUT)
+        print(child.pid, flush=True)
+        time.sleep(120)
+    """))
+    parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True, env=procs.env)
+    child_pid = int(parent.stdout.readline())
+    wait_for(lambda: _job(api.url, job_id)["state"] == "succeeded", 60, "the coordinator to run the job")
+    parent.kill()
+    parent.wait(10)
+    parent.stdout.close()
+
+    def gone() -> bool:
+        try:
+            with open(f"/proc/{child_pid}/stat") as f:
+                return f.read().split()[2] == "Z"  # exited; init reaps it
+        except FileNotFoundError:
+            return True
+
+    wait_for(gone, 20, "the coordinator to stop after its parent died")
+    assert "is gone; stopping" in log.read_text()
