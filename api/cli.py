@@ -6,6 +6,10 @@ local workers and exits; at the next start the jobs it left running are re-queue
 (``--on-restart``), and queued jobs run in their order. Local workers also stop by themselves when the
 service is killed outright (``kill -9``).
 
+With ``--db postgresql://...`` the jobs live in a database that any number of ``etamp serve`` replicas and
+``etamp coordinator`` processes share (``--coordinators 0``: this process serves HTTP only); without it, in
+one SQLite file in ``--data-dir`` that belongs to this service alone.
+
 On an address other than loopback the service refuses to start without an API token (``--token-file`` or
 ``ETAMP_TOKEN``); with one, every request but the health probes, the docs and the dashboard's files needs it.
 """
@@ -223,7 +227,12 @@ def _stop_children(timeout_s: float = 3.0) -> None:
 
 
 def _check_roles(settings: Settings, args: argparse.Namespace) -> None:
-    """What an HTTP-only service cannot do, said before it starts."""
+    """What a service on a shared store, or an HTTP-only one, cannot do, said before it starts."""
+    if settings.shared_store and args.on_restart is not None:
+        raise CliError(
+            "--on-restart is for the SQLite store, which only this service uses; on a shared store a job whose "
+            "coordinator stopped is re-queued until --max-attempts starts (--max-attempts 1: failed instead)"
+        )
     if settings.coordinators > 0:
         return
     if not settings.shared_store:

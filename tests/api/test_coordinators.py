@@ -241,3 +241,14 @@ def test_sigint_stops_a_coordinator_like_sigterm_and_a_dead_parent_stops_it(proc
 
     wait_for(gone, 20, "the coordinator to stop after its parent died")
     assert "is gone; stopping" in log.read_text()
+
+
+def test_the_embedded_service_lists_its_own_coordinator(service):
+    listed = service.client.get("/coordinators").json()
+    assert listed["count"] == 1 and listed["coordinators"][0]["in_this_process"] is True
+    health = service.client.get("/health").json()
+    assert health["coordinators_live"] == 1 and health["store"] == "sqlite" and health["max_running"] == 1
+    job_id = submit(service.client)
+    job = wait_for(lambda: (j := service.client.get(f"/jobs/{job_id}").json())["state"] == "succeeded" and j,
+                   20, "the job")
+    assert job["coordinator"] == listed["coordinators"][0]["id"]

@@ -64,6 +64,7 @@ def test_usage_errors_are_exit_2(tmp_path, pg_url):
         ("serve", "--db", pg_url, "--coordinators", "0", "--workers", "2"): "--workers is for a coordinator",
         ("serve", "--db", pg_url, "--coordinators", "0", "--connect", "tcp/r:7447"): "--connect is for a coordinator",
         ("db", "migrate"): "give the store",
+        ("serve", "--db", pg_url, "--on-restart", "interrupt", "--port", "0"): "--on-restart is for the SQLite",
         ("db", "migrate", "--db", pg_url, "--db-password-file", str(tmp_path / "missing")): "cannot read",
     }
     for args, message in cases.items():
