@@ -117,7 +117,11 @@ class JobBoard:
                 self._progress.pop(job_id, None)
         if kind == "progress" and not data:
             return  # too big to travel (api.notify); views read the stored progress
-        self.hub.publish(job_id, kind, data)
+        event_id = payload.get("id")
+        if isinstance(event_id, int):  # a stored progress sample's seq (a hub that gives SSE ids takes it)
+            self.hub.publish(job_id, kind, data, event_id=event_id)  # type: ignore[call-arg]
+        else:
+            self.hub.publish(job_id, kind, data)
 
     def _sweep(self) -> None:
         while not self._stop.wait(self.sweep_interval_s):

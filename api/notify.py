@@ -66,8 +66,13 @@ class Notifier(ABC):
     def publish(self, channel: Channel, payload: dict[str, Any]) -> None:
         """Send a signal; never raises (a signal is a hint, the store holds the truth)."""
 
-    def event(self, job_id: str, kind: str, data: dict[str, Any]) -> None:
-        self.publish("events", {"job": job_id, "kind": kind, "data": data})
+    def event(self, job_id: str, kind: str, data: dict[str, Any], *, event_id: int | None = None) -> None:
+        """A job event for every API process's streams; ``event_id``: the seq of a stored record the event
+        carries (a progress sample: SSE ``id:``, so a client resumes with ``Last-Event-ID``)."""
+        payload: dict[str, Any] = {"job": job_id, "kind": kind, "data": data}
+        if event_id is not None:
+            payload["id"] = event_id
+        self.publish("events", payload)
 
     def close(self) -> None:
         with self._lock:

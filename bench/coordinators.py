@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import httpx
+import psutil
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results"
@@ -144,7 +145,10 @@ def _wait_finished(client: httpx.Client, ids: list[str], timeout: float) -> list
 # -- 1. throughput --------------------------------------------------------------------------------------
 
 
-def throughput(cluster: Any, *, jobs: int, workers: int, counts: list[int], budget_s: float) -> list[dict[str, Any]]:
+def throughput(cluster: Any, *, jobs: int, workers: int, counts: list[int], budget_s: float,
+               rounds: int) -> list[dict[str, Any]]:
+    """``rounds`` rounds, each running every coordinator count once in turn: a burst of load from the
+    machine's other users then falls on every configuration alike (the report takes medians)."""
     from api.store_postgres import migrate
     from services.bus.config import free_port
 
@@ -162,9 +166,9 @@ def throughput(cluster: Any, *, jobs: int, workers: int, counts: list[int], budg
                 procs.spawn(f"worker{i}", ["worker", "--connect", endpoint, "--mode", "client", "--deployment",
                                            "bench", "--id", f"w{i}", "--concurrency", "1", "--log-level", "WARNING"])
             client = procs.api()
-            for n in counts:
-                coords = [procs.coordinator(f"c{n}-{i}", ["--connect", endpoint, "--deployment", "bench",
-                                                          "--workers", str(workers), "--max-running", "1"])
+            for r, n in ((r, n) for r in range(rounds) for n in counts):
+                coords = [procs.coordinator(f"c{n}-{r}-{i}", ["--connect", endpoint, "--deployment", "bench",
+                                                              "--workers", str(workers), "--max-running", "1"])
                           for i in range(n)]
                 while client.get("/health/ready").status_code != 200:
                     time.sleep(0.1)
@@ -172,21 +176,41 @@ def throughput(cluster: Any, *, jobs: int, workers: int, counts: list[int], budg
                 warm = [_post(client, seed=1000 + i, budget_s=budget_s) for i in range(n)]
                 _wait_finished(client, warm, 300)
                 t0 = time.monotonic()
+                cpu0, ours0 = psutil.cpu_times(), _cpu_seconds(procs.all)
                 ids = [_post(client, seed=s, budget_s=budget_s) for s in range(jobs)]
                 done = _wait_finished(client, ids, 60 + 30 * jobs)
                 wall = time.monotonic() - t0
+                cpu1, ours1 = psutil.cpu_times(), _cpu_seconds(procs.all)
+                total = sum(cpu1) - sum(cpu0)
+                busy = 1 - (cpu1.idle - cpu0.idle) / total if total > 0 else 0.0
                 ok = sum(1 for j in done if j["state"] == "succeeded")
                 per_coord = {c: sum(1 for j in done if j["coordinator"] == c) for c in sorted({j["coordinator"] for j in done})}
-                rows.append({"coordinators": n, "jobs": jobs, "succeeded": ok, "wall_s": round(wall, 2),
+                rows.append({"round": r, "coordinators": n, "jobs": jobs, "succeeded": ok, "wall_s": round(wall, 2),
                              "jobs_per_min": round(60 * jobs / wall, 1), "workers": workers, "per_coordinator": per_coord,
-                             "attempts_max": max(j["attempts"] for j in done)})
-                print(f"throughput: {n} coordinator(s): {jobs} jobs in {wall:.1f} s ({ok} succeeded)", flush=True)
+                             "attempts_max": max(j["attempts"] for j in done),
+                             "machine_busy": round(busy, 3), "cpu_s_per_job": round((ours1 - ours0) / jobs, 3)})
+                print(f"throughput round {r}: {n} coordinator(s): {jobs} jobs in {wall:.1f} s ({ok} succeeded, "
+                      f"machine {busy:.0%} busy)", flush=True)
                 for proc in coords:
                     procs.stop(proc)
             del router
         finally:
             procs.close()
     return rows
+
+
+def _cpu_seconds(popens: list[subprocess.Popen[bytes]]) -> float:
+    """CPU time of these processes and their children so far (SymK runs as a child of a coordinator)."""
+    total = 0.0
+    for p in popens:
+        try:
+            proc = psutil.Process(p.pid)
+            for q in [proc, *proc.children(recursive=True)]:
+                t = q.cpu_times()
+                total += t.user + t.system + t.children_user + t.children_system
+        except psutil.Error:
+            continue
+    return total
 
 
 def _post(client: httpx.Client, *, seed: int, budget_s: float) -> str:
@@ -353,18 +377,27 @@ def render(result: dict[str, Any], command: str) -> str:
     lines = [f"# Coordinators on a PostgreSQL job queue (`{command}`)", ""]
     if result.get("throughput"):
         rows = result["throughput"]
-        base = next((r for r in rows if r["coordinators"] == 1), rows[0])
+        counts = sorted({r["coordinators"] for r in rows})
+        med = {n: statistics.median(r["wall_s"] for r in rows if r["coordinators"] == n) for n in counts}
+        first = rows[0]
         lines += ["## Throughput: transport-1 jobs, the real planner", "",
-                  f"{base['jobs']} jobs submitted at once to an HTTP-only API; {base['workers']} worker processes "
-                  "behind one Zenoh router; coordinators with --max-running 1.", "",
-                  "| coordinators | jobs | succeeded | wall s | jobs/min | x of 1 coordinator | jobs per coordinator |",
-                  "|---:|---:|---:|---:|---:|---:|---|"]
-        for r in rows:
-            ratio = base["wall_s"] / r["wall_s"] if r["wall_s"] else 0
-            per = ", ".join(f"{k}: {v}" for k, v in r["per_coordinator"].items())
-            lines.append(f"| {r['coordinators']} | {r['jobs']} | {r['succeeded']} | {r['wall_s']} | "
-                         f"{r['jobs_per_min']} | {ratio:.2f} | {per} |")
-        lines.append("")
+                  f"{first['jobs']} jobs submitted at once to an HTTP-only API; {first['workers']} worker processes "
+                  "behind one Zenoh router; coordinators with --max-running 1; "
+                  f"{len(rows) // len(counts)} round(s), each running every configuration in turn.", "",
+                  "| coordinators | median wall s | jobs/min | x of the fewest | wall s per round | machine CPU busy "
+                  "| CPU s per job | succeeded |", "|---:|---:|---:|---:|---|---|---:|---:|"]
+        for n in counts:
+            mine = [r for r in rows if r["coordinators"] == n]
+            busy = ", ".join(f"{r.get('machine_busy', 0):.0%}" for r in mine)
+            lines.append(
+                f"| {n} | {med[n]:.2f} | {60 * first['jobs'] / med[n]:.1f} | {med[counts[0]] / med[n]:.2f} | "
+                f"{', '.join(str(r['wall_s']) for r in mine)} | "
+                f"{busy} | "
+                f"{statistics.median(r.get('cpu_s_per_job', 0) for r in mine):.3f} | "
+                f"{sum(r['succeeded'] for r in mine)}/{sum(r['jobs'] for r in mine)} |")
+        lines += ["", "Machine CPU busy: all cores, every process of the machine (other users' too) during each "
+                  "batch; CPU s per job: the API, coordinators (with their SymK runs), workers and router of "
+                  "this benchmark. A second coordinator can only help while cores are idle.", ""]
     if result.get("store"):
         s = result["store"]
         lines += ["## Store overhead per job: SQLite file vs PostgreSQL (target: < 20 ms more)", "",
@@ -400,6 +433,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=20, help="transport-1 jobs per throughput run (default 20)")
     ap.add_argument("--workers", type=int, default=2, help="worker processes for the throughput runs (default 2)")
     ap.add_argument("--coordinators", type=int, nargs="+", default=[1, 2], help="coordinator counts (default 1 2)")
+    ap.add_argument("--rounds", type=int, default=3, help="throughput rounds over the counts (default 3)")
     ap.add_argument("--budget", type=float, default=60.0, help="budget of each planning job (default 60 s)")
     ap.add_argument("--store-jobs", type=int, default=400, help="jobs per store for the overhead (default 400)")
     ap.add_argument("--repeats", type=int, default=3, help="failover repeats (default 3)")
@@ -420,7 +454,7 @@ def main(argv: list[str] | None = None) -> int:
             result["failover"] = failover(cluster, repeats=args.repeats, lease_s=args.lease_s, job_s=args.job_s)
         if "throughput" in args.parts:
             result["throughput"] = throughput(cluster, jobs=args.jobs, workers=args.workers,
-                                              counts=args.coordinators, budget_s=args.budget)
+                                              counts=args.coordinators, budget_s=args.budget, rounds=args.rounds)
     command = "etamp bench coordinators " + " ".join(argv if argv is not None else sys.argv[1:])
     text = render(result, command.strip())
     print(text)
