@@ -23,8 +23,9 @@ from api.board import JobBoard
 from api.docs import install_docs
 from api.events import EventHub
 from api.limits import scene_model
+from api.live import LiveRelay
 from api.queue import JobQueue
-from api.routes import health, jobs, tasks, workers
+from api.routes import health, jobs, live, preview, progress, tasks, workers
 from api.runner import JobRunner
 from api.service import Service
 from api.settings import Settings
@@ -72,6 +73,8 @@ def create_app(settings: Settings, runner: JobRunner | None) -> FastAPI:
                 lease_s=settings.lease_s,
                 max_attempts=settings.max_attempts,
                 poll_interval_s=settings.poll_interval_s,
+                progress_interval_s=settings.progress_interval_s,
+                max_progress_samples=settings.max_progress_samples,
             )
         board = JobBoard(store, hub, queue=queue, max_attempts=settings.max_attempts)
         app.state.service = Service(settings=settings, store=store, hub=hub, board=board, queue=queue,
@@ -102,7 +105,8 @@ def create_app(settings: Settings, runner: JobRunner | None) -> FastAPI:
     app.add_middleware(security.AccessGuard, settings=settings)
     app.add_middleware(errors.BodyLimit, limit=settings.max_body_bytes)
     app.add_middleware(security.HostGuard, allowed_hosts=security.allowed_hosts(settings), www_redirect=False)
-    for module in (jobs, tasks, workers, health, security):
+    app.state.live_relay = LiveRelay()
+    for module in (jobs, live, progress, tasks, preview, workers, health, security):
         app.include_router(module.router)
     install_docs(app)
     _complete_openapi(app)

@@ -65,6 +65,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--id", dest="coordinator_id", metavar="NAME", help="this coordinator's name "
                         "(default HOST-PID-random; shown in GET /coordinators and on each job)")
+    parser.add_argument("--package", action="append", default=None, metavar="MODULE",
+                        help="a domain package this coordinator runs jobs of (repeatable; see domains/package.py); "
+                        "its local workers serve it")
     parser.add_argument("--parent-pid", type=int, metavar="PID", help="stop when this process is gone")
     parser.add_argument("--runner-factory", metavar="MODULE:FUNC", help=argparse.SUPPRESS)  # tests and tools
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
@@ -87,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
             max_attempts=args.max_attempts,
             coordinator_id=args.coordinator_id,
             runner_factory=args.runner_factory,
+            packages=tuple(args.package) if args.package else None,
         )
         security = security_from_args(args)
         if security.enabled and settings.connect is None:
@@ -118,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         try:
             extra: dict[str, Any] = {"security": security} if security.enabled else {}
+            if settings.packages:
+                extra["packages"] = settings.packages
             # behind a router, --workers would be a number to wait for at start: a coordinator starts at once
             # and uses the workers as they join (/health says when none is live)
             workers = settings.workers if settings.connect is None else (settings.workers or 0)
@@ -138,6 +144,8 @@ def run(args: argparse.Namespace) -> int:
             lease_s=settings.lease_s,
             max_attempts=settings.max_attempts,
             poll_interval_s=settings.poll_interval_s,
+            progress_interval_s=settings.progress_interval_s,
+            max_progress_samples=settings.max_progress_samples,
         )
         queue.start()
         shown = settings.connect or f"{settings.workers if settings.workers is not None else os.cpu_count()} local"

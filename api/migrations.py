@@ -1,6 +1,7 @@
 """The job store's schema, version by version, for both dialects (SQLite and PostgreSQL).
 
-Version 1 is the schema of the first job service (one SQLite file). Version 2 adds what several
+Version 1 is the schema of the first job service (one SQLite file). Version 2 adds the progress history
+(``progress_samples``: throttled samples of each run, api.history). Version 3 adds what several
 coordinators on one database need: the coordinator holding a running job and when its lease expires, a
 durable cancel request, the recording file of each job and a table of live coordinators. A store is
 upgraded one version at a time, in order; a store written by a newer etamp is refused, never guessed at.
@@ -16,7 +17,7 @@ from typing import Literal
 
 Dialect = Literal["sqlite", "postgresql"]
 
-LATEST = 2
+LATEST = 3
 
 _JOBS_V1 = {
     "sqlite": """
@@ -53,7 +54,26 @@ CREATE TABLE IF NOT EXISTS jobs (
 )""",
 }
 
-_V2_COORDINATORS = {
+_V2_PROGRESS = {
+    "sqlite": """
+CREATE TABLE IF NOT EXISTS progress_samples (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT,
+    job_id TEXT NOT NULL,
+    attempt INTEGER NOT NULL,
+    elapsed_s REAL,
+    data TEXT NOT NULL
+)""",
+    "postgresql": """
+CREATE TABLE IF NOT EXISTS progress_samples (
+    seq BIGINT GENERATED ALWAYS AS IDENTITY PRIMARY KEY,
+    job_id TEXT NOT NULL,
+    attempt INTEGER NOT NULL,
+    elapsed_s DOUBLE PRECISION,
+    data TEXT NOT NULL
+)""",
+}
+
+_V3_COORDINATORS = {
     "sqlite": """
 CREATE TABLE IF NOT EXISTS coordinators (
     id TEXT PRIMARY KEY,
@@ -86,14 +106,16 @@ def steps(dialect: Dialect) -> dict[int, list[str]]:
     """The statements that take a store from version N-1 to N, keyed by N."""
     return {
         1: [_JOBS_V1[dialect], "CREATE INDEX IF NOT EXISTS jobs_state_seq ON jobs (state, seq)"],
-        2: [
+        2: [_V2_PROGRESS[dialect],
+            "CREATE INDEX IF NOT EXISTS progress_samples_job ON progress_samples (job_id, attempt, seq)"],
+        3: [
             "ALTER TABLE jobs ADD COLUMN coordinator TEXT",
             f"ALTER TABLE jobs ADD COLUMN lease_expires_at {_REAL[dialect]}",
             f"ALTER TABLE jobs ADD COLUMN cancel_requested {_BOOL_FALSE[dialect]}",
             "ALTER TABLE jobs ADD COLUMN recording TEXT",
             # the lease sweep looks only at running jobs
             "CREATE INDEX IF NOT EXISTS jobs_running_lease ON jobs (lease_expires_at) WHERE state = 'running'",
-            _V2_COORDINATORS[dialect],
+            _V3_COORDINATORS[dialect],
         ],
     }
 

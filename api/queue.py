@@ -31,6 +31,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from api.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
 from api.runner import JobRunner
 from api.store import CANCELLED_REASON, CoordinatorInfo, JobRecord, JobStore, StoreUnavailable, to_json
 from services.coordinator.spec import JobOutcome, JobSpec
@@ -67,6 +68,8 @@ class _Live:
     last_phase: Any = None
     unsent: bool = False  # progress newer than the last event
     unsaved: bool = False  # progress newer than the store's
+    unsampled: bool = False  # progress newer than the last stored sample (api.history)
+    sampler: ProgressSampler | None = None
 
 
 class JobQueue:
@@ -83,6 +86,8 @@ class JobQueue:
         lease_s: float = DEFAULT_LEASE_S,
         max_attempts: int = DEFAULT_MAX_ATTEMPTS,
         poll_interval_s: float = 1.0,
+        progress_interval_s: float = MIN_INTERVAL_S,
+        max_progress_samples: int = MAX_SAMPLES,
     ) -> None:
         self.store = store
         self.runner = runner
@@ -94,6 +99,8 @@ class JobQueue:
         self.lease_s = lease_s
         self.max_attempts = max_attempts
         self.poll_interval_s = poll_interval_s
+        self.progress_interval_s = progress_interval_s
+        self.max_progress_samples = max_progress_samples
         self.started_at = time.time()
         self._live: dict[str, _Live] = {}
         self._cond = threading.Condition()
@@ -233,6 +240,10 @@ class JobQueue:
         except ValidationError as exc:
             self._finish(job_id, live, "failed", reason=f"the stored job is no longer valid: {exc}")
             return
+        with live.lock:
+            live.sampler = ProgressSampler(
+                spec.budget_s, min_interval_s=self.progress_interval_s, max_samples=self.max_progress_samples
+            )
         recording = None
         if self.recordings_dir is not None:
             name = recording_name(job_id, live.attempt)
@@ -261,6 +272,9 @@ class JobQueue:
             state, reason = "cancelled", reason or CANCELLED_REASON
         elif state == "failed" and not reason:
             reason = "the planner failed without giving a reason; see the coordinator's log"
+        if progress:  # the run's last report closes its curve (and, like every sample, is an event)
+            seq = self._guard(lambda: self.store.append_progress(job_id, live.attempt, sample_of(progress)))
+            self.store.notifier.event(job_id, "progress", json.loads(to_json(progress)), event_id=seq)
         self._finish(job_id, live, state, reason=reason, plan=outcome.plan, stats=outcome.stats,
                      summary=plan_summary(outcome), progress=progress)
 
@@ -317,6 +331,7 @@ class JobQueue:
         with live.lock:
             live.progress.update(update)
             live.unsaved = True
+            live.unsampled = True
             phase = live.progress.get("phase")
             if phase == live.last_phase:
                 live.unsent = True
@@ -336,16 +351,25 @@ class JobQueue:
                 last_save = time.monotonic()
             with self._cond:
                 lives = list(self._live.items())
+            now = time.monotonic()
             for job_id, live in lives:
                 with live.lock:
                     send, live.unsent = live.unsent, False
                     store, live.unsaved = save and live.unsaved, live.unsaved and not save
-                    snapshot = dict(live.progress) if send or store else None
+                    sample = live.unsampled and live.sampler is not None and live.sampler.due(now)
+                    if sample:
+                        live.unsampled = False
+                        live.sampler.take(now)  # type: ignore[union-attr]
+                    snapshot = dict(live.progress) if send or store or sample else None
                 if live.lost:
                     continue
                 try:
-                    if send:
-                        self.store.notifier.event(job_id, "progress", json.loads(to_json(snapshot)))
+                    # a stored sample's seq is the id of the event that carries it (SSE Last-Event-ID)
+                    event_id = (self.store.append_progress(job_id, live.attempt, sample_of(snapshot))  # type: ignore[arg-type]
+                                if sample else None)
+                    if send or sample:
+                        self.store.notifier.event(job_id, "progress", json.loads(to_json(snapshot)),
+                                                  event_id=event_id)
                     if store:
                         self.store.save_progress(job_id, snapshot, coordinator=self.id,  # type: ignore[arg-type]
                                                  attempt=live.attempt)

@@ -26,6 +26,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 from urllib.parse import urlsplit, urlunsplit
 
+from api.history import ProgressSample
+
 if TYPE_CHECKING:
     from api.notify import Notifier
 
@@ -262,6 +264,18 @@ class JobStore(ABC):
         """At start-up of the one service that owns the store (SQLite): jobs left 'running' by a stopped
         service are re-queued (failed once they reached ``max_attempts``) or marked interrupted. Returns
         the ids it changed."""
+
+    # -- progress history (api.history) -----------------------------------------------------------------
+
+    @abstractmethod
+    def append_progress(self, job_id: str, attempt: int, sample: dict[str, Any]) -> int:
+        """Store one progress sample of run ``attempt`` of a job; returns its seq (increasing store-wide)."""
+
+    @abstractmethod
+    def progress_history(
+        self, job_id: str, attempt: int, *, after: int = 0, limit: int | None = None
+    ) -> list[ProgressSample]:
+        """Samples of run ``attempt`` of a job with seq > ``after``, oldest first."""
 
     # -- coordinators -----------------------------------------------------------------------------------
 

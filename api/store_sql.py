@@ -13,6 +13,7 @@ from abc import abstractmethod
 from collections.abc import Iterable, Sequence
 from typing import Any, Literal
 
+from api.history import ProgressSample
 from api.store import (
     CANCELLED_REASON,
     FINISHED,
@@ -275,6 +276,32 @@ class SqlJobStore(JobStore):
                     (job_id,),
                 )
         return [r[0] for r in rows]
+
+    # -- progress history (api.history) -----------------------------------------------------------------
+
+    def append_progress(self, job_id: str, attempt: int, sample: dict[str, Any]) -> int:
+        elapsed = sample.get("elapsed_s")
+        elapsed = float(elapsed) if isinstance(elapsed, int | float) and not isinstance(elapsed, bool) else None
+        rows = self._rows(
+            "INSERT INTO progress_samples (job_id, attempt, elapsed_s, data) VALUES (?, ?, ?, ?) RETURNING seq",
+            (job_id, attempt, elapsed, to_json({k: v for k, v in sample.items() if k != "elapsed_s"})),
+            durable=False,  # a sample lost in a crash of the database leaves a gap in a curve
+        )
+        return int(rows[0][0])
+
+    def progress_history(
+        self, job_id: str, attempt: int, *, after: int = 0, limit: int | None = None
+    ) -> list[ProgressSample]:
+        sql = (
+            "SELECT seq, attempt, elapsed_s, data FROM progress_samples "
+            "WHERE job_id = ? AND attempt = ? AND seq > ? ORDER BY seq"
+        )
+        args: list[Any] = [job_id, attempt, after]
+        if limit is not None:
+            sql += " LIMIT ?"
+            args.append(limit)
+        return [ProgressSample(int(seq), int(att), elapsed, json.loads(data))
+                for seq, att, elapsed, data in self._rows(sql, args)]
 
     # -- coordinators -----------------------------------------------------------------------------------
 

@@ -1,8 +1,10 @@
-"""``etamp plan FAMILY ...``: plan one task end to end and write a plan file anyone can replay."""
+"""``etamp plan FAMILY ...`` or ``etamp plan --package MODULE --problem P.pddl --values V.json``: plan one
+task end to end and write a plan file anyone can replay."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 from pathlib import Path
@@ -19,8 +21,13 @@ PLANNER_CHOICES = ("auto", "symk", "kstar", "greedy")  # services.planner.skelet
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("family", choices=FAMILIES, help="task family (custom: --scene FILE)")
-    p.add_argument("--bodies", type=int, default=None, help="number of bodies (transport 1-4, cook 1-6)")
+    p.add_argument("family", nargs="?", choices=FAMILIES, help="task family (custom: --scene FILE); or --package")
+    p.add_argument("--package", default=None, metavar="MODULE",
+                   help="a domain package (an importable module, see domains/package.py), with --problem and --values")
+    p.add_argument("--problem", type=Path, default=None, help="the PDDL problem of --package")
+    p.add_argument("--values", type=Path, default=None,
+                   help="JSON object: the concrete values of the problem's objects (default: none)")
+    p.add_argument("--bodies", type=int, default=None, help="number of bodies (transport 1-6, cook 1-8)")
     p.add_argument("--seed", type=int, default=0, help="scene instance of the family (default 0)")
     p.add_argument("--search-seed", type=int, default=0, help="seed of the search (default 0)")
     p.add_argument("--scene", type=Path, help="scene JSON for the custom family")
@@ -41,13 +48,46 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--deployment", default="default", help="deployment name of the workers (with --connect)")
     p.add_argument("--out", type=Path, default=None, help="write the plan file here (JSON)")
     p.add_argument("--record", type=Path, default=None, help="write a Rerun recording (.rrd) here")
+    p.add_argument("--view", action="store_true",
+                   help="watch the job live in the native Rerun viewer (served from this process; with --record "
+                        "the file is written too); the command ends when the viewer is closed")
+    p.add_argument("--viewer", default=None, metavar="CMD",
+                   help="the viewer command for --view (default: the rerun-sdk wheel's rerun), e.g. 'rerun --memory-limit 2GB'")
     p.add_argument("--json", action="store_true", help="print the outcome as JSON instead of a summary")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress")
 
 
+def package_task(args: argparse.Namespace) -> dict[str, Any]:
+    """The task of ``--package MODULE --problem P.pddl [--values V.json]``; a CliError says what is missing."""
+    if args.family is not None:
+        raise CliError("give either a task family or --package MODULE, not both")
+    if args.problem is None:
+        raise CliError("--package needs --problem P.pddl (a PDDL problem of that domain)")
+    try:
+        problem = args.problem.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CliError(f"cannot read --problem {args.problem}: {exc}") from exc
+    values: Any = {}
+    if args.values is not None:
+        try:
+            values = strict_json.loads(args.values.read_bytes())
+        except (OSError, strict_json.JsonInputError) as exc:
+            where = ".".join(str(p) for p in getattr(exc, "path", []))
+            raise CliError(f"cannot read --values {args.values}: {where + ': ' if where else ''}{exc}") from exc
+        if not isinstance(values, dict):
+            raise CliError(f"--values {args.values} must hold a JSON object (object name -> value)")
+    return {"family": "package", "package": args.package, "problem": problem, "values": values}
+
+
 def job_spec(args: argparse.Namespace) -> JobSpec:
     """The JobSpec these flags describe; a bad value is a CliError naming the flag."""
-    if args.family == "custom":
+    if getattr(args, "package", None) is not None:
+        task = package_task(args)
+    elif args.family is None:
+        raise CliError("name a task family (transport, cook, regrasp, custom) or give --package MODULE")
+    elif args.problem is not None or args.values is not None:
+        raise CliError("--problem and --values go with --package MODULE")
+    elif args.family == "custom":
         if args.scene is None:
             raise CliError("the custom family needs --scene FILE (a scene JSON; `GET /tasks` has its schema)")
         try:  # the service's strict JSON rule: no NaN/Infinity, no duplicate keys (services.strict_json)
@@ -66,7 +106,8 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
                        in_flight=args.in_flight, max_skeletons=args.max_skeletons)
     except ValidationError as exc:
         flags = {"k": "--k", "budget_s": "--budget", "bodies": "--bodies", "in_flight": "--in-flight",
-                 "max_skeletons": "--max-skeletons"}
+                 "max_skeletons": "--max-skeletons", "package": "--package", "problem": "--problem",
+                 "values": "--values"}
         parts = []
         for err in exc.errors():
             field = str(err["loc"][-1]) if err["loc"] else "?"
@@ -77,34 +118,68 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
 def run(args: argparse.Namespace) -> int:
     from services.coordinator.evaluators import evaluator_factory
     from services.coordinator.pipeline import run_pipeline
+    from services.recording.native import ViewerUnavailable, watch
 
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s")
     spec = job_spec(args)
     if args.workers < 0:
         raise CliError("--workers must be >= 0")
-    recorder = _open_recorder(args.record, spec)
-    try:
-        with evaluator_factory(workers=args.workers, connect=args.connect, deployment=args.deployment) as factory:
-            outcome = run_pipeline(spec, factory, planner=args.planner, recorder=recorder,
-                                   progress=_log_progress if args.verbose else None)
-    finally:
-        if recorder is not None:
-            recorder.close()
-    if args.out is not None:
-        args.out.write_text(json.dumps(outcome.plan if outcome.plan is not None else _failed_plan(outcome), indent=1))
-    if args.json:
-        print(outcome.model_dump_json(indent=1))
-    else:
-        print(summary(outcome, args))
+    if args.viewer is not None and not args.view:
+        raise CliError("--viewer is the viewer command of --view; add --view")
+    check_task(spec, problem_file=str(args.problem) if args.problem is not None else None)
+    packages = [spec.task.package] if spec.task.family == "package" else []
+    recorder = _open_recorder(args.record, spec, live=args.view)
+    with contextlib.ExitStack() as stack:
+        viewer = None
+        if args.view:
+            if recorder.live_url is None:
+                raise CliError("the recording could not be served live (see the warning above); drop --view")
+            try:
+                viewer = stack.enter_context(watch(recorder.live_url, args.viewer))
+            except ViewerUnavailable as exc:
+                recorder.close()
+                raise CliError(str(exc)) from None
+        try:
+            with evaluator_factory(workers=args.workers, connect=args.connect, deployment=args.deployment,
+                                   packages=packages) as factory:
+                outcome = run_pipeline(spec, factory, planner=args.planner, recorder=recorder,
+                                       progress=_log_progress if args.verbose else None)
+        finally:
+            if recorder is not None:
+                recorder.close()
+        if args.out is not None:
+            args.out.write_text(json.dumps(outcome.plan if outcome.plan is not None else _failed_plan(outcome), indent=1))
+        if args.json:
+            print(outcome.model_dump_json(indent=1))
+        else:
+            print(summary(outcome, args), flush=True)
+        if viewer is not None:
+            viewer.wait()  # the live server lives in this process: it serves the viewer until it is closed
     return 0 if outcome.status == "succeeded" else 1
 
 
-def _open_recorder(path: Path | None, spec: JobSpec) -> Any:
-    if path is None:
+def check_task(spec: JobSpec, problem_file: str | None = None) -> None:
+    """Bad input is exit 2 with its message before anything starts (a job that cannot run, exit 1, is
+    for tasks that are well formed but have no plan). ``problem_file`` names --problem in messages."""
+    from services.coordinator.problem import JobInputError, prepare, prepare_package
+
+    try:
+        task = spec.task
+        if task.family == "package" and problem_file is not None:
+            prepare_package(task.package, task.problem, task.values, problem_file=problem_file)
+        else:
+            prepare(task)
+    except JobInputError as exc:
+        raise CliError(f"invalid task: {exc}") from None
+
+
+def _open_recorder(path: Path | None, spec: JobSpec, *, live: bool = False) -> Any:
+    if path is None and not live:
         return None
     from services.recording import JobRecording
 
-    return JobRecording(path, job_id=f"plan-{spec.task.family}-{getattr(spec.task, 'seed', 0)}-{spec.seed}")
+    job_id = f"plan-{spec.task.family}-{getattr(spec.task, 'seed', 0)}-{spec.seed}"
+    return JobRecording(path, job_id=job_id, live=live)
 
 
 def _log_progress(p: dict[str, Any]) -> None:

@@ -20,12 +20,12 @@ class _Task(BaseModel):
 
 class TransportTask(_Task):
     family: Literal["transport"] = "transport"
-    bodies: int = Field(2, ge=1, le=4, description="1 target plus up to 3 taller blockers")
+    bodies: int = Field(2, ge=1, le=6, description="1 target plus up to 5 taller blockers")
 
 
 class CookTask(_Task):
     family: Literal["cook"] = "cook"
-    bodies: int = Field(2, ge=1, le=6, description="bodies to clean on the sink and cook on the stove")
+    bodies: int = Field(2, ge=1, le=8, description="bodies to clean on the sink and cook on the stove")
 
 
 class RegraspTask(_Task):
@@ -38,7 +38,24 @@ class CustomTask(BaseModel):
     scene: dict[str, Any] = Field(description="a scene description (GET /tasks has its JSON schema)")
 
 
-TaskSpec = Annotated[TransportTask | CookTask | RegraspTask | CustomTask, Field(discriminator="family")]
+MAX_PROBLEM_CHARS = 200_000
+
+
+class PackageTask(BaseModel):
+    """A problem of a domain package (``domains/package.py``): PDDL problem text plus the concrete values of
+    its objects. Only packages on the service's allow-list run (``GET /tasks`` lists them)."""
+
+    model_config = ConfigDict(extra="forbid")
+    family: Literal["package"] = "package"
+    package: str = Field(min_length=1, max_length=200, pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$",
+                         description="the domain package's module name, e.g. examples.blocks1d")
+    problem: str = Field(min_length=1, max_length=MAX_PROBLEM_CHARS, description="the PDDL problem text")
+    values: dict[str, Any] = Field(default_factory=dict,
+                                   description="concrete values of the problem's objects by name (any JSON); "
+                                               "an object without one stands for itself")
+
+
+TaskSpec = Annotated[TransportTask | CookTask | RegraspTask | CustomTask | PackageTask, Field(discriminator="family")]
 
 
 class JobSpec(BaseModel):
@@ -54,6 +71,8 @@ class JobSpec(BaseModel):
     stop: Literal["first", "budget"] = Field("first", description="stop at the first plan, or improve until the budget ends")
     seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the search")
     in_flight: int | None = Field(None, ge=1, le=256, description="playouts in flight (default: sized to the workers)")
+    directed: bool = Field(True, description="failure-directed skeleton choice: skeletons that move the objects "
+                                             "a failure names first (issue 12; off: the paper's cost order)")
 
 
 JobStatus = Literal["succeeded", "failed", "cancelled"]

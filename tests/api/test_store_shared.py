@@ -312,3 +312,37 @@ def test_postgres_store_and_signals_survive_a_database_restart(pg_cluster, pg_ur
         time.sleep(0.3)
     assert got and got[0]["job"] == "b"
     store.close()
+
+
+def test_progress_history_per_run(make_store):
+    store = make_store()
+    a = [store.append_progress("j1", 1, {"elapsed_s": float(i), "iterations": i}) for i in range(3)]
+    b = store.append_progress("j1", 2, {"elapsed_s": 0.1, "iterations": 1})  # re-queued: a new run
+    store.append_progress("j2", 1, {"elapsed_s": 9.0, "best_cost": None})
+    assert a == sorted(a) and b > a[-1], "seq increases store-wide"
+    other = make_store()  # a coordinator's samples, read by another process's API
+    first = other.progress_history("j1", 1)
+    assert [s.seq for s in first] == a and [s.data["iterations"] for s in first] == [0, 1, 2]
+    assert first[1].elapsed_s == 1.0 and first[1].attempt == 1 and "elapsed_s" not in first[1].data
+    assert [s.seq for s in other.progress_history("j1", 2)] == [b]
+    assert [s.seq for s in other.progress_history("j1", 1, after=a[0], limit=1)] == [a[1]]
+    assert other.progress_history("j2", 1)[0].data == {"best_cost": None}
+
+
+def test_sqlite_file_with_the_progress_history_only_is_upgraded(tmp_path):
+    """Version 2 (the progress history, before coordinators): its samples stay, the lease columns come."""
+    path = tmp_path / "jobs.sqlite3"
+    db = sqlite3.connect(path)
+    for version in (1, 2):
+        for statement in migrations.steps("sqlite")[version]:
+            db.execute(statement)
+    db.execute("INSERT INTO jobs (id, state, spec, created_at) VALUES ('old', 'queued', '{}', 1.0)")
+    db.execute("INSERT INTO progress_samples (job_id, attempt, elapsed_s, data) VALUES ('old', 1, 0.5, '{}')")
+    db.execute("PRAGMA user_version=2")
+    db.commit()
+    db.close()
+    store = SqliteJobStore(path)
+    assert store.schema_version() == migrations.LATEST
+    assert len(store.progress_history("old", 1)) == 1
+    assert store.claim("c1", 30, 2.0).id == "old"
+    store.close()

@@ -27,21 +27,31 @@ from services.planner.pddl.model import (
     check_problem,
     parse_domain,
     parse_problem,
-    parse_streams,
+    parse_stream_file,
     read_text,
 )
 from services.planner.pddl.sexpr import PddlSyntaxError
 from services.planner.pddl.writer import domain_text, stop_at_goal
 from services.planner.skeleton import Skeleton
 from services.planner.skeletons.collect import Collector
+from services.planner.skeletons.costs import CostSpec
 from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.grounding import GROUNDERS, OWN_SAS_MAX_FACTS, domain_text_quiet, ground
-from services.planner.skeletons.topk import PLANNERS, run_sas
+from services.planner.skeletons.topk import PLANNERS, first_plan, run_sas
 
 __all__ = ["OWN_SAS_MAX_FACTS", "PLANNERS", "PddlSyntaxError", "PlannerError", "SkeletonResult", "SymbolicTask",
            "domain_text_quiet", "top_k_skeletons"]
 
 MAX_REQUEST_FACTOR = 8  # ask the planner for at most k * this many plans per level when deduplicating
+
+
+def resolve_auto(first_plan_steps: int) -> str:
+    """``planner="auto"`` for the batch API: the producer's rule, with SymK where it would plan greedily
+    (a batch is a cost-ordered top-k)."""
+    from services.planner.skeletons.producer import GREEDY, choose_planner
+
+    choice = choose_planner(first_plan_steps)
+    return "symk" if choice == GREEDY else choice
 
 
 class PlannerError(RuntimeError):
@@ -59,6 +69,7 @@ class SymbolicTask:
     files: tuple[str, str, str] = ("domain.pddl", "stream.pddl", "problem.pddl")
     min_level: int = 0  # never plan below this expansion level (a family may want deeper expansions)
     warnings: list[str] = field(default_factory=list)
+    costs: CostSpec = field(default_factory=CostSpec)  # (:function ...)s, their values, optimistic values
 
     @staticmethod
     def from_files(domain: Path, stream: Path, problem: Path) -> SymbolicTask:
@@ -66,25 +77,28 @@ class SymbolicTask:
         return SymbolicTask._build(*texts, name=Path(problem).stem, files=(str(domain), str(stream), str(problem)))
 
     @staticmethod
-    def from_texts(domain: str, stream: str, problem: str, *, name: str = "task") -> SymbolicTask:
-        return SymbolicTask._build(domain, stream, problem, name=name,
-                                   files=(f"{name}/domain.pddl", f"{name}/stream.pddl", f"{name}/problem.pddl"))
+    def from_texts(domain: str, stream: str, problem: str, *, name: str = "task",
+                   files: tuple[str, str, str] | None = None) -> SymbolicTask:
+        """Parse texts; ``files`` names them in error messages (default ``NAME/domain.pddl``...)."""
+        return SymbolicTask._build(domain, stream, problem, name=name, files=files or (
+            f"{name}/domain.pddl", f"{name}/stream.pddl", f"{name}/problem.pddl"))
 
     @staticmethod
     def _build(domain: str, stream: str, problem: str, *, name: str, files: tuple[str, str, str]) -> SymbolicTask:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", PddlWarning)
             dom = parse_domain(domain, files[0])
-            streams = parse_streams(stream, files[1])
+            sfile = parse_stream_file(stream, files[1])
+            streams = sfile.streams
             prob = parse_problem(problem, files[2])
-            check_problem(dom, streams, prob, files)
+            check_problem(dom, streams, prob, files, sfile.functions)
             seen: set[str] = set()
             for s in streams:
                 if s.name in seen:
                     raise PddlSyntaxError(files[1], 1, f"stream {s.name!r} is declared twice")
                 seen.add(s.name)
             domain_text(dom)  # surfaces the cost warnings now, not at planning time
-        return SymbolicTask(name, dom, streams, prob, files,
+        return SymbolicTask(name, dom, streams, prob, files, costs=CostSpec(functions=sfile.functions),
                             warnings=[str(w.message) for w in caught if issubclass(w.category, PddlWarning)])
 
 
@@ -112,7 +126,7 @@ def top_k_skeletons(
     task: SymbolicTask,
     k: int = 50,
     *,
-    planner: str = "symk",
+    planner: str = "auto",
     max_level: int = 8,
     timeout_s: float = 60.0,
     fresh_per_level: bool = False,
@@ -132,16 +146,16 @@ def top_k_skeletons(
         raise ValueError(f"unknown grounder {grounder!r}; choose 'auto', 'own' or 'translator'")
     if k < 1:
         raise ValueError(f"k must be at least 1, got {k}")
-    if planner not in PLANNERS:
-        raise ValueError(f"unknown planner {planner!r}; choose from {', '.join(PLANNERS)}")
+    if planner not in (*PLANNERS, "auto"):
+        raise ValueError(f"unknown planner {planner!r}; choose from auto, {', '.join(PLANNERS)}")
     start = time.perf_counter()
     deadline = start + timeout_s
     # "ground" (writing the top-k problem) is part of the top-k stage; reported apart as well
     timings = {"expansion": 0.0, "topk": 0.0, "retrace": 0.0, "total": 0.0, "ground": 0.0}
     stats = {"planner_calls": 0, "plans": 0, "duplicates": 0, "extensions": 0, "loops": 0}
     dom = task.domain
-    exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level)
-    guarded, goal_consts = stop_at_goal(dom, task.problem.goal, exp.objects)
+    exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level, cost_spec=task.costs)
+    guarded, goal_consts = stop_at_goal(dom, task.problem.goal, exp.objects, exp.uncertain)
     skeletons: list[Skeleton] = []
     reached_once = False
     exhausted = True  # did the last planner call return fewer plans than asked (all there are)?
@@ -209,6 +223,17 @@ def _plan_level(task, exp, guarded, goal_consts, grounder, k, planner, deadline,
             return "timeout", False
         stats["error_message"] = grounded.error  # type: ignore[assignment]
         return "error", False
+    if planner == "symk" or stats.get("planner") is None:
+        # a first plan by greedy search: it picks the planner for "auto", and a level without any plan is
+        # proved so at once (SymK's top-k search does not stop on it)
+        first = first_plan(grounded.sas, deadline - time.perf_counter())
+        stats["planner_calls"] += 1
+        if first.status == "unsolvable":
+            skeletons.clear()
+            return "ok", True
+        if first.status == "ok" and stats.get("planner") is None:
+            stats["planner"] = planner if planner != "auto" else resolve_auto(len(first.plans[0].actions))  # type: ignore[assignment]
+    planner = str(stats.get("planner") or planner)
     request = k
     while True:
         remaining = deadline - time.perf_counter()

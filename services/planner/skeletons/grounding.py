@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from services.planner.pddl.ground import Relaxed
 from services.planner.pddl.model import Domain, PddlWarning
-from services.planner.pddl.writer import domain_text, problem_text, uses_costs
+from services.planner.pddl.writer import domain_text, planner_goal, problem_text, uses_costs
 from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.sas import Unsupported, write_sas
 from services.planner.skeletons.topk import translate
@@ -49,13 +49,15 @@ def ground(task, exp: Expansion, guarded: Domain, goal_consts: set[str], *, plan
     if grounder == "own" or (grounder == "auto" and (planner != "symk" or small)):
         try:
             closure = Relaxed(guarded, exp.objects).closure(exp.facts.order)
-            own = write_sas(guarded, exp.objects, exp.facts.order, closure)
+            own = write_sas(guarded, exp.objects, exp.facts.order, closure, exp.costs)
             return Grounded(own.text, operators=own.operators, seconds=time.perf_counter() - t)
         except Unsupported as exc:
             fallback = str(exc)
     ptext = problem_text(task.problem.name or task.name, task.domain.name,
                          [(o, ty) for o, ty in exp.objects.items() if o not in goal_consts], exp.facts.order,
-                         task.problem.goal, typed=task.domain.typed, costs=uses_costs(task.domain))
+                         planner_goal(guarded, task.problem.goal), typed=task.domain.typed,
+                         costs=uses_costs(task.domain),
+                         numeric=exp.costs.translator_values(guarded, exp.objects, exp.facts))
     translator = "symk" if planner == "greedy" else planner
     sas, why = translate(translator, domain_text_quiet(guarded), ptext, deadline - time.perf_counter())
     return Grounded(sas, why, "translator", fallback=fallback, seconds=time.perf_counter() - t)
