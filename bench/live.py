@@ -215,7 +215,7 @@ def _run_job(service: Any, body: dict[str, Any], viewers: int) -> dict[str, floa
     cpu, kids = (now - then for now, then in zip(_cpu(), (cpu0, kids0), strict=True))
     if job["state"] != "succeeded":
         raise RuntimeError(f"job {job_id} {job['state']}: {job['reason']}")
-    size = (service.settings.recordings_dir / f"{job_id}.rrd").stat().st_size
+    size = (service.settings.recordings_path / f"{job_id}.rrd").stat().st_size
     relayed = 0
     if readers is not None:
         got = json.loads(readers.communicate(timeout=60)[0].strip().splitlines()[-1])

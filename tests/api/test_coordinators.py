@@ -252,3 +252,37 @@ def test_the_embedded_service_lists_its_own_coordinator(service):
     job = wait_for(lambda: (j := service.client.get(f"/jobs/{job_id}").json())["state"] == "succeeded" and j,
                    20, "the job")
     assert job["coordinator"] == listed["coordinators"][0]["id"]
+
+
+def _raw_events(url: str, job_id: str, headers: dict | None = None) -> list[tuple[str, str | None, dict]]:
+    """(kind, id, data) of each event of a job's stream, until it ends."""
+    out: list[tuple[str, str | None, dict]] = []
+    fields: dict[str, str] = {}
+    with httpx.stream("GET", f"{url}/jobs/{job_id}/events", headers=headers or {}, timeout=60) as resp:
+        for line in resp.iter_lines():
+            if not line:  # an event ends at a blank line; its fields come in any order
+                if "data" in fields:
+                    out.append((fields.get("event", "message"), fields.get("id"), json.loads(fields["data"])))
+                fields = {}
+            elif ":" in line and not line.startswith(":"):
+                name, value = line.split(":", 1)
+                fields[name] = value.strip()
+    return out
+
+
+def test_the_progress_history_and_event_ids_work_across_processes(procs):
+    env = {"ETAMP_TEST_STEPS": "40", "ETAMP_TEST_STEP_S": "0.05", "ETAMP_PROGRESS_INTERVAL_S": "0.1"}
+    procs.coordinator("c1", env=env)
+    front, other = procs.api("api1"), procs.api("api2")
+    job_id = submit(httpx.Client(base_url=front.url, timeout=10))
+    events = _raw_events(front.url, job_id)
+    assert events[-1][0] == "end" and events[-1][2]["state"] == "succeeded"
+    ids = [int(eid) for kind, eid, _ in events if kind == "progress" and eid]
+    history = httpx.get(f"{other.url}/jobs/{job_id}/progress", timeout=10).json()
+    seqs = [s["seq"] for s in history["samples"]]
+    assert len(seqs) >= 3 and history["complete"] and history["samples"][-1]["iterations"] == 40
+    assert ids and set(ids) <= set(seqs), "each stored sample's event carries its seq as the SSE id"
+    # a client that lost its stream resumes on another replica: the samples it missed, then the end
+    resumed = _raw_events(other.url, job_id, headers={"Last-Event-ID": str(seqs[0])})
+    assert [int(eid) for kind, eid, _ in resumed if kind == "progress" and eid] == seqs[1:]
+    assert resumed[-1][0] == "end"
