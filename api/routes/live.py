@@ -45,7 +45,7 @@ def relay_of(request: Request) -> LiveRelay:
 async def live_recording(record: JobDep, service: ServiceDep, request: Request) -> StreamingResponse:
     if not service.settings.record:
         raise HTTPException(404, "this service writes no recordings (started with --no-record); there is no live view")
-    path = service.recording_path(record.id)
+    path = service.recording_path(record)
     if record.finished and not path.is_file():
         raise HTTPException(404, f"job {record.id} {record.state} without a recording; there is nothing to watch")
     job_id = record.id

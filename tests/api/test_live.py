@@ -101,7 +101,7 @@ def test_a_viewer_watches_a_job_grow_and_gets_the_whole_file(service, tmp_path) 
 def test_a_late_viewer_gets_everything_from_the_start(service, tmp_path) -> None:  # type: ignore[no-untyped-def]
     job_id = submit(service.client, **WATCHED)
     wait_state(service.client, job_id, "running", timeout=30)
-    path = service.settings.recordings_dir / f"{job_id}.rrd"
+    path = service.settings.recordings_path / f"{job_id}.rrd"
     deadline = time.monotonic() + 30
     while True:  # wait until the search has logged a tree of some size: the late viewers miss all of that
         try:

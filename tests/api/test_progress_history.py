@@ -11,7 +11,7 @@ import httpx
 import pytest
 
 from api.history import ProgressSampler, sample_of
-from api.store import JobStore
+from api.store_sqlite import SqliteJobStore as JobStore
 from services.coordinator.runner import make_runner
 from tests.api.live import submit, wait_state
 

@@ -146,7 +146,7 @@ def test_submit_view_watches_the_job_s_live_stream(make_service, tmp_path, monke
     assert f"--bind 127.0.0.1 {service.url}/jobs/{job['id']}/live.rrd" in captured.err
     # the live stream ended with the job, the viewer with it, and it had received the whole recording
     shown = read_recording(saved)
-    finished = read_recording(service.settings.recordings_dir / f"{job['id']}.rrd")
+    finished = read_recording(service.settings.recordings_path / f"{job['id']}.rrd")
     assert shown.recording_id == job["id"]
     assert shown.latest("search/tree", "GraphNodes:node_ids") == finished.latest("search/tree", "GraphNodes:node_ids")
     assert shown.latest("metrics/progress/tree_nodes", "Scalars:scalars") == [float(job["progress"]["tree_nodes"])]
