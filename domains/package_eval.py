@@ -63,6 +63,7 @@ class PackageWorld:
         self.world = make(self.values) if make is not None else None
         self._live: OrderedDict[tuple[Any, ...], _Live] = OrderedDict()
         self._lock = threading.Lock()
+        self._accepts = {name: self.package.keywords(name) for name in self.package.streams}  # inspect once
 
     def close(self) -> None:
         close = self.package.hook("close_world")
@@ -87,7 +88,7 @@ class PackageWorld:
                               certain=failure.certain)
 
     def _context(self, name: str, request: EvalRequest) -> dict[str, Any]:
-        accepted = self.package.keywords(name)
+        accepted = self._accepts[name]
         kw: dict[str, Any] = {}
         if "fluents" in accepted:
             wanted = set(self.fluents.get(name, ()))

@@ -93,6 +93,8 @@ def test_submit_watch_succeed_and_open_the_recording(server, page, artifacts) ->
         "stop": "first",
         "seed": 0,
         "in_flight": None,
+        "max_skeletons": None,
+        "directed": True,
     }
     page.screenshot(path=str(artifacts / "jobs.png"))
 
