@@ -46,10 +46,9 @@ def test_two_coordinators_plan_real_jobs_through_one_router(tmp_path, pg_url):
                 assert rec.content[:4] == b"RRF2", "a Rerun file"
             plan = client.get(f"/jobs/{ids[0]}/plan")
             assert plan.status_code == 200 and plan.json()["actions"]
-        from worker.validate import validate_plan
+        from tests.validator.check import assert_valid
 
-        report = validate_plan(plan.json())
-        assert report.ok, report
+        assert_valid(plan.json())  # the independent validator
     finally:
         procs.close()
         kill(helpers)
