@@ -17,7 +17,10 @@ from dataclasses import dataclass
 
 import pybullet as p
 
-PENETRATION_TOL = 1e-3  # metres; deeper contact counts as a collision (resting contact does not)
+# metres; deeper contact counts as a collision (resting contact does not). Half the validator's 1 mm: Bullet
+# under-reports edge-edge box depths (measured 0.98 mm where the exact SAT depth is 1.18 mm, a mobile
+# base grazing a counter's corner in cook-3), so the planner keeps a margin below what an executor accepts
+PENETRATION_TOL = 0.5e-3
 # a held body at its grasp waypoint rests where it stood, up to the IK residual (<= 1 mm, 0.01 rad)
 HELD_TOL = 2.5e-3
 FINGER_PAD = 3e-3  # how deep a finger pad may press into the body it grasps

@@ -129,3 +129,16 @@ def test_the_mobile_platform_collides_with_a_counter() -> None:
     world.set_conf([0.0, 0.0, 0.0, *TUCK])  # the start: free
     assert world.collision() is None
     world.close()
+
+
+def test_a_platform_corner_grazing_a_counter_deeper_than_the_validator_allows_is_a_collision() -> None:
+    """Cook-3 seed 3: the platform's corner sinks 1.18 mm (exact, by the separating axes) into the
+    counter's edge; Bullet reports 0.98 mm there, so the planner checks at half the validator's 1 mm."""
+    scene = make_scene("cook", 3, 3)
+    world = World(scene)
+    world.set_conf([1.318025, -0.678228, -1.720676, *TUCK])
+    hit = world.collision()
+    assert hit is not None and "collides with table_counter" in hit, hit
+    world.set_conf([1.3279, -0.6684, -1.7274, *TUCK])  # one dense step earlier: 8.9 mm clear
+    assert world.collision() is None
+    world.close()
