@@ -109,12 +109,23 @@ def shuffle_operators(sas: str, seed: int) -> str:
     return head + "".join(ops) + tail
 
 
-def _niced(nice: int):
-    if nice <= 0:
-        return None
-    import os
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
-    return lambda: os.nice(nice)
+
+def _child_setup(nice: int):
+    """Runs in the search/translator child before exec: it dies with the thread that started it (a
+    ``kill -9`` of the service must not leave a SymK search running for its whole timeout) and, for a
+    background batch, runs at lower CPU priority (it must not slow the tree search)."""
+    import ctypes
+    import os
+    import signal
+
+    def setup() -> None:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+        if nice > 0:
+            os.nice(nice)
+
+    return setup
 
 
 def run_sas(planner: str, sas: str, k: int, timeout_s: float, *, nice: int = 0) -> TopKOutcome:
@@ -154,7 +165,7 @@ def _run(planner: str, search: str, sas: str, timeout_s: float, nice: int, read)
         cmd = [str(_binary(planner)), "--search", search, "--internal-plan-file", "sas_plan"]
         try:
             proc = subprocess.run(cmd, cwd=d, input=sas, capture_output=True, text=True,
-                                  timeout=max(timeout_s, 0.1), env=_search_env(), preexec_fn=_niced(nice))
+                                  timeout=max(timeout_s, 0.1), env=_search_env(), preexec_fn=_child_setup(nice))
         except subprocess.TimeoutExpired:
             # SymK writes each plan as it finds it: keep what it had (cost order, a prefix of the top k)
             partial = read(d) if planner == "symk" else []
@@ -207,7 +218,8 @@ def translate(planner: str, domain: str, problem: str, timeout_s: float) -> tupl
             env, entry = {**os.environ, "PYTHONPATH": str(bin_dir)}, ["-m", "translate"]
         cmd = [sys.executable, "-B", *entry, "domain.pddl", "problem.pddl", *opts, "--sas-file", "output.sas"]
         try:
-            proc = subprocess.run(cmd, cwd=d, capture_output=True, text=True, timeout=max(timeout_s, 0.1), env=env)
+            proc = subprocess.run(cmd, cwd=d, capture_output=True, text=True, timeout=max(timeout_s, 0.1), env=env,
+                                  preexec_fn=_child_setup(0))
         except subprocess.TimeoutExpired:
             return None, "timeout"
         out = d / "output.sas"
