@@ -61,7 +61,7 @@ class Replay:
                 return [*problems, f"action {i} ({action['name']}): no value for parameter {exc.args[0]!r}"]
             env = {v: a for (v, _), a in zip(act.params, args, strict=True)}
             for why in self._violations(act.precondition, env, state):
-                problems.append(f"action {i} ({action['name']} {' '.join(action.get('args', []))}): {why}")
+                problems.append(f"action {i} ({action['name']} {' '.join(action.get('symbols') or [])}): {why}")
             state = self.model.apply_action(state, act.name, args)
         for why in self._violations(self.task.problem.goal, {}, state):
             problems.append(f"the goal does not hold at the end: {why}")

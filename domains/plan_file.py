@@ -36,7 +36,9 @@ ACTION_PARAMS: dict[str, tuple[str, ...]] = {
 class PlanAction(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str
-    args: list[str] = Field(default_factory=list, description="symbolic arguments (object names), if known")
+    args: list[Any] = Field(default_factory=list, description="the families: the symbolic arguments (object names); a "
+                            "domain package: the concrete value of every parameter, in order (JSON)")
+    symbols: list[str] | None = Field(None, description="a domain package: the symbolic arguments (object names)")
     values: dict[str, Any] = Field(description="concrete value of every parameter, by parameter name")
     trajectory: list[list[float]] | None = Field(
         None, description="joint-space waypoints (robot configurations)"
@@ -140,17 +142,27 @@ def _length(path: list[list[float]]) -> float:
     return total
 
 
+def action_text(action: dict[str, Any]) -> str:
+    """``"place(body1, #p2, ...)"``: an action of a plan file (as JSON) by its symbolic arguments (a domain
+    package's ``symbols``, the families' ``args``); without them, the values that are object names."""
+    names = action.get("symbols") or action.get("args") or [
+        v for v in (action.get("values") or {}).values() if isinstance(v, str)]
+    return f"{action.get('name', '?')}({', '.join(map(str, names))})"
+
+
 def build_package_plan_file(
     scene: dict[str, Any],
     params: dict[str, Sequence[str]],
     actions: Sequence[tuple[str, Sequence[Any], Sequence[str]]],
     **fields: Any,
 ) -> PlanFile:
-    """The plan file of a domain package's problem: each action's ``values`` are the concrete values of its
-    parameters by name (``params``: action -> parameter names, from the domain), ``args`` the symbols."""
+    """The plan file of a domain package's problem: each action's ``args`` are the concrete values of its
+    parameters in order, ``values`` the same by parameter name (``params``: action -> parameter names, from
+    the domain), ``symbols`` the skeleton's names."""
     bound = []
     for name, values, names in actions:
         keys = [p.lstrip("?") for p in params[name]]
-        bound.append(PlanAction(name=name, args=list(names), values=dict(zip(keys, values, strict=True))))
+        bound.append(PlanAction(name=name, args=list(values), symbols=list(names),
+                                values=dict(zip(keys, values, strict=True))))
     return PlanFile(status=fields.pop("status", "succeeded"), scene=dict(scene), robot_dof=0, actions=bound,
                     **fields)

@@ -58,7 +58,7 @@ def validate(plan: dict[str, Any]) -> list[str]:
     from services.validator import validate_plan
 
     scene = plan["scene"]["values"]["scene"]
-    actions = [(a["name"], list(a["values"].values()), a.get("args", [])) for a in plan["actions"]]
+    actions = [(a["name"], list(a["values"].values()), a.get("symbols") or []) for a in plan["actions"]]
     built = build_plan_file(scene, actions, status=plan.get("status", "succeeded")).model_dump(mode="json")
     report = validate_plan(built)
     return [] if report.ok else [i.message for i in report.issues]

@@ -13,6 +13,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from domains.families import FAMILIES as BUILT_IN
+from domains.plan_file import action_text
 from domains.scene import FAMILIES
 from services import strict_json
 from services.cli import CliError
@@ -214,7 +215,7 @@ def summary(outcome: JobOutcome, args: argparse.Namespace) -> str:
         plan = outcome.plan
         lines.append(f"plan: {len(plan['actions'])} actions, cost {plan['cost']:.3f}, total {plan['time_s']:.2f} s")
         for i, a in enumerate(plan["actions"], 1):
-            lines.append(f"  {i:2d}. {a['name']}({', '.join(a.get('args', []))})")
+            lines.append(f"  {i:2d}. {action_text(a)}")
     if args.out is not None:
         lines.append(f"plan file: {args.out}  (check it with: etamp validate {args.out})")
     if args.record is not None:

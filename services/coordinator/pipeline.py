@@ -38,7 +38,7 @@ def run_pipeline(
 
     The skeleton producer starts at once and keeps planning in the background; the search starts with its
     first skeleton and asks it for more as the root widens (Alg. 7 with the skeleton stage on demand)."""
-    from domains.plan_file import build_package_plan_file, build_plan_file
+    from domains.plan_file import action_text, build_package_plan_file, build_plan_file
     from services.planner.search import Search, SearchConfig
     from services.planner.skeletons.producer import SkeletonProducer
 
@@ -111,7 +111,7 @@ def run_pipeline(
         if job.scene is not None:
             recorder.plan(plan_json)
         else:
-            recorder.event("plan:\n" + "\n".join(f"{i + 1}. {a['name']}({', '.join(a['args'])})"
+            recorder.event("plan:\n" + "\n".join(f"{i + 1}. {action_text(a)}"
                                                   for i, a in enumerate(plan_json["actions"])))
     return JobOutcome(status="succeeded", plan=plan_json, stats=stats, warning=early_stop_warning(result.stats, spec))
 

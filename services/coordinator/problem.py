@@ -129,4 +129,4 @@ def _package_model(package: Any, task: Any, values: dict[str, Any], decisions: d
         return result.outputs if result.ok else []
 
     distance = package.hook("distance")
-    return GenericModel(task, values, decisions, choices=choices, distance=distance)
+    return GenericModel(task, values, decisions, choices=choices, distance=distance, functions=package.functions)

@@ -7,6 +7,10 @@ Applying an action applies its effects (adds after deletes, ``forall`` over the 
 on the current facts) to the concrete arguments; preconditions are not re-checked here: the skeleton's
 tests (scheduled before the step by the skeleton stage) are what certify them in the search.
 
+An action's cost is its ``(increase (total-cost) E)`` on the concrete arguments: numbers, arithmetic, the
+package's ``FUNCTIONS`` (``(Dist ?q1 ?q2)`` -> ``dist(q1, q2)``) and the problem's numeric ``:init``
+(``(= (PickCost) 1)``). The search adds it to the plan's cost (what ``stop="budget"`` improves).
+
 Streams declared with ``:fluents`` depend on the state (their results are cached per state, and an output
 reused in a changed state is verified); every other stream is a function of its inputs.
 """
@@ -20,6 +24,7 @@ from typing import Any
 
 from services.planner.domain_model import DecisionKind
 from services.planner.pddl.ground import _vars
+from services.planner.pddl.model import ARITHMETIC, TOTAL_COST, cost_expressions, is_number
 
 Choices = Callable[[str, Sequence[Any], Any], Sequence[Any]]
 Distance = Callable[[str, Sequence[Any], Sequence[Any]], float]
@@ -30,10 +35,12 @@ def _key(value: Any) -> str:
 
 
 class GenericModel:
-    """``GenericModel(task, values, decisions, choices=..., distance=...)`` (task: a SymbolicTask)."""
+    """``GenericModel(task, values, decisions, choices=..., distance=..., functions=...)`` (task: a
+    SymbolicTask; functions: the package's FUNCTIONS by lower-case name)."""
 
     def __init__(self, task: Any, values: Mapping[str, Any], decisions: Mapping[str, DecisionKind], *,
-                 choices: Choices | None = None, distance: Distance | None = None) -> None:
+                 choices: Choices | None = None, distance: Distance | None = None,
+                 functions: Mapping[str, Callable[..., float]] | None = None) -> None:
         self.task = task
         self.domain = task.domain
         self.values = {str(k).lower(): v for k, v in values.items()}
@@ -44,6 +51,9 @@ class GenericModel:
         self.fluent_streams = {s.name for s in task.streams if s.fluents}
         self.objects: dict[str, str] = dict((*self.domain.constants, *task.problem.objects))
         self.static = {self._fact(a) for a in task.problem.init if a[0] not in self.fluent}
+        self.functions = {k.lower(): v for k, v in (functions or {}).items()}
+        self.init_numbers = {self._fact(tuple(n[1])): float(n[2]) for n in task.problem.numeric
+                             if tuple(n[1]) != (TOTAL_COST,)}
 
     # ---- DomainModel ---------------------------------------------------------------------------------
     def value(self, name: str) -> Any:
@@ -91,6 +101,45 @@ class GenericModel:
         for f in adds:
             facts[_key(f)] = f
         return {"facts": sorted(facts.values(), key=_key)}
+
+    def action_cost(self, action: str, args: Sequence[Any]) -> float:
+        """The action's ``total-cost`` increase on concrete arguments (0 when the domain has no costs)."""
+        act = self.domain.actions[action]
+        env = {v: a for (v, _), a in zip(act.params, args, strict=True)}
+        return sum(self._number(e, env, action) for e in cost_expressions(act.effect))
+
+    def _number(self, expr: Any, env: Mapping[str, Any], action: str) -> float:
+        if isinstance(expr, str):
+            value = env.get(expr, expr)
+            if isinstance(value, int | float) or is_number(value):
+                return float(value)
+            raise ValueError(f"action {action}: the cost {expr!r} = {value!r} is not a number")
+        if expr[0] in ARITHMETIC:
+            vals = [self._number(e, env, action) for e in expr[1:]]
+            if expr[0] == "+":
+                return sum(vals)
+            if expr[0] == "*":
+                return math.prod(vals)
+            if expr[0] == "-":
+                return -vals[0] if len(vals) == 1 else vals[0] - sum(vals[1:])
+            out = vals[0]
+            for v in vals[1:]:
+                if v == 0:
+                    raise ValueError(f"action {action}: division by zero in its cost")
+                out /= v
+            return out
+        concrete = [self._term(t, env) for t in expr[1:]]
+        fn = self.functions.get(expr[0])
+        if fn is not None:
+            value = float(fn(*concrete))
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"action {action}: FUNCTIONS[{expr[0]!r}] gave {value}, not a non-negative number")
+            return value
+        known = self.init_numbers.get(_key([expr[0], *concrete]))
+        if known is None:
+            raise ValueError(f"action {action}: the cost term ({expr[0]} ...) has no value on these arguments "
+                             f"(not in the problem's :init, no FUNCTIONS[{expr[0]!r}])")
+        return known
 
     # ---- effects ---------------------------------------------------------------------------------------
     def _term(self, term: str, env: Mapping[str, Any]) -> Any:

@@ -79,10 +79,11 @@ def _grasp_tf(g: Any) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def _action_text(i: int, action: dict[str, Any]) -> str:
-    """``"3: place(body1, #p2, ...)"`` from the symbolic arguments; without them (a plan file built from
-    concrete values only), the values that are object names (``body1``, ``sink``)."""
-    args = action.get("args") or [v for v in (action.get("values") or {}).values() if isinstance(v, str)]
-    return f"{i}: {action.get('name', '?')}({', '.join(map(str, args))})"
+    """``"3: place(body1, #p2, ...)"`` from the symbolic arguments (a domain package's ``symbols``, the
+    families' ``args``); without them, the values that are object names (``body1``, ``sink``)."""
+    names = action.get("symbols") or action.get("args") or [
+        v for v in (action.get("values") or {}).values() if isinstance(v, str)]
+    return f"{i}: {action.get('name', '?')}({', '.join(map(str, names))})"
 
 
 def step_index(times: np.ndarray, at: np.ndarray) -> np.ndarray:

@@ -96,7 +96,7 @@ def test_a_domain_package_job_plans_through_the_workers(service) -> None:  # typ
     final = wait_state(service.client, job_id, {"succeeded", "failed"}, timeout=90)
     assert final["state"] == "succeeded", final
     plan = service.client.get(f"/jobs/{job_id}/plan").json()
-    assert [a["args"][0] for a in plan["actions"] if a["name"] == "pick"] == ["b", "a"]
+    assert [a["symbols"][0] for a in plan["actions"] if a["name"] == "pick"] == ["b", "a"]
     assert replay(plan) == []
     rejected = service.client.post("/jobs", json={"task": {**task, "package": "examples.other"}})
     assert rejected.status_code == 422

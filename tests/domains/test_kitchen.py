@@ -31,7 +31,7 @@ def plan_file(tmp_path_factory) -> Path:
 
 def test_both_blocks_are_washed_then_cooked_and_the_plan_validates(plan_file: Path) -> None:
     data = json.loads(plan_file.read_text())
-    names = [(a["name"], a["args"][0]) for a in data["actions"] if a["name"] in ("clean", "cook")]
+    names = [(a["name"], a["symbols"][0]) for a in data["actions"] if a["name"] in ("clean", "cook")]
     assert sorted(names) == [("clean", "a"), ("clean", "b"), ("cook", "a"), ("cook", "b")]
     for block in ("a", "b"):
         assert names.index(("clean", block)) < names.index(("cook", block))

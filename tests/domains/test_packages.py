@@ -40,16 +40,44 @@ def test_the_continuous_example_plans_moving_the_blocker_first_and_its_plan_repl
     res = plan_example("--out", str(out))
     assert res.returncode == 0, res.stdout + res.stderr
     plan = json.loads(out.read_text())
-    picks = [a["args"][0] for a in plan["actions"] if a["name"] == "pick"]
+    picks = [a["symbols"][0] for a in plan["actions"] if a["name"] == "pick"]
     assert picks == ["b", "a"]  # b fills the red region: it makes room first
-    placed_a = [a for a in plan["actions"] if a["name"] == "place" and a["args"][0] == "a"][-1]
+    placed_a = [a for a in plan["actions"] if a["name"] == "place" and a["symbols"][0] == "a"][-1]
     x = placed_a["values"]["p"]
     assert 0.6 <= x - 0.05 <= x + 0.05 <= 0.75  # inside red
     assert placed_a["values"]["b"] == {"name": "a", "width": 0.1}  # actions carry the concrete values
+    assert placed_a["args"] == [placed_a["values"][k] for k in ("b", "p", "q")]  # args: the values, in order
+    # the plan's cost is the domain's total-cost on the concrete values: 1 per pick and place, Dist per move
+    moved = sum(abs(a["values"]["q2"] - a["values"]["q1"]) for a in plan["actions"] if a["name"] == "move")
+    assert plan["cost"] == pytest.approx(4 + moved) and moved > 0
     assert replay(plan) == []
     broken = json.loads(out.read_text())
     broken["actions"] = broken["actions"][:-1]
     assert replay(broken) == ["the goal does not hold at the end: (in a red) is false"]
+
+
+def test_action_costs_on_concrete_values() -> None:
+    """The generic model prices an action as its (increase (total-cost) E): FUNCTIONS, the problem's
+    numeric :init, numbers and arithmetic; a term with no value is an error naming it."""
+    from services.planner.generic_model import GenericModel
+    from services.planner.skeletons import SymbolicTask
+
+    domain = textwrap.dedent("""\
+        (define (domain priced) (:requirements :strips :action-costs)
+          (:predicates (At ?q) (Conf ?q))
+          (:functions (Dist ?a ?b) (Toll ?a) (total-cost))
+          (:action go :parameters (?a ?b) :precondition (and (At ?a) (Conf ?b))
+            :effect (and (At ?b) (not (At ?a)) (increase (total-cost) (+ (* 2 (Dist ?a ?b)) (Toll ?a))))))""")
+    stream = "(define (stream priced) (:function (Dist ?a ?b) (and (Conf ?a) (Conf ?b))))"
+    problem = "(define (problem p) (:domain priced) (:objects q0 q1) (:init (At q0) (Conf q0) (Conf q1) " \
+              "(= (Toll q0) 0.5)) (:goal (At q1)) (:metric minimize (total-cost)))"
+    task = SymbolicTask.from_texts(domain, stream, problem)
+    model = GenericModel(task, {"q0": 1.0, "q1": 4.0}, {}, functions={"Dist": lambda a, b: abs(a - b)})
+    assert model.action_cost("go", (1.0, 4.0)) == pytest.approx(2 * 3.0 + 0.5)
+    with pytest.raises(ValueError, match=r"\(toll \.\.\.\) has no value"):
+        model.action_cost("go", (4.0, 1.0))  # no Toll for q1 in :init
+    with pytest.raises(ValueError, match="not a non-negative number"):
+        GenericModel(task, {"q0": 1.0, "q1": 4.0}, {}, functions={"dist": lambda a, b: -1.0}).action_cost("go", (1.0, 4.0))
 
 
 def test_the_example_plans_the_same_through_zenoh_workers(tmp_path: Path) -> None:

@@ -59,6 +59,8 @@ class Search:
         self.unavailable: str | None = None  # why the evaluator stopped serving, if it did
         self.config = config
         self.model = model
+        # action costs on concrete values (a domain package's total-cost); the families price motions instead
+        self._action_cost = getattr(model, "action_cost", None)
         self.cache = EvalCache(evaluator, config.seed)
         self.notify = Notifier(observer)
         self.cancel = cancel
@@ -482,10 +484,12 @@ class Search:
                 args = tuple(self._value(x, bindings) for x in step.args)
                 try:
                     state = self.model.apply_action(state, step.action, args)
+                    step_cost = self._action_cost(step.action, args) if self._action_cost else 0.0
                 except Exception as exc:  # an inapplicable action ends this branch, with its reason
                     return self._fail(node, step.action, f"{type(exc).__name__}: {exc}", cost, tuple(records))
                 state_digest = None
-                records.append(ConcreteStep("action", step.action, step.args, args))
+                cost += step_cost
+                records.append(ConcreteStep("action", step.action, step.args, args, cost=step_cost))
         if state_digest is None:
             state_digest = digest(state)
         last = node.seg == len(entry.segments) - 1

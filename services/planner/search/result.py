@@ -13,8 +13,9 @@ class ConcreteStep:
     """One skeleton step with its concrete values.
 
     Actions: ``values`` = the concrete value of every argument (PDDL parameter order), ``symbols`` = the
-    skeleton's names. Streams: ``values`` = concrete inputs, ``outputs`` = concrete outputs, ``cost`` =
-    motion cost the evaluation added.
+    skeleton's names, ``cost`` = the action's total-cost on them (a domain package's; 0 for the families).
+    Streams: ``values`` = concrete inputs, ``outputs`` = concrete outputs, ``cost`` = motion cost the
+    evaluation added.
     """
 
     type: Literal["stream", "action"]
@@ -46,7 +47,7 @@ class ConcretePlan:
 
     skeleton_index: int
     steps: tuple[ConcreteStep, ...]
-    cost: float  # the motion cost: sum of the streams' costs
+    cost: float  # the streams' motion costs plus the actions' costs (see ConcreteStep.cost)
 
     @property
     def actions(self) -> list[tuple[str, tuple[Any, ...]]]:
