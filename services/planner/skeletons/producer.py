@@ -53,7 +53,8 @@ NICE = 10  # background planner calls yield the CPU to the search and the local 
 def choose_planner(first_plan_steps: int) -> str:
     """``auto``: the top-k planner for a task, from the length of its first (greedy) plan.
 
-    Measured on this machine (bench/results/2026-12-15/planner_choice.md, `etamp bench planner_choice`): K*'s blind search is 4-20x faster
+    Measured on this machine (`etamp bench planner_choice`, bench/results/2026-12-15/planner_choice.md):
+    K*'s blind search is 4-20x faster
     than SymK while plans are short (transport 1-6: 4-16 actions, regrasp: 5; cook 2: 18) and hopeless
     once they are long (cook 3, 27 actions: 3.8 s against SymK's 1.2 s; cook 4: no answer in 60 s).
     SymK's top-50 grows from 1.2 s (27 actions) to 4.7 s (36) and 15-35 s (45-54); beyond 36 actions
