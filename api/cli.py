@@ -33,7 +33,7 @@ from api.runner import RunnerUnavailable, make_runner_from
 from api.settings import Settings, SettingsError
 from services.bus.config import BusSecurity, SecurityError
 from services.bus.security_cli import add_security_arguments, security_from_args
-from services.cli import CliError
+from services.errors import CliError
 
 log = logging.getLogger("etamp.serve")
 GRACEFUL_HTTP_S = 2.0  # open connections get this long to finish once the service stops

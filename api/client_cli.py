@@ -21,7 +21,7 @@ from typing import Any
 
 from domains.scene import FAMILIES
 from services import strict_json
-from services.cli import CliError
+from services.errors import CliError
 
 DEFAULT_URL = "http://127.0.0.1:8000"
 # request field -> the flag that sets it, to point at the flag in the service's 422 messages

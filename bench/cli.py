@@ -22,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from services.cli import CliError
+    from services.errors import CliError
 
     rest = list(args.rest)
     name = args.name

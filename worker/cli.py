@@ -51,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from services.cli import CliError
+    from services.errors import CliError
     from worker.server import WorkerServer
 
     logging.basicConfig(level=args.log_level, stream=sys.stderr,

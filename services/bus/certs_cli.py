@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from services.cli import CliError
+    from services.errors import CliError
 
     # --host a,b,c is the same as --host a --host b --host c (one compose argument for several names)
     hosts = [h.strip() for arg in args.host for h in arg.split(",") if h.strip()] if args.host else []

@@ -25,7 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from services.bus.config import SecurityError, check_endpoint, router_config
-    from services.cli import CliError
+    from services.errors import CliError
 
     listen = args.listen or [DEFAULT_ROUTER_LISTEN]
     try:

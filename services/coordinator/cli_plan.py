@@ -15,8 +15,8 @@ from pydantic import ValidationError
 from domains.families import FAMILIES as BUILT_IN
 from domains.scene import FAMILIES
 from services import strict_json
-from services.cli import CliError
 from services.coordinator.spec import JobOutcome, JobSpec
+from services.errors import CliError
 
 PLANNER_CHOICES = ("auto", "symk", "kstar", "greedy")  # services.planner.skeletons.producer.CHOICES
 

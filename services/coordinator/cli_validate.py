@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from services.cli import CliError
+from services.errors import CliError
 
 EXIT_DISAGREE = 3
 

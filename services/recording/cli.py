@@ -21,7 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _load(path: Path) -> dict:
-    from services.cli import CliError
+    from services.errors import CliError
 
     try:
         data = json.loads(path.read_text())
@@ -37,7 +37,7 @@ def _load(path: Path) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from services.cli import CliError
+    from services.errors import CliError
     from services.recording import JobRecording
 
     plan = _load(args.plan)

@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from services.cli import CliError
+from services.errors import CliError
 from services.recording import cli, read_recording
 
 from .fixtures import plan_file

@@ -56,7 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _optimistic_values(items: list[str], task) -> dict[str, float]:
-    from services.cli import CliError
+    from services.errors import CliError
 
     declared = (set(task.domain.function_params) | {f.name for f in task.costs.functions}) - {"total-cost"}
     out: dict[str, float] = {}
@@ -79,7 +79,7 @@ def _optimistic_values(items: list[str], task) -> dict[str, float]:
 
 
 def _task(args: argparse.Namespace):
-    from services.cli import CliError
+    from services.errors import CliError
     from services.planner.skeletons import PddlSyntaxError, SymbolicTask
 
     files = (args.domain, args.stream, args.problem)
@@ -113,8 +113,8 @@ def _task(args: argparse.Namespace):
 def _package_task(args: argparse.Namespace):
     """The symbolic task of a domain package's problem, costs from its FUNCTIONS on the given values."""
     from services import strict_json
-    from services.cli import CliError
     from services.coordinator.problem import JobInputError, prepare_package
+    from services.errors import CliError
 
     if args.family or args.domain or args.stream:
         raise CliError("--package brings its own domain and streams: drop the family, --domain and --stream")
@@ -138,7 +138,7 @@ def _error(message: str, code: int) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from services.cli import CliError
+    from services.errors import CliError
     from services.planner.skeletons import PddlSyntaxError, PlannerError, top_k_skeletons
     from services.planner.skeletons.costs import UNIT, CostError
 
