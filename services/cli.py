@@ -16,7 +16,7 @@ __all__ = ["COMMANDS", "CliError", "main"]
 
 # subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "skeletons": ("services.planner.skeletons.cli", "print the top-k skeletons of a task"),
+    "skeletons": ("services.coordinator.cli_skeletons", "print the top-k skeletons of a task"),
     "plan": ("services.coordinator.cli_plan", "plan a task end to end and write a plan file"),
     "validate": ("services.coordinator.cli_validate", "check a plan file with the independent validator"),
     "record": ("services.recording.cli", "write a Rerun recording (.rrd) of a plan file"),

@@ -9,7 +9,8 @@ import pytest
 
 from services.cli import main
 
-FIXTURES = Path(__file__).parent / "fixtures" / "kuka_style"
+PLANNER_FIXTURES = Path(__file__).parents[1] / "planner" / "fixtures"  # the planner tests' PDDLStream files
+FIXTURES = PLANNER_FIXTURES / "kuka_style"
 
 
 def test_family_json_has_skeletons_costs_and_stage_times(capsys):
@@ -95,7 +96,7 @@ def test_help_lists_the_exit_codes(capsys):
         assert line in out
 
 
-SEMANTICS = Path(__file__).parent / "fixtures"
+SEMANTICS = PLANNER_FIXTURES
 
 
 def _files(name: str, problem: Path | None = None) -> list[str]:
