@@ -23,8 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from domains.backends import get_backend
-from services.bus.local import embedded_pool
 from services.bus.pool import PoolError
+from services.coordinator.local_workers import embedded_pool
 from services.planner.evaluation import EvalRequest
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -184,7 +184,8 @@ def _router_deployment(secure: bool, certs: Path, n_workers: int, tag: str) -> A
     """A router in this process, ``n_workers`` worker processes and a pool, all clients of the router: plain
     TCP without authentication, or TLS with user/password authentication (the compose deployment)."""
     from services.bus.config import BusSecurity, free_port, router_config
-    from services.bus.local import LocalWorkers, connected_pool
+    from services.bus.pool import connected_pool
+    from services.coordinator.local_workers import LocalWorkers
 
     port = free_port()
     if secure:

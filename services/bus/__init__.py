@@ -2,18 +2,17 @@
 
 Typical use by the coordinator::
 
-    from services.bus import embedded_pool, connected_pool
-
-    with embedded_pool(4, "default") as (pool, _workers):      # 4 local worker processes on loopback
-        job = pool.bind_job(job_id, scene)                     # a StreamEvaluator for this job
-        result = job.submit(EvalRequest(...)).result()
+    from services.bus import connected_pool
 
     with connected_pool(["tcp/router:7447"], "default") as pool:   # the workers behind a router
-        ...
+        job = pool.bind_job(job_id, scene)                         # a StreamEvaluator for this job
+        result = job.submit(EvalRequest(...)).result()
+
+Local worker processes (the embedded default) are started by the coordinator:
+``services.coordinator.local_workers.embedded_pool``.
 """
 
 from services.bus.config import BusConfig, coordinator_config, router_config, worker_config
-from services.bus.local import LocalWorkers, connected_pool, embedded_pool
 from services.bus.pool import (
     EvaluationError,
     EvaluationLost,
@@ -22,6 +21,7 @@ from services.bus.pool import (
     PoolError,
     WorkerPool,
     WorkersUnavailable,
+    connected_pool,
 )
 
 __all__ = [
@@ -29,14 +29,12 @@ __all__ = [
     "EvaluationError",
     "EvaluationLost",
     "JobEvaluator",
-    "LocalWorkers",
     "PoolClosed",
     "PoolError",
     "WorkerPool",
     "WorkersUnavailable",
     "connected_pool",
     "coordinator_config",
-    "embedded_pool",
     "router_config",
     "worker_config",
 ]

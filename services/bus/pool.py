@@ -15,6 +15,8 @@ All state belongs to one dispatcher thread fed by an event queue (Zenoh callback
 is no lock juggling between Zenoh's threads; futures resolve on that thread (outside its lock, so a done-callback may submit more), and
 done-callbacks should be short.
 Several jobs share one pool: ``bind_job(job_id, scene)`` returns that job's evaluator view.
+``connected_pool`` is a pool on a client session of a router; the coordinator's ``embedded_pool``
+(services.coordinator.local_workers) is one on a loopback peer with local worker processes.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import secrets
 import threading
 import time
 from collections import deque
+from collections.abc import Iterator
 from concurrent.futures import Future, InvalidStateError
 from dataclasses import dataclass, field
 from typing import Any
@@ -34,7 +37,7 @@ from typing import Any
 import zenoh
 
 from services.bus import codec, keys
-from services.bus.config import BusConfig
+from services.bus.config import BusConfig, BusSecurity, coordinator_config
 from services.planner.evaluation import EvalRequest, EvalResult, EvaluatorUnavailable
 
 log = logging.getLogger("etamp.bus.pool")
@@ -645,3 +648,18 @@ class JobEvaluator:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+@contextlib.contextmanager
+def connected_pool(connect: list[str], deployment: str = "default", *, wait_for: int = 0,
+                   wait_s: float = 30.0, security: BusSecurity | None = None,
+                   **pool_kwargs: Any) -> Iterator[WorkerPool]:
+    """A pool that is a client of a router (``--connect tcp/router:7447``) and uses the workers found there."""
+    config: BusConfig = coordinator_config(connect=connect, security=security)
+    pool = WorkerPool(config=config, deployment=deployment, **pool_kwargs)
+    try:
+        if wait_for:
+            pool.wait_for_workers(wait_for, timeout_s=wait_s)
+        yield pool
+    finally:
+        pool.close()

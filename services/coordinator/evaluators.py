@@ -38,7 +38,8 @@ def worker_pool(*, workers: int = 0, connect: str | None = None, deployment: str
     """A WorkerPool: with ``connect`` a client of that router (``security``: TLS and credentials), else a
     loopback peer with ``workers`` local worker processes (at least one) that this context starts and stops
     (and starts again when one dies, with ``respawn``)."""
-    from services.bus.local import connected_pool, embedded_pool
+    from services.bus.pool import connected_pool
+    from services.coordinator.local_workers import embedded_pool
 
     if connect is not None:
         with connected_pool([connect], deployment, wait_for=max(workers, 0), wait_s=30.0,

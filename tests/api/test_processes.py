@@ -15,7 +15,7 @@ import httpx
 import psutil
 import pytest
 
-from services.bus.local import REPO
+from services.coordinator.local_workers import REPO
 
 pytestmark = pytest.mark.timeout(180)
 ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())"]

@@ -8,7 +8,7 @@ import sys
 import httpx
 import pytest
 
-from services.bus.local import REPO
+from services.coordinator.local_workers import REPO
 from tests.api.live import submit, wait_state
 
 TOKEN = "tok-" + "x" * 28

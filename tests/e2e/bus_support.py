@@ -11,7 +11,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from services.bus.config import BusConfig, free_port
-from services.bus.local import ETAMP
+from services.coordinator.local_workers import ETAMP
 
 REPO = Path(__file__).resolve().parents[2]
 SLEEP_SCENE = {"family": "sleep", "seed": 1}

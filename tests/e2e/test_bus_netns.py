@@ -15,7 +15,8 @@ import time
 import pytest
 
 from services.bus.config import free_port
-from services.bus.local import ETAMP, connected_pool
+from services.bus.pool import connected_pool
+from services.coordinator.local_workers import ETAMP
 from services.planner.evaluation import EvalRequest
 from tests.e2e.bus_support import REPO, SLEEP_SCENE, processes, spawn, wait_until, worker_args
 

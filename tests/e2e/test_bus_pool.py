@@ -13,8 +13,8 @@ import pytest
 
 from domains.sleep_backend import SleepBackend, _seed
 from services.bus.config import coordinator_config, free_port
-from services.bus.local import LocalWorkers, connected_pool, embedded_pool
-from services.bus.pool import EvaluationLost, WorkerPool, WorkersUnavailable
+from services.bus.pool import EvaluationLost, WorkerPool, WorkersUnavailable, connected_pool
+from services.coordinator.local_workers import LocalWorkers, embedded_pool
 from services.planner.evaluation import EvalRequest
 from tests.e2e.bus_support import SLEEP_SCENE, processes, spawn, wait_until, worker_args
 

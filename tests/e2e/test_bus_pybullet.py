@@ -11,7 +11,7 @@ import pytest
 from domains.backends import get_backend
 from domains.registry import make_model, make_scene
 from domains.scene import scene_to_json
-from services.bus.local import embedded_pool
+from services.coordinator.local_workers import embedded_pool
 from services.planner.evaluation import EvalRequest, EvalResult
 from tests.domains.pybullet.compose import Composer
 from tests.e2e.bus_support import spawn

@@ -14,7 +14,7 @@ import zenoh
 from services.bus import keys
 from services.bus.certs_cli import make_all
 from services.bus.config import DEFAULT_ROUTER_LISTEN, BusConfig, BusSecurity, free_port
-from services.bus.local import connected_pool
+from services.bus.pool import connected_pool
 from services.coordinator.pipeline import run_pipeline
 from services.coordinator.spec import JobSpec
 from services.planner.evaluation import EvalRequest
@@ -124,7 +124,7 @@ def test_bad_security_flags_are_refused_with_a_message(certs: Path) -> None:
 
 
 def spawn_cmd(args: list[str]) -> list[str]:
-    from services.bus.local import ETAMP
+    from services.coordinator.local_workers import ETAMP
 
     return [*ETAMP, *args]
 

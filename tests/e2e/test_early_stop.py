@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from services.bus.local import embedded_pool
+from services.coordinator.local_workers import embedded_pool
 from services.coordinator.pipeline import early_stop_warning, run_pipeline
 from services.coordinator.spec import JobSpec
 from tests.e2e.bus_support import wait_until

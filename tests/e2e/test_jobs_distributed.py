@@ -14,7 +14,8 @@ import pytest
 
 from domains.plan_file import PlanFile
 from services.bus.config import free_port
-from services.bus.local import ETAMP, connected_pool, embedded_pool
+from services.bus.pool import connected_pool
+from services.coordinator.local_workers import ETAMP, embedded_pool
 from services.coordinator.pipeline import run_pipeline
 from services.coordinator.spec import JobOutcome, JobSpec
 from tests.e2e.bus_support import REPO, processes, spawn, wait_until, worker_args

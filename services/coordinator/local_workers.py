@@ -6,7 +6,8 @@ Each worker is told this process's pid (``--parent-pid``) and exits by itself wh
 even after a ``kill -9``. With ``respawn=True`` a supervisor thread reaps workers that exit and starts
 them again under the same id, at once the first time and with a growing backoff while they keep dying.
 ``embedded_pool`` is the one-call form used by ``etamp serve`` / ``etamp plan --workers N``: a loopback
-peer session, a pool on it and N local workers; ``connected_pool`` joins a router instead.
+peer session, a pool on it and N local workers (``services.bus.pool.connected_pool`` joins a router instead).
+Starting worker processes is the coordinator's job, not the bus's: the bus only talks to workers.
 """
 
 from __future__ import annotations
@@ -24,12 +25,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from services.bus.config import BusConfig, BusSecurity, coordinator_config, listen_endpoint
+from services.bus.config import BusSecurity, coordinator_config, listen_endpoint
 from services.bus.pool import WorkerPool, WorkersUnavailable
 
-log = logging.getLogger("etamp.bus.local")
+log = logging.getLogger("etamp.coordinator.local_workers")
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[2]  # the source tree the workers run from
 # `python -m services.cli` would run the CLI as __main__, whose CliError is not the one subcommands raise
 # (their errors would show as tracebacks); importing the module keeps one CliError.
 ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())"]
@@ -225,18 +226,3 @@ def embedded_pool(n: int, deployment: str = "default", *, concurrency: int = 1, 
     finally:
         pool.close()
         security.cleanup()
-
-
-@contextlib.contextmanager
-def connected_pool(connect: list[str], deployment: str = "default", *, wait_for: int = 0,
-                   wait_s: float = 30.0, security: BusSecurity | None = None,
-                   **pool_kwargs: Any) -> Iterator[WorkerPool]:
-    """A pool that is a client of a router (``--connect tcp/router:7447``) and uses the workers found there."""
-    config: BusConfig = coordinator_config(connect=connect, security=security)
-    pool = WorkerPool(config=config, deployment=deployment, **pool_kwargs)
-    try:
-        if wait_for:
-            pool.wait_for_workers(wait_for, timeout_s=wait_s)
-        yield pool
-    finally:
-        pool.close()
