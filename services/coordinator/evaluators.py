@@ -24,7 +24,7 @@ def evaluator_factory(*, workers: int = 0, connect: str | None = None, deploymen
     ``packages``: domain packages the local workers serve (besides the built-in families).
     """
     if connect is None and workers == 0:
-        from services.coordinator.local import LocalWorldEvaluator
+        from services.coordinator.in_process_worlds import LocalWorldEvaluator
 
         yield lambda scene: LocalWorldEvaluator(scene)
         return

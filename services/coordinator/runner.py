@@ -40,7 +40,7 @@ class PipelineRunner:
 
     def _evaluator(self, job_id: str) -> Callable[[dict[str, Any]], Any]:
         if self._pool is None:
-            from services.coordinator.local import LocalWorldEvaluator
+            from services.coordinator.in_process_worlds import LocalWorldEvaluator
 
             return lambda scene: LocalWorldEvaluator(scene)
         return lambda scene: self._pool.bind_job(job_id, scene)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from services.coordinator.local import LocalWorldEvaluator
+from services.coordinator.in_process_worlds import LocalWorldEvaluator
 from services.coordinator.pipeline import run_pipeline
 from services.coordinator.spec import JobSpec
 from services.recording import JobRecording, read_recording

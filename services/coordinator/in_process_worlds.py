@@ -1,4 +1,5 @@
-"""Stream evaluation inside this process (``etamp plan``, ``etamp serve --workers 0``)."""
+"""Stream evaluation in pybullet worlds inside this process (``etamp plan``, ``etamp serve --workers 0``); the
+other places streams run are local worker processes (local_workers.py) and remote workers."""
 
 from __future__ import annotations
 
