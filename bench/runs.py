@@ -83,7 +83,7 @@ class Run:
 
 
 def run_one(factory: Any, run: Run) -> dict[str, Any]:
-    """Plan ``run`` with evaluators from ``factory`` (see ``services.coordinator.evaluators``); one CSV row."""
+    """Plan ``run`` with evaluators from ``factory`` (see ``services.coordinator.evaluator_factory``); one CSV row."""
     from services.coordinator.pipeline import run_pipeline
     from services.coordinator.spec import JobSpec
 
@@ -186,7 +186,7 @@ def _first_skeleton_s(stage: dict[str, Any]) -> float | None:
 @contextmanager
 def factories(worker_counts: Iterable[int]) -> Iterator[dict[int, Any]]:
     """One evaluator factory per workers setting, open for the whole series (worker processes start once)."""
-    from services.coordinator.evaluators import evaluator_factory
+    from services.coordinator.evaluator_factory import evaluator_factory
 
     with ExitStack() as stack:
         yield {w: stack.enter_context(evaluator_factory(workers=w)) for w in sorted(set(worker_counts))}

@@ -121,7 +121,7 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
 
 
 def run(args: argparse.Namespace) -> int:
-    from services.coordinator.evaluators import evaluator_factory
+    from services.coordinator.evaluator_factory import evaluator_factory
     from services.coordinator.pipeline import run_pipeline
     from services.recording.native import ViewerUnavailable, watch
 

@@ -31,7 +31,7 @@ class PipelineRunner:
         self.planner = planner
         n = (os.cpu_count() or 1) if workers is None else workers
         if connect is not None or n > 0:
-            from services.coordinator.evaluators import worker_pool
+            from services.coordinator.evaluator_factory import worker_pool
 
             # local workers that die are started again (respawn); security: TLS and credentials for the router
             self._pool = self._stack.enter_context(worker_pool(workers=n, connect=connect, deployment=deployment,
