@@ -26,7 +26,7 @@ from api.limits import scene_model
 from api.live import LiveRelay
 from api.queue import JobQueue
 from api.routes import health, jobs, live, preview, progress, tasks, workers
-from api.runner import JobRunner
+from api.runner_protocol import JobRunner
 from api.service import Service
 from api.settings import Settings
 from api.store import JobStore, StoreUnavailable, open_store

@@ -29,7 +29,7 @@ from typing import Any
 import uvicorn
 
 from api.db_args import add_db_arguments, open_checked
-from api.runner import RunnerUnavailable, make_runner_from
+from api.runner_protocol import RunnerUnavailable, make_runner_from
 from api.settings import Settings, SettingsError
 from services.bus.config import BusSecurity, SecurityError
 from services.bus.security_cli import add_security_arguments, security_from_args

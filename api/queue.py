@@ -32,7 +32,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from api.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
-from api.runner import JobRunner
+from api.runner_protocol import JobRunner
 from api.store import CANCELLED_REASON, CoordinatorInfo, JobRecord, JobStore, StoreUnavailable, to_json
 from services.coordinator.spec import JobOutcome, JobSpec
 

@@ -92,7 +92,7 @@ class Settings(BaseModel):
                         "under the etamp.domains entry points are allowed too); local workers serve them"
     )
     runner_factory: str = Field(
-        "services.coordinator.runner:make_runner",
+        "services.coordinator.pipeline_runner:make_runner",
         pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",
         description="module:function that builds the job runner",
     )

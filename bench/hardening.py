@@ -175,7 +175,7 @@ def submission(posts: int) -> list[dict[str, Any]]:
 
     from api.app import create_app
     from api.settings import Settings
-    from services.coordinator.runner import make_runner
+    from services.coordinator.pipeline_runner import make_runner
 
     with tempfile.TemporaryDirectory(prefix="etamp-bench-submit-") as d:
         runner = make_runner(workers=0)

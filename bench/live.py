@@ -157,7 +157,7 @@ def _job(task: str) -> dict[str, Any]:
 
 
 def relay_cost(tasks: list[str], viewers: list[int], repeats: int, tmp: Path) -> list[dict[str, Any]]:
-    from services.coordinator.runner import make_runner
+    from services.coordinator.pipeline_runner import make_runner
 
     runner = make_runner(workers=0)
     service = _service(runner, tmp / "relay")

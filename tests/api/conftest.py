@@ -1,5 +1,5 @@
 """Fixtures of the service tests. ``runner`` is the coordinator stand-in; an end-to-end suite overrides
-that one fixture with the real coordinator (services.coordinator.runner.make_runner) and reuses the rest."""
+that one fixture with the real coordinator (services.coordinator.pipeline_runner.make_runner) and reuses the rest."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from api.runner import JobRunner
+from api.runner_protocol import JobRunner
 from api.settings import Settings
 from tests.api.live import LiveService, start_service
 from tests.api.scripted_runner import ScriptedRunner

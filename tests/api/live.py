@@ -14,7 +14,7 @@ import uvicorn
 from fastapi import FastAPI
 
 from api.app import create_app
-from api.runner import JobRunner
+from api.runner_protocol import JobRunner
 from api.settings import Settings
 
 

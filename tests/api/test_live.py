@@ -11,7 +11,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from services.coordinator.runner import make_runner
+from services.coordinator.pipeline_runner import make_runner
 from services.recording import read_recording
 from tests.api.live import submit, wait_state
 

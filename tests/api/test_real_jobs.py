@@ -10,7 +10,7 @@ import httpx
 import pytest
 
 from domains.plan_file import PlanFile
-from services.coordinator.runner import make_runner
+from services.coordinator.pipeline_runner import make_runner
 from services.recording.readback import read_recording
 from tests.api.live import read_events, submit, wait_state
 from tests.validator.check import assert_valid

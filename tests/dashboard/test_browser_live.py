@@ -13,7 +13,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from services.coordinator.runner import make_runner
+from services.coordinator.pipeline_runner import make_runner
 from services.recording import read_recording
 from tests.dashboard.test_browser import expect, open_index, viewer_frame, wait_state
 

@@ -8,7 +8,7 @@ import time
 import httpx
 import pytest
 
-from services.coordinator.runner import make_runner
+from services.coordinator.pipeline_runner import make_runner
 from tests.dashboard.test_browser import expect, fill_form, not_blank, open_index, viewer_frame
 from tests.validator.check import assert_valid
 

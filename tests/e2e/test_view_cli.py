@@ -18,7 +18,7 @@ import pytest
 
 from api.settings import Settings
 from services.cli import main
-from services.coordinator.runner import make_runner
+from services.coordinator.pipeline_runner import make_runner
 from services.recording import read_recording
 from services.recording.native import has_display, rerun_binary, viewer_command
 from tests.api.live import start_service, wait_state

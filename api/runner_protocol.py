@@ -1,8 +1,8 @@
 """What the API needs from the coordinator: a ``JobRunner`` that runs one job to its outcome.
 
 The API depends on this protocol only. The production runner comes from
-``services.coordinator.runner.make_runner`` (or whatever ``Settings.runner_factory`` names), imported when
-the service starts so that importing ``api`` never pulls in the planner, pybullet or Zenoh.
+``services.coordinator.pipeline_runner.make_runner`` (or whatever ``Settings.runner_factory`` names),
+imported when the service starts so that importing ``api`` never pulls in the planner, pybullet or Zenoh.
 """
 
 from __future__ import annotations
