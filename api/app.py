@@ -22,9 +22,9 @@ from api import errors, limits, recordings, security
 from api.board import JobBoard
 from api.docs import install_docs
 from api.events import EventHub
+from api.job_queue import JobQueue
 from api.limits import scene_model
 from api.live import LiveRelay
-from api.queue import JobQueue
 from api.routes import health, jobs, live, preview, progress, tasks, workers
 from api.runner_protocol import JobRunner
 from api.service import Service

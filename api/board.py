@@ -19,7 +19,7 @@ import uuid
 from typing import Any
 
 from api.events import EventHub
-from api.queue import JobQueue
+from api.job_queue import JobQueue
 from api.store import CANCELLED_REASON, JobRecord, JobStore, StoreUnavailable
 from services.coordinator.spec import JobSpec
 

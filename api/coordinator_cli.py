@@ -3,7 +3,7 @@ store and run them (skeleton stage, search, recording) with the workers of its d
 
 Any number of coordinators, on any hosts, share one PostgreSQL store: each claims jobs with ``SELECT ...
 FOR UPDATE SKIP LOCKED``, holds a lease on each job it runs and renews it; the job of a coordinator that
-dies is re-queued once its lease runs out and another coordinator runs it (api.queue). Progress and
+dies is re-queued once its lease runs out and another coordinator runs it (api.job_queue). Progress and
 outcomes go to the store, and the API processes pass them on to their clients; a cancel sent to any API
 reaches the coordinator that runs the job.
 
@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
                                       deployment=settings.deployment, **extra)
         except RunnerUnavailable as exc:
             raise CliError(str(exc)) from None
-        from api.queue import JobQueue
+        from api.job_queue import JobQueue
 
         queue = JobQueue(
             store,

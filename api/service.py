@@ -11,7 +11,7 @@ from fastapi import Depends, HTTPException, Request
 
 from api.board import JobBoard
 from api.events import EventHub
-from api.queue import JobQueue, recording_name
+from api.job_queue import JobQueue, recording_name
 from api.runner_protocol import JobRunner
 from api.settings import Settings
 from api.store import CoordinatorInfo, JobRecord, JobStore
