@@ -1,19 +1,17 @@
 """The coordinator's worker pool: a StreamEvaluator that fans evaluations out to Zenoh workers.
 
-- Discovery and loss by liveliness (``etamp/<dep>/workers/*``, with history so workers already running
-  are seen at once); each new worker is greeted with a ``hello`` query that tells its concurrency.
-- Least-loaded dispatch with at most ``per_slot`` evaluations in flight per worker concurrency slot (two
-  in flight hide the round trip: measured 4 ms -> 0.3 ms of overhead per evaluation).
-- An evaluation whose query ends without a reply (worker killed, link lost, timeout) or whose worker's
-  token disappears is sent again, preferably to another worker; the first result wins and later ones are
-  counted as duplicates, so nothing is lost or delivered twice. After ``max_attempts`` losses the future
-  fails with :class:`EvaluationLost`.
-- With no live worker for ``no_worker_grace_s`` the outstanding futures fail with
-  :class:`WorkersUnavailable`, whose message says how to start one: a job never hangs on dead workers.
+The rules (least-loaded dispatch, re-dispatch on loss, draining, the grace periods, routing a domain
+package's evaluations to the workers that serve it) are :class:`services.bus.dispatcher.Dispatcher`'s, which
+does no I/O. This module is the thin Zenoh side of it:
 
-All state belongs to one dispatcher thread fed by an event queue (Zenoh callbacks only enqueue), so there
-is no lock juggling between Zenoh's threads; futures resolve on that thread (outside its lock, so a done-callback may submit more), and
-done-callbacks should be short.
+- discovery and loss by liveliness (``etamp/<dep>/workers/*``, with history so workers already running
+  are seen at once), each worker greeted with a ``hello`` query that tells its concurrency and packages;
+- one query per dispatch to the worker's own key, its replies and its end turned into events;
+- the futures the callers hold, settled as the dispatcher decides.
+
+Zenoh callbacks only enqueue; one pool thread decodes, feeds the dispatcher and carries out its actions,
+so there is no lock juggling between Zenoh's threads. Futures resolve on that thread outside its lock
+(a done-callback may submit more); done-callbacks should be short.
 Several jobs share one pool: ``bind_job(job_id, scene)`` returns that job's evaluator view.
 ``connected_pool`` is a pool on a client session of a router; the coordinator's ``embedded_pool``
 (services.coordinator.local_workers) is one on a loopback peer with local worker processes.
@@ -31,58 +29,56 @@ import time
 from collections import deque
 from collections.abc import Iterator
 from concurrent.futures import Future, InvalidStateError
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import zenoh
 
 from services.bus import codec, keys
 from services.bus.config import BusConfig, BusSecurity, coordinator_config
-from services.planner.evaluation import EvalRequest, EvalResult, EvaluatorUnavailable
+from services.bus.dispatcher import (
+    Cancelled,
+    Dispatcher,
+    EvaluationError,
+    EvaluationLost,
+    Event,
+    HelloAnswered,
+    JobClosed,
+    JobOpened,
+    PoolClosed,
+    PoolError,
+    QueryEnded,
+    Refused,
+    ResultArrived,
+    Rules,
+    SendEvaluation,
+    SendFailed,
+    SendHello,
+    Settle,
+    Shutdown,
+    Submitted,
+    Tick,
+    WorkerJoined,
+    WorkerLeft,
+    WorkersUnavailable,
+)
+from services.planner.evaluation import EvalRequest, EvalResult
 
 log = logging.getLogger("etamp.bus.pool")
 
+__all__ = ["EvaluationError", "EvaluationLost", "JobEvaluator", "PoolClosed", "PoolError", "WorkerPool",
+           "WorkersUnavailable", "connected_pool"]
 
-class PoolError(RuntimeError):
-    """A system failure of the pool (not a stream failure, which is an ``EvalResult`` with ``ok=False``)."""
-
-
-class WorkersUnavailable(PoolError, EvaluatorUnavailable):
-    pass
+TICK_MS = 50  # how often the dispatcher's timers run
+HELLO_TIMEOUT_S = 5.0
 
 
-class EvaluationLost(PoolError):
-    pass
+def monotonic_ms() -> int:
+    return time.monotonic_ns() // 1_000_000
 
 
-class EvaluationError(PoolError, EvaluatorUnavailable):
-    """The workers cannot evaluate this request at all (the scene does not build, a stream broke its
-    contract): the search ends with this message rather than searching on around it."""
-
-
-class PoolClosed(PoolError):
-    pass
-
-
-@dataclass
-class _Worker:
-    wid: str
-    key: str
-    alive: bool = True
-    draining: bool = False
-    suspect: bool = False  # a query to it ended without a reply: no work until it answers a hello again
-    concurrency: int = 1
-    info: dict[str, Any] | None = None
-    in_flight: dict[tuple[str, int], float] = field(default_factory=dict)  # (task, attempt) -> sent at
-    dispatched: int = 0
-    completed: int = 0
-    lost: int = 0  # evaluations re-dispatched away from this worker
-    timeouts: int = 0
-    errors: int = 0
-    busy_s: float = 0.0
-    joined_at: float = field(default_factory=time.time)
-    left_at: float | None = None
-    hello_sent_at: float = 0.0
+def _ms(seconds: float) -> int:
+    return round(seconds * 1000)
 
 
 @dataclass(eq=False)
@@ -90,26 +86,28 @@ class _Job:
     job_id: str
     digest: str
     scene_reply: bytes
+    package: str | None = None
     queryable: Any = None
-    outstanding: set[str] = field(default_factory=set)
-    package: str | None = None  # a domain package's job: only workers that serve it get its evaluations
 
 
-@dataclass(eq=False)
-class _Task:
+@dataclass(frozen=True)
+class _RawReply:
+    """A reply as Zenoh gave it: decoded on the pool thread, not on Zenoh's."""
+
     tid: str
-    job: _Job
-    stream: str
-    payload: bytes
-    future: Future[EvalResult]
-    attempt: int = 0  # id of the current dispatch
-    losses: int = 0
-    worker: str | None = None
-    sent_at: float = 0.0
-    orphaned_at: float | None = None  # its worker's token vanished at this time
-    tried: list[str] = field(default_factory=list)
-    reasons: list[str] = field(default_factory=list)
-    created_at: float = field(default_factory=time.monotonic)
+    attempt: int
+    wid: str
+    ok: bool
+    data: bytes
+
+
+@dataclass(frozen=True)
+class _RawHello:
+    wid: str
+    data: bytes
+
+
+_CLOSE = object()
 
 
 class WorkerPool:
@@ -127,32 +125,31 @@ class WorkerPool:
             raise ValueError("give exactly one of session= or config=")
         self.deployment = keys.check_name("deployment", deployment)
         self.request_timeout_s = request_timeout_s
-        self.no_worker_grace_s = no_worker_grace_s
-        self.per_slot = max(1, per_slot)
-        self.max_attempts = max(1, max_attempts)
-        self.lost_grace_s = lost_grace_s
-        self.refresh_s = refresh_s
         if connect_hint is None and config is not None:
             eps = config.connect or config.listen
             connect_hint = eps[0].replace("0.0.0.0", "<this host>") if eps else None
         self.connect_hint = connect_hint or "tcp/<router>:7447"
+        self.rules = Rules(deployment=self.deployment, connect_hint=self.connect_hint,
+                           request_timeout_ms=_ms(request_timeout_s), no_worker_grace_ms=_ms(no_worker_grace_s),
+                           per_slot=per_slot, max_attempts=max_attempts, lost_grace_ms=_ms(lost_grace_s),
+                           refresh_ms=_ms(refresh_s))
         self._owns_session = session is None
-        self._session: zenoh.Session = session if session is not None else config.open()  # type: ignore[union-attr]
+        if session is None:
+            assert config is not None
+            session = config.open()
+        self._session: zenoh.Session = session
         self._nonce = secrets.token_hex(4)
         self._ids = itertools.count(1)
-        self._events: queue.SimpleQueue[tuple[Any, ...]] = queue.SimpleQueue()
-        self._lock = threading.Lock()  # guards the state below against readers (stats, workers)
+        self._events: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._lock = threading.Lock()  # guards the dispatcher's state against readers (stats, workers)
         self._changed = threading.Condition(self._lock)
-        self._workers: dict[str, _Worker] = {}
-        self._tasks: dict[str, _Task] = {}
-        self._pending: deque[_Task] = deque()
+        self._dispatcher = Dispatcher(self.rules, clock=monotonic_ms)
+        self._wall_offset_s = time.time() - monotonic_ms() / 1000  # the dispatcher's clock -> wall clock
+        self._futures: dict[str, Future[EvalResult]] = {}
+        self._worker_keys: dict[str, str] = {}
         self._jobs: dict[str, _Job] = {}
         self._default_job: JobEvaluator | None = None
-        self._no_workers_since: float | None = time.monotonic()
         self._closed = False
-        self._resolved: list[tuple[Future[EvalResult], EvalResult | None, BaseException | None]] = []
-        self._stats = {"submitted": 0, "dispatched": 0, "completed": 0, "stream_failures": 0,
-                       "redispatched": 0, "timeouts": 0, "duplicates": 0, "errors": 0, "failed": 0}
         self._thread = threading.Thread(target=self._loop, name="etamp-pool", daemon=True)
         self._thread.start()
         # indirect=False: run the (enqueue-only) callbacks on Zenoh's thread; the default hands each one to a
@@ -175,6 +172,7 @@ class WorkerPool:
             if job_id in self._jobs:
                 raise ValueError(f"job {job_id!r} is already bound to this pool")
             self._jobs[job_id] = job
+            self._events.put(JobOpened(job_id, job.package))
 
         def serve_scene(query: zenoh.Query) -> None:
             query.reply(query.key_expr, job.scene_reply)
@@ -199,17 +197,16 @@ class WorkerPool:
     def capacity_for(self, package: str | None) -> int:
         """Evaluation slots of the workers that can serve a job (of ``package``, or of the built-in families)."""
         with self._lock:
-            return max(1, sum(w.concurrency * self.per_slot for w in self._workers.values()
-                              if self._usable(w) and self._serves(w, package)))
+            return self._dispatcher.capacity_for(package)
 
     def wait_for_workers(self, n: int = 1, timeout_s: float = 30.0) -> list[str]:
         """Block until ``n`` workers are live and have answered ``hello``; return their ids."""
         deadline = time.monotonic() + timeout_s
         with self._changed:
             while True:
-                ready = [w.wid for w in self._workers.values() if self._usable(w) and w.info is not None]
+                ready = self._dispatcher.ready()
                 if len(ready) >= n:
-                    return sorted(ready)
+                    return ready
                 left = deadline - time.monotonic()
                 if left <= 0 or self._closed:
                     raise WorkersUnavailable(
@@ -220,6 +217,7 @@ class WorkerPool:
 
     def workers(self) -> list[dict[str, Any]]:
         """One row per known worker (live ones first): for GET /workers and the dashboard."""
+        wall = self._wall_offset_s
         with self._lock:
             rows = [{"id": w.wid, "alive": w.alive, "draining": w.draining, "suspect": w.suspect,
                      "concurrency": w.concurrency,
@@ -227,19 +225,14 @@ class WorkerPool:
                      "redispatched_from": w.lost, "timeouts": w.timeouts, "errors": w.errors,
                      "busy_s": round(w.busy_s, 4), "host": (w.info or {}).get("host"),
                      "pid": (w.info or {}).get("pid"), "rss_mb": (w.info or {}).get("rss_mb"),
-                     "worlds": (w.info or {}).get("worlds"), "joined_at": w.joined_at, "left_at": w.left_at}
-                    for w in self._workers.values()]
+                     "worlds": (w.info or {}).get("worlds"), "joined_at": wall + w.joined_ms / 1000,
+                     "left_at": None if w.left_ms is None else wall + w.left_ms / 1000}
+                    for w in self._dispatcher.workers.values()]
         return sorted(rows, key=lambda r: (not r["alive"], r["id"]))
 
     def stats(self) -> dict[str, Any]:
         with self._lock:
-            alive = [w for w in self._workers.values() if w.alive]
-            return {**self._stats, "deployment": self.deployment, "pending": len(self._pending),
-                    "outstanding": len(self._tasks),
-                    "in_flight": sum(len(w.in_flight) for w in self._workers.values()),
-                    "workers_alive": len(alive), "workers_known": len(self._workers),
-                    "slots": sum(w.concurrency for w in alive), "jobs": len(self._jobs),
-                    "per_worker_completed": {w.wid: w.completed for w in self._workers.values()}}
+            return {**self._dispatcher.stats(), "deployment": self.deployment}
 
     def probe(self, worker_id: str, timeout_s: float = 5.0) -> dict[str, Any]:
         """Ask one worker for its current ``hello`` (busy, cached worlds, RSS)."""
@@ -254,12 +247,12 @@ class WorkerPool:
         return self._session
 
     def close(self) -> None:
-        """Fail what is outstanding, stop the dispatcher, undeclare everything and close an owned session."""
+        """Fail what is outstanding, stop the pool thread, undeclare everything and close an owned session."""
         with self._lock:
             if self._closed:
                 return
             self._closed = True
-        self._events.put(("close",))
+            self._events.put(_CLOSE)
         self._thread.join(timeout=5.0)
         with contextlib.suppress(Exception):
             self._liveliness.undeclare()
@@ -284,11 +277,19 @@ class WorkerPool:
             if self._closed:
                 fut.set_exception(PoolClosed("the worker pool is closed"))
                 return fut
-        self._events.put(("submit", _Task(tid, job, request.stream, payload, fut)))
+            self._futures[tid] = fut
+            self._events.put(Submitted(tid, job.job_id, request.stream, payload))  # before any close: ordered
+        fut.add_done_callback(lambda f: self._on_cancel(tid) if f.cancelled() else None)
         return fut
 
+    def _on_cancel(self, tid: str) -> None:
+        self._futures.pop(tid, None)
+        self._events.put(Cancelled(tid))
+
     def _close_job(self, job: _Job) -> None:
-        self._events.put(("close_job", job))
+        with self._lock:
+            self._jobs.pop(job.job_id, None)
+            self._events.put(JobClosed(job.job_id))
         self._undeclare_job(job)
 
     def _undeclare_job(self, job: _Job) -> None:
@@ -299,324 +300,140 @@ class WorkerPool:
 
     # -- Zenoh callbacks: enqueue only ------------------------------------------------------------------
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
-        self._events.put(("alive", keys.worker_id_of(str(sample.key_expr)), sample.kind == zenoh.SampleKind.PUT))
+        wid = keys.worker_id_of(str(sample.key_expr))
+        self._events.put(WorkerJoined(wid) if sample.kind == zenoh.SampleKind.PUT else WorkerLeft(wid))
 
-    # -- dispatcher thread ------------------------------------------------------------------------------
+    # -- the pool thread --------------------------------------------------------------------------------
     def _loop(self) -> None:
-        last_timers = 0.0
-        stop = False
-        while not stop:
-            try:
-                ev = self._events.get(timeout=0.05)
-            except queue.Empty:
-                ev = None
+        next_tick = 0
+        closing = False
+        while not closing:
+            batch = self._next_batch()
+            settles: list[Settle] = []
             with self._changed:
-                while ev is not None:
-                    if ev[0] == "close":
-                        stop = True
-                    else:
-                        try:
-                            self._handle(ev)
-                        except Exception:  # never let one bad event kill the dispatcher
-                            log.exception("pool event %s failed", ev[0])
-                    try:
-                        ev = self._events.get_nowait()
-                    except queue.Empty:
-                        ev = None
-                if stop:
-                    self._fail_all(PoolClosed("the worker pool was closed"))
-                else:
-                    try:
-                        now = time.monotonic()
-                        if now - last_timers >= 0.05:
-                            self._timers(now)
-                            last_timers = now
-                        self._dispatch()
-                    except Exception:  # the dispatcher must outlive any one bad task, or every job hangs
-                        log.exception("pool dispatch failed; continuing")
+                work: deque[Event] = deque()
+                for item in batch:
+                    if item is _CLOSE:
+                        closing = True
+                    elif (event := self._decode(item)) is not None:
+                        work.append(event)
+                now = monotonic_ms()
+                if closing:
+                    work.append(Shutdown())
+                elif now >= next_tick:
+                    work.append(Tick())
+                    next_tick = now + TICK_MS
+                while work:
+                    event = work.popleft()
+                    for action in self._handle(event):
+                        if isinstance(action, Settle):
+                            settles.append(action)
+                        elif closing:  # nothing more goes out: Shutdown fails what is outstanding
+                            continue
+                        elif isinstance(action, SendEvaluation):
+                            failed = self._send(action)
+                            if failed is not None:
+                                work.appendleft(failed)
+                        else:
+                            self._hello(action)
                 self._changed.notify_all()
-                resolved, self._resolved = self._resolved, []
             # outside the lock: a done-callback may call back into the pool (submit, stats, capacity)
-            for fut, result, exc in resolved:
-                with contextlib.suppress(InvalidStateError):  # cancelled by the caller meanwhile
-                    if exc is not None:
-                        fut.set_exception(exc)
-                    else:
-                        fut.set_result(result)  # type: ignore[arg-type]
+            for settle in settles:
+                self._settle(settle)
 
-    def _handle(self, ev: tuple[Any, ...]) -> None:
-        kind = ev[0]
-        if kind == "submit":
-            task: _Task = ev[1]
-            if task.job.job_id not in self._jobs:
-                self._resolved.append((task.future, None, PoolClosed(f"job {task.job.job_id} is closed")))
-                return
-            self._stats["submitted"] += 1
-            self._tasks[task.tid] = task
-            task.job.outstanding.add(task.tid)
-            self._pending.append(task)
-        elif kind == "reply":
-            self._on_reply(*ev[1:])
-        elif kind == "done":
-            self._on_done(*ev[1:])
-        elif kind == "alive":
-            self._on_alive(ev[1], ev[2])
-        elif kind == "hello":
-            w = self._workers.get(ev[1])
-            if w is not None:
-                try:
-                    msg = codec.decode_reply(ev[2])
-                except codec.ProtocolError as exc:
-                    log.warning("worker %s answered hello badly: %s", ev[1], exc.reason)
-                    return
-                if isinstance(msg, codec.HelloReply):
-                    w.info = msg.model_dump()
-                    w.concurrency = msg.concurrency
-                    w.suspect = False
-        elif kind == "close_job":
-            job: _Job = ev[1]
-            self._jobs.pop(job.job_id, None)
-            for tid in list(job.outstanding):
-                task = self._tasks.get(tid)
-                if task is not None:
-                    self._finish(task, exc=PoolClosed(f"job {job.job_id} was closed"))
+    def _next_batch(self) -> list[Any]:
+        try:
+            batch = [self._events.get(timeout=TICK_MS / 1000)]
+        except queue.Empty:
+            return []
+        with contextlib.suppress(queue.Empty):
+            while True:
+                batch.append(self._events.get_nowait())
+        return batch
 
-    def _on_alive(self, wid: str, alive: bool) -> None:
-        w = self._workers.get(wid)
-        if alive:
-            if w is None or not w.alive:
-                w = self._workers[wid] = _Worker(wid, keys.worker_eval(self.deployment, wid))
-                log.info("worker %s joined deployment %s", wid, self.deployment)
-                self._hello(w)
-            self._no_workers_since = None
-            return
-        if w is None or not w.alive:
-            return
-        w.alive, w.left_at = False, time.time()
-        log.info("worker %s left deployment %s with %d in flight", wid, self.deployment, len(w.in_flight))
-        now = time.monotonic()
-        for tid, attempt in list(w.in_flight):
-            task = self._tasks.get(tid)
-            if task is not None and task.attempt == attempt and task.worker == wid:
-                # Its query ends by itself when the worker is gone (SIGKILL: ms; lease expiry: ~2 s) and the task
-                # is re-sent then; a draining worker still answers. lost_grace_s is only the backstop.
-                task.orphaned_at = now
-        if not any(x.alive for x in self._workers.values()):
-            self._no_workers_since = now
+    def _handle(self, event: Event) -> list[Any]:
+        try:
+            return self._dispatcher.handle(event)
+        except Exception:  # never let one bad event kill the pool thread, or every job hangs
+            log.exception("pool event %s failed", type(event).__name__)
+            return self._dispatcher.take_actions()
 
-    def _hello(self, w: _Worker) -> None:
-        w.hello_sent_at = time.monotonic()
-        wid = w.wid
+    def _decode(self, item: Any) -> Event | None:
+        """Zenoh's bytes as the dispatcher's events (None: nothing to tell it)."""
+        if isinstance(item, _RawHello):
+            try:
+                msg = codec.decode_reply(item.data)
+            except codec.ProtocolError as exc:
+                log.warning("worker %s answered hello badly: %s", item.wid, exc.reason)
+                return None
+            if not isinstance(msg, codec.HelloReply):
+                return None
+            return HelloAnswered(item.wid, msg.concurrency, tuple(msg.packages), msg.model_dump())
+        if isinstance(item, _RawReply):
+            try:
+                msg = codec.decode_reply(item.data)
+            except codec.ProtocolError as exc:
+                if not item.ok:  # Zenoh's own error reply (e.g. b"Timeout"): the query's end decides
+                    log.debug("zenoh error reply for %s from %s: %r", item.tid, item.wid, item.data[:80])
+                    return None
+                return Refused(item.tid, item.attempt, item.wid, exc.code, f"bad reply from {item.wid}: {exc.reason}")
+            if isinstance(msg, codec.ResultReply):
+                return ResultArrived(item.tid, item.attempt, item.wid, msg.to_result())
+            if isinstance(msg, codec.ErrorReply):
+                return Refused(item.tid, item.attempt, item.wid, msg.code, msg.reason)
+            return Refused(item.tid, item.attempt, item.wid, codec.MALFORMED,
+                           f"unexpected {msg.type} reply from {item.wid}")
+        return item
+
+    def _key(self, wid: str) -> str:
+        key = self._worker_keys.get(wid)
+        if key is None:
+            key = self._worker_keys[wid] = keys.worker_eval(self.deployment, wid)
+        return key
+
+    def _send(self, action: SendEvaluation) -> SendFailed | None:
+        tid, attempt, wid = action.tid, action.attempt, action.wid
 
         def on_reply(reply: zenoh.Reply) -> None:
             if reply.ok is not None:
-                self._events.put(("hello", wid, reply.ok.payload.to_bytes()))
+                self._events.put(_RawReply(tid, attempt, wid, True, reply.ok.payload.to_bytes()))
+            else:
+                self._events.put(_RawReply(tid, attempt, wid, False, reply.err.payload.to_bytes()))
+
+        def on_done() -> None:
+            self._events.put(QueryEnded(tid, attempt, wid))
 
         try:
-            self._session.get(w.key, zenoh.handlers.Callback(on_reply, lambda: None, indirect=False), payload=codec.HELLO,
-                              timeout=5.0)
+            self._session.get(self._key(wid), zenoh.handlers.Callback(on_reply, on_done, indirect=False),
+                              payload=action.payload, timeout=self.request_timeout_s,
+                              consolidation=zenoh.ConsolidationMode.NONE)
+        except Exception as exc:  # session closing: the dispatcher treats it as a lost dispatch
+            return SendFailed(tid, attempt, wid, str(exc))
+        return None
+
+    def _hello(self, action: SendHello) -> None:
+        wid = action.wid
+
+        def on_reply(reply: zenoh.Reply) -> None:
+            if reply.ok is not None:
+                self._events.put(_RawHello(wid, reply.ok.payload.to_bytes()))
+
+        try:
+            self._session.get(self._key(wid), zenoh.handlers.Callback(on_reply, lambda: None, indirect=False),
+                              payload=codec.HELLO, timeout=HELLO_TIMEOUT_S)
         except Exception as exc:
             log.warning("hello to %s failed: %s", wid, exc)
 
-    def _usable(self, w: _Worker) -> bool:
-        return w.alive and not w.draining and not w.suspect
-
-    @staticmethod
-    def _serves(w: _Worker, package: str | None) -> bool:
-        return package is None or package in ((w.info or {}).get("packages") or ())
-
-    def _dispatch(self) -> None:
-        if not self._pending:
+    def _settle(self, settle: Settle) -> None:
+        fut = self._futures.pop(settle.tid, None)
+        if fut is None:  # cancelled by the caller meanwhile
             return
-        usable = [w for w in self._workers.values() if self._usable(w)]
-        waiting: list[_Task] = []  # re-sent tasks whose untried workers are all busy right now
-        while self._pending:
-            free = [w for w in usable if len(w.in_flight) < w.concurrency * self.per_slot]
-            if not free:
-                break
-            task = self._pending.popleft()
-            if task.future.cancelled():
-                self._drop(task, queued=False)  # already popped: no O(n) search of the queue
-                continue
-            able = [w for w in usable if self._serves(w, task.job.package)]
-            fits = [w for w in free if self._serves(w, task.job.package)]
-            # a lost task goes to a worker that has not had it, unless every live worker has
-            if task.tried and any(w.wid not in task.tried for w in able):
-                choice = [w for w in fits if w.wid not in task.tried]
+        with contextlib.suppress(InvalidStateError):  # cancelled by the caller meanwhile
+            if settle.error is not None:
+                fut.set_exception(settle.error)
             else:
-                choice = fits
-            if not choice:
-                waiting.append(task)
-                continue
-            self._send(task, min(choice, key=lambda x: (len(x.in_flight) / x.concurrency, x.dispatched)))
-        self._pending.extendleft(reversed(waiting))
-
-    def _send(self, task: _Task, w: _Worker) -> None:
-        task.attempt += 1
-        attempt, tid, wid = task.attempt, task.tid, w.wid
-        task.worker, task.sent_at, task.orphaned_at = wid, time.monotonic(), None
-        task.tried.append(wid)
-        w.in_flight[(tid, attempt)] = task.sent_at
-        w.dispatched += 1
-        self._stats["dispatched"] += 1
-
-        def on_reply(reply: zenoh.Reply) -> None:
-            if reply.ok is not None:
-                self._events.put(("reply", tid, attempt, wid, True, reply.ok.payload.to_bytes()))
-            else:
-                self._events.put(("reply", tid, attempt, wid, False, reply.err.payload.to_bytes()))
-
-        def on_done() -> None:
-            self._events.put(("done", tid, attempt, wid))
-
-        try:
-            self._session.get(w.key, zenoh.handlers.Callback(on_reply, on_done, indirect=False), payload=task.payload,
-                              timeout=self.request_timeout_s, consolidation=zenoh.ConsolidationMode.NONE)
-        except Exception as exc:  # session closing: treat as a lost dispatch
-            w.in_flight.pop((tid, attempt), None)
-            self._lose(task, f"could not send to {wid}: {exc}")
-
-    def _on_reply(self, tid: str, attempt: int, wid: str, ok: bool, data: bytes) -> None:
-        w = self._workers.get(wid)
-        task = self._tasks.get(tid)
-        if task is None:
-            if ok:
-                self._stats["duplicates"] += 1
-            return
-        try:
-            msg = codec.decode_reply(data)
-        except codec.ProtocolError as exc:
-            if not ok:  # Zenoh's own error reply (e.g. b"Timeout"): the query's end decides, in _on_done
-                log.debug("zenoh error reply for %s from %s: %r", tid, wid, data[:80])
-                return
-            msg = codec.ErrorReply(code=exc.code, reason=f"bad reply from {wid}: {exc.reason}")
-        if isinstance(msg, codec.ResultReply):
-            result = msg.to_result()
-            result.worker = result.worker or wid
-            if w is not None:
-                w.completed += 1
-                w.busy_s += result.elapsed_s
-                w.in_flight.pop((tid, attempt), None)
-            self._stats["completed"] += 1
-            if not result.ok:
-                self._stats["stream_failures"] += 1
-            self._finish(task, result=result)
-            return
-        if not isinstance(msg, codec.ErrorReply):
-            msg = codec.ErrorReply(code=codec.MALFORMED, reason=f"unexpected {msg.type} reply from {wid}")
-        self._stats["errors"] += 1
-        if w is not None:
-            w.errors += 1
-            w.in_flight.pop((tid, attempt), None)
-        if attempt != task.attempt:
-            return  # an old dispatch; the current one decides
-        if msg.code == codec.DRAINING:
-            if w is not None:
-                w.draining = True
-            task.worker = None
-            task.attempt += 1  # the old query's on_done no longer counts
-            self._pending.appendleft(task)  # not a loss: the worker never started it
-        elif msg.code in (codec.SCENE, codec.BACKEND):
-            self._finish(task, exc=EvaluationError(msg.reason))
-        else:  # malformed / version / unknown type: this worker cannot speak to us; try another
-            if w is not None and msg.code == codec.VERSION_MISMATCH:
-                w.draining = True  # never send it more work
-            self._lose(task, f"{wid} rejected the request ({msg.code}): {msg.reason}")
-
-    def _on_done(self, tid: str, attempt: int, wid: str) -> None:
-        w = self._workers.get(wid)
-        sent = w.in_flight.pop((tid, attempt), None) if w is not None else None
-        task = self._tasks.get(tid)
-        if task is None or task.attempt != attempt or task.worker != wid:
-            return
-        # the query ended without a result: the worker died, the link broke, or it timed out
-        elapsed = time.monotonic() - (sent or task.sent_at)
-        if w is not None and w.alive and elapsed >= self.request_timeout_s * 0.95:
-            w.timeouts += 1
-            self._stats["timeouts"] += 1
-            reason = f"{wid} timed out after {elapsed:.1f} s"
-        elif w is not None and not w.alive:
-            reason = f"{wid} died"
-        else:
-            reason = f"{wid} ended the query without a reply (crashed, exited or lost its link)"
-            if w is not None:  # probably dying (its token goes next): send it nothing until it answers
-                w.suspect = True
-                self._hello(w)
-        if w is not None:
-            w.lost += 1
-        self._lose(task, reason)
-
-    def _lose(self, task: _Task, reason: str) -> None:
-        """Send a task again unless it has been lost too often."""
-        task.reasons.append(reason)
-        task.losses += 1
-        task.worker = None
-        task.attempt += 1
-        if task.losses >= self.max_attempts:
-            self._finish(task, exc=EvaluationLost(
-                f"evaluation of stream {task.stream!r} was lost {task.losses} times: {'; '.join(task.reasons)}"))
-            return
-        self._stats["redispatched"] += 1
-        log.info("re-dispatching %s (%s)", task.tid, reason)
-        self._pending.appendleft(task)
-
-    def _timers(self, now: float) -> None:
-        for task in list(self._tasks.values()):
-            if task.worker is None:
-                continue
-            if task.orphaned_at is not None and now - task.orphaned_at >= self.lost_grace_s:
-                w = self._workers.get(task.worker)
-                if w is not None:
-                    w.lost += 1
-                self._lose(task, f"{task.worker} left the deployment")
-            elif now - task.sent_at > self.request_timeout_s + 2.0:  # Zenoh's own timeout never fired
-                self._lose(task, f"{task.worker} timed out after {now - task.sent_at:.1f} s")
-        for w in self._workers.values():  # greet new workers; refresh the others' load and memory now and then
-            if w.alive and now - w.hello_sent_at > (1.0 if w.info is None or w.suspect else self.refresh_s):
-                self._hello(w)
-        # forget workers that left long ago
-        for wid in [w.wid for w in self._workers.values() if not w.alive and w.left_at and time.time() - w.left_at > 300]:
-            del self._workers[wid]
-        if self._no_workers_since is not None and self._tasks and now - self._no_workers_since >= self.no_worker_grace_s:
-            reason = (f"no live workers in deployment {self.deployment!r} for {self.no_worker_grace_s:g} s: start "
-                      f"`etamp worker --connect {self.connect_hint} --deployment {self.deployment}`")
-            for task in list(self._tasks.values()):
-                if task.worker is None:
-                    self._finish(task, exc=WorkersUnavailable(reason))
-        self._fail_unserved(now)
-
-    def _fail_unserved(self, now: float) -> None:
-        """A domain package's evaluations that no live worker serves fail after the grace period, saying so."""
-        unserved: dict[str, bool] = {}
-        for task in list(self._tasks.values()):
-            package = task.job.package
-            if package is None or task.worker is not None or now - task.created_at < self.no_worker_grace_s:
-                continue
-            if package not in unserved:
-                unserved[package] = not any(self._usable(w) and self._serves(w, package)
-                                            for w in self._workers.values())
-            if unserved[package]:
-                self._finish(task, exc=WorkersUnavailable(
-                    f"no live worker of deployment {self.deployment!r} serves domain package {package!r}: start "
-                    f"`etamp worker --connect {self.connect_hint} --deployment {self.deployment} --package {package}`"))
-
-    def _finish(self, task: _Task, result: EvalResult | None = None, exc: BaseException | None = None) -> None:
-        """Settle a task; its future resolves once the dispatcher lets go of the lock."""
-        self._drop(task)
-        if exc is not None:
-            self._stats["failed"] += 1
-        self._resolved.append((task.future, result, exc))
-
-    def _drop(self, task: _Task, *, queued: bool = True) -> None:
-        self._tasks.pop(task.tid, None)
-        task.job.outstanding.discard(task.tid)
-        if queued and task.worker is None:  # only undispatched tasks can sit in the queue
-            with contextlib.suppress(ValueError):
-                self._pending.remove(task)
-
-    def _fail_all(self, exc: BaseException) -> None:
-        for task in list(self._tasks.values()):
-            self._finish(task, exc=exc)
+                assert settle.result is not None
+                fut.set_result(settle.result)
 
 
 class JobEvaluator:
