@@ -9,6 +9,10 @@
    the pool with 1 and 2 workers: the Zenoh overhead (target < 10%) and the 2-worker speed-up.
 
 Medians over ``--repeats`` runs; this machine is shared, so read the ratios, not the absolute numbers.
+
+``--against SRC`` compares the pool of this checkout with another source tree of the project (e.g.
+``git archive main | tar -x -C /tmp/main``): the overhead and capacity rows run in fresh processes of
+either tree, alternating ABBA so both see the same load, and the table gives the ratios this / SRC.
 """
 
 from __future__ import annotations
@@ -16,7 +20,10 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
+import platform
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -27,7 +34,8 @@ from services.bus.pool import PoolError
 from services.coordinator.local_workers import embedded_pool
 from services.planner.evaluation import EvalRequest
 
-RESULTS = Path(__file__).resolve().parent / "results"
+HERE = Path(__file__).resolve().parents[1]
+RESULTS = HERE / "bench" / "results"
 SLEEP_SCENE = {"family": "sleep", "seed": 0}
 
 
@@ -260,11 +268,71 @@ def security_main(args: argparse.Namespace) -> int:
     return 0 if row["cost_sleep"] < 0.10 else 1
 
 
+_ONE_ROUND = """
+import json, sys
+from bench.dispatch import capacity, overhead
+n_ovh, workers, evals, ms = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4])
+print(json.dumps({"overhead": overhead(n_ovh, 1), "capacity": capacity(workers, evals, ms, 1)}))
+"""
+
+
+def _round_in(tree: Path, n_ovh: int, workers: int, evals: int, ms: float) -> dict[str, Any]:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    proc = subprocess.run([sys.executable, "-c", _ONE_ROUND, str(n_ovh), str(workers), str(evals), str(ms)],
+                          cwd=tree, env=env, capture_output=True, text=True, timeout=600)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{tree}: the dispatch round failed: {proc.stderr.strip()[-500:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def compare(against: Path, n_ovh: int, workers: int, evals: int, ms: float, repeats: int) -> dict[str, Any]:
+    """The pool's per-evaluation overhead and its throughput here and in ``against``, ABBA, as ratios."""
+    runs: dict[str, list[dict[str, Any]]] = {"this": [], "other": []}
+    for i in range(repeats):  # neither tree always runs first
+        order = (("this", HERE), ("other", against)) if i % 2 == 0 else (("other", against), ("this", HERE))
+        for name, tree in order:
+            runs[name].append(_round_in(tree, n_ovh, workers, evals, ms))
+    keys = {"round trip us": ("overhead", "zenoh_round_trip_us"), "pipelined us": ("overhead", "zenoh_pipelined_us"),
+            f"{workers} workers evals/s": ("capacity", "evals_per_s")}
+    rows = []
+    for label, (part, key) in keys.items():
+        mine, other = (statistics.median(r[part][key] for r in runs[n]) for n in ("this", "other"))
+        rows.append({"measure": label, "this": mine, "other": other, "ratio": mine / other})
+    return {"rows": rows, "runs": runs, "against": str(against), "repeats": repeats, "machine": platform.machine(),
+            "cores": os.cpu_count(), "load": os.getloadavg()[0]}
+
+
+def compare_text(result: dict[str, Any], n_ovh: int, workers: int, ms: float) -> str:
+    head = (f"## The pool: this tree / {result['against']} (ABBA, median of {result['repeats']} fresh processes each; "
+            f"{result['machine']}, {result['cores']} cores, load {result['load']:.1f})\n\n"
+            f"Overhead: {n_ovh} evaluations of the 0 ms sleep stream on 1 worker; capacity: {workers} workers on the "
+            f"{ms:g} ms sleep stream.\n")
+    return head + "\n" + table(result["rows"], [("measure", "measure", "s"), ("this", "this tree", ".1f"),
+                                                ("other", "other tree", ".1f"), ("ratio", "ratio", ".2f")])
+
+
 def table(rows: list[dict[str, Any]], cols: list[tuple[str, str, str]]) -> str:
     head = "| " + " | ".join(t for _, t, _ in cols) + " |"
     sep = "|" + "|".join("---:" for _ in cols) + "|"
     body = ["| " + " | ".join(format(r[k], f) for k, _, f in cols) + " |" for r in rows]
     return "\n".join([head, sep, *body])
+
+
+def against_main(args: argparse.Namespace) -> int:
+    src = args.against.resolve()
+    if not (src / "services" / "bus" / "pool.py").is_file():
+        print(f"etamp bench dispatch: error: {args.against} is not a source tree of this project", file=sys.stderr)
+        return 2
+    workers = int(args.workers.split(",")[0])
+    result = compare(src, args.overhead_evals, workers, args.evals_per_worker, args.ms, args.repeats)
+    text = compare_text(result, args.overhead_evals, workers, args.ms)
+    print(text)
+    if args.write:
+        RESULTS.mkdir(exist_ok=True)
+        (RESULTS / "dispatch-against.md").write_text(text + "\n")
+        (RESULTS / "dispatch-against.json").write_text(json.dumps({**result, "args": {**vars(args), "against": str(src)}},
+                                                                  indent=2, default=str) + "\n")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -284,9 +352,14 @@ def main(argv: list[str] | None = None) -> int:
                          "--write writes bench/results/dispatch-security.{md,json}")
     ap.add_argument("--security-workers", type=int, default=2, help="worker processes for --security (default 2)")
     ap.add_argument("--write", action="store_true", help="also write bench/results/dispatch.{md,json}")
+    ap.add_argument("--against", type=Path, metavar="SRC",
+                    help="only compare the pool's overhead and capacity with another source tree (ratios; first of "
+                         "--workers; --write writes bench/results/dispatch-against.{md,json})")
     args = ap.parse_args(argv)
     if args.security:
         return security_main(args)
+    if args.against is not None:
+        return against_main(args)
     counts = [int(x) for x in args.workers.split(",") if x.strip()]
 
     cap = [capacity(n, args.evals_per_worker, args.ms, args.repeats) for n in counts]
