@@ -30,6 +30,7 @@ ROBOT_KINDS = ("panda", "mobile_panda")
 PANDA_REACH = 0.85  # metres from the shoulder axis the Panda's grasp frame can reach (top grasps)
 TOUCH_TOL = 2e-3  # how far a body may float above / sink into its support and still count as resting
 FAMILIES = SCENE_FAMILIES  # what a scene's family may say (the table: domains.families)
+SceneFamily = Literal[SCENE_FAMILIES]  # type: ignore[valid-type]  # the table's names, as the schema's enum
 
 
 class _Model(BaseModel):
@@ -107,7 +108,7 @@ class Floor(_Model):
 
 
 class Scene(_Model):
-    family: str = Field(description=f"one of {', '.join(FAMILIES)}")
+    family: SceneFamily = Field(description=f"one of {', '.join(FAMILIES)}")
     name: str = ""
     bodies: list[Body]
     surfaces: list[Surface] = Field(default_factory=list)
@@ -346,8 +347,6 @@ def parse_scene(data: dict[str, Any] | str) -> Scene:
 
 def validate_scene(scene: Scene) -> None:
     """Geometric sanity checks; raises SceneError naming the offending objects and the fix."""
-    if scene.family not in FAMILIES:
-        raise _err(f"unknown family {scene.family!r}; use one of {', '.join(FAMILIES)}", "family")
     _check_numbers(scene.model_dump(include={"bodies", "surfaces", "regions", "robot", "camera"}), ())
     if not scene.bodies:
         raise _err("the scene has no bodies: add at least one movable body", "bodies")
