@@ -23,7 +23,6 @@ from api.board import JobBoard
 from api.docs import install_docs
 from api.events import EventHub
 from api.job_queue import JobQueue
-from api.limits import scene_model
 from api.live import LiveRelay
 from api.routes import health, jobs, live, preview, progress, tasks, workers
 from api.runner_protocol import JobRunner
@@ -109,40 +108,22 @@ def create_app(settings: Settings, runner: JobRunner | None) -> FastAPI:
     for module in (jobs, live, progress, tasks, preview, workers, health, security):
         app.include_router(module.router)
     install_docs(app)
-    _complete_openapi(app)
+    _document_bearer_token(app)
     from dashboard.mount import mount_dashboard  # after the API routes: the pages never shadow them
 
     mount_dashboard(app, data_dir=settings.data_dir)
     return app
 
 
-def _complete_openapi(app: FastAPI) -> None:
-    """Make the document say what the API checks: the task union is discriminated by ``family``, so a
-    task without it is rejected (spec.py gives it a default, so the generated schema calls it optional);
-    and a custom scene must match ``domains.scene.Scene`` when that model exists (spec.py types it dict)."""
+def _document_bearer_token(app: FastAPI) -> None:
+    """The OpenAPI document names the API token that ``security.AccessGuard`` (a middleware, which FastAPI
+    does not see) asks for, when the service has one."""
     generate = app.openapi
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
             schema = generate()
-            components = schema.setdefault("components", {}).setdefault("schemas", {})
-            for name, component in components.items():
-                if name.endswith("Task") and "family" in component.get("properties", {}):
-                    required = component.setdefault("required", [])
-                    if "family" not in required:
-                        required.insert(0, "family")
-            model = scene_model()
-            if model is not None and "CustomTask" in components and model.__name__ not in components:
-                scene = model.model_json_schema(ref_template="#/components/schemas/{model}")
-                for def_name, definition in scene.pop("$defs", {}).items():
-                    components.setdefault(def_name, definition)
-                components[model.__name__] = scene
-                description = components["CustomTask"]["properties"]["scene"].get("description")
-                components["CustomTask"]["properties"]["scene"] = {
-                    "$ref": f"#/components/schemas/{model.__name__}",
-                    "description": description,
-                }
-            components["securitySchemes"] = {"bearer": {
+            schema.setdefault("components", {})["securitySchemes"] = {"bearer": {
                 "type": "http", "scheme": "bearer",
                 "description": "the service's API token (etamp serve --token-file / ETAMP_TOKEN), when it has one",
             }}

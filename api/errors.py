@@ -16,11 +16,17 @@ from fastapi.responses import JSONResponse, Response
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from services.strict_json import describe
+
 log = logging.getLogger(__name__)
+
+# errors whose input is the enclosing object (a missing field, a task without a known family): not quoted
+_UNQUOTED = frozenset({"missing", "union_tag_not_found", "union_tag_invalid", "model_attributes_type"})
 
 
 def field_errors(errors: Any, *, content_type: str = "application/json") -> list[dict[str, Any]]:
-    """Pydantic/FastAPI errors reduced to loc, msg, type (never echo the input: it may be 1 MiB)."""
+    """Pydantic/FastAPI errors reduced to loc, msg, type; each message quotes the value sent, shortened
+    (never the whole input: it may be 1 MiB)."""
     out = []
     for err in errors:
         loc = [p if isinstance(p, int) else str(p) for p in err.get("loc", ())]
@@ -35,6 +41,8 @@ def field_errors(errors: Any, *, content_type: str = "application/json") -> list
             msg = f"the body must be a JSON object sent with Content-Type: application/json (got {content_type or 'none'!r})"
         elif loc == ["body"] and kind == "model_attributes_type":
             msg = 'the body must be a JSON object (a job: {"task": {"family": ...}, ...})'
+        elif kind not in _UNQUOTED and "input" in err:
+            msg = f"{msg}, got {describe(err['input'])}"
         out.append({"loc": loc, "msg": msg, "type": kind})
     return out
 

@@ -111,7 +111,6 @@ class TasksView(BaseModel):
     families: list[TaskFamily]
     job_parameters: dict[str, Any] = Field(description="JSON schema of the whole POST /jobs body")
     scene_schema: dict[str, Any] = Field(description="JSON schema of a custom task's scene")
-    scene_schema_source: Literal["domains.scene", "fallback"]
     limits: dict[str, Any]
 
 

@@ -6,14 +6,14 @@ import asyncio
 from collections.abc import AsyncIterator
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Depends, Header, HTTPException, Query, Request, Response
+from fastapi import APIRouter, Body, Header, HTTPException, Query, Response
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, ConfigDict
 
 from api.board import JobFinished, JobNotFound
 from api.errors import validation_response
-from api.limits import check_job, strict_spec
+from api.limits import check_job
 from api.recordings import is_complete
 from api.schemas import ErrorBody, JobCreated, JobPage, JobView, ValidationErrorBody, job_view, links_for
 from api.service import JobDep, Service, ServiceDep
@@ -24,16 +24,6 @@ from services.coordinator.spec import JobSpec
 router = APIRouter(prefix="/jobs", tags=["jobs"], route_class=StrictJsonRoute)
 EVENT_SILENCE_S = 5.0  # an event stream re-reads its job after this long without an event
 
-
-async def _raw_body(request: Request) -> Any:
-    """The request's JSON as sent (FastAPI has read and validated it already; this reads the cached body)."""
-    try:
-        return await request.json()
-    except ValueError:
-        return None
-
-
-RawBody = Annotated[Any, Depends(_raw_body)]
 
 NOT_FOUND = {404: {"model": ErrorBody, "description": "no such job"}}
 INVALID = {
@@ -59,12 +49,8 @@ def view(service: Service, record: JobRecord) -> JobView:
     responses={**INVALID, 413: {"model": ErrorBody, "description": "request body too large"}},
     summary="submit a planning job",
 )
-def submit_job(spec: JobSpec, raw: RawBody, service: ServiceDep, response: Response) -> Any:
-    # FastAPI validated `spec` in pydantic's lax mode ("20" -> 20.0, true -> 1); the strict pass refuses that
-    strict, errors = strict_spec(raw)
-    if strict is not None:
-        spec = strict
-        errors = check_job(spec, service.settings)
+def submit_job(spec: JobSpec, service: ServiceDep, response: Response) -> Any:
+    errors = check_job(spec, service.settings)  # FastAPI checked the schema; these need the settings
     if errors:
         return validation_response(errors)
     record = service.board.submit(spec)

@@ -31,7 +31,6 @@ router = APIRouter(tags=["tasks"])
 
 KEEP = 32
 _DIGEST = re.compile(r"^[0-9a-f]{16}$")
-JOB_SCENE_LOC = ("body", "task", "custom", "scene")
 
 
 class ScenePreview(BaseModel):
@@ -59,7 +58,7 @@ def preview_task(task: Annotated[TaskSpec, Body(description="the task object of 
     try:
         scene = scene_of(task)
     except JobInputError as exc:
-        loc = ["body", "scene"] if isinstance(task, CustomTask) else ["body"]
+        loc = ["body", "custom", "scene"] if isinstance(task, CustomTask) else ["body"]
         return validation_response([{"loc": loc, "msg": str(exc), "type": "value_error"}])
     digest = hashlib.sha256(to_json(scene).encode()).hexdigest()[:16]
     path = _previews(service) / f"{digest}.rrd"
@@ -86,10 +85,11 @@ def get_preview(digest: str, service: ServiceDep) -> FileResponse:
 
 
 def _relocate(error: dict[str, Any]) -> dict[str, Any]:
-    """A submission's error location (body.task.custom.scene...) as this body's (body.scene...)."""
+    """A submission's error location (body.task.custom.scene...) as this body's, which is the task itself
+    (body.custom.scene..., as FastAPI names the schema's errors here)."""
     loc = list(error["loc"])
-    if tuple(loc[: len(JOB_SCENE_LOC)]) == JOB_SCENE_LOC:
-        loc = ["body", "scene", *loc[len(JOB_SCENE_LOC) :]]
+    if loc[:2] == ["body", "task"]:
+        loc = ["body", *loc[2:]]
     return {**error, "loc": loc}
 
 

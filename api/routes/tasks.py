@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from typing import get_args
+
 from fastapi import APIRouter
 
-from api.limits import scene_model
 from api.schemas import TaskFamily, TasksView
 from api.service import ServiceDep
 from domains.families import FAMILIES as BUILT_IN
+from domains.scene import Scene
 from services.coordinator.spec import (
     MAX_BUDGET_S,
     MAX_K,
@@ -31,14 +33,9 @@ _FAMILIES = (
 
 @router.get("/tasks", response_model=TasksView, summary="task families, their parameters, the scene schema")
 def list_tasks(service: ServiceDep) -> TasksView:
-    model = scene_model()
-    if model is not None:
-        scene_schema, source = model.model_json_schema(), "domains.scene"
-    else:
-        scene_schema, source = CustomTask.model_json_schema()["properties"]["scene"], "fallback"
     families = []
     for cls, description in _FAMILIES:
-        family = cls.model_fields["family"].default
+        [family] = get_args(cls.model_fields["family"].annotation)
         example = {"family": family} if cls is not CustomTask else {"family": family, "scene": {}}
         families.append(
             TaskFamily(
@@ -52,8 +49,7 @@ def list_tasks(service: ServiceDep) -> TasksView:
     return TasksView(
         families=families,
         job_parameters=JobSpec.model_json_schema(),
-        scene_schema=scene_schema,
-        scene_schema_source=source,
+        scene_schema=Scene.model_json_schema(),
         limits={
             "k": {"min": 1, "max": MAX_K},
             "budget_s": {"exclusive_min": 0, "max": MAX_BUDGET_S},

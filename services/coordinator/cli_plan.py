@@ -115,7 +115,12 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
                  "values": "--values"}
         parts = []
         for err in exc.errors():
-            field = str(err["loc"][-1]) if err["loc"] else "?"
+            loc = [str(p) for p in err["loc"]]
+            if loc[:3] == ["task", "custom", "scene"]:  # a field of the scene file
+                where = ".".join(loc[3:])
+                parts.append(f"scene {args.scene}: {where + ': ' if where else ''}{err['msg']}")
+                continue
+            field = loc[-1] if loc else "?"
             parts.append(f"{flags.get(field, field)}: {err['msg']}")
         raise CliError("; ".join(parts)) from exc
 

@@ -1,23 +1,32 @@
 """A planning job as data: what a user asks for (HTTP body, CLI flags) and what the coordinator returns.
 
-The API validates requests against these models (422 names the field); the coordinator runs them.
+The API validates requests against these models (422 names the field); the coordinator runs them. The
+models say everything the schema can: the task union is told apart by a required ``family``, numbers are
+strict (no ``true`` for 1, no ``"20"`` for 20; an integer is a fine number), and a custom task's scene is a
+``domains.scene.Scene``. What a schema cannot say (a scene's geometry, a package's PDDL) is checked at
+submission by the coordinator's own preparation of the task (``api/limits.py``).
 """
 
 from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, Strict
 
 from domains.families import FAMILIES
+from domains.scene import Scene
 
 MAX_K = 1000
 MAX_BUDGET_S = 3600.0
 
+Int = Annotated[int, Strict()]  # not true for 1, not "5" for 5, not 2.0 for 2
+Number = Annotated[float, Strict()]  # an integer is a fine number; a boolean or a string is not
+Flag = Annotated[bool, Strict()]  # true or false, not 1 or "yes"
+
 
 class _Task(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the random scene instance")
+    seed: Int = Field(0, ge=0, le=2**31 - 1, description="seed of the random scene instance")
 
 
 def _bodies(name: str) -> Any:
@@ -27,23 +36,23 @@ def _bodies(name: str) -> Any:
 
 
 class TransportTask(_Task):
-    family: Literal["transport"] = "transport"
-    bodies: int = _bodies("transport")
+    family: Literal["transport"]
+    bodies: Int = _bodies("transport")
 
 
 class CookTask(_Task):
-    family: Literal["cook"] = "cook"
-    bodies: int = _bodies("cook")
+    family: Literal["cook"]
+    bodies: Int = _bodies("cook")
 
 
 class RegraspTask(_Task):
-    family: Literal["regrasp"] = "regrasp"
+    family: Literal["regrasp"]
 
 
 class CustomTask(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    family: Literal["custom"] = "custom"
-    scene: dict[str, Any] = Field(description="a scene description (GET /tasks has its JSON schema)")
+    family: Literal["custom"]
+    scene: Scene = Field(description="a scene description (GET /tasks has its JSON schema as scene_schema)")
 
 
 MAX_PROBLEM_CHARS = 200_000
@@ -54,7 +63,7 @@ class PackageTask(BaseModel):
     its objects. Only packages on the service's allow-list run (``GET /tasks`` lists them)."""
 
     model_config = ConfigDict(extra="forbid")
-    family: Literal["package"] = "package"
+    family: Literal["package"]
     package: str = Field(min_length=1, max_length=200, pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$",
                          description="the domain package's module name, e.g. examples.blocks1d")
     problem: str = Field(min_length=1, max_length=MAX_PROBLEM_CHARS, description="the PDDL problem text")
@@ -71,15 +80,15 @@ class JobSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     task: TaskSpec
-    k: int = Field(50, ge=1, le=MAX_K, description="size of the first top-k batch of skeletons (more follow on demand)")
-    max_skeletons: int | None = Field(None, ge=1, le=100_000,
+    k: Int = Field(50, ge=1, le=MAX_K, description="size of the first top-k batch of skeletons (more follow on demand)")
+    max_skeletons: Int | None = Field(None, ge=1, le=100_000,
                                       description="stop producing skeletons after this many (default: no ceiling; "
                                                   "equal to k reproduces the paper's fixed top-k)")
-    budget_s: float = Field(60.0, gt=0, le=MAX_BUDGET_S, description="wall-clock budget of the whole job")
+    budget_s: Number = Field(60.0, gt=0, le=MAX_BUDGET_S, description="wall-clock budget of the whole job")
     stop: Literal["first", "budget"] = Field("first", description="stop at the first plan, or improve until the budget ends")
-    seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the search")
-    in_flight: int | None = Field(None, ge=1, le=256, description="playouts in flight (default: sized to the workers)")
-    directed: bool = Field(True, description="failure-directed skeleton choice: skeletons that move the objects "
+    seed: Int = Field(0, ge=0, le=2**31 - 1, description="seed of the search")
+    in_flight: Int | None = Field(None, ge=1, le=256, description="playouts in flight (default: sized to the workers)")
+    directed: Flag = Field(True, description="failure-directed skeleton choice: skeletons that move the objects "
                                              "a failure names first (issue 12; off: the paper's cost order)")
 
 

@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
+import copy
 import json
 
 import pytest
 
-from api.limits import scene_model
+from domains.registry import make_scene
+from domains.scene import scene_to_json
 
 TRANSPORT = {"family": "transport", "bodies": 2}
+SCENE = {**scene_to_json(make_scene("transport", bodies=2, seed=1)), "family": "custom"}
+
+
+def _scene(**fields):
+    """A custom task whose scene passes the schema: only the service's limits refuse it."""
+    scene = copy.deepcopy(SCENE)
+    bodies = fields.pop("bodies", None)
+    if bodies is not None:
+        scene["bodies"] = [{**scene["bodies"][0], "name": f"b{i}"} for i in range(bodies)]
+    return json.dumps({"task": {"family": "custom", "scene": {**scene, **fields}}}).encode()
 
 
 def _body(**fields):
@@ -75,19 +87,27 @@ CASES = [
         "body.task.custom.scene",
     ),
     (
-        "custom scene with too many bodies",
+        "custom scene with bodies missing their fields",
         json.dumps(
             {"task": {"family": "custom", "scene": {"bodies": [{"name": f"b{i}"} for i in range(100)]}}}
         ).encode(),
         422,
-        "body.task.custom.scene.bodies",
+        "body.task.custom.scene.bodies.0.size",
     ),
     (
-        "custom scene too large",
-        json.dumps({"task": {"family": "custom", "scene": {"blob": "x" * 300_000}}}).encode(),
+        "custom scene with an unknown field",
+        json.dumps({"task": {"family": "custom", "scene": {**SCENE, "blob": "x" * 300_000}}}).encode(),
         422,
-        "body.task.custom.scene",
+        "body.task.custom.scene.blob",
     ),
+    (
+        "custom scene of an unknown family",
+        json.dumps({"task": {"family": "custom", "scene": {**SCENE, "family": "juggle"}}}).encode(),
+        422,
+        "body.task.custom.scene.family",
+    ),
+    ("custom scene with too many bodies", _scene(bodies=100), 422, "body.task.custom.scene.bodies"),
+    ("custom scene too large", _scene(name="x" * 300_000), 422, "body.task.custom.scene"),
     ("malformed JSON", b'{"task": {"family": "transport",}', 422, "body"),
     ("truncated JSON", b'{"task": {"family"', 422, "body"),
     ("not UTF-8", b'{"task": "\xff\xfe"}', 422, "body"),
@@ -172,7 +192,6 @@ def test_wrong_method_is_405_with_allow(service):
     assert set(resp.headers["allow"].split(", ")) == {"GET", "POST"}
 
 
-@pytest.mark.skipif(scene_model() is None, reason="domains.scene is not there yet")
 def test_invalid_custom_scene_names_the_scene_field(service):
     resp = service.client.post("/jobs", json={"task": {"family": "custom", "scene": {"no_such_field": 1}}})
     assert resp.status_code == 422

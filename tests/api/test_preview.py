@@ -33,13 +33,13 @@ def test_problems_name_their_field(service) -> None:  # type: ignore[no-untyped-
     short["bodies"][1]["size"] = [0.1, 0.1]  # a size needs three values
     resp = service.client.post("/tasks/preview", json={"family": "custom", "scene": short})
     assert resp.status_code == 422
-    assert [e["loc"] for e in resp.json()["detail"]] == [["body", "scene", "bodies", 1, "size", 2]]
+    assert [e["loc"] for e in resp.json()["detail"]] == [["body", "custom", "scene", "bodies", 1, "size", 2]]
     floating = copy.deepcopy(scene)
     floating["bodies"][0]["pose"][2] += 0.3  # the planner's own check: it rests on nothing
     resp = service.client.post("/tasks/preview", json={"family": "custom", "scene": floating})
     assert resp.status_code == 422
     [problem] = resp.json()["detail"]
-    assert problem["loc"] == ["body", "scene", "bodies", 0, "pose"]  # the field that is wrong (issue 17)
+    assert problem["loc"] == ["body", "custom", "scene", "bodies", 0, "pose"]  # the field that is wrong (issue 17)
     assert "floats" in problem["msg"] and "body1" in problem["msg"]
     resp = service.client.post("/tasks/preview", json={"family": "transport", "bodies": 9})
     assert resp.status_code == 422 and resp.json()["detail"][0]["loc"] == ["body", "transport", "bodies"]

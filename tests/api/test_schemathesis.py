@@ -10,16 +10,14 @@ from pathlib import Path
 
 import pytest
 
-from api.limits import scene_model
 from tests.api.scripted_runner import ScriptedRunner
 
 # Checks that do not apply here: the API has no auth (ignored_auth, object_level_authorization); a job's
 # plan and recording exist only once it finished, so "created resource not found" right after POST /jobs
-# is the documented 404 (ensure_resource_availability).
-EXCLUDED = ["ignored_auth", "object_level_authorization", "ensure_resource_availability"]
-if scene_model() is not None:
-    # a custom scene's semantic checks (e.g. overlapping bodies) reject some schema-valid scenes: by design
-    EXCLUDED.append("positive_data_acceptance")
+# is the documented 404 (ensure_resource_availability); a custom scene's semantic checks (e.g. overlapping
+# bodies) reject some schema-valid scenes by design (positive_data_acceptance).
+EXCLUDED = ["ignored_auth", "object_level_authorization", "ensure_resource_availability",
+            "positive_data_acceptance"]
 
 
 @pytest.mark.timeout(180)
