@@ -1,4 +1,5 @@
-"""One real worker process on loopback Zenoh, spoken to with raw queries: bad messages and SIGTERM."""
+"""One real worker process (etamp worker, worker/server.py) on loopback Zenoh, spoken to with raw queries: bad
+messages, SIGTERM, a duplicate id."""
 
 from __future__ import annotations
 
@@ -136,16 +137,3 @@ def test_a_second_worker_with_a_live_id_refuses_to_start(tmp_path) -> None:  # t
             assert len(hello) == 1 and hello[0].ok is not None  # the first one serves on, alone
         finally:
             session.close()
-
-
-def test_router_reports_a_busy_port(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    import socket
-
-    with socket.socket() as s, processes() as procs:
-        s.bind(("127.0.0.1", 0))
-        s.listen()
-        log = tmp_path / "router.log"
-        procs.append(spawn(["router", "--listen", f"tcp/127.0.0.1:{s.getsockname()[1]}"], log=log))
-        assert procs[0].wait(timeout=30) == 2
-        text = log.read_text()
-        assert "cannot listen on" in text and "--listen" in text and "Traceback" not in text
