@@ -1,7 +1,8 @@
-"""Measure stream evaluation times, world build time and memory per cached world (not a test).
+"""``etamp bench streams``: stream evaluation times, world build time and memory per cached world.
 
-Run: ``python -m tests.domains.pybullet.measure_streams [--n 15]``. Figures are medians on this machine; compare
-them as ratios within one run.
+Run: ``etamp bench streams [--n 15]`` (pybullet + OMPL in this process; the plans are composed by hand,
+tests/domains/pybullet/compose.py, no search). Figures are medians on this machine; compare them as ratios
+within one run.
 """
 
 from __future__ import annotations
@@ -12,13 +13,16 @@ import subprocess
 import sys
 import time
 
+from bench import use_test_helpers
 from domains.pybullet.backend import PybulletBackend
 from domains.registry import make_scene
 from domains.scene import scene_to_json
-from tests.domains.pybullet.compose import Composer, StreamFailed
+
+use_test_helpers()
+from tests.domains.pybullet.compose import Composer, StreamFailed  # noqa: E402  (after the path is set)
 
 
-def _rss_mb() -> float:
+def rss_mb() -> float:
     with open("/proc/self/status") as f:
         for line in f:
             if line.startswith("VmRSS:"):
@@ -30,14 +34,14 @@ _RSS_CHILD = """
 import sys
 from domains.registry import make_scene
 from domains.scene import scene_to_json
-from tests.domains.pybullet.measure_streams import _rss_mb
+from bench.streams import rss_mb
 from domains.pybullet.backend import PybulletBackend
 be = PybulletBackend()
 scene = scene_to_json(make_scene(sys.argv[1], int(sys.argv[2]), 0))
 be.build_world(scene)  # the first world pays for imports and shared caches
-before = _rss_mb()
+before = rss_mb()
 worlds = [be.build_world(scene) for _ in range(10)]
-print((_rss_mb() - before) / 10)
+print((rss_mb() - before) / 10)
 """
 
 
@@ -110,13 +114,14 @@ def stream_figures(n: int) -> None:
         print(f"{key:36s} {len(ts):5d} {fails[key]:5d} {med:11.2f} {p90:9.2f} {cmed:10.2f}")
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser()
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="etamp bench streams", description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=10, help="seeds / repetitions")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     build_figures(args.n)
     stream_figures(args.n)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
