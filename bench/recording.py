@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bench import use_test_helpers
 from services.recording import JobRecording
 
 
@@ -77,6 +78,7 @@ def observer_overhead(tmp: Path, events: int) -> dict[str, float]:
 
 
 def plan_logging(tmp: Path) -> dict[str, float]:
+    use_test_helpers()
     from tests.recording.fixtures import plan_file, scene
 
     plan = plan_file()
@@ -101,6 +103,8 @@ def plan_logging(tmp: Path) -> dict[str, float]:
 
 def _toy_search(iterations: int, observer: Any) -> tuple[float, Any]:
     from services.planner.search import Search, SearchConfig
+
+    use_test_helpers()
     from tests.planner.search.helpers import toy
     from tests.planner.search.toy_skeletons import two_body_skeletons
 
