@@ -46,7 +46,7 @@ def summarize(rows: list[dict[str, Any]], keys: Sequence[str] = ("task", "planne
     for key, grp in groups.items():
         ok = [float(r["time_s"]) for r in grp if r["success"]]
         capped = [float(r["time_s"]) if r["success"] else float(r["budget_s"]) for r in grp]
-        reasons = sorted({_short_reason(r["reason"]) for r in grp if not r["success"] and r.get("reason")})
+        reasons = sorted({short_reason(r["reason"]) for r in grp if not r["success"] and r.get("reason")})
         out.append({
             **dict(zip(keys, key, strict=True)),
             "family": grp[0]["family"], "bodies": int(grp[0]["bodies"]),
@@ -71,7 +71,7 @@ def invalid_note(rows: list[dict[str, Any]]) -> str:
     return f"{len(checked)} plans checked, {bad} rejected"
 
 
-def _short_reason(reason: str) -> str:
+def short_reason(reason: str) -> str:
     """The kind of failure without what differs per instance (times, counts, objects).
 
     ``no concrete plan within 19.7 s: ...; most failures at inverse-kinematics: inverse-kinematics(body1):

@@ -54,7 +54,7 @@ class SleepBackend:
                 return EvalResult(ok=False, reason=f"sleep of {ms} ms is outside 0..{MAX_SLEEP_MS} ms")
             if ms > 0:  # time.sleep(0) still costs a syscall and a reschedule
                 time.sleep(ms / 1000.0)
-            rng = random.Random(_seed(world.seed, request))
+            rng = random.Random(request_seed(world.seed, request))
             outputs = [[ms, rng.random()] for _ in range(request.samples)]
             return EvalResult(ok=True, outputs=outputs, cost=ms / 1000.0, elapsed_s=time.perf_counter() - t0)
         if name == "fail":
@@ -70,6 +70,7 @@ class SleepBackend:
         return None
 
 
-def _seed(scene_seed: int, request: EvalRequest) -> int:
+def request_seed(scene_seed: int, request: EvalRequest) -> int:
+    """The seed of a request's draw: the same (scene seed, request seed, inputs) draw the same on any worker."""
     blob = json.dumps([scene_seed, request.seed, list(request.inputs)], sort_keys=True, default=str).encode()
     return int.from_bytes(hashlib.sha256(blob).digest()[:8], "big")

@@ -61,8 +61,8 @@ def test_paper_column_only_for_etamp() -> None:
 def test_short_reason_keeps_the_kind_and_the_failing_stream() -> None:
     reason = ("no concrete plan within 19.7 s: tried 1 skeleton(s); most failures at inverse-kinematics: "
               "inverse-kinematics(body1): grasp: in collision: robot link 4 collides with body2 (481x)")
-    assert report._short_reason(reason) == "no concrete plan; most at inverse-kinematics: grasp: in collision"
-    assert report._short_reason("no skeleton: SymK timed out") == "no skeleton: SymK timed out"
+    assert report.short_reason(reason) == "no concrete plan; most at inverse-kinematics: grasp: in collision"
+    assert report.short_reason("no skeleton: SymK timed out") == "no skeleton: SymK timed out"
 
 
 def test_plan_runs_cheapest_first_and_regrasp_once() -> None:

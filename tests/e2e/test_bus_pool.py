@@ -11,7 +11,7 @@ from concurrent.futures import wait
 
 import pytest
 
-from domains.sleep_backend import SleepBackend, _seed
+from domains.sleep_backend import SleepBackend, request_seed
 from services.bus.config import coordinator_config, free_port
 from services.bus.pool import EvaluationLost, WorkerPool, WorkersUnavailable, connected_pool
 from services.coordinator.local_workers import LocalWorkers, embedded_pool
@@ -28,7 +28,7 @@ def sleeps(n: int, ms: float) -> list[EvalRequest]:
 def expected(reqs: list[EvalRequest], scene: dict = SLEEP_SCENE) -> list[float]:
     """What the backend gives in-process (the draw only; without sleeping)."""
     seed = SleepBackend().build_world(scene).seed
-    return [random.Random(_seed(seed, r)).random() for r in reqs]
+    return [random.Random(request_seed(seed, r)).random() for r in reqs]
 
 
 def test_two_workers_complete_everything_deterministically() -> None:

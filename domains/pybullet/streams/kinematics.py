@@ -67,7 +67,7 @@ def _recording(hit: Callable[[Sequence[float]], str | None], world: World, body:
     return check
 
 
-def _arm_ik(
+def arm_ik(
     world: World, body: str, pose: Sequence[float], grasp: dict, rng, base: list[float],
     blockers: set[str] | None = None,
 ) -> tuple[Any, str]:
@@ -110,7 +110,7 @@ def inverse_kinematics(
     why = ""
     blockers: set[str] = set()
     for _ in range(3):
-        sol, why = _arm_ik(world, body, pose, grasp, rng, [], blockers)
+        sol, why = arm_ik(world, body, pose, grasp, rng, [], blockers)
         if sol is not None:
             approach = [[round(v, 6) for v in q] for q in sol]
             qp = approach[0]
@@ -140,7 +140,7 @@ def _mobile_ik(world: World, state: dict, body: str, pose, grasp: dict, rng, see
             blockers.update(world.blockers(exclude=[body]))
             continue
         world.set_base(*base)
-        sol, why = _arm_ik(world, body, pose, grasp, rng, base, blockers)
+        sol, why = arm_ik(world, body, pose, grasp, rng, base, blockers)
         if sol is None:
             continue
         approach = [[*base, *q] for q in sol]

@@ -296,14 +296,14 @@ def test_world_pool_serves_threads() -> None:
 
 def test_cook_bodies_are_out_of_reach_from_the_start_base(ck: Fam) -> None:
     """The base must drive: from q0 the arm reaches none of the bodies on the table."""
-    from domains.pybullet.streams.kinematics import _arm_ik
+    from domains.pybullet.streams.kinematics import arm_ik
 
     q0 = ck.model.initial_values()["q0"]
     ck.world.set_state(ck.state)
     rng = np.random.default_rng(0)
     for b in ("body1", "body2"):
         for g in ck.model.grasps(b):
-            path, why = _arm_ik(ck.world, b, ck.state["bodies"][b], g, rng, list(q0))
+            path, why = arm_ik(ck.world, b, ck.state["bodies"][b], g, rng, list(q0))
             assert path is None and ("did not converge" in why or "outside the joint limits" in why), why
 
 
