@@ -79,7 +79,7 @@ def observer_overhead(tmp: Path, events: int) -> dict[str, float]:
 
 def plan_logging(tmp: Path) -> dict[str, float]:
     use_test_helpers()
-    from tests.recording.fixtures import plan_file, scene
+    from tests.recording.plan_support import plan_file, scene
 
     plan = plan_file()
     out = {}
@@ -105,8 +105,8 @@ def _toy_search(iterations: int, observer: Any) -> tuple[float, Any]:
     from services.planner.search import Search, SearchConfig
 
     use_test_helpers()
-    from tests.planner.search.helpers import toy
-    from tests.planner.search.toy_skeletons import two_body_skeletons
+    from tests.planner.search.search_support import toy
+    from tests.planner.search.skeleton_support import two_body_skeletons
 
     _world, model, ev = toy(2)
     with ev:

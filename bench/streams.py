@@ -1,7 +1,7 @@
 """``etamp bench streams``: stream evaluation times, world build time and memory per cached world.
 
 Run: ``etamp bench streams [--n 15]`` (pybullet + OMPL in this process; the plans are composed by hand,
-tests/domains/pybullet/compose.py, no search). Figures are medians on this machine; compare them as ratios
+tests/domains/pybullet/compose_support.py, no search). Figures are medians on this machine; compare them as ratios
 within one run.
 """
 
@@ -19,7 +19,7 @@ from domains.registry import make_scene
 from domains.scene import scene_to_json
 
 use_test_helpers()
-from tests.domains.pybullet.compose import Composer, StreamFailed  # noqa: E402  (after the path is set)
+from tests.domains.pybullet.compose_support import Composer, StreamFailed  # noqa: E402  (after the path is set)
 
 
 def rss_mb() -> float:

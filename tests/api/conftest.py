@@ -11,8 +11,8 @@ import pytest
 
 from api.runner_protocol import JobRunner
 from api.settings import Settings
-from tests.api.live import LiveService, start_service
-from tests.api.scripted_runner import ScriptedRunner
+from tests.api.runner_support import ScriptedRunner
+from tests.api.server_support import LiveService, start_service
 
 
 @pytest.fixture

@@ -9,7 +9,7 @@ import pytest
 
 from api.settings import Settings, SettingsError
 from services.cli import main
-from tests.api.scripted_runner import ScriptedRunner
+from tests.api.runner_support import ScriptedRunner
 
 
 def test_submit_follows_and_writes_the_plan(service, tmp_path, capsys):

@@ -1,6 +1,6 @@
 """Several processes on one PostgreSQL store: HTTP-only API replicas (``etamp serve --coordinators 0``) and
 ``etamp coordinator`` processes, all real processes on a private cluster. The coordinators run the scripted
-runner (tests.api.scripted_runner), which logs each run it starts with its pid: the queue, the leases, the
+runner (tests.api.runner_support), which logs each run it starts with its pid: the queue, the leases, the
 cancels and the events are what is under test here; tests/e2e/test_coordinators_planner.py runs the planner.
 """
 
@@ -18,8 +18,8 @@ import time
 import httpx
 import pytest
 
-from tests.api.live import submit
-from tests.api.procs import Procs, run_log, wait_for
+from tests.api.process_support import Procs, run_log, wait_for
+from tests.api.server_support import submit
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -220,7 +220,7 @@ def test_sigint_stops_a_coordinator_like_sigterm_and_a_dead_parent_stops_it(proc
         import os, subprocess, sys, time
         args = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())",
                 "coordinator", "--db", {procs.db_url!r}, "--id", "orphan", "--parent-pid", str(os.getpid()),
-                "--runner-factory", "tests.api.scripted_runner:make_runner"]
+                "--runner-factory", "tests.api.runner_support:make_runner"]
         child = subprocess.Popen(args, stdout=open({str(log)!r}, "wb"), stderr=subprocess.STDOUT)
         print(child.pid, flush=True)
         time.sleep(120)

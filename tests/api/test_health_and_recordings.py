@@ -17,8 +17,8 @@ import pytest
 from api.recordings import close_partial, is_complete, rerun_binary
 from services.bus.config import free_port
 from services.coordinator.pipeline_runner import make_runner
-from tests.api.live import submit, wait_state
-from tests.api.scripted_runner import ScriptedRunner
+from tests.api.runner_support import ScriptedRunner
+from tests.api.server_support import submit, wait_state
 from tests.e2e.bus_support import processes, spawn, wait_until, worker_args
 
 

@@ -9,8 +9,8 @@ import httpx
 
 from api.app import create_app
 from api.settings import Settings
-from tests.api.live import read_events, start_service, submit, wait_state
-from tests.api.scripted_runner import ScriptedRunner, recording_bytes
+from tests.api.runner_support import ScriptedRunner, recording_bytes
+from tests.api.server_support import read_events, start_service, submit, wait_state
 
 
 def test_submit_follow_events_to_the_final_state(service):

@@ -13,7 +13,7 @@ import pytest
 
 from services.coordinator.pipeline_runner import make_runner
 from services.recording import read_recording
-from tests.api.live import submit, wait_state
+from tests.api.server_support import submit, wait_state
 
 pytestmark = pytest.mark.timeout(240)
 

@@ -13,7 +13,7 @@ import pytest
 from api.history import ProgressSampler, sample_of
 from api.store_sqlite import SqliteJobStore as JobStore
 from services.coordinator.pipeline_runner import make_runner
-from tests.api.live import submit, wait_state
+from tests.api.server_support import submit, wait_state
 
 pytestmark = pytest.mark.timeout(240)
 

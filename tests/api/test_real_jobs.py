@@ -12,8 +12,8 @@ import pytest
 from domains.plan_file import PlanFile
 from services.coordinator.pipeline_runner import make_runner
 from services.recording.readback import read_recording
-from tests.api.live import read_events, submit, wait_state
-from tests.validator.check import assert_valid
+from tests.api.server_support import read_events, submit, wait_state
+from tests.validator.validate_support import assert_valid
 
 pytestmark = pytest.mark.timeout(240)
 

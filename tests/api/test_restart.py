@@ -14,8 +14,8 @@ import httpx
 import pytest
 
 from api.store import INTERRUPTED_REASON
-from tests.api.live import submit, wait_state
-from tests.api.scripted_runner import ScriptedRunner
+from tests.api.runner_support import ScriptedRunner
+from tests.api.server_support import submit, wait_state
 
 
 def _check_after_restart(live, runner, policy, done, running, queued):
@@ -65,7 +65,7 @@ def _serve_subprocess(data_dir, env_extra):
     cmd = [
         sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())",
         "serve", "--port", "0", "--data-dir", str(data_dir), "--max-running", "1", "--log-level", "warning",
-        "--runner-factory", "tests.api.scripted_runner:make_runner",
+        "--runner-factory", "tests.api.runner_support:make_runner",
     ]  # fmt: skip
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = proc.stdout.readline()
@@ -120,7 +120,7 @@ def test_crash_restart_loses_nothing(make_service, data_dir, policy):
 def test_second_service_on_the_same_data_dir_is_refused(service, data_dir):
     cmd = [
         sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())",
-        "serve", "--port", "0", "--data-dir", str(data_dir), "--runner-factory", "tests.api.scripted_runner:make_runner",
+        "serve", "--port", "0", "--data-dir", str(data_dir), "--runner-factory", "tests.api.runner_support:make_runner",
     ]  # fmt: skip
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert result.returncode == 2

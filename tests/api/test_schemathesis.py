@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.api.scripted_runner import ScriptedRunner
+from tests.api.runner_support import ScriptedRunner
 
 # Checks that do not apply here: the API has no auth (ignored_auth, object_level_authorization); a job's
 # plan and recording exist only once it finished, so "created resource not found" right after POST /jobs

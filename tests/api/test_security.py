@@ -9,7 +9,7 @@ import httpx
 import pytest
 
 from services.coordinator.local_workers import REPO
-from tests.api.live import submit, wait_state
+from tests.api.server_support import submit, wait_state
 
 TOKEN = "tok-" + "x" * 28
 JOB = {"task": {"family": "transport", "bodies": 2}, "k": 5}
@@ -112,7 +112,7 @@ def test_swagger_ui_is_served_by_the_service_itself(service):
 
 def _serve(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
     cmd = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())", "serve",
-           "--port", "0", "--runner-factory", "tests.api.scripted_runner:make_runner", *args]
+           "--port", "0", "--runner-factory", "tests.api.runner_support:make_runner", *args]
     return subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60,
                           env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(REPO), **(env or {})})
 

@@ -12,7 +12,7 @@ import httpx
 import pytest
 
 from tests.dashboard.conftest import serve
-from tests.dashboard.runner import FAIL_REASON, RecordingRunner
+from tests.dashboard.runner_support import FAIL_REASON, RecordingRunner
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
 

@@ -10,7 +10,7 @@ import pytest
 
 from services.coordinator.pipeline_runner import make_runner
 from tests.dashboard.test_browser import expect, fill_form, not_blank, open_index, viewer_frame
-from tests.validator.check import assert_valid
+from tests.validator.validate_support import assert_valid
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
 

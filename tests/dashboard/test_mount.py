@@ -14,7 +14,7 @@ from api.settings import Settings
 from dashboard.mount import mount_dashboard
 from dashboard.viewer.extract import OFFLINE_GUARD
 from tests.dashboard.conftest import viewer_directory
-from tests.dashboard.runner import RecordingRunner
+from tests.dashboard.runner_support import RecordingRunner
 
 
 @pytest.fixture(scope="module")

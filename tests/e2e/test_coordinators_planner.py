@@ -11,7 +11,7 @@ import httpx
 import pytest
 
 from services.bus.config import free_port
-from tests.api.procs import Procs, wait_for
+from tests.api.process_support import Procs, wait_for
 from tests.e2e.bus_support import kill, spawn, worker_args
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
@@ -46,7 +46,7 @@ def test_two_coordinators_plan_real_jobs_through_one_router(tmp_path, pg_url):
                 assert rec.content[:4] == b"RRF2", "a Rerun file"
             plan = client.get(f"/jobs/{ids[0]}/plan")
             assert plan.status_code == 200 and plan.json()["actions"]
-        from tests.validator.check import assert_valid
+        from tests.validator.validate_support import assert_valid
 
         assert_valid(plan.json())  # the independent validator
     finally:

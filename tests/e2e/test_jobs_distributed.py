@@ -20,7 +20,7 @@ from services.coordinator.pipeline import run_pipeline
 from services.coordinator.spec import JobOutcome, JobSpec
 from tests.e2e.bus_support import REPO, processes, spawn, wait_until, worker_args
 from tests.e2e.test_bus_netns import hosts  # noqa: F401  (the fixture)
-from tests.validator.check import assert_valid
+from tests.validator.validate_support import assert_valid
 
 pytestmark = pytest.mark.timeout(180)
 

@@ -21,7 +21,7 @@ from services.cli import main
 from services.coordinator.pipeline_runner import make_runner
 from services.recording import read_recording
 from services.recording.native import has_display, rerun_binary, viewer_command
-from tests.api.live import start_service, wait_state
+from tests.api.server_support import start_service, wait_state
 
 REPO = Path(__file__).resolve().parents[2]
 ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())"]

@@ -9,8 +9,7 @@ import pytest
 
 from services.errors import CliError
 from services.recording import cli, read_recording
-
-from .fixtures import plan_file
+from tests.recording.plan_support import plan_file
 
 
 def _args(*argv: str) -> argparse.Namespace:

@@ -10,8 +10,7 @@ import pytest
 
 from services.recording import JobRecording, read_recording
 from services.recording.robot import quat_conj, quat_mul, quat_rotate
-
-from .fixtures import TOP_GRASP, mobile_plan_file, plan_file, scene
+from tests.recording.plan_support import TOP_GRASP, mobile_plan_file, plan_file, scene
 
 LINKS = ["panda_link0", "panda_link1", "panda_link4", "panda_link7", "panda_hand", "panda_leftfinger", "panda_grasptarget"]
 

@@ -17,8 +17,8 @@ from domains.scene import Scene, scene_to_json
 from services.recording import JobRecording, read_recording
 from services.recording import robot as rec_robot
 from services.recording import world as rec_world
-from tests.domains.pybullet.compose import Composer
-from tests.validator.check import assert_valid
+from tests.domains.pybullet.compose_support import Composer
+from tests.validator.validate_support import assert_valid
 
 
 def _by_time(rows):

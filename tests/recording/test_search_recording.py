@@ -13,10 +13,9 @@ import rerun as rr
 
 from services.planner.search import Search, SearchConfig
 from services.recording import JobRecording, read_recording
-from tests.planner.search.helpers import toy
-from tests.planner.search.toy_skeletons import two_body_skeletons
-
-from .fixtures import scene
+from tests.planner.search.search_support import toy
+from tests.planner.search.skeleton_support import two_body_skeletons
+from tests.recording.plan_support import scene
 
 
 def _binary_tree(rec: JobRecording, n: int) -> None:
@@ -123,7 +122,7 @@ def test_a_killed_job_leaves_what_it_wrote_while_running(tmp_path):
         import sys, time
         sys.path.insert(0, {os.getcwd()!r})
         from services.recording import JobRecording
-        from tests.recording.fixtures import scene
+        from tests.recording.plan_support import scene
         rec = JobRecording({str(path)!r}, "job-killed", tree_interval_s=0.0, snapshot_duty=0)
         rec.world(scene())
         for i in range(25):

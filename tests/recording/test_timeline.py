@@ -12,9 +12,8 @@ from services.recording import JobRecording, read_recording
 from services.recording.plan import animate, step_index
 from services.recording.robot import Kinematics
 from services.recording.world import HOME
-from tests.planner.search.toy_skeletons import two_body_skeletons
-
-from .fixtures import plan_file, scene
+from tests.planner.search.skeleton_support import two_body_skeletons
+from tests.recording.plan_support import plan_file, scene
 
 
 def _table_rows(doc: str) -> list[list[str]]:

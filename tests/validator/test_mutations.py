@@ -8,7 +8,7 @@ import pytest
 
 from domains.pybullet.replay import validate_plan as replay_in_pybullet
 from services.validator import Issue, validate_plan
-from tests.validator.mutations import MUTATIONS, Mutation, fixture
+from tests.validator.mutation_support import MUTATIONS, Mutation, fixture
 
 FIXTURES = ("transport3.json", "cook1.json", "regrasp.json")
 

@@ -16,7 +16,7 @@ from services.validator.sweep import interpolate
 from services.validator.urdf import UrdfError, parse_urdf
 from services.validator.visibility import in_view, ray_entry, visible
 from services.validator.world import make_body, make_surface, resting_region
-from tests.validator.mutations import fixture
+from tests.validator.mutation_support import fixture
 
 
 @pytest.mark.parametrize("kind", ["panda", "mobile_panda"])

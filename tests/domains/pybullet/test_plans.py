@@ -16,7 +16,7 @@ from domains.pybullet.replay import validate_plan as replay_in_pybullet
 from domains.registry import make_scene
 from services.validator import Report
 from services.validator import validate_plan as independent
-from tests.domains.pybullet.compose import Composer, StreamFailed
+from tests.domains.pybullet.compose_support import Composer, StreamFailed
 
 REPO = Path(__file__).resolve().parents[3]
 

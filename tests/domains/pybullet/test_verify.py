@@ -13,7 +13,7 @@ from domains.pybullet.robots import HOME
 from domains.registry import make_model, make_scene
 from domains.scene import scene_to_json
 from services.planner.evaluation import EvalRequest, EvalResult
-from tests.validator.mutations import fixture
+from tests.validator.mutation_support import fixture
 
 BACKEND = PybulletBackend()
 AWAY = [0.45, -0.35, 0.11, 0.0]  # body2 moved onto region2, out of body1's way

@@ -11,9 +11,8 @@ import pytest
 from domains.toy.model import check_plan
 from services.planner.search import Search, SearchConfig, search
 from services.planner.search.tree import DECISION, ROOT, TRANSITION
-
-from .helpers import toy, walk
-from .toy_skeletons import plan, two_body_skeletons
+from tests.planner.search.search_support import toy, walk
+from tests.planner.search.skeleton_support import plan, two_body_skeletons
 
 
 def test_one_body_is_solved_with_a_valid_plan():

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 from services.planner.search.segments import sink_streams, split
 from services.planner.skeleton import ActionStep, Skeleton, StreamStep
-
-from .toy_skeletons import plan
+from tests.planner.search.skeleton_support import plan
 
 DECISIONS = {"sample-pose", "sample-grasp"}
 

@@ -14,9 +14,8 @@ from services.planner.evaluators import InProcessEvaluator
 from services.planner.search import Search, SearchConfig
 from services.planner.skeletons import SymbolicTask
 from services.planner.skeletons.producer import GREEDY, SkeletonProducer, choose_planner
-
-from .helpers import toy
-from .toy_skeletons import two_body_skeletons
+from tests.planner.search.search_support import toy
+from tests.planner.search.skeleton_support import two_body_skeletons
 
 
 def _task(world):

@@ -8,8 +8,7 @@ from domains.toy.model import check_plan
 from domains.toy.problem import make_world, pddl_texts
 from services.planner.search import Search, SearchConfig, search
 from services.planner.skeletons import SymbolicTask, top_k_skeletons
-
-from .helpers import toy
+from tests.planner.search.search_support import toy
 
 BUDGET_S = 1.5
 

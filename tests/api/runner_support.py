@@ -130,7 +130,7 @@ def recording_bytes(job_id: str) -> bytes:
 def make_runner(
     *, workers: int | None = None, connect: str | None = None, deployment: str = "default"
 ) -> ScriptedRunner:
-    """The factory ``etamp serve --runner-factory tests.api.scripted_runner:make_runner`` uses in the
+    """The factory ``etamp serve --runner-factory tests.api.runner_support:make_runner`` uses in the
     restart tests; ETAMP_TEST_STEPS / ETAMP_TEST_STEP_S set the duration of each job, and
     ETAMP_TEST_RUN_LOG names a file that gets one line "<pid> <job id>" per run started (so tests of several
     coordinator processes see which process ran what, and how often)."""

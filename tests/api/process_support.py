@@ -14,7 +14,7 @@ from pathlib import Path
 
 import httpx
 
-SCRIPTED = "tests.api.scripted_runner:make_runner"
+SCRIPTED = "tests.api.runner_support:make_runner"
 
 
 @dataclass
@@ -116,7 +116,7 @@ def wait_for(predicate, timeout: float = 30, what: str = "condition", interval: 
 
 
 def run_log(path: Path) -> list[tuple[int, str]]:
-    """(pid, job id) per run started, in order (tests.api.scripted_runner)."""
+    """(pid, job id) per run started, in order (tests.api.runner_support)."""
     if not path.exists():
         return []
     return [(int(pid), job) for pid, job in (line.split() for line in path.read_text().splitlines() if line)]
