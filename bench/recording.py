@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bench import use_test_helpers
 from services.recording import JobRecording
 
 
@@ -77,7 +78,8 @@ def observer_overhead(tmp: Path, events: int) -> dict[str, float]:
 
 
 def plan_logging(tmp: Path) -> dict[str, float]:
-    from tests.recording.fixtures import plan_file, scene
+    use_test_helpers()
+    from tests.recording.plan_support import plan_file, scene
 
     plan = plan_file()
     out = {}
@@ -101,8 +103,10 @@ def plan_logging(tmp: Path) -> dict[str, float]:
 
 def _toy_search(iterations: int, observer: Any) -> tuple[float, Any]:
     from services.planner.search import Search, SearchConfig
-    from tests.planner.search.helpers import toy
-    from tests.planner.search.toy_skeletons import two_body_skeletons
+
+    use_test_helpers()
+    from tests.planner.search.search_support import toy
+    from tests.planner.search.skeleton_support import two_body_skeletons
 
     _world, model, ev = toy(2)
     with ev:

@@ -16,8 +16,8 @@ from domains.families import FAMILIES as BUILT_IN
 from domains.plan_file import action_text
 from domains.scene import FAMILIES
 from services import strict_json
-from services.cli import CliError
 from services.coordinator.spec import JobOutcome, JobSpec
+from services.errors import CliError
 
 PLANNER_CHOICES = ("auto", "symk", "kstar", "greedy")  # services.planner.skeletons.producer.CHOICES
 
@@ -116,13 +116,18 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
                  "values": "--values"}
         parts = []
         for err in exc.errors():
-            field = str(err["loc"][-1]) if err["loc"] else "?"
+            loc = [str(p) for p in err["loc"]]
+            if loc[:3] == ["task", "custom", "scene"]:  # a field of the scene file
+                where = ".".join(loc[3:])
+                parts.append(f"scene {args.scene}: {where + ': ' if where else ''}{err['msg']}")
+                continue
+            field = loc[-1] if loc else "?"
             parts.append(f"{flags.get(field, field)}: {err['msg']}")
         raise CliError("; ".join(parts)) from exc
 
 
 def run(args: argparse.Namespace) -> int:
-    from services.coordinator.evaluators import evaluator_factory
+    from services.coordinator.evaluator_factory import evaluator_factory
     from services.coordinator.pipeline import run_pipeline
     from services.recording.native import ViewerUnavailable, watch
 

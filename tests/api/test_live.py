@@ -11,9 +11,9 @@ from pathlib import Path
 import httpx
 import pytest
 
-from services.coordinator.runner import make_runner
+from services.coordinator.pipeline_runner import make_runner
 from services.recording import read_recording
-from tests.api.live import submit, wait_state
+from tests.api.server_support import submit, wait_state
 
 pytestmark = pytest.mark.timeout(240)
 

@@ -7,10 +7,9 @@ import json
 
 import pytest
 
-from services.cli import CliError
+from services.errors import CliError
 from services.recording import cli, read_recording
-
-from .fixtures import plan_file
+from tests.recording.plan_support import plan_file
 
 
 def _args(*argv: str) -> argparse.Namespace:

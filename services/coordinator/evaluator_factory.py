@@ -24,7 +24,7 @@ def evaluator_factory(*, workers: int = 0, connect: str | None = None, deploymen
     ``packages``: domain packages the local workers serve (besides the built-in families).
     """
     if connect is None and workers == 0:
-        from services.coordinator.local import LocalWorldEvaluator
+        from services.coordinator.in_process_worlds import LocalWorldEvaluator
 
         yield lambda scene: LocalWorldEvaluator(scene)
         return
@@ -38,7 +38,8 @@ def worker_pool(*, workers: int = 0, connect: str | None = None, deployment: str
     """A WorkerPool: with ``connect`` a client of that router (``security``: TLS and credentials), else a
     loopback peer with ``workers`` local worker processes (at least one) that this context starts and stops
     (and starts again when one dies, with ``respawn``)."""
-    from services.bus.local import connected_pool, embedded_pool
+    from services.bus.pool import connected_pool
+    from services.coordinator.local_workers import embedded_pool
 
     if connect is not None:
         with connected_pool([connect], deployment, wait_for=max(workers, 0), wait_s=30.0,
