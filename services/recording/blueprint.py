@@ -8,6 +8,21 @@ import rerun.blueprint as rrb
 
 from services.recording import paths
 
+# what the colours, sizes and timelines mean (logged under ``search/legend``, a tab of the layout)
+LEGEND = """**Reading this recording**
+
+- **Search tree** (graph): one node per tree node, in its kind's colour: grey the root (one child per
+  skeleton), blue decisions (a sampled placement or grasp), orange transitions (inverse kinematics and
+  motions between decisions), green a playout that reached the goal, red one that failed. The shade is the
+  node's mean reward: pale when playouts through it failed early, full colour when they got deep (reward
+  up to 0.2), dark when a plan was found below it (reward above 1). Bigger nodes had more visits; hover a
+  node for its label, visits N and value V.
+- **Skeletons**: the table grows as skeletons arrive and enter the search (the root widens over them).
+- **Plan**: the newest plan's steps; in anytime mode each cheaper plan replaces the previous one.
+- **Timelines**: `search_time` (seconds since the job started) and `iteration` (playouts done) show the
+  search as it went; `plan` plays the newest plan's motion (pick it in the time panel and press play).
+"""
+
 
 def default_blueprint() -> rrb.Blueprint:
     return rrb.Blueprint(

@@ -23,7 +23,7 @@ def _table_rows(doc: str) -> list[list[str]]:
 
 
 def test_skeletons_arriving_one_by_one_grow_the_table(tmp_path, monkeypatch):
-    monkeypatch.setattr("services.recording.job.SKELETON_TABLE_INTERVAL_S", 0.0)
+    monkeypatch.setattr("services.recording.search_log.SKELETON_TABLE_INTERVAL_S", 0.0)
     path = tmp_path / "stream.rrd"
     skeletons = two_body_skeletons()
     rec = JobRecording(path, "job-stream")
