@@ -58,7 +58,7 @@ class PlanLog:
             self._tl.rec.send_columns(paths.link(name), indexes=zero,
                                       columns=rr.Transform3D.columns(translation=pos[i : i + 1], quaternion=quat[i : i + 1]))
         if plat is not None:
-            self._tl.rec.send_columns(paths.link("platform"), indexes=zero,
+            self._tl.rec.send_columns(paths.link(paths.PLATFORM), indexes=zero,
                                       columns=rr.Transform3D.columns(translation=plat[0][None], quaternion=plat[1][None]))
 
     # ------------------------------------------------------------------ plans

@@ -76,7 +76,7 @@ class SearchLog:
                           show_labels=len(snap.node_ids) <= LABELLED_NODES),
             rr.GraphEdges(np.asarray(snap.edges, dtype=str).reshape(-1, 2), graph_type="directed"),
         )
-        self._tl.scalar("metrics/progress/tree_nodes", snap.total_nodes)
+        self._tl.scalar(paths.TREE_NODES, snap.total_nodes)
         # adaptive throttle: a big tree's snapshot costs milliseconds; keep snapshots under 1/snapshot_duty
         # of the search's time by spacing them at least snapshot_duty times their own cost apart
         cost = time.monotonic() - now
@@ -103,12 +103,12 @@ class SearchLog:
         iterations = self._tl.iteration
         if self._last_stats is not None and now > self._last_stats[0]:
             t, it, ev = self._last_stats
-            self._tl.scalar("metrics/rates/iterations_per_s", (iterations - it) / (now - t))
-            self._tl.scalar("metrics/rates/evaluations_per_s", (evaluations - ev) / (now - t))
+            self._tl.scalar(paths.ITERATIONS_PER_S, (iterations - it) / (now - t))
+            self._tl.scalar(paths.EVALUATIONS_PER_S, (evaluations - ev) / (now - t))
         self._last_stats = (now, float(iterations), evaluations)
         root = self.tree.nodes.get(0)
         if root is not None:
-            self._tl.scalar("metrics/quality/root_value", root.value)
+            self._tl.scalar(paths.ROOT_VALUE, root.value)
         self.flush_skeletons()
 
     def skeletons(self, skeletons: Sequence[Any]) -> None:
@@ -120,7 +120,7 @@ class SearchLog:
         cost = getattr(skeleton, "cost", math.nan)
         self._tl.text(paths.LOG_SEARCH, f"skeleton {index} admitted (cost {float(cost):g}): {skeleton}")
         self._tl.now()
-        self._tl.scalar("metrics/progress/skeletons_admitted", index + 1)
+        self._tl.scalar(paths.SKELETONS_ADMITTED, index + 1)
         self.skeleton_table.searched(int(index), skeleton, self._tl.elapsed())
         self.flush_skeletons()
 
@@ -152,9 +152,7 @@ class SearchLog:
         self._failure_tokens -= 1.0
         self._tell_untold()
         self._tl.text(paths.LOG_FAILURES, f"{stream}: {reason}", "WARN")
-        entity = paths.metric(f"failures/{stream}")
-        assert entity is not None  # a name with a group always has an entity
-        self._tl.scalar(entity, self._failures[stream])
+        self._tl.scalar(paths.failures(stream), self._failures[stream])
 
     def _tell_untold(self) -> None:
         if self._failures_untold:
@@ -163,7 +161,7 @@ class SearchLog:
 
     def improved(self, cost: float) -> None:
         self._tl.text(paths.LOG_SEARCH, f"plan found, cost {float(cost):.3f}")
-        self._tl.scalar("metrics/quality/best_cost", cost)
+        self._tl.scalar(paths.BEST_COST, cost)
 
     def finish(self) -> None:
         """The last tree snapshot, the last table and the count of failures left out of the log."""
