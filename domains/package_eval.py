@@ -52,7 +52,7 @@ class PackageWorld:
     """One job's package evaluation state on one worker thread."""
 
     def __init__(self, scene: dict[str, Any]) -> None:
-        from services.planner.pddl.model import parse_stream_file
+        from services.planner.pddl.reader import parse_stream_file
 
         self.package: DomainPackage = load(str(scene.get("package")))
         self.values: dict[str, Any] = {str(k).lower(): v for k, v in (scene.get("values") or {}).items()}

@@ -9,7 +9,9 @@ from pathlib import Path
 import pytest
 
 from services.planner.pddl import PddlSyntaxError, PddlWarning, parse_domain, parse_problem, parse_streams
-from services.planner.pddl.model import ExternalFunction, check_problem, parse_stream_file
+from services.planner.pddl.checks import check_problem
+from services.planner.pddl.model import ExternalFunction
+from services.planner.pddl.reader import parse_stream_file
 from services.planner.pddl.sexpr import read_source
 from services.planner.pddl.writer import domain_text
 
@@ -173,6 +175,16 @@ def test_cross_file_errors_name_the_file_and_line(domain, stream, problem, where
     with pytest.raises(PddlSyntaxError) as info:
         _cross(domain, stream, problem)
     assert str(info.value).startswith(f"{where}: {expected}")
+
+
+def test_the_cross_file_check_declares_stream_predicates_in_a_copy_of_the_domain():
+    dom = parse_domain(DOM, "d.pddl")
+    read = dict(dom.predicates)
+    sfile = parse_stream_file("(define (stream s)\n (:stream f :inputs (?a) :domain (p ?a)\n   :outputs () :certified (r ?a)))",
+                              "s.pddl")
+    checked = check_problem(dom, sfile.streams, parse_problem(PROB, "p.pddl"), ("d.pddl", "s.pddl", "p.pddl"), sfile.functions)
+    assert dom.predicates == read and "r" not in dom.predicates  # the domain as it was read
+    assert checked.predicates["r"].arity == 1 and checked.actions == dom.actions
 
 
 @pytest.mark.parametrize(

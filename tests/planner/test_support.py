@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from services.planner.pddl.certainty import Certainty, uncertain_predicates
 from services.planner.pddl.ground import FactIndex
-from services.planner.pddl.model import parse_domain, parse_streams
+from services.planner.pddl.reader import parse_domain, parse_streams
 from services.planner.pddl.rewrite import compile_universals, forbid_self_moves
 from services.planner.skeletons.support import Support
 

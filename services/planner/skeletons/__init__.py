@@ -18,19 +18,11 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from services.planner.pddl.checks import check_problem
 from services.planner.pddl.ground import Relaxed
-from services.planner.pddl.model import (
-    Domain,
-    PddlWarning,
-    Problem,
-    Stream,
-    check_problem,
-    parse_domain,
-    parse_problem,
-    parse_stream_file,
-    read_text,
-)
-from services.planner.pddl.sexpr import PddlSyntaxError
+from services.planner.pddl.model import Domain, PddlWarning, Problem, Stream
+from services.planner.pddl.reader import parse_domain, parse_problem, parse_stream_file
+from services.planner.pddl.sexpr import PddlSyntaxError, read_source
 from services.planner.pddl.writer import domain_text, stop_at_goal
 from services.planner.skeleton import Skeleton
 from services.planner.skeletons.collect import Collector
@@ -73,7 +65,7 @@ class SymbolicTask:
 
     @staticmethod
     def from_files(domain: Path, stream: Path, problem: Path) -> SymbolicTask:
-        texts = [read_text(Path(p)) for p in (domain, stream, problem)]
+        texts = [read_source(Path(p)) for p in (domain, stream, problem)]
         return SymbolicTask._build(*texts, name=Path(problem).stem, files=(str(domain), str(stream), str(problem)))
 
     @staticmethod
@@ -91,7 +83,7 @@ class SymbolicTask:
             sfile = parse_stream_file(stream, files[1])
             streams = sfile.streams
             prob = parse_problem(problem, files[2])
-            check_problem(dom, streams, prob, files, sfile.functions)
+            dom = check_problem(dom, streams, prob, files, sfile.functions)
             seen: set[str] = set()
             for s in streams:
                 if s.name in seen:
