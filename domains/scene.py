@@ -6,8 +6,7 @@ surface where bodies can be supported), the robot and its base pose, a fixed cam
 :func:`validate_scene` checks what pydantic cannot: overlapping bodies, floating
 bodies, regions out of the robot's reach. Poses are ``[x, y, z, yaw]`` (bodies stand upright).
 
-Also here: the pure-Python pose math (quaternions ``[x, y, z, w]`` like pybullet) and the grasp
-definitions, which the domain models use without pybullet.
+The pose math is in :mod:`domains.poses`, the grasps in :mod:`domains.grasps`.
 """
 
 from __future__ import annotations
@@ -21,6 +20,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator
 
 from domains.families import SCENE_FAMILIES
+from domains.poses import TOUCH_TOL, aabb, boxes_overlap, footprint
 
 Real = Annotated[float, Strict()]  # a number: not a boolean, not a numeric string (the schema says number)
 Vec3 = tuple[Real, Real, Real]
@@ -28,7 +28,6 @@ Pose4 = tuple[Real, Real, Real, Real]  # x, y, z, yaw
 RGBA = tuple[Real, Real, Real, Real]
 ROBOT_KINDS = ("panda", "mobile_panda")
 PANDA_REACH = 0.85  # metres from the shoulder axis the Panda's grasp frame can reach (top grasps)
-TOUCH_TOL = 2e-3  # how far a body may float above / sink into its support and still count as resting
 FAMILIES = SCENE_FAMILIES  # what a scene's family may say (the table: domains.families)
 
 
@@ -153,155 +152,6 @@ class SceneError(ValueError):
     def __init__(self, message: str, loc: tuple[str | int, ...] = ()) -> None:
         super().__init__(message)
         self.loc = loc
-
-
-# ---------------------------------------------------------------- geometry (pure Python)
-
-
-def footprint(size: Vec3, yaw: float) -> tuple[float, float]:
-    """Half extents in x, y of the axis-aligned box around a yawed footprint."""
-    c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
-    return (c * size[0] + s * size[1]) / 2, (s * size[0] + c * size[1]) / 2
-
-
-def aabb(size: Vec3, pose: Pose4) -> tuple[Vec3, Vec3]:
-    hx, hy = footprint(size, pose[3])
-    hz = size[2] / 2
-    return (pose[0] - hx, pose[1] - hy, pose[2] - hz), (pose[0] + hx, pose[1] + hy, pose[2] + hz)
-
-
-def _corners(size: Vec3, pose: Sequence[float]) -> list[tuple[float, float]]:
-    c, s = math.cos(pose[3]), math.sin(pose[3])
-    hx, hy = size[0] / 2, size[1] / 2
-    return [
-        (pose[0] + c * x - s * y, pose[1] + s * x + c * y)
-        for x, y in ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))
-    ]
-
-
-def boxes_overlap(
-    sa: Vec3, pa: Sequence[float], sb: Vec3, pb: Sequence[float], tol: float = TOUCH_TOL
-) -> bool:
-    """Whether two upright yawed boxes overlap by more than ``tol`` (separating axes in the plane, then z)."""
-    if pa[2] - sa[2] / 2 >= pb[2] + sb[2] / 2 - tol or pb[2] - sb[2] / 2 >= pa[2] + sa[2] / 2 - tol:
-        return False
-    ca, cb = _corners(sa, pa), _corners(sb, pb)
-    for yaw in (pa[3], pb[3]):
-        for ax in ((math.cos(yaw), math.sin(yaw)), (-math.sin(yaw), math.cos(yaw))):
-            a = [x * ax[0] + y * ax[1] for x, y in ca]
-            b = [x * ax[0] + y * ax[1] for x, y in cb]
-            if max(a) <= min(b) + tol or max(b) <= min(a) + tol:
-                return False
-    return True
-
-
-def quat_mul(a: list[float] | tuple, b: list[float] | tuple) -> tuple[float, float, float, float]:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
-    )
-
-
-def quat_rotate(q: list[float] | tuple, v: list[float] | tuple) -> Vec3:
-    x, y, z, _w = quat_mul(quat_mul(q, (v[0], v[1], v[2], 0.0)), (-q[0], -q[1], -q[2], q[3]))
-    return (x, y, z)
-
-
-def yaw_quat(yaw: float) -> tuple[float, float, float, float]:
-    return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
-
-
-def pose_quat(pose: Pose4 | list[float]) -> tuple[Vec3, tuple[float, float, float, float]]:
-    return (pose[0], pose[1], pose[2]), yaw_quat(pose[3])
-
-
-def compose(a: tuple, b: tuple) -> tuple[Vec3, tuple]:
-    """(pos, quat) a * b."""
-    pa, qa = a
-    pb, qb = b
-    r = quat_rotate(qa, pb)
-    return (pa[0] + r[0], pa[1] + r[1], pa[2] + r[2]), quat_mul(qa, qb)
-
-
-def invert(a: tuple) -> tuple[Vec3, tuple]:
-    p, q = a
-    qi = (-q[0], -q[1], -q[2], q[3])
-    r = quat_rotate(qi, p)
-    return (-r[0], -r[1], -r[2]), qi
-
-
-def wrap_angle(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
-# ---------------------------------------------------------------- grasps
-
-# Approach direction (unit vector in the body frame along which the hand moves in) -> hand z axis.
-GRASP_DIRECTIONS = ("top", "front", "back", "left", "right")
-GRASP_DEPTH = 0.025  # how far the fingertips reach past the top face (top grasps)
-
-
-def _quat_from_axes(xa: Vec3, ya: Vec3, za: Vec3) -> tuple[float, float, float, float]:
-    m = ((xa[0], ya[0], za[0]), (xa[1], ya[1], za[1]), (xa[2], ya[2], za[2]))
-    tr = m[0][0] + m[1][1] + m[2][2]
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        return ((m[2][1] - m[1][2]) / s, (m[0][2] - m[2][0]) / s, (m[1][0] - m[0][1]) / s, 0.25 * s)
-    if m[0][0] > m[1][1] and m[0][0] > m[2][2]:
-        s = math.sqrt(1.0 + m[0][0] - m[1][1] - m[2][2]) * 2
-        return (0.25 * s, (m[0][1] + m[1][0]) / s, (m[0][2] + m[2][0]) / s, (m[2][1] - m[1][2]) / s)
-    if m[1][1] > m[2][2]:
-        s = math.sqrt(1.0 + m[1][1] - m[0][0] - m[2][2]) * 2
-        return ((m[0][1] + m[1][0]) / s, 0.25 * s, (m[1][2] + m[2][1]) / s, (m[0][2] - m[2][0]) / s)
-    s = math.sqrt(1.0 + m[2][2] - m[0][0] - m[1][1]) * 2
-    return ((m[0][2] + m[2][0]) / s, (m[1][2] + m[2][1]) / s, 0.25 * s, (m[1][0] - m[0][1]) / s)
-
-
-def grasp(size: Vec3, direction: str, spin: int = 0) -> dict[str, Any]:
-    """A grasp as JSON: the grasp frame (between the fingertips, z out of the hand) in the body frame.
-
-    ``top``: hand z points down, fingertips ``GRASP_DEPTH`` below the top face; ``spin`` 0/1 turns the
-    fingers' closing axis from the body's y to its x axis. Side grasps close at mid height: ``front``
-    approaches along +x (from the body's -x side), ``back`` along -x, ``left`` along -y, ``right`` along +y.
-    """
-    h = size[2] / 2
-    if direction == "top":
-        za: Vec3 = (0.0, 0.0, -1.0)
-        ya: Vec3 = (0.0, 1.0, 0.0) if spin == 0 else (1.0, 0.0, 0.0)
-        pos: Vec3 = (0.0, 0.0, h - GRASP_DEPTH)
-    else:
-        za = {
-            "front": (1.0, 0.0, 0.0),
-            "back": (-1.0, 0.0, 0.0),
-            "left": (0.0, -1.0, 0.0),
-            "right": (0.0, 1.0, 0.0),
-        }[direction]
-        ya = (0.0, 0.0, 1.0) if spin == 1 else ((0.0, 1.0, 0.0) if za[0] else (1.0, 0.0, 0.0))
-        depth = min(GRASP_DEPTH, (size[0] if za[0] else size[1]) / 2)
-        half = size[0] / 2 if za[0] else size[1] / 2
-        pos = (-za[0] * (half - depth), -za[1] * (half - depth), 0.0)
-    xa = (ya[1] * za[2] - ya[2] * za[1], ya[2] * za[0] - ya[0] * za[2], ya[0] * za[1] - ya[1] * za[0])
-    q = _quat_from_axes(xa, ya, za)
-    name = direction if spin == 0 else f"{direction}{spin}"
-    return {"name": name, "tf": [round(v, 9) for v in (*pos, *q)]}
-
-
-def grasp_tf(g: dict[str, Any]) -> tuple[Vec3, tuple]:
-    t = g["tf"]
-    return (t[0], t[1], t[2]), (t[3], t[4], t[5], t[6])
-
-
-def hand_pose(body_pose: Pose4 | list[float], g: dict[str, Any]) -> tuple[Vec3, tuple]:
-    """World pose of the grasp frame when body (at ``body_pose``) is held with grasp ``g``."""
-    return compose(pose_quat(body_pose), grasp_tf(g))
-
-
-def body_pose_from_hand(hand: tuple, g: dict[str, Any]) -> tuple[Vec3, tuple]:
-    return compose(hand, invert(grasp_tf(g)))
 
 
 # ---------------------------------------------------------------- validation

@@ -14,12 +14,13 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from domains.grasps import hand_pose
 from domains.plan_file import ACTION_PARAMS, PlanFile
 from domains.pybullet import motion
 from domains.pybullet.streams.vision import visible
 from domains.pybullet.world import World
 from domains.registry import make_model
-from domains.scene import Scene, SceneError, hand_pose, parse_scene, supported_in
+from domains.scene import Scene, SceneError, parse_scene, supported_in
 
 CONTINUITY_TOL = 1e-4  # joint units between the end of one trajectory and the start of the next
 GRASP_POS_TOL = 5e-3

@@ -13,9 +13,11 @@ from typing import Any
 
 import pybullet as p
 
+from domains.grasps import hand_pose
+from domains.poses import pose_quat, yaw_quat
 from domains.pybullet.collision import CollisionChecker, Target
 from domains.pybullet.robots import FINGER_OPEN, HOME, TUCK, robot_spec
-from domains.scene import Scene, hand_pose, pose_quat, yaw_quat
+from domains.scene import Scene
 
 Conf = list[float]
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-from domains.scene import GRASP_DIRECTIONS, grasp
+from domains.grasps import GRASP_DIRECTIONS, grasp
 from domains.transport.model import PickPlaceModel
 from services.planner.domain_model import DecisionKind
 

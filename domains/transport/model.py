@@ -12,7 +12,8 @@ import math
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
-from domains.scene import Scene, grasp, parse_scene
+from domains.grasps import grasp
+from domains.scene import Scene, parse_scene
 from services.planner.domain_model import DecisionKind
 
 HOME = [0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.785]  # same as domains.pybullet.robots.HOME (no pybullet import here)

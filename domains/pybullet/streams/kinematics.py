@@ -18,11 +18,12 @@ from typing import Any
 
 import numpy as np
 
+from domains.grasps import hand_pose
+from domains.poses import compose
 from domains.pybullet import motion
 from domains.pybullet.ik import solve_ik
 from domains.pybullet.robots import HOME, TUCK
 from domains.pybullet.world import World
-from domains.scene import compose, hand_pose
 from services.planner.evaluation import EvalResult
 
 APPROACH = 0.1  # metres

@@ -8,9 +8,9 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
+from domains.poses import footprint
 from domains.pybullet.collision import PENETRATION_TOL
 from domains.pybullet.world import World
-from domains.scene import footprint
 from services.planner.evaluation import EvalResult
 
 TRIES_PER_SAMPLE = 40

@@ -14,12 +14,13 @@ import copy
 import numpy as np
 import pytest
 
+from domains.grasps import hand_pose
 from domains.pybullet.backend import PybulletBackend
 from domains.pybullet.ik import solve_ik
 from domains.pybullet.robots import TUCK
 from domains.pybullet.world import World
 from domains.registry import make_model, make_scene
-from domains.scene import hand_pose, scene_to_json
+from domains.scene import scene_to_json
 from services.planner.evaluation import EvalRequest
 
 BACKEND = PybulletBackend()
