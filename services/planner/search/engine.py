@@ -83,7 +83,8 @@ class Search:
         self.entries: list[SkeletonEntry] = []
         self.nodes = 0
         state = model.initial_state()
-        self.root = self._node(ROOT, None, None, -1, state, digest(state), {}, 0.0, 0, lambda: "skeletons")
+        self.root = self._node(ROOT, parent=None, entry=None, seg=-1, state=state, state_digest=digest(state),
+                               bindings={}, cost=0.0, depth=0, label=lambda: "skeletons")
         self.iterations = 0
         self.stalls = 0
         self.best: ConcretePlan | None = None
@@ -93,8 +94,11 @@ class Search:
         self._start = time.monotonic()
 
     # ---- helpers --------------------------------------------------------------------------------
-    def _node(self, kind: str, parent: Node | None, entry: SkeletonEntry | None, seg: int, state: Any,
-              state_digest: str, bindings: dict[str, Any], cost: float, depth: int, label: Callable[[], str]) -> Node:
+    def _node(self, kind: str, *, parent: Node | None, entry: SkeletonEntry | None, seg: int, state: Any,
+              state_digest: str, bindings: dict[str, Any], cost: float, depth: int,
+              label: Callable[[], str]) -> Node:
+        """A new node below ``parent`` at segment ``seg`` of ``entry``'s skeleton, in ``state``, with what
+        its path bound (``bindings``, motion ``cost``, ``depth`` decisions); ``label`` runs when observed."""
         node = Node(self.nodes, kind, parent, entry, seg, state, state_digest, bindings, cost, depth)
         self.nodes += 1
         if parent is not None:
@@ -125,8 +129,9 @@ class Search:
         entry.note_failure(stream, reason)
         self.failures[(stream, reason)] = self.failures.get((stream, reason), 0) + 1
         self.notify("on_failure", stream, reason)
-        node = self._node(FAILURE, parent, entry, parent.seg, parent.state, parent.state_digest, parent.bindings,
-                          cost, parent.depth, lambda: f"{stream}: {reason}")
+        node = self._node(FAILURE, parent=parent, entry=entry, seg=parent.seg, state=parent.state,
+                          state_digest=parent.state_digest, bindings=parent.bindings, cost=cost,
+                          depth=parent.depth, label=lambda: f"{stream}: {reason}")
         node.reason = f"{stream}: {reason}"
         node.records = records
         node.reward = reward(parent.depth, entry.decisions, cost, False, self.config.motion_scale)
@@ -372,8 +377,9 @@ class Search:
         entry = SkeletonEntry(index, skeleton, segments, report, problem=unbound_placeholder(segments))
         self.entries.append(entry)
         self.notify("on_skeleton_added", index, skeleton)
-        return self._node(TRANSITION, root, entry, 0, root.state, root.state_digest, {}, 0.0, 0,
-                          lambda: f"skeleton {index} (cost {skeleton.cost:g})")
+        return self._node(TRANSITION, parent=root, entry=entry, seg=0, state=root.state,
+                          state_digest=root.state_digest, bindings={}, cost=0.0, depth=0,
+                          label=lambda: f"skeleton {index} (cost {skeleton.cost:g})")
 
     def _new_decision(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node]:
         entry = node.entry
@@ -406,8 +412,9 @@ class Search:
         bindings = dict(node.bindings)
         bindings.update(zip(step.outputs, chosen, strict=True))
         record = ConcreteStep("stream", step.stream, step.inputs, inputs, tuple(chosen), step.outputs, cost)
-        child = self._node(TRANSITION, node, entry, node.seg + 1, node.state, node.state_digest, bindings,
-                           node.cost + cost, node.depth + 1, lambda: f"{step.stream} = {canonical(chosen)[:60]}")
+        child = self._node(TRANSITION, parent=node, entry=entry, seg=node.seg + 1, state=node.state,
+                           state_digest=node.state_digest, bindings=bindings, cost=node.cost + cost,
+                           depth=node.depth + 1, label=lambda: f"{step.stream} = {canonical(chosen)[:60]}")
         child.decision = chosen
         child.records = (record,)
         return child
@@ -490,13 +497,15 @@ class Search:
             state_digest = digest(state)
         last = node.seg == len(entry.segments) - 1
         if last:
-            child = self._node(SUCCESS, node, entry, node.seg, state, state_digest, bindings, cost, node.depth,
-                               lambda: f"plan, cost {cost:.3f}")
+            child = self._node(SUCCESS, parent=node, entry=entry, seg=node.seg, state=state,
+                               state_digest=state_digest, bindings=bindings, cost=cost, depth=node.depth,
+                               label=lambda: f"plan, cost {cost:.3f}")
             child.reward = reward(entry.decisions, entry.decisions, cost, True, self.config.motion_scale)
         else:
             nxt = entry.segments[node.seg + 1].steps[0]
-            child = self._node(DECISION, node, entry, node.seg + 1, state, state_digest, bindings, cost, node.depth,
-                               lambda: str(nxt))
+            child = self._node(DECISION, parent=node, entry=entry, seg=node.seg + 1, state=state,
+                               state_digest=state_digest, bindings=bindings, cost=cost, depth=node.depth,
+                               label=lambda: str(nxt))
         child.records = tuple(records)
         child.origins = origins
         if last:
