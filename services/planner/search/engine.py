@@ -27,6 +27,7 @@ from ..skeletons.hints import Hint, minimal, score, touched_by
 from .cache import EvalCache, canonical, derive_seed, digest
 from .config import SearchConfig
 from .observer import Notifier, SearchObserver
+from .outcome import failure_reason, skeleton_reports
 from .result import ConcretePlan, ConcreteStep, SearchResult, SkeletonReport
 from .reward import reward
 from .segments import split, unbound_placeholder
@@ -677,22 +678,8 @@ class Search:
             "elapsed_s": round(self.elapsed(), 6),
         }
 
-    def _reports(self) -> list[SkeletonReport]:
-        reports = []
-        for child in self.root.children:
-            entry = child.entry
-            assert entry is not None
-            entry.report.visits = child.visits
-            entry.report.failures = sum(entry.failure_counts.values())
-            if entry.failure_counts:
-                stream = max(entry.failure_counts, key=lambda s: entry.failure_counts[s])
-                reason = max((k for k in entry.reason_counts if k[0] == stream), key=lambda k: entry.reason_counts[k])
-                entry.report.top_stream, entry.report.top_reason = stream, reason[1]
-            reports.append(entry.report)
-        return reports
-
     def _result(self, why: str) -> SearchResult:
-        reports = self._reports()
+        reports = skeleton_reports(self.root)
         stats = self.stats()
         stats["stopped_by"] = why
         if self.unavailable:
@@ -704,37 +691,11 @@ class Search:
         if status == "cancelled":
             result.reason = "cancelled" + (" (the best plan so far is kept)" if self.best else "")
         elif status == "failed":
-            result.reason = self._explain(why, reports)
+            result.reason = failure_reason(
+                why, reports, source=self.source, dead=sorted({e.dead for e in self.entries if e.dead}),
+                failures=self.failures, unavailable=self.unavailable, unsolvable=self.unsolvable,
+                budget_s=self.config.budget_s, iterations=self.iterations, max_nodes=self.config.max_nodes)
         return result
-
-    def _explain(self, why: str, reports: list[SkeletonReport]) -> str:
-        if why == "evaluator unavailable":
-            return f"stream evaluation stopped: {self.unavailable}"
-        if why == "unsolvable":
-            return f"no plan can exist: {self.unsolvable}"
-        if not reports:
-            if self.unsolvable:
-                return f"no plan can exist: {self.unsolvable}"
-            return "no skeleton to search: the skeleton stage found no symbolic plan (check the goal and the PDDL)"
-        if why == "exhausted":
-            dead = sorted({e.dead for e in self.entries if e.dead})
-            return (f"no plan can exist among the {len(reports)} skeleton(s): "
-                    f"{'; '.join(dead) if dead else 'every one failed'}; {self.source.exhausted_reason}")
-        limit = {"budget": f"within {self.config.budget_s:g} s", "iterations": f"in {self.iterations} playouts",
-                 "node limit": f"before the tree reached max_nodes={self.config.max_nodes}"}.get(why, f"({why})")
-        if isinstance(self.source, StaticSource):
-            more = (" (all that were given: a larger k may offer other strategies)" if self.source.exhausted
-                    else " (more were available: a longer budget widens further)")
-        else:
-            more = (f" (no more exist: {self.source.exhausted_reason})" if self.source.exhausted
-                    else " (more are planned on demand: a longer budget reaches further)")
-        deepest = max(reports, key=lambda r: (r.deepest / max(1, r.decisions), r.visits))
-        line = (f"no concrete plan {limit}: tried {len(reports)} skeleton(s){more}; the deepest, skeleton "
-                f"{deepest.index}, bound {deepest.deepest} of {deepest.decisions} decisions")
-        if self.failures:
-            (stream, reason), count = max(self.failures.items(), key=lambda kv: kv[1])
-            line += f"; most failures at {stream}: {reason} ({count}x)"
-        return line
 
 
 def search(skeletons: Iterable[Skeleton] | SkeletonSource, model: DomainModel, evaluator: StreamEvaluator,
