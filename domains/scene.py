@@ -20,13 +20,13 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator
 
 from domains.families import SCENE_FAMILIES
+from domains.panda import ROBOT_KINDS
 from domains.poses import TOUCH_TOL, aabb, boxes_overlap, footprint
 
 Real = Annotated[float, Strict()]  # a number: not a boolean, not a numeric string (the schema says number)
 Vec3 = tuple[Real, Real, Real]
 Pose4 = tuple[Real, Real, Real, Real]  # x, y, z, yaw
 RGBA = tuple[Real, Real, Real, Real]
-ROBOT_KINDS = ("panda", "mobile_panda")
 PANDA_REACH = 0.85  # metres from the shoulder axis the Panda's grasp frame can reach (top grasps)
 FAMILIES = SCENE_FAMILIES  # what a scene's family may say (the table: domains.families)
 

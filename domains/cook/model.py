@@ -5,15 +5,13 @@ from __future__ import annotations
 
 from typing import Any
 
+from domains.panda import start_conf
 from domains.transport.model import PickPlaceModel
-
-TUCK = [0.0, -1.2, 0.0, -2.9, 0.0, 1.8, 0.785]  # same as domains.pybullet.robots.TUCK
 
 
 class CookModel(PickPlaceModel):
     def q0(self) -> list[float]:
-        b = self.scene.robot.base
-        return [b[0], b[1], b[3], *TUCK]
+        return start_conf("mobile_panda", self.scene.robot.base)
 
     def initial_values(self) -> dict[str, Any]:
         values = super().initial_values()

@@ -10,7 +10,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pybullet as p
 
-from domains.pybullet.robots import FINGER_OPEN
+from domains.panda import FINGER_OPEN
 from domains.pybullet.world import World
 
 POS_TOL = 1e-3  # metres

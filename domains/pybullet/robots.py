@@ -21,17 +21,12 @@ from pathlib import Path
 
 import pybullet_data
 
+from domains.panda import PLATFORM, ROBOT_KINDS
+
 PANDA_URDF = os.path.join(pybullet_data.getDataPath(), "franka_panda", "panda.urdf")
-ARM_JOINTS = 7
 FINGER_JOINTS = (9, 10)
-FINGER_OPEN = 0.04  # each finger; the gripper stays open (kinematic grasps)
 HAND_LINK = 8
 GRASP_LINK = 11  # panda_grasptarget: between the fingertips
-HOME = (0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.785)
-TUCK = (0.0, -1.2, 0.0, -2.9, 0.0, 1.8, 0.785)  # arm folded over the platform while the base drives
-# mobile platform: a box under the Panda (length x width x height, metres)
-PLATFORM = (0.5, 0.4, 0.3)
-ROBOTS = ("panda", "mobile_panda")
 
 
 @dataclass(frozen=True)
@@ -106,4 +101,4 @@ def robot_spec(kind: str) -> RobotSpec:
             kind, mobile_panda_urdf(), tuple(range(1, 8)), (10, 11), 12, (8, 9, 10, 11, 12), True,
             HAND_LINK + 1,
         )
-    raise ValueError(f"unknown robot {kind!r}; known: {', '.join(ROBOTS)}")
+    raise ValueError(f"unknown robot {kind!r}; known: {', '.join(ROBOT_KINDS)}")

@@ -14,9 +14,10 @@ from typing import Any
 import pybullet as p
 
 from domains.grasps import hand_pose
+from domains.panda import FINGER_OPEN, HOME, TUCK, start_conf
 from domains.poses import pose_quat, yaw_quat
 from domains.pybullet.collision import CollisionChecker, Target
-from domains.pybullet.robots import FINGER_OPEN, HOME, TUCK, robot_spec
+from domains.pybullet.robots import robot_spec
 from domains.scene import Scene
 
 Conf = list[float]
@@ -104,10 +105,7 @@ class World:
         return 10 if self.mobile else 7
 
     def initial_conf(self) -> Conf:
-        if self.mobile:
-            b = self.scene.robot.base
-            return [b[0], b[1], b[3], *TUCK]
-        return list(HOME)
+        return start_conf(self.scene.robot.kind, self.scene.robot.base)
 
     def set_arm(self, q: Sequence[float]) -> None:
         p.resetJointStatesMultiDof(self.robot, self.arm, [[float(v)] for v in q], physicsClientId=self.cid)

@@ -13,10 +13,10 @@ from collections.abc import Sequence
 from typing import Any, ClassVar
 
 from domains.grasps import grasp
+from domains.panda import start_conf
 from domains.scene import Scene, parse_scene
 from services.planner.domain_model import DecisionKind
 
-HOME = [0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.785]  # same as domains.pybullet.robots.HOME (no pybullet import here)
 YAW_WEIGHT = 0.1  # metres per radian in the pose distance
 
 
@@ -40,7 +40,7 @@ class PickPlaceModel:
         self._sizes = {b.name: b.size for b in self.scene.bodies}
 
     def q0(self) -> list[float]:
-        return list(HOME)
+        return start_conf("panda", self.scene.robot.base)
 
     def initial_state(self) -> dict[str, Any]:
         return {"bodies": {b.name: list(b.pose) for b in self.scene.bodies}, "robot": self.q0(), "held": None}

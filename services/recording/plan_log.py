@@ -16,7 +16,7 @@ from services.recording import paths
 from services.recording.plan import PlanAnimation, animate, replacement_grid, step_index
 from services.recording.robot import Kinematics, yaw_quat
 from services.recording.timelines import SearchTimelines, at_zero
-from services.recording.world import HOME, log_robot_meshes, log_world, robot_pose_columns
+from services.recording.world import log_robot_meshes, log_world, robot_pose_columns, start_conf_of
 
 
 def plan_key(plan: dict[str, Any]) -> str:
@@ -45,7 +45,7 @@ class PlanLog:
         rec = self._tl.rec
         log_world(rec, scene)
         log_robot_meshes(rec, scene)
-        q0 = HOME[(scene.get("robot") or {}).get("kind", "panda")](scene)
+        q0 = start_conf_of(scene)
         self._robot_at_zero(scene, q0)
 
     def _robot_at_zero(self, scene: dict[str, Any], q0: list[float]) -> None:
@@ -100,7 +100,7 @@ class PlanLog:
         frame time of earlier plans (there the new pose hides the old one: see ``replacement_grid``)."""
         rec = self._tl.rec
         robot = scene.get("robot", {}) or {}
-        q0 = HOME[robot.get("kind", "panda")](scene)
+        q0 = start_conf_of(scene)
         with Kinematics(robot.get("kind", "panda"), tuple(robot.get("base", (0, 0, 0, 0)))) as kin:
             anim = animate({**plan, "scene": scene}, kin, q0, speed=speed)
             grid = replacement_grid(anim.times, self._robot_times)

@@ -3,7 +3,7 @@
 The Panda is the one of ``pybullet_data`` (visual URDF); the forward kinematics are computed in numpy
 from its joints, checked against the workers' pybullet world in the tests. Configurations follow the worlds'
 convention: 7 arm joints for ``panda``; ``[x, y, yaw, 7 arm joints]`` for ``mobile_panda``, whose arm
-stands on a box platform (``PLATFORM``, the same numbers as ``domains/pybullet/robots.py``) that the base pose moves.
+stands on a box platform (``domains.panda.PLATFORM``, as in the workers' worlds) that the base pose moves.
 """
 
 from __future__ import annotations
@@ -18,11 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-PLATFORM = (0.5, 0.4, 0.3)  # mobile base box: length, width, height (matches domains/pybullet/robots.py)
-FINGER_OPEN = 0.04
+from domains.panda import ARM_JOINTS, FINGER_OPEN, PLATFORM, ROBOT_KINDS
+
 GRASP_LINK_NAME = "panda_grasptarget"
-ARM_JOINTS = 7
-ROBOT_KINDS = ("panda", "mobile_panda")
 
 
 def panda_urdf() -> Path:

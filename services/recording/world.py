@@ -6,35 +6,25 @@ its geometry in a child entity (static). Surfaces and regions are static boxes.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rerun as rr
 
+from domains.panda import PLATFORM, start_conf
 from services.recording import paths
 from services.recording.meshes import load_mesh
-from services.recording.robot import PLATFORM, link_visuals, panda_urdf, yaw_quat
+from services.recording.robot import link_visuals, panda_urdf, yaw_quat
 
 if TYPE_CHECKING:
     from services.recording.plan import PlanAnimation
     from services.recording.robot import Kinematics
 
-# the robot's configuration before the plan: the workers' HOME (fixed Panda) and TUCK (mobile Panda),
-# the same numbers as domains/pybullet/robots.py
-PANDA_HOME = (0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.785)
-PANDA_TUCK = (0.0, -1.2, 0.0, -2.9, 0.0, 1.8, 0.785)
 
-
-def _mobile_q0(scene: dict[str, Any]) -> list[float]:
-    b = (scene.get("robot") or {}).get("base", (0, 0, 0, 0))
-    return [float(b[0]), float(b[1]), float(b[3]), *PANDA_TUCK]
-
-
-HOME: dict[str, Callable[[dict[str, Any]], list[float]]] = {
-    "panda": lambda scene: list(PANDA_HOME),
-    "mobile_panda": _mobile_q0,
-}
+def start_conf_of(scene: dict[str, Any]) -> list[float]:
+    """The robot's configuration before the plan, where the worlds start the scene's robot."""
+    robot = scene.get("robot") or {}
+    return [float(v) for v in start_conf(robot.get("kind", "panda"), robot.get("base", (0, 0, 0, 0)))]
 
 
 def rgb(color: Any) -> list[int]:

@@ -9,7 +9,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
-HOME = [0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.785]
+from domains.panda import HOME as HOME_CONF
+from domains.panda import TUCK
+
+HOME = list(HOME_CONF)
 TOP_GRASP = {"name": "top", "tf": [0.0, 0.0, 0.025, 0.0, 1.0, 0.0, 0.0]}  # hand z down, 2.5 cm below the top
 
 
@@ -78,7 +81,7 @@ def plan_file(kind: str = "panda") -> dict[str, Any]:
 def mobile_plan_file() -> dict[str, Any]:
     """The mobile Panda drives its base (arm tucked), then cleans body1 (an action without trajectory)."""
     sc = scene("mobile_panda")
-    tuck = [0.0, -1.2, 0.0, -2.9, 0.0, 1.8, 0.785]
+    tuck = list(TUCK)
     start, goal = [-0.6, 0.0, 0.0], [-0.2, 0.4, math.pi / 2]
     actions = [
         {"name": "move_base", "args": ["q0", "#bq", "#t"], "values": {"bq1": start, "bq2": goal, "t": {}},

@@ -10,13 +10,10 @@ import numpy as np
 import pytest
 
 from domains.plan_file import PlanFile
-from domains.pybullet import robots
 from domains.pybullet.world import World
 from domains.registry import make_scene
 from domains.scene import Scene, scene_to_json
 from services.recording import JobRecording, read_recording
-from services.recording import robot as rec_robot
-from services.recording import world as rec_world
 from tests.domains.pybullet.compose import Composer
 from tests.validator.check import assert_valid
 
@@ -53,11 +50,6 @@ def _record(tmp_path, plan: PlanFile, name: str):
         rec.plan(plan)  # and a PlanFile as well as its dict
     assert rec.errors == 0
     return read_recording(path)
-
-
-def test_constants_match_the_workers_robots():
-    assert rec_robot.PLATFORM == robots.PLATFORM and rec_robot.FINGER_OPEN == robots.FINGER_OPEN
-    assert rec_world.PANDA_HOME == robots.HOME and rec_world.PANDA_TUCK == robots.TUCK
 
 
 @pytest.mark.parametrize("which", ["transport1", "cook1"])

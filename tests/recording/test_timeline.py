@@ -11,7 +11,7 @@ import pytest
 from services.recording import JobRecording, read_recording
 from services.recording.plan import animate, step_index
 from services.recording.robot import Kinematics
-from services.recording.world import HOME
+from services.recording.world import start_conf_of
 from tests.planner.search.toy_skeletons import two_body_skeletons
 
 from .fixtures import plan_file, scene
@@ -62,7 +62,7 @@ def _robot_at(plan: dict, times: np.ndarray, link: str = "panda_grasptarget") ->
     """Where ``link`` is at each time when ``plan`` alone is animated (the frame shown then)."""
     sc = plan["scene"]
     with Kinematics("panda") as kin:
-        anim = animate(plan, kin, HOME["panda"](sc))
+        anim = animate(plan, kin, start_conf_of(sc))
     return anim.link_positions[step_index(anim.times, times), anim.link_names.index(link)], anim
 
 

@@ -19,10 +19,10 @@ from typing import Any
 import numpy as np
 
 from domains.grasps import hand_pose
+from domains.panda import HOME, TUCK
 from domains.poses import compose
 from domains.pybullet import motion
 from domains.pybullet.ik import solve_ik
-from domains.pybullet.robots import HOME, TUCK
 from domains.pybullet.world import World
 from services.planner.evaluation import EvalResult
 

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from domains.grasps import hand_pose
+from domains.panda import TUCK
 from domains.pybullet.backend import PybulletBackend
 from domains.pybullet.ik import solve_ik
-from domains.pybullet.robots import TUCK
 from domains.pybullet.world import World
 from domains.registry import make_model, make_scene
 from domains.scene import scene_to_json

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from domains.grasps import hand_pose
+from domains.panda import HOME
 from domains.pybullet.backend import PybulletBackend
 from domains.pybullet.ik import solve_ik
-from domains.pybullet.robots import HOME
 from domains.registry import make_model, make_scene
 from domains.scene import SceneError, scene_to_json, supported_in
 from services.planner.evaluation import EvalRequest

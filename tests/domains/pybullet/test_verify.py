@@ -7,9 +7,9 @@ import copy
 
 import pytest
 
+from domains.panda import HOME
 from domains.plan_file import ACTION_PARAMS
 from domains.pybullet.backend import PybulletBackend
-from domains.pybullet.robots import HOME
 from domains.registry import make_model, make_scene
 from domains.scene import scene_to_json
 from services.planner.evaluation import EvalRequest, EvalResult
