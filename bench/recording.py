@@ -157,7 +157,7 @@ def _real_run(scene: Any, skeletons: list[Any], record: Path | None) -> dict[str
     from domains.pybullet.backend import PybulletBackend
     from domains.registry import make_model
     from domains.scene import scene_to_json
-    from services.planner.evaluators import InProcessEvaluator
+    from services.planner.in_process import InProcessEvaluator
     from services.planner.search import Search, SearchConfig
 
     backend = PybulletBackend()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from services.planner.evaluators import InProcessEvaluator
+from services.planner.in_process import InProcessEvaluator
 
 
 class LocalWorldEvaluator(InProcessEvaluator):

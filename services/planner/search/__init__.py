@@ -9,7 +9,7 @@ across skeletons, and many playouts may be in flight.
 
 Example::
 
-    from services.planner.evaluators import InProcessEvaluator
+    from services.planner.in_process import InProcessEvaluator
     from services.planner.search import SearchConfig, search
     with InProcessEvaluator(evaluate) as ev:
         result = search(skeletons, model, ev, SearchConfig(budget_s=5, seed=1))

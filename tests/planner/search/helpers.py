@@ -8,7 +8,7 @@ from domains.toy.model import ToyModel
 from domains.toy.problem import make_world
 from domains.toy.streams import make_evaluate
 from domains.toy.world import ToyWorld
-from services.planner.evaluators import InProcessEvaluator
+from services.planner.in_process import InProcessEvaluator
 from services.planner.search.tree import Node
 
 

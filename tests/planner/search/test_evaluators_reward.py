@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from services.planner.evaluation import EvalRequest, EvalResult
-from services.planner.evaluators import InProcessEvaluator
+from services.planner.in_process import InProcessEvaluator
 from services.planner.search import reward
 
 

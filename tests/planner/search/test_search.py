@@ -213,7 +213,7 @@ def test_slow_workers_many_in_flight_keep_the_tree_laws():
     import time as _time
 
     from domains.toy.streams import make_evaluate
-    from services.planner.evaluators import InProcessEvaluator
+    from services.planner.in_process import InProcessEvaluator
 
     world, model, _ = toy(2)
     evaluate = make_evaluate(world)

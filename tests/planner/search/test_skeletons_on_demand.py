@@ -10,7 +10,7 @@ import dataclasses
 from domains.toy.model import ToyModel, check_plan
 from domains.toy.problem import make_world, pddl_texts
 from domains.toy.streams import make_evaluate
-from services.planner.evaluators import InProcessEvaluator
+from services.planner.in_process import InProcessEvaluator
 from services.planner.search import Search, SearchConfig
 from services.planner.skeletons import SymbolicTask
 from services.planner.skeletons.producer import GREEDY, SkeletonProducer, choose_planner
