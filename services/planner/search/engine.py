@@ -687,7 +687,7 @@ class Search:
         status = "cancelled" if why == "cancelled" else "succeeded" if self.best is not None else "failed"
         result = SearchResult(status=status, plan=self.best, cost=self.best.cost if self.best else None,
                               reward=self.best_reward, best_over_time=list(self.best_over_time), stats=stats,
-                              skeletons=reports)
+                              skeletons=reports, searched=[e.skeleton for e in self.entries])
         if status == "cancelled":
             result.reason = "cancelled" + (" (the best plan so far is kept)" if self.best else "")
         elif status == "failed":

@@ -1,9 +1,12 @@
-"""What a search returns: the concrete plan, its cost over time, statistics and, on failure, why."""
+"""What a search returns: the concrete plan, its cost over time, the skeletons it searched, statistics and,
+on failure, why."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Any, Literal
+
+from ..skeleton import Skeleton
 
 SearchStatus = Literal["succeeded", "failed", "cancelled"]
 
@@ -84,6 +87,15 @@ class SearchResult:
     stats: dict[str, Any] = field(default_factory=dict)
     skeletons: list[SkeletonReport] = field(default_factory=list)
     reason: str | None = None  # one line for a person when status != succeeded
+    # the skeletons the root admitted, in order: ``plan.skeleton_index`` and ``SkeletonReport.index`` index it
+    searched: list[Skeleton] = field(default_factory=list)
+    # what the skeleton stage did, when :func:`services.planner.plan` ran it (planner, first skeleton, ...)
+    skeleton_stage: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def skeleton(self) -> Skeleton | None:
+        """The skeleton the plan binds (None without a plan)."""
+        return self.searched[self.plan.skeleton_index] if self.plan is not None else None
 
     def to_json(self) -> dict[str, Any]:
         return {
