@@ -39,8 +39,8 @@ def run_pipeline(
     The skeleton producer starts at once and keeps planning in the background; the search starts with its
     first skeleton and asks it for more as the root widens (Alg. 7 with the skeleton stage on demand)."""
     from domains.plan_file import build_package_plan_file, build_plan_file
-    from services.planner.search import Search, SearchConfig
-    from services.planner.skeletons.producer import SkeletonProducer
+    from services.planner import plan as plan_task
+    from services.planner.facade import start_skeletons
 
     started = time.monotonic()
     cancel = cancel or threading.Event()
@@ -62,27 +62,27 @@ def run_pipeline(
             recorder.event(f"domain package {job.scene_dict['package']}: problem {job.symbolic.problem.name}")
 
     emit({"phase": "skeletons", "elapsed_s": elapsed()})
-    producer = SkeletonProducer(job.symbolic, k=spec.k, planner=planner, max_skeletons=spec.max_skeletons,
-                                fresh_streams=continuous_streams(job), budget_s=spec.budget_s).start()
-    evaluator = evaluator_factory(job.scene_dict)
-    config = SearchConfig(
-        budget_s=max(0.001, spec.budget_s - elapsed()),
-        stop=spec.stop,
-        seed=spec.seed,
-        in_flight=spec.in_flight or in_flight or evaluator.capacity,
-        directed=spec.directed,
-    )
+    # the skeleton stage plans while the evaluator is set up (worlds built, the job bound to the workers)
+    producer = start_skeletons(job.symbolic, job.model, k=spec.k, planner=planner,
+                               max_skeletons=spec.max_skeletons, budget_s=spec.budget_s)
+    try:
+        evaluator = evaluator_factory(job.scene_dict)
+    except BaseException:
+        producer.close()
+        raise
+    search_budget_s = max(0.001, spec.budget_s - elapsed())
     observer = ProgressObserver(emit, started, recorder)
     pool = getattr(evaluator, "pool", None)  # a worker pool reports dispatches, losses and re-dispatches
     before = pool.stats() if pool is not None else None
     emit({"phase": "search", "elapsed_s": elapsed()})
     try:
-        searcher = Search(producer, job.model, evaluator, config, observer, cancel)
-        result = searcher.run()
+        result = plan_task(job.symbolic, job.model, evaluator, budget_s=search_budget_s, seed=spec.seed,
+                           stop=spec.stop, in_flight=spec.in_flight or in_flight or evaluator.capacity,
+                           directed=spec.directed, observer=observer, cancel=cancel, skeletons=producer)
     finally:
         producer.close()
         evaluator.close()
-    stats: dict[str, Any] = {"skeleton_stage": skeleton_stage_stats(producer, searcher)}
+    stats: dict[str, Any] = {"skeleton_stage": result.skeleton_stage}
     stats["search"] = result.stats
     # the last word on progress: throttled reports during the search may lag behind its end
     emit({"phase": "search", **result.stats, "best_cost": result.cost, "best_reward": result.reward,
@@ -95,10 +95,10 @@ def run_pipeline(
         stats["skeletons"] = [s.to_json() for s in result.skeletons]
         if result.status == "cancelled":
             return JobOutcome(status="cancelled", reason="cancelled by request", stats=stats)
-        if recorder is not None and not searcher.entries:
+        if recorder is not None and not result.searched:
             recorder.failure("skeletons", result.reason or "no skeleton")
         return JobOutcome(status="failed", reason=result.reason or "no concrete plan found", stats=stats)
-    skeleton = searcher.entries[result.plan.skeleton_index].skeleton
+    skeleton = result.searched[result.plan.skeleton_index]
     actions = [(s.name, list(s.values), list(s.symbols)) for s in result.plan.steps if s.type == "action"]
     fields = {"time_s": elapsed(), "cost": result.plan.cost, "skeleton": skeleton.to_json(), "stats": stats}
     if job.scene is None:  # a domain package's problem
@@ -131,28 +131,6 @@ def early_stop_warning(search_stats: dict[str, Any], spec: JobSpec) -> str | Non
     detail = f": {search_stats['unavailable']}" if search_stats.get("unavailable") else ""
     return (f"stopped early after {search_stats.get('elapsed_s', 0):.1f} s of the {spec.budget_s:g} s budget: "
             f"{EARLY_STOPS[why]}{detail}; the plan is the best found until then, a full run may find a cheaper one")
-
-
-def continuous_streams(job: Any) -> list[str]:
-    """The streams whose outputs the producer refreshes per level once the plain expansion is complete."""
-    return [s.name for s in job.symbolic.streams if job.model.decision_kind(s.name) == "continuous"]
-
-
-def skeleton_stage_stats(producer: Any, searcher: Any) -> dict[str, Any]:
-    """What the skeleton producer did for the job: when the first skeleton came, which planner, how much."""
-    return {
-        "planner": producer.planner or producer.requested_planner,
-        "first_skeleton_s": producer.stats["first_skeleton_s"],
-        "produced": producer.produced,
-        "count": producer.produced,
-        "level": producer.stats["levels"],
-        "planner_calls": producer.stats["planner_calls"],
-        "planner_s": producer.stats["planner_s"],
-        "exhausted": producer.exhausted_reason or None,
-        "dead": [f"{s}({', '.join(i)}): {r}" for (s, i), r in producer.dead.items()],
-        "hints": [str(h) for h in producer.hints],
-        "requests": searcher.source_log,
-    }
 
 
 def _pool_delta(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:

@@ -39,8 +39,8 @@ from services.planner.skeletons import SymbolicTask
 from services.planner.skeletons.producer import SkeletonProducer
 
 
-def start_skeletons(task: SymbolicTask, model: DomainModel, *, k: int = 50, budget_s: float, planner: str = "auto",
-                    max_skeletons: int | None = None) -> SkeletonProducer:
+def start_skeletons(task: SymbolicTask, model: DomainModel, *, k: int = 50, budget_s: float,
+                    planner: str = "auto", max_skeletons: int | None = None) -> SkeletonProducer:
     """The skeleton stage, started: a producer planning in its own thread until its search ends or
     ``budget_s`` passes; once the plain expansion is exhausted it refreshes the outputs of the model's
     continuous decision streams. Pass it to :func:`plan` as ``skeletons=`` to overlap it with setting up
