@@ -102,9 +102,9 @@ class Replay:
         if head == "=":
             return _key(self._term(f[1], env)) == _key(self._term(f[2], env))
         if head in ("exists", "forall"):
-            from services.planner.pddl.ground import _vars
+            from services.planner.pddl.model import variables as typed_variables
 
-            variables = [v for v, _ in _vars(f[1])]
+            variables = [v for v, _ in typed_variables(f[1])]
             bindings = list(self._bind(f[2], variables, env, state))
             if head == "exists":
                 return any(self._holds(f[2], e, state, depth + 1) for e in bindings)

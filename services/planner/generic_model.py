@@ -19,7 +19,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from services.planner.domain_model import DecisionKind
-from services.planner.pddl.ground import _vars
+from services.planner.pddl.model import variables
 
 Choices = Callable[[str, Sequence[Any], Any], Sequence[Any]]
 Distance = Callable[[str, Sequence[Any], Sequence[Any]], float]
@@ -114,7 +114,7 @@ class GenericModel:
             if eff[1][0] in self.fluent:
                 dels.append(self._atom(eff[1], env))
         elif head == "forall":
-            for e in self._bindings(_vars(eff[1]), env):
+            for e in self._bindings(variables(eff[1]), env):
                 self._effects(eff[2], e, facts, adds, dels)
         elif head == "when":
             if self._holds(eff[1], env, facts):

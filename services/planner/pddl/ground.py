@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Iterable, Iterator
 
-from services.planner.pddl.model import Domain, Formula
+from services.planner.pddl.model import Domain, Formula, variables
 
 Fact = tuple[str, ...]
 Env = dict[str, str]
@@ -134,7 +134,7 @@ class Relaxed:
             if a is None or b is None or a == b:
                 yield env
         elif head == "exists":
-            local = [v for v, _ in _vars(f[1])]
+            local = [v for v, _ in variables(f[1])]
             for e in self.satisfy(f[2], env, index):
                 yield {k: v for k, v in e.items() if k not in local or k in env}
         else:
@@ -202,7 +202,7 @@ class Relaxed:
             for e in self.satisfy(eff[1], env, index):
                 yield from self.adds(eff[2], e, index)
         elif head == "forall":
-            for e in self.complete(_vars(eff[1]), env):
+            for e in self.complete(variables(eff[1]), env):
                 yield from self.adds(eff[2], e, index)
         else:
             yield (eff[0], *(env.get(t, t) for t in eff[1:]))
@@ -289,20 +289,3 @@ def _derived_atoms(f, derived: set[str], quantified: bool = False) -> list[tuple
     if head == "when":
         return _derived_atoms(f[1], derived, quantified)
     return [(f, quantified)] if head in derived else []
-
-
-def _vars(items) -> tuple[tuple[str, str], ...]:
-    """``(?a ?b - t)`` as a tuple of strings -> ((?a, t), (?b, t))."""
-    out, pending = [], []
-    i = 0
-    items = list(items)
-    while i < len(items):
-        if items[i] == "-":
-            typ = items[i + 1] if isinstance(items[i + 1], str) else "object"
-            out += [(p, typ) for p in pending]
-            pending = []
-            i += 2
-        else:
-            pending.append(items[i])
-            i += 1
-    return tuple(out + [(p, "object") for p in pending])

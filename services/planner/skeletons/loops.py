@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from services.planner.pddl.certainty import fluent_predicates
 from services.planner.pddl.ground import Relaxed
-from services.planner.pddl.model import Domain, Formula
+from services.planner.pddl.model import Domain, Formula, variables
 from services.planner.pddl.writer import base_action
 from services.planner.skeletons.topk import ActionPlan
 
@@ -26,9 +26,7 @@ def _effects(eff: Formula, env: dict[str, str], objs: Relaxed, adds: set, dels: 
         a = eff[1]
         dels.add((a[0], *(env.get(t, t) for t in a[1:])))
     elif head == "forall":
-        from services.planner.pddl.ground import _vars
-
-        for e in objs.complete(_vars(eff[1]), env):
+        for e in objs.complete(variables(eff[1]), env):
             _effects(eff[2], e, objs, adds, dels)
     elif head == "when":
         raise NotImplementedError("conditional effects")

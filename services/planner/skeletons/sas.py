@@ -21,8 +21,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 from services.planner.pddl.certainty import fluent_predicates
-from services.planner.pddl.ground import Fact, FactIndex, Relaxed, _vars, match_conjunction
-from services.planner.pddl.model import Domain, Formula
+from services.planner.pddl.ground import Fact, FactIndex, Relaxed, match_conjunction
+from services.planner.pddl.model import Domain, Formula, variables
 from services.planner.pddl.rewrite import AUX_PREFIX
 from services.planner.pddl.writer import GOAL_REACHED, PLAN_END, base_action
 from services.planner.skeletons.costs import CostModel
@@ -60,7 +60,7 @@ def dnf(f: Formula, types: dict[str, str]) -> list[list[Lit]]:
         return [[(False, tuple(g))]]
     if head == "exists":
         ren = {}
-        for v, t in _vars(f[1]):
+        for v, t in variables(f[1]):
             new = f"{v}~{next(_fresh)}"
             ren[v] = new
             types[new] = t
@@ -147,7 +147,7 @@ class _Grounder:
             if v is not None:
                 dels.add(v)
         elif head == "forall":
-            for e in self.relaxed.complete(_vars(eff[1]), env):
+            for e in self.relaxed.complete(variables(eff[1]), env):
                 self.effects(eff[2], e, adds, dels)
         elif head in ("increase", "decrease", "assign", "scale-up", "scale-down"):
             return  # costs: CostModel.action_cost
