@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 from services.planner.domain_model import DecisionKind
@@ -57,7 +57,7 @@ class GenericModel:
         return {"facts": sorted(facts, key=_key)}
 
     def decision_kind(self, stream: str) -> DecisionKind | None:
-        return self.decisions.get(stream)  # type: ignore[return-value]
+        return self.decisions.get(stream)
 
     def discrete_choices(self, stream: str, inputs: Sequence[Any], state: Any) -> Sequence[Any]:
         if self._choices is None:
@@ -105,7 +105,8 @@ class GenericModel:
     def _fact(self, atom: Sequence[str]) -> str:
         return _key(self._concrete(atom))
 
-    def _effects(self, eff: Any, env: dict[str, Any], facts: dict[str, Any], adds: list, dels: list) -> None:
+    def _effects(self, eff: Any, env: dict[str, Any], facts: dict[str, Any], adds: list[list[Any]],
+                 dels: list[list[Any]]) -> None:
         head = eff[0] if eff else "and"
         if head == "and":
             for e in eff[1:]:
@@ -124,7 +125,7 @@ class GenericModel:
         elif eff[0] in self.fluent:
             adds.append(self._atom(eff, env))
 
-    def _bindings(self, params: Sequence[tuple[str, str]], env: dict[str, Any]):
+    def _bindings(self, params: Sequence[tuple[str, str]], env: dict[str, Any]) -> Iterator[dict[str, Any]]:
         if not params:
             yield env
             return

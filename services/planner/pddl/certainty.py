@@ -29,7 +29,7 @@ def fluent_predicates(dom: Domain) -> set[str]:
     """Predicates some action changes (everything else is static in a plan)."""
     out: set[str] = set()
 
-    def walk(e) -> None:
+    def walk(e: Formula | str) -> None:
         if not isinstance(e, tuple) or not e:
             return
         if e[0] == "and":

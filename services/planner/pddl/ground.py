@@ -10,11 +10,18 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Iterable, Iterator
+from typing import Any, Protocol
 
 from services.planner.pddl.model import Domain, Formula, variables
 
 Fact = tuple[str, ...]
 Env = dict[str, str]
+
+
+class Candidates(Protocol):
+    """Where atoms are matched: the argument tuples an atom may take under ``env``."""
+
+    def candidates(self, atom: Fact, env: Env) -> list[tuple[str, ...]]: ...
 
 
 class FactIndex:
@@ -59,7 +66,7 @@ def _bound(term: str, env: Env) -> str | None:
     return term
 
 
-def match_atom(atom: Fact, index: FactIndex, env: Env) -> Iterator[Env]:
+def match_atom(atom: Fact, index: Candidates, env: Env) -> Iterator[Env]:
     terms = atom[1:]
     for args in index.candidates(atom, env):
         if len(args) != len(terms):
@@ -79,7 +86,7 @@ def match_atom(atom: Fact, index: FactIndex, env: Env) -> Iterator[Env]:
             yield env if new is None else new
 
 
-def match_conjunction(atoms: tuple[Fact, ...], index: FactIndex, env: Env | None = None) -> Iterator[Env]:
+def match_conjunction(atoms: tuple[Fact, ...], index: Candidates, env: Env | None = None) -> Iterator[Env]:
     """All bindings that make every atom true in ``index`` (most-bound atom first)."""
     env = env or {}
     if not atoms:
@@ -140,7 +147,7 @@ class Relaxed:
         else:
             yield from match_atom(f, index, env)
 
-    def _conj(self, parts: list, env: Env, index: FactIndex) -> Iterator[Env]:
+    def _conj(self, parts: list[Formula], env: Env, index: FactIndex) -> Iterator[Env]:
         if not parts:
             yield env
             return
@@ -171,23 +178,24 @@ class Relaxed:
             self._sites = _demand_sites(self.dom, goal)
         out: dict[str, set[str]] = {}
         for pos, (var, _) in enumerate(params):
-            values: set[str] | None = set()
+            values: set[str] = set()
+            unbound = False  # a use leaves it a free parameter of the user: any object
             for terms, binders in self._sites.get(name, ()):
                 term = terms[pos] if pos < len(terms) else None
                 if term is None:
                     continue
                 if not term.startswith("?"):
-                    values.add(term)  # type: ignore[union-attr]
+                    values.add(term)
                     continue
                 if term not in binders:
-                    values = None  # a free parameter of the user: any object
+                    unbound = True
                     break
-                candidates = None
+                candidates: set[str] | None = None
                 for pred, j in binders[term]:
                     found = {args[j] for args in index.by_pred.get(pred, []) if j < len(args)}
                     candidates = found if candidates is None else candidates & found
-                values |= candidates or set()  # type: ignore[operator]
-            if values is not None and self._sites.get(name):
+                values |= candidates or set()
+            if not unbound and self._sites.get(name):
                 out[var] = values
         return out
 
@@ -205,7 +213,8 @@ class Relaxed:
             for e in self.complete(variables(eff[1]), env):
                 yield from self.adds(eff[2], e, index)
         else:
-            yield (eff[0], *(env.get(t, t) for t in eff[1:]))
+            terms: tuple[str, ...] = eff[1:]
+            yield (eff[0], *(env.get(t, t) for t in terms))
 
     def reachable(self, init: Iterable[Fact], goal: Formula) -> bool:
         """Is ``goal`` true in the delete-relaxed fixpoint of ``init`` under the domain's actions and axioms?"""
@@ -220,7 +229,7 @@ class Relaxed:
         ops = [(a.params, a.precondition, a.effect) for a in self.dom.actions.values()]
         n_actions = len(ops)
         ops += [(ax.params, ax.body, (ax.name, *(v for v, _ in ax.params))) for ax in self.dom.axioms]
-        fired: set[tuple] = set()
+        fired: set[tuple[Any, ...]] = set()
         changed = True
         while changed:
             if goal is not None and next(self.satisfy(goal, {}, index), None) is not None:
@@ -248,14 +257,14 @@ def _demand_sites(dom: Domain, goal: Formula | None = None
     """Derived predicate -> its uses: (argument terms, variable -> the (predicate, position) of plain atoms of
     the same conjunction that bind it). A use under a quantifier binds nothing here (its variables are free)."""
     derived = dom.derived
-    sites: dict[str, list] = {}
+    sites: dict[str, list[tuple[tuple[str, ...], dict[str, list[tuple[str, int]]]]]] = {}
 
-    def conjuncts(f) -> list:
+    def conjuncts(f: Formula | str) -> list[Formula | str]:
         if isinstance(f, tuple) and f and f[0] == "and":
             return [x for part in f[1:] for x in conjuncts(part)]
         return [f]
 
-    def visit(formula) -> None:
+    def visit(formula: Formula) -> None:
         parts = conjuncts(formula)
         binders: dict[str, list[tuple[str, int]]] = {}
         for a in parts:
@@ -278,7 +287,7 @@ def _demand_sites(dom: Domain, goal: Formula | None = None
     return sites
 
 
-def _derived_atoms(f, derived: set[str], quantified: bool = False) -> list[tuple[tuple, bool]]:
+def _derived_atoms(f: Formula | str, derived: set[str], quantified: bool = False) -> list[tuple[Formula, bool]]:
     if not isinstance(f, tuple) or not f:
         return []
     head = f[0]

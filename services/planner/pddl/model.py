@@ -14,10 +14,11 @@ The parsers are in :mod:`.reader`, the checks they and :func:`~.checks.check_pro
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
-Formula = tuple  # nested tuples of str
+Formula = tuple[Any, ...]  # nested tuples of str (an atom: ("AtPose", "?b", "?p"))
 TypedList = tuple[tuple[str, str], ...]  # ((name, type), ...)
 
 CONNECTIVES = ("and", "or", "not", "imply", "exists", "forall", "when")
@@ -30,7 +31,7 @@ class PddlWarning(UserWarning):
     """A construct that is accepted but ignored (e.g. a stream's ``:fluents``)."""
 
 
-class FTuple(tuple):
+class FTuple(tuple[Any, ...]):
     """A parsed formula: a tuple that remembers the line it came from (equal and hashed as a tuple)."""
 
     line: int
@@ -80,7 +81,7 @@ class Domain:
     types: dict[str, str] = field(default_factory=dict)  # type -> parent
     constants: TypedList = ()
     predicates: dict[str, Predicate] = field(default_factory=dict)
-    functions: tuple[Formula, ...] = ()  # the raw ``(:functions ...)`` items
+    functions: tuple[Formula | str, ...] = ()  # the raw ``(:functions ...)`` items (``- number`` too)
     axioms: tuple[Axiom, ...] = ()
     actions: dict[str, Action] = field(default_factory=dict)
     function_params: dict[str, TypedList] = field(default_factory=dict)  # declared numeric functions
@@ -173,9 +174,10 @@ def atoms_of(formula: Formula | str) -> Iterator[Formula]:
         yield formula
 
 
-def variables(items) -> TypedList:
+def variables(items: Iterable[Any]) -> TypedList:
     """``(?a ?b - t ?c)`` as a tuple of strings -> ((?a, t), (?b, t), (?c, object))."""
-    out, pending = [], []
+    out: list[tuple[str, str]] = []
+    pending: list[str] = []
     items = list(items)
     i = 0
     while i < len(items):

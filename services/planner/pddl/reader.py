@@ -4,6 +4,7 @@ file and line in every error; a domain is checked on its own as it is read (:mod
 from __future__ import annotations
 
 import warnings
+from typing import overload
 
 from services.planner.pddl.checks import check_domain
 from services.planner.pddl.model import (
@@ -34,7 +35,12 @@ from services.planner.pddl.sexpr import (
 )
 
 
+@overload
+def freeze(expr: SList) -> FTuple: ...
+@overload
+def freeze(expr: SExpr) -> Formula | str: ...
 def freeze(expr: SExpr) -> Formula | str:
+    """The formula tree of an s-expression: lists become :class:`FTuple` (with their line), symbols str."""
     if isinstance(expr, list):
         out = FTuple(freeze(e) for e in expr)
         out.line = expr.line
@@ -79,7 +85,7 @@ class _Reader:
                 raise self.fail(s, f"expected a section keyword such as ':action', found {to_text(s)[:40]}")
         return head[1], sections
 
-    def typed_list(self, items: list, what: str, var: bool) -> TypedList:
+    def typed_list(self, items: list[SExpr], what: str, var: bool) -> TypedList:
         out: list[tuple[str, str]] = []
         pending: list[str] = []
         i = 0
@@ -90,8 +96,8 @@ class _Reader:
             if tok == "-":
                 if i + 1 >= len(items):
                     raise self.fail(tok, f"expected a type after '-' in the {what} list")
-                typ = items[i + 1]
-                typ = "object" if isinstance(typ, SList) else str(typ)  # (either a b): treated as object
+                given = items[i + 1]
+                typ = "object" if isinstance(given, SList) else str(given)  # (either a b): treated as object
                 if not pending:
                     raise self.fail(tok, f"expected a {what} name before '- {typ}'")
                 out.extend((p, typ) for p in pending)
@@ -112,7 +118,7 @@ class _Reader:
         return tuple(out)
 
 
-def _keyword_args(reader: _Reader, items: list, where: SList) -> dict[str, SExpr]:
+def _keyword_args(reader: _Reader, items: list[SExpr], where: SList) -> dict[str, SExpr]:
     out: dict[str, SExpr] = {}
     i = 0
     while i < len(items):
@@ -136,7 +142,7 @@ def _conjuncts(reader: _Reader, expr: SExpr | None, what: str) -> tuple[Formula,
     if not lst:
         return ()
     atoms = lst[1:] if lst[0] == "and" else [lst]
-    out = []
+    out: list[Formula] = []
     for a in atoms:
         a = reader.expect_list(a, f"an atom in {what}")
         if not a or not isinstance(a[0], Sym) or a[0] in CONNECTIVES:
@@ -181,7 +187,8 @@ def parse_domain(text: str, file: str = "domain.pddl") -> Domain:
             head = r.expect_list(sec[1], "the derived predicate '(Name ?x ...)'")
             if not head or not isinstance(head[0], Sym):
                 raise r.fail(head, "expected the derived predicate's name")
-            dom.axioms = (*dom.axioms, Axiom(str(head[0]), r.typed_list(head[1:], "parameter", var=True), freeze(sec[2])))
+            body = r.expect_list(sec[2], "the derived predicate's formula in parentheses")
+            dom.axioms = (*dom.axioms, Axiom(str(head[0]), r.typed_list(head[1:], "parameter", var=True), freeze(body)))
         elif key == ":action":
             if len(sec) < 2 or not isinstance(sec[1], Sym):
                 raise r.fail(sec, "expected an action name after ':action'")
@@ -194,12 +201,13 @@ def parse_domain(text: str, file: str = "domain.pddl") -> Domain:
                                  f"action {sec[1]}: unknown keyword {k}; expected :parameters, :precondition or :effect")
             params = r.typed_list(r.expect_list(kw.get(":parameters", SList([], sec.line)), "':parameters (...)'"),
                                   "parameter", var=True)
-            pre = freeze(kw[":precondition"]) if ":precondition" in kw else ("and",)
-            eff = freeze(kw[":effect"]) if ":effect" in kw else ("and",)
-            for what, f in (("precondition", pre), ("effect", eff)):
+            parts: dict[str, Formula] = {}
+            for what in ("precondition", "effect"):
+                f = freeze(kw[f":{what}"]) if f":{what}" in kw else ("and",)
                 if isinstance(f, str):
                     raise r.fail(kw[f":{what}"], f"action {sec[1]}: expected a formula in parentheses after :{what}, found {f!r}")
-            dom.actions[str(sec[1])] = Action(str(sec[1]), params, pre, eff)
+                parts[what] = f
+            dom.actions[str(sec[1])] = Action(str(sec[1]), params, parts["precondition"], parts["effect"])
         else:
             raise r.fail(sec, f"unknown domain section {key}; expected :requirements, :types, :constants, :predicates, "
                               ":functions, :derived or :action")
@@ -321,9 +329,12 @@ def parse_streams(text: str, file: str = "stream.pddl") -> list[Stream]:
 def parse_problem(text: str, file: str = "problem.pddl") -> Problem:
     r = _Reader(file)
     name, sections = r.define(text, "problem")
-    domain_name, domain_line, objects, init, numeric = "", 0, (), [], []
+    domain_name, domain_line = "", 0
+    objects: TypedList = ()
+    init: list[Formula] = []
+    numeric: list[Formula] = []
     goal: Formula | None = None
-    metric = None
+    metric: Formula | None = None
     for sec in sections:
         key = sec[0]
         if key == ":domain":
@@ -351,9 +362,10 @@ def parse_problem(text: str, file: str = "problem.pddl") -> Problem:
         elif key == ":goal":
             if len(sec) != 2:
                 raise r.fail(sec, "expected '(:goal FORMULA)'")
-            goal = freeze(sec[1])
-            if isinstance(goal, str):
-                raise r.fail(sec, f"expected a formula in parentheses after :goal, found {goal!r}")
+            formula = freeze(sec[1])
+            if isinstance(formula, str):
+                raise r.fail(sec, f"expected a formula in parentheses after :goal, found {formula!r}")
+            goal = formula
         elif key == ":metric":
             metric = freeze(SList(sec[1:], sec.line))
             if tuple(metric) not in (("minimize", (TOTAL_COST,)),):

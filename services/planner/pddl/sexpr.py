@@ -36,10 +36,10 @@ class Sym(str):
         return obj
 
 
-class SList(list):
+class SList(list["Sym | SList"]):
     """A parenthesised list that remembers the lines of its opening and closing parentheses."""
 
-    def __init__(self, items: list | None = None, line: int = 0) -> None:
+    def __init__(self, items: list[Sym | SList] | None = None, line: int = 0) -> None:
         super().__init__(items or [])
         self.line = line
         self.end = line

@@ -53,7 +53,7 @@ def cost_variables(act: Action) -> tuple[str, ...]:
     """The variables an action's cost depends on, in order of first appearance."""
     out: list[str] = []
 
-    def walk(e) -> None:
+    def walk(e: Formula | str) -> None:
         if isinstance(e, str):
             if e.startswith("?") and e not in out:
                 out.append(e)

@@ -18,7 +18,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Generator, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, wait
-from typing import Any
+from typing import Any, cast
 
 from ..domain_model import DomainModel
 from ..evaluation import EvalResult, EvaluatorUnavailable, StreamEvaluator
@@ -28,7 +28,7 @@ from .cache import EvalCache, canonical, derive_seed, digest
 from .config import SearchConfig
 from .observer import Notifier, SearchObserver
 from .outcome import failure_reason, skeleton_reports
-from .result import ConcretePlan, ConcreteStep, SearchResult, SkeletonReport
+from .result import ConcretePlan, ConcreteStep, SearchResult, SearchStatus, SkeletonReport
 from .reward import reward
 from .segments import split, unbound_placeholder
 from .source import SkeletonSource, SourceBatch, StaticSource
@@ -41,6 +41,7 @@ LOW_WATER = 2  # ask the source for the next batch once fewer skeletons than thi
 REFRESH_PATIENCE = 400  # evaluations (see Search._refresh_due)
 MAX_DIRECTED = 16  # failure-directed requests per search (each one plans under the hints so far)
 Playout = Generator[Future[EvalResult], EvalResult, bool]  # yields futures; returns False if it stalled
+HintKey = tuple[str, tuple[tuple[int, str], ...]]  # (blocked action, its fixed (position, object) arguments)
 
 
 def _result_of(future: Future[EvalResult]) -> EvalResult:
@@ -64,16 +65,17 @@ class Search:
         self.notify = Notifier(observer)
         self.cancel = cancel
         self.in_flight = config.in_flight or max(1, evaluator.capacity)
-        self.source: SkeletonSource = skeletons if hasattr(skeletons, "take") else StaticSource(skeletons)  # type: ignore[arg-type]
+        self.source: SkeletonSource = (cast(SkeletonSource, skeletons) if hasattr(skeletons, "take")
+                                       else StaticSource(skeletons))
         self._pending: list[tuple[int, Skeleton]] = []  # answered, not yet admitted: (arrival, skeleton)
         self._arrivals = 0
         self._outstanding: deque[tuple[int, str]] = deque()  # requests asked and not yet taken, in order
         self._ask("first")
         self.unsolvable: str | None = None  # the source proved that no skeleton can work, and why
         self.dead_instances: dict[tuple[str, tuple[str, ...]], str] = {}
-        self.hints: dict[tuple, tuple[Hint, int]] = {}  # (action, fixed) -> (hint with all blockers, failures)
-        self._alternatives: dict[tuple, set[frozenset[str]]] = {}  # hint key -> sets seen to free the action
-        self._sites: dict[tuple, Any] = {}
+        self.hints: dict[HintKey, tuple[Hint, int]] = {}  # (action, fixed) -> (hint with all blockers, failures)
+        self._alternatives: dict[HintKey, set[frozenset[str]]] = {}  # hint key -> sets seen to free the action
+        self._sites: dict[tuple[int, StreamStep], tuple[HintKey, frozenset[str]] | None] = {}
         self._blocker_names: set[str] = set()  # every object a failure was blocked by
         self.directed_requests = 0
         self.deterministic = self.in_flight == 1  # answers are taken in the order asked, waiting for each
@@ -276,7 +278,7 @@ class Search:
             self.directed_requests += 1  # also when it became free: the source must forget what it asked
             self._ask("directed", [hint])
 
-    def _hint_site(self, entry: SkeletonEntry, step: StreamStep) -> tuple[tuple, frozenset[str]] | None:
+    def _hint_site(self, entry: SkeletonEntry, step: StreamStep) -> tuple[HintKey, frozenset[str]] | None:
         """(hint key, the original objects the skeleton touched before ``step``), cached per skeleton step."""
         cache_key = (entry.index, step)
         if cache_key not in self._sites:
@@ -324,6 +326,7 @@ class Search:
         segment = entry.segments[node.seg]
         if node.kind == DECISION:
             step = segment.steps[0]
+            assert isinstance(step, StreamStep)  # a decision segment starts with its free generator
             if self._kind(step.stream) == "discrete":
                 choices = self._choices(node, step)
                 # untried choices left; an empty output space still gets one (failure) child
@@ -446,7 +449,8 @@ class Search:
         if entry.problem:
             return self._fail(node, "skeleton", entry.problem, node.cost, ())
         segment = entry.segments[node.seg]
-        state, state_digest = node.state, node.state_digest
+        state = node.state
+        state_digest: str | None = node.state_digest
         bindings, origins = node.bindings, node.origins
         cost = node.cost
         records: list[ConcreteStep] = []
@@ -684,7 +688,7 @@ class Search:
         stats["stopped_by"] = why
         if self.unavailable:
             stats["unavailable"] = self.unavailable  # why the evaluator gave up (the job's warning says it)
-        status = "cancelled" if why == "cancelled" else "succeeded" if self.best is not None else "failed"
+        status: SearchStatus = "cancelled" if why == "cancelled" else "succeeded" if self.best is not None else "failed"
         result = SearchResult(status=status, plan=self.best, cost=self.best.cost if self.best else None,
                               reward=self.best_reward, best_over_time=list(self.best_over_time), stats=stats,
                               skeletons=reports, searched=[e.skeleton for e in self.entries])

@@ -82,4 +82,5 @@ class Node:
 
     def widening_allows(self, alpha: float) -> bool:
         """PW law (Alg. 8) in count form: at most floor(M^alpha) children (created or in creation)."""
-        return len(self.children) + self.pending < math.floor(self.visits**alpha)
+        limit: int = math.floor(self.visits**alpha)
+        return len(self.children) + self.pending < limit

@@ -17,6 +17,7 @@ import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from services.planner.pddl.checks import check_problem
 from services.planner.pddl.ground import Relaxed
@@ -29,7 +30,7 @@ from services.planner.skeletons.collect import Collector
 from services.planner.skeletons.costs import CostSpec
 from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.grounding import GROUNDERS, OWN_SAS_MAX_FACTS, domain_text_quiet, ground
-from services.planner.skeletons.topk import PLANNERS, first_plan, run_sas
+from services.planner.skeletons.topk import GREEDY, PLANNERS, first_plan, run_sas
 
 __all__ = ["OWN_SAS_MAX_FACTS", "PLANNERS", "PddlSyntaxError", "PlannerError", "SkeletonResult", "SymbolicTask",
            "domain_text_quiet", "top_k_skeletons"]
@@ -40,7 +41,7 @@ MAX_REQUEST_FACTOR = 8  # ask the planner for at most k * this many plans per le
 def resolve_auto(first_plan_steps: int) -> str:
     """``planner="auto"`` for the batch API: the producer's rule, with SymK where it would plan greedily
     (a batch is a cost-ordered top-k)."""
-    from services.planner.skeletons.producer import GREEDY, choose_planner
+    from services.planner.skeletons.producer import choose_planner
 
     choice = choose_planner(first_plan_steps)
     return "symk" if choice == GREEDY else choice
@@ -101,9 +102,9 @@ class SkeletonResult:
     level: int  # expansion level used
     timings: dict[str, float]  # seconds per stage: expansion, topk (incl. ground), retrace, total; ground
     message: str  # human-readable summary / reason
-    stats: dict[str, int] = field(default_factory=dict)  # objects, facts, stream instances, plans, calls
+    stats: dict[str, Any] = field(default_factory=dict)  # objects, facts, stream instances, plans, calls, planner
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {
             "status": self.status,
             "level": self.level,
@@ -144,7 +145,7 @@ def top_k_skeletons(
     deadline = start + timeout_s
     # "ground" (writing the top-k problem) is part of the top-k stage; reported apart as well
     timings = {"expansion": 0.0, "topk": 0.0, "retrace": 0.0, "total": 0.0, "ground": 0.0}
-    stats = {"planner_calls": 0, "plans": 0, "duplicates": 0, "extensions": 0, "loops": 0}
+    stats: dict[str, Any] = {"planner_calls": 0, "plans": 0, "duplicates": 0, "extensions": 0, "loops": 0}
     dom = task.domain
     exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level, cost_spec=task.costs)
     guarded, goal_consts = stop_at_goal(dom, task.problem.goal, exp.objects, exp.uncertain)
@@ -201,7 +202,9 @@ def top_k_skeletons(
                                 f"the expansion is complete at level {exp.level}")
 
 
-def _plan_level(task, exp, guarded, goal_consts, grounder, k, planner, deadline, timings, stats, skeletons) -> tuple[str, bool]:
+def _plan_level(task: SymbolicTask, exp: Expansion, guarded: Domain, goal_consts: set[str], grounder: str, k: int,
+                planner: str, deadline: float, timings: dict[str, float], stats: dict[str, Any],
+                skeletons: list[Skeleton]) -> tuple[str, bool]:
     """Collect distinct skeletons at the current level; returns (status, planner exhausted)."""
     grounded = ground(task, exp, guarded, goal_consts, planner=planner, grounder=grounder, deadline=deadline)
     timings["ground"] += grounded.seconds
@@ -209,11 +212,11 @@ def _plan_level(task, exp, guarded, goal_consts, grounder, k, planner, deadline,
     if grounded.operators is not None:
         stats["ground_operators"] = grounded.operators
     if grounded.fallback:
-        stats["translator_fallback"] = grounded.fallback  # type: ignore[assignment]
+        stats["translator_fallback"] = grounded.fallback
     if grounded.sas is None:
         if grounded.error == "timeout":
             return "timeout", False
-        stats["error_message"] = grounded.error  # type: ignore[assignment]
+        stats["error_message"] = grounded.error
         return "error", False
     if planner == "symk" or stats.get("planner") is None:
         # a first plan by greedy search: it picks the planner for "auto", and a level without any plan is
@@ -224,7 +227,7 @@ def _plan_level(task, exp, guarded, goal_consts, grounder, k, planner, deadline,
             skeletons.clear()
             return "ok", True
         if first.status == "ok" and stats.get("planner") is None:
-            stats["planner"] = planner if planner != "auto" else resolve_auto(len(first.plans[0].actions))  # type: ignore[assignment]
+            stats["planner"] = planner if planner != "auto" else resolve_auto(len(first.plans[0].actions))
     planner = str(stats.get("planner") or planner)
     request = k
     while True:
@@ -236,7 +239,7 @@ def _plan_level(task, exp, guarded, goal_consts, grounder, k, planner, deadline,
         timings["topk"] += time.perf_counter() - t
         stats["planner_calls"] += 1
         if out.status == "error" or (out.status == "timeout" and not out.plans):
-            stats["error_message"] = out.message  # type: ignore[assignment]
+            stats["error_message"] = out.message
             return out.status, False
         t = time.perf_counter()
         # the plans of a higher level or a bigger request include the earlier ones: collect afresh

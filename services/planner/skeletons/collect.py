@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from services.planner.pddl.ground import Relaxed
+from services.planner.pddl.model import Domain
 from services.planner.skeleton import Skeleton, Step
 from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.loops import is_loopless
@@ -21,9 +22,9 @@ from services.planner.skeletons.topk import ActionPlan
 class Collector:
     """Remembers what it has seen: ``add`` returns only skeletons that are new to it."""
 
-    domain: object
+    domain: Domain
     seen: set[tuple[Step, ...]] = field(default_factory=set)
-    plans_seen: set = field(default_factory=set)
+    plans_seen: set[tuple[tuple[str, tuple[str, ...]], ...]] = field(default_factory=set)
     counts: dict[str, int] = field(default_factory=lambda: {"plans": 0, "duplicates": 0, "extensions": 0, "loops": 0})
 
     def add(self, plans: list[ActionPlan], exp: Expansion) -> list[Skeleton]:

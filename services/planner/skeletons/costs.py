@@ -82,8 +82,9 @@ class CostModel:
 
     def _integral(self, dom: Domain) -> bool:
         exprs = [e for a in dom.actions.values() for e in cost_expressions(a.effect)]
-        if all(isinstance(e, str) for e in exprs):
-            return all(float(e).is_integer() for e in exprs)
+        literals = [e for e in exprs if isinstance(e, str)]
+        if len(literals) == len(exprs):
+            return all(float(e).is_integer() for e in literals)
         if self.spec.values is not None or any("/" in to_text(e) for e in exprs):
             return False
         numbers = [*self.init_values.values(), *self.spec.optimistic.values()]

@@ -22,7 +22,9 @@ instances (stream, inputs) known never to produce anything (a certain failure): 
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 from services.planner.pddl.certainty import dependencies, sure_predicate, uncertain_predicates
 from services.planner.pddl.ground import Fact, FactIndex, match_conjunction
@@ -69,7 +71,7 @@ class Expansion:
     sure: set[Fact] = field(default_factory=set)  # certain facts of sure_predicates (and rules' inputs)
     _tracked: set[str] = field(default_factory=set)
     costs: CostModel = field(init=False)
-    _fired: set[tuple] = field(default_factory=set)
+    _fired: set[tuple[Any, ...]] = field(default_factory=set)
     _counter: int = 0
     _rounds: int = 0
 
@@ -153,7 +155,7 @@ class Expansion:
     def _refires(self, s: Stream) -> bool:
         return self.fresh_per_level and bool(s.outputs) and (self.fresh_streams is None or s.name in self.fresh_streams)
 
-    def _complete(self, free: list[str], env: dict[str, str]):
+    def _complete(self, free: list[str], env: dict[str, str]) -> Iterator[dict[str, str]]:
         if not free:
             yield env
             return

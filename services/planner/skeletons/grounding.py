@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from services.planner.pddl.ground import Relaxed
 from services.planner.pddl.model import Domain, PddlWarning
@@ -18,6 +19,9 @@ from services.planner.pddl.writer import domain_text, planner_goal, problem_text
 from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.sas import Unsupported, write_sas
 from services.planner.skeletons.topk import translate
+
+if TYPE_CHECKING:
+    from services.planner.skeletons import SymbolicTask
 
 OWN_SAS_MAX_FACTS = 300  # grounder="auto" with SymK: above this many facts, use the translator
 GROUNDERS = ("auto", "own", "translator")
@@ -39,7 +43,7 @@ def domain_text_quiet(dom: Domain) -> str:
         return domain_text(dom)
 
 
-def ground(task, exp: Expansion, guarded: Domain, goal_consts: set[str], *, planner: str, grounder: str,
+def ground(task: SymbolicTask, exp: Expansion, guarded: Domain, goal_consts: set[str], *, planner: str, grounder: str,
            deadline: float) -> Grounded:
     """The SAS+ task of ``guarded`` (the task's domain with the goal guard, maybe with hint constraints)
     over the objects and facts of ``exp``."""

@@ -20,8 +20,9 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
-from services.planner.pddl.model import Action, Domain, Predicate
+from services.planner.pddl.model import Action, Domain, Formula, Predicate
 from services.planner.skeleton import ActionStep, Skeleton, is_optimistic
 
 TOUCHED = "etamp-touched"
@@ -50,14 +51,14 @@ class Hint:
         return f"move {alts} before {self.action}({args})"
 
 
-def minimal(alternatives) -> frozenset[frozenset[str]]:
+def minimal(alternatives: Iterable[Iterable[str]]) -> frozenset[frozenset[str]]:
     """Drop alternatives that contain another (touching the smaller set is enough). An empty alternative
     means the action was seen to work with nothing touched first: the hint then asks for nothing."""
     alts = {frozenset(a) for a in alternatives}
     return frozenset(a for a in alts if not any(b < a for b in alts))
 
 
-def _effect_terms(effect) -> set[str]:
+def _effect_terms(effect: Formula | str) -> set[str]:
     out: set[str] = set()
     if not isinstance(effect, tuple) or not effect:
         return out
@@ -106,7 +107,7 @@ def score(skeleton: Skeleton, hints: Iterable[tuple[Hint, int]], touch: dict[str
 
 def merge(hints: Sequence[Hint]) -> list[Hint]:
     """One hint per blocked action: the later hint of an action replaces the earlier (it has seen more)."""
-    by_key: dict[tuple, Hint] = {}
+    by_key: dict[tuple[Any, ...], Hint] = {}
     for h in hints:
         by_key[(h.action, h.fixed)] = h
     return list(by_key.values())

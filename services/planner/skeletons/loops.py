@@ -14,17 +14,19 @@ from services.planner.pddl.model import Domain, Formula, variables
 from services.planner.pddl.writer import base_action
 from services.planner.skeletons.topk import ActionPlan
 
-State = frozenset
+Fact = tuple[str, ...]
+State = frozenset[Fact]  # the fluent atoms that hold
 
 
-def _effects(eff: Formula, env: dict[str, str], objs: Relaxed, adds: set, dels: set) -> None:
+def _effects(eff: Formula, env: dict[str, str], objs: Relaxed, adds: set[Fact], dels: set[Fact]) -> None:
     head = eff[0] if eff else "and"
     if head == "and":
         for e in eff[1:]:
             _effects(e, env, objs, adds, dels)
     elif head == "not":
         a = eff[1]
-        dels.add((a[0], *(env.get(t, t) for t in a[1:])))
+        terms: tuple[str, ...] = a[1:]
+        dels.add((a[0], *(env.get(t, t) for t in terms)))
     elif head == "forall":
         for e in objs.complete(variables(eff[1]), env):
             _effects(eff[2], e, objs, adds, dels)
@@ -33,7 +35,8 @@ def _effects(eff: Formula, env: dict[str, str], objs: Relaxed, adds: set, dels: 
     elif head in ("increase", "decrease", "assign", "scale-up", "scale-down"):
         return
     else:
-        adds.add((eff[0], *(env.get(t, t) for t in eff[1:])))
+        args: tuple[str, ...] = eff[1:]
+        adds.add((eff[0], *(env.get(t, t) for t in args)))
 
 
 def is_loopless(plan: ActionPlan, domain: Domain, init: list[tuple[str, ...]], objs: Relaxed) -> bool:
@@ -44,7 +47,7 @@ def is_loopless(plan: ActionPlan, domain: Domain, init: list[tuple[str, ...]], o
     root = objs.__dict__.get("_loop_root")
     if root is None or root[0] is not domain:
         fluent = fluent_predicates(domain)
-        root = objs.__dict__["_loop_root"] = (domain, _Node(State(f for f in init if f[0] in fluent)))
+        root = objs.__dict__["_loop_root"] = (domain, _Node(frozenset(f for f in init if f[0] in fluent)))
     node = root[1]
     seen = {node.state}
     for name, args in plan.actions:
@@ -55,13 +58,13 @@ def is_loopless(plan: ActionPlan, domain: Domain, init: list[tuple[str, ...]], o
             if act is None:
                 return True
             env = {v: a for (v, _), a in zip(act.params, args, strict=False)}
-            adds: set = set()
-            dels: set = set()
+            adds: set[Fact] = set()
+            dels: set[Fact] = set()
             try:
                 _effects(act.effect, env, objs, adds, dels)
             except NotImplementedError:
                 return True
-            nxt = node.next[key] = _Node(State((node.state - dels) | adds))
+            nxt = node.next[key] = _Node((node.state - dels) | adds)
         node = nxt
         if node.state in seen:
             return False
@@ -74,4 +77,4 @@ class _Node:
 
     def __init__(self, state: State) -> None:
         self.state = state
-        self.next: dict[tuple, _Node] = {}
+        self.next: dict[tuple[str, tuple[str, ...]], _Node] = {}

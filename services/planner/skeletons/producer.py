@@ -27,8 +27,9 @@ import logging
 import queue
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from services.planner.pddl.ground import Relaxed
 from services.planner.pddl.writer import stop_at_goal
@@ -38,6 +39,9 @@ from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.grounding import Grounded, ground
 from services.planner.skeletons.hints import Hint, constrained, merge, touch_positions
 from services.planner.skeletons.topk import GREEDY, PLANNERS, TopKOutcome, first_plan, run_sas
+
+if TYPE_CHECKING:
+    from services.planner.skeletons import SymbolicTask
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +87,7 @@ class SkeletonProducer:
     """``producer = SkeletonProducer(task, k=50); producer.start(); rid = producer.request("first");
     batch = producer.take(rid, timeout=5)``. Close it when the search ends (stops a running planner)."""
 
-    def __init__(self, task, *, k: int = 50, planner: str = "auto", max_skeletons: int | None = None,
+    def __init__(self, task: SymbolicTask, *, k: int = 50, planner: str = "auto", max_skeletons: int | None = None,
                  max_level: int = 24, grounder: str = "auto", fresh_streams: Sequence[str] | None = None,
                  budget_s: float = 60.0, nice: int = NICE) -> None:
         if planner not in CHOICES:
@@ -116,8 +120,8 @@ class SkeletonProducer:
         self._size = k  # next top-k request at this level
         self._greedy_seed = 0
         self._greedy_batches = 0
-        self._grounded: dict[tuple, Grounded] = {}
-        self._requests: queue.SimpleQueue[tuple[int, str, tuple]] = queue.SimpleQueue()
+        self._grounded: dict[tuple[Any, ...], Grounded] = {}
+        self._requests: queue.SimpleQueue[tuple[int, str, tuple[Any, ...]]] = queue.SimpleQueue()
         self._results: dict[int, Batch] = {}
         self._done = threading.Condition()
         self._ids = 0
@@ -177,7 +181,7 @@ class SkeletonProducer:
                 self._results[rid] = batch
                 self._done.notify_all()
 
-    def _serve(self, rid: int, kind: str, args: tuple) -> Batch:
+    def _serve(self, rid: int, kind: str, args: tuple[Any, ...]) -> Batch:
         if kind == "first":
             return self._first(rid)
         if kind in ("more", "refresh"):
@@ -290,7 +294,7 @@ class SkeletonProducer:
     def _left(self) -> float:
         return self.deadline - time.perf_counter()
 
-    def _call(self, fn, *args, **kw) -> TopKOutcome:
+    def _call(self, fn: Callable[..., TopKOutcome], *args: Any, **kw: Any) -> TopKOutcome:
         t = time.perf_counter()
         out = fn(*args, **kw)
         self.stats["planner_calls"] = int(self.stats["planner_calls"]) + 1

@@ -16,6 +16,9 @@ plans that are equal up to a renaming of optimistic objects give the same skelet
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
+
+from services.planner.pddl.ground import Fact
 from services.planner.pddl.model import Domain, Formula, Stream
 from services.planner.pddl.writer import base_action
 from services.planner.skeleton import ActionStep, Skeleton, Step, StreamStep
@@ -27,14 +30,13 @@ from services.planner.skeletons.topk import ActionPlan
 def _support_for(exp: Expansion, domain: Domain) -> Support:
     """One :class:`Support` per expansion state and domain (plans of one level share it)."""
     key = (id(domain), len(exp.facts.order), len(exp.objects))
-    cached = getattr(exp, "_support", None)
+    cached: tuple[tuple[int, int, int], Support] | None = exp.__dict__.get("_support")
     if cached is None or cached[0] != key:
-        cached = (key, Support(domain, exp.facts, exp.certifier, exp.objects))
-        exp._support = cached  # type: ignore[attr-defined]
+        cached = exp.__dict__["_support"] = (key, Support(domain, exp.facts, exp.certifier, exp.objects))
     return cached[1]
 
 
-def _prerequisites(exp: Expansion):
+def _prerequisites(exp: Expansion) -> Callable[[StreamInstance], tuple[StreamInstance, ...]]:
     """``inst -> instances to schedule before it``: the producers of its inputs, then the certifiers of its
     ``:domain`` facts (a test a generator needs, a rule's inputs); memoised on the expansion."""
     memo: dict[int, tuple[StreamInstance, ...]] = exp.__dict__.setdefault("_prerequisites", {})
@@ -74,7 +76,7 @@ def retrace(plan: ActionPlan, exp: Expansion, domain: Domain, goal: Formula | No
         if not inst.is_rule:
             steps.append(StreamStep(inst.stream, inst.inputs, inst.outputs))
 
-    def relied_on(facts) -> None:
+    def relied_on(facts: Iterable[Fact] | None) -> None:
         for fact in facts or ():
             schedule(exp.certifier[fact])
 

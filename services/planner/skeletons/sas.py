@@ -70,10 +70,8 @@ def dnf(f: Formula, types: dict[str, str]) -> list[list[Lit]]:
     return [[(True, tuple(f))]]
 
 
-def _rename(f, ren: dict[str, str]):
-    if isinstance(f, tuple):
-        return tuple(_rename(x, ren) for x in f)
-    return ren.get(f, f)
+def _rename(f: Formula, ren: dict[str, str]) -> Formula:
+    return tuple(_rename(x, ren) if isinstance(x, tuple) else ren.get(x, x) for x in f)
 
 
 @dataclass
@@ -105,7 +103,8 @@ class _Grounder:
         self.names.append(" ".join(fact))
         self.layers.append(layer)
 
-    def ground(self, conj: list[Lit], env: dict[str, str], params: list[tuple[str, str]]) -> Iterator[tuple[dict, dict[int, int]]]:
+    def ground(self, conj: list[Lit], env: dict[str, str], params: list[tuple[str, str]]
+               ) -> Iterator[tuple[dict[str, str], dict[int, int]]]:
         """Bindings and SAS conditions {var: value} of one conjunction; static literals are checked here."""
         pos = tuple(a for p, a in conj if p and a[0] != "=")
         for e in match_conjunction(pos, self.index, env):
@@ -154,7 +153,8 @@ class _Grounder:
         elif head == "when":
             raise Unsupported("conditional effects")
         else:
-            v = self.var.get((eff[0], *(env.get(t, t) for t in eff[1:])))
+            terms: tuple[str, ...] = eff[1:]
+            v = self.var.get((eff[0], *(env.get(t, t) for t in terms)))
             if v is None:
                 raise Unsupported(f"add effect {eff} outside the relaxed fixpoint")
             adds.add(v)
@@ -245,7 +245,8 @@ def write_sas(dom: Domain, objects: dict[str, str], init: list[Fact], relaxed_in
     return SasTask("\n".join(out) + "\n", len(ops), len(keep))
 
 
-def _relevant(g: _Grounder, ops, rules, goal_var: int) -> list[int]:
+def _relevant(g: _Grounder, ops: list[tuple[str, dict[int, int], list[tuple[int, int, int]], int]],
+              rules: list[tuple[dict[int, int], int]], goal_var: int) -> list[int]:
     """Every variable but the auxiliary derived ones (``forall`` conditions compiled by
     :func:`~services.planner.pddl.rewrite.compile_universals`) that no operator, goal or rule of a kept
     variable needs: those predicates are grounded over all objects of their parameters' types, which would

@@ -20,7 +20,7 @@ deterministic.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Mapping
 
 from services.planner.pddl.certainty import fluent_predicates
 from services.planner.pddl.ground import Fact, FactIndex, Relaxed, match_conjunction
@@ -58,7 +58,7 @@ def _plain_atoms(body: Formula, derived: set[str]) -> tuple[Fact, ...]:
     return (body,)
 
 
-def _free_vars(f: Formula, bound: frozenset[str], out: list[str]) -> None:
+def _free_vars(f: Formula | str, bound: frozenset[str], out: list[str]) -> None:
     if isinstance(f, str):
         if f.startswith("?") and f not in bound and f not in out:
             out.append(f)
@@ -104,7 +104,7 @@ class State:
 class Support:
     """Support computation for one domain over one expansion's facts."""
 
-    def __init__(self, domain: Domain, static: FactIndex, certified: dict[Fact, object], objects: dict[str, str]) -> None:
+    def __init__(self, domain: Domain, static: FactIndex, certified: Mapping[Fact, object], objects: dict[str, str]) -> None:
         self.domain = domain
         self.static = static
         self.certified = certified
@@ -126,7 +126,7 @@ class Support:
 
     # ------------------------------------------------------------------ states
 
-    def initial(self, init: list[Fact]) -> State:
+    def initial(self, init: Iterable[Fact]) -> State:
         if self._initial is None:
             self._initial = State(frozenset(f for f in init if f[0] in self.fluent))
         return self._initial
@@ -165,7 +165,8 @@ class Support:
         elif head in ("increase", "decrease", "assign", "scale-up", "scale-down"):
             return
         else:
-            adds.add((eff[0], *(env.get(t, t) for t in eff[1:])))
+            terms: tuple[str, ...] = eff[1:]
+            adds.add((eff[0], *(env.get(t, t) for t in terms)))
 
     # ------------------------------------------------------------------ support
 
@@ -206,7 +207,8 @@ class Support:
             return out
         if head == "=":
             return {} if (env.get(f[1], f[1]) == env.get(f[2], f[2])) == want else None
-        return self._atom(state, (head, *(env.get(t, t) for t in f[1:])), want)
+        terms: tuple[str, ...] = f[1:]
+        return self._atom(state, (head, *(env.get(t, t) for t in terms)), want)
 
     @staticmethod
     def _cheapest(options: Iterator[Facts | None]) -> Facts | None:
@@ -262,7 +264,7 @@ class Support:
         inner = {k: x for k, x in env.items() if k not in names}  # quantified variables shadow outer ones
         atoms = tuple(a for a in _plain_atoms(body, self.derived) if any(t in names for t in a[1:]))
         index = _StateIndex(self.static, state, self.fluent)
-        out = []
+        out: list[Env] = []
         for e in match_conjunction(atoms, index, inner):
             out.extend(self.relaxed.complete(typed, e))
         return out

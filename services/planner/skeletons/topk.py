@@ -18,6 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -109,12 +110,15 @@ def shuffle_operators(sas: str, seed: int) -> str:
     return head + "".join(ops) + tail
 
 
-def _niced(nice: int):
+def _niced(nice: int) -> Callable[[], None] | None:
     if nice <= 0:
         return None
     import os
 
-    return lambda: os.nice(nice)
+    def lower() -> None:
+        os.nice(nice)
+
+    return lower
 
 
 def run_sas(planner: str, sas: str, k: int, timeout_s: float, *, nice: int = 0) -> TopKOutcome:
@@ -147,7 +151,8 @@ def first_plan(sas: str, timeout_s: float, *, seed: int | None = None, nice: int
     return out
 
 
-def _run(planner: str, search: str, sas: str, timeout_s: float, nice: int, read) -> TopKOutcome:
+def _run(planner: str, search: str, sas: str, timeout_s: float, nice: int,
+         read: Callable[[Path], list[ActionPlan]]) -> TopKOutcome:
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"etamp-{planner}-") as tmp:
         d = Path(tmp)
