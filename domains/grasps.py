@@ -4,16 +4,17 @@ approach direction, and the hand and body poses they relate (pure Python, no pyb
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
-from domains.poses import Pose4, Vec3, compose, invert, pose_quat
+from domains.poses import Pose, Quat, Vec3, compose, invert, pose_quat
 
 # Approach direction (unit vector in the body frame along which the hand moves in) -> hand z axis.
 GRASP_DIRECTIONS = ("top", "front", "back", "left", "right")
 GRASP_DEPTH = 0.025  # how far the fingertips reach past the top face (top grasps)
 
 
-def _quat_from_axes(xa: Vec3, ya: Vec3, za: Vec3) -> tuple[float, float, float, float]:
+def _quat_from_axes(xa: Vec3, ya: Vec3, za: Vec3) -> Quat:
     m = ((xa[0], ya[0], za[0]), (xa[1], ya[1], za[1]), (xa[2], ya[2], za[2]))
     tr = m[0][0] + m[1][1] + m[2][2]
     if tr > 0:
@@ -58,15 +59,15 @@ def grasp(size: Vec3, direction: str, spin: int = 0) -> dict[str, Any]:
     return {"name": name, "tf": [round(v, 9) for v in (*pos, *q)]}
 
 
-def grasp_tf(g: dict[str, Any]) -> tuple[Vec3, tuple]:
+def grasp_tf(g: dict[str, Any]) -> Pose:
     t = g["tf"]
     return (t[0], t[1], t[2]), (t[3], t[4], t[5], t[6])
 
 
-def hand_pose(body_pose: Pose4 | list[float], g: dict[str, Any]) -> tuple[Vec3, tuple]:
+def hand_pose(body_pose: Sequence[float], g: dict[str, Any]) -> Pose:
     """World pose of the grasp frame when body (at ``body_pose``) is held with grasp ``g``."""
     return compose(pose_quat(body_pose), grasp_tf(g))
 
 
-def body_pose_from_hand(hand: tuple, g: dict[str, Any]) -> tuple[Vec3, tuple]:
+def body_pose_from_hand(hand: Pose, g: dict[str, Any]) -> Pose:
     return compose(hand, invert(grasp_tf(g)))

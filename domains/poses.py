@@ -10,6 +10,7 @@ from collections.abc import Sequence
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]  # x, y, z, w
 Pose4 = tuple[float, float, float, float]  # x, y, z, yaw
+Pose = tuple[Vec3, Quat]  # position, orientation
 TOUCH_TOL = 2e-3  # how far a body may float above / sink into its support and still count as resting
 
 
@@ -50,7 +51,7 @@ def boxes_overlap(
     return True
 
 
-def quat_mul(a: list[float] | tuple, b: list[float] | tuple) -> tuple[float, float, float, float]:
+def quat_mul(a: Sequence[float], b: Sequence[float]) -> Quat:
     ax, ay, az, aw = a
     bx, by, bz, bw = b
     return (
@@ -61,20 +62,20 @@ def quat_mul(a: list[float] | tuple, b: list[float] | tuple) -> tuple[float, flo
     )
 
 
-def quat_rotate(q: list[float] | tuple, v: list[float] | tuple) -> Vec3:
+def quat_rotate(q: Sequence[float], v: Sequence[float]) -> Vec3:
     x, y, z, _w = quat_mul(quat_mul(q, (v[0], v[1], v[2], 0.0)), (-q[0], -q[1], -q[2], q[3]))
     return (x, y, z)
 
 
-def yaw_quat(yaw: float) -> tuple[float, float, float, float]:
+def yaw_quat(yaw: float) -> Quat:
     return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
 
 
-def pose_quat(pose: Pose4 | list[float]) -> tuple[Vec3, tuple[float, float, float, float]]:
+def pose_quat(pose: Sequence[float]) -> Pose:
     return (pose[0], pose[1], pose[2]), yaw_quat(pose[3])
 
 
-def compose(a: tuple, b: tuple) -> tuple[Vec3, tuple]:
+def compose(a: Pose, b: Pose) -> Pose:
     """(pos, quat) a * b."""
     pa, qa = a
     pb, qb = b
@@ -82,7 +83,7 @@ def compose(a: tuple, b: tuple) -> tuple[Vec3, tuple]:
     return (pa[0] + r[0], pa[1] + r[1], pa[2] + r[2]), quat_mul(qa, qb)
 
 
-def invert(a: tuple) -> tuple[Vec3, tuple]:
+def invert(a: Pose) -> Pose:
     p, q = a
     qi = (-q[0], -q[1], -q[2], q[3])
     r = quat_rotate(qi, p)

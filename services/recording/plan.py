@@ -135,8 +135,8 @@ def animate(plan: dict[str, Any], kin: Kinematics, q0: list[float], *, step: flo
         if np.abs(path[0] - confs[-1]).max(initial=0.0) > 1e-9:
             coords.append((0.0, path[0]))
         for w, (a, b) in enumerate(itertools.pairwise(path)):
-            frames = densify(np.stack([a, b]), step, kin.mobile)[1:]
-            coords.extend((w + (k + 1) / len(frames), q) for k, q in enumerate(frames))
+            dense = densify(np.stack([a, b]), step, kin.mobile)[1:]
+            coords.extend((w + (k + 1) / len(dense), q) for k, q in enumerate(dense))
         for c, q in coords:
             t += max(float(np.abs(q - confs[-1]).max(initial=0.0)) / speed, 1e-3)
             times.append(t)

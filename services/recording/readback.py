@@ -79,7 +79,8 @@ def _pylist(col: pa.Array) -> list[Any]:
     if pa.types.is_duration(col.type) or pa.types.is_timestamp(col.type):
         scale = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}[col.type.unit]
         return [None if v is None else v * scale for v in col.cast(pa.int64()).to_pylist()]
-    return col.to_pylist()
+    values: list[Any] = col.to_pylist()
+    return values
 
 
 def read_recording(path: Path | str, *, blueprint: bool = False) -> RecordingContent:

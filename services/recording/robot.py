@@ -48,6 +48,12 @@ def rpy_quat(r: float, p: float, y: float) -> tuple[float, float, float, float]:
     return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
 
 
+def _triple(text: str) -> tuple[float, float, float]:
+    """A URDF attribute of three numbers ("0 0.1 0")."""
+    x, y, z = (float(v) for v in text.split())
+    return x, y, z
+
+
 def link_visuals(urdf: Path) -> dict[str, list[Visual]]:
     """Link name -> mesh visuals (``package://`` paths resolved against the URDF's folder)."""
     root = ET.parse(urdf).getroot()
@@ -61,10 +67,10 @@ def link_visuals(urdf: Path) -> dict[str, list[Visual]]:
             name = mesh.get("filename", "").removeprefix("package://")
             path = name if os.path.isabs(name) else str(urdf.parent / name)
             origin = v.find("origin")
-            xyz = tuple(float(x) for x in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split())
-            rpy = tuple(float(x) for x in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split())
-            scale = tuple(float(x) for x in mesh.get("scale", "1 1 1").split())
-            visuals.append(Visual(path, xyz, rpy_quat(*rpy), scale))  # type: ignore[arg-type]
+            xyz = _triple(origin.get("xyz", "0 0 0") if origin is not None else "0 0 0")
+            rpy = _triple(origin.get("rpy", "0 0 0") if origin is not None else "0 0 0")
+            scale = _triple(mesh.get("scale", "1 1 1"))
+            visuals.append(Visual(path, xyz, rpy_quat(*rpy), scale))
         if visuals:
             out[link.get("name", "")] = visuals
     return out
@@ -87,7 +93,8 @@ def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     v = np.asarray(v, float)
     u, w = q[..., :3], q[..., 3:4]
     t = 2.0 * _cross(u, v)
-    return v + w * t + _cross(u, t)
+    out: np.ndarray = v + w * t + _cross(u, t)
+    return out
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -117,6 +124,15 @@ class Joint:
     axis: np.ndarray
 
 
+def _joint_link(joint: ET.Element, tag: str) -> str:
+    """The link a URDF joint's ``<parent>`` or ``<child>`` names."""
+    element = joint.find(tag)
+    link = element.get("link") if element is not None else None
+    if link is None:
+        raise ValueError(f"URDF joint {joint.get('name')!r} names no {tag} link")
+    return link
+
+
 @lru_cache(maxsize=8)
 def urdf_joints(urdf: Path) -> tuple[str, tuple[Joint, ...]]:
     """(root link, joints in file order) of a URDF: the file order of the Panda is parent-first."""
@@ -128,8 +144,8 @@ def urdf_joints(urdf: Path) -> tuple[str, tuple[Joint, ...]]:
         xyz = [float(x) for x in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
         rpy = [float(x) for x in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
         ax = np.array([float(x) for x in (axis.get("xyz", "1 0 0") if axis is not None else "1 0 0").split()])
-        joints.append(Joint(j.get("name", ""), j.get("type", "fixed"), j.find("parent").get("link"),  # type: ignore[union-attr]
-                            j.find("child").get("link"), np.array(xyz), np.array(rpy_quat(*rpy)),  # type: ignore[union-attr]
+        joints.append(Joint(j.get("name", ""), j.get("type", "fixed"), _joint_link(j, "parent"),
+                            _joint_link(j, "child"), np.array(xyz), np.array(rpy_quat(*rpy)),
                             ax / (np.linalg.norm(ax) or 1.0)))
     children = {j.child for j in joints}
     roots = [link.get("name", "") for link in root.findall("link") if link.get("name") not in children]

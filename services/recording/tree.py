@@ -33,11 +33,12 @@ PLAN_DARKEN = 0.35  # share of black mixed into a node that has a plan below it
 
 def node_color(kind: str, value: float) -> tuple[int, int, int]:
     """The node's kind as its hue, its mean reward as its shade (see ``DEEP_VALUE`` and ``PLAN_VALUE``)."""
-    base = KIND_COLORS.get(kind, OTHER_COLOR)
+    r, g, b = KIND_COLORS.get(kind, OTHER_COLOR)
     if value > PLAN_VALUE:
-        return tuple(round(c * (1.0 - PLAN_DARKEN)) for c in base)  # type: ignore[return-value]
+        dark = 1.0 - PLAN_DARKEN
+        return round(r * dark), round(g * dark), round(b * dark)
     share = PALEST + (1.0 - PALEST) * min(1.0, max(0.0, value) / DEEP_VALUE)
-    return tuple(round(255 - (255 - c) * share) for c in base)  # type: ignore[return-value]
+    return round(255 - (255 - r) * share), round(255 - (255 - g) * share), round(255 - (255 - b) * share)
 
 
 @dataclass
@@ -76,7 +77,8 @@ class TreeMirror:
 
     @staticmethod
     def _radius(n: NodeInfo) -> float:
-        return 4.0 + min(n.visits, 400) ** 0.5  # busier nodes are drawn bigger
+        root: float = min(n.visits, 400) ** 0.5
+        return 4.0 + root  # busier nodes are drawn bigger
 
     min_interval_s: float = 0.1
     max_interval_s: float = 2.0

@@ -84,7 +84,8 @@ def log_robot_meshes(rec: rr.RecordingStream, scene: dict[str, Any]) -> None:
         for i, v in enumerate(visuals):
             mesh = load_mesh(v.mesh)
             entity = paths.link_visual(link_name, i)
-            rec.log(entity, rr.Transform3D(translation=v.xyz, quaternion=v.quat, scale=v.scale), static=True)
+            rec.log(entity, rr.Transform3D(translation=v.xyz, quaternion=rr.Quaternion(xyzw=v.quat), scale=v.scale),
+                    static=True)
             rec.log(entity, rr.Mesh3D(vertex_positions=mesh.positions, triangle_indices=mesh.triangles,
                                       vertex_normals=mesh.normals, vertex_colors=mesh.colors), static=True)
     if robot.get("kind") == "mobile_panda":
