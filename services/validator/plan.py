@@ -114,6 +114,21 @@ def _numbers(value: Any, n: int | None, where: str) -> tuple[float, ...]:
     return out
 
 
+def _vec2(value: Any, where: str) -> tuple[float, float]:
+    x, y = _numbers(value, 2, where)
+    return x, y
+
+
+def _vec3(value: Any, where: str) -> tuple[float, float, float]:
+    x, y, z = _numbers(value, 3, where)
+    return x, y, z
+
+
+def _vec4(value: Any, where: str) -> tuple[float, float, float, float]:
+    x, y, z, w = _numbers(value, 4, where)
+    return x, y, z, w
+
+
 def _get(obj: dict[str, Any], key: str, where: str) -> Any:
     if not isinstance(obj, dict) or key not in obj:
         raise PlanFormatError(f"{where}: missing {key!r}")
@@ -133,19 +148,19 @@ def read_scene(data: dict[str, Any]) -> SceneInfo:
         shape = b.get("shape", "box")
         if shape not in ("box", "cylinder"):
             raise PlanFormatError(f"{w}.shape: {shape!r} is neither 'box' nor 'cylinder'")
-        size = _numbers(_get(b, "size", w), 3, f"{w}.size")
+        size = _vec3(_get(b, "size", w), f"{w}.size")
         _positive(size, f"{w}.size")
         bodies[str(_get(b, "name", w))] = BodyInfo(
-            str(b["name"]), shape, size, _numbers(_get(b, "pose", w), 4, f"{w}.pose")
-        )  # type: ignore[arg-type]
+            str(b["name"]), shape, size, _vec4(_get(b, "pose", w), f"{w}.pose")
+        )
     surfaces = {}
     for k, s in enumerate(data.get("surfaces") or []):
         w = f"scene.surfaces[{k}]"
-        size = _numbers(_get(s, "size", w), 3, f"{w}.size")
+        size = _vec3(_get(s, "size", w), f"{w}.size")
         _positive(size, f"{w}.size")
         surfaces[str(_get(s, "name", w))] = SurfaceInfo(
-            str(s["name"]), size, _numbers(_get(s, "pose", w), 4, f"{w}.pose")
-        )  # type: ignore[arg-type]
+            str(s["name"]), size, _vec4(_get(s, "pose", w), f"{w}.pose")
+        )
     regions = {}
     for k, r in enumerate(data.get("regions") or []):
         w = f"scene.regions[{k}]"
@@ -155,19 +170,19 @@ def read_scene(data: dict[str, Any]) -> SceneInfo:
         regions[str(_get(r, "name", w))] = RegionInfo(
             str(r["name"]),
             surface,
-            _numbers(_get(r, "center", w), 2, f"{w}.center"),  # type: ignore[arg-type]
-            _numbers(_get(r, "size", w), 2, f"{w}.size"),  # type: ignore[arg-type]
+            _vec2(_get(r, "center", w), f"{w}.center"),
+            _vec2(_get(r, "size", w), f"{w}.size"),
         )
     robot = data.get("robot") or {}
     kind = str(robot.get("kind", "panda"))
-    base = _numbers(robot.get("base", [0.0, 0.0, 0.0, 0.0]), 4, "scene.robot.base")
+    base = _vec4(robot.get("base", [0.0, 0.0, 0.0, 0.0]), "scene.robot.base")
     cam = data.get("camera")
     camera = None
     if cam is not None:
         camera = CameraInfo(
             str(cam.get("name", "camera")),
-            _numbers(_get(cam, "position", "scene.camera"), 3, "scene.camera.position"),  # type: ignore[arg-type]
-            _numbers(_get(cam, "target", "scene.camera"), 3, "scene.camera.target"),  # type: ignore[arg-type]
+            _vec3(_get(cam, "position", "scene.camera"), "scene.camera.position"),
+            _vec3(_get(cam, "target", "scene.camera"), "scene.camera.target"),
             float(cam.get("fov_deg", 60.0)),
         )
     floor_z: float | None = DEFAULT_FLOOR_Z
@@ -186,7 +201,7 @@ def read_scene(data: dict[str, Any]) -> SceneInfo:
         regions,
         kind,
         base,
-        camera,  # type: ignore[arg-type]
+        camera,
         [[str(x) for x in a] for a in goal],
         floor_z,
     )

@@ -14,6 +14,7 @@ import functools
 import importlib.util
 import os
 from dataclasses import dataclass
+from typing import cast
 
 import fcl
 import numpy as np
@@ -57,8 +58,9 @@ def _convex(vertices: np.ndarray) -> tuple[fcl.Convex, np.ndarray]:
 
 @functools.lru_cache(maxsize=32)
 def _mesh_hull(path: str, scale: tuple[float, float, float]) -> np.ndarray:
-    mesh = trimesh.load(path, force="mesh", process=False)
-    return np.asarray(mesh.convex_hull.vertices, float) * np.asarray(scale)
+    mesh = cast(trimesh.Trimesh, trimesh.load(path, force="mesh", process=False))  # force="mesh": one Trimesh
+    vertices: np.ndarray = np.asarray(mesh.convex_hull.vertices, dtype=np.float64) * np.asarray(scale)
+    return vertices
 
 
 def _box_corners(size: tuple[float, ...]) -> np.ndarray:
@@ -137,14 +139,14 @@ class RobotModel:
         ``panda_link8``, are skipped over): the pairs that touch by construction at their joint."""
         parent = {j.child: j.parent for j in self.chain}
         geometric = set(self.geometric_links)
-        pairs = set()
+        pairs: set[tuple[str, str]] = set()
         for link in geometric:
             up = parent.get(link)
             while up is not None and up not in geometric:
                 up = parent.get(up)
             if up is not None:
-                pairs.add(tuple(sorted((link, up))))
-        return frozenset(pairs)  # type: ignore[arg-type]
+                pairs.add((min(link, up), max(link, up)))
+        return frozenset(pairs)
 
     def self_pairs(self) -> list[tuple[int, int]]:
         """Indices into ``parts`` of the pairs checked for self-collision (other links, not adjacent)."""

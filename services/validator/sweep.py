@@ -66,7 +66,8 @@ def _aabbs(transforms: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np
 
 
 def _overlap(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray) -> np.ndarray:
-    return np.all((lo_a <= hi_b) & (lo_b <= hi_a), axis=-1)
+    overlapping: np.ndarray = np.all((lo_a <= hi_b) & (lo_b <= hi_a), axis=-1)
+    return overlapping
 
 
 def _label(link: str) -> str:
@@ -78,7 +79,8 @@ class Sweeper:
 
     def __init__(self, robot: RobotModel, base: Sequence[float], floor_z: float | None):
         self.robot = robot
-        self.base = tuple(base)
+        x, y, z, yaw = (float(v) for v in base)
+        self.base = (x, y, z, yaw)
         self.floor_z = floor_z
         self.parts = robot.parts
         self.objs = [fcl.CollisionObject(p.geometry, fcl.Transform()) for p in self.parts]

@@ -86,6 +86,11 @@ def _floats(text: str | None, n: int, default: float, where: str) -> tuple[float
     return values
 
 
+def _floats3(text: str | None, default: float, where: str) -> tuple[float, float, float]:
+    x, y, z = _floats(text, 3, default, where)
+    return x, y, z
+
+
 def _origin(elem: ET.Element | None, where: str) -> np.ndarray:
     if elem is None:
         return np.eye(4)
@@ -106,9 +111,9 @@ def _collision(elem: ET.Element, base: str, where: str) -> Collision:
         raise UrdfError(f"{where}: <collision> without <geometry>")
     shape = geom[0]
     if shape.tag == "mesh":
-        scale = _floats(shape.get("scale"), 3, 1.0, where)
+        scale = _floats3(shape.get("scale"), 1.0, where)
         mesh = _mesh_path(shape.get("filename", ""), base)
-        return Collision(origin, "mesh", mesh=mesh, scale=scale)  # type: ignore[arg-type]
+        return Collision(origin, "mesh", mesh=mesh, scale=scale)
     if shape.tag == "box":
         return Collision(origin, "box", size=_floats(shape.get("size"), 3, 0.0, where))
     if shape.tag == "cylinder":
@@ -151,17 +156,15 @@ def parse_urdf(text: str, base: str, name: str = "robot") -> Urdf:
                 parent.get("link", ""),
                 child.get("link", ""),
                 _origin(je.find("origin"), where),
-                _floats(axis.get("xyz") if axis is not None else None, 3, 0.0, where)
-                if axis is not None
-                else (1.0, 0.0, 0.0),  # type: ignore[arg-type]
+                _floats3(axis.get("xyz"), 0.0, where) if axis is not None else (1.0, 0.0, 0.0),
                 lower,
                 upper,
             )
         )
     for j in joints:
-        for link in (j.parent, j.child):
-            if link not in links:
-                raise UrdfError(f"{name}: joint {j.name} names unknown link {link!r}")
+        for end in (j.parent, j.child):
+            if end not in links:
+                raise UrdfError(f"{name}: joint {j.name} names unknown link {end!r}")
     return Urdf(root.get("name", name), links, joints)
 
 

@@ -46,11 +46,11 @@ def ray_entry(origin: np.ndarray, direction: np.ndarray, solid: Solid) -> float 
     return float(t_lo) if t_lo <= t_hi else None
 
 
-def in_view(camera: CameraInfo, point: Sequence[float]) -> bool:
+def in_view(camera: CameraInfo, point: Sequence[float] | np.ndarray) -> bool:
     axis = np.asarray(camera.target, float) - np.asarray(camera.position, float)
     to = np.asarray(point, float) - np.asarray(camera.position, float)
     cos = float(axis @ to) / (np.linalg.norm(axis) * np.linalg.norm(to) + 1e-12)
-    return cos >= np.cos(np.radians(camera.fov_deg / 2))
+    return bool(cos >= np.cos(np.radians(camera.fov_deg / 2)))
 
 
 def visible(camera: CameraInfo, body: Solid, others: Sequence[Solid]) -> tuple[bool, str]:

@@ -42,9 +42,11 @@ class Solid:
         zz = np.abs(poses[:, 2, 2])
         if self.shape == "cylinder":
             r = self.size[0] / 2
-            return poses[:, 2, 3] - h * zz - r * np.sqrt(np.clip(1 - zz**2, 0, 1))
+            cylinder: np.ndarray = poses[:, 2, 3] - h * zz - r * np.sqrt(np.clip(1 - zz**2, 0, 1))
+            return cylinder
         half = np.asarray(self.size) / 2
-        return poses[:, 2, 3] - np.abs(poses[:, 2, :3]) @ half
+        box: np.ndarray = poses[:, 2, 3] - np.abs(poses[:, 2, :3]) @ half
+        return box
 
 
 def _corners(size: tuple[float, float, float]) -> np.ndarray:
@@ -89,7 +91,7 @@ def footprint_inside(body: Solid, pose: np.ndarray, region: RegionInfo, tol: flo
     hx, hy = region.size[0] / 2, region.size[1] / 2
     if body.shape == "cylinder":
         r = body.size[0] / 2
-        x, y = pose[0, 3], pose[1, 3]
+        x, y = float(pose[0, 3]), float(pose[1, 3])
         return max(abs(x - cx) + r - hx, abs(y - cy) + r - hy) - tol
     pts = body.corners @ pose[:3, :3].T + pose[:3, 3]
     return float(max(np.max(np.abs(pts[:, 0] - cx)) - hx, np.max(np.abs(pts[:, 1] - cy)) - hy)) - tol
