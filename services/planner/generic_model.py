@@ -19,12 +19,11 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 from services.planner.domain_model import DecisionKind
-from services.planner.pddl.ground import _vars
-from services.planner.pddl.model import ARITHMETIC, TOTAL_COST, cost_expressions, is_number
+from services.planner.pddl.model import ARITHMETIC, TOTAL_COST, cost_expressions, is_number, variables
 
 Choices = Callable[[str, Sequence[Any], Any], Sequence[Any]]
 Distance = Callable[[str, Sequence[Any], Sequence[Any]], float]
@@ -67,7 +66,7 @@ class GenericModel:
         return {"facts": sorted(facts, key=_key)}
 
     def decision_kind(self, stream: str) -> DecisionKind | None:
-        return self.decisions.get(stream)  # type: ignore[return-value]
+        return self.decisions.get(stream)
 
     def discrete_choices(self, stream: str, inputs: Sequence[Any], state: Any) -> Sequence[Any]:
         if self._choices is None:
@@ -154,7 +153,8 @@ class GenericModel:
     def _fact(self, atom: Sequence[str]) -> str:
         return _key(self._concrete(atom))
 
-    def _effects(self, eff: Any, env: dict[str, Any], facts: dict[str, Any], adds: list, dels: list) -> None:
+    def _effects(self, eff: Any, env: dict[str, Any], facts: dict[str, Any], adds: list[list[Any]],
+                 dels: list[list[Any]]) -> None:
         head = eff[0] if eff else "and"
         if head == "and":
             for e in eff[1:]:
@@ -163,7 +163,7 @@ class GenericModel:
             if eff[1][0] in self.fluent:
                 dels.append(self._atom(eff[1], env))
         elif head == "forall":
-            for e in self._bindings(_vars(eff[1]), env):
+            for e in self._bindings(variables(eff[1]), env):
                 self._effects(eff[2], e, facts, adds, dels)
         elif head == "when":
             if self._holds(eff[1], env, facts):
@@ -173,7 +173,7 @@ class GenericModel:
         elif eff[0] in self.fluent:
             adds.append(self._atom(eff, env))
 
-    def _bindings(self, params: Sequence[tuple[str, str]], env: dict[str, Any]):
+    def _bindings(self, params: Sequence[tuple[str, str]], env: dict[str, Any]) -> Iterator[dict[str, Any]]:
         if not params:
             yield env
             return

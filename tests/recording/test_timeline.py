@@ -11,7 +11,7 @@ import pytest
 from services.recording import JobRecording, read_recording
 from services.recording.plan import animate, step_index
 from services.recording.robot import Kinematics
-from services.recording.world import HOME
+from services.recording.world import start_conf_of
 from tests.planner.search.skeleton_support import two_body_skeletons
 from tests.recording.plan_support import plan_file, scene
 
@@ -22,7 +22,7 @@ def _table_rows(doc: str) -> list[list[str]]:
 
 
 def test_skeletons_arriving_one_by_one_grow_the_table(tmp_path, monkeypatch):
-    monkeypatch.setattr("services.recording.job.SKELETON_TABLE_INTERVAL_S", 0.0)
+    monkeypatch.setattr("services.recording.search_log.SKELETON_TABLE_INTERVAL_S", 0.0)
     path = tmp_path / "stream.rrd"
     skeletons = two_body_skeletons()
     rec = JobRecording(path, "job-stream")
@@ -61,7 +61,7 @@ def _robot_at(plan: dict, times: np.ndarray, link: str = "panda_grasptarget") ->
     """Where ``link`` is at each time when ``plan`` alone is animated (the frame shown then)."""
     sc = plan["scene"]
     with Kinematics("panda") as kin:
-        anim = animate(plan, kin, HOME["panda"](sc))
+        anim = animate(plan, kin, start_conf_of(sc))
     return anim.link_positions[step_index(anim.times, times), anim.link_names.index(link)], anim
 
 

@@ -18,7 +18,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Generator, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, wait
-from typing import Any
+from typing import Any, cast
 
 from ..domain_model import DomainModel
 from ..evaluation import EvalResult, EvaluatorUnavailable, StreamEvaluator
@@ -27,7 +27,8 @@ from ..skeletons.hints import Hint, minimal, score, touched_by
 from .cache import EvalCache, canonical, derive_seed, digest
 from .config import SearchConfig
 from .observer import Notifier, SearchObserver
-from .result import ConcretePlan, ConcreteStep, SearchResult, SkeletonReport
+from .outcome import failure_reason, skeleton_reports
+from .result import ConcretePlan, ConcreteStep, SearchResult, SearchStatus, SkeletonReport
 from .reward import reward
 from .segments import split, unbound_placeholder
 from .source import SkeletonSource, SourceBatch, StaticSource
@@ -40,6 +41,7 @@ LOW_WATER = 2  # ask the source for the next batch once fewer skeletons than thi
 REFRESH_PATIENCE = 400  # evaluations (see Search._refresh_due)
 MAX_DIRECTED = 16  # failure-directed requests per search (each one plans under the hints so far)
 Playout = Generator[Future[EvalResult], EvalResult, bool]  # yields futures; returns False if it stalled
+HintKey = tuple[str, tuple[tuple[int, str], ...]]  # (blocked action, its fixed (position, object) arguments)
 
 
 def _result_of(future: Future[EvalResult]) -> EvalResult:
@@ -65,16 +67,17 @@ class Search:
         self.notify = Notifier(observer)
         self.cancel = cancel
         self.in_flight = config.in_flight or max(1, evaluator.capacity)
-        self.source: SkeletonSource = skeletons if hasattr(skeletons, "take") else StaticSource(skeletons)  # type: ignore[arg-type]
+        self.source: SkeletonSource = (cast(SkeletonSource, skeletons) if hasattr(skeletons, "take")
+                                       else StaticSource(skeletons))
         self._pending: list[tuple[int, Skeleton]] = []  # answered, not yet admitted: (arrival, skeleton)
         self._arrivals = 0
         self._outstanding: deque[tuple[int, str]] = deque()  # requests asked and not yet taken, in order
         self._ask("first")
         self.unsolvable: str | None = None  # the source proved that no skeleton can work, and why
         self.dead_instances: dict[tuple[str, tuple[str, ...]], str] = {}
-        self.hints: dict[tuple, tuple[Hint, int]] = {}  # (action, fixed) -> (hint with all blockers, failures)
-        self._alternatives: dict[tuple, set[frozenset[str]]] = {}  # hint key -> sets seen to free the action
-        self._sites: dict[tuple, Any] = {}
+        self.hints: dict[HintKey, tuple[Hint, int]] = {}  # (action, fixed) -> (hint with all blockers, failures)
+        self._alternatives: dict[HintKey, set[frozenset[str]]] = {}  # hint key -> sets seen to free the action
+        self._sites: dict[tuple[int, StreamStep], tuple[HintKey, frozenset[str]] | None] = {}
         self._blocker_names: set[str] = set()  # every object a failure was blocked by
         self.directed_requests = 0
         self.deterministic = self.in_flight == 1  # answers are taken in the order asked, waiting for each
@@ -85,7 +88,8 @@ class Search:
         self.entries: list[SkeletonEntry] = []
         self.nodes = 0
         state = model.initial_state()
-        self.root = self._node(ROOT, None, None, -1, state, digest(state), {}, 0.0, 0, lambda: "skeletons")
+        self.root = self._node(ROOT, parent=None, entry=None, seg=-1, state=state, state_digest=digest(state),
+                               bindings={}, cost=0.0, depth=0, label=lambda: "skeletons")
         self.iterations = 0
         self.stalls = 0
         self.best: ConcretePlan | None = None
@@ -95,8 +99,11 @@ class Search:
         self._start = time.monotonic()
 
     # ---- helpers --------------------------------------------------------------------------------
-    def _node(self, kind: str, parent: Node | None, entry: SkeletonEntry | None, seg: int, state: Any,
-              state_digest: str, bindings: dict[str, Any], cost: float, depth: int, label: Callable[[], str]) -> Node:
+    def _node(self, kind: str, *, parent: Node | None, entry: SkeletonEntry | None, seg: int, state: Any,
+              state_digest: str, bindings: dict[str, Any], cost: float, depth: int,
+              label: Callable[[], str]) -> Node:
+        """A new node below ``parent`` at segment ``seg`` of ``entry``'s skeleton, in ``state``, with what
+        its path bound (``bindings``, motion ``cost``, ``depth`` decisions); ``label`` runs when observed."""
         node = Node(self.nodes, kind, parent, entry, seg, state, state_digest, bindings, cost, depth)
         self.nodes += 1
         if parent is not None:
@@ -127,8 +134,9 @@ class Search:
         entry.note_failure(stream, reason)
         self.failures[(stream, reason)] = self.failures.get((stream, reason), 0) + 1
         self.notify("on_failure", stream, reason)
-        node = self._node(FAILURE, parent, entry, parent.seg, parent.state, parent.state_digest, parent.bindings,
-                          cost, parent.depth, lambda: f"{stream}: {reason}")
+        node = self._node(FAILURE, parent=parent, entry=entry, seg=parent.seg, state=parent.state,
+                          state_digest=parent.state_digest, bindings=parent.bindings, cost=cost,
+                          depth=parent.depth, label=lambda: f"{stream}: {reason}")
         node.reason = f"{stream}: {reason}"
         node.records = records
         node.reward = reward(parent.depth, entry.decisions, cost, False, self.config.motion_scale)
@@ -272,7 +280,7 @@ class Search:
             self.directed_requests += 1  # also when it became free: the source must forget what it asked
             self._ask("directed", [hint])
 
-    def _hint_site(self, entry: SkeletonEntry, step: StreamStep) -> tuple[tuple, frozenset[str]] | None:
+    def _hint_site(self, entry: SkeletonEntry, step: StreamStep) -> tuple[HintKey, frozenset[str]] | None:
         """(hint key, the original objects the skeleton touched before ``step``), cached per skeleton step."""
         cache_key = (entry.index, step)
         if cache_key not in self._sites:
@@ -320,6 +328,7 @@ class Search:
         segment = entry.segments[node.seg]
         if node.kind == DECISION:
             step = segment.steps[0]
+            assert isinstance(step, StreamStep)  # a decision segment starts with its free generator
             if self._kind(step.stream) == "discrete":
                 choices = self._choices(node, step)
                 # untried choices left; an empty output space still gets one (failure) child
@@ -374,8 +383,9 @@ class Search:
         entry = SkeletonEntry(index, skeleton, segments, report, problem=unbound_placeholder(segments))
         self.entries.append(entry)
         self.notify("on_skeleton_added", index, skeleton)
-        return self._node(TRANSITION, root, entry, 0, root.state, root.state_digest, {}, 0.0, 0,
-                          lambda: f"skeleton {index} (cost {skeleton.cost:g})")
+        return self._node(TRANSITION, parent=root, entry=entry, seg=0, state=root.state,
+                          state_digest=root.state_digest, bindings={}, cost=0.0, depth=0,
+                          label=lambda: f"skeleton {index} (cost {skeleton.cost:g})")
 
     def _new_decision(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node]:
         entry = node.entry
@@ -408,8 +418,9 @@ class Search:
         bindings = dict(node.bindings)
         bindings.update(zip(step.outputs, chosen, strict=True))
         record = ConcreteStep("stream", step.stream, step.inputs, inputs, tuple(chosen), step.outputs, cost)
-        child = self._node(TRANSITION, node, entry, node.seg + 1, node.state, node.state_digest, bindings,
-                           node.cost + cost, node.depth + 1, lambda: f"{step.stream} = {canonical(chosen)[:60]}")
+        child = self._node(TRANSITION, parent=node, entry=entry, seg=node.seg + 1, state=node.state,
+                           state_digest=node.state_digest, bindings=bindings, cost=node.cost + cost,
+                           depth=node.depth + 1, label=lambda: f"{step.stream} = {canonical(chosen)[:60]}")
         child.decision = chosen
         child.records = (record,)
         return child
@@ -440,7 +451,8 @@ class Search:
         if entry.problem:
             return self._fail(node, "skeleton", entry.problem, node.cost, ())
         segment = entry.segments[node.seg]
-        state, state_digest = node.state, node.state_digest
+        state = node.state
+        state_digest: str | None = node.state_digest
         bindings, origins = node.bindings, node.origins
         cost = node.cost
         records: list[ConcreteStep] = []
@@ -494,13 +506,15 @@ class Search:
             state_digest = digest(state)
         last = node.seg == len(entry.segments) - 1
         if last:
-            child = self._node(SUCCESS, node, entry, node.seg, state, state_digest, bindings, cost, node.depth,
-                               lambda: f"plan, cost {cost:.3f}")
+            child = self._node(SUCCESS, parent=node, entry=entry, seg=node.seg, state=state,
+                               state_digest=state_digest, bindings=bindings, cost=cost, depth=node.depth,
+                               label=lambda: f"plan, cost {cost:.3f}")
             child.reward = reward(entry.decisions, entry.decisions, cost, True, self.config.motion_scale)
         else:
             nxt = entry.segments[node.seg + 1].steps[0]
-            child = self._node(DECISION, node, entry, node.seg + 1, state, state_digest, bindings, cost, node.depth,
-                               lambda: str(nxt))
+            child = self._node(DECISION, parent=node, entry=entry, seg=node.seg + 1, state=state,
+                               state_digest=state_digest, bindings=bindings, cost=cost, depth=node.depth,
+                               label=lambda: str(nxt))
         child.records = tuple(records)
         child.origins = origins
         if last:
@@ -672,64 +686,24 @@ class Search:
             "elapsed_s": round(self.elapsed(), 6),
         }
 
-    def _reports(self) -> list[SkeletonReport]:
-        reports = []
-        for child in self.root.children:
-            entry = child.entry
-            assert entry is not None
-            entry.report.visits = child.visits
-            entry.report.failures = sum(entry.failure_counts.values())
-            if entry.failure_counts:
-                stream = max(entry.failure_counts, key=lambda s: entry.failure_counts[s])
-                reason = max((k for k in entry.reason_counts if k[0] == stream), key=lambda k: entry.reason_counts[k])
-                entry.report.top_stream, entry.report.top_reason = stream, reason[1]
-            reports.append(entry.report)
-        return reports
-
     def _result(self, why: str) -> SearchResult:
-        reports = self._reports()
+        reports = skeleton_reports(self.root)
         stats = self.stats()
         stats["stopped_by"] = why
         if self.unavailable:
             stats["unavailable"] = self.unavailable  # why the evaluator gave up (the job's warning says it)
-        status = "cancelled" if why == "cancelled" else "succeeded" if self.best is not None else "failed"
+        status: SearchStatus = "cancelled" if why == "cancelled" else "succeeded" if self.best is not None else "failed"
         result = SearchResult(status=status, plan=self.best, cost=self.best.cost if self.best else None,
                               reward=self.best_reward, best_over_time=list(self.best_over_time), stats=stats,
-                              skeletons=reports)
+                              skeletons=reports, searched=[e.skeleton for e in self.entries])
         if status == "cancelled":
             result.reason = "cancelled" + (" (the best plan so far is kept)" if self.best else "")
         elif status == "failed":
-            result.reason = self._explain(why, reports)
+            result.reason = failure_reason(
+                why, reports, source=self.source, dead=sorted({e.dead for e in self.entries if e.dead}),
+                failures=self.failures, unavailable=self.unavailable, unsolvable=self.unsolvable,
+                budget_s=self.config.budget_s, iterations=self.iterations, max_nodes=self.config.max_nodes)
         return result
-
-    def _explain(self, why: str, reports: list[SkeletonReport]) -> str:
-        if why == "evaluator unavailable":
-            return f"stream evaluation stopped: {self.unavailable}"
-        if why == "unsolvable":
-            return f"no plan can exist: {self.unsolvable}"
-        if not reports:
-            if self.unsolvable:
-                return f"no plan can exist: {self.unsolvable}"
-            return "no skeleton to search: the skeleton stage found no symbolic plan (check the goal and the PDDL)"
-        if why == "exhausted":
-            dead = sorted({e.dead for e in self.entries if e.dead})
-            return (f"no plan can exist among the {len(reports)} skeleton(s): "
-                    f"{'; '.join(dead) if dead else 'every one failed'}; {self.source.exhausted_reason}")
-        limit = {"budget": f"within {self.config.budget_s:g} s", "iterations": f"in {self.iterations} playouts",
-                 "node limit": f"before the tree reached max_nodes={self.config.max_nodes}"}.get(why, f"({why})")
-        if isinstance(self.source, StaticSource):
-            more = (" (all that were given: a larger k may offer other strategies)" if self.source.exhausted
-                    else " (more were available: a longer budget widens further)")
-        else:
-            more = (f" (no more exist: {self.source.exhausted_reason})" if self.source.exhausted
-                    else " (more are planned on demand: a longer budget reaches further)")
-        deepest = max(reports, key=lambda r: (r.deepest / max(1, r.decisions), r.visits))
-        line = (f"no concrete plan {limit}: tried {len(reports)} skeleton(s){more}; the deepest, skeleton "
-                f"{deepest.index}, bound {deepest.deepest} of {deepest.decisions} decisions")
-        if self.failures:
-            (stream, reason), count = max(self.failures.items(), key=lambda kv: kv[1])
-            line += f"; most failures at {stream}: {reason} ({count}x)"
-        return line
 
 
 def search(skeletons: Iterable[Skeleton] | SkeletonSource, model: DomainModel, evaluator: StreamEvaluator,

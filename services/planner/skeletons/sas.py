@@ -21,8 +21,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 from services.planner.pddl.certainty import fluent_predicates
-from services.planner.pddl.ground import Fact, FactIndex, Relaxed, _vars, match_conjunction
-from services.planner.pddl.model import Domain, Formula
+from services.planner.pddl.ground import Fact, FactIndex, Relaxed, match_conjunction
+from services.planner.pddl.model import Domain, Formula, variables
 from services.planner.pddl.rewrite import AUX_PREFIX
 from services.planner.pddl.writer import GOAL_REACHED, PLAN_END, base_action
 from services.planner.skeletons.costs import CostModel
@@ -60,7 +60,7 @@ def dnf(f: Formula, types: dict[str, str]) -> list[list[Lit]]:
         return [[(False, tuple(g))]]
     if head == "exists":
         ren = {}
-        for v, t in _vars(f[1]):
+        for v, t in variables(f[1]):
             new = f"{v}~{next(_fresh)}"
             ren[v] = new
             types[new] = t
@@ -70,10 +70,8 @@ def dnf(f: Formula, types: dict[str, str]) -> list[list[Lit]]:
     return [[(True, tuple(f))]]
 
 
-def _rename(f, ren: dict[str, str]):
-    if isinstance(f, tuple):
-        return tuple(_rename(x, ren) for x in f)
-    return ren.get(f, f)
+def _rename(f: Formula, ren: dict[str, str]) -> Formula:
+    return tuple(_rename(x, ren) if isinstance(x, tuple) else ren.get(x, x) for x in f)
 
 
 @dataclass
@@ -105,7 +103,8 @@ class _Grounder:
         self.names.append(" ".join(fact))
         self.layers.append(layer)
 
-    def ground(self, conj: list[Lit], env: dict[str, str], params: list[tuple[str, str]]) -> Iterator[tuple[dict, dict[int, int]]]:
+    def ground(self, conj: list[Lit], env: dict[str, str], params: list[tuple[str, str]]
+               ) -> Iterator[tuple[dict[str, str], dict[int, int]]]:
         """Bindings and SAS conditions {var: value} of one conjunction; static literals are checked here."""
         pos = tuple(a for p, a in conj if p and a[0] != "=")
         for e in match_conjunction(pos, self.index, env):
@@ -147,14 +146,15 @@ class _Grounder:
             if v is not None:
                 dels.add(v)
         elif head == "forall":
-            for e in self.relaxed.complete(_vars(eff[1]), env):
+            for e in self.relaxed.complete(variables(eff[1]), env):
                 self.effects(eff[2], e, adds, dels)
         elif head in ("increase", "decrease", "assign", "scale-up", "scale-down"):
             return  # costs: CostModel.action_cost
         elif head == "when":
             raise Unsupported("conditional effects")
         else:
-            v = self.var.get((eff[0], *(env.get(t, t) for t in eff[1:])))
+            terms: tuple[str, ...] = eff[1:]
+            v = self.var.get((eff[0], *(env.get(t, t) for t in terms)))
             if v is None:
                 raise Unsupported(f"add effect {eff} outside the relaxed fixpoint")
             adds.add(v)
@@ -245,7 +245,8 @@ def write_sas(dom: Domain, objects: dict[str, str], init: list[Fact], relaxed_in
     return SasTask("\n".join(out) + "\n", len(ops), len(keep))
 
 
-def _relevant(g: _Grounder, ops, rules, goal_var: int) -> list[int]:
+def _relevant(g: _Grounder, ops: list[tuple[str, dict[int, int], list[tuple[int, int, int]], int]],
+              rules: list[tuple[dict[int, int], int]], goal_var: int) -> list[int]:
     """Every variable but the auxiliary derived ones (``forall`` conditions compiled by
     :func:`~services.planner.pddl.rewrite.compile_universals`) that no operator, goal or rule of a kept
     variable needs: those predicates are grounded over all objects of their parameters' types, which would

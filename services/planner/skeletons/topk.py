@@ -18,6 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -112,7 +113,7 @@ def shuffle_operators(sas: str, seed: int) -> str:
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
-def _child_setup(nice: int):
+def _child_setup(nice: int) -> Callable[[], None]:
     """Runs in the search/translator child before exec: it dies with the thread that started it (a
     ``kill -9`` of the service must not leave a SymK search running for its whole timeout) and, for a
     background batch, runs at lower CPU priority (it must not slow the tree search)."""
@@ -158,7 +159,8 @@ def first_plan(sas: str, timeout_s: float, *, seed: int | None = None, nice: int
     return out
 
 
-def _run(planner: str, search: str, sas: str, timeout_s: float, nice: int, read) -> TopKOutcome:
+def _run(planner: str, search: str, sas: str, timeout_s: float, nice: int,
+         read: Callable[[Path], list[ActionPlan]]) -> TopKOutcome:
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"etamp-{planner}-") as tmp:
         d = Path(tmp)
