@@ -15,17 +15,21 @@ from services.planner.skeletons import top_k_skeletons
 
 BEFORE = json.loads((Path(__file__).parent / "fixtures" / "families_before_issue13.json").read_text())
 
-# SymK regrasp is left out: its bidirectional search sometimes does not stop before the time limit, with
-# the code before issue 13 as after it (1 run in 6 here); K* covers regrasp
+# SymK's proof that no more than the skeletons found exist sometimes does not end before the time limit,
+# with the code before issue 13 as after it (regrasp 1 run in 6 here, transport-1 once in a loaded full
+# suite), so SymK is asked for exactly as many as exist and K* (whose proof ends) checks the count of the
+# rows with fewer than 50; the "kstar transport 1" row is compared with SymK's record (the same skeletons)
 ROWS = ["symk transport 1", "symk transport 2", "symk transport 3", "symk cook 1", "symk cook 2",
-        "kstar transport 2", "kstar cook 2", "kstar regrasp 1"]
+        "kstar transport 1", "kstar transport 2", "kstar cook 2", "kstar regrasp 1"]
+K = 50
 
 
 @pytest.mark.parametrize("row", ROWS)
 def test_counts_and_costs_as_before(row):
     planner, family, bodies = row.split()
-    result = top_k_skeletons(symbolic_task(family, int(bodies)), k=50, planner=planner)
-    before = BEFORE[row]
+    before = BEFORE.get(row) or BEFORE[f"symk {family} {bodies}"]
+    k = min(K, before["count"]) if planner == "symk" else K
+    result = top_k_skeletons(symbolic_task(family, int(bodies)), k=k, planner=planner)
     assert result.status == before["status"]
     assert [sk.cost for sk in result.skeletons] == before["costs"]
     assert len(result.skeletons) == before["count"]
