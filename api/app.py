@@ -42,7 +42,9 @@ def create_app(settings: Settings, runner: JobRunner | None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        store = await asyncio.to_thread(open_store, settings.db or settings.db_path, password=settings.db_secret)
+        store = await asyncio.to_thread(
+            open_store, settings.db or settings.db_path, password=settings.db_secret
+        )
         if not store.shared:  # the one owner of the file: what was running belongs to a stopped service
             changed = store.recover(settings.on_restart, time.time(), max_attempts=settings.max_attempts)
             if changed:
@@ -54,8 +56,9 @@ def create_app(settings: Settings, runner: JobRunner | None) -> FastAPI:
             if changed and settings.record:
                 # the files of jobs that end here lack the footer (the service died while writing): close them
                 paths = [_recording_of(settings, store, job_id) for job_id in changed]
-                threading.Thread(target=_close_partials, args=(paths,), name="etamp-close-recordings",
-                                 daemon=True).start()
+                threading.Thread(
+                    target=_close_partials, args=(paths,), name="etamp-close-recordings", daemon=True
+                ).start()
         threading.Thread(target=_warm_up, name="etamp-warm-up", daemon=True).start()
         hub = EventHub()
         hub.bind(asyncio.get_running_loop())
@@ -76,8 +79,9 @@ def create_app(settings: Settings, runner: JobRunner | None) -> FastAPI:
                 max_progress_samples=settings.max_progress_samples,
             )
         board = JobBoard(store, hub, queue=queue, max_attempts=settings.max_attempts)
-        app.state.service = Service(settings=settings, store=store, hub=hub, board=board, queue=queue,
-                                    runner=runner)
+        app.state.service = Service(
+            settings=settings, store=store, hub=hub, board=board, queue=queue, runner=runner
+        )
         board.start()
         if queue is not None:
             queue.start()
@@ -123,11 +127,17 @@ def _document_bearer_token(app: FastAPI) -> None:
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
             schema = generate()
-            schema.setdefault("components", {})["securitySchemes"] = {"bearer": {
-                "type": "http", "scheme": "bearer",
-                "description": "the service's API token (etamp serve --token-file / ETAMP_TOKEN), when it has one",
-            }}
-            schema["security"] = [{}, {"bearer": []}]  # optional: a loopback service without a token needs none
+            schema.setdefault("components", {})["securitySchemes"] = {
+                "bearer": {
+                    "type": "http",
+                    "scheme": "bearer",
+                    "description": "the service's API token (etamp serve --token-file / ETAMP_TOKEN), when it has one",
+                }
+            }
+            schema["security"] = [
+                {},
+                {"bearer": []},
+            ]  # optional: a loopback service without a token needs none
             app.openapi_schema = schema
         return app.openapi_schema
 
@@ -136,8 +146,11 @@ def _document_bearer_token(app: FastAPI) -> None:
 
 async def _store_unavailable(request: Request, exc: Exception) -> JSONResponse:
     log.warning("%s %s: %s", request.method, request.url.path, exc)
-    return JSONResponse(status_code=503, content={"detail": f"the job store is unavailable: {exc}"},
-                        headers={"Retry-After": "2"})
+    return JSONResponse(
+        status_code=503,
+        content={"detail": f"the job store is unavailable: {exc}"},
+        headers={"Retry-After": "2"},
+    )
 
 
 def _recording_of(settings: Settings, store: JobStore, job_id: str) -> Path:
@@ -150,7 +163,9 @@ def _close_partials(paths: list[Path]) -> None:
     for path in paths:
         if path.is_file() and not recordings.is_complete(path):
             closed = recordings.close_partial(path)
-            log.info("recording %s of an interrupted job: %s", path.name, "closed" if closed else "left partial")
+            log.info(
+                "recording %s of an interrupted job: %s", path.name, "closed" if closed else "left partial"
+            )
 
 
 def _warm_up() -> None:

@@ -59,16 +59,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_db_arguments(parser, required_hint="; default: DATA_DIR/jobs.sqlite3, owned by this service")
     parser.add_argument(
-        "--coordinators", type=int, choices=(0, 1),
+        "--coordinators",
+        type=int,
+        choices=(0, 1),
         help="coordinators in this process: 1 (default: it runs jobs) or 0 (HTTP only; `etamp coordinator` "
         "processes on the same --db run them)",
     )
     parser.add_argument(
-        "--recordings-dir", type=Path, metavar="DIR",
+        "--recordings-dir",
+        type=Path,
+        metavar="DIR",
         help="where recordings are written and served (default DATA_DIR/recordings); shared with the "
         "coordinators when they run elsewhere",
     )
-    parser.add_argument("--lease-s", type=float, help="the coordinator's lease on a running job (default 10 s)")
+    parser.add_argument(
+        "--lease-s", type=float, help="the coordinator's lease on a running job (default 10 s)"
+    )
     parser.add_argument(
         "--max-attempts", type=int, help="starts of a job before a lost coordinator fails it (default 3)"
     )
@@ -98,9 +104,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--runner-factory", metavar="MODULE:FUNC", help=argparse.SUPPRESS
     )  # for tests and tools
-    parser.add_argument("--package", action="append", default=None, metavar="MODULE",
-                        help="allow jobs of this domain package (repeatable; see domains/package.py); local workers "
-                             "serve it")
+    parser.add_argument(
+        "--package",
+        action="append",
+        default=None,
+        metavar="MODULE",
+        help="allow jobs of this domain package (repeatable; see domains/package.py); local workers serve it",
+    )
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     add_security_arguments(parser)
 
@@ -137,8 +147,10 @@ def run(args: argparse.Namespace) -> int:
         if settings.coordinators == 0:
             security = BusSecurity()  # no coordinator here: this process never joins the bus
         elif security.enabled and settings.connect is None:
-            raise SecurityError("the Zenoh security flags are for --connect (a router); local workers are "
-                                "admitted with a password made for each start")
+            raise SecurityError(
+                "the Zenoh security flags are for --connect (a router); local workers are "
+                "admitted with a password made for each start"
+            )
     except (SettingsError, SecurityError) as exc:
         raise CliError(str(exc)) from None
     if not settings.loopback_only and settings.api_token is None:
@@ -247,11 +259,16 @@ def _check_roles(settings: Settings, args: argparse.Namespace) -> None:
             "service): give --db postgresql://... shared with `etamp coordinator` processes, or drop "
             "--coordinators 0"
         )
-    for flag, value in (("--workers", args.workers), ("--connect", args.connect),
-                        ("--max-running", args.max_running)):
+    for flag, value in (
+        ("--workers", args.workers),
+        ("--connect", args.connect),
+        ("--max-running", args.max_running),
+    ):
         if value is not None:
-            raise CliError(f"{flag} is for a coordinator, and --coordinators 0 runs none in this process: "
-                           f"give it to `etamp coordinator` instead")
+            raise CliError(
+                f"{flag} is for a coordinator, and --coordinators 0 runs none in this process: "
+                f"give it to `etamp coordinator` instead"
+            )
 
 
 def _check_data_dir(settings: Settings) -> None:

@@ -118,7 +118,9 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None and not args.out.parent.is_dir():
         raise CliError(f"--out {args.out}: the directory {args.out.parent} does not exist")
     if args.view and args.no_follow:
-        raise CliError("--view follows the job to its end; drop --no-follow (or open links.live in a viewer yourself)")
+        raise CliError(
+            "--view follows the job to its end; drop --no-follow (or open links.live in a viewer yourself)"
+        )
     if args.viewer is not None and not args.view:
         raise CliError("--viewer is the viewer command of --view; add --view")
     body = build_request(args)
@@ -161,12 +163,16 @@ def api_token(token_file: Path | None) -> str | None:
     return os.environ.get("ETAMP_TOKEN") or None
 
 
-def _open_viewer(stack: contextlib.ExitStack, url: str, job_id: str, links: dict[str, Any], viewer: str | None) -> Any:
+def _open_viewer(
+    stack: contextlib.ExitStack, url: str, job_id: str, links: dict[str, Any], viewer: str | None
+) -> Any:
     """The native viewer on the job's live stream, for the rest of ``stack`` (see services.recording.native)."""
     from services.recording.native import ViewerUnavailable, watch
 
     if not links.get("live"):
-        raise CliError(f"job {job_id} has no live view: the service at {url} writes no recordings (--no-record)")
+        raise CliError(
+            f"job {job_id} has no live view: the service at {url} writes no recordings (--no-record)"
+        )
     try:
         return stack.enter_context(watch(url + links["live"], viewer))
     except ViewerUnavailable as exc:

@@ -46,28 +46,46 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--connect", metavar="ENDPOINT", help="use the workers behind this Zenoh router (tcp/HOST:7447)"
     )
-    parser.add_argument("--workers", type=int, help="local worker processes (default: CPU count); with --connect, "
-                        "how many remote workers to wait for before claiming jobs (default 0: none)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        help="local worker processes (default: CPU count); with --connect, "
+        "how many remote workers to wait for before claiming jobs (default 0: none)",
+    )
     parser.add_argument("--max-running", type=int, help="jobs this coordinator runs at once (default 1)")
     parser.add_argument("--deployment", help="Zenoh namespace shared with the workers (default 'default')")
     parser.add_argument("--data-dir", type=Path, help="base of the default --recordings-dir (default ./data)")
     parser.add_argument(
-        "--recordings-dir", type=Path, metavar="DIR",
+        "--recordings-dir",
+        type=Path,
+        metavar="DIR",
         help="where recordings are written (default DATA_DIR/recordings): a directory the API serves from",
     )
     parser.add_argument(
         "--no-record", dest="record", action="store_const", const=False, help="write no recordings"
     )
-    parser.add_argument("--lease-s", type=float, help="lease on a running job, renewed every third (default 10)")
     parser.add_argument(
-        "--max-attempts", type=int,
+        "--lease-s", type=float, help="lease on a running job, renewed every third (default 10)"
+    )
+    parser.add_argument(
+        "--max-attempts",
+        type=int,
         help="starts of a job before one whose coordinator was lost is failed, not re-queued (default 3)",
     )
-    parser.add_argument("--id", dest="coordinator_id", metavar="NAME", help="this coordinator's name "
-                        "(default HOST-PID-random; shown in GET /coordinators and on each job)")
-    parser.add_argument("--package", action="append", default=None, metavar="MODULE",
-                        help="a domain package this coordinator runs jobs of (repeatable; see domains/package.py); "
-                        "its local workers serve it")
+    parser.add_argument(
+        "--id",
+        dest="coordinator_id",
+        metavar="NAME",
+        help="this coordinator's name (default HOST-PID-random; shown in GET /coordinators and on each job)",
+    )
+    parser.add_argument(
+        "--package",
+        action="append",
+        default=None,
+        metavar="MODULE",
+        help="a domain package this coordinator runs jobs of (repeatable; see domains/package.py); "
+        "its local workers serve it",
+    )
     parser.add_argument("--parent-pid", type=int, metavar="PID", help="stop when this process is gone")
     parser.add_argument("--runner-factory", metavar="MODULE:FUNC", help=argparse.SUPPRESS)  # tests and tools
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
@@ -94,8 +112,10 @@ def run(args: argparse.Namespace) -> int:
         )
         security = security_from_args(args)
         if security.enabled and settings.connect is None:
-            raise SecurityError("the Zenoh security flags are for --connect (a router); local workers are "
-                                "admitted with a password made for each start")
+            raise SecurityError(
+                "the Zenoh security flags are for --connect (a router); local workers are "
+                "admitted with a password made for each start"
+            )
     except (SettingsError, SecurityError) as exc:
         raise CliError(str(exc)) from None
     if settings.db is None:
@@ -107,12 +127,16 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.parent_pid is not None and os.getppid() != args.parent_pid:
         raise CliError(f"process {args.parent_pid} (--parent-pid) is gone; not starting")
-    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
     if settings.record:
         try:
             settings.recordings_path.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise CliError(f"cannot use --recordings-dir {settings.recordings_path}: {exc.strerror or exc}") from None
+            raise CliError(
+                f"cannot use --recordings-dir {settings.recordings_path}: {exc.strerror or exc}"
+            ) from None
 
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGTERM, signal.SIGINT)}
@@ -127,8 +151,13 @@ def run(args: argparse.Namespace) -> int:
             # behind a router, --workers would be a number to wait for at start: a coordinator starts at once
             # and uses the workers as they join (/health says when none is live)
             workers = settings.workers if settings.connect is None else (settings.workers or 0)
-            runner = make_runner_from(settings.runner_factory, workers=workers, connect=settings.connect,
-                                      deployment=settings.deployment, **extra)
+            runner = make_runner_from(
+                settings.runner_factory,
+                workers=workers,
+                connect=settings.connect,
+                deployment=settings.deployment,
+                **extra,
+            )
         except RunnerUnavailable as exc:
             raise CliError(str(exc)) from None
         from api.job_queue import JobQueue
@@ -148,9 +177,15 @@ def run(args: argparse.Namespace) -> int:
             max_progress_samples=settings.max_progress_samples,
         )
         queue.start()
-        shown = settings.connect or f"{settings.workers if settings.workers is not None else os.cpu_count()} local"
-        print(f"etamp coordinator {queue.id}: running up to {settings.max_running} job(s) at once from "
-              f"{store.where}, workers: {shown}, lease {settings.lease_s:g} s", flush=True)
+        shown = (
+            settings.connect
+            or f"{settings.workers if settings.workers is not None else os.cpu_count()} local"
+        )
+        print(
+            f"etamp coordinator {queue.id}: running up to {settings.max_running} job(s) at once from "
+            f"{store.where}, workers: {shown}, lease {settings.lease_s:g} s",
+            flush=True,
+        )
         while not stop.wait(0.5):
             if args.parent_pid is not None and os.getppid() != args.parent_pid:
                 log.warning("process %d that started this coordinator is gone; stopping", args.parent_pid)

@@ -17,12 +17,15 @@ EXIT_DB_SCHEMA = 4
 
 def add_db_arguments(parser: argparse.ArgumentParser, *, required_hint: str = "") -> None:
     parser.add_argument(
-        "--db", metavar="URL",
+        "--db",
+        metavar="URL",
         help="the job store (or ETAMP_DB): postgresql://USER@HOST[:PORT]/DB, shared by API replicas and "
         f"coordinators, or sqlite:///PATH{required_hint}",
     )
     parser.add_argument(
-        "--db-password-file", type=Path, metavar="FILE",
+        "--db-password-file",
+        type=Path,
+        metavar="FILE",
         help="file holding the database user's password (or ETAMP_DB_PASSWORD_FILE / ETAMP_DB_PASSWORD)",
     )
 

@@ -21,8 +21,10 @@ from services.errors import CliError
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
-    for name, text in (("migrate", "create the schema or upgrade it to this etamp's version"),
-                       ("status", "schema version, jobs by state, live coordinators")):
+    for name, text in (
+        ("migrate", "create the schema or upgrade it to this etamp's version"),
+        ("status", "schema version, jobs by state, live coordinators"),
+    ):
         p = sub.add_parser(name, help=text, description=text)
         add_db_arguments(p, required_hint=" (required)")
 
@@ -102,8 +104,10 @@ def _status(settings: Settings) -> int:
     print("jobs: " + ", ".join(f"{state} {n}" for state, n in counts.items()))
     print(f"coordinators live: {len(coordinators)}")
     for c in coordinators:
-        print(f"  {c.id} on {c.host} (pid {c.pid}): {len(c.running)}/{c.max_running} running, "
-              f"seen {c.age_s:.1f} s ago")
+        print(
+            f"  {c.id} on {c.host} (pid {c.pid}): {len(c.running)}/{c.max_running} running, "
+            f"seen {c.age_s:.1f} s ago"
+        )
     return 0
 
 
@@ -116,9 +120,11 @@ def _sqlite_status(settings: Settings) -> int:
         raise CliError(f"{path} does not exist (etamp serve creates it; so does etamp db migrate)")
     version = _sqlite_version(settings)
     if version != migrations.LATEST:
-        print(f"etamp db: {path} has schema version {version}; this etamp uses {migrations.LATEST} "
-              f"({'newer: upgrade etamp' if version > migrations.LATEST else 'upgraded when etamp serve opens it, or by etamp db migrate'})",
-              file=sys.stderr)
+        print(
+            f"etamp db: {path} has schema version {version}; this etamp uses {migrations.LATEST} "
+            f"({'newer: upgrade etamp' if version > migrations.LATEST else 'upgraded when etamp serve opens it, or by etamp db migrate'})",
+            file=sys.stderr,
+        )
         return EXIT_DB_SCHEMA
     db = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
     try:

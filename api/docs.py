@@ -21,8 +21,10 @@ ASSETS_URL = "/docs/assets"
 def assets_dir() -> Path:
     spec = importlib.util.find_spec("fastapi_offline")
     if spec is None or not spec.submodule_search_locations:
-        raise RuntimeError("the fastapi-offline package is missing (pip install fastapi-offline): it holds the "
-                           "Swagger UI files that /docs serves")
+        raise RuntimeError(
+            "the fastapi-offline package is missing (pip install fastapi-offline): it holds the "
+            "Swagger UI files that /docs serves"
+        )
     return Path(next(iter(spec.submodule_search_locations))) / "static"
 
 

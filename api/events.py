@@ -85,7 +85,9 @@ class EventHub:
         with self._lock:
             return len(self._subs.get(job_id, ()))
 
-    def publish(self, job_id: str, kind: EventKind, data: dict[str, Any], *, event_id: int | None = None) -> None:
+    def publish(
+        self, job_id: str, kind: EventKind, data: dict[str, Any], *, event_id: int | None = None
+    ) -> None:
         """Thread-safe; never raises (a job must not fail because nobody can listen)."""
         loop = self._loop
         with self._lock:

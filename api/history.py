@@ -48,7 +48,9 @@ def sample_of(progress: dict[str, Any]) -> dict[str, Any]:
 class ProgressSampler:
     """Says when the next report of one run becomes a stored sample."""
 
-    def __init__(self, budget_s: float, *, min_interval_s: float = MIN_INTERVAL_S, max_samples: int = MAX_SAMPLES) -> None:
+    def __init__(
+        self, budget_s: float, *, min_interval_s: float = MIN_INTERVAL_S, max_samples: int = MAX_SAMPLES
+    ) -> None:
         self.interval_s = max(min_interval_s, budget_s / max(1, max_samples))
         self.max_samples = max_samples
         self.taken = 0

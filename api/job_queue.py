@@ -152,8 +152,11 @@ class JobQueue:
             unsubscribe()
         alive = [t.name for t in self._threads if t.is_alive()]
         if alive:
-            log.warning("job slots still busy at shutdown: %s (their jobs resume once their lease ends, or "
-                        "per --on-restart)", alive)
+            log.warning(
+                "job slots still busy at shutdown: %s (their jobs resume once their lease ends, or "
+                "per --on-restart)",
+                alive,
+            )
         try:
             self.store.remove_coordinator(self.id)
         except Exception as exc:
@@ -178,8 +181,15 @@ class JobQueue:
         except Exception as exc:  # the heartbeat goes on; /workers says the pool is unreadable
             log.warning("reading the worker pool for the heartbeat failed: %s", exc)
             workers = []
-        return CoordinatorInfo(id=self.id, host=socket.gethostname(), pid=os.getpid(), started_at=self.started_at,
-                               max_running=self.max_running, running=self.running(), workers=workers)
+        return CoordinatorInfo(
+            id=self.id,
+            host=socket.gethostname(),
+            pid=os.getpid(),
+            started_at=self.started_at,
+            max_running=self.max_running,
+            running=self.running(),
+            workers=workers,
+        )
 
     # -- signals ----------------------------------------------------------------------------------------
 
@@ -225,7 +235,9 @@ class JobQueue:
                 self._run(record, live)
             except Exception:  # never lose a job or a slot to a bug here
                 log.exception("job %s: unexpected error in the job slot", record.id)
-                self._finish(record.id, live, "failed", reason="internal error in the job coordinator; see its log")
+                self._finish(
+                    record.id, live, "failed", reason="internal error in the job coordinator; see its log"
+                )
             finally:
                 with self._cond:
                     self._live.pop(record.id, None)
@@ -233,8 +245,16 @@ class JobQueue:
     def _run(self, record: JobRecord, live: _Live) -> None:
         job_id = record.id
         fence = {"coordinator": self.id, "attempt": live.attempt}
-        self.store.notifier.event(job_id, "state", {"state": "running", "started_at": record.started_at,
-                                                    "attempts": record.attempts, "coordinator": self.id})
+        self.store.notifier.event(
+            job_id,
+            "state",
+            {
+                "state": "running",
+                "started_at": record.started_at,
+                "attempts": record.attempts,
+                "coordinator": self.id,
+            },
+        )
         try:
             spec = JobSpec.model_validate(record.spec)
         except ValidationError as exc:
@@ -254,8 +274,12 @@ class JobQueue:
         with live.lock:
             progress = dict(live.progress)
         if live.lost:
-            log.warning("job %s: its lease was lost during attempt %d; this run's outcome (%s) is dropped",
-                        job_id, live.attempt, outcome.status)
+            log.warning(
+                "job %s: its lease was lost during attempt %d; this run's outcome (%s) is dropped",
+                job_id,
+                live.attempt,
+                outcome.status,
+            )
             return
         if live.cancel.is_set() and not live.user_cancelled and outcome.status != "succeeded":
             # stopped by a shutdown, not by a user
@@ -275,20 +299,37 @@ class JobQueue:
         if progress:  # the run's last report closes its curve (and, like every sample, is an event)
             seq = self._guard(lambda: self.store.append_progress(job_id, live.attempt, sample_of(progress)))
             self.store.notifier.event(job_id, "progress", json.loads(to_json(progress)), event_id=seq)
-        self._finish(job_id, live, state, reason=reason, plan=outcome.plan, stats=outcome.stats,
-                     summary=plan_summary(outcome), progress=progress)
+        self._finish(
+            job_id,
+            live,
+            state,
+            reason=reason,
+            plan=outcome.plan,
+            stats=outcome.stats,
+            summary=plan_summary(outcome),
+            progress=progress,
+        )
 
     def _finish(self, job_id: str, live: _Live, state: str, **fields: Any) -> None:
         def write() -> bool:
-            return self.store.finish(job_id, state, time.time(), coordinator=self.id,  # type: ignore[arg-type]
-                                     attempt=live.attempt, **fields)
+            return self.store.finish(
+                job_id,
+                state,
+                time.time(),
+                coordinator=self.id,  # type: ignore[arg-type]
+                attempt=live.attempt,
+                **fields,
+            )
 
         done = self._guard(write, retries=8)
         if done:
             self.store.notifier.event(job_id, "end", {"state": state})
         elif done is False:
-            log.warning("job %s: not recorded as %s: it is no longer this coordinator's run (lease lost)",
-                        job_id, state)
+            log.warning(
+                "job %s: not recorded as %s: it is no longer this coordinator's run (lease lost)",
+                job_id,
+                state,
+            )
 
     def _guard(self, write: Any, retries: int = 3) -> Any:
         """A write that survives a short database outage; None if it never got through."""
@@ -365,14 +406,22 @@ class JobQueue:
                     continue
                 try:
                     # a stored sample's seq is the id of the event that carries it (SSE Last-Event-ID)
-                    event_id = (self.store.append_progress(job_id, live.attempt, sample_of(snapshot))  # type: ignore[arg-type]
-                                if sample else None)
+                    event_id = (
+                        self.store.append_progress(job_id, live.attempt, sample_of(snapshot))  # type: ignore[arg-type]
+                        if sample
+                        else None
+                    )
                     if send or sample:
-                        self.store.notifier.event(job_id, "progress", json.loads(to_json(snapshot)),
-                                                  event_id=event_id)
+                        self.store.notifier.event(
+                            job_id, "progress", json.loads(to_json(snapshot)), event_id=event_id
+                        )
                     if store:
-                        self.store.save_progress(job_id, snapshot, coordinator=self.id,  # type: ignore[arg-type]
-                                                 attempt=live.attempt)
+                        self.store.save_progress(
+                            job_id,
+                            snapshot,
+                            coordinator=self.id,  # type: ignore[arg-type]
+                            attempt=live.attempt,
+                        )
                 except Exception:  # keep flushing the other jobs
                     log.exception("job %s: saving progress failed", job_id)
 
@@ -395,8 +444,12 @@ class JobQueue:
                 status = self.store.renew(job_id, self.id, live.attempt, self.lease_s)
             except StoreUnavailable as exc:
                 if time.monotonic() >= live.lease_deadline:
-                    log.error("job %s: the store was unreachable for the whole lease (%s); stopping it: "
-                              "another coordinator may run it now", job_id, exc)
+                    log.error(
+                        "job %s: the store was unreachable for the whole lease (%s); stopping it: "
+                        "another coordinator may run it now",
+                        job_id,
+                        exc,
+                    )
                     live.lost = True
                     live.cancel.set()
                 else:
@@ -405,8 +458,11 @@ class JobQueue:
             if status == "lost":
                 if live.cancel.is_set() and self._stopping:
                     continue
-                log.warning("job %s: its lease is no longer ours (it expired and was re-queued, or the job "
-                            "ended); stopping this run", job_id)
+                log.warning(
+                    "job %s: its lease is no longer ours (it expired and was re-queued, or the job "
+                    "ended); stopping this run",
+                    job_id,
+                )
                 live.lost = True
                 live.cancel.set()
                 continue
@@ -424,9 +480,15 @@ class JobQueue:
     def _sweep(self) -> None:
         try:
             for job in self.store.expire_leases(time.time(), self.max_attempts):
-                log.warning("job %s: the lease of coordinator %s expired after attempt %d: %s", job.id,
-                            job.coordinator, job.attempts, {"queued": "re-queued", "failed": "failed",
-                                                             "cancelled": "cancelled (as asked)"}[job.state])
+                log.warning(
+                    "job %s: the lease of coordinator %s expired after attempt %d: %s",
+                    job.id,
+                    job.coordinator,
+                    job.attempts,
+                    {"queued": "re-queued", "failed": "failed", "cancelled": "cancelled (as asked)"}[
+                        job.state
+                    ],
+                )
         except StoreUnavailable as exc:
             log.warning("sweeping expired leases failed: %s", exc)
 

@@ -33,12 +33,21 @@ def check_job(spec: JobSpec, settings: Settings) -> list[dict[str, Any]]:
     scene = spec.task.scene
     size = len(scene.model_dump_json().encode())
     if size > settings.max_scene_bytes:
-        return [_error(SCENE_LOC, f"the scene is {size} bytes of JSON; the limit is {settings.max_scene_bytes}",
-                       "too_long")]
+        return [
+            _error(
+                SCENE_LOC,
+                f"the scene is {size} bytes of JSON; the limit is {settings.max_scene_bytes}",
+                "too_long",
+            )
+        ]
     if len(scene.bodies) > settings.max_scene_bodies:
-        return [_error((*SCENE_LOC, "bodies"),
-                       f"the scene has {len(scene.bodies)} bodies; at most {settings.max_scene_bodies} are allowed",
-                       "too_long")]
+        return [
+            _error(
+                (*SCENE_LOC, "bodies"),
+                f"the scene has {len(scene.bodies)} bodies; at most {settings.max_scene_bodies} are allowed",
+                "too_long",
+            )
+        ]
     return _prepare_errors(spec.task)
 
 
@@ -67,9 +76,18 @@ def package_errors(task: PackageTask, settings: Settings) -> list[dict[str, Any]
 
     allowed = settings.allowed_packages
     if task.package not in allowed:
-        hint = f"allowed here: {', '.join(allowed)}" if allowed else "this service allows none (etamp serve --package M)"
-        return [_error((*PACKAGE_LOC, "package"), f"domain package {task.package!r} is not served here; {hint}",
-                       "package_not_allowed")]
+        hint = (
+            f"allowed here: {', '.join(allowed)}"
+            if allowed
+            else "this service allows none (etamp serve --package M)"
+        )
+        return [
+            _error(
+                (*PACKAGE_LOC, "package"),
+                f"domain package {task.package!r} is not served here; {hint}",
+                "package_not_allowed",
+            )
+        ]
     try:
         prepare(task)
     except JobInputError as exc:

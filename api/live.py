@@ -91,7 +91,9 @@ class LiveRelay:
                         await asyncio.sleep(0)  # let other viewers and requests run between pieces
                         continue
                     if _replaced(f, path):
-                        log.info("live view: %s was replaced (the job started again); ending this stream", path)
+                        log.info(
+                            "live view: %s was replaced (the job started again); ending this stream", path
+                        )
                         return
                 now = time.monotonic()
                 if now - last_state_check >= self.state_poll_s:

@@ -106,8 +106,10 @@ def steps(dialect: Dialect) -> dict[int, list[str]]:
     """The statements that take a store from version N-1 to N, keyed by N."""
     return {
         1: [_JOBS_V1[dialect], "CREATE INDEX IF NOT EXISTS jobs_state_seq ON jobs (state, seq)"],
-        2: [_V2_PROGRESS[dialect],
-            "CREATE INDEX IF NOT EXISTS progress_samples_job ON progress_samples (job_id, attempt, seq)"],
+        2: [
+            _V2_PROGRESS[dialect],
+            "CREATE INDEX IF NOT EXISTS progress_samples_job ON progress_samples (job_id, attempt, seq)",
+        ],
         3: [
             "ALTER TABLE jobs ADD COLUMN coordinator TEXT",
             f"ALTER TABLE jobs ADD COLUMN lease_expires_at {_REAL[dialect]}",

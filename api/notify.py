@@ -126,7 +126,9 @@ class PostgresNotifier(Notifier):
             try:
                 conn = self._connect()
             except Exception as exc:
-                log.warning("listening for job signals: cannot connect (%s); retrying in %.1f s", exc, backoff)
+                log.warning(
+                    "listening for job signals: cannot connect (%s); retrying in %.1f s", exc, backoff
+                )
                 self._stop.wait(backoff)
                 backoff = min(5.0, backoff * 2)
                 continue

@@ -53,11 +53,19 @@ def close_partial(path: Path, timeout_s: float = 60.0) -> bool:
         return False
     tmp = path.with_name(f".{path.name}.closing")
     try:
-        proc = subprocess.run([str(binary), "rrd", "merge", str(path), "-o", str(tmp)], capture_output=True,
-                              text=True, timeout=timeout_s, env={**os.environ, "RERUN_TELEMETRY": "false"})
+        proc = subprocess.run(
+            [str(binary), "rrd", "merge", str(path), "-o", str(tmp)],
+            capture_output=True,
+            text=True,
+            timeout=timeout_s,
+            env={**os.environ, "RERUN_TELEMETRY": "false"},
+        )
         if proc.returncode != 0 or not is_complete(tmp):
-            log.warning("cannot close %s: rerun rrd merge failed (%s); it stays partial", path,
-                        (proc.stderr or "").strip().splitlines()[-1:] or proc.returncode)
+            log.warning(
+                "cannot close %s: rerun rrd merge failed (%s); it stays partial",
+                path,
+                (proc.stderr or "").strip().splitlines()[-1:] or proc.returncode,
+            )
             return False
         os.replace(tmp, path)
         return True

@@ -73,7 +73,8 @@ class JobView(BaseModel):
     progress: Progress
     reason: str | None = Field(None, description="why it failed or was cancelled, and what to try")
     warning: str | None = Field(
-        None, description="a succeeded job whose search stopped early (e.g. the workers became unreachable): why"
+        None,
+        description="a succeeded job whose search stopped early (e.g. the workers became unreachable): why",
     )
     created_at: datetime
     started_at: datetime | None = None

@@ -35,8 +35,21 @@ from api.strict_route import StrictJsonRoute
 COOKIE = "etamp_token"
 WRITE_METHODS = frozenset({"POST", "PUT", "PATCH", "DELETE"})
 # paths anyone may read: probes, docs, the login page and the dashboard's files (no job data in any)
-PUBLIC_EXACT = frozenset({"/", "/health", "/health/ready", "/docs", "/docs/oauth2-redirect", "/openapi.json",
-                          "/redoc", "/login", "/ui/config.json", "/ui/viewer.json", "/favicon.ico"})
+PUBLIC_EXACT = frozenset(
+    {
+        "/",
+        "/health",
+        "/health/ready",
+        "/docs",
+        "/docs/oauth2-redirect",
+        "/openapi.json",
+        "/redoc",
+        "/login",
+        "/ui/config.json",
+        "/ui/viewer.json",
+        "/favicon.ico",
+    }
+)
 PUBLIC_PREFIXES = ("/docs/assets/", "/ui/static/", "/ui/jobs/", "/viewer/", "/auth/")
 LOGIN_PAGE = Path(__file__).resolve().parent / "static" / "login.html"
 
@@ -58,8 +71,12 @@ def _local_addresses() -> list[str]:
     try:
         import psutil
 
-        addrs = [a.address.split("%")[0] for nics in psutil.net_if_addrs().values() for a in nics
-                 if a.family in (socket.AF_INET, socket.AF_INET6)]
+        addrs = [
+            a.address.split("%")[0]
+            for nics in psutil.net_if_addrs().values()
+            for a in nics
+            if a.family in (socket.AF_INET, socket.AF_INET6)
+        ]
     except Exception:  # no psutil or no permission: the names above still work
         return []
     return addrs
@@ -89,14 +106,25 @@ class AccessGuard:
         if needs_token:
             given = _presented_token(headers)
             if given is None:
-                await _send(send, 401, {"detail": (
-                    "this service needs its API token: send Authorization: Bearer <token> (etamp submit: "
-                    "--token-file FILE or ETAMP_TOKEN; the dashboard: log in at /login)")},
-                    {"www-authenticate": 'Bearer realm="etamp"'})
+                await _send(
+                    send,
+                    401,
+                    {
+                        "detail": (
+                            "this service needs its API token: send Authorization: Bearer <token> (etamp submit: "
+                            "--token-file FILE or ETAMP_TOKEN; the dashboard: log in at /login)"
+                        )
+                    },
+                    {"www-authenticate": 'Bearer realm="etamp"'},
+                )
                 return
             if not secrets.compare_digest(given.encode(), self.token.encode()):  # type: ignore[union-attr]
-                await _send(send, 401, {"detail": "the API token is wrong: check --token-file / ETAMP_TOKEN"},
-                            {"www-authenticate": 'Bearer realm="etamp", error="invalid_token"'})
+                await _send(
+                    send,
+                    401,
+                    {"detail": "the API token is wrong: check --token-file / ETAMP_TOKEN"},
+                    {"www-authenticate": 'Bearer realm="etamp", error="invalid_token"'},
+                )
                 return
         await self.app(scope, receive, send)
 
@@ -115,7 +143,9 @@ def _presented_token(headers: dict[str, str]) -> str | None:
     return morsel.value if morsel is not None and morsel.value else None
 
 
-async def _send(send: Send, status: int, content: dict[str, Any], extra: dict[str, str] | None = None) -> None:
+async def _send(
+    send: Send, status: int, content: dict[str, Any], extra: dict[str, str] | None = None
+) -> None:
     body = json.dumps(content).encode()
     headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
     headers += [(k.encode(), v.encode()) for k, v in (extra or {}).items()]
@@ -138,18 +168,30 @@ def login_page() -> FileResponse:
     return FileResponse(LOGIN_PAGE, headers={"Cache-Control": "no-cache"})
 
 
-@router.post("/auth/login", status_code=204, summary="keep the API token in a cookie (for the dashboard)",
-             responses={401: {"description": "wrong token"}})
+@router.post(
+    "/auth/login",
+    status_code=204,
+    summary="keep the API token in a cookie (for the dashboard)",
+    responses={401: {"description": "wrong token"}},
+)
 def login(body: Login, request: Request) -> Response:
     token = request.app.state.settings.api_token
     if token is None:
         return Response(status_code=204)  # nothing to log in to
     if not secrets.compare_digest(body.token.encode(), token.encode()):
-        return Response(json.dumps({"detail": "the API token is wrong"}), status_code=401,
-                        media_type="application/json")
+        return Response(
+            json.dumps({"detail": "the API token is wrong"}), status_code=401, media_type="application/json"
+        )
     response = Response(status_code=204)
-    response.set_cookie(COOKIE, token, httponly=True, samesite="strict", path="/",
-                        secure=request.url.scheme == "https", max_age=30 * 24 * 3600)
+    response.set_cookie(
+        COOKIE,
+        token,
+        httponly=True,
+        samesite="strict",
+        path="/",
+        secure=request.url.scheme == "https",
+        max_age=30 * 24 * 3600,
+    )
     return response
 
 
@@ -168,9 +210,15 @@ class HostGuard(TrustedHostMiddleware):
             raw = Headers(scope=scope).get("host", "")
             host = _host_name(raw)
             if not any(host == p or (p.startswith("*") and host.endswith(p[1:])) for p in self.allowed_hosts):
-                await JSONResponse({"detail": (
-                    f"this service does not serve the host {raw!r}; if that is its name, start it with "
-                    f"--allowed-host {host or 'NAME'} (or ETAMP_ALLOWED_HOSTS)")}, status_code=400)(scope, receive, send)
+                await JSONResponse(
+                    {
+                        "detail": (
+                            f"this service does not serve the host {raw!r}; if that is its name, start it with "
+                            f"--allowed-host {host or 'NAME'} (or ETAMP_ALLOWED_HOSTS)"
+                        )
+                    },
+                    status_code=400,
+                )(scope, receive, send)
                 return
         await super().__call__(scope, receive, send)
 

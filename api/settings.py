@@ -35,34 +35,54 @@ class Settings(BaseModel):
     )
     connect: str | None = Field(None, description="Zenoh endpoint of remote workers, e.g. tcp/10.0.0.5:7447")
     deployment: str = Field("default", pattern=r"^[A-Za-z0-9_-]{1,64}$", description="Zenoh key namespace")
-    max_running: int = Field(1, ge=1, le=64, description="jobs running at once per coordinator; the rest wait in order")
+    max_running: int = Field(
+        1, ge=1, le=64, description="jobs running at once per coordinator; the rest wait in order"
+    )
     db: str | None = Field(
         None,
         description="the job store: postgresql://USER@HOST/DB (shared by API replicas and coordinators) or "
         "sqlite:///PATH (default: DATA_DIR/jobs.sqlite3, owned by this one service)",
     )
-    db_password: SecretStr | None = Field(None, description="password of the database user (ETAMP_DB_PASSWORD)")
-    db_password_file: Path | None = Field(None, description="file holding the database password (--db-password-file)")
+    db_password: SecretStr | None = Field(
+        None, description="password of the database user (ETAMP_DB_PASSWORD)"
+    )
+    db_password_file: Path | None = Field(
+        None, description="file holding the database password (--db-password-file)"
+    )
     coordinators: int = Field(
-        1, ge=0, le=1,
+        1,
+        ge=0,
+        le=1,
         description="coordinators inside this process: 1 (runs jobs) or 0 (HTTP only; `etamp coordinator` "
         "processes on a shared PostgreSQL store run the jobs)",
     )
     recordings_dir: Path | None = Field(
-        None, description="where recordings are written and served (default DATA_DIR/recordings); with several "
-        "processes, one directory they all share"
+        None,
+        description="where recordings are written and served (default DATA_DIR/recordings); with several "
+        "processes, one directory they all share",
     )
     lease_s: float = Field(
-        10.0, ge=0.2, le=3600, description="a coordinator's lease on a running job; it renews it every third of it"
+        10.0,
+        ge=0.2,
+        le=3600,
+        description="a coordinator's lease on a running job; it renews it every third of it",
     )
     max_attempts: int = Field(
-        3, ge=1, le=100, description="starts of a job before a lost coordinator fails it instead of re-queueing it"
+        3,
+        ge=1,
+        le=100,
+        description="starts of a job before a lost coordinator fails it instead of re-queueing it",
     )
     coordinator_id: str | None = Field(
-        None, pattern=r"^[A-Za-z0-9_.:-]{1,128}$", description="this coordinator's name (default HOST-PID-random)"
+        None,
+        pattern=r"^[A-Za-z0-9_.:-]{1,128}$",
+        description="this coordinator's name (default HOST-PID-random)",
     )
     poll_interval_s: float = Field(
-        1.0, gt=0, le=60, description="how often an idle coordinator looks for jobs besides the new-job signal"
+        1.0,
+        gt=0,
+        le=60,
+        description="how often an idle coordinator looks for jobs besides the new-job signal",
     )
     on_restart: Literal["requeue", "interrupt"] = Field(
         "requeue", description="what happens at start-up to jobs that were running when the service stopped"
@@ -85,11 +105,14 @@ class Settings(BaseModel):
         0.5, gt=0, description="least time between two stored progress samples (a job's progress history)"
     )
     max_progress_samples: int = Field(
-        2000, ge=10, description="most stored progress samples per run of a job (longer budgets sample sparser)"
+        2000,
+        ge=10,
+        description="most stored progress samples per run of a job (longer budgets sample sparser)",
     )
     packages: tuple[str, ...] = Field(
-        (), description="domain packages jobs may name (ETAMP_PACKAGES, comma-separated; those registered "
-                        "under the etamp.domains entry points are allowed too); local workers serve them"
+        (),
+        description="domain packages jobs may name (ETAMP_PACKAGES, comma-separated; those registered "
+        "under the etamp.domains entry points are allowed too); local workers serve them",
     )
     runner_factory: str = Field(
         "services.coordinator.pipeline_runner:make_runner",

@@ -222,13 +222,20 @@ class JobStore(ABC):
         ``lost`` when the job is no longer this coordinator's run (expired and taken over, or ended)."""
 
     @abstractmethod
-    def set_recording(self, job_id: str, name: str, *, coordinator: str | None = None,
-                      attempt: int | None = None) -> bool:
+    def set_recording(
+        self, job_id: str, name: str, *, coordinator: str | None = None, attempt: int | None = None
+    ) -> bool:
         """Record the file name (relative to the recordings directory) of the job's recording."""
 
     @abstractmethod
-    def save_progress(self, job_id: str, progress: dict[str, Any], *, coordinator: str | None = None,
-                      attempt: int | None = None) -> bool: ...
+    def save_progress(
+        self,
+        job_id: str,
+        progress: dict[str, Any],
+        *,
+        coordinator: str | None = None,
+        attempt: int | None = None,
+    ) -> bool: ...
 
     @abstractmethod
     def finish(
@@ -259,8 +266,9 @@ class JobStore(ABC):
         ``max_attempts`` starts, else queued again (in their place)."""
 
     @abstractmethod
-    def recover(self, policy: Literal["requeue", "interrupt"], now: float,
-                max_attempts: int | None = None) -> list[str]:
+    def recover(
+        self, policy: Literal["requeue", "interrupt"], now: float, max_attempts: int | None = None
+    ) -> list[str]:
         """At start-up of the one service that owns the store (SQLite): jobs left 'running' by a stopped
         service are re-queued (failed once they reached ``max_attempts``) or marked interrupted. Returns
         the ids it changed."""
@@ -325,11 +333,13 @@ def parse_db_url(url: str) -> DbUrl:
             raise ValueError(f"{redact(text)!r} names no database; end it with /DBNAME (e.g. /etamp)")
         return DbUrl("postgresql", text)
     if scheme == "sqlite":
-        rest = text[len("sqlite:"):]
+        rest = text[len("sqlite:") :]
         if rest.startswith("//"):
             rest = rest[2:]  # sqlite:///abs -> /abs
             if not rest.startswith("/"):
-                raise ValueError(f"{text!r}: write sqlite:///ABSOLUTE/PATH (three slashes) or sqlite:RELATIVE/PATH")
+                raise ValueError(
+                    f"{text!r}: write sqlite:///ABSOLUTE/PATH (three slashes) or sqlite:RELATIVE/PATH"
+                )
         if not rest or rest.endswith("/"):
             raise ValueError(f"{text!r} names no file; give {DB_URL_FORMS.split(', ', 1)[1]}")
         return DbUrl("sqlite", text, Path(rest))

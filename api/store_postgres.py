@@ -28,15 +28,20 @@ def _psycopg() -> Any:
     try:
         import psycopg
     except ImportError as exc:  # pragma: no cover - a dependency of etamp
-        raise StoreUnavailable(f"the PostgreSQL driver is not installed ({exc}); pip install 'psycopg[binary,pool]'") from exc
+        raise StoreUnavailable(
+            f"the PostgreSQL driver is not installed ({exc}); pip install 'psycopg[binary,pool]'"
+        ) from exc
     return psycopg
 
 
 def connect(url: str, password: str | None = None) -> Any:
     """One autocommit connection, or StoreUnavailable with the server's own words."""
     psycopg = _psycopg()
-    kwargs: dict[str, Any] = {"autocommit": True, "connect_timeout": CONNECT_TIMEOUT_S,
-                              "application_name": "etamp"}
+    kwargs: dict[str, Any] = {
+        "autocommit": True,
+        "connect_timeout": CONNECT_TIMEOUT_S,
+        "application_name": "etamp",
+    }
     if password is not None:
         kwargs["password"] = password
     try:
@@ -74,13 +79,17 @@ def migrate(url: str, password: str | None = None, *, target: int = migrations.L
             )
             before = schema_version(conn)
             if before > migrations.LATEST:
-                raise migrations.SchemaError(migrations.newer_store_message(f"the database {redact(url)}", before))
+                raise migrations.SchemaError(
+                    migrations.newer_store_message(f"the database {redact(url)}", before)
+                )
             for version, statements in sorted(migrations.steps("postgresql").items()):
                 if before < version <= target:
                     for statement in statements:
                         conn.execute(statement)
-                    conn.execute("INSERT INTO etamp_schema (version, etamp_version) VALUES (%s, %s)",
-                                 (version, etamp_version()))
+                    conn.execute(
+                        "INSERT INTO etamp_schema (version, etamp_version) VALUES (%s, %s)",
+                        (version, etamp_version()),
+                    )
             return before, max(before, target)
     finally:
         conn.close()
@@ -92,8 +101,15 @@ class PostgresJobStore(SqlJobStore):
     clock_sql = "EXTRACT(EPOCH FROM clock_timestamp())::double precision"
     claim_lock = " FOR UPDATE SKIP LOCKED"
 
-    def __init__(self, url: str, *, password: str | None = None, auto_migrate: bool = False,
-                 min_size: int = 1, max_size: int = 8) -> None:
+    def __init__(
+        self,
+        url: str,
+        *,
+        password: str | None = None,
+        auto_migrate: bool = False,
+        min_size: int = 1,
+        max_size: int = 8,
+    ) -> None:
         self.url = url
         self.where = f"the database {redact(url)}"
         self._password = password
@@ -107,23 +123,45 @@ class PostgresJobStore(SqlJobStore):
         if found > migrations.LATEST:
             raise migrations.SchemaError(migrations.newer_store_message(self.where, found))
         if found < migrations.LATEST:
-            raise migrations.SchemaError(migrations.older_store_message(
-                self.where, found, f"run `etamp db migrate --db {redact(url)}` (back the database up first)"))
+            raise migrations.SchemaError(
+                migrations.older_store_message(
+                    self.where,
+                    found,
+                    f"run `etamp db migrate --db {redact(url)}` (back the database up first)",
+                )
+            )
         from psycopg_pool import ConnectionPool
 
-        kwargs: dict[str, Any] = {"autocommit": True, "connect_timeout": CONNECT_TIMEOUT_S,
-                                  "application_name": "etamp"}
+        kwargs: dict[str, Any] = {
+            "autocommit": True,
+            "connect_timeout": CONNECT_TIMEOUT_S,
+            "application_name": "etamp",
+        }
         if password is not None:
             kwargs["password"] = password
         # no check on each checkout (a round trip per statement): a connection found broken is replaced and
         # the statement sent once more on a new one (_run)
-        self._pool = ConnectionPool(url, kwargs=kwargs, min_size=min_size, max_size=max_size, open=False,
-                                    name="etamp-store", timeout=10.0)
+        self._pool = ConnectionPool(
+            url,
+            kwargs=kwargs,
+            min_size=min_size,
+            max_size=max_size,
+            open=False,
+            name="etamp-store",
+            timeout=10.0,
+        )
         # writes whose loss in a database crash is harmless (progress, renewals, heartbeats, signals) do not
         # wait for the disk: a second pool whose sessions commit asynchronously
         relaxed = {**kwargs, "options": "-c synchronous_commit=off"}
-        self._relaxed = ConnectionPool(url, kwargs=relaxed, min_size=1, max_size=max(2, max_size // 2), open=False,
-                                       name="etamp-store-relaxed", timeout=10.0)
+        self._relaxed = ConnectionPool(
+            url,
+            kwargs=relaxed,
+            min_size=1,
+            max_size=max(2, max_size // 2),
+            open=False,
+            name="etamp-store-relaxed",
+            timeout=10.0,
+        )
         self._pool.open(wait=True, timeout=10.0)
         self._relaxed.open(wait=True, timeout=10.0)
         self._notifier = PostgresNotifier(lambda: connect(url, password), self._notify)
@@ -153,9 +191,13 @@ class PostgresJobStore(SqlJobStore):
                     rows = cur.fetchall() if cur.description else []
                     return rows, cur.rowcount
             except PoolTimeout as exc:
-                raise StoreUnavailable(f"{self.where} is unreachable (no connection within 10 s): {exc}") from None
+                raise StoreUnavailable(
+                    f"{self.where} is unreachable (no connection within 10 s): {exc}"
+                ) from None
             except psycopg.OperationalError as exc:
-                raise StoreUnavailable(f"{self.where} failed: {str(exc).strip() or type(exc).__name__}") from None
+                raise StoreUnavailable(
+                    f"{self.where} failed: {str(exc).strip() or type(exc).__name__}"
+                ) from None
         raise StoreUnavailable(f"{self.where} dropped two connections in a row")
 
     def close(self) -> None:

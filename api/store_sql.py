@@ -151,11 +151,14 @@ class SqlJobStore(JobStore):
         return record_of(rows[0]) if rows else None
 
     def mark_running(self, job_id: str, now: float) -> bool:
-        return self._changed(
-            "UPDATE jobs SET state='running', started_at=?, finished_at=NULL, attempts=attempts+1, "
-            "lease_expires_at=NULL, cancel_requested=FALSE WHERE id=? AND state='queued'",
-            (now, job_id),
-        ) > 0
+        return (
+            self._changed(
+                "UPDATE jobs SET state='running', started_at=?, finished_at=NULL, attempts=attempts+1, "
+                "lease_expires_at=NULL, cancel_requested=FALSE WHERE id=? AND state='queued'",
+                (now, job_id),
+            )
+            > 0
+        )
 
     def renew(self, job_id: str, coordinator: str, attempt: int, lease_s: float) -> LeaseStatus:
         rows = self._rows(
@@ -170,20 +173,34 @@ class SqlJobStore(JobStore):
             return "lost"
         return "cancel" if bool(rows[0][0]) else "held"
 
-    def set_recording(self, job_id: str, name: str, *, coordinator: str | None = None,
-                      attempt: int | None = None) -> bool:
+    def set_recording(
+        self, job_id: str, name: str, *, coordinator: str | None = None, attempt: int | None = None
+    ) -> bool:
         fence, args = _fence(coordinator, attempt)
-        return self._changed(f"UPDATE jobs SET recording=? WHERE id=?{fence}", (name, job_id, *args),
-                             durable=False) > 0
+        return (
+            self._changed(
+                f"UPDATE jobs SET recording=? WHERE id=?{fence}", (name, job_id, *args), durable=False
+            )
+            > 0
+        )
 
-    def save_progress(self, job_id: str, progress: dict[str, Any], *, coordinator: str | None = None,
-                      attempt: int | None = None) -> bool:
+    def save_progress(
+        self,
+        job_id: str,
+        progress: dict[str, Any],
+        *,
+        coordinator: str | None = None,
+        attempt: int | None = None,
+    ) -> bool:
         fence, args = _fence(coordinator, attempt)
-        return self._changed(
-            f"UPDATE jobs SET progress=? WHERE id=? AND state='running'{fence}",
-            (to_json(progress), job_id, *args),
-            durable=False,
-        ) > 0
+        return (
+            self._changed(
+                f"UPDATE jobs SET progress=? WHERE id=? AND state='running'{fence}",
+                (to_json(progress), job_id, *args),
+                durable=False,
+            )
+            > 0
+        )
 
     def finish(
         self,
@@ -202,7 +219,15 @@ class SqlJobStore(JobStore):
     ) -> bool:
         assert state in FINISHED
         from_states = tuple(from_states)
-        sets = ["state=?", "finished_at=?", "reason=?", "plan=?", "stats=?", "summary=?", "lease_expires_at=NULL"]
+        sets = [
+            "state=?",
+            "finished_at=?",
+            "reason=?",
+            "plan=?",
+            "stats=?",
+            "summary=?",
+            "lease_expires_at=NULL",
+        ]
         args: list[Any] = [
             state,
             now,
@@ -215,18 +240,24 @@ class SqlJobStore(JobStore):
             sets.append("progress=?")
             args.append(to_json(progress))
         fence, fence_args = _fence(coordinator, attempt)
-        return self._changed(
-            f"UPDATE jobs SET {', '.join(sets)} WHERE id=? AND state IN ({','.join('?' * len(from_states))})"
-            f"{fence}",
-            (*args, job_id, *from_states, *fence_args),
-        ) > 0
+        return (
+            self._changed(
+                f"UPDATE jobs SET {', '.join(sets)} WHERE id=? AND state IN ({','.join('?' * len(from_states))})"
+                f"{fence}",
+                (*args, job_id, *from_states, *fence_args),
+            )
+            > 0
+        )
 
     def release(self, job_id: str, coordinator: str, attempt: int) -> bool:
-        changed = self._changed(
-            "UPDATE jobs SET state='queued', started_at=NULL, lease_expires_at=NULL "
-            "WHERE id=? AND state='running' AND coordinator=? AND attempts=?",
-            (job_id, coordinator, attempt),
-        ) > 0
+        changed = (
+            self._changed(
+                "UPDATE jobs SET state='queued', started_at=NULL, lease_expires_at=NULL "
+                "WHERE id=? AND state='running' AND coordinator=? AND attempts=?",
+                (job_id, coordinator, attempt),
+            )
+            > 0
+        )
         if changed:
             self.notifier.publish("jobs", {"job": job_id})
         return changed
@@ -235,23 +266,43 @@ class SqlJobStore(JobStore):
         expired: list[Expired] = []
         lapsed = "state='running' AND lease_expires_at IS NOT NULL AND lease_expires_at < {now}"
         for rows, state in (
-            (self._rows(self._fmt(
-                "UPDATE jobs SET state='cancelled', finished_at=?, reason=?, lease_expires_at=NULL "
-                f"WHERE {lapsed} AND cancel_requested RETURNING id, attempts, coordinator"),
-                (now, CANCELLED_REASON)), "cancelled"),
-            (self._rows(self._fmt(
-                "UPDATE jobs SET state='failed', finished_at=?, reason='', lease_expires_at=NULL "
-                f"WHERE {lapsed} AND attempts >= ? RETURNING id, attempts, coordinator"),
-                (now, max_attempts)), "failed"),
-            (self._rows(self._fmt(
-                "UPDATE jobs SET state='queued', started_at=NULL, lease_expires_at=NULL "
-                f"WHERE {lapsed} RETURNING id, attempts, coordinator")), "queued"),
+            (
+                self._rows(
+                    self._fmt(
+                        "UPDATE jobs SET state='cancelled', finished_at=?, reason=?, lease_expires_at=NULL "
+                        f"WHERE {lapsed} AND cancel_requested RETURNING id, attempts, coordinator"
+                    ),
+                    (now, CANCELLED_REASON),
+                ),
+                "cancelled",
+            ),
+            (
+                self._rows(
+                    self._fmt(
+                        "UPDATE jobs SET state='failed', finished_at=?, reason='', lease_expires_at=NULL "
+                        f"WHERE {lapsed} AND attempts >= ? RETURNING id, attempts, coordinator"
+                    ),
+                    (now, max_attempts),
+                ),
+                "failed",
+            ),
+            (
+                self._rows(
+                    self._fmt(
+                        "UPDATE jobs SET state='queued', started_at=NULL, lease_expires_at=NULL "
+                        f"WHERE {lapsed} RETURNING id, attempts, coordinator"
+                    )
+                ),
+                "queued",
+            ),
         ):
             expired.extend(Expired(job_id, state, int(n), owner) for job_id, n, owner in rows)  # type: ignore[arg-type]
         for job in expired:
             if job.state == "failed":
-                self._changed("UPDATE jobs SET reason=? WHERE id=? AND state='failed'",
-                              (lost_reason(job.attempts), job.id))
+                self._changed(
+                    "UPDATE jobs SET reason=? WHERE id=? AND state='failed'",
+                    (lost_reason(job.attempts), job.id),
+                )
         if any(job.state == "queued" for job in expired):
             self.notifier.publish("jobs", {})
         for job in expired:
@@ -261,8 +312,9 @@ class SqlJobStore(JobStore):
                 self.notifier.event(job.id, "end", {"state": job.state})
         return expired
 
-    def recover(self, policy: Literal["requeue", "interrupt"], now: float,
-                max_attempts: int | None = None) -> list[str]:
+    def recover(
+        self, policy: Literal["requeue", "interrupt"], now: float, max_attempts: int | None = None
+    ) -> list[str]:
         rows = self._rows("SELECT id, attempts FROM jobs WHERE state='running' ORDER BY seq")
         for job_id, attempts in rows:
             if policy == "interrupt":
@@ -281,7 +333,9 @@ class SqlJobStore(JobStore):
 
     def append_progress(self, job_id: str, attempt: int, sample: dict[str, Any]) -> int:
         elapsed = sample.get("elapsed_s")
-        elapsed = float(elapsed) if isinstance(elapsed, int | float) and not isinstance(elapsed, bool) else None
+        elapsed = (
+            float(elapsed) if isinstance(elapsed, int | float) and not isinstance(elapsed, bool) else None
+        )
         rows = self._rows(
             "INSERT INTO progress_samples (job_id, attempt, elapsed_s, data) VALUES (?, ?, ?, ?) RETURNING seq",
             (job_id, attempt, elapsed, to_json({k: v for k, v in sample.items() if k != "elapsed_s"})),
@@ -300,8 +354,10 @@ class SqlJobStore(JobStore):
         if limit is not None:
             sql += " LIMIT ?"
             args.append(limit)
-        return [ProgressSample(int(seq), int(att), elapsed, json.loads(data))
-                for seq, att, elapsed, data in self._rows(sql, args)]
+        return [
+            ProgressSample(int(seq), int(att), elapsed, json.loads(data))
+            for seq, att, elapsed, data in self._rows(sql, args)
+        ]
 
     # -- coordinators -----------------------------------------------------------------------------------
 
@@ -312,8 +368,15 @@ class SqlJobStore(JobStore):
                 "VALUES (?, ?, ?, ?, {now}, ?, ?, ?) ON CONFLICT (id) DO UPDATE SET seen_at={now}, "
                 "max_running=excluded.max_running, running=excluded.running, workers=excluded.workers"
             ),
-            (info.id, info.host, info.pid, info.started_at, info.max_running, to_json(info.running),
-             to_json(info.workers)),
+            (
+                info.id,
+                info.host,
+                info.pid,
+                info.started_at,
+                info.max_running,
+                to_json(info.running),
+                to_json(info.workers),
+            ),
             durable=False,
         )
 
@@ -326,9 +389,17 @@ class SqlJobStore(JobStore):
             (float(max_age_s),),
         )
         return [
-            CoordinatorInfo(id=r[0], host=r[1], pid=int(r[2]), started_at=float(r[3]), seen_at=float(r[4]),
-                            max_running=int(r[5]), running=json.loads(r[6]), workers=json.loads(r[7]),
-                            age_s=max(0.0, float(r[8])))
+            CoordinatorInfo(
+                id=r[0],
+                host=r[1],
+                pid=int(r[2]),
+                started_at=float(r[3]),
+                seen_at=float(r[4]),
+                max_running=int(r[5]),
+                running=json.loads(r[6]),
+                workers=json.loads(r[7]),
+                age_s=max(0.0, float(r[8])),
+            )
             for r in rows
         ]
 
@@ -345,8 +416,25 @@ def _fence(coordinator: str | None, attempt: int | None) -> tuple[str, tuple[Any
 
 
 def record_of(row: Sequence[Any]) -> JobRecord:
-    (seq, job_id, state, spec, progress, reason, has_plan, stats, summary, attempts, created, started,
-     finished, coordinator, lease, cancel_requested, recording) = row
+    (
+        seq,
+        job_id,
+        state,
+        spec,
+        progress,
+        reason,
+        has_plan,
+        stats,
+        summary,
+        attempts,
+        created,
+        started,
+        finished,
+        coordinator,
+        lease,
+        cancel_requested,
+        recording,
+    ) = row
     return JobRecord(
         seq=int(seq),
         id=job_id,

@@ -60,9 +60,10 @@ class SqliteJobStore(SqlJobStore):
 
     def _migrate(self) -> None:
         found = int(self._db.execute("PRAGMA user_version").fetchone()[0])
-        if found == 0 and self._db.execute(
-            "SELECT 1 FROM sqlite_master WHERE type='table' AND name='jobs'"
-        ).fetchone():
+        if (
+            found == 0
+            and self._db.execute("SELECT 1 FROM sqlite_master WHERE type='table' AND name='jobs'").fetchone()
+        ):
             found = 1  # a file of the very first release, before it set user_version
         if found > migrations.LATEST:
             raise migrations.SchemaError(migrations.newer_store_message(str(self.path), found))

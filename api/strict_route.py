@@ -25,7 +25,9 @@ def is_json(content_type: str | None) -> bool:
     message = email.message.Message()
     message["content-type"] = content_type
     subtype = message.get_content_subtype()
-    return message.get_content_maintype() == "application" and (subtype == "json" or subtype.endswith("+json"))
+    return message.get_content_maintype() == "application" and (
+        subtype == "json" or subtype.endswith("+json")
+    )
 
 
 def body_loc(exc: JsonInputError) -> list[Any]:
@@ -51,9 +53,17 @@ class StrictJsonRoute(APIRoute):
         methods = {m.upper() for m in kwargs.get("methods") or ()}
         if "POST" in methods:
             responses = dict(kwargs.get("responses") or {})
-            responses.setdefault(415, {"description": CROSS_SITE_415,
-                                       "content": {"application/json": {"schema": {
-                                           "type": "object", "properties": {"detail": {"type": "string"}}}}}})
+            responses.setdefault(
+                415,
+                {
+                    "description": CROSS_SITE_415,
+                    "content": {
+                        "application/json": {
+                            "schema": {"type": "object", "properties": {"detail": {"type": "string"}}}
+                        }
+                    },
+                },
+            )
             kwargs["responses"] = responses
         super().__init__(path, endpoint, **kwargs)
 
@@ -62,20 +72,32 @@ class StrictJsonRoute(APIRoute):
 
         async def strict_handler(request: Request) -> Response:
             content_type = request.headers.get("content-type")
-            if request.method == "POST" and not (is_json(content_type) or request.headers.get("x-requested-with")):
-                return JSONResponse({"detail": (
-                    f"POST {request.url.path} needs Content-Type: application/json (with a JSON body, {{}} if "
-                    "there is nothing to send) or an X-Requested-With header; a plain form or text request is "
-                    f"refused (got Content-Type {content_type or 'none'!r}; another web site could make a browser "
-                    "send it)")}, status_code=415)
+            if request.method == "POST" and not (
+                is_json(content_type) or request.headers.get("x-requested-with")
+            ):
+                return JSONResponse(
+                    {
+                        "detail": (
+                            f"POST {request.url.path} needs Content-Type: application/json (with a JSON body, {{}} if "
+                            "there is nothing to send) or an X-Requested-With header; a plain form or text request is "
+                            f"refused (got Content-Type {content_type or 'none'!r}; another web site could make a browser "
+                            "send it)"
+                        )
+                    },
+                    status_code=415,
+                )
             if request.method in ("POST", "PUT", "PATCH") and is_json(content_type):
                 body = await request.body()
                 if body:
                     try:
                         parsed = loads(body)
                     except JsonInputError as exc:
-                        return validation_response([{"loc": body_loc(exc), "msg": exc.message, "type": exc.kind}])
-                    request._json = parsed  # Starlette's cache of the parsed body: FastAPI reads it from there
+                        return validation_response(
+                            [{"loc": body_loc(exc), "msg": exc.message, "type": exc.kind}]
+                        )
+                    request._json = (
+                        parsed  # Starlette's cache of the parsed body: FastAPI reads it from there
+                    )
             return await handler(request)
 
         return strict_handler

@@ -10,15 +10,26 @@ import bench
 
 
 def available() -> list[str]:
-    return sorted(m.name for m in pkgutil.iter_modules(bench.__path__) if m.name not in ("cli", "common", "runs", "report", "pgcluster"))
+    return sorted(
+        m.name
+        for m in pkgutil.iter_modules(bench.__path__)
+        if m.name not in ("cli", "common", "runs", "report", "pgcluster")
+    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("name", nargs="?", default="plan", help=f"benchmark to run (default: plan); one of: {', '.join(available())}")
+    parser.add_argument(
+        "name",
+        nargs="?",
+        default="plan",
+        help=f"benchmark to run (default: plan); one of: {', '.join(available())}",
+    )
     parser.add_argument("rest", nargs=argparse.REMAINDER, help="arguments for that benchmark")
     # `etamp bench --suite paper [options]`: argparse rejects unknown options before a positional, so the
     # suite option swallows everything after it and is handed to bench/paper.py unchanged.
-    parser.add_argument("--suite", nargs=argparse.REMAINDER, metavar="paper ...", help="run a suite: --suite paper [options]")
+    parser.add_argument(
+        "--suite", nargs=argparse.REMAINDER, metavar="paper ...", help="run a suite: --suite paper [options]"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -49,7 +49,9 @@ class _TimedRunner:
     def __init__(self, seconds: float) -> None:
         self.seconds = seconds
 
-    def run(self, job_id: str, spec: Any, *, progress: Any, cancel: threading.Event, recording_path: Any) -> Any:
+    def run(
+        self, job_id: str, spec: Any, *, progress: Any, cancel: threading.Event, recording_path: Any
+    ) -> Any:
         from services.coordinator.spec import JobOutcome
 
         t0 = time.monotonic()
@@ -85,8 +87,14 @@ class _Procs:
 
     def spawn(self, name: str, args: list[str], env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
         log = open(self.tmp / f"{name}.log", "wb")  # noqa: SIM115
-        proc = subprocess.Popen([*ETAMP, *args], cwd=REPO, env={**self.env, **(env or {})}, stdout=log,
-                                stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(
+            [*ETAMP, *args],
+            cwd=REPO,
+            env={**self.env, **(env or {})},
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
         log.close()
         self.all.append(proc)
         return proc
@@ -102,15 +110,46 @@ class _Procs:
             time.sleep(0.05)
 
     def api(self) -> httpx.Client:
-        proc = self.spawn("api", ["serve", "--db", self.db_url, "--coordinators", "0", "--port", "0",
-                                  "--data-dir", str(self.tmp / "api"), "--recordings-dir", str(self.recordings),
-                                  "--log-level", "warning"])
+        proc = self.spawn(
+            "api",
+            [
+                "serve",
+                "--db",
+                self.db_url,
+                "--coordinators",
+                "0",
+                "--port",
+                "0",
+                "--data-dir",
+                str(self.tmp / "api"),
+                "--recordings-dir",
+                str(self.recordings),
+                "--log-level",
+                "warning",
+            ],
+        )
         url = self.wait_line("api", proc, "etamp serve: http://").split()[2]
         return httpx.Client(base_url=url, timeout=30)
 
-    def coordinator(self, name: str, args: list[str], env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
-        proc = self.spawn(name, ["coordinator", "--db", self.db_url, "--id", name, "--recordings-dir",
-                                 str(self.recordings), "--log-level", "warning", *args], env)
+    def coordinator(
+        self, name: str, args: list[str], env: dict[str, str] | None = None
+    ) -> subprocess.Popen[bytes]:
+        proc = self.spawn(
+            name,
+            [
+                "coordinator",
+                "--db",
+                self.db_url,
+                "--id",
+                name,
+                "--recordings-dir",
+                str(self.recordings),
+                "--log-level",
+                "warning",
+                *args,
+            ],
+            env,
+        )
         self.wait_line(name, proc, f"etamp coordinator {name}:")
         return proc
 
@@ -145,8 +184,9 @@ def _wait_finished(client: httpx.Client, ids: list[str], timeout: float) -> list
 # -- 1. throughput --------------------------------------------------------------------------------------
 
 
-def throughput(cluster: Any, *, jobs: int, workers: int, counts: list[int], budget_s: float,
-               rounds: int) -> list[dict[str, Any]]:
+def throughput(
+    cluster: Any, *, jobs: int, workers: int, counts: list[int], budget_s: float, rounds: int
+) -> list[dict[str, Any]]:
     """``rounds`` rounds, each running every coordinator count once in turn: a burst of load from the
     machine's other users then falls on every configuration alike (the report takes medians)."""
     from api.store_postgres import migrate
@@ -163,13 +203,42 @@ def throughput(cluster: Any, *, jobs: int, workers: int, counts: list[int], budg
             router = procs.spawn("router", ["router", "--listen", endpoint])
             time.sleep(1.0)
             for i in range(workers):
-                procs.spawn(f"worker{i}", ["worker", "--connect", endpoint, "--mode", "client", "--deployment",
-                                           "bench", "--id", f"w{i}", "--concurrency", "1", "--log-level", "WARNING"])
+                procs.spawn(
+                    f"worker{i}",
+                    [
+                        "worker",
+                        "--connect",
+                        endpoint,
+                        "--mode",
+                        "client",
+                        "--deployment",
+                        "bench",
+                        "--id",
+                        f"w{i}",
+                        "--concurrency",
+                        "1",
+                        "--log-level",
+                        "WARNING",
+                    ],
+                )
             client = procs.api()
             for r, n in ((r, n) for r in range(rounds) for n in counts):
-                coords = [procs.coordinator(f"c{n}-{r}-{i}", ["--connect", endpoint, "--deployment", "bench",
-                                                              "--workers", str(workers), "--max-running", "1"])
-                          for i in range(n)]
+                coords = [
+                    procs.coordinator(
+                        f"c{n}-{r}-{i}",
+                        [
+                            "--connect",
+                            endpoint,
+                            "--deployment",
+                            "bench",
+                            "--workers",
+                            str(workers),
+                            "--max-running",
+                            "1",
+                        ],
+                    )
+                    for i in range(n)
+                ]
                 while client.get("/health/ready").status_code != 200:
                     time.sleep(0.1)
                 # a warm-up job per coordinator (imports, SymK's first run), not counted
@@ -184,13 +253,30 @@ def throughput(cluster: Any, *, jobs: int, workers: int, counts: list[int], budg
                 total = sum(cpu1) - sum(cpu0)
                 busy = 1 - (cpu1.idle - cpu0.idle) / total if total > 0 else 0.0
                 ok = sum(1 for j in done if j["state"] == "succeeded")
-                per_coord = {c: sum(1 for j in done if j["coordinator"] == c) for c in sorted({j["coordinator"] for j in done})}
-                rows.append({"round": r, "coordinators": n, "jobs": jobs, "succeeded": ok, "wall_s": round(wall, 2),
-                             "jobs_per_min": round(60 * jobs / wall, 1), "workers": workers, "per_coordinator": per_coord,
-                             "attempts_max": max(j["attempts"] for j in done),
-                             "machine_busy": round(busy, 3), "cpu_s_per_job": round((ours1 - ours0) / jobs, 3)})
-                print(f"throughput round {r}: {n} coordinator(s): {jobs} jobs in {wall:.1f} s ({ok} succeeded, "
-                      f"machine {busy:.0%} busy)", flush=True)
+                per_coord = {
+                    c: sum(1 for j in done if j["coordinator"] == c)
+                    for c in sorted({j["coordinator"] for j in done})
+                }
+                rows.append(
+                    {
+                        "round": r,
+                        "coordinators": n,
+                        "jobs": jobs,
+                        "succeeded": ok,
+                        "wall_s": round(wall, 2),
+                        "jobs_per_min": round(60 * jobs / wall, 1),
+                        "workers": workers,
+                        "per_coordinator": per_coord,
+                        "attempts_max": max(j["attempts"] for j in done),
+                        "machine_busy": round(busy, 3),
+                        "cpu_s_per_job": round((ours1 - ours0) / jobs, 3),
+                    }
+                )
+                print(
+                    f"throughput round {r}: {n} coordinator(s): {jobs} jobs in {wall:.1f} s ({ok} succeeded, "
+                    f"machine {busy:.0%} busy)",
+                    flush=True,
+                )
                 for proc in coords:
                     procs.stop(proc)
             del router
@@ -234,11 +320,22 @@ def _store_ops(store: Any, n: int, tag: str) -> list[float]:
         store.set_recording(rec.id, f"{rec.id}.rrd", coordinator="bench", attempt=rec.attempts)
         store.renew(rec.id, "bench", rec.attempts, 10.0)
         for k in range(3):
-            store.save_progress(rec.id, {"phase": "search", "iterations": k, "best_cost": None},
-                                coordinator="bench", attempt=rec.attempts)
-        store.finish(rec.id, "succeeded", time.time(), plan={"actions": [{"name": "pick"}] * 4, "cost": 1.0},
-                     stats={"iterations": 3}, summary={"cost": 1.0, "actions": 4}, coordinator="bench",
-                     attempt=rec.attempts)
+            store.save_progress(
+                rec.id,
+                {"phase": "search", "iterations": k, "best_cost": None},
+                coordinator="bench",
+                attempt=rec.attempts,
+            )
+        store.finish(
+            rec.id,
+            "succeeded",
+            time.time(),
+            plan={"actions": [{"name": "pick"}] * 4, "cost": 1.0},
+            stats={"iterations": 3},
+            summary={"cost": 1.0, "actions": 4},
+            coordinator="bench",
+            attempt=rec.attempts,
+        )
         store.get(rec.id)
         store.get(rec.id)
         store.list(limit=20)
@@ -304,16 +401,20 @@ def store_overhead(cluster: Any, *, jobs: int) -> dict[str, Any]:
                     ops[name] += _store_ops(store, jobs // rounds, f"r{r}")
                     queue[name] += _queue_jobs(store, max(1, jobs // (4 * rounds)))
             for name in stores:
-                result[name] = {"store_ms": round(1000 * statistics.median(ops[name]), 2),
-                                "store_p90_ms": round(1000 * _p90(ops[name]), 2),
-                                "queue_ms": round(1000 * statistics.median(queue[name]), 2),
-                                "queue_p90_ms": round(1000 * _p90(queue[name]), 2),
-                                "jobs": len(ops[name]), "queue_jobs": len(queue[name])}
+                result[name] = {
+                    "store_ms": round(1000 * statistics.median(ops[name]), 2),
+                    "store_p90_ms": round(1000 * _p90(ops[name]), 2),
+                    "queue_ms": round(1000 * statistics.median(queue[name]), 2),
+                    "queue_p90_ms": round(1000 * _p90(queue[name]), 2),
+                    "jobs": len(ops[name]),
+                    "queue_jobs": len(queue[name]),
+                }
         finally:
             for store in stores.values():
                 store.close()
-    result["difference_ms"] = {k: round(result["postgresql"][k] - result["sqlite"][k], 2)
-                               for k in ("store_ms", "queue_ms")}
+    result["difference_ms"] = {
+        k: round(result["postgresql"][k] - result["sqlite"][k], 2) for k in ("store_ms", "queue_ms")
+    }
     print(f"store: {json.dumps(result)}", flush=True)
     return result
 
@@ -340,7 +441,9 @@ def failover(cluster: Any, *, repeats: int, lease_s: float, job_s: float) -> lis
             client = procs.api()
             coords = {name: procs.coordinator(name, args, env) for name in ("f0", "f1")}
             for r in range(repeats):
-                job_id = client.post("/jobs", json={"task": {"family": "transport", "bodies": 1}}).json()["id"]
+                job_id = client.post("/jobs", json={"task": {"family": "transport", "bodies": 1}}).json()[
+                    "id"
+                ]
                 while not (job := client.get(f"/jobs/{job_id}").json())["progress"].get("iterations"):
                     time.sleep(0.05)
                 owner = job["coordinator"]
@@ -359,9 +462,21 @@ def failover(cluster: Any, *, repeats: int, lease_s: float, job_s: float) -> lis
                         raise RuntimeError(f"the job was not re-run: {job}")
                     time.sleep(0.05)
                 done = time.monotonic() - killed
-                rows.append({"repeat": r, "killed": owner, "rerun_by": job["coordinator"], "state": job["state"],
-                             "attempts": job["attempts"], "rerun_s": round(rerun or done, 2), "done_s": round(done, 2)})
-                print(f"failover {r}: re-run after {rows[-1]['rerun_s']} s, {job['state']} after {done:.1f} s", flush=True)
+                rows.append(
+                    {
+                        "repeat": r,
+                        "killed": owner,
+                        "rerun_by": job["coordinator"],
+                        "state": job["state"],
+                        "attempts": job["attempts"],
+                        "rerun_s": round(rerun or done, 2),
+                        "done_s": round(done, 2),
+                    }
+                )
+                print(
+                    f"failover {r}: re-run after {rows[-1]['rerun_s']} s, {job['state']} after {done:.1f} s",
+                    flush=True,
+                )
                 replacement = f"f{2 + r}"
                 del coords[owner]
                 coords[replacement] = procs.coordinator(replacement, args, env)
@@ -380,12 +495,17 @@ def render(result: dict[str, Any], command: str) -> str:
         counts = sorted({r["coordinators"] for r in rows})
         med = {n: statistics.median(r["wall_s"] for r in rows if r["coordinators"] == n) for n in counts}
         first = rows[0]
-        lines += ["## Throughput: transport-1 jobs, the real planner", "",
-                  f"{first['jobs']} jobs submitted at once to an HTTP-only API; {first['workers']} worker processes "
-                  "behind one Zenoh router; coordinators with --max-running 1; "
-                  f"{len(rows) // len(counts)} round(s), each running every configuration in turn.", "",
-                  "| coordinators | median wall s | jobs/min | x of the fewest | wall s per round | machine CPU busy "
-                  "| CPU s per job | succeeded |", "|---:|---:|---:|---:|---|---|---:|---:|"]
+        lines += [
+            "## Throughput: transport-1 jobs, the real planner",
+            "",
+            f"{first['jobs']} jobs submitted at once to an HTTP-only API; {first['workers']} worker processes "
+            "behind one Zenoh router; coordinators with --max-running 1; "
+            f"{len(rows) // len(counts)} round(s), each running every configuration in turn.",
+            "",
+            "| coordinators | median wall s | jobs/min | x of the fewest | wall s per round | machine CPU busy "
+            "| CPU s per job | succeeded |",
+            "|---:|---:|---:|---:|---|---|---:|---:|",
+        ]
         for n in counts:
             mine = [r for r in rows if r["coordinators"] == n]
             busy = ", ".join(f"{r.get('machine_busy', 0):.0%}" for r in mine)
@@ -394,48 +514,82 @@ def render(result: dict[str, Any], command: str) -> str:
                 f"{', '.join(str(r['wall_s']) for r in mine)} | "
                 f"{busy} | "
                 f"{statistics.median(r.get('cpu_s_per_job', 0) for r in mine):.3f} | "
-                f"{sum(r['succeeded'] for r in mine)}/{sum(r['jobs'] for r in mine)} |")
-        lines += ["", "Machine CPU busy: all cores, every process of the machine (other users' too) during each "
-                  "batch; CPU s per job: the API, coordinators (with their SymK runs), workers and router of "
-                  "this benchmark. A second coordinator can only help while cores are idle.", ""]
+                f"{sum(r['succeeded'] for r in mine)}/{sum(r['jobs'] for r in mine)} |"
+            )
+        lines += [
+            "",
+            "Machine CPU busy: all cores, every process of the machine (other users' too) during each "
+            "batch; CPU s per job: the API, coordinators (with their SymK runs), workers and router of "
+            "this benchmark. A second coordinator can only help while cores are idle.",
+            "",
+        ]
     if result.get("store"):
         s = result["store"]
-        lines += ["## Store overhead per job: SQLite file vs PostgreSQL (target: < 20 ms more)", "",
-                  "| store | statements of one job, median ms (p90) | one job through the queue, median ms (p90) |",
-                  "|---|---:|---:|"]
+        lines += [
+            "## Store overhead per job: SQLite file vs PostgreSQL (target: < 20 ms more)",
+            "",
+            "| store | statements of one job, median ms (p90) | one job through the queue, median ms (p90) |",
+            "|---|---:|---:|",
+        ]
         for name in ("sqlite", "postgresql"):
-            lines.append(f"| {name} | {s[name]['store_ms']} ({s[name]['store_p90_ms']}) | "
-                         f"{s[name]['queue_ms']} ({s[name]['queue_p90_ms']}) |")
+            lines.append(
+                f"| {name} | {s[name]['store_ms']} ({s[name]['store_p90_ms']}) | "
+                f"{s[name]['queue_ms']} ({s[name]['queue_p90_ms']}) |"
+            )
         d = s["difference_ms"]
-        lines += [f"| PostgreSQL - SQLite | {d['store_ms']:+} | {d['queue_ms']:+} |", "",
-                  f"Statements: create, claim, recording name, lease renewal, 3 progress saves, finish, 2 reads, "
-                  f"a listing ({s['sqlite']['jobs']} jobs each). Through the queue: submit, new-job signal, claim, "
-                  f"an instant runner, outcome, end event to the API side ({s['sqlite']['queue_jobs']} jobs each, "
-                  "one at a time). Both in one process, interleaved rounds.", ""]
+        lines += [
+            f"| PostgreSQL - SQLite | {d['store_ms']:+} | {d['queue_ms']:+} |",
+            "",
+            f"Statements: create, claim, recording name, lease renewal, 3 progress saves, finish, 2 reads, "
+            f"a listing ({s['sqlite']['jobs']} jobs each). Through the queue: submit, new-job signal, claim, "
+            f"an instant runner, outcome, end event to the API side ({s['sqlite']['queue_jobs']} jobs each, "
+            "one at a time). Both in one process, interleaved rounds.",
+            "",
+        ]
     if result.get("failover"):
         rows = result["failover"]
         rerun = [r["rerun_s"] for r in rows]
-        lines += [f"## Failover: a coordinator killed with SIGKILL mid-job (lease {result['lease_s']:g} s, target < 15 s)",
-                  "", "| repeat | re-run by | seconds until re-run | state | seconds until done |",
-                  "|---:|---|---:|---|---:|"]
-        lines += [f"| {r['repeat']} | {r['rerun_by']} | {r['rerun_s']} | {r['state']} | {r['done_s']} |" for r in rows]
-        lines += ["", f"Re-run after a median of {statistics.median(rerun):.2f} s (max {max(rerun):.2f} s): the "
-                  "lease runs out (at most one lease after its last renewal), a sweep (every third of a lease "
-                  "on each coordinator, every 2 s on each API) re-queues the job, and the new-job signal wakes "
-                  f"an idle coordinator. A job takes {result['job_s']:g} s (a timed runner).", ""]
+        lines += [
+            f"## Failover: a coordinator killed with SIGKILL mid-job (lease {result['lease_s']:g} s, target < 15 s)",
+            "",
+            "| repeat | re-run by | seconds until re-run | state | seconds until done |",
+            "|---:|---|---:|---|---:|",
+        ]
+        lines += [
+            f"| {r['repeat']} | {r['rerun_by']} | {r['rerun_s']} | {r['state']} | {r['done_s']} |"
+            for r in rows
+        ]
+        lines += [
+            "",
+            f"Re-run after a median of {statistics.median(rerun):.2f} s (max {max(rerun):.2f} s): the "
+            "lease runs out (at most one lease after its last renewal), a sweep (every third of a lease "
+            "on each coordinator, every 2 s on each API) re-queues the job, and the new-job signal wakes "
+            f"an idle coordinator. A job takes {result['job_s']:g} s (a timed runner).",
+            "",
+        ]
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="etamp bench coordinators", description=__doc__.splitlines()[0])
-    ap.add_argument("--parts", nargs="+", default=["throughput", "store", "failover"],
-                    choices=("throughput", "store", "failover"))
+    ap.add_argument(
+        "--parts",
+        nargs="+",
+        default=["throughput", "store", "failover"],
+        choices=("throughput", "store", "failover"),
+    )
     ap.add_argument("--jobs", type=int, default=20, help="transport-1 jobs per throughput run (default 20)")
-    ap.add_argument("--workers", type=int, default=2, help="worker processes for the throughput runs (default 2)")
-    ap.add_argument("--coordinators", type=int, nargs="+", default=[1, 2], help="coordinator counts (default 1 2)")
+    ap.add_argument(
+        "--workers", type=int, default=2, help="worker processes for the throughput runs (default 2)"
+    )
+    ap.add_argument(
+        "--coordinators", type=int, nargs="+", default=[1, 2], help="coordinator counts (default 1 2)"
+    )
     ap.add_argument("--rounds", type=int, default=3, help="throughput rounds over the counts (default 3)")
     ap.add_argument("--budget", type=float, default=60.0, help="budget of each planning job (default 60 s)")
-    ap.add_argument("--store-jobs", type=int, default=400, help="jobs per store for the overhead (default 400)")
+    ap.add_argument(
+        "--store-jobs", type=int, default=400, help="jobs per store for the overhead (default 400)"
+    )
     ap.add_argument("--repeats", type=int, default=3, help="failover repeats (default 3)")
     ap.add_argument("--lease-s", type=float, default=10.0, help="coordinators' lease (default 10 s)")
     ap.add_argument("--job-s", type=float, default=15.0, help="length of the failover job (default 15 s)")
@@ -451,15 +605,25 @@ def main(argv: list[str] | None = None) -> int:
         if "store" in args.parts:
             result["store"] = store_overhead(cluster, jobs=args.store_jobs)
         if "failover" in args.parts:
-            result["failover"] = failover(cluster, repeats=args.repeats, lease_s=args.lease_s, job_s=args.job_s)
+            result["failover"] = failover(
+                cluster, repeats=args.repeats, lease_s=args.lease_s, job_s=args.job_s
+            )
         if "throughput" in args.parts:
-            result["throughput"] = throughput(cluster, jobs=args.jobs, workers=args.workers,
-                                              counts=args.coordinators, budget_s=args.budget, rounds=args.rounds)
+            result["throughput"] = throughput(
+                cluster,
+                jobs=args.jobs,
+                workers=args.workers,
+                counts=args.coordinators,
+                budget_s=args.budget,
+                rounds=args.rounds,
+            )
     command = "etamp bench coordinators " + " ".join(argv if argv is not None else sys.argv[1:])
     text = render(result, command.strip())
     print(text)
     if args.write:
         RESULTS.mkdir(parents=True, exist_ok=True)
         (RESULTS / "coordinators.md").write_text(text + "\n")
-        (RESULTS / "coordinators.json").write_text(json.dumps({"command": command.strip(), **result}, indent=1) + "\n")
+        (RESULTS / "coordinators.json").write_text(
+            json.dumps({"command": command.strip(), **result}, indent=1) + "\n"
+        )
     return 0

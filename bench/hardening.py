@@ -37,10 +37,26 @@ ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.e
 class _Serve:
     def __init__(self, data_dir: Path, workers: int) -> None:
         env = {**os.environ, "PYTHONPATH": str(REPO), "RERUN_TELEMETRY": "false"}
-        self.proc = subprocess.Popen([*ETAMP, "serve", "--port", "0", "--workers", str(workers), "--data-dir",
-                                      str(data_dir), "--log-level", "warning"], cwd=REPO, env=env,
-                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-                                     start_new_session=True)
+        self.proc = subprocess.Popen(
+            [
+                *ETAMP,
+                "serve",
+                "--port",
+                "0",
+                "--workers",
+                str(workers),
+                "--data-dir",
+                str(data_dir),
+                "--log-level",
+                "warning",
+            ],
+            cwd=REPO,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+            start_new_session=True,
+        )
         line = self.proc.stdout.readline() if self.proc.stdout else ""
         if not line.startswith("etamp serve: http://"):
             raise RuntimeError(f"etamp serve did not start: {line!r}")
@@ -85,8 +101,15 @@ def _gone(procs: list[psutil.Process], timeout_s: float = 60.0) -> float:
 
 
 def _start_job(s: _Serve) -> None:
-    job = s.client.post("/jobs", json={"task": {"family": "transport", "bodies": 3, "seed": 2}, "k": 20,
-                                       "budget_s": 120, "stop": "budget"}).json()["id"]
+    job = s.client.post(
+        "/jobs",
+        json={
+            "task": {"family": "transport", "bodies": 3, "seed": 2},
+            "k": 20,
+            "budget_s": 120,
+            "stop": "budget",
+        },
+    ).json()["id"]
     deadline = time.monotonic() + 90
     while (s.client.get(f"/jobs/{job}").json()["progress"].get("evaluations") or 0) < 1:
         if time.monotonic() > deadline:
@@ -95,8 +118,13 @@ def _start_job(s: _Serve) -> None:
 
 
 def lifecycle(workers: int, repeats: int) -> dict[str, Any]:
-    rows: dict[str, list[float]] = {"sigterm_idle_s": [], "sigterm_job_s": [], "kill9_workers_gone_s": [],
-                                    "respawn_running_s": [], "respawn_live_s": []}
+    rows: dict[str, list[float]] = {
+        "sigterm_idle_s": [],
+        "sigterm_job_s": [],
+        "kill9_workers_gone_s": [],
+        "respawn_running_s": [],
+        "respawn_live_s": [],
+    }
     with tempfile.TemporaryDirectory(prefix="etamp-bench-life-") as d:
         for i in range(repeats):
             for case in ("idle", "job"):
@@ -144,13 +172,17 @@ def _defects() -> list[tuple[str, bytes]]:
         return json.dumps({"task": {"family": "custom", "scene": scene}, "k": 5, "budget_s": 10}).encode()
 
     def overlap(s: dict[str, Any]) -> None:
-        s["bodies"][1]["pose"], s["bodies"][1]["size"] = list(s["bodies"][0]["pose"]), list(s["bodies"][0]["size"])
+        s["bodies"][1]["pose"], s["bodies"][1]["size"] = (
+            list(s["bodies"][0]["pose"]),
+            list(s["bodies"][0]["size"]),
+        )
 
     def put(path: list[Any], value: Any) -> Any:
         def edit(s: dict[str, Any]) -> None:
             for p in path[:-1]:
                 s = s[p]
             s[path[-1]] = value
+
         return edit
 
     return [
@@ -203,8 +235,14 @@ def submission(posts: int) -> list[dict[str, Any]]:
                         status = resp.status_code
                         if status == 202:
                             client.post(f"/jobs/{resp.json()['id']}/cancel", json={})
-                    rows.append({"case": case, "status": status, "median_ms": statistics.median(times) * 1e3,
-                                 "max_ms": max(times) * 1e3})
+                    rows.append(
+                        {
+                            "case": case,
+                            "status": status,
+                            "median_ms": statistics.median(times) * 1e3,
+                            "max_ms": max(times) * 1e3,
+                        }
+                    )
         finally:
             server.should_exit = True
             thread.join(30)
@@ -215,7 +253,9 @@ def submission(posts: int) -> list[dict[str, Any]]:
 def table(rows: list[dict[str, Any]], cols: list[tuple[str, str, str]]) -> str:
     head = "| " + " | ".join(t for _, t, _ in cols) + " |"
     sep = "|" + "|".join("---:" for _ in cols) + "|"
-    return "\n".join([head, sep, *("| " + " | ".join(format(r[k], f) for k, _, f in cols) + " |" for r in rows)])
+    return "\n".join(
+        [head, sep, *("| " + " | ".join(format(r[k], f) for k, _, f in cols) + " |" for r in rows)]
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -227,27 +267,53 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     life = lifecycle(args.workers, args.repeats)
     subs = submission(args.posts)
-    md = [f"## Shutdown and supervision (`etamp serve --workers {args.workers}`, median of {args.repeats}, max in "
-          "brackets)", "",
-          table([{"what": k, "s": f"{life[k]:.2f} ({life['max'][k]:.2f})", "target": t} for k, t in (
-              ("sigterm_idle_s", "< 10 s"), ("sigterm_job_s", "< 10 s"), ("kill9_workers_gone_s", "-"),
-              ("respawn_running_s", "< 5 s"), ("respawn_live_s", "< 5 s"))],
-                [("what", "seconds until", "s"), ("s", "s", "s"), ("target", "target", "s")]),
-          "", "sigterm: every process of the tree gone (idle; with a job evaluating streams). kill9: the workers "
-          "gone by themselves after a kill -9 of the service. respawn: a SIGKILLed worker's replacement running; "
-          "live in the pool again.", "",
-          f"## Submission checks (POST /jobs answered, median and max of {args.posts}; target < 50 ms for a 422)", "",
-          table(subs, [("case", "defect", "s"), ("status", "status", "d"), ("median_ms", "median ms", ".1f"),
-                       ("max_ms", "max ms", ".1f")])]
+    md = [
+        f"## Shutdown and supervision (`etamp serve --workers {args.workers}`, median of {args.repeats}, max in "
+        "brackets)",
+        "",
+        table(
+            [
+                {"what": k, "s": f"{life[k]:.2f} ({life['max'][k]:.2f})", "target": t}
+                for k, t in (
+                    ("sigterm_idle_s", "< 10 s"),
+                    ("sigterm_job_s", "< 10 s"),
+                    ("kill9_workers_gone_s", "-"),
+                    ("respawn_running_s", "< 5 s"),
+                    ("respawn_live_s", "< 5 s"),
+                )
+            ],
+            [("what", "seconds until", "s"), ("s", "s", "s"), ("target", "target", "s")],
+        ),
+        "",
+        "sigterm: every process of the tree gone (idle; with a job evaluating streams). kill9: the workers "
+        "gone by themselves after a kill -9 of the service. respawn: a SIGKILLed worker's replacement running; "
+        "live in the pool again.",
+        "",
+        f"## Submission checks (POST /jobs answered, median and max of {args.posts}; target < 50 ms for a 422)",
+        "",
+        table(
+            subs,
+            [
+                ("case", "defect", "s"),
+                ("status", "status", "d"),
+                ("median_ms", "median ms", ".1f"),
+                ("max_ms", "max ms", ".1f"),
+            ],
+        ),
+    ]
     text = "\n".join(md)
     print(text)
     if args.write:
         RESULTS.mkdir(exist_ok=True)
         (RESULTS / "hardening.md").write_text(text + "\n")
-        (RESULTS / "hardening.json").write_text(json.dumps({"lifecycle": life, "submission": subs,
-                                                            "args": vars(args)}, indent=2) + "\n")
-    ok = (life["max"]["sigterm_job_s"] < 10 and life["max"]["respawn_live_s"] < 5
-          and all(r["median_ms"] < 50 for r in subs if r["status"] == 422))
+        (RESULTS / "hardening.json").write_text(
+            json.dumps({"lifecycle": life, "submission": subs, "args": vars(args)}, indent=2) + "\n"
+        )
+    ok = (
+        life["max"]["sigterm_job_s"] < 10
+        and life["max"]["respawn_live_s"] < 5
+        and all(r["median_ms"] < 50 for r in subs if r["status"] == 422)
+    )
     return 0 if ok else 1
 
 

@@ -42,8 +42,16 @@ from bench import report
 RESULTS = Path(__file__).resolve().parent / "results"
 TASKS = ("transport-3", "cook-3")
 CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+CHROMIUM_ARGS = [
+    "--headless=new",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 # N viewers in one process (started and warm before the job is submitted, so its start-up costs the job
 # nothing): each a thread streaming the live URL it reads on stdin to the end; prints bytes per viewer
@@ -129,8 +137,11 @@ class _Service:
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         sock.bind(("127.0.0.1", 0))
         self.url = f"http://127.0.0.1:{sock.getsockname()[1]}"
-        self.server = uvicorn.Server(uvicorn.Config(create_app(self.settings, runner), log_level="warning",
-                                                    timeout_graceful_shutdown=2))
+        self.server = uvicorn.Server(
+            uvicorn.Config(
+                create_app(self.settings, runner), log_level="warning", timeout_graceful_shutdown=2
+            )
+        )
         self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [sock]}, daemon=True)
         self.thread.start()
         deadline = time.monotonic() + 30
@@ -152,8 +163,14 @@ def _service(runner: Any, data_dir: Path) -> _Service:
 
 def _job(task: str) -> dict[str, Any]:
     family, bodies = task.rsplit("-", 1)
-    return {"task": {"family": family, "bodies": int(bodies), "seed": 1}, "k": 50, "budget_s": 120,
-            "stop": "first", "seed": 0, "in_flight": 1}
+    return {
+        "task": {"family": family, "bodies": int(bodies), "seed": 1},
+        "k": 50,
+        "budget_s": 120,
+        "stop": "first",
+        "seed": 0,
+        "in_flight": 1,
+    }
 
 
 def relay_cost(tasks: list[str], viewers: list[int], repeats: int, tmp: Path) -> list[dict[str, Any]]:
@@ -169,8 +186,12 @@ def relay_cost(tasks: list[str], viewers: list[int], repeats: int, tmp: Path) ->
                 for n in [0, *viewers]:
                     run = _run_job(service, _job(task), n)
                     rows.setdefault((task, n), []).append(run)
-                    print(f"  {task} viewers {n} run {r + 1}: planning {run['planning_s']:.2f} s, "
-                          f"cpu {run['cpu_s']:.2f} s", file=sys.stderr, flush=True)
+                    print(
+                        f"  {task} viewers {n} run {r + 1}: planning {run['planning_s']:.2f} s, "
+                        f"cpu {run['cpu_s']:.2f} s",
+                        file=sys.stderr,
+                        flush=True,
+                    )
     finally:
         service.stop()
         runner.close()
@@ -181,27 +202,43 @@ def relay_cost(tasks: list[str], viewers: list[int], repeats: int, tmp: Path) ->
             runs = rows[(task, n)]
             # paired: each run against the 0-viewer run of its own round (a shared machine's load drifts
             # between rounds far more than between the three runs of one round)
-            paired = {k: statistics.median(x[k] / b[k] for x, b in zip(runs, base, strict=True)) for k in ("planning_s", "cpu_s")}
+            paired = {
+                k: statistics.median(x[k] / b[k] for x, b in zip(runs, base, strict=True))
+                for k in ("planning_s", "cpu_s")
+            }
             loop_base = statistics.median(x["loop_cpu_s"] for x in base)
             loop = statistics.median(x["loop_cpu_s"] for x in runs)
             planning_cpu = statistics.median(x["planning_cpu_s"] for x in base)
-            out.append({"task": task, "viewers": n, "runs": len(runs),
-                        "planning_s": statistics.median(x["planning_s"] for x in runs),
-                        "cpu_s": statistics.median(x["cpu_s"] for x in runs),
-                        "planning_ratio": paired["planning_s"], "cpu_ratio": paired["cpu_s"],
-                        "loop_cpu_s": loop, "planning_cpu_s": statistics.median(x["planning_cpu_s"] for x in runs),
-                        "relay_share": (loop - loop_base) / planning_cpu,
-                        "planning_all_s": [x["planning_s"] for x in runs], "cpu_all_s": [x["cpu_s"] for x in runs],
-                        "recording_kb": statistics.median(x["bytes"] for x in runs) / 1024,
-                        "relayed_mb": statistics.median(x["relayed"] for x in runs) / 2**20})
+            out.append(
+                {
+                    "task": task,
+                    "viewers": n,
+                    "runs": len(runs),
+                    "planning_s": statistics.median(x["planning_s"] for x in runs),
+                    "cpu_s": statistics.median(x["cpu_s"] for x in runs),
+                    "planning_ratio": paired["planning_s"],
+                    "cpu_ratio": paired["cpu_s"],
+                    "loop_cpu_s": loop,
+                    "planning_cpu_s": statistics.median(x["planning_cpu_s"] for x in runs),
+                    "relay_share": (loop - loop_base) / planning_cpu,
+                    "planning_all_s": [x["planning_s"] for x in runs],
+                    "cpu_all_s": [x["cpu_s"] for x in runs],
+                    "recording_kb": statistics.median(x["bytes"] for x in runs) / 1024,
+                    "relayed_mb": statistics.median(x["relayed"] for x in runs) / 2**20,
+                }
+            )
     return out
 
 
 def _run_job(service: Any, body: dict[str, Any], viewers: int) -> dict[str, float]:
     readers = None
     if viewers:
-        readers = subprocess.Popen([sys.executable, "-c", READERS, str(viewers)], stdin=subprocess.PIPE,
-                                   stdout=subprocess.PIPE, text=True)
+        readers = subprocess.Popen(
+            [sys.executable, "-c", READERS, str(viewers)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
         if readers.stdout.readline().strip() != "ready":  # type: ignore[union-attr]
             raise RuntimeError("the viewers' process did not start")
     loop0, (cpu0, kids0) = _thread_cpu(service.thread), _cpu()
@@ -222,8 +259,14 @@ def _run_job(service: Any, body: dict[str, Any], viewers: int) -> dict[str, floa
         if got != [size] * viewers:
             raise RuntimeError(f"a viewer of job {job_id} got {got} bytes, the file has {size}")
         relayed = sum(got)
-    return {"planning_s": float(job["progress"]["elapsed_s"]), "cpu_s": cpu, "loop_cpu_s": loop,
-            "planning_cpu_s": cpu - loop + kids, "bytes": size, "relayed": relayed}
+    return {
+        "planning_s": float(job["progress"]["elapsed_s"]),
+        "cpu_s": cpu,
+        "loop_cpu_s": loop,
+        "planning_cpu_s": cpu - loop + kids,
+        "bytes": size,
+        "relayed": relayed,
+    }
 
 
 def latency(events: int, gap_s: float, tmp: Path, browser: bool) -> dict[str, Any]:
@@ -231,7 +274,9 @@ def latency(events: int, gap_s: float, tmp: Path, browser: bool) -> dict[str, An
     service = _service(probe, tmp / ("latency-browser" if browser else "latency-client"))
     try:
         job_id = service.client.post("/jobs", json=_job("transport-1")).json()["id"]
-        arrivals = _browser_arrivals(service, job_id, probe) if browser else _client_arrivals(service, job_id, probe)
+        arrivals = (
+            _browser_arrivals(service, job_id, probe) if browser else _client_arrivals(service, job_id, probe)
+        )
     finally:
         service.stop()
     logged = probe.logged[job_id]
@@ -243,15 +288,23 @@ def latency(events: int, gap_s: float, tmp: Path, browser: bool) -> dict[str, An
     if not lat:
         raise RuntimeError("no piece of the live stream arrived after an event")
     lat.sort()
-    return {"where": "browser (chromium, the dashboard's embedded viewer)" if browser else "HTTP client",
-            "events": len(logged), "received": len(lat), "median_s": statistics.median(lat),
-            "p90_s": lat[min(len(lat) - 1, int(0.9 * len(lat)))], "max_s": lat[-1], "gap_s": gap_s}
+    return {
+        "where": "browser (chromium, the dashboard's embedded viewer)" if browser else "HTTP client",
+        "events": len(logged),
+        "received": len(lat),
+        "median_s": statistics.median(lat),
+        "p90_s": lat[min(len(lat) - 1, int(0.9 * len(lat)))],
+        "max_s": lat[-1],
+        "gap_s": gap_s,
+    }
 
 
 def _client_arrivals(service: Any, job_id: str, probe: LatencyProbe) -> list[float]:
     arrivals: list[float] = []
-    with httpx.Client(timeout=httpx.Timeout(10.0, read=600.0)) as c, \
-            c.stream("GET", f"{service.url}/jobs/{job_id}/live.rrd") as resp:
+    with (
+        httpx.Client(timeout=httpx.Timeout(10.0, read=600.0)) as c,
+        c.stream("GET", f"{service.url}/jobs/{job_id}/live.rrd") as resp,
+    ):
         probe.ready.set()
         for _ in resp.iter_raw():
             arrivals.append(time.time())
@@ -299,7 +352,9 @@ def _browser_arrivals(service: Any, job_id: str, probe: LatencyProbe) -> list[fl
                     raise RuntimeError("the job page never opened the viewer")
                 page.wait_for_timeout(100)
             frame = frames[0]
-            frame.wait_for_function("window.__liveArrivals && window.__liveArrivals.length > 0", timeout=120_000)
+            frame.wait_for_function(
+                "window.__liveArrivals && window.__liveArrivals.length > 0", timeout=120_000
+            )
             probe.ready.set()
             while service.client.get(f"/jobs/{job_id}").json()["state"] in ("queued", "running"):
                 page.wait_for_timeout(200)
@@ -309,39 +364,67 @@ def _browser_arrivals(service: Any, job_id: str, probe: LatencyProbe) -> list[fl
 
 
 def table(cost: list[dict[str, Any]], lat: list[dict[str, Any]], command: str) -> str:
-    lines = ["# The live view's cost and latency (issue 16)", "", f"Command: `{command}`", "",
-             "Planning (wall): the job's own elapsed_s (the skeleton stage and the search), median, and its ratio:",
-             "the median over rounds of each run against the 0-viewer run of its round (runs go 0, 1, 5 viewers per",
-             "round). CPU: the event loop's thread (API and relay: the relay's work all runs there) and the",
-             "planning (the process's other threads plus the SymK subprocess), medians; relay share: the loop's",
-             "extra CPU with viewers over the planning's CPU. All in this one run. Targets: the relay adds < 5%",
-             "(1 viewer), 5 viewers < 5%.", "",
-             "| task | viewers | runs | planning (s) | ratio | planning CPU (s) | loop CPU (s) | relay share | "
-             "recording (KiB) | relayed (MiB) |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "# The live view's cost and latency (issue 16)",
+        "",
+        f"Command: `{command}`",
+        "",
+        "Planning (wall): the job's own elapsed_s (the skeleton stage and the search), median, and its ratio:",
+        "the median over rounds of each run against the 0-viewer run of its round (runs go 0, 1, 5 viewers per",
+        "round). CPU: the event loop's thread (API and relay: the relay's work all runs there) and the",
+        "planning (the process's other threads plus the SymK subprocess), medians; relay share: the loop's",
+        "extra CPU with viewers over the planning's CPU. All in this one run. Targets: the relay adds < 5%",
+        "(1 viewer), 5 viewers < 5%.",
+        "",
+        "| task | viewers | runs | planning (s) | ratio | planning CPU (s) | loop CPU (s) | relay share | "
+        "recording (KiB) | relayed (MiB) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for r in cost:
-        lines.append(f"| {r['task']} | {r['viewers']} | {r['runs']} | {r['planning_s']:.2f} | {r['planning_ratio']:.3f} | "
-                     f"{r['planning_cpu_s']:.2f} | {r['loop_cpu_s']:.3f} | {r['relay_share']:+.2%} | "
-                     f"{r['recording_kb']:.0f} | {r['relayed_mb']:.1f} |")
-    lines += ["", "Latency from a logged event (its log call) to the first piece of the live stream after it, at an",
-              "HTTP client and in chromium (the dashboard's job page; a piece counts when the embedded viewer",
-              "takes it from the stream, so a viewer busy drawing adds its delay). Target < 1 s.", "",
-              "| where | events | median (ms) | p90 (ms) | max (ms) |", "|---|---:|---:|---:|---:|"]
+        lines.append(
+            f"| {r['task']} | {r['viewers']} | {r['runs']} | {r['planning_s']:.2f} | {r['planning_ratio']:.3f} | "
+            f"{r['planning_cpu_s']:.2f} | {r['loop_cpu_s']:.3f} | {r['relay_share']:+.2%} | "
+            f"{r['recording_kb']:.0f} | {r['relayed_mb']:.1f} |"
+        )
+    lines += [
+        "",
+        "Latency from a logged event (its log call) to the first piece of the live stream after it, at an",
+        "HTTP client and in chromium (the dashboard's job page; a piece counts when the embedded viewer",
+        "takes it from the stream, so a viewer busy drawing adds its delay). Target < 1 s.",
+        "",
+        "| where | events | median (ms) | p90 (ms) | max (ms) |",
+        "|---|---:|---:|---:|---:|",
+    ]
     for x in lat:
-        lines.append(f"| {x['where']} | {x['received']} | {x['median_s'] * 1e3:.0f} | {x['p90_s'] * 1e3:.0f} | "
-                     f"{x['max_s'] * 1e3:.0f} |")
+        lines.append(
+            f"| {x['where']} | {x['received']} | {x['median_s'] * 1e3:.0f} | {x['p90_s'] * 1e3:.0f} | "
+            f"{x['max_s'] * 1e3:.0f} |"
+        )
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="etamp bench live", description=__doc__.splitlines()[0])
-    p.add_argument("--tasks", nargs="+", default=list(TASKS), help=f"tasks of the relay-cost runs (default {' '.join(TASKS)})")
-    p.add_argument("--viewers", nargs="+", type=int, default=[1, 5], help="viewer counts against 0 (default 1 5)")
+    p.add_argument(
+        "--tasks",
+        nargs="+",
+        default=list(TASKS),
+        help=f"tasks of the relay-cost runs (default {' '.join(TASKS)})",
+    )
+    p.add_argument(
+        "--viewers", nargs="+", type=int, default=[1, 5], help="viewer counts against 0 (default 1 5)"
+    )
     p.add_argument("--repeats", type=int, default=5, help="runs per task and viewer count (default 5)")
     p.add_argument("--events", type=int, default=20, help="events of the latency probe (default 20)")
-    p.add_argument("--latency-gap", type=float, default=1.0, help="seconds between two probe events (default 1)")
-    p.add_argument("--no-browser", action="store_true", help="measure the latency at an HTTP client, not chromium")
-    p.add_argument("--out", type=Path, default=None, help="results directory (default bench/results/<date>/live)")
+    p.add_argument(
+        "--latency-gap", type=float, default=1.0, help="seconds between two probe events (default 1)"
+    )
+    p.add_argument(
+        "--no-browser", action="store_true", help="measure the latency at an HTTP client, not chromium"
+    )
+    p.add_argument(
+        "--out", type=Path, default=None, help="results directory (default bench/results/<date>/live)"
+    )
     args = p.parse_args(argv)
     if args.repeats < 1 or any(n < 1 for n in args.viewers) or args.events < 1:
         print("error: --repeats, --viewers and --events must be >= 1", file=sys.stderr)
@@ -359,8 +442,11 @@ def main(argv: list[str] | None = None) -> int:
         cost = relay_cost(args.tasks, args.viewers, args.repeats, tmp)
     out = args.out or RESULTS / dt.date.today().isoformat() / "live"
     out.mkdir(parents=True, exist_ok=True)
-    (out / "live.json").write_text(json.dumps({"relay_cost": cost, "latency": lat, "command": command,
-                                               "machine": report.machine()}, indent=1))
+    (out / "live.json").write_text(
+        json.dumps(
+            {"relay_cost": cost, "latency": lat, "command": command, "machine": report.machine()}, indent=1
+        )
+    )
     text = table(cost, lat, command)
     (out / "table.md").write_text(text)
     print(text)

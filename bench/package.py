@@ -42,22 +42,29 @@ def measure(n: int, repeats: int) -> list[dict[str, Any]]:
     cases = {
         "test-cfree (a test)": (
             lambda i: pkg.test_cfree(a, 0.1 + i * 1e-6, b, 0.675),
-            lambda i: world.evaluate(EvalRequest("test-cfree", (a, 0.1 + i * 1e-6, b, 0.675), None, seed=i,
-                                                 instance_seed=i)),
+            lambda i: world.evaluate(
+                EvalRequest("test-cfree", (a, 0.1 + i * 1e-6, b, 0.675), None, seed=i, instance_seed=i)
+            ),
         ),
         "sample-pose, first sample of a new instance": (
             lambda i: next(iter(pkg.sample_pose({**a, "width": 0.1 + i * 1e-9}, grey))),
-            lambda i: world.evaluate(EvalRequest("sample-pose", ({**a, "width": 0.1 + i * 1e-9}, grey), None,
-                                                 seed=i, instance_seed=i)),
+            lambda i: world.evaluate(
+                EvalRequest(
+                    "sample-pose", ({**a, "width": 0.1 + i * 1e-9}, grey), None, seed=i, instance_seed=i
+                )
+            ),
         ),
         "sample-pose, next sample of one instance": (
             _resumed_direct(pkg, a, grey),
-            lambda i: world.evaluate(EvalRequest("sample-pose", (a, grey), None, seed=i, index=i, instance_seed=7)),
+            lambda i: world.evaluate(
+                EvalRequest("sample-pose", (a, grey), None, seed=i, index=i, instance_seed=7)
+            ),
         ),
         "inverse-kinematics (deterministic)": (
             lambda i: next(iter(pkg.inverse_kinematics(a, 0.1 + i * 1e-6))),
-            lambda i: world.evaluate(EvalRequest("inverse-kinematics", (a, 0.1 + i * 1e-6), None, seed=i,
-                                                 instance_seed=i)),
+            lambda i: world.evaluate(
+                EvalRequest("inverse-kinematics", (a, 0.1 + i * 1e-6), None, seed=i, instance_seed=i)
+            ),
         ),
     }
     for name, (direct, layered) in cases.items():
@@ -66,8 +73,14 @@ def measure(n: int, repeats: int) -> list[dict[str, Any]]:
             d.append(_time(direct, n))
             w.append(_time(layered, n))
         dm, wm = statistics.median(d), statistics.median(w)
-        rows.append({"stream": name, "direct_us": round(dm * 1e6, 2), "package_us": round(wm * 1e6, 2),
-                     "overhead_us": round((wm - dm) * 1e6, 2)})
+        rows.append(
+            {
+                "stream": name,
+                "direct_us": round(dm * 1e6, 2),
+                "package_us": round(wm * 1e6, 2),
+                "overhead_us": round((wm - dm) * 1e6, 2),
+            }
+        )
     return rows
 
 
@@ -84,10 +97,14 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     rows = measure(args.n, args.repeats)
     command = "etamp bench package " + " ".join(argv if argv is not None else sys.argv[1:])
-    text = (f"# The package layer's cost per evaluation (medians of {args.repeats} x {args.n})\n\nCommand: `{command}`\n\n"
-            "| stream | function alone (us) | through the package layer (us) | overhead (us) |\n|---|---:|---:|---:|\n"
-            + "\n".join(f"| {r['stream']} | {r['direct_us']} | {r['package_us']} | {r['overhead_us']} |" for r in rows)
-            + "\n\nTarget: under 1 ms (1000 us) of overhead per evaluation.\n")
+    text = (
+        f"# The package layer's cost per evaluation (medians of {args.repeats} x {args.n})\n\nCommand: `{command}`\n\n"
+        "| stream | function alone (us) | through the package layer (us) | overhead (us) |\n|---|---:|---:|---:|\n"
+        + "\n".join(
+            f"| {r['stream']} | {r['direct_us']} | {r['package_us']} | {r['overhead_us']} |" for r in rows
+        )
+        + "\n\nTarget: under 1 ms (1000 us) of overhead per evaluation.\n"
+    )
     out = args.out or RESULTS / dt.date.today().isoformat()
     out.mkdir(parents=True, exist_ok=True)
     (out / "package.md").write_text(text)

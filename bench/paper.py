@@ -19,33 +19,73 @@ from bench import report
 from bench.runs import PLANNERS, Run, Task, parse_task, read_csv, run_series, write_csv
 
 RESULTS = Path(__file__).resolve().parent / "results"
-SUITE = ["transport-1", "transport-2", "transport-3", "cook-1", "cook-2", "cook-3", "cook-4", "cook-5", "regrasp"]
+SUITE = [
+    "transport-1",
+    "transport-2",
+    "transport-3",
+    "cook-1",
+    "cook-2",
+    "cook-3",
+    "cook-4",
+    "cook-5",
+    "regrasp",
+]
 QUICK = {"tasks": ["transport-1", "transport-2", "cook-1"], "instances": 2, "workers": [1], "budget": 20.0}
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="etamp bench paper", description=__doc__.splitlines()[0])
     p.add_argument("--suite", choices=("paper",), default="paper", help="the suite (only 'paper')")
-    p.add_argument("--tasks", nargs="+", default=None, metavar="TASK",
-                   help=f"tasks to run, e.g. transport-2 cook-5 regrasp (default: {' '.join(SUITE)})")
+    p.add_argument(
+        "--tasks",
+        nargs="+",
+        default=None,
+        metavar="TASK",
+        help=f"tasks to run, e.g. transport-2 cook-5 regrasp (default: {' '.join(SUITE)})",
+    )
     p.add_argument("--instances", type=int, default=None, help="seeded instances per task (default 20)")
-    p.add_argument("--workers", type=int, nargs="+", default=None, help="worker-process counts (default: 1 2)")
-    p.add_argument("--planners", nargs="+", choices=tuple(PLANNERS), default=["eTAMP", "single-skeleton"],
-                   help="planners (default: eTAMP and the single-skeleton baseline)")
+    p.add_argument(
+        "--workers", type=int, nargs="+", default=None, help="worker-process counts (default: 1 2)"
+    )
+    p.add_argument(
+        "--planners",
+        nargs="+",
+        choices=tuple(PLANNERS),
+        default=["eTAMP", "single-skeleton"],
+        help="planners (default: eTAMP and the single-skeleton baseline)",
+    )
     p.add_argument("--budget", type=float, default=None, help="budget per run in seconds (default 300)")
-    p.add_argument("--regrasp-once", action="store_true",
-                   help="run regrasp once per instance only (eTAMP, the first workers count): while it cannot plan")
-    p.add_argument("--quick", action="store_true",
-                   help="a small subset (transport-1/2, cook-1, 2 instances, workers 1, 20 s budget): a few minutes")
+    p.add_argument(
+        "--regrasp-once",
+        action="store_true",
+        help="run regrasp once per instance only (eTAMP, the first workers count): while it cannot plan",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="a small subset (transport-1/2, cook-1, 2 instances, workers 1, 20 s budget): a few minutes",
+    )
     p.add_argument("--out", type=Path, default=None, help="results directory (default bench/results/<date>)")
-    p.add_argument("--from-csv", type=Path, nargs="+", default=None, metavar="CSV",
-                   help="rebuild table and plot from these runs.csv files (merged); plan nothing")
+    p.add_argument(
+        "--from-csv",
+        type=Path,
+        nargs="+",
+        default=None,
+        metavar="CSV",
+        help="rebuild table and plot from these runs.csv files (merged); plan nothing",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
 
-def plan_runs(tasks: list[Task], instances: int, workers: list[int], planners: list[str], budget: float,
-              regrasp_once: bool = False) -> list[Run]:
+def plan_runs(
+    tasks: list[Task],
+    instances: int,
+    workers: list[int],
+    planners: list[str],
+    budget: float,
+    regrasp_once: bool = False,
+) -> list[Run]:
     """The runs of a suite, cheapest first: eTAMP before the baseline (which burns its budget when it
     dead-ends), fewer bodies first, regrasp last; all of one workers count together."""
     runs = []
@@ -56,8 +96,17 @@ def plan_runs(tasks: list[Task], instances: int, workers: list[int], planners: l
                     continue
                 runs.extend(Run(task, i, planner, w, budget) for i in range(instances))
     rank = {p: n for n, p in enumerate(planners)}
-    return sorted(runs, key=lambda r: (workers.index(r.workers), r.task.family == "regrasp", rank[r.planner],
-                                       r.task.bodies, r.task.family, r.instance))
+    return sorted(
+        runs,
+        key=lambda r: (
+            workers.index(r.workers),
+            r.task.family == "regrasp",
+            rank[r.planner],
+            r.task.bodies,
+            r.task.family,
+            r.instance,
+        ),
+    )
 
 
 def write_report(rows: list[dict[str, Any]], out: Path, command: str) -> str:

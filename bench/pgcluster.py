@@ -34,13 +34,17 @@ def bindir() -> Path:
     env = os.environ.get("ETAMP_PG_BINDIR")
     if env:
         return Path(env)
-    debian = sorted(Path("/usr/lib/postgresql").glob("*/bin/initdb"),
-                    key=lambda p: int(p.parent.parent.name) if p.parent.parent.name.isdigit() else 0)
+    debian = sorted(
+        Path("/usr/lib/postgresql").glob("*/bin/initdb"),
+        key=lambda p: int(p.parent.parent.name) if p.parent.parent.name.isdigit() else 0,
+    )
     if debian:
         return debian[-1].parent
     pg_config = shutil.which("pg_config")
     if pg_config:
-        out = subprocess.run([pg_config, "--bindir"], capture_output=True, text=True, check=False).stdout.strip()
+        out = subprocess.run(
+            [pg_config, "--bindir"], capture_output=True, text=True, check=False
+        ).stdout.strip()
         if out and (Path(out) / "initdb").exists():
             return Path(out)
     raise ClusterError("PostgreSQL is not installed: apt-get install postgresql (or set ETAMP_PG_BINDIR)")
@@ -66,7 +70,9 @@ class PgCluster:
             try:
                 self._user = pwd.getpwnam("postgres")
             except KeyError:
-                raise ClusterError("running as root needs the 'postgres' user (apt-get install postgresql)") from None
+                raise ClusterError(
+                    "running as root needs the 'postgres' user (apt-get install postgresql)"
+                ) from None
             os.chown(self.dir, self._user.pw_uid, self._user.pw_gid)
         os.chmod(self.dir, 0o700)
 
@@ -88,9 +94,22 @@ class PgCluster:
 
     def start(self) -> PgCluster:
         init = subprocess.run(
-            [str(self.bin / "initdb"), "-D", str(self.data), "-A", "trust", "-U", "postgres", "-E", "UTF8",
-             "--no-instructions"],
-            capture_output=True, text=True, preexec_fn=self._demote, check=False,
+            [
+                str(self.bin / "initdb"),
+                "-D",
+                str(self.data),
+                "-A",
+                "trust",
+                "-U",
+                "postgres",
+                "-E",
+                "UTF8",
+                "--no-instructions",
+            ],
+            capture_output=True,
+            text=True,
+            preexec_fn=self._demote,
+            check=False,
         )
         if init.returncode != 0:
             raise ClusterError(f"initdb failed: {init.stderr.strip() or init.stdout.strip()}")
@@ -98,20 +117,35 @@ class PgCluster:
         return self
 
     def _launch(self) -> None:
-        options = ["-p", str(self.port), "-k", str(self.dir), "-c", "listen_addresses=127.0.0.1",
-                   "-c", "max_connections=200", "-c", "shared_buffers=64MB"]
+        options = [
+            "-p",
+            str(self.port),
+            "-k",
+            str(self.dir),
+            "-c",
+            "listen_addresses=127.0.0.1",
+            "-c",
+            "max_connections=200",
+            "-c",
+            "shared_buffers=64MB",
+        ]
         if not self.durable:
             options += ["-c", "fsync=off", "-c", "synchronous_commit=off", "-c", "full_page_writes=off"]
         log = open(self.dir / "server.log", "ab")  # noqa: SIM115 (the child writes to it)
-        self.proc = subprocess.Popen([str(self.bin / "postgres"), "-D", str(self.data), *options],
-                                     stdout=log, stderr=subprocess.STDOUT, preexec_fn=self._demote)
+        self.proc = subprocess.Popen(
+            [str(self.bin / "postgres"), "-D", str(self.data), *options],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            preexec_fn=self._demote,
+        )
         log.close()
         deadline = time.monotonic() + 30
         while True:
             if self.proc.poll() is not None:
                 raise ClusterError(f"postgres exited: {(self.dir / 'server.log').read_text()[-2000:]}")
-            ready = subprocess.run([str(self.bin / "pg_isready"), "-h", "127.0.0.1", "-p", str(self.port), "-q"],
-                                   check=False)
+            ready = subprocess.run(
+                [str(self.bin / "pg_isready"), "-h", "127.0.0.1", "-p", str(self.port), "-q"], check=False
+            )
             if ready.returncode == 0:
                 return
             if time.monotonic() > deadline:

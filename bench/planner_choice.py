@@ -27,8 +27,12 @@ def measure(family: str, bodies: int, k: int, timeout_s: float) -> dict[str, Any
 
     producer = SkeletonProducer(symbolic_task(family, bodies), k=k, nice=0, budget_s=timeout_s * 4)
     assert producer._to_planning_level() is None
-    row: dict[str, Any] = {"task": f"{family}-{bodies}", "level": producer._exp.level,
-                           "objects": len(producer._exp.objects), "facts": len(producer._exp.facts.order)}
+    row: dict[str, Any] = {
+        "task": f"{family}-{bodies}",
+        "level": producer._exp.level,
+        "objects": len(producer._exp.objects),
+        "facts": len(producer._exp.facts.order),
+    }
     for planner in ("kstar", "symk"):
         producer.planner = planner  # the grounding this planner gets (SymK: the translator on big tasks)
         t = time.perf_counter()
@@ -49,18 +53,23 @@ def measure(family: str, bodies: int, k: int, timeout_s: float) -> dict[str, Any
 
 
 def table(rows: list[dict[str, Any]], k: int, timeout_s: float, command: str) -> str:
-    head = (f"# Which top-k planner (`--planner auto`): top-{k} at the first planning level, {timeout_s:g} s limit\n\n"
-            f"Command: `{command}`\n\n"
-            "| task | first plan (actions) | first plan (s) | objects | operators | K* (s) | SymK (s) | auto |\n"
-            "|---|---:|---:|---:|---:|---:|---:|---|")
+    head = (
+        f"# Which top-k planner (`--planner auto`): top-{k} at the first planning level, {timeout_s:g} s limit\n\n"
+        f"Command: `{command}`\n\n"
+        "| task | first plan (actions) | first plan (s) | objects | operators | K* (s) | SymK (s) | auto |\n"
+        "|---|---:|---:|---:|---:|---:|---:|---|"
+    )
 
     def t(r: dict[str, Any], planner: str) -> str:
         if r[f"{planner}_s"] is None:
             return f"{r[f'{planner}_status']} ({r[f'{planner}_plans']} plans)"
         return f"{r[f'{planner}_s']:.2f}"
 
-    lines = [f"| {r['task']} | {r['first_plan_steps']} | {r['first_plan_s']:.2f} | {r['objects']} | "
-             f"{r['operators']} | {t(r, 'kstar')} | {t(r, 'symk')} | {r['auto']} |" for r in rows]
+    lines = [
+        f"| {r['task']} | {r['first_plan_steps']} | {r['first_plan_s']:.2f} | {r['objects']} | "
+        f"{r['operators']} | {t(r, 'kstar')} | {t(r, 'symk')} | {r['auto']} |"
+        for r in rows
+    ]
     return head + "\n" + "\n".join(lines) + "\n"
 
 

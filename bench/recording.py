@@ -131,7 +131,11 @@ def toy_search(tmp: Path, iterations: int, repeats: int) -> dict[str, float]:
         runs["with"].append((wall, cpu))
         sizes.append(path.stat().st_size / 1024)
         nodes = result.stats["tree_nodes"]
-    out: dict[str, float] = {"iterations": iterations, "tree_nodes": nodes, "size_kb": statistics.median(sizes)}
+    out: dict[str, float] = {
+        "iterations": iterations,
+        "tree_nodes": nodes,
+        "size_kb": statistics.median(sizes),
+    }
     for name, values in runs.items():
         out[f"wall_s_{name}"] = statistics.median(v[0] for v in values)
         out[f"cpu_s_{name}"] = statistics.median(v[1] for v in values)
@@ -182,8 +186,14 @@ def _real_run(scene: Any, skeletons: list[Any], record: Path | None) -> dict[str
             if rec:
                 rec.plan(plan)
                 rec.close()
-            return {"search_wall": search_wall, "search_cpu": search_cpu, "wall": time.perf_counter() - t,
-                    "cpu": time.process_time() - c, "nodes": result.stats["tree_nodes"], "actions": len(plan.actions)}
+            return {
+                "search_wall": search_wall,
+                "search_cpu": search_cpu,
+                "wall": time.perf_counter() - t,
+                "cpu": time.process_time() - c,
+                "nodes": result.stats["tree_nodes"],
+                "actions": len(plan.actions),
+            }
     finally:
         backend.close_world(world)
 
@@ -198,8 +208,13 @@ def real_search(tmp: Path, family: str, bodies: int, repeats: int) -> dict[str, 
         with_rec.append(_real_run(scene, skeletons, path))
         sizes.append(path.stat().st_size / 1024)
     med = lambda runs, key: statistics.median(x[key] for x in runs)  # noqa: E731
-    out: dict[str, Any] = {"task": f"{family}-{bodies}", "nodes": with_rec[0]["nodes"], "actions": with_rec[0]["actions"],
-                           "size_kb": statistics.median(sizes), "skeleton_wall_s": skeleton_s}
+    out: dict[str, Any] = {
+        "task": f"{family}-{bodies}",
+        "nodes": with_rec[0]["nodes"],
+        "actions": with_rec[0]["actions"],
+        "size_kb": statistics.median(sizes),
+        "skeleton_wall_s": skeleton_s,
+    }
     for kind in ("wall", "cpu"):
         base = med(without, f"search_{kind}")
         out[f"{kind}_s_without"] = base
@@ -219,7 +234,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--events", type=int, default=100_000, help="tree events for the overhead figure")
     parser.add_argument("--iterations", type=int, default=3000, help="playouts per toy search")
     parser.add_argument("--repeats", type=int, default=5, help="toy searches with and without the recording")
-    parser.add_argument("--tasks", default="transport-2,cook-3", help="real tasks (pybullet streams), comma-separated; '' for none")
+    parser.add_argument(
+        "--tasks",
+        default="transport-2,cook-3",
+        help="real tasks (pybullet streams), comma-separated; '' for none",
+    )
     parser.add_argument("--json", type=Path, help="also write the figures as JSON here")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="etamp-bench-rec-") as d:
@@ -228,26 +247,41 @@ def main(argv: list[str] | None = None) -> int:
             "observer": observer_overhead(tmp, args.events),
             "plan": plan_logging(tmp),
             "toy_search": toy_search(tmp, args.iterations, args.repeats),
-            "real": [real_search(tmp, t.rsplit("-", 1)[0], int(t.rsplit("-", 1)[1]), args.repeats)
-                     for t in args.tasks.split(",") if t],
+            "real": [
+                real_search(tmp, t.rsplit("-", 1)[0], int(t.rsplit("-", 1)[1]), args.repeats)
+                for t in args.tasks.split(",")
+                if t
+            ],
         }
     o, p, s = figures["observer"], figures["plan"], figures["toy_search"]
-    print(f"observer   {o['recording_ms_per_10k']:.1f} ms per 10k tree events (no-op observer: {o['noop_us_per_10k']:.0f} us); "
-          f"{o['nodes']} nodes -> {o['size_kb']:.0f} KiB, close {o['close_s'] * 1e3:.0f} ms")
-    print(f"plan       world {p['world_s_first']:.2f} s first / {p['world_s_second']:.2f} s cached meshes; "
-          f"plan {p['plan_s_second'] * 1e3:.0f} ms; recording {p['size_kb']:.0f} KiB")
-    print(f"toy search {s['iterations']} playouts, {s['tree_nodes']} nodes, medians of {args.repeats}; recording {s['size_kb']:.0f} KiB")
+    print(
+        f"observer   {o['recording_ms_per_10k']:.1f} ms per 10k tree events (no-op observer: {o['noop_us_per_10k']:.0f} us); "
+        f"{o['nodes']} nodes -> {o['size_kb']:.0f} KiB, close {o['close_s'] * 1e3:.0f} ms"
+    )
+    print(
+        f"plan       world {p['world_s_first']:.2f} s first / {p['world_s_second']:.2f} s cached meshes; "
+        f"plan {p['plan_s_second'] * 1e3:.0f} ms; recording {p['size_kb']:.0f} KiB"
+    )
+    print(
+        f"toy search {s['iterations']} playouts, {s['tree_nodes']} nodes, medians of {args.repeats}; recording {s['size_kb']:.0f} KiB"
+    )
     for kind in ("cpu", "wall"):
-        print(f"  {kind:4s}  without observer {s[f'{kind}_s_without'] * 1e3:6.0f} ms   no-op observer {s[f'{kind}_s_noop'] * 1e3:6.0f} ms   "
-              f"recording {s[f'{kind}_s_with'] * 1e3:6.0f} ms   ratio {s[f'{kind}_ratio']:.2f} "
-              f"({s[f'{kind}_ratio_vs_noop']:.2f} against the no-op)")
+        print(
+            f"  {kind:4s}  without observer {s[f'{kind}_s_without'] * 1e3:6.0f} ms   no-op observer {s[f'{kind}_s_noop'] * 1e3:6.0f} ms   "
+            f"recording {s[f'{kind}_s_with'] * 1e3:6.0f} ms   ratio {s[f'{kind}_ratio']:.2f} "
+            f"({s[f'{kind}_ratio_vs_noop']:.2f} against the no-op)"
+        )
     for r in figures["real"]:
-        print(f"{r['task']:12s} {r['nodes']} nodes, {r['actions']} actions, medians of {args.repeats}; recording {r['size_kb']:.0f} KiB; "
-              f"planning time (skeletons {r['skeleton_wall_s']:.2f} s + search CPU) with / without the recording: {r['planning_ratio']:.2f}")
+        print(
+            f"{r['task']:12s} {r['nodes']} nodes, {r['actions']} actions, medians of {args.repeats}; recording {r['size_kb']:.0f} KiB; "
+            f"planning time (skeletons {r['skeleton_wall_s']:.2f} s + search CPU) with / without the recording: {r['planning_ratio']:.2f}"
+        )
         for kind in ("cpu", "wall"):
-            print(f"  {kind:4s}  search without {r[f'{kind}_s_without'] * 1e3:6.0f} ms   search with {r[f'{kind}_s_search_with'] * 1e3:6.0f} ms "
-                  f"(ratio {r[f'{kind}_ratio_search']:.2f})   whole job's recording incl. plan and close "
-                  f"{r[f'{kind}_s_job_with'] * 1e3:6.0f} ms (ratio {r[f'{kind}_ratio_job']:.2f})")
+            print(
+                f"  {kind:4s}  search without {r[f'{kind}_s_without'] * 1e3:6.0f} ms   search with {r[f'{kind}_s_search_with'] * 1e3:6.0f} ms "
+                f"(ratio {r[f'{kind}_ratio_search']:.2f})   whole job's recording incl. plan and close "
+                f"{r[f'{kind}_s_job_with'] * 1e3:6.0f} ms (ratio {r[f'{kind}_ratio_job']:.2f})"
+            )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(figures, indent=1))

@@ -15,11 +15,17 @@ from typing import Any
 
 # The paper's reported eTAMP figures (Table II / III, seconds) and its Adaptive PDDLStream baseline.
 PAPER_ETAMP: dict[str, str] = {
-    "transport-1": "3.94", "transport-2": "11.95", "transport-3": "157.70", "regrasp-1": "235.63",
+    "transport-1": "3.94",
+    "transport-2": "11.95",
+    "transport-3": "157.70",
+    "regrasp-1": "235.63",
     **{f"cook-{n}": "see Fig. 6" for n in range(1, 7)},
 }
 PAPER_ADAPTIVE: dict[str, str] = {
-    "transport-1": "0.44", "transport-2": "fails (700 s)", "transport-3": "fails (700 s)", "regrasp-1": "fails (700 s)",
+    "transport-1": "0.44",
+    "transport-2": "fails (700 s)",
+    "transport-3": "fails (700 s)",
+    "regrasp-1": "fails (700 s)",
 }
 PACKAGES = ("pybullet", "ompl", "up-symk", "eclipse-zenoh", "rerun-sdk")
 TASK_ORDER = {"transport": 0, "cook": 1, "regrasp": 2}
@@ -33,7 +39,9 @@ def percentile(values: Sequence[float], q: float) -> float:
     return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
 
 
-def summarize(rows: list[dict[str, Any]], keys: Sequence[str] = ("task", "planner", "workers")) -> list[dict[str, Any]]:
+def summarize(
+    rows: list[dict[str, Any]], keys: Sequence[str] = ("task", "planner", "workers")
+) -> list[dict[str, Any]]:
     """One summary per group of ``keys``: runs, success rate, and time statistics.
 
     Times are over *successful* runs (time to a plan); ``median_all_s`` counts a failure at its budget,
@@ -47,17 +55,21 @@ def summarize(rows: list[dict[str, Any]], keys: Sequence[str] = ("task", "planne
         ok = [float(r["time_s"]) for r in grp if r["success"]]
         capped = [float(r["time_s"]) if r["success"] else float(r["budget_s"]) for r in grp]
         reasons = sorted({short_reason(r["reason"]) for r in grp if not r["success"] and r.get("reason")})
-        out.append({
-            **dict(zip(keys, key, strict=True)),
-            "family": grp[0]["family"], "bodies": int(grp[0]["bodies"]),
-            "runs": len(grp), "success_rate": len(ok) / len(grp),
-            "median_s": statistics.median(ok) if ok else None,
-            "mean_s": statistics.fmean(ok) if ok else None,
-            "p90_s": percentile(ok, 90) if ok else None,
-            "median_all_s": statistics.median(capped),
-            "budget_s": max(float(r["budget_s"]) for r in grp),
-            "failures": reasons,
-        })
+        out.append(
+            {
+                **dict(zip(keys, key, strict=True)),
+                "family": grp[0]["family"],
+                "bodies": int(grp[0]["bodies"]),
+                "runs": len(grp),
+                "success_rate": len(ok) / len(grp),
+                "median_s": statistics.median(ok) if ok else None,
+                "mean_s": statistics.fmean(ok) if ok else None,
+                "p90_s": percentile(ok, 90) if ok else None,
+                "median_all_s": statistics.median(capped),
+                "budget_s": max(float(r["budget_s"]) for r in grp),
+                "failures": reasons,
+            }
+        )
     out.sort(key=lambda s: (TASK_ORDER.get(s["family"], 9), s["bodies"], *(str(s[k]) for k in keys[1:])))
     return out
 
@@ -93,8 +105,10 @@ def _fmt(x: float | None) -> str:
 
 def paper_table(summaries: list[dict[str, Any]]) -> str:
     """The paper-suite table: ours per task/planner/workers, the paper's eTAMP and Adaptive figures beside."""
-    head = ("| task | planner | workers | runs | success | median (s) | mean (s) | p90 (s) | "
-            "paper eTAMP (s) | paper Adaptive PDDLStream (s) |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    head = (
+        "| task | planner | workers | runs | success | median (s) | mean (s) | p90 (s) | "
+        "paper eTAMP (s) | paper Adaptive PDDLStream (s) |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"
+    )
     lines = [
         f"| {s['task']} | {s['planner']} | {s['workers']} | {s['runs']} | {s['success_rate']:.0%} | "
         f"{_fmt(s['median_s'])} | {_fmt(s['mean_s'])} | {_fmt(s['p90_s'])} | "
@@ -107,8 +121,14 @@ def paper_table(summaries: list[dict[str, Any]]) -> str:
 
 def failure_notes(summaries: list[dict[str, Any]]) -> str:
     """Bullet list of the kinds of failure per row (empty when every run succeeded)."""
-    lines = [f"- {s['task']} {s['planner']}" + (f" w={s['workers']}" if "workers" in s else "") + ": "
-             + "; ".join(s["failures"]) for s in summaries if s["failures"]]
+    lines = [
+        f"- {s['task']} {s['planner']}"
+        + (f" w={s['workers']}" if "workers" in s else "")
+        + ": "
+        + "; ".join(s["failures"])
+        for s in summaries
+        if s["failures"]
+    ]
     return "\n".join(lines)
 
 
@@ -120,15 +140,25 @@ def plot_fig6(summaries: list[dict[str, Any]], path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     families = [f for f in ("transport", "cook") if any(s["family"] == f for s in summaries)]
-    fig, axes = plt.subplots(1, max(1, len(families)), figsize=(5.5 * max(1, len(families)), 4.2), squeeze=False)
+    fig, axes = plt.subplots(
+        1, max(1, len(families)), figsize=(5.5 * max(1, len(families)), 4.2), squeeze=False
+    )
     for ax, family in zip(axes[0], families, strict=False):
         fam = [s for s in summaries if s["family"] == family]
         for planner, workers in sorted({(s["planner"], s.get("workers", 0)) for s in fam}):
-            pts = sorted((s["bodies"], s["median_all_s"], s["success_rate"]) for s in fam
-                         if s["planner"] == planner and s.get("workers", 0) == workers)
+            pts = sorted(
+                (s["bodies"], s["median_all_s"], s["success_rate"])
+                for s in fam
+                if s["planner"] == planner and s.get("workers", 0) == workers
+            )
             xs = [p[0] for p in pts]
-            ax.plot(xs, [p[1] for p in pts], marker="o" if planner == "eTAMP" else "s",
-                    linestyle="-" if planner == "eTAMP" else "--", label=f"{planner} (workers {workers})")
+            ax.plot(
+                xs,
+                [p[1] for p in pts],
+                marker="o" if planner == "eTAMP" else "s",
+                linestyle="-" if planner == "eTAMP" else "--",
+                label=f"{planner} (workers {workers})",
+            )
             for x, y, rate in pts:
                 if rate < 1:
                     ax.annotate(f"{rate:.0%}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
@@ -140,8 +170,11 @@ def plot_fig6(summaries: list[dict[str, Any]], path: Path) -> Path:
         ax.set_title(family)
         ax.set_xticks(sorted({s["bodies"] for s in fam}))
         ax.legend(fontsize=7)
-    fig.suptitle("Time against number of bodies (cf. paper Fig. 6); failed runs counted at the budget "
-                 "(dotted line), success rate annotated below 100%", fontsize=8)
+    fig.suptitle(
+        "Time against number of bodies (cf. paper Fig. 6); failed runs counted at the budget "
+        "(dotted line), success rate annotated below 100%",
+        fontsize=8,
+    )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
@@ -165,17 +198,33 @@ def machine() -> dict[str, Any]:
             versions[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
             versions[pkg] = None
-    return {"cores": os.cpu_count(), "cpu_model": model or platform.processor(), "machine": platform.machine(),
-            "python": platform.python_version(), "packages": versions, "commit": _git_commit(),
-            "load_average": list(os.getloadavg())}
+    return {
+        "cores": os.cpu_count(),
+        "cpu_model": model or platform.processor(),
+        "machine": platform.machine(),
+        "python": platform.python_version(),
+        "packages": versions,
+        "commit": _git_commit(),
+        "load_average": list(os.getloadavg()),
+    }
 
 
 def _git_commit() -> str | None:
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                             cwd=Path(__file__).resolve().parent)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, timeout=5, cwd=Path(__file__).resolve().parent).stdout.strip()
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            cwd=Path(__file__).resolve().parent,
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            cwd=Path(__file__).resolve().parent,
+        ).stdout.strip()
         return out.stdout.strip() + ("-dirty" if dirty else "") if out.returncode == 0 else None
     except (OSError, subprocess.SubprocessError):
         return None

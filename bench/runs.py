@@ -20,7 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-PLANNERS: dict[str, int] = {"eTAMP": 50, "single-skeleton": 1}  # planner name -> k (the paper's baseline: one skeleton)
+PLANNERS: dict[str, int] = {
+    "eTAMP": 50,
+    "single-skeleton": 1,
+}  # planner name -> k (the paper's baseline: one skeleton)
 # variants of eTAMP measured against it: without failure-directed skeletons (issue 12), and the paper's fixed top-k
 VARIANTS: dict[str, dict[str, Any]] = {
     "eTAMP": {},
@@ -33,9 +36,31 @@ CANCEL_GRACE_S = 10.0  # after the budget, how long a job may run before it is c
 ABANDON_GRACE_S = 20.0  # after the cancel, how long before the run is abandoned as hung
 
 FIELDS = [
-    "task", "family", "bodies", "instance", "planner", "k", "workers", "budget_s", "status", "success",
-    "time_s", "wall_s", "cost", "skeleton_s", "skeletons", "skeletons_tried", "iterations", "evaluations",
-    "cache_hits", "stopped_by", "skeleton_planner", "valid", "validation_s", "validation_issue", "reason",
+    "task",
+    "family",
+    "bodies",
+    "instance",
+    "planner",
+    "k",
+    "workers",
+    "budget_s",
+    "status",
+    "success",
+    "time_s",
+    "wall_s",
+    "cost",
+    "skeleton_s",
+    "skeletons",
+    "skeletons_tried",
+    "iterations",
+    "evaluations",
+    "cache_hits",
+    "stopped_by",
+    "skeleton_planner",
+    "valid",
+    "validation_s",
+    "validation_issue",
+    "reason",
 ]
 
 
@@ -87,8 +112,14 @@ def run_one(factory: Any, run: Run) -> dict[str, Any]:
     from services.coordinator.pipeline import run_pipeline
     from services.coordinator.spec import JobSpec
 
-    spec = JobSpec(task=run.task.spec(run.instance), k=PLANNERS[run.planner], budget_s=run.budget_s,
-                   stop="first", seed=run.instance, **VARIANTS.get(run.planner, {}))
+    spec = JobSpec(
+        task=run.task.spec(run.instance),
+        k=PLANNERS[run.planner],
+        budget_s=run.budget_s,
+        stop="first",
+        seed=run.instance,
+        **VARIANTS.get(run.planner, {}),
+    )
     cancel = threading.Event()
     box: dict[str, Any] = {}
 
@@ -108,10 +139,23 @@ def run_one(factory: Any, run: Run) -> dict[str, Any]:
     wall = time.monotonic() - started
     row = _base_row(run)
     if thread.is_alive():
-        return {**row, "status": "hung", "success": 0, "time_s": wall, "wall_s": wall,
-                "reason": f"did not return {ABANDON_GRACE_S:g} s after being cancelled at the budget"}
+        return {
+            **row,
+            "status": "hung",
+            "success": 0,
+            "time_s": wall,
+            "wall_s": wall,
+            "reason": f"did not return {ABANDON_GRACE_S:g} s after being cancelled at the budget",
+        }
     if "error" in box:
-        return {**row, "status": "error", "success": 0, "time_s": wall, "wall_s": wall, "reason": box["error"]}
+        return {
+            **row,
+            "status": "error",
+            "success": 0,
+            "time_s": wall,
+            "wall_s": wall,
+            "reason": box["error"],
+        }
     return {**row, **outcome_fields(box["outcome"], wall, validate(box["outcome"]))}
 
 
@@ -138,8 +182,16 @@ def validate(outcome: Any) -> Validation | None:
 
 
 def _base_row(run: Run) -> dict[str, Any]:
-    return {"task": run.task.name, "family": run.task.family, "bodies": run.task.bodies, "instance": run.instance,
-            "planner": run.planner, "k": PLANNERS[run.planner], "workers": run.workers, "budget_s": run.budget_s}
+    return {
+        "task": run.task.name,
+        "family": run.task.family,
+        "bodies": run.task.bodies,
+        "instance": run.instance,
+        "planner": run.planner,
+        "k": PLANNERS[run.planner],
+        "workers": run.workers,
+        "budget_s": run.budget_s,
+    }
 
 
 def outcome_fields(outcome: Any, wall: float, validation: Validation | None = None) -> dict[str, Any]:
@@ -195,8 +247,14 @@ def factories(worker_counts: Iterable[int]) -> Iterator[dict[int, Any]]:
 WARMUP = Run(Task("transport", 1), 0, "single-skeleton", 0, 10.0)  # imports, first SymK call, first world
 
 
-def run_series(runs: list[Run], *, csv_path: Path | None = None, progress: bool = True,
-               title: str = "planning", warmup: bool = True) -> list[dict[str, Any]]:
+def run_series(
+    runs: list[Run],
+    *,
+    csv_path: Path | None = None,
+    progress: bool = True,
+    title: str = "planning",
+    warmup: bool = True,
+) -> list[dict[str, Any]]:
     """Run ``runs`` in order (grouped by workers), appending each row to ``csv_path`` as it finishes.
 
     With ``warmup`` one unrecorded transport-1 job runs first on each factory: the first job of a process
@@ -206,8 +264,13 @@ def run_series(runs: list[Run], *, csv_path: Path | None = None, progress: bool 
 
     rows: list[dict[str, Any]] = []
     writer = _CsvAppender(csv_path) if csv_path is not None else None
-    bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                   disable=not progress)
+    bar = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        disable=not progress,
+    )
     with bar:
         job = bar.add_task(title, total=len(runs))
         for workers in sorted({r.workers for r in runs}):
@@ -221,8 +284,10 @@ def run_series(runs: list[Run], *, csv_path: Path | None = None, progress: bool 
                     if writer is not None:
                         writer.write(row)
                     ok = "ok" if row["success"] else ("invalid" if row.get("valid") == 0 else row["status"])
-                    bar.console.print(f"{row['task']:12} #{row['instance']:<3} {row['planner']:16} w={workers} "
-                                      f"{ok:9} {row['time_s']:7.2f} s")
+                    bar.console.print(
+                        f"{row['task']:12} #{row['instance']:<3} {row['planner']:16} w={workers} "
+                        f"{ok:9} {row['time_s']:7.2f} s"
+                    )
                     bar.advance(job)
     return rows
 
@@ -251,8 +316,19 @@ def write_csv(rows: list[dict[str, Any]], path: Path) -> None:
 
 def read_csv(path: Path) -> list[dict[str, Any]]:
     """Rows of a runs.csv with numbers as numbers (empty cells -> None)."""
-    ints = {"bodies", "instance", "k", "workers", "success", "skeletons", "skeletons_tried", "iterations",
-            "evaluations", "cache_hits", "valid"}
+    ints = {
+        "bodies",
+        "instance",
+        "k",
+        "workers",
+        "success",
+        "skeletons",
+        "skeletons_tried",
+        "iterations",
+        "evaluations",
+        "cache_hits",
+        "valid",
+    }
     floats = {"budget_s", "time_s", "wall_s", "cost", "skeleton_s", "validation_s"}
     rows = []
     with path.open(newline="") as f:

@@ -26,7 +26,14 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parents[1]
 
-ROWS: list[tuple[str, int]] = [("transport", 1), ("transport", 2), ("transport", 3), ("cook", 3), ("cook", 5), ("regrasp", 1)]
+ROWS: list[tuple[str, int]] = [
+    ("transport", 1),
+    ("transport", 2),
+    ("transport", 3),
+    ("cook", 3),
+    ("cook", 5),
+    ("regrasp", 1),
+]
 
 
 def measure(family: str, bodies: int, k: int, planner: str, repeats: int, timeout_s: float = 60.0) -> dict:
@@ -44,11 +51,17 @@ def measure(family: str, bodies: int, k: int, planner: str, repeats: int, timeou
         stages.append(result.timings)
     assert result is not None
     med = {s: statistics.median(t[s] for t in stages) for s in ("expansion", "topk", "retrace")}
-    return {"task": f"{family} {bodies}", "wall": statistics.median(walls), "min": min(walls),
-            "cpu": statistics.median(cpus), **med,
-            "skeletons": len(result.skeletons) if result.status != "timeout" else "timeout",
-            "level": result.level, "status": result.status,
-            "objects": result.stats.get("objects", 0)}
+    return {
+        "task": f"{family} {bodies}",
+        "wall": statistics.median(walls),
+        "min": min(walls),
+        "cpu": statistics.median(cpus),
+        **med,
+        "skeletons": len(result.skeletons) if result.status != "timeout" else "timeout",
+        "level": result.level,
+        "status": result.status,
+        "objects": result.stats.get("objects", 0),
+    }
 
 
 def _cpu() -> float:
@@ -59,13 +72,18 @@ def _cpu() -> float:
 
 
 def table(rows: list[dict], planner: str, k: int, repeats: int) -> str:
-    head = (f"Skeleton stage, k={k}, planner={planner}, median of {repeats} "
-            f"({platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, "
-            f"Python {platform.python_version()})\n\n"
-            "| task | wall (s) | min wall (s) | CPU (s) | expansion (s) | top-k (s) | retrace (s) | skeletons | level | objects |\n"
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    lines = [f"| {r['task']} | {r['wall']:.3f} | {r['min']:.3f} | {r['cpu']:.3f} | {r['expansion']:.3f} | {r['topk']:.3f} | "
-             f"{r['retrace']:.3f} | {r['skeletons']} | {r['level']} | {r['objects']} |" for r in rows]
+    head = (
+        f"Skeleton stage, k={k}, planner={planner}, median of {repeats} "
+        f"({platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, "
+        f"Python {platform.python_version()})\n\n"
+        "| task | wall (s) | min wall (s) | CPU (s) | expansion (s) | top-k (s) | retrace (s) | skeletons | level | objects |\n"
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    )
+    lines = [
+        f"| {r['task']} | {r['wall']:.3f} | {r['min']:.3f} | {r['cpu']:.3f} | {r['expansion']:.3f} | {r['topk']:.3f} | "
+        f"{r['retrace']:.3f} | {r['skeletons']} | {r['level']} | {r['objects']} |"
+        for r in rows
+    ]
     return head + "\n" + "\n".join(lines) + "\n"
 
 
@@ -87,22 +105,32 @@ print(json.dumps({"wall": time.perf_counter() - t0, "cpu": own + children, "own"
 
 def _run_in(tree: Path, family: str, bodies: int, k: int, planner: str, timeout_s: float) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    proc = subprocess.run([sys.executable, "-c", _ONE_RUN, family, str(bodies), str(k), planner, str(timeout_s)],
-                          cwd=tree, env=env, capture_output=True, text=True, timeout=timeout_s + 120)
+    proc = subprocess.run(
+        [sys.executable, "-c", _ONE_RUN, family, str(bodies), str(k), planner, str(timeout_s)],
+        cwd=tree,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s + 120,
+    )
     if proc.returncode != 0:
         raise RuntimeError(f"{tree}: {family} {bodies} failed: {proc.stderr.strip()[-500:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def compare(rows: list[tuple[str, int]], against: Path, k: int, planner: str, repeats: int, timeout_s: float) -> str:
-    head = (f"Skeleton stage, this tree / {against}, k={k}, planner={planner}, median of {repeats} runs each, "
-            f"alternating ABBA ({platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, "
-            f"Python {platform.python_version()})\n\n"
-            "Python: CPU of the process itself (parsing, expansion, grounding, retracing); planner: CPU of its "
-            "subprocesses (translator, search), whose run time on one and the same input varies by 2x here.\n\n"
-            "| task | wall (s) | wall, other (s) | wall ratio | Python CPU (s) | other (s) | Python ratio | planner CPU (s) "
-            "| other (s) | planner ratio | skeletons | same costs |\n"
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+def compare(
+    rows: list[tuple[str, int]], against: Path, k: int, planner: str, repeats: int, timeout_s: float
+) -> str:
+    head = (
+        f"Skeleton stage, this tree / {against}, k={k}, planner={planner}, median of {repeats} runs each, "
+        f"alternating ABBA ({platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, "
+        f"Python {platform.python_version()})\n\n"
+        "Python: CPU of the process itself (parsing, expansion, grounding, retracing); planner: CPU of its "
+        "subprocesses (translator, search), whose run time on one and the same input varies by 2x here.\n\n"
+        "| task | wall (s) | wall, other (s) | wall ratio | Python CPU (s) | other (s) | Python ratio | planner CPU (s) "
+        "| other (s) | planner ratio | skeletons | same costs |\n"
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"
+    )
     lines = []
     for family, bodies in rows:
         mine, other = [], []
@@ -116,9 +144,11 @@ def compare(rows: list[tuple[str, int]], against: Path, k: int, planner: str, re
         statuses = {r["status"] for r in (*mine, *other)}
         same = all(r["costs"] == other[0]["costs"] for r in (*mine, *other)) and statuses == {"ok"}
         note = "yes" if same else f"no ({', '.join(sorted(statuses))})"
-        lines.append(f"| {family} {bodies} | {w[0]:.3f} | {w[1]:.3f} | {w[0] / w[1]:.2f} | {c[0]:.3f} | {c[1]:.3f} | "
-                     f"{c[0] / c[1]:.2f} | {p[0]:.3f} | {p[1]:.3f} | {p[0] / max(p[1], 1e-9):.2f} | "
-                     f"{len(mine[-1]['costs'])} | {note} |")
+        lines.append(
+            f"| {family} {bodies} | {w[0]:.3f} | {w[1]:.3f} | {w[0] / w[1]:.2f} | {c[0]:.3f} | {c[1]:.3f} | "
+            f"{c[0] / c[1]:.2f} | {p[0]:.3f} | {p[1]:.3f} | {p[0] / max(p[1], 1e-9):.2f} | "
+            f"{len(mine[-1]['costs'])} | {note} |"
+        )
         print(lines[-1], file=sys.stderr)
     return head + "\n" + "\n".join(lines) + "\n"
 
@@ -131,7 +161,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", help="one row, e.g. 'transport 2'")
     parser.add_argument("--timeout", type=float, default=60.0, help="time limit per run in seconds")
     parser.add_argument("--out", type=Path, help="also write the table(s) to this markdown file")
-    parser.add_argument("--against", type=Path, metavar="SRC", help="another source tree to compare with (ratios)")
+    parser.add_argument(
+        "--against", type=Path, metavar="SRC", help="another source tree to compare with (ratios)"
+    )
     args = parser.parse_args(argv)
     rows = ROWS
     if args.only:
@@ -141,7 +173,10 @@ def main(argv: list[str] | None = None) -> int:
     out = []
     if args.against is not None:
         if not (args.against / "services" / "planner").is_dir():
-            print(f"etamp bench skeletons: error: {args.against} is not a source tree of this project", file=sys.stderr)
+            print(
+                f"etamp bench skeletons: error: {args.against} is not a source tree of this project",
+                file=sys.stderr,
+            )
             return 2
         for planner in planners:
             text = compare(rows, args.against.resolve(), args.k, planner, args.repeats, args.timeout)

@@ -44,15 +44,32 @@ class Family:
 FAMILIES: dict[str, Family] = {
     f.name: f
     for f in (
-        Family("transport", "move the short green body1 from region1 onto region2; taller bodies block the way "
-                            "(Panda, fixed base)", 1, 2, 6, blurb="1 target plus up to 5 taller blockers"),
-        Family("cook", "clean every body on the sink, then cook it on the tight stove (Panda on a mobile base)",
-               1, 2, 8, blurb="bodies to clean on the sink and cook on the stove"),
+        Family(
+            "transport",
+            "move the short green body1 from region1 onto region2; taller bodies block the way "
+            "(Panda, fixed base)",
+            1,
+            2,
+            6,
+            blurb="1 target plus up to 5 taller blockers",
+        ),
+        Family(
+            "cook",
+            "clean every body on the sink, then cook it on the tight stove (Panda on a mobile base)",
+            1,
+            2,
+            8,
+            blurb="bodies to clean on the sink and cook on the stove",
+        ),
         # A regrasp with a *new* grasp direction needs the grasp sampled at the intermediate table pose (level
         # 2), its IK (3) and the holding motion to the shelf (4); the goal is already reachable at level 3 with
         # one grasp, so plan from level 4 so that Table IV's skeleton is among the first ones.
-        Family("regrasp", "take body1 out of a drawer (top grasp), regrasp it on the table if needed, and stand "
-                          "it on the shelf (side grasp)", min_level=4),
+        Family(
+            "regrasp",
+            "take body1 out of a drawer (top grasp), regrasp it on the table if needed, and stand "
+            "it on the shelf (side grasp)",
+            min_level=4,
+        ),
     )
 }
 CUSTOM = "custom"  # a scene the user writes, planned with the PDDL of its robot's family

@@ -128,16 +128,22 @@ def load(name: str) -> DomainPackage:
 
 def _load(name: str) -> DomainPackage:
     if not name or not all(part.isidentifier() for part in name.split(".")):
-        raise PackageError(f"{name!r} is not a module name: give a dotted Python module path such as examples.blocks1d")
+        raise PackageError(
+            f"{name!r} is not a module name: give a dotted Python module path such as examples.blocks1d"
+        )
     try:
         module = importlib.import_module(name)
     except ImportError as exc:
-        raise PackageError(f"domain package {name!r} cannot be imported ({exc}); install it on this machine "
-                           "(the coordinator and every worker need it)") from None
+        raise PackageError(
+            f"domain package {name!r} cannot be imported ({exc}); install it on this machine "
+            "(the coordinator and every worker need it)"
+        ) from None
     missing = [a for a in ("DOMAIN_PDDL", "STREAM_PDDL", "STREAMS") if not hasattr(module, a)]
     if missing:
-        raise PackageError(f"domain package {name!r} lacks {', '.join(missing)}: a package defines DOMAIN_PDDL, "
-                           "STREAM_PDDL (paths) and STREAMS (stream name -> function)")
+        raise PackageError(
+            f"domain package {name!r} lacks {', '.join(missing)}: a package defines DOMAIN_PDDL, "
+            "STREAM_PDDL (paths) and STREAMS (stream name -> function)"
+        )
     base = Path(getattr(module, "__file__", "") or ".").resolve().parent
     files = []
     for attr in ("DOMAIN_PDDL", "STREAM_PDDL"):
@@ -154,13 +160,22 @@ def _load(name: str) -> DomainPackage:
     decisions = _mapping(name, module, "DECISIONS")
     for stream, kind in decisions.items():
         if kind not in ("continuous", "discrete"):
-            raise PackageError(f"domain package {name!r}: DECISIONS[{stream!r}] is {kind!r}; use 'continuous' or "
-                               "'discrete'")
+            raise PackageError(
+                f"domain package {name!r}: DECISIONS[{stream!r}] is {kind!r}; use 'continuous' or 'discrete'"
+            )
     doc = (getattr(module, "__doc__", None) or "").strip().splitlines()
     context = tuple(str(c) for c in getattr(module, "CONTEXT", ()) or ())
-    return DomainPackage(name, module, files[0], files[1], {k.lower(): v for k, v in streams.items()},
-                         {k.lower(): v for k, v in functions.items()}, {k.lower(): v for k, v in decisions.items()},
-                         doc[0] if doc else "", context)
+    return DomainPackage(
+        name,
+        module,
+        files[0],
+        files[1],
+        {k.lower(): v for k, v in streams.items()},
+        {k.lower(): v for k, v in functions.items()},
+        {k.lower(): v for k, v in decisions.items()},
+        doc[0] if doc else "",
+        context,
+    )
 
 
 def _mapping(name: str, module: Any, attr: str, *, required: bool = False) -> dict[str, Any]:
@@ -178,16 +193,22 @@ def check_streams(package: DomainPackage, streams: Iterable[Any], functions: Ite
     declared = {s.name for s in streams if not s.is_rule}
     missing = sorted(declared - set(package.streams))
     if missing:
-        raise PackageError(f"domain package {package.name!r}: STREAMS has no function for {', '.join(missing)} "
-                           f"(declared in {package.stream_pddl.name}); add STREAMS[{missing[0]!r}] = ...")
+        raise PackageError(
+            f"domain package {package.name!r}: STREAMS has no function for {', '.join(missing)} "
+            f"(declared in {package.stream_pddl.name}); add STREAMS[{missing[0]!r}] = ..."
+        )
     extra = sorted(set(package.streams) - declared)
     if extra:
-        raise PackageError(f"domain package {package.name!r}: STREAMS names {', '.join(extra)}, which "
-                           f"{package.stream_pddl.name} does not declare; declare it with (:stream {extra[0]} ...)")
+        raise PackageError(
+            f"domain package {package.name!r}: STREAMS names {', '.join(extra)}, which "
+            f"{package.stream_pddl.name} does not declare; declare it with (:stream {extra[0]} ...)"
+        )
     for fn in functions:
         if fn.name not in package.functions:
-            raise PackageError(f"domain package {package.name!r}: FUNCTIONS has no implementation of "
-                               f"(:function ({fn.name} ...)) from {package.stream_pddl.name}")
+            raise PackageError(
+                f"domain package {package.name!r}: FUNCTIONS has no implementation of "
+                f"(:function ({fn.name} ...)) from {package.stream_pddl.name}"
+            )
 
 
 def decision_kinds(package: DomainPackage, streams: Iterable[Any]) -> dict[str, DecisionKind]:
@@ -197,12 +218,17 @@ def decision_kinds(package: DomainPackage, streams: Iterable[Any]) -> dict[str, 
     if package.decisions:
         return {s.name: package.decisions[s.name] for s in streams if s.name in package.decisions}
     certified = {a[0] for s in streams for a in s.certified}
-    return {s.name: "continuous" for s in streams
-            if s.outputs and not any(a[0] in certified for a in s.domain)}
+    return {
+        s.name: "continuous" for s in streams if s.outputs and not any(a[0] in certified for a in s.domain)
+    }
 
 
-def resolve_values(problem_objects: Iterable[str], values: Mapping[str, Any], problem_file: str = "the problem",
-                   context: Iterable[str] = ()) -> dict[str, Any]:
+def resolve_values(
+    problem_objects: Iterable[str],
+    values: Mapping[str, Any],
+    problem_file: str = "the problem",
+    context: Iterable[str] = (),
+) -> dict[str, Any]:
     """``values`` keyed by the problem's (lower-cased) object names; a name the problem lacks is an error,
     unless the package names it in its ``CONTEXT`` (values its world needs that are no object: a scene)."""
     names = {o.lower() for o in problem_objects}
@@ -215,8 +241,10 @@ def resolve_values(problem_objects: Iterable[str], values: Mapping[str, Any], pr
             continue
         if low not in names:
             close = sorted(names)[:8]
-            raise PackageError(f"values names {key!r}, which is not an object of {problem_file} "
-                               f"(its objects: {', '.join(close)}{'...' if len(names) > 8 else ''})")
+            raise PackageError(
+                f"values names {key!r}, which is not an object of {problem_file} "
+                f"(its objects: {', '.join(close)}{'...' if len(names) > 8 else ''})"
+            )
         if low in out:
             raise PackageError(f"values gives {key!r} twice (object names are case-insensitive)")
         out[low] = value

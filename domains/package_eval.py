@@ -84,8 +84,12 @@ class PackageWorld:
                 return self._test(fn, name, request, kw)
             return self._generate(fn, name, request, kw)
         except Failure as failure:
-            return EvalResult(ok=False, reason=f"{name}: {failure.reason}", blockers=failure.blockers,
-                              certain=failure.certain)
+            return EvalResult(
+                ok=False,
+                reason=f"{name}: {failure.reason}",
+                blockers=failure.blockers,
+                certain=failure.certain,
+            )
 
     def _context(self, name: str, request: EvalRequest) -> dict[str, Any]:
         accepted = self._accepts[name]
@@ -116,21 +120,29 @@ class PackageWorld:
         with _seeded(request.instance_seed):
             answer = self._call(fn, name, request, kw)
         if not isinstance(answer, bool | np.bool_):
-            raise StreamBroken(f"test stream {name!r} of {self.package.name!r} returned {type(answer).__name__}; a "
-                               "test (no :outputs) returns True or False")
+            raise StreamBroken(
+                f"test stream {name!r} of {self.package.name!r} returned {type(answer).__name__}; a "
+                "test (no :outputs) returns True or False"
+            )
         if answer:
             return EvalResult(ok=True, outputs=[[]])
         # a test of a stream without :fluents is a function of its inputs: false now, false forever
-        return EvalResult(ok=False, reason=f"{name} is false for {_short(request.inputs)}",
-                          certain=not self.fluents.get(name))
+        return EvalResult(
+            ok=False,
+            reason=f"{name} is false for {_short(request.inputs)}",
+            certain=not self.fluents.get(name),
+        )
 
     def _verify(self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any]) -> EvalResult:
         outputs = list(request.verify or ())
         if not self.fluents.get(name):  # a function of its inputs: what it gave holds in every state
             return EvalResult(ok=True, outputs=[outputs])
         if "verify" not in _verify_keyword(fn):
-            return EvalResult(ok=False, reason=f"{name} cannot re-check an output in a changed state (give its "
-                                               "function a verify= parameter to allow reusing it)")
+            return EvalResult(
+                ok=False,
+                reason=f"{name} cannot re-check an output in a changed state (give its "
+                "function a verify= parameter to allow reusing it)",
+            )
         answer = self._call(fn, name, request, {**kw, "verify": tuple(outputs)})
         if answer:
             return EvalResult(ok=True, outputs=[outputs])
@@ -144,8 +156,12 @@ class PackageWorld:
             items = self._items(fn, name, request, kw, want)
         if not items:
             first = request.index == 0 and not self.fluents.get(name)
-            return EvalResult(ok=False, reason=f"{name} produced nothing for {_short(request.inputs)}"
-                              + ("" if first else f" past sample {request.index}"), certain=first)
+            return EvalResult(
+                ok=False,
+                reason=f"{name} produced nothing for {_short(request.inputs)}"
+                + ("" if first else f" past sample {request.index}"),
+                certain=first,
+            )
         outputs, cost = [], 0.0
         for item in items:
             values, c = self._checked(name, item)
@@ -160,8 +176,10 @@ class PackageWorld:
         try:
             return iter(result)
         except TypeError:
-            raise StreamBroken(f"stream {name!r} of {self.package.name!r} returned {type(result).__name__}; a stream "
-                               "with :outputs returns an iterable of output tuples (a generator is fine)") from None
+            raise StreamBroken(
+                f"stream {name!r} of {self.package.name!r} returned {type(result).__name__}; a stream "
+                "with :outputs returns an iterable of output tuples (a generator is fine)"
+            ) from None
 
     def _items(self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any], want: int) -> list[Any]:
         """Items ``index .. index + want`` of the stream instance's generator, resuming a live one."""
@@ -206,17 +224,23 @@ class PackageWorld:
             item, cost = item.values, float(item.cost)
         expected = self.outputs.get(name)
         if not isinstance(item, tuple | list):
-            raise StreamBroken(f"stream {name!r} of {self.package.name!r} yielded {_short(item)}; yield a tuple of its "
-                               f"{expected} output value(s), e.g. ({_short(item)},)")
+            raise StreamBroken(
+                f"stream {name!r} of {self.package.name!r} yielded {_short(item)}; yield a tuple of its "
+                f"{expected} output value(s), e.g. ({_short(item)},)"
+            )
         if expected is not None and len(item) != expected:
-            raise StreamBroken(f"stream {name!r} of {self.package.name!r} yielded {len(item)} value(s); its :outputs "
-                               f"declare {expected}")
+            raise StreamBroken(
+                f"stream {name!r} of {self.package.name!r} yielded {len(item)} value(s); its :outputs "
+                f"declare {expected}"
+            )
         values = [_jsonable(v) for v in item]
         try:
             json.dumps(values, allow_nan=False)
         except (TypeError, ValueError) as exc:
-            raise StreamBroken(f"stream {name!r} of {self.package.name!r} yielded a value that is not JSON ({exc}); "
-                               "outputs travel between processes as JSON") from None
+            raise StreamBroken(
+                f"stream {name!r} of {self.package.name!r} yielded a value that is not JSON ({exc}); "
+                "outputs travel between processes as JSON"
+            ) from None
         return values, cost
 
 
@@ -285,8 +309,9 @@ class PackageBackend:
         except PackageError:
             raise
         except Exception as exc:
-            raise PackageError(f"domain package {scene.get('package')!r}: make_world failed: "
-                               f"{type(exc).__name__}: {exc}") from exc
+            raise PackageError(
+                f"domain package {scene.get('package')!r}: make_world failed: {type(exc).__name__}: {exc}"
+            ) from exc
 
     def evaluate(self, world: PackageWorld, request: EvalRequest) -> EvalResult:
         start = time.perf_counter()

@@ -30,8 +30,9 @@ class Replay:
         scene = plan["scene"]
         self.plan = plan
         self.package: DomainPackage = load(scene["package"])
-        self.task = SymbolicTask.from_texts(self.package.domain_text, self.package.stream_text, scene["problem"],
-                                            name="replay")
+        self.task = SymbolicTask.from_texts(
+            self.package.domain_text, self.package.stream_text, scene["problem"], name="replay"
+        )
         self.values = {str(k).lower(): v for k, v in (scene.get("values") or {}).items()}
         self.model = GenericModel(self.task, self.values, {})
         self.domain = self.task.domain
@@ -44,8 +45,12 @@ class Replay:
                     self.tests[atom[0]] = (s, tuple(atom))
                 elif not s.is_rule:
                     self.generated.add(atom[0])
-        self.static = {_key(self.model._concrete(a)) for a in self.task.problem.init if a[0] not in self.model.fluent}
-        self.static_facts = [self.model._concrete(a) for a in self.task.problem.init if a[0] not in self.model.fluent]
+        self.static = {
+            _key(self.model._concrete(a)) for a in self.task.problem.init if a[0] not in self.model.fluent
+        }
+        self.static_facts = [
+            self.model._concrete(a) for a in self.task.problem.init if a[0] not in self.model.fluent
+        ]
 
     # ---- the replay -----------------------------------------------------------------------------------
     def run(self) -> list[str]:
@@ -61,7 +66,9 @@ class Replay:
                 return [*problems, f"action {i} ({action['name']}): no value for parameter {exc.args[0]!r}"]
             env = {v: a for (v, _), a in zip(act.params, args, strict=True)}
             for why in self._violations(act.precondition, env, state):
-                problems.append(f"action {i} ({action['name']} {' '.join(action.get('symbols') or [])}): {why}")
+                problems.append(
+                    f"action {i} ({action['name']} {' '.join(action.get('symbols') or [])}): {why}"
+                )
             state = self.model.apply_action(state, act.name, args)
         for why in self._violations(self.task.problem.goal, {}, state):
             problems.append(f"the goal does not hold at the end: {why}")
@@ -137,12 +144,19 @@ class Replay:
         inputs = [slot.get(v) for v in stream.inputs]
         return bool(self.package.streams[stream.name](*inputs))
 
-    def _bind(self, body: Any, variables: list[str], env: dict[str, Any], state: Mapping[str, Any]
-              ) -> Iterator[dict[str, Any]]:
+    def _bind(
+        self, body: Any, variables: list[str], env: dict[str, Any], state: Mapping[str, Any]
+    ) -> Iterator[dict[str, Any]]:
         """Bindings of ``variables`` that the fluent and static facts of ``body``'s positive atoms allow."""
-        atoms = [a for a in _positive_atoms(body) if any(t in variables for t in a[1:])
-                 and (a[0] in self.model.fluent or (a[0] not in self.derived and a[0] not in self.tests
-                                                    and a[0] not in self.generated))]
+        atoms = [
+            a
+            for a in _positive_atoms(body)
+            if any(t in variables for t in a[1:])
+            and (
+                a[0] in self.model.fluent
+                or (a[0] not in self.derived and a[0] not in self.tests and a[0] not in self.generated)
+            )
+        ]
         facts = list(state["facts"]) + self.static_facts
 
         def extend(i: int, e: dict[str, Any]) -> Iterator[dict[str, Any]]:

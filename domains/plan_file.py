@@ -36,9 +36,14 @@ ACTION_PARAMS: dict[str, tuple[str, ...]] = {
 class PlanAction(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str
-    args: list[Any] = Field(default_factory=list, description="the families: the symbolic arguments (object names); a "
-                            "domain package: the concrete value of every parameter, in order (JSON)")
-    symbols: list[str] | None = Field(None, description="a domain package: the symbolic arguments (object names)")
+    args: list[Any] = Field(
+        default_factory=list,
+        description="the families: the symbolic arguments (object names); a "
+        "domain package: the concrete value of every parameter, in order (JSON)",
+    )
+    symbols: list[str] | None = Field(
+        None, description="a domain package: the symbolic arguments (object names)"
+    )
     values: dict[str, Any] = Field(description="concrete value of every parameter, by parameter name")
     trajectory: list[list[float]] | None = Field(
         None, description="joint-space waypoints (robot configurations)"
@@ -56,8 +61,10 @@ class PlanFile(BaseModel):
     skeleton: dict[str, Any] | None = None
     stats: dict[str, Any] = Field(default_factory=dict)
     scene: dict[str, Any]
-    robot_dof: int = Field(description="7: arm joints; 10: [x, y, yaw] base + 7 arm joints; 0: a domain package's "
-                                       "plan (no built-in robot)")
+    robot_dof: int = Field(
+        description="7: arm joints; 10: [x, y, yaw] base + 7 arm joints; 0: a domain package's "
+        "plan (no built-in robot)"
+    )
     start: list[float] | None = Field(
         None, description="the robot's configuration before the first action (robot_dof values)"
     )
@@ -145,8 +152,11 @@ def _length(path: list[list[float]]) -> float:
 def action_text(action: dict[str, Any]) -> str:
     """``"place(body1, #p2, ...)"``: an action of a plan file (as JSON) by its symbolic arguments (a domain
     package's ``symbols``, the families' ``args``); without them, the values that are object names."""
-    names = action.get("symbols") or action.get("args") or [
-        v for v in (action.get("values") or {}).values() if isinstance(v, str)]
+    names = (
+        action.get("symbols")
+        or action.get("args")
+        or [v for v in (action.get("values") or {}).values() if isinstance(v, str)]
+    )
     return f"{action.get('name', '?')}({', '.join(map(str, names))})"
 
 
@@ -162,7 +172,11 @@ def build_package_plan_file(
     bound = []
     for name, values, names in actions:
         keys = [p.lstrip("?") for p in params[name]]
-        bound.append(PlanAction(name=name, args=list(values), symbols=list(names),
-                                values=dict(zip(keys, values, strict=True))))
-    return PlanFile(status=fields.pop("status", "succeeded"), scene=dict(scene), robot_dof=0, actions=bound,
-                    **fields)
+        bound.append(
+            PlanAction(
+                name=name, args=list(values), symbols=list(names), values=dict(zip(keys, values, strict=True))
+            )
+        )
+    return PlanFile(
+        status=fields.pop("status", "succeeded"), scene=dict(scene), robot_dof=0, actions=bound, **fields
+    )

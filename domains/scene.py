@@ -171,8 +171,11 @@ def _check_numbers(value: Any, loc: tuple[str | int, ...]) -> None:
     if isinstance(value, float | int) and not isinstance(value, bool):
         if not math.isfinite(value) or abs(value) > MAX_MAGNITUDE:
             where = ".".join(str(p) for p in loc)
-            raise _err(f"{where} = {value!r} is out of range: every coordinate, size, angle and mass must be a "
-                       f"finite number within +-{MAX_MAGNITUDE:g}", *loc)
+            raise _err(
+                f"{where} = {value!r} is out of range: every coordinate, size, angle and mass must be a "
+                f"finite number within +-{MAX_MAGNITUDE:g}",
+                *loc,
+            )
     elif isinstance(value, dict):
         for k, v in value.items():
             _check_numbers(v, (*loc, k))
@@ -204,18 +207,31 @@ def validate_scene(scene: Scene) -> None:
     for kind, items in (("bodies", scene.bodies), ("surfaces", scene.surfaces), ("regions", scene.regions)):
         for i, item in enumerate(items):
             if item.name in seen:
-                raise _err(f"duplicate name {item.name!r} (also in {seen[item.name]}): every body, surface and "
-                           "region needs its own name", kind, i, "name")
+                raise _err(
+                    f"duplicate name {item.name!r} (also in {seen[item.name]}): every body, surface and "
+                    "region needs its own name",
+                    kind,
+                    i,
+                    "name",
+                )
             seen[item.name] = kind
             if kind != "surfaces" and not PDDL_NAME.match(item.name):
-                raise _err(f"{kind[:-1] if kind == 'regions' else 'body'} name {item.name!r} is not a valid "
-                           "object name: use lower-case letters, digits, '_' and '-', starting with a letter",
-                           kind, i, "name")
+                raise _err(
+                    f"{kind[:-1] if kind == 'regions' else 'body'} name {item.name!r} is not a valid "
+                    "object name: use lower-case letters, digits, '_' and '-', starting with a letter",
+                    kind,
+                    i,
+                    "name",
+                )
     surfaces = {s.name: s for s in scene.surfaces}
     for i, r in enumerate(scene.regions):
         if r.surface not in surfaces:
-            raise _err(f"region {r.name!r} lies on unknown surface {r.surface!r}; known: {sorted(surfaces)}",
-                       "regions", i, "surface")
+            raise _err(
+                f"region {r.name!r} lies on unknown surface {r.surface!r}; known: {sorted(surfaces)}",
+                "regions",
+                i,
+                "surface",
+            )
     if not scene.goal:
         raise _err('the goal is empty: give at least one atom, e.g. [["On", "body1", "region2"]]', "goal")
     known = set(seen) | {"camera"}
@@ -235,13 +251,17 @@ def validate_scene(scene: Scene) -> None:
         if scene.robot.base[2] < scene.floor.z - TOUCH_TOL:
             raise _err(
                 f"the robot base (z={scene.robot.base[2]:.3f}) is below the floor (z={scene.floor.z:.3f}): "
-                "raise the base or lower floor.z", "robot", "base"
+                "raise the base or lower floor.z",
+                "robot",
+                "base",
             )
         for index, b in enumerate(scene.bodies):
             if b.pose[2] - b.size[2] / 2 < scene.floor.z - TOUCH_TOL:
                 raise _err(
                     f"body {b.name!r} reaches below the floor (z={scene.floor.z:.3f}): raise it onto a surface",
-                    "bodies", index, "pose"
+                    "bodies",
+                    index,
+                    "pose",
                 )
     fixed = [(f.name, aabb(f.size, f.pose)) for f in scene.surfaces]
     for index, b in enumerate(scene.bodies):

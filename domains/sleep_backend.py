@@ -49,7 +49,9 @@ class SleepBackend:
             try:
                 ms = float(request.inputs[0]) if request.inputs else 0.0
             except (TypeError, ValueError):
-                return EvalResult(ok=False, reason=f"sleep expects a number of milliseconds, got {request.inputs[0]!r}")
+                return EvalResult(
+                    ok=False, reason=f"sleep expects a number of milliseconds, got {request.inputs[0]!r}"
+                )
             if not 0 <= ms <= MAX_SLEEP_MS:
                 return EvalResult(ok=False, reason=f"sleep of {ms} ms is outside 0..{MAX_SLEEP_MS} ms")
             if ms > 0:  # time.sleep(0) still costs a syscall and a reschedule
@@ -64,7 +66,9 @@ class SleepBackend:
         if name == "crash":
             code = int(request.inputs[0]) if request.inputs and isinstance(request.inputs[0], int) else 70
             os._exit(code)
-        return EvalResult(ok=False, reason=f"unknown stream {name!r} in family 'sleep'; known: {', '.join(STREAMS)}")
+        return EvalResult(
+            ok=False, reason=f"unknown stream {name!r} in family 'sleep'; known: {', '.join(STREAMS)}"
+        )
 
     def close_world(self, world: SleepWorld) -> None:
         return None

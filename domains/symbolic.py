@@ -50,7 +50,9 @@ def body_names(bodies: Sequence[str] | int) -> list[str]:
         raise ValueError("bodies must name at least one body")
     for n in names:
         if not _NAME.match(n):
-            raise ValueError(f"body name {n!r} is not a PDDL name (letters, digits, '_' or '-', starting with a letter)")
+            raise ValueError(
+                f"body name {n!r} is not a PDDL name (letters, digits, '_' or '-', starting with a letter)"
+            )
     if len(set(names)) != len(names):
         raise ValueError(f"body names must be distinct, got {names}")
     return names
@@ -71,7 +73,13 @@ def pick_place_problem(
     bs = body_names(bodies)
     objects = [f"{b} - body" for b in bs] + [f"p_{b} - pose" for b in bs]
     objects += [" ".join(regions) + " - region", "q0 - conf"]
-    init = [f"(Region {r})" for r in regions] + [*extra_init, "(Conf q0)", "(AtConf q0)", "(HandEmpty)", "(CanMove)"]
+    init = [f"(Region {r})" for r in regions] + [
+        *extra_init,
+        "(Conf q0)",
+        "(AtConf q0)",
+        "(HandEmpty)",
+        "(CanMove)",
+    ]
     for b in bs:
         init += [f"(Graspable {b})", f"(Pose {b} p_{b})", f"(AtPose {b} p_{b})"]
         region = supports if isinstance(supports, str) else supports.get(b)
@@ -85,7 +93,11 @@ def pick_place_problem(
 
 def facts_block(name: str, domain: str, objects: list[str], init: list[str], goal: str) -> str:
     """A PDDL problem with action costs from its parts (strings)."""
-    lines = [f"(define (problem {name}) (:domain {domain})", "  (:objects " + " ".join(objects) + ")", "  (:init"]
+    lines = [
+        f"(define (problem {name}) (:domain {domain})",
+        "  (:objects " + " ".join(objects) + ")",
+        "  (:init",
+    ]
     lines += [f"    {f}" for f in init]
     lines += ["    (= (total-cost) 0))", f"  (:goal {goal})", "  (:metric minimize (total-cost)))"]
     return "\n".join(lines) + "\n"

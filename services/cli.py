@@ -45,7 +45,10 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
         if argv and argv[0] not in ("-h", "--help"):
             parser.print_usage(sys.stderr)
-            print(f"etamp: error: unknown command {argv[0]!r}; choose from {', '.join(COMMANDS)}", file=sys.stderr)
+            print(
+                f"etamp: error: unknown command {argv[0]!r}; choose from {', '.join(COMMANDS)}",
+                file=sys.stderr,
+            )
             return 2
         parser.print_help()
         return 0

@@ -23,14 +23,39 @@ ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.e
 def main() -> int:
     DATA.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "PYTHONPATH": str(REPO), "RERUN_TELEMETRY": "false"}
-    serve = subprocess.Popen([*ETAMP, "serve", "--port", "0", "--workers", "2", "--data-dir", str(DATA)],
-                             cwd=REPO, env=env, stdout=subprocess.PIPE, text=True, start_new_session=True)
+    serve = subprocess.Popen(
+        [*ETAMP, "serve", "--port", "0", "--workers", "2", "--data-dir", str(DATA)],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         url = _wait_for_url(serve)
         print(f"demo: service up at {url} (dashboard: {url}/)", flush=True)
         plan = DATA / "plan.json"
-        submit = subprocess.run([*ETAMP, "submit", "transport", "--bodies", "2", "--seed", "3", "--k", "50",
-                                 "--budget", "60", "--url", url, "--out", str(plan)], cwd=REPO, env=env)
+        submit = subprocess.run(
+            [
+                *ETAMP,
+                "submit",
+                "transport",
+                "--bodies",
+                "2",
+                "--seed",
+                "3",
+                "--k",
+                "50",
+                "--budget",
+                "60",
+                "--url",
+                url,
+                "--out",
+                str(plan),
+            ],
+            cwd=REPO,
+            env=env,
+        )
         if submit.returncode != 0:
             print("demo: the job did not succeed (see above)", file=sys.stderr)
             return submit.returncode
@@ -66,7 +91,9 @@ def _last_job(url: str) -> str:
 
 def _summary(plan_path: Path) -> None:
     plan = json.loads(plan_path.read_text())
-    print(f"demo: plan with {len(plan['actions'])} actions, cost {plan['cost']:.2f}, found in {plan['time_s']:.2f} s")
+    print(
+        f"demo: plan with {len(plan['actions'])} actions, cost {plan['cost']:.2f}, found in {plan['time_s']:.2f} s"
+    )
     for i, a in enumerate(plan["actions"], 1):
         print(f"  {i:2d}. {a['name']}({', '.join(a.get('args', []))})")
     print(f"demo: plan file {plan_path}")

@@ -21,8 +21,13 @@ MAX_INT_DIGITS = 18  # beyond int64: no field takes more (Python's own limit is 
 class JsonInputError(ValueError):
     """``path``: keys and indices to the offending value ([] for the document itself)."""
 
-    def __init__(self, message: str, path: list[str | int] | None = None, kind: str = "json_invalid",
-                 document: Any = None) -> None:
+    def __init__(
+        self,
+        message: str,
+        path: list[str | int] | None = None,
+        kind: str = "json_invalid",
+        document: Any = None,
+    ) -> None:
         super().__init__(message)
         self.message = message
         self.path = path or []
@@ -40,22 +45,27 @@ class _Bad:
 
 
 def _constant(name: str) -> _Bad:
-    return _Bad(f"{name} is not a JSON number; send a finite number (JSON has no NaN or Infinity)",
-                "finite_number")
+    return _Bad(
+        f"{name} is not a JSON number; send a finite number (JSON has no NaN or Infinity)", "finite_number"
+    )
 
 
 def _float(text: str) -> float | _Bad:
     value = float(text)
     if not math.isfinite(value):
-        return _Bad(f"the number {_clip(text)} is too large (beyond what a 64-bit float holds)", "finite_number")
+        return _Bad(
+            f"the number {_clip(text)} is too large (beyond what a 64-bit float holds)", "finite_number"
+        )
     return value
 
 
 def _int(text: str) -> int | _Bad:
     digits = len(text.lstrip("-"))
     if digits > MAX_INT_DIGITS:
-        return _Bad(f"an integer of {digits} digits is out of range (at most {MAX_INT_DIGITS} digits)",
-                    "int_too_large")
+        return _Bad(
+            f"an integer of {digits} digits is out of range (at most {MAX_INT_DIGITS} digits)",
+            "int_too_large",
+        )
     return int(text)
 
 
@@ -82,21 +92,27 @@ def loads(data: bytes | str) -> Any:
         try:
             text = bytes(data).decode("utf-8")
         except UnicodeDecodeError as exc:
-            raise JsonInputError(f"the body is not UTF-8 text: byte 0x{data[exc.start]:02x} at position "
-                                 f"{exc.start}; send JSON encoded as UTF-8") from None
+            raise JsonInputError(
+                f"the body is not UTF-8 text: byte 0x{data[exc.start]:02x} at position "
+                f"{exc.start}; send JSON encoded as UTF-8"
+            ) from None
     else:
         text = data
     if text.startswith("\ufeff"):
         text = text[1:]  # a byte-order mark some editors write
     try:
-        value = json.loads(text, parse_constant=_constant, parse_float=_float, parse_int=_int,
-                           object_pairs_hook=_pairs)
+        value = json.loads(
+            text, parse_constant=_constant, parse_float=_float, parse_int=_int, object_pairs_hook=_pairs
+        )
     except json.JSONDecodeError as exc:
-        raise JsonInputError(f"malformed JSON at character {exc.pos} (line {exc.lineno}, column {exc.colno}): "
-                             f"{exc.msg}") from None
+        raise JsonInputError(
+            f"malformed JSON at character {exc.pos} (line {exc.lineno}, column {exc.colno}): {exc.msg}"
+        ) from None
     except RecursionError:
-        raise JsonInputError(f"the JSON is nested too deeply (more than {MAX_DEPTH} levels of objects and arrays)",
-                             kind="too_deep") from None
+        raise JsonInputError(
+            f"the JSON is nested too deeply (more than {MAX_DEPTH} levels of objects and arrays)",
+            kind="too_deep",
+        ) from None
     _check(value)
     return value
 
@@ -109,12 +125,20 @@ def _check(root: Any) -> None:
         if isinstance(value, _Bad):
             raise JsonInputError(value.message, path, value.kind, root)
         if len(path) > MAX_DEPTH:
-            raise JsonInputError(f"the JSON is nested too deeply (more than {MAX_DEPTH} levels of objects and "
-                                 "arrays)", path[:MAX_DEPTH], "too_deep", root)
+            raise JsonInputError(
+                f"the JSON is nested too deeply (more than {MAX_DEPTH} levels of objects and arrays)",
+                path[:MAX_DEPTH],
+                "too_deep",
+                root,
+            )
         if isinstance(value, dict):
             if isinstance(value, _Dup):
-                raise JsonInputError(f"the key {value.duplicate!r} appears twice in one object; send it once",
-                                     [*path, value.duplicate], "duplicate_key", root)
+                raise JsonInputError(
+                    f"the key {value.duplicate!r} appears twice in one object; send it once",
+                    [*path, value.duplicate],
+                    "duplicate_key",
+                    root,
+                )
             stack.extend((v, [*path, k]) for k, v in reversed(list(value.items())))
         elif isinstance(value, list):
             stack.extend((v, [*path, i]) for i, v in reversed(list(enumerate(value))))

@@ -44,16 +44,22 @@ class AllowedImportsContract(Contract):
                         continue
                     if any(_within(imported, a) for a in allowed):
                         continue
-                    lines = sorted(d["line_number"] for d in graph.get_import_details(importer=importer,
-                                                                                       imported=imported))
-                    illegal.append({"source": source.name, "importer": importer, "imported": imported,
-                                    "lines": lines})
+                    lines = sorted(
+                        d["line_number"]
+                        for d in graph.get_import_details(importer=importer, imported=imported)
+                    )
+                    illegal.append(
+                        {"source": source.name, "importer": importer, "imported": imported, "lines": lines}
+                    )
         return ContractCheck(kept=not illegal, metadata={"illegal": illegal, "allowed": allowed})
 
     def render_broken_contract(self, check: ContractCheck) -> None:
         allowed = ", ".join(["the standard library", *check.metadata["allowed"]])
         for item in check.metadata["illegal"]:
             where = ", ".join(f"l.{n}" for n in item["lines"]) or "l.?"
-            output.print_error(f"{item['importer']} imports {item['imported']} ({where}): {item['source']} may "
-                               f"import only {allowed} and itself", bold=False)
+            output.print_error(
+                f"{item['importer']} imports {item['imported']} ({where}): {item['source']} may "
+                f"import only {allowed} and itself",
+                bold=False,
+            )
         output.new_line()

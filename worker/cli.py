@@ -24,29 +24,61 @@ WATCH_S = 0.25  # how often the worker looks at its parent and its links
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--connect", action="append", metavar="ENDPOINT",
-                        help=f"Zenoh router or coordinator to join (repeatable; default {DEFAULT_ROUTER_ENDPOINT})")
-    parser.add_argument("--mode", choices=("client", "peer"), default="client",
-                        help="client of a router (default) or peer of a coordinator on loopback")
-    parser.add_argument("--deployment", default=os.environ.get("ETAMP_DEPLOYMENT", "default"),
-                        help="deployment name (default: $ETAMP_DEPLOYMENT or 'default')")
+    parser.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"Zenoh router or coordinator to join (repeatable; default {DEFAULT_ROUTER_ENDPOINT})",
+    )
+    parser.add_argument(
+        "--mode",
+        choices=("client", "peer"),
+        default="client",
+        help="client of a router (default) or peer of a coordinator on loopback",
+    )
+    parser.add_argument(
+        "--deployment",
+        default=os.environ.get("ETAMP_DEPLOYMENT", "default"),
+        help="deployment name (default: $ETAMP_DEPLOYMENT or 'default')",
+    )
     parser.add_argument("--id", dest="worker_id", default=None, help="worker id (default: <hostname>-<pid>)")
-    parser.add_argument("--concurrency", type=int, default=1,
-                        help="evaluations run at once, one thread and world cache each (default 1; threads share "
-                             "OMPL's process-global seed, so keep 1 for reproducible motions and scale with processes)")
+    parser.add_argument(
+        "--concurrency",
+        type=int,
+        default=1,
+        help="evaluations run at once, one thread and world cache each (default 1; threads share "
+        "OMPL's process-global seed, so keep 1 for reproducible motions and scale with processes)",
+    )
     parser.add_argument("--max-worlds", type=int, default=4, help="worlds cached per thread (default 4)")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
-    parser.add_argument("--health-check", action="store_true",
-                        help="do not serve: exit 0 if a worker of this host is live and answers (container health)")
-    parser.add_argument("--parent-pid", type=int, metavar="PID",
-                        help="stop when process PID is no longer this worker's parent (set by `etamp serve` "
-                             "for its local workers)")
-    parser.add_argument("--package", action="append", default=[], metavar="MODULE",
-                        help="also serve this domain package (repeatable; packages registered under the "
-                             "etamp.domains entry points are served anyway)")
-    parser.add_argument("--router-grace", type=float, default=30.0, metavar="SECONDS",
-                        help=f"exit with status {ROUTER_LOST} after this long without a connection to the router "
-                             "or coordinator (default 30)")
+    parser.add_argument(
+        "--health-check",
+        action="store_true",
+        help="do not serve: exit 0 if a worker of this host is live and answers (container health)",
+    )
+    parser.add_argument(
+        "--parent-pid",
+        type=int,
+        metavar="PID",
+        help="stop when process PID is no longer this worker's parent (set by `etamp serve` "
+        "for its local workers)",
+    )
+    parser.add_argument(
+        "--package",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="also serve this domain package (repeatable; packages registered under the "
+        "etamp.domains entry points are served anyway)",
+    )
+    parser.add_argument(
+        "--router-grace",
+        type=float,
+        default=30.0,
+        metavar="SECONDS",
+        help=f"exit with status {ROUTER_LOST} after this long without a connection to the router "
+        "or coordinator (default 30)",
+    )
     add_security_arguments(parser)
 
 
@@ -54,8 +86,9 @@ def run(args: argparse.Namespace) -> int:
     from services.errors import CliError
     from worker.server import WorkerServer
 
-    logging.basicConfig(level=args.log_level, stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.basicConfig(
+        level=args.log_level, stream=sys.stderr, format="%(asctime)s %(name)s %(levelname)s %(message)s"
+    )
     endpoints = args.connect or [DEFAULT_ROUTER_ENDPOINT]
     try:
         for ep in endpoints:
@@ -63,27 +96,41 @@ def run(args: argparse.Namespace) -> int:
         if args.concurrency < 1 or args.max_worlds < 1:
             raise ValueError("--concurrency and --max-worlds must be at least 1")
         if not args.router_grace > 0:
-            raise ValueError(f"--router-grace must be a positive number of seconds, got {args.router_grace:g}")
+            raise ValueError(
+                f"--router-grace must be a positive number of seconds, got {args.router_grace:g}"
+            )
         if args.parent_pid is not None and args.parent_pid < 1:
             raise ValueError(f"--parent-pid must be a process id, got {args.parent_pid}")
         security = security_from_args(args)
         config = worker_config(endpoints, mode=args.mode, security=security)
         config.to_zenoh()  # reject bad security settings here, not after waiting for the router
         packages = served_packages(args.package)
-        server = WorkerServer(config, deployment=args.deployment, worker_id=args.worker_id,
-                              concurrency=args.concurrency, max_worlds=args.max_worlds, packages=packages)
+        server = WorkerServer(
+            config,
+            deployment=args.deployment,
+            worker_id=args.worker_id,
+            concurrency=args.concurrency,
+            max_worlds=args.max_worlds,
+            packages=packages,
+        )
     except (SecurityError, ValueError) as exc:
         raise CliError(str(exc)) from None
     if args.parent_pid is not None and os.getppid() != args.parent_pid:
-        print(f"etamp worker: process {args.parent_pid} that started this worker is gone; not starting",
-              file=sys.stderr)
+        print(
+            f"etamp worker: process {args.parent_pid} that started this worker is gone; not starting",
+            file=sys.stderr,
+        )
         return 0
 
     if args.health_check:
         return health_check(config, args.deployment, args.worker_id)
 
     # Until it serves, SIGTERM keeps its default (exit at once): opening the session may wait for the router.
-    print(f"etamp worker: connecting to {', '.join(endpoints)} (waits until reachable)", file=sys.stderr, flush=True)
+    print(
+        f"etamp worker: connecting to {', '.join(endpoints)} (waits until reachable)",
+        file=sys.stderr,
+        flush=True,
+    )
     try:
         server.start()
     except ValueError as exc:
@@ -91,10 +138,15 @@ def run(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    print(f"etamp worker {server.worker_id}: deployment {args.deployment!r}, connected to {', '.join(endpoints)}, "
-          f"concurrency {args.concurrency}", file=sys.stderr, flush=True)
-    code = watch(server, stop, parent_pid=args.parent_pid, router_grace_s=args.router_grace,
-                 endpoints=endpoints)
+    print(
+        f"etamp worker {server.worker_id}: deployment {args.deployment!r}, connected to {', '.join(endpoints)}, "
+        f"concurrency {args.concurrency}",
+        file=sys.stderr,
+        flush=True,
+    )
+    code = watch(
+        server, stop, parent_pid=args.parent_pid, router_grace_s=args.router_grace, endpoints=endpoints
+    )
     server.shutdown(timeout_s=10.0 if code == 0 else 2.0)
     return code
 
@@ -110,23 +162,35 @@ def served_packages(named: list[str]) -> list[str]:
     return names
 
 
-def watch(server: object, stop: threading.Event, *, parent_pid: int | None, router_grace_s: float,
-          endpoints: list[str]) -> int:
+def watch(
+    server: object,
+    stop: threading.Event,
+    *,
+    parent_pid: int | None,
+    router_grace_s: float,
+    endpoints: list[str],
+) -> int:
     """Serve until a signal (0), the parent's death (0) or the router's absence past the grace (3)."""
     lost_since: float | None = None
     while not stop.wait(WATCH_S):
         if parent_pid is not None and os.getppid() != parent_pid:
-            print(f"etamp worker: process {parent_pid} that started this worker is gone; stopping",
-                  file=sys.stderr, flush=True)
+            print(
+                f"etamp worker: process {parent_pid} that started this worker is gone; stopping",
+                file=sys.stderr,
+                flush=True,
+            )
             return 0
         if server.connected():  # type: ignore[attr-defined]
             lost_since = None
         elif lost_since is None:
             lost_since = time.monotonic()
         elif time.monotonic() - lost_since > router_grace_s:
-            print(f"etamp worker: error: no connection to {', '.join(endpoints)} for {router_grace_s:g} s; "
-                  f"exiting with status {ROUTER_LOST} (raise --router-grace to wait longer)",
-                  file=sys.stderr, flush=True)
+            print(
+                f"etamp worker: error: no connection to {', '.join(endpoints)} for {router_grace_s:g} s; "
+                f"exiting with status {ROUTER_LOST} (raise --router-grace to wait longer)",
+                file=sys.stderr,
+                flush=True,
+            )
             return ROUTER_LOST
     return 0
 
@@ -142,12 +206,16 @@ def health_check(config: object, deployment: str, worker_id: str | None, timeout
     session = probe.open()
     try:
         host = socket.gethostname()
-        live = [keys.worker_id_of(str(r.ok.key_expr))
-                for r in session.liveliness().get(keys.workers_alive_pattern(deployment), timeout=timeout_s)
-                if r.ok is not None]
+        live = [
+            keys.worker_id_of(str(r.ok.key_expr))
+            for r in session.liveliness().get(keys.workers_alive_pattern(deployment), timeout=timeout_s)
+            if r.ok is not None
+        ]
         mine = [w for w in live if w == worker_id or (worker_id is None and w.startswith(f"{host}-"))]
         for wid in mine:
-            for reply in session.get(keys.worker_eval(deployment, wid), payload=codec.HELLO, timeout=timeout_s):
+            for reply in session.get(
+                keys.worker_eval(deployment, wid), payload=codec.HELLO, timeout=timeout_s
+            ):
                 if reply.ok is not None:
                     print(f"healthy: worker {wid}", file=sys.stderr)
                     return 0

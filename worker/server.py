@@ -56,9 +56,17 @@ class _World:
 
 
 class WorkerServer:
-    def __init__(self, config: BusConfig, deployment: str = "default", worker_id: str | None = None,
-                 concurrency: int = 1, max_worlds: int = 4, scene_timeout_s: float = 10.0,
-                 linger_s: float = 0.3, packages: list[str] | None = None) -> None:
+    def __init__(
+        self,
+        config: BusConfig,
+        deployment: str = "default",
+        worker_id: str | None = None,
+        concurrency: int = 1,
+        max_worlds: int = 4,
+        scene_timeout_s: float = 10.0,
+        linger_s: float = 0.3,
+        packages: list[str] | None = None,
+    ) -> None:
         if concurrency < 1:
             raise ValueError(f"concurrency must be at least 1, got {concurrency}")
         if max_worlds < 1:
@@ -92,16 +100,24 @@ class WorkerServer:
         if any(r.ok is not None for r in self._session.liveliness().get(token_key, timeout=2.0)):
             self._session.close()
             self._session = None
-            raise ValueError(f"worker id {self.worker_id!r} is already live in deployment {self.deployment!r}: "
-                             "give this worker another --id")
+            raise ValueError(
+                f"worker id {self.worker_id!r} is already live in deployment {self.deployment!r}: "
+                "give this worker another --id"
+            )
         # queryable before token: when the pool sees the token, the queryable is already reachable
         # indirect=False: _on_query only decodes and hands off, so it runs on Zenoh's thread directly
         # (the default routes every query through one more Python thread)
-        self._queryable = self._session.declare_queryable(keys.worker_eval(self.deployment, self.worker_id),
-                                                          zenoh.handlers.Callback(self._on_query, indirect=False))
+        self._queryable = self._session.declare_queryable(
+            keys.worker_eval(self.deployment, self.worker_id),
+            zenoh.handlers.Callback(self._on_query, indirect=False),
+        )
         self._token = self._session.liveliness().declare_token(token_key)
-        log.info("worker %s serving deployment %r (concurrency %d)", self.worker_id, self.deployment,
-                 self.concurrency)
+        log.info(
+            "worker %s serving deployment %r (concurrency %d)",
+            self.worker_id,
+            self.deployment,
+            self.concurrency,
+        )
 
     def shutdown(self, timeout_s: float = 60.0) -> None:
         """Graceful stop: stop taking work, finish what is held (for at most ``timeout_s``), close the session."""
@@ -140,12 +156,23 @@ class WorkerServer:
 
     def info(self) -> dict[str, Any]:
         with self._lock:
-            return {"v": codec.VERSION, "type": "hello", "worker": self.worker_id, "concurrency": self.concurrency,
-                    "pid": os.getpid(), "host": socket.gethostname(), "families": sorted(BACKENDS),
-                    "packages": self.packages,
-                    "busy": self._busy, "served": self._served, "errors": self._errors,
-                    "worlds": sum(len(c) for c in self._all_worlds), "worlds_built": self._worlds_built,
-                    "rss_mb": round(rss_mb(), 1), "draining": self._draining}
+            return {
+                "v": codec.VERSION,
+                "type": "hello",
+                "worker": self.worker_id,
+                "concurrency": self.concurrency,
+                "pid": os.getpid(),
+                "host": socket.gethostname(),
+                "families": sorted(BACKENDS),
+                "packages": self.packages,
+                "busy": self._busy,
+                "served": self._served,
+                "errors": self._errors,
+                "worlds": sum(len(c) for c in self._all_worlds),
+                "worlds_built": self._worlds_built,
+                "rss_mb": round(rss_mb(), 1),
+                "draining": self._draining,
+            }
 
     # -- Zenoh callback thread: decode and hand off ---------------------------------------------------
     def _on_query(self, query: zenoh.Query) -> None:
@@ -195,16 +222,23 @@ class WorkerServer:
                 result = world.backend.evaluate(world.world, msg.to_request())
             except Exception as exc:  # a bug in a stream implementation: report it, keep serving
                 log.exception("stream %s raised", msg.stream)
-                self._reply_error(query, codec.BACKEND,
-                                  f"stream {msg.stream!r} raised on worker {self.worker_id}: "
-                                  f"{type(exc).__name__}: {exc}", msg.task)
+                self._reply_error(
+                    query,
+                    codec.BACKEND,
+                    f"stream {msg.stream!r} raised on worker {self.worker_id}: {type(exc).__name__}: {exc}",
+                    msg.task,
+                )
                 return
             result.worker = self.worker_id
             try:
                 payload = codec.result_message(msg.task, result)
             except (TypeError, ValueError) as exc:
-                self._reply_error(query, codec.BACKEND,
-                                  f"stream {msg.stream!r} returned a value that is not JSON: {exc}", msg.task)
+                self._reply_error(
+                    query,
+                    codec.BACKEND,
+                    f"stream {msg.stream!r} returned a value that is not JSON: {exc}",
+                    msg.task,
+                )
                 return
             with self._lock:  # count before replying, so a hello right after the reply sees it
                 self._served += 1
@@ -231,22 +265,31 @@ class WorkerServer:
         scene = self._fetch_scene(job, digest)
         family = scene.get("family")
         if family == "package" and scene.get("package") not in self.packages:
-            raise codec.ProtocolError(codec.SCENE, f"job {job}: worker {self.worker_id} does not serve domain package "
-                                      f"{scene.get('package')!r} (start it with --package {scene.get('package')})")
+            raise codec.ProtocolError(
+                codec.SCENE,
+                f"job {job}: worker {self.worker_id} does not serve domain package "
+                f"{scene.get('package')!r} (start it with --package {scene.get('package')})",
+            )
         try:
             backend = get_backend(str(family))
         except KeyError as exc:
             raise codec.ProtocolError(codec.SCENE, f"job {job}: {exc.args[0]}") from None
         except Exception as exc:  # the backend module failed to import (missing dependency)
-            raise codec.ProtocolError(codec.SCENE, f"job {job}: backend for family {family!r} unavailable on "
-                                      f"worker {self.worker_id}: {type(exc).__name__}: {exc}") from None
+            raise codec.ProtocolError(
+                codec.SCENE,
+                f"job {job}: backend for family {family!r} unavailable on "
+                f"worker {self.worker_id}: {type(exc).__name__}: {exc}",
+            ) from None
         t0 = time.perf_counter()
         try:
             world = _World(backend, backend.build_world(scene))
         except Exception as exc:
             log.exception("building the world of job %s failed", job)
-            raise codec.ProtocolError(codec.SCENE, f"job {job}: the scene could not be built on worker "
-                                      f"{self.worker_id}: {type(exc).__name__}: {exc}") from None
+            raise codec.ProtocolError(
+                codec.SCENE,
+                f"job {job}: the scene could not be built on worker "
+                f"{self.worker_id}: {type(exc).__name__}: {exc}",
+            ) from None
         log.info("built world of job %s (%s) in %.3f s", job, family, time.perf_counter() - t0)
         cache[key] = world
         with self._lock:

@@ -46,7 +46,9 @@ def health_of(service: Service) -> Health:
         workers: list[dict[str, Any]] = service.workers() if coordinators else []
         live = sum(1 for w in workers if w.get("alive", True) and not w.get("draining", False))
         if coordinators and live == 0:
-            problems.append(f"no live worker ({len(workers)} known); jobs cannot evaluate streams until one joins")
+            problems.append(
+                f"no live worker ({len(workers)} known); jobs cannot evaluate streams until one joins"
+            )
     except Exception as exc:
         log.warning("reading the worker pool for /health failed: %s", exc)
         problems.append(f"the worker pool cannot be read: {exc}")

@@ -56,7 +56,9 @@ def submit_job(spec: JobSpec, service: ServiceDep, response: Response) -> Any:
     record = service.board.submit(spec)
     response.headers["Location"] = f"/jobs/{record.id}"
     return JobCreated(
-        id=record.id, state=record.state, links=links_for(record, has_recording=False, live=service.settings.record)
+        id=record.id,
+        state=record.state,
+        links=links_for(record, has_recording=False, live=service.settings.record),
     )
 
 
@@ -207,14 +209,18 @@ async def job_events(
         replayed = 0
         resume = _event_id(last_event_id)
         if resume is not None:
-            history = await asyncio.to_thread(service.store.progress_history, record.id, current.attempts, after=resume)
+            history = await asyncio.to_thread(
+                service.store.progress_history, record.id, current.attempts, after=resume
+            )
             for sample in history:
                 replayed = sample.seq
                 yield ServerSentEvent(event="progress", data=sample.to_json(), id=str(sample.seq))
         if current.finished:
             yield ServerSentEvent(event="end", data=view(service, current).model_dump(mode="json"))
             return
-        yield ServerSentEvent(event="snapshot", data=view(service, current).model_dump(mode="json"), retry=2000)
+        yield ServerSentEvent(
+            event="snapshot", data=view(service, current).model_dump(mode="json"), retry=2000
+        )
         while True:
             event = await sub.get(timeout=EVENT_SILENCE_S)
             if event is None:

@@ -44,10 +44,14 @@ def relay_of(request: Request) -> LiveRelay:
 )
 async def live_recording(record: JobDep, service: ServiceDep, request: Request) -> StreamingResponse:
     if not service.settings.record:
-        raise HTTPException(404, "this service writes no recordings (started with --no-record); there is no live view")
+        raise HTTPException(
+            404, "this service writes no recordings (started with --no-record); there is no live view"
+        )
     path = service.recording_path(record)
     if record.finished and not path.is_file():
-        raise HTTPException(404, f"job {record.id} {record.state} without a recording; there is nothing to watch")
+        raise HTTPException(
+            404, f"job {record.id} {record.state} without a recording; there is nothing to watch"
+        )
     job_id = record.id
 
     def finished() -> bool:
@@ -56,5 +60,7 @@ async def live_recording(record: JobDep, service: ServiceDep, request: Request) 
 
     headers = {**LIVE_HEADERS, "X-Etamp-Live": "false" if record.finished else "true"}
     return StreamingResponse(
-        relay_of(request).stream(job_id, path, finished), media_type="application/octet-stream", headers=headers
+        relay_of(request).stream(job_id, path, finished),
+        media_type="application/octet-stream",
+        headers=headers,
     )

@@ -46,10 +46,17 @@ def _previews(service: Any) -> Path:
 @router.post(
     "/tasks/preview",
     response_model=ScenePreview,
-    responses={422: {"model": ValidationErrorBody, "description": "the task or its scene is invalid; each problem names its field"}},
+    responses={
+        422: {
+            "model": ValidationErrorBody,
+            "description": "the task or its scene is invalid; each problem names its field",
+        }
+    },
     summary="check a task and get a recording of its scene",
 )
-def preview_task(task: Annotated[TaskSpec, Body(description="the task object of a job")], service: ServiceDep) -> Any:
+def preview_task(
+    task: Annotated[TaskSpec, Body(description="the task object of a job")], service: ServiceDep
+) -> Any:
     errors = check_job(JobSpec(task=task), service.settings)
     if errors:  # the submission's own checks, with locations relative to this body
         return validation_response([_relocate(e) for e in errors])

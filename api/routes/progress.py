@@ -20,13 +20,17 @@ MAX_PAGE = 5000
 class ProgressHistory(BaseModel):
     job_id: str
     state: JobState
-    attempt: int = Field(description="the run the samples belong to (more than 1 after a re-queue on restart)")
+    attempt: int = Field(
+        description="the run the samples belong to (more than 1 after a re-queue on restart)"
+    )
     interval_s: float = Field(description="least time between two samples (longer budgets sample sparser)")
     samples: list[dict[str, Any]] = Field(
         description="oldest first; each has `seq` (the id of the SSE progress event that carried it), "
         "`elapsed_s` and the progress report's scalar fields (iterations, tree_nodes, best_reward, ...)"
     )
-    next_after: int = Field(description="pass as ?after= to get only newer samples (the last seq, or the given after)")
+    next_after: int = Field(
+        description="pass as ?after= to get only newer samples (the last seq, or the given after)"
+    )
     complete: bool = Field(description="the job has ended: no sample will follow")
 
 

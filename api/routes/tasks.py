@@ -81,6 +81,9 @@ def _package_family(allowed: list[str]) -> TaskFamily | None:
         described.append(f"{name}: {pkg.description}" if pkg.description else name)
         if example is None and (found := example_problem(pkg)) is not None:
             example = {"family": "package", "package": name, "problem": found[0], "values": found[1]}
-    return TaskFamily(family="package", description="a problem of a domain package: " + "; ".join(described),
-                      parameters=schema, example=example or {"family": "package", "package": allowed[0],
-                                                              "problem": "", "values": {}})
+    return TaskFamily(
+        family="package",
+        description="a problem of a domain package: " + "; ".join(described),
+        parameters=schema,
+        example=example or {"family": "package", "package": allowed[0], "problem": "", "values": {}},
+    )

@@ -36,8 +36,13 @@ def list_coordinators(service: ServiceDep) -> CoordinatorsView:
     own = service.queue.id if service.queue is not None else None
     items = [
         CoordinatorView(
-            id=c.id, host=c.host, pid=c.pid, started_at=datetime.fromtimestamp(c.started_at, tz=UTC),
-            last_seen_s=round(c.age_s, 3), max_running=c.max_running, running=c.running,
+            id=c.id,
+            host=c.host,
+            pid=c.pid,
+            started_at=datetime.fromtimestamp(c.started_at, tz=UTC),
+            last_seen_s=round(c.age_s, 3),
+            max_running=c.max_running,
+            running=c.running,
             workers_live=sum(1 for w in c.workers if w.get("alive", True) and not w.get("draining", False)),
             in_this_process=c.id == own,
         )

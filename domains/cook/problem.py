@@ -20,6 +20,7 @@ def problem_pddl(
     cooked; regions named like ``sink``/``stove`` wash/cook. Geometry keywords (``seed``...) are ignored."""
     bs = body_names(bodies)
     goal = [["Cooked", b] for b in bs] if goal is None else goal  # an empty goal stays empty: an error
-    kinds = [f"(Sink {r})" for r in regions if "sink" in r] + [f"(Stove {r})" for r in regions if "stove" in r]
-    return pick_place_problem("cook", bs, regions, supports=supports, goal=goal,
-                              extra_init=kinds, name=name)
+    kinds = [f"(Sink {r})" for r in regions if "sink" in r] + [
+        f"(Stove {r})" for r in regions if "stove" in r
+    ]
+    return pick_place_problem("cook", bs, regions, supports=supports, goal=goal, extra_init=kinds, name=name)

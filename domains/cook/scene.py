@@ -38,8 +38,15 @@ def _spread(table: Region, bodies: int, rng: np.random.Generator, tries: int = 2
             if all(math.dist((x, y), s) >= SPACING for s in spots):
                 spots.append((x, y))
                 if len(spots) == bodies:
-                    return [Body(name=f"body{i + 1}", size=BODY, pose=(x, y, COUNTER_H + BODY[2] / 2, 0.0),
-                                 color=COLORS[i]) for i, (x, y) in enumerate(spots)]
+                    return [
+                        Body(
+                            name=f"body{i + 1}",
+                            size=BODY,
+                            pose=(x, y, COUNTER_H + BODY[2] / 2, 0.0),
+                            color=COLORS[i],
+                        )
+                        for i, (x, y) in enumerate(spots)
+                    ]
     raise ValueError(f"could not spread {bodies} bodies on the table")
 
 

@@ -25,7 +25,9 @@ def _adapt(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
     def stream(*inputs: Any, world: Any, state: Any, seed: int, samples: int = 1) -> list[Output]:
         result = fn(world, state, list(inputs), np.random.default_rng(seed), max(1, samples), seed)
         if not result.ok:
-            raise Failure(result.reason or f"{name}: no output", blockers=result.blockers, certain=result.certain)
+            raise Failure(
+                result.reason or f"{name}: no output", blockers=result.blockers, certain=result.certain
+            )
         return [Output(tuple(out), cost=result.cost) for out in result.outputs]
 
     stream.__name__ = name.replace("-", "_")

@@ -166,7 +166,9 @@ def _replay(world: World, scene: Scene, plan: PlanFile, step: float, report: Rep
             detected.append((b, list(pose)))
         state = model.apply_action(state, act.name, [v[k] for k in ACTION_PARAMS[act.name]])
         if traj:
-            state["robot"] = list(traj[-1])  # the robot ends where its trajectory does, whatever values.t says
+            state["robot"] = list(
+                traj[-1]
+            )  # the robot ends where its trajectory does, whatever values.t says
     _check_goal(scene, state, cleaned, cooked, report)
 
 

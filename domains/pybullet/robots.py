@@ -98,7 +98,13 @@ def robot_spec(kind: str) -> RobotSpec:
     if kind == "mobile_panda":
         # the fixed mount joint comes first: every Panda joint index shifts by one
         return RobotSpec(
-            kind, mobile_panda_urdf(), tuple(range(1, 8)), (10, 11), 12, (8, 9, 10, 11, 12), True,
+            kind,
+            mobile_panda_urdf(),
+            tuple(range(1, 8)),
+            (10, 11),
+            12,
+            (8, 9, 10, 11, 12),
+            True,
             HAND_LINK + 1,
         )
     raise ValueError(f"unknown robot {kind!r}; known: {', '.join(ROBOT_KINDS)}")

@@ -78,8 +78,14 @@ class World:
         for f in self.spec.fingers:
             p.resetJointState(self.robot, f, FINGER_OPEN, physicsClientId=self.cid)
         self.checker = CollisionChecker(
-            self.cid, self.robot, self.spec.hand_links, names, fingers=self.spec.fingers,
-            hand_link=self.spec.hand_link, grasp_link=self.spec.grasp_link, floor=self.floor,
+            self.cid,
+            self.robot,
+            self.spec.hand_links,
+            names,
+            fingers=self.spec.fingers,
+            hand_link=self.spec.hand_link,
+            grasp_link=self.spec.grasp_link,
+            floor=self.floor,
         )
         for conf in (HOME, TUCK):
             self.set_arm(conf)
@@ -176,7 +182,9 @@ class World:
 
     def blockers(self, exclude: Sequence[str] = ()) -> list[str]:
         """The movable bodies the robot or the held body penetrates in the current configuration."""
-        skip = {self.ids[n] for n in exclude if n in self.ids} | ({self.held} if self.held is not None else set())
+        skip = {self.ids[n] for n in exclude if n in self.ids} | (
+            {self.held} if self.held is not None else set()
+        )
         movers = [self.robot] + ([self.held] if self.held is not None else [])
         hit = self.checker.touching(movers, [uid for uid in self.ids.values() if uid not in skip])
         return sorted(self.checker.names[uid] for uid in hit)

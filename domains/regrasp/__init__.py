@@ -11,9 +11,24 @@ from domains.pybullet.package import CONTEXT, close_world, make_world, validate
 DOMAIN_PDDL = "domain.pddl"
 STREAM_PDDL = "stream.pddl"
 DECISIONS = {"sample-place": "continuous", "sample-grasp-direction": "discrete"}
-STREAM_NAMES = ("sample-grasp-direction", "sample-place", "inverse-kinematics", "plan-free-motion",
-                "plan-holding-motion", "test-visible")
-__all__ = ["CONTEXT", "DECISIONS", "DOMAIN_PDDL", "STREAM_PDDL", "close_world", "make_world", "state_model", "validate"]
+STREAM_NAMES = (
+    "sample-grasp-direction",
+    "sample-place",
+    "inverse-kinematics",
+    "plan-free-motion",
+    "plan-holding-motion",
+    "test-visible",
+)
+__all__ = [
+    "CONTEXT",
+    "DECISIONS",
+    "DOMAIN_PDDL",
+    "STREAM_PDDL",
+    "close_world",
+    "make_world",
+    "state_model",
+    "validate",
+]
 
 
 def state_model(values: dict[str, Any], task: Any = None) -> Any:

@@ -12,8 +12,21 @@ def problem_pddl(bodies: Sequence[str] | int = 1, *, name: str | None = None, **
     bs = body_names(bodies)
     objects = [f"{b} - body" for b in bs] + [f"p_{b} - pose" for b in bs]
     objects += ["drawer table shelf - region", "q0 - conf", "camera - camera"]
-    init = ["(Region drawer)", "(Region table)", "(Region shelf)", "(Camera camera)",
-            "(Conf q0)", "(AtConf q0)", "(HandEmpty)", "(CanMove)"]
+    init = [
+        "(Region drawer)",
+        "(Region table)",
+        "(Region shelf)",
+        "(Camera camera)",
+        "(Conf q0)",
+        "(AtConf q0)",
+        "(HandEmpty)",
+        "(CanMove)",
+    ]
     for b in bs:
-        init += [f"(Graspable {b})", f"(Pose {b} p_{b})", f"(Supported {b} p_{b} drawer)", f"(AtPose {b} p_{b})"]
+        init += [
+            f"(Graspable {b})",
+            f"(Pose {b} p_{b})",
+            f"(Supported {b} p_{b} drawer)",
+            f"(AtPose {b} p_{b})",
+        ]
     return facts_block(name or f"regrasp-{len(bs)}", "regrasp", objects, init, f"(On {bs[0]} shelf)")

@@ -48,7 +48,11 @@ class ToyModel:
         return abs(float(a[0]) - float(b[0]))
 
     def apply_action(self, state: Any, action: str, args: Sequence[Any]) -> Any:
-        new = {"poses": dict(state["poses"]), "conf": state["conf"], "holding": copy.deepcopy(state["holding"])}
+        new = {
+            "poses": dict(state["poses"]),
+            "conf": state["conf"],
+            "holding": copy.deepcopy(state["holding"]),
+        }
         if action in ("move_free", "move_holding"):
             new["conf"] = args[1]
         elif action == "pick":

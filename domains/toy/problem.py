@@ -36,8 +36,12 @@ def problem_pddl(world: ToyWorld) -> str:
     for b in world.bodies:
         p = f"p_{b.name}"
         home = next(r.name for r in world.regions if r.lo <= b.x <= r.hi)
-        init += [f"(Graspable {b.name})", f"(Pose {b.name} {p})", f"(AtPose {b.name} {p})",
-                 f"(Supported {b.name} {p} {home})"]
+        init += [
+            f"(Graspable {b.name})",
+            f"(Pose {b.name} {p})",
+            f"(AtPose {b.name} {p})",
+            f"(Supported {b.name} {p} {home})",
+        ]
         init += [f"(Stackable {b.name} {r.name})" for r in world.regions]
     lines = "\n    ".join(init)
     return f"""(define (problem toy-{len(world.bodies)}-bodies)

@@ -31,7 +31,9 @@ MOTION_TRIES = 3  # ... this many times before giving up (a sampling planner's t
 APPROACH = 0.1  # vertical approach/retreat length of a grasp
 
 
-def _sample_pose(world: ToyWorld, inputs: Sequence[Any], state: Any, rng: random.Random, samples: int) -> EvalResult:
+def _sample_pose(
+    world: ToyWorld, inputs: Sequence[Any], state: Any, rng: random.Random, samples: int
+) -> EvalResult:
     body, region = inputs
     b, r = world.body(body), world.region(region)
     lo, hi = r.lo + b.width / 2, r.hi - b.width / 2
@@ -40,16 +42,24 @@ def _sample_pose(world: ToyWorld, inputs: Sequence[Any], state: Any, rng: random
     return EvalResult(ok=True, outputs=[[round(rng.uniform(lo, hi), 4)] for _ in range(max(1, samples))])
 
 
-def _sample_grasp(world: ToyWorld, inputs: Sequence[Any], state: Any, rng: random.Random, samples: int) -> EvalResult:
+def _sample_grasp(
+    world: ToyWorld, inputs: Sequence[Any], state: Any, rng: random.Random, samples: int
+) -> EvalResult:
     return EvalResult(ok=True, outputs=[[g] for g in GRASPS])
 
 
-def _inverse_kinematics(world: ToyWorld, inputs: Sequence[Any], state: Any, rng: random.Random, samples: int) -> EvalResult:
+def _inverse_kinematics(
+    world: ToyWorld, inputs: Sequence[Any], state: Any, rng: random.Random, samples: int
+) -> EvalResult:
     body, x, grasp = inputs
     x = float(x)
     blocked = reach_failure(world, state, body, x, grasp)
     if blocked:
-        blockers = reach_blockers(world, state, body, grasp_approach(world, body, x, grasp)) if grasp in GRASPS else []
+        blockers = (
+            reach_blockers(world, state, body, grasp_approach(world, body, x, grasp))
+            if grasp in GRASPS
+            else []
+        )
         return EvalResult(ok=False, reason=blocked, blockers=blockers)
     other = overlapping(world, state, body, x)
     if other:
@@ -59,7 +69,9 @@ def _inverse_kinematics(world: ToyWorld, inputs: Sequence[Any], state: Any, rng:
     return EvalResult(ok=True, outputs=[[x, approach]], cost=2 * APPROACH)
 
 
-def _motion(world: ToyWorld, q1: float, q2: float, state: Any, held: str | None, rng: random.Random) -> EvalResult:
+def _motion(
+    world: ToyWorld, q1: float, q2: float, state: Any, held: str | None, rng: random.Random
+) -> EvalResult:
     need = clearance_needed(world, state, q1, q2, held)
     for _ in range(MOTION_TRIES):
         via = round(rng.uniform(REST_HEIGHT, MAX_VIA), 4)
@@ -71,12 +83,16 @@ def _motion(world: ToyWorld, q1: float, q2: float, state: Any, held: str | None,
     return EvalResult(ok=False, reason=f"no {what} motion found over the bodies in between")
 
 
-def _plan_free_motion(world: ToyWorld, inputs: Sequence[Any], state: Any, rng: random.Random, samples: int) -> EvalResult:
+def _plan_free_motion(
+    world: ToyWorld, inputs: Sequence[Any], state: Any, rng: random.Random, samples: int
+) -> EvalResult:
     q1, q2 = inputs
     return _motion(world, float(q1), float(q2), state, None, rng)
 
 
-def _plan_holding_motion(world: ToyWorld, inputs: Sequence[Any], state: Any, rng: random.Random, samples: int) -> EvalResult:
+def _plan_holding_motion(
+    world: ToyWorld, inputs: Sequence[Any], state: Any, rng: random.Random, samples: int
+) -> EvalResult:
     q1, q2, body, _grasp = inputs
     return _motion(world, float(q1), float(q2), state, body, rng)
 
@@ -97,8 +113,13 @@ def _verify(world: ToyWorld, request: EvalRequest) -> EvalResult:
         body, x, grasp = request.inputs
         blocked = reach_failure(world, request.state, body, float(x), grasp)
         if blocked:
-            return EvalResult(ok=False, reason=blocked,
-                              blockers=reach_blockers(world, request.state, body, grasp_approach(world, body, float(x), grasp)))
+            return EvalResult(
+                ok=False,
+                reason=blocked,
+                blockers=reach_blockers(
+                    world, request.state, body, grasp_approach(world, body, float(x), grasp)
+                ),
+            )
         other = overlapping(world, request.state, body, float(x))
         if other:
             return EvalResult(ok=False, reason=f"{body} would overlap {other}", blockers=[other])
@@ -117,7 +138,9 @@ def make_evaluate(world: ToyWorld) -> Callable[[EvalRequest], EvalResult]:
     def evaluate(request: EvalRequest) -> EvalResult:
         fn = STREAMS.get(request.stream)
         if fn is None:
-            return EvalResult(ok=False, reason=f"unknown stream {request.stream!r}; toy streams: {sorted(STREAMS)}")
+            return EvalResult(
+                ok=False, reason=f"unknown stream {request.stream!r}; toy streams: {sorted(STREAMS)}"
+            )
         if request.verify is not None:
             return _verify(world, request)
         return fn(world, request.inputs, request.state, random.Random(request.seed), request.samples)

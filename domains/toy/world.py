@@ -80,14 +80,18 @@ class ToyWorld:
     def from_json(scene: dict[str, Any]) -> ToyWorld:
         """The world of a scene written by :meth:`to_json`; a malformed scene raises ValueError saying what."""
         try:
-            bodies = tuple(Body(str(b["name"]), float(b["x"]), float(b["width"]), float(b["height"]))
-                           for b in scene["bodies"])
+            bodies = tuple(
+                Body(str(b["name"]), float(b["x"]), float(b["width"]), float(b["height"]))
+                for b in scene["bodies"]
+            )
             regions = tuple(Region(str(r["name"]), float(r["lo"]), float(r["hi"])) for r in scene["regions"])
             goal_body, goal_region = scene.get("goal", ["body1", "region2"])
             world = ToyWorld(bodies, regions, float(scene.get("q0", -0.3)), str(goal_body), str(goal_region))
         except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"bad toy scene ({type(exc).__name__}: {exc}); expected ToyWorld.to_json()'s shape: "
-                             "bodies [{name, x, width, height}], regions [{name, lo, hi}], q0, goal") from exc
+            raise ValueError(
+                f"bad toy scene ({type(exc).__name__}: {exc}); expected ToyWorld.to_json()'s shape: "
+                "bodies [{name, x, width, height}], regions [{name, lo, hi}], q0, goal"
+            ) from exc
         world.body(world.goal_body), world.region(world.goal_region)  # both must exist (KeyError names them)
         return world
 
@@ -109,7 +113,9 @@ def overlapping(world: ToyWorld, state: dict[str, Any], body: str, x: float) -> 
     return None
 
 
-def _segment_hits_box(p: tuple[float, float], q: tuple[float, float], lo: float, hi: float, top: float) -> bool:
+def _segment_hits_box(
+    p: tuple[float, float], q: tuple[float, float], lo: float, hi: float, top: float
+) -> bool:
     """Does the segment p-q pass through the box [lo, hi] x [0, top]? (clip in x, compare heights)"""
     (x0, z0), (x1, z1) = p, q
     if x1 < x0:
@@ -149,7 +155,9 @@ def reach_failure(world: ToyWorld, state: dict[str, Any], body: str, x: float, g
     return None
 
 
-def grasp_approach(world: ToyWorld, body: str, x: float, grasp: str) -> tuple[tuple[float, float], tuple[float, float]]:
+def grasp_approach(
+    world: ToyWorld, body: str, x: float, grasp: str
+) -> tuple[tuple[float, float], tuple[float, float]]:
     b = world.body(body)
     if grasp == "top":
         return SHOULDER, (x, b.height + GRASP_MARGIN)

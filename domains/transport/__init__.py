@@ -13,8 +13,23 @@ from domains.pybullet.package import CONTEXT, close_world, make_world, validate
 DOMAIN_PDDL = "domain.pddl"
 STREAM_PDDL = "stream.pddl"
 DECISIONS = {"sample-pose": "continuous", "sample-grasp": "discrete"}
-STREAM_NAMES = ("sample-pose", "sample-grasp", "inverse-kinematics", "plan-free-motion", "plan-holding-motion")
-__all__ = ["CONTEXT", "DECISIONS", "DOMAIN_PDDL", "STREAM_PDDL", "close_world", "make_world", "state_model", "validate"]
+STREAM_NAMES = (
+    "sample-pose",
+    "sample-grasp",
+    "inverse-kinematics",
+    "plan-free-motion",
+    "plan-holding-motion",
+)
+__all__ = [
+    "CONTEXT",
+    "DECISIONS",
+    "DOMAIN_PDDL",
+    "STREAM_PDDL",
+    "close_world",
+    "make_world",
+    "state_model",
+    "validate",
+]
 
 
 def state_model(values: dict[str, Any], task: Any = None) -> Any:

@@ -21,11 +21,16 @@ TARGET = (0.05, 0.05, 0.08)
 BLOCKER = (0.06, 0.06, 0.22)
 GAP = 0.075  # centre distance target-blocker
 SLAB = 0.02
-COLORS = [(0.1, 0.8, 0.1, 1.0), (0.85, 0.1, 0.1, 1.0), (0.1, 0.2, 0.85, 1.0), (0.9, 0.7, 0.1, 1.0),
-          (0.7, 0.2, 0.8, 1.0), (0.1, 0.8, 0.8, 1.0)]
+COLORS = [
+    (0.1, 0.8, 0.1, 1.0),
+    (0.85, 0.1, 0.1, 1.0),
+    (0.1, 0.2, 0.85, 1.0),
+    (0.9, 0.7, 0.1, 1.0),
+    (0.7, 0.2, 0.8, 1.0),
+    (0.1, 0.8, 0.8, 1.0),
+]
 # where the blockers stand around the target: (angle from the robot-to-target heading, centre distance)
-BLOCKER_SPOTS = ((math.pi, GAP), (math.pi / 2, GAP), (0.0, GAP), (-math.pi / 2, GAP),
-                 (3 * math.pi / 4, 0.13))
+BLOCKER_SPOTS = ((math.pi, GAP), (math.pi / 2, GAP), (0.0, GAP), (-math.pi / 2, GAP), (3 * math.pi / 4, 0.13))
 
 
 def generate(bodies: int = 2, seed: int = 0) -> Scene:

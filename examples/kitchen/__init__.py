@@ -55,9 +55,12 @@ class Kitchen:
                 pos = [value["center"][0], value["center"][1], value["top"] - SLAB / 2]
                 self.fixed.append(p.createMultiBody(0, shape, -1, pos, physicsClientId=self.cid))
             elif isinstance(value, dict) and {"name", "size"} <= set(value):
-                shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[s / 2 for s in value["size"]],
-                                               physicsClientId=self.cid)
-                body = p.createMultiBody(0, shape, -1, [0, 0, -10 - len(self.blocks)], physicsClientId=self.cid)
+                shape = p.createCollisionShape(
+                    p.GEOM_BOX, halfExtents=[s / 2 for s in value["size"]], physicsClientId=self.cid
+                )
+                body = p.createMultiBody(
+                    0, shape, -1, [0, 0, -10 - len(self.blocks)], physicsClientId=self.cid
+                )
                 self.blocks[value["name"]] = body
                 self.sizes[value["name"]] = list(value["size"])
 
@@ -81,8 +84,9 @@ class Kitchen:
             if fact[0] == "atpose" and fact[1]["name"] != moving:
                 self.set_pose(fact[1]["name"], fact[2])
 
-    def flange(self, name: str, pose: Sequence[float], grasp: dict[str, Any], lift: float = 0.0
-               ) -> tuple[list[float], tuple]:
+    def flange(
+        self, name: str, pose: Sequence[float], grasp: dict[str, Any], lift: float = 0.0
+    ) -> tuple[list[float], tuple]:
         """The flange's pose for ``grasp`` of block ``name`` at ``pose`` (``lift`` metres higher): on the
         middle of its top face, pointing down, turned by the grasp's yaw."""
         pos = [pose[0], pose[1], pose[2] + self.sizes[name][2] / 2 + lift]
@@ -97,8 +101,9 @@ class Kitchen:
         quat = p.getQuaternionFromEuler([0, 0, yaw])
         p.resetBasePositionAndOrientation(self.blocks[name], centre.tolist(), quat, physicsClientId=self.cid)
 
-    def collides(self, q: Sequence[float], held: tuple[str, dict[str, Any]] | None = None,
-                 ignore: str | None = None) -> str | None:
+    def collides(
+        self, q: Sequence[float], held: tuple[str, dict[str, Any]] | None = None, ignore: str | None = None
+    ) -> str | None:
         """What the arm (and the block it holds) runs into at ``q``, or None."""
         self.set_conf(q)
         if held is not None:
@@ -107,7 +112,9 @@ class Kitchen:
         for name, body in [*(("surface", f) for f in self.fixed), *others]:
             if p.getClosestPoints(self.robot, body, 0.0, physicsClientId=self.cid):
                 return name
-            if held is not None and p.getClosestPoints(self.blocks[held[0]], body, -0.002, physicsClientId=self.cid):
+            if held is not None and p.getClosestPoints(
+                self.blocks[held[0]], body, -0.002, physicsClientId=self.cid
+            ):
                 return name
         return None
 
@@ -117,13 +124,29 @@ class Kitchen:
         null-space solve (limits, rest pose) picks the posture; plain solves from it remove its residual."""
         ranges = [u - lo for lo, u in zip(self.lower, self.upper, strict=True)]
         self.set_conf(seed)
-        q = p.calculateInverseKinematics(self.robot, FLANGE, pos, orn, lowerLimits=self.lower, upperLimits=self.upper,
-                                         jointRanges=ranges, restPoses=list(seed), maxNumIterations=200,
-                                         physicsClientId=self.cid)
+        q = p.calculateInverseKinematics(
+            self.robot,
+            FLANGE,
+            pos,
+            orn,
+            lowerLimits=self.lower,
+            upperLimits=self.upper,
+            jointRanges=ranges,
+            restPoses=list(seed),
+            maxNumIterations=200,
+            physicsClientId=self.cid,
+        )
         for _ in range(4):
             self.set_conf(q[:7])
-            q = p.calculateInverseKinematics(self.robot, FLANGE, pos, orn, maxNumIterations=200,
-                                             residualThreshold=1e-6, physicsClientId=self.cid)
+            q = p.calculateInverseKinematics(
+                self.robot,
+                FLANGE,
+                pos,
+                orn,
+                maxNumIterations=200,
+                residualThreshold=1e-6,
+                physicsClientId=self.cid,
+            )
         self.set_conf(q[:7])
         state = p.getLinkState(self.robot, FLANGE, computeForwardKinematics=True, physicsClientId=self.cid)
         turn = 2 * math.acos(min(1.0, abs(sum(a * b for a, b in zip(state[5], orn, strict=True)))))
@@ -140,7 +163,9 @@ class Kitchen:
                     return hit
         return None
 
-    def plan(self, q1: Sequence[float], q2: Sequence[float], held=None, seed: int = 0) -> list[list[float]] | None:
+    def plan(
+        self, q1: Sequence[float], q2: Sequence[float], held=None, seed: int = 0
+    ) -> list[list[float]] | None:
         """A collision-free joint path from q1 to q2: straight if possible, else RRT-Connect."""
         if self.free_path([q1, q2], held) is None:
             return [list(q1), list(q2)]
@@ -201,15 +226,21 @@ def sample_grasp(block: dict[str, Any]) -> Iterator[tuple[dict[str, float]]]:
         yield ({"yaw": round(k * math.pi / 2, 6)},)
 
 
-def _approach_hit(world: Kitchen, block: dict[str, Any], grasp: dict[str, Any], path: list[list[float]]) -> str | None:
+def _approach_hit(
+    world: Kitchen, block: dict[str, Any], grasp: dict[str, Any], path: list[list[float]]
+) -> str | None:
     """Coming down, the block stands where it is (only the hand may touch it); going up, it is in the hand."""
-    return world.free_path(path[:2], ignore=block["name"]) or world.free_path(path[1:], (block["name"], grasp))
+    return world.free_path(path[:2], ignore=block["name"]) or world.free_path(
+        path[1:], (block["name"], grasp)
+    )
 
 
 def inverse_kinematics(block, pose, grasp, *, world: Kitchen, fluents, seed, verify=None) -> Any:
     world.arrange(fluents, moving=block["name"])
     world.set_pose(block["name"], pose)
-    if verify is not None:  # is the approach of an earlier answer still free with the blocks where they are now?
+    if (
+        verify is not None
+    ):  # is the approach of an earlier answer still free with the blocks where they are now?
         return _approach_hit(world, block, grasp, verify[1]["path"]) is None
     return _ik(world, block, pose, grasp, seed)
 
@@ -231,8 +262,9 @@ def _ik(world: Kitchen, block, pose, grasp, seed) -> Iterator[Any]:
             yield Output((q_above, {"path": path}), cost=_length(path))
             return
     if hit is not None:
-        raise Failure(f"the approach to {block['name']} runs into {hit}",
-                      blockers=[hit] if hit in world.blocks else [])
+        raise Failure(
+            f"the approach to {block['name']} runs into {hit}", blockers=[hit] if hit in world.blocks else []
+        )
     raise Failure(f"no arm configuration reaches {block['name']} at {pose[:3]}")
 
 
@@ -285,8 +317,11 @@ def validate(plan: dict[str, Any]) -> list[str]:
     values = plan["scene"]["values"]
     world = Kitchen(values)
     try:
-        where = {v["name"]: values[f"p{v['name']}"] for v in values.values()
-                 if isinstance(v, dict) and "name" in v and f"p{v['name']}" in values}
+        where = {
+            v["name"]: values[f"p{v['name']}"]
+            for v in values.values()
+            if isinstance(v, dict) and "name" in v and f"p{v['name']}" in values
+        }
         held: tuple[str, dict[str, Any]] | None = None
         conf = list(values.get("q0", READY))
         problems = []
@@ -295,7 +330,9 @@ def validate(plan: dict[str, Any]) -> list[str]:
             world.arrange([("atpose", {"name": b}, pose) for b, pose in where.items()])
             path = v["t"]["path"] if isinstance(v.get("t"), dict) else None
             if path is not None and math.dist(path[0], conf) > 1e-4:
-                problems.append(f"action {i} ({name}): starts {math.dist(path[0], conf):.4f} rad away from the arm")
+                problems.append(
+                    f"action {i} ({name}): starts {math.dist(path[0], conf):.4f} rad away from the arm"
+                )
             if name in ("move_free", "move_holding"):
                 hit = world.free_path(path, held)
                 if hit:

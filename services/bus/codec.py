@@ -63,9 +63,16 @@ class EvalMessage(_Msg):
     instance_seed: int = 0
 
     def to_request(self) -> EvalRequest:
-        return EvalRequest(stream=self.stream, inputs=tuple(self.inputs), state=self.state, seed=self.seed,
-                           samples=self.samples, verify=None if self.verify is None else tuple(self.verify),
-                           index=self.index, instance_seed=self.instance_seed)
+        return EvalRequest(
+            stream=self.stream,
+            inputs=tuple(self.inputs),
+            state=self.state,
+            seed=self.seed,
+            samples=self.samples,
+            verify=None if self.verify is None else tuple(self.verify),
+            index=self.index,
+            instance_seed=self.instance_seed,
+        )
 
 
 class HelloReply(_Msg):
@@ -92,9 +99,16 @@ class ResultReply(_Msg):
     certain: bool = False
 
     def to_result(self) -> EvalResult:
-        return EvalResult(ok=self.ok, outputs=self.outputs, cost=self.cost, reason=self.reason,
-                          elapsed_s=self.elapsed_s, worker=self.worker, blockers=list(self.blockers),
-                          certain=self.certain)
+        return EvalResult(
+            ok=self.ok,
+            outputs=self.outputs,
+            cost=self.cost,
+            reason=self.reason,
+            elapsed_s=self.elapsed_s,
+            worker=self.worker,
+            blockers=list(self.blockers),
+            certain=self.certain,
+        )
 
 
 class ErrorReply(_Msg):
@@ -125,7 +139,9 @@ def scene_digest(scene: dict[str, Any]) -> str:
 
 def _load(data: bytes) -> dict[str, Any]:
     if len(data) > MAX_MESSAGE_BYTES:
-        raise ProtocolError(MALFORMED, f"message of {len(data)} bytes exceeds the {MAX_MESSAGE_BYTES}-byte limit")
+        raise ProtocolError(
+            MALFORMED, f"message of {len(data)} bytes exceeds the {MAX_MESSAGE_BYTES}-byte limit"
+        )
     try:
         obj = json.loads(data)
     except (ValueError, UnicodeDecodeError) as exc:
@@ -134,9 +150,12 @@ def _load(data: bytes) -> dict[str, Any]:
         raise ProtocolError(MALFORMED, f"message must be a JSON object, got {type(obj).__name__}")
     v = obj.get("v")
     if v != VERSION:
-        raise ProtocolError(VERSION_MISMATCH, f"protocol version {v!r} is not supported (this side speaks {VERSION}); "
-                            "run the same etamp version on the coordinator and the workers",
-                            task=_task_of(obj))
+        raise ProtocolError(
+            VERSION_MISMATCH,
+            f"protocol version {v!r} is not supported (this side speaks {VERSION}); "
+            "run the same etamp version on the coordinator and the workers",
+            task=_task_of(obj),
+        )
     return obj
 
 
@@ -149,8 +168,12 @@ def _validate(model: type[BaseModel], obj: dict[str, Any]) -> Any:
     try:
         return model.model_validate(obj)
     except ValidationError as exc:
-        problems = "; ".join(f"{'.'.join(map(str, e['loc'])) or 'message'}: {e['msg']}" for e in exc.errors()[:5])
-        raise ProtocolError(MALFORMED, f"invalid {obj.get('type')} message: {problems}", task=_task_of(obj)) from None
+        problems = "; ".join(
+            f"{'.'.join(map(str, e['loc'])) or 'message'}: {e['msg']}" for e in exc.errors()[:5]
+        )
+        raise ProtocolError(
+            MALFORMED, f"invalid {obj.get('type')} message: {problems}", task=_task_of(obj)
+        ) from None
 
 
 def decode_request(data: bytes) -> HelloRequest | EvalMessage:
@@ -161,22 +184,38 @@ def decode_request(data: bytes) -> HelloRequest | EvalMessage:
         return _validate(EvalMessage, obj)
     if kind == "hello":
         return _validate(HelloRequest, obj)
-    raise ProtocolError(UNKNOWN_TYPE, f"unknown request type {kind!r}: expected 'eval' or 'hello'", task=_task_of(obj))
+    raise ProtocolError(
+        UNKNOWN_TYPE, f"unknown request type {kind!r}: expected 'eval' or 'hello'", task=_task_of(obj)
+    )
 
 
 def decode_reply(data: bytes) -> ResultReply | HelloReply | ErrorReply | SceneReply:
     obj = _load(data)
     kind = obj.get("type")
-    models: dict[str, type[BaseModel]] = {"result": ResultReply, "hello": HelloReply, "error": ErrorReply,
-                                          "scene": SceneReply}
+    models: dict[str, type[BaseModel]] = {
+        "result": ResultReply,
+        "hello": HelloReply,
+        "error": ErrorReply,
+        "scene": SceneReply,
+    }
     if kind not in models:
         raise ProtocolError(UNKNOWN_TYPE, f"unknown reply type {kind!r}")
     return _validate(models[kind], obj)
 
 
 def eval_message(task: str, job: str, digest: str, request: EvalRequest) -> bytes:
-    msg = {"v": VERSION, "type": "eval", "task": task, "job": job, "digest": digest, "stream": request.stream,
-           "inputs": list(request.inputs), "state": request.state, "seed": request.seed, "samples": request.samples}
+    msg = {
+        "v": VERSION,
+        "type": "eval",
+        "task": task,
+        "job": job,
+        "digest": digest,
+        "stream": request.stream,
+        "inputs": list(request.inputs),
+        "state": request.state,
+        "seed": request.seed,
+        "samples": request.samples,
+    }
     if request.verify is not None:
         msg["verify"] = list(request.verify)
     if request.index or request.instance_seed:
@@ -185,8 +224,17 @@ def eval_message(task: str, job: str, digest: str, request: EvalRequest) -> byte
 
 
 def result_message(task: str, result: EvalResult) -> bytes:
-    msg = {"v": VERSION, "type": "result", "task": task, "ok": result.ok, "outputs": result.outputs,
-           "cost": result.cost, "reason": result.reason, "elapsed_s": result.elapsed_s, "worker": result.worker}
+    msg = {
+        "v": VERSION,
+        "type": "result",
+        "task": task,
+        "ok": result.ok,
+        "outputs": result.outputs,
+        "cost": result.cost,
+        "reason": result.reason,
+        "elapsed_s": result.elapsed_s,
+        "worker": result.worker,
+    }
     if not result.ok:
         msg.update(blockers=list(result.blockers), certain=result.certain)
     return dumps(msg)

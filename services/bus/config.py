@@ -62,22 +62,35 @@ class BusSecurity:
 
     def __post_init__(self) -> None:
         if (self.tls_cert is None) != (self.tls_key is None):
-            raise SecurityError("--tls-cert and --tls-key go together: give both (the certificate and its key)")
+            raise SecurityError(
+                "--tls-cert and --tls-key go together: give both (the certificate and its key)"
+            )
         if (self.user is None) != (self.password is None):
-            raise SecurityError("--zenoh-user needs a password (--zenoh-password-file or ETAMP_ZENOH_PASSWORD) "
-                                "and a password needs --zenoh-user")
+            raise SecurityError(
+                "--zenoh-user needs a password (--zenoh-password-file or ETAMP_ZENOH_PASSWORD) "
+                "and a password needs --zenoh-user"
+            )
         if self.user is not None and (not self.user or ":" in self.user or self.user.strip() != self.user):
-            raise SecurityError(f"invalid --zenoh-user {self.user!r}: non-empty, no ':' and no surrounding spaces")
+            raise SecurityError(
+                f"invalid --zenoh-user {self.user!r}: non-empty, no ':' and no surrounding spaces"
+            )
         if self.password is not None and not self.password:
             raise SecurityError("the Zenoh password is empty: put the password in the file (one line)")
-        for flag, path in (("--tls-ca", self.tls_ca), ("--tls-cert", self.tls_cert), ("--tls-key", self.tls_key),
-                           ("--zenoh-users", self.users_file), ("--zenoh-config", self.config_file)):
+        for flag, path in (
+            ("--tls-ca", self.tls_ca),
+            ("--tls-cert", self.tls_cert),
+            ("--tls-key", self.tls_key),
+            ("--zenoh-users", self.users_file),
+            ("--zenoh-config", self.config_file),
+        ):
             if path is not None and not Path(path).is_file():
                 raise SecurityError(f"{flag} {path}: no such file")
 
     @property
     def enabled(self) -> bool:
-        return any(v is not None for v in (self.tls_ca, self.tls_cert, self.user, self.users_file, self.config_file))
+        return any(
+            v is not None for v in (self.tls_ca, self.tls_cert, self.user, self.users_file, self.config_file)
+        )
 
     @classmethod
     def ephemeral(cls) -> BusSecurity:
@@ -131,8 +144,10 @@ class BusSecurity:
         if any(ep.startswith("tls/") for ep in listen) and self.tls_cert is None:
             raise SecurityError("listening on a tls/ endpoint needs --tls-cert FILE and --tls-key FILE")
         if any(ep.startswith("tls/") for ep in connect) and self.tls_ca is None:
-            raise SecurityError("connecting to a tls/ endpoint needs --tls-ca FILE (the CA that signed the "
-                                "router's certificate)")
+            raise SecurityError(
+                "connecting to a tls/ endpoint needs --tls-ca FILE (the CA that signed the "
+                "router's certificate)"
+            )
 
 
 NO_SECURITY = BusSecurity()
@@ -189,31 +204,48 @@ def check_endpoint(endpoint: str) -> str:
         host, colon, port = rest.rpartition(":")
         ok = bool(colon) and bool(host) and port.isdigit() and 0 <= int(port) < 65536
     if not ok:
-        raise ValueError(f"invalid Zenoh endpoint {endpoint!r}: expected e.g. tcp/127.0.0.1:7447 or tcp/router:7447")
+        raise ValueError(
+            f"invalid Zenoh endpoint {endpoint!r}: expected e.g. tcp/127.0.0.1:7447 or tcp/router:7447"
+        )
     return endpoint
 
 
-def router_config(listen: Sequence[str] = (DEFAULT_ROUTER_LISTEN,), security: BusSecurity | None = None) -> BusConfig:
-    return BusConfig(mode="router", listen=tuple(listen), wait_for_connect=False, security=security or NO_SECURITY)
+def router_config(
+    listen: Sequence[str] = (DEFAULT_ROUTER_LISTEN,), security: BusSecurity | None = None
+) -> BusConfig:
+    return BusConfig(
+        mode="router", listen=tuple(listen), wait_for_connect=False, security=security or NO_SECURITY
+    )
 
 
-def coordinator_config(connect: Sequence[str] = (), listen: Sequence[str] = (),
-                       security: BusSecurity | None = None) -> BusConfig:
+def coordinator_config(
+    connect: Sequence[str] = (), listen: Sequence[str] = (), security: BusSecurity | None = None
+) -> BusConfig:
     """Client of a router when ``connect`` is given, else a loopback peer that local workers connect to."""
     sec = security or NO_SECURITY
     if connect:
         return BusConfig(mode="client", connect=tuple(connect), security=sec)
-    return BusConfig(mode="peer", listen=tuple(listen) or (f"tcp/127.0.0.1:{free_port()}",), wait_for_connect=False,
-                     security=sec)
+    return BusConfig(
+        mode="peer",
+        listen=tuple(listen) or (f"tcp/127.0.0.1:{free_port()}",),
+        wait_for_connect=False,
+        security=sec,
+    )
 
 
-def worker_config(connect: Sequence[str], mode: Mode = "client", security: BusSecurity | None = None) -> BusConfig:
+def worker_config(
+    connect: Sequence[str], mode: Mode = "client", security: BusSecurity | None = None
+) -> BusConfig:
     """A worker dials out only (no listening socket) and uses a short lease so a hang is seen in ~2 s."""
     if not connect:
-        raise ValueError("a worker needs --connect ENDPOINT (a router or a coordinator), e.g. tcp/127.0.0.1:7447")
+        raise ValueError(
+            "a worker needs --connect ENDPOINT (a router or a coordinator), e.g. tcp/127.0.0.1:7447"
+        )
     if mode == "router":
         raise ValueError("a worker runs as client or peer, not router (start `etamp router` for that)")
-    return BusConfig(mode=mode, connect=tuple(connect), lease_ms=WORKER_LEASE_MS, security=security or NO_SECURITY)
+    return BusConfig(
+        mode=mode, connect=tuple(connect), lease_ms=WORKER_LEASE_MS, security=security or NO_SECURITY
+    )
 
 
 def free_port(host: str = "127.0.0.1") -> int:

@@ -172,8 +172,21 @@ class Shutdown:
     """The pool closes: every outstanding task fails."""
 
 
-Event = (WorkerJoined | WorkerLeft | HelloAnswered | JobOpened | JobClosed | Submitted | Cancelled
-         | ResultArrived | Refused | QueryEnded | SendFailed | Tick | Shutdown)
+Event = (
+    WorkerJoined
+    | WorkerLeft
+    | HelloAnswered
+    | JobOpened
+    | JobClosed
+    | Submitted
+    | Cancelled
+    | ResultArrived
+    | Refused
+    | QueryEnded
+    | SendFailed
+    | Tick
+    | Shutdown
+)
 
 
 # -- actions -----------------------------------------------------------------------------------------------
@@ -248,8 +261,17 @@ class JobState:
     outstanding: set[str] = field(default_factory=set)
 
 
-COUNTERS = ("submitted", "dispatched", "completed", "stream_failures", "redispatched", "timeouts", "duplicates",
-            "errors", "failed")
+COUNTERS = (
+    "submitted",
+    "dispatched",
+    "completed",
+    "stream_failures",
+    "redispatched",
+    "timeouts",
+    "duplicates",
+    "errors",
+    "failed",
+)
 
 
 class Dispatcher:
@@ -292,8 +314,14 @@ class Dispatcher:
 
     def capacity_for(self, package: str | None) -> int:
         """Evaluation slots of the workers that can serve a job (of ``package``, or of the built-in families)."""
-        return max(1, sum(w.concurrency * self.rules.per_slot for w in self.workers.values()
-                          if self.usable(w) and self.serves(w, package)))
+        return max(
+            1,
+            sum(
+                w.concurrency * self.rules.per_slot
+                for w in self.workers.values()
+                if self.usable(w) and self.serves(w, package)
+            ),
+        )
 
     def ready(self) -> list[str]:
         """Workers that can take work and have answered ``hello``."""
@@ -301,11 +329,17 @@ class Dispatcher:
 
     def stats(self) -> dict[str, Any]:
         alive = [w for w in self.workers.values() if w.alive]
-        return {**self.counts, "pending": len(self.pending), "outstanding": len(self.tasks),
-                "in_flight": sum(len(w.in_flight) for w in self.workers.values()),
-                "workers_alive": len(alive), "workers_known": len(self.workers),
-                "slots": sum(w.concurrency for w in alive), "jobs": len(self.jobs),
-                "per_worker_completed": {w.wid: w.completed for w in self.workers.values()}}
+        return {
+            **self.counts,
+            "pending": len(self.pending),
+            "outstanding": len(self.tasks),
+            "in_flight": sum(len(w.in_flight) for w in self.workers.values()),
+            "workers_alive": len(alive),
+            "workers_known": len(self.workers),
+            "slots": sum(w.concurrency for w in alive),
+            "jobs": len(self.jobs),
+            "per_worker_completed": {w.wid: w.completed for w in self.workers.values()},
+        }
 
     # -- events ----------------------------------------------------------------------------------------
     def _apply(self, event: Event, now: int) -> None:
@@ -332,12 +366,18 @@ class Dispatcher:
             case HelloAnswered():
                 w = self.workers.get(event.wid)
                 if w is not None:
-                    w.info, w.concurrency, w.packages = dict(event.info), event.concurrency, tuple(event.packages)
+                    w.info, w.concurrency, w.packages = (
+                        dict(event.info),
+                        event.concurrency,
+                        tuple(event.packages),
+                    )
                     w.suspect = False
             case Cancelled():
                 task = self.tasks.get(event.tid)
                 if task is not None:
-                    task.cancelled = True  # dropped when it comes up for dispatch (no O(n) search of the queue)
+                    task.cancelled = (
+                        True  # dropped when it comes up for dispatch (no O(n) search of the queue)
+                    )
             case JobOpened():
                 self.jobs[event.job_id] = JobState(event.package)
             case JobClosed():
@@ -377,7 +417,9 @@ class Dispatcher:
         if w is None or not w.alive:
             return
         w.alive, w.left_ms = False, now
-        log.info("worker %s left deployment %s with %d in flight", wid, self.rules.deployment, len(w.in_flight))
+        log.info(
+            "worker %s left deployment %s with %d in flight", wid, self.rules.deployment, len(w.in_flight)
+        )
         for tid, attempt in list(w.in_flight):
             task = self.tasks.get(tid)
             if task is not None and task.attempt == attempt and task.worker == wid:
@@ -499,8 +541,12 @@ class Dispatcher:
         task.worker = None
         task.attempt += 1
         if task.losses >= self.rules.max_attempts:
-            self._finish(task, error=EvaluationLost(
-                f"evaluation of stream {task.stream!r} was lost {task.losses} times: {'; '.join(task.reasons)}"))
+            self._finish(
+                task,
+                error=EvaluationLost(
+                    f"evaluation of stream {task.stream!r} was lost {task.losses} times: {'; '.join(task.reasons)}"
+                ),
+            )
             return
         self.counts["redispatched"] += 1
         log.info("re-dispatching %s (%s)", task.tid, reason)
@@ -516,17 +562,30 @@ class Dispatcher:
                 if w is not None:
                     w.lost += 1
                 self._lose(task, f"{task.worker} left the deployment")
-            elif now - task.sent_ms > r.request_timeout_ms + r.timeout_slack_ms:  # Zenoh's timeout never fired
+            elif (
+                now - task.sent_ms > r.request_timeout_ms + r.timeout_slack_ms
+            ):  # Zenoh's timeout never fired
                 self._lose(task, f"{task.worker} timed out after {(now - task.sent_ms) / 1000:.1f} s")
         for w in self.workers.values():  # greet new workers; refresh the others' load and memory now and then
-            if w.alive and now - w.hello_sent_ms > (r.hello_retry_ms if w.info is None or w.suspect else r.refresh_ms):
+            if w.alive and now - w.hello_sent_ms > (
+                r.hello_retry_ms if w.info is None or w.suspect else r.refresh_ms
+            ):
                 self._hello(w, now)
-        for wid in [w.wid for w in self.workers.values()
-                    if not w.alive and w.left_ms is not None and now - w.left_ms > r.forget_ms]:
+        for wid in [
+            w.wid
+            for w in self.workers.values()
+            if not w.alive and w.left_ms is not None and now - w.left_ms > r.forget_ms
+        ]:
             del self.workers[wid]
-        if self._no_workers_since is not None and self.tasks and now - self._no_workers_since >= r.no_worker_grace_ms:
-            reason = (f"no live workers in deployment {r.deployment!r} for {r.no_worker_grace_ms / 1000:g} s: start "
-                      f"`etamp worker --connect {r.connect_hint} --deployment {r.deployment}`")
+        if (
+            self._no_workers_since is not None
+            and self.tasks
+            and now - self._no_workers_since >= r.no_worker_grace_ms
+        ):
+            reason = (
+                f"no live workers in deployment {r.deployment!r} for {r.no_worker_grace_ms / 1000:g} s: start "
+                f"`etamp worker --connect {r.connect_hint} --deployment {r.deployment}`"
+            )
             for task in list(self.tasks.values()):
                 if task.worker is None:
                     self._finish(task, error=WorkersUnavailable(reason))
@@ -541,14 +600,21 @@ class Dispatcher:
             if package is None or task.worker is not None or now - task.created_ms < r.no_worker_grace_ms:
                 continue
             if package not in unserved:
-                unserved[package] = not any(self.usable(w) and self.serves(w, package)
-                                            for w in self.workers.values())
+                unserved[package] = not any(
+                    self.usable(w) and self.serves(w, package) for w in self.workers.values()
+                )
             if unserved[package]:
-                self._finish(task, error=WorkersUnavailable(
-                    f"no live worker of deployment {r.deployment!r} serves domain package {package!r}: start "
-                    f"`etamp worker --connect {r.connect_hint} --deployment {r.deployment} --package {package}`"))
+                self._finish(
+                    task,
+                    error=WorkersUnavailable(
+                        f"no live worker of deployment {r.deployment!r} serves domain package {package!r}: start "
+                        f"`etamp worker --connect {r.connect_hint} --deployment {r.deployment} --package {package}`"
+                    ),
+                )
 
-    def _finish(self, task: TaskState, result: EvalResult | None = None, error: BaseException | None = None) -> None:
+    def _finish(
+        self, task: TaskState, result: EvalResult | None = None, error: BaseException | None = None
+    ) -> None:
         self._drop(task)
         if error is not None:
             self.counts["failed"] += 1

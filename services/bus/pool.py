@@ -66,8 +66,16 @@ from services.planner.evaluation import EvalRequest, EvalResult
 
 log = logging.getLogger("etamp.bus.pool")
 
-__all__ = ["EvaluationError", "EvaluationLost", "JobEvaluator", "PoolClosed", "PoolError", "WorkerPool",
-           "WorkersUnavailable", "connected_pool"]
+__all__ = [
+    "EvaluationError",
+    "EvaluationLost",
+    "JobEvaluator",
+    "PoolClosed",
+    "PoolError",
+    "WorkerPool",
+    "WorkersUnavailable",
+    "connected_pool",
+]
 
 TICK_MS = 50  # how often the dispatcher's timers run
 HELLO_TIMEOUT_S = 5.0
@@ -117,10 +125,20 @@ class WorkerPool:
     pass ``session=`` to share an existing one. ``bind_job(job_id, scene)`` gives a job's StreamEvaluator.
     """
 
-    def __init__(self, session: zenoh.Session | None = None, *, config: BusConfig | None = None,
-                 deployment: str = "default", request_timeout_s: float = 60.0, no_worker_grace_s: float = 10.0,
-                 per_slot: int = 2, max_attempts: int = 3, lost_grace_s: float = 5.0,
-                 connect_hint: str | None = None, refresh_s: float = 5.0) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session | None = None,
+        *,
+        config: BusConfig | None = None,
+        deployment: str = "default",
+        request_timeout_s: float = 60.0,
+        no_worker_grace_s: float = 10.0,
+        per_slot: int = 2,
+        max_attempts: int = 3,
+        lost_grace_s: float = 5.0,
+        connect_hint: str | None = None,
+        refresh_s: float = 5.0,
+    ) -> None:
         if (session is None) == (config is None):
             raise ValueError("give exactly one of session= or config=")
         self.deployment = keys.check_name("deployment", deployment)
@@ -129,10 +147,16 @@ class WorkerPool:
             eps = config.connect or config.listen
             connect_hint = eps[0].replace("0.0.0.0", "<this host>") if eps else None
         self.connect_hint = connect_hint or "tcp/<router>:7447"
-        self.rules = Rules(deployment=self.deployment, connect_hint=self.connect_hint,
-                           request_timeout_ms=_ms(request_timeout_s), no_worker_grace_ms=_ms(no_worker_grace_s),
-                           per_slot=per_slot, max_attempts=max_attempts, lost_grace_ms=_ms(lost_grace_s),
-                           refresh_ms=_ms(refresh_s))
+        self.rules = Rules(
+            deployment=self.deployment,
+            connect_hint=self.connect_hint,
+            request_timeout_ms=_ms(request_timeout_s),
+            no_worker_grace_ms=_ms(no_worker_grace_s),
+            per_slot=per_slot,
+            max_attempts=max_attempts,
+            lost_grace_ms=_ms(lost_grace_s),
+            refresh_ms=_ms(refresh_s),
+        )
         self._owns_session = session is None
         if session is None:
             assert config is not None
@@ -156,16 +180,23 @@ class WorkerPool:
         # fresh Python thread, which cost ~3.5 ms per evaluation here
         self._liveliness = self._session.liveliness().declare_subscriber(
             keys.workers_alive_pattern(self.deployment),
-            zenoh.handlers.Callback(self._on_liveliness, indirect=False), history=True)
+            zenoh.handlers.Callback(self._on_liveliness, indirect=False),
+            history=True,
+        )
 
     # -- public API -------------------------------------------------------------------------------------
     def bind_job(self, job_id: str, scene: dict[str, Any]) -> JobEvaluator:
         """Serve ``scene`` to workers under ``job_id`` and return the job's evaluator (close it when done)."""
         keys.check_name("job id", job_id)
         digest = codec.scene_digest(scene)
-        job = _Job(job_id, digest, codec.dumps({"v": codec.VERSION, "type": "scene", "job": job_id,
-                                                "digest": digest, "scene": scene}),
-                   package=str(scene["package"]) if scene.get("family") == "package" else None)
+        job = _Job(
+            job_id,
+            digest,
+            codec.dumps(
+                {"v": codec.VERSION, "type": "scene", "job": job_id, "digest": digest, "scene": scene}
+            ),
+            package=str(scene["package"]) if scene.get("family") == "package" else None,
+        )
         with self._lock:
             if self._closed:
                 raise PoolClosed("the worker pool is closed")
@@ -212,22 +243,37 @@ class WorkerPool:
                     raise WorkersUnavailable(
                         f"only {len(ready)} of {n} workers joined deployment {self.deployment!r} within "
                         f"{timeout_s:g} s: start `etamp worker --connect {self.connect_hint} "
-                        f"--deployment {self.deployment}`")
+                        f"--deployment {self.deployment}`"
+                    )
                 self._changed.wait(min(left, 0.2))
 
     def workers(self) -> list[dict[str, Any]]:
         """One row per known worker (live ones first): for GET /workers and the dashboard."""
         wall = self._wall_offset_s
         with self._lock:
-            rows = [{"id": w.wid, "alive": w.alive, "draining": w.draining, "suspect": w.suspect,
-                     "concurrency": w.concurrency,
-                     "in_flight": len(w.in_flight), "dispatched": w.dispatched, "completed": w.completed,
-                     "redispatched_from": w.lost, "timeouts": w.timeouts, "errors": w.errors,
-                     "busy_s": round(w.busy_s, 4), "host": (w.info or {}).get("host"),
-                     "pid": (w.info or {}).get("pid"), "rss_mb": (w.info or {}).get("rss_mb"),
-                     "worlds": (w.info or {}).get("worlds"), "joined_at": wall + w.joined_ms / 1000,
-                     "left_at": None if w.left_ms is None else wall + w.left_ms / 1000}
-                    for w in self._dispatcher.workers.values()]
+            rows = [
+                {
+                    "id": w.wid,
+                    "alive": w.alive,
+                    "draining": w.draining,
+                    "suspect": w.suspect,
+                    "concurrency": w.concurrency,
+                    "in_flight": len(w.in_flight),
+                    "dispatched": w.dispatched,
+                    "completed": w.completed,
+                    "redispatched_from": w.lost,
+                    "timeouts": w.timeouts,
+                    "errors": w.errors,
+                    "busy_s": round(w.busy_s, 4),
+                    "host": (w.info or {}).get("host"),
+                    "pid": (w.info or {}).get("pid"),
+                    "rss_mb": (w.info or {}).get("rss_mb"),
+                    "worlds": (w.info or {}).get("worlds"),
+                    "joined_at": wall + w.joined_ms / 1000,
+                    "left_at": None if w.left_ms is None else wall + w.left_ms / 1000,
+                }
+                for w in self._dispatcher.workers.values()
+            ]
         return sorted(rows, key=lambda r: (not r["alive"], r["id"]))
 
     def stats(self) -> dict[str, Any]:
@@ -236,8 +282,9 @@ class WorkerPool:
 
     def probe(self, worker_id: str, timeout_s: float = 5.0) -> dict[str, Any]:
         """Ask one worker for its current ``hello`` (busy, cached worlds, RSS)."""
-        for reply in self._session.get(keys.worker_eval(self.deployment, worker_id), payload=codec.HELLO,
-                                       timeout=timeout_s):
+        for reply in self._session.get(
+            keys.worker_eval(self.deployment, worker_id), payload=codec.HELLO, timeout=timeout_s
+        ):
             if reply.ok is not None:
                 return dict(codec.decode_reply(reply.ok.payload.to_bytes()).model_dump())
         raise PoolError(f"worker {worker_id!r} did not answer within {timeout_s:g} s")
@@ -376,13 +423,20 @@ class WorkerPool:
                 if not item.ok:  # Zenoh's own error reply (e.g. b"Timeout"): the query's end decides
                     log.debug("zenoh error reply for %s from %s: %r", item.tid, item.wid, item.data[:80])
                     return None
-                return Refused(item.tid, item.attempt, item.wid, exc.code, f"bad reply from {item.wid}: {exc.reason}")
+                return Refused(
+                    item.tid, item.attempt, item.wid, exc.code, f"bad reply from {item.wid}: {exc.reason}"
+                )
             if isinstance(msg, codec.ResultReply):
                 return ResultArrived(item.tid, item.attempt, item.wid, msg.to_result())
             if isinstance(msg, codec.ErrorReply):
                 return Refused(item.tid, item.attempt, item.wid, msg.code, msg.reason)
-            return Refused(item.tid, item.attempt, item.wid, codec.MALFORMED,
-                           f"unexpected {msg.type} reply from {item.wid}")
+            return Refused(
+                item.tid,
+                item.attempt,
+                item.wid,
+                codec.MALFORMED,
+                f"unexpected {msg.type} reply from {item.wid}",
+            )
         return item
 
     def _key(self, wid: str) -> str:
@@ -404,9 +458,13 @@ class WorkerPool:
             self._events.put(QueryEnded(tid, attempt, wid))
 
         try:
-            self._session.get(self._key(wid), zenoh.handlers.Callback(on_reply, on_done, indirect=False),
-                              payload=action.payload, timeout=self.request_timeout_s,
-                              consolidation=zenoh.ConsolidationMode.NONE)
+            self._session.get(
+                self._key(wid),
+                zenoh.handlers.Callback(on_reply, on_done, indirect=False),
+                payload=action.payload,
+                timeout=self.request_timeout_s,
+                consolidation=zenoh.ConsolidationMode.NONE,
+            )
         except Exception as exc:  # session closing: the dispatcher treats it as a lost dispatch
             return SendFailed(tid, attempt, wid, str(exc))
         return None
@@ -419,8 +477,12 @@ class WorkerPool:
                 self._events.put(_RawHello(wid, reply.ok.payload.to_bytes()))
 
         try:
-            self._session.get(self._key(wid), zenoh.handlers.Callback(on_reply, lambda: None, indirect=False),
-                              payload=codec.HELLO, timeout=HELLO_TIMEOUT_S)
+            self._session.get(
+                self._key(wid),
+                zenoh.handlers.Callback(on_reply, lambda: None, indirect=False),
+                payload=codec.HELLO,
+                timeout=HELLO_TIMEOUT_S,
+            )
         except Exception as exc:
             log.warning("hello to %s failed: %s", wid, exc)
 
@@ -468,9 +530,15 @@ class JobEvaluator:
 
 
 @contextlib.contextmanager
-def connected_pool(connect: list[str], deployment: str = "default", *, wait_for: int = 0,
-                   wait_s: float = 30.0, security: BusSecurity | None = None,
-                   **pool_kwargs: Any) -> Iterator[WorkerPool]:
+def connected_pool(
+    connect: list[str],
+    deployment: str = "default",
+    *,
+    wait_for: int = 0,
+    wait_s: float = 30.0,
+    security: BusSecurity | None = None,
+    **pool_kwargs: Any,
+) -> Iterator[WorkerPool]:
     """A pool that is a client of a router (``--connect tcp/router:7447``) and uses the workers found there."""
     config: BusConfig = coordinator_config(connect=connect, security=security)
     pool = WorkerPool(config=config, deployment=deployment, **pool_kwargs)

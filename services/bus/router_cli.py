@@ -18,8 +18,12 @@ from services.bus.security_cli import add_security_arguments, security_from_args
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--listen", action="append", metavar="ENDPOINT",
-                        help=f"endpoint to listen on (repeatable; default {DEFAULT_ROUTER_LISTEN}: this machine only)")
+    parser.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"endpoint to listen on (repeatable; default {DEFAULT_ROUTER_LISTEN}: this machine only)",
+    )
     add_security_arguments(parser)
 
 
@@ -39,15 +43,21 @@ def run(args: argparse.Namespace) -> int:
     try:
         session = config.open()
     except Exception as exc:  # e.g. address in use: say which and how to fix
-        raise CliError(f"cannot listen on {', '.join(listen)}: {exc} (is another router running? pick "
-                       "another port with --listen tcp/127.0.0.1:PORT)") from None
+        raise CliError(
+            f"cannot listen on {', '.join(listen)}: {exc} (is another router running? pick "
+            "another port with --listen tcp/127.0.0.1:PORT)"
+        ) from None
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     open_to_others = [ep for ep in listen if not _loopback(ep)]
     if open_to_others and security.users_file is None and security.config_file is None:
-        print(f"etamp router: warning: {', '.join(open_to_others)} is reachable from other machines and admits "
-              "anyone (give --zenoh-users FILE, and TLS with --tls-cert/--tls-key)", file=sys.stderr, flush=True)
+        print(
+            f"etamp router: warning: {', '.join(open_to_others)} is reachable from other machines and admits "
+            "anyone (give --zenoh-users FILE, and TLS with --tls-cert/--tls-key)",
+            file=sys.stderr,
+            flush=True,
+        )
     print(f"etamp router {session.zid()} listening on {', '.join(listen)}", file=sys.stderr, flush=True)
     while not stop.wait(0.5):
         pass

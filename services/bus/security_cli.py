@@ -16,16 +16,25 @@ from services.bus.config import BusSecurity, SecurityError
 
 # flag dest -> (flag, environment variable, help)
 FLAGS: dict[str, tuple[str, str, str]] = {
-    "zenoh_config": ("--zenoh-config", "ETAMP_ZENOH_CONFIG",
-                     "a Zenoh json5 config to start from (mTLS, ACLs...); the other flags are written over it"),
+    "zenoh_config": (
+        "--zenoh-config",
+        "ETAMP_ZENOH_CONFIG",
+        "a Zenoh json5 config to start from (mTLS, ACLs...); the other flags are written over it",
+    ),
     "tls_ca": ("--tls-ca", "ETAMP_TLS_CA", "CA certificate (PEM) to check the router's TLS certificate with"),
     "tls_cert": ("--tls-cert", "ETAMP_TLS_CERT", "this node's TLS certificate (PEM) for its tls/ listeners"),
     "tls_key": ("--tls-key", "ETAMP_TLS_KEY", "the private key (PEM) of --tls-cert"),
     "zenoh_user": ("--zenoh-user", "ETAMP_ZENOH_USER", "user name to present to the router"),
-    "zenoh_password_file": ("--zenoh-password-file", "ETAMP_ZENOH_PASSWORD_FILE",
-                            "file holding the password of --zenoh-user (or set ETAMP_ZENOH_PASSWORD)"),
-    "zenoh_users": ("--zenoh-users", "ETAMP_ZENOH_USERS",
-                    "user:password lines; a listening node admits only these users"),
+    "zenoh_password_file": (
+        "--zenoh-password-file",
+        "ETAMP_ZENOH_PASSWORD_FILE",
+        "file holding the password of --zenoh-user (or set ETAMP_ZENOH_PASSWORD)",
+    ),
+    "zenoh_users": (
+        "--zenoh-users",
+        "ETAMP_ZENOH_USERS",
+        "user:password lines; a listening node admits only these users",
+    ),
 }
 PATH_FLAGS = ("zenoh_config", "tls_ca", "tls_cert", "tls_key", "zenoh_password_file", "zenoh_users")
 
@@ -34,11 +43,14 @@ def add_security_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("Zenoh security (TLS endpoints are tls/HOST:PORT)")
     for dest, (flag, env, text) in FLAGS.items():
         kind = Path if dest in PATH_FLAGS else str
-        group.add_argument(flag, dest=dest, type=kind, metavar="FILE" if kind is Path else "NAME",
-                           help=f"{text} (env {env})")
+        group.add_argument(
+            flag, dest=dest, type=kind, metavar="FILE" if kind is Path else "NAME", help=f"{text} (env {env})"
+        )
 
 
-def security_from_values(values: Mapping[str, object], environ: Mapping[str, str] | None = None) -> BusSecurity:
+def security_from_values(
+    values: Mapping[str, object], environ: Mapping[str, str] | None = None
+) -> BusSecurity:
     """A BusSecurity from flag values (None: not given), falling back to the environment."""
     environ = os.environ if environ is None else environ
 
@@ -57,7 +69,9 @@ def security_from_values(values: Mapping[str, object], environ: Mapping[str, str
         try:
             password = Path(str(password_file)).read_text().strip()
         except OSError as exc:
-            raise SecurityError(f"cannot read --zenoh-password-file {password_file}: {exc.strerror or exc}") from None
+            raise SecurityError(
+                f"cannot read --zenoh-password-file {password_file}: {exc.strerror or exc}"
+            ) from None
         if not password:
             raise SecurityError(f"--zenoh-password-file {password_file} is empty: put the password in it")
     return BusSecurity(

@@ -23,40 +23,87 @@ PLANNER_CHOICES = ("auto", "symk", "kstar", "greedy")  # services.planner.skelet
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("family", nargs="?", choices=FAMILIES, help="task family (custom: --scene FILE); or --package")
-    p.add_argument("--package", default=None, metavar="MODULE",
-                   help="a domain package (an importable module, see domains/package.py), with --problem and --values")
+    p.add_argument(
+        "family", nargs="?", choices=FAMILIES, help="task family (custom: --scene FILE); or --package"
+    )
+    p.add_argument(
+        "--package",
+        default=None,
+        metavar="MODULE",
+        help="a domain package (an importable module, see domains/package.py), with --problem and --values",
+    )
     p.add_argument("--problem", type=Path, default=None, help="the PDDL problem of --package")
-    p.add_argument("--values", type=Path, default=None,
-                   help="JSON object: the concrete values of the problem's objects (default: none)")
-    p.add_argument("--bodies", type=int, default=None, help="number of bodies: " + ", ".join(
-        f"{f.name} {f.min_bodies}-{f.max_bodies} (default {f.default_bodies})" for f in BUILT_IN.values()
-        if not f.fixed_bodies))
+    p.add_argument(
+        "--values",
+        type=Path,
+        default=None,
+        help="JSON object: the concrete values of the problem's objects (default: none)",
+    )
+    p.add_argument(
+        "--bodies",
+        type=int,
+        default=None,
+        help="number of bodies: "
+        + ", ".join(
+            f"{f.name} {f.min_bodies}-{f.max_bodies} (default {f.default_bodies})"
+            for f in BUILT_IN.values()
+            if not f.fixed_bodies
+        ),
+    )
     p.add_argument("--seed", type=int, default=0, help="scene instance of the family (default 0)")
     p.add_argument("--search-seed", type=int, default=0, help="seed of the search (default 0)")
     p.add_argument("--scene", type=Path, help="scene JSON for the custom family")
-    p.add_argument("--k", type=int, default=50, help="size of the first top-k batch of skeletons; more follow on "
-                                                     "demand (default 50)")
-    p.add_argument("--max-skeletons", type=int, default=None,
-                   help="produce at most this many skeletons (default: no ceiling; --max-skeletons equal to --k is "
-                        "the paper's fixed top-k)")
+    p.add_argument(
+        "--k",
+        type=int,
+        default=50,
+        help="size of the first top-k batch of skeletons; more follow on demand (default 50)",
+    )
+    p.add_argument(
+        "--max-skeletons",
+        type=int,
+        default=None,
+        help="produce at most this many skeletons (default: no ceiling; --max-skeletons equal to --k is "
+        "the paper's fixed top-k)",
+    )
     p.add_argument("--budget", type=float, default=60.0, help="wall-clock budget in seconds (default 60)")
-    p.add_argument("--stop", choices=("first", "budget"), default="first", help="first plan, or best within the budget")
-    p.add_argument("--planner", choices=PLANNER_CHOICES, default="auto",
-                   help="skeleton planner: auto (default: K* for short plans, SymK for longer ones, randomized greedy "
-                        "plans for very long ones), symk, kstar or greedy")
-    p.add_argument("--in-flight", type=int, default=None, help="playouts in flight (default: evaluator capacity)")
-    p.add_argument("--workers", type=int, default=0,
-                   help="0 (default): evaluate streams in this process; N: start N local worker processes")
-    p.add_argument("--connect", default=None, help="use the workers reachable at a Zenoh router, e.g. tcp/host:7447")
+    p.add_argument(
+        "--stop", choices=("first", "budget"), default="first", help="first plan, or best within the budget"
+    )
+    p.add_argument(
+        "--planner",
+        choices=PLANNER_CHOICES,
+        default="auto",
+        help="skeleton planner: auto (default: K* for short plans, SymK for longer ones, randomized greedy "
+        "plans for very long ones), symk, kstar or greedy",
+    )
+    p.add_argument(
+        "--in-flight", type=int, default=None, help="playouts in flight (default: evaluator capacity)"
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=0,
+        help="0 (default): evaluate streams in this process; N: start N local worker processes",
+    )
+    p.add_argument(
+        "--connect", default=None, help="use the workers reachable at a Zenoh router, e.g. tcp/host:7447"
+    )
     p.add_argument("--deployment", default="default", help="deployment name of the workers (with --connect)")
     p.add_argument("--out", type=Path, default=None, help="write the plan file here (JSON)")
     p.add_argument("--record", type=Path, default=None, help="write a Rerun recording (.rrd) here")
-    p.add_argument("--view", action="store_true",
-                   help="watch the job live in the native Rerun viewer (served from this process; with --record "
-                        "the file is written too); the command ends when the viewer is closed")
-    p.add_argument("--viewer", default=None, metavar="CMD",
-                   help="the viewer command for --view (default: the rerun-sdk wheel's rerun), e.g. 'rerun --memory-limit 2GB'")
+    p.add_argument(
+        "--view",
+        action="store_true",
+        help="watch the job live in the native Rerun viewer (served from this process; with --record "
+        "the file is written too); the command ends when the viewer is closed",
+    )
+    p.add_argument(
+        "--viewer",
+        default=None,
+        metavar="CMD",
+        help="the viewer command for --view (default: the rerun-sdk wheel's rerun), e.g. 'rerun --memory-limit 2GB'",
+    )
     p.add_argument("--json", action="store_true", help="print the outcome as JSON instead of a summary")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress")
 
@@ -77,7 +124,9 @@ def package_task(args: argparse.Namespace) -> dict[str, Any]:
             values = strict_json.loads(args.values.read_bytes())
         except (OSError, strict_json.JsonInputError) as exc:
             where = ".".join(str(p) for p in getattr(exc, "path", []))
-            raise CliError(f"cannot read --values {args.values}: {where + ': ' if where else ''}{exc}") from exc
+            raise CliError(
+                f"cannot read --values {args.values}: {where + ': ' if where else ''}{exc}"
+            ) from exc
         if not isinstance(values, dict):
             raise CliError(f"--values {args.values} must hold a JSON object (object name -> value)")
     return {"family": "package", "package": args.package, "problem": problem, "values": values}
@@ -108,12 +157,26 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
             count = "one body" if fam.min_bodies == 1 else f"{fam.min_bodies} bodies"
             raise CliError(f"{fam.name} has exactly {count}; drop --bodies")
     try:
-        return JobSpec(task=task, k=args.k, budget_s=args.budget, stop=args.stop, seed=args.search_seed,
-                       in_flight=args.in_flight, max_skeletons=args.max_skeletons)
+        return JobSpec(
+            task=task,
+            k=args.k,
+            budget_s=args.budget,
+            stop=args.stop,
+            seed=args.search_seed,
+            in_flight=args.in_flight,
+            max_skeletons=args.max_skeletons,
+        )
     except ValidationError as exc:
-        flags = {"k": "--k", "budget_s": "--budget", "bodies": "--bodies", "in_flight": "--in-flight",
-                 "max_skeletons": "--max-skeletons", "package": "--package", "problem": "--problem",
-                 "values": "--values"}
+        flags = {
+            "k": "--k",
+            "budget_s": "--budget",
+            "bodies": "--bodies",
+            "in_flight": "--in-flight",
+            "max_skeletons": "--max-skeletons",
+            "package": "--package",
+            "problem": "--problem",
+            "values": "--values",
+        }
         parts = []
         for err in exc.errors():
             loc = [str(p) for p in err["loc"]]
@@ -151,15 +214,23 @@ def run(args: argparse.Namespace) -> int:
                 recorder.close()
                 raise CliError(str(exc)) from None
         try:
-            with evaluator_factory(workers=args.workers, connect=args.connect, deployment=args.deployment,
-                                   packages=packages) as factory:
-                outcome = run_pipeline(spec, factory, planner=args.planner, recorder=recorder,
-                                       progress=_log_progress if args.verbose else None)
+            with evaluator_factory(
+                workers=args.workers, connect=args.connect, deployment=args.deployment, packages=packages
+            ) as factory:
+                outcome = run_pipeline(
+                    spec,
+                    factory,
+                    planner=args.planner,
+                    recorder=recorder,
+                    progress=_log_progress if args.verbose else None,
+                )
         finally:
             if recorder is not None:
                 recorder.close()
         if args.out is not None:
-            args.out.write_text(json.dumps(outcome.plan if outcome.plan is not None else _failed_plan(outcome), indent=1))
+            args.out.write_text(
+                json.dumps(outcome.plan if outcome.plan is not None else _failed_plan(outcome), indent=1)
+            )
         if args.json:
             print(outcome.model_dump_json(indent=1))
         else:
@@ -208,9 +279,12 @@ def summary(outcome: JobOutcome, args: argparse.Namespace) -> str:
     lines = [f"status: {outcome.status}" + (f" ({outcome.reason})" if outcome.reason else "")]
     if sk:
         first = sk.get("first_skeleton_s")
-        lines.append(f"skeletons: {sk.get('produced')} produced by {sk.get('planner')} ({sk.get('planner_calls')} planner "
-                     f"calls, {sk.get('planner_s', 0):.2f} s), the first after {first:.2f} s" if isinstance(first, float)
-                     and first >= 0 else f"skeletons: none ({sk.get('exhausted') or 'no plan'})")
+        lines.append(
+            f"skeletons: {sk.get('produced')} produced by {sk.get('planner')} ({sk.get('planner_calls')} planner "
+            f"calls, {sk.get('planner_s', 0):.2f} s), the first after {first:.2f} s"
+            if isinstance(first, float) and first >= 0
+            else f"skeletons: none ({sk.get('exhausted') or 'no plan'})"
+        )
     if se:
         lines.append(
             f"search: {se.get('iterations')} iterations, {se.get('tree_nodes')} nodes, {se.get('evaluations')} evaluations "
@@ -218,7 +292,9 @@ def summary(outcome: JobOutcome, args: argparse.Namespace) -> str:
         )
     if outcome.plan is not None:
         plan = outcome.plan
-        lines.append(f"plan: {len(plan['actions'])} actions, cost {plan['cost']:.3f}, total {plan['time_s']:.2f} s")
+        lines.append(
+            f"plan: {len(plan['actions'])} actions, cost {plan['cost']:.3f}, total {plan['time_s']:.2f} s"
+        )
         for i, a in enumerate(plan["actions"], 1):
             lines.append(f"  {i:2d}. {action_text(a)}")
     if args.out is not None:

@@ -29,29 +29,51 @@ EXIT_CODES = {
     EXIT_LEVEL_LIMIT: "--max-level reached with fewer than k skeletons; those found are printed",
     EXIT_PLANNER: "the top-k planner failed",
 }
-_BY_STATUS = {"ok": EXIT_OK, "unsolvable": EXIT_NONE, "timeout": EXIT_TIMEOUT, "level-limit": EXIT_LEVEL_LIMIT}
+_BY_STATUS = {
+    "ok": EXIT_OK,
+    "unsolvable": EXIT_NONE,
+    "timeout": EXIT_TIMEOUT,
+    "level-limit": EXIT_LEVEL_LIMIT,
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = "exit codes:\n" + "\n".join(f"  {code}  {what}" for code, what in EXIT_CODES.items())
-    parser.add_argument("family", nargs="?", help="task family (transport, cook, regrasp); or use --domain/--stream/--problem")
+    parser.add_argument(
+        "family", nargs="?", help="task family (transport, cook, regrasp); or use --domain/--stream/--problem"
+    )
     parser.add_argument("--bodies", type=int, default=None, help="number of bodies (body1 is the target)")
     parser.add_argument("--domain", type=Path, help="PDDL domain file (PDDLStream style)")
     parser.add_argument("--stream", type=Path, help="PDDLStream stream declarations")
     parser.add_argument("--problem", type=Path, help="PDDL problem file")
-    parser.add_argument("--package", metavar="MODULE", help="a domain package (its domain and stream files; its "
-                                                            "FUNCTIONS give the costs), with --problem [--values]")
+    parser.add_argument(
+        "--package",
+        metavar="MODULE",
+        help="a domain package (its domain and stream files; its "
+        "FUNCTIONS give the costs), with --problem [--values]",
+    )
     parser.add_argument("--values", type=Path, help="with --package: JSON values of the problem's objects")
     parser.add_argument("--k", "-k", type=int, default=50, help="number of skeletons (default 50)")
-    parser.add_argument("--planner", choices=("auto", "symk", "kstar"), default="auto",
-                        help="top-k planner: auto (default: K* while the first greedy plan is short, else SymK), "
-                             "symk or kstar")
-    parser.add_argument("--max-level", type=int, default=8, help="highest optimistic-expansion level (default 8)")
+    parser.add_argument(
+        "--planner",
+        choices=("auto", "symk", "kstar"),
+        default="auto",
+        help="top-k planner: auto (default: K* while the first greedy plan is short, else SymK), "
+        "symk or kstar",
+    )
+    parser.add_argument(
+        "--max-level", type=int, default=8, help="highest optimistic-expansion level (default 8)"
+    )
     parser.add_argument("--timeout", type=float, default=60.0, help="time limit in seconds (default 60)")
-    parser.add_argument("--optimistic-value", action="append", default=[], metavar="FUNCTION=VALUE",
-                        help="the value a cost function takes before the streams run (over optimistic objects, or a "
-                             "stream file's (:function ...) without an implementation); default 1; repeatable")
+    parser.add_argument(
+        "--optimistic-value",
+        action="append",
+        default=[],
+        metavar="FUNCTION=VALUE",
+        help="the value a cost function takes before the streams run (over optimistic objects, or a "
+        "stream file's (:function ...) without an implementation); default 1; repeatable",
+    )
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
 
 
@@ -67,7 +89,9 @@ def _optimistic_values(items: list[str], task) -> dict[str, float]:
             raise CliError(f"--optimistic-value {item!r}: expected FUNCTION=VALUE, e.g. Distance=0.5")
         if name not in declared:
             known = ", ".join(sorted(declared)) or "none"
-            raise CliError(f"--optimistic-value {item!r}: {name!r} is not a declared function (declared: {known})")
+            raise CliError(
+                f"--optimistic-value {item!r}: {name!r} is not a declared function (declared: {known})"
+            )
         try:
             number = float(value)
         except ValueError:
@@ -98,7 +122,9 @@ def _task(args: argparse.Namespace):
                     raise CliError(f"{f}: no such file")
             return SymbolicTask.from_files(*files)
         if not args.family:
-            raise CliError("name a task family (transport, cook, regrasp) or give --domain/--stream/--problem")
+            raise CliError(
+                "name a task family (transport, cook, regrasp) or give --domain/--stream/--problem"
+            )
         from domains.symbolic import FAMILIES, symbolic_task
 
         if args.family not in FAMILIES:
@@ -127,7 +153,9 @@ def _package_task(args: argparse.Namespace):
         except (OSError, strict_json.JsonInputError) as exc:
             raise CliError(f"cannot read --values {args.values}: {exc}") from None
     try:
-        return prepare_package(args.package, args.problem.read_text(), values, problem_file=str(args.problem)).symbolic
+        return prepare_package(
+            args.package, args.problem.read_text(), values, problem_file=str(args.problem)
+        ).symbolic
     except JobInputError as exc:
         raise CliError(str(exc)) from None
 
@@ -155,30 +183,43 @@ def run(args: argparse.Namespace) -> int:
     if task.costs.values is None:
         for fn in task.costs.functions:
             value = task.costs.optimistic.get(fn.name, UNIT)
-            print(f"etamp skeletons: note: {task.files[1]}:{fn.line}: function {fn.name} is computed by the domain's "
-                  f"Python functions, not given here: costs use its optimistic value {value:g} "
-                  f"(--optimistic-value {fn.name}=V to change it)", file=sys.stderr)
+            print(
+                f"etamp skeletons: note: {task.files[1]}:{fn.line}: function {fn.name} is computed by the domain's "
+                f"Python functions, not given here: costs use its optimistic value {value:g} "
+                f"(--optimistic-value {fn.name}=V to change it)",
+                file=sys.stderr,
+            )
     try:
-        result = top_k_skeletons(task, args.k, planner=args.planner, max_level=args.max_level, timeout_s=args.timeout)
+        result = top_k_skeletons(
+            task, args.k, planner=args.planner, max_level=args.max_level, timeout_s=args.timeout
+        )
     except PlannerError as exc:
         return _error(str(exc), EXIT_PLANNER)
     except (CostError, PddlSyntaxError) as exc:  # what only grounding finds (a cost without a value)
         raise CliError(str(exc)) from None
     if args.json:
-        data = {"task": task.name, "planner": result.stats.get("planner", args.planner), "k": args.k,
-                **result.to_json()}
+        data = {
+            "task": task.name,
+            "planner": result.stats.get("planner", args.planner),
+            "k": args.k,
+            **result.to_json(),
+        }
         print(json.dumps(data, indent=1))
     else:
         t = result.timings
         print(f"{task.name}: {result.status}: {result.message}")
-        print(f"time: expansion {t['expansion']:.3f} s, top-k {t['topk']:.3f} s, retrace {t['retrace']:.3f} s, "
-              f"total {t['total']:.3f} s ({result.stats.get('planner', args.planner)}, level {result.level})")
+        print(
+            f"time: expansion {t['expansion']:.3f} s, top-k {t['topk']:.3f} s, retrace {t['retrace']:.3f} s, "
+            f"total {t['total']:.3f} s ({result.stats.get('planner', args.planner)}, level {result.level})"
+        )
         for sk in result.skeletons:
             print(f"\nskeleton {sk.index}  cost {sk.cost:g}  level {sk.level}")
             for step in sk.steps:
                 print(f"  {step}")
     code = _BY_STATUS.get(result.status, EXIT_PLANNER)
-    if code == EXIT_OK and not result.skeletons:  # "ok" always carries skeletons; never report none as success
+    if (
+        code == EXIT_OK and not result.skeletons
+    ):  # "ok" always carries skeletons; never report none as success
         code = EXIT_NONE
     if code != EXIT_OK:
         return _error(f"{result.status}: {result.message}", code)

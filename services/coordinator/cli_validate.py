@@ -89,19 +89,34 @@ def _package_plan(data: dict, args: argparse.Namespace) -> int:
     from domains.package_replay import replay
 
     if args.pybullet:
-        raise CliError("--pybullet replays the built-in families' plans; a domain package's plan is checked by its "
-                       "own semantics and validate hook")
+        raise CliError(
+            "--pybullet replays the built-in families' plans; a domain package's plan is checked by its "
+            "own semantics and validate hook"
+        )
     try:
         issues = replay(data)
     except (PackageError, KeyError, TypeError, ValueError) as exc:
-        raise CliError(f"cannot replay the plan of domain package {data['scene'].get('package')!r}: {exc}") from None
+        raise CliError(
+            f"cannot replay the plan of domain package {data['scene'].get('package')!r}: {exc}"
+        ) from None
     ok = not issues
     if args.json:
-        print(json.dumps({"ok": ok, "issues": issues, "actions": len(data.get("actions", [])),
-                          "package": data["scene"].get("package")}, indent=1))
+        print(
+            json.dumps(
+                {
+                    "ok": ok,
+                    "issues": issues,
+                    "actions": len(data.get("actions", [])),
+                    "package": data["scene"].get("package"),
+                },
+                indent=1,
+            )
+        )
     else:
-        print(f"{'VALID' if ok else 'INVALID'}: {len(data.get('actions', []))} actions of domain package "
-              f"{data['scene'].get('package')} replayed")
+        print(
+            f"{'VALID' if ok else 'INVALID'}: {len(data.get('actions', []))} actions of domain package "
+            f"{data['scene'].get('package')} replayed"
+        )
         for issue in issues:
             print(f"  - {issue}")
     return 0 if ok else 1

@@ -13,8 +13,9 @@ EvaluatorFactory = Callable[[dict[str, Any]], StreamEvaluator]
 
 
 @contextmanager
-def evaluator_factory(*, workers: int = 0, connect: str | None = None, deployment: str = "default",
-                      packages: Sequence[str] = ()) -> Iterator[EvaluatorFactory]:
+def evaluator_factory(
+    *, workers: int = 0, connect: str | None = None, deployment: str = "default", packages: Sequence[str] = ()
+) -> Iterator[EvaluatorFactory]:
     """Yield ``scene -> evaluator``.
 
     - no ``connect`` and ``workers == 0``: in this process, synchronous and deterministic;
@@ -33,8 +34,15 @@ def evaluator_factory(*, workers: int = 0, connect: str | None = None, deploymen
 
 
 @contextmanager
-def worker_pool(*, workers: int = 0, connect: str | None = None, deployment: str = "default",
-                respawn: bool = False, security: Any | None = None, packages: Sequence[str] = ()) -> Iterator[Any]:
+def worker_pool(
+    *,
+    workers: int = 0,
+    connect: str | None = None,
+    deployment: str = "default",
+    respawn: bool = False,
+    security: Any | None = None,
+    packages: Sequence[str] = (),
+) -> Iterator[Any]:
     """A WorkerPool: with ``connect`` a client of that router (``security``: TLS and credentials), else a
     loopback peer with ``workers`` local worker processes (at least one) that this context starts and stops
     (and starts again when one dies, with ``respawn``)."""
@@ -42,8 +50,9 @@ def worker_pool(*, workers: int = 0, connect: str | None = None, deployment: str
     from services.coordinator.local_workers import embedded_pool
 
     if connect is not None:
-        with connected_pool([connect], deployment, wait_for=max(workers, 0), wait_s=30.0,
-                            security=security) as pool:
+        with connected_pool(
+            [connect], deployment, wait_for=max(workers, 0), wait_s=30.0, security=security
+        ) as pool:
             yield pool
     else:
         with embedded_pool(max(workers, 1), deployment, respawn=respawn, packages=packages) as (pool, _local):

@@ -55,10 +55,22 @@ class _Slot:
 class LocalWorkers:
     """``with LocalWorkers(4, "tcp/127.0.0.1:7447", "default", pool=pool): ...``"""
 
-    def __init__(self, n: int, endpoint: str, deployment: str = "default", *, pool: WorkerPool | None = None,
-                 concurrency: int = 1, mode: str = "peer", start_timeout_s: float = 60.0,
-                 id_prefix: str | None = None, log_dir: Path | None = None, extra_args: list[str] | None = None,
-                 respawn: bool = False, env: dict[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        n: int,
+        endpoint: str,
+        deployment: str = "default",
+        *,
+        pool: WorkerPool | None = None,
+        concurrency: int = 1,
+        mode: str = "peer",
+        start_timeout_s: float = 60.0,
+        id_prefix: str | None = None,
+        log_dir: Path | None = None,
+        extra_args: list[str] | None = None,
+        respawn: bool = False,
+        env: dict[str, str] | None = None,
+    ) -> None:
         if n < 0:
             raise ValueError(f"the number of local workers must be >= 0, got {n}")
         self.n, self.endpoint, self.deployment = n, endpoint, deployment
@@ -100,7 +112,9 @@ class LocalWorkers:
         if self.pool is not None and self.n:
             self.wait_live(self.ids)
         if self.respawn and self._supervisor is None:
-            self._supervisor = threading.Thread(target=self._supervise, name="etamp-local-workers", daemon=True)
+            self._supervisor = threading.Thread(
+                target=self._supervise, name="etamp-local-workers", daemon=True
+            )
             self._supervisor.start()
         return self
 
@@ -112,17 +126,37 @@ class LocalWorkers:
         return wid
 
     def _spawn(self, wid: str) -> subprocess.Popen[bytes]:
-        cmd = [*ETAMP, "worker", "--connect", self.endpoint, "--mode", self.mode,
-               "--deployment", self.deployment, "--id", wid, "--concurrency", str(self.concurrency),
-               "--log-level", "WARNING", "--parent-pid", str(os.getpid()), *self.extra_args]
+        cmd = [
+            *ETAMP,
+            "worker",
+            "--connect",
+            self.endpoint,
+            "--mode",
+            self.mode,
+            "--deployment",
+            self.deployment,
+            "--id",
+            wid,
+            "--concurrency",
+            str(self.concurrency),
+            "--log-level",
+            "WARNING",
+            "--parent-pid",
+            str(os.getpid()),
+            *self.extra_args,
+        ]
         out: Any = subprocess.DEVNULL
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             out = open(self.log_dir / f"{wid}.log", "ab")  # noqa: SIM115 - the child owns it
-        env = {**os.environ, **self.env,
-               "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
-        proc = subprocess.Popen(cmd, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, env=env,
-                                start_new_session=True)  # a Ctrl-C in the terminal reaches only the coordinator
+        env = {
+            **os.environ,
+            **self.env,
+            "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])),
+        }
+        proc = subprocess.Popen(
+            cmd, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, env=env, start_new_session=True
+        )  # a Ctrl-C in the terminal reaches only the coordinator
         if out is not subprocess.DEVNULL:
             out.close()
         return proc
@@ -135,14 +169,20 @@ class LocalWorkers:
             if set(ids) <= live:
                 self.pool.wait_for_workers(len(live), timeout_s=max(1.0, deadline - time.monotonic()))
                 return
-            dead = [(wid, p.returncode) for wid, p in zip(self.ids, self.procs, strict=True)
-                    if wid in ids and p.poll() is not None]
+            dead = [
+                (wid, p.returncode)
+                for wid, p in zip(self.ids, self.procs, strict=True)
+                if wid in ids and p.poll() is not None
+            ]
             if dead:
-                raise WorkersUnavailable(f"local worker {dead[0][0]} exited with code {dead[0][1]} before joining "
-                                         "(run `etamp worker --connect ...` by hand to see why)")
+                raise WorkersUnavailable(
+                    f"local worker {dead[0][0]} exited with code {dead[0][1]} before joining "
+                    "(run `etamp worker --connect ...` by hand to see why)"
+                )
             if time.monotonic() > deadline:
-                raise WorkersUnavailable(f"{len(set(ids) - live)} local workers did not join within "
-                                         f"{self.start_timeout_s:g} s")
+                raise WorkersUnavailable(
+                    f"{len(set(ids) - live)} local workers did not join within {self.start_timeout_s:g} s"
+                )
             time.sleep(0.05)
 
     # -- supervision -------------------------------------------------------------------------------------
@@ -160,18 +200,25 @@ class LocalWorkers:
                             continue
                         quick = now - slot.started < STABLE_S
                         slot.deaths = slot.deaths + 1 if quick else 1
-                        delay = 0.0 if slot.deaths <= 1 else min(BACKOFF_FIRST_S * 2 ** (slot.deaths - 2),
-                                                                  BACKOFF_MAX_S)
+                        delay = (
+                            0.0
+                            if slot.deaths <= 1
+                            else min(BACKOFF_FIRST_S * 2 ** (slot.deaths - 2), BACKOFF_MAX_S)
+                        )
                         slot.restart_at = now + delay
-                        log.warning("local worker %s exited with code %s; starting it again in %.1f s",
-                                    slot.wid, code, delay)
+                        log.warning(
+                            "local worker %s exited with code %s; starting it again in %.1f s",
+                            slot.wid,
+                            code,
+                            delay,
+                        )
                     if now >= slot.restart_at:
                         try:
                             slot.proc = self._spawn(slot.wid)
                         except OSError as exc:  # e.g. out of processes: try again after the next backoff
                             log.error("could not start local worker %s again: %s", slot.wid, exc)
                             slot.deaths += 1
-                            slot.restart_at = now + min(BACKOFF_FIRST_S * 2 ** slot.deaths, BACKOFF_MAX_S)
+                            slot.restart_at = now + min(BACKOFF_FIRST_S * 2**slot.deaths, BACKOFF_MAX_S)
                             continue
                         slot.started, slot.restart_at = now, None
                         slot.restarts += 1
@@ -207,9 +254,16 @@ class LocalWorkers:
 
 
 @contextlib.contextmanager
-def embedded_pool(n: int, deployment: str = "default", *, concurrency: int = 1, respawn: bool = False,
-                  security: BusSecurity | None = None, packages: Sequence[str] = (),
-                  **pool_kwargs: Any) -> Iterator[tuple[WorkerPool, LocalWorkers]]:
+def embedded_pool(
+    n: int,
+    deployment: str = "default",
+    *,
+    concurrency: int = 1,
+    respawn: bool = False,
+    security: BusSecurity | None = None,
+    packages: Sequence[str] = (),
+    **pool_kwargs: Any,
+) -> Iterator[tuple[WorkerPool, LocalWorkers]]:
     """A pool on a loopback peer session with ``n`` local workers connected to it (serving the domain
     ``packages`` as well as the built-in families).
 
@@ -220,8 +274,16 @@ def embedded_pool(n: int, deployment: str = "default", *, concurrency: int = 1, 
     pool = WorkerPool(config=config, deployment=deployment, **pool_kwargs)
     try:
         extra = [*security.worker_args(), *(a for name in packages for a in ("--package", name))]
-        with LocalWorkers(n, listen_endpoint(config), deployment, pool=pool, concurrency=concurrency,
-                          respawn=respawn, extra_args=extra, env=security.worker_env()) as workers:
+        with LocalWorkers(
+            n,
+            listen_endpoint(config),
+            deployment,
+            pool=pool,
+            concurrency=concurrency,
+            respawn=respawn,
+            extra_args=extra,
+            env=security.worker_env(),
+        ) as workers:
             yield pool, workers
     finally:
         pool.close()

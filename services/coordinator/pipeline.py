@@ -20,7 +20,15 @@ log = logging.getLogger(__name__)
 
 Progress = Callable[[dict[str, Any]], None]
 EvaluatorFactory = Callable[[dict[str, Any]], StreamEvaluator]  # scene dict -> evaluator bound to its world
-POOL_COUNTERS = ("submitted", "dispatched", "completed", "stream_failures", "redispatched", "timeouts", "failed")
+POOL_COUNTERS = (
+    "submitted",
+    "dispatched",
+    "completed",
+    "stream_failures",
+    "redispatched",
+    "timeouts",
+    "failed",
+)
 MAX_LISTED_SKELETONS = 50  # skeletons listed in the progress report (the dashboard's table)
 
 
@@ -63,8 +71,14 @@ def run_pipeline(
 
     emit({"phase": "skeletons", "elapsed_s": elapsed()})
     # the skeleton stage plans while the evaluator is set up (worlds built, the job bound to the workers)
-    producer = start_skeletons(job.symbolic, job.model, k=spec.k, planner=planner,
-                               max_skeletons=spec.max_skeletons, budget_s=spec.budget_s)
+    producer = start_skeletons(
+        job.symbolic,
+        job.model,
+        k=spec.k,
+        planner=planner,
+        max_skeletons=spec.max_skeletons,
+        budget_s=spec.budget_s,
+    )
     try:
         evaluator = evaluator_factory(job.scene_dict)
     except BaseException:
@@ -76,17 +90,35 @@ def run_pipeline(
     before = pool.stats() if pool is not None else None
     emit({"phase": "search", "elapsed_s": elapsed()})
     try:
-        result = plan_task(job.symbolic, job.model, evaluator, budget_s=search_budget_s, seed=spec.seed,
-                           stop=spec.stop, in_flight=spec.in_flight or in_flight or evaluator.capacity,
-                           directed=spec.directed, observer=observer, cancel=cancel, skeletons=producer)
+        result = plan_task(
+            job.symbolic,
+            job.model,
+            evaluator,
+            budget_s=search_budget_s,
+            seed=spec.seed,
+            stop=spec.stop,
+            in_flight=spec.in_flight or in_flight or evaluator.capacity,
+            directed=spec.directed,
+            observer=observer,
+            cancel=cancel,
+            skeletons=producer,
+        )
     finally:
         producer.close()
         evaluator.close()
     stats: dict[str, Any] = {"skeleton_stage": result.skeleton_stage}
     stats["search"] = result.stats
     # the last word on progress: throttled reports during the search may lag behind its end
-    emit({"phase": "search", **result.stats, "best_cost": result.cost, "best_reward": result.reward,
-          "elapsed_s": elapsed(), "skeletons": observer.skeleton_rows})
+    emit(
+        {
+            "phase": "search",
+            **result.stats,
+            "best_cost": result.cost,
+            "best_reward": result.reward,
+            "elapsed_s": elapsed(),
+            "skeletons": observer.skeleton_rows,
+        }
+    )
     if pool is not None:
         stats["workers"] = _pool_delta(before, pool.stats())
     stats["elapsed_s"] = elapsed()
@@ -111,9 +143,13 @@ def run_pipeline(
         if job.scene is not None:
             recorder.plan(plan_json)
         else:
-            recorder.event("plan:\n" + "\n".join(f"{i + 1}. {action_text(a)}"
-                                                  for i, a in enumerate(plan_json["actions"])))
-    return JobOutcome(status="succeeded", plan=plan_json, stats=stats, warning=early_stop_warning(result.stats, spec))
+            recorder.event(
+                "plan:\n"
+                + "\n".join(f"{i + 1}. {action_text(a)}" for i, a in enumerate(plan_json["actions"]))
+            )
+    return JobOutcome(
+        status="succeeded", plan=plan_json, stats=stats, warning=early_stop_warning(result.stats, spec)
+    )
 
 
 EARLY_STOPS = {
@@ -129,8 +165,10 @@ def early_stop_warning(search_stats: dict[str, Any], spec: JobSpec) -> str | Non
     if why not in EARLY_STOPS:
         return None
     detail = f": {search_stats['unavailable']}" if search_stats.get("unavailable") else ""
-    return (f"stopped early after {search_stats.get('elapsed_s', 0):.1f} s of the {spec.budget_s:g} s budget: "
-            f"{EARLY_STOPS[why]}{detail}; the plan is the best found until then, a full run may find a cheaper one")
+    return (
+        f"stopped early after {search_stats.get('elapsed_s', 0):.1f} s of the {spec.budget_s:g} s budget: "
+        f"{EARLY_STOPS[why]}{detail}; the plan is the best found until then, a full run may find a cheaper one"
+    )
 
 
 def _pool_delta(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:
@@ -138,7 +176,9 @@ def _pool_delta(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]
     delta: dict[str, Any] = {k: after[k] - before.get(k, 0) for k in POOL_COUNTERS if k in after}
     old = before.get("per_worker_completed") or {}
     delta["per_worker_completed"] = {
-        w: n - old.get(w, 0) for w, n in (after.get("per_worker_completed") or {}).items() if n - old.get(w, 0)
+        w: n - old.get(w, 0)
+        for w, n in (after.get("per_worker_completed") or {}).items()
+        if n - old.get(w, 0)
     }
     delta["workers_alive"] = after.get("workers_alive")
     return delta
@@ -187,8 +227,14 @@ class ProgressObserver:
             self.skeleton_rows.append(skeleton_summary(skeleton))
         if self._recorder is not None and hasattr(self._recorder, "on_skeleton_added"):
             self._recorder.on_skeleton_added(index, skeleton)
-        self._emit({"phase": "search", "skeletons_found": index + 1, "skeletons": list(self.skeleton_rows),
-                    "elapsed_s": time.monotonic() - self._started})
+        self._emit(
+            {
+                "phase": "search",
+                "skeletons_found": index + 1,
+                "skeletons": list(self.skeleton_rows),
+                "elapsed_s": time.monotonic() - self._started,
+            }
+        )
 
     def on_improved(self, cost: float, plan: Any) -> None:
         self.best_cost = cost
@@ -201,5 +247,12 @@ class ProgressObserver:
         now = time.monotonic()
         if now - self._last >= self._every:
             self._last = now
-            self._emit({"phase": "search", "iterations": iteration, **stats, "best_cost": self.best_cost,
-                        "elapsed_s": now - self._started})
+            self._emit(
+                {
+                    "phase": "search",
+                    "iterations": iteration,
+                    **stats,
+                    "best_cost": self.best_cost,
+                    "elapsed_s": now - self._started,
+                }
+            )

@@ -24,8 +24,16 @@ log = logging.getLogger(__name__)
 class PipelineRunner:
     """Runs jobs through :func:`run_pipeline` on a shared evaluator (pool or in-process)."""
 
-    def __init__(self, *, workers: int | None = None, connect: str | None = None, deployment: str = "default",
-                 planner: str = "auto", security: Any | None = None, packages: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self,
+        *,
+        workers: int | None = None,
+        connect: str | None = None,
+        deployment: str = "default",
+        planner: str = "auto",
+        security: Any | None = None,
+        packages: tuple[str, ...] = (),
+    ) -> None:
         self._stack = ExitStack()
         self._pool: Any | None = None
         self.planner = planner
@@ -34,9 +42,16 @@ class PipelineRunner:
             from services.coordinator.evaluator_factory import worker_pool
 
             # local workers that die are started again (respawn); security: TLS and credentials for the router
-            self._pool = self._stack.enter_context(worker_pool(workers=n, connect=connect, deployment=deployment,
-                                                               respawn=True, security=security,
-                                                               packages=packages))
+            self._pool = self._stack.enter_context(
+                worker_pool(
+                    workers=n,
+                    connect=connect,
+                    deployment=deployment,
+                    respawn=True,
+                    security=security,
+                    packages=packages,
+                )
+            )
 
     def _evaluator(self, job_id: str) -> Callable[[dict[str, Any]], Any]:
         if self._pool is None:
@@ -45,8 +60,15 @@ class PipelineRunner:
             return lambda scene: LocalWorldEvaluator(scene)
         return lambda scene: self._pool.bind_job(job_id, scene)
 
-    def run(self, job_id: str, spec: JobSpec, *, progress: Callable[[dict[str, Any]], None],
-            cancel: threading.Event, recording_path: Path | None) -> JobOutcome:
+    def run(
+        self,
+        job_id: str,
+        spec: JobSpec,
+        *,
+        progress: Callable[[dict[str, Any]], None],
+        cancel: threading.Event,
+        recording_path: Path | None,
+    ) -> JobOutcome:
         recorder = None
         if recording_path is not None:
             from services.recording import JobRecording
@@ -64,8 +86,14 @@ class PipelineRunner:
             progress(p)
 
         try:
-            outcome = run_pipeline(spec, self._evaluator(job_id), progress=report, cancel=cancel,
-                                   recorder=recorder, planner=self.planner)
+            outcome = run_pipeline(
+                spec,
+                self._evaluator(job_id),
+                progress=report,
+                cancel=cancel,
+                recorder=recorder,
+                planner=self.planner,
+            )
             if recorder is not None and outcome.status != "succeeded":
                 recorder.failure("job", f"{outcome.status}: {outcome.reason}")
             return outcome
@@ -82,10 +110,17 @@ class PipelineRunner:
         self._stack.close()
 
 
-def make_runner(*, workers: int | None = None, connect: str | None = None, deployment: str = "default",
-                security: Any | None = None, packages: tuple[str, ...] = ()) -> PipelineRunner:
+def make_runner(
+    *,
+    workers: int | None = None,
+    connect: str | None = None,
+    deployment: str = "default",
+    security: Any | None = None,
+    packages: tuple[str, ...] = (),
+) -> PipelineRunner:
     """The production runner: ``workers`` local worker processes (default: CPU count; 0 = evaluate in the
     service's own process), or the workers of ``deployment`` behind the router at ``connect`` (with
     ``security``, a ``services.bus.config.BusSecurity``: TLS and credentials)."""
-    return PipelineRunner(workers=workers, connect=connect, deployment=deployment, security=security,
-                          packages=tuple(packages))
+    return PipelineRunner(
+        workers=workers, connect=connect, deployment=deployment, security=security, packages=tuple(packages)
+    )

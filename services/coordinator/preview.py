@@ -34,7 +34,9 @@ def write_scene_preview(scene: dict[str, Any], path: Path, recording_id: str) ->
     partial = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.partial")  # two requests never share one
     rec = JobRecording(partial, recording_id)
     rec.world(scene)
-    rec.event(f"preview of scene {scene.get('name') or scene.get('family')!r}: {len(scene.get('bodies', []))} bodies")
+    rec.event(
+        f"preview of scene {scene.get('name') or scene.get('family')!r}: {len(scene.get('bodies', []))} bodies"
+    )
     rec.close()
     if rec.errors:
         partial.unlink(missing_ok=True)

@@ -48,8 +48,9 @@ def _custom_symbolic_task(scene: Scene) -> Any:
     """A user's scene: its bodies, regions, supports and goal over the PDDL of its robot's family."""
     family = CUSTOM_FAMILY_OF_ROBOT.get(scene.robot.kind)
     if family is None:
-        raise JobInputError(f"no PDDL domain for robot {scene.robot.kind!r}; use one of "
-                            f"{', '.join(CUSTOM_FAMILY_OF_ROBOT)}")
+        raise JobInputError(
+            f"no PDDL domain for robot {scene.robot.kind!r}; use one of {', '.join(CUSTOM_FAMILY_OF_ROBOT)}"
+        )
     return symbolic_task(
         family,
         [b.name for b in scene.bodies],
@@ -69,8 +70,9 @@ def _support_region(scene: Scene, body: Any) -> str | None:
     return None
 
 
-def prepare_package(name: str, problem: str, values: dict[str, Any], *, problem_file: str = "problem.pddl"
-                    ) -> PreparedJob:
+def prepare_package(
+    name: str, problem: str, values: dict[str, Any], *, problem_file: str = "problem.pddl"
+) -> PreparedJob:
     """A domain package's problem: the parsed task (its streams all implemented), the values by object and
     a state model (the package's own ``model`` hook, else the generic PDDL semantics)."""
     from domains.package import PackageError, check_streams, decision_kinds, load, resolve_values
@@ -79,12 +81,21 @@ def prepare_package(name: str, problem: str, values: dict[str, Any], *, problem_
 
     try:
         package = load(name)
-        task = SymbolicTask.from_texts(package.domain_text, package.stream_text, problem, name=f"{name}-problem",
-                                       files=(str(package.domain_pddl), str(package.stream_pddl), problem_file))
+        task = SymbolicTask.from_texts(
+            package.domain_text,
+            package.stream_text,
+            problem,
+            name=f"{name}-problem",
+            files=(str(package.domain_pddl), str(package.stream_pddl), problem_file),
+        )
         sfile_functions = task.costs.functions
         check_streams(package, task.streams, sfile_functions)
-        resolved = resolve_values([o for o, _ in (*task.domain.constants, *task.problem.objects)], values,
-                                  problem_file, package.context)
+        resolved = resolve_values(
+            [o for o, _ in (*task.domain.constants, *task.problem.objects)],
+            values,
+            problem_file,
+            package.context,
+        )
     except (PackageError, PddlSyntaxError) as exc:
         raise JobInputError(str(exc)) from exc
     task.costs.values = _function_values(package, resolved)
@@ -104,8 +115,9 @@ def _function_values(package: Any, values: dict[str, Any]) -> Any:
         try:
             return float(fn(*(values.get(a, a) for a in args)))
         except Exception as exc:
-            raise JobInputError(f"FUNCTIONS[{function!r}] of {package.name!r} raised {type(exc).__name__}: {exc} "
-                                f"on {args}") from exc
+            raise JobInputError(
+                f"FUNCTIONS[{function!r}] of {package.name!r} raised {type(exc).__name__}: {exc} on {args}"
+            ) from exc
 
     return value
 
@@ -129,4 +141,6 @@ def _package_model(package: Any, task: Any, values: dict[str, Any], decisions: d
         return result.outputs if result.ok else []
 
     distance = package.hook("distance")
-    return GenericModel(task, values, decisions, choices=choices, distance=distance, functions=package.functions)
+    return GenericModel(
+        task, values, decisions, choices=choices, distance=distance, functions=package.functions
+    )

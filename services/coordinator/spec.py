@@ -64,15 +64,23 @@ class PackageTask(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     family: Literal["package"]
-    package: str = Field(min_length=1, max_length=200, pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$",
-                         description="the domain package's module name, e.g. examples.blocks1d")
+    package: str = Field(
+        min_length=1,
+        max_length=200,
+        pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$",
+        description="the domain package's module name, e.g. examples.blocks1d",
+    )
     problem: str = Field(min_length=1, max_length=MAX_PROBLEM_CHARS, description="the PDDL problem text")
-    values: dict[str, Any] = Field(default_factory=dict,
-                                   description="concrete values of the problem's objects by name (any JSON); "
-                                               "an object without one stands for itself")
+    values: dict[str, Any] = Field(
+        default_factory=dict,
+        description="concrete values of the problem's objects by name (any JSON); "
+        "an object without one stands for itself",
+    )
 
 
-TaskSpec = Annotated[TransportTask | CookTask | RegraspTask | CustomTask | PackageTask, Field(discriminator="family")]
+TaskSpec = Annotated[
+    TransportTask | CookTask | RegraspTask | CustomTask | PackageTask, Field(discriminator="family")
+]
 
 
 class JobSpec(BaseModel):
@@ -80,16 +88,29 @@ class JobSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     task: TaskSpec
-    k: Int = Field(50, ge=1, le=MAX_K, description="size of the first top-k batch of skeletons (more follow on demand)")
-    max_skeletons: Int | None = Field(None, ge=1, le=100_000,
-                                      description="stop producing skeletons after this many (default: no ceiling; "
-                                                  "equal to k reproduces the paper's fixed top-k)")
+    k: Int = Field(
+        50, ge=1, le=MAX_K, description="size of the first top-k batch of skeletons (more follow on demand)"
+    )
+    max_skeletons: Int | None = Field(
+        None,
+        ge=1,
+        le=100_000,
+        description="stop producing skeletons after this many (default: no ceiling; "
+        "equal to k reproduces the paper's fixed top-k)",
+    )
     budget_s: Number = Field(60.0, gt=0, le=MAX_BUDGET_S, description="wall-clock budget of the whole job")
-    stop: Literal["first", "budget"] = Field("first", description="stop at the first plan, or improve until the budget ends")
+    stop: Literal["first", "budget"] = Field(
+        "first", description="stop at the first plan, or improve until the budget ends"
+    )
     seed: Int = Field(0, ge=0, le=2**31 - 1, description="seed of the search")
-    in_flight: Int | None = Field(None, ge=1, le=256, description="playouts in flight (default: sized to the workers)")
-    directed: Flag = Field(True, description="failure-directed skeleton choice: skeletons that move the objects "
-                                             "a failure names first (issue 12; off: the paper's cost order)")
+    in_flight: Int | None = Field(
+        None, ge=1, le=256, description="playouts in flight (default: sized to the workers)"
+    )
+    directed: Flag = Field(
+        True,
+        description="failure-directed skeleton choice: skeletons that move the objects "
+        "a failure names first (issue 12; off: the paper's cost order)",
+    )
 
 
 JobStatus = Literal["succeeded", "failed", "cancelled"]

@@ -39,22 +39,42 @@ from services.planner.skeletons import SymbolicTask
 from services.planner.skeletons.producer import SkeletonProducer
 
 
-def start_skeletons(task: SymbolicTask, model: DomainModel, *, k: int = 50, budget_s: float,
-                    planner: str = "auto", max_skeletons: int | None = None) -> SkeletonProducer:
+def start_skeletons(
+    task: SymbolicTask,
+    model: DomainModel,
+    *,
+    k: int = 50,
+    budget_s: float,
+    planner: str = "auto",
+    max_skeletons: int | None = None,
+) -> SkeletonProducer:
     """The skeleton stage, started: a producer planning in its own thread until its search ends or
     ``budget_s`` passes; once the plain expansion is exhausted it refreshes the outputs of the model's
     continuous decision streams. Pass it to :func:`plan` as ``skeletons=`` to overlap it with setting up
     the evaluator (building worlds, binding workers)."""
     fresh = [s.name for s in task.streams if model.decision_kind(s.name) == "continuous"]
-    return SkeletonProducer(task, k=k, planner=planner, max_skeletons=max_skeletons, fresh_streams=fresh,
-                            budget_s=budget_s).start()
+    return SkeletonProducer(
+        task, k=k, planner=planner, max_skeletons=max_skeletons, fresh_streams=fresh, budget_s=budget_s
+    ).start()
 
 
-def plan(task: SymbolicTask, model: DomainModel, evaluator: StreamEvaluator, *, k: int = 50, budget_s: float,
-         seed: int = 0, stop: Literal["first", "budget"] = "first", planner: str = "auto",
-         max_skeletons: int | None = None, in_flight: int = 1, directed: bool = True,
-         observer: SearchObserver | None = None, cancel: threading.Event | None = None,
-         skeletons: SkeletonProducer | None = None) -> SearchResult:
+def plan(
+    task: SymbolicTask,
+    model: DomainModel,
+    evaluator: StreamEvaluator,
+    *,
+    k: int = 50,
+    budget_s: float,
+    seed: int = 0,
+    stop: Literal["first", "budget"] = "first",
+    planner: str = "auto",
+    max_skeletons: int | None = None,
+    in_flight: int = 1,
+    directed: bool = True,
+    observer: SearchObserver | None = None,
+    cancel: threading.Event | None = None,
+    skeletons: SkeletonProducer | None = None,
+) -> SearchResult:
     """Plan ``task`` within ``budget_s``: top-k skeletons on demand (``k`` per batch, ``planner`` auto,
     symk, kstar or greedy; at most ``max_skeletons`` in all) searched by one PW-UCT tree whose streams
     ``evaluator`` evaluates (the caller owns and closes it). A planning failure is a result (status
@@ -73,8 +93,13 @@ def plan(task: SymbolicTask, model: DomainModel, evaluator: StreamEvaluator, *, 
     """
     config = SearchConfig(budget_s=budget_s, stop=stop, seed=seed, in_flight=in_flight, directed=directed)
     config.validate()  # before the skeleton stage starts: bad arguments start nothing
-    producer = skeletons if skeletons is not None else start_skeletons(
-        task, model, k=k, budget_s=budget_s, planner=planner, max_skeletons=max_skeletons)
+    producer = (
+        skeletons
+        if skeletons is not None
+        else start_skeletons(
+            task, model, k=k, budget_s=budget_s, planner=planner, max_skeletons=max_skeletons
+        )
+    )
     try:
         search = Search(producer, model, evaluator, config, observer, cancel)
         result = search.run()

@@ -37,9 +37,16 @@ class GenericModel:
     """``GenericModel(task, values, decisions, choices=..., distance=..., functions=...)`` (task: a
     SymbolicTask; functions: the package's FUNCTIONS by lower-case name)."""
 
-    def __init__(self, task: Any, values: Mapping[str, Any], decisions: Mapping[str, DecisionKind], *,
-                 choices: Choices | None = None, distance: Distance | None = None,
-                 functions: Mapping[str, Callable[..., float]] | None = None) -> None:
+    def __init__(
+        self,
+        task: Any,
+        values: Mapping[str, Any],
+        decisions: Mapping[str, DecisionKind],
+        *,
+        choices: Choices | None = None,
+        distance: Distance | None = None,
+        functions: Mapping[str, Callable[..., float]] | None = None,
+    ) -> None:
         self.task = task
         self.domain = task.domain
         self.values = {str(k).lower(): v for k, v in values.items()}
@@ -51,8 +58,9 @@ class GenericModel:
         self.objects: dict[str, str] = dict((*self.domain.constants, *task.problem.objects))
         self.static = {self._fact(a) for a in task.problem.init if a[0] not in self.fluent}
         self.functions = {k.lower(): v for k, v in (functions or {}).items()}
-        self.init_numbers = {self._fact(tuple(n[1])): float(n[2]) for n in task.problem.numeric
-                             if tuple(n[1]) != (TOTAL_COST,)}
+        self.init_numbers = {
+            self._fact(tuple(n[1])): float(n[2]) for n in task.problem.numeric if tuple(n[1]) != (TOTAL_COST,)
+        }
 
     # ---- DomainModel ---------------------------------------------------------------------------------
     def value(self, name: str) -> Any:
@@ -132,12 +140,16 @@ class GenericModel:
         if fn is not None:
             value = float(fn(*concrete))
             if not math.isfinite(value) or value < 0:
-                raise ValueError(f"action {action}: FUNCTIONS[{expr[0]!r}] gave {value}, not a non-negative number")
+                raise ValueError(
+                    f"action {action}: FUNCTIONS[{expr[0]!r}] gave {value}, not a non-negative number"
+                )
             return value
         known = self.init_numbers.get(_key([expr[0], *concrete]))
         if known is None:
-            raise ValueError(f"action {action}: the cost term ({expr[0]} ...) has no value on these arguments "
-                             f"(not in the problem's :init, no FUNCTIONS[{expr[0]!r}])")
+            raise ValueError(
+                f"action {action}: the cost term ({expr[0]} ...) has no value on these arguments "
+                f"(not in the problem's :init, no FUNCTIONS[{expr[0]!r}])"
+            )
         return known
 
     # ---- effects ---------------------------------------------------------------------------------------
@@ -153,8 +165,14 @@ class GenericModel:
     def _fact(self, atom: Sequence[str]) -> str:
         return _key(self._concrete(atom))
 
-    def _effects(self, eff: Any, env: dict[str, Any], facts: dict[str, Any], adds: list[list[Any]],
-                 dels: list[list[Any]]) -> None:
+    def _effects(
+        self,
+        eff: Any,
+        env: dict[str, Any],
+        facts: dict[str, Any],
+        adds: list[list[Any]],
+        dels: list[list[Any]],
+    ) -> None:
         head = eff[0] if eff else "and"
         if head == "and":
             for e in eff[1:]:

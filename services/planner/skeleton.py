@@ -27,10 +27,19 @@ class StreamStep:
 
     def __str__(self) -> str:
         outs = ", ".join(self.outputs)
-        return f"{self.stream}({', '.join(self.inputs)}) -> {outs}" if outs else f"{self.stream}({', '.join(self.inputs)})"
+        return (
+            f"{self.stream}({', '.join(self.inputs)}) -> {outs}"
+            if outs
+            else f"{self.stream}({', '.join(self.inputs)})"
+        )
 
     def to_json(self) -> dict[str, Any]:
-        return {"type": "stream", "name": self.stream, "inputs": list(self.inputs), "outputs": list(self.outputs)}
+        return {
+            "type": "stream",
+            "name": self.stream,
+            "inputs": list(self.inputs),
+            "outputs": list(self.outputs),
+        }
 
 
 @dataclass(frozen=True)
@@ -87,4 +96,6 @@ class Skeleton:
                 steps.append(StreamStep(s["name"], tuple(s["inputs"]), tuple(s["outputs"])))
             else:
                 steps.append(ActionStep(s["name"], tuple(s["args"])))
-        return Skeleton(tuple(steps), float(data["cost"]), int(data.get("index", 0)), int(data.get("level", 0)))
+        return Skeleton(
+            tuple(steps), float(data["cost"]), int(data.get("index", 0)), int(data.get("level", 0))
+        )

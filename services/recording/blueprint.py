@@ -38,7 +38,10 @@ def default_blueprint() -> rrb.Blueprint:
             rrb.Vertical(
                 rrb.GraphView(name="Search tree", origin=paths.TREE),
                 rrb.Tabs(
-                    *(rrb.TimeSeriesView(name=group.capitalize(), origin=paths.metric_view(group)) for group in paths.METRIC_GROUPS),
+                    *(
+                        rrb.TimeSeriesView(name=group.capitalize(), origin=paths.metric_view(group))
+                        for group in paths.METRIC_GROUPS
+                    ),
                     rrb.TextDocumentView(name="Skeletons", origin=paths.SKELETONS),
                     rrb.BarChartView(name="Skeleton costs", origin=paths.SKELETON_COSTS),
                     rrb.TextDocumentView(name="Legend", origin=paths.LEGEND),

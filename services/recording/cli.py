@@ -15,9 +15,13 @@ from pathlib import Path
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("plan", type=Path, help="plan file (JSON, as written by `etamp plan --out`)")
-    parser.add_argument("-o", "--out", type=Path, help="recording to write (default: the plan's name with .rrd)")
+    parser.add_argument(
+        "-o", "--out", type=Path, help="recording to write (default: the plan's name with .rrd)"
+    )
     parser.add_argument("--job-id", help="recording id (default: the plan file's stem)")
-    parser.add_argument("--speed", type=float, default=1.0, help="joint speed of the animation, rad/s (default 1)")
+    parser.add_argument(
+        "--speed", type=float, default=1.0, help="joint speed of the animation, rad/s (default 1)"
+    )
 
 
 def _load(path: Path) -> dict:
@@ -31,7 +35,11 @@ def _load(path: Path) -> dict:
         raise CliError(f"cannot read {path}: {exc}") from None
     except json.JSONDecodeError as exc:
         raise CliError(f"{path} is not JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
-    if not isinstance(data, dict) or not isinstance(data.get("scene"), dict) or not isinstance(data.get("actions", []), list):
+    if (
+        not isinstance(data, dict)
+        or not isinstance(data.get("scene"), dict)
+        or not isinstance(data.get("actions", []), list)
+    ):
         raise CliError(f"{path} is not a plan file: it needs a 'scene' object and an 'actions' list")
     return data
 
@@ -48,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
     rec.plan(plan, speed=args.speed)
     rec.close()
     if rec.errors:
-        raise CliError(f"the recording {out} is incomplete: {rec.errors} step(s) failed (see the warning above)")
+        raise CliError(
+            f"the recording {out} is incomplete: {rec.errors} step(s) failed (see the warning above)"
+        )
     print(f"wrote {out} ({len(plan.get('actions', []))} actions); open it with: rerun {out}")
     return 0

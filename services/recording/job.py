@@ -114,10 +114,19 @@ class JobRecording:
     the file itself (``api.live``), so the planner's process pays for no second sink.
     """
 
-    def __init__(self, path: Path | str | None, job_id: str, *, application_id: str = "etamp",
-                 tree_interval_s: float = 0.1, max_graph_nodes: int = 5000,
-                 snapshot_duty: float = SNAPSHOT_DUTY, background: bool = True, live: bool = False,
-                 live_memory_limit: str = "1GiB") -> None:
+    def __init__(
+        self,
+        path: Path | str | None,
+        job_id: str,
+        *,
+        application_id: str = "etamp",
+        tree_interval_s: float = 0.1,
+        max_graph_nodes: int = 5000,
+        snapshot_duty: float = SNAPSHOT_DUTY,
+        background: bool = True,
+        live: bool = False,
+        live_memory_limit: str = "1GiB",
+    ) -> None:
         if path is None and not live:
             raise ValueError("a recording needs a path, or live=True to be served without a file")
         self.path = Path(path) if path is not None else Path(f"<live {job_id}>")
@@ -132,8 +141,12 @@ class JobRecording:
         # creating the stream does no I/O; the sinks below can fail (then the verbs do nothing)
         self.rec = rr.RecordingStream(application_id, recording_id=job_id)
         self._timelines = SearchTimelines(self.rec)
-        self._search = SearchLog(self._timelines, tree_interval_s=tree_interval_s, max_graph_nodes=max_graph_nodes,
-                                 snapshot_duty=snapshot_duty)
+        self._search = SearchLog(
+            self._timelines,
+            tree_interval_s=tree_interval_s,
+            max_graph_nodes=max_graph_nodes,
+            snapshot_duty=snapshot_duty,
+        )
         self._plans = PlanLog(self._timelines, self._lock)
         self.tree = self._search.tree
         self.skeleton_table = self._search.skeleton_table
@@ -158,8 +171,14 @@ class JobRecording:
     def _failed(self, verb: str, exc: BaseException) -> None:
         if verb not in self._warned:
             self._warned.add(verb)
-            log.warning("recording %s: %s failed (%s: %s); the job goes on, further errors of this verb are silent",
-                        self.path, verb, type(exc).__name__, exc, exc_info=True)
+            log.warning(
+                "recording %s: %s failed (%s: %s); the job goes on, further errors of this verb are silent",
+                self.path,
+                verb,
+                type(exc).__name__,
+                exc,
+                exc_info=True,
+            )
         self.errors += 1
 
     def wait(self) -> None:
@@ -249,8 +268,10 @@ class JobRecording:
         builder = self._plan_builder
         if builder is not None:
             found_at = self._timelines.elapsed()
-            self._tasks.submit("plan", lambda: self._plans.plan(_to_dict(builder(plan)), None, 1.0, final=False,
-                                                                found_at=found_at))
+            self._tasks.submit(
+                "plan",
+                lambda: self._plans.plan(_to_dict(builder(plan)), None, 1.0, final=False, found_at=found_at),
+            )
 
     def plans_from(self, builder: Callable[[Any], Any]) -> None:
         """Animate every plan the search finds as soon as it is found: ``builder`` turns the search's
@@ -283,7 +304,7 @@ class JobRecording:
     def failure(self, stage: str, reason: str) -> None:
         """A job-level failure (``stage``: skeletons, search, plan, ...) for the log, as an error::
 
-            rec.failure("skeletons", "the symbolic problem is unsolvable")
+        rec.failure("skeletons", "the symbolic problem is unsolvable")
         """
         self._timelines.text(paths.LOG_JOB, f"{stage}: {reason}", "ERROR")
 
@@ -291,7 +312,7 @@ class JobRecording:
     def event(self, text: str, level: str = "INFO") -> None:
         """A line in the job's log (``level``: TRACE, DEBUG, INFO, WARN, ERROR, CRITICAL)::
 
-            rec.event("job started with 4 workers")
+        rec.event("job started with 4 workers")
         """
         self._timelines.text(paths.LOG_JOB, text, level)
 
@@ -325,8 +346,11 @@ class JobRecording:
         try:
             # not under the lock: the queue's thread takes it to log its last line
             if not self._tasks.stop(CLOSE_WAIT_S):
-                log.warning("recording %s: world/plan logging still running after %.0f s; closing without it",
-                            self.path, CLOSE_WAIT_S)
+                log.warning(
+                    "recording %s: world/plan logging still running after %.0f s; closing without it",
+                    self.path,
+                    CLOSE_WAIT_S,
+                )
             with self._lock:
                 self._search.finish()
         except Exception as exc:

@@ -110,7 +110,9 @@ def load_mesh(path: str, cell: float = DEFAULT_CELL) -> Mesh:
 
     src = Path(path)
     stat = src.stat()
-    key = hashlib.sha1(f"{src.resolve()}|{stat.st_size}|{stat.st_mtime_ns}|{cell}|{MIN_CELLS}".encode()).hexdigest()[:16]
+    key = hashlib.sha1(
+        f"{src.resolve()}|{stat.st_size}|{stat.st_mtime_ns}|{cell}|{MIN_CELLS}".encode()
+    ).hexdigest()[:16]
     cached = cache_dir() / f"mesh-{src.stem}-{key}.npz"
     if cached.exists():
         try:
@@ -122,7 +124,9 @@ def load_mesh(path: str, cell: float = DEFAULT_CELL) -> Mesh:
     extent = float(np.ptp(full.positions, axis=0).max()) if len(full.positions) else 0.0
     mesh = simplify(full, min(cell, extent / MIN_CELLS))  # small parts (fingers) keep their shape
     tmp = cached.with_suffix(f".{os.getpid()}.tmp.npz")
-    np.savez(tmp, positions=mesh.positions, triangles=mesh.triangles, normals=mesh.normals, colors=mesh.colors)
+    np.savez(
+        tmp, positions=mesh.positions, triangles=mesh.triangles, normals=mesh.normals, colors=mesh.colors
+    )
     os.replace(tmp, cached)
     return mesh
 
@@ -132,7 +136,20 @@ def box_mesh(size: tuple[float, float, float]) -> Mesh:
     h = np.asarray(size, np.float32) / 2
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], np.float32) * h
     faces = np.array(
-        [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1], [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]],
+        [
+            [0, 1, 3],
+            [0, 3, 2],
+            [4, 6, 7],
+            [4, 7, 5],
+            [0, 4, 5],
+            [0, 5, 1],
+            [2, 3, 7],
+            [2, 7, 6],
+            [0, 2, 6],
+            [0, 6, 4],
+            [1, 5, 7],
+            [1, 7, 3],
+        ],
         np.uint32,
     )
     return Mesh(corners, faces, vertex_normals(corners, faces), np.full((8, 3), 0.8, np.float32))

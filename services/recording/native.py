@@ -86,9 +86,13 @@ class NativeViewer:
         env.setdefault("RERUN_TELEMETRY", "false")
         self.command = command
         try:  # its own session: a Ctrl-C in the terminal reaches the command, which then stops it
-            self.proc = subprocess.Popen(_with_parent(command), stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+            self.proc = subprocess.Popen(
+                _with_parent(command), stdin=subprocess.DEVNULL, env=env, start_new_session=True
+            )
         except OSError as exc:
-            raise ViewerUnavailable(f"cannot start the viewer `{shlex.join(command)}`: {exc.strerror or exc}") from None
+            raise ViewerUnavailable(
+                f"cannot start the viewer `{shlex.join(command)}`: {exc.strerror or exc}"
+            ) from None
 
     @property
     def alive(self) -> bool:
@@ -97,7 +101,11 @@ class NativeViewer:
     def wait(self, *, out: TextIO | None = None) -> int:
         """Until the user closes the viewer (Ctrl-C or SIGTERM stop it: see :func:`watch`)."""
         if self.alive:
-            print("the Rerun viewer stays open; close it (or press Ctrl-C) to finish", file=out or sys.stderr, flush=True)
+            print(
+                "the Rerun viewer stays open; close it (or press Ctrl-C) to finish",
+                file=out or sys.stderr,
+                flush=True,
+            )
         return self.proc.wait()
 
     def stop(self, timeout_s: float = 5.0) -> None:
@@ -120,7 +128,10 @@ def watch(url: str, viewer: str | None = None, *, out: TextIO | None = None) -> 
     out = out or sys.stderr
     with _sigterm_as_interrupt():
         if viewer is None and not has_display():
-            print(f"no display to open the Rerun viewer on; watch from another machine with: rerun {url}", file=out)
+            print(
+                f"no display to open the Rerun viewer on; watch from another machine with: rerun {url}",
+                file=out,
+            )
             yield None
             return
         command = viewer_command(url, viewer)

@@ -81,8 +81,11 @@ def _grasp_tf(g: Any) -> tuple[np.ndarray, np.ndarray] | None:
 def _action_text(i: int, action: dict[str, Any]) -> str:
     """``"3: place(body1, #p2, ...)"`` from the symbolic arguments (a domain package's ``symbols``, the
     families' ``args``); without them, the values that are object names (``body1``, ``sink``)."""
-    names = action.get("symbols") or action.get("args") or [
-        v for v in (action.get("values") or {}).values() if isinstance(v, str)]
+    names = (
+        action.get("symbols")
+        or action.get("args")
+        or [v for v in (action.get("values") or {}).values() if isinstance(v, str)]
+    )
     return f"{i}: {action.get('name', '?')}({', '.join(map(str, names))})"
 
 
@@ -103,7 +106,9 @@ def replacement_grid(new_times: np.ndarray, old_times: np.ndarray | None) -> np.
     return np.union1d(new_times, np.asarray(old_times, float))
 
 
-def animate(plan: dict[str, Any], kin: Kinematics, q0: list[float], *, step: float = 0.05, speed: float = 1.0) -> PlanAnimation:
+def animate(
+    plan: dict[str, Any], kin: Kinematics, q0: list[float], *, step: float = 0.05, speed: float = 1.0
+) -> PlanAnimation:
     """Frames of every action's trajectory, in order; ``q0`` is the configuration before the plan."""
     scene = plan.get("scene") or {}
     pose: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -126,7 +131,9 @@ def animate(plan: dict[str, Any], kin: Kinematics, q0: list[float], *, step: flo
             continue
         path = np.asarray(traj, float)
         if path.ndim != 2 or path.shape[1] != kin.dof:
-            raise ValueError(f"action {i} ({action.get('name')}): trajectory waypoints must have {kin.dof} values, got shape {path.shape}")
+            raise ValueError(
+                f"action {i} ({action.get('name')}): trajectory waypoints must have {kin.dof} values, got shape {path.shape}"
+            )
         window = _held_window(action, len(path))
         body = (action.get("values") or {}).get("b")
         grasp = _grasp_tf((action.get("values") or {}).get("g"))
@@ -142,7 +149,12 @@ def animate(plan: dict[str, Any], kin: Kinematics, q0: list[float], *, step: flo
             t += max(float(np.abs(q - confs[-1]).max(initial=0.0)) / speed, 1e-3)
             times.append(t)
             confs.append(q)
-            if window is not None and body in pose and window[0] <= math.floor(c) and math.ceil(c) <= window[1]:
+            if (
+                window is not None
+                and body in pose
+                and window[0] <= math.floor(c)
+                and math.ceil(c) <= window[1]
+            ):
                 held_frames.append((len(confs) - 1, body, grasp))
         if len(path) == 1:
             t += PAUSE_S

@@ -21,8 +21,11 @@ from services.recording.world import log_robot_meshes, log_world, robot_pose_col
 
 def plan_key(plan: dict[str, Any]) -> str:
     """What makes two plan files the same motion: their actions (names, arguments, trajectories)."""
-    return json.dumps([[a.get("name"), a.get("args"), a.get("trajectory")] for a in plan.get("actions", [])],
-                      sort_keys=True, default=str)
+    return json.dumps(
+        [[a.get("name"), a.get("args"), a.get("trajectory")] for a in plan.get("actions", [])],
+        sort_keys=True,
+        default=str,
+    )
 
 
 class PlanLog:
@@ -55,16 +58,29 @@ class PlanLog:
             plat = kin.platform_pose(np.asarray(q0)) if kin.mobile else None
         zero = at_zero()
         for i, name in enumerate(names):
-            self._tl.rec.send_columns(paths.link(name), indexes=zero,
-                                      columns=rr.Transform3D.columns(translation=pos[i : i + 1], quaternion=quat[i : i + 1]))
+            self._tl.rec.send_columns(
+                paths.link(name),
+                indexes=zero,
+                columns=rr.Transform3D.columns(translation=pos[i : i + 1], quaternion=quat[i : i + 1]),
+            )
         if plat is not None:
-            self._tl.rec.send_columns(paths.link(paths.PLATFORM), indexes=zero,
-                                      columns=rr.Transform3D.columns(translation=plat[0][None], quaternion=plat[1][None]))
+            self._tl.rec.send_columns(
+                paths.link(paths.PLATFORM),
+                indexes=zero,
+                columns=rr.Transform3D.columns(translation=plat[0][None], quaternion=plat[1][None]),
+            )
 
     # ------------------------------------------------------------------ plans
 
-    def plan(self, plan: dict[str, Any], scene: dict[str, Any] | None, speed: float, *, final: bool,
-             found_at: float | None = None) -> None:
+    def plan(
+        self,
+        plan: dict[str, Any],
+        scene: dict[str, Any] | None,
+        speed: float,
+        *,
+        final: bool,
+        found_at: float | None = None,
+    ) -> None:
         """Animate ``plan`` on the ``plan`` timeline, replacing any earlier plan's animation; the final plan
         also gets its action lines (``log/plan``) and the job's closing line. The final plan is usually the
         last one animated already (the search found it): then only its lines are logged."""
@@ -87,13 +103,20 @@ class PlanLog:
         rec = self._tl.rec
         if anim.actions:
             starts = [t for t, _ in anim.actions]
-            rec.send_columns(paths.LOG_PLAN, indexes=[rr.TimeColumn(paths.PLAN, duration=starts)],
-                             columns=rr.TextLog.columns(text=[s for _, s in anim.actions], level=["INFO"] * len(starts)))
+            rec.send_columns(
+                paths.LOG_PLAN,
+                indexes=[rr.TimeColumn(paths.PLAN, duration=starts)],
+                columns=rr.TextLog.columns(text=[s for _, s in anim.actions], level=["INFO"] * len(starts)),
+            )
         status = plan.get("status", "succeeded")
         why = f" ({plan['reason']})" if plan.get("reason") else ""
         with self._lock:
-            self._tl.text(paths.LOG_JOB, f"plan {status}{why}: {len(anim.actions)} actions, {anim.duration:.1f} s of motion, "
-                                         f"cost {float(plan.get('cost', 0.0)):.3f}", "INFO" if status == "succeeded" else "WARN")
+            self._tl.text(
+                paths.LOG_JOB,
+                f"plan {status}{why}: {len(anim.actions)} actions, {anim.duration:.1f} s of motion, "
+                f"cost {float(plan.get('cost', 0.0)):.3f}",
+                "INFO" if status == "succeeded" else "WARN",
+            )
 
     def _animate(self, plan: dict[str, Any], scene: dict[str, Any], speed: float) -> PlanAnimation:
         """Log the robot's links and the moved bodies along ``plan``, at its own frame times and at every
@@ -121,8 +144,11 @@ class PlanLog:
                 positions = np.concatenate([[[x, y, z]], positions])
                 quats = np.concatenate([[yaw_quat(yaw)], quats])
             frames = step_index(times, body_grid)
-            rec.send_columns(paths.body(name), indexes=[rr.TimeColumn(paths.PLAN, duration=body_grid)],
-                             columns=rr.Transform3D.columns(translation=positions[frames], quaternion=quats[frames]))
+            rec.send_columns(
+                paths.body(name),
+                indexes=[rr.TimeColumn(paths.PLAN, duration=body_grid)],
+                columns=rr.Transform3D.columns(translation=positions[frames], quaternion=quats[frames]),
+            )
             self._body_times[name] = body_grid
         self._last_anim = anim
         return anim
@@ -132,11 +158,17 @@ class PlanLog:
         the ``plan`` timeline (the newest one wins there)."""
         cost = float(plan.get("cost", math.nan))
         when = f", found at {found_at:.2f} s" if found_at is not None else ""
-        lines = [f"**Plan {self._plans}**: cost {cost:.3f}, {len(anim.actions)} actions, {anim.duration:.1f} s of motion{when}",
-                 "", *(f"{i + 1}. {text.split(': ', 1)[-1]}" for i, (_, text) in enumerate(anim.actions))]
+        lines = [
+            f"**Plan {self._plans}**: cost {cost:.3f}, {len(anim.actions)} actions, {anim.duration:.1f} s of motion{when}",
+            "",
+            *(f"{i + 1}. {text.split(': ', 1)[-1]}" for i, (_, text) in enumerate(anim.actions)),
+        ]
         with self._lock:
             self._tl.now()
             self._tl.rec.set_time(paths.PLAN, duration=0.0)
             self._tl.rec.log(paths.PLAN_STEPS, rr.TextDocument("\n".join(lines), media_type="text/markdown"))
             if self._plans > 1:
-                self._tl.text(paths.LOG_SEARCH, f"plan {self._plans} (cost {cost:.3f}) replaces the animation of plan {self._plans - 1}")
+                self._tl.text(
+                    paths.LOG_SEARCH,
+                    f"plan {self._plans} (cost {cost:.3f}) replaces the animation of plan {self._plans - 1}",
+                )

@@ -42,9 +42,13 @@ class RecordingContent:
     def column(self, entity: str, component: str, timeline: str | None = None) -> list[tuple[Any, Any]]:
         """(time on ``timeline`` or None, value) for every row of ``entity`` holding ``component``,
         sorted by time (static rows first)."""
-        out = [(r.times.get(timeline) if timeline else None, r.components[component])
-               for r in self.rows.get(entity, []) if component in r.components and r.components[component] is not None
-               and (timeline is None or timeline in r.times or r.static)]
+        out = [
+            (r.times.get(timeline) if timeline else None, r.components[component])
+            for r in self.rows.get(entity, [])
+            if component in r.components
+            and r.components[component] is not None
+            and (timeline is None or timeline in r.times or r.static)
+        ]
         return sorted(out, key=lambda tv: (tv[0] is not None, tv[0] if tv[0] is not None else 0))
 
     def latest(self, entity: str, component: str, timeline: str | None = None) -> Any:

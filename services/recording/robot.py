@@ -44,8 +44,20 @@ class Visual:
 
 
 def rpy_quat(r: float, p: float, y: float) -> tuple[float, float, float, float]:
-    cr, sr, cp, sp, cy, sy = math.cos(r / 2), math.sin(r / 2), math.cos(p / 2), math.sin(p / 2), math.cos(y / 2), math.sin(y / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r / 2),
+        math.sin(r / 2),
+        math.cos(p / 2),
+        math.sin(p / 2),
+        math.cos(y / 2),
+        math.sin(y / 2),
+    )
+    return (
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    )
 
 
 def _triple(text: str) -> tuple[float, float, float]:
@@ -81,8 +93,12 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ax, ay, az, aw = np.moveaxis(np.asarray(a, float), -1, 0)
     bx, by, bz, bw = np.moveaxis(np.asarray(b, float), -1, 0)
     return np.stack(
-        [aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-         aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz],
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
         axis=-1,
     )
 
@@ -144,9 +160,17 @@ def urdf_joints(urdf: Path) -> tuple[str, tuple[Joint, ...]]:
         xyz = [float(x) for x in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
         rpy = [float(x) for x in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
         ax = np.array([float(x) for x in (axis.get("xyz", "1 0 0") if axis is not None else "1 0 0").split()])
-        joints.append(Joint(j.get("name", ""), j.get("type", "fixed"), _joint_link(j, "parent"),
-                            _joint_link(j, "child"), np.array(xyz), np.array(rpy_quat(*rpy)),
-                            ax / (np.linalg.norm(ax) or 1.0)))
+        joints.append(
+            Joint(
+                j.get("name", ""),
+                j.get("type", "fixed"),
+                _joint_link(j, "parent"),
+                _joint_link(j, "child"),
+                np.array(xyz),
+                np.array(rpy_quat(*rpy)),
+                ax / (np.linalg.norm(ax) or 1.0),
+            )
+        )
     children = {j.child for j in joints}
     roots = [link.get("name", "") for link in root.findall("link") if link.get("name") not in children]
     return roots[0], tuple(joints)
@@ -175,7 +199,11 @@ class Kinematics:
         movable = [i for i, j in enumerate(self.joints) if j.kind != "fixed"]
         self.arm = movable[:ARM_JOINTS]
         self.fingers = movable[ARM_JOINTS:]
-        self.grasp_index = self.link_names.index(GRASP_LINK_NAME) if GRASP_LINK_NAME in self.link_names else len(self.link_names) - 1
+        self.grasp_index = (
+            self.link_names.index(GRASP_LINK_NAME)
+            if GRASP_LINK_NAME in self.link_names
+            else len(self.link_names) - 1
+        )
         self.dof = ARM_JOINTS + (3 if self.mobile else 0)
 
     # kept for callers that used the pybullet version as a context manager

@@ -29,8 +29,14 @@ class SearchLog:
     snapshot's own cost (0 turns that off), so that snapshots of a big tree stay under about 5% of the
     search's time; ``max_graph_nodes`` caps the nodes a snapshot shows."""
 
-    def __init__(self, timelines: SearchTimelines, *, tree_interval_s: float, max_graph_nodes: int,
-                 snapshot_duty: float) -> None:
+    def __init__(
+        self,
+        timelines: SearchTimelines,
+        *,
+        tree_interval_s: float,
+        max_graph_nodes: int,
+        snapshot_duty: float,
+    ) -> None:
         self._tl = timelines
         self._tree_interval_s = tree_interval_s
         self._snapshot_duty = snapshot_duty
@@ -70,10 +76,14 @@ class SearchLog:
         # (a list of edge pairs costs about 30 us per edge)
         self._tl.rec.log(
             paths.TREE,
-            rr.GraphNodes(snap.node_ids, labels=snap.labels, colors=np.asarray(snap.colors, np.uint8).reshape(-1, 3),
-                          radii=np.asarray(snap.radii, np.float32),
-                          # beyond a few dozen nodes the labels overlap into a blur: hover shows them
-                          show_labels=len(snap.node_ids) <= LABELLED_NODES),
+            rr.GraphNodes(
+                snap.node_ids,
+                labels=snap.labels,
+                colors=np.asarray(snap.colors, np.uint8).reshape(-1, 3),
+                radii=np.asarray(snap.radii, np.float32),
+                # beyond a few dozen nodes the labels overlap into a blur: hover shows them
+                show_labels=len(snap.node_ids) <= LABELLED_NODES,
+            ),
             rr.GraphEdges(np.asarray(snap.edges, dtype=str).reshape(-1, 2), graph_type="directed"),
         )
         self._tl.scalar(paths.TREE_NODES, snap.total_nodes)
@@ -144,7 +154,9 @@ class SearchLog:
         ``FAILURE_LINES_PER_S`` lines a second, then a line saying how many it left out."""
         self._failures[stream] = self._failures.get(stream, 0) + 1
         now = time.monotonic()
-        self._failure_tokens = min(FAILURE_LINES_PER_S, self._failure_tokens + (now - self._failure_t) * FAILURE_LINES_PER_S)
+        self._failure_tokens = min(
+            FAILURE_LINES_PER_S, self._failure_tokens + (now - self._failure_t) * FAILURE_LINES_PER_S
+        )
         self._failure_t = now
         if self._failure_tokens < 1.0:
             self._failures_untold += 1

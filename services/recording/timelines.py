@@ -12,8 +12,11 @@ from services.recording import paths
 
 def at_zero() -> list[rr.TimeColumn]:
     """Time 0 of every timeline: where a moving thing's first pose goes, so later frames can move it."""
-    return [rr.TimeColumn(paths.PLAN, duration=[0.0]), rr.TimeColumn(paths.SEARCH_TIME, duration=[0.0]),
-            rr.TimeColumn(paths.ITERATION, sequence=[0])]
+    return [
+        rr.TimeColumn(paths.PLAN, duration=[0.0]),
+        rr.TimeColumn(paths.SEARCH_TIME, duration=[0.0]),
+        rr.TimeColumn(paths.ITERATION, sequence=[0]),
+    ]
 
 
 class SearchTimelines:

@@ -151,5 +151,11 @@ class TreeMirror:
                 self._labels[pos] = self._label(n)
                 self._radii[pos] = self._radius(n)
                 self._colors[pos] = node_color(n.kind, n.value)
-        return Snapshot(list(self._ids), list(self._labels), list(self._colors), list(self._radii), list(self._edges),
-                        len(self.nodes))
+        return Snapshot(
+            list(self._ids),
+            list(self._labels),
+            list(self._colors),
+            list(self._radii),
+            list(self._edges),
+            len(self.nodes),
+        )

@@ -40,8 +40,12 @@ class Procs:
     def __init__(self, tmp: Path, db_url: str, *, env: dict[str, str] | None = None) -> None:
         self.tmp = tmp
         self.db_url = db_url
-        self.env = {**os.environ, "ETAMP_PERSIST_INTERVAL_S": "0.05", "ETAMP_EVENT_INTERVAL_S": "0.02",
-                    **(env or {})}
+        self.env = {
+            **os.environ,
+            "ETAMP_PERSIST_INTERVAL_S": "0.05",
+            "ETAMP_EVENT_INTERVAL_S": "0.02",
+            **(env or {}),
+        }
         self.procs: list[Proc] = []
         self.recordings = tmp / "recordings"  # shared by the API replicas and the coordinators
 
@@ -50,7 +54,9 @@ class Procs:
         out = open(log, "wb")  # noqa: SIM115 (the child writes to it)
         popen = subprocess.Popen(
             [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())", *args],
-            env={**self.env, **(env or {})}, stdout=out, stderr=subprocess.STDOUT,
+            env={**self.env, **(env or {})},
+            stdout=out,
+            stderr=subprocess.STDOUT,
         )
         out.close()
         proc = Proc(name, popen, log)
@@ -58,9 +64,25 @@ class Procs:
         return proc
 
     def api(self, name: str = "api", *, port: int = 0, env: dict[str, str] | None = None) -> Proc:
-        proc = self._start(name, ["serve", "--db", self.db_url, "--coordinators", "0", "--port", str(port),
-                                  "--data-dir", str(self.tmp / name), "--recordings-dir", str(self.recordings),
-                                  "--log-level", "warning"], env)
+        proc = self._start(
+            name,
+            [
+                "serve",
+                "--db",
+                self.db_url,
+                "--coordinators",
+                "0",
+                "--port",
+                str(port),
+                "--data-dir",
+                str(self.tmp / name),
+                "--recordings-dir",
+                str(self.recordings),
+                "--log-level",
+                "warning",
+            ],
+            env,
+        )
         deadline = time.monotonic() + 30
         while proc.url is None:
             for line in proc.output().splitlines():
@@ -78,10 +100,29 @@ class Procs:
             assert time.monotonic() < deadline and proc.popen.poll() is None, proc.output()
             time.sleep(0.05)
 
-    def coordinator(self, name: str, *, lease_s: float = 1.5, env: dict[str, str] | None = None,
-                    extra: tuple[str, ...] = (), runner: str | None = SCRIPTED) -> Proc:
-        args = ["coordinator", "--db", self.db_url, "--id", name, "--lease-s", str(lease_s),
-                "--recordings-dir", str(self.recordings), "--log-level", "info", *extra]
+    def coordinator(
+        self,
+        name: str,
+        *,
+        lease_s: float = 1.5,
+        env: dict[str, str] | None = None,
+        extra: tuple[str, ...] = (),
+        runner: str | None = SCRIPTED,
+    ) -> Proc:
+        args = [
+            "coordinator",
+            "--db",
+            self.db_url,
+            "--id",
+            name,
+            "--lease-s",
+            str(lease_s),
+            "--recordings-dir",
+            str(self.recordings),
+            "--log-level",
+            "info",
+            *extra,
+        ]
         if runner is not None:
             args += ["--runner-factory", runner]
         proc = self._start(name, args, env)

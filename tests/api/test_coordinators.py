@@ -74,14 +74,17 @@ def test_two_coordinators_share_20_jobs_and_each_runs_once(procs, tmp_path):
         coordinators = client.get("/coordinators").json()
         assert sorted(c["id"] for c in coordinators["coordinators"]) == ["ca", "cb"]
         health = client.get("/health/ready").json()
-        assert health["status"] == "ok" and health["coordinators_live"] == 2 and health["store"] == "postgresql"
+        assert (
+            health["status"] == "ok" and health["coordinators_live"] == 2 and health["store"] == "postgresql"
+        )
         assert health["max_running"] == 2 and health["jobs"]["succeeded"] == 20
         assert client.get("/workers").json()["count"] == 1, "the scripted worker, listed once for both"
         plan = client.get(f"/jobs/{ids[0]}/plan")
         assert plan.status_code == 200 and plan.json()["actions"]
         rec = client.get(f"/jobs/{ids[0]}/recording")
-        assert rec.status_code == 200 and rec.content.startswith(b"scripted recording of " + ids[0].encode()), \
-            "the API serves the recording a coordinator wrote to the shared directory"
+        assert rec.status_code == 200 and rec.content.startswith(
+            b"scripted recording of " + ids[0].encode()
+        ), "the API serves the recording a coordinator wrote to the shared directory"
 
 
 def test_a_killed_coordinators_job_is_rerun_by_another_after_its_lease(procs, tmp_path):
@@ -90,15 +93,20 @@ def test_a_killed_coordinators_job_is_rerun_by_another_after_its_lease(procs, tm
     api = procs.api()
     with httpx.Client(base_url=api.url, timeout=10) as client:
         job_id = submit(client)
-        wait_for(lambda: _job(api.url, job_id).get("progress", {}).get("iterations"), 30, "the job to progress")
+        wait_for(
+            lambda: _job(api.url, job_id).get("progress", {}).get("iterations"), 30, "the job to progress"
+        )
         assert _job(api.url, job_id)["coordinator"] == "c1"
         procs.coordinator("c2", env=env, lease_s=1.5)  # idle: it must not take c1's job while c1 lives
         time.sleep(1.0)
         assert _job(api.url, job_id)["attempts"] == 1
         first.kill9()  # no shutdown code runs: the lease just stops being renewed
         killed = time.monotonic()
-        again = wait_for(lambda: (j := _job(api.url, job_id))["attempts"] == 2 and j["state"] == "running" and j,
-                         30, "the job to run again")
+        again = wait_for(
+            lambda: (j := _job(api.url, job_id))["attempts"] == 2 and j["state"] == "running" and j,
+            30,
+            "the job to run again",
+        )
         rerun_after = time.monotonic() - killed
         assert again["coordinator"] == "c2"
         done = wait_for(lambda: _all_finished(api.url, [job_id]), 60, "the re-run to finish")[0]
@@ -113,7 +121,9 @@ def test_a_cancel_sent_to_one_api_replica_stops_the_job_on_a_coordinator(procs):
     front, other = procs.api("api1"), procs.api("api2")
     with httpx.Client(base_url=front.url, timeout=10) as client:
         job_id = submit(client)
-        wait_for(lambda: _job(front.url, job_id).get("progress", {}).get("iterations"), 30, "the job to progress")
+        wait_for(
+            lambda: _job(front.url, job_id).get("progress", {}).get("iterations"), 30, "the job to progress"
+        )
         events: list = []
         reader = _events(front.url, job_id, events)
         wait_for(lambda: any(k == "progress" for k, _ in events), 20, "progress events on the first replica")
@@ -216,7 +226,8 @@ def test_sigint_stops_a_coordinator_like_sigterm_and_a_dead_parent_stops_it(proc
     # a parent starts a coordinator with --parent-pid, then dies without a word
     log = tmp_path / "orphan.log"
     script = tmp_path / "parent.py"
-    script.write_text(textwrap.dedent(f"""
+    script.write_text(
+        textwrap.dedent(f"""
         import os, subprocess, sys, time
         args = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())",
                 "coordinator", "--db", {procs.db_url!r}, "--id", "orphan", "--parent-pid", str(os.getpid()),
@@ -224,7 +235,8 @@ def test_sigint_stops_a_coordinator_like_sigterm_and_a_dead_parent_stops_it(proc
         child = subprocess.Popen(args, stdout=open({str(log)!r}, "wb"), stderr=subprocess.STDOUT)
         print(child.pid, flush=True)
         time.sleep(120)
-    """))
+    """)
+    )
     parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True, env=procs.env)
     child_pid = int(parent.stdout.readline())
     wait_for(lambda: _job(api.url, job_id)["state"] == "succeeded", 60, "the coordinator to run the job")
@@ -249,8 +261,11 @@ def test_the_embedded_service_lists_its_own_coordinator(service):
     health = service.client.get("/health").json()
     assert health["coordinators_live"] == 1 and health["store"] == "sqlite" and health["max_running"] == 1
     job_id = submit(service.client)
-    job = wait_for(lambda: (j := service.client.get(f"/jobs/{job_id}").json())["state"] == "succeeded" and j,
-                   20, "the job")
+    job = wait_for(
+        lambda: (j := service.client.get(f"/jobs/{job_id}").json())["state"] == "succeeded" and j,
+        20,
+        "the job",
+    )
     assert job["coordinator"] == listed["coordinators"][0]["id"]
 
 

@@ -16,7 +16,10 @@ from api import migrations
 def etamp(*args: str, env: dict[str, str] | None = None, timeout: float = 60) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())", *args],
-        capture_output=True, text=True, timeout=timeout, env={**os.environ, **(env or {})},
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, **(env or {})},
     )
 
 
@@ -36,8 +39,10 @@ def test_migrate_creates_then_keeps_the_schema_and_status_reports(pg_empty_url):
 
 
 def test_roles_refuse_a_database_without_the_schema(pg_empty_url, tmp_path):
-    for args in (["coordinator", "--db", pg_empty_url],
-                 ["serve", "--db", pg_empty_url, "--coordinators", "0", "--port", "0", "--data-dir", str(tmp_path)]):
+    for args in (
+        ["coordinator", "--db", pg_empty_url],
+        ["serve", "--db", pg_empty_url, "--coordinators", "0", "--port", "0", "--data-dir", str(tmp_path)],
+    ):
         proc = etamp(*args)
         assert proc.returncode == 4, (args, proc.stderr)
         assert "no etamp tables" in proc.stderr and f"etamp db migrate --db {pg_empty_url}" in proc.stderr
@@ -46,8 +51,11 @@ def test_roles_refuse_a_database_without_the_schema(pg_empty_url, tmp_path):
 
 def test_an_unreachable_database_is_exit_3_with_the_address(tmp_path):
     url = f"postgresql://etamp@127.0.0.1:{_closed_port()}/etamp"
-    for args in (["coordinator", "--db", url], ["db", "migrate", "--db", url],
-                 ["serve", "--db", url, "--port", "0", "--data-dir", str(tmp_path)]):
+    for args in (
+        ["coordinator", "--db", url],
+        ["db", "migrate", "--db", url],
+        ["serve", "--db", url, "--port", "0", "--data-dir", str(tmp_path)],
+    ):
         proc = etamp(*args)
         assert proc.returncode == 3, (args, proc.stderr)
         assert "cannot connect to the job database" in proc.stderr and url in proc.stderr
@@ -62,9 +70,25 @@ def test_usage_errors_are_exit_2(tmp_path, pg_url):
         ("coordinator", "--db", "postgresql://h"): "names no database",
         ("serve", "--coordinators", "0", "--data-dir", str(tmp_path)): "leaves nobody to run the jobs",
         ("serve", "--db", pg_url, "--coordinators", "0", "--workers", "2"): "--workers is for a coordinator",
-        ("serve", "--db", pg_url, "--coordinators", "0", "--connect", "tcp/r:7447"): "--connect is for a coordinator",
+        (
+            "serve",
+            "--db",
+            pg_url,
+            "--coordinators",
+            "0",
+            "--connect",
+            "tcp/r:7447",
+        ): "--connect is for a coordinator",
         ("db", "migrate"): "give the store",
-        ("serve", "--db", pg_url, "--on-restart", "interrupt", "--port", "0"): "--on-restart is for the SQLite",
+        (
+            "serve",
+            "--db",
+            pg_url,
+            "--on-restart",
+            "interrupt",
+            "--port",
+            "0",
+        ): "--on-restart is for the SQLite",
         ("db", "migrate", "--db", pg_url, "--db-password-file", str(tmp_path / "missing")): "cannot read",
     }
     for args, message in cases.items():

@@ -55,15 +55,22 @@ def _write_recording(path: Path, how: str) -> None:
         "rec.flush()\n"
         "rec.disconnect() if sys.argv[2] == 'close' else os.kill(os.getpid(), 9)\n"
     )
-    subprocess.run([sys.executable, "-c", code, str(path), how], timeout=60, check=False,
-                   env={**os.environ, "RERUN_TELEMETRY": "false"})
+    subprocess.run(
+        [sys.executable, "-c", code, str(path), how],
+        timeout=60,
+        check=False,
+        env={**os.environ, "RERUN_TELEMETRY": "false"},
+    )
     assert path.stat().st_size > 100
 
 
 def _verify(path: Path) -> bool:
     binary = rerun_binary()
     assert binary is not None
-    return subprocess.run([str(binary), "rrd", "verify", str(path)], capture_output=True, timeout=60).returncode == 0
+    return (
+        subprocess.run([str(binary), "rrd", "verify", str(path)], capture_output=True, timeout=60).returncode
+        == 0
+    )
 
 
 def test_footer_check_agrees_with_rerun_verify_and_close_repairs(tmp_path):
@@ -80,7 +87,9 @@ def test_footer_check_agrees_with_rerun_verify_and_close_repairs(tmp_path):
 
 
 @pytest.mark.timeout(120)
-def test_a_killed_services_recording_is_not_served_as_complete_and_is_closed_at_restart(make_service, data_dir):
+def test_a_killed_services_recording_is_not_served_as_complete_and_is_closed_at_restart(
+    make_service, data_dir
+):
     # a job running when the service died: its recording has no footer
     first = ScriptedRunner(steps=2, step_s=0.01)
     first.hold = threading.Event()

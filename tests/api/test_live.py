@@ -18,8 +18,13 @@ from tests.api.server_support import submit, wait_state
 pytestmark = pytest.mark.timeout(240)
 
 # an anytime job: it searches for its whole budget, so there is something to watch for that long
-WATCHED = {"task": {"family": "transport", "bodies": 2, "seed": 1}, "k": 20, "budget_s": 8, "stop": "budget",
-           "in_flight": 1}
+WATCHED = {
+    "task": {"family": "transport", "bodies": 2, "seed": 1},
+    "k": 20,
+    "budget_s": 8,
+    "stop": "budget",
+    "in_flight": 1,
+}
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +53,10 @@ class Viewer(threading.Thread):
 
     def run(self) -> None:
         try:
-            with httpx.Client(timeout=httpx.Timeout(10.0, read=60.0)) as client, client.stream("GET", self.url) as resp:
+            with (
+                httpx.Client(timeout=httpx.Timeout(10.0, read=60.0)) as client,
+                client.stream("GET", self.url) as resp,
+            ):
                 assert resp.status_code == 200, resp.read()
                 self.connected_at = time.monotonic()
                 self.headers = dict(resp.headers)

@@ -18,7 +18,9 @@ async def _collect(relay: LiveRelay, job_id: str, path: Path, finished) -> list[
     return out
 
 
-def _writer(path: Path, done: threading.Event, *, events: int, gap_s: float, started: threading.Event) -> None:
+def _writer(
+    path: Path, done: threading.Event, *, events: int, gap_s: float, started: threading.Event
+) -> None:
     rec = JobRecording(path, "job-relay", tree_interval_s=0.0, snapshot_duty=0)
     started.set()
     for i in range(events):
@@ -38,7 +40,9 @@ def test_a_viewer_that_comes_before_the_file_waits_and_follows_it_to_the_end(tmp
         viewer = asyncio.ensure_future(_collect(relay, "j1", path, done.is_set))
         await asyncio.sleep(0.2)  # the job has not started: no file yet, the viewer waits
         assert relay.viewers("j1") == 1 and not path.exists()
-        writer = threading.Thread(target=_writer, args=(path, done), kwargs={"events": 30, "gap_s": 0.05, "started": started})
+        writer = threading.Thread(
+            target=_writer, args=(path, done), kwargs={"events": 30, "gap_s": 0.05, "started": started}
+        )
         writer.start()
         pieces = await asyncio.wait_for(viewer, 30)
         writer.join(10)

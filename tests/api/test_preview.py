@@ -18,16 +18,25 @@ def test_a_family_task_and_a_custom_scene_preview_as_recordings(service, tmp_pat
     path.write_bytes(rrd.content)
     content = read_recording(path)
     assert content.complete and content.recording_id.startswith("preview-")
-    assert {"world/bodies/body1/geometry", "world/bodies/body3/geometry", "world/robot/panda_hand/visual_0"} <= content.entities
+    assert {
+        "world/bodies/body1/geometry",
+        "world/bodies/body3/geometry",
+        "world/robot/panda_hand/visual_0",
+    } <= content.entities
     # the same scene as a custom task: checked and previewed the same way; the same content, the same URL
     scene = {**preview["scene"], "family": "custom"}
     again = service.client.post("/tasks/preview", json={"family": "custom", "scene": scene}).json()
     assert again["bodies"] == 3
-    assert service.client.post("/tasks/preview", json={"family": "custom", "scene": scene}).json()["url"] == again["url"]
+    assert (
+        service.client.post("/tasks/preview", json={"family": "custom", "scene": scene}).json()["url"]
+        == again["url"]
+    )
 
 
 def test_problems_name_their_field(service) -> None:  # type: ignore[no-untyped-def]
-    scene = service.client.post("/tasks/preview", json={"family": "transport", "bodies": 2, "seed": 0}).json()["scene"]
+    scene = service.client.post(
+        "/tasks/preview", json={"family": "transport", "bodies": 2, "seed": 0}
+    ).json()["scene"]
     scene["family"] = "custom"
     short = copy.deepcopy(scene)
     short["bodies"][1]["size"] = [0.1, 0.1]  # a size needs three values
@@ -39,7 +48,14 @@ def test_problems_name_their_field(service) -> None:  # type: ignore[no-untyped-
     resp = service.client.post("/tasks/preview", json={"family": "custom", "scene": floating})
     assert resp.status_code == 422
     [problem] = resp.json()["detail"]
-    assert problem["loc"] == ["body", "custom", "scene", "bodies", 0, "pose"]  # the field that is wrong (issue 17)
+    assert problem["loc"] == [
+        "body",
+        "custom",
+        "scene",
+        "bodies",
+        0,
+        "pose",
+    ]  # the field that is wrong (issue 17)
     assert "floats" in problem["msg"] and "body1" in problem["msg"]
     resp = service.client.post("/tasks/preview", json={"family": "transport", "bodies": 9})
     assert resp.status_code == 422 and resp.json()["detail"][0]["loc"] == ["body", "transport", "bodies"]

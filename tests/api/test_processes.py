@@ -28,10 +28,27 @@ REPLACED_S = 10.0
 class Serve:
     def __init__(self, data_dir: Path, workers: int) -> None:
         env = {**os.environ, "PYTHONPATH": str(REPO), "RERUN_TELEMETRY": "false"}
-        cmd = [*ETAMP, "serve", "--port", "0", "--workers", str(workers), "--data-dir", str(data_dir),
-               "--log-level", "warning"]
-        self.proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                     text=True, start_new_session=True)
+        cmd = [
+            *ETAMP,
+            "serve",
+            "--port",
+            "0",
+            "--workers",
+            str(workers),
+            "--data-dir",
+            str(data_dir),
+            "--log-level",
+            "warning",
+        ]
+        self.proc = subprocess.Popen(
+            cmd,
+            cwd=REPO,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+            start_new_session=True,
+        )
         line = self.proc.stdout.readline() if self.proc.stdout else ""
         assert line.startswith("etamp serve: http://"), line
         self.url = line.split()[2]
@@ -98,8 +115,15 @@ def test_a_signal_stops_the_whole_tree_with_a_job_running(serve, sig, code):
     s = serve(4)
     tree = s.tree()
     assert len(s.workers()) == 4, [p.cmdline() for p in tree]
-    job = s.client.post("/jobs", json={"task": {"family": "transport", "bodies": 3, "seed": 2}, "k": 20,
-                                       "budget_s": 120, "stop": "budget"}).json()["id"]
+    job = s.client.post(
+        "/jobs",
+        json={
+            "task": {"family": "transport", "bodies": 3, "seed": 2},
+            "k": 20,
+            "budget_s": 120,
+            "stop": "budget",
+        },
+    ).json()["id"]
     deadline = time.monotonic() + 60
     while (s.client.get(f"/jobs/{job}").json()["progress"].get("evaluations") or 0) < 1:
         assert time.monotonic() < deadline, "the job never evaluated a stream"

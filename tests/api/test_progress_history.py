@@ -17,8 +17,13 @@ from tests.api.server_support import submit, wait_state
 
 pytestmark = pytest.mark.timeout(240)
 
-ANYTIME = {"task": {"family": "transport", "bodies": 1, "seed": 0}, "k": 10, "budget_s": 6, "stop": "budget",
-           "in_flight": 1}
+ANYTIME = {
+    "task": {"family": "transport", "bodies": 1, "seed": 0},
+    "k": 10,
+    "budget_s": 6,
+    "stop": "budget",
+    "in_flight": 1,
+}
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +46,10 @@ def _events(resp: httpx.Response, stop_after: int | None = None) -> list[tuple[s
         if line == "":
             if data:
                 out.append((kind, eid, json.loads("\n".join(data))))
-                if stop_after is not None and sum(1 for k, i, _ in out if k == "progress" and i) >= stop_after:
+                if (
+                    stop_after is not None
+                    and sum(1 for k, i, _ in out if k == "progress" and i) >= stop_after
+                ):
                     return out
             kind, eid, data = "message", None, []
         elif line.startswith("event:"):
@@ -106,15 +114,17 @@ def test_events_resume_after_the_last_event_id(service) -> None:  # type: ignore
     replayed = next(d for k, i, d in resumed if k == "progress" and i)
     assert "iterations" in replayed and replayed["seq"] == got[0]
     # a client that resumes after the end gets what it missed, then the end
-    with httpx.Client(base_url=service.url, timeout=30) as client, client.stream(
-        "GET", f"/jobs/{job_id}/events", headers={"Last-Event-ID": str(stored[-3])}
-    ) as resp:
+    with (
+        httpx.Client(base_url=service.url, timeout=30) as client,
+        client.stream("GET", f"/jobs/{job_id}/events", headers={"Last-Event-ID": str(stored[-3])}) as resp,
+    ):
         late = _events(resp)
     assert [k for k, _, _ in late] == ["progress", "progress", "end"]
     # an id this service never sent starts afresh
-    with httpx.Client(base_url=service.url, timeout=30) as client, client.stream(
-        "GET", f"/jobs/{job_id}/events", headers={"Last-Event-ID": "not-a-number"}
-    ) as resp:
+    with (
+        httpx.Client(base_url=service.url, timeout=30) as client,
+        client.stream("GET", f"/jobs/{job_id}/events", headers={"Last-Event-ID": "not-a-number"}) as resp,
+    ):
         assert [k for k, _, _ in _events(resp)] == ["end"]
 
 
@@ -152,5 +162,8 @@ def test_the_sampler_bounds_a_run() -> None:
         t += 0.01
     assert taken == 3
     assert sample_of({"a": 1, "b": float("nan"), "c": [1, 2], "d": {"x": 1}, "e": "search", "f": None}) == {
-        "a": 1, "b": None, "e": "search", "f": None,
+        "a": 1,
+        "b": None,
+        "e": "search",
+        "f": None,
     }

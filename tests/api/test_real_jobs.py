@@ -55,7 +55,9 @@ def test_submit_follow_and_validate(service, tmp_path: Path) -> None:  # type: i
 
 
 def test_cancel_a_running_job_leaves_a_readable_recording(service, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    job_id = submit(service.client, task={"family": "cook", "bodies": 3, "seed": 1}, k=50, budget_s=200, stop="budget")
+    job_id = submit(
+        service.client, task={"family": "cook", "bodies": 3, "seed": 1}, k=50, budget_s=200, stop="budget"
+    )
     wait_state(service.client, job_id, "running", timeout=30)
     # wait until the search runs, so that the cancel stops the tree search itself
     deadline = time.monotonic() + 60
@@ -86,8 +88,12 @@ def test_a_domain_package_job_plans_through_the_workers(service) -> None:  # typ
     example = Path(__file__).resolve().parents[2] / "examples" / "blocks1d" / "problems"
     import json
 
-    task = {"family": "package", "package": "examples.blocks1d", "problem": (example / "blocked.pddl").read_text(),
-            "values": json.loads((example / "blocked.json").read_text())}
+    task = {
+        "family": "package",
+        "package": "examples.blocks1d",
+        "problem": (example / "blocked.pddl").read_text(),
+        "values": json.loads((example / "blocked.json").read_text()),
+    }
     tasks = service.client.get("/tasks").json()
     package = next(f for f in tasks["families"] if f["family"] == "package")
     assert package["parameters"]["properties"]["package"]["enum"] == ["examples.blocks1d", "examples.kitchen"]
@@ -111,8 +117,12 @@ def test_the_pybullet_kitchen_package_through_the_job_api(service) -> None:  # t
     from domains.package_replay import replay
 
     kitchen = Path(__file__).resolve().parents[2] / "examples" / "kitchen" / "problems"
-    task = {"family": "package", "package": "examples.kitchen", "problem": (kitchen / "cook2.pddl").read_text(),
-            "values": json.loads((kitchen / "cook2.json").read_text())}
+    task = {
+        "family": "package",
+        "package": "examples.kitchen",
+        "problem": (kitchen / "cook2.pddl").read_text(),
+        "values": json.loads((kitchen / "cook2.json").read_text()),
+    }
     job_id = submit(service.client, task=task, budget_s=120)
     final = wait_state(service.client, job_id, {"succeeded", "failed"}, timeout=150)
     assert final["state"] == "succeeded", final

@@ -16,8 +16,12 @@ from tests.api.runner_support import ScriptedRunner
 # plan and recording exist only once it finished, so "created resource not found" right after POST /jobs
 # is the documented 404 (ensure_resource_availability); a custom scene's semantic checks (e.g. overlapping
 # bodies) reject some schema-valid scenes by design (positive_data_acceptance).
-EXCLUDED = ["ignored_auth", "object_level_authorization", "ensure_resource_availability",
-            "positive_data_acceptance"]
+EXCLUDED = [
+    "ignored_auth",
+    "object_level_authorization",
+    "ensure_resource_availability",
+    "positive_data_acceptance",
+]
 
 
 @pytest.mark.timeout(180)

@@ -66,7 +66,11 @@ def test_the_dashboard_logs_in_with_a_cookie(make_service):
 def test_a_cross_site_cancel_is_refused(service):
     job_id = submit(service.client)
     # a form POST or a fetch with a text body: what another page can make a browser send without a preflight
-    for headers in ({}, {"content-type": "application/x-www-form-urlencoded"}, {"content-type": "text/plain"}):
+    for headers in (
+        {},
+        {"content-type": "application/x-www-form-urlencoded"},
+        {"content-type": "text/plain"},
+    ):
         resp = service.client.post(f"/jobs/{job_id}/cancel", content=b"x=1", headers=headers)
         assert resp.status_code == 415, headers
         assert "X-Requested-With" in resp.json()["detail"]
@@ -111,10 +115,25 @@ def test_swagger_ui_is_served_by_the_service_itself(service):
 
 
 def _serve(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    cmd = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())", "serve",
-           "--port", "0", "--runner-factory", "tests.api.runner_support:make_runner", *args]
-    return subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60,
-                          env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(REPO), **(env or {})})
+    cmd = [
+        sys.executable,
+        "-c",
+        "import sys; from services.cli import main; sys.exit(main())",
+        "serve",
+        "--port",
+        "0",
+        "--runner-factory",
+        "tests.api.runner_support:make_runner",
+        *args,
+    ]
+    return subprocess.run(
+        cmd,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(REPO), **(env or {})},
+    )
 
 
 def test_serve_refuses_a_public_address_without_a_token(tmp_path):

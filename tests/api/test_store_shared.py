@@ -81,8 +81,9 @@ def test_state_changes_happen_once_and_writes_are_fenced(store):
     assert store.save_progress("a", {"i": 1}, coordinator="c1", attempt=job.attempts)
     assert store.set_recording("a", "a.rrd", coordinator="c1", attempt=1)
     assert not store.finish("a", "succeeded", 3.0, coordinator="c2", attempt=1)
-    assert store.finish("a", "succeeded", 3.0, plan={"actions": []}, summary={"cost": 1.5},
-                        coordinator="c1", attempt=1)
+    assert store.finish(
+        "a", "succeeded", 3.0, plan={"actions": []}, summary={"cost": 1.5}, coordinator="c1", attempt=1
+    )
     assert not store.finish("a", "failed", 4.0, reason="late"), "a finished job stays finished"
     rec = store.get("a")
     assert rec.state == "succeeded" and rec.has_plan and rec.summary == {"cost": 1.5}
@@ -97,7 +98,11 @@ def test_cancel_queued_running_finished_missing(store):
     store.claim("c1", 30, 2.0)  # takes r
     store.create("q2", {}, 3.0)
     res = store.cancel("q2", 4.0)
-    assert res.outcome == "cancelled" and res.record.state == "cancelled" and res.record.reason == CANCELLED_REASON
+    assert (
+        res.outcome == "cancelled"
+        and res.record.state == "cancelled"
+        and res.record.reason == CANCELLED_REASON
+    )
     assert store.claim("c2", 30, 5.0) is None, "a cancelled queued job never starts"
     res = store.cancel("r", 5.0)
     assert res.outcome == "requested" and res.record.state == "running" and res.record.cancel_requested
@@ -130,9 +135,16 @@ def test_a_job_is_failed_after_max_attempts_and_cancel_wins_over_requeue(store):
     for attempt in (1, 2):
         assert store.claim("c1", 0.2, 2.0).id == "a"
         time.sleep(0.3)
-        assert [e.state for e in store.expire_leases(3.0, max_attempts=2)] == (["queued"] if attempt == 1 else ["failed"])
+        assert [e.state for e in store.expire_leases(3.0, max_attempts=2)] == (
+            ["queued"] if attempt == 1 else ["failed"]
+        )
     rec = store.get("a")
-    assert rec.state == "failed" and rec.attempts == 2 and "2 attempt" in rec.reason and "coordinator" in rec.reason
+    assert (
+        rec.state == "failed"
+        and rec.attempts == 2
+        and "2 attempt" in rec.reason
+        and "coordinator" in rec.reason
+    )
     assert store.claim("c1", 0.2, 4.0).id == "b"
     store.cancel("b", 4.0)
     time.sleep(0.3)
@@ -187,18 +199,29 @@ def test_progress_is_stored_as_browser_safe_json(store):
 
     _jobs(store, "a")
     store.mark_running("a", 2.0)
-    store.save_progress("a", {"best_cost": math.inf, "nested": {"x": math.nan}, "obj": object.__new__(object)})
+    store.save_progress(
+        "a", {"best_cost": math.inf, "nested": {"x": math.nan}, "obj": object.__new__(object)}
+    )
     p = store.get("a").progress
     assert p["best_cost"] is None and p["nested"]["x"] is None and isinstance(p["obj"], str)
 
 
 def test_coordinator_heartbeats(store):
-    info = CoordinatorInfo(id="c1", host="h", pid=42, started_at=1.0, max_running=2, running=["a"],
-                           workers=[{"id": "w1", "alive": True}])
+    info = CoordinatorInfo(
+        id="c1",
+        host="h",
+        pid=42,
+        started_at=1.0,
+        max_running=2,
+        running=["a"],
+        workers=[{"id": "w1", "alive": True}],
+    )
     store.heartbeat(info)
     store.heartbeat(CoordinatorInfo(id="c2", host="h2", pid=43, started_at=2.0, max_running=1))
     seen = store.coordinators(max_age_s=10)
-    assert [c.id for c in seen] == ["c1", "c2"] and seen[0].running == ["a"] and seen[0].workers[0]["id"] == "w1"
+    assert (
+        [c.id for c in seen] == ["c1", "c2"] and seen[0].running == ["a"] and seen[0].workers[0]["id"] == "w1"
+    )
     assert 0 <= seen[0].age_s < 5
     info.running = []
     store.heartbeat(info)
@@ -224,7 +247,9 @@ def test_signals_reach_other_handles(make_store):
         time.sleep(0.02)
     assert got["jobs"] == [{"job": "a"}] and got["cancel"] == [{"job": "a"}]
     assert got["events"][0] == {"job": "a", "kind": "progress", "data": {"iterations": 3}}
-    assert got["events"][1]["job"] == "a" and (got["events"][1].get("truncated") or "data" in got["events"][1])
+    assert got["events"][1]["job"] == "a" and (
+        got["events"][1].get("truncated") or "data" in got["events"][1]
+    )
 
 
 # -- schema versions ---------------------------------------------------------------------------------------
@@ -280,8 +305,10 @@ def test_postgres_schema_is_migrated_explicitly(pg_empty_url):
     assert store.claim("c1", 30, 2.0).id == "old", "the old queue survives the upgrade"
     store.close()
     with psycopg.connect(pg_empty_url, autocommit=True) as conn:
-        conn.execute("INSERT INTO etamp_schema (version, etamp_version) VALUES (%s, 'future')",
-                     (migrations.LATEST + 1,))
+        conn.execute(
+            "INSERT INTO etamp_schema (version, etamp_version) VALUES (%s, 'future')",
+            (migrations.LATEST + 1,),
+        )
     with pytest.raises(migrations.SchemaError, match="newer etamp"):
         open_store(pg_empty_url)
     with pytest.raises(migrations.SchemaError, match="newer etamp"):

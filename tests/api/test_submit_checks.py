@@ -47,46 +47,125 @@ def _overlap(scene: dict[str, Any]) -> None:
 
 # (case, JSON body as text, the field that must be named, words the message must contain)
 CASES: list[tuple[str, str, str, list[str]]] = [
-    ("NaN coordinate", json.dumps(edited(_set(["bodies", 0, "pose", 0], float("nan")))),
-     f"{SCENE_LOC}.bodies.0.pose.0", ["NaN"]),
-    ("Infinity coordinate", json.dumps(edited(_set(["bodies", 1, "pose", 1], float("inf")))),
-     f"{SCENE_LOC}.bodies.1.pose.1", ["Infinity"]),
-    ("overlapping bodies", json.dumps(edited(_overlap)), f"{SCENE_LOC}.bodies.0.pose", ["overlap", "body1", "body2"]),
+    (
+        "NaN coordinate",
+        json.dumps(edited(_set(["bodies", 0, "pose", 0], float("nan")))),
+        f"{SCENE_LOC}.bodies.0.pose.0",
+        ["NaN"],
+    ),
+    (
+        "Infinity coordinate",
+        json.dumps(edited(_set(["bodies", 1, "pose", 1], float("inf")))),
+        f"{SCENE_LOC}.bodies.1.pose.1",
+        ["Infinity"],
+    ),
+    (
+        "overlapping bodies",
+        json.dumps(edited(_overlap)),
+        f"{SCENE_LOC}.bodies.0.pose",
+        ["overlap", "body1", "body2"],
+    ),
     ("empty body list", json.dumps(edited(_set(["bodies"], []))), f"{SCENE_LOC}.bodies", ["no bodies"]),
-    ("goal names an unknown object", json.dumps(edited(_set(["goal"], [["On", "body9", "region2"]]))),
-     f"{SCENE_LOC}.goal.0.1", ["unknown object", "body9"]),
-    ("goal names an unknown predicate", json.dumps(edited(_set(["goal"], [["Onn", "body1", "region2"]]))),
-     f"{SCENE_LOC}.goal.0.0", ["predicate", "onn"]),
-    ("goal atom with the wrong arity", json.dumps(edited(_set(["goal"], [["On", "body1"]]))),
-     f"{SCENE_LOC}.goal.0.0", ["expects 2 arguments", "got 1"]),
+    (
+        "goal names an unknown object",
+        json.dumps(edited(_set(["goal"], [["On", "body9", "region2"]]))),
+        f"{SCENE_LOC}.goal.0.1",
+        ["unknown object", "body9"],
+    ),
+    (
+        "goal names an unknown predicate",
+        json.dumps(edited(_set(["goal"], [["Onn", "body1", "region2"]]))),
+        f"{SCENE_LOC}.goal.0.0",
+        ["predicate", "onn"],
+    ),
+    (
+        "goal atom with the wrong arity",
+        json.dumps(edited(_set(["goal"], [["On", "body1"]]))),
+        f"{SCENE_LOC}.goal.0.0",
+        ["expects 2 arguments", "got 1"],
+    ),
     ("empty goal", json.dumps(edited(_set(["goal"], []))), f"{SCENE_LOC}.goal", ["goal is empty"]),
-    ("region on an unknown surface", json.dumps(edited(_set(["regions", 1, "surface"], "shelf9"))),
-     f"{SCENE_LOC}.regions.1.surface", ["unknown surface", "shelf9"]),
-    ("upper-case body name", json.dumps(edited(_set(["bodies", 0, "name"], "Body1"))),
-     f"{SCENE_LOC}.bodies.0.name", ["Body1", "lower-case"]),
-    ("body name starting with a digit", json.dumps(edited(_set(["bodies", 1, "name"], "2nd"))),
-     f"{SCENE_LOC}.bodies.1.name", ["2nd"]),
-    ("body name with a space", json.dumps(edited(_set(["bodies", 1, "name"], "body 2"))),
-     f"{SCENE_LOC}.bodies.1.name", ["body 2"]),
-    ("coordinate 1e308", json.dumps(edited(_set(["bodies", 0, "pose", 0], 1e308))),
-     f"{SCENE_LOC}.bodies.0.pose.0", ["1e+308", "out of range"]),
-    ("a boolean for a coordinate", json.dumps(edited(_set(["bodies", 0, "pose", 3], True))),
-     f"{SCENE_LOC}.bodies.0.pose.3", ["valid number", "true"]),
-    ("a string for a coordinate", json.dumps(edited(_set(["bodies", 0, "size", 2], "0.08"))),
-     f"{SCENE_LOC}.bodies.0.size.2", ["valid number", '"0.08"']),
-    ("a string for budget_s", json.dumps(custom(base_scene(), budget_s="20")), "body.budget_s",
-     ["valid number", '"20"']),
-    ("a string for k", json.dumps({"task": {"family": "transport"}, "k": "5"}), "body.k", ["valid integer", '"5"']),
-    ("a float for bodies", json.dumps({"task": {"family": "transport", "bodies": 2.0}}),
-     "body.task.transport.bodies", ["valid integer", "2.0"]),
+    (
+        "region on an unknown surface",
+        json.dumps(edited(_set(["regions", 1, "surface"], "shelf9"))),
+        f"{SCENE_LOC}.regions.1.surface",
+        ["unknown surface", "shelf9"],
+    ),
+    (
+        "upper-case body name",
+        json.dumps(edited(_set(["bodies", 0, "name"], "Body1"))),
+        f"{SCENE_LOC}.bodies.0.name",
+        ["Body1", "lower-case"],
+    ),
+    (
+        "body name starting with a digit",
+        json.dumps(edited(_set(["bodies", 1, "name"], "2nd"))),
+        f"{SCENE_LOC}.bodies.1.name",
+        ["2nd"],
+    ),
+    (
+        "body name with a space",
+        json.dumps(edited(_set(["bodies", 1, "name"], "body 2"))),
+        f"{SCENE_LOC}.bodies.1.name",
+        ["body 2"],
+    ),
+    (
+        "coordinate 1e308",
+        json.dumps(edited(_set(["bodies", 0, "pose", 0], 1e308))),
+        f"{SCENE_LOC}.bodies.0.pose.0",
+        ["1e+308", "out of range"],
+    ),
+    (
+        "a boolean for a coordinate",
+        json.dumps(edited(_set(["bodies", 0, "pose", 3], True))),
+        f"{SCENE_LOC}.bodies.0.pose.3",
+        ["valid number", "true"],
+    ),
+    (
+        "a string for a coordinate",
+        json.dumps(edited(_set(["bodies", 0, "size", 2], "0.08"))),
+        f"{SCENE_LOC}.bodies.0.size.2",
+        ["valid number", '"0.08"'],
+    ),
+    (
+        "a string for budget_s",
+        json.dumps(custom(base_scene(), budget_s="20")),
+        "body.budget_s",
+        ["valid number", '"20"'],
+    ),
+    (
+        "a string for k",
+        json.dumps({"task": {"family": "transport"}, "k": "5"}),
+        "body.k",
+        ["valid integer", '"5"'],
+    ),
+    (
+        "a float for bodies",
+        json.dumps({"task": {"family": "transport", "bodies": 2.0}}),
+        "body.task.transport.bodies",
+        ["valid integer", "2.0"],
+    ),
     ("a boolean for k", json.dumps({"task": {"family": "transport"}, "k": True}), "body.k", ["true"]),
     ("NaN budget", '{"task": {"family": "transport"}, "budget_s": NaN}', "body.budget_s", ["NaN", "finite"]),
     ("-Infinity seed", '{"task": {"family": "transport"}, "seed": -Infinity}', "body.seed", ["Infinity"]),
-    ("1e400", '{"task": {"family": "transport"}, "budget_s": 1e400}', "body.budget_s", ["1e400", "too large"]),
-    ("5000-digit integer", '{"task": {"family": "transport"}, "k": ' + "9" * 5000 + "}", "body.k",
-     ["5000 digits"]),
-    ("deep nesting", '{"task": {"family": "transport"}, "x": ' + "[" * 3000 + "]" * 3000 + "}", "body",
-     ["nested too deeply"]),
+    (
+        "1e400",
+        '{"task": {"family": "transport"}, "budget_s": 1e400}',
+        "body.budget_s",
+        ["1e400", "too large"],
+    ),
+    (
+        "5000-digit integer",
+        '{"task": {"family": "transport"}, "k": ' + "9" * 5000 + "}",
+        "body.k",
+        ["5000 digits"],
+    ),
+    (
+        "deep nesting",
+        '{"task": {"family": "transport"}, "x": ' + "[" * 3000 + "]" * 3000 + "}",
+        "body",
+        ["nested too deeply"],
+    ),
     ("duplicate key", '{"task": {"family": "transport"}, "k": 5, "k": 6}', "body.k", ["twice"]),
 ]
 
@@ -112,4 +191,7 @@ def test_a_valid_custom_scene_is_accepted_and_runs(service):
 
 def test_the_strict_rule_accepts_integers_for_floats(service):
     # 20 (an integer) is a fine budget; only strings and booleans are refused
-    assert service.client.post("/jobs", json={"task": {"family": "transport"}, "budget_s": 20}).status_code == 202
+    assert (
+        service.client.post("/jobs", json={"task": {"family": "transport"}, "budget_s": 20}).status_code
+        == 202
+    )

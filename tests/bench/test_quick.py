@@ -28,7 +28,9 @@ def test_quick_suite_writes_consistent_results(tmp_path, capsys) -> None:
         assert r["success"] == ("1" if r["status"] == "succeeded" else "0") and not r["validation_issue"], r
     table = (out / "table.md").read_text()
     assert "paper eTAMP (s)" in table and "| transport-1 | eTAMP | 1 | 2 |" in table
-    body = [line for line in table.splitlines() if line.startswith("| transport") or line.startswith("| cook")]
+    body = [
+        line for line in table.splitlines() if line.startswith("| transport") or line.startswith("| cook")
+    ]
     assert len(body) == len(QUICK["tasks"]) * 2
     for line in body:
         rate = float(line.split("|")[5].strip().rstrip("%")) / 100

@@ -12,9 +12,21 @@ from services.coordinator.spec import JobOutcome
 
 def row(task: str, planner: str, ok: bool, t: float, budget: float = 10.0, workers: int = 1) -> dict:
     family, _, n = task.partition("-")
-    return {"task": task, "family": family, "bodies": int(n), "instance": 0, "planner": planner, "k": 50,
-            "workers": workers, "budget_s": budget, "status": "succeeded" if ok else "failed", "success": int(ok),
-            "time_s": t, "wall_s": t, "reason": None if ok else "no concrete plan within 9.9 s: tried 1"}
+    return {
+        "task": task,
+        "family": family,
+        "bodies": int(n),
+        "instance": 0,
+        "planner": planner,
+        "k": 50,
+        "workers": workers,
+        "budget_s": budget,
+        "status": "succeeded" if ok else "failed",
+        "success": int(ok),
+        "time_s": t,
+        "wall_s": t,
+        "reason": None if ok else "no concrete plan within 9.9 s: tried 1",
+    }
 
 
 def test_parse_task_names_and_errors() -> None:
@@ -34,8 +46,12 @@ def test_percentile_interpolates() -> None:
 
 
 def test_summarize_times_over_successes_failures_at_budget() -> None:
-    rows = [row("transport-2", "eTAMP", True, 1.0), row("transport-2", "eTAMP", True, 3.0),
-            row("transport-2", "eTAMP", False, 10.0), row("transport-1", "eTAMP", True, 0.5)]
+    rows = [
+        row("transport-2", "eTAMP", True, 1.0),
+        row("transport-2", "eTAMP", True, 3.0),
+        row("transport-2", "eTAMP", False, 10.0),
+        row("transport-1", "eTAMP", True, 0.5),
+    ]
     s = report.summarize(rows)
     assert [x["task"] for x in s] == ["transport-1", "transport-2"]  # ordered by bodies
     t2 = s[1]
@@ -52,15 +68,19 @@ def test_summary_of_only_failures_has_no_times() -> None:
 
 
 def test_paper_column_only_for_etamp() -> None:
-    s = report.summarize([row("transport-1", "eTAMP", True, 0.3), row("transport-1", "single-skeleton", True, 0.4)])
+    s = report.summarize(
+        [row("transport-1", "eTAMP", True, 0.3), row("transport-1", "single-skeleton", True, 0.4)]
+    )
     table = report.paper_table(s)
     assert "| transport-1 | eTAMP | 1 | 1 | 100% | 0.30 | 0.30 | 0.30 | 3.94 | 0.44 |" in table
     assert "| transport-1 | single-skeleton | 1 | 1 | 100% | 0.40 | 0.40 | 0.40 |  |  |" in table
 
 
 def test_short_reason_keeps_the_kind_and_the_failing_stream() -> None:
-    reason = ("no concrete plan within 19.7 s: tried 1 skeleton(s); most failures at inverse-kinematics: "
-              "inverse-kinematics(body1): grasp: in collision: robot link 4 collides with body2 (481x)")
+    reason = (
+        "no concrete plan within 19.7 s: tried 1 skeleton(s); most failures at inverse-kinematics: "
+        "inverse-kinematics(body1): grasp: in collision: robot link 4 collides with body2 (481x)"
+    )
     assert report.short_reason(reason) == "no concrete plan; most at inverse-kinematics: grasp: in collision"
     assert report.short_reason("no skeleton: SymK timed out") == "no skeleton: SymK timed out"
 
@@ -68,26 +88,50 @@ def test_short_reason_keeps_the_kind_and_the_failing_stream() -> None:
 def test_plan_runs_cheapest_first_and_regrasp_once() -> None:
     tasks = [parse_task(t) for t in ("regrasp", "transport-2", "transport-1")]
     runs = plan_runs(tasks, 2, [1, 2], ["eTAMP", "single-skeleton"], 30.0, regrasp_once=True)
-    assert len(runs) == 2 * 2 * 2 * 2 + 2  # transport: 2 tasks x 2 planners x 2 workers x 2 instances; regrasp: 2
+    assert (
+        len(runs) == 2 * 2 * 2 * 2 + 2
+    )  # transport: 2 tasks x 2 planners x 2 workers x 2 instances; regrasp: 2
     assert [r.workers for r in runs] == sorted(r.workers for r in runs)
     w1 = [r for r in runs if r.workers == 1]
     assert [(r.task.name, r.planner) for r in w1[:2]] == [("transport-1", "eTAMP")] * 2
-    assert w1[-1].task.family == "regrasp" and {r.planner for r in runs if r.task.family == "regrasp"} == {"eTAMP"}
+    assert w1[-1].task.family == "regrasp" and {r.planner for r in runs if r.task.family == "regrasp"} == {
+        "eTAMP"
+    }
     assert all(r.workers == 1 for r in runs if r.task.family == "regrasp")
 
 
 def test_outcome_fields_and_csv_round_trip(tmp_path) -> None:
-    ok = JobOutcome(status="succeeded", plan={"cost": 4.5}, stats={
-        "elapsed_s": 1.25, "skeleton_stage": {"count": 50, "timings": {"total": 0.5}},
-        "search": {"iterations": 3, "evaluations": 9, "cache_hits": 1, "skeletons_tried": 2, "stopped_by": "first"}})
+    ok = JobOutcome(
+        status="succeeded",
+        plan={"cost": 4.5},
+        stats={
+            "elapsed_s": 1.25,
+            "skeleton_stage": {"count": 50, "timings": {"total": 0.5}},
+            "search": {
+                "iterations": 3,
+                "evaluations": 9,
+                "cache_hits": 1,
+                "skeletons_tried": 2,
+                "stopped_by": "first",
+            },
+        },
+    )
     fields = outcome_fields(ok, wall=1.3, validation=Validation(True, "", 0.2))
     assert fields["success"] == 1 and fields["time_s"] == 1.25 and fields["cost"] == 4.5
     assert fields["valid"] == 1 and fields["validation_s"] == 0.2 and fields["validation_issue"] == ""
     assert fields["skeleton_s"] == 0.5 and fields["skeletons_tried"] == 2
     bad = outcome_fields(JobOutcome(status="failed", reason="no skeleton: x"), wall=2.0)
     assert bad["success"] == 0 and bad["time_s"] == 2.0 and bad["cost"] is None and bad["valid"] is None
-    base = {"task": "cook-2", "family": "cook", "bodies": 2, "instance": 1, "planner": "eTAMP", "k": 50,
-            "workers": 0, "budget_s": 30.0}
+    base = {
+        "task": "cook-2",
+        "family": "cook",
+        "bodies": 2,
+        "instance": 1,
+        "planner": "eTAMP",
+        "k": 50,
+        "workers": 0,
+        "budget_s": 30.0,
+    }
     path = tmp_path / "runs.csv"
     write_csv([{**base, **fields}, {**base, **bad}], path)
     back = read_csv(path)
@@ -104,8 +148,17 @@ def test_a_plan_the_validator_rejects_is_no_success() -> None:
     assert rejected["reason"] == f"invalid plan: {issue}" and rejected["validation_issue"] == issue
     unchecked = outcome_fields(plan, wall=1.0)
     assert unchecked["success"] == 0 and unchecked["reason"] == "invalid plan: not validated"
-    rows = [{**rejected, "task": "transport-2", "family": "transport", "bodies": 2, "planner": "eTAMP",
-             "workers": 1, "budget_s": 10.0}]
+    rows = [
+        {
+            **rejected,
+            "task": "transport-2",
+            "family": "transport",
+            "bodies": 2,
+            "planner": "eTAMP",
+            "workers": 1,
+            "budget_s": 10.0,
+        }
+    ]
     summary = report.summarize(rows)[0]
     assert summary["success_rate"] == 0 and summary["failures"][0].startswith("invalid plan: action 3 place")
     assert report.invalid_note(rows) == "1 plans checked, 1 rejected"
@@ -114,13 +167,26 @@ def test_a_plan_the_validator_rejects_is_no_success() -> None:
 def test_plan_table_targets_met_only_with_full_success() -> None:
     from bench.plan import table
 
-    rows = [row("transport-1", "eTAMP", True, 0.3, workers=0), row("transport-2", "eTAMP", True, 1.0, workers=0),
-            row("transport-2", "eTAMP", False, 10.0, workers=0), row("transport-1", "single-skeleton", True, 0.4)]
+    rows = [
+        row("transport-1", "eTAMP", True, 0.3, workers=0),
+        row("transport-2", "eTAMP", True, 1.0, workers=0),
+        row("transport-2", "eTAMP", False, 10.0, workers=0),
+        row("transport-1", "single-skeleton", True, 0.4),
+    ]
     for r in rows:
         r.update(skeleton_s=0.1, skeleton_planner="kstar")
     text = table(rows, "etamp bench plan")
-    assert "| transport-1 | eTAMP | 1 | 100% | 0.30 | 0.30 | 0.10 | kstar | >= 100%, < 0.3 s | no | 3.94 |" in text
-    assert "| transport-2 | eTAMP | 2 | 50% | 1.00 | 1.00 | 0.10 | kstar | >= 100%, < 0.5 s | no | 11.95 |" in text
+    assert (
+        "| transport-1 | eTAMP | 1 | 100% | 0.30 | 0.30 | 0.10 | kstar | >= 100%, < 0.3 s | no | 3.94 |"
+        in text
+    )
+    assert (
+        "| transport-2 | eTAMP | 2 | 50% | 1.00 | 1.00 | 0.10 | kstar | >= 100%, < 0.5 s | no | 11.95 |"
+        in text
+    )
     assert "| transport-1 | single-skeleton | 1 | 100% | 0.40 | 0.40 | 0.10 | kstar |  |  |  |" in text
     rows[0]["time_s"] = 0.25
-    assert "| transport-1 | eTAMP | 1 | 100% | 0.25 | 0.25 | 0.10 | kstar | >= 100%, < 0.3 s | yes |" in table(rows, "x")
+    assert (
+        "| transport-1 | eTAMP | 1 | 100% | 0.25 | 0.25 | 0.10 | kstar | >= 100%, < 0.3 s | yes |"
+        in table(rows, "x")
+    )

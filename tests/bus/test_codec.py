@@ -27,7 +27,9 @@ def test_result_round_trip() -> None:
 
 
 def test_verify_request_and_failure_details_round_trip() -> None:
-    req = EvalRequest("inverse-kinematics", ("body1", [0, 0, 0, 0]), None, seed=1, verify=([1.0], {"path": []}))
+    req = EvalRequest(
+        "inverse-kinematics", ("body1", [0, 0, 0, 0]), None, seed=1, verify=([1.0], {"path": []})
+    )
     assert codec.decode_request(codec.eval_message("t", "j", "d", req)).to_request() == req
     res = EvalResult(ok=False, reason="blocked", blockers=["body2", "body3"], certain=True, worker="w0")
     assert codec.decode_reply(codec.result_message("t", res)).to_result() == res
@@ -42,8 +44,11 @@ def test_verify_request_and_failure_details_round_trip() -> None:
         (b'{"v": 2, "type": "eval"}', codec.VERSION_MISMATCH, "same etamp version"),
         (b'{"v": 1, "type": "teleport"}', codec.UNKNOWN_TYPE, "teleport"),
         (b'{"v": 1, "type": "eval", "task": "t"}', codec.MALFORMED, "job"),
-        (b'{"v": 1, "type": "eval", "task": "t", "job": "j", "digest": "d", "stream": "s", "inputs": [], "seed": "x"}',
-         codec.MALFORMED, "seed"),
+        (
+            b'{"v": 1, "type": "eval", "task": "t", "job": "j", "digest": "d", "stream": "s", "inputs": [], "seed": "x"}',
+            codec.MALFORMED,
+            "seed",
+        ),
     ],
 )
 def test_bad_requests_are_named(data: bytes, code: str, words: str) -> None:

@@ -76,7 +76,11 @@ class Harness:
 
     def sends(self, actions: list[Action] | None = None) -> list[tuple[str, str]]:
         """(task, worker) of each SendEvaluation."""
-        return [(a.tid, a.wid) for a in (self.actions if actions is None else actions) if isinstance(a, SendEvaluation)]
+        return [
+            (a.tid, a.wid)
+            for a in (self.actions if actions is None else actions)
+            if isinstance(a, SendEvaluation)
+        ]
 
     def sent(self, tid: str) -> SendEvaluation:
         return [a for a in self.actions if isinstance(a, SendEvaluation) and a.tid == tid][-1]
@@ -97,8 +101,10 @@ class Harness:
 
     def answer(self, tid: str, value: float = 1.0) -> None:
         a = self.sent(tid)
-        self(ResultArrived(tid, a.attempt, a.wid, EvalResult(True, [("x", value)], elapsed_s=0.01)),
-             QueryEnded(tid, a.attempt, a.wid))
+        self(
+            ResultArrived(tid, a.attempt, a.wid, EvalResult(True, [("x", value)], elapsed_s=0.01)),
+            QueryEnded(tid, a.attempt, a.wid),
+        )
 
 
 def opened(**rules: Any) -> Harness:
@@ -305,7 +311,9 @@ def test_a_domain_package_no_live_worker_serves_fails_with_the_package_named() -
     h(Tick())
     error = h.settled(tid).error
     assert isinstance(error, WorkersUnavailable)
-    assert "serves domain package 'examples.kitchen'" in str(error) and "--package examples.kitchen" in str(error)
+    assert "serves domain package 'examples.kitchen'" in str(error) and "--package examples.kitchen" in str(
+        error
+    )
 
 
 def test_a_scene_or_backend_error_ends_the_evaluation_and_a_version_mismatch_retires_the_worker() -> None:
@@ -345,7 +353,9 @@ def test_a_send_that_fails_is_a_lost_dispatch() -> None:
     h.worker("b")
     tid = h.submit()
     h(SendFailed(tid, 1, "a", "session closed"))
-    assert h.sends() == [(tid, "a"), (tid, "b")] and h.d.tasks[tid].reasons == ["could not send to a: session closed"]
+    assert h.sends() == [(tid, "a"), (tid, "b")] and h.d.tasks[tid].reasons == [
+        "could not send to a: session closed"
+    ]
     assert h.d.workers["a"].in_flight == {}
 
 

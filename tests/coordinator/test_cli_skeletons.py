@@ -16,12 +16,18 @@ FIXTURES = PLANNER_FIXTURES / "kuka_style"
 def test_family_json_has_skeletons_costs_and_stage_times(capsys):
     assert main(["skeletons", "transport", "--bodies", "2", "--k", "3", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["status"] == "ok" and data["task"] == "transport-2" and data["planner"] == "kstar"  # auto: 4-action first plan
+    assert (
+        data["status"] == "ok" and data["task"] == "transport-2" and data["planner"] == "kstar"
+    )  # auto: 4-action first plan
     assert {"expansion", "topk", "retrace", "total"} <= set(data["timings"])
     assert [s["index"] for s in data["skeletons"]] == [0, 1, 2]
     first = data["skeletons"][0]
-    assert first["cost"] == 4 and first["steps"][0] == {"type": "stream", "name": "sample-grasp",
-                                                        "inputs": ["body1"], "outputs": ["#g1"]}
+    assert first["cost"] == 4 and first["steps"][0] == {
+        "type": "stream",
+        "name": "sample-grasp",
+        "inputs": ["body1"],
+        "outputs": ["#g1"],
+    }
 
 
 def test_text_output_with_kstar(capsys):
@@ -31,15 +37,27 @@ def test_text_output_with_kstar(capsys):
 
 
 def test_pddlstream_files_written_elsewhere(capsys):
-    args = ["skeletons", "--domain", str(FIXTURES / "domain.pddl"), "--stream", str(FIXTURES / "stream.pddl"),
-            "--problem", str(FIXTURES / "one_object.pddl"), "--k", "2", "--json"]
+    args = [
+        "skeletons",
+        "--domain",
+        str(FIXTURES / "domain.pddl"),
+        "--stream",
+        str(FIXTURES / "stream.pddl"),
+        "--problem",
+        str(FIXTURES / "one_object.pddl"),
+        "--k",
+        "2",
+        "--json",
+    ]
     assert main(args) == 0
     captured = capsys.readouterr()
     data = json.loads(captured.out)
     assert data["status"] == "ok" and data["skeletons"]
     names = [s["name"] for s in data["skeletons"][0]["steps"]]
     assert names.index("clean") < names.index("cook")
-    assert ":fluents" not in captured.err  # PDDLStream's fluent streams: accepted (their facts go to the stream)
+    assert (
+        ":fluents" not in captured.err
+    )  # PDDLStream's fluent streams: accepted (their facts go to the stream)
 
 
 @pytest.mark.parametrize(
@@ -49,7 +67,10 @@ def test_pddlstream_files_written_elsewhere(capsys):
         (["skeletons", "transport", "--k", "0"], "--k must be at least 1, got 0"),
         (["skeletons"], "name a task family"),
         (["skeletons", "transport", "--bodies", "0"], "bodies must be at least 1"),
-        (["skeletons", "--domain", "nowhere.pddl", "--stream", "x", "--problem", "y"], "nowhere.pddl: no such file"),
+        (
+            ["skeletons", "--domain", "nowhere.pddl", "--stream", "x", "--problem", "y"],
+            "nowhere.pddl: no such file",
+        ),
     ],
 )
 def test_user_errors_are_one_line_exit_2(args, message, capsys):
@@ -61,8 +82,15 @@ def test_user_errors_are_one_line_exit_2(args, message, capsys):
 def test_malformed_pddl_names_file_and_line(tmp_path, capsys):
     bad = tmp_path / "domain.pddl"
     bad.write_text("(define (domain d)\n  (:predicates (p))\n  (:action a :parameters (x) :effect (p)))\n")
-    args = ["skeletons", "--domain", str(bad), "--stream", str(FIXTURES / "stream.pddl"),
-            "--problem", str(FIXTURES / "problem.pddl")]
+    args = [
+        "skeletons",
+        "--domain",
+        str(bad),
+        "--stream",
+        str(FIXTURES / "stream.pddl"),
+        "--problem",
+        str(FIXTURES / "problem.pddl"),
+    ]
     assert main(args) == 2
     err = capsys.readouterr().err.strip()
     assert f"{bad}:3: expected a variable ('?name') in the parameter list, found 'x'" in err
@@ -71,8 +99,15 @@ def test_malformed_pddl_names_file_and_line(tmp_path, capsys):
 def test_unsolvable_goal_exits_1(tmp_path, capsys):
     problem = tmp_path / "problem.pddl"
     problem.write_text((FIXTURES / "one_object.pddl").read_text().replace("(Graspable celery)", ""))
-    args = ["skeletons", "--domain", str(FIXTURES / "domain.pddl"), "--stream", str(FIXTURES / "stream.pddl"),
-            "--problem", str(problem)]
+    args = [
+        "skeletons",
+        "--domain",
+        str(FIXTURES / "domain.pddl"),
+        "--stream",
+        str(FIXTURES / "stream.pddl"),
+        "--problem",
+        str(problem),
+    ]
     assert main(args) == 1
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith("etamp skeletons: error: unsolvable: the goal is unreachable")
@@ -83,8 +118,10 @@ def test_timeout_exits_3_and_level_limit_4(capsys):
     assert capsys.readouterr().err.strip().splitlines()[-1].startswith("etamp skeletons: error: timeout: ")
     assert main(["skeletons", "transport", "--bodies", "1", "--max-level", "1"]) == 4
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert err == ("etamp skeletons: error: level-limit: the goal is not reachable with streams expanded to level 1; "
-                   "raise --max-level")
+    assert err == (
+        "etamp skeletons: error: level-limit: the goal is not reachable with streams expanded to level 1; "
+        "raise --max-level"
+    )
 
 
 def test_help_lists_the_exit_codes(capsys):
@@ -92,7 +129,13 @@ def test_help_lists_the_exit_codes(capsys):
         main(["skeletons", "--help"])
     assert info.value.code == 0
     out = capsys.readouterr().out
-    for line in ("0  skeletons found", "1  no skeleton exists", "2  bad input", "3  out of time", "4  --max-level"):
+    for line in (
+        "0  skeletons found",
+        "1  no skeleton exists",
+        "2  bad input",
+        "3  out of time",
+        "4  --max-level",
+    ):
         assert line in out
 
 
@@ -101,7 +144,14 @@ SEMANTICS = PLANNER_FIXTURES
 
 def _files(name: str, problem: Path | None = None) -> list[str]:
     d = SEMANTICS / name
-    return ["--domain", str(d / "domain.pddl"), "--stream", str(d / "stream.pddl"), "--problem", str(problem or d / "problem.pddl")]
+    return [
+        "--domain",
+        str(d / "domain.pddl"),
+        "--stream",
+        str(d / "stream.pddl"),
+        "--problem",
+        str(problem or d / "problem.pddl"),
+    ]
 
 
 def test_costs_and_optimistic_values_from_the_command_line(capsys):
@@ -109,8 +159,22 @@ def test_costs_and_optimistic_values_from_the_command_line(capsys):
     captured = capsys.readouterr()
     assert [s["cost"] for s in json.loads(captured.out)["skeletons"]] == [5, 5.5, 7, 7.5, 9, 11]
     assert "function airtime is computed by the domain's Python functions" in captured.err
-    assert main(["skeletons", *_files("costs"), "--planner", "kstar", "--k", "6", "--json",
-                 "--optimistic-value", "Airtime=5"]) == 0
+    assert (
+        main(
+            [
+                "skeletons",
+                *_files("costs"),
+                "--planner",
+                "kstar",
+                "--k",
+                "6",
+                "--json",
+                "--optimistic-value",
+                "Airtime=5",
+            ]
+        )
+        == 0
+    )
     assert [s["cost"] for s in json.loads(capsys.readouterr().out)["skeletons"]][:2] == [5.5, 9]
 
 
@@ -118,7 +182,10 @@ def test_costs_and_optimistic_values_from_the_command_line(capsys):
     ("value", "message"),
     [
         ("Airtime", "expected FUNCTION=VALUE"),
-        ("Airtme=2", "'airtme' is not a declared function (declared: airtime, handover, launchcost, roadcost)"),
+        (
+            "Airtme=2",
+            "'airtme' is not a declared function (declared: airtime, handover, launchcost, roadcost)",
+        ),
         ("Airtime=-1", "the value must be a non-negative number"),
         ("Airtime=x", "'x' is not a number"),
     ],
@@ -131,23 +198,42 @@ def test_bad_optimistic_values_exit_2(value, message, capsys):
 
 def test_a_cost_without_a_value_exits_2(tmp_path, capsys):
     problem = tmp_path / "problem.pddl"
-    problem.write_text((SEMANTICS / "costs" / "problem.pddl").read_text().replace("(= (RoadCost hub customer) 2.5)", ""))
+    problem.write_text(
+        (SEMANTICS / "costs" / "problem.pddl").read_text().replace("(= (RoadCost hub customer) 2.5)", "")
+    )
     assert main(["skeletons", *_files("costs", problem), "--planner", "kstar"]) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert err.startswith("etamp skeletons: error: action drive: the cost (roadcost hub customer) has no value")
+    assert err.startswith(
+        "etamp skeletons: error: action drive: the cost (roadcost hub customer) has no value"
+    )
 
 
 def test_bad_files_exit_2_naming_file_and_line(tmp_path, capsys):
     problem = tmp_path / "problem.pddl"
-    problem.write_text((SEMANTICS / "rule" / "problem.pddl").read_text().replace("(:domain painter)", "(:domain paint)"))
+    problem.write_text(
+        (SEMANTICS / "rule" / "problem.pddl").read_text().replace("(:domain painter)", "(:domain paint)")
+    )
     assert main(["skeletons", *_files("rule", problem)]) == 2
-    assert capsys.readouterr().err.strip() == (f"etamp skeletons: error: {problem}:2: the problem is for domain 'paint', "
-                                               f"but {SEMANTICS / 'rule' / 'domain.pddl'} defines 'painter'; fix "
-                                               "'(:domain ...)' or give the right domain file")
+    assert capsys.readouterr().err.strip() == (
+        f"etamp skeletons: error: {problem}:2: the problem is for domain 'paint', "
+        f"but {SEMANTICS / 'rule' / 'domain.pddl'} defines 'painter'; fix "
+        "'(:domain ...)' or give the right domain file"
+    )
     latin = tmp_path / "stream.pddl"
-    latin.write_bytes((SEMANTICS / "rule" / "stream.pddl").read_bytes().replace(b"; Strokes", "; Strøkes".encode("latin-1")))
-    args = ["skeletons", "--domain", str(SEMANTICS / "rule" / "domain.pddl"), "--stream", str(latin), "--problem",
-            str(SEMANTICS / "rule" / "problem.pddl")]
+    latin.write_bytes(
+        (SEMANTICS / "rule" / "stream.pddl").read_bytes().replace(b"; Strokes", "; Strøkes".encode("latin-1"))
+    )
+    args = [
+        "skeletons",
+        "--domain",
+        str(SEMANTICS / "rule" / "domain.pddl"),
+        "--stream",
+        str(latin),
+        "--problem",
+        str(SEMANTICS / "rule" / "problem.pddl"),
+    ]
     assert main(args) == 2
-    assert capsys.readouterr().err.strip() == (f"etamp skeletons: error: {latin}:1: the file is not UTF-8 text: byte 0xf8 "
-                                               "at column 6; save it as UTF-8 (PDDL needs only ASCII)")
+    assert capsys.readouterr().err.strip() == (
+        f"etamp skeletons: error: {latin}:1: the file is not UTF-8 text: byte 0xf8 "
+        "at column 6; save it as UTF-8 (PDDL needs only ASCII)"
+    )

@@ -21,8 +21,13 @@ pytestmark = [pytest.mark.browser, pytest.mark.timeout(300)]
 
 # runs for its whole budget (anytime): a job to watch (the software-rendered viewer is slow, on a busy machine
 # very slow); the live test ends it with a cancel once it has seen enough
-LONG_JOB = {"task": {"family": "transport", "bodies": 2, "seed": 1}, "k": 20, "budget_s": 120, "stop": "budget",
-            "in_flight": 1}
+LONG_JOB = {
+    "task": {"family": "transport", "bodies": 2, "seed": 1},
+    "k": 20,
+    "budget_s": 120,
+    "stop": "budget",
+    "in_flight": 1,
+}
 SAVE = """(() => {
     try {
         const bytes = window._handle.save_recording();
@@ -57,7 +62,10 @@ def tree_size(content) -> int:  # type: ignore[no-untyped-def]
 
 def test_a_running_job_is_watched_live_then_shown_from_its_file(server, page, artifacts, tmp_path) -> None:  # type: ignore[no-untyped-def]
     streams: list[tuple[str, int]] = []
-    page.on("response", lambda r: streams.append((r.url, r.status)) if ".rrd" in r.url or "/recording" in r.url else None)
+    page.on(
+        "response",
+        lambda r: streams.append((r.url, r.status)) if ".rrd" in r.url or "/recording" in r.url else None,
+    )
     job_id = httpx.post(f"{server.url}/jobs", json=LONG_JOB).json()["id"]
     wait_state(server, job_id, {"running"})
     page.goto(f"{server.url}/ui/jobs/{job_id}")
@@ -73,15 +81,20 @@ def test_a_running_job_is_watched_live_then_shown_from_its_file(server, page, ar
     # of the viewer's recording costs it a moment: read it twice, a few seconds apart)
     frame.wait_for_function(
         "(() => { try { return window._handle.save_recording().length > 100000 } catch (e) { return false } })()",
-        polling=2000, timeout=90_000,
+        polling=2000,
+        timeout=90_000,
     )
     first = viewer_content(frame, tmp_path, "live-1")
     page.wait_for_timeout(3000)
     second = viewer_content(frame, tmp_path, "live-2")
     running = httpx.get(f"{server.url}/jobs/{job_id}").json()
-    assert running["state"] == "running", "the job ended before the live view could be checked: raise its budget"
+    assert running["state"] == "running", (
+        "the job ended before the live view could be checked: raise its budget"
+    )
     assert tree_size(second) > tree_size(first) > 0, "the tree did not grow in the live viewer"
-    assert len(second.entities) >= len(first.entities) and "world/robot/panda_hand/visual_0" in second.entities
+    assert (
+        len(second.entities) >= len(first.entities) and "world/robot/panda_hand/visual_0" in second.entities
+    )
     assert (live_url, 200) in streams
     page.screenshot(path=str(artifacts / "live-job.png"), full_page=True)
 
@@ -105,7 +118,9 @@ def test_a_running_job_is_watched_live_then_shown_from_its_file(server, page, ar
         assert time.monotonic() < deadline, (tree_size(shown), tree_size(file_content))
         page.wait_for_timeout(250)
     # the tree's size as the file tells it (a snapshot shows at most 5000 nodes; the count is of all)
-    assert shown.latest("metrics/progress/tree_nodes", "Scalars:scalars") == [float(final["progress"]["tree_nodes"])]
+    assert shown.latest("metrics/progress/tree_nodes", "Scalars:scalars") == [
+        float(final["progress"]["tree_nodes"])
+    ]
     expect()(page.locator("#recording-download")).to_have_attribute("href", f"/jobs/{job_id}/recording")
     assert int(page.locator("#chart").get_attribute("data-points")) >= 10
     page.screenshot(path=str(artifacts / "live-job-ended.png"), full_page=True)
@@ -117,7 +132,11 @@ def test_the_whole_curve_is_drawn_when_the_page_is_opened_after_the_end(server, 
     job_id = httpx.post(f"{server.url}/jobs", json=body).json()["id"]
     wait_state(server, job_id, {"succeeded"}, timeout_s=120)
     history = httpx.get(f"{server.url}/jobs/{job_id}/progress").json()["samples"]
-    drawable = {s["elapsed_s"] for s in history if isinstance(s.get("tree_nodes"), int) or isinstance(s.get("best_reward"), float)}
+    drawable = {
+        s["elapsed_s"]
+        for s in history
+        if isinstance(s.get("tree_nodes"), int) or isinstance(s.get("best_reward"), float)
+    }
     assert len(drawable) >= 8  # the job's whole run, sampled about twice a second
     page.goto(f"{server.url}/ui/jobs/{job_id}")
     expect()(page.locator("#job-state .badge")).to_have_text("succeeded")
@@ -144,7 +163,9 @@ def test_a_custom_scene_from_the_form_previewed_then_planned(server, page, artif
     frame = viewer_frame(page)
     frame.wait_for_function("window._handle !== undefined", timeout=60_000)
     deadline = time.monotonic() + 60
-    while (content := viewer_content(frame, tmp_path, "preview")) is None or "world/bodies/body2/geometry" not in content.entities:
+    while (
+        content := viewer_content(frame, tmp_path, "preview")
+    ) is None or "world/bodies/body2/geometry" not in content.entities:
         assert time.monotonic() < deadline, "the preview never showed the scene"
         page.wait_for_timeout(250)
     assert "world/robot/panda_hand/visual_0" in content.entities
@@ -156,9 +177,14 @@ def test_a_custom_scene_from_the_form_previewed_then_planned(server, page, artif
     job_id = page.locator("#form-ok a").inner_text(timeout=30_000)
     job = wait_state(server, job_id, {"succeeded", "failed"}, timeout_s=120)
     assert job["state"] == "succeeded", job["reason"]
-    assert job["spec"]["task"]["family"] == "custom" and job["spec"]["task"]["scene"]["bodies"] == scene["bodies"]
+    assert (
+        job["spec"]["task"]["family"] == "custom"
+        and job["spec"]["task"]["scene"]["bodies"] == scene["bodies"]
+    )
     assert httpx.get(f"{server.url}/jobs").json()["total"] == before + 1
-    expect()(page.locator(f'tr[data-job-id="{job_id}"] td.state .badge')).to_have_text("succeeded", timeout=30_000)
+    expect()(page.locator(f'tr[data-job-id="{job_id}"] td.state .badge')).to_have_text(
+        "succeeded", timeout=30_000
+    )
     assert page.errors == []
 
 

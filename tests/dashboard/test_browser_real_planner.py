@@ -24,7 +24,9 @@ def runner():  # type: ignore[no-untyped-def]  # overrides the scripted runner o
 
 def test_a_real_job_from_the_form_to_the_viewer(server, page, artifacts) -> None:  # type: ignore[no-untyped-def]
     open_index(page, server)
-    fill_form(page, family="transport", bodies="2", task_seed="1", k="50", budget_s="60", stop="first", seed="0")
+    fill_form(
+        page, family="transport", bodies="2", task_seed="1", k="50", budget_s="60", stop="first", seed="0"
+    )
     page.click("#f-submit")
     job_id = page.locator("#form-ok a").inner_text()
     row = page.locator(f'tr[data-job-id="{job_id}"]')

@@ -22,7 +22,9 @@ def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
     settings = Settings(data_dir=tmp_path_factory.mktemp("service"), event_interval_s=0.0)
     app = create_app(settings, RecordingRunner(steps=2, step_s=0.01))
     mount_dashboard(app, viewer_directory=viewer_directory())
-    with TestClient(app, base_url="http://127.0.0.1") as client:  # a Host the service serves (not "testserver")
+    with TestClient(
+        app, base_url="http://127.0.0.1"
+    ) as client:  # a Host the service serves (not "testserver")
         yield client
 
 

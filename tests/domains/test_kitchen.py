@@ -17,8 +17,18 @@ pytestmark = pytest.mark.timeout(300)
 
 
 def plan(*extra: str) -> subprocess.CompletedProcess[str]:
-    return etamp("plan", "--package", "examples.kitchen", "--problem", str(KITCHEN / "problems" / "cook2.pddl"),
-                 "--values", str(KITCHEN / "problems" / "cook2.json"), "--budget", "120", *extra)
+    return etamp(
+        "plan",
+        "--package",
+        "examples.kitchen",
+        "--problem",
+        str(KITCHEN / "problems" / "cook2.pddl"),
+        "--values",
+        str(KITCHEN / "problems" / "cook2.json"),
+        "--budget",
+        "120",
+        *extra,
+    )
 
 
 @pytest.fixture(scope="module")

@@ -23,16 +23,33 @@ ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.e
 pytestmark = pytest.mark.timeout(240)
 
 
-def etamp(*args: str, pythonpath: Path | None = None, timeout: float = 180) -> subprocess.CompletedProcess[str]:
+def etamp(
+    *args: str, pythonpath: Path | None = None, timeout: float = 180
+) -> subprocess.CompletedProcess[str]:
     path = os.pathsep.join(str(p) for p in (REPO, pythonpath) if p is not None)
     env = {**os.environ, "PYTHONPATH": path}
     return subprocess.run([*ETAMP, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout)
 
 
-def plan_example(*extra: str, problem: Path = EXAMPLE / "problems" / "blocked.pddl",
-                 values: Path = EXAMPLE / "problems" / "blocked.json", **kw) -> subprocess.CompletedProcess[str]:
-    return etamp("plan", "--package", kw.pop("package", "examples.blocks1d"), "--problem", str(problem),
-                 "--values", str(values), "--budget", "60", *extra, **kw)
+def plan_example(
+    *extra: str,
+    problem: Path = EXAMPLE / "problems" / "blocked.pddl",
+    values: Path = EXAMPLE / "problems" / "blocked.json",
+    **kw,
+) -> subprocess.CompletedProcess[str]:
+    return etamp(
+        "plan",
+        "--package",
+        kw.pop("package", "examples.blocks1d"),
+        "--problem",
+        str(problem),
+        "--values",
+        str(values),
+        "--budget",
+        "60",
+        *extra,
+        **kw,
+    )
 
 
 def test_the_continuous_example_plans_moving_the_blocker_first_and_its_plan_replays(tmp_path: Path) -> None:
@@ -69,15 +86,19 @@ def test_action_costs_on_concrete_values() -> None:
           (:action go :parameters (?a ?b) :precondition (and (At ?a) (Conf ?b))
             :effect (and (At ?b) (not (At ?a)) (increase (total-cost) (+ (* 2 (Dist ?a ?b)) (Toll ?a))))))""")
     stream = "(define (stream priced) (:function (Dist ?a ?b) (and (Conf ?a) (Conf ?b))))"
-    problem = "(define (problem p) (:domain priced) (:objects q0 q1) (:init (At q0) (Conf q0) (Conf q1) " \
-              "(= (Toll q0) 0.5)) (:goal (At q1)) (:metric minimize (total-cost)))"
+    problem = (
+        "(define (problem p) (:domain priced) (:objects q0 q1) (:init (At q0) (Conf q0) (Conf q1) "
+        "(= (Toll q0) 0.5)) (:goal (At q1)) (:metric minimize (total-cost)))"
+    )
     task = SymbolicTask.from_texts(domain, stream, problem)
     model = GenericModel(task, {"q0": 1.0, "q1": 4.0}, {}, functions={"Dist": lambda a, b: abs(a - b)})
     assert model.action_cost("go", (1.0, 4.0)) == pytest.approx(2 * 3.0 + 0.5)
     with pytest.raises(ValueError, match=r"\(toll \.\.\.\) has no value"):
         model.action_cost("go", (4.0, 1.0))  # no Toll for q1 in :init
     with pytest.raises(ValueError, match="not a non-negative number"):
-        GenericModel(task, {"q0": 1.0, "q1": 4.0}, {}, functions={"dist": lambda a, b: -1.0}).action_cost("go", (1.0, 4.0))
+        GenericModel(task, {"q0": 1.0, "q1": 4.0}, {}, functions={"dist": lambda a, b: -1.0}).action_cost(
+            "go", (1.0, 4.0)
+        )
 
 
 def test_the_example_plans_the_same_through_zenoh_workers(tmp_path: Path) -> None:
@@ -105,7 +126,9 @@ def test_exit_codes_no_plan_and_bad_input(tmp_path: Path) -> None:
     assert res.returncode == 2 and "values names 'green', which is not an object" in res.stderr
     assert "Traceback" not in res.stderr
     bad_pddl = tmp_path / "bad.pddl"
-    bad_pddl.write_text((EXAMPLE / "problems" / "blocked.pddl").read_text().replace("(AtConf q0)", "(AtConf q0 q0)"))
+    bad_pddl.write_text(
+        (EXAMPLE / "problems" / "blocked.pddl").read_text().replace("(AtConf q0)", "(AtConf q0 q0)")
+    )
     res = plan_example(problem=bad_pddl)
     assert res.returncode == 2 and "bad.pddl:" in res.stderr and "atconf" in res.stderr.lower()
     res = etamp("plan", "--package", "no.such.package", "--problem", str(bad_pddl))
@@ -121,27 +144,46 @@ def _broken_package(root: Path, name: str, body: str) -> Path:
     return root
 
 
-BASE = '''
+BASE = """
 from examples.blocks1d import STREAMS as _S, FUNCTIONS, DECISIONS
 DOMAIN_PDDL, STREAM_PDDL = "domain.pddl", "stream.pddl"
 STREAMS = dict(_S)
-'''
+"""
 
 
-@pytest.mark.parametrize(("body", "code", "message"), [
-    ("def ik(block, pose):\n    raise ZeroDivisionError('oops')\n    yield\nSTREAMS['inverse-kinematics'] = ik\n",
-     1, "stream 'inverse-kinematics' of domain package 'brokenpkg' raised ZeroDivisionError: oops"),
-    ("def ik(block, pose):\n    yield (pose, pose)\nSTREAMS['inverse-kinematics'] = ik\n",
-     1, "stream 'inverse-kinematics' of 'brokenpkg' yielded 2 value(s); its :outputs declare 1"),
-    ("def ik(block, pose):\n    yield pose\nSTREAMS['inverse-kinematics'] = ik\n",
-     1, "yield a tuple of its 1 output value(s)"),
-    ("del STREAMS['test-cfree']\n", 2, "STREAMS has no function for test-cfree"),
-    ("STREAMS['test-region'] = lambda b, p, r: 'yes'\n", 1, "test stream 'test-region' of 'brokenpkg' returned str"),
-])
-def test_a_stream_that_breaks_the_contract_stops_the_job_naming_it(tmp_path: Path, body: str, code: int,
-                                                                    message: str) -> None:
+@pytest.mark.parametrize(
+    ("body", "code", "message"),
+    [
+        (
+            "def ik(block, pose):\n    raise ZeroDivisionError('oops')\n    yield\nSTREAMS['inverse-kinematics'] = ik\n",
+            1,
+            "stream 'inverse-kinematics' of domain package 'brokenpkg' raised ZeroDivisionError: oops",
+        ),
+        (
+            "def ik(block, pose):\n    yield (pose, pose)\nSTREAMS['inverse-kinematics'] = ik\n",
+            1,
+            "stream 'inverse-kinematics' of 'brokenpkg' yielded 2 value(s); its :outputs declare 1",
+        ),
+        (
+            "def ik(block, pose):\n    yield pose\nSTREAMS['inverse-kinematics'] = ik\n",
+            1,
+            "yield a tuple of its 1 output value(s)",
+        ),
+        ("del STREAMS['test-cfree']\n", 2, "STREAMS has no function for test-cfree"),
+        (
+            "STREAMS['test-region'] = lambda b, p, r: 'yes'\n",
+            1,
+            "test stream 'test-region' of 'brokenpkg' returned str",
+        ),
+    ],
+)
+def test_a_stream_that_breaks_the_contract_stops_the_job_naming_it(
+    tmp_path: Path, body: str, code: int, message: str
+) -> None:
     root = _broken_package(tmp_path, "brokenpkg", BASE + body)
-    res = plan_example("--json" if code == 1 else "--budget=60", package="brokenpkg", pythonpath=root, timeout=120)
+    res = plan_example(
+        "--json" if code == 1 else "--budget=60", package="brokenpkg", pythonpath=root, timeout=120
+    )
     assert res.returncode == code, res.stdout[-2000:] + res.stderr[-2000:]
     text = res.stdout if code == 1 else res.stderr
     assert message in text, text[-2000:]
@@ -175,7 +217,9 @@ def test_interface_checks_name_what_to_fix(tmp_path: Path) -> None:
     pkg = load("examples.blocks1d")
     from services.planner.skeletons import SymbolicTask
 
-    task = SymbolicTask.from_texts(pkg.domain_text, pkg.stream_text, (EXAMPLE / "problems" / "blocked.pddl").read_text())
+    task = SymbolicTask.from_texts(
+        pkg.domain_text, pkg.stream_text, (EXAMPLE / "problems" / "blocked.pddl").read_text()
+    )
     assert decision_kinds(pkg, task.streams) == {"sample-pose": "continuous"}
     pkg.decisions.clear()  # the documented default: free generators are continuous decisions
     try:
@@ -184,14 +228,25 @@ def test_interface_checks_name_what_to_fix(tmp_path: Path) -> None:
         pkg.decisions["sample-pose"] = "continuous"
     with pytest.raises(StreamBroken, match="not in STREAMS"):
         PackageWorld({"package": "examples.blocks1d", "values": {}}).evaluate(
-            EvalRequest("teleport", (), None, seed=0))
+            EvalRequest("teleport", (), None, seed=0)
+        )
 
 
 def test_skeletons_of_a_package_problem(capsys) -> None:
     from services.cli import main
 
-    args = ["skeletons", "--package", "examples.blocks1d", "--problem", str(EXAMPLE / "problems" / "blocked.pddl"),
-            "--values", str(EXAMPLE / "problems" / "blocked.json"), "--k", "5", "--json"]
+    args = [
+        "skeletons",
+        "--package",
+        "examples.blocks1d",
+        "--problem",
+        str(EXAMPLE / "problems" / "blocked.pddl"),
+        "--values",
+        str(EXAMPLE / "problems" / "blocked.json"),
+        "--k",
+        "5",
+        "--json",
+    ]
     assert main(args) == 0
     data = json.loads(capsys.readouterr().out)
     steps = [[s["name"] for s in sk["steps"]] for sk in data["skeletons"]]
@@ -211,8 +266,13 @@ def test_a_built_in_family_is_a_package_of_the_same_interface(tmp_path: Path) ->
     (tmp_path / "p.pddl").write_text(problem_pddl(1))
     (tmp_path / "v.json").write_text(json.dumps(values))
     out = tmp_path / "plan.json"
-    res = plan_example("--out", str(out), package="domains.transport", problem=tmp_path / "p.pddl",
-                       values=tmp_path / "v.json")
+    res = plan_example(
+        "--out",
+        str(out),
+        package="domains.transport",
+        problem=tmp_path / "p.pddl",
+        values=tmp_path / "v.json",
+    )
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
     plan = json.loads(out.read_text())
     assert [a["name"] for a in plan["actions"]] == ["move_free", "pick", "move_holding", "place"]

@@ -25,16 +25,32 @@ def spawn(args: list[str], log: Path | None = None) -> subprocess.Popen[bytes]:
     """``etamp ARGS`` from the repository root, in its own process group."""
     out = open(log, "wb") if log else subprocess.DEVNULL  # noqa: SIM115
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    proc = subprocess.Popen([*ETAMP, *args], cwd=REPO, stdout=out,
-                            stderr=subprocess.STDOUT, env=env, start_new_session=True)
+    proc = subprocess.Popen(
+        [*ETAMP, *args], cwd=REPO, stdout=out, stderr=subprocess.STDOUT, env=env, start_new_session=True
+    )
     if log:
         out.close()
     return proc
 
 
-def worker_args(endpoint: str, deployment: str, wid: str, mode: str = "peer", concurrency: int = 1) -> list[str]:
-    return ["worker", "--connect", endpoint, "--mode", mode, "--deployment", deployment, "--id", wid,
-            "--concurrency", str(concurrency), "--log-level", "WARNING"]
+def worker_args(
+    endpoint: str, deployment: str, wid: str, mode: str = "peer", concurrency: int = 1
+) -> list[str]:
+    return [
+        "worker",
+        "--connect",
+        endpoint,
+        "--mode",
+        mode,
+        "--deployment",
+        deployment,
+        "--id",
+        wid,
+        "--concurrency",
+        str(concurrency),
+        "--log-level",
+        "WARNING",
+    ]
 
 
 def kill(procs: list[subprocess.Popen[bytes]]) -> None:

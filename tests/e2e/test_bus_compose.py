@@ -66,7 +66,9 @@ def test_postgres_is_the_shared_store(compose: dict) -> None:
         urls.add(env["ETAMP_DB"])
         assert env["ETAMP_DB_PASSWORD_FILE"] == "/certs/db.password", name
         assert "certs:/certs:ro" in services[name]["volumes"], name
-    assert urls == {f"postgresql://{pg['environment']['POSTGRES_USER']}@postgres:5432/{pg['environment']['POSTGRES_DB']}"}
+    assert urls == {
+        f"postgresql://{pg['environment']['POSTGRES_USER']}@postgres:5432/{pg['environment']['POSTGRES_DB']}"
+    }
     assert "pgdata" in compose["volumes"]
 
 
@@ -124,7 +126,10 @@ def test_secure_by_default(compose: dict) -> None:
     assert certs["command"][:3] == ["certs", "--out", "/certs"]
     router = parse(router_cli, services["router"]["command"][1:])
     assert (router.tls_cert, router.tls_key, router.zenoh_users) == (
-        Path("/certs/router.pem"), Path("/certs/router.key"), Path("/certs/users.txt"))
+        Path("/certs/router.pem"),
+        Path("/certs/router.key"),
+        Path("/certs/users.txt"),
+    )
     assert services["router"]["depends_on"]["certs"]["condition"] == "service_completed_successfully"
     for name, user in (("coordinator", "coordinator"), ("worker", "worker")):
         env = services[name]["environment"]
@@ -134,8 +139,9 @@ def test_secure_by_default(compose: dict) -> None:
     assert services["api"]["environment"]["ETAMP_TOKEN_FILE"] == "/certs/api.token"
     from services.bus import certs_cli
 
-    assert "--user" not in certs["command"] and "coordinator" in certs_cli.DEFAULT_USERS, \
+    assert "--user" not in certs["command"] and "coordinator" in certs_cli.DEFAULT_USERS, (
         "the certs service makes the coordinators' Zenoh password"
+    )
 
 
 def test_dockerfile() -> None:
@@ -151,7 +157,20 @@ def test_dockerfile() -> None:
 
 @pytest.mark.skipif(shutil.which("docker-compose") is None, reason="docker-compose is not installed")
 def test_docker_compose_validates() -> None:
-    out = subprocess.run(["docker-compose", "-f", "compose.yaml", "config", "--services"], cwd=REPO,
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        ["docker-compose", "-f", "compose.yaml", "config", "--services"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0, out.stderr
-    assert sorted(out.stdout.split()) == ["api", "certs", "coordinator", "migrate", "postgres", "router", "worker"]
+    assert sorted(out.stdout.split()) == [
+        "api",
+        "certs",
+        "coordinator",
+        "migrate",
+        "postgres",
+        "router",
+        "worker",
+    ]

@@ -81,10 +81,19 @@ def test_workers_in_two_namespaces_serve_through_a_router(hosts) -> None:  # typ
         for ns, host_ip, _, _ in hosts:
             # the worker runs inside the namespace: it can reach the router only over its veth
             cmd = worker_args(f"tcp/{host_ip}:{port}", DEP, f"{ns}-w", mode="client")
-            procs.append(subprocess.Popen(["ip", "netns", "exec", ns, *ETAMP, *cmd], cwd=REPO,
-                                          env={**os.environ, "PYTHONPATH": str(REPO)}, stdout=subprocess.DEVNULL,
-                                          stderr=subprocess.STDOUT, start_new_session=True))
-        with connected_pool([f"tcp/127.0.0.1:{port}"], DEP, wait_for=2, wait_s=40, request_timeout_s=10) as pool:
+            procs.append(
+                subprocess.Popen(
+                    ["ip", "netns", "exec", ns, *ETAMP, *cmd],
+                    cwd=REPO,
+                    env={**os.environ, "PYTHONPATH": str(REPO)},
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.STDOUT,
+                    start_new_session=True,
+                )
+            )
+        with connected_pool(
+            [f"tcp/127.0.0.1:{port}"], DEP, wait_for=2, wait_s=40, request_timeout_s=10
+        ) as pool:
             job = pool.bind_job("job-hosts", SLEEP_SCENE)
             reqs = [EvalRequest("sleep", (10,), None, seed=i) for i in range(60)]
             results = [f.result(timeout=30) for f in [job.submit(r) for r in reqs]]
@@ -98,12 +107,14 @@ def test_workers_in_two_namespaces_serve_through_a_router(hosts) -> None:  # typ
             wait_until(lambda: pool.stats()["completed"] >= 70, 20, "some completions")
             _ip("link", "set", host_if_a, "down")
             t0 = time.monotonic()
-            wait_until(lambda: not {w["id"]: w for w in pool.workers()}[f"{ns_a}-w"]["alive"], 15,
-                       "the lost host's worker to be dropped")
+            wait_until(
+                lambda: not {w["id"]: w for w in pool.workers()}[f"{ns_a}-w"]["alive"],
+                15,
+                "the lost host's worker to be dropped",
+            )
             dropped_after = time.monotonic() - t0
             assert all(f.result(timeout=30).ok for f in futs)
             assert dropped_after < 8
             assert pool.stats()["workers_alive"] == 1
         for p in procs:
             p.send_signal(signal.SIGTERM)
-

@@ -168,7 +168,10 @@ def test_kill_all_workers_fails_outstanding_with_a_clear_reason() -> None:
         errors = [f.exception() for f in futs if f.exception() is not None]
         assert errors and all(isinstance(e, WorkersUnavailable) for e in errors)
         msg = str(errors[0])
-        assert "no live workers in deployment 't-all' for 1.5 s" in msg and "etamp worker --connect tcp/127.0.0.1:" in msg
+        assert (
+            "no live workers in deployment 't-all' for 1.5 s" in msg
+            and "etamp worker --connect tcp/127.0.0.1:" in msg
+        )
         # a new evaluation while none is alive fails too, instead of waiting forever
         with pytest.raises(WorkersUnavailable):
             job.submit(sleeps(1, 1)[0]).result(timeout=5)
@@ -177,7 +180,9 @@ def test_kill_all_workers_fails_outstanding_with_a_clear_reason() -> None:
 def test_a_request_that_crashes_workers_is_given_up_after_max_attempts() -> None:
     with embedded_pool(3, "t-crash", request_timeout_s=10, max_attempts=2) as (pool, workers):
         job = pool.bind_job("job-c", SLEEP_SCENE)
-        with pytest.raises(EvaluationLost, match=r"lost 2 times: .*(died|without a reply).*; .*(died|without a reply)"):
+        with pytest.raises(
+            EvaluationLost, match=r"lost 2 times: .*(died|without a reply).*; .*(died|without a reply)"
+        ):
             job.submit(EvalRequest("crash", (70,), None, seed=0)).result(timeout=20)
         wait_until(lambda: sum(p.poll() is not None for p in workers.procs) == 2, 10, "two crashed workers")
         assert sorted(p.poll() for p in workers.procs if p.poll() is not None) == [70, 70]
@@ -194,8 +199,11 @@ def test_a_hung_worker_is_dropped_by_its_lease_and_its_work_re_sent() -> None:
         os.kill(hung.pid, signal.SIGSTOP)
         try:
             t0 = time.monotonic()
-            wait_until(lambda: not {w["id"]: w for w in pool.workers()}[workers.ids[0]]["alive"], 10,
-                       "the lease to expire")
+            wait_until(
+                lambda: not {w["id"]: w for w in pool.workers()}[workers.ids[0]]["alive"],
+                10,
+                "the lease to expire",
+            )
             lost_after = time.monotonic() - t0
             results = [f.result(timeout=30) for f in futs]
         finally:
@@ -221,7 +229,9 @@ def test_router_mode_workers_and_coordinator_as_clients() -> None:
             # another deployment on the same router sees none of these workers
             other = WorkerPool(config=coordinator_config(connect=[router]), deployment="t-other")
             try:
-                with pytest.raises(WorkersUnavailable, match="only 0 of 1 workers joined deployment 't-other'"):
+                with pytest.raises(
+                    WorkersUnavailable, match="only 0 of 1 workers joined deployment 't-other'"
+                ):
                     other.wait_for_workers(1, timeout_s=1.0)
             finally:
                 other.close()

@@ -34,8 +34,10 @@ def test_transport_streams_through_two_workers_match_in_process() -> None:
             assert all(r.ok for r in got_poses)
             assert [r.outputs for r in got_poses] == [r.outputs for r in want_poses]
 
-            iks = [EvalRequest("inverse-kinematics", ("body1", r.outputs[0][0], grasp), state, seed=i)
-                   for i, r in enumerate(got_poses)]
+            iks = [
+                EvalRequest("inverse-kinematics", ("body1", r.outputs[0][0], grasp), state, seed=i)
+                for i, r in enumerate(got_poses)
+            ]
             got_iks = [f.result(timeout=60) for f in [job.submit(r) for r in iks]]
             want_iks = [backend.evaluate(local, r) for r in iks]
             assert [(r.ok, r.outputs) for r in got_iks] == [(r.ok, r.outputs) for r in want_iks]
@@ -43,7 +45,9 @@ def test_transport_streams_through_two_workers_match_in_process() -> None:
 
             # a motion from the initial configuration to the first grasp configuration
             q_grasp = next(r.outputs[0][0] for r in got_iks if r.ok)
-            motion = job.submit(EvalRequest("plan-free-motion", (state["robot"], q_grasp), state, seed=3)).result(60)
+            motion = job.submit(
+                EvalRequest("plan-free-motion", (state["robot"], q_grasp), state, seed=3)
+            ).result(60)
             assert motion.ok, motion.reason
 
             stats = pool.stats()
@@ -67,7 +71,9 @@ class PoolComposer(Composer):
 
     def eval(self, stream: str, *inputs, samples: int = 1) -> EvalResult:  # type: ignore[no-untyped-def]
         self.seed += 1
-        res = self.job.submit(EvalRequest(stream, tuple(inputs), self.state, self.seed, samples)).result(timeout=60)
+        res = self.job.submit(EvalRequest(stream, tuple(inputs), self.state, self.seed, samples)).result(
+            timeout=60
+        )
         self.calls.append((stream, res))
         return res
 

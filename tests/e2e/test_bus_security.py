@@ -34,8 +34,17 @@ def certs(tmp_path: Path) -> Path:
 
 
 def _router_args(certs: Path, endpoint: str) -> list[str]:
-    return ["router", "--listen", endpoint, "--tls-cert", str(certs / "router.pem"),
-            "--tls-key", str(certs / "router.key"), "--zenoh-users", str(certs / "users.txt")]
+    return [
+        "router",
+        "--listen",
+        endpoint,
+        "--tls-cert",
+        str(certs / "router.pem"),
+        "--tls-key",
+        str(certs / "router.key"),
+        "--zenoh-users",
+        str(certs / "users.txt"),
+    ]
 
 
 def _worker(certs: Path, endpoint: str, wid: str, password: str | None, *extra: str) -> list[str]:
@@ -46,7 +55,9 @@ def _worker(certs: Path, endpoint: str, wid: str, password: str | None, *extra: 
 
 
 def _api(certs: Path) -> BusSecurity:
-    return BusSecurity(tls_ca=certs / "ca.pem", user="api", password=(certs / "api.password").read_text().strip())
+    return BusSecurity(
+        tls_ca=certs / "ca.pem", user="api", password=(certs / "api.password").read_text().strip()
+    )
 
 
 def test_only_workers_with_the_credentials_join(certs: Path) -> None:
@@ -59,23 +70,34 @@ def test_only_workers_with_the_credentials_join(certs: Path) -> None:
         procs.append(spawn(_worker(certs, endpoint, "rogue-wrongpass", "wrong.password")))
         with connected_pool([endpoint], DEP, wait_for=1, wait_s=40, security=_api(certs)) as pool:
             job = pool.bind_job("job-s", SLEEP_SCENE)
-            results = [f.result(timeout=20) for f in [job.submit(EvalRequest("sleep", (2,), None, seed=i))
-                                                        for i in range(20)]]
+            results = [
+                f.result(timeout=20)
+                for f in [job.submit(EvalRequest("sleep", (2,), None, seed=i)) for i in range(20)]
+            ]
             assert {r.worker for r in results} == {"good"}
             time.sleep(3.0)  # the rogues keep trying to connect; they never get in
             assert {w["id"] for w in pool.workers()} == {"good"}
             assert procs[2].poll() is None and procs[3].poll() is None, "the rogues wait, refused"
 
             # a session without credentials cannot open, so it can neither list workers nor read scenes
-            stranger = BusConfig(mode="client", connect=(endpoint,), wait_for_connect=False,
-                                 security=BusSecurity(tls_ca=certs / "ca.pem"))
+            stranger = BusConfig(
+                mode="client",
+                connect=(endpoint,),
+                wait_for_connect=False,
+                security=BusSecurity(tls_ca=certs / "ca.pem"),
+            )
             with pytest.raises(zenoh.ZError):
                 stranger.open()
             # plain TCP to the TLS port is not a way in either
             with pytest.raises(zenoh.ZError):
-                BusConfig(mode="client", connect=(f"tcp/127.0.0.1:{port}",), wait_for_connect=False,
-                          security=BusSecurity(user="worker",
-                                               password=(certs / "worker.password").read_text().strip())).open()
+                BusConfig(
+                    mode="client",
+                    connect=(f"tcp/127.0.0.1:{port}",),
+                    wait_for_connect=False,
+                    security=BusSecurity(
+                        user="worker", password=(certs / "worker.password").read_text().strip()
+                    ),
+                ).open()
             # the legitimate side sees what it should (the same query from the stranger never ran)
             seen = pool.session.liveliness().get(keys.workers_alive_pattern(DEP), timeout=5)
             assert [keys.worker_id_of(str(r.ok.key_expr)) for r in seen if r.ok is not None] == ["good"]

@@ -28,8 +28,11 @@ def test_workers_lost_after_the_first_plan_is_a_success_with_a_warning() -> None
             if p.get("best_cost") is not None:
                 best.append(p["best_cost"])
 
-        job = threading.Thread(target=lambda: box.update(outcome=run_pipeline(
-            spec, lambda scene: pool.bind_job("job-early", scene), progress=progress)))
+        job = threading.Thread(
+            target=lambda: box.update(
+                outcome=run_pipeline(spec, lambda scene: pool.bind_job("job-early", scene), progress=progress)
+            )
+        )
         job.start()
         wait_until(lambda: bool(best), 90, "a first plan")
         for w in pool.workers():

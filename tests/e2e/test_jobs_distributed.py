@@ -26,8 +26,9 @@ pytestmark = pytest.mark.timeout(180)
 
 
 def _spec(family: str, bodies: int, seed: int, budget: float = 90.0, stop: str = "first") -> JobSpec:
-    return JobSpec(task={"family": family, "bodies": bodies, "seed": seed}, k=50, budget_s=budget, seed=seed,
-                   stop=stop)
+    return JobSpec(
+        task={"family": family, "bodies": bodies, "seed": seed}, k=50, budget_s=budget, seed=seed, stop=stop
+    )
 
 
 # A first plan can take a dozen evaluations, all answered by whichever worker built its world first; the
@@ -42,7 +43,9 @@ def _valid(outcome: JobOutcome) -> None:
 
 def test_a_job_through_two_workers_gives_a_valid_plan() -> None:
     with embedded_pool(2, "t-job2") as (pool, _workers):
-        outcome = run_pipeline(_spec("transport", 2, 1, **SPREAD), lambda scene: pool.bind_job("job-two", scene))
+        outcome = run_pipeline(
+            _spec("transport", 2, 1, **SPREAD), lambda scene: pool.bind_job("job-two", scene)
+        )
     _valid(outcome)
     used = outcome.stats["workers"]["per_worker_completed"]
     assert len(used) == 2, used  # both workers evaluated streams of this job
@@ -51,12 +54,18 @@ def test_a_job_through_two_workers_gives_a_valid_plan() -> None:
 def test_killing_one_of_three_workers_mid_job_still_plans() -> None:
     with embedded_pool(3, "t-kill1") as (pool, _workers):
         box: dict[str, Any] = {}
-        job = threading.Thread(target=lambda: box.update(
-            outcome=run_pipeline(_spec("cook", 2, 0), lambda scene: pool.bind_job("job-kill1", scene))))
+        job = threading.Thread(
+            target=lambda: box.update(
+                outcome=run_pipeline(_spec("cook", 2, 0), lambda scene: pool.bind_job("job-kill1", scene))
+            )
+        )
         job.start()
         # SIGKILL a worker while it holds an evaluation of this job
-        wait_until(lambda: any(w["in_flight"] > 0 for w in pool.workers()) and pool.stats()["completed"] > 3,
-                   60, "the job to keep the workers busy")
+        wait_until(
+            lambda: any(w["in_flight"] > 0 for w in pool.workers()) and pool.stats()["completed"] > 3,
+            60,
+            "the job to keep the workers busy",
+        )
         busy = next(w for w in pool.workers() if w["in_flight"] > 0)
         os.kill(busy["pid"], signal.SIGKILL)
         job.join(150)
@@ -69,8 +78,13 @@ def test_killing_one_of_three_workers_mid_job_still_plans() -> None:
 def test_killing_every_worker_fails_the_job_with_a_reason() -> None:
     with embedded_pool(2, "t-killall", no_worker_grace_s=3.0) as (pool, _workers):
         box: dict[str, Any] = {}
-        job = threading.Thread(target=lambda: box.update(
-            outcome=run_pipeline(_spec("cook", 3, 1, budget=120), lambda scene: pool.bind_job("job-all", scene))))
+        job = threading.Thread(
+            target=lambda: box.update(
+                outcome=run_pipeline(
+                    _spec("cook", 3, 1, budget=120), lambda scene: pool.bind_job("job-all", scene)
+                )
+            )
+        )
         job.start()
         wait_until(lambda: pool.stats()["completed"] > 2, 60, "the job to start evaluating")
         started = time.monotonic()
@@ -93,11 +107,20 @@ def test_a_job_uses_workers_on_two_hosts(hosts) -> None:  # type: ignore[no-unty
         procs.append(spawn(["router", *[a for ep in listen for a in ("--listen", ep)]]))
         for ns, host_ip, _, _ in hosts:
             cmd = worker_args(f"tcp/{host_ip}:{port}", "t-hosts-job", f"{ns}-w", mode="client")
-            procs.append(subprocess.Popen(["ip", "netns", "exec", ns, *ETAMP, *cmd], cwd=REPO,
-                                          env={**os.environ, "PYTHONPATH": str(REPO)}, stdout=subprocess.DEVNULL,
-                                          stderr=subprocess.STDOUT, start_new_session=True))
+            procs.append(
+                subprocess.Popen(
+                    ["ip", "netns", "exec", ns, *ETAMP, *cmd],
+                    cwd=REPO,
+                    env={**os.environ, "PYTHONPATH": str(REPO)},
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.STDOUT,
+                    start_new_session=True,
+                )
+            )
         with connected_pool([f"tcp/127.0.0.1:{port}"], "t-hosts-job", wait_for=2, wait_s=60) as pool:
-            outcome = run_pipeline(_spec("transport", 2, 3, **SPREAD), lambda scene: pool.bind_job("job-hosts", scene))
+            outcome = run_pipeline(
+                _spec("transport", 2, 3, **SPREAD), lambda scene: pool.bind_job("job-hosts", scene)
+            )
     _valid(outcome)
     used = outcome.stats["workers"]["per_worker_completed"]
     assert set(used) == {f"{ns}-w" for ns, *_ in hosts}, used

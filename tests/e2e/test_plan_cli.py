@@ -23,7 +23,9 @@ def etamp(*args: str, timeout: float = 200) -> subprocess.CompletedProcess[str]:
     return subprocess.run([*ETAMP, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout)
 
 
-@pytest.mark.parametrize(("family", "bodies"), [("transport", 1), ("transport", 2), ("cook", 2), ("regrasp", 1)])
+@pytest.mark.parametrize(
+    ("family", "bodies"), [("transport", 1), ("transport", 2), ("cook", 2), ("regrasp", 1)]
+)
 def test_plan_writes_a_plan_that_validates(tmp_path: Path, family: str, bodies: int) -> None:
     out = tmp_path / "plan.json"
     res = etamp("plan", family, "--bodies", str(bodies), "--seed", "1", "--budget", "120", "--out", str(out))
@@ -68,7 +70,9 @@ def test_custom_scene_plans(tmp_path: Path) -> None:
 
 def test_record_writes_the_search_tree_and_the_plan(tmp_path: Path) -> None:
     rrd, out = tmp_path / "run.rrd", tmp_path / "plan.json"
-    res = etamp("plan", "transport", "--bodies", "2", "--seed", "1", "--record", str(rrd), "--out", str(out), "--json")
+    res = etamp(
+        "plan", "transport", "--bodies", "2", "--seed", "1", "--record", str(rrd), "--out", str(out), "--json"
+    )
     assert res.returncode == 0, res.stderr
     outcome = json.loads(res.stdout)
     content = read_recording(rrd)
@@ -108,7 +112,9 @@ def test_four_body_transport_plans_past_the_first_batch(tmp_path: Path) -> None:
     # one body more than the paper: the feasible skeletons lie beyond the first top-k batch; the IK
     # failures of body1 name its blockers and the producer plans skeletons that move them first
     out = tmp_path / "plan.json"
-    res = etamp("plan", "transport", "--bodies", "4", "--seed", "1", "--budget", "120", "--out", str(out), "--json")
+    res = etamp(
+        "plan", "transport", "--bodies", "4", "--seed", "1", "--budget", "120", "--out", str(out), "--json"
+    )
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
     outcome = json.loads(res.stdout)
     picks = [a["args"][0] for a in outcome["plan"]["actions"] if a["name"] == "pick"]
@@ -130,5 +136,7 @@ def test_a_goal_region_smaller_than_the_body_fails_at_once_naming_both(tmp_path:
     assert res.returncode == 1, res.stdout[-2000:] + res.stderr[-2000:]
     outcome = json.loads(res.stdout)
     assert outcome["status"] == "failed"
-    assert "sample-pose(body1, region2)" in outcome["reason"] and "does not fit in region2" in outcome["reason"]
+    assert (
+        "sample-pose(body1, region2)" in outcome["reason"] and "does not fit in region2" in outcome["reason"]
+    )
     assert outcome["stats"]["search"]["stopped_by"] == "unsolvable"

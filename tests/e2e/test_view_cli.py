@@ -49,9 +49,19 @@ def test_the_viewer_command_opens_the_url_on_loopback() -> None:
     cmd = viewer_command("rerun+http://127.0.0.1:5/proxy")
     assert cmd == [str(rerun_binary()), "--bind", "127.0.0.1", "rerun+http://127.0.0.1:5/proxy"]
     assert viewer_command("http://h/jobs/x/live.rrd", "rerun --memory-limit 2GB")[-3:] == [
-        "--bind", "127.0.0.1", "http://h/jobs/x/live.rrd"]
-    assert viewer_command("u", "rerun --bind 0.0.0.0")[-1] == "u" and viewer_command("u", "rerun --bind 0.0.0.0").count("--bind") == 1
-    assert not has_display({}) and has_display({"DISPLAY": ":0"}) and has_display({"WAYLAND_DISPLAY": "wayland-0"})
+        "--bind",
+        "127.0.0.1",
+        "http://h/jobs/x/live.rrd",
+    ]
+    assert (
+        viewer_command("u", "rerun --bind 0.0.0.0")[-1] == "u"
+        and viewer_command("u", "rerun --bind 0.0.0.0").count("--bind") == 1
+    )
+    assert (
+        not has_display({})
+        and has_display({"DISPLAY": ":0"})
+        and has_display({"WAYLAND_DISPLAY": "wayland-0"})
+    )
 
 
 def test_plan_view_serves_the_job_live_to_the_viewer_until_it_is_stopped(tmp_path: Path) -> None:
@@ -60,9 +70,25 @@ def test_plan_view_serves_the_job_live_to_the_viewer_until_it_is_stopped(tmp_pat
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env["PYTHONPATH"] = str(REPO)
     proc = subprocess.Popen(
-        [*ETAMP, "plan", "transport", "--bodies", "2", "--seed", "1", "--record", str(tmp_path / "plan.rrd"),
-         "--view", "--viewer", viewer],
-        cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            *ETAMP,
+            "plan",
+            "transport",
+            "--bodies",
+            "2",
+            "--seed",
+            "1",
+            "--record",
+            str(tmp_path / "plan.rrd"),
+            "--view",
+            "--viewer",
+            viewer,
+        ],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         lines = []
@@ -90,18 +116,31 @@ def test_plan_view_serves_the_job_live_to_the_viewer_until_it_is_stopped(tmp_pat
     shown = read_recording(saved)  # what the viewer received over the live stream
     on_disk = read_recording(tmp_path / "plan.rrd")  # and the file --record wrote alongside
     assert on_disk.complete
-    assert shown.latest("search/tree", "GraphNodes:node_ids") == on_disk.latest("search/tree", "GraphNodes:node_ids")
-    assert len(shown.column("log/plan", "TextLog:text")) == len(on_disk.column("log/plan", "TextLog:text")) > 0
+    assert shown.latest("search/tree", "GraphNodes:node_ids") == on_disk.latest(
+        "search/tree", "GraphNodes:node_ids"
+    )
+    assert (
+        len(shown.column("log/plan", "TextLog:text")) == len(on_disk.column("log/plan", "TextLog:text")) > 0
+    )
     assert "world/robot/panda_hand/visual_0" in shown.entities
 
 
 def test_plan_view_without_a_display_says_where_to_watch(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env["PYTHONPATH"] = str(REPO)
-    res = subprocess.run([*ETAMP, "plan", "transport", "--bodies", "1", "--view"], cwd=REPO, env=env,
-                         capture_output=True, text=True, timeout=200)
+    res = subprocess.run(
+        [*ETAMP, "plan", "transport", "--bodies", "1", "--view"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=200,
+    )
     assert res.returncode == 0, res.stderr
-    assert "no display to open the Rerun viewer on; watch from another machine with: rerun rerun+http://127.0.0.1:" in res.stderr
+    assert (
+        "no display to open the Rerun viewer on; watch from another machine with: rerun rerun+http://127.0.0.1:"
+        in res.stderr
+    )
     assert "status: succeeded" in res.stdout
 
 
@@ -138,8 +177,27 @@ def test_submit_view_watches_the_job_s_live_stream(make_service, tmp_path, monke
     service = make_service()
     saved = tmp_path / "viewer.rrd"
     viewer, _port = _saving_viewer(saved)
-    rc = main(["submit", "transport", "--bodies", "2", "--seed", "1", "--budget", "6", "--stop", "budget",
-               "--in-flight", "1", "--url", service.url, "--view", "--viewer", viewer])
+    rc = main(
+        [
+            "submit",
+            "transport",
+            "--bodies",
+            "2",
+            "--seed",
+            "1",
+            "--budget",
+            "6",
+            "--stop",
+            "budget",
+            "--in-flight",
+            "1",
+            "--url",
+            service.url,
+            "--view",
+            "--viewer",
+            viewer,
+        ]
+    )
     captured = capsys.readouterr()
     assert rc == 0, captured.err
     job = service.client.get("/jobs").json()["items"][0]
@@ -148,8 +206,12 @@ def test_submit_view_watches_the_job_s_live_stream(make_service, tmp_path, monke
     shown = read_recording(saved)
     finished = read_recording(service.settings.recordings_path / f"{job['id']}.rrd")
     assert shown.recording_id == job["id"]
-    assert shown.latest("search/tree", "GraphNodes:node_ids") == finished.latest("search/tree", "GraphNodes:node_ids")
-    assert shown.latest("metrics/progress/tree_nodes", "Scalars:scalars") == [float(job["progress"]["tree_nodes"])]
+    assert shown.latest("search/tree", "GraphNodes:node_ids") == finished.latest(
+        "search/tree", "GraphNodes:node_ids"
+    )
+    assert shown.latest("metrics/progress/tree_nodes", "Scalars:scalars") == [
+        float(job["progress"]["tree_nodes"])
+    ]
 
 
 def test_submit_view_needs_recordings(make_service, capsys) -> None:  # type: ignore[no-untyped-def]

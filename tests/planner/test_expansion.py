@@ -60,7 +60,9 @@ def test_retrace_schedules_each_producer_once_before_its_first_consumer():
     q, t = ik0.outputs
     g = ik0.inputs[2]
     free = next(i for i in exp.instances if i.stream == "plan-free-motion" and i.inputs == ("q0", q))
-    plan = ActionPlan((("move_free", ("q0", q, free.outputs[0])), ("pick", ("body1", "p_body1", g, q, t))), 2.0)
+    plan = ActionPlan(
+        (("move_free", ("q0", q, free.outputs[0])), ("pick", ("body1", "p_body1", g, q, t))), 2.0
+    )
     steps = retrace(plan, exp, task.domain)
     names = [s.stream if isinstance(s, StreamStep) else s.action for s in steps]
     assert names == ["sample-grasp", "inverse-kinematics", "plan-free-motion", "move_free", "pick"]
@@ -82,5 +84,7 @@ def test_canonical_names_make_renamed_plans_equal():
 
 def test_stem_and_plan_file_parsing():
     assert stem("?q2") == "q" and stem("?traj") == "traj"
-    plan = parse_plan_text("(pick body1 p_body1 opt-1 opt-2 opt-3)\n(place a b c d e)\n; cost = 7 (general cost)\n")
+    plan = parse_plan_text(
+        "(pick body1 p_body1 opt-1 opt-2 opt-3)\n(place a b c d e)\n; cost = 7 (general cost)\n"
+    )
     assert plan.cost == 7 and plan.actions[0] == ("pick", ("body1", "p_body1", "opt-1", "opt-2", "opt-3"))

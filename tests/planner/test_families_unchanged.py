@@ -19,8 +19,17 @@ BEFORE = json.loads((Path(__file__).parent / "fixtures" / "families_before_issue
 # with the code before issue 13 as after it (regrasp 1 run in 6 here, transport-1 once in a loaded full
 # suite), so SymK is asked for exactly as many as exist and K* (whose proof ends) checks the count of the
 # rows with fewer than 50; the "kstar transport 1" row is compared with SymK's record (the same skeletons)
-ROWS = ["symk transport 1", "symk transport 2", "symk transport 3", "symk cook 1", "symk cook 2",
-        "kstar transport 1", "kstar transport 2", "kstar cook 2", "kstar regrasp 1"]
+ROWS = [
+    "symk transport 1",
+    "symk transport 2",
+    "symk transport 3",
+    "symk cook 1",
+    "symk cook 2",
+    "kstar transport 1",
+    "kstar transport 2",
+    "kstar cook 2",
+    "kstar regrasp 1",
+]
 K = 50
 
 

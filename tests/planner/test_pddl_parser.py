@@ -34,7 +34,13 @@ def test_transport_domain_parses_typed_costs_derived_negation_equality():
 
 def test_stream_declarations_parse_in_contract_order():
     streams = {s.name: s for s in parse_streams((REPO / "domains/transport/stream.pddl").read_text())}
-    assert set(streams) == {"sample-pose", "sample-grasp", "inverse-kinematics", "plan-free-motion", "plan-holding-motion"}
+    assert set(streams) == {
+        "sample-pose",
+        "sample-grasp",
+        "inverse-kinematics",
+        "plan-free-motion",
+        "plan-holding-motion",
+    }
     ik = streams["inverse-kinematics"]
     assert ik.inputs == ("?b", "?p", "?g") and ik.outputs == ("?q", "?t")
     assert ("kin", "?b", "?p", "?g", "?q", "?t") in ik.certified
@@ -54,22 +60,42 @@ def test_fluents_functions_and_rules_are_parsed():
     assert not any(":fluents" in m for m in messages)  # used: the stream's implementation gets those facts
     streams = {s.name: s for s in sfile.streams}
     assert streams["plan-free-motion"].fluents and not streams["sample-pose"].fluents
-    assert sfile.functions == (ExternalFunction("distance", ("?q1", "?q2"), (("conf", "?q1"), ("conf", "?q2")), 35),)
+    assert sfile.functions == (
+        ExternalFunction("distance", ("?q1", "?q2"), (("conf", "?q1"), ("conf", "?q2")), 35),
+    )
     rules = parse_streams((RULE / "stream.pddl").read_text())
     assert [(r.name, r.inputs, r.outputs, r.is_rule, r.is_test) for r in rules if r.is_rule] == [
-        ("rule-1", ("?w", "?s"), (), True, False), ("rule-2", ("?w", "?s"), (), True, False)]
+        ("rule-1", ("?w", "?s"), (), True, False),
+        ("rule-2", ("?w", "?s"), (), True, False),
+    ]
     assert [s.name for s in rules if s.is_test] == ["test-dry"]
 
 
 @pytest.mark.parametrize(
     ("text", "line", "expected"),
     [
-        ("(define (domain d)\n  (:predicates (p))\n  (:action a :parameters () :effect (p))\n", 1, "'(define' opened on line 1 is not closed"),
+        (
+            "(define (domain d)\n  (:predicates (p))\n  (:action a :parameters () :effect (p))\n",
+            1,
+            "'(define' opened on line 1 is not closed",
+        ),
         ("(define (domain d))\n)", 2, "unexpected ')'"),
         ("(define (problem d))", 1, "expected '(domain NAME)'"),
-        ("(define (domain d)\n (:predicates (p))\n (:action a :parameters (x) :effect (p)))", 3, "expected a variable"),
-        ("(define (domain d)\n (:predicates (p ?x))\n (:action a :parameters (?x) :effect (q ?x)))", 3, "undeclared predicate 'q'"),
-        ("(define (domain d)\n (:predicates (p ?x))\n (:action a :parameters (?x) :effect (p)))", 3, "p expects 1 arguments"),
+        (
+            "(define (domain d)\n (:predicates (p))\n (:action a :parameters (x) :effect (p)))",
+            3,
+            "expected a variable",
+        ),
+        (
+            "(define (domain d)\n (:predicates (p ?x))\n (:action a :parameters (?x) :effect (q ?x)))",
+            3,
+            "undeclared predicate 'q'",
+        ),
+        (
+            "(define (domain d)\n (:predicates (p ?x))\n (:action a :parameters (?x) :effect (p)))",
+            3,
+            "p expects 1 arguments",
+        ),
         ("(define (domain d)\n\n (:frobnicate))", 3, "unknown domain section :frobnicate"),
         ("", 1, "empty file"),
     ],
@@ -116,9 +142,24 @@ TWO_ACTIONS = """(define (domain d)
 @pytest.mark.parametrize(
     ("pre", "close", "line", "expected"),
     [
-        ("(p ?x)", "", 3, "'(:action a' opened on line 3 is not closed before ':action' on line 6: a ')' is missing"),
-        ("(and (p ?x)", ")", 4, "'(and' opened on line 4 is not closed before ':effect' on line 5: a ')' is missing"),
-        ("(p ?x))", ")", 4, "a ')' too many: '(:action a' (opened on line 3) is closed on line 4, before ':effect' on line 5"),
+        (
+            "(p ?x)",
+            "",
+            3,
+            "'(:action a' opened on line 3 is not closed before ':action' on line 6: a ')' is missing",
+        ),
+        (
+            "(and (p ?x)",
+            ")",
+            4,
+            "'(and' opened on line 4 is not closed before ':effect' on line 5: a ')' is missing",
+        ),
+        (
+            "(p ?x))",
+            ")",
+            4,
+            "a ')' too many: '(:action a' (opened on line 3) is closed on line 4, before ':effect' on line 5",
+        ),
     ],
 )
 def test_unbalanced_parentheses_point_at_the_form_not_the_file_end(pre, close, line, expected):
@@ -130,7 +171,9 @@ def test_unbalanced_parentheses_point_at_the_form_not_the_file_end(pre, close, l
 def test_a_non_utf8_file_names_the_file_and_the_line(tmp_path):
     bad = tmp_path / "domain.pddl"
     bad.write_bytes(b"(define (domain d)\n  (:predicates (p))\n  ; caf\xe9\n)\n")
-    with pytest.raises(PddlSyntaxError, match=rf"^{bad}:3: the file is not UTF-8 text: byte 0xe9 at column 8"):
+    with pytest.raises(
+        PddlSyntaxError, match=rf"^{bad}:3: the file is not UTF-8 text: byte 0xe9 at column 8"
+    ):
         read_source(bad)
 
 
@@ -156,19 +199,62 @@ PROB = "(define (problem x)\n (:domain d)\n (:objects o)\n (:init (p o)\n  (= (C
 @pytest.mark.parametrize(
     ("domain", "stream", "problem", "where", "expected"),
     [
-        (DOM, NO_STREAMS, PROB.replace("(:domain d)", "(:domain other)"), "p.pddl:2",
-         "the problem is for domain 'other', but d.pddl defines 'd'"),
-        (DOM, NO_STREAMS, PROB, "d.pddl:7", "action a uses predicate 'r', which neither d.pddl's :predicates nor the streams"),
-        (DOM.replace("(r ?x)", "(p ?x ?x)"), NO_STREAMS, PROB, "d.pddl:7", "action a: p expects 1 arguments, got 2"),
-        (DOM.replace("(r ?x)", "(p ?y)"), NO_STREAMS, PROB, "d.pddl:7", "action a uses ?y, which is neither one of its parameters"),
-        (DOM.replace("(r ?x)", "(p ?x)").replace("(Cost ?x)))))", "(Time ?x)))))"), NO_STREAMS, PROB, "d.pddl:8",
-         "action a: the cost uses function 'time', which is declared neither"),
-        (DOM.replace("(r ?x)", "(p ?x)"), NO_STREAMS, PROB.replace("(= (Cost o) 2)", "(= (Cots o) 2)"), "p.pddl:5",
-         "(= (cots o) 2) gives a value to 'cots', which is not a declared function"),
-        (DOM.replace("(r ?x)", "(p ?x)"), NO_STREAMS, PROB.replace("(:goal (q o))", "(:goal (q z))"), "p.pddl:6",
-         "(q z) uses 'z', which is not in :objects"),
-        (DOM.replace("(r ?x)", "(p ?x)"), "(define (stream s)\n (:stream f :inputs (?a) :domain (p ?a)\n   :outputs (?b) :certified (p ?a ?b)))",
-         PROB, "s.pddl:3", "stream f: p expects 1 arguments (as declared in d.pddl), got 2"),
+        (
+            DOM,
+            NO_STREAMS,
+            PROB.replace("(:domain d)", "(:domain other)"),
+            "p.pddl:2",
+            "the problem is for domain 'other', but d.pddl defines 'd'",
+        ),
+        (
+            DOM,
+            NO_STREAMS,
+            PROB,
+            "d.pddl:7",
+            "action a uses predicate 'r', which neither d.pddl's :predicates nor the streams",
+        ),
+        (
+            DOM.replace("(r ?x)", "(p ?x ?x)"),
+            NO_STREAMS,
+            PROB,
+            "d.pddl:7",
+            "action a: p expects 1 arguments, got 2",
+        ),
+        (
+            DOM.replace("(r ?x)", "(p ?y)"),
+            NO_STREAMS,
+            PROB,
+            "d.pddl:7",
+            "action a uses ?y, which is neither one of its parameters",
+        ),
+        (
+            DOM.replace("(r ?x)", "(p ?x)").replace("(Cost ?x)))))", "(Time ?x)))))"),
+            NO_STREAMS,
+            PROB,
+            "d.pddl:8",
+            "action a: the cost uses function 'time', which is declared neither",
+        ),
+        (
+            DOM.replace("(r ?x)", "(p ?x)"),
+            NO_STREAMS,
+            PROB.replace("(= (Cost o) 2)", "(= (Cots o) 2)"),
+            "p.pddl:5",
+            "(= (cots o) 2) gives a value to 'cots', which is not a declared function",
+        ),
+        (
+            DOM.replace("(r ?x)", "(p ?x)"),
+            NO_STREAMS,
+            PROB.replace("(:goal (q o))", "(:goal (q z))"),
+            "p.pddl:6",
+            "(q z) uses 'z', which is not in :objects",
+        ),
+        (
+            DOM.replace("(r ?x)", "(p ?x)"),
+            "(define (stream s)\n (:stream f :inputs (?a) :domain (p ?a)\n   :outputs (?b) :certified (p ?a ?b)))",
+            PROB,
+            "s.pddl:3",
+            "stream f: p expects 1 arguments (as declared in d.pddl), got 2",
+        ),
     ],
 )
 def test_cross_file_errors_name_the_file_and_line(domain, stream, problem, where, expected):
@@ -180,9 +266,13 @@ def test_cross_file_errors_name_the_file_and_line(domain, stream, problem, where
 def test_the_cross_file_check_declares_stream_predicates_in_a_copy_of_the_domain():
     dom = parse_domain(DOM, "d.pddl")
     read = dict(dom.predicates)
-    sfile = parse_stream_file("(define (stream s)\n (:stream f :inputs (?a) :domain (p ?a)\n   :outputs () :certified (r ?a)))",
-                              "s.pddl")
-    checked = check_problem(dom, sfile.streams, parse_problem(PROB, "p.pddl"), ("d.pddl", "s.pddl", "p.pddl"), sfile.functions)
+    sfile = parse_stream_file(
+        "(define (stream s)\n (:stream f :inputs (?a) :domain (p ?a)\n   :outputs () :certified (r ?a)))",
+        "s.pddl",
+    )
+    checked = check_problem(
+        dom, sfile.streams, parse_problem(PROB, "p.pddl"), ("d.pddl", "s.pddl", "p.pddl"), sfile.functions
+    )
     assert dom.predicates == read and "r" not in dom.predicates  # the domain as it was read
     assert checked.predicates["r"].arity == 1 and checked.actions == dom.actions
 
@@ -191,12 +281,17 @@ def test_the_cross_file_check_declares_stream_predicates_in_a_copy_of_the_domain
     ("effect", "expected"),
     [
         ("(increase (total-cost) -1)", "the cost -1 is negative"),
-        ("(when (p ?x) (increase (total-cost) 1))", "an action cost inside a conditional or universal effect"),
+        (
+            "(when (p ?x) (increase (total-cost) 1))",
+            "an action cost inside a conditional or universal effect",
+        ),
         ("(increase (fuel) 1)", "only (increase (total-cost) ...) is supported"),
     ],
 )
 def test_unsupported_costs_are_refused_at_their_line(effect, expected):
-    text = f"(define (domain d)\n (:predicates (p ?x))\n (:action a :parameters (?x)\n  :effect\n   {effect}))"
+    text = (
+        f"(define (domain d)\n (:predicates (p ?x))\n (:action a :parameters (?x)\n  :effect\n   {effect}))"
+    )
     with pytest.raises(PddlSyntaxError, match=rf"^bad.pddl:5: action a: .*{re.escape(expected)}"):
         parse_domain(text, "bad.pddl")
 
@@ -204,5 +299,9 @@ def test_unsupported_costs_are_refused_at_their_line(effect, expected):
 def test_problem_needs_its_domain_and_a_supported_metric():
     with pytest.raises(PddlSyntaxError, match=r"p.pddl:1: expected a '\(:domain NAME\)' section"):
         parse_problem("(define (problem p) (:objects a) (:init) (:goal (q a)))", "p.pddl")
-    with pytest.raises(PddlSyntaxError, match=r"p.pddl:2: unsupported metric .*only '\(:metric minimize \(total-cost\)\)'"):
-        parse_problem("(define (problem p) (:domain d) (:goal (q a))\n (:metric maximize (total-cost)))", "p.pddl")
+    with pytest.raises(
+        PddlSyntaxError, match=r"p.pddl:2: unsupported metric .*only '\(:metric minimize \(total-cost\)\)'"
+    ):
+        parse_problem(
+            "(define (problem p) (:domain d) (:goal (q a))\n (:metric maximize (total-cost)))", "p.pddl"
+        )

@@ -87,9 +87,18 @@ def test_a_goal_certified_by_a_test_keeps_its_test_and_its_alternatives(grounder
     assert first.steps == (StreamStep("test-inside", ("p1", "s0", "red"), ()),) and first.cost == 0
     # and if the test fails, moving the parcel is the next skeleton, with the test of where it ends up last
     assert second.cost == 4
-    assert second.steps[-2:] == (ActionStep("drop", ("p1", "#s1", "#q2")), StreamStep("test-inside", ("p1", "#s1", "red"), ()))
-    assert [s.stream for s in streams_of(second)] == ["reach-spot", "plan-path", "sample-spot", "reach-spot", "plan-path",
-                                                      "test-inside"]
+    assert second.steps[-2:] == (
+        ActionStep("drop", ("p1", "#s1", "#q2")),
+        StreamStep("test-inside", ("p1", "#s1", "red"), ()),
+    )
+    assert [s.stream for s in streams_of(second)] == [
+        "reach-spot",
+        "plan-path",
+        "sample-spot",
+        "reach-spot",
+        "plan-path",
+        "test-inside",
+    ]
     # no plan merely wanders about where the goal already (optimistically) holds
     for sk in result.skeletons[1:]:
         assert sk.actions[-1].action == "drop"
@@ -122,8 +131,11 @@ def test_costs_from_functions_and_numeric_fluents_order_the_skeletons():
         ActionStep("fly", ("depot", "customer", "#f1")),
         ActionStep("deliver", ("customer",)),
     )
-    assert result.skeletons[1].steps == (ActionStep("drive", ("depot", "hub")), ActionStep("drive", ("hub", "customer")),
-                                         ActionStep("deliver", ("customer",)))
+    assert result.skeletons[1].steps == (
+        ActionStep("drive", ("depot", "hub")),
+        ActionStep("drive", ("hub", "customer")),
+        ActionStep("deliver", ("customer",)),
+    )
 
 
 def test_a_declared_optimistic_value_and_supplied_function_values_change_the_order():
@@ -151,7 +163,9 @@ def test_a_cost_without_a_value_is_an_input_error():
     text = (FIXTURES / "costs" / "problem.pddl").read_text().replace("(= (RoadCost hub customer) 2.5)", "")
     d = FIXTURES / "costs"
     task = SymbolicTask.from_texts((d / "domain.pddl").read_text(), (d / "stream.pddl").read_text(), text)
-    with pytest.raises(CostError, match=r"\(roadcost hub customer\) has no value; give it in the problem's :init"):
+    with pytest.raises(
+        CostError, match=r"\(roadcost hub customer\) has no value; give it in the problem's :init"
+    ):
         top_k_skeletons(task, k=1, planner="kstar")
 
 

@@ -135,12 +135,16 @@ UNSOLVABLE_DOMAIN = """(define (domain either)
 
 def test_unsolvable_goal_relaxed_and_real():
     empty_streams = "(define (stream none))"
-    relaxed = SymbolicTask.from_texts(UNSOLVABLE_DOMAIN, empty_streams,
-                                      "(define (problem x) (:domain either) (:init) (:goal (q)))")
+    relaxed = SymbolicTask.from_texts(
+        UNSOLVABLE_DOMAIN, empty_streams, "(define (problem x) (:domain either) (:init) (:goal (q)))"
+    )
     result = top_k_skeletons(relaxed, k=3)
     assert result.status == "unsolvable" and "delete relaxation" in result.message and not result.skeletons
-    real = SymbolicTask.from_texts(UNSOLVABLE_DOMAIN, empty_streams,
-                                   "(define (problem x) (:domain either) (:init (p)) (:goal (and (q) (r))))")
+    real = SymbolicTask.from_texts(
+        UNSOLVABLE_DOMAIN,
+        empty_streams,
+        "(define (problem x) (:domain either) (:init (p)) (:goal (and (q) (r))))",
+    )
     result = top_k_skeletons(real, k=3)
     assert result.status == "unsolvable" and "planner proved" in result.message
 
@@ -163,7 +167,9 @@ def test_bad_arguments():
         symbolic_task("juggle", 1)
 
 
-@pytest.mark.parametrize(("family", "bodies", "k"), [("transport", 2, 50), ("cook", 1, 20), ("regrasp", 1, 10)])
+@pytest.mark.parametrize(
+    ("family", "bodies", "k"), [("transport", 2, 50), ("cook", 1, 20), ("regrasp", 1, 10)]
+)
 def test_own_grounding_matches_the_planners_translator(family, bodies, k):
     # the SAS+ task written by services.planner.skeletons.sas must describe the same plans as the PDDL
     # that SymK's own translator grounds
@@ -172,5 +178,6 @@ def test_own_grounding_matches_the_planners_translator(family, bodies, k):
     fd = top_k_skeletons(task, k=k, planner="kstar", grounder="translator")
     assert "translator_fallback" not in own.stats
     assert [sk.cost for sk in own.skeletons] == [sk.cost for sk in fd.skeletons]
-    assert {sk.steps for sk in own.skeletons if sk.cost < own.skeletons[-1].cost} == \
-        {sk.steps for sk in fd.skeletons if sk.cost < fd.skeletons[-1].cost}
+    assert {sk.steps for sk in own.skeletons if sk.cost < own.skeletons[-1].cost} == {
+        sk.steps for sk in fd.skeletons if sk.cost < fd.skeletons[-1].cost
+    }

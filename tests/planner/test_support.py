@@ -73,13 +73,18 @@ def test_self_moves_get_an_inequality_unless_the_domain_has_one():
 
 
 def test_universal_conditions_compile_to_negated_auxiliary_predicates():
-    dom = compile_universals(parse_domain(DOMAIN.replace("(not (Busy ?t))",
-                                                         "(forall (?o ?p) (imply (At ?o ?p) (Free ?t ?o ?p)))")))
+    dom = compile_universals(
+        parse_domain(DOMAIN.replace("(not (Busy ?t))", "(forall (?o ?p) (imply (At ?o ?p) (Free ?t ?o ?p)))"))
+    )
     pre = dom.actions["go"].precondition
     assert pre == ("not", ("etamp-aux-1", "?t"))
     aux = next(a for a in dom.axioms if a.name == "etamp-aux-1")
     assert aux.params == (("?t", "object"),)
-    assert aux.body == ("exists", ("?o", "?p"), ("and", ("at", "?o", "?p"), ("not", ("free", "?t", "?o", "?p"))))
+    assert aux.body == (
+        "exists",
+        ("?o", "?p"),
+        ("and", ("at", "?o", "?p"), ("not", ("free", "?t", "?o", "?p"))),
+    )
 
 
 def test_the_sure_goal_needs_certain_facts_and_uncertain_predicates_come_from_tests():
@@ -91,6 +96,10 @@ def test_the_sure_goal_needs_certain_facts_and_uncertain_predicates_come_from_te
     cert = Certainty(dom, {"ok"})
     assert cert.sure(("near", "p1")) == ("etamp-sure-near", "p1")
     (ax,) = cert.axioms
-    assert ax.body == ("exists", ("?o",), ("and", ("at", "?o", "?p"), ("and", ("ok", "?p"), ("etamp-sure-ok", "?p"))))
+    assert ax.body == (
+        "exists",
+        ("?o",),
+        ("and", ("at", "?o", "?p"), ("and", ("ok", "?p"), ("etamp-sure-ok", "?p"))),
+    )
     # under a negation, "not possibly": the optimistic atom stays as it is
     assert cert.sure(("not", ("ok", "p1"))) == ("not", ("ok", "p1"))

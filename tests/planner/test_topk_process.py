@@ -32,8 +32,14 @@ PARENT = (
 @pytest.mark.parametrize("nice", [0, 5])
 def test_kill_9_of_the_planning_process_ends_its_subprocess(nice: int) -> None:
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    proc = subprocess.Popen([sys.executable, "-c", PARENT, str(nice)], cwd=REPO, env=env,
-                            stdout=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", PARENT, str(nice)],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         child = psutil.Process(int(proc.stdout.readline()))  # type: ignore[union-attr]
         assert child.nice() == nice

@@ -30,11 +30,14 @@ def test_record_a_plan_file(tmp_path, capsys):
     assert len(content.column("world/robot/panda_hand", "Transform3D:translation", "plan")) > 20
 
 
-@pytest.mark.parametrize(("text", "message"), [
-    (None, "no plan file at"),
-    ("{not json", "is not JSON (line 1"),
-    ('{"actions": []}', "needs a 'scene' object"),
-])
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (None, "no plan file at"),
+        ("{not json", "is not JSON (line 1"),
+        ('{"actions": []}', "needs a 'scene' object"),
+    ],
+)
 def test_bad_plan_files_are_clear_errors(tmp_path, text, message):
     path = tmp_path / "bad.json"
     if text is not None:

@@ -16,8 +16,14 @@ pytestmark = pytest.mark.timeout(180)
 
 def test_anytime_job_animates_each_plan_when_found_and_ends_on_the_best(tmp_path):
     path = tmp_path / "anytime.rrd"
-    spec = JobSpec(task={"family": "transport", "bodies": 1, "seed": 0}, k=10, budget_s=12, stop="budget", seed=0,
-                   in_flight=1)
+    spec = JobSpec(
+        task={"family": "transport", "bodies": 1, "seed": 0},
+        k=10,
+        budget_s=12,
+        stop="budget",
+        seed=0,
+        in_flight=1,
+    )
     rec = JobRecording(path, "job-anytime")
     try:
         outcome = run_pipeline(spec, lambda scene: LocalWorldEvaluator(scene), recorder=rec)
@@ -37,10 +43,16 @@ def test_anytime_job_animates_each_plan_when_found_and_ends_on_the_best(tmp_path
     assert costs == sorted(costs, reverse=True)  # each cheaper than the one it replaced
     assert costs[-1] == pytest.approx(outcome.plan["cost"], abs=1e-3)
     lines = [v[0] for _, v in content.column("log/plan", "TextLog:text", "plan")]
-    assert [line.split(": ", 1)[1].split("(")[0] for line in lines] == [a["name"] for a in outcome.plan["actions"]]
+    assert [line.split(": ", 1)[1].split("(")[0] for line in lines] == [
+        a["name"] for a in outcome.plan["actions"]
+    ]
     # at the end of the plan timeline, body1 is where the final plan put it
     end = max(t for t, _ in content.column("world/robot/panda_hand", "Transform3D:translation", "plan"))
     final = outcome.plan["actions"][-1]
     placed = next(a for a in reversed(outcome.plan["actions"]) if a["name"] == "place")
     body = content.latest_at("world/bodies/body1", "Transform3D:translation", "plan", end)[0]
-    assert np.allclose(body[:2], placed["values"]["p"][:2], atol=5e-3), (body, placed["values"]["p"], final["name"])
+    assert np.allclose(body[:2], placed["values"]["p"][:2], atol=5e-3), (
+        body,
+        placed["values"]["p"],
+        final["name"],
+    )

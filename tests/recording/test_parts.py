@@ -29,7 +29,11 @@ def test_tree_mirror_snapshots_on_growth_or_after_max_interval():
     assert tree.due(2.3)  # changed, and 2 s since the last snapshot
     snap = tree.snapshot(2.3)
     assert snap.node_ids == ["0", "1", "2"] and snap.edges == [("0", "1"), ("0", "2")]
-    assert snap.colors == [node_color("root", 0.0), node_color("decision", 0.3), node_color("transition", 0.0)]
+    assert snap.colors == [
+        node_color("root", 0.0),
+        node_color("decision", 0.3),
+        node_color("transition", 0.0),
+    ]
     assert snap.labels[1] == "sample-pose\nN=5 V=0.30" and snap.radii[1] > snap.radii[0]
     assert not tree.due(10.0)  # nothing changed since
 
@@ -81,7 +85,9 @@ def test_box_normals_point_outwards():
 
 def test_every_panda_visual_mesh_exists():
     visuals = link_visuals(panda_urdf())
-    assert {"panda_link0", "panda_link6", "panda_hand", "panda_leftfinger", "panda_rightfinger"} <= set(visuals)
+    assert {"panda_link0", "panda_link6", "panda_hand", "panda_leftfinger", "panda_rightfinger"} <= set(
+        visuals
+    )
     assert all(Path(v.mesh).exists() for vs in visuals.values() for v in vs)
     right = visuals["panda_rightfinger"][0]
     assert right.quat == pytest.approx([0, 0, 1, 0], abs=1e-6)  # rpy 0 0 pi

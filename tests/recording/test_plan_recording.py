@@ -12,7 +12,15 @@ from services.recording import JobRecording, read_recording
 from services.recording.robot import quat_conj, quat_mul, quat_rotate
 from tests.recording.plan_support import TOP_GRASP, mobile_plan_file, plan_file, scene
 
-LINKS = ["panda_link0", "panda_link1", "panda_link4", "panda_link7", "panda_hand", "panda_leftfinger", "panda_grasptarget"]
+LINKS = [
+    "panda_link0",
+    "panda_link1",
+    "panda_link4",
+    "panda_link7",
+    "panda_hand",
+    "panda_leftfinger",
+    "panda_grasptarget",
+]
 
 
 def _by_time(rows):
@@ -38,7 +46,9 @@ def test_world_entities_hold_their_geometry(planned):
     half = content.latest("world/surfaces/table", "Boxes3D:half_sizes")
     assert np.allclose(half, [[0.3, 0.5, 0.2]])
     assert content.latest("world/regions/region2", "Boxes3D:centers")[0][:2] == pytest.approx([0.5, -0.3])
-    assert np.allclose(content.latest("world/bodies/body1/geometry", "Boxes3D:half_sizes"), [[0.025, 0.025, 0.05]])
+    assert np.allclose(
+        content.latest("world/bodies/body1/geometry", "Boxes3D:half_sizes"), [[0.025, 0.025, 0.05]]
+    )
     assert content.latest("world/bodies/body2/geometry", "Cylinders3D:radii") == pytest.approx([0.03])
     red = content.latest("world/bodies/body1/geometry", "Boxes3D:colors")[0]
     assert red >> 24 == round(0.9 * 255)  # rgba packed as 0xRRGGBBAA
@@ -79,7 +89,9 @@ def test_held_body_follows_the_hand_and_stays_where_it_was_placed(planned):
     content, _ = planned
     hand_t = _by_time(content.column("world/robot/panda_grasptarget", "Transform3D:translation", "plan"))
     hand_q = _by_time(content.column("world/robot/panda_grasptarget", "Transform3D:quaternion", "plan"))
-    body_t = [(round(t, 6), v) for t, v in content.column("world/bodies/body1", "Transform3D:translation", "plan")]
+    body_t = [
+        (round(t, 6), v) for t, v in content.column("world/bodies/body1", "Transform3D:translation", "plan")
+    ]
     body_q = _by_time(content.column("world/bodies/body1", "Transform3D:quaternion", "plan"))
     assert body_t[0] == (0.0, [pytest.approx([0.5, 0.0, 0.45], abs=1e-6)])
     moving = body_t[1:]
@@ -117,14 +129,18 @@ def test_mobile_base_carries_the_arm(tmp_path):
     content = read_recording(path)
     platform = content.column("world/robot/platform", "Transform3D:translation", "plan")
     link0 = _by_time(content.column("world/robot/panda_link0", "Transform3D:translation", "plan"))
-    assert platform[0][1][0] == pytest.approx([-0.6, 0.0, 0.15]) and platform[-1][1][0] == pytest.approx([-0.2, 0.4, 0.15])
+    assert platform[0][1][0] == pytest.approx([-0.6, 0.0, 0.15]) and platform[-1][1][0] == pytest.approx(
+        [-0.2, 0.4, 0.15]
+    )
     for t, pos in platform:
         assert link0[round(t, 6)][0] == pytest.approx([pos[0][0], pos[0][1], 0.3])
     yaw = content.latest("world/robot/platform", "Transform3D:quaternion", "plan")[0]
     assert 2 * math.atan2(yaw[2], yaw[3]) == pytest.approx(math.pi / 2)
     texts = [v[0] for _, v in content.column("log/plan", "TextLog:text", "plan")]
     assert texts == ["0: move_base(q0, #bq, #t)", "1: clean(body1, region1)"]
-    assert content.latest("world/robot/platform/geometry", "Boxes3D:half_sizes") == [pytest.approx([0.25, 0.2, 0.15])]
+    assert content.latest("world/robot/platform/geometry", "Boxes3D:half_sizes") == [
+        pytest.approx([0.25, 0.2, 0.15])
+    ]
 
 
 def test_a_bad_plan_is_a_warning_and_the_recording_goes_on(tmp_path, caplog):
@@ -152,6 +168,8 @@ def test_a_failed_plan_file_without_actions_is_logged(tmp_path):
     assert rec.errors == 0
     content = read_recording(path)
     assert "log/plan" not in content.entities
-    assert content.latest("log/job", "TextLog:text")[0].startswith("plan failed (budget exhausted): 0 actions")
+    assert content.latest("log/job", "TextLog:text")[0].startswith(
+        "plan failed (budget exhausted): 0 actions"
+    )
     assert content.latest("log/job", "TextLog:level") == ["WARN"]
     assert "world/bodies/body1/geometry" in content.entities  # the scene from the plan file is there

@@ -39,7 +39,9 @@ def cook1() -> PlanFile:
     c.act("clean", "body1", "sink")
     plan = c.plan_file()
     c.close()
-    assert_valid(plan.model_copy(update={"scene": {**plan.scene, "goal": [["Cleaned", "body1"]]}}))  # half of cook
+    assert_valid(
+        plan.model_copy(update={"scene": {**plan.scene, "goal": [["Cleaned", "body1"]]}})
+    )  # half of cook
     return plan
 
 

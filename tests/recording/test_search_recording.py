@@ -20,10 +20,14 @@ from tests.recording.plan_support import scene
 
 def _binary_tree(rec: JobRecording, n: int) -> None:
     for i in range(n):
-        rec.on_node_added(i, None if i == 0 else (i - 1) // 2, "root" if i == 0 else "decision", f"sample-pose {i}")
+        rec.on_node_added(
+            i, None if i == 0 else (i - 1) // 2, "root" if i == 0 else "decision", f"sample-pose {i}"
+        )
         rec.on_visit(i, 1, 0.1)
         rec.on_backup(0, i + 1, 0.5)
-        rec.on_iteration(i + 1, {"iterations": i + 1, "tree_nodes": i + 1, "evaluations": 2 * i, "stopped_by": "x"})
+        rec.on_iteration(
+            i + 1, {"iterations": i + 1, "tree_nodes": i + 1, "evaluations": 2 * i, "stopped_by": "x"}
+        )
 
 
 def test_tree_graph_has_every_node_the_observer_was_told(tmp_path):
@@ -73,7 +77,9 @@ def test_real_toy_search_tree_size_matches_the_search(tmp_path):
     assert len(nodes) == result.stats["tree_nodes"] == s.nodes
     assert len(content.latest("search/tree", "GraphEdges:edges")) == s.nodes - 1
     assert content.latest("metrics/quality/best_cost", "Scalars:scalars") == [pytest.approx(result.cost)]
-    admitted = [v[0] for _, v in content.column("log/search", "TextLog:text", "iteration") if "admitted" in v[0]]
+    admitted = [
+        v[0] for _, v in content.column("log/search", "TextLog:text", "iteration") if "admitted" in v[0]
+    ]
     assert len(admitted) == len(s.root.children) >= 2  # the blocked task needs more than the best skeleton
     failures = content.column("log/failures", "TextLog:text", "iteration")
     assert any("blocked by body2" in v[0] for _, v in failures)
@@ -132,8 +138,12 @@ def test_a_killed_job_leaves_what_it_wrote_while_running(tmp_path):
         print("ready", flush=True)
         time.sleep(60)
     """)
-    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True,
-                            env={**os.environ, "RERUN_TELEMETRY": "false"})
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script],
+        stdout=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "RERUN_TELEMETRY": "false"},
+    )
     try:
         assert proc.stdout.readline().strip() == "ready"
     finally:
@@ -163,10 +173,18 @@ def test_the_default_layout_shows_scene_tree_metrics_and_log(tmp_path):
     layout = read_recording(path, blueprint=True)
     views = {
         (r.components["ViewBlueprint:class_identifier"][0], r.components["ViewBlueprint:space_origin"][0])
-        for rows in layout.rows.values() for r in rows if r.components.get("ViewBlueprint:class_identifier")
+        for rows in layout.rows.values()
+        for r in rows
+        if r.components.get("ViewBlueprint:class_identifier")
     }
-    assert {("3D", "world"), ("Graph", "search/tree"), ("TextLog", "log"), ("TextLog", "log/plan"),
-            ("TimeSeries", "metrics/quality"), ("TimeSeries", "metrics/workers")} <= views
+    assert {
+        ("3D", "world"),
+        ("Graph", "search/tree"),
+        ("TextLog", "log"),
+        ("TextLog", "log/plan"),
+        ("TimeSeries", "metrics/quality"),
+        ("TimeSeries", "metrics/workers"),
+    } <= views
 
 
 def test_metrics_land_in_their_group(tmp_path):
@@ -181,8 +199,14 @@ def test_metrics_land_in_their_group(tmp_path):
     rec.close()
     content = read_recording(path)
     metrics = {e for e in content.entities if e.startswith("metrics/")}
-    assert {"metrics/workers/busy_workers", "metrics/quality/best_reward", "metrics/workers/queue_depth",
-            "metrics/job/tea", "metrics/progress/iterations", "metrics/progress/evaluations"} <= metrics
+    assert {
+        "metrics/workers/busy_workers",
+        "metrics/quality/best_reward",
+        "metrics/workers/queue_depth",
+        "metrics/job/tea",
+        "metrics/progress/iterations",
+        "metrics/progress/evaluations",
+    } <= metrics
     assert not any("elapsed" in e for e in metrics)
 
 

@@ -17,8 +17,11 @@ from tests.recording.plan_support import plan_file, scene
 
 
 def _table_rows(doc: str) -> list[list[str]]:
-    return [[c.strip() for c in line.strip("|").split("|")] for line in doc.splitlines()
-            if line.startswith("| ") and line[2].isdigit()]
+    return [
+        [c.strip() for c in line.strip("|").split("|")]
+        for line in doc.splitlines()
+        if line.startswith("| ") and line[2].isdigit()
+    ]
 
 
 def test_skeletons_arriving_one_by_one_grow_the_table(tmp_path, monkeypatch):
@@ -68,7 +71,10 @@ def _robot_at(plan: dict, times: np.ndarray, link: str = "panda_grasptarget") ->
 def _short_plan() -> dict:
     """A plan that only lifts the arm and comes back: body1 never moves."""
     plan = copy.deepcopy(plan_file())
-    plan["actions"] = [plan["actions"][0], {**plan["actions"][0], "trajectory": plan["actions"][0]["trajectory"][::-1]}]
+    plan["actions"] = [
+        plan["actions"][0],
+        {**plan["actions"][0], "trajectory": plan["actions"][0]["trajectory"][::-1]},
+    ]
     plan["cost"] = 1.0
     return plan
 
@@ -93,16 +99,21 @@ def test_a_cheaper_plan_replaces_the_animation_of_the_previous_one(tmp_path, ord
     probe = np.union1d(anim_first.times, anim_second.times)
     probe = np.union1d(probe, probe + 1e-4)  # between frames too
     expected, _ = _robot_at(second, probe)
-    shown = np.array([content.latest_at("world/robot/panda_grasptarget", "Transform3D:translation", "plan", t)[0]
-                      for t in probe])
+    shown = np.array(
+        [
+            content.latest_at("world/robot/panda_grasptarget", "Transform3D:translation", "plan", t)[0]
+            for t in probe
+        ]
+    )
     assert np.allclose(shown, expected, atol=1e-5), "the older plan's frames still show somewhere"
     end = float(probe[-1])
     body_end = content.latest_at("world/bodies/body1", "Transform3D:translation", "plan", end)[0]
     if second is short_plan:  # it never moves body1: back on its start at every time
         assert body_end == pytest.approx([0.5, 0.0, 0.45], abs=1e-6)
         mid = float(anim_first.times[len(anim_first.times) * 3 // 4])
-        assert content.latest_at("world/bodies/body1", "Transform3D:translation", "plan", mid)[0] == \
-            pytest.approx([0.5, 0.0, 0.45], abs=1e-6)
+        assert content.latest_at("world/bodies/body1", "Transform3D:translation", "plan", mid)[
+            0
+        ] == pytest.approx([0.5, 0.0, 0.45], abs=1e-6)
     else:
         assert body_end == pytest.approx([0.5, -0.3, 0.45], abs=3e-3)
     steps = [v[0] for _, v in content.column("plan/steps", "TextDocument:text", "search_time")]
@@ -138,6 +149,10 @@ def test_the_recording_explains_itself(tmp_path):
     for words in ("decision", "transition", "pale", "dark", "search_time", "iteration", "plan"):
         assert words in legend
     layout = read_recording(path, blueprint=True)
-    origins = {r.components["ViewBlueprint:space_origin"][0] for rows in layout.rows.values() for r in rows
-               if r.components.get("ViewBlueprint:space_origin")}
+    origins = {
+        r.components["ViewBlueprint:space_origin"][0]
+        for rows in layout.rows.values()
+        for r in rows
+        if r.components.get("ViewBlueprint:space_origin")
+    }
     assert {"search/legend", "plan/steps", "search/skeletons"} <= origins

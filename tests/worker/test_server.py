@@ -28,13 +28,18 @@ class Harness:
         self.endpoint = cfg.listen[0]
         self.session = cfg.open()
         self.digest = codec.scene_digest(SLEEP_SCENE)
-        scene = codec.dumps({"v": 1, "type": "scene", "job": "j1", "digest": self.digest, "scene": SLEEP_SCENE})
-        self.scene_q = self.session.declare_queryable(keys.job_scene(DEP, "j1"),
-                                                      lambda q: (q.reply(q.key_expr, scene), q.drop()))
+        scene = codec.dumps(
+            {"v": 1, "type": "scene", "job": "j1", "digest": self.digest, "scene": SLEEP_SCENE}
+        )
+        self.scene_q = self.session.declare_queryable(
+            keys.job_scene(DEP, "j1"), lambda q: (q.reply(q.key_expr, scene), q.drop())
+        )
         self.events: list[tuple[float, str]] = []
         self.sub = self.session.liveliness().declare_subscriber(
             keys.workers_alive_pattern(DEP),
-            lambda s: self.events.append((time.monotonic(), str(s.kind).rsplit(".", 1)[-1])), history=True)
+            lambda s: self.events.append((time.monotonic(), str(s.kind).rsplit(".", 1)[-1])),
+            history=True,
+        )
 
     def ask(self, wid: str, payload: bytes, timeout: float = 10.0) -> tuple[str, dict]:
         """One query; ('ok'|'err', decoded JSON) of its single reply."""
@@ -86,8 +91,11 @@ def test_bad_requests_get_error_replies_and_the_worker_keeps_serving(harness: Ha
             assert (kind, body["code"]) == ("err", code), payload
             assert body["reason"]
         # a request for a job whose scene nobody serves: a clear scene error, not a hang
-        kind, body = harness.ask("w0", codec.eval_message("t2", "no-such-job", "d", EvalRequest("sleep", (1,), None, 0)),
-                                 timeout=20)
+        kind, body = harness.ask(
+            "w0",
+            codec.eval_message("t2", "no-such-job", "d", EvalRequest("sleep", (1,), None, 0)),
+            timeout=20,
+        )
         assert (kind, body["code"], body["task"]) == ("err", codec.SCENE, "t2")
         assert "no-such-job" in body["reason"]
         # a stream that raises: error reply with the exception, and the worker lives on
@@ -105,10 +113,15 @@ def test_sigterm_finishes_held_work_then_exits(harness: Harness) -> None:
         p = start_worker(harness, procs)
         got: list[tuple[float, bytes]] = []
         done = threading.Event()
-        harness.session.get(keys.worker_eval(DEP, "w0"),
-                            zenoh.handlers.Callback(lambda r: got.append((time.monotonic(), r.ok.payload.to_bytes()
-                                                                          if r.ok else b"err")), done.set),
-                            payload=harness.eval_msg("slow", 800), timeout=10)
+        harness.session.get(
+            keys.worker_eval(DEP, "w0"),
+            zenoh.handlers.Callback(
+                lambda r: got.append((time.monotonic(), r.ok.payload.to_bytes() if r.ok else b"err")),
+                done.set,
+            ),
+            payload=harness.eval_msg("slow", 800),
+            timeout=10,
+        )
         time.sleep(0.2)  # the evaluation is running
         p.send_signal(signal.SIGTERM)
         assert done.wait(10)
@@ -125,14 +138,22 @@ def test_a_second_worker_with_a_live_id_refuses_to_start(tmp_path) -> None:  # t
         procs.append(spawn(worker_args(router, DEP, "w0", mode="client")))
         session = BusConfig(mode="client", connect=(router,)).open()
         try:
-            wait_until(lambda: any(r.ok is not None for r in session.liveliness().get(
-                keys.worker_token(DEP, "w0"), timeout=1.0)), 30, "the first worker")
+            wait_until(
+                lambda: any(
+                    r.ok is not None
+                    for r in session.liveliness().get(keys.worker_token(DEP, "w0"), timeout=1.0)
+                ),
+                30,
+                "the first worker",
+            )
             log = tmp_path / "dup.log"
             dup = spawn(worker_args(router, DEP, "w0", mode="client"), log=log)
             procs.append(dup)
             assert dup.wait(timeout=30) == 2
             text = log.read_text()
-            assert "worker id 'w0' is already live in deployment 't-worker'" in text and "Traceback" not in text
+            assert (
+                "worker id 'w0' is already live in deployment 't-worker'" in text and "Traceback" not in text
+            )
             hello = list(session.get(keys.worker_eval(DEP, "w0"), payload=codec.HELLO, timeout=5))
             assert len(hello) == 1 and hello[0].ok is not None  # the first one serves on, alone
         finally:

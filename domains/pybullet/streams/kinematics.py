@@ -55,8 +55,9 @@ def _both_modes_valid(world: World, body: str, pose: Sequence[float], grasp: dic
     return lambda conf: hit(conf) is None
 
 
-def _recording(hit: Callable[[Sequence[float]], str | None], world: World, body: str,
-               blockers: set[str]) -> Callable[[Sequence[float]], str | None]:
+def _recording(
+    hit: Callable[[Sequence[float]], str | None], world: World, body: str, blockers: set[str]
+) -> Callable[[Sequence[float]], str | None]:
     """``hit`` that also collects the movable bodies in the way of every rejected configuration."""
 
     def check(conf: Sequence[float]) -> str | None:
@@ -69,7 +70,12 @@ def _recording(hit: Callable[[Sequence[float]], str | None], world: World, body:
 
 
 def arm_ik(
-    world: World, body: str, pose: Sequence[float], grasp: dict, rng, base: list[float],
+    world: World,
+    body: str,
+    pose: Sequence[float],
+    grasp: dict,
+    rng,
+    base: list[float],
     blockers: set[str] | None = None,
 ) -> tuple[Any, str]:
     """Arm path pre-grasp -> grasp (list of joint vectors), or (None, why). ``base`` is [] for the fixed Panda.

@@ -33,14 +33,20 @@ def _check_atom(file: str, dom: Domain, atom: Formula, owner: str, where: int, d
     already (effects; conditions may use predicates only the stream file certifies, checked later)."""
     line = line_of(atom, where)
     if any(not isinstance(a, str) for a in atom[1:]):
-        raise PddlSyntaxError(file, line, f"{owner}: expected object names or variables in {to_text(atom)[:60]}")
+        raise PddlSyntaxError(
+            file, line, f"{owner}: expected object names or variables in {to_text(atom)[:60]}"
+        )
     pred = dom.predicates.get(atom[0])
     if pred is None:
         if declared:
-            raise PddlSyntaxError(file, line, f"{owner} uses undeclared predicate {atom[0]!r}; declare it in :predicates")
+            raise PddlSyntaxError(
+                file, line, f"{owner} uses undeclared predicate {atom[0]!r}; declare it in :predicates"
+            )
         return
     if pred.arity != len(atom) - 1:
-        raise PddlSyntaxError(file, line, f"{owner}: {atom[0]} expects {pred.arity} arguments, got {len(atom) - 1}")
+        raise PddlSyntaxError(
+            file, line, f"{owner}: {atom[0]} expects {pred.arity} arguments, got {len(atom) - 1}"
+        )
 
 
 def _condition_atoms(dom: Domain) -> Iterator[tuple[Formula, str, int]]:
@@ -90,14 +96,21 @@ def check_domain(file: str, dom: Domain, sections: list[SList]) -> None:
         _check_cost_placement(file, act.effect, owner, where, top=True)
         for f in (act.precondition, act.effect):
             for var, inner in free_variables(f, params):
-                raise PddlSyntaxError(file, line_of(inner, where), f"{owner} uses {var}, which is neither one of its "
-                                                                     "parameters nor bound by exists/forall")
+                raise PddlSyntaxError(
+                    file,
+                    line_of(inner, where),
+                    f"{owner} uses {var}, which is neither one of its parameters nor bound by exists/forall",
+                )
         for inc in cost_effects(act.effect):
             _check_cost(file, inc[2], owner, line_of(inc[2], line_of(inc, where)))
     for ax in dom.axioms:
         for var, inner in free_variables(ax.body, frozenset(v for v, _ in ax.params)):
-            raise PddlSyntaxError(file, line_of(inner, 1), f"derived predicate {ax.name} uses {var}, which is "
-                                                             "neither one of its parameters nor bound by exists/forall")
+            raise PddlSyntaxError(
+                file,
+                line_of(inner, 1),
+                f"derived predicate {ax.name} uses {var}, which is "
+                "neither one of its parameters nor bound by exists/forall",
+            )
 
 
 def _check_cost_placement(file: str, eff: Formula, owner: str, where: int, top: bool) -> None:
@@ -114,58 +127,93 @@ def _check_cost_placement(file: str, eff: Formula, owner: str, where: int, top: 
     elif head in NUMERIC_EFFECTS:
         line = line_of(eff, where)
         if head != "increase" or not is_total_cost(eff[1]):
-            raise PddlSyntaxError(file, line, f"{owner}: {to_text(eff)[:60]}: only (increase (total-cost) ...) is "
-                                              "supported among numeric effects")
+            raise PddlSyntaxError(
+                file,
+                line,
+                f"{owner}: {to_text(eff)[:60]}: only (increase (total-cost) ...) is "
+                "supported among numeric effects",
+            )
         if not top:
-            raise PddlSyntaxError(file, line, f"{owner}: an action cost inside a conditional or universal effect is "
-                                              "not supported; give the cost at the top of the effect")
+            raise PddlSyntaxError(
+                file,
+                line,
+                f"{owner}: an action cost inside a conditional or universal effect is "
+                "not supported; give the cost at the top of the effect",
+            )
 
 
 def _check_cost(file: str, expr: Formula | str, owner: str, line: int) -> None:
     if isinstance(expr, str):
         if not is_number(expr):
-            raise PddlSyntaxError(file, line, f"{owner}: the cost {expr!r} is neither a number nor a function term")
+            raise PddlSyntaxError(
+                file, line, f"{owner}: the cost {expr!r} is neither a number nor a function term"
+            )
         if float(expr) < 0:
-            raise PddlSyntaxError(file, line, f"{owner}: the cost {expr} is negative; action costs must be >= 0")
+            raise PddlSyntaxError(
+                file, line, f"{owner}: the cost {expr} is negative; action costs must be >= 0"
+            )
         return
     if expr and expr[0] in ARITHMETIC:
         if len(expr) < 3 and expr[0] != "-":
-            raise PddlSyntaxError(file, line, f"{owner}: ({expr[0]} ...) needs two operands in {to_text(expr)}")
+            raise PddlSyntaxError(
+                file, line, f"{owner}: ({expr[0]} ...) needs two operands in {to_text(expr)}"
+            )
         for e in expr[1:]:
             _check_cost(file, e, owner, line_of(e, line))
         return
     for arg in expr[1:]:
         if not isinstance(arg, str):
-            raise PddlSyntaxError(file, line, f"{owner}: nested terms are not supported in the cost {to_text(expr)}")
+            raise PddlSyntaxError(
+                file, line, f"{owner}: nested terms are not supported in the cost {to_text(expr)}"
+            )
 
 
-def check_problem(dom: Domain, streams: list[Stream], prob: Problem, files: tuple[str, str, str],
-                  functions: tuple[ExternalFunction, ...] = ()) -> Domain:
+def check_problem(
+    dom: Domain,
+    streams: list[Stream],
+    prob: Problem,
+    files: tuple[str, str, str],
+    functions: tuple[ExternalFunction, ...] = (),
+) -> Domain:
     """Cross-file checks; returns ``dom`` with the predicates only the streams and the problem use declared
     (a copy: ``dom`` itself is left as it was read). As in PDDLStream, such a predicate need not be declared
     in the domain: it is declared with the arity of its first use; arities must agree."""
     dfile, sfile, pfile = files
     if prob.domain_name != dom.name:
-        raise PddlSyntaxError(pfile, prob.domain_line, f"the problem is for domain {prob.domain_name!r}, but {dfile} "
-                                                       f"defines {dom.name!r}; fix '(:domain ...)' or give the right domain file")
+        raise PddlSyntaxError(
+            pfile,
+            prob.domain_line,
+            f"the problem is for domain {prob.domain_name!r}, but {dfile} "
+            f"defines {dom.name!r}; fix '(:domain ...)' or give the right domain file",
+        )
     predicates = dict(dom.predicates)
 
     def check(atom: Formula, file: str, what: str) -> None:
         pred = predicates.get(atom[0])
         if pred is None:
-            predicates[atom[0]] = Predicate(atom[0], tuple((f"?x{i}", "object") for i in range(len(atom) - 1)))
+            predicates[atom[0]] = Predicate(
+                atom[0], tuple((f"?x{i}", "object") for i in range(len(atom) - 1))
+            )
             return
         if pred.arity != len(atom) - 1:
-            raise PddlSyntaxError(file, line_of(atom, 1), f"{what}: {atom[0]} expects {pred.arity} arguments "
-                                                          f"(as declared in {dfile}), got {len(atom) - 1}")
+            raise PddlSyntaxError(
+                file,
+                line_of(atom, 1),
+                f"{what}: {atom[0]} expects {pred.arity} arguments "
+                f"(as declared in {dfile}), got {len(atom) - 1}",
+            )
 
     for s in streams:
         for atom in (*s.domain, *s.certified):
             check(atom, sfile, "a rule" if s.is_rule else f"stream {s.name}")
         for pred in s.fluents:
             if pred not in predicates:
-                raise PddlSyntaxError(sfile, 1, f"stream {s.name}: :fluents names {pred!r}, which {dfile} does not "
-                                                "declare; list predicates of the domain")
+                raise PddlSyntaxError(
+                    sfile,
+                    1,
+                    f"stream {s.name}: :fluents names {pred!r}, which {dfile} does not "
+                    "declare; list predicates of the domain",
+                )
     for fn in functions:
         for atom in fn.domain:
             check(atom, sfile, f"function {fn.name}")
@@ -173,13 +221,20 @@ def check_problem(dom: Domain, streams: list[Stream], prob: Problem, files: tupl
         check(atom, pfile, f"the initial fact {to_text(atom)}")
     for atom in atoms_of(prob.goal):
         if atom[0] not in predicates:
-            raise PddlSyntaxError(pfile, line_of(atom, 1), f"the goal uses predicate {atom[0]!r}, which neither {dfile} "
-                                                           "nor the streams declare")
+            raise PddlSyntaxError(
+                pfile,
+                line_of(atom, 1),
+                f"the goal uses predicate {atom[0]!r}, which neither {dfile} nor the streams declare",
+            )
         check(atom, pfile, "the goal")
     for atom, owner, where in _condition_atoms(dom):
         if atom[0] not in predicates:
-            raise PddlSyntaxError(dfile, line_of(atom, where), f"{owner} uses predicate {atom[0]!r}, which neither "
-                                                               f"{dfile}'s :predicates nor the streams declare")
+            raise PddlSyntaxError(
+                dfile,
+                line_of(atom, where),
+                f"{owner} uses predicate {atom[0]!r}, which neither "
+                f"{dfile}'s :predicates nor the streams declare",
+            )
         check(atom, dfile, owner)
     for var, inner in free_variables(prob.goal, frozenset()):
         raise PddlSyntaxError(pfile, line_of(inner, 1), f"the goal uses {var}, which no exists/forall binds")
@@ -187,41 +242,63 @@ def check_problem(dom: Domain, streams: list[Stream], prob: Problem, files: tupl
     for atom in (*prob.init, *atoms_of(prob.goal), *(f[1] for f in prob.numeric)):
         for arg in atom[1:]:
             if not arg.startswith("?") and arg not in names:
-                raise PddlSyntaxError(pfile, line_of(atom, 1), f"{to_text(atom)} uses {arg!r}, which is not in :objects")
+                raise PddlSyntaxError(
+                    pfile, line_of(atom, 1), f"{to_text(atom)} uses {arg!r}, which is not in :objects"
+                )
     _check_functions(dom, functions, prob, files)
     return replace(dom, predicates=predicates)
 
 
-def _check_functions(dom: Domain, functions: tuple[ExternalFunction, ...], prob: Problem, files: tuple[str, str, str]) -> None:
+def _check_functions(
+    dom: Domain, functions: tuple[ExternalFunction, ...], prob: Problem, files: tuple[str, str, str]
+) -> None:
     """Every function a cost uses is declared (domain ``:functions`` or a stream file's ``:function``)
     with the arity it is used with; numeric initial values name declared functions."""
     dfile, sfile, pfile = files
     arity = {n: len(p) for n, p in dom.function_params.items()}
     for fn in functions:
         if fn.name in arity and arity[fn.name] != len(fn.params):
-            raise PddlSyntaxError(sfile, fn.line, f"function {fn.name} has {len(fn.params)} parameters here but "
-                                                  f"{arity[fn.name]} in {dfile}")
+            raise PddlSyntaxError(
+                sfile,
+                fn.line,
+                f"function {fn.name} has {len(fn.params)} parameters here but {arity[fn.name]} in {dfile}",
+            )
         arity[fn.name] = len(fn.params)
     for act in dom.actions.values():
         for expr in cost_expressions(act.effect):
             for term in function_terms(expr):
                 line = line_of(term, line_of(expr, 1))
                 if term[0] not in arity:
-                    raise PddlSyntaxError(dfile, line, f"action {act.name}: the cost uses function {term[0]!r}, which is "
-                                                       f"declared neither in {dfile}'s :functions nor by a (:function ...) "
-                                                       f"in {sfile}")
+                    raise PddlSyntaxError(
+                        dfile,
+                        line,
+                        f"action {act.name}: the cost uses function {term[0]!r}, which is "
+                        f"declared neither in {dfile}'s :functions nor by a (:function ...) "
+                        f"in {sfile}",
+                    )
                 if arity[term[0]] != len(term) - 1:
-                    raise PddlSyntaxError(dfile, line, f"action {act.name}: {term[0]} expects {arity[term[0]]} arguments, "
-                                                       f"got {len(term) - 1}")
+                    raise PddlSyntaxError(
+                        dfile,
+                        line,
+                        f"action {act.name}: {term[0]} expects {arity[term[0]]} arguments, "
+                        f"got {len(term) - 1}",
+                    )
     for fact in prob.numeric:
         term = fact[1]
         if term[0] == TOTAL_COST:
             continue
         if term[0] not in arity:
-            raise PddlSyntaxError(pfile, line_of(fact, 1), f"{to_text(fact)} gives a value to {term[0]!r}, which is not "
-                                                           f"a declared function; declare it in {dfile}'s :functions")
+            raise PddlSyntaxError(
+                pfile,
+                line_of(fact, 1),
+                f"{to_text(fact)} gives a value to {term[0]!r}, which is not "
+                f"a declared function; declare it in {dfile}'s :functions",
+            )
         if arity[term[0]] != len(term) - 1:
-            raise PddlSyntaxError(pfile, line_of(fact, 1), f"{to_text(fact)}: {term[0]} expects {arity[term[0]]} "
-                                                           f"arguments, got {len(term) - 1}")
+            raise PddlSyntaxError(
+                pfile,
+                line_of(fact, 1),
+                f"{to_text(fact)}: {term[0]} expects {arity[term[0]]} arguments, got {len(term) - 1}",
+            )
         if float(fact[2]) < 0:
             raise PddlSyntaxError(pfile, line_of(fact, 1), f"{to_text(fact)}: action costs must be >= 0")

@@ -129,7 +129,11 @@ class Relaxed:
         if head == "and":
             parts = list(f[1:])
             # plain atoms first: they bind variables cheaply
-            parts.sort(key=lambda p: 0 if p and p[0] not in ("and", "or", "not", "exists", "forall", "imply", "=") else 1)
+            parts.sort(
+                key=lambda p: (
+                    0 if p and p[0] not in ("and", "or", "not", "exists", "forall", "imply", "=") else 1
+                )
+            )
             yield from self._conj(parts, env, index)
         elif head == "or":
             for p in f[1:]:
@@ -154,8 +158,9 @@ class Relaxed:
         for e in self.satisfy(parts[0], env, index):
             yield from self._conj(parts[1:], e, index)
 
-    def complete(self, params: tuple[tuple[str, str], ...], env: Env,
-                 ranges: dict[str, set[str]] | None = None) -> Iterator[Env]:
+    def complete(
+        self, params: tuple[tuple[str, str], ...], env: Env, ranges: dict[str, set[str]] | None = None
+    ) -> Iterator[Env]:
         """Bind the parameters a precondition left free to every object of their type (or of ``ranges``)."""
         free = [(v, t) for v, t in params if v not in env]
         if not free:
@@ -166,8 +171,9 @@ class Relaxed:
         for o in self.objects_of(t) if values is None else values:
             yield from self.complete(params, {**env, v: o}, ranges)
 
-    def _head_ranges(self, name: str, params: tuple[tuple[str, str], ...], index: FactIndex,
-                     goal: Formula | None = None) -> dict[str, set[str]]:
+    def _head_ranges(
+        self, name: str, params: tuple[tuple[str, str], ...], index: FactIndex, goal: Formula | None = None
+    ) -> dict[str, set[str]]:
         """For a derived predicate's head variables, the objects any use of it can ask about.
 
         A head variable its body leaves free (PDDLStream's ``UnsafePose(?o ?p)`` is ``exists (?o2 ?p2) ...
@@ -252,8 +258,9 @@ class Relaxed:
         return goal is not None and next(self.satisfy(goal, {}, index), None) is not None, index
 
 
-def _demand_sites(dom: Domain, goal: Formula | None = None
-                  ) -> dict[str, list[tuple[tuple[str, ...], dict[str, list[tuple[str, int]]]]]]:
+def _demand_sites(
+    dom: Domain, goal: Formula | None = None
+) -> dict[str, list[tuple[tuple[str, ...], dict[str, list[tuple[str, int]]]]]]:
     """Derived predicate -> its uses: (argument terms, variable -> the (predicate, position) of plain atoms of
     the same conjunction that bind it). A use under a quantifier binds nothing here (its variables are free)."""
     derived = dom.derived
@@ -268,8 +275,12 @@ def _demand_sites(dom: Domain, goal: Formula | None = None
         parts = conjuncts(formula)
         binders: dict[str, list[tuple[str, int]]] = {}
         for a in parts:
-            if isinstance(a, tuple) and a and a[0] not in ("not", "or", "exists", "forall", "imply", "=", "when") \
-                    and a[0] not in derived:
+            if (
+                isinstance(a, tuple)
+                and a
+                and a[0] not in ("not", "or", "exists", "forall", "imply", "=", "when")
+                and a[0] not in derived
+            ):
                 for j, t in enumerate(a[1:]):
                     if isinstance(t, str) and t.startswith("?"):
                         binders.setdefault(t, []).append((a[0], j))
@@ -287,7 +298,9 @@ def _demand_sites(dom: Domain, goal: Formula | None = None
     return sites
 
 
-def _derived_atoms(f: Formula | str, derived: set[str], quantified: bool = False) -> list[tuple[Formula, bool]]:
+def _derived_atoms(
+    f: Formula | str, derived: set[str], quantified: bool = False
+) -> list[tuple[Formula, bool]]:
     if not isinstance(f, tuple) or not f:
         return []
     head = f[0]

@@ -124,8 +124,10 @@ def _keyword_args(reader: _Reader, items: list[SExpr], where: SList) -> dict[str
     while i < len(items):
         key = items[i]
         if not isinstance(key, Sym) or not key.startswith(":"):
-            raise reader.fail(key if isinstance(key, Sym) else where,
-                              f"expected a keyword such as ':parameters', found {to_text(key)[:40]}")
+            raise reader.fail(
+                key if isinstance(key, Sym) else where,
+                f"expected a keyword such as ':parameters', found {to_text(key)[:40]}",
+            )
         if i + 1 >= len(items):
             raise reader.fail(key, f"expected a value after {key}")
         if str(key) in out:
@@ -149,7 +151,9 @@ def _conjuncts(reader: _Reader, expr: SExpr | None, what: str) -> tuple[Formula,
             raise reader.fail(a, f"expected a conjunction of plain atoms in {what}, found {to_text(a)[:60]}")
         for arg in a[1:]:
             if isinstance(arg, SList):
-                raise reader.fail(arg, f"expected object names or variables in {what}, found {to_text(arg)[:40]}")
+                raise reader.fail(
+                    arg, f"expected object names or variables in {what}, found {to_text(arg)[:40]}"
+                )
         out.append(freeze(a))
     return tuple(out)
 
@@ -188,7 +192,10 @@ def parse_domain(text: str, file: str = "domain.pddl") -> Domain:
             if not head or not isinstance(head[0], Sym):
                 raise r.fail(head, "expected the derived predicate's name")
             body = r.expect_list(sec[2], "the derived predicate's formula in parentheses")
-            dom.axioms = (*dom.axioms, Axiom(str(head[0]), r.typed_list(head[1:], "parameter", var=True), freeze(body)))
+            dom.axioms = (
+                *dom.axioms,
+                Axiom(str(head[0]), r.typed_list(head[1:], "parameter", var=True), freeze(body)),
+            )
         elif key == ":action":
             if len(sec) < 2 or not isinstance(sec[1], Sym):
                 raise r.fail(sec, "expected an action name after ':action'")
@@ -197,20 +204,31 @@ def parse_domain(text: str, file: str = "domain.pddl") -> Domain:
             kw = _keyword_args(r, sec[2:], sec)
             for k in kw:
                 if k not in (":parameters", ":precondition", ":effect"):
-                    raise r.fail(kw[k] if isinstance(kw[k], SList) else sec,
-                                 f"action {sec[1]}: unknown keyword {k}; expected :parameters, :precondition or :effect")
-            params = r.typed_list(r.expect_list(kw.get(":parameters", SList([], sec.line)), "':parameters (...)'"),
-                                  "parameter", var=True)
+                    raise r.fail(
+                        kw[k] if isinstance(kw[k], SList) else sec,
+                        f"action {sec[1]}: unknown keyword {k}; expected :parameters, :precondition or :effect",
+                    )
+            params = r.typed_list(
+                r.expect_list(kw.get(":parameters", SList([], sec.line)), "':parameters (...)'"),
+                "parameter",
+                var=True,
+            )
             parts: dict[str, Formula] = {}
             for what in ("precondition", "effect"):
                 f = freeze(kw[f":{what}"]) if f":{what}" in kw else ("and",)
                 if isinstance(f, str):
-                    raise r.fail(kw[f":{what}"], f"action {sec[1]}: expected a formula in parentheses after :{what}, found {f!r}")
+                    raise r.fail(
+                        kw[f":{what}"],
+                        f"action {sec[1]}: expected a formula in parentheses after :{what}, found {f!r}",
+                    )
                 parts[what] = f
             dom.actions[str(sec[1])] = Action(str(sec[1]), params, parts["precondition"], parts["effect"])
         else:
-            raise r.fail(sec, f"unknown domain section {key}; expected :requirements, :types, :constants, :predicates, "
-                              ":functions, :derived or :action")
+            raise r.fail(
+                sec,
+                f"unknown domain section {key}; expected :requirements, :types, :constants, :predicates, "
+                ":functions, :derived or :action",
+            )
     for ax in dom.axioms:  # derived predicates must be declared too (FD insists)
         if ax.name not in dom.predicates:
             dom.predicates[ax.name] = Predicate(ax.name, ax.params)
@@ -253,7 +271,11 @@ def parse_stream_file(text: str, file: str = "stream.pddl") -> StreamFile:
             functions.append(_external_function(r, sec))
             continue
         if key in (":predicate", ":optimizer", ":wild-stream"):
-            warnings.warn(f"{file}:{sec.line}: {key} is not used by the skeleton planner; ignored", PddlWarning, stacklevel=2)
+            warnings.warn(
+                f"{file}:{sec.line}: {key} is not used by the skeleton planner; ignored",
+                PddlWarning,
+                stacklevel=2,
+            )
             continue
         if key not in (":stream", ":rule"):
             raise r.fail(sec, f"unknown stream section {key}; expected :stream, :rule or :function")
@@ -269,13 +291,33 @@ def parse_stream_file(text: str, file: str = "stream.pddl") -> StreamFile:
             names.add(name)
         what = "rule" if key == ":rule" else f"stream {name}"
         kw = _keyword_args(r, rest, sec)
-        allowed = (":inputs", ":domain", ":certified") if key == ":rule" else (":inputs", ":domain", ":outputs", ":certified", ":fluents")
+        allowed = (
+            (":inputs", ":domain", ":certified")
+            if key == ":rule"
+            else (":inputs", ":domain", ":outputs", ":certified", ":fluents")
+        )
         for k in kw:
             if k not in allowed:
-                raise r.fail(kw[k] if isinstance(kw[k], SList) else sec,
-                             f"{what}: unknown keyword {k}; expected {', '.join(allowed)}")
-        inputs = tuple(v for v, _ in r.typed_list(r.expect_list(kw.get(":inputs", SList([], sec.line)), f"{what} ':inputs (...)'"), "input", var=True))
-        outputs = tuple(v for v, _ in r.typed_list(r.expect_list(kw.get(":outputs", SList([], sec.line)), f"{what} ':outputs (...)'"), "output", var=True))
+                raise r.fail(
+                    kw[k] if isinstance(kw[k], SList) else sec,
+                    f"{what}: unknown keyword {k}; expected {', '.join(allowed)}",
+                )
+        inputs = tuple(
+            v
+            for v, _ in r.typed_list(
+                r.expect_list(kw.get(":inputs", SList([], sec.line)), f"{what} ':inputs (...)'"),
+                "input",
+                var=True,
+            )
+        )
+        outputs = tuple(
+            v
+            for v, _ in r.typed_list(
+                r.expect_list(kw.get(":outputs", SList([], sec.line)), f"{what} ':outputs (...)'"),
+                "output",
+                var=True,
+            )
+        )
         domain = _conjuncts(r, kw.get(":domain"), f"{what} :domain")
         certified = _conjuncts(r, kw.get(":certified"), f"{what} :certified")
         for v in outputs:
@@ -284,20 +326,32 @@ def parse_stream_file(text: str, file: str = "stream.pddl") -> StreamFile:
         for atom in domain:
             for arg in atom[1:]:
                 if arg.startswith("?") and arg not in inputs:
-                    raise PddlSyntaxError(file, line_of(atom, sec.line), f"{what}: :domain uses {arg}, which is not one of its :inputs")
+                    raise PddlSyntaxError(
+                        file,
+                        line_of(atom, sec.line),
+                        f"{what}: :domain uses {arg}, which is not one of its :inputs",
+                    )
         for atom in certified:
             for arg in atom[1:]:
                 if arg.startswith("?") and arg not in inputs and arg not in outputs:
-                    raise PddlSyntaxError(file, line_of(atom, sec.line),
-                                          f"{what}: :certified uses {arg}, which is neither an input nor an output")
+                    raise PddlSyntaxError(
+                        file,
+                        line_of(atom, sec.line),
+                        f"{what}: :certified uses {arg}, which is neither an input nor an output",
+                    )
         if not certified:
-            warnings.warn(f"{file}:{sec.line}: {what} certifies nothing (no :certified), so no plan can use it",
-                          PddlWarning, stacklevel=2)
+            warnings.warn(
+                f"{file}:{sec.line}: {what} certifies nothing (no :certified), so no plan can use it",
+                PddlWarning,
+                stacklevel=2,
+            )
         fluents: tuple[str, ...] = ()
         if ":fluents" in kw:
             flist = r.expect_list(kw[":fluents"], f"{what} ':fluents (Predicate ...)'")
             fluents = tuple(str(r.expect_sym(x, "a predicate name in :fluents")) for x in flist)
-        streams.append(Stream(name, inputs, domain, outputs, certified, is_rule=key == ":rule", fluents=fluents))
+        streams.append(
+            Stream(name, inputs, domain, outputs, certified, is_rule=key == ":rule", fluents=fluents)
+        )
     return StreamFile(streams, tuple(functions))
 
 
@@ -312,8 +366,11 @@ def _external_function(r: _Reader, sec: SList) -> ExternalFunction:
     for atom in domain:
         for arg in atom[1:]:
             if arg.startswith("?") and arg not in params:
-                raise PddlSyntaxError(r.file, line_of(atom, sec.line), f"function {head[0]}: its domain uses {arg}, "
-                                                                        "which is not one of its parameters")
+                raise PddlSyntaxError(
+                    r.file,
+                    line_of(atom, sec.line),
+                    f"function {head[0]}: its domain uses {arg}, which is not one of its parameters",
+                )
     return ExternalFunction(str(head[0]), params, domain, sec.line)
 
 
@@ -357,7 +414,9 @@ def parse_problem(text: str, file: str = "problem.pddl") -> Problem:
                     if not isinstance(arg, Sym):
                         raise r.fail(arg, f"expected object names in the initial fact {to_text(a)[:60]}")
                     if arg.startswith("?"):
-                        raise r.fail(arg, f"the initial fact {to_text(a)[:60]} uses the variable {arg}; name objects")
+                        raise r.fail(
+                            arg, f"the initial fact {to_text(a)[:60]} uses the variable {arg}; name objects"
+                        )
                 init.append(freeze(a))
         elif key == ":goal":
             if len(sec) != 2:
@@ -369,21 +428,34 @@ def parse_problem(text: str, file: str = "problem.pddl") -> Problem:
         elif key == ":metric":
             metric = freeze(SList(sec[1:], sec.line))
             if tuple(metric) not in (("minimize", (TOTAL_COST,)),):
-                raise r.fail(sec, f"unsupported metric {to_text(metric)}; only '(:metric minimize (total-cost))' is")
+                raise r.fail(
+                    sec, f"unsupported metric {to_text(metric)}; only '(:metric minimize (total-cost))' is"
+                )
         elif key == ":requirements":
             continue
         else:
-            raise r.fail(sec, f"unknown problem section {key}; expected :domain, :objects, :init, :goal or :metric")
+            raise r.fail(
+                sec, f"unknown problem section {key}; expected :domain, :objects, :init, :goal or :metric"
+            )
     if not domain_line:
-        raise PddlSyntaxError(file, sections[0].line if sections else 1,
-                              "expected a '(:domain NAME)' section naming the domain this problem is for")
+        raise PddlSyntaxError(
+            file,
+            sections[0].line if sections else 1,
+            "expected a '(:domain NAME)' section naming the domain this problem is for",
+        )
     if goal is None:
         raise PddlSyntaxError(file, name.line, "expected a '(:goal ...)' section")
     return Problem(str(name), domain_name, objects, tuple(init), goal, tuple(numeric), metric, domain_line)
 
 
 def _numeric_fact(r: _Reader, a: SList) -> Formula:
-    if len(a) != 3 or not isinstance(a[1], SList) or not a[1] or not isinstance(a[2], Sym) or not is_number(a[2]):
+    if (
+        len(a) != 3
+        or not isinstance(a[1], SList)
+        or not a[1]
+        or not isinstance(a[2], Sym)
+        or not is_number(a[2])
+    ):
         raise r.fail(a, f"expected '(= (Function obj ...) NUMBER)', found {to_text(a)[:60]}")
     for arg in a[1]:
         if not isinstance(arg, Sym) or arg.startswith("?"):

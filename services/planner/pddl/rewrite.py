@@ -59,8 +59,16 @@ def self_move_conditions(dom: Domain, act: Action) -> list[Formula]:
     lits = _effect_literals(act.effect)
     adds = [a for p, a in lits if p]
     dels = [a for p, a in lits if not p]
-    have = {tuple(c[1]) for c in _conjuncts(act.precondition) if isinstance(c, tuple) and c and c[0] == "not"
-            and isinstance(c[1], tuple) and c[1] and c[1][0] == "="}
+    have = {
+        tuple(c[1])
+        for c in _conjuncts(act.precondition)
+        if isinstance(c, tuple)
+        and c
+        and c[0] == "not"
+        and isinstance(c[1], tuple)
+        and c[1]
+        and c[1][0] == "="
+    }
     types = dict(act.params)
     out: list[Formula] = []
     for add in adds:
@@ -179,11 +187,16 @@ class _Compiler:
 
 def compile_universals(dom: Domain) -> Domain:
     """``dom`` with ``forall`` / ``imply`` / negated ``exists`` conditions replaced (unchanged if none)."""
-    if not any(_needs_compiling(a.precondition) for a in dom.actions.values()) and \
-            not any(_needs_compiling(ax.body) for ax in dom.axioms):
+    if not any(_needs_compiling(a.precondition) for a in dom.actions.values()) and not any(
+        _needs_compiling(ax.body) for ax in dom.axioms
+    ):
         return dom
     c = _Compiler(dom)
-    actions = {n: Action(a.name, a.params, c.rewrite(a.precondition, dict(a.params)), a.effect)
-               for n, a in dom.actions.items()}
+    actions = {
+        n: Action(a.name, a.params, c.rewrite(a.precondition, dict(a.params)), a.effect)
+        for n, a in dom.actions.items()
+    }
     axioms = tuple(Axiom(ax.name, ax.params, c.rewrite(ax.body, dict(ax.params))) for ax in dom.axioms)
-    return replace(dom, actions=actions, axioms=(*axioms, *c.axioms), predicates={**dom.predicates, **c.preds})
+    return replace(
+        dom, actions=actions, axioms=(*axioms, *c.axioms), predicates={**dom.predicates, **c.preds}
+    )

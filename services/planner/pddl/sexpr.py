@@ -88,14 +88,22 @@ def _misplaced_keyword(stack: list[SList], sym: Sym, file: str) -> PddlSyntaxErr
         return None
     if depth > _SECTION_DEPTH:  # inside a form that should have been closed before it
         open_form = stack[-2] if starts_list else stack[-1]
-        return PddlSyntaxError(file, open_form.line, f"'{_head(open_form)}' opened on line {open_form.line} is not "
-                                                     f"closed before '{sym}' on line {sym.line}: a ')' is missing")
+        return PddlSyntaxError(
+            file,
+            open_form.line,
+            f"'{_head(open_form)}' opened on line {open_form.line} is not "
+            f"closed before '{sym}' on line {sym.line}: a ')' is missing",
+        )
     container = stack[-2] if starts_list else stack[-1]  # where the keyword's form ended up
     closed = next((x for x in reversed(container) if isinstance(x, SList)), None)
     if closed is None:
         return PddlSyntaxError(file, sym.line, f"'{sym}' outside any form: expected it inside '(define ...)'")
-    return PddlSyntaxError(file, closed.end, f"a ')' too many: '{_head(closed)}' (opened on line {closed.line}) is "
-                                             f"closed on line {closed.end}, before '{sym}' on line {sym.line}")
+    return PddlSyntaxError(
+        file,
+        closed.end,
+        f"a ')' too many: '{_head(closed)}' (opened on line {closed.line}) is "
+        f"closed on line {closed.end}, before '{sym}' on line {sym.line}",
+    )
 
 
 def parse_sexprs(text: str, file: str = "<string>") -> list[SExpr]:
@@ -109,7 +117,11 @@ def parse_sexprs(text: str, file: str = "<string>") -> list[SExpr]:
         elif tok == ")":
             if len(stack) == 1:
                 closed = next((x for x in reversed(stack[0]) if isinstance(x, SList)), None)
-                where = f"; '{_head(closed)}' (opened on line {closed.line}) already closed on line {closed.end}" if closed else ""
+                where = (
+                    f"; '{_head(closed)}' (opened on line {closed.line}) already closed on line {closed.end}"
+                    if closed
+                    else ""
+                )
                 raise PddlSyntaxError(file, line, f"unexpected ')': no '(' is open here{where}")
             done = stack.pop()
             done.end = line
@@ -123,8 +135,12 @@ def parse_sexprs(text: str, file: str = "<string>") -> list[SExpr]:
             stack[-1].append(sym)
     if len(stack) > 1:
         opened = stack[-1]
-        raise PddlSyntaxError(file, opened.line, f"'{_head(opened)}' opened on line {opened.line} is not closed: "
-                                                 f"expected ')' before the end of the file (line {last_line})")
+        raise PddlSyntaxError(
+            file,
+            opened.line,
+            f"'{_head(opened)}' opened on line {opened.line} is not closed: "
+            f"expected ')' before the end of the file (line {last_line})",
+        )
     return list(stack[0])
 
 
@@ -151,5 +167,9 @@ def read_source(path: Path | str) -> str:
     except UnicodeDecodeError as exc:
         line = data.count(b"\n", 0, exc.start) + 1
         column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
-        raise PddlSyntaxError(name, line, f"the file is not UTF-8 text: byte 0x{data[exc.start]:02x} at column {column}; "
-                                          "save it as UTF-8 (PDDL needs only ASCII)") from None
+        raise PddlSyntaxError(
+            name,
+            line,
+            f"the file is not UTF-8 text: byte 0x{data[exc.start]:02x} at column {column}; "
+            "save it as UTF-8 (PDDL needs only ASCII)",
+        ) from None

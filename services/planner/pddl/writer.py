@@ -23,9 +23,19 @@ from services.planner.pddl.sexpr import to_text
 
 # requirements FD's translator accepts (it rejects any other, e.g. :numeric-fluents)
 TRANSLATOR_REQUIREMENTS = (
-    ":strips", ":adl", ":typing", ":negation", ":equality", ":negative-preconditions", ":disjunctive-preconditions",
-    ":existential-preconditions", ":universal-preconditions", ":quantified-preconditions", ":conditional-effects",
-    ":derived-predicates", ":action-costs",
+    ":strips",
+    ":adl",
+    ":typing",
+    ":negation",
+    ":equality",
+    ":negative-preconditions",
+    ":disjunctive-preconditions",
+    ":existential-preconditions",
+    ":universal-preconditions",
+    ":quantified-preconditions",
+    ":conditional-effects",
+    ":derived-predicates",
+    ":action-costs",
 )
 COST_FUNCTION_PREFIX = "etamp-cost-"  # per-action cost functions written for the translator (see domain_text)
 
@@ -99,7 +109,9 @@ def domain_text(dom: Domain) -> str:
         out.append("  (:types " + " ".join(f"{t} - {p}" for t, p in dom.types.items() if t != "object") + ")")
     if dom.constants:
         out.append(f"  (:constants {_typed(dom.constants, typed)})")
-    preds = " ".join(f"({p.name} {_typed(p.params, typed)})".replace(" )", ")") for p in dom.predicates.values())
+    preds = " ".join(
+        f"({p.name} {_typed(p.params, typed)})".replace(" )", ")") for p in dom.predicates.values()
+    )
     out.append(f"  (:predicates {preds})")
     if costs:
         decls = ["(total-cost) - number"]
@@ -108,14 +120,18 @@ def domain_text(dom: Domain) -> str:
                 if any(True for _ in cost_expressions(act.effect)):
                     types = dict(act.params)
                     params = tuple((v, types.get(v, "object")) for v in cost_variables(act))
-                    decls.append(f"({COST_FUNCTION_PREFIX}{act.name} {_typed(params, typed)})".replace(" )", ")")
-                                 + " - number")
+                    decls.append(
+                        f"({COST_FUNCTION_PREFIX}{act.name} {_typed(params, typed)})".replace(" )", ")")
+                        + " - number"
+                    )
         out.append(f"  (:functions {' '.join(decls)})")
     for ax in dom.axioms:
         head = f"({ax.name} {_typed(ax.params, typed)})".replace(" )", ")")
         out.append(f"  (:derived {head} {to_text(ax.body)})")
     for act in dom.actions.values():
-        effect = _cost_effect(act) if functions and any(True for _ in cost_expressions(act.effect)) else act.effect
+        effect = (
+            _cost_effect(act) if functions and any(True for _ in cost_expressions(act.effect)) else act.effect
+        )
         out.append(f"  (:action {act.name} :parameters ({_typed(act.params, typed)})")
         out.append(f"    :precondition {to_text(act.precondition)}")
         out.append(f"    :effect {to_text(effect)})")
@@ -162,8 +178,9 @@ def base_action(name: str) -> str:
     return name.removesuffix(AGAIN_SUFFIX)
 
 
-def stop_at_goal(dom: Domain, goal: Formula, objects: dict[str, str],
-                 uncertain: set[str] | frozenset[str] = frozenset()) -> tuple[Domain, set[str]]:
+def stop_at_goal(
+    dom: Domain, goal: Formula, objects: dict[str, str], uncertain: set[str] | frozenset[str] = frozenset()
+) -> tuple[Domain, set[str]]:
     """The domain the planners see: no action applies once the goal holds (a derived predicate guards every
     precondition). Without it, the top-k list fills with "reach the goal, then keep moving" plans: each
     cheaper plan extended by actions after the goal already holds. The goal's objects become constants of
@@ -187,7 +204,10 @@ def stop_at_goal(dom: Domain, goal: Formula, objects: dict[str, str],
     preds = {**dom.predicates, GOAL_REACHED: Predicate(GOAL_REACHED, ())}
     if not at_risk:
         guard = ("not", (GOAL_REACHED,))
-        actions = {n: Action(a.name, a.params, ("and", guard, a.precondition), a.effect) for n, a in dom.actions.items()}
+        actions = {
+            n: Action(a.name, a.params, ("and", guard, a.precondition), a.effect)
+            for n, a in dom.actions.items()
+        }
         axioms = (*dom.axioms, Axiom(GOAL_REACHED, (), goal))
     else:
         cert = Certainty(dom, at_risk)
@@ -198,12 +218,25 @@ def stop_at_goal(dom: Domain, goal: Formula, objects: dict[str, str],
         reached, maybe, stale = ("not", (GOAL_REACHED,)), (GOAL_MAYBE,), (GOAL_STALE,)
         actions = {}
         for n, a in dom.actions.items():
-            actions[n] = Action(a.name, a.params, ("and", reached, ("not", maybe), a.precondition),
-                                ("and", a.effect, ("not", stale)))
-            actions[n + AGAIN_SUFFIX] = Action(a.name + AGAIN_SUFFIX, a.params, ("and", reached, maybe, a.precondition),
-                                               ("and", a.effect, stale))
-        axioms = (*dom.axioms, *cert.axioms, Axiom(GOAL_REACHED, (), sure_goal), Axiom(GOAL_MAYBE, (), goal),
-                  Axiom(PLAN_END, (), ("and", maybe, ("not", stale))))
+            actions[n] = Action(
+                a.name,
+                a.params,
+                ("and", reached, ("not", maybe), a.precondition),
+                ("and", a.effect, ("not", stale)),
+            )
+            actions[n + AGAIN_SUFFIX] = Action(
+                a.name + AGAIN_SUFFIX,
+                a.params,
+                ("and", reached, maybe, a.precondition),
+                ("and", a.effect, stale),
+            )
+        axioms = (
+            *dom.axioms,
+            *cert.axioms,
+            Axiom(GOAL_REACHED, (), sure_goal),
+            Axiom(GOAL_MAYBE, (), goal),
+            Axiom(PLAN_END, (), ("and", maybe, ("not", stale))),
+        )
     new = replace(dom, constants=tuple(consts.items()), predicates=preds, actions=actions, axioms=axioms)
     return compile_universals(new), set(consts) - {n for n, _ in dom.constants}
 
@@ -224,5 +257,14 @@ def _equality_terms(f: Formula) -> set[str]:
     return out
 
 
-__all__ = ["ARITHMETIC", "GOAL_REACHED", "PLAN_END", "base_action", "domain_text", "planner_goal", "problem_text",
-           "stop_at_goal", "uses_costs"]
+__all__ = [
+    "ARITHMETIC",
+    "GOAL_REACHED",
+    "PLAN_END",
+    "base_action",
+    "domain_text",
+    "planner_goal",
+    "problem_text",
+    "stop_at_goal",
+    "uses_costs",
+]

@@ -49,19 +49,44 @@ class EvalCache:
         self.hits = 0
         self.evaluations = 0
 
-    def request(self, stream: str, inputs: tuple[Any, ...], state: Any, state_digest: str, n: int, samples: int = 1,
-                verify: tuple[Any, ...] | None = None) -> Future[EvalResult]:
+    def request(
+        self,
+        stream: str,
+        inputs: tuple[Any, ...],
+        state: Any,
+        state_digest: str,
+        n: int,
+        samples: int = 1,
+        verify: tuple[Any, ...] | None = None,
+    ) -> Future[EvalResult]:
         """``verify``: ask whether these outputs (of an earlier evaluation) still hold in ``state``."""
-        key = (stream, inputs_key(inputs), state_digest, n, samples, None if verify is None else canonical(verify))
+        key = (
+            stream,
+            inputs_key(inputs),
+            state_digest,
+            n,
+            samples,
+            None if verify is None else canonical(verify),
+        )
         future = self._futures.get(key)
-        if future is not None and not (future.done() and (future.cancelled() or future.exception() is not None)):
+        if future is not None and not (
+            future.done() and (future.cancelled() or future.exception() is not None)
+        ):
             self.hits += 1
             return future
         # new, or lost to an infrastructure error (a worker died): evaluate again
         seed = derive_seed(self._seed, stream, canonical(inputs), state_digest, n, samples)
         instance = derive_seed(self._seed, stream, canonical(inputs), state_digest)
-        request = EvalRequest(stream=stream, inputs=inputs, state=state, seed=seed, samples=samples, verify=verify,
-                              index=n * samples, instance_seed=instance)
+        request = EvalRequest(
+            stream=stream,
+            inputs=inputs,
+            state=state,
+            seed=seed,
+            samples=samples,
+            verify=verify,
+            index=n * samples,
+            instance_seed=instance,
+        )
         future = self._evaluator.submit(request)
         self.evaluations += 1
         self._futures[key] = future

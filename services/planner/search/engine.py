@@ -54,9 +54,15 @@ def _result_of(future: Future[EvalResult]) -> EvalResult:
 
 
 class Search:
-    def __init__(self, skeletons: Iterable[Skeleton] | SkeletonSource, model: DomainModel,
-                 evaluator: StreamEvaluator, config: SearchConfig, observer: object | None = None,
-                 cancel: threading.Event | None = None) -> None:
+    def __init__(
+        self,
+        skeletons: Iterable[Skeleton] | SkeletonSource,
+        model: DomainModel,
+        evaluator: StreamEvaluator,
+        config: SearchConfig,
+        observer: object | None = None,
+        cancel: threading.Event | None = None,
+    ) -> None:
         config.validate()
         self.unavailable: str | None = None  # why the evaluator stopped serving, if it did
         self.config = config
@@ -67,16 +73,21 @@ class Search:
         self.notify = Notifier(observer)
         self.cancel = cancel
         self.in_flight = config.in_flight or max(1, evaluator.capacity)
-        self.source: SkeletonSource = (cast(SkeletonSource, skeletons) if hasattr(skeletons, "take")
-                                       else StaticSource(skeletons))
+        self.source: SkeletonSource = (
+            cast(SkeletonSource, skeletons) if hasattr(skeletons, "take") else StaticSource(skeletons)
+        )
         self._pending: list[tuple[int, Skeleton]] = []  # answered, not yet admitted: (arrival, skeleton)
         self._arrivals = 0
         self._outstanding: deque[tuple[int, str]] = deque()  # requests asked and not yet taken, in order
         self._ask("first")
         self.unsolvable: str | None = None  # the source proved that no skeleton can work, and why
         self.dead_instances: dict[tuple[str, tuple[str, ...]], str] = {}
-        self.hints: dict[HintKey, tuple[Hint, int]] = {}  # (action, fixed) -> (hint with all blockers, failures)
-        self._alternatives: dict[HintKey, set[frozenset[str]]] = {}  # hint key -> sets seen to free the action
+        self.hints: dict[
+            HintKey, tuple[Hint, int]
+        ] = {}  # (action, fixed) -> (hint with all blockers, failures)
+        self._alternatives: dict[
+            HintKey, set[frozenset[str]]
+        ] = {}  # hint key -> sets seen to free the action
         self._sites: dict[tuple[int, StreamStep], tuple[HintKey, frozenset[str]] | None] = {}
         self._blocker_names: set[str] = set()  # every object a failure was blocked by
         self.directed_requests = 0
@@ -88,8 +99,18 @@ class Search:
         self.entries: list[SkeletonEntry] = []
         self.nodes = 0
         state = model.initial_state()
-        self.root = self._node(ROOT, parent=None, entry=None, seg=-1, state=state, state_digest=digest(state),
-                               bindings={}, cost=0.0, depth=0, label=lambda: "skeletons")
+        self.root = self._node(
+            ROOT,
+            parent=None,
+            entry=None,
+            seg=-1,
+            state=state,
+            state_digest=digest(state),
+            bindings={},
+            cost=0.0,
+            depth=0,
+            label=lambda: "skeletons",
+        )
         self.iterations = 0
         self.stalls = 0
         self.best: ConcretePlan | None = None
@@ -99,9 +120,20 @@ class Search:
         self._start = time.monotonic()
 
     # ---- helpers --------------------------------------------------------------------------------
-    def _node(self, kind: str, *, parent: Node | None, entry: SkeletonEntry | None, seg: int, state: Any,
-              state_digest: str, bindings: dict[str, Any], cost: float, depth: int,
-              label: Callable[[], str]) -> Node:
+    def _node(
+        self,
+        kind: str,
+        *,
+        parent: Node | None,
+        entry: SkeletonEntry | None,
+        seg: int,
+        state: Any,
+        state_digest: str,
+        bindings: dict[str, Any],
+        cost: float,
+        depth: int,
+        label: Callable[[], str],
+    ) -> Node:
         """A new node below ``parent`` at segment ``seg`` of ``entry``'s skeleton, in ``state``, with what
         its path bound (``bindings``, motion ``cost``, ``depth`` decisions); ``label`` runs when observed."""
         node = Node(self.nodes, kind, parent, entry, seg, state, state_digest, bindings, cost, depth)
@@ -128,15 +160,26 @@ class Search:
     def elapsed(self) -> float:
         return time.monotonic() - self._start
 
-    def _fail(self, parent: Node, stream: str, reason: str, cost: float, records: tuple[ConcreteStep, ...]) -> Node:
+    def _fail(
+        self, parent: Node, stream: str, reason: str, cost: float, records: tuple[ConcreteStep, ...]
+    ) -> Node:
         entry = parent.entry
         assert entry is not None
         entry.note_failure(stream, reason)
         self.failures[(stream, reason)] = self.failures.get((stream, reason), 0) + 1
         self.notify("on_failure", stream, reason)
-        node = self._node(FAILURE, parent=parent, entry=entry, seg=parent.seg, state=parent.state,
-                          state_digest=parent.state_digest, bindings=parent.bindings, cost=cost,
-                          depth=parent.depth, label=lambda: f"{stream}: {reason}")
+        node = self._node(
+            FAILURE,
+            parent=parent,
+            entry=entry,
+            seg=parent.seg,
+            state=parent.state,
+            state_digest=parent.state_digest,
+            bindings=parent.bindings,
+            cost=cost,
+            depth=parent.depth,
+            label=lambda: f"{stream}: {reason}",
+        )
         node.reason = f"{stream}: {reason}"
         node.records = records
         node.reward = reward(parent.depth, entry.decisions, cost, False, self.config.motion_scale)
@@ -171,8 +214,15 @@ class Search:
         for sk in fresh:
             self._pending.append((self._arrivals, sk))
             self._arrivals += 1
-        self.source_log.append({"kind": batch.kind, "status": batch.status, "skeletons": len(batch.skeletons),
-                                "at_s": round(self.elapsed(), 4), "message": batch.message[:300]})
+        self.source_log.append(
+            {
+                "kind": batch.kind,
+                "status": batch.status,
+                "skeletons": len(batch.skeletons),
+                "at_s": round(self.elapsed(), 4),
+                "message": batch.message[:300],
+            }
+        )
         if batch.status == "unsolvable":
             self.unsolvable = batch.message
         elif batch.status in ("error", "timeout"):
@@ -194,8 +244,12 @@ class Search:
                 kind = "refresh"
             self._ask(kind)
             self._sync(block)
-        if len(self._pending) < LOW_WATER and not self.source.exhausted and not self.source.refreshable \
-                and not self._asking("more"):
+        if (
+            len(self._pending) < LOW_WATER
+            and not self.source.exhausted
+            and not self.source.refreshable
+            and not self._asking("more")
+        ):
             self._ask("more")
         return bool(self._pending)
 
@@ -227,7 +281,9 @@ class Search:
         return [c for c in node.children if c.entry is None or c.entry.dead is None]
 
     # ---- learning from failures ---------------------------------------------------------------------
-    def _learn(self, entry: SkeletonEntry, step: StreamStep, result: EvalResult, inputs: tuple[Any, ...]) -> None:
+    def _learn(
+        self, entry: SkeletonEntry, step: StreamStep, result: EvalResult, inputs: tuple[Any, ...]
+    ) -> None:
         """A certain failure over original objects kills every skeleton with that stream instance; named
         blockers become a hint for skeletons that move them first."""
         if result.certain and not any(is_optimistic(x) for x in step.inputs):
@@ -309,8 +365,12 @@ class Search:
                 return None
         originals = {x for x in step.inputs if not is_optimistic(x)}
         outputs = set(step.outputs)
-        for s in steps[steps.index(step) + 1:]:
-            if isinstance(s, ActionStep) and (outputs & set(s.args) or not outputs) and originals <= set(s.args):
+        for s in steps[steps.index(step) + 1 :]:
+            if (
+                isinstance(s, ActionStep)
+                and (outputs & set(s.args) or not outputs)
+                and originals <= set(s.args)
+            ):
                 return s
         return None
 
@@ -383,9 +443,18 @@ class Search:
         entry = SkeletonEntry(index, skeleton, segments, report, problem=unbound_placeholder(segments))
         self.entries.append(entry)
         self.notify("on_skeleton_added", index, skeleton)
-        return self._node(TRANSITION, parent=root, entry=entry, seg=0, state=root.state,
-                          state_digest=root.state_digest, bindings={}, cost=0.0, depth=0,
-                          label=lambda: f"skeleton {index} (cost {skeleton.cost:g})")
+        return self._node(
+            TRANSITION,
+            parent=root,
+            entry=entry,
+            seg=0,
+            state=root.state,
+            state_digest=root.state_digest,
+            bindings={},
+            cost=0.0,
+            depth=0,
+            label=lambda: f"skeleton {index} (cost {skeleton.cost:g})",
+        )
 
     def _new_decision(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node]:
         entry = node.entry
@@ -405,22 +474,37 @@ class Search:
             cost = 0.0
         else:
             samples = self.config.voronoi_candidates
-            result = yield self.cache.request(step.stream, inputs, *self._where(step.stream, node.state,
-                                                                                 node.state_digest), n, samples)
+            result = yield self.cache.request(
+                step.stream, inputs, *self._where(step.stream, node.state, node.state_digest), n, samples
+            )
             if not result.ok or not result.outputs:
                 self._learn(entry, step, result, inputs)
                 return self._fail(node, step.stream, result.reason or "no output", node.cost, ())
             chosen = self._farthest(node, step.stream, result.outputs)
             cost = result.cost
         if len(chosen) != len(step.outputs):
-            return self._fail(node, step.stream, f"returned {len(chosen)} outputs, expected {len(step.outputs)}",
-                              node.cost, ())
+            return self._fail(
+                node,
+                step.stream,
+                f"returned {len(chosen)} outputs, expected {len(step.outputs)}",
+                node.cost,
+                (),
+            )
         bindings = dict(node.bindings)
         bindings.update(zip(step.outputs, chosen, strict=True))
         record = ConcreteStep("stream", step.stream, step.inputs, inputs, tuple(chosen), step.outputs, cost)
-        child = self._node(TRANSITION, parent=node, entry=entry, seg=node.seg + 1, state=node.state,
-                           state_digest=node.state_digest, bindings=bindings, cost=node.cost + cost,
-                           depth=node.depth + 1, label=lambda: f"{step.stream} = {canonical(chosen)[:60]}")
+        child = self._node(
+            TRANSITION,
+            parent=node,
+            entry=entry,
+            seg=node.seg + 1,
+            state=node.state,
+            state_digest=node.state_digest,
+            bindings=bindings,
+            cost=node.cost + cost,
+            depth=node.depth + 1,
+            label=lambda: f"{step.stream} = {canonical(chosen)[:60]}",
+        )
         child.decision = chosen
         child.records = (record,)
         return child
@@ -462,29 +546,43 @@ class Search:
                 state_digest = digest(state)
             if isinstance(step, StreamStep):
                 inputs = tuple(self._value(x, bindings) for x in step.inputs)
-                result = yield self.cache.request(step.stream, inputs, *self._where(step.stream, state, state_digest), n)
+                result = yield self.cache.request(
+                    step.stream, inputs, *self._where(step.stream, state, state_digest), n
+                )
                 if not result.ok or not result.outputs:
                     self._learn(entry, step, result, inputs)
                     return self._fail(node, step.stream, result.reason or "no output", cost, tuple(records))
                 out = result.outputs[0]
                 if len(out) != len(step.outputs):
-                    return self._fail(node, step.stream, f"returned {len(out)} outputs, expected {len(step.outputs)}",
-                                      cost, tuple(records))
+                    return self._fail(
+                        node,
+                        step.stream,
+                        f"returned {len(out)} outputs, expected {len(step.outputs)}",
+                        cost,
+                        tuple(records),
+                    )
                 if self.hints:
                     self._hint(entry, step, None)
                 if not copied:
                     bindings, origins, copied = dict(bindings), dict(origins), True
                 bindings.update(zip(step.outputs, out, strict=True))
-                origins.update(dict.fromkeys(step.outputs, (step, inputs, self._world_key(state, state_digest))))
+                origins.update(
+                    dict.fromkeys(step.outputs, (step, inputs, self._world_key(state, state_digest)))
+                )
                 cost += result.cost
-                records.append(ConcreteStep("stream", step.stream, step.inputs, inputs, tuple(out), step.outputs,
-                                            result.cost))
+                records.append(
+                    ConcreteStep(
+                        "stream", step.stream, step.inputs, inputs, tuple(out), step.outputs, result.cost
+                    )
+                )
             else:
                 assert isinstance(step, ActionStep)
                 world = self._world_key(state, state_digest)
                 for ostep, oinputs in self._reused(step, origins, world):
                     outs = tuple(bindings[o] for o in ostep.outputs)
-                    result = yield self.cache.request(ostep.stream, oinputs, state, state_digest, 0, verify=outs)
+                    result = yield self.cache.request(
+                        ostep.stream, oinputs, state, state_digest, 0, verify=outs
+                    )
                     if not result.ok:
                         if result.blockers and self.config.directed:
                             self._hint(entry, ostep, result.blockers)
@@ -506,15 +604,33 @@ class Search:
             state_digest = digest(state)
         last = node.seg == len(entry.segments) - 1
         if last:
-            child = self._node(SUCCESS, parent=node, entry=entry, seg=node.seg, state=state,
-                               state_digest=state_digest, bindings=bindings, cost=cost, depth=node.depth,
-                               label=lambda: f"plan, cost {cost:.3f}")
+            child = self._node(
+                SUCCESS,
+                parent=node,
+                entry=entry,
+                seg=node.seg,
+                state=state,
+                state_digest=state_digest,
+                bindings=bindings,
+                cost=cost,
+                depth=node.depth,
+                label=lambda: f"plan, cost {cost:.3f}",
+            )
             child.reward = reward(entry.decisions, entry.decisions, cost, True, self.config.motion_scale)
         else:
             nxt = entry.segments[node.seg + 1].steps[0]
-            child = self._node(DECISION, parent=node, entry=entry, seg=node.seg + 1, state=state,
-                               state_digest=state_digest, bindings=bindings, cost=cost, depth=node.depth,
-                               label=lambda: str(nxt))
+            child = self._node(
+                DECISION,
+                parent=node,
+                entry=entry,
+                seg=node.seg + 1,
+                state=state,
+                state_digest=state_digest,
+                bindings=bindings,
+                cost=cost,
+                depth=node.depth,
+                label=lambda: str(nxt),
+            )
         child.records = tuple(records)
         child.origins = origins
         if last:
@@ -535,7 +651,9 @@ class Search:
         key = getattr(self.model, "world_key", None)
         return state_digest if key is None else key(state)
 
-    def _reused(self, action: ActionStep, origins: dict[str, Any], world: str) -> list[tuple[StreamStep, Any]]:
+    def _reused(
+        self, action: ActionStep, origins: dict[str, Any], world: str
+    ) -> list[tuple[StreamStep, Any]]:
         """Stream results this action uses that were computed in another world (each stream step once)."""
         out: list[tuple[StreamStep, Any]] = []
         dependent = getattr(self.model, "state_dependent", None)
@@ -611,13 +729,20 @@ class Search:
             return "budget"
         if self.config.max_iterations is not None and self.iterations >= self.config.max_iterations:
             return "iterations"
-        if not self._outstanding and not self._pending and self.source.exhausted and not self._live(self.root):
+        if (
+            not self._outstanding
+            and not self._pending
+            and self.source.exhausted
+            and not self._live(self.root)
+        ):
             return "unsolvable" if self.unsolvable else "exhausted" if self.entries else "no skeletons"
         if self.nodes >= self.config.max_nodes:
             return "node limit"
         return None
 
-    def _advance(self, playout: Playout, value: EvalResult | None, waiting: dict[Future[EvalResult], list[Playout]]) -> str:
+    def _advance(
+        self, playout: Playout, value: EvalResult | None, waiting: dict[Future[EvalResult], list[Playout]]
+    ) -> str:
         """Run ``playout`` until it waits on an unfinished future (registered in ``waiting``) or ends.
         Returns "waiting", "done" or "stalled"."""
         try:
@@ -692,23 +817,46 @@ class Search:
         stats["stopped_by"] = why
         if self.unavailable:
             stats["unavailable"] = self.unavailable  # why the evaluator gave up (the job's warning says it)
-        status: SearchStatus = "cancelled" if why == "cancelled" else "succeeded" if self.best is not None else "failed"
-        result = SearchResult(status=status, plan=self.best, cost=self.best.cost if self.best else None,
-                              reward=self.best_reward, best_over_time=list(self.best_over_time), stats=stats,
-                              skeletons=reports, searched=[e.skeleton for e in self.entries])
+        status: SearchStatus = (
+            "cancelled" if why == "cancelled" else "succeeded" if self.best is not None else "failed"
+        )
+        result = SearchResult(
+            status=status,
+            plan=self.best,
+            cost=self.best.cost if self.best else None,
+            reward=self.best_reward,
+            best_over_time=list(self.best_over_time),
+            stats=stats,
+            skeletons=reports,
+            searched=[e.skeleton for e in self.entries],
+        )
         if status == "cancelled":
             result.reason = "cancelled" + (" (the best plan so far is kept)" if self.best else "")
         elif status == "failed":
             result.reason = failure_reason(
-                why, reports, source=self.source, dead=sorted({e.dead for e in self.entries if e.dead}),
-                failures=self.failures, unavailable=self.unavailable, unsolvable=self.unsolvable,
-                budget_s=self.config.budget_s, iterations=self.iterations, max_nodes=self.config.max_nodes)
+                why,
+                reports,
+                source=self.source,
+                dead=sorted({e.dead for e in self.entries if e.dead}),
+                failures=self.failures,
+                unavailable=self.unavailable,
+                unsolvable=self.unsolvable,
+                budget_s=self.config.budget_s,
+                iterations=self.iterations,
+                max_nodes=self.config.max_nodes,
+            )
         return result
 
 
-def search(skeletons: Iterable[Skeleton] | SkeletonSource, model: DomainModel, evaluator: StreamEvaluator,
-           config: SearchConfig, *, observer: SearchObserver | None = None,
-           cancel: threading.Event | None = None) -> SearchResult:
+def search(
+    skeletons: Iterable[Skeleton] | SkeletonSource,
+    model: DomainModel,
+    evaluator: StreamEvaluator,
+    config: SearchConfig,
+    *,
+    observer: SearchObserver | None = None,
+    cancel: threading.Event | None = None,
+) -> SearchResult:
     """Bind ``skeletons`` (a list, read lazily in order, or a :class:`SkeletonSource` that plans more on
     demand) to a concrete plan within ``config.budget_s``.
 

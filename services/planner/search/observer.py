@@ -13,7 +13,15 @@ from typing import Any, Protocol
 
 log = logging.getLogger(__name__)
 
-EVENTS = ("on_node_added", "on_visit", "on_backup", "on_iteration", "on_skeleton_added", "on_failure", "on_improved")
+EVENTS = (
+    "on_node_added",
+    "on_visit",
+    "on_backup",
+    "on_iteration",
+    "on_skeleton_added",
+    "on_failure",
+    "on_improved",
+)
 
 
 class SearchObserver(Protocol):

@@ -31,7 +31,12 @@ class ConcreteStep:
 
     def to_json(self) -> dict[str, Any]:
         if self.type == "action":
-            return {"type": "action", "name": self.name, "args": list(self.values), "symbols": list(self.symbols)}
+            return {
+                "type": "action",
+                "name": self.name,
+                "args": list(self.values),
+                "symbols": list(self.symbols),
+            }
         return {
             "type": "stream",
             "name": self.name,
@@ -57,7 +62,11 @@ class ConcretePlan:
         return [(s.name, s.values) for s in self.steps if s.type == "action"]
 
     def to_json(self) -> dict[str, Any]:
-        return {"skeleton_index": self.skeleton_index, "cost": self.cost, "steps": [s.to_json() for s in self.steps]}
+        return {
+            "skeleton_index": self.skeleton_index,
+            "cost": self.cost,
+            "steps": [s.to_json() for s in self.steps],
+        }
 
 
 @dataclass

@@ -18,7 +18,9 @@ higher, which is what the anytime mode optimises.
 from __future__ import annotations
 
 
-def reward(depth_end: int, depth_total: int, motion_cost: float, success: bool, motion_scale: float = 1.0) -> float:
+def reward(
+    depth_end: int, depth_total: int, motion_cost: float, success: bool, motion_scale: float = 1.0
+) -> float:
     progress = 1.0 if success else depth_end / max(1, depth_total)
     motion_term = 1.0 / (1.0 + max(0.0, motion_cost) / motion_scale)
     return 0.1 * progress * (1.0 + motion_term) + (1.0 if success else 0.0)

@@ -38,7 +38,13 @@ class SkeletonSource(Protocol):
 
 class _Batch:
     def __init__(self, rid: int, kind: str, skeletons: list[Skeleton], status: str, message: str) -> None:
-        self.request, self.kind, self.skeletons, self.status, self.message = rid, kind, skeletons, status, message
+        self.request, self.kind, self.skeletons, self.status, self.message = (
+            rid,
+            kind,
+            skeletons,
+            status,
+            message,
+        )
 
 
 class StaticSource:
@@ -63,7 +69,9 @@ class StaticSource:
             except StopIteration:
                 self.exhausted = True
         status = "exhausted" if self.exhausted and not skeletons else "ok"
-        self._answers[rid] = _Batch(rid, kind, skeletons, status, self.exhausted_reason if status != "ok" else "")
+        self._answers[rid] = _Batch(
+            rid, kind, skeletons, status, self.exhausted_reason if status != "ok" else ""
+        )
         return rid
 
     def take(self, rid: int, timeout: float | None = None) -> _Batch | None:

@@ -39,13 +39,44 @@ class SkeletonEntry:
 
 class Node:
     __slots__ = (
-        "bindings", "children", "choices", "cost", "decision", "depth", "entry", "expansions", "id", "kind",
-        "origins", "parent", "pending", "rank", "reason", "records", "reward", "seg", "state", "state_digest",
-        "tried", "value_sum", "visits",
+        "bindings",
+        "children",
+        "choices",
+        "cost",
+        "decision",
+        "depth",
+        "entry",
+        "expansions",
+        "id",
+        "kind",
+        "origins",
+        "parent",
+        "pending",
+        "rank",
+        "reason",
+        "records",
+        "reward",
+        "seg",
+        "state",
+        "state_digest",
+        "tried",
+        "value_sum",
+        "visits",
     )
 
-    def __init__(self, node_id: int, kind: str, parent: Node | None, entry: SkeletonEntry | None, seg: int,
-                 state: Any, state_digest: str, bindings: dict[str, Any], cost: float, depth: int) -> None:
+    def __init__(
+        self,
+        node_id: int,
+        kind: str,
+        parent: Node | None,
+        entry: SkeletonEntry | None,
+        seg: int,
+        state: Any,
+        state_digest: str,
+        bindings: dict[str, Any],
+        cost: float,
+        depth: int,
+    ) -> None:
         self.id = node_id
         self.kind = kind
         self.parent = parent
@@ -56,7 +87,9 @@ class Node:
         self.bindings = bindings  # placeholder -> concrete value, everything bound on the path
         # placeholder -> (stream step, concrete inputs, digest of the state it was evaluated in): an action
         # that uses it in another state has it verified first (a trajectory checked before bodies moved)
-        self.origins: dict[str, tuple[Any, tuple[Any, ...], str]] = parent.origins if parent is not None else {}
+        self.origins: dict[str, tuple[Any, tuple[Any, ...], str]] = (
+            parent.origins if parent is not None else {}
+        )
         self.cost = cost  # motion cost accumulated on the path
         self.depth = depth  # decisions bound on the path
         self.children: list[Node] = []

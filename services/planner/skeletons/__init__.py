@@ -32,8 +32,16 @@ from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.grounding import GROUNDERS, OWN_SAS_MAX_FACTS, domain_text_quiet, ground
 from services.planner.skeletons.topk import GREEDY, PLANNERS, first_plan, run_sas
 
-__all__ = ["OWN_SAS_MAX_FACTS", "PLANNERS", "PddlSyntaxError", "PlannerError", "SkeletonResult", "SymbolicTask",
-           "domain_text_quiet", "top_k_skeletons"]
+__all__ = [
+    "OWN_SAS_MAX_FACTS",
+    "PLANNERS",
+    "PddlSyntaxError",
+    "PlannerError",
+    "SkeletonResult",
+    "SymbolicTask",
+    "domain_text_quiet",
+    "top_k_skeletons",
+]
 
 MAX_REQUEST_FACTOR = 8  # ask the planner for at most k * this many plans per level when deduplicating
 
@@ -67,17 +75,32 @@ class SymbolicTask:
     @staticmethod
     def from_files(domain: Path, stream: Path, problem: Path) -> SymbolicTask:
         texts = [read_source(Path(p)) for p in (domain, stream, problem)]
-        return SymbolicTask._build(*texts, name=Path(problem).stem, files=(str(domain), str(stream), str(problem)))
+        return SymbolicTask._build(
+            *texts, name=Path(problem).stem, files=(str(domain), str(stream), str(problem))
+        )
 
     @staticmethod
-    def from_texts(domain: str, stream: str, problem: str, *, name: str = "task",
-                   files: tuple[str, str, str] | None = None) -> SymbolicTask:
+    def from_texts(
+        domain: str,
+        stream: str,
+        problem: str,
+        *,
+        name: str = "task",
+        files: tuple[str, str, str] | None = None,
+    ) -> SymbolicTask:
         """Parse texts; ``files`` names them in error messages (default ``NAME/domain.pddl``...)."""
-        return SymbolicTask._build(domain, stream, problem, name=name, files=files or (
-            f"{name}/domain.pddl", f"{name}/stream.pddl", f"{name}/problem.pddl"))
+        return SymbolicTask._build(
+            domain,
+            stream,
+            problem,
+            name=name,
+            files=files or (f"{name}/domain.pddl", f"{name}/stream.pddl", f"{name}/problem.pddl"),
+        )
 
     @staticmethod
-    def _build(domain: str, stream: str, problem: str, *, name: str, files: tuple[str, str, str]) -> SymbolicTask:
+    def _build(
+        domain: str, stream: str, problem: str, *, name: str, files: tuple[str, str, str]
+    ) -> SymbolicTask:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", PddlWarning)
             dom = parse_domain(domain, files[0])
@@ -91,8 +114,15 @@ class SymbolicTask:
                     raise PddlSyntaxError(files[1], 1, f"stream {s.name!r} is declared twice")
                 seen.add(s.name)
             domain_text(dom)  # surfaces the cost warnings now, not at planning time
-        return SymbolicTask(name, dom, streams, prob, files, costs=CostSpec(functions=sfile.functions),
-                            warnings=[str(w.message) for w in caught if issubclass(w.category, PddlWarning)])
+        return SymbolicTask(
+            name,
+            dom,
+            streams,
+            prob,
+            files,
+            costs=CostSpec(functions=sfile.functions),
+            warnings=[str(w.message) for w in caught if issubclass(w.category, PddlWarning)],
+        )
 
 
 @dataclass
@@ -102,7 +132,9 @@ class SkeletonResult:
     level: int  # expansion level used
     timings: dict[str, float]  # seconds per stage: expansion, topk (incl. ground), retrace, total; ground
     message: str  # human-readable summary / reason
-    stats: dict[str, Any] = field(default_factory=dict)  # objects, facts, stream instances, plans, calls, planner
+    stats: dict[str, Any] = field(
+        default_factory=dict
+    )  # objects, facts, stream instances, plans, calls, planner
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -155,8 +187,12 @@ def top_k_skeletons(
 
     def finish(status: str, message: str) -> SkeletonResult:
         timings["total"] = time.perf_counter() - start
-        stats.update(objects=len(exp.objects), optimistic=exp.optimistic, facts=len(exp.facts.order),
-                     stream_instances=len(exp.instances))
+        stats.update(
+            objects=len(exp.objects),
+            optimistic=exp.optimistic,
+            facts=len(exp.facts.order),
+            stream_instances=len(exp.instances),
+        )
         ranked = [Skeleton(s.steps, s.cost, i, s.level, s.extra) for i, s in enumerate(skeletons)]
         return SkeletonResult(status, ranked, exp.level, timings, message, stats)
 
@@ -166,22 +202,36 @@ def top_k_skeletons(
         timings["expansion"] += time.perf_counter() - t
         if reachable and exp.level >= task.min_level:
             reached_once = True
-            status, exhausted = _plan_level(task, exp, guarded, goal_consts, grounder, k, planner, deadline, timings, stats, skeletons)
+            status, exhausted = _plan_level(
+                task, exp, guarded, goal_consts, grounder, k, planner, deadline, timings, stats, skeletons
+            )
             if status == "timeout":
-                return finish("timeout", f"the top-k planner ran out of time ({timeout_s:g} s) at level {exp.level}; "
-                                         f"{len(skeletons)} skeletons so far")
+                return finish(
+                    "timeout",
+                    f"the top-k planner ran out of time ({timeout_s:g} s) at level {exp.level}; "
+                    f"{len(skeletons)} skeletons so far",
+                )
             if status == "error":
                 raise PlannerError(f"{planner} failed at level {exp.level}: {stats.pop('error_message', '')}")
             if len(skeletons) >= k:
                 del skeletons[k:]
-                return finish("ok", f"{k} distinct skeletons at level {exp.level} "
-                                    f"(costs {skeletons[0].cost:g}..{skeletons[-1].cost:g})")
+                return finish(
+                    "ok",
+                    f"{k} distinct skeletons at level {exp.level} "
+                    f"(costs {skeletons[0].cost:g}..{skeletons[-1].cost:g})",
+                )
         if exp.level >= max_level:
             if not reached_once:
-                return finish("level-limit", f"the goal is not reachable with streams expanded to level {max_level}; "
-                                             "raise --max-level")
-            return finish("level-limit", f"only {len(skeletons)} distinct skeletons up to level {max_level} "
-                                         f"(asked for {k}); raise --max-level")
+                return finish(
+                    "level-limit",
+                    f"the goal is not reachable with streams expanded to level {max_level}; "
+                    "raise --max-level",
+                )
+            return finish(
+                "level-limit",
+                f"only {len(skeletons)} distinct skeletons up to level {max_level} "
+                f"(asked for {k}); raise --max-level",
+            )
         if time.perf_counter() > deadline:
             return finish("timeout", f"ran out of time ({timeout_s:g} s) at level {exp.level}")
         t = time.perf_counter()
@@ -190,21 +240,43 @@ def top_k_skeletons(
         if fired == 0:  # the expansion is complete: no higher level adds anything
             exp.level -= 1
             if not reached_once:
-                return finish("unsolvable", "the goal is unreachable: no sequence of actions achieves it even "
-                                            "with every stream's optimistic outputs (delete relaxation)")
+                return finish(
+                    "unsolvable",
+                    "the goal is unreachable: no sequence of actions achieves it even "
+                    "with every stream's optimistic outputs (delete relaxation)",
+                )
             if not skeletons:
-                return finish("unsolvable", "the goal is unreachable: the top-k planner proved the fully "
-                                            "expanded symbolic problem has no plan")
+                return finish(
+                    "unsolvable",
+                    "the goal is unreachable: the top-k planner proved the fully "
+                    "expanded symbolic problem has no plan",
+                )
             if not exhausted:
-                return finish("ok", f"only {len(skeletons)} distinct loop-free skeletons among the first "
-                                    f"{stats['plans']} plans (asked for {k}); the expansion is complete at level {exp.level}")
-            return finish("ok", f"only {len(skeletons)} distinct skeletons exist (asked for {k}); "
-                                f"the expansion is complete at level {exp.level}")
+                return finish(
+                    "ok",
+                    f"only {len(skeletons)} distinct loop-free skeletons among the first "
+                    f"{stats['plans']} plans (asked for {k}); the expansion is complete at level {exp.level}",
+                )
+            return finish(
+                "ok",
+                f"only {len(skeletons)} distinct skeletons exist (asked for {k}); "
+                f"the expansion is complete at level {exp.level}",
+            )
 
 
-def _plan_level(task: SymbolicTask, exp: Expansion, guarded: Domain, goal_consts: set[str], grounder: str, k: int,
-                planner: str, deadline: float, timings: dict[str, float], stats: dict[str, Any],
-                skeletons: list[Skeleton]) -> tuple[str, bool]:
+def _plan_level(
+    task: SymbolicTask,
+    exp: Expansion,
+    guarded: Domain,
+    goal_consts: set[str],
+    grounder: str,
+    k: int,
+    planner: str,
+    deadline: float,
+    timings: dict[str, float],
+    stats: dict[str, Any],
+    skeletons: list[Skeleton],
+) -> tuple[str, bool]:
     """Collect distinct skeletons at the current level; returns (status, planner exhausted)."""
     grounded = ground(task, exp, guarded, goal_consts, planner=planner, grounder=grounder, deadline=deadline)
     timings["ground"] += grounded.seconds

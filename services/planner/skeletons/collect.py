@@ -25,7 +25,9 @@ class Collector:
     domain: Domain
     seen: set[tuple[Step, ...]] = field(default_factory=set)
     plans_seen: set[tuple[tuple[str, tuple[str, ...]], ...]] = field(default_factory=set)
-    counts: dict[str, int] = field(default_factory=lambda: {"plans": 0, "duplicates": 0, "extensions": 0, "loops": 0})
+    counts: dict[str, int] = field(
+        default_factory=lambda: {"plans": 0, "duplicates": 0, "extensions": 0, "loops": 0}
+    )
 
     def add(self, plans: list[ActionPlan], exp: Expansion) -> list[Skeleton]:
         objs = Relaxed(self.domain, exp.objects)
@@ -37,7 +39,9 @@ class Collector:
                 continue
             self.plans_seen.add(plan.actions)
             if any(plan.actions[:i] in self.plans_seen for i in range(1, len(plan.actions))):
-                self.counts["extensions"] += 1  # a cheaper plan is a prefix: the rest acts after the goal holds
+                self.counts["extensions"] += (
+                    1  # a cheaper plan is a prefix: the rest acts after the goal holds
+                )
                 continue
             if not is_loopless(plan, self.domain, exp.facts.order, objs):
                 self.counts["loops"] += 1

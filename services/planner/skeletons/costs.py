@@ -60,15 +60,24 @@ class CostSpec:
     """Where costs come from besides the PDDL: external functions, their values, their optimistic values."""
 
     functions: tuple[ExternalFunction, ...] = ()  # the stream file's (:function ...) declarations
-    values: FunctionValues | None = None  # concrete values for terms over original objects (issue 14's FUNCTIONS)
-    optimistic: dict[str, float] = field(default_factory=dict)  # function name -> optimistic value (default unit)
+    values: FunctionValues | None = (
+        None  # concrete values for terms over original objects (issue 14's FUNCTIONS)
+    )
+    optimistic: dict[str, float] = field(
+        default_factory=dict
+    )  # function name -> optimistic value (default unit)
 
 
 class CostModel:
     """Ground action costs (as the planners' integers) for one optimistic problem."""
 
-    def __init__(self, dom: Domain, problem: Problem | None, spec: CostSpec | None,
-                 is_optimistic: Callable[[str], bool]) -> None:
+    def __init__(
+        self,
+        dom: Domain,
+        problem: Problem | None,
+        spec: CostSpec | None,
+        is_optimistic: Callable[[str], bool],
+    ) -> None:
         self.spec = spec or CostSpec()
         self.uses_costs = uses_costs(dom)
         self.is_optimistic = is_optimistic
@@ -101,12 +110,16 @@ class CostModel:
             value = self.spec.values(term[0], args)
             if value is not None:
                 if not math.isfinite(value) or value < 0:
-                    raise CostError(f"{owner}: the function value {to_text(term)} = {value} is not a non-negative number")
+                    raise CostError(
+                        f"{owner}: the function value {to_text(term)} = {value} is not a non-negative number"
+                    )
                 return float(value)
         if not concrete or term[0] in self.external:
             return float(self.spec.optimistic.get(term[0], UNIT))
-        raise CostError(f"{owner}: the cost {to_text(term)} has no value; give it in the problem's :init as "
-                        f"(= {to_text(term)} N), or declare {term[0]} with a (:function ...) in the stream file")
+        raise CostError(
+            f"{owner}: the cost {to_text(term)} has no value; give it in the problem's :init as "
+            f"(= {to_text(term)} N), or declare {term[0]} with a (:function ...) in the stream file"
+        )
 
     def value(self, expr: Formula | str, env: dict[str, str], owner: str) -> float:
         if isinstance(expr, str):
@@ -138,7 +151,9 @@ class CostModel:
         owner = f"action {act.name}"
         total = sum(self.value(e, env, owner) for e in cost_expressions(act.effect))
         if total < 0:
-            raise CostError(f"{owner} {' '.join(env.get(v, v) for v, _ in act.params)}: its cost {total:g} is negative")
+            raise CostError(
+                f"{owner} {' '.join(env.get(v, v) for v, _ in act.params)}: its cost {total:g} is negative"
+            )
         return math.ceil(total * self.scale - 1e-9)
 
     def skeleton_cost(self, planner_cost: float) -> float:
@@ -157,9 +172,14 @@ class CostModel:
                 continue
             cvars = cost_variables(act)
             types = dict(act.params)
-            static = tuple(a for a in _top_atoms(act.precondition)
-                           if a[0] not in fluents and a[0] not in dom.derived and a[0] != "="
-                           and any(t in cvars for t in a[1:]))
+            static = tuple(
+                a
+                for a in _top_atoms(act.precondition)
+                if a[0] not in fluents
+                and a[0] not in dom.derived
+                and a[0] != "="
+                and any(t in cvars for t in a[1:])
+            )
             seen: set[tuple[str, ...]] = set()
             for env in match_conjunction(static, facts):
                 for full in relaxed.complete(tuple((v, types.get(v, "object")) for v in cvars), env):

@@ -153,7 +153,11 @@ class Expansion:
         return len(pending)
 
     def _refires(self, s: Stream) -> bool:
-        return self.fresh_per_level and bool(s.outputs) and (self.fresh_streams is None or s.name in self.fresh_streams)
+        return (
+            self.fresh_per_level
+            and bool(s.outputs)
+            and (self.fresh_streams is None or s.name in self.fresh_streams)
+        )
 
     def _complete(self, free: list[str], env: dict[str, str]) -> Iterator[dict[str, str]]:
         if not free:

@@ -43,8 +43,16 @@ def domain_text_quiet(dom: Domain) -> str:
         return domain_text(dom)
 
 
-def ground(task: SymbolicTask, exp: Expansion, guarded: Domain, goal_consts: set[str], *, planner: str, grounder: str,
-           deadline: float) -> Grounded:
+def ground(
+    task: SymbolicTask,
+    exp: Expansion,
+    guarded: Domain,
+    goal_consts: set[str],
+    *,
+    planner: str,
+    grounder: str,
+    deadline: float,
+) -> Grounded:
     """The SAS+ task of ``guarded`` (the task's domain with the goal guard, maybe with hint constraints)
     over the objects and facts of ``exp``."""
     t = time.perf_counter()
@@ -57,11 +65,16 @@ def ground(task: SymbolicTask, exp: Expansion, guarded: Domain, goal_consts: set
             return Grounded(own.text, operators=own.operators, seconds=time.perf_counter() - t)
         except Unsupported as exc:
             fallback = str(exc)
-    ptext = problem_text(task.problem.name or task.name, task.domain.name,
-                         [(o, ty) for o, ty in exp.objects.items() if o not in goal_consts], exp.facts.order,
-                         planner_goal(guarded, task.problem.goal), typed=task.domain.typed,
-                         costs=uses_costs(task.domain),
-                         numeric=exp.costs.translator_values(guarded, exp.objects, exp.facts))
+    ptext = problem_text(
+        task.problem.name or task.name,
+        task.domain.name,
+        [(o, ty) for o, ty in exp.objects.items() if o not in goal_consts],
+        exp.facts.order,
+        planner_goal(guarded, task.problem.goal),
+        typed=task.domain.typed,
+        costs=uses_costs(task.domain),
+        numeric=exp.costs.translator_values(guarded, exp.objects, exp.facts),
+    )
     translator = "symk" if planner == "greedy" else planner
     sas, why = translate(translator, domain_text_quiet(guarded), ptext, deadline - time.perf_counter())
     return Grounded(sas, why, "translator", fallback=fallback, seconds=time.perf_counter() - t)

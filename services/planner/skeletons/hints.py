@@ -40,7 +40,8 @@ class Hint:
 
     def matches(self, step: ActionStep) -> bool:
         return step.action == self.action and all(
-            i < len(step.args) and step.args[i] == obj for i, obj in self.fixed)
+            i < len(step.args) and step.args[i] == obj for i, obj in self.fixed
+        )
 
     def freed_by(self, touched: set[str]) -> bool:
         return any(alt <= touched for alt in self.alternatives)
@@ -87,7 +88,11 @@ def touch_positions(domain: Domain) -> dict[str, tuple[int, ...]]:
 
 
 def touched_by(step: ActionStep, touch: dict[str, tuple[int, ...]]) -> set[str]:
-    return {step.args[i] for i in touch.get(step.action, ()) if i < len(step.args) and not is_optimistic(step.args[i])}
+    return {
+        step.args[i]
+        for i in touch.get(step.action, ())
+        if i < len(step.args) and not is_optimistic(step.args[i])
+    }
 
 
 def satisfied(skeleton: Skeleton, hint: Hint, touch: dict[str, tuple[int, ...]]) -> bool:
@@ -131,7 +136,9 @@ def constrained(domain: Domain, hints: Sequence[Hint], objects: dict[str, str]) 
             if h.action != name:
                 continue
             escape = tuple(("not", ("=", act.params[i][0], obj)) for i, obj in h.fixed if i < len(act.params))
-            need = tuple(("and", *((TOUCHED, b) for b in sorted(alt))) for alt in sorted(h.alternatives, key=sorted))
+            need = tuple(
+                ("and", *((TOUCHED, b) for b in sorted(alt))) for alt in sorted(h.alternatives, key=sorted)
+            )
             pre = ("and", pre, ("or", *escape, *need))
         actions[name] = Action(act.name, act.params, pre, effect)
     preds = {**domain.predicates, TOUCHED: Predicate(TOUCHED, (("?o", "object"),))}

@@ -88,9 +88,19 @@ class SkeletonProducer:
     """``producer = SkeletonProducer(task, k=50); producer.start(); rid = producer.request("first");
     batch = producer.take(rid, timeout=5)``. Close it when the search ends (stops a running planner)."""
 
-    def __init__(self, task: SymbolicTask, *, k: int = 50, planner: str = "auto", max_skeletons: int | None = None,
-                 max_level: int = 24, grounder: str = "auto", fresh_streams: Sequence[str] | None = None,
-                 budget_s: float = 60.0, nice: int = NICE) -> None:
+    def __init__(
+        self,
+        task: SymbolicTask,
+        *,
+        k: int = 50,
+        planner: str = "auto",
+        max_skeletons: int | None = None,
+        max_level: int = 24,
+        grounder: str = "auto",
+        fresh_streams: Sequence[str] | None = None,
+        budget_s: float = 60.0,
+        nice: int = NICE,
+    ) -> None:
         if planner not in CHOICES:
             raise ValueError(f"unknown planner {planner!r}; choose from {', '.join(CHOICES)}")
         if k < 1:
@@ -113,8 +123,13 @@ class SkeletonProducer:
         self.refreshable = False  # the plain expansion is complete and exhausted: a refresh round may follow
         self.dead: dict[tuple[str, tuple[str, ...]], str] = {}
         self.hints: list[Hint] = []
-        self.stats: dict[str, float | int | str] = {"planner_calls": 0, "levels": 0, "batches": 0,
-                                                     "first_skeleton_s": -1.0, "planner_s": 0.0}
+        self.stats: dict[str, float | int | str] = {
+            "planner_calls": 0,
+            "levels": 0,
+            "batches": 0,
+            "first_skeleton_s": -1.0,
+            "planner_s": 0.0,
+        }
         self._started = time.perf_counter()
         self._exp = self._expansion()
         self._complete_at: int | None = None  # level at which the single-output expansion completed
@@ -193,7 +208,9 @@ class SkeletonProducer:
             return self._mark_dead(rid, *args)
         raise ValueError(f"unknown skeleton request {kind!r}")
 
-    def _batch(self, rid: int, kind: str, skeletons: list[Skeleton], status: str = "ok", message: str = "") -> Batch:
+    def _batch(
+        self, rid: int, kind: str, skeletons: list[Skeleton], status: str = "ok", message: str = ""
+    ) -> Batch:
         if self.max_skeletons is not None:
             skeletons = skeletons[: max(0, self.max_skeletons - self.produced)]
         ranked = []
@@ -212,11 +229,19 @@ class SkeletonProducer:
 
     # ---- expansion levels -------------------------------------------------------------------------------
     def _expansion(self) -> Expansion:
-        return Expansion(self.task.domain, self.task.streams, self.task.problem, fresh_streams=self.fresh_streams,
-                         dead=frozenset(self.dead), cost_spec=self.task.costs)
+        return Expansion(
+            self.task.domain,
+            self.task.streams,
+            self.task.problem,
+            fresh_streams=self.fresh_streams,
+            dead=frozenset(self.dead),
+            cost_spec=self.task.costs,
+        )
 
     def _reachable(self) -> bool:
-        return Relaxed(self.task.domain, self._exp.objects).reachable(self._exp.facts.order, self.task.problem.goal)
+        return Relaxed(self.task.domain, self._exp.objects).reachable(
+            self._exp.facts.order, self.task.problem.goal
+        )
 
     def _raise_level(self, *, refresh: bool = False) -> bool:
         """One level up. Once the plain expansion is complete, ``refreshable`` turns true and only
@@ -275,21 +300,33 @@ class SkeletonProducer:
 
     def _unreachable_reason(self) -> str:
         if self.dead:
-            why = "; ".join(f"{s}({', '.join(i)}), which can never succeed: {r}" for (s, i), r in self.dead.items())
+            why = "; ".join(
+                f"{s}({', '.join(i)}), which can never succeed: {r}" for (s, i), r in self.dead.items()
+            )
             return f"the goal cannot be reached without {why}"
-        return ("the goal is unreachable: no sequence of actions achieves it even with every stream's "
-                "optimistic outputs (delete relaxation)")
+        return (
+            "the goal is unreachable: no sequence of actions achieves it even with every stream's "
+            "optimistic outputs (delete relaxation)"
+        )
 
     def _sas(self, hints: Sequence[Hint] = ()) -> Grounded:
         key = (self._exp.level, self.planner, tuple(hints))
         if key not in self._grounded:
-            guarded, consts = stop_at_goal(self.task.domain, self.task.problem.goal, self._exp.objects,
-                                           self._exp.uncertain)
+            guarded, consts = stop_at_goal(
+                self.task.domain, self.task.problem.goal, self._exp.objects, self._exp.uncertain
+            )
             if hints:
                 guarded, more = constrained(guarded, hints, self._exp.objects)
                 consts |= more
-            self._grounded[key] = ground(self.task, self._exp, guarded, consts, planner=self.planner or GREEDY,
-                                         grounder=self.grounder, deadline=self.deadline)
+            self._grounded[key] = ground(
+                self.task,
+                self._exp,
+                guarded,
+                consts,
+                planner=self.planner or GREEDY,
+                grounder=self.grounder,
+                deadline=self.deadline,
+            )
         return self._grounded[key]
 
     def _left(self) -> float:
@@ -326,9 +363,15 @@ class SkeletonProducer:
                 if self.refreshable and not self.stats.get("rounds") and self._raise_level(refresh=True):
                     self.refreshable = False
                     continue
-                why = ("the symbolic task has no plan: greedy search exhausted every state with every stream's "
-                       f"optimistic outputs (the complete expansion at level {self._complete_at}"
-                       + (", and a fresh copy of every continuous decision)" if self.stats.get("rounds") else ")"))
+                why = (
+                    "the symbolic task has no plan: greedy search exhausted every state with every stream's "
+                    f"optimistic outputs (the complete expansion at level {self._complete_at}"
+                    + (
+                        ", and a fresh copy of every continuous decision)"
+                        if self.stats.get("rounds")
+                        else ")"
+                    )
+                )
                 self._exhaust(why)
                 return Batch(rid, "first", status="unsolvable", message=why)
             return Batch(rid, "first", status=out.status, message=out.message)
@@ -350,8 +393,10 @@ class SkeletonProducer:
             return Batch(rid, kind, status="ok", message=self._refreshable_message())
         if kind == "refresh":
             if not self.refreshable or not self._raise_level(refresh=True):
-                self._exhaust(f"every skeleton of the complete expansion has been produced ({self.produced}) "
-                              "and no stream output can be refreshed")
+                self._exhaust(
+                    f"every skeleton of the complete expansion has been produced ({self.produced}) "
+                    "and no stream output can be refreshed"
+                )
                 return Batch(rid, kind, status="exhausted", message=self.exhausted_reason)
             self.refreshable = False
         while self._left() > 0:
@@ -369,7 +414,9 @@ class SkeletonProducer:
                 if out.status == "error" or (out.status == "timeout" and not out.plans):
                     return Batch(rid, kind, status=out.status, message=out.message)
                 new = self.collector.add(out.plans, self._exp)
-                level_done = out.status == "unsolvable" or (out.status == "ok" and len(out.plans) < self._size)
+                level_done = out.status == "unsolvable" or (
+                    out.status == "ok" and len(out.plans) < self._size
+                )
                 if out.status == "timeout":
                     return self._batch(rid, kind, new, "timeout", out.message)
                 self._size *= 2
@@ -378,15 +425,19 @@ class SkeletonProducer:
             if level_done and not self._raise_level():
                 if self.refreshable:  # a refresh round is the search's call: it costs a bigger task
                     return Batch(rid, kind, status="ok", message=self._refreshable_message())
-                why = (f"every skeleton up to expansion level {self._exp.level} has been produced "
-                       f"({self.produced}); raise the level limit for more")
+                why = (
+                    f"every skeleton up to expansion level {self._exp.level} has been produced "
+                    f"({self.produced}); raise the level limit for more"
+                )
                 self._exhaust(why)
                 return Batch(rid, kind, status="exhausted", message=why)
         return Batch(rid, kind, status="timeout", message="the skeleton producer ran out of time")
 
     def _refreshable_message(self) -> str:
-        return (f"every skeleton of the complete expansion (level {self._exp.level}) has been produced "
-                f"({self.produced}); fresh copies of the continuous decisions can be asked for")
+        return (
+            f"every skeleton of the complete expansion (level {self._exp.level}) has been produced "
+            f"({self.produced}); fresh copies of the continuous decisions can be asked for"
+        )
 
     def _greedy(self, sas: str) -> tuple[list[Skeleton], bool]:
         wanted = GREEDY_BATCH * 2 ** min(4, self._greedy_batches)
@@ -411,7 +462,9 @@ class SkeletonProducer:
         if sas.sas is None:
             return self._ground_failure(rid, "directed", sas)
         out = self._call(first_plan, sas.sas, self._left(), nice=self.nice)
-        if out.status == "unsolvable" and len(self.hints) > 1:  # hints at odds with each other: the newest alone
+        if (
+            out.status == "unsolvable" and len(self.hints) > 1
+        ):  # hints at odds with each other: the newest alone
             self.hints = merge(hints)
             sas = self._sas(tuple(self.hints))
             if sas.sas is None:

@@ -113,7 +113,11 @@ def canonical(steps: list[Step], exp: Expansion) -> tuple[Step, ...]:
     out: list[Step] = []
     for st in steps:
         if isinstance(st, StreamStep):
-            out.append(StreamStep(st.stream, tuple(rename(x) for x in st.inputs), tuple(rename(x) for x in st.outputs)))
+            out.append(
+                StreamStep(
+                    st.stream, tuple(rename(x) for x in st.inputs), tuple(rename(x) for x in st.outputs)
+                )
+            )
         else:
             out.append(ActionStep(st.action, tuple(rename(x) for x in st.args)))
     return tuple(out)

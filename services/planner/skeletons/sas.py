@@ -103,8 +103,9 @@ class _Grounder:
         self.names.append(" ".join(fact))
         self.layers.append(layer)
 
-    def ground(self, conj: list[Lit], env: dict[str, str], params: list[tuple[str, str]]
-               ) -> Iterator[tuple[dict[str, str], dict[int, int]]]:
+    def ground(
+        self, conj: list[Lit], env: dict[str, str], params: list[tuple[str, str]]
+    ) -> Iterator[tuple[dict[str, str], dict[int, int]]]:
         """Bindings and SAS conditions {var: value} of one conjunction; static literals are checked here."""
         pos = tuple(a for p, a in conj if p and a[0] != "=")
         for e in match_conjunction(pos, self.index, env):
@@ -182,8 +183,13 @@ def _layers(dom: Domain) -> dict[str, int]:
     raise Unsupported("derived predicates with a negative cycle")
 
 
-def write_sas(dom: Domain, objects: dict[str, str], init: list[Fact], relaxed_index: FactIndex,
-              costs: CostModel | None = None) -> SasTask:
+def write_sas(
+    dom: Domain,
+    objects: dict[str, str],
+    init: list[Fact],
+    relaxed_index: FactIndex,
+    costs: CostModel | None = None,
+) -> SasTask:
     """The SAS+ task of ``dom`` (from :func:`~services.planner.pddl.writer.stop_at_goal`) from the full relaxed
     fixpoint; ``costs`` gives each ground action's cost (default: the domain's constants, unit without)."""
     init_set = set(init)
@@ -197,7 +203,11 @@ def write_sas(dom: Domain, objects: dict[str, str], init: list[Fact], relaxed_in
         types = dict(act.params)
         for conj in dnf(act.precondition, types):
             conj_vars = {t for _, a in conj for t in a[1:] if t.startswith("?")}
-            extra = [(v, types.get(v, "object")) for v in sorted(conj_vars) if v not in types or v not in dict(act.params)]
+            extra = [
+                (v, types.get(v, "object"))
+                for v in sorted(conj_vars)
+                if v not in types or v not in dict(act.params)
+            ]
             for env, conds in g.ground(conj, {}, [*act.params, *extra]):
                 adds: set[int] = set()
                 dels: set[int] = set()
@@ -213,11 +223,17 @@ def write_sas(dom: Domain, objects: dict[str, str], init: list[Fact], relaxed_in
         types = dict(ax.params)
         # rules only for the head facts the relaxed fixpoint holds (a body that leaves head variables free,
         # like UnsafePose(?o ?p)'s, would otherwise be ground for every tuple of objects): each head fixed first
-        heads = [dict(zip((v for v, _ in ax.params), args, strict=True))
-                 for args in relaxed_index.by_pred.get(ax.name, []) if len(args) == len(ax.params)]
+        heads = [
+            dict(zip((v for v, _ in ax.params), args, strict=True))
+            for args in relaxed_index.by_pred.get(ax.name, [])
+            if len(args) == len(ax.params)
+        ]
         for conj in dnf(ax.body, types):
             conj_vars = {t for _, a in conj for t in a[1:] if t.startswith("?")}
-            params = [*ax.params, *((v, types.get(v, "object")) for v in sorted(conj_vars) if v not in dict(ax.params))]
+            params = [
+                *ax.params,
+                *((v, types.get(v, "object")) for v in sorted(conj_vars) if v not in dict(ax.params)),
+            ]
             for env, conds in (pair for head_env in heads for pair in g.ground(conj, head_env, params)):
                 head = (ax.name, *(env[v] for v, _ in ax.params))
                 hv = g.var.get(head)
@@ -229,24 +245,49 @@ def write_sas(dom: Domain, objects: dict[str, str], init: list[Fact], relaxed_in
     out = ["begin_version", "3", "end_version", "begin_metric", "1", "end_metric", str(len(keep))]
     for i, old in enumerate(keep):
         name = g.names[old]
-        out += ["begin_variable", f"var{i}", str(g.layers[old]), "2", f"Atom {name}", f"NegatedAtom {name}", "end_variable"]
+        out += [
+            "begin_variable",
+            f"var{i}",
+            str(g.layers[old]),
+            "2",
+            f"Atom {name}",
+            f"NegatedAtom {name}",
+            "end_variable",
+        ]
     out += ["0", "begin_state"]
     facts = list(g.var)
     out += ["0" if (facts[old] in init_set and g.layers[old] < 0) else "1" for old in keep]
     out += ["end_state", "begin_goal", "1", f"{new[goal_var]} 0", "end_goal", str(len(ops))]
     for name, prevail, effs, cost in ops:
-        out += ["begin_operator", name, str(len(prevail)), *(f"{new[v]} {val}" for v, val in sorted(prevail.items())),
-                str(len(effs)), *(f"0 {new[v]} {pre} {post}" for v, pre, post in effs), str(cost), "end_operator"]
+        out += [
+            "begin_operator",
+            name,
+            str(len(prevail)),
+            *(f"{new[v]} {val}" for v, val in sorted(prevail.items())),
+            str(len(effs)),
+            *(f"0 {new[v]} {pre} {post}" for v, pre, post in effs),
+            str(cost),
+            "end_operator",
+        ]
     kept_rules = [(body, hv) for body, hv in rules if hv in new]
     out.append(str(len(kept_rules)))
     for body, hv in kept_rules:
-        out += ["begin_rule", str(len(body)), *(f"{new[v]} {val}" for v, val in sorted(body.items())), f"{new[hv]} 1 0",
-                "end_rule"]
+        out += [
+            "begin_rule",
+            str(len(body)),
+            *(f"{new[v]} {val}" for v, val in sorted(body.items())),
+            f"{new[hv]} 1 0",
+            "end_rule",
+        ]
     return SasTask("\n".join(out) + "\n", len(ops), len(keep))
 
 
-def _relevant(g: _Grounder, ops: list[tuple[str, dict[int, int], list[tuple[int, int, int]], int]],
-              rules: list[tuple[dict[int, int], int]], goal_var: int) -> list[int]:
+def _relevant(
+    g: _Grounder,
+    ops: list[tuple[str, dict[int, int], list[tuple[int, int, int]], int]],
+    rules: list[tuple[dict[int, int], int]],
+    goal_var: int,
+) -> list[int]:
     """Every variable but the auxiliary derived ones (``forall`` conditions compiled by
     :func:`~services.planner.pddl.rewrite.compile_universals`) that no operator, goal or rule of a kept
     variable needs: those predicates are grounded over all objects of their parameters' types, which would

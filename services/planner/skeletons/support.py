@@ -104,7 +104,9 @@ class State:
 class Support:
     """Support computation for one domain over one expansion's facts."""
 
-    def __init__(self, domain: Domain, static: FactIndex, certified: Mapping[Fact, object], objects: dict[str, str]) -> None:
+    def __init__(
+        self, domain: Domain, static: FactIndex, certified: Mapping[Fact, object], objects: dict[str, str]
+    ) -> None:
         self.domain = domain
         self.static = static
         self.certified = certified
@@ -257,7 +259,9 @@ class Support:
         state.memo[key] = out
         return out
 
-    def _bindings(self, state: State, typed: tuple[tuple[str, str], ...], body: Formula, env: Env) -> list[Env]:
+    def _bindings(
+        self, state: State, typed: tuple[tuple[str, str], ...], body: Formula, env: Env
+    ) -> list[Env]:
         """Bindings of ``typed`` under which ``body`` can hold: matches of its plain positive atoms, then
         every object of their type for variables those atoms leave open."""
         names = {v for v, _ in typed}

@@ -136,8 +136,14 @@ def run_sas(planner: str, sas: str, k: int, timeout_s: float, *, nice: int = 0) 
         search = f"symk_bd(plan_selection=top_k(num_plans={k}))"
     else:
         search = f"kstar(blind(), k={k}, dump_plan_files=false, json_file_to_dump=plans.json)"
-    return _run(planner, search, sas, timeout_s, nice,
-                lambda d: _read_symk_plans(d, k) if planner == "symk" else _read_kstar_plans(d))
+    return _run(
+        planner,
+        search,
+        sas,
+        timeout_s,
+        nice,
+        lambda d: _read_symk_plans(d, k) if planner == "symk" else _read_kstar_plans(d),
+    )
 
 
 def first_plan(sas: str, timeout_s: float, *, seed: int | None = None, nice: int = 0) -> TopKOutcome:
@@ -151,34 +157,56 @@ def first_plan(sas: str, timeout_s: float, *, seed: int | None = None, nice: int
         left = timeout_s - (time.perf_counter() - start)
         if left <= 0:
             break
-        out = _run("symk", search, task, left if cap is None else min(cap, left), nice,
-                   lambda d: _read_symk_plans(d, 1))
+        out = _run(
+            "symk",
+            search,
+            task,
+            left if cap is None else min(cap, left),
+            nice,
+            lambda d: _read_symk_plans(d, 1),
+        )
         if out.status != "timeout":
             break
     out.elapsed_s = time.perf_counter() - start
     return out
 
 
-def _run(planner: str, search: str, sas: str, timeout_s: float, nice: int,
-         read: Callable[[Path], list[ActionPlan]]) -> TopKOutcome:
+def _run(
+    planner: str, search: str, sas: str, timeout_s: float, nice: int, read: Callable[[Path], list[ActionPlan]]
+) -> TopKOutcome:
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"etamp-{planner}-") as tmp:
         d = Path(tmp)
         cmd = [str(_binary(planner)), "--search", search, "--internal-plan-file", "sas_plan"]
         try:
-            proc = subprocess.run(cmd, cwd=d, input=sas, capture_output=True, text=True,
-                                  timeout=max(timeout_s, 0.1), env=_search_env(), preexec_fn=_child_setup(nice))
+            proc = subprocess.run(
+                cmd,
+                cwd=d,
+                input=sas,
+                capture_output=True,
+                text=True,
+                timeout=max(timeout_s, 0.1),
+                env=_search_env(),
+                preexec_fn=_child_setup(nice),
+            )
         except subprocess.TimeoutExpired:
             # SymK writes each plan as it finds it: keep what it had (cost order, a prefix of the top k)
             partial = read(d) if planner == "symk" else []
-            return TopKOutcome("timeout", partial, time.perf_counter() - start, f"{planner} ran past {timeout_s:.1f} s")
+            return TopKOutcome(
+                "timeout", partial, time.perf_counter() - start, f"{planner} ran past {timeout_s:.1f} s"
+            )
         plans = read(d)
         elapsed = time.perf_counter() - start
         if plans:
             return TopKOutcome("ok", plans, elapsed)
         if proc.returncode in (SYMK_UNSOLVABLE, 0):
             return TopKOutcome("unsolvable", [], elapsed, f"{planner}: the symbolic problem has no plan")
-        return TopKOutcome("error", [], elapsed, f"{planner} search exited {proc.returncode}: {_tail(proc.stdout + proc.stderr)}")
+        return TopKOutcome(
+            "error",
+            [],
+            elapsed,
+            f"{planner} search exited {proc.returncode}: {_tail(proc.stdout + proc.stderr)}",
+        )
 
 
 def _read_kstar_plans(d: Path) -> list[ActionPlan]:
@@ -186,7 +214,9 @@ def _read_kstar_plans(d: Path) -> list[ActionPlan]:
     plans: list[ActionPlan] = []
     if pfile.is_file() and pfile.stat().st_size > 0:
         for p in json.loads(pfile.read_text())["plans"]:
-            acts = tuple((a.split()[0].lower(), tuple(x.lower() for x in a.split()[1:])) for a in p["actions"])
+            acts = tuple(
+                (a.split()[0].lower(), tuple(x.lower() for x in a.split()[1:])) for a in p["actions"]
+            )
             plans.append(ActionPlan(acts, float(p["cost"])))
     return plans
 
@@ -220,8 +250,15 @@ def translate(planner: str, domain: str, problem: str, timeout_s: float) -> tupl
             env, entry = {**os.environ, "PYTHONPATH": str(bin_dir)}, ["-m", "translate"]
         cmd = [sys.executable, "-B", *entry, "domain.pddl", "problem.pddl", *opts, "--sas-file", "output.sas"]
         try:
-            proc = subprocess.run(cmd, cwd=d, capture_output=True, text=True, timeout=max(timeout_s, 0.1), env=env,
-                                  preexec_fn=_child_setup(0))
+            proc = subprocess.run(
+                cmd,
+                cwd=d,
+                capture_output=True,
+                text=True,
+                timeout=max(timeout_s, 0.1),
+                env=env,
+                preexec_fn=_child_setup(0),
+            )
         except subprocess.TimeoutExpired:
             return None, "timeout"
         out = d / "output.sas"

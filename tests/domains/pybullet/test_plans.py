@@ -107,7 +107,9 @@ def test_discontinuous_plan_fails(transport1: PlanFile) -> None:
     bad = copy.deepcopy(transport1.model_dump())
     bad["actions"][2]["trajectory"][0] = [v + 0.05 for v in bad["actions"][2]["trajectory"][0]]
     report = validate_plan(bad)
-    assert not report.ok and any(i.kind == "continuity" and i.action == 2 for i in report.issues), report.text()
+    assert not report.ok and any(i.kind == "continuity" and i.action == 2 for i in report.issues), (
+        report.text()
+    )
 
 
 def test_goal_not_reached_fails(transport1: PlanFile) -> None:
@@ -189,7 +191,9 @@ def test_validate_cli(tmp_path: Path, transport1: PlanFile) -> None:
     out = json.loads(as_json.stdout)
     assert as_json.returncode == 1 and not out["ok"] and out["issues"][0]["kind"] == "goal", as_json.stdout
     second = subprocess.run([*cmd, str(good), "--pybullet"], cwd=REPO, capture_output=True, text=True)
-    assert second.returncode == 0 and "second opinion (pybullet replay): VALID" in second.stdout, second.stdout
+    assert second.returncode == 0 and "second opinion (pybullet replay): VALID" in second.stdout, (
+        second.stdout
+    )
 
 
 def test_validate_cli_reports_a_disagreement(tmp_path: Path, transport1: PlanFile) -> None:

@@ -56,10 +56,15 @@ def test_root_widening_follows_floor_m_alpha_and_pulls_skeletons_lazily():
 
     _world, model, ev = toy(2)
     # the root, decisions and transitions each follow their own exponent (Alg. 8 uses one for all)
-    for alpha, alpha_root, alpha_t, iters in ((0.5, 0.5, 0.5, 150), (0.3, 0.3, 0.3, 400), (0.5, 0.7, 0.3, 150)):
+    for alpha, alpha_root, alpha_t, iters in (
+        (0.5, 0.5, 0.5, 150),
+        (0.3, 0.3, 0.3, 400),
+        (0.5, 0.7, 0.3, 150),
+    ):
         pulled.clear()
-        config = SearchConfig(alpha=alpha, alpha_root=alpha_root, alpha_transition=alpha_t, max_iterations=iters,
-                              budget_s=60)
+        config = SearchConfig(
+            alpha=alpha, alpha_root=alpha_root, alpha_transition=alpha_t, max_iterations=iters, budget_s=60
+        )
         s = Search(skeletons(), model, ev, config)
         s.run()
         assert s.root.visits == iters
@@ -80,7 +85,11 @@ def test_discrete_choices_are_exhausted_and_never_repeated():
     s = Search(two_body_skeletons()[:1], model, ev, SearchConfig(max_iterations=300, budget_s=10))
     result = s.run()
     assert result.status == "failed"
-    grasps = [n for n in walk(s.root) if n.kind == DECISION and n.entry.segments[n.seg].steps[0].stream == "sample-grasp"]
+    grasps = [
+        n
+        for n in walk(s.root)
+        if n.kind == DECISION and n.entry.segments[n.seg].steps[0].stream == "sample-grasp"
+    ]
     assert grasps
     for node in grasps:
         decisions = [tuple(c.decision) for c in node.children]
@@ -96,8 +105,15 @@ def test_same_seed_one_in_flight_gives_the_identical_plan():
         runs.append(json.dumps(r.plan.to_json(), sort_keys=True))
     assert runs[0] == runs[1]
     _world, model, ev = toy(2)
-    budgeted = [search(two_body_skeletons(), model, ev, SearchConfig(budget_s=60, seed=3, stop="budget",
-                                                                    max_iterations=3000)) for _ in range(2)]
+    budgeted = [
+        search(
+            two_body_skeletons(),
+            model,
+            ev,
+            SearchConfig(budget_s=60, seed=3, stop="budget", max_iterations=3000),
+        )
+        for _ in range(2)
+    ]
     assert budgeted[0].plan.to_json() == budgeted[1].plan.to_json()
     assert [c for _, c in budgeted[0].best_over_time] == [c for _, c in budgeted[1].best_over_time]
 
@@ -106,7 +122,9 @@ def test_same_seed_one_in_flight_gives_the_identical_plan():
 def test_many_in_flight_on_a_thread_pool_still_gives_a_valid_plan(in_flight):
     world, model, ev = toy(2, workers=4)
     with ev:
-        result = search(two_body_skeletons(), model, ev, SearchConfig(budget_s=5, in_flight=in_flight, seed=1))
+        result = search(
+            two_body_skeletons(), model, ev, SearchConfig(budget_s=5, in_flight=in_flight, seed=1)
+        )
     assert result.status == "succeeded", result.reason
     assert check_plan(world, result.plan.actions) == []
     assert result.stats["in_flight"] == in_flight
@@ -157,7 +175,9 @@ def test_cancel_stops_the_search_and_says_so():
                 cancel.set()
 
     _world, model, ev = toy(2)
-    result = search(two_body_skeletons()[:1], model, ev, SearchConfig(budget_s=10), observer=StopAfter(), cancel=cancel)
+    result = search(
+        two_body_skeletons()[:1], model, ev, SearchConfig(budget_s=10), observer=StopAfter(), cancel=cancel
+    )
     assert result.status == "cancelled" and result.stats["iterations"] == 10
 
 
@@ -222,7 +242,9 @@ def test_slow_workers_many_in_flight_keep_the_tree_laws():
         return evaluate(request)
 
     with InProcessEvaluator(slow, workers=4) as ev:
-        s = Search(two_body_skeletons(), model, ev, SearchConfig(budget_s=1.0, stop="budget", in_flight=8, seed=5))
+        s = Search(
+            two_body_skeletons(), model, ev, SearchConfig(budget_s=1.0, stop="budget", in_flight=8, seed=5)
+        )
         result = s.run()
     assert result.status == "succeeded" and check_plan(world, result.plan.actions) == []
     assert result.stats["stalls"] > 0  # some playouts found every child still in creation and waited
@@ -264,4 +286,6 @@ def test_an_empty_discrete_output_space_fails_the_branch_without_spinning():
     result = search([plan(("body1", "region2"))], NoGrasps(world), ev, SearchConfig(budget_s=0.3))
     assert result.status == "failed" and result.stats["stopped_by"] == "budget"
     assert result.skeletons[0].top_stream == "sample-grasp" and result.skeletons[0].top_reason == "no choices"
-    assert result.stats["iterations"] > 100 and result.stats["tree_nodes"] == 4  # root, T0, the decision, its failure
+    assert (
+        result.stats["iterations"] > 100 and result.stats["tree_nodes"] == 4
+    )  # root, T0, the decision, its failure

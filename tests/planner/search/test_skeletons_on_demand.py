@@ -96,8 +96,15 @@ def test_the_same_seed_gives_the_same_plan_with_one_playout_in_flight():
 
 
 def test_auto_picks_the_planner_by_the_length_of_the_first_plan():
-    assert [choose_planner(n) for n in (4, 16, 20, 21, 36, 37, 72)] == \
-        ["kstar", "kstar", "kstar", "symk", "symk", GREEDY, GREEDY]
+    assert [choose_planner(n) for n in (4, 16, 20, 21, 36, 37, 72)] == [
+        "kstar",
+        "kstar",
+        "kstar",
+        "symk",
+        "symk",
+        GREEDY,
+        GREEDY,
+    ]
     world = make_world(2)
     producer = _producer(world)
     try:

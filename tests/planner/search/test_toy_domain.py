@@ -37,7 +37,9 @@ def test_streams_are_seeded_by_the_request_alone():
     a, b = evaluate(req), evaluate(req)
     assert a.ok and a.outputs == b.outputs and len(a.outputs) == 5
     assert all(0.03 <= o[0] <= 0.47 for o in a.outputs)
-    other = evaluate(EvalRequest("sample-pose", ("body2", "region1"), world.initial_state(), seed=8, samples=5))
+    other = evaluate(
+        EvalRequest("sample-pose", ("body2", "region1"), world.initial_state(), seed=8, samples=5)
+    )
     assert other.outputs != a.outputs
 
 
@@ -45,7 +47,9 @@ def test_ik_refuses_a_placement_that_overlaps_another_body():
     world = make_world(2)
     evaluate = make_evaluate(world)
     state = world.initial_state()
-    res = evaluate(EvalRequest("inverse-kinematics", ("body2", world.body("body1").x + 0.03, "top"), state, 0))
+    res = evaluate(
+        EvalRequest("inverse-kinematics", ("body2", world.body("body1").x + 0.03, "top"), state, 0)
+    )
     assert not res.ok and res.reason == "body2 would overlap body1"
 
 
@@ -54,7 +58,10 @@ def test_holding_motion_over_a_tall_body_can_fail_but_free_motion_clears_short_o
     evaluate = make_evaluate(world)
     state = world.initial_state()
     state["poses"]["body1"] = None  # body1 is held
-    outcomes = {evaluate(EvalRequest("plan-holding-motion", (-0.3, 0.9, "body1", "top"), state, s)).ok for s in range(60)}
+    outcomes = {
+        evaluate(EvalRequest("plan-holding-motion", (-0.3, 0.9, "body1", "top"), state, s)).ok
+        for s in range(60)
+    }
     assert outcomes == {True, False}
 
 
@@ -82,7 +89,9 @@ def test_model_applies_actions_without_touching_the_input_state():
     s1 = model.apply_action(s0, "pick", ("body2", world.body("body2").x, "top", 0.0, {}))
     assert s0["poses"]["body2"] is not None and s0["holding"] is None
     assert s1["poses"]["body2"] is None and s1["holding"] == {"body": "body2", "grasp": "top"}
-    assert model.decision_kind("sample-pose") == "continuous" and model.decision_kind("plan-free-motion") is None
+    assert (
+        model.decision_kind("sample-pose") == "continuous" and model.decision_kind("plan-free-motion") is None
+    )
     with pytest.raises(ValueError, match="unknown toy action"):
         model.apply_action(s0, "fly", ())
 
@@ -91,7 +100,13 @@ def test_pddl_texts_name_the_contract_vocabulary():
     domain, stream, problem = pddl_texts(make_world(2))
     for name in ("move_free", "move_holding", "pick", "place", ":action-costs"):
         assert name in domain
-    for name in ("sample-pose", "sample-grasp", "inverse-kinematics", "plan-free-motion", "plan-holding-motion"):
+    for name in (
+        "sample-pose",
+        "sample-grasp",
+        "inverse-kinematics",
+        "plan-free-motion",
+        "plan-holding-motion",
+    ):
         assert f":stream {name}" in stream
     assert "(On body1 region2)" in problem and "p_body2" in problem
     with pytest.raises(ValueError, match="1 to 4 bodies"):
@@ -106,8 +121,10 @@ def test_scene_json_round_trips_and_the_backend_evaluates_against_it():
     assert ToyWorld.from_json(json.loads(json.dumps(world.to_json()))) == world
     backend = ToyBackend()
     built = backend.build_world(world.to_json())
-    res = backend.evaluate(built, EvalRequest("inverse-kinematics", ("body1", world.body("body1").x, "top"),
-                                              world.initial_state(), 0))
+    res = backend.evaluate(
+        built,
+        EvalRequest("inverse-kinematics", ("body1", world.body("body1").x, "top"), world.initial_state(), 0),
+    )
     assert not res.ok and "blocked by" in res.reason
     with pytest.raises(ValueError, match="bad toy scene"):
         ToyWorld.from_json({"bodies": [{"name": "body1"}], "regions": []})

@@ -41,7 +41,10 @@ def test_blocked_two_body_task_is_solved_with_k50_and_not_with_k1(skeletons):
     world, model, ev = toy(2)
     one = search(skeletons(2, 1), model, ev, SearchConfig(budget_s=BUDGET_S))
     assert one.status == "failed" and one.stats["stopped_by"] == "budget"
-    assert one.skeletons[0].top_stream == "inverse-kinematics" and "blocked by body2" in one.skeletons[0].top_reason
+    assert (
+        one.skeletons[0].top_stream == "inverse-kinematics"
+        and "blocked by body2" in one.skeletons[0].top_reason
+    )
 
     world, model, ev = toy(2)
     many = search(iter(skeletons(2, 50)), model, ev, SearchConfig(budget_s=BUDGET_S))
@@ -66,7 +69,9 @@ def test_budget_mode_on_real_skeletons_is_no_worse_than_first(skeletons):
 def test_many_in_flight_on_real_skeletons_gives_a_valid_plan(skeletons):
     world, model, ev = toy(2, workers=4)
     with ev:
-        result = search(skeletons(2, 50), model, ev, SearchConfig(budget_s=BUDGET_S, stop="budget", in_flight=8))
+        result = search(
+            skeletons(2, 50), model, ev, SearchConfig(budget_s=BUDGET_S, stop="budget", in_flight=8)
+        )
     assert result.status == "succeeded" and result.stats["in_flight"] == 8
     assert check_plan(world, result.plan.actions) == []
 
