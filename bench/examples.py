@@ -1,0 +1,129 @@
+"""``etamp bench examples``: the example domain packages planned end to end, every plan replayed.
+
+Each row is one problem of ``examples/`` (blocks1d: one block makes room for another, pure Python;
+kitchen: a Kuka iiwa washes and cooks two blocks in pybullet), planned ``--seeds`` times in this process
+(workers 0, the planner's ``auto`` choice, ``stop=first``) as ``etamp plan --package`` does. A success is a
+plan that the package's replay (its semantics and its ``validate`` hook, as ``etamp validate`` runs them)
+accepts. Writes ``examples.md`` and ``.json`` to ``--out`` (default bench/results/<date>/).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+RESULTS = Path(__file__).resolve().parent / "results"
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+PROBLEMS = {  # row -> (package, problem file without its suffix)
+    "blocks1d/blocked": ("examples.blocks1d", EXAMPLES / "blocks1d" / "problems" / "blocked"),
+    "kitchen/cook2": ("examples.kitchen", EXAMPLES / "kitchen" / "problems" / "cook2"),
+}
+
+
+def plan_once(package: str, problem: Path, seed: int, budget_s: float, factory: Any) -> dict[str, Any]:
+    """One planned run: its status, wall time, plan length and cost, and the replay's verdict."""
+    from domains.package_replay import replay
+    from services.coordinator.pipeline import run_pipeline
+    from services.coordinator.spec import JobSpec
+
+    task = {
+        "family": "package",
+        "package": package,
+        "problem": problem.with_suffix(".pddl").read_text(),
+        "values": json.loads(problem.with_suffix(".json").read_text()),
+    }
+    spec = JobSpec(task=task, budget_s=budget_s, stop="first", seed=seed)
+    started = time.perf_counter()
+    outcome = run_pipeline(spec, factory)
+    wall = time.perf_counter() - started
+    issues = replay(outcome.plan) if outcome.status == "succeeded" and outcome.plan else None
+    return {
+        "seed": seed,
+        "status": outcome.status,
+        "wall_s": round(wall, 3),
+        "actions": len(outcome.plan["actions"]) if outcome.plan else None,
+        "cost": (outcome.plan or {}).get("cost"),
+        "valid": issues is not None and not issues,
+        "issue": issues[0] if issues else outcome.reason,
+    }
+
+
+def summary(row: str, runs: list[dict[str, Any]]) -> dict[str, Any]:
+    ok = [r for r in runs if r["valid"]]
+    times = sorted(r["wall_s"] for r in ok)
+    return {
+        "problem": row,
+        "seeds": len(runs),
+        "valid": len(ok),
+        "median_s": round(statistics.median(times), 3) if times else None,
+        "max_s": times[-1] if times else None,
+        "actions": sorted({r["actions"] for r in ok}),
+        "costs": sorted({r["cost"] for r in ok if r["cost"] is not None}),
+        "failures": sorted({r["issue"] for r in runs if not r["valid"] and r["issue"]}),
+    }
+
+
+def table(rows: list[dict[str, Any]], command: str) -> str:
+    lines = [
+        "# The example domain packages, planned end to end (one process, workers 0)",
+        "",
+        f"Command: `{command}`",
+        "",
+        "| problem | seeds | valid plans | median (s) | max (s) | actions | costs |",
+        "|---|---:|---:|---:|---:|---|---|",
+    ]
+    for s in rows:
+        costs = ", ".join(f"{c:.2f}" for c in s["costs"])
+        actions = ", ".join(map(str, s["actions"]))
+        lines.append(
+            f"| {s['problem']} | {s['seeds']} | {s['valid']} | {s['median_s']} | {s['max_s']} | "
+            f"{actions} | {costs} |"
+        )
+    failures = [f"- {s['problem']}: {why}" for s in rows for why in s["failures"]]
+    lines += ["", "A valid plan: one that the package's replay and validate hook accept (`etamp validate`)."]
+    lines += ["Time: the whole job in process (skeleton stage, search, plan file), after one warm-up run."]
+    if failures:
+        lines += ["", "Failures:", *failures]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="etamp bench examples", description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=5, help="seeds per problem (default 5)")
+    p.add_argument("--budget", type=float, default=60.0, help="budget per run in seconds (default 60)")
+    p.add_argument("--problems", nargs="+", choices=sorted(PROBLEMS), default=sorted(PROBLEMS))
+    p.add_argument("--out", type=Path, default=None)
+    args = p.parse_args(argv)
+    if args.seeds < 1 or args.budget <= 0:
+        p.error("--seeds must be at least 1 and --budget positive")
+    from services.coordinator.evaluator_factory import evaluator_factory
+
+    rows, runs = [], {}
+    with evaluator_factory(workers=0) as factory:
+        for row in args.problems:
+            package, problem = PROBLEMS[row]
+            plan_once(
+                package, problem, 0, args.budget, factory
+            )  # warm-up: imports, worlds, first planner call
+            runs[row] = [
+                plan_once(package, problem, s, args.budget, factory) for s in range(1, args.seeds + 1)
+            ]
+            rows.append(summary(row, runs[row]))
+    command = "etamp bench examples " + " ".join(argv if argv is not None else sys.argv[1:])
+    text = table(rows, command.strip())
+    out = args.out or RESULTS / dt.date.today().isoformat()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "examples.md").write_text(text)
+    (out / "examples.json").write_text(json.dumps({"summary": rows, "runs": runs}, indent=1))
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
