@@ -23,7 +23,14 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 from services.planner.domain_model import DecisionKind
-from services.planner.pddl.model import ARITHMETIC, TOTAL_COST, cost_expressions, is_number, variables
+from services.planner.pddl.model import (
+    ARITHMETIC,
+    TOTAL_COST,
+    arithmetic,
+    cost_expressions,
+    is_number,
+    variables,
+)
 
 Choices = Callable[[str, Sequence[Any], Any], Sequence[Any]]
 Distance = Callable[[str, Sequence[Any], Sequence[Any]], float]
@@ -123,18 +130,10 @@ class GenericModel:
             raise ValueError(f"action {action}: the cost {expr!r} = {value!r} is not a number")
         if expr[0] in ARITHMETIC:
             vals = [self._number(e, env, action) for e in expr[1:]]
-            if expr[0] == "+":
-                return sum(vals)
-            if expr[0] == "*":
-                return math.prod(vals)
-            if expr[0] == "-":
-                return -vals[0] if len(vals) == 1 else vals[0] - sum(vals[1:])
-            out = vals[0]
-            for v in vals[1:]:
-                if v == 0:
-                    raise ValueError(f"action {action}: division by zero in its cost")
-                out /= v
-            return out
+            try:
+                return arithmetic(expr[0], vals)
+            except ZeroDivisionError:
+                raise ValueError(f"action {action}: division by zero in its cost") from None
         concrete = [self._term(t, env) for t in expr[1:]]
         fn = self.functions.get(expr[0])
         if fn is not None:

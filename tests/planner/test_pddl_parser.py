@@ -305,3 +305,13 @@ def test_problem_needs_its_domain_and_a_supported_metric():
         parse_problem(
             "(define (problem p) (:domain d) (:goal (q a))\n (:metric maximize (total-cost)))", "p.pddl"
         )
+
+
+def test_arithmetic_of_costs() -> None:
+    from services.planner.pddl.model import arithmetic
+
+    assert arithmetic("+", [1.0, 2.5]) == 3.5 and arithmetic("*", [2.0, 3.0, 0.5]) == 3.0
+    assert arithmetic("-", [4.0]) == -4.0 and arithmetic("-", [4.0, 1.0, 0.5]) == 2.5
+    assert arithmetic("/", [3.0, 2.0]) == 1.5
+    with pytest.raises(ZeroDivisionError):
+        arithmetic("/", [1.0, 0.0])

@@ -14,7 +14,8 @@ The parsers are in :mod:`.reader`, the checks they and :func:`~.checks.check_pro
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+import math
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,6 +36,23 @@ class FTuple(tuple[Any, ...]):
     """A parsed formula: a tuple that remembers the line it came from (equal and hashed as a tuple)."""
 
     line: int
+
+
+def arithmetic(op: str, vals: Sequence[float]) -> float:
+    """PDDL's ``+ - * /`` over evaluated operands (``-`` with one operand negates); ZeroDivisionError on
+    a zero divisor, for the caller to name its owner."""
+    if op == "+":
+        return sum(vals)
+    if op == "*":
+        return math.prod(vals)
+    if op == "-":
+        return -vals[0] if len(vals) == 1 else vals[0] - sum(vals[1:])
+    out = vals[0]
+    for v in vals[1:]:
+        if v == 0:
+            raise ZeroDivisionError(op)
+        out /= v
+    return out
 
 
 def is_number(s: object) -> bool:

@@ -35,6 +35,7 @@ from services.planner.pddl.model import (
     ExternalFunction,
     Formula,
     Problem,
+    arithmetic,
     cost_expressions,
     is_number,
 )
@@ -126,18 +127,10 @@ class CostModel:
             return float(env.get(expr, expr)) if is_number(env.get(expr, expr)) else self._bad(expr, owner)
         if expr[0] in ARITHMETIC:
             vals = [self.value(e, env, owner) for e in expr[1:]]
-            if expr[0] == "+":
-                return sum(vals)
-            if expr[0] == "*":
-                return math.prod(vals)
-            if expr[0] == "-":
-                return -vals[0] if len(vals) == 1 else vals[0] - sum(vals[1:])
-            if any(v == 0 for v in vals[1:]):
-                raise CostError(f"{owner}: division by zero in the cost {to_text(expr)}")
-            out = vals[0]
-            for v in vals[1:]:
-                out /= v
-            return out
+            try:
+                return arithmetic(expr[0], vals)
+            except ZeroDivisionError:
+                raise CostError(f"{owner}: division by zero in the cost {to_text(expr)}") from None
         return self.term_value(tuple(env.get(t, t) for t in (expr[0], *expr[1:])), owner)
 
     @staticmethod
