@@ -22,7 +22,7 @@ from api import errors, limits, recordings, security
 from api.board import JobBoard
 from api.docs import install_docs
 from api.events import EventHub
-from api.job_queue import JobQueue
+from api.job_queue import queue_from_settings
 from api.live import LiveRelay
 from api.routes import health, jobs, live, preview, progress, tasks, workers
 from api.runner_protocol import JobRunner
@@ -64,20 +64,7 @@ def create_app(settings: Settings, runner: JobRunner | None) -> FastAPI:
         hub.bind(asyncio.get_running_loop())
         queue = None
         if runner is not None and settings.coordinators > 0:
-            queue = JobQueue(
-                store,
-                runner,
-                coordinator_id=settings.coordinator_id,
-                max_running=settings.max_running,
-                recordings_dir=settings.recordings_path if settings.record else None,
-                persist_interval_s=settings.persist_interval_s,
-                event_interval_s=settings.event_interval_s,
-                lease_s=settings.lease_s,
-                max_attempts=settings.max_attempts,
-                poll_interval_s=settings.poll_interval_s,
-                progress_interval_s=settings.progress_interval_s,
-                max_progress_samples=settings.max_progress_samples,
-            )
+            queue = queue_from_settings(store, runner, settings)
         board = JobBoard(store, hub, queue=queue, max_attempts=settings.max_attempts)
         app.state.service = Service(
             settings=settings, store=store, hub=hub, board=board, queue=queue, runner=runner

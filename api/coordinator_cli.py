@@ -160,22 +160,9 @@ def run(args: argparse.Namespace) -> int:
             )
         except RunnerUnavailable as exc:
             raise CliError(str(exc)) from None
-        from api.job_queue import JobQueue
+        from api.job_queue import queue_from_settings
 
-        queue = JobQueue(
-            store,
-            runner,
-            coordinator_id=settings.coordinator_id,
-            max_running=settings.max_running,
-            recordings_dir=settings.recordings_path if settings.record else None,
-            persist_interval_s=settings.persist_interval_s,
-            event_interval_s=settings.event_interval_s,
-            lease_s=settings.lease_s,
-            max_attempts=settings.max_attempts,
-            poll_interval_s=settings.poll_interval_s,
-            progress_interval_s=settings.progress_interval_s,
-            max_progress_samples=settings.max_progress_samples,
-        )
+        queue = queue_from_settings(store, runner, settings)
         queue.start()
         shown = (
             settings.connect

@@ -33,12 +33,13 @@ from pydantic import ValidationError
 
 from api.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
 from api.runner_protocol import JobRunner
+from api.settings import Settings
 from api.store import CANCELLED_REASON, CoordinatorInfo, JobRecord, JobStore, StoreUnavailable, to_json
 from services.coordinator.spec import JobOutcome, JobSpec
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CANCELLED_REASON", "JobQueue", "plan_summary", "recording_name"]
+__all__ = ["CANCELLED_REASON", "JobQueue", "plan_summary", "queue_from_settings", "recording_name"]
 
 DEFAULT_LEASE_S = 10.0
 DEFAULT_MAX_ATTEMPTS = 3
@@ -509,3 +510,21 @@ def plan_summary(outcome: JobOutcome) -> dict[str, Any]:
     if outcome.status == "succeeded" and outcome.warning:
         summary["warning"] = outcome.warning  # kept beside cost and length: listings and views show it
     return summary
+
+
+def queue_from_settings(store: JobStore, runner: JobRunner, settings: Settings) -> JobQueue:
+    """The coordinator's queue as the service's settings describe it (`etamp serve` and `etamp coordinator`)."""
+    return JobQueue(
+        store,
+        runner,
+        coordinator_id=settings.coordinator_id,
+        max_running=settings.max_running,
+        recordings_dir=settings.recordings_path if settings.record else None,
+        persist_interval_s=settings.persist_interval_s,
+        event_interval_s=settings.event_interval_s,
+        lease_s=settings.lease_s,
+        max_attempts=settings.max_attempts,
+        poll_interval_s=settings.poll_interval_s,
+        progress_interval_s=settings.progress_interval_s,
+        max_progress_samples=settings.max_progress_samples,
+    )
