@@ -38,7 +38,8 @@ and `GET /jobs/{id}/recording` return the plan and the Rerun recording once it i
 
 
 def create_app(settings: Settings, runner: JobRunner | None) -> FastAPI:
-    """``runner`` is None for an HTTP-only service (``--coordinators 0``): coordinators elsewhere run the jobs."""
+    """``runner`` is None for an HTTP-only service (``--coordinators 0``):
+    coordinators elsewhere run the jobs."""
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -131,7 +132,8 @@ def _document_bearer_token(app: FastAPI) -> None:
                 "bearer": {
                     "type": "http",
                     "scheme": "bearer",
-                    "description": "the service's API token (etamp serve --token-file / ETAMP_TOKEN), when it has one",
+                    "description": "the service's API token (etamp serve --token-file / ETAMP_TOKEN), "
+                    "when it has one",
                 }
             }
             schema["security"] = [

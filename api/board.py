@@ -76,7 +76,8 @@ class JobBoard:
         return self.store.create(uuid.uuid4().hex[:16], spec.model_dump(mode="json"), time.time())
 
     def cancel(self, job_id: str) -> JobRecord:
-        """Cancel a queued job (it never starts) or ask a running one to stop; raises JobNotFound/JobFinished."""
+        """Cancel a queued job (it never starts) or ask a running one to stop;
+        raises JobNotFound/JobFinished."""
         result = self.store.cancel(job_id, time.time(), CANCELLED_REASON)
         if result.outcome == "missing":
             raise JobNotFound(job_id)
@@ -90,7 +91,8 @@ class JobBoard:
         return result.record
 
     def live_progress(self, job_id: str) -> dict[str, Any] | None:
-        """The newest progress of a running job: from the coordinator in this process, else from the events."""
+        """The newest progress of a running job: from the coordinator in this process,
+        else from the events."""
         if self.queue is not None:
             local = self.queue.live_progress(job_id)
             if local is not None:

@@ -156,7 +156,8 @@ def run(args: argparse.Namespace) -> int:
     if not settings.loopback_only and settings.api_token is None:
         raise CliError(
             f"--host {settings.host} is reachable from other machines and the API has no token: give "
-            "--token-file FILE or ETAMP_TOKEN (make one with `etamp certs --out DIR`), or keep --host 127.0.0.1"
+            "--token-file FILE or ETAMP_TOKEN (make one with `etamp certs --out DIR`), "
+            "or keep --host 127.0.0.1"
         )
     logging.basicConfig(
         level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -248,8 +249,9 @@ def _check_roles(settings: Settings, args: argparse.Namespace) -> None:
     """What a service on a shared store, or an HTTP-only one, cannot do, said before it starts."""
     if settings.shared_store and args.on_restart is not None:
         raise CliError(
-            "--on-restart is for the SQLite store, which only this service uses; on a shared store a job whose "
-            "coordinator stopped is re-queued until --max-attempts starts (--max-attempts 1: failed instead)"
+            "--on-restart is for the SQLite store, which only this service uses; "
+            "on a shared store a job whose coordinator stopped is re-queued until --max-attempts starts "
+            "(--max-attempts 1: failed instead)"
         )
     if settings.coordinators > 0:
         return
@@ -287,7 +289,8 @@ def _bind(host: str, port: int) -> socket.socket:
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     sock = socket.socket(family, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    # accepted sockets inherit it: without it a kept-alive client waits 40 ms (Nagle + delayed ACK) per request
+    # accepted sockets inherit it: without it a kept-alive client waits 40 ms per request
+    # (Nagle + delayed ACK)
     sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     try:
         sock.bind((host, port))

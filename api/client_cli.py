@@ -1,4 +1,5 @@
-"""``etamp submit``: submit a job to a running ``etamp serve``, follow it with a progress bar, print the result.
+"""``etamp submit``: submit a job to a running ``etamp serve``, follow it with a progress bar,
+print the result.
 
     etamp submit transport --bodies 2 --seed 3 [--k 50] [--budget 60] [--stop first] [--out plan.json]
 
@@ -71,7 +72,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--viewer",
         metavar="CMD",
-        help="the viewer command for --view (default: the rerun-sdk wheel's rerun), e.g. 'rerun --memory-limit 2GB'",
+        help="the viewer command for --view (default: the rerun-sdk wheel's rerun), e.g. "
+        "'rerun --memory-limit 2GB'",
     )
 
 
@@ -166,7 +168,8 @@ def api_token(token_file: Path | None) -> str | None:
 def _open_viewer(
     stack: contextlib.ExitStack, url: str, job_id: str, links: dict[str, Any], viewer: str | None
 ) -> Any:
-    """The native viewer on the job's live stream, for the rest of ``stack`` (see services.recording.native)."""
+    """The native viewer on the job's live stream,
+    for the rest of ``stack`` (see services.recording.native)."""
     from services.recording.native import ViewerUnavailable, watch
 
     if not links.get("live"):

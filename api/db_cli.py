@@ -120,9 +120,13 @@ def _sqlite_status(settings: Settings) -> int:
         raise CliError(f"{path} does not exist (etamp serve creates it; so does etamp db migrate)")
     version = _sqlite_version(settings)
     if version != migrations.LATEST:
+        remedy = (
+            "newer: upgrade etamp"
+            if version > migrations.LATEST
+            else "upgraded when etamp serve opens it, or by etamp db migrate"
+        )
         print(
-            f"etamp db: {path} has schema version {version}; this etamp uses {migrations.LATEST} "
-            f"({'newer: upgrade etamp' if version > migrations.LATEST else 'upgraded when etamp serve opens it, or by etamp db migrate'})",
+            f"etamp db: {path} has schema version {version}; this etamp uses {migrations.LATEST} ({remedy})",
             file=sys.stderr,
         )
         return EXIT_DB_SCHEMA

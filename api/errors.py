@@ -38,7 +38,10 @@ def field_errors(errors: Any, *, content_type: str = "application/json") -> list
             msg = f"malformed JSON at character {position}" + (f": {cause}" if cause else "")
             loc = ["body"]
         elif loc == ["body"] and kind == "model_attributes_type" and "json" not in content_type:
-            msg = f"the body must be a JSON object sent with Content-Type: application/json (got {content_type or 'none'!r})"
+            msg = (
+                "the body must be a JSON object sent with Content-Type: application/json "
+                f"(got {content_type or 'none'!r})"
+            )
         elif loc == ["body"] and kind == "model_attributes_type":
             msg = 'the body must be a JSON object (a job: {"task": {"family": ...}, ...})'
         elif kind not in _UNQUOTED and "input" in err:

@@ -102,7 +102,8 @@ class EventHub:
                 return
 
     def close(self) -> None:
-        """The service is stopping: end every stream now (clients reconnect), so none holds up the shutdown."""
+        """The service is stopping: end every stream now (clients reconnect),
+        so none holds up the shutdown."""
         loop = self._loop
         with self._lock:
             subs = [sub for group in self._subs.values() for sub in group]

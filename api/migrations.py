@@ -116,7 +116,8 @@ def steps(dialect: Dialect) -> dict[int, list[str]]:
             f"ALTER TABLE jobs ADD COLUMN cancel_requested {_BOOL_FALSE[dialect]}",
             "ALTER TABLE jobs ADD COLUMN recording TEXT",
             # the lease sweep looks only at running jobs
-            "CREATE INDEX IF NOT EXISTS jobs_running_lease ON jobs (lease_expires_at) WHERE state = 'running'",
+            "CREATE INDEX IF NOT EXISTS jobs_running_lease ON jobs (lease_expires_at) "
+            "WHERE state = 'running'",
             _V3_COORDINATORS[dialect],
         ],
     }

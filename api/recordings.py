@@ -22,7 +22,8 @@ TAIL = 64
 
 
 def is_complete(path: Path) -> bool:
-    """Whether the .rrd at ``path`` ends with Rerun's footer (a file still being written or cut off does not)."""
+    """Whether the .rrd at ``path`` ends with Rerun's footer
+    (a file still being written or cut off does not)."""
     try:
         with open(path, "rb") as f:
             f.seek(0, os.SEEK_END)

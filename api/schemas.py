@@ -54,8 +54,9 @@ class JobLinks(BaseModel):
     recording: str | None = Field(None, description="set once the recording file exists")
     live: str | None = Field(
         None,
-        description="while the job is queued or running (and recordings are on): its recording streamed live, "
-        "the URL a Rerun viewer opens (`rerun <service URL>/jobs/{id}/live.rrd`)",
+        description="while the job is queued or running (and recordings are on): "
+        "its recording streamed live, the URL a Rerun viewer opens "
+        "(`rerun <service URL>/jobs/{id}/live.rrd`)",
     )
     progress: str = Field(description="the job's stored progress history (the whole curve)")
 

@@ -111,8 +111,9 @@ class AccessGuard:
                     401,
                     {
                         "detail": (
-                            "this service needs its API token: send Authorization: Bearer <token> (etamp submit: "
-                            "--token-file FILE or ETAMP_TOKEN; the dashboard: log in at /login)"
+                            "this service needs its API token: send Authorization: Bearer <token> "
+                            "(etamp submit: --token-file FILE or ETAMP_TOKEN; "
+                            "the dashboard: log in at /login)"
                         )
                     },
                     {"www-authenticate": 'Bearer realm="etamp"'},
@@ -213,8 +214,8 @@ class HostGuard(TrustedHostMiddleware):
                 await JSONResponse(
                     {
                         "detail": (
-                            f"this service does not serve the host {raw!r}; if that is its name, start it with "
-                            f"--allowed-host {host or 'NAME'} (or ETAMP_ALLOWED_HOSTS)"
+                            f"this service does not serve the host {raw!r}; if that is its name, "
+                            f"start it with --allowed-host {host or 'NAME'} (or ETAMP_ALLOWED_HOSTS)"
                         )
                     },
                     status_code=400,

@@ -44,9 +44,10 @@ CANCELLED_REASON = "cancelled by request"
 
 def lost_reason(attempts: int) -> str:
     return (
-        f"its coordinator stopped renewing its lease on each of its {attempts} attempt(s) (killed, crashed or "
-        "cut off from the database), so it was not re-queued again; see the coordinators' logs (a job that "
-        "crashes its coordinator does so every time) and submit it again to retry"
+        f"its coordinator stopped renewing its lease on each of its {attempts} attempt(s) (killed, "
+        "crashed or cut off from the database), so it was not re-queued again; "
+        "see the coordinators' logs (a job that crashes its coordinator does so every time) "
+        "and submit it again to retry"
     )
 
 

@@ -242,8 +242,8 @@ class SqlJobStore(JobStore):
         fence, fence_args = _fence(coordinator, attempt)
         return (
             self._changed(
-                f"UPDATE jobs SET {', '.join(sets)} WHERE id=? AND state IN ({','.join('?' * len(from_states))})"
-                f"{fence}",
+                f"UPDATE jobs SET {', '.join(sets)} WHERE id=? "
+                f"AND state IN ({','.join('?' * len(from_states))}){fence}",
                 (*args, job_id, *from_states, *fence_args),
             )
             > 0
@@ -337,7 +337,8 @@ class SqlJobStore(JobStore):
             float(elapsed) if isinstance(elapsed, int | float) and not isinstance(elapsed, bool) else None
         )
         rows = self._rows(
-            "INSERT INTO progress_samples (job_id, attempt, elapsed_s, data) VALUES (?, ?, ?, ?) RETURNING seq",
+            "INSERT INTO progress_samples (job_id, attempt, elapsed_s, data) VALUES (?, ?, ?, ?) "
+            "RETURNING seq",
             (job_id, attempt, elapsed, to_json({k: v for k, v in sample.items() if k != "elapsed_s"})),
             durable=False,  # a sample lost in a crash of the database leaves a gap in a curve
         )
@@ -364,8 +365,8 @@ class SqlJobStore(JobStore):
     def heartbeat(self, info: CoordinatorInfo) -> None:
         self._changed(
             self._fmt(
-                "INSERT INTO coordinators (id, host, pid, started_at, seen_at, max_running, running, workers) "
-                "VALUES (?, ?, ?, ?, {now}, ?, ?, ?) ON CONFLICT (id) DO UPDATE SET seen_at={now}, "
+                "INSERT INTO coordinators (id, host, pid, started_at, seen_at, max_running, running, "
+                "workers) VALUES (?, ?, ?, ?, {now}, ?, ?, ?) ON CONFLICT (id) DO UPDATE SET seen_at={now}, "
                 "max_running=excluded.max_running, running=excluded.running, workers=excluded.workers"
             ),
             (

@@ -47,7 +47,8 @@ CROSS_SITE_415 = "a POST without Content-Type: application/json or an X-Requeste
 
 class StrictJsonRoute(APIRoute):
     """Also the cross-site rule: a POST needs a JSON Content-Type or an X-Requested-With header (a browser
-    sends neither cross-site without a CORS preflight, so another web page cannot make it submit or cancel)."""
+    sends neither cross-site without a CORS preflight,
+    so another web page cannot make it submit or cancel)."""
 
     def __init__(self, path: str, endpoint: Callable[..., Any], **kwargs: Any) -> None:
         methods = {m.upper() for m in kwargs.get("methods") or ()}
@@ -78,10 +79,11 @@ class StrictJsonRoute(APIRoute):
                 return JSONResponse(
                     {
                         "detail": (
-                            f"POST {request.url.path} needs Content-Type: application/json (with a JSON body, {{}} if "
-                            "there is nothing to send) or an X-Requested-With header; a plain form or text request is "
-                            f"refused (got Content-Type {content_type or 'none'!r}; another web site could make a browser "
-                            "send it)"
+                            f"POST {request.url.path} needs Content-Type: application/json "
+                            "(with a JSON body, {} if there is nothing to send) "
+                            "or an X-Requested-With header; a plain form or text request is refused "
+                            f"(got Content-Type {content_type or 'none'!r}; "
+                            "another web site could make a browser send it)"
                         )
                     },
                     status_code=415,

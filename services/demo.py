@@ -92,7 +92,8 @@ def _last_job(url: str) -> str:
 def _summary(plan_path: Path) -> None:
     plan = json.loads(plan_path.read_text())
     print(
-        f"demo: plan with {len(plan['actions'])} actions, cost {plan['cost']:.2f}, found in {plan['time_s']:.2f} s"
+        f"demo: plan with {len(plan['actions'])} actions, cost {plan['cost']:.2f}, "
+        f"found in {plan['time_s']:.2f} s"
     )
     for i, a in enumerate(plan["actions"], 1):
         print(f"  {i:2d}. {a['name']}({', '.join(a.get('args', []))})")

@@ -145,7 +145,8 @@ def _check(root: Any) -> None:
 
 
 def describe(value: Any, limit: int = 40) -> str:
-    """A value as the user wrote it in JSON, shortened: ``"20"``, ``true``, ``null``, ``1e+308``, ``an object``."""
+    """A value as the user wrote it in JSON, shortened: ``"20"``, ``true``, ``null``, ``1e+308``,
+    ``an object``."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if value is None:

@@ -139,8 +139,8 @@ def run(args: argparse.Namespace) -> int:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     print(
-        f"etamp worker {server.worker_id}: deployment {args.deployment!r}, connected to {', '.join(endpoints)}, "
-        f"concurrency {args.concurrency}",
+        f"etamp worker {server.worker_id}: deployment {args.deployment!r}, "
+        f"connected to {', '.join(endpoints)}, concurrency {args.concurrency}",
         file=sys.stderr,
         flush=True,
     )
@@ -196,7 +196,8 @@ def watch(
 
 
 def health_check(config: object, deployment: str, worker_id: str | None, timeout_s: float = 5.0) -> int:
-    """Exit 0 if this host's worker (``--id``, else any ``<hostname>-*``) holds its token and answers hello."""
+    """Exit 0 if this host's worker (``--id``, else any ``<hostname>-*``)
+    holds its token and answers hello."""
     import dataclasses
     import socket
 

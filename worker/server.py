@@ -120,7 +120,8 @@ class WorkerServer:
         )
 
     def shutdown(self, timeout_s: float = 60.0) -> None:
-        """Graceful stop: stop taking work, finish what is held (for at most ``timeout_s``), close the session."""
+        """Graceful stop: stop taking work, finish what is held (for at most ``timeout_s``),
+        close the session."""
         with self._lock:
             self._draining = True
         if self._token is not None:

@@ -143,7 +143,8 @@ def get_plan(record: JobDep, service: ServiceDep) -> Any:
     if record.state in ("queued", "running"):
         raise HTTPException(
             404,
-            f"job {record.id} is {record.state} and has no plan yet; follow {links_for(record, has_recording=False).events}",
+            f"job {record.id} is {record.state} and has no plan yet; "
+            f"follow {links_for(record, has_recording=False).events}",
         )
     reason = f": {record.reason}" if record.reason else ""
     raise HTTPException(409, f"job {record.id} {record.state} without a plan{reason}")

@@ -6,7 +6,8 @@ Writes into DIR (files holding secrets are mode 0600):
 - ``router.pem`` / ``router.key``: the router's certificate, valid for every ``--host`` name and address;
 - ``users.txt``: the router's ``user:password`` dictionary (``--zenoh-users``), one random password per
   ``--user``, and ``<user>.password`` for each (``--zenoh-password-file``);
-- ``api.token``: a bearer token for the HTTP API (``etamp serve --token-file``, ``etamp submit --token-file``);
+- ``api.token``: a bearer token for the HTTP API (``etamp serve --token-file``,
+  ``etamp submit --token-file``);
 - ``db.password``: a password for the job database's user (PostgreSQL's ``POSTGRES_PASSWORD_FILE``, etamp's
   ``--db-password-file``).
 

@@ -3,7 +3,8 @@
 Requests (coordinator -> worker ``.../eval``):
     {"v":1,"type":"hello"}                                   -> hello reply (worker id, concurrency, ...)
     {"v":1,"type":"eval","task":..,"job":..,"digest":..,"stream":..,"inputs":[..],"state":..,"seed":..,"samples":..,
-     "verify"?:[..]}                                         -> result reply (a failure may add "blockers", "certain")
+     "verify"?:[..]}                                         -> result reply (a failure may add
+                                                                "blockers", "certain")
 Replies: ``{"v":1,"type":"result",...}``, ``{"v":1,"type":"hello",...}``, ``{"v":1,"type":"scene",...}``, and
 errors ``{"v":1,"type":"error","code":..,"reason":..,"task":..}`` sent with ``reply_err``.
 

@@ -313,7 +313,8 @@ class Dispatcher:
         return package is None or package in w.packages
 
     def capacity_for(self, package: str | None) -> int:
-        """Evaluation slots of the workers that can serve a job (of ``package``, or of the built-in families)."""
+        """Evaluation slots of the workers that can serve a job (of ``package``,
+        or of the built-in families)."""
         return max(
             1,
             sum(
@@ -423,8 +424,9 @@ class Dispatcher:
         for tid, attempt in list(w.in_flight):
             task = self.tasks.get(tid)
             if task is not None and task.attempt == attempt and task.worker == wid:
-                # Its query ends by itself when the worker is gone (SIGKILL: ms; lease expiry: ~2 s) and the task
-                # is re-sent then; a draining worker still answers. lost_grace_ms is only the backstop.
+                # Its query ends by itself when the worker is gone (SIGKILL: ms; lease expiry: ~2 s) and
+                # the task is re-sent then; a draining worker still answers. lost_grace_ms is only the
+                # backstop.
                 task.orphaned_ms = now
         if not any(x.alive for x in self.workers.values()):
             self._no_workers_since = now
@@ -544,7 +546,8 @@ class Dispatcher:
             self._finish(
                 task,
                 error=EvaluationLost(
-                    f"evaluation of stream {task.stream!r} was lost {task.losses} times: {'; '.join(task.reasons)}"
+                    f"evaluation of stream {task.stream!r} was lost {task.losses} times: "
+                    f"{'; '.join(task.reasons)}"
                 ),
             )
             return
@@ -583,8 +586,8 @@ class Dispatcher:
             and now - self._no_workers_since >= r.no_worker_grace_ms
         ):
             reason = (
-                f"no live workers in deployment {r.deployment!r} for {r.no_worker_grace_ms / 1000:g} s: start "
-                f"`etamp worker --connect {r.connect_hint} --deployment {r.deployment}`"
+                f"no live workers in deployment {r.deployment!r} for {r.no_worker_grace_ms / 1000:g} s: "
+                f"start `etamp worker --connect {r.connect_hint} --deployment {r.deployment}`"
             )
             for task in list(self.tasks.values()):
                 if task.worker is None:
@@ -592,7 +595,8 @@ class Dispatcher:
         self._fail_unserved(now)
 
     def _fail_unserved(self, now: int) -> None:
-        """A domain package's evaluations that no live worker serves fail after the grace period, saying so."""
+        """A domain package's evaluations that no live worker serves fail after the grace period,
+        saying so."""
         r = self.rules
         unserved: dict[str, bool] = {}
         for task in list(self.tasks.values()):
@@ -607,8 +611,9 @@ class Dispatcher:
                 self._finish(
                     task,
                     error=WorkersUnavailable(
-                        f"no live worker of deployment {r.deployment!r} serves domain package {package!r}: start "
-                        f"`etamp worker --connect {r.connect_hint} --deployment {r.deployment} --package {package}`"
+                        f"no live worker of deployment {r.deployment!r} serves domain package {package!r}: "
+                        f"start `etamp worker --connect {r.connect_hint} --deployment {r.deployment} "
+                        f"--package {package}`"
                     ),
                 )
 

@@ -226,7 +226,8 @@ class WorkerPool:
         return self.capacity_for(None)
 
     def capacity_for(self, package: str | None) -> int:
-        """Evaluation slots of the workers that can serve a job (of ``package``, or of the built-in families)."""
+        """Evaluation slots of the workers that can serve a job (of ``package``,
+        or of the built-in families)."""
         with self._lock:
             return self._dispatcher.capacity_for(package)
 
@@ -539,7 +540,8 @@ def connected_pool(
     security: BusSecurity | None = None,
     **pool_kwargs: Any,
 ) -> Iterator[WorkerPool]:
-    """A pool that is a client of a router (``--connect tcp/router:7447``) and uses the workers found there."""
+    """A pool that is a client of a router (``--connect tcp/router:7447``)
+    and uses the workers found there."""
     config: BusConfig = coordinator_config(connect=connect, security=security)
     pool = WorkerPool(config=config, deployment=deployment, **pool_kwargs)
     try:

@@ -102,14 +102,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--viewer",
         default=None,
         metavar="CMD",
-        help="the viewer command for --view (default: the rerun-sdk wheel's rerun), e.g. 'rerun --memory-limit 2GB'",
+        help="the viewer command for --view (default: the rerun-sdk wheel's rerun), e.g. "
+        "'rerun --memory-limit 2GB'",
     )
     p.add_argument("--json", action="store_true", help="print the outcome as JSON instead of a summary")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress")
 
 
 def package_task(args: argparse.Namespace) -> dict[str, Any]:
-    """The task of ``--package MODULE --problem P.pddl [--values V.json]``; a CliError says what is missing."""
+    """The task of ``--package MODULE --problem P.pddl [--values V.json]``;
+    a CliError says what is missing."""
     if args.family is not None:
         raise CliError("give either a task family or --package MODULE, not both")
     if args.problem is None:
@@ -280,15 +282,16 @@ def summary(outcome: JobOutcome, args: argparse.Namespace) -> str:
     if sk:
         first = sk.get("first_skeleton_s")
         lines.append(
-            f"skeletons: {sk.get('produced')} produced by {sk.get('planner')} ({sk.get('planner_calls')} planner "
-            f"calls, {sk.get('planner_s', 0):.2f} s), the first after {first:.2f} s"
+            f"skeletons: {sk.get('produced')} produced by {sk.get('planner')} ({sk.get('planner_calls')} "
+            f"planner calls, {sk.get('planner_s', 0):.2f} s), the first after {first:.2f} s"
             if isinstance(first, float) and first >= 0
             else f"skeletons: none ({sk.get('exhausted') or 'no plan'})"
         )
     if se:
         lines.append(
-            f"search: {se.get('iterations')} iterations, {se.get('tree_nodes')} nodes, {se.get('evaluations')} evaluations "
-            f"({se.get('cache_hits')} cached), {se.get('skeletons_tried')} skeletons tried, {se.get('elapsed_s', 0):.2f} s"
+            f"search: {se.get('iterations')} iterations, {se.get('tree_nodes')} nodes, "
+            f"{se.get('evaluations')} evaluations ({se.get('cache_hits')} cached), "
+            f"{se.get('skeletons_tried')} skeletons tried, {se.get('elapsed_s', 0):.2f} s"
         )
     if outcome.plan is not None:
         plan = outcome.plan

@@ -184,9 +184,9 @@ def run(args: argparse.Namespace) -> int:
         for fn in task.costs.functions:
             value = task.costs.optimistic.get(fn.name, UNIT)
             print(
-                f"etamp skeletons: note: {task.files[1]}:{fn.line}: function {fn.name} is computed by the domain's "
-                f"Python functions, not given here: costs use its optimistic value {value:g} "
-                f"(--optimistic-value {fn.name}=V to change it)",
+                f"etamp skeletons: note: {task.files[1]}:{fn.line}: "
+                f"function {fn.name} is computed by the domain's Python functions, not given here: "
+                f"costs use its optimistic value {value:g} (--optimistic-value {fn.name}=V to change it)",
                 file=sys.stderr,
             )
     try:

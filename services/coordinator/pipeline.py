@@ -167,7 +167,8 @@ def early_stop_warning(search_stats: dict[str, Any], spec: JobSpec) -> str | Non
     detail = f": {search_stats['unavailable']}" if search_stats.get("unavailable") else ""
     return (
         f"stopped early after {search_stats.get('elapsed_s', 0):.1f} s of the {spec.budget_s:g} s budget: "
-        f"{EARLY_STOPS[why]}{detail}; the plan is the best found until then, a full run may find a cheaper one"
+        f"{EARLY_STOPS[why]}{detail}; the plan is the best found until then, "
+        "a full run may find a cheaper one"
     )
 
 

@@ -35,7 +35,8 @@ def write_scene_preview(scene: dict[str, Any], path: Path, recording_id: str) ->
     rec = JobRecording(partial, recording_id)
     rec.world(scene)
     rec.event(
-        f"preview of scene {scene.get('name') or scene.get('family')!r}: {len(scene.get('bodies', []))} bodies"
+        f"preview of scene {scene.get('name') or scene.get('family')!r}: "
+        f"{len(scene.get('bodies', []))} bodies"
     )
     rec.close()
     if rec.errors:
