@@ -62,8 +62,8 @@ FAMILIES: dict[str, Family] = {
             blurb="bodies to clean on the sink and cook on the stove",
         ),
         # A regrasp with a *new* grasp direction needs the grasp sampled at the intermediate table pose (level
-        # 2), its IK (3) and the holding motion to the shelf (4); the goal is already reachable at level 3 with
-        # one grasp, so plan from level 4 so that Table IV's skeleton is among the first ones.
+        # 2), its IK (3) and the holding motion to the shelf (4); the goal is already reachable at level 3
+        # with one grasp, so plan from level 4 so that Table IV's skeleton is among the first ones.
         Family(
             "regrasp",
             "take body1 out of a drawer (top grasp), regrasp it on the table if needed, and stand "

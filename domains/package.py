@@ -252,7 +252,8 @@ def resolve_values(
 
 
 def example_problem(package: DomainPackage) -> tuple[str, dict[str, Any]] | None:
-    """(problem text, values) of the package's ``EXAMPLE = ("problem.pddl", "values.json")``, if it has one."""
+    """(problem text, values) of the package's ``EXAMPLE = ("problem.pddl", "values.json")``,
+    if it has one."""
     import json
 
     example = getattr(package.module, "EXAMPLE", None)

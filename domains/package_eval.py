@@ -297,7 +297,10 @@ def _broken(package: str, stream: str, inputs: Any, exc: BaseException) -> str:
         tb = tb.tb_next
     if tb is not None:
         where = f" ({tb.tb_frame.f_code.co_filename}:{tb.tb_lineno})"
-    return f"stream {stream!r} of domain package {package!r} raised {type(exc).__name__}: {exc}{where} on {_short(inputs)}"
+    return (
+        f"stream {stream!r} of domain package {package!r} raised {type(exc).__name__}: "
+        f"{exc}{where} on {_short(inputs)}"
+    )
 
 
 class PackageBackend:

@@ -39,7 +39,8 @@ def make_scene(family: str, bodies: int = 1, seed: int = 0) -> Scene:
 
 
 def make_model(scene: Scene | dict[str, Any]) -> Any:
-    """The state model of a scene: its family package's ``model`` hook (a custom scene: its robot's family)."""
+    """The state model of a scene: its family package's ``model`` hook (a custom scene:
+    its robot's family)."""
     scene = scene if isinstance(scene, Scene) else parse_scene(scene)
     name = scene.family if scene.family in FAMILIES else CUSTOM_FAMILY_OF_ROBOT[scene.robot.kind]
     return importlib.import_module(FAMILIES[name].package).state_model({"scene": scene})

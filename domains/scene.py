@@ -258,7 +258,8 @@ def validate_scene(scene: Scene) -> None:
         for index, b in enumerate(scene.bodies):
             if b.pose[2] - b.size[2] / 2 < scene.floor.z - TOUCH_TOL:
                 raise _err(
-                    f"body {b.name!r} reaches below the floor (z={scene.floor.z:.3f}): raise it onto a surface",
+                    f"body {b.name!r} reaches below the floor (z={scene.floor.z:.3f}): "
+                    "raise it onto a surface",
                     "bodies",
                     index,
                     "pose",
@@ -292,8 +293,9 @@ def validate_scene(scene: Scene) -> None:
             d = math.sqrt(dx * dx + dy * dy + (top + 0.1 - (bz + 0.333)) ** 2)
             if d > PANDA_REACH:
                 raise _err(
-                    f"region {r.name!r} is out of reach: its nearest point is {d:.2f} m from the Panda's shoulder "
-                    f"(reach {PANDA_REACH} m); move it closer to the robot base at ({bx:.2f}, {by:.2f})",
+                    f"region {r.name!r} is out of reach: its nearest point is {d:.2f} m from the Panda's "
+                    f"shoulder (reach {PANDA_REACH} m); "
+                    f"move it closer to the robot base at ({bx:.2f}, {by:.2f})",
                     "regions",
                     ri,
                     "center",

@@ -75,6 +75,7 @@ class SleepBackend:
 
 
 def request_seed(scene_seed: int, request: EvalRequest) -> int:
-    """The seed of a request's draw: the same (scene seed, request seed, inputs) draw the same on any worker."""
+    """The seed of a request's draw: the same (scene seed, request seed, inputs)
+    draw the same on any worker."""
     blob = json.dumps([scene_seed, request.seed, list(request.inputs)], sort_keys=True, default=str).encode()
     return int.from_bytes(hashlib.sha256(blob).digest()[:8], "big")

@@ -40,7 +40,8 @@ def symbolic_task(family: str, bodies: Sequence[str] | int | None = None, **kw: 
 
 
 def body_names(bodies: Sequence[str] | int) -> list[str]:
-    """``3`` -> ``[body1, body2, body3]``; a list of names is checked and returned (the first is the target)."""
+    """``3`` -> ``[body1, body2, body3]``;
+    a list of names is checked and returned (the first is the target)."""
     if isinstance(bodies, int):
         if bodies < 1:
             raise ValueError(f"bodies must be at least 1, got {bodies}")

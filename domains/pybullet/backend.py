@@ -1,7 +1,8 @@
 """The pybullet + OMPL backend of the workers: builds a world from a scene, evaluates one stream request.
 
 Failures (geometric or bad input) come back as ``EvalResult(ok=False, reason=...)``, never as exceptions.
-A request with ``verify`` re-checks that earlier output in the request's state (``domains/pybullet/streams/verify.py``).
+A request with ``verify`` re-checks that earlier output in the request's state
+(``domains/pybullet/streams/verify.py``).
 """
 
 from __future__ import annotations

@@ -3,9 +3,10 @@ check of every path.
 
 Validity checking resolution: OMPL checks edges at ``RESOLUTION`` (radians, or metres for the base) by
 setting the fraction of the space extent explicitly (the default, 1% of the extent, let simplified paths
-through obstacles). Every returned path is re-checked at ``DENSE_STEP`` (0.01 rad per joint / 0.01 m, as `etamp validate`)
-and rejected if any interpolated state collides. Motion cost (eq. 13) is the joint-space path length, a
-documented proxy for the swept volume (base paths: metres plus 0.3 x radians of yaw).
+through obstacles). Every returned path is re-checked at ``DENSE_STEP`` (0.01 rad per joint / 0.01 m,
+as `etamp validate`) and rejected if any interpolated state collides. Motion cost (eq. 13) is the
+joint-space path length, a documented proxy for the swept volume (base paths: metres plus 0.3 x radians
+of yaw).
 """
 
 from __future__ import annotations

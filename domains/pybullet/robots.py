@@ -81,7 +81,8 @@ def mobile_panda_urdf() -> str:
     platform = (
         '<link name="mobile_base"><inertial><mass value="50"/><origin xyz="0 0 0"/>'
         '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>'
-        f'<collision><origin xyz="0 0 {lz / 2}"/><geometry><box size="{lx} {ly} {lz}"/></geometry></collision>'
+        f'<collision><origin xyz="0 0 {lz / 2}"/>'
+        f'<geometry><box size="{lx} {ly} {lz}"/></geometry></collision>'
         "</link>"
         '<joint name="mobile_mount" type="fixed"><parent link="mobile_base"/><child link="panda_link0"/>'
         f'<origin xyz="0 0 {lz}" rpy="0 0 0"/></joint>'

@@ -8,7 +8,8 @@ from domains.symbolic import body_names, facts_block
 
 
 def problem_pddl(bodies: Sequence[str] | int = 1, *, name: str | None = None, **_geometry: object) -> str:
-    """The PDDL problem; every body starts in the drawer, body1 is the target. Geometry keywords are ignored."""
+    """The PDDL problem; every body starts in the drawer, body1 is the target.
+    Geometry keywords are ignored."""
     bs = body_names(bodies)
     objects = [f"{b} - body" for b in bs] + [f"p_{b} - pose" for b in bs]
     objects += ["drawer table shelf - region", "q0 - conf", "camera - camera"]

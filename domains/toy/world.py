@@ -78,7 +78,8 @@ class ToyWorld:
 
     @staticmethod
     def from_json(scene: dict[str, Any]) -> ToyWorld:
-        """The world of a scene written by :meth:`to_json`; a malformed scene raises ValueError saying what."""
+        """The world of a scene written by :meth:`to_json`;
+        a malformed scene raises ValueError saying what."""
         try:
             bodies = tuple(
                 Body(str(b["name"]), float(b["x"]), float(b["width"]), float(b["height"]))

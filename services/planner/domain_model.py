@@ -36,5 +36,6 @@ class DomainModel(Protocol):
         ...
 
     def apply_action(self, state: Any, action: str, args: Sequence[Any]) -> Any:
-        """The state after ``action`` with concrete ``args`` (in the PDDL parameter order); pure, no copies shared."""
+        """The state after ``action`` with concrete ``args`` (in the PDDL parameter order); pure,
+        no copies shared."""
         ...

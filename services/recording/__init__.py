@@ -2,7 +2,8 @@
 
 >>> from services.recording import JobRecording
 >>> rec = JobRecording("recordings/job42.rrd", "job42")   # doctest: +SKIP
->>> rec.world(scene); rec.skeletons(skels); search(..., observer=rec); rec.plan(plan_file); rec.close()  # doctest: +SKIP
+>>> rec.world(scene); rec.skeletons(skels); search(..., observer=rec)  # doctest: +SKIP
+>>> rec.plan(plan_file); rec.close()  # doctest: +SKIP
 
 See :class:`JobRecording` for the verbs and :func:`read_recording` to read a recording back.
 """

@@ -1,4 +1,5 @@
-"""The default layout of a job recording: 3D scene and plan left, search tree right, metrics and logs below it.
+"""The default layout of a job recording: 3D scene and plan left, search tree right,
+metrics and logs below it.
 
 The legend (``search/legend``) says what the colours, sizes and timelines mean."""
 

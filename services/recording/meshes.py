@@ -4,7 +4,8 @@ The Panda's visual meshes in ``pybullet_data`` hold 52k vertices (9 MB of text).
 carries them once, so they are simplified by vertex clustering (vertices within ``cell`` metres merge,
 collapsed triangles are dropped), coloured per vertex from the ``.mtl`` diffuse colours, and given
 area-weighted normals so the viewer shades them. An 8 mm cell keeps the silhouette and the Panda's
-white/grey bands with about a fifth of the 52k vertices; small parts get finer cells (about 0.6 MB of a recording instead of 4.5 MB as OBJ assets).
+white/grey bands with about a fifth of the 52k vertices; small parts get finer cells (about 0.6 MB of a
+recording instead of 4.5 MB as OBJ assets).
 """
 
 from __future__ import annotations

@@ -132,7 +132,8 @@ def animate(
         path = np.asarray(traj, float)
         if path.ndim != 2 or path.shape[1] != kin.dof:
             raise ValueError(
-                f"action {i} ({action.get('name')}): trajectory waypoints must have {kin.dof} values, got shape {path.shape}"
+                f"action {i} ({action.get('name')}): trajectory waypoints must have {kin.dof} values, "
+                f"got shape {path.shape}"
             )
         window = _held_window(action, len(path))
         body = (action.get("values") or {}).get("b")

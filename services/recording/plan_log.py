@@ -159,7 +159,8 @@ class PlanLog:
         cost = float(plan.get("cost", math.nan))
         when = f", found at {found_at:.2f} s" if found_at is not None else ""
         lines = [
-            f"**Plan {self._plans}**: cost {cost:.3f}, {len(anim.actions)} actions, {anim.duration:.1f} s of motion{when}",
+            f"**Plan {self._plans}**: cost {cost:.3f}, {len(anim.actions)} actions, "
+            f"{anim.duration:.1f} s of motion{when}",
             "",
             *(f"{i + 1}. {text.split(': ', 1)[-1]}" for i, (_, text) in enumerate(anim.actions)),
         ]

@@ -78,7 +78,8 @@ def arm_ik(
     base: list[float],
     blockers: set[str] | None = None,
 ) -> tuple[Any, str]:
-    """Arm path pre-grasp -> grasp (list of joint vectors), or (None, why). ``base`` is [] for the fixed Panda.
+    """Arm path pre-grasp -> grasp (list of joint vectors), or (None, why).
+    ``base`` is [] for the fixed Panda.
     ``blockers`` collects the movable bodies that rejected configurations ran into."""
     world.attach(body, grasp)
     world.set_body_pose(body, pose)

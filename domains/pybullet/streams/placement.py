@@ -35,7 +35,8 @@ def _never_fits(size, region_size) -> bool:
 
 
 def placement_free(world: World, body: str) -> str | None:
-    """None if ``body`` (at its current pose) touches no other body or fixed object deeper than the tolerance."""
+    """None if ``body`` (at its current pose) touches no other body or fixed object
+    deeper than the tolerance."""
     uid = world.ids[body]
     p.performCollisionDetection(physicsClientId=world.cid)
     for c in p.getContactPoints(bodyA=uid, physicsClientId=world.cid):

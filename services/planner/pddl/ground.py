@@ -223,7 +223,8 @@ class Relaxed:
             yield (eff[0], *(env.get(t, t) for t in terms))
 
     def reachable(self, init: Iterable[Fact], goal: Formula) -> bool:
-        """Is ``goal`` true in the delete-relaxed fixpoint of ``init`` under the domain's actions and axioms?"""
+        """Is ``goal`` true in the delete-relaxed fixpoint of ``init``
+        under the domain's actions and axioms?"""
         return self._run(init, goal)[0]
 
     def closure(self, init: Iterable[Fact]) -> FactIndex:
@@ -262,7 +263,8 @@ def _demand_sites(
     dom: Domain, goal: Formula | None = None
 ) -> dict[str, list[tuple[tuple[str, ...], dict[str, list[tuple[str, int]]]]]]:
     """Derived predicate -> its uses: (argument terms, variable -> the (predicate, position) of plain atoms of
-    the same conjunction that bind it). A use under a quantifier binds nothing here (its variables are free)."""
+    the same conjunction that bind it).
+    A use under a quantifier binds nothing here (its variables are free)."""
     derived = dom.derived
     sites: dict[str, list[tuple[tuple[str, ...], dict[str, list[tuple[str, int]]]]]] = {}
 

@@ -206,7 +206,8 @@ def parse_domain(text: str, file: str = "domain.pddl") -> Domain:
                 if k not in (":parameters", ":precondition", ":effect"):
                     raise r.fail(
                         kw[k] if isinstance(kw[k], SList) else sec,
-                        f"action {sec[1]}: unknown keyword {k}; expected :parameters, :precondition or :effect",
+                        f"action {sec[1]}: unknown keyword {k}; expected :parameters, "
+                        ":precondition or :effect",
                     )
             params = r.typed_list(
                 r.expect_list(kw.get(":parameters", SList([], sec.line)), "':parameters (...)'"),

@@ -82,7 +82,8 @@ def _head(lst: SList) -> str:
 def _misplaced_keyword(stack: list[SList], sym: Sym, file: str) -> PddlSyntaxError | None:
     """The error for a keyword at the wrong depth (see the module docstring), or None if it is in place."""
     starts_list = not stack[-1]  # '(:action ...' rather than ':effect' inside a section
-    # the depth the keyword is at: a '(:section' list counts as the list itself, a plain keyword as its container
+    # the depth the keyword is at: a '(:section' list counts as the list itself,
+    # a plain keyword as its container
     depth = len(stack) - 1
     if depth == _SECTION_DEPTH:
         return None

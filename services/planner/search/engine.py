@@ -238,7 +238,8 @@ class Search:
         if not self._pending and not self.source.exhausted and not self._outstanding:
             kind = "more"
             if self.source.refreshable:
-                # a refresh round grows the task several times: only when the search is stuck or patience is up
+                # a refresh round grows the task several times: only when the search is stuck or
+                # patience is up
                 if not (stuck or self.cache.evaluations >= self._refresh_due()):
                     return False
                 kind = "refresh"

@@ -165,8 +165,9 @@ def top_k_skeletons(
     alone. ``"auto"``: our own for K* (explicit-state search does not care; no translator cost) and for
     small tasks; the translator for SymK on tasks above ``OWN_SAS_MAX_FACTS`` expanded facts, where
     the translator's multi-valued variables and mutexes make SymK's BDDs several times smaller (cook 5:
-    3.7 s instead of 18.7 s of search; cook 3: 0.8 s instead of 4 s). On small tasks with fewer than k plans, SymK's bidirectional
-    search over the translator's task was seen not to terminate (transport 1); over ours it does."""
+    3.7 s instead of 18.7 s of search; cook 3: 0.8 s instead of 4 s). On small tasks with fewer than k
+    plans, SymK's bidirectional search over the translator's task was seen not to terminate (transport 1);
+    over ours it does."""
     if grounder not in GROUNDERS:
         raise ValueError(f"unknown grounder {grounder!r}; choose 'auto', 'own' or 'translator'")
     if k < 1:

@@ -2,7 +2,8 @@
 
 ``E`` is a number, a function term or arithmetic over them. A term's value comes from, in order:
 
-1. the problem's ``:init`` (``(= (PickCost) 1)``, ``(= (Dist q0 q1) 3.5)``: numeric fluents that never change);
+1. the problem's ``:init`` (``(= (PickCost) 1)``, ``(= (Dist q0 q1) 3.5)``:
+   numeric fluents that never change);
 2. :attr:`CostSpec.values`, the seam through which a domain package's Python ``FUNCTIONS`` (PDDLStream's
    ``(:function ...)`` implementations) give concrete values, asked only for terms over original objects;
 3. the function's optimistic value, for a term over optimistic objects (nothing is known of them before
@@ -145,7 +146,8 @@ class CostModel:
         raise CostError(f"{owner}: the cost {expr!r} is not a number")
 
     def action_cost(self, act: Action, env: dict[str, str]) -> int:
-        """The planners' integer cost of ``act`` with arguments ``env`` (unit when the domain has no costs)."""
+        """The planners' integer cost of ``act`` with arguments ``env``
+        (unit when the domain has no costs)."""
         if not self.uses_costs:
             return 1
         owner = f"action {act.name}"

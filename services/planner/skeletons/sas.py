@@ -10,7 +10,8 @@ streams certified) are evaluated during grounding and vanish.
 
 Supported: conjunctions, disjunctions, negation of atoms and equality, ``exists``, ``forall`` effects,
 derived predicates without negative cycles, action costs (:class:`~.costs.CostModel`). ``forall`` /
-``imply`` conditions arrive compiled into derived predicates (:func:`~services.planner.pddl.rewrite.compile_universals`).
+``imply`` conditions arrive compiled into derived predicates
+(:func:`~services.planner.pddl.rewrite.compile_universals`).
 Anything else (conditional effects) raises :class:`Unsupported` and the caller falls back to the translator.
 """
 
@@ -190,8 +191,9 @@ def write_sas(
     relaxed_index: FactIndex,
     costs: CostModel | None = None,
 ) -> SasTask:
-    """The SAS+ task of ``dom`` (from :func:`~services.planner.pddl.writer.stop_at_goal`) from the full relaxed
-    fixpoint; ``costs`` gives each ground action's cost (default: the domain's constants, unit without)."""
+    """The SAS+ task of ``dom`` (from :func:`~services.planner.pddl.writer.stop_at_goal`)
+    from the full relaxed fixpoint; ``costs`` gives each ground action's cost
+    (default: the domain's constants, unit without)."""
     init_set = set(init)
     costs = costs or CostModel(dom, None, None, lambda _name: False)
     g = _Grounder(dom, objects, relaxed_index, init_set)
@@ -221,8 +223,9 @@ def write_sas(
     rules: list[tuple[dict[int, int], int]] = []
     for ax in dom.axioms:
         types = dict(ax.params)
-        # rules only for the head facts the relaxed fixpoint holds (a body that leaves head variables free,
-        # like UnsafePose(?o ?p)'s, would otherwise be ground for every tuple of objects): each head fixed first
+        # rules only for the head facts the relaxed fixpoint holds (a body that leaves head variables
+        # free, like UnsafePose(?o ?p)'s, would otherwise be ground for every tuple of objects): each head
+        # fixed first
         heads = [
             dict(zip((v for v, _ in ax.params), args, strict=True))
             for args in relaxed_index.by_pred.get(ax.name, [])
