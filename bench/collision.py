@@ -88,10 +88,9 @@ def main(argv: list[str] | None = None) -> int:
         for r in rows
     ]
     text = (
-        f"# Collision check cost of the floor\n\nCommand: `{command}`\n\nMedian of {args.repeats} sweeps over "
-        f"the same {args.confs} random configurations per setting, in one process. Machine: machine.json.\n\n"
-        + "\n".join(lines)
-        + "\n"
+        f"# Collision check cost of the floor\n\nCommand: `{command}`\n\n"
+        f"Median of {args.repeats} sweeps over the same {args.confs} random configurations per setting, "
+        "in one process. Machine: machine.json.\n\n" + "\n".join(lines) + "\n"
     )
     (out / "table.md").write_text(text)
     (out / "results.json").write_text(json.dumps({"command": command, "rows": rows}, indent=1) + "\n")

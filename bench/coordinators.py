@@ -498,12 +498,13 @@ def render(result: dict[str, Any], command: str) -> str:
         lines += [
             "## Throughput: transport-1 jobs, the real planner",
             "",
-            f"{first['jobs']} jobs submitted at once to an HTTP-only API; {first['workers']} worker processes "
-            "behind one Zenoh router; coordinators with --max-running 1; "
-            f"{len(rows) // len(counts)} round(s), each running every configuration in turn.",
+            f"{first['jobs']} jobs submitted at once to an HTTP-only API; "
+            f"{first['workers']} worker processes behind one Zenoh router; "
+            f"coordinators with --max-running 1; {len(rows) // len(counts)} round(s), "
+            "each running every configuration in turn.",
             "",
-            "| coordinators | median wall s | jobs/min | x of the fewest | wall s per round | machine CPU busy "
-            "| CPU s per job | succeeded |",
+            "| coordinators | median wall s | jobs/min | x of the fewest | wall s per round "
+            "| machine CPU busy | CPU s per job | succeeded |",
             "|---:|---:|---:|---:|---|---|---:|---:|",
         ]
         for n in counts:
@@ -550,7 +551,8 @@ def render(result: dict[str, Any], command: str) -> str:
         rows = result["failover"]
         rerun = [r["rerun_s"] for r in rows]
         lines += [
-            f"## Failover: a coordinator killed with SIGKILL mid-job (lease {result['lease_s']:g} s, target < 15 s)",
+            f"## Failover: a coordinator killed with SIGKILL mid-job (lease {result['lease_s']:g} s, "
+            "target < 15 s)",
             "",
             "| repeat | re-run by | seconds until re-run | state | seconds until done |",
             "|---:|---|---:|---|---:|",

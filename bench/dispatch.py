@@ -255,7 +255,8 @@ def _router_deployment(secure: bool, certs: Path, n_workers: int, tag: str) -> A
 
 def security_cost(n_workers: int, evals: int, ms: float, repeats: int) -> dict[str, Any]:
     """Plain vs authenticated (TLS + user/password) deployments through a router, interleaved per repeat:
-    the 0 ms stream pipelined (the per-evaluation cost) and the ``ms`` stream on ``n_workers`` (throughput)."""
+    the 0 ms stream pipelined (the per-evaluation cost)
+    and the ``ms`` stream on ``n_workers`` (throughput)."""
     import tempfile
 
     from services.bus.certs_cli import make_all
@@ -297,7 +298,8 @@ def security_main(args: argparse.Namespace) -> int:
     row = security_cost(args.security_workers, args.overhead_evals, args.ms, args.repeats)
     text = "\n".join(
         [
-            f"## Authenticated Zenoh (TLS + user/password) vs plain TCP, through a router, median of {args.repeats}",
+            "## Authenticated Zenoh (TLS + user/password) vs plain TCP, through a router, "
+            f"median of {args.repeats}",
             "",
             table(
                 [row],
@@ -378,10 +380,10 @@ def compare(against: Path, n_ovh: int, workers: int, evals: int, ms: float, repe
 
 def compare_text(result: dict[str, Any], n_ovh: int, workers: int, ms: float) -> str:
     head = (
-        f"## The pool: this tree / {result['against']} (ABBA, median of {result['repeats']} fresh processes each; "
-        f"{result['machine']}, {result['cores']} cores, load {result['load']:.1f})\n\n"
-        f"Overhead: {n_ovh} evaluations of the 0 ms sleep stream on 1 worker; capacity: {workers} workers on the "
-        f"{ms:g} ms sleep stream.\n"
+        f"## The pool: this tree / {result['against']} (ABBA, median of {result['repeats']} fresh processes "
+        f"each; {result['machine']}, {result['cores']} cores, load {result['load']:.1f})\n\n"
+        f"Overhead: {n_ovh} evaluations of the 0 ms sleep stream on 1 worker; capacity: "
+        f"{workers} workers on the {ms:g} ms sleep stream.\n"
     )
     return (
         head
@@ -486,7 +488,8 @@ def main(argv: list[str] | None = None) -> int:
         r["overhead_est"] = ovh["overhead_pipelined_us"] * 1e-6 * r["evals"] / r["in_process_s"]
 
     md = [
-        f"## Dispatch capacity ({args.ms:g} ms sleep stream, concurrency 1 per worker, median of {args.repeats})",
+        f"## Dispatch capacity ({args.ms:g} ms sleep stream, concurrency 1 per worker, "
+        f"median of {args.repeats})",
         "",
         table(
             cap,

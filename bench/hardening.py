@@ -268,8 +268,8 @@ def main(argv: list[str] | None = None) -> int:
     life = lifecycle(args.workers, args.repeats)
     subs = submission(args.posts)
     md = [
-        f"## Shutdown and supervision (`etamp serve --workers {args.workers}`, median of {args.repeats}, max in "
-        "brackets)",
+        f"## Shutdown and supervision (`etamp serve --workers {args.workers}`, median of {args.repeats}, "
+        "max in brackets)",
         "",
         table(
             [
@@ -286,10 +286,11 @@ def main(argv: list[str] | None = None) -> int:
         ),
         "",
         "sigterm: every process of the tree gone (idle; with a job evaluating streams). kill9: the workers "
-        "gone by themselves after a kill -9 of the service. respawn: a SIGKILLed worker's replacement running; "
-        "live in the pool again.",
+        "gone by themselves after a kill -9 of the service. respawn: "
+        "a SIGKILLed worker's replacement running; live in the pool again.",
         "",
-        f"## Submission checks (POST /jobs answered, median and max of {args.posts}; target < 50 ms for a 422)",
+        f"## Submission checks (POST /jobs answered, median and max of {args.posts}; "
+        "target < 50 ms for a 422)",
         "",
         table(
             subs,

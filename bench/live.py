@@ -330,7 +330,9 @@ ARRIVALS = """
         controller.enqueue(value);
       },
     });
-    return new Response(body, { status: response.status, statusText: response.statusText, headers: response.headers });
+    return new Response(body, {
+      status: response.status, statusText: response.statusText, headers: response.headers,
+    });
   };
 })();
 """
@@ -369,8 +371,10 @@ def table(cost: list[dict[str, Any]], lat: list[dict[str, Any]], command: str) -
         "",
         f"Command: `{command}`",
         "",
-        "Planning (wall): the job's own elapsed_s (the skeleton stage and the search), median, and its ratio:",
-        "the median over rounds of each run against the 0-viewer run of its round (runs go 0, 1, 5 viewers per",
+        "Planning (wall): the job's own elapsed_s "
+        "(the skeleton stage and the search), median, and its ratio:",
+        "the median over rounds of each run against the 0-viewer run of its round "
+        "(runs go 0, 1, 5 viewers per",
         "round). CPU: the event loop's thread (API and relay: the relay's work all runs there) and the",
         "planning (the process's other threads plus the SymK subprocess), medians; relay share: the loop's",
         "extra CPU with viewers over the planning's CPU. All in this one run. Targets: the relay adds < 5%",
@@ -382,9 +386,9 @@ def table(cost: list[dict[str, Any]], lat: list[dict[str, Any]], command: str) -
     ]
     for r in cost:
         lines.append(
-            f"| {r['task']} | {r['viewers']} | {r['runs']} | {r['planning_s']:.2f} | {r['planning_ratio']:.3f} | "
-            f"{r['planning_cpu_s']:.2f} | {r['loop_cpu_s']:.3f} | {r['relay_share']:+.2%} | "
-            f"{r['recording_kb']:.0f} | {r['relayed_mb']:.1f} |"
+            f"| {r['task']} | {r['viewers']} | {r['runs']} | {r['planning_s']:.2f} | "
+            f"{r['planning_ratio']:.3f} | {r['planning_cpu_s']:.2f} | {r['loop_cpu_s']:.3f} | "
+            f"{r['relay_share']:+.2%} | {r['recording_kb']:.0f} | {r['relayed_mb']:.1f} |"
         )
     lines += [
         "",

@@ -98,8 +98,10 @@ def main(argv: list[str] | None = None) -> int:
     rows = measure(args.n, args.repeats)
     command = "etamp bench package " + " ".join(argv if argv is not None else sys.argv[1:])
     text = (
-        f"# The package layer's cost per evaluation (medians of {args.repeats} x {args.n})\n\nCommand: `{command}`\n\n"
-        "| stream | function alone (us) | through the package layer (us) | overhead (us) |\n|---|---:|---:|---:|\n"
+        f"# The package layer's cost per evaluation (medians of {args.repeats} x {args.n})\n\n"
+        f"Command: `{command}`\n\n"
+        "| stream | function alone (us) | through the package layer (us) | overhead (us) |\n"
+        "|---|---:|---:|---:|\n"
         + "\n".join(
             f"| {r['stream']} | {r['direct_us']} | {r['package_us']} | {r['overhead_us']} |" for r in rows
         )

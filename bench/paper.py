@@ -1,4 +1,5 @@
-"""``etamp bench --suite paper``: the paper's benchmark, eTAMP (k=50) against the single-skeleton baseline (k=1).
+"""``etamp bench --suite paper``: the paper's benchmark,
+eTAMP (k=50) against the single-skeleton baseline (k=1).
 
 Tasks transport 1/2/3, cook 1..5, regrasp; ``--instances`` seeded instances each (instance i: scene seed i
 and search seed i); workers 1 and 2 (local worker processes over Zenoh); ``--budget`` seconds per run.
@@ -117,8 +118,10 @@ def write_report(rows: list[dict[str, Any]], out: Path, command: str) -> str:
     text = (
         f"# Paper suite: eTAMP (k=50) vs single-skeleton baseline (k=1)\n\n"
         f"Command: `{command}`\n\n"
-        "Times are the job's time to a plan (skeleton stage + search) over the *successful* runs; success is\n"
-        "the share of runs that returned a plan within the budget *and* whose plan the independent validator\n"
+        "Times are the job's time to a plan (skeleton stage + search) "
+        "over the *successful* runs; success is\n"
+        "the share of runs that returned a plan within the budget "
+        "*and* whose plan the independent validator\n"
         f"accepted ({report.invalid_note(rows)}). Paper figures: eTAMP from Table II/III\n"
         "(cook: the paper gives only Fig. 6), Adaptive PDDLStream from the same tables (700 s timeout).\n"
         "The machine is described in machine.json.\n\n"

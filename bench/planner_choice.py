@@ -54,7 +54,8 @@ def measure(family: str, bodies: int, k: int, timeout_s: float) -> dict[str, Any
 
 def table(rows: list[dict[str, Any]], k: int, timeout_s: float, command: str) -> str:
     head = (
-        f"# Which top-k planner (`--planner auto`): top-{k} at the first planning level, {timeout_s:g} s limit\n\n"
+        f"# Which top-k planner (`--planner auto`): top-{k} at the first planning level, "
+        f"{timeout_s:g} s limit\n\n"
         f"Command: `{command}`\n\n"
         "| task | first plan (actions) | first plan (s) | objects | operators | K* (s) | SymK (s) | auto |\n"
         "|---|---:|---:|---:|---:|---:|---:|---|"

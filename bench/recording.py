@@ -10,7 +10,8 @@
    the search without a recording against the search with the recording as observer, and against the
    whole recording of the job (world, skeletons, observer, plan animation, close).
 
-Run: ``python -m services.cli bench recording [--repeats 5] [--iterations 3000] [--tasks ...] [--json out.json]``.
+Run: ``python -m services.cli bench recording [--repeats 5] [--iterations 3000] [--tasks ...]
+[--json out.json]``.
 """
 
 from __future__ import annotations
@@ -255,32 +256,37 @@ def main(argv: list[str] | None = None) -> int:
         }
     o, p, s = figures["observer"], figures["plan"], figures["toy_search"]
     print(
-        f"observer   {o['recording_ms_per_10k']:.1f} ms per 10k tree events (no-op observer: {o['noop_us_per_10k']:.0f} us); "
-        f"{o['nodes']} nodes -> {o['size_kb']:.0f} KiB, close {o['close_s'] * 1e3:.0f} ms"
+        f"observer   {o['recording_ms_per_10k']:.1f} ms per 10k tree events (no-op observer: "
+        f"{o['noop_us_per_10k']:.0f} us); {o['nodes']} nodes -> {o['size_kb']:.0f} KiB, "
+        f"close {o['close_s'] * 1e3:.0f} ms"
     )
     print(
         f"plan       world {p['world_s_first']:.2f} s first / {p['world_s_second']:.2f} s cached meshes; "
         f"plan {p['plan_s_second'] * 1e3:.0f} ms; recording {p['size_kb']:.0f} KiB"
     )
     print(
-        f"toy search {s['iterations']} playouts, {s['tree_nodes']} nodes, medians of {args.repeats}; recording {s['size_kb']:.0f} KiB"
+        f"toy search {s['iterations']} playouts, {s['tree_nodes']} nodes, medians of {args.repeats}; "
+        f"recording {s['size_kb']:.0f} KiB"
     )
     for kind in ("cpu", "wall"):
         print(
-            f"  {kind:4s}  without observer {s[f'{kind}_s_without'] * 1e3:6.0f} ms   no-op observer {s[f'{kind}_s_noop'] * 1e3:6.0f} ms   "
-            f"recording {s[f'{kind}_s_with'] * 1e3:6.0f} ms   ratio {s[f'{kind}_ratio']:.2f} "
-            f"({s[f'{kind}_ratio_vs_noop']:.2f} against the no-op)"
+            f"  {kind:4s}  without observer {s[f'{kind}_s_without'] * 1e3:6.0f} ms   no-op observer "
+            f"{s[f'{kind}_s_noop'] * 1e3:6.0f} ms   recording {s[f'{kind}_s_with'] * 1e3:6.0f} ms   ratio "
+            f"{s[f'{kind}_ratio']:.2f} ({s[f'{kind}_ratio_vs_noop']:.2f} against the no-op)"
         )
     for r in figures["real"]:
         print(
-            f"{r['task']:12s} {r['nodes']} nodes, {r['actions']} actions, medians of {args.repeats}; recording {r['size_kb']:.0f} KiB; "
-            f"planning time (skeletons {r['skeleton_wall_s']:.2f} s + search CPU) with / without the recording: {r['planning_ratio']:.2f}"
+            f"{r['task']:12s} {r['nodes']} nodes, {r['actions']} actions, medians of {args.repeats}; "
+            f"recording {r['size_kb']:.0f} KiB; planning time (skeletons {r['skeleton_wall_s']:.2f} s + "
+            f"search CPU) with / without the recording: {r['planning_ratio']:.2f}"
         )
         for kind in ("cpu", "wall"):
             print(
-                f"  {kind:4s}  search without {r[f'{kind}_s_without'] * 1e3:6.0f} ms   search with {r[f'{kind}_s_search_with'] * 1e3:6.0f} ms "
-                f"(ratio {r[f'{kind}_ratio_search']:.2f})   whole job's recording incl. plan and close "
-                f"{r[f'{kind}_s_job_with'] * 1e3:6.0f} ms (ratio {r[f'{kind}_ratio_job']:.2f})"
+                f"  {kind:4s}  search without {r[f'{kind}_s_without'] * 1e3:6.0f} ms   "
+                f"search with {r[f'{kind}_s_search_with'] * 1e3:6.0f} ms "
+                f"(ratio {r[f'{kind}_ratio_search']:.2f})   "
+                f"whole job's recording incl. plan and close {r[f'{kind}_s_job_with'] * 1e3:6.0f} ms "
+                f"(ratio {r[f'{kind}_ratio_job']:.2f})"
             )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -24,7 +24,8 @@ PLANNERS: dict[str, int] = {
     "eTAMP": 50,
     "single-skeleton": 1,
 }  # planner name -> k (the paper's baseline: one skeleton)
-# variants of eTAMP measured against it: without failure-directed skeletons (issue 12), and the paper's fixed top-k
+# variants of eTAMP measured against it: without failure-directed skeletons (issue 12),
+# and the paper's fixed top-k
 VARIANTS: dict[str, dict[str, Any]] = {
     "eTAMP": {},
     "eTAMP-undirected": {"directed": False},
@@ -108,7 +109,8 @@ class Run:
 
 
 def run_one(factory: Any, run: Run) -> dict[str, Any]:
-    """Plan ``run`` with evaluators from ``factory`` (see ``services.coordinator.evaluator_factory``); one CSV row."""
+    """Plan ``run`` with evaluators from ``factory`` (see ``services.coordinator.evaluator_factory``);
+    one CSV row."""
     from services.coordinator.pipeline import run_pipeline
     from services.coordinator.spec import JobSpec
 

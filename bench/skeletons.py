@@ -76,12 +76,13 @@ def table(rows: list[dict], planner: str, k: int, repeats: int) -> str:
         f"Skeleton stage, k={k}, planner={planner}, median of {repeats} "
         f"({platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, "
         f"Python {platform.python_version()})\n\n"
-        "| task | wall (s) | min wall (s) | CPU (s) | expansion (s) | top-k (s) | retrace (s) | skeletons | level | objects |\n"
+        "| task | wall (s) | min wall (s) | CPU (s) | expansion (s) | top-k (s) | retrace (s) "
+        "| skeletons | level | objects |\n"
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     )
     lines = [
-        f"| {r['task']} | {r['wall']:.3f} | {r['min']:.3f} | {r['cpu']:.3f} | {r['expansion']:.3f} | {r['topk']:.3f} | "
-        f"{r['retrace']:.3f} | {r['skeletons']} | {r['level']} | {r['objects']} |"
+        f"| {r['task']} | {r['wall']:.3f} | {r['min']:.3f} | {r['cpu']:.3f} | {r['expansion']:.3f} | "
+        f"{r['topk']:.3f} | {r['retrace']:.3f} | {r['skeletons']} | {r['level']} | {r['objects']} |"
         for r in rows
     ]
     return head + "\n" + "\n".join(lines) + "\n"
@@ -94,7 +95,8 @@ def cpu(who):
     return a.ru_utime + a.ru_stime
 from domains.symbolic import symbolic_task
 from services.planner.skeletons import top_k_skeletons
-family, bodies, k, planner, timeout = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], float(sys.argv[5])
+family, bodies, k = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+planner, timeout = sys.argv[4], float(sys.argv[5])
 s0, c0, t0 = cpu(resource.RUSAGE_SELF), cpu(resource.RUSAGE_CHILDREN), time.perf_counter()
 r = top_k_skeletons(symbolic_task(family, bodies), k, planner=planner, timeout_s=timeout)
 own, children = cpu(resource.RUSAGE_SELF) - s0, cpu(resource.RUSAGE_CHILDREN) - c0
@@ -127,8 +129,8 @@ def compare(
         f"Python {platform.python_version()})\n\n"
         "Python: CPU of the process itself (parsing, expansion, grounding, retracing); planner: CPU of its "
         "subprocesses (translator, search), whose run time on one and the same input varies by 2x here.\n\n"
-        "| task | wall (s) | wall, other (s) | wall ratio | Python CPU (s) | other (s) | Python ratio | planner CPU (s) "
-        "| other (s) | planner ratio | skeletons | same costs |\n"
+        "| task | wall (s) | wall, other (s) | wall ratio | Python CPU (s) | other (s) "
+        "| Python ratio | planner CPU (s) | other (s) | planner ratio | skeletons | same costs |\n"
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"
     )
     lines = []

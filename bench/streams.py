@@ -1,8 +1,8 @@
 """``etamp bench streams``: stream evaluation times, world build time and memory per cached world.
 
 Run: ``etamp bench streams [--n 15]`` (pybullet + OMPL in this process; the plans are composed by hand,
-tests/domains/pybullet/compose_support.py, no search). Figures are medians on this machine; compare them as ratios
-within one run.
+tests/domains/pybullet/compose_support.py, no search). Figures are medians on this machine;
+compare them as ratios within one run.
 """
 
 from __future__ import annotations
@@ -67,7 +67,8 @@ def build_figures(n: int) -> None:
             be.close_world(w)
         per_world = _rss_per_world(family, bodies)
         print(
-            f"{family}-{bodies}: world build median {statistics.median(times) * 1000:.1f} ms wall, {statistics.median(cpus) * 1000:.1f} ms CPU, RSS per cached world {per_world:.1f} MB"
+            f"{family}-{bodies}: world build median {statistics.median(times) * 1000:.1f} ms wall, "
+            f"{statistics.median(cpus) * 1000:.1f} ms CPU, RSS per cached world {per_world:.1f} MB"
         )
 
 
@@ -105,7 +106,10 @@ def stream_figures(n: int) -> None:
             pass
         record(c)
         c.close()
-    head = f"{'family:stream':36s} {'calls':>5s} {'fail':>5s} {'wall med ms':>11s} {'wall p90':>9s} {'cpu med ms':>10s}"
+    head = (
+        f"{'family:stream':36s} {'calls':>5s} {'fail':>5s} {'wall med ms':>11s} {'wall p90':>9s} "
+        f"{'cpu med ms':>10s}"
+    )
     print(head)
     for key in sorted(times):
         ts = sorted(times[key])

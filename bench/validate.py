@@ -49,7 +49,8 @@ def main(argv: list[str] | None = None) -> int:
     missing = [str(p) for p in plans if not p.is_file()]
     if missing or args.repeat < 1 or args.step <= 0:
         print(
-            f"error: {'no such plan file: ' + ', '.join(missing) if missing else '--repeat >= 1, --step > 0'}",
+            "error: "
+            f"{'no such plan file: ' + ', '.join(missing) if missing else '--repeat >= 1, --step > 0'}",
             file=sys.stderr,
         )
         return 2
@@ -94,9 +95,10 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['independent_s']:.3f} | {r['pybullet_s']:.3f} | {r['ratio']:.2f} | {target} |"
         )
     text = (
-        f"# Plan validation time\n\nCommand: `{command}`\n\nMedians of {args.repeat} runs per plan and checker "
-        f"in one process, step {args.step}; the validator's first call in the process (URDF and meshes "
-        f"read) took {cold:.2f} s. Machine: machine.json.\n\n" + "\n".join(lines) + "\n"
+        f"# Plan validation time\n\nCommand: `{command}`\n\n"
+        f"Medians of {args.repeat} runs per plan and checker in one process, step {args.step}; "
+        f"the validator's first call in the process (URDF and meshes read) took {cold:.2f} s. "
+        "Machine: machine.json.\n\n" + "\n".join(lines) + "\n"
     )
     (out / "table.md").write_text(text)
     (out / "results.json").write_text(

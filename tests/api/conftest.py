@@ -1,5 +1,6 @@
 """Fixtures of the service tests. ``runner`` is the coordinator stand-in; an end-to-end suite overrides
-that one fixture with the real coordinator (services.coordinator.pipeline_runner.make_runner) and reuses the rest."""
+that one fixture with the real coordinator (services.coordinator.pipeline_runner.make_runner)
+and reuses the rest."""
 
 from __future__ import annotations
 

@@ -120,7 +120,8 @@ def test_crash_restart_loses_nothing(make_service, data_dir, policy):
 def test_second_service_on_the_same_data_dir_is_refused(service, data_dir):
     cmd = [
         sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())",
-        "serve", "--port", "0", "--data-dir", str(data_dir), "--runner-factory", "tests.api.runner_support:make_runner",
+        "serve", "--port", "0", "--data-dir", str(data_dir),
+        "--runner-factory", "tests.api.runner_support:make_runner",
     ]  # fmt: skip
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert result.returncode == 2

@@ -45,7 +45,8 @@ def test_verify_request_and_failure_details_round_trip() -> None:
         (b'{"v": 1, "type": "teleport"}', codec.UNKNOWN_TYPE, "teleport"),
         (b'{"v": 1, "type": "eval", "task": "t"}', codec.MALFORMED, "job"),
         (
-            b'{"v": 1, "type": "eval", "task": "t", "job": "j", "digest": "d", "stream": "s", "inputs": [], "seed": "x"}',
+            b'{"v": 1, "type": "eval", "task": "t", "job": "j", "digest": "d", "stream": "s", "inputs": [], '
+            b'"seed": "x"}',
             codec.MALFORMED,
             "seed",
         ),

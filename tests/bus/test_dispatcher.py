@@ -1,4 +1,5 @@
-"""The worker pool's dispatch rules (services.bus.dispatcher), event by event, on a fake clock in milliseconds.
+"""The worker pool's dispatch rules (services.bus.dispatcher), event by event,
+on a fake clock in milliseconds.
 
 The same rules run against real worker processes in tests/e2e/test_bus_pool.py; here each one is reached
 directly: no sockets, no processes, no sleeping.

@@ -97,7 +97,8 @@ def server(runner: RecordingRunner, tmp_path_factory: pytest.TempPathFactory) ->
 def browser() -> Iterator[object]:
     if not CHROMIUM.exists():
         pytest.skip(
-            f"{CHROMIUM} is missing: install Debian's chromium (apt-get install chromium) to run browser tests"
+            f"{CHROMIUM} is missing: install Debian's chromium (apt-get install chromium) "
+            "to run browser tests"
         )
     from playwright.sync_api import sync_playwright
 

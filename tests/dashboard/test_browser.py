@@ -118,7 +118,8 @@ def test_submit_watch_succeed_and_open_the_recording(server, page, artifacts) ->
     frame = viewer_frame(page)
     frame.wait_for_function("window._handle !== undefined", timeout=60_000)
     frame.wait_for_function(
-        "(() => { try { return window._handle.save_recording().length > 1000 } catch (e) { return false } })()",
+        "(() => { try { return window._handle.save_recording().length > 1000 } "
+        "catch (e) { return false } })()",
         timeout=60_000,
     )
     assert (f"{server.url}/jobs/{job_id}/recording", 200) in recordings
@@ -160,7 +161,8 @@ def test_live_progress_chart_then_cancel(server, page, artifacts) -> None:
     expect()(page.locator("#job-state .badge")).to_have_text("running")
     # progress arrives over server-sent events: the chart grows while the page stays open
     page.wait_for_function(
-        "(document.querySelector('path[data-series=tree_nodes]')?.getAttribute('d') ?? '').split('L').length > 5",
+        "(document.querySelector('path[data-series=tree_nodes]')?.getAttribute('d') ?? '')"
+        ".split('L').length > 5",
         timeout=30_000,
     )
     expect()(page.locator('[data-tile="phase"]')).to_have_text("search")

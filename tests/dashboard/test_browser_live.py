@@ -32,7 +32,8 @@ SAVE = """(() => {
     try {
         const bytes = window._handle.save_recording();
         let text = "";
-        for (let i = 0; i < bytes.length; i += 0x8000) text += String.fromCharCode(...bytes.subarray(i, i + 0x8000));
+        for (let i = 0; i < bytes.length; i += 0x8000)
+            text += String.fromCharCode(...bytes.subarray(i, i + 0x8000));
         return btoa(text);
     } catch (e) { return null; }
 })()"""
@@ -80,7 +81,8 @@ def test_a_running_job_is_watched_live_then_shown_from_its_file(server, page, ar
     # before the job ends: the viewer is connected to the live stream, and what it holds grows (each read
     # of the viewer's recording costs it a moment: read it twice, a few seconds apart)
     frame.wait_for_function(
-        "(() => { try { return window._handle.save_recording().length > 100000 } catch (e) { return false } })()",
+        "(() => { try { return window._handle.save_recording().length > 100000 } "
+        "catch (e) { return false } })()",
         polling=2000,
         timeout=90_000,
     )

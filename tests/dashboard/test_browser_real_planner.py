@@ -45,7 +45,8 @@ def test_a_real_job_from_the_form_to_the_viewer(server, page, artifacts) -> None
     expect()(frame_el).to_be_visible()
     frame = viewer_frame(page)
     frame.wait_for_function(
-        "(() => { try { return window._handle.save_recording().length > 1000 } catch (e) { return false } })()",
+        "(() => { try { return window._handle.save_recording().length > 1000 } "
+        "catch (e) { return false } })()",
         timeout=90_000,
     )
     expect()(frame.locator("canvas")).to_be_visible()

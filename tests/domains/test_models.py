@@ -13,7 +13,8 @@ from domains.registry import make_model, make_scene
 def test_models_import_no_pybullet() -> None:
     code = (
         "import sys; from domains.registry import make_model, make_scene\n"
-        "for f, n in [('transport', 2), ('cook', 2), ('regrasp', 1)]: make_model(make_scene(f, n)).initial_state()\n"
+        "for f, n in [('transport', 2), ('cook', 2), ('regrasp', 1)]: "
+        "make_model(make_scene(f, n)).initial_state()\n"
         "assert 'pybullet' not in sys.modules and 'ompl' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[2])

@@ -155,7 +155,8 @@ STREAMS = dict(_S)
     ("body", "code", "message"),
     [
         (
-            "def ik(block, pose):\n    raise ZeroDivisionError('oops')\n    yield\nSTREAMS['inverse-kinematics'] = ik\n",
+            "def ik(block, pose):\n    raise ZeroDivisionError('oops')\n"
+            "    yield\nSTREAMS['inverse-kinematics'] = ik\n",
             1,
             "stream 'inverse-kinematics' of domain package 'brokenpkg' raised ZeroDivisionError: oops",
         ),

@@ -65,7 +65,8 @@ def test_worker_concurrency_runs_evaluations_side_by_side() -> None:
 
 
 def test_done_callbacks_may_call_back_into_the_pool() -> None:
-    """A search that submits the next evaluation from a done-callback (and reads capacity) must not deadlock."""
+    """A search that submits the next evaluation from a done-callback (and reads capacity)
+    must not deadlock."""
     with embedded_pool(1, "t-chain", request_timeout_s=10) as (pool, _):
         job = pool.bind_job("job-chain", SLEEP_SCENE)
         seen: list[tuple[int, int]] = []

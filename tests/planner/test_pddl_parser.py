@@ -111,7 +111,10 @@ def test_stream_errors():
     bad = "(define (stream s)\n  (:stream f :inputs (?a) :domain (P ?b) :outputs (?x) :certified (Q ?x)))"
     with pytest.raises(PddlSyntaxError, match=r"s.pddl:2: stream f: :domain uses \?b"):
         parse_streams(bad, "s.pddl")
-    bad = "(define (stream s)\n  (:stream f :inputs (?a)\n :domain (or (P ?a)) :outputs (?x) :certified (Q ?x)))"
+    bad = (
+        "(define (stream s)\n  (:stream f :inputs (?a)\n"
+        " :domain (or (P ?a)) :outputs (?x) :certified (Q ?x)))"
+    )
     with pytest.raises(PddlSyntaxError, match="conjunction of plain atoms"):
         parse_streams(bad, "s.pddl")
 
@@ -250,7 +253,8 @@ PROB = "(define (problem x)\n (:domain d)\n (:objects o)\n (:init (p o)\n  (= (C
         ),
         (
             DOM.replace("(r ?x)", "(p ?x)"),
-            "(define (stream s)\n (:stream f :inputs (?a) :domain (p ?a)\n   :outputs (?b) :certified (p ?a ?b)))",
+            "(define (stream s)\n (:stream f :inputs (?a) :domain (p ?a)\n"
+            "   :outputs (?b) :certified (p ?a ?b)))",
             PROB,
             "s.pddl:3",
             "stream f: p expects 1 arguments (as declared in d.pddl), got 2",

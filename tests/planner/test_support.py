@@ -59,8 +59,10 @@ SELF = """(define (domain m)
   (:requirements :strips :typing :equality)
   (:types conf body)
   (:predicates (At ?q - conf) (Holds ?b - body) (Ready))
-  (:action move :parameters (?a - conf ?b - conf) :precondition (At ?a) :effect (and (At ?b) (not (At ?a)) (not (Ready))))
-  (:action swap :parameters (?a - conf ?b - body) :precondition (At ?a) :effect (and (Holds ?b) (not (At ?a))))
+  (:action move :parameters (?a - conf ?b - conf) :precondition (At ?a)
+    :effect (and (At ?b) (not (At ?a)) (not (Ready))))
+  (:action swap :parameters (?a - conf ?b - body) :precondition (At ?a)
+    :effect (and (Holds ?b) (not (At ?a))))
   (:action step :parameters (?a - conf ?b - conf) :precondition (and (At ?a) (not (= ?a ?b)))
     :effect (and (At ?b) (not (At ?a)))))"""
 
