@@ -143,7 +143,7 @@ def _document_bearer_token(app: FastAPI) -> None:
             app.openapi_schema = schema
         return app.openapi_schema
 
-    app.openapi = openapi  # type: ignore[method-assign]
+    app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to extend the schema
 
 
 async def _store_unavailable(request: Request, exc: Exception) -> JSONResponse:

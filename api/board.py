@@ -121,7 +121,7 @@ class JobBoard:
             return  # too big to travel (api.notify); views read the stored progress
         event_id = payload.get("id")
         if isinstance(event_id, int):  # a stored progress sample's seq (a hub that gives SSE ids takes it)
-            self.hub.publish(job_id, kind, data, event_id=event_id)  # type: ignore[call-arg]
+            self.hub.publish(job_id, kind, data, event_id=event_id)
         else:
             self.hub.publish(job_id, kind, data)
 

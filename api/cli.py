@@ -36,7 +36,7 @@ from services.bus.security_cli import add_security_arguments, security_from_args
 from services.errors import CliError
 
 log = logging.getLogger("etamp.serve")
-GRACEFUL_HTTP_S = 2.0  # open connections get this long to finish once the service stops
+GRACEFUL_HTTP_S = 2  # open connections get this long to finish once the service stops (uvicorn: whole s)
 
 
 class Terminated(BaseException):

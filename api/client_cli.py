@@ -230,6 +230,7 @@ def events(client: Any, job_id: str) -> Iterator[tuple[str, dict[str, Any]]]:
     with client.stream("GET", f"/jobs/{job_id}/events", timeout=None) as resp:
         if resp.status_code != 200:
             raise CliError(f"cannot follow job {job_id}: {resp.status_code} {resp.read().decode()[:200]}")
+        data: list[str]
         kind, data = "message", []
         for line in resp.iter_lines():
             if line == "":

@@ -116,8 +116,9 @@ _VERBS = frozenset({"get", "put", "post", "delete", "options", "head", "patch", 
 
 
 def install(app: FastAPI) -> None:
-    app.add_exception_handler(RequestValidationError, _on_validation_error)  # type: ignore[arg-type]
-    app.add_exception_handler(HTTPException, _on_http_error)  # type: ignore[arg-type]
+    # FastAPI's decorator form: Starlette's add_exception_handler is typed for handlers of any Exception
+    app.exception_handler(RequestValidationError)(_on_validation_error)
+    app.exception_handler(HTTPException)(_on_http_error)
     app.add_exception_handler(Exception, _on_unexpected)
 
 

@@ -27,13 +27,21 @@ import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 from pydantic import ValidationError
 
 from api.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
 from api.runner_protocol import JobRunner
-from api.store import CANCELLED_REASON, CoordinatorInfo, JobRecord, JobStore, StoreUnavailable, to_json
+from api.store import (
+    CANCELLED_REASON,
+    CoordinatorInfo,
+    JobRecord,
+    JobState,
+    JobStore,
+    StoreUnavailable,
+    to_json,
+)
 from services.coordinator.spec import JobOutcome, JobSpec
 
 log = logging.getLogger(__name__)
@@ -70,6 +78,13 @@ class _Live:
     unsaved: bool = False  # progress newer than the store's
     unsampled: bool = False  # progress newer than the last stored sample (api.history)
     sampler: ProgressSampler | None = None
+
+
+class _Fence(TypedDict):
+    """The store writes of a job's attempt: refused once another coordinator or attempt holds the job."""
+
+    coordinator: str
+    attempt: int
 
 
 class JobQueue:
@@ -229,8 +244,10 @@ class JobQueue:
                 continue
             with self._cond:
                 live = self._live[record.id] = _Live(record.attempts, time.monotonic() + self.lease_s)
-                if self._stopping:  # claimed while stopping: give it straight back
-                    live.cancel.set()
+                # claimed while stopping: give it straight back (stop() sets _stopping on another thread
+                # during the claim; mypy keeps it narrowed to False from the loop's first check)
+                if self._stopping:
+                    live.cancel.set()  # type: ignore[unreachable]
             try:
                 self._run(record, live)
             except Exception:  # never lose a job or a slot to a bug here
@@ -244,7 +261,7 @@ class JobQueue:
 
     def _run(self, record: JobRecord, live: _Live) -> None:
         job_id = record.id
-        fence = {"coordinator": self.id, "attempt": live.attempt}
+        fence = _Fence(coordinator=self.id, attempt=live.attempt)
         self.store.notifier.event(
             job_id,
             "state",
@@ -310,13 +327,13 @@ class JobQueue:
             progress=progress,
         )
 
-    def _finish(self, job_id: str, live: _Live, state: str, **fields: Any) -> None:
+    def _finish(self, job_id: str, live: _Live, state: JobState, **fields: Any) -> None:
         def write() -> bool:
             return self.store.finish(
                 job_id,
                 state,
                 time.time(),
-                coordinator=self.id,  # type: ignore[arg-type]
+                coordinator=self.id,
                 attempt=live.attempt,
                 **fields,
             )
@@ -352,8 +369,8 @@ class JobQueue:
             except Exception:  # a progress report must never break the run
                 log.exception("job %s: bad progress report %r", job_id, update)
 
-        try:
-            result = self.runner.run(
+        try:  # typed as object: a runner from --runner-factory may break its contract
+            result: object = self.runner.run(
                 job_id, spec, progress=progress, cancel=live.cancel, recording_path=recording
             )
         except Exception as exc:
@@ -397,17 +414,19 @@ class JobQueue:
                 with live.lock:
                     send, live.unsent = live.unsent, False
                     store, live.unsaved = save and live.unsaved, live.unsaved and not save
-                    sample = live.unsampled and live.sampler is not None and live.sampler.due(now)
-                    if sample:
-                        live.unsampled = False
-                        live.sampler.take(now)  # type: ignore[union-attr]
-                    snapshot = dict(live.progress) if send or store or sample else None
+                    sample = False
+                    if live.unsampled and live.sampler is not None and live.sampler.due(now):
+                        sample, live.unsampled = True, False
+                        live.sampler.take(now)
+                    if not (send or store or sample):
+                        continue
+                    snapshot = dict(live.progress)
                 if live.lost:
                     continue
                 try:
                     # a stored sample's seq is the id of the event that carries it (SSE Last-Event-ID)
                     event_id = (
-                        self.store.append_progress(job_id, live.attempt, sample_of(snapshot))  # type: ignore[arg-type]
+                        self.store.append_progress(job_id, live.attempt, sample_of(snapshot))
                         if sample
                         else None
                     )
@@ -419,7 +438,7 @@ class JobQueue:
                         self.store.save_progress(
                             job_id,
                             snapshot,
-                            coordinator=self.id,  # type: ignore[arg-type]
+                            coordinator=self.id,
                             attempt=live.attempt,
                         )
                 except Exception:  # keep flushing the other jobs

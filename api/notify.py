@@ -28,6 +28,8 @@ log = logging.getLogger(__name__)
 
 Channel = Literal["jobs", "cancel", "events"]
 CHANNELS: tuple[Channel, ...] = ("jobs", "cancel", "events")
+# what a handler can listen to: the channels, and the notifier's own signal that signals may have been lost
+Signal = Channel | Literal["reconnected"]
 Handler = Callable[[dict[str, Any]], None]
 PG_CHANNEL_PREFIX = "etamp_"
 # PostgreSQL refuses NOTIFY payloads of 8000 bytes or more; a bigger event travels without its data
@@ -39,7 +41,7 @@ class Notifier(ABC):
         self._handlers: dict[str, list[Handler]] = collections.defaultdict(list)
         self._lock = threading.Lock()
 
-    def subscribe(self, channel: Channel, handler: Handler) -> Callable[[], None]:
+    def subscribe(self, channel: Signal, handler: Handler) -> Callable[[], None]:
         """Call ``handler(payload)`` for each signal on ``channel`` (on a notifier thread: keep it short).
         Returns the function that unsubscribes. Channel ``reconnected`` fires after a lost connection came
         back (signals may have been missed)."""
@@ -99,7 +101,7 @@ class PostgresNotifier(Notifier):
         self._conn: Any | None = None
         self._listening = threading.Event()
 
-    def subscribe(self, channel: Channel, handler: Handler) -> Callable[[], None]:
+    def subscribe(self, channel: Signal, handler: Handler) -> Callable[[], None]:
         unsubscribe = super().subscribe(channel, handler)
         with self._lock:
             if self._thread is None:

@@ -152,8 +152,12 @@ class Health(BaseModel):
     jobs: dict[str, int] = Field(description="jobs in the store by state")
 
 
+def _time(value: float) -> datetime:
+    return datetime.fromtimestamp(value, tz=UTC)
+
+
 def _ts(value: float | None) -> datetime | None:
-    return None if value is None else datetime.fromtimestamp(value, tz=UTC)
+    return None if value is None else _time(value)
 
 
 def links_for(record: JobRecord, *, has_recording: bool, live: bool = False) -> JobLinks:
@@ -193,7 +197,7 @@ def job_view(
         progress=_progress(live_progress if live_progress is not None else record.progress),
         reason=record.reason,
         warning=record.summary.get("warning") if isinstance(record.summary.get("warning"), str) else None,
-        created_at=_ts(record.created_at),
+        created_at=_time(record.created_at),
         started_at=_ts(record.started_at),
         finished_at=_ts(record.finished_at),
         elapsed_s=elapsed,

@@ -102,8 +102,9 @@ class AccessGuard:
         path = scope["path"]
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", ())}
         write = method in WRITE_METHODS
-        needs_token = self.token is not None and (write or self.protect_reads) and not _public(path)
-        if needs_token:
+        # the token this request must present (None: it needs none)
+        token = self.token if (write or self.protect_reads) and not _public(path) else None
+        if token is not None:
             given = _presented_token(headers)
             if given is None:
                 await _send(
@@ -119,7 +120,7 @@ class AccessGuard:
                     {"www-authenticate": 'Bearer realm="etamp"'},
                 )
                 return
-            if not secrets.compare_digest(given.encode(), self.token.encode()):  # type: ignore[union-attr]
+            if not secrets.compare_digest(given.encode(), token.encode()):
                 await _send(
                     send,
                     401,

@@ -17,6 +17,7 @@ the reason. Lease times use the store's own clock, so the coordinators' clocks n
 
 from __future__ import annotations
 
+import builtins
 import json
 import math
 from abc import ABC, abstractmethod
@@ -190,7 +191,7 @@ class JobStore(ABC):
         """Newest first. ``before`` (a cursor: the seq of the last item seen) takes precedence over offset."""
 
     @abstractmethod
-    def ids_in_state(self, state: JobState) -> list[str]:
+    def ids_in_state(self, state: JobState) -> builtins.list[str]:
         """Job ids in one state, oldest first (the queue's order)."""
 
     @abstractmethod
@@ -262,14 +263,14 @@ class JobStore(ABC):
         """running -> queued, keeping its place: a coordinator that stops gives its unfinished job back."""
 
     @abstractmethod
-    def expire_leases(self, now: float, max_attempts: int) -> list[Expired]:
+    def expire_leases(self, now: float, max_attempts: int) -> builtins.list[Expired]:
         """Sweep running jobs whose lease ran out: cancelled if a cancel was asked, failed after
         ``max_attempts`` starts, else queued again (in their place)."""
 
     @abstractmethod
     def recover(
         self, policy: Literal["requeue", "interrupt"], now: float, max_attempts: int | None = None
-    ) -> list[str]:
+    ) -> builtins.list[str]:
         """At start-up of the one service that owns the store (SQLite): jobs left 'running' by a stopped
         service are re-queued (failed once they reached ``max_attempts``) or marked interrupted. Returns
         the ids it changed."""
@@ -283,7 +284,7 @@ class JobStore(ABC):
     @abstractmethod
     def progress_history(
         self, job_id: str, attempt: int, *, after: int = 0, limit: int | None = None
-    ) -> list[ProgressSample]:
+    ) -> builtins.list[ProgressSample]:
         """Samples of run ``attempt`` of a job with seq > ``after``, oldest first."""
 
     # -- coordinators -----------------------------------------------------------------------------------
@@ -292,7 +293,7 @@ class JobStore(ABC):
     def heartbeat(self, info: CoordinatorInfo) -> None: ...
 
     @abstractmethod
-    def coordinators(self, max_age_s: float) -> list[CoordinatorInfo]:
+    def coordinators(self, max_age_s: float) -> builtins.list[CoordinatorInfo]:
         """Coordinators heard from within ``max_age_s`` seconds, oldest first."""
 
     @abstractmethod

@@ -8,6 +8,7 @@ measured by one clock however many hosts renew them. Only the claim differs: Pos
 
 from __future__ import annotations
 
+import builtins
 import json
 from abc import abstractmethod
 from collections.abc import Iterable, Sequence
@@ -35,7 +36,7 @@ COLUMNS = (
     "seq, id, state, spec, progress, reason, plan IS NOT NULL, stats, summary, attempts, created_at, "
     "started_at, finished_at, coordinator, lease_expires_at, cancel_requested, recording"
 )
-Rows = list[Sequence[Any]]
+Rows = Sequence[Sequence[Any]]
 
 
 class SqlJobStore(JobStore):
@@ -93,11 +94,11 @@ class SqlJobStore(JobStore):
         next_cursor = items[-1].seq if len(rows) > limit and items else None
         return Page(items=items, total=int(total), next_cursor=next_cursor)
 
-    def ids_in_state(self, state: JobState) -> list[str]:
+    def ids_in_state(self, state: JobState) -> builtins.list[str]:
         return [r[0] for r in self._rows("SELECT id FROM jobs WHERE state = ? ORDER BY seq", (state,))]
 
     def counts(self) -> dict[str, int]:
-        counts = dict.fromkeys(STATES, 0)
+        counts: dict[str, int] = dict.fromkeys(STATES, 0)
         counts.update({s: int(n) for s, n in self._rows("SELECT state, COUNT(*) FROM jobs GROUP BY state")})
         return counts
 
@@ -262,10 +263,11 @@ class SqlJobStore(JobStore):
             self.notifier.publish("jobs", {"job": job_id})
         return changed
 
-    def expire_leases(self, now: float, max_attempts: int) -> list[Expired]:
+    def expire_leases(self, now: float, max_attempts: int) -> builtins.list[Expired]:
         expired: list[Expired] = []
+        outcome: Literal["cancelled", "failed", "queued"]
         lapsed = "state='running' AND lease_expires_at IS NOT NULL AND lease_expires_at < {now}"
-        for rows, state in (
+        for rows, outcome in (
             (
                 self._rows(
                     self._fmt(
@@ -296,7 +298,7 @@ class SqlJobStore(JobStore):
                 "queued",
             ),
         ):
-            expired.extend(Expired(job_id, state, int(n), owner) for job_id, n, owner in rows)  # type: ignore[arg-type]
+            expired.extend(Expired(job_id, outcome, int(n), owner) for job_id, n, owner in rows)
         for job in expired:
             if job.state == "failed":
                 self._changed(
@@ -314,7 +316,7 @@ class SqlJobStore(JobStore):
 
     def recover(
         self, policy: Literal["requeue", "interrupt"], now: float, max_attempts: int | None = None
-    ) -> list[str]:
+    ) -> builtins.list[str]:
         rows = self._rows("SELECT id, attempts FROM jobs WHERE state='running' ORDER BY seq")
         for job_id, attempts in rows:
             if policy == "interrupt":
@@ -346,7 +348,7 @@ class SqlJobStore(JobStore):
 
     def progress_history(
         self, job_id: str, attempt: int, *, after: int = 0, limit: int | None = None
-    ) -> list[ProgressSample]:
+    ) -> builtins.list[ProgressSample]:
         sql = (
             "SELECT seq, attempt, elapsed_s, data FROM progress_samples "
             "WHERE job_id = ? AND attempt = ? AND seq > ? ORDER BY seq"
@@ -381,7 +383,7 @@ class SqlJobStore(JobStore):
             durable=False,
         )
 
-    def coordinators(self, max_age_s: float) -> list[CoordinatorInfo]:
+    def coordinators(self, max_age_s: float) -> builtins.list[CoordinatorInfo]:
         rows = self._rows(
             self._fmt(
                 "SELECT id, host, pid, started_at, seen_at, max_running, running, workers, {now} - seen_at "

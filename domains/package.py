@@ -44,7 +44,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-DecisionKind = str  # "continuous" | "discrete"
+from services.planner.domain_model import DecisionKind  # "continuous" | "discrete"
+
 ENTRY_POINT_GROUP = "etamp.domains"
 CONTEXT_KEYWORDS = ("fluents", "world", "state", "seed", "samples")
 

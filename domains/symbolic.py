@@ -11,14 +11,18 @@ import importlib
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from domains.families import FAMILIES
+
+if TYPE_CHECKING:
+    from services.planner.skeletons import SymbolicTask
 
 HERE = Path(__file__).resolve().parent
 _NAME = re.compile(r"^[a-z][a-z0-9_\-]*$")
 
 
-def symbolic_task(family: str, bodies: Sequence[str] | int | None = None, **kw: object):
+def symbolic_task(family: str, bodies: Sequence[str] | int | None = None, **kw: object) -> SymbolicTask:
     """Parse ``family``'s domain and streams with a generated problem for ``bodies`` (count or names)."""
     from services.planner.skeletons import SymbolicTask
 

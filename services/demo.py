@@ -86,7 +86,8 @@ def _wait_for_url(serve: subprocess.Popen[str], timeout_s: float = 120.0) -> str
 def _last_job(url: str) -> str:
     import httpx
 
-    return httpx.get(f"{url}/jobs", params={"limit": 1}, timeout=10).json()["items"][0]["id"]
+    job_id: str = httpx.get(f"{url}/jobs", params={"limit": 1}, timeout=10).json()["items"][0]["id"]
+    return job_id
 
 
 def _summary(plan_path: Path) -> None:

@@ -69,7 +69,7 @@ def _int(text: str) -> int | _Bad:
     return int(text)
 
 
-class _Dup(dict):  # type: ignore[type-arg]
+class _Dup(dict[str, Any]):
     """An object in which some key appeared twice (marked while parsing, reported after)."""
 
     duplicate: str = ""

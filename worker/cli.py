@@ -15,9 +15,19 @@ import signal
 import sys
 import threading
 import time
+from typing import TYPE_CHECKING
 
-from services.bus.config import DEFAULT_ROUTER_ENDPOINT, SecurityError, check_endpoint, worker_config
+from services.bus.config import (
+    DEFAULT_ROUTER_ENDPOINT,
+    BusConfig,
+    SecurityError,
+    check_endpoint,
+    worker_config,
+)
 from services.bus.security_cli import add_security_arguments, security_from_args
+
+if TYPE_CHECKING:
+    from worker.server import WorkerServer
 
 ROUTER_LOST = 3  # exit status: the router stayed unreachable past --router-grace
 WATCH_S = 0.25  # how often the worker looks at its parent and its links
@@ -163,7 +173,7 @@ def served_packages(named: list[str]) -> list[str]:
 
 
 def watch(
-    server: object,
+    server: WorkerServer,
     stop: threading.Event,
     *,
     parent_pid: int | None,
@@ -180,7 +190,7 @@ def watch(
                 flush=True,
             )
             return 0
-        if server.connected():  # type: ignore[attr-defined]
+        if server.connected():
             lost_since = None
         elif lost_since is None:
             lost_since = time.monotonic()
@@ -195,7 +205,7 @@ def watch(
     return 0
 
 
-def health_check(config: object, deployment: str, worker_id: str | None, timeout_s: float = 5.0) -> int:
+def health_check(config: BusConfig, deployment: str, worker_id: str | None, timeout_s: float = 5.0) -> int:
     """Exit 0 if this host's worker (``--id``, else any ``<hostname>-*``)
     holds its token and answers hello."""
     import dataclasses
@@ -203,7 +213,7 @@ def health_check(config: object, deployment: str, worker_id: str | None, timeout
 
     from services.bus import codec, keys
 
-    probe = dataclasses.replace(config, lease_ms=None, wait_for_connect=False)  # type: ignore[type-var]
+    probe = dataclasses.replace(config, lease_ms=None, wait_for_connect=False)
     session = probe.open()
     try:
         host = socket.gethostname()

@@ -304,11 +304,12 @@ class WorkerServer:
         assert self._session is not None
         reasons: list[str] = []
         for reply in self._session.get(keys.job_scene(self.deployment, job), timeout=self.scene_timeout_s):
-            if reply.ok is None:
-                reasons.append(reply.err.payload.to_bytes().decode(errors="replace"))
+            sample = reply.ok
+            if sample is None:  # an error reply: reply.result is its ReplyError
+                reasons.append(reply.result.payload.to_bytes().decode(errors="replace"))
                 continue
             try:
-                msg = codec.decode_reply(reply.ok.payload.to_bytes())
+                msg = codec.decode_reply(sample.payload.to_bytes())
             except codec.ProtocolError as exc:
                 reasons.append(exc.reason)
                 continue

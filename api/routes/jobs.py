@@ -25,8 +25,10 @@ router = APIRouter(prefix="/jobs", tags=["jobs"], route_class=StrictJsonRoute)
 EVENT_SILENCE_S = 5.0  # an event stream re-reads its job after this long without an event
 
 
-NOT_FOUND = {404: {"model": ErrorBody, "description": "no such job"}}
-INVALID = {
+# FastAPI's ``responses``: status -> OpenAPI fields
+Responses = dict[int | str, dict[str, Any]]
+NOT_FOUND: Responses = {404: {"model": ErrorBody, "description": "no such job"}}
+INVALID: Responses = {
     422: {"model": ValidationErrorBody, "description": "invalid request; each problem names its field"}
 }
 

@@ -22,7 +22,7 @@ from pydantic import BaseModel, Field
 from api.errors import validation_response
 from api.limits import check_job
 from api.schemas import ErrorBody, ValidationErrorBody
-from api.service import ServiceDep
+from api.service import Service, ServiceDep
 from api.store import to_json
 from services.coordinator.problem import JobInputError
 from services.coordinator.spec import CustomTask, JobSpec, TaskSpec
@@ -39,7 +39,7 @@ class ScenePreview(BaseModel):
     bodies: int
 
 
-def _previews(service: Any) -> Path:
+def _previews(service: Service) -> Path:
     return service.settings.data_dir / "previews"
 
 

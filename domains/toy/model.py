@@ -37,7 +37,8 @@ class ToyModel:
         return repr(sorted(state["poses"].items()))
 
     def decision_kind(self, stream: str) -> DecisionKind | None:
-        return {"sample-pose": "continuous", "sample-grasp": "discrete"}.get(stream)  # type: ignore[return-value]
+        kinds: dict[str, DecisionKind] = {"sample-pose": "continuous", "sample-grasp": "discrete"}
+        return kinds.get(stream)
 
     def discrete_choices(self, stream: str, inputs: Sequence[Any], state: Any) -> Sequence[Any]:
         if stream != "sample-grasp":

@@ -23,6 +23,15 @@ import os
 import secrets
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from cryptography import x509
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.hazmat.primitives.asymmetric.types import (
+        CertificateIssuerPrivateKeyTypes,
+        PrivateKeyTypes,
+    )
 
 DEFAULT_USERS = ("api", "coordinator", "worker")
 VALID_DAYS = 825
@@ -65,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
         written = make_all(args.out, hosts, users, force=args.force)
     except OSError as exc:
         raise CliError(f"cannot write to --out {args.out}: {exc.strerror or exc}") from None
+    except ValueError as exc:  # a ca.pem / ca.key there that cryptography cannot read or sign with
+        raise CliError(f"cannot use the CA in --out {args.out}: {exc} (--force makes a new one)") from None
     kept = "" if written else " (all files already there; --force replaces them)"
     print(f"etamp certs: {args.out}: {', '.join(written) or 'nothing new'}{kept}", file=sys.stderr)
     return 0
@@ -84,8 +95,10 @@ def make_all(out: Path, hosts: list[str], users: list[str], *, force: bool = Fal
         force = True  # a new CA: the router's certificate must be signed again
     if force or not (out / "router.pem").exists() or not (out / "router.key").exists():
         ca_cert = x509.load_pem_x509_certificate((out / "ca.pem").read_bytes())
-        ca_key = serialization.load_pem_private_key((out / "ca.key").read_bytes(), password=None)
-        key, cert = _leaf(ca_key, ca_cert, hosts)
+        issuer_key = _issuer_key(
+            serialization.load_pem_private_key((out / "ca.key").read_bytes(), password=None), out / "ca.key"
+        )
+        key, cert = _leaf(issuer_key, ca_cert, hosts)
         _write(out / "router.key", _key_pem(key), secret=True)
         _write(out / "router.pem", cert.public_bytes(serialization.Encoding.PEM))
         written += ["router.pem", "router.key"]
@@ -116,7 +129,19 @@ def _hostname() -> str:
     return socket.gethostname()
 
 
-def _ca():  # type: ignore[no-untyped-def]
+def _issuer_key(key: PrivateKeyTypes, path: Path) -> CertificateIssuerPrivateKeyTypes:
+    """The CA key as a key that signs certificates; a key of another kind is refused, saying so (DSA too:
+    cryptography deprecates it)."""
+    from cryptography.hazmat.primitives.asymmetric import ec, ed448, ed25519, rsa
+
+    if not isinstance(
+        key, (ec.EllipticCurvePrivateKey, rsa.RSAPrivateKey, ed25519.Ed25519PrivateKey, ed448.Ed448PrivateKey)
+    ):
+        raise ValueError(f"{path} holds a {type(key).__name__}; a CA key is EC, RSA, Ed25519 or Ed448")
+    return key
+
+
+def _ca() -> tuple[ec.EllipticCurvePrivateKey, x509.Certificate]:
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes
     from cryptography.hazmat.primitives.asymmetric import ec
@@ -154,7 +179,9 @@ def _ca():  # type: ignore[no-untyped-def]
     return key, cert
 
 
-def _leaf(ca_key, ca_cert, hosts: list[str]):  # type: ignore[no-untyped-def]
+def _leaf(
+    ca_key: CertificateIssuerPrivateKeyTypes, ca_cert: x509.Certificate, hosts: list[str]
+) -> tuple[ec.EllipticCurvePrivateKey, x509.Certificate]:
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes
     from cryptography.hazmat.primitives.asymmetric import ec
@@ -190,7 +217,7 @@ def _leaf(ca_key, ca_cert, hosts: list[str]):  # type: ignore[no-untyped-def]
     return key, cert
 
 
-def _key_pem(key) -> bytes:  # type: ignore[no-untyped-def]
+def _key_pem(key: ec.EllipticCurvePrivateKey) -> bytes:
     from cryptography.hazmat.primitives import serialization
 
     return key.private_bytes(

@@ -16,13 +16,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import Any, Literal
+from typing import Any, Final, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from services.planner.evaluation import EvalRequest, EvalResult
 
-VERSION = 1
+VERSION: Final = 1
 MAX_MESSAGE_BYTES = 16 * 1024 * 1024
 
 # error codes a worker replies with
@@ -165,7 +165,10 @@ def _task_of(obj: dict[str, Any]) -> str | None:
     return task if isinstance(task, str) else None
 
 
-def _validate(model: type[BaseModel], obj: dict[str, Any]) -> Any:
+_Model = TypeVar("_Model", bound=BaseModel)
+
+
+def _validate(model: type[_Model], obj: dict[str, Any]) -> _Model:
     try:
         return model.model_validate(obj)
     except ValidationError as exc:
@@ -193,7 +196,7 @@ def decode_request(data: bytes) -> HelloRequest | EvalMessage:
 def decode_reply(data: bytes) -> ResultReply | HelloReply | ErrorReply | SceneReply:
     obj = _load(data)
     kind = obj.get("type")
-    models: dict[str, type[BaseModel]] = {
+    models: dict[str, type[ResultReply | HelloReply | ErrorReply | SceneReply]] = {
         "result": ResultReply,
         "hello": HelloReply,
         "error": ErrorReply,

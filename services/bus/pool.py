@@ -406,7 +406,7 @@ class WorkerPool:
             log.exception("pool event %s failed", type(event).__name__)
             return self._dispatcher.take_actions()
 
-    def _decode(self, item: Any) -> Event | None:
+    def _decode(self, item: Event | _RawHello | _RawReply) -> Event | None:
         """Zenoh's bytes as the dispatcher's events (None: nothing to tell it)."""
         if isinstance(item, _RawHello):
             try:
@@ -450,10 +450,11 @@ class WorkerPool:
         tid, attempt, wid = action.tid, action.attempt, action.wid
 
         def on_reply(reply: zenoh.Reply) -> None:
-            if reply.ok is not None:
-                self._events.put(_RawReply(tid, attempt, wid, True, reply.ok.payload.to_bytes()))
-            else:
-                self._events.put(_RawReply(tid, attempt, wid, False, reply.err.payload.to_bytes()))
+            sample = reply.ok
+            if sample is not None:
+                self._events.put(_RawReply(tid, attempt, wid, True, sample.payload.to_bytes()))
+            else:  # the worker's or Zenoh's error reply (reply.result is then its ReplyError)
+                self._events.put(_RawReply(tid, attempt, wid, False, reply.result.payload.to_bytes()))
 
         def on_done() -> None:
             self._events.put(QueryEnded(tid, attempt, wid))
@@ -474,8 +475,9 @@ class WorkerPool:
         wid = action.wid
 
         def on_reply(reply: zenoh.Reply) -> None:
-            if reply.ok is not None:
-                self._events.put(_RawHello(wid, reply.ok.payload.to_bytes()))
+            sample = reply.ok
+            if sample is not None:
+                self._events.put(_RawHello(wid, sample.payload.to_bytes()))
 
         try:
             self._session.get(

@@ -61,6 +61,14 @@ def security_from_values(
             value = (Path(raw) if dest in PATH_FLAGS else raw) if raw != "" else None
         return value
 
+    def path(dest: str) -> Path | None:
+        value = get(dest)
+        return None if value is None else Path(str(value))
+
+    def text(dest: str) -> str | None:
+        value = get(dest)
+        return None if value is None else str(value)
+
     password_file = get("zenoh_password_file")
     password = environ.get("ETAMP_ZENOH_PASSWORD") or None
     if password_file is not None:
@@ -75,13 +83,13 @@ def security_from_values(
         if not password:
             raise SecurityError(f"--zenoh-password-file {password_file} is empty: put the password in it")
     return BusSecurity(
-        tls_ca=get("tls_ca"),  # type: ignore[arg-type]
-        tls_cert=get("tls_cert"),  # type: ignore[arg-type]
-        tls_key=get("tls_key"),  # type: ignore[arg-type]
-        user=get("zenoh_user"),  # type: ignore[arg-type]
+        tls_ca=path("tls_ca"),
+        tls_cert=path("tls_cert"),
+        tls_key=path("tls_key"),
+        user=text("zenoh_user"),
         password=password,
-        users_file=get("zenoh_users"),  # type: ignore[arg-type]
-        config_file=get("zenoh_config"),  # type: ignore[arg-type]
+        users_file=path("zenoh_users"),
+        config_file=path("zenoh_config"),
     )
 
 

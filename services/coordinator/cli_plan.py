@@ -136,6 +136,7 @@ def package_task(args: argparse.Namespace) -> dict[str, Any]:
 
 def job_spec(args: argparse.Namespace) -> JobSpec:
     """The JobSpec these flags describe; a bad value is a CliError naming the flag."""
+    task: dict[str, Any]
     if getattr(args, "package", None) is not None:
         task = package_task(args)
     elif args.family is None:
@@ -146,7 +147,7 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
         if args.scene is None:
             raise CliError("the custom family needs --scene FILE (a scene JSON; `GET /tasks` has its schema)")
         try:  # the service's strict JSON rule: no NaN/Infinity, no duplicate keys (services.strict_json)
-            task: dict[str, Any] = {"family": "custom", "scene": strict_json.loads(args.scene.read_bytes())}
+            task = {"family": "custom", "scene": strict_json.loads(args.scene.read_bytes())}
         except (OSError, strict_json.JsonInputError) as exc:
             where = ".".join(str(p) for p in getattr(exc, "path", []))
             raise CliError(f"cannot read scene {args.scene}: {where + ': ' if where else ''}{exc}") from exc

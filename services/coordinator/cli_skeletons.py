@@ -13,6 +13,10 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from services.planner.skeletons import SymbolicTask
 
 EXIT_OK = 0  # skeletons (all k, or all that exist)
 EXIT_NONE = 1  # none exist: the goal is unreachable, proved
@@ -77,7 +81,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
 
 
-def _optimistic_values(items: list[str], task) -> dict[str, float]:
+def _optimistic_values(items: list[str], task: SymbolicTask) -> dict[str, float]:
     from services.errors import CliError
 
     declared = (set(task.domain.function_params) | {f.name for f in task.costs.functions}) - {"total-cost"}
@@ -102,7 +106,7 @@ def _optimistic_values(items: list[str], task) -> dict[str, float]:
     return out
 
 
-def _task(args: argparse.Namespace):
+def _task(args: argparse.Namespace) -> SymbolicTask:
     from services.errors import CliError
     from services.planner.skeletons import PddlSyntaxError, SymbolicTask
 
@@ -125,7 +129,8 @@ def _task(args: argparse.Namespace):
             raise CliError(
                 "name a task family (transport, cook, regrasp) or give --domain/--stream/--problem"
             )
-        from domains.symbolic import FAMILIES, symbolic_task
+        from domains.families import FAMILIES
+        from domains.symbolic import symbolic_task
 
         if args.family not in FAMILIES:
             raise CliError(f"unknown task family {args.family!r}; choose from {', '.join(FAMILIES)}")
@@ -136,7 +141,7 @@ def _task(args: argparse.Namespace):
         raise CliError(str(exc)) from None
 
 
-def _package_task(args: argparse.Namespace):
+def _package_task(args: argparse.Namespace) -> SymbolicTask:
     """The symbolic task of a domain package's problem, costs from its FUNCTIONS on the given values."""
     from services import strict_json
     from services.coordinator.problem import JobInputError, prepare_package

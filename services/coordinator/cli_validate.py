@@ -11,6 +11,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from services.errors import CliError
 
@@ -82,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     return 0 if report.ok else 1
 
 
-def _package_plan(data: dict, args: argparse.Namespace) -> int:
+def _package_plan(data: dict[str, Any], args: argparse.Namespace) -> int:
     """A domain package's plan: replayed with the package's semantics (domains/package_replay.py) and
     checked by its ``validate`` hook, when it has one."""
     from domains.package import PackageError

@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from services.coordinator.problem import JobInputError, prepare
@@ -87,7 +87,7 @@ def run_pipeline(
     search_budget_s = max(0.001, spec.budget_s - elapsed())
     observer = ProgressObserver(emit, started, recorder)
     pool = getattr(evaluator, "pool", None)  # a worker pool reports dispatches, losses and re-dispatches
-    before = pool.stats() if pool is not None else None
+    before: dict[str, Any] = pool.stats() if pool is not None else {}
     emit({"phase": "search", "elapsed_s": elapsed()})
     try:
         result = plan_task(
@@ -132,9 +132,16 @@ def run_pipeline(
         return JobOutcome(status="failed", reason=result.reason or "no concrete plan found", stats=stats)
     skeleton = result.searched[result.plan.skeleton_index]
     actions = [(s.name, list(s.values), list(s.symbols)) for s in result.plan.steps if s.type == "action"]
-    fields = {"time_s": elapsed(), "cost": result.plan.cost, "skeleton": skeleton.to_json(), "stats": stats}
+    fields: dict[str, Any] = {
+        "time_s": elapsed(),
+        "cost": result.plan.cost,
+        "skeleton": skeleton.to_json(),
+        "stats": stats,
+    }
     if job.scene is None:  # a domain package's problem
-        params = {a.name: [v for v, _ in a.params] for a in job.symbolic.domain.actions.values()}
+        params: dict[str, Sequence[str]] = {
+            a.name: [v for v, _ in a.params] for a in job.symbolic.domain.actions.values()
+        }
         plan = build_package_plan_file(job.scene_dict, params, actions, **fields)
     else:
         plan = build_plan_file(job.scene, actions, **fields)

@@ -13,10 +13,13 @@ import threading
 from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from services.coordinator.pipeline import run_pipeline
 from services.coordinator.spec import JobOutcome, JobSpec
+
+if TYPE_CHECKING:
+    from services.bus.pool import WorkerPool
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +38,7 @@ class PipelineRunner:
         packages: tuple[str, ...] = (),
     ) -> None:
         self._stack = ExitStack()
-        self._pool: Any | None = None
+        self._pool: WorkerPool | None = None
         self.planner = planner
         n = (os.cpu_count() or 1) if workers is None else workers
         if connect is not None or n > 0:
@@ -54,11 +57,12 @@ class PipelineRunner:
             )
 
     def _evaluator(self, job_id: str) -> Callable[[dict[str, Any]], Any]:
-        if self._pool is None:
+        pool = self._pool
+        if pool is None:
             from services.coordinator.in_process_worlds import LocalWorldEvaluator
 
             return lambda scene: LocalWorldEvaluator(scene)
-        return lambda scene: self._pool.bind_job(job_id, scene)
+        return lambda scene: pool.bind_job(job_id, scene)
 
     def run(
         self,

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from domains import registry
 from domains.families import CUSTOM_FAMILY_OF_ROBOT, FAMILIES
 from domains.scene import Scene, SceneError
 from domains.symbolic import symbolic_task
+
+if TYPE_CHECKING:
+    from services.planner.domain_model import DecisionKind
+    from services.planner.skeletons import SymbolicTask
 
 
 class JobInputError(ValueError):
@@ -19,7 +23,7 @@ class JobInputError(ValueError):
 class PreparedJob:
     scene: Scene | None  # None for a domain package's problem (no built-in scene)
     scene_dict: dict[str, Any]  # what the workers get: a built-in scene, or {"family": "package", ...}
-    symbolic: Any  # services.planner.skeletons.SymbolicTask
+    symbolic: SymbolicTask
     model: Any  # a DomainModel
     package: Any = None  # domains.package.DomainPackage of a package task
 
@@ -122,7 +126,9 @@ def _function_values(package: Any, values: dict[str, Any]) -> Any:
     return value
 
 
-def _package_model(package: Any, task: Any, values: dict[str, Any], decisions: dict[str, str]) -> Any:
+def _package_model(
+    package: Any, task: Any, values: dict[str, Any], decisions: dict[str, DecisionKind]
+) -> Any:
     from domains.package_eval import PackageWorld
     from services.planner.generic_model import GenericModel
 
