@@ -28,7 +28,7 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _rate(world, confs: list[list[float]]) -> tuple[float, int]:  # type: ignore[no-untyped-def]
+def _rate(world, confs: list[list[float]]) -> tuple[float, int]:
     hits = 0
     started = time.perf_counter()
     for q in confs:

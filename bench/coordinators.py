@@ -362,7 +362,7 @@ def _queue_jobs(store: Any, n: int) -> list[float]:
                 end_of(job_id).set()
 
     queue = JobQueue(store, _TimedRunner(0.0), coordinator_id="bench-q", max_running=1, poll_interval_s=1.0)
-    board = JobBoard(store, _Hub())  # type: ignore[arg-type]
+    board = JobBoard(store, _Hub())
     board.start()
     queue.start()
     spec = JobSpec.model_validate({"task": {"family": "transport", "bodies": 1, "seed": 0}})

@@ -74,7 +74,7 @@ print(json.dumps(got), flush=True)
 
 def _thread_cpu(thread: threading.Thread) -> float:
     """CPU seconds another thread of this process has used (its POSIX CPU-time clock: ns resolution)."""
-    return time.clock_gettime(time.pthread_getcpuclockid(thread.ident))  # type: ignore[arg-type]
+    return time.clock_gettime(time.pthread_getcpuclockid(thread.ident))
 
 
 def _cpu() -> tuple[float, float]:
@@ -95,7 +95,7 @@ class LatencyProbe:
         self.logged: dict[str, list[float]] = {}  # job id -> wall time of each event's log call
         self.ready = threading.Event()  # set by the bench when the viewer is connected
 
-    def run(self, job_id, spec, *, progress, cancel, recording_path):  # type: ignore[no-untyped-def]
+    def run(self, job_id, spec, *, progress, cancel, recording_path):
         from services.coordinator.spec import JobOutcome
         from services.recording import JobRecording
 
@@ -239,13 +239,13 @@ def _run_job(service: Any, body: dict[str, Any], viewers: int) -> dict[str, floa
             stdout=subprocess.PIPE,
             text=True,
         )
-        if readers.stdout.readline().strip() != "ready":  # type: ignore[union-attr]
+        if readers.stdout.readline().strip() != "ready":
             raise RuntimeError("the viewers' process did not start")
     loop0, (cpu0, kids0) = _thread_cpu(service.thread), _cpu()
     job_id = service.client.post("/jobs", json=body).json()["id"]
     if readers is not None:
-        readers.stdin.write(f"{service.url}/jobs/{job_id}/live.rrd\n")  # type: ignore[union-attr]
-        readers.stdin.flush()  # type: ignore[union-attr]
+        readers.stdin.write(f"{service.url}/jobs/{job_id}/live.rrd\n")
+        readers.stdin.flush()
     while (job := service.client.get(f"/jobs/{job_id}").json())["state"] in ("queued", "running"):
         time.sleep(0.05)
     loop = _thread_cpu(service.thread) - loop0

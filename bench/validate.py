@@ -33,7 +33,7 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _time(fn, plan: dict, step: float, repeat: int) -> tuple[float, object]:  # type: ignore[no-untyped-def]
+def _time(fn, plan: dict, step: float, repeat: int) -> tuple[float, object]:
     times, result = [], None
     for _ in range(repeat):
         started = time.perf_counter()

@@ -33,9 +33,9 @@ class AllowedImportsContract(Contract):
     allowed_modules = fields.ListField(subfield=fields.ModuleField(), required=False)
 
     def check(self, graph: ImportGraph, verbose: bool) -> ContractCheck:
-        allowed = [m.name for m in self.allowed_modules or []]  # type: ignore[attr-defined]
+        allowed = [m.name for m in self.allowed_modules or []]
         illegal: list[dict[str, Any]] = []
-        for source in self.source_modules:  # type: ignore[attr-defined]
+        for source in self.source_modules:
             if source.name not in graph.modules:
                 raise ValueError(f"Module '{source.name}' does not exist.")
             for importer in sorted({source.name} | graph.find_descendants(source.name)):

@@ -73,13 +73,13 @@ class Viewer(threading.Thread):
         return bytes(self.data)
 
 
-def _rows(data: bytes, tmp_path: Path, name: str):  # type: ignore[no-untyped-def]
+def _rows(data: bytes, tmp_path: Path, name: str):
     path = tmp_path / f"{name}.rrd"
     path.write_bytes(data)
     return read_recording(path)
 
 
-def test_a_viewer_watches_a_job_grow_and_gets_the_whole_file(service, tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_a_viewer_watches_a_job_grow_and_gets_the_whole_file(service, tmp_path) -> None:
     job_id = submit(service.client, **WATCHED)
     created = service.client.get(f"/jobs/{job_id}").json()
     assert created["links"]["live"] == f"/jobs/{job_id}/live.rrd"
@@ -106,7 +106,7 @@ def test_a_viewer_watches_a_job_grow_and_gets_the_whole_file(service, tmp_path) 
     assert len(content.latest("search/tree", "GraphNodes:node_ids")) == job["progress"]["tree_nodes"]
 
 
-def test_a_late_viewer_gets_everything_from_the_start(service, tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_a_late_viewer_gets_everything_from_the_start(service, tmp_path) -> None:
     job_id = submit(service.client, **WATCHED)
     wait_state(service.client, job_id, "running", timeout=30)
     path = service.settings.recordings_path / f"{job_id}.rrd"
@@ -134,7 +134,7 @@ def test_a_late_viewer_gets_everything_from_the_start(service, tmp_path) -> None
     assert early.latest("search/skeletons", "TextDocument:text") is not None
 
 
-def test_after_the_end_the_live_url_is_the_finished_file(service) -> None:  # type: ignore[no-untyped-def]
+def test_after_the_end_the_live_url_is_the_finished_file(service) -> None:
     job_id = submit(service.client, task={"family": "transport", "bodies": 1, "seed": 0}, k=5, budget_s=30)
     wait_state(service.client, job_id, {"succeeded", "failed"}, timeout=60)
     resp = service.client.get(f"/jobs/{job_id}/live.rrd")
@@ -142,7 +142,7 @@ def test_after_the_end_the_live_url_is_the_finished_file(service) -> None:  # ty
     assert resp.content == service.client.get(f"/jobs/{job_id}/recording").content
 
 
-def test_no_live_view_without_recordings(make_service, real_runner) -> None:  # type: ignore[no-untyped-def]
+def test_no_live_view_without_recordings(make_service, real_runner) -> None:
     live = make_service(real_runner, record=False)
     job_id = submit(live.client, task={"family": "transport", "bodies": 1, "seed": 0}, k=5, budget_s=30)
     assert live.client.get(f"/jobs/{job_id}").json()["links"]["live"] is None

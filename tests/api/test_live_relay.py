@@ -11,7 +11,7 @@ from api.live import LiveRelay
 from services.recording import JobRecording, read_recording
 
 
-async def _collect(relay: LiveRelay, job_id: str, path: Path, finished) -> list[tuple[float, bytes]]:  # type: ignore[no-untyped-def]
+async def _collect(relay: LiveRelay, job_id: str, path: Path, finished) -> list[tuple[float, bytes]]:
     out = []
     async for piece in relay.stream(job_id, path, finished):
         out.append((time.monotonic(), piece))

@@ -7,7 +7,7 @@ import copy
 from services.recording import read_recording
 
 
-def test_a_family_task_and_a_custom_scene_preview_as_recordings(service, tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_a_family_task_and_a_custom_scene_preview_as_recordings(service, tmp_path) -> None:
     resp = service.client.post("/tasks/preview", json={"family": "transport", "bodies": 3, "seed": 2})
     assert resp.status_code == 200, resp.text
     preview = resp.json()
@@ -33,7 +33,7 @@ def test_a_family_task_and_a_custom_scene_preview_as_recordings(service, tmp_pat
     )
 
 
-def test_problems_name_their_field(service) -> None:  # type: ignore[no-untyped-def]
+def test_problems_name_their_field(service) -> None:
     scene = service.client.post(
         "/tasks/preview", json={"family": "transport", "bodies": 2, "seed": 0}
     ).json()["scene"]

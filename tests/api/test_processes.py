@@ -88,7 +88,7 @@ class Serve:
 
 
 @pytest.fixture
-def serve(tmp_path):  # type: ignore[no-untyped-def]
+def serve(tmp_path):
     started: list[Serve] = []
 
     def start(workers: int) -> Serve:

@@ -61,7 +61,7 @@ def _events(resp: httpx.Response, stop_after: int | None = None) -> list[tuple[s
     return out
 
 
-def test_the_history_of_a_real_job_is_its_whole_curve(service) -> None:  # type: ignore[no-untyped-def]
+def test_the_history_of_a_real_job_is_its_whole_curve(service) -> None:
     job_id = submit(service.client, **ANYTIME)
     wait_state(service.client, job_id, "running", timeout=30)
     deadline = time.monotonic() + 30
@@ -95,7 +95,7 @@ def test_the_history_of_a_real_job_is_its_whole_curve(service) -> None:  # type:
     assert service.client.get("/jobs/nope/progress").status_code == 404
 
 
-def test_events_resume_after_the_last_event_id(service) -> None:  # type: ignore[no-untyped-def]
+def test_events_resume_after_the_last_event_id(service) -> None:
     job_id = submit(service.client, **ANYTIME)
     wait_state(service.client, job_id, "running", timeout=30)
     with httpx.Client(base_url=service.url, timeout=30) as client:

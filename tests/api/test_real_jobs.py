@@ -30,7 +30,7 @@ def runner(real_runner: object) -> object:  # overrides the scripted stand-in of
     return real_runner
 
 
-def test_submit_follow_and_validate(service, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_submit_follow_and_validate(service, tmp_path: Path) -> None:
     job_id = submit(service.client, task={"family": "transport", "bodies": 2, "seed": 2}, k=50, budget_s=90)
     events = read_events(service.url, job_id, timeout=120)
     kinds = [k for k, _ in events]
@@ -54,7 +54,7 @@ def test_submit_follow_and_validate(service, tmp_path: Path) -> None:  # type: i
     assert len(nodes) == job["progress"]["tree_nodes"]
 
 
-def test_cancel_a_running_job_leaves_a_readable_recording(service, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_cancel_a_running_job_leaves_a_readable_recording(service, tmp_path: Path) -> None:
     job_id = submit(
         service.client, task={"family": "cook", "bodies": 3, "seed": 1}, k=50, budget_s=200, stop="budget"
     )
@@ -75,13 +75,13 @@ def test_cancel_a_running_job_leaves_a_readable_recording(service, tmp_path: Pat
     assert content.complete and any(e.startswith("world/") for e in content.entities)
 
 
-def test_workers_lists_the_pool(service) -> None:  # type: ignore[no-untyped-def]
+def test_workers_lists_the_pool(service) -> None:
     body = httpx.get(f"{service.url}/workers", timeout=10).json()
     assert body["count"] == 2
     assert all(w["alive"] for w in body["workers"])
 
 
-def test_a_domain_package_job_plans_through_the_workers(service) -> None:  # type: ignore[no-untyped-def]
+def test_a_domain_package_job_plans_through_the_workers(service) -> None:
     # examples.blocks1d is registered under the etamp.domains entry points: allowed, and served by the workers
     from domains.package_replay import replay
 
@@ -111,7 +111,7 @@ def test_a_domain_package_job_plans_through_the_workers(service) -> None:  # typ
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "task", "package", "values"]
 
 
-def test_the_pybullet_kitchen_package_through_the_job_api(service) -> None:  # type: ignore[no-untyped-def]
+def test_the_pybullet_kitchen_package_through_the_job_api(service) -> None:
     import json
 
     from domains.package_replay import replay

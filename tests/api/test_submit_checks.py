@@ -24,13 +24,13 @@ def custom(scene: dict[str, Any], **job: Any) -> dict[str, Any]:
     return {"task": {"family": "custom", "scene": scene}, "k": 5, "budget_s": 10, **job}
 
 
-def edited(fn) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+def edited(fn) -> dict[str, Any]:
     scene = copy.deepcopy(base_scene())
     fn(scene)
     return custom(scene)
 
 
-def _set(path: list[Any], value: Any):  # type: ignore[no-untyped-def]
+def _set(path: list[Any], value: Any):
     def apply(scene: dict[str, Any]) -> None:
         target = scene
         for p in path[:-1]:

@@ -11,7 +11,7 @@ from tests.e2e.bus_support import processes, spawn
 pytestmark = pytest.mark.timeout(60)
 
 
-def test_router_reports_a_busy_port(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_router_reports_a_busy_port(tmp_path) -> None:
     with socket.socket() as s, processes() as procs:
         s.bind(("127.0.0.1", 0))
         s.listen()

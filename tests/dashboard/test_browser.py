@@ -54,7 +54,7 @@ def fill_form(page, **fields: str) -> None:
             page.fill(ids[name], value)
 
 
-def viewer_frame(page, timeout_s: float = 30.0):  # type: ignore[no-untyped-def]
+def viewer_frame(page, timeout_s: float = 30.0):
     """The embedded viewer's frame, once the iframe has navigated to it (it is in the page before that)."""
     deadline = time.monotonic() + timeout_s
     while not (frames := [f for f in page.frames if "/viewer/" in f.url]):

@@ -40,13 +40,13 @@ SAVE = """(() => {
 
 
 @pytest.fixture(scope="module")
-def runner():  # type: ignore[no-untyped-def]  # the real coordinator instead of the scripted runner
+def runner():  # the real coordinator instead of the scripted runner
     real = make_runner(workers=0)  # streams evaluated in the service's own process
     yield real
     real.close()
 
 
-def viewer_content(frame, tmp_path: Path, name: str):  # type: ignore[no-untyped-def]
+def viewer_content(frame, tmp_path: Path, name: str):
     """What the embedded viewer holds right now (its recording, encoded by the viewer itself), read back."""
     encoded = frame.evaluate(SAVE)
     if not encoded:
@@ -56,12 +56,12 @@ def viewer_content(frame, tmp_path: Path, name: str):  # type: ignore[no-untyped
     return read_recording(path)
 
 
-def tree_size(content) -> int:  # type: ignore[no-untyped-def]
+def tree_size(content) -> int:
     nodes = content.latest("search/tree", "GraphNodes:node_ids") if content is not None else None
     return len(nodes or ())
 
 
-def test_a_running_job_is_watched_live_then_shown_from_its_file(server, page, artifacts, tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_a_running_job_is_watched_live_then_shown_from_its_file(server, page, artifacts, tmp_path) -> None:
     streams: list[tuple[str, int]] = []
     page.on(
         "response",
@@ -129,7 +129,7 @@ def test_a_running_job_is_watched_live_then_shown_from_its_file(server, page, ar
     assert page.errors == []
 
 
-def test_the_whole_curve_is_drawn_when_the_page_is_opened_after_the_end(server, page) -> None:  # type: ignore[no-untyped-def]
+def test_the_whole_curve_is_drawn_when_the_page_is_opened_after_the_end(server, page) -> None:
     body = {**LONG_JOB, "budget_s": 8}
     job_id = httpx.post(f"{server.url}/jobs", json=body).json()["id"]
     wait_state(server, job_id, {"succeeded"}, timeout_s=120)
@@ -149,7 +149,7 @@ def test_the_whole_curve_is_drawn_when_the_page_is_opened_after_the_end(server, 
     assert page.errors == []
 
 
-def test_a_custom_scene_from_the_form_previewed_then_planned(server, page, artifacts, tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_a_custom_scene_from_the_form_previewed_then_planned(server, page, artifacts, tmp_path) -> None:
     open_index(page, server)
     page.select_option("#f-family", "custom")
     expect()(page.locator("#f-bodies")).to_be_hidden()
@@ -190,7 +190,7 @@ def test_a_custom_scene_from_the_form_previewed_then_planned(server, page, artif
     assert page.errors == []
 
 
-def test_a_custom_scene_with_errors_shows_them_at_the_field(server, page, artifacts) -> None:  # type: ignore[no-untyped-def]
+def test_a_custom_scene_with_errors_shows_them_at_the_field(server, page, artifacts) -> None:
     open_index(page, server)
     page.select_option("#f-family", "custom")
     page.click("#f-task-scene-example")

@@ -16,13 +16,13 @@ pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
 
 
 @pytest.fixture(scope="module")
-def runner():  # type: ignore[no-untyped-def]  # overrides the scripted runner of conftest.py
+def runner():  # overrides the scripted runner of conftest.py
     real = make_runner(workers=0)  # streams evaluated in the service's own process
     yield real
     real.close()
 
 
-def test_a_real_job_from_the_form_to_the_viewer(server, page, artifacts) -> None:  # type: ignore[no-untyped-def]
+def test_a_real_job_from_the_form_to_the_viewer(server, page, artifacts) -> None:
     open_index(page, server)
     fill_form(
         page, family="transport", bodies="2", task_seed="1", k="50", budget_s="60", stop="first", seed="0"

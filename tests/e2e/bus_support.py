@@ -72,7 +72,7 @@ def processes() -> Iterator[list[subprocess.Popen[bytes]]]:
         kill(procs)
 
 
-def wait_until(pred, timeout_s: float, what: str) -> None:  # type: ignore[no-untyped-def]
+def wait_until(pred, timeout_s: float, what: str) -> None:
     deadline = time.monotonic() + timeout_s
     while not pred():
         if time.monotonic() > deadline:

@@ -24,7 +24,7 @@ def compose() -> dict:
     return yaml.safe_load((REPO / "compose.yaml").read_text())
 
 
-def parse(module, argv: list[str]) -> argparse.Namespace:  # type: ignore[no-untyped-def]
+def parse(module, argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(exit_on_error=False)
     module.add_arguments(p)
     return p.parse_args(argv)

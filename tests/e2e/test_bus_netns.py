@@ -43,7 +43,7 @@ def _netns_available() -> str | None:
 
 
 @pytest.fixture
-def hosts():  # type: ignore[no-untyped-def]
+def hosts():
     """Two 'hosts' (namespaces) with a /30 link each to the root namespace; yields [(ns, host_ip, ns_ip)]."""
     why = _netns_available()
     if why:
@@ -73,7 +73,7 @@ def hosts():  # type: ignore[no-untyped-def]
             _ip("netns", "del", ns, check=False)
 
 
-def test_workers_in_two_namespaces_serve_through_a_router(hosts) -> None:  # type: ignore[no-untyped-def]
+def test_workers_in_two_namespaces_serve_through_a_router(hosts) -> None:
     port = free_port()
     listen = [f"tcp/{host_ip}:{port}" for _, host_ip, _, _ in hosts] + [f"tcp/127.0.0.1:{port}"]
     with processes() as procs:

@@ -73,7 +73,7 @@ def test_done_callbacks_may_call_back_into_the_pool() -> None:
         finished = threading.Event()
 
         def step(i: int) -> None:
-            def on_done(fut) -> None:  # type: ignore[no-untyped-def]
+            def on_done(fut) -> None:
                 assert fut.result().ok
                 seen.append((i, pool.stats()["completed"] + job.capacity * 0))
                 if i < 9:

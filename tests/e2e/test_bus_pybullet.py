@@ -65,11 +65,11 @@ def test_transport_streams_through_two_workers_match_in_process() -> None:
 class PoolComposer(Composer):
     """The worlds helper's hand-composed transfer, with every stream evaluated by the worker pool."""
 
-    def __init__(self, scene, job, seed: int = 0) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, scene, job, seed: int = 0) -> None:
         super().__init__(scene, seed)
         self.job = job
 
-    def eval(self, stream: str, *inputs, samples: int = 1) -> EvalResult:  # type: ignore[no-untyped-def]
+    def eval(self, stream: str, *inputs, samples: int = 1) -> EvalResult:
         self.seed += 1
         res = self.job.submit(EvalRequest(stream, tuple(inputs), self.state, self.seed, samples)).result(
             timeout=60
@@ -78,7 +78,7 @@ class PoolComposer(Composer):
         return res
 
 
-def test_a_transfer_planned_through_two_workers_validates(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_a_transfer_planned_through_two_workers_validates(tmp_path) -> None:
     scene = make_scene("transport", bodies=1, seed=3)
     with embedded_pool(2, "t-plan", request_timeout_s=60) as (pool, workers):
         job = pool.bind_job("job-plan", scene_to_json(scene))

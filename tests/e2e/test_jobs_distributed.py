@@ -100,7 +100,7 @@ def test_killing_every_worker_fails_the_job_with_a_reason() -> None:
 
 
 @pytest.mark.netns
-def test_a_job_uses_workers_on_two_hosts(hosts) -> None:  # type: ignore[no-untyped-def]  # noqa: F811
+def test_a_job_uses_workers_on_two_hosts(hosts) -> None:  # noqa: F811
     port = free_port()
     listen = [f"tcp/{host_ip}:{port}" for _, host_ip, _, _ in hosts] + [f"tcp/127.0.0.1:{port}"]
     with processes() as procs:

@@ -144,7 +144,7 @@ def test_plan_view_without_a_display_says_where_to_watch(tmp_path: Path) -> None
     assert "status: succeeded" in res.stdout
 
 
-def test_view_flags_that_do_not_go_together(capsys) -> None:  # type: ignore[no-untyped-def]
+def test_view_flags_that_do_not_go_together(capsys) -> None:
     assert main(["plan", "transport", "--viewer", "rerun"]) == 2
     assert "add --view" in capsys.readouterr().err
     assert main(["submit", "transport", "--view", "--no-follow"]) == 2
@@ -159,10 +159,10 @@ def real_runner() -> Iterator[object]:
 
 
 @pytest.fixture
-def make_service(real_runner, tmp_path):  # type: ignore[no-untyped-def]
+def make_service(real_runner, tmp_path):
     started = []
 
-    def make(**overrides):  # type: ignore[no-untyped-def]
+    def make(**overrides):
         settings = Settings.load({}, data_dir=tmp_path / f"data{len(started)}", **overrides)
         started.append(start_service(settings, real_runner))
         return started[-1]
@@ -172,7 +172,7 @@ def make_service(real_runner, tmp_path):  # type: ignore[no-untyped-def]
         service.stop()
 
 
-def test_submit_view_watches_the_job_s_live_stream(make_service, tmp_path, monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_submit_view_watches_the_job_s_live_stream(make_service, tmp_path, monkeypatch, capsys) -> None:
     monkeypatch.delenv("DISPLAY", raising=False)
     service = make_service()
     saved = tmp_path / "viewer.rrd"
@@ -214,7 +214,7 @@ def test_submit_view_watches_the_job_s_live_stream(make_service, tmp_path, monke
     ]
 
 
-def test_submit_view_needs_recordings(make_service, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_submit_view_needs_recordings(make_service, capsys) -> None:
     service = make_service(record=False)
     rc = main(["submit", "transport", "--bodies", "1", "--url", service.url, "--view"])
     assert rc == 2 and "writes no recordings" in capsys.readouterr().err

@@ -41,7 +41,7 @@ def test_kill_9_of_the_planning_process_ends_its_subprocess(nice: int) -> None:
         start_new_session=True,
     )
     try:
-        child = psutil.Process(int(proc.stdout.readline()))  # type: ignore[union-attr]
+        child = psutil.Process(int(proc.stdout.readline()))
         assert child.nice() == nice
         time.sleep(0.2)
         assert child.is_running() and child.status() != psutil.STATUS_ZOMBIE

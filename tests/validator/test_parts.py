@@ -87,7 +87,7 @@ def test_start_configurations_are_free_and_the_grasp_frame_is_known() -> None:
     assert frames[GRASP_FRAME][0][2, 2] < -0.99  # at home the hand points down
 
 
-def _box(name: str, size, pose, kind: str = "body"):  # type: ignore[no-untyped-def]
+def _box(name: str, size, pose, kind: str = "body"):
     from services.validator.plan import BodyInfo, SurfaceInfo
 
     return (
@@ -146,7 +146,7 @@ def test_resting_region_says_what_is_off() -> None:
         (lambda p: p["scene"]["bodies"][0].update(size=[0.05, 0.0, 0.08]), "every size must be positive"),
     ],
 )
-def test_a_malformed_plan_file_is_an_issue_naming_the_field(change, message: str) -> None:  # type: ignore
+def test_a_malformed_plan_file_is_an_issue_naming_the_field(change, message: str) -> None:
     plan = fixture("transport3.json")
     change(plan)
     report = validate_plan(plan)

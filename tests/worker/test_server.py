@@ -60,7 +60,7 @@ class Harness:
 
 
 @pytest.fixture
-def harness():  # type: ignore[no-untyped-def]
+def harness():
     h = Harness()
     try:
         yield h
@@ -68,7 +68,7 @@ def harness():  # type: ignore[no-untyped-def]
         h.close()
 
 
-def start_worker(h: Harness, procs: list, wid: str = "w0"):  # type: ignore[no-untyped-def]
+def start_worker(h: Harness, procs: list, wid: str = "w0"):
     p = spawn(worker_args(h.endpoint, DEP, wid))
     procs.append(p)
     wait_until(lambda: any(k == "PUT" for _, k in h.events), 30, "the worker's liveliness token")
@@ -131,7 +131,7 @@ def test_sigterm_finishes_held_work_then_exits(harness: Harness) -> None:
         assert gone and gone[0] < got[0][0], "the token must disappear before the held work finishes"
 
 
-def test_a_second_worker_with_a_live_id_refuses_to_start(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_a_second_worker_with_a_live_id_refuses_to_start(tmp_path) -> None:
     router = f"tcp/127.0.0.1:{free_port()}"
     with processes() as procs:
         procs.append(spawn(["router", "--listen", router]))

@@ -42,7 +42,7 @@ def one() -> tuple[World, object]:
     world.close()
 
 
-def test_the_palm_inside_the_held_body_is_a_collision(one) -> None:  # type: ignore[no-untyped-def]
+def test_the_palm_inside_the_held_body_is_a_collision(one) -> None:
     world, model = one
     state = model.initial_state()
     pose = state["bodies"]["body1"]
@@ -67,7 +67,7 @@ def test_the_palm_inside_the_held_body_is_a_collision(one) -> None:  # type: ign
             assert "robot link 8 collides with body1" in hit  # the palm, not excused
 
 
-def test_a_grasp_that_drives_the_palm_into_the_body_has_no_ik(one) -> None:  # type: ignore[no-untyped-def]
+def test_a_grasp_that_drives_the_palm_into_the_body_has_no_ik(one) -> None:
     world, model = one
     state = model.initial_state()
     pose = state["bodies"]["body1"]
@@ -79,7 +79,7 @@ def test_a_grasp_that_drives_the_palm_into_the_body_has_no_ik(one) -> None:  # t
     assert not deep.ok and "collides with body1" in deep.reason, deep.reason
 
 
-def test_no_collision_free_configuration_reaches_below_the_floor(one) -> None:  # type: ignore[no-untyped-def]
+def test_no_collision_free_configuration_reaches_below_the_floor(one) -> None:
     """Measured with the validator's own link hulls (pybullet's AABBs carry a margin)."""
     from services.validator.replay import robot_model
 

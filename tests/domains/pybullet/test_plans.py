@@ -21,7 +21,7 @@ from tests.domains.pybullet.compose_support import Composer, StreamFailed
 REPO = Path(__file__).resolve().parents[3]
 
 
-def validate_plan(plan) -> Report:  # type: ignore[no-untyped-def]
+def validate_plan(plan) -> Report:
     """The independent validator's report; the pybullet replay must reach the same verdict."""
     report = independent(plan)
     second = replay_in_pybullet(plan)

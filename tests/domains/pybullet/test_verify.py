@@ -26,7 +26,7 @@ class Env:
         self.model = make_model(self.scene)
         self.state = self.model.initial_state()
 
-    def ev(self, stream: str, *inputs, state=None, seed: int = 1, verify=None) -> EvalResult:  # type: ignore
+    def ev(self, stream: str, *inputs, state=None, seed: int = 1, verify=None) -> EvalResult:
         req = EvalRequest(
             stream, tuple(inputs), state or self.state, seed, 1, None if verify is None else tuple(verify)
         )
