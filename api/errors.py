@@ -38,7 +38,10 @@ def field_errors(errors: Any, *, content_type: str = "application/json") -> list
             msg = f"malformed JSON at character {position}" + (f": {cause}" if cause else "")
             loc = ["body"]
         elif loc == ["body"] and kind == "model_attributes_type" and "json" not in content_type:
-            msg = f"the body must be a JSON object sent with Content-Type: application/json (got {content_type or 'none'!r})"
+            msg = (
+                "the body must be a JSON object sent with Content-Type: application/json "
+                f"(got {content_type or 'none'!r})"
+            )
         elif loc == ["body"] and kind == "model_attributes_type":
             msg = 'the body must be a JSON object (a job: {"task": {"family": ...}, ...})'
         elif kind not in _UNQUOTED and "input" in err:
@@ -113,8 +116,9 @@ _VERBS = frozenset({"get", "put", "post", "delete", "options", "head", "patch", 
 
 
 def install(app: FastAPI) -> None:
-    app.add_exception_handler(RequestValidationError, _on_validation_error)  # type: ignore[arg-type]
-    app.add_exception_handler(HTTPException, _on_http_error)  # type: ignore[arg-type]
+    # FastAPI's decorator form: Starlette's add_exception_handler is typed for handlers of any Exception
+    app.exception_handler(RequestValidationError)(_on_validation_error)
+    app.exception_handler(HTTPException)(_on_http_error)
     app.add_exception_handler(Exception, _on_unexpected)
 
 

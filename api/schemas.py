@@ -54,8 +54,9 @@ class JobLinks(BaseModel):
     recording: str | None = Field(None, description="set once the recording file exists")
     live: str | None = Field(
         None,
-        description="while the job is queued or running (and recordings are on): its recording streamed live, "
-        "the URL a Rerun viewer opens (`rerun <service URL>/jobs/{id}/live.rrd`)",
+        description="while the job is queued or running (and recordings are on): "
+        "its recording streamed live, the URL a Rerun viewer opens "
+        "(`rerun <service URL>/jobs/{id}/live.rrd`)",
     )
     progress: str = Field(description="the job's stored progress history (the whole curve)")
 
@@ -151,8 +152,12 @@ class Health(BaseModel):
     jobs: dict[str, int] = Field(description="jobs in the store by state")
 
 
+def _time(value: float) -> datetime:
+    return datetime.fromtimestamp(value, tz=UTC)
+
+
 def _ts(value: float | None) -> datetime | None:
-    return None if value is None else datetime.fromtimestamp(value, tz=UTC)
+    return None if value is None else _time(value)
 
 
 def links_for(record: JobRecord, *, has_recording: bool, live: bool = False) -> JobLinks:
@@ -192,7 +197,7 @@ def job_view(
         progress=_progress(live_progress if live_progress is not None else record.progress),
         reason=record.reason,
         warning=record.summary.get("warning") if isinstance(record.summary.get("warning"), str) else None,
-        created_at=_ts(record.created_at),
+        created_at=_time(record.created_at),
         started_at=_ts(record.started_at),
         finished_at=_ts(record.finished_at),
         elapsed_s=elapsed,

@@ -102,8 +102,9 @@ class AccessGuard:
         path = scope["path"]
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", ())}
         write = method in WRITE_METHODS
-        needs_token = self.token is not None and (write or self.protect_reads) and not _public(path)
-        if needs_token:
+        # the token this request must present (None: it needs none)
+        token = self.token if (write or self.protect_reads) and not _public(path) else None
+        if token is not None:
             given = _presented_token(headers)
             if given is None:
                 await _send(
@@ -111,14 +112,15 @@ class AccessGuard:
                     401,
                     {
                         "detail": (
-                            "this service needs its API token: send Authorization: Bearer <token> (etamp submit: "
-                            "--token-file FILE or ETAMP_TOKEN; the dashboard: log in at /login)"
+                            "this service needs its API token: send Authorization: Bearer <token> "
+                            "(etamp submit: --token-file FILE or ETAMP_TOKEN; "
+                            "the dashboard: log in at /login)"
                         )
                     },
                     {"www-authenticate": 'Bearer realm="etamp"'},
                 )
                 return
-            if not secrets.compare_digest(given.encode(), self.token.encode()):  # type: ignore[union-attr]
+            if not secrets.compare_digest(given.encode(), token.encode()):
                 await _send(
                     send,
                     401,
@@ -213,8 +215,8 @@ class HostGuard(TrustedHostMiddleware):
                 await JSONResponse(
                     {
                         "detail": (
-                            f"this service does not serve the host {raw!r}; if that is its name, start it with "
-                            f"--allowed-host {host or 'NAME'} (or ETAMP_ALLOWED_HOSTS)"
+                            f"this service does not serve the host {raw!r}; if that is its name, "
+                            f"start it with --allowed-host {host or 'NAME'} (or ETAMP_ALLOWED_HOSTS)"
                         )
                     },
                     status_code=400,

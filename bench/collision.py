@@ -28,7 +28,7 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _rate(world, confs: list[list[float]]) -> tuple[float, int]:  # type: ignore[no-untyped-def]
+def _rate(world, confs: list[list[float]]) -> tuple[float, int]:
     hits = 0
     started = time.perf_counter()
     for q in confs:
@@ -88,10 +88,9 @@ def main(argv: list[str] | None = None) -> int:
         for r in rows
     ]
     text = (
-        f"# Collision check cost of the floor\n\nCommand: `{command}`\n\nMedian of {args.repeats} sweeps over "
-        f"the same {args.confs} random configurations per setting, in one process. Machine: machine.json.\n\n"
-        + "\n".join(lines)
-        + "\n"
+        f"# Collision check cost of the floor\n\nCommand: `{command}`\n\n"
+        f"Median of {args.repeats} sweeps over the same {args.confs} random configurations per setting, "
+        "in one process. Machine: machine.json.\n\n" + "\n".join(lines) + "\n"
     )
     (out / "table.md").write_text(text)
     (out / "results.json").write_text(json.dumps({"command": command, "rows": rows}, indent=1) + "\n")

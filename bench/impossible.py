@@ -74,7 +74,8 @@ def main(argv: list[str] | None = None) -> int:
             "",
             f"Command: `{command.strip()}`",
             "",
-            f"Runs: {len(rows)}, budget {args.budget:g} s; statuses: {', '.join(sorted({r['status'] for r in rows}))}",
+            f"Runs: {len(rows)}, budget {args.budget:g} s; "
+            f"statuses: {', '.join(sorted({r['status'] for r in rows}))}",
             f"Time to the failure: median {statistics.median(times):.2f} s, max {max(times):.2f} s "
             f"(target < {TARGET_S:g} s, naming the body and the region: {'met' if met else 'missed'})",
             "",

@@ -44,7 +44,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-DecisionKind = str  # "continuous" | "discrete"
+from services.planner.domain_model import DecisionKind  # "continuous" | "discrete"
+
 ENTRY_POINT_GROUP = "etamp.domains"
 CONTEXT_KEYWORDS = ("fluents", "world", "state", "seed", "samples")
 
@@ -252,7 +253,8 @@ def resolve_values(
 
 
 def example_problem(package: DomainPackage) -> tuple[str, dict[str, Any]] | None:
-    """(problem text, values) of the package's ``EXAMPLE = ("problem.pddl", "values.json")``, if it has one."""
+    """(problem text, values) of the package's ``EXAMPLE = ("problem.pddl", "values.json")``,
+    if it has one."""
     import json
 
     example = getattr(package.module, "EXAMPLE", None)

@@ -86,13 +86,15 @@ def _wait_for_url(serve: subprocess.Popen[str], timeout_s: float = 120.0) -> str
 def _last_job(url: str) -> str:
     import httpx
 
-    return httpx.get(f"{url}/jobs", params={"limit": 1}, timeout=10).json()["items"][0]["id"]
+    job_id: str = httpx.get(f"{url}/jobs", params={"limit": 1}, timeout=10).json()["items"][0]["id"]
+    return job_id
 
 
 def _summary(plan_path: Path) -> None:
     plan = json.loads(plan_path.read_text())
     print(
-        f"demo: plan with {len(plan['actions'])} actions, cost {plan['cost']:.2f}, found in {plan['time_s']:.2f} s"
+        f"demo: plan with {len(plan['actions'])} actions, cost {plan['cost']:.2f}, "
+        f"found in {plan['time_s']:.2f} s"
     )
     for i, a in enumerate(plan["actions"], 1):
         print(f"  {i:2d}. {a['name']}({', '.join(a.get('args', []))})")

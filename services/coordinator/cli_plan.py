@@ -102,14 +102,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--viewer",
         default=None,
         metavar="CMD",
-        help="the viewer command for --view (default: the rerun-sdk wheel's rerun), e.g. 'rerun --memory-limit 2GB'",
+        help="the viewer command for --view (default: the rerun-sdk wheel's rerun), e.g. "
+        "'rerun --memory-limit 2GB'",
     )
     p.add_argument("--json", action="store_true", help="print the outcome as JSON instead of a summary")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress")
 
 
 def package_task(args: argparse.Namespace) -> dict[str, Any]:
-    """The task of ``--package MODULE --problem P.pddl [--values V.json]``; a CliError says what is missing."""
+    """The task of ``--package MODULE --problem P.pddl [--values V.json]``;
+    a CliError says what is missing."""
     if args.family is not None:
         raise CliError("give either a task family or --package MODULE, not both")
     if args.problem is None:
@@ -134,6 +136,7 @@ def package_task(args: argparse.Namespace) -> dict[str, Any]:
 
 def job_spec(args: argparse.Namespace) -> JobSpec:
     """The JobSpec these flags describe; a bad value is a CliError naming the flag."""
+    task: dict[str, Any]
     if getattr(args, "package", None) is not None:
         task = package_task(args)
     elif args.family is None:
@@ -144,7 +147,7 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
         if args.scene is None:
             raise CliError("the custom family needs --scene FILE (a scene JSON; `GET /tasks` has its schema)")
         try:  # the service's strict JSON rule: no NaN/Infinity, no duplicate keys (services.strict_json)
-            task: dict[str, Any] = {"family": "custom", "scene": strict_json.loads(args.scene.read_bytes())}
+            task = {"family": "custom", "scene": strict_json.loads(args.scene.read_bytes())}
         except (OSError, strict_json.JsonInputError) as exc:
             where = ".".join(str(p) for p in getattr(exc, "path", []))
             raise CliError(f"cannot read scene {args.scene}: {where + ': ' if where else ''}{exc}") from exc
@@ -280,15 +283,16 @@ def summary(outcome: JobOutcome, args: argparse.Namespace) -> str:
     if sk:
         first = sk.get("first_skeleton_s")
         lines.append(
-            f"skeletons: {sk.get('produced')} produced by {sk.get('planner')} ({sk.get('planner_calls')} planner "
-            f"calls, {sk.get('planner_s', 0):.2f} s), the first after {first:.2f} s"
+            f"skeletons: {sk.get('produced')} produced by {sk.get('planner')} ({sk.get('planner_calls')} "
+            f"planner calls, {sk.get('planner_s', 0):.2f} s), the first after {first:.2f} s"
             if isinstance(first, float) and first >= 0
             else f"skeletons: none ({sk.get('exhausted') or 'no plan'})"
         )
     if se:
         lines.append(
-            f"search: {se.get('iterations')} iterations, {se.get('tree_nodes')} nodes, {se.get('evaluations')} evaluations "
-            f"({se.get('cache_hits')} cached), {se.get('skeletons_tried')} skeletons tried, {se.get('elapsed_s', 0):.2f} s"
+            f"search: {se.get('iterations')} iterations, {se.get('tree_nodes')} nodes, "
+            f"{se.get('evaluations')} evaluations ({se.get('cache_hits')} cached), "
+            f"{se.get('skeletons_tried')} skeletons tried, {se.get('elapsed_s', 0):.2f} s"
         )
     if outcome.plan is not None:
         plan = outcome.plan

@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from services.coordinator.problem import JobInputError, prepare
@@ -87,7 +87,7 @@ def run_pipeline(
     search_budget_s = max(0.001, spec.budget_s - elapsed())
     observer = ProgressObserver(emit, started, recorder)
     pool = getattr(evaluator, "pool", None)  # a worker pool reports dispatches, losses and re-dispatches
-    before = pool.stats() if pool is not None else None
+    before: dict[str, Any] = pool.stats() if pool is not None else {}
     emit({"phase": "search", "elapsed_s": elapsed()})
     try:
         result = plan_task(
@@ -132,9 +132,16 @@ def run_pipeline(
         return JobOutcome(status="failed", reason=result.reason or "no concrete plan found", stats=stats)
     skeleton = result.searched[result.plan.skeleton_index]
     actions = [(s.name, list(s.values), list(s.symbols)) for s in result.plan.steps if s.type == "action"]
-    fields = {"time_s": elapsed(), "cost": result.plan.cost, "skeleton": skeleton.to_json(), "stats": stats}
+    fields: dict[str, Any] = {
+        "time_s": elapsed(),
+        "cost": result.plan.cost,
+        "skeleton": skeleton.to_json(),
+        "stats": stats,
+    }
     if job.scene is None:  # a domain package's problem
-        params = {a.name: [v for v, _ in a.params] for a in job.symbolic.domain.actions.values()}
+        params: dict[str, Sequence[str]] = {
+            a.name: [v for v, _ in a.params] for a in job.symbolic.domain.actions.values()
+        }
         plan = build_package_plan_file(job.scene_dict, params, actions, **fields)
     else:
         plan = build_plan_file(job.scene, actions, **fields)
@@ -167,7 +174,8 @@ def early_stop_warning(search_stats: dict[str, Any], spec: JobSpec) -> str | Non
     detail = f": {search_stats['unavailable']}" if search_stats.get("unavailable") else ""
     return (
         f"stopped early after {search_stats.get('elapsed_s', 0):.1f} s of the {spec.budget_s:g} s budget: "
-        f"{EARLY_STOPS[why]}{detail}; the plan is the best found until then, a full run may find a cheaper one"
+        f"{EARLY_STOPS[why]}{detail}; the plan is the best found until then, "
+        "a full run may find a cheaper one"
     )
 
 

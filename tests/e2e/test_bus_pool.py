@@ -65,14 +65,15 @@ def test_worker_concurrency_runs_evaluations_side_by_side() -> None:
 
 
 def test_done_callbacks_may_call_back_into_the_pool() -> None:
-    """A search that submits the next evaluation from a done-callback (and reads capacity) must not deadlock."""
+    """A search that submits the next evaluation from a done-callback (and reads capacity)
+    must not deadlock."""
     with embedded_pool(1, "t-chain", request_timeout_s=10) as (pool, _):
         job = pool.bind_job("job-chain", SLEEP_SCENE)
         seen: list[tuple[int, int]] = []
         finished = threading.Event()
 
         def step(i: int) -> None:
-            def on_done(fut) -> None:  # type: ignore[no-untyped-def]
+            def on_done(fut) -> None:
                 assert fut.result().ok
                 seen.append((i, pool.stats()["completed"] + job.capacity * 0))
                 if i < 9:
