@@ -357,7 +357,9 @@ def _queue_jobs(store: Any, n: int) -> list[float]:
             return ended.setdefault(job_id, threading.Event())
 
     class _Hub:  # the API side's event sink (api.events.EventHub without an event loop)
-        def publish(self, job_id: str, kind: str, data: dict[str, Any]) -> None:
+        def publish(
+            self, job_id: str, kind: str, data: dict[str, Any], *, event_id: int | None = None
+        ) -> None:
             if kind == "end":
                 end_of(job_id).set()
 
