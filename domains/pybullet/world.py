@@ -14,9 +14,10 @@ from typing import Any
 import pybullet as p
 
 from domains.grasps import hand_pose
-from domains.panda import FINGER_OPEN, HOME, TUCK, start_conf
+from domains.panda import FINGER_OPEN, HOME, PLATFORM, TUCK, start_conf
 from domains.poses import pose_quat, yaw_quat
-from domains.pybullet.collision import CollisionChecker, Target
+from domains.pybullet.collision import PENETRATION_TOL, CollisionChecker, Target
+from domains.pybullet.footprint import UprightBox, penetration
 from domains.pybullet.robots import robot_spec
 from domains.scene import Scene
 
@@ -60,6 +61,23 @@ class World:
             names[uid] = b.name
         base = scene.robot.base
         self.base_z = base[2]
+        self._base_pose = (base[0], base[1], base[3])
+        # the platform against the surfaces exactly (Bullet under-reports a yawed box corner's depth)
+        self._surface_boxes = [
+            (
+                s.name,
+                UprightBox(
+                    s.pose[0],
+                    s.pose[1],
+                    s.pose[3],
+                    s.size[0] / 2,
+                    s.size[1] / 2,
+                    s.pose[2] - s.size[2] / 2,
+                    s.pose[2] + s.size[2] / 2,
+                ),
+            )
+            for s in scene.surfaces
+        ]
         # the mobile base is loaded free (it is only ever posed, never simulated): Bullet skips contacts
         # between two static objects, so a fixed platform would pass through the counters unnoticed
         self.robot = p.loadURDF(
@@ -117,6 +135,7 @@ class World:
         p.resetJointStatesMultiDof(self.robot, self.arm, [[float(v)] for v in q], physicsClientId=self.cid)
 
     def set_base(self, x: float, y: float, yaw: float) -> None:
+        self._base_pose = (x, y, yaw)
         p.resetBasePositionAndOrientation(
             self.robot, [x, y, self.base_z], yaw_quat(yaw), physicsClientId=self.cid
         )
@@ -191,7 +210,21 @@ class World:
 
     def collision(self, ignore: Sequence[str] = ()) -> str | None:
         ign = frozenset(self.ids[n] for n in ignore)
+        if self.mobile:
+            hit = self._platform_collision()
+            if hit is not None:
+                return hit
         return self.checker.collision(self.held, ign, self.target)
+
+    def _platform_collision(self) -> str | None:
+        x, y, yaw = self._base_pose
+        lx, ly, lz = PLATFORM
+        platform = UprightBox(x, y, yaw, lx / 2, ly / 2, self.base_z, self.base_z + lz)
+        for name, box in self._surface_boxes:
+            if penetration(platform, box) > PENETRATION_TOL:
+                self.checker.last_other = self.fixed[name]
+                return f"robot link -1 collides with {name}"
+        return None
 
     def last_blocker(self) -> str | None:
         """The movable body the last collision reported by :meth:`collision` was with (None: a fixed object,
