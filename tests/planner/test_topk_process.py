@@ -42,7 +42,7 @@ def test_kill_9_of_the_planning_process_ends_its_subprocess(nice: int) -> None:
     )
     try:
         child = psutil.Process(int(proc.stdout.readline()))
-        assert child.nice() == nice
+        assert child.nice() == min(os.nice(0) + nice, 19)  # relative to the niceness we run at
         time.sleep(0.2)
         assert child.is_running() and child.status() != psutil.STATUS_ZOMBIE
         proc.send_signal(signal.SIGKILL)

@@ -227,6 +227,10 @@ class Relaxed:
         under the domain's actions and axioms?"""
         return self._run(init, goal)[0]
 
+    def holds(self, goal: Formula, index: FactIndex) -> bool:
+        """Is ``goal`` true over the facts of ``index`` (e.g. a :meth:`closure`), relaxed as above?"""
+        return next(self.satisfy(goal, {}, index), None) is not None
+
     def closure(self, init: Iterable[Fact]) -> FactIndex:
         """Every fact true in the delete-relaxed fixpoint (actions and axioms), for grounding."""
         return self._run(init, None)[1]

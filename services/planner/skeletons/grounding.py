@@ -13,7 +13,7 @@ import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from services.planner.pddl.ground import Relaxed
+from services.planner.pddl.ground import FactIndex, Relaxed
 from services.planner.pddl.model import Domain, PddlWarning
 from services.planner.pddl.writer import domain_text, planner_goal, problem_text, uses_costs
 from services.planner.skeletons.expansion import Expansion
@@ -52,15 +52,17 @@ def ground(
     planner: str,
     grounder: str,
     deadline: float,
+    closure: FactIndex | None = None,
 ) -> Grounded:
     """The SAS+ task of ``guarded`` (the task's domain with the goal guard, maybe with hint constraints)
-    over the objects and facts of ``exp``."""
+    over the objects and facts of ``exp``; ``closure``: its delete-relaxed closure, when already known."""
     t = time.perf_counter()
     small = len(exp.facts.order) <= OWN_SAS_MAX_FACTS
     fallback = None
     if grounder == "own" or (grounder == "auto" and (planner != "symk" or small)):
         try:
-            closure = Relaxed(guarded, exp.objects).closure(exp.facts.order)
+            if closure is None:
+                closure = Relaxed(guarded, exp.objects).closure(exp.facts.order)
             own = write_sas(guarded, exp.objects, exp.facts.order, closure, exp.costs)
             return Grounded(own.text, operators=own.operators, seconds=time.perf_counter() - t)
         except Unsupported as exc:

@@ -31,7 +31,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from services.planner.pddl.ground import Relaxed
+from services.planner.pddl.ground import FactIndex, Relaxed
+from services.planner.pddl.model import Domain
 from services.planner.pddl.writer import stop_at_goal
 from services.planner.skeleton import Skeleton
 from services.planner.skeletons.collect import Collector
@@ -137,6 +138,7 @@ class SkeletonProducer:
         self._greedy_seed = 0
         self._greedy_batches = 0
         self._grounded: dict[tuple[Any, ...], Grounded] = {}
+        self._guard: tuple[Expansion, tuple[int, int], Domain, set[str], FactIndex] | None = None
         self._requests: queue.SimpleQueue[tuple[int, str, tuple[Any, ...]]] = queue.SimpleQueue()
         self._results: dict[int, Batch] = {}
         self._done = threading.Condition()
@@ -239,9 +241,23 @@ class SkeletonProducer:
         )
 
     def _reachable(self) -> bool:
-        return Relaxed(self.task.domain, self._exp.objects).reachable(
-            self._exp.facts.order, self.task.problem.goal
-        )
+        guarded, _, closure = self._guarded()
+        return Relaxed(guarded, self._exp.objects).holds(self.task.problem.goal, closure)
+
+    def _guarded(self) -> tuple[Domain, set[str], FactIndex]:
+        """The domain the planners see at this expansion (:func:`stop_at_goal`) and its delete-relaxed
+        closure, computed once per expansion state: the goal test of every level and the grounding of the
+        level planned at share it (the guard's negated preconditions hold in the relaxation, so the goal is
+        reachable in it exactly when it is in the task's own domain)."""
+        exp = self._exp
+        state = (exp.level, len(exp.facts.order))  # the expansion only grows; a rebuild is a new object
+        if self._guard is None or self._guard[0] is not exp or self._guard[1] != state:
+            guarded, consts = stop_at_goal(
+                self.task.domain, self.task.problem.goal, exp.objects, exp.uncertain
+            )
+            closure = Relaxed(guarded, exp.objects).closure(exp.facts.order)
+            self._guard = (exp, state, guarded, consts, closure)
+        return self._guard[2], self._guard[3], self._guard[4]
 
     def _raise_level(self, *, refresh: bool = False) -> bool:
         """One level up. Once the plain expansion is complete, ``refreshable`` turns true and only
@@ -312,10 +328,9 @@ class SkeletonProducer:
     def _sas(self, hints: Sequence[Hint] = ()) -> Grounded:
         key = (self._exp.level, self.planner, tuple(hints))
         if key not in self._grounded:
-            guarded, consts = stop_at_goal(
-                self.task.domain, self.task.problem.goal, self._exp.objects, self._exp.uncertain
-            )
-            if hints:
+            guarded, consts, closure = self._guarded()
+            consts = set(consts)
+            if hints:  # another domain: its own closure
                 guarded, more = constrained(guarded, hints, self._exp.objects)
                 consts |= more
             self._grounded[key] = ground(
@@ -326,6 +341,7 @@ class SkeletonProducer:
                 planner=self.planner or GREEDY,
                 grounder=self.grounder,
                 deadline=self.deadline,
+                closure=None if hints else closure,
             )
         return self._grounded[key]
 
