@@ -10,7 +10,6 @@ accepts. Writes ``examples.md`` and ``.json`` to ``--out`` (default bench/result
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import json
 import statistics
 import sys
@@ -18,7 +17,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-RESULTS = Path(__file__).resolve().parent / "results"
+from bench import report
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 PROBLEMS = {  # row -> (package, problem file without its suffix)
     "blocks1d/blocked": ("examples.blocks1d", EXAMPLES / "blocks1d" / "problems" / "blocked"),
@@ -117,11 +117,7 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(summary(row, runs[row]))
     command = "etamp bench examples " + " ".join(argv if argv is not None else sys.argv[1:])
     text = table(rows, command.strip())
-    out = args.out or RESULTS / dt.date.today().isoformat()
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "examples.md").write_text(text)
-    (out / "examples.json").write_text(json.dumps({"summary": rows, "runs": runs}, indent=1))
-    print(text)
+    report.write_table(args.out, "examples", text, {"summary": rows, "runs": runs})
     return 0
 
 

@@ -11,7 +11,6 @@ Target (issue 12): under 1 s on every row. Writes ``first_skeleton.md`` and ``.j
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import json
 import os
 import statistics
@@ -20,8 +19,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from bench import report
+
 HERE = Path(__file__).resolve().parents[1]
-RESULTS = HERE / "bench" / "results"
 ROWS = ["transport-4", "transport-6", "cook-5", "cook-6", "cook-7", "cook-8", "regrasp-1"]
 TARGET_S = 1.0
 
@@ -140,11 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = measure(args.tasks, args.repeats, args.against)
     command = "etamp bench first_skeleton " + " ".join(argv if argv is not None else sys.argv[1:])
     text = table(rows, command.strip(), args.repeats, args.against)
-    out = args.out or RESULTS / dt.date.today().isoformat()
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "first_skeleton.md").write_text(text)
-    (out / "first_skeleton.json").write_text(json.dumps(rows, indent=1))
-    print(text)
+    report.write_table(args.out, "first_skeleton", text, rows)
     return 0
 
 

@@ -10,15 +10,14 @@ cm body, planned as a custom scene in this process (workers 0) with a 90 s budge
 from __future__ import annotations
 
 import argparse
-import datetime as dt
-import json
 import statistics
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-RESULTS = Path(__file__).resolve().parent / "results"
+from bench import report
+
 TARGET_S = 5.0
 
 
@@ -83,11 +82,7 @@ def main(argv: list[str] | None = None) -> int:
             *[f"- {why}" for why in reasons],
         ]
     )
-    out = args.out or RESULTS / dt.date.today().isoformat()
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "impossible.md").write_text(text + "\n")
-    (out / "impossible.json").write_text(json.dumps(rows, indent=1))
-    print(text)
+    report.write_table(args.out, "impossible", text + "\n", rows)
     return 0
 
 

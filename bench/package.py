@@ -11,7 +11,6 @@ Writes ``package.md`` and ``.json`` to ``--out`` (default bench/results/<date>/)
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import json
 import statistics
 import sys
@@ -20,7 +19,7 @@ from itertools import islice
 from pathlib import Path
 from typing import Any
 
-RESULTS = Path(__file__).resolve().parent / "results"
+from bench import report
 
 
 def _time(fn, n: int) -> float:
@@ -107,11 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         + "\n\nTarget: under 1 ms (1000 us) of overhead per evaluation.\n"
     )
-    out = args.out or RESULTS / dt.date.today().isoformat()
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "package.md").write_text(text)
-    (out / "package.json").write_text(json.dumps(rows, indent=1))
-    print(text)
+    report.write_table(args.out, "package", text, rows)
     return 0
 
 

@@ -9,14 +9,14 @@ each on the grounding it gets in the skeleton producer. Rows: transport 1-6, coo
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import json
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-RESULTS = Path(__file__).resolve().parent / "results"
+from bench import report
+
 ROWS = [("transport", n) for n in range(1, 7)] + [("cook", n) for n in range(1, 9)] + [("regrasp", 1)]
 
 
@@ -91,12 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     for family, bodies in rows_wanted:
         rows.append(measure(family, bodies, args.k, args.timeout))
         print(json.dumps(rows[-1]), flush=True)
-    out = args.out or RESULTS / dt.date.today().isoformat()
-    out.mkdir(parents=True, exist_ok=True)
-    text = table(rows, args.k, args.timeout, command)
-    (out / "planner_choice.md").write_text(text)
-    (out / "planner_choice.json").write_text(json.dumps(rows, indent=1))
-    print(text)
+    report.write_table(args.out, "planner_choice", table(rows, args.k, args.timeout, command), rows)
     return 0
 
 

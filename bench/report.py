@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import math
 import os
@@ -12,6 +13,8 @@ from collections.abc import Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
+
+RESULTS = Path(__file__).resolve().parent / "results"
 
 # The paper's reported eTAMP figures (Table II / III, seconds) and its Adaptive PDDLStream baseline.
 PAPER_ETAMP: dict[str, str] = {
@@ -235,3 +238,14 @@ def write_machine(path: Path) -> dict[str, Any]:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(info, indent=1) + "\n")
     return info
+
+
+def write_table(out: Path | None, name: str, text: str, data: Any) -> Path:
+    """``NAME.md`` (the table, also printed) and ``NAME.json`` (the data) in ``out``, by default today's
+    folder of bench/results; returns the folder."""
+    folder = out or RESULTS / dt.date.today().isoformat()
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{name}.md").write_text(text)
+    (folder / f"{name}.json").write_text(json.dumps(data, indent=1))
+    print(text)
+    return folder
