@@ -70,7 +70,8 @@ def test_a_running_job_is_watched_live_then_shown_from_its_file(server, page, ar
     job_id = httpx.post(f"{server.url}/jobs", json=LONG_JOB).json()["id"]
     wait_state(server, job_id, {"running"})
     page.goto(f"{server.url}/ui/jobs/{job_id}")
-    expect()(page.locator("#viewer")).to_have_attribute("data-source", "live")
+    # the page first loads the viewer's assets (software-rendered here): on a busy machine past 5 s
+    expect()(page.locator("#viewer")).to_have_attribute("data-source", "live", timeout=30_000)
     expect()(page.locator("#viewer-live")).to_be_visible()
     live_url = f"{server.url}/jobs/{job_id}/live.rrd"
     assert page.locator("#viewer").get_attribute("data-url") == live_url
