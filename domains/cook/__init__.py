@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from domains.pybullet.package import CONTEXT, close_world, make_world, validate
+from domains.pybullet.package import CONTEXT, close_world, lazy_streams, make_world, validate
 
 DOMAIN_PDDL = "domain.pddl"
 STREAM_PDDL = "stream.pddl"
@@ -35,9 +35,4 @@ def state_model(values: dict[str, Any], task: Any = None) -> Any:
     return CookModel(values["scene"])
 
 
-def __getattr__(name: str) -> Any:
-    if name == "STREAMS":
-        from domains.pybullet.package import streams
-
-        return streams(STREAM_NAMES)
-    raise AttributeError(name)
+__getattr__ = lazy_streams(STREAM_NAMES)

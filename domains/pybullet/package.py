@@ -40,6 +40,18 @@ def streams(names: tuple[str, ...]) -> dict[str, Callable[..., Any]]:
     return {n: _adapt(n, STREAMS[n]) for n in names}
 
 
+def lazy_streams(names: tuple[str, ...]) -> Callable[[str], Any]:
+    """A family module's ``__getattr__``: ``STREAMS`` imports pybullet, so only when a worker (or the
+    package loader) asks for it."""
+
+    def module_getattr(name: str) -> Any:
+        if name == "STREAMS":
+            return streams(names)
+        raise AttributeError(name)
+
+    return module_getattr
+
+
 def make_world(values: dict[str, Any]) -> Any:
     from domains.pybullet.world import World
     from domains.scene import parse_scene
