@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import threading
 from concurrent.futures import Future
 from typing import Any
 
@@ -48,6 +49,10 @@ class EvalCache:
         self._futures: dict[tuple[Any, ...], Future[EvalResult]] = {}
         self.hits = 0
         self.evaluations = 0
+        # per stream kind (a re-check of an earlier output is its own kind): [evaluations, seconds], as the
+        # evaluator measured them (EvalResult.elapsed_s); done callbacks may run on the evaluator's threads
+        self._time: dict[str, list[float]] = {}
+        self._time_lock = threading.Lock()
 
     def request(
         self,
@@ -90,7 +95,27 @@ class EvalCache:
         future = self._evaluator.submit(request)
         self.evaluations += 1
         self._futures[key] = future
+        kind = stream if verify is None else f"{stream} (verify)"
+        future.add_done_callback(lambda f: self._timed(kind, f))
         return future
+
+    def _timed(self, kind: str, future: Future[EvalResult]) -> None:
+        if future.cancelled() or future.exception() is not None:
+            return
+        with self._time_lock:
+            entry = self._time.setdefault(kind, [0, 0.0])
+            entry[0] += 1
+            entry[1] += future.result().elapsed_s
+
+    def stream_time(self) -> dict[str, dict[str, float]]:
+        """Evaluations and evaluation time per stream kind (seconds; mean in milliseconds)."""
+        with self._time_lock:
+            items = sorted((k, int(n), s) for k, (n, s) in self._time.items())
+        return {
+            k: {"evaluations": n, "seconds": round(s, 6), "mean_ms": round(1000 * s / n, 3)}
+            for k, n, s in items
+            if n
+        }
 
     def pending(self) -> list[Future[EvalResult]]:
         return [f for f in self._futures.values() if not f.done()]

@@ -803,6 +803,7 @@ class Search:
             "tree_nodes": self.nodes,
             "evaluations": self.cache.evaluations,
             "cache_hits": self.cache.hits,
+            "stream_time": self.cache.stream_time(),
             "skeletons_tried": len(self.entries),
             "skeletons_received": self._arrivals,
             "skeletons_dead": sum(1 for e in self.entries if e.dead is not None),

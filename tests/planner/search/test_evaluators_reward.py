@@ -41,3 +41,21 @@ def test_a_deeper_failure_never_scores_below_a_shallower_one_whatever_the_motion
     assert reward(4, 4, 50.0, False) > reward(1, 4, 0.0, False)
     assert reward(2, 4, 1e9, False) >= reward(1, 4, 0.0, False)
     assert reward(2, 4, 1.0, False) > reward(2, 4, 3.0, False)  # at equal depth, less motion is better
+
+
+def test_the_cache_counts_evaluation_time_per_stream_kind_and_a_hit_is_not_an_evaluation():
+    from services.planner.search.cache import EvalCache
+
+    cache = EvalCache(InProcessEvaluator(_echo), seed=0)
+    a = cache.request("plan-motion", (1, 2), {}, "d0", 0)
+    assert cache.request("plan-motion", (1, 2), {}, "d0", 0) is a  # the same question: a hit
+    b = cache.request("plan-motion", (1, 3), {}, "d0", 0)
+    v = cache.request("plan-motion", (1, 2), {}, "d1", 0, verify=((1,),))
+    assert cache.hits == 1 and cache.evaluations == 3
+    times = cache.stream_time()
+    assert set(times) == {"plan-motion", "plan-motion (verify)"}
+    assert times["plan-motion"]["evaluations"] == 2 and times["plan-motion (verify)"]["evaluations"] == 1
+    # the evaluator's own measurement of each evaluation, summed
+    total = a.result().elapsed_s + b.result().elapsed_s
+    assert abs(times["plan-motion"]["seconds"] - total) < 1e-6
+    assert abs(times["plan-motion (verify)"]["seconds"] - v.result().elapsed_s) < 1e-6
