@@ -160,6 +160,16 @@ class World:
         hp, hq = self.hand_pose()
         pos, q = p.multiplyTransforms(hp, hq, *self._hand_to_body, physicsClientId=self.cid)
         p.resetBasePositionAndOrientation(self.held, pos, q, physicsClientId=self.cid)
+        self._fresh_contacts(self.held)
+
+    def _fresh_contacts(self, uid: int) -> None:
+        """Drop Bullet's cached contacts of a body that was just put somewhere (re-adding it to the broad
+        phase with its filter, that of every movable body: group 1, mask all). Bullet keeps a pair's contact
+        points between detections and only refreshes them; a body teleported while touching another (a held
+        body within its tolerance of a neighbour, a target under the fingers) could then report a stale
+        point centimetres deep: 6 of 12,861 states of IK paths changed verdict with the state checked just
+        before them. Movable bodies have mass (domains/scene.py), so Bullet filters them as dynamic."""
+        p.setCollisionFilterGroupMask(uid, -1, 1, -1, physicsClientId=self.cid)
 
     def held_body_pose(self) -> list[float]:
         """[x, y, z, yaw] of the held body (after set_conf)."""
@@ -175,6 +185,7 @@ class World:
     def set_body_pose(self, name: str, pose: Sequence[float]) -> None:
         pos, q = pose_quat(pose)
         p.resetBasePositionAndOrientation(self.ids[name], pos, q, physicsClientId=self.cid)
+        self._fresh_contacts(self.ids[name])
 
     def set_target(self, name: str, pose: Sequence[float], grasp: dict[str, Any]) -> None:
         """``name`` rests at ``pose`` while the hand approaches or leaves its ``grasp``: an obstacle that only
