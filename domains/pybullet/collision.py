@@ -67,6 +67,7 @@ class CollisionChecker:
         self.root_link = root_link
         self.names = names
         self.last_other: int | None = None  # the object the last reported collision was with (None: self)
+        self.last_link: int | None = None  # the robot's link in it (None: the held body's collision)
         self.allowed_self: set[tuple[int, int]] = set()
         for a in self.hand_links:
             for b in self.hand_links:
@@ -120,7 +121,7 @@ class CollisionChecker:
     ) -> str | None:
         """None when the robot (and the held body) is collision-free, else a short description."""
         cid = self.client
-        self.last_other = None
+        self.last_other = self.last_link = None
         p.performCollisionDetection(physicsClientId=cid)
         for c in p.getContactPoints(bodyA=self.robot, physicsClientId=cid):
             if c[8] >= -PENETRATION_TOL:
@@ -131,6 +132,7 @@ class CollisionChecker:
             if b == self.robot:
                 if (min(la, lb), max(la, lb)) in self.allowed_self:
                     continue
+                self.last_link = la
                 return f"self-collision between robot links {la} and {lb}"
             if b in ignore or (b == self.floor and la == self.root_link):
                 continue  # the base stands on the floor
@@ -143,7 +145,7 @@ class CollisionChecker:
                 and self._at_grasp(target)
             ):
                 continue
-            self.last_other = b
+            self.last_other, self.last_link = b, la
             return f"robot link {la} collides with {self._name(b, lb)}"
         if held is not None:
             for c in p.getContactPoints(bodyA=held, physicsClientId=cid):

@@ -1,5 +1,8 @@
-"""Motion planning: straight line first, else OMPL RRTConnect; then seeded shortcutting and a dense final
-check of every path.
+"""Motion planning: straight line first, then the caller's candidate paths, else OMPL RRTConnect; then
+seeded shortcutting and a dense final check of every path.
+
+A validity test is either a plain ``conf -> bool`` or a :class:`PathCheck` that also checks a densified
+path at once (domains/pybullet/validity.py: a memo and a broad phase before Bullet's narrow phase).
 
 Validity checking resolution: OMPL checks edges at ``RESOLUTION`` (radians, or metres for the base) by
 setting the fraction of the space extent explicitly (the default, 1% of the extent, let simplified paths
@@ -13,7 +16,8 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from ompl import base as ob
@@ -32,23 +36,37 @@ Path = list[list[float]]
 Valid = Callable[[Sequence[float]], bool]
 
 
+@runtime_checkable
+class PathCheck(Protocol):
+    """A validity test that also checks the states of a densified path at once."""
+
+    def __call__(self, conf: Sequence[float]) -> bool: ...
+
+    def first_invalid(self, states: Sequence[Sequence[float]]) -> int | None: ...
+
+
+def dense(path: Sequence[Sequence[float]], step: float = DENSE_STEP) -> np.ndarray:
+    """The states of :func:`interpolate` as one (n, dof) array."""
+    if len(path) == 0:
+        return np.zeros((0, 0))
+    pts = np.asarray(path, float)
+    parts = [pts[:1]]
+    for a, b in itertools.pairwise(pts):
+        n = max(1, math.ceil(float(np.max(np.abs(b - a))) / step))
+        parts.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+    return np.concatenate(parts)
+
+
 def interpolate(path: Sequence[Sequence[float]], step: float = DENSE_STEP) -> Path:
     """Insert states so that no coordinate changes by more than ``step`` between neighbours."""
-    if not path:
-        return []
-    out = [list(path[0])]
-    for a, b in itertools.pairwise(path):
-        a_ = np.asarray(a, float)
-        b_ = np.asarray(b, float)
-        n = max(1, math.ceil(float(np.max(np.abs(b_ - a_))) / step))
-        for i in range(1, n + 1):
-            out.append(list(a_ + (b_ - a_) * (i / n)))
-    return out
+    return dense(path, step).tolist() if len(path) else []
 
 
 def first_invalid(path: Sequence[Sequence[float]], valid: Valid, step: float = DENSE_STEP) -> int | None:
     """Index (in the densified path) of an invalid state, or None. Every 5th state is checked first so a
     colliding path fails fast; a valid one costs the same as a plain sweep."""
+    if isinstance(valid, PathCheck):
+        return valid.first_invalid(dense(path, step)) if len(path) else None
     states = interpolate(path, step)
     for i in [*range(0, len(states), 5), *(k for k in range(len(states)) if k % 5)]:
         if not valid(states[i]):
@@ -88,14 +106,17 @@ def plan(
     valid: Valid,
     seed: int,
     timeout_s: float = 2.0,
+    candidates: Iterable[Sequence[Sequence[float]]] = (),
 ) -> tuple[Path | None, str]:
-    """A densely checked collision-free path from start to goal, or (None, why)."""
+    """A densely checked collision-free path from start to goal, or (None, why). ``candidates``: paths
+    from start to goal to try, in order, after the straight line and before RRTConnect."""
     if not valid(start):
         return None, "start configuration in collision"
     if not valid(goal):
         return None, "goal configuration in collision"
-    if first_invalid([start, goal], valid) is None:
-        return [list(start), list(goal)], ""
+    for path in itertools.chain([[start, goal]], candidates):  # the candidates made as they are needed
+        if first_invalid(path, valid) is None:
+            return [list(q) for q in path], ""
     dim = len(start)
     space = ob.RealVectorStateSpace(dim)
     bounds = ob.RealVectorBounds(dim)

@@ -16,6 +16,7 @@ import pybullet as p
 from domains.grasps import hand_pose
 from domains.panda import FINGER_OPEN, HOME, PLATFORM, TUCK, start_conf
 from domains.poses import pose_quat, yaw_quat
+from domains.pybullet.chain import LinkChain
 from domains.pybullet.collision import PENETRATION_TOL, CollisionChecker, Target
 from domains.pybullet.footprint import UprightBox, penetration
 from domains.pybullet.robots import robot_spec
@@ -110,6 +111,7 @@ class World:
             self.checker.allow_current_self_contacts()
         self.set_arm(HOME if not self.mobile else TUCK)
         self._model: Any = None
+        self._chain: LinkChain | None = None
         self.held: int | None = None
         self.held_grasp: dict[str, Any] | None = None
         self.target: Target | None = None
@@ -121,6 +123,12 @@ class World:
 
             self._model = make_model(self.scene)
         return self._model
+
+    def chain(self) -> LinkChain:
+        """The robot's forward kinematics and link boxes for the broad phase (built on first use)."""
+        if self._chain is None:
+            self._chain = LinkChain(self.cid, self.robot, self.spec.urdf, self.arm, self.mobile, self.base_z)
+        return self._chain
 
     # ------------------------------------------------------------ configuration
 
@@ -170,6 +178,10 @@ class World:
         point centimetres deep: 6 of 12,861 states of IK paths changed verdict with the state checked just
         before them. Movable bodies have mass (domains/scene.py), so Bullet filters them as dynamic."""
         p.setCollisionFilterGroupMask(uid, -1, 1, -1, physicsClientId=self.cid)
+
+    def held_in_grasp(self) -> tuple[Any, Any]:
+        """(position, quaternion) of the held body in the grasp frame."""
+        return self._hand_to_body
 
     def held_body_pose(self) -> list[float]:
         """[x, y, z, yaw] of the held body (after set_conf)."""
@@ -233,7 +245,7 @@ class World:
         platform = UprightBox(x, y, yaw, lx / 2, ly / 2, self.base_z, self.base_z + lz)
         for name, box in self._surface_boxes:
             if penetration(platform, box) > PENETRATION_TOL:
-                self.checker.last_other = self.fixed[name]
+                self.checker.last_other, self.checker.last_link = self.fixed[name], -1
                 return f"robot link -1 collides with {name}"
         return None
 

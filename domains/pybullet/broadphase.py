@@ -1,0 +1,458 @@
+"""A conservative broad phase for whole paths: which configurations are certainly collision-free, and for
+the others, which pairs of objects could be touching.
+
+Before Bullet's narrow phase (60-80 us a state: pose every link, ``performCollisionDetection``, read the
+contacts) the planner asks this module about every state of a densified path at once. The robot's links
+are oriented boxes that contain their collision shapes (domains/pybullet/chain.py), the held body is its
+own box carried by the grasp frame, and what the full check tests them against is boxes too: the fixed
+surfaces, the resting bodies (the target of a grasp among them), the floor. A pair is *apart* when its
+boxes are apart by at least ``MARGIN``, tested coarse to fine: the axis-aligned bounds of one box per link,
+the separating axis test of those oriented boxes, then the same test for the slab pieces of the links
+still in doubt. A state whose pairs are all apart is free; for the others :meth:`BroadPhase.test` names
+the pairs that are not (the caller asks Bullet about those pairs alone, or makes the full check).
+
+Which pairs are tested is fixed by the configuration entries that move (``moving``): pairs that keep their
+relative pose whatever those entries are (links joined by joints that do not move, a link that stands
+still against the fixed world, the held body and the hand that holds it) are the same in every state, so
+one full check that passed settles them; the caller must make one (``domains.pybullet.validity``).
+Self-collision pairs follow the checker: Bullet never tests a parent link against its child, and the pairs
+allowed at home and tuck are not collisions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from domains.pybullet.chain import LinkChain, rotation, transform
+from domains.pybullet.selfpairs import PairTable, table_for
+
+MARGIN = 1e-3  # metres: "apart" means apart by this much (the frames agree with pybullet's to 1e-6 m)
+FLOOR_DEPTH = 100.0  # the floor as a slab this thick under its plane, twice this wide
+_EPS = 1e-9  # keeps the cross-product axes of parallel edges from separating boxes that touch
+
+
+@dataclass(frozen=True)
+class Pair:
+    """Two objects Bullet could report in contact, as ``getClosestPoints`` names them; ``exact``: the full
+    check also tests them by another rule (the mobile platform against a surface, footprint.py), so only the
+    full check may clear them."""
+
+    body_a: int
+    link_a: int
+    body_b: int
+    link_b: int
+    exact: bool = False
+
+
+def _aabb_ext(rot: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Half extents of the axis-aligned bounds of oriented boxes."""
+    return np.einsum("...ij,...j->...i", np.abs(rot), half)
+
+
+def separated(ca, ra, ha, cb, rb, hb) -> np.ndarray:
+    """Whether oriented boxes A and B (centres (k, 3), rotations (k, 3, 3), half extents (k, 3)) are disjoint:
+    the separating axis test over the 15 axes of two boxes (3 + 3 face normals, 9 edge cross products)."""
+    t = np.einsum("kji,kj->ki", ra, cb - ca)  # B's centre in A's frame
+    r = np.einsum("kji,kjl->kil", ra, rb)  # B's axes in A's frame
+    ar = np.abs(r) + _EPS
+    sep = np.any(np.abs(t) > ha + np.einsum("kij,kj->ki", ar, hb), axis=1)
+    tb = np.einsum("kij,ki->kj", r, t)
+    sep |= np.any(np.abs(tb) > np.einsum("kij,ki->kj", ar, ha) + hb, axis=1)
+    for i in range(3):
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for j in range(3):
+            j1, j2 = (j + 1) % 3, (j + 2) % 3
+            lhs = np.abs(t[:, i2] * r[:, i1, j] - t[:, i1] * r[:, i2, j])
+            rhs = (
+                ha[:, i1] * ar[:, i2, j]
+                + ha[:, i2] * ar[:, i1, j]
+                + hb[:, j1] * ar[:, i, j2]
+                + hb[:, j2] * ar[:, i, j1]
+            )
+            sep |= lhs > rhs
+    return sep
+
+
+def body_half(body: Any) -> np.ndarray:
+    """Half extents of a scene body's box (an upright cylinder's bounding box)."""
+    if body.shape == "box":
+        return np.array(body.size, float) / 2
+    r = body.size[0] / 2
+    return np.array([r, r, body.size[2] / 2])
+
+
+class BroadPhase:
+    """The world's current scene (where every body rests, what is held, the grasp target) as boxes, for
+    configurations that differ only in the entries ``moving``.
+
+    ``test(confs)`` -> (free, states, pairs): ``free[i]`` when every pair that can change is apart in
+    ``confs[i]``; else (``states[k]``, ``pairs[k]``) lists the pairs (indices into ``self.pairs``) that are
+    not, state by state."""
+
+    def __init__(self, world: Any, chain: LinkChain, moving: Sequence[int]):
+        self.chain = chain
+        self.moving = frozenset(moving)
+        obstacles = _obstacles(world)
+        self.oc = np.array([o[1] for o in obstacles]).reshape(-1, 3)
+        self.orot = np.array([o[2] for o in obstacles]).reshape(-1, 3, 3)
+        self.oh = np.array([o[3] for o in obstacles]).reshape(-1, 3)
+        self.oext = _aabb_ext(self.orot, self.oh)
+        # the rest depends on the robot, what it holds and which bodies are obstacles: made once per chain
+        grasp = tuple(world.held_grasp["tf"]) if world.held is not None and world.held_grasp else None
+        key = ("broadphase", self.moving, world.held, grasp, tuple(o[0] for o in obstacles))
+        layout = chain.memo(key, lambda: _Layout(world, chain, self.moving, [o[0] for o in obstacles]))
+        self.layout = layout
+        self.pairs = layout.pairs
+        self.held = layout.held
+        self._frame_of, self._lc, self._lh = layout.frame_of, layout.lc, layout.lh
+        self._pc, self._ph = layout.pc, layout.ph
+        self._obstacle_pairs, self._element_pairs = layout.obstacle_pairs, layout.element_pairs
+        self._opieces, self._epieces, self._tables = layout.opieces, layout.epieces, layout.tables
+
+    def _frames(self, frames: np.ndarray) -> np.ndarray:
+        """(n, links + 1, 4, 4): every link's world frame (``frames``), then the held body's (identity when
+        none)."""
+        extra = np.broadcast_to(np.eye(4), (len(frames), 1, 4, 4))
+        if self.held is not None:
+            grasp, held = self.held
+            extra = (frames[:, grasp] @ held)[:, None]
+        return np.concatenate([frames, extra], axis=1)
+
+    def test(
+        self, confs, frames: np.ndarray | None = None, shared: dict[int, np.ndarray] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``frames``: ``chain.frames(confs)`` when the caller has them; ``shared``: results that do not
+        depend on the mode (the distance tables'), kept between the modes of one batch."""
+        confs = np.atleast_2d(np.asarray(confs, float))
+        if frames is None:
+            frames = self.chain.frames(confs)
+        shared = {} if shared is None else shared
+        f = self._frames(frames)[:, self._frame_of]  # (n, elements, 4, 4)
+        rot = f[..., :3, :3]
+        c = np.einsum("neij,ej->nei", rot, self._lc) + f[..., :3, 3]
+        ext = _aabb_ext(rot, self._lh) + MARGIN
+        states, pairs = [], []
+        for table, world_side, flat in (
+            (self._obstacle_pairs, True, self._opieces),
+            (self._element_pairs, False, self._epieces),
+        ):
+            if not len(table):
+                continue
+            a, b, pid = table[:, 0], table[:, 1], table[:, 2]
+            if world_side:
+                near = np.all(np.abs(c[:, a] - self.oc[b]) <= ext[:, a] + self.oext[b], axis=2)
+            else:
+                near = np.all(np.abs(c[:, a] - c[:, b]) <= ext[:, a] + ext[:, b] - MARGIN, axis=2)
+            i, k = np.nonzero(near)
+            if not len(i):
+                continue
+            ea = a[k]
+            if world_side:
+                cb, rb, hb = self.oc[b[k]], self.orot[b[k]], self.oh[b[k]]
+            else:
+                cb, rb, hb = c[i, b[k]], rot[i, b[k]], self._lh[b[k]]
+            keep = ~separated(c[i, ea], rot[i, ea], self._lh[ea] + MARGIN, cb, rb, hb)
+            i, k = i[keep], k[keep]
+            if not len(i):
+                continue
+            doubt = self._pieces_in_doubt(confs, f, i, k, table, world_side, flat)
+            states.append(i[doubt])
+            pairs.append(pid[k[doubt]])
+        for table, pid_ in self._tables:
+            if id(table) not in shared:
+                shared[id(table)] = table.clearance(confs)
+            close = np.nonzero(shared[id(table)] <= MARGIN)[0]
+            states.append(close)
+            pairs.append(np.full(len(close), pid_))
+        si = np.concatenate(states) if states else np.zeros(0, int)
+        pk = np.concatenate(pairs) if pairs else np.zeros(0, int)
+        free = np.ones(len(confs), bool)
+        free[si] = False
+        return free, si, pk
+
+    def _pieces_in_doubt(self, confs, f, i, k, table, world_side, flat) -> np.ndarray:
+        """For the element pairs (state ``i``, pair row ``k``) whose link boxes overlap: whether some pair
+        of their pieces does too."""
+        sub, at = flat
+        counts = at[k + 1] - at[k]
+        row = np.repeat(np.arange(len(k)), counts)  # which (i, k) each piece pair belongs to
+        offs = np.arange(len(row)) - np.repeat(np.cumsum(counts) - counts, counts)
+        idx = at[k][row] + offs
+        frames = self._frames_full(f, table[:, 0], i, k, row)
+        if world_side:
+            pa = sub[idx]
+            ra, ca = self._piece_box(frames, pa)
+            o = table[k[row], 1]
+            apart = separated(ca, ra, self._ph[pa] + MARGIN, self.oc[o], self.orot[o], self.oh[o])
+        else:
+            pa, pb = sub[idx, 0], sub[idx, 1]
+            ra, ca = self._piece_box(frames, pa)
+            fb = f[i[row], table[k[row], 1]]
+            rb, cb = self._piece_box(fb, pb)
+            apart = separated(ca, ra, self._ph[pa] + MARGIN, cb, rb, self._ph[pb])
+        doubt = np.zeros(len(k), bool)
+        doubt[row[~apart]] = True
+        return doubt
+
+    @staticmethod
+    def _frames_full(f, first, i, k, row):
+        return f[i[row], first[k[row]]]
+
+    def _piece_box(self, frames: np.ndarray, piece: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rot = frames[:, :3, :3]
+        return rot, np.einsum("kij,kj->ki", rot, self._pc[piece]) + frames[:, :3, 3]
+
+
+class _Layout:
+    """The robot side of a :class:`BroadPhase`: its elements (links with geometry, the held body) and their
+    pieces, which pairs are tested and how (boxes, or a distance table for a forearm and its wrist)."""
+
+    def __init__(self, world: Any, chain: LinkChain, moving: frozenset[int], obstacle_uids: list[int]):
+        robot = world.robot
+        surfaces = set(world.fixed.values())
+        links = chain.links
+        group = _groups(chain, moving)
+        base_moves = chain.mobile and bool(moving & {0, 1, 2})
+        owner = [(robot, links[k].index, group[k], k) for k in chain.geometric]
+        lc = [c for c, _ in chain.link_boxes]
+        lh = [h for _, h in chain.link_boxes]
+        pieces = [[m for m, pc in enumerate(chain.pieces) if pc.link == k] for k in chain.geometric]
+        pc_c = [pc.centre for pc in chain.pieces]
+        pc_h = [pc.half for pc in chain.pieces]
+        self.held: tuple[int, np.ndarray] | None = None
+        if world.held is not None:
+            body = next(b for b in world.scene.bodies if world.ids[b.name] == world.held)
+            grasp = chain.order[world.spec.grasp_link]
+            self.held = (grasp, transform(*world.held_in_grasp()))
+            owner.append((world.held, -1, group[grasp], len(links)))  # frame slot len(links): the body's
+            lc.append(np.zeros(3))
+            lh.append(body_half(body))
+            pieces.append([len(pc_c)])
+            pc_c.append(np.zeros(3))
+            pc_h.append(body_half(body))
+        self.frame_of = np.array([o[3] for o in owner])  # element -> slot in the (links + held) frames
+        self.lc, self.lh = np.array(lc), np.array(lh)
+        self.pc, self.ph = np.array(pc_c), np.array(pc_h)
+
+        self.pairs: list[Pair] = []
+        obstacle_pairs: list[tuple[int, int, int]] = []  # element, obstacle, pair id
+        element_pairs: list[tuple[int, int, int]] = []  # element, element, pair id
+        for e, (body, link, g, _slot) in enumerate(owner):
+            if g == 0 and not base_moves:
+                continue  # stands still against the fixed world: settled by one full check
+            for o, uid in enumerate(obstacle_uids):
+                if uid == world.floor and body == robot and link == -1:
+                    continue  # the base stands on the floor (the checker excuses it)
+                exact = chain.mobile and body == robot and link == -1 and uid in surfaces
+                obstacle_pairs.append((e, o, len(self.pairs)))
+                self.pairs.append(Pair(body, link, uid, -1, exact))
+        parent = {link.index: link.parent for link in links}
+        allowed = world.checker.allowed_self
+        self.tables: list[tuple[PairTable, int]] = []  # self pairs told apart by a distance table
+        for a in range(len(owner)):
+            for b in range(a + 1, len(owner)):
+                (ba, la, ga, _), (bb, lb, gb, _) = owner[a], owner[b]
+                if ga == gb:
+                    continue  # one rigid group: settled by one full check
+                if ba == bb == robot and (
+                    parent[la] == lb or parent[lb] == la or (min(la, lb), max(la, lb)) in allowed
+                ):
+                    continue
+                table = table_for(world, chain, la, lb, moving) if ba == bb == robot else None
+                if table is not None:
+                    self.tables.append((table, len(self.pairs)))
+                else:
+                    element_pairs.append((a, b, len(self.pairs)))
+                self.pairs.append(Pair(ba, la, bb, lb))
+        self.obstacle_pairs = np.array(obstacle_pairs, int).reshape(-1, 3)
+        self.element_pairs = np.array(element_pairs, int).reshape(-1, 3)
+        # the piece pairs of each element pair, flattened: sub[at[k]:at[k + 1]]
+        self.opieces = _flatten([pieces[e] for e, _, _ in obstacle_pairs], None)
+        self.epieces = _flatten(
+            [[(x, y) for x in pieces[a] for y in pieces[b]] for a, b, _ in element_pairs], True
+        )
+
+
+def _groups(chain: LinkChain, moving: frozenset[int]) -> list[int]:
+    """A rigid-group id per link of the chain: a link joins its parent's group unless its joint moves.
+    Group 0 is the root's."""
+    group: dict[int, int] = {}
+    out: list[int] = []
+    for link in chain.links:
+        if link.index < 0:
+            g = 0
+        elif link.column is not None and link.column in moving:
+            g = len(out)  # a new group, named after its first link
+        else:
+            g = group[link.parent]
+        group[link.index] = g
+        out.append(g)
+    return out
+
+
+class PlanarPhase:
+    """The broad phase of base motions: the arm keeps its joints, so the robot and what it holds move as
+    one rigid body in the plane. Each piece of it is bounded by an upright box in the base frame, each
+    obstacle by an upright box (a turned body by its axis-aligned bounds), and the separating axis test
+    is the planar one (four edge normals). A piece and an obstacle whose heights are apart never meet.
+    Same interface as :class:`BroadPhase`; ``footprints`` serves the base's path planner."""
+
+    def __init__(self, world: Any, chain: LinkChain, arm: Sequence[float]):
+        grasp = tuple(world.held_grasp["tf"]) if world.held is not None and world.held_grasp else None
+        key = ("planar", tuple(float(v) for v in arm), world.held, grasp)
+        self.elements, owners = chain.memo(key, lambda: _planar_elements(world, chain, arm))
+        obstacles = []  # uid, x, y, yaw, hx, hy, z0, z1
+        for uid, c, rot, half in _obstacles(world):
+            if abs(rot[2, 2]) > 1 - 1e-9:  # upright: its own yaw
+                yaw, (hx, hy, hz) = float(np.arctan2(rot[1, 0], rot[0, 0])), half
+            else:  # tilted: its axis-aligned bounds
+                yaw, (hx, hy, hz) = 0.0, _aabb_ext(rot, half)
+            obstacles.append((uid, c[0], c[1], yaw, hx, hy, c[2] - hz, c[2] + hz))
+        self.obstacles = np.array([o[1:] for o in obstacles], float).reshape(-1, 7)
+        uids = np.array([o[0] for o in obstacles], int)
+        el, ob = self.elements, self.obstacles
+        # pairs that can meet: heights within the margin, and not the base on the floor it stands on
+        meet = (
+            np.maximum(el[:, None, 4], ob[None, :, 5]) - np.minimum(el[:, None, 5], ob[None, :, 6]) <= MARGIN
+        )
+        root = (owners[:, 0] == world.robot) & (owners[:, 1] == -1)
+        if world.floor is not None:
+            meet[root[:, None] & (uids[None, :] == world.floor)] = False
+        surfaces = set(world.fixed.values())
+        exact = root[:, None] & np.isin(uids, list(surfaces))[None, :] & meet
+        # a pair is settled by an exact one (in doubt, the full check) whose piece holds this piece and whose
+        # obstacle holds this obstacle, in the plane: the counter's pair settles the body on the counter
+        meet &= ~_dominated(el, ob, meet, exact)
+        e, o = np.nonzero(meet)
+        self._rows = np.stack([e, o, np.arange(len(e))], axis=1).reshape(-1, 3)
+        own, ids, base = owners.tolist(), uids.tolist(), root.tolist()
+        self.pairs = [
+            Pair(own[a][0], own[a][1], ids[b], -1, base[a] and ids[b] in surfaces)
+            for a, b in zip(e.tolist(), o.tolist(), strict=True)
+        ]
+        # circumscribed radii: a pair whose centres are farther apart than theirs is apart
+        self._radius = np.hypot(el[e, 2], el[e, 3]) + np.hypot(ob[o, 3], ob[o, 4]) + MARGIN
+
+    def test(
+        self, confs, frames: None = None, shared: None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        confs = np.atleast_2d(np.asarray(confs, float))
+        free = np.ones(len(confs), bool)
+        if not len(self._rows):
+            return free, np.zeros(0, int), np.zeros(0, int)
+        e, o = self._rows[:, 0], self._rows[:, 1]
+        el, ob = self.elements[e], self.obstacles[o]
+        ct, st = np.cos(confs[:, 2:3]), np.sin(confs[:, 2:3])
+        ax = confs[:, 0:1] + ct * el[:, 0] - st * el[:, 1]  # (n, pairs): the pieces' centres in the plane
+        ay = confs[:, 1:2] + st * el[:, 0] + ct * el[:, 1]
+        dx, dy = ob[:, 0] - ax, ob[:, 1] - ay
+        i, k = np.nonzero(dx * dx + dy * dy <= self._radius**2)  # the rest are apart
+        dx, dy, ct, st = dx[i, k], dy[i, k], ct[i, 0], st[i, 0]
+        el, ob = el[k], ob[k]
+        cb, sb = np.cos(ob[:, 2]), np.sin(ob[:, 2])
+        c = np.abs(ct * cb + st * sb)  # |cos| and |sin| of the yaw between them
+        s = np.abs(sb * ct - cb * st)
+        ahx, ahy, bhx, bhy = el[:, 2], el[:, 3], ob[:, 3], ob[:, 4]
+        gap = np.abs(dx * ct + dy * st) - ahx - bhx * c - bhy * s
+        gap = np.maximum(gap, np.abs(dy * ct - dx * st) - ahy - bhx * s - bhy * c)
+        gap = np.maximum(gap, np.abs(dx * cb + dy * sb) - bhx - ahx * c - ahy * s)
+        gap = np.maximum(gap, np.abs(dy * cb - dx * sb) - bhy - ahx * s - ahy * c)
+        near = gap <= MARGIN
+        i, k = i[near], k[near]
+        free[i] = False
+        return free, i, self._rows[k, 2]
+
+    def footprints(self) -> list[tuple[float, float, float, float, float, float]]:
+        """The obstacles some piece can reach, as (x, y, yaw, hx, hy, reach): ``reach`` is how far from the
+        base's centre those pieces extend, whatever the yaw (plus the margin)."""
+        out = []
+        for o in sorted(set(self._rows[:, 1].tolist())):
+            el = self.elements[self._rows[self._rows[:, 1] == o, 0]]
+            reach = float(np.max(np.hypot(np.abs(el[:, 0]) + el[:, 2], np.abs(el[:, 1]) + el[:, 3])))
+            x, y, yaw, hx, hy = self.obstacles[o, :5]
+            out.append((x, y, yaw, hx, hy, reach + MARGIN))
+        return out
+
+
+def _dominated(el: np.ndarray, ob: np.ndarray, meet: np.ndarray, exact: np.ndarray) -> np.ndarray:
+    """(elements, obstacles) booleans: pair (e, o) need not be tested because an exact pair (d, o2) covers it:
+    e's box lies in d's (in the base frame) and o's in o2's (in the plane), so d apart from o2 in the plane
+    puts e apart from o."""
+    out = np.zeros_like(meet)
+    ds, o2s = np.nonzero(exact)
+    if not len(ds):
+        return out
+    # e within d: both upright in the base frame
+    e_in_d = (np.abs(el[:, None, 0] - el[None, :, 0]) + el[:, None, 2] <= el[None, :, 2]) & (
+        np.abs(el[:, None, 1] - el[None, :, 1]) + el[:, None, 3] <= el[None, :, 3]
+    )  # [e, d]
+    c, sn = np.cos(ob[:, 2]), np.sin(ob[:, 2])
+    u = np.array([-1, -1, 1, 1])[None, :] * ob[:, 3:4]
+    v = np.array([-1, 1, -1, 1])[None, :] * ob[:, 4:5]
+    cx = ob[:, 0:1] + u * c[:, None] - v * sn[:, None]  # (o, 4): the obstacles' corners
+    cy = ob[:, 1:2] + u * sn[:, None] + v * c[:, None]
+    du, dv = cx[:, None, :] - ob[None, :, 0, None], cy[:, None, :] - ob[None, :, 1, None]  # (o, o2, 4)
+    o_in_o2 = np.all(
+        (np.abs(du * c[None, :, None] + dv * sn[None, :, None]) <= ob[None, :, 3, None])
+        & (np.abs(-du * sn[None, :, None] + dv * c[None, :, None]) <= ob[None, :, 4, None]),
+        axis=2,
+    )  # [o, o2]
+    for d, o2 in zip(ds.tolist(), o2s.tolist(), strict=True):
+        cover = e_in_d[:, d][:, None] & o_in_o2[:, o2][None, :]
+        cover[d, o2] = False  # not itself
+        out |= cover & meet
+    return out
+
+
+def _planar_elements(world: Any, chain: LinkChain, arm: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """The robot's pieces and the held body as upright boxes in the base frame (cx, cy, hx, hy, z0, z1, in
+    world heights), with their (body, link)."""
+    frames = chain.frames(np.array([[0.0, 0.0, 0.0, *arm]]))[0]  # the base at the origin of the plane
+    owners, boxes = [], []
+    for pc in chain.pieces:
+        boxes.append(_upright(frames[pc.link], pc.centre, pc.half))
+        owners.append((world.robot, chain.links[pc.link].index))
+    if world.held is not None:
+        body = next(b for b in world.scene.bodies if world.ids[b.name] == world.held)
+        f = frames[chain.order[world.spec.grasp_link]] @ transform(*world.held_in_grasp())
+        boxes.append(_upright(f, np.zeros(3), body_half(body)))
+        owners.append((world.held, -1))
+    return np.array(boxes), np.array(owners, int)
+
+
+def _upright(frame: np.ndarray, centre: np.ndarray, half: np.ndarray) -> list[float]:
+    """An oriented box (in ``frame``) bounded by an upright box: (cx, cy, hx, hy, z0, z1)."""
+    c = frame[:3, :3] @ centre + frame[:3, 3]
+    ext = _aabb_ext(frame[:3, :3], half)
+    return [c[0], c[1], ext[0], ext[1], c[2] - ext[2], c[2] + ext[2]]
+
+
+def _obstacles(world: Any) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+    """What the robot may hit, as oriented boxes (uid, centre, rotation, half extents): the fixed surfaces,
+    the bodies not in the hand, the floor (a slab under its plane)."""
+    out = []
+    for s in world.scene.surfaces:
+        rot = rotation(p.getQuaternionFromEuler([0, 0, s.pose[3]]))
+        out.append((world.fixed[s.name], np.array(s.pose[:3], float), rot, np.array(s.size, float) / 2))
+    for b in world.scene.bodies:
+        uid = world.ids[b.name]
+        if uid != world.held:
+            pos, quat = p.getBasePositionAndOrientation(uid, physicsClientId=world.cid)
+            out.append((uid, np.array(pos, float), rotation(quat), body_half(b)))
+    if world.floor is not None:
+        z = world.scene.floor.z - FLOOR_DEPTH
+        out.append((world.floor, np.array([0.0, 0.0, z]), np.eye(3), np.full(3, FLOOR_DEPTH)))
+    return out
+
+
+def _flatten(groups: list[list[Any]], pairs: bool | None) -> tuple[np.ndarray, np.ndarray]:
+    """Lists of piece indices (or piece pairs) as one array and the offsets where each list starts."""
+    at = np.cumsum([0, *(len(g) for g in groups)])
+    flat = [x for g in groups for x in g]
+    width = (0, 2) if pairs else (0,)
+    return (np.array(flat, int) if flat else np.zeros(width, int)), at

@@ -1,0 +1,253 @@
+"""Collision checks of configurations and densified paths in one world state: each state checked once,
+and Bullet's narrow phase paid only where boxes cannot tell.
+
+A :class:`Validity` answers "is this configuration free?" for the world as its caller set it up, in one or
+several *modes* (an inverse-kinematics path must be free with the body resting at its pose and with the
+body in the hand). For a whole path (:meth:`Validity.first_invalid`) it asks, in order:
+
+1. the memo: a state this object checked before (the shortcut's tries, the final re-check, a path and its
+   reverse) is not checked again;
+2. the broad phase (domains/pybullet/broadphase.py): every pair apart by its boxes: free;
+3. Bullet on the pairs the boxes could not tell apart, alone (``getClosestPoints`` within the margin; up to
+   ``NARROW_PAIRS`` of them): none within the margin: free;
+4. the full check (``World.collision`` in every mode), which alone can reject a state.
+
+The broad phase leaves to one full check the pairs that never change; the first full check that passes
+settles them, and until one has, nothing is cleared without the full check. Only the configuration
+entries ``moving`` may differ between the states one object sees (the arm's joints with the base parked,
+or the base with the arm as it is); a state that differs elsewhere is checked in full.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from domains.pybullet.broadphase import MARGIN, BroadPhase, PlanarPhase
+
+NARROW_PAIRS = 4  # more pairs in doubt than this: the full check straight away
+Mode = Callable[[], None] | None  # puts the world in a mode (what is held, the target); None: as it is
+
+
+def arm_columns(world: Any) -> list[int]:
+    return list(range(3, 10)) if world.mobile else list(range(7))
+
+
+BASE_COLUMNS = [0, 1, 2]
+
+
+class Validity:
+    def __init__(self, world: Any, moving: Sequence[int], modes: Sequence[Mode] = (None,)):
+        self.world = world
+        self.moving = list(moving)
+        self.modes = list(modes)
+        self._phases: list[BroadPhase | PlanarPhase | None] = [None] * len(self.modes)
+        self._fixed = [c for c in range(world.dof) if c not in self.moving]
+        self._reference: np.ndarray | None = None  # the fixed entries' values
+        # state -> None (free) or (what it hit, the movable body, the robot's link)
+        self.memo: dict[tuple[float, ...], tuple[str, str | None, int | None] | None] = {}
+        self.settled = False  # a full check passed: the pairs that never change are free
+        self.last_hit: str | None = None
+        self.last_blocker: str | None = None  # the movable body of the last hit (World.last_blocker)
+        self.last_link: int | None = None  # the robot's link in the last hit (None: the held body's)
+        self.on_hit: Callable[[], None] | None = None  # called with the world posed at a rejected state
+        self.counts = {"states": 0, "memo": 0, "boxes": 0, "pairs": 0, "full": 0}
+
+    # ------------------------------------------------------------ one state
+
+    def check(self, conf: Sequence[float]) -> str | None:
+        """None when ``conf`` is free in every mode, else what it collides with (always the full check)."""
+        key = _keys(np.asarray(conf, float)[None])[0]
+        self.counts["states"] += 1
+        if key in self.memo:
+            self.counts["memo"] += 1
+            return self._remembered(key)
+        return self._full(key, conf)
+
+    def _remembered(self, key: tuple[float, ...]) -> str | None:
+        hit = self.memo[key]
+        if hit is None:
+            return None
+        self.last_hit, self.last_blocker, self.last_link = hit
+        return hit[0]
+
+    def __call__(self, conf: Sequence[float]) -> bool:
+        return self.check(conf) is None
+
+    def _pose(self, m: int, conf: Sequence[float]) -> None:
+        mode = self.modes[m]
+        if mode is not None:
+            mode()
+        self.world.set_conf(conf)
+
+    def _full(self, key: tuple[float, ...], conf: Sequence[float]) -> str | None:
+        self.counts["full"] += 1
+        hit = None
+        for m in range(len(self.modes)):
+            self._pose(m, conf)
+            hit = self.world.collision()
+            if hit is not None:
+                self.last_hit, self.last_blocker = hit, self.world.last_blocker()
+                self.last_link = self.world.checker.last_link
+                if self.on_hit is not None:
+                    self.on_hit()
+                break
+        self.memo[key] = None if hit is None else (hit, self.last_blocker, self.last_link)
+        if hit is None and self._fits(np.asarray(conf, float)[None])[0]:
+            self.settled = True
+        return hit
+
+    # ------------------------------------------------------------ a path
+
+    def first_invalid(self, states: Sequence[Sequence[float]]) -> int | None:
+        """Index of a state that collides (every 5th state is looked at first, so a blocked path fails
+        fast), or None when all are free."""
+        arr = np.asarray(states, float).reshape(len(states), -1)
+        n = len(arr)
+        if n == 0:
+            return None
+        self.counts["states"] += n
+        if not self.settled and self._state(arr, 0, []) is not None:
+            return 0  # the first full check, which settles the pairs that never change
+        clear, doubts = self._screen(arr)
+        self.counts["boxes"] += int(clear.sum())
+        todo = np.nonzero(~clear)[0]
+        for i in [*todo[todo % 5 == 0].tolist(), *todo[todo % 5 != 0].tolist()]:
+            if self._state(arr, i, doubts(i)) is not None:
+                return i
+        return None
+
+    def cleared(self, states: Sequence[Sequence[float]]) -> np.ndarray:
+        """Which ``states`` this object shows free without the full check (the boxes, or Bullet on the
+        pairs in doubt): every one of them must pass the full check (tests/domains/pybullet/
+        test_broadphase.py). None before a full check has passed."""
+        arr = np.asarray(states, float).reshape(len(states), -1)
+        clear, doubts = self._screen(arr)
+        for i in np.nonzero(~clear)[0].tolist():
+            pairs = doubts(i)
+            clear[i] = self.settled and pairs is not None and self._narrow(arr[i], pairs)
+        return clear
+
+    def _screen(self, arr: np.ndarray) -> tuple[np.ndarray, Callable[[int], list[list[int]] | None]]:
+        """The broad phase over a batch: which states are free by the boxes, and for each other state the
+        pairs in doubt per mode (None: a state this object's pairs do not fit)."""
+        n = len(arr)
+        fits = self._fits(arr)
+        clear = fits.copy()
+        doubt: list[dict[int, list[int]]] = [{} for _ in self.modes]  # per mode: twin -> pairs in doubt
+        # each distinct state once (an arm's path and its way back), the links' frames once for every mode
+        planar = self.world.mobile and set(self.moving) == set(BASE_COLUMNS)
+        if planar:
+            first = inverse = np.arange(int(fits.sum()))
+        else:
+            rounded = np.round(arr[fits], 9)
+            _unique, first, inverse = np.unique(rounded, axis=0, return_index=True, return_inverse=True)
+        where = np.nonzero(fits)[0][first]
+        frames = None if planar or not len(where) else self.world.chain().frames(arr[where])
+        shared: dict[int, np.ndarray] = {}
+        ok = np.ones(len(where), bool)
+        for m in range(len(self.modes)):
+            if len(where):
+                free, si, pk = self._phase(m).test(arr[where], frames, shared)
+                ok &= free
+                for i, k in zip(si.tolist(), pk.tolist(), strict=True):
+                    doubt[m].setdefault(i, []).append(k)
+        clear[np.nonzero(fits)[0]] = ok[inverse.reshape(-1)] if len(where) else True
+        twin = np.full(n, -1)  # each state's distinct twin
+        twin[np.nonzero(fits)[0]] = inverse.reshape(-1)
+        if not self.settled:  # nothing is cleared before a full check passed
+            clear[:] = False
+
+        def doubts(i: int) -> list[list[int]] | None:
+            return [d.get(int(twin[i]), []) for d in doubt] if fits[i] else None
+
+        return clear, doubts
+
+    def _state(self, arr: np.ndarray, i: int, doubts: list[list[int]] | None) -> str | None:
+        """One state of a path: the memo, Bullet on the pairs in doubt (``doubts``: per mode; None: not
+        fit for them), else the full check."""
+        key = _keys(arr[i : i + 1])[0]
+        if key in self.memo:
+            self.counts["memo"] += 1
+            return self._remembered(key)
+        if self.settled and doubts is not None and self._narrow(arr[i], doubts):
+            self.counts["pairs"] += 1
+            return None
+        return self._full(key, arr[i])
+
+    def _narrow(self, conf: np.ndarray, doubts: list[list[int]]) -> bool:
+        """Whether Bullet finds every pair in doubt apart by the margin (mode by mode)."""
+        doubts = [sorted(set(d)) for d in doubts]
+        if sum(len(d) for d in doubts) > NARROW_PAIRS:
+            return False
+        cid = self.world.cid
+        for m, pairs in enumerate(doubts):
+            if not pairs:
+                continue
+            phase = self._phase(m)
+            if any(phase.pairs[k].exact for k in pairs):
+                return False
+            self._pose(m, conf.tolist())
+            for k in pairs:
+                pr = phase.pairs[k]
+                if p.getClosestPoints(
+                    pr.body_a, pr.body_b, MARGIN, pr.link_a, pr.link_b, physicsClientId=cid
+                ):
+                    return False
+        return True
+
+    def _phase(self, m: int) -> BroadPhase | PlanarPhase:
+        """Mode ``m``'s broad phase (the planar one when only the mobile base moves), built on first use
+        with the world in that mode; call after ``_fits`` saw a state."""
+        phase = self._phases[m]
+        if phase is None:
+            mode = self.modes[m]
+            if mode is not None:
+                mode()
+            chain = self.world.chain()
+            if self.world.mobile and set(self.moving) == set(BASE_COLUMNS):
+                assert self._reference is not None
+                phase = PlanarPhase(self.world, chain, self._reference.tolist())
+            else:
+                phase = BroadPhase(self.world, chain, self.moving)
+            self._phases[m] = phase
+        return phase
+
+    def planar(self, conf: Sequence[float]) -> PlanarPhase:
+        """The planar broad phase of a base-moving object (its footprints serve the base's path planner),
+        for configurations that share ``conf``'s arm."""
+        self._fits(np.asarray(conf, float)[None])
+        phase = self._phase(0)
+        if not isinstance(phase, PlanarPhase):
+            raise ValueError("only an object whose moving entries are the mobile base's has a planar phase")
+        return phase
+
+    def _fits(self, arr: np.ndarray) -> np.ndarray:
+        """Which states keep the fixed entries of the first state this object saw."""
+        if self._reference is None:
+            self._reference = arr[0, self._fixed].copy()
+        return np.all(arr[:, self._fixed] == self._reference, axis=1)
+
+
+def _keys(arr: np.ndarray) -> list[tuple[float, ...]]:
+    """Memo keys: states equal to 1e-9 (a path and its reverse interpolate to such twins) are one state."""
+    return [tuple(k) for k in np.round(arr, 9).tolist()]
+
+
+class WithTail:
+    """A :class:`Validity` over the leading entries of its configurations, the rest fixed (``tail``): the
+    base's ``[x, y, yaw]`` with the arm as it is."""
+
+    def __init__(self, validity: Validity, tail: Sequence[float]):
+        self.validity = validity
+        self.tail = list(tail)
+
+    def __call__(self, head: Sequence[float]) -> bool:
+        return self.validity([*head, *self.tail])
+
+    def first_invalid(self, states: Sequence[Sequence[float]]) -> int | None:
+        arr = np.asarray(states, float).reshape(len(states), -1)
+        return self.validity.first_invalid(np.hstack([arr, np.tile(self.tail, (len(arr), 1))]))
