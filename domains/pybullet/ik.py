@@ -31,11 +31,13 @@ def solve_ik(
     seed_conf: Sequence[float],
     restarts: int = 4,
     collision: Callable[[list[float]], str | None] | None = None,
+    hopeless: Callable[[], bool] | None = None,
 ) -> tuple[list[float] | None, str]:
     """Arm joints that put the grasp frame at (pos, quat), or (None, why).
 
     ``collision(q)`` (None when free, else a description) rejects solutions; restarts from random seeds
-    then look for another arm posture. Default: the world's current held body and obstacles."""
+    then look for another arm posture, unless ``hopeless()`` says after a rejection that no posture can
+    help. Default: the world's current held body and obstacles."""
     lower, upper = world.lower, world.upper
     ll = [*lower, 0.0, 0.0]
     ul = [*upper, FINGER_OPEN, FINGER_OPEN]
@@ -89,6 +91,8 @@ def solve_ik(
             hit = collision(q)
         if hit:
             why = f"in collision: {hit}"
+            if hopeless is not None and hopeless():
+                break
             continue
         return q, ""
     return None, why

@@ -23,48 +23,54 @@ from domains.panda import HOME, TUCK
 from domains.poses import compose
 from domains.pybullet import motion
 from domains.pybullet.ik import solve_ik
+from domains.pybullet.validity import Validity, arm_columns
 from domains.pybullet.world import World
 from services.planner.evaluation import EvalResult
 
 APPROACH = 0.1  # metres
 APPROACH_STEPS = 4
 BASE_TRIES = 12
+# the grasp itself collides: the hand (or the held body) touches something at the grasp, which fixes the
+# hand's pose, so no other arm posture or base pose helps
+AT_THE_GRASP = " (at the grasp itself)"
 
 
-def _both_modes(
-    world: World, body: str, pose: Sequence[float], grasp: dict
-) -> Callable[[Sequence[float]], str | None]:
-    """Collision with the body resting at ``pose`` (an obstacle that only the finger pads may touch, at the
-    grasp) or with the body in the hand."""
+def both_modes(world: World, body: str, pose: Sequence[float], grasp: dict) -> Validity:
+    """Checks of arm configurations (the base parked) with the body resting at ``pose`` (an obstacle that
+    only the finger pads may touch, at the grasp) and with the body in the hand."""
 
-    def hit(conf: Sequence[float]) -> str | None:
+    def resting() -> None:
         world.set_target(body, pose, grasp)  # body left at its pose, nothing held
-        world.set_conf(conf)
-        why = world.collision()
-        if why is None:
-            world.attach(body, grasp)
-            world.set_conf(conf)  # body follows the hand
-            why = world.collision()
-        return why
 
-    return hit
+    def held() -> None:
+        world.set_target(body, pose, grasp)
+        world.attach(body, grasp)  # the body follows the hand
+
+    return Validity(world, arm_columns(world), [resting, held])
 
 
-def _both_modes_valid(world: World, body: str, pose: Sequence[float], grasp: dict) -> motion.Valid:
-    hit = _both_modes(world, body, pose, grasp)
-    return lambda conf: hit(conf) is None
+def _at_the_grasp(valid: Validity, world: World) -> bool:
+    """Whether the last configuration ``valid`` rejected collided through the hand assembly or the held
+    body (at an IK solution for the grasp: what the grasp's pose alone decides)."""
+    hit = valid.last_hit or ""
+    return hit.startswith("held ") or (
+        hit.startswith("robot link ") and valid.last_link in world.spec.hand_links
+    )
 
 
-def _recording(
-    hit: Callable[[Sequence[float]], str | None], world: World, body: str, blockers: set[str]
-) -> Callable[[Sequence[float]], str | None]:
-    """``hit`` that also collects the movable bodies in the way of every rejected configuration."""
+def _ik_check(
+    valid: Validity, world: World, body: str, base: list[float], blockers: set[str] | None
+) -> Callable[[list[float]], str | None]:
+    """The collision test of IK solutions: ``valid`` on ``[*base, *q]``, collecting the movable bodies in the
+    way of every rejected solution into ``blockers``."""
 
-    def check(conf: Sequence[float]) -> str | None:
-        why = hit(conf)
-        if why is not None:
-            blockers.update(world.blockers(exclude=[body]))
-        return why
+    def check(q: list[float]) -> str | None:
+        if blockers is not None:
+            valid.on_hit = lambda: blockers.update(world.blockers(exclude=[body]))
+        try:
+            return valid.check([*base, *q])
+        finally:
+            valid.on_hit = None
 
     return check
 
@@ -77,28 +83,32 @@ def arm_ik(
     rng,
     base: list[float],
     blockers: set[str] | None = None,
+    valid: Validity | None = None,
 ) -> tuple[Any, str]:
     """Arm path pre-grasp -> grasp (list of joint vectors), or (None, why).
     ``base`` is [] for the fixed Panda.
-    ``blockers`` collects the movable bodies that rejected configurations ran into."""
+    ``blockers`` collects the movable bodies that rejected IK solutions ran into; ``valid``: the checks
+    of this base pose (:func:`both_modes`), shared with the caller's."""
     world.attach(body, grasp)
     world.set_body_pose(body, pose)
     target = hand_pose(pose, grasp)
     seed = list(TUCK if world.mobile else HOME)
-    hit = _both_modes(world, body, pose, grasp)
-    if blockers is not None:
-        hit = _recording(hit, world, body, blockers)
-    qg, why = solve_ik(world, target[0], target[1], rng, seed, collision=lambda q: hit([*base, *q]))
+    valid = valid if valid is not None else both_modes(world, body, pose, grasp)
+    check = _ik_check(valid, world, body, base, blockers)
+    hopeless: list[bool] = []
+
+    def give_up() -> bool:
+        hopeless.append(_at_the_grasp(valid, world))
+        return hopeless[-1]
+
+    qg, why = solve_ik(world, target[0], target[1], rng, seed, collision=check, hopeless=give_up)
     if qg is None:
-        return None, f"grasp: {why}"
-    valid = _both_modes_valid(world, body, pose, grasp)
+        return None, f"grasp: {why}" + (AT_THE_GRASP if hopeless and hopeless[-1] else "")
     # the approach is a straight line of the grasp frame, solved backwards from the grasp in small steps
     path = [qg]
     for i in range(1, APPROACH_STEPS + 1):
         way = compose(target, ((0.0, 0.0, -APPROACH * i / APPROACH_STEPS), (0.0, 0.0, 0.0, 1.0)))
-        q, why = solve_ik(
-            world, way[0], way[1], rng, path[-1], restarts=0, collision=lambda q: hit([*base, *q])
-        )
+        q, why = solve_ik(world, way[0], way[1], rng, path[-1], restarts=0, collision=check)
         if q is None:
             return None, f"approach: {why}"
         path.append(q)
@@ -119,6 +129,8 @@ def inverse_kinematics(
     blockers: set[str] = set()
     for _ in range(3):
         sol, why = arm_ik(world, body, pose, grasp, rng, [], blockers)
+        if why.endswith(AT_THE_GRASP):
+            break
         if sol is not None:
             approach = [[round(v, 6) for v in q] for q in sol]
             qp = approach[0]
@@ -138,7 +150,6 @@ def _mobile_ik(world: World, state: dict, body: str, pose, grasp: dict, rng, see
         yaw = ang + rng.uniform(-0.3, 0.3)
         base = [float(bx), float(by), float((yaw + math.pi) % (2 * math.pi) - math.pi)]
         tuck = [*base, *TUCK]
-        valid = _both_modes_valid(world, body, pose, grasp)
         world.attach(None)
         world.set_body_pose(body, pose)
         world.set_conf(tuck)
@@ -148,7 +159,10 @@ def _mobile_ik(world: World, state: dict, body: str, pose, grasp: dict, rng, see
             blockers.update(world.blockers(exclude=[body]))
             continue
         world.set_base(*base)
-        sol, why = arm_ik(world, body, pose, grasp, rng, base, blockers)
+        valid = both_modes(world, body, pose, grasp)
+        sol, why = arm_ik(world, body, pose, grasp, rng, base, blockers, valid)
+        if why.endswith(AT_THE_GRASP):
+            break  # the same at every base pose
         if sol is None:
             continue
         approach = [[*base, *q] for q in sol]

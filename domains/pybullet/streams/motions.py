@@ -1,26 +1,46 @@
-"""Motion streams: free and holding arm motions (fixed Panda), base motions with the arm tucked (cook)."""
+"""Motion streams: free and holding arm motions (fixed Panda), base motions with the arm tucked (cook).
+
+Every state is checked through a :class:`~domains.pybullet.validity.Validity` (a memo, the broad phase,
+Bullet's narrow phase where the boxes cannot tell). Base motions try, after the straight line and before
+RRTConnect, the shortest paths around the obstacles' footprints grown by the robot's reach
+(domains/pybullet/base_paths.py), then the back-off paths of :func:`base_candidates`: the base poses of a
+plan stand near the counters facing them, and the straight line between two of them usually drives
+through a counter's corner (99 of 131 on a cook-6 job).
+"""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from domains.pybullet import motion
+from domains.pybullet import base_paths, motion
+from domains.pybullet.validity import BASE_COLUMNS, Validity, WithTail, arm_columns
 from domains.pybullet.world import World
 from services.planner.evaluation import EvalResult
 
 ARM_TIMEOUT_S = 2.0
 BASE_MARGIN = 1.0  # metres of floor around the fixed objects that the base may use
+BACK_OFF = (0.15, 0.3, 0.5)  # metres the base backs away along its heading, shortest first
 
 
-def _valid(world: World) -> motion.Valid:
-    def valid(conf: Sequence[float]) -> bool:
-        world.set_conf(conf)
-        return world.collision() is None
-
-    return valid
+def base_candidates(b1: Sequence[float], b2: Sequence[float]) -> list[list[list[float]]]:
+    """Paths from base pose ``b1`` to ``b2`` to try after the straight line: turn on the spot then drive,
+    drive then turn; then for each back-off distance, back away from ``b1``, drive (turning on the way, or
+    turning first, or turning last) to the pose that distance behind ``b2``, and move in to it."""
+    x1, y1, t1 = (float(v) for v in b1)
+    x2, y2, t2 = (float(v) for v in b2)
+    out = [[[x1, y1, t1], [x1, y1, t2], [x2, y2, t2]], [[x1, y1, t1], [x2, y2, t1], [x2, y2, t2]]]
+    for d in BACK_OFF:
+        s = [x1 - d * math.cos(t1), y1 - d * math.sin(t1), t1]
+        g = [x2 - d * math.cos(t2), y2 - d * math.sin(t2), t2]
+        start, goal = [x1, y1, t1], [x2, y2, t2]
+        out.append([start, s, g, goal])
+        out.append([start, s, [s[0], s[1], t2], g, goal])
+        out.append([start, s, [g[0], g[1], t1], g, goal])
+    return out
 
 
 def _result(path: motion.Path | None, why: str, name: str, base: bool) -> EvalResult:
@@ -30,12 +50,23 @@ def _result(path: motion.Path | None, why: str, name: str, base: bool) -> EvalRe
     return EvalResult(True, outputs=[[{"path": path}]], cost=motion.path_length(path, base=base))
 
 
+def _candidates(validity: Validity, conf: list[float], bq1: list[float], bq2: list[float]):
+    """The geometric paths to try before RRTConnect, made as they are asked for: around the grown
+    footprints (their roadmap kept per world and set of footprints), then backing off."""
+    footprints = validity.planar(conf).footprints()
+    key = ("base-roadmap", tuple(footprints))
+    roadmap = validity.world.chain().memo(key, lambda: base_paths.Roadmap(footprints))
+    yield from base_paths.around(roadmap, bq1, bq2)
+    yield from base_candidates(bq1, bq2)
+
+
 def _arm(
     world: World, state: dict, q1, q2, held: tuple[str, dict] | None, seed: int, name: str
 ) -> EvalResult:
     world.set_state(state)
     world.attach(*held) if held else world.attach(None)
-    path, why = motion.plan(q1, q2, world.lower, world.upper, _valid(world), seed, ARM_TIMEOUT_S)
+    valid = Validity(world, arm_columns(world))
+    path, why = motion.plan(q1, q2, world.lower, world.upper, valid, seed, ARM_TIMEOUT_S)
     return _result(path, why, name, False)
 
 
@@ -74,12 +105,10 @@ def _base(
     world.attach(*held) if held else world.attach(None)
     arm = list(state["robot"][3:])  # the arm stays as it is (tucked after every pick and place)
     lo, hi = _floor_bounds(world)
-    base_valid = _valid(world)
-
-    def valid(b: Sequence[float]) -> bool:
-        return base_valid([*b, *arm])
-
-    path, why = motion.plan(list(bq1), list(bq2), lo, hi, valid, seed, ARM_TIMEOUT_S)
+    validity = Validity(world, BASE_COLUMNS)
+    valid = WithTail(validity, arm)
+    candidates = _candidates(validity, [*bq1, *arm], list(bq1), list(bq2))
+    path, why = motion.plan(list(bq1), list(bq2), lo, hi, valid, seed, ARM_TIMEOUT_S, candidates=candidates)
     if path is not None:
         path = [[*b, *arm] for b in path]
     return _result(path, why, name, True)

@@ -15,19 +15,17 @@ or a failure with the reason and the movable bodies in the way (``blockers``).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
 from typing import Any
 
 import pybullet as p
 
 from domains.pybullet import motion
 from domains.pybullet.collision import PENETRATION_TOL
-from domains.pybullet.streams.kinematics import _both_modes
+from domains.pybullet.streams.kinematics import both_modes
 from domains.pybullet.streams.vision import test_visible
+from domains.pybullet.validity import BASE_COLUMNS, Validity, arm_columns
 from domains.pybullet.world import World
 from services.planner.evaluation import EvalRequest, EvalResult
-
-Hit = Callable[[Sequence[float]], str | None]
 
 
 def _path(value: Any) -> list[list[float]]:
@@ -36,20 +34,12 @@ def _path(value: Any) -> list[list[float]]:
     return value["path"]
 
 
-def _dense_check(world: World, path: list[list[float]], hit: Hit, name: str) -> EvalResult | None:
+def _dense_check(world: World, path: list[list[float]], valid: Validity, name: str) -> EvalResult | None:
     """None when every interpolated state is free, else the failure naming what is in the way."""
-    found: list[tuple[str, str | None]] = []
-
-    def valid(conf: Sequence[float]) -> bool:
-        why = hit(conf)
-        if why is not None:
-            found.append((why, world.last_blocker()))
-        return why is None
-
     k = motion.first_invalid(path, valid)
     if k is None:
         return None
-    why, blocker = found[-1]
+    why, blocker = valid.last_hit, valid.last_blocker
     return EvalResult(
         False,
         reason=f"{name}: the reused path is blocked at state {k}: {why}",
@@ -61,7 +51,7 @@ def _verify_ik(world: World, state: dict, inputs: list[Any], out: list[Any]) -> 
     body, pose, grasp = inputs
     path = _path(out[1])
     world.set_state(state)
-    return _dense_check(world, path, _both_modes(world, body, pose, grasp), f"inverse-kinematics({body})")
+    return _dense_check(world, path, both_modes(world, body, pose, grasp), f"inverse-kinematics({body})")
 
 
 def _verify_motion(
@@ -70,12 +60,8 @@ def _verify_motion(
     path = _path(out[0])
     world.set_state(state)
     world.attach(*held) if held else world.attach(None)
-
-    def hit(conf: Sequence[float]) -> str | None:
-        world.set_conf(conf)
-        return world.collision()
-
-    return _dense_check(world, path, hit, name)
+    moving = BASE_COLUMNS if "base" in name else arm_columns(world)
+    return _dense_check(world, path, Validity(world, moving), name)
 
 
 def _verify_pose(world: World, state: dict, inputs: list[Any], out: list[Any]) -> EvalResult | None:
