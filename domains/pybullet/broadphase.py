@@ -29,7 +29,7 @@ import numpy as np
 import pybullet as p
 
 from domains.pybullet.chain import LinkChain, rotation, transform
-from domains.pybullet.selfpairs import PairTable, table_for
+from domains.pybullet.selfpairs import STEP, PairTable, table_for
 
 MARGIN = 1e-3  # metres: "apart" means apart by this much (the frames agree with pybullet's to 1e-6 m)
 FLOOR_DEPTH = 100.0  # the floor as a slab this thick under its plane, twice this wide
@@ -112,7 +112,7 @@ class BroadPhase:
         self._frame_of, self._lc, self._lh = layout.frame_of, layout.lc, layout.lh
         self._pc, self._ph = layout.pc, layout.ph
         self._obstacle_pairs, self._element_pairs = layout.obstacle_pairs, layout.element_pairs
-        self._opieces, self._epieces, self._tables = layout.opieces, layout.epieces, layout.tables
+        self._opieces, self._epieces, self._tables = layout.opieces, layout.epieces, layout.table_groups
 
     def _frames(self, frames: np.ndarray) -> np.ndarray:
         """(n, links + 1, 4, 4): every link's world frame (``frames``), then the held body's (identity when
@@ -163,12 +163,12 @@ class BroadPhase:
             doubt = self._pieces_in_doubt(confs, f, i, k, table, world_side, flat)
             states.append(i[doubt])
             pairs.append(pid[k[doubt]])
-        for table, pid_ in self._tables:
-            if id(table) not in shared:
-                shared[id(table)] = table.clearance(confs)
-            close = np.nonzero(shared[id(table)] <= MARGIN)[0]
-            states.append(close)
-            pairs.append(np.full(len(close), pid_))
+        for g, group in enumerate(self._tables):
+            if g not in shared:
+                shared[g] = group.clearance(confs)
+            i, k = np.nonzero(shared[g] <= MARGIN)
+            states.append(i)
+            pairs.append(group.pairs[k])
         si = np.concatenate(states) if states else np.zeros(0, int)
         pk = np.concatenate(pairs) if pairs else np.zeros(0, int)
         free = np.ones(len(confs), bool)
@@ -264,6 +264,8 @@ class _Layout:
                 ):
                     continue
                 table = table_for(world, chain, la, lb, moving) if ba == bb == robot else None
+                if table is not None and table.lowest > MARGIN:
+                    continue  # never within the margin, in any posture
                 if table is not None:
                     self.tables.append((table, len(self.pairs)))
                 else:
@@ -276,6 +278,29 @@ class _Layout:
         self.epieces = _flatten(
             [[(x, y) for x in pieces[a] for y in pieces[b]] for a, b, _ in element_pairs], True
         )
+        # the tables over the same joints, looked up together (the forearm against the wrist and the hand)
+        by_joints: dict[tuple[int | None, ...], list[tuple[PairTable, int]]] = {}
+        for table, pid in self.tables:
+            by_joints.setdefault(tuple(table.columns), []).append((table, pid))
+        self.table_groups = [_TableGroup(g) for g in by_joints.values()]
+
+
+class _TableGroup:
+    """Distance tables over the same joints and grid, stacked: one lookup for all their pairs."""
+
+    def __init__(self, tables: list[tuple[PairTable, int]]):
+        first = tables[0][0]
+        self.columns, self.lo, self.count = first.columns, first.lo, first.count
+        self.values = np.stack([t.table for t, _ in tables])  # (k, *grid)
+        self.reach = np.stack([t.reach for t, _ in tables])  # (k, joints)
+        self.pairs = np.array([pid for _, pid in tables])
+
+    def clearance(self, confs: np.ndarray) -> np.ndarray:
+        """(n, k) lower bounds on each pair's distance (PairTable.clearance, for all k at once)."""
+        q = confs[:, self.columns]
+        node = np.clip(np.rint((q - self.lo) / STEP).astype(int), 0, self.count - 1)
+        values = self.values[(slice(None), *node.T)].T  # (n, k)
+        return values - np.abs(q - (self.lo + STEP * node)) @ self.reach.T
 
 
 def _groups(chain: LinkChain, moving: frozenset[int]) -> list[int]:

@@ -174,10 +174,17 @@ class LinkChain:
                 continue
             frame = out[:, self.order[link.parent]] @ link.origin
             if link.column is not None:
-                turn = np.zeros((n, 4, 4))
-                turn[:, :3, :3] = _axis_rotations(link.axis, confs[:, link.column] - link.reference)
-                turn[:, 3, 3] = 1.0
-                frame = frame @ turn
+                angle = confs[:, link.column] - link.reference
+                if abs(abs(link.axis[2]) - 1.0) < 1e-12:  # about the link's z axis (the Panda's): turn x, y
+                    c, s = np.cos(angle)[:, None], np.sin(angle * link.axis[2])[:, None]
+                    x, y = frame[:, :3, 0].copy(), frame[:, :3, 1].copy()
+                    frame[:, :3, 0] = c * x + s * y
+                    frame[:, :3, 1] = c * y - s * x
+                else:
+                    turn = np.zeros((n, 4, 4))
+                    turn[:, :3, :3] = _axis_rotations(link.axis, angle)
+                    turn[:, 3, 3] = 1.0
+                    frame = frame @ turn
             out[:, k] = frame
         return out
 

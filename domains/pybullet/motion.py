@@ -85,6 +85,21 @@ def path_length(path: Sequence[Sequence[float]], base: bool = False) -> float:
     return total
 
 
+class _DenseMotions(ob.MotionValidator):
+    """RRTConnect's edges checked as a whole, densely (``DENSE_STEP``), by a :class:`PathCheck`: its broad
+    phase sees every state of an edge at once instead of one validity call per state."""
+
+    def __init__(self, si: ob.SpaceInformation, valid: PathCheck, dim: int):
+        super().__init__(si)
+        self.valid = valid
+        self.dim = dim
+
+    def checkMotion(self, s1, s2, *last_valid) -> bool:  # noqa: N802 (OMPL's name)
+        a = [s1[i] for i in range(self.dim)]
+        b = [s2[i] for i in range(self.dim)]
+        return self.valid.first_invalid(dense([a, b])) is None
+
+
 def _shortcut(path: Path, valid: Valid, rng: np.random.Generator, tries: int = 20) -> Path:
     path = [list(q) for q in path]
     for _ in range(tries):
@@ -127,6 +142,9 @@ def plan(
     si = ob.SpaceInformation(space)
     si.setStateValidityChecker(lambda s: valid([s[i] for i in range(dim)]))
     si.setStateValidityCheckingResolution(RESOLUTION / space.getMaximumExtent())
+    edges = _DenseMotions(si, valid, dim) if isinstance(valid, PathCheck) else None
+    if edges is not None:
+        si.setMotionValidator(edges)
     si.setup()
     rng = np.random.default_rng(seed)
     for attempt in range(3):

@@ -41,7 +41,8 @@ class RobotSpec:
     hand_link: int = HAND_LINK  # the palm; its y axis is the fingers' closing axis
 
 
-def _cache_dir() -> Path:
+def cache_dir() -> Path:
+    """Where derived robot files live (``ETAMP_CACHE``, else the temporary directory): URDFs, tables."""
     path = Path(os.environ.get("ETAMP_CACHE", Path(tempfile.gettempdir()) / "etamp-urdf"))
     path.mkdir(parents=True, exist_ok=True)
     return path
@@ -49,7 +50,7 @@ def _cache_dir() -> Path:
 
 def _write_cached(name: str, text: str) -> str:
     digest = hashlib.sha1(text.encode()).hexdigest()[:12]
-    path = _cache_dir() / f"{name}-{digest}.urdf"
+    path = cache_dir() / f"{name}-{digest}.urdf"
     if not path.exists():
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(text)

@@ -29,6 +29,7 @@ import pybullet as p
 from domains.pybullet.broadphase import MARGIN, BroadPhase, PlanarPhase
 
 NARROW_PAIRS = 4  # more pairs in doubt than this: the full check straight away
+FEW = 3  # paths of this many states or fewer are checked in full, state by state
 Mode = Callable[[], None] | None  # puts the world in a mode (what is held, the target); None: as it is
 
 
@@ -60,7 +61,7 @@ class Validity:
 
     def check(self, conf: Sequence[float]) -> str | None:
         """None when ``conf`` is free in every mode, else what it collides with (always the full check)."""
-        key = _keys(np.asarray(conf, float)[None])[0]
+        key = tuple(np.round(np.asarray(conf, float), 9).tolist())  # as _keys
         self.counts["states"] += 1
         if key in self.memo:
             self.counts["memo"] += 1
@@ -96,7 +97,7 @@ class Validity:
                     self.on_hit()
                 break
         self.memo[key] = None if hit is None else (hit, self.last_blocker, self.last_link)
-        if hit is None and self._fits(np.asarray(conf, float)[None])[0]:
+        if hit is None and not self.settled and self._fits(np.asarray(conf, float)[None])[0]:
             self.settled = True
         return hit
 
@@ -112,12 +113,21 @@ class Validity:
         self.counts["states"] += n
         if not self.settled and self._state(arr, 0, []) is not None:
             return 0  # the first full check, which settles the pairs that never change
-        clear, doubts = self._screen(arr)
-        self.counts["boxes"] += int(clear.sum())
-        todo = np.nonzero(~clear)[0]
-        for i in [*todo[todo % 5 == 0].tolist(), *todo[todo % 5 != 0].tolist()]:
-            if self._state(arr, i, doubts(i)) is not None:
-                return i
+        if n <= FEW:  # the broad phase costs more than a few full checks
+            for i in range(n):
+                if self._state(arr, i, None) is not None:
+                    return i
+            return None
+        index = np.arange(n)
+        for part in (index[::5], index[index % 5 != 0]):  # a blocked path is found in its first fifth
+            if not len(part):
+                continue
+            sub = arr[part]
+            clear, doubts = self._screen(sub)
+            self.counts["boxes"] += int(clear.sum())
+            for k in np.nonzero(~clear)[0].tolist():
+                if self._state(sub, k, doubts(k)) is not None:
+                    return int(part[k])
         return None
 
     def cleared(self, states: Sequence[Sequence[float]]) -> np.ndarray:
@@ -140,7 +150,7 @@ class Validity:
         doubt: list[dict[int, list[int]]] = [{} for _ in self.modes]  # per mode: twin -> pairs in doubt
         # each distinct state once (an arm's path and its way back), the links' frames once for every mode
         planar = self.world.mobile and set(self.moving) == set(BASE_COLUMNS)
-        if planar:
+        if planar or n < 64:  # twins come from long paths and their way back
             first = inverse = np.arange(int(fits.sum()))
         else:
             rounded = np.round(arr[fits], 9)
