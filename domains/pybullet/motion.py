@@ -94,7 +94,7 @@ class _DenseMotions(ob.MotionValidator):
         self.valid = valid
         self.dim = dim
 
-    def checkMotion(self, s1, s2, *last_valid) -> bool:  # noqa: N802 (OMPL's name)
+    def checkMotion(self, s1, s2, *last_valid) -> bool:  # OMPL calls it by this name
         a = [s1[i] for i in range(self.dim)]
         b = [s2[i] for i in range(self.dim)]
         return self.valid.first_invalid(dense([a, b])) is None
