@@ -12,6 +12,7 @@ are in every row; the validation is not part of ``time_s``.
 from __future__ import annotations
 
 import csv
+import json
 import threading
 import time
 from collections.abc import Iterable, Iterator
@@ -56,6 +57,8 @@ FIELDS = [
     "iterations",
     "evaluations",
     "cache_hits",
+    "eval_s",
+    "stream_time",
     "stopped_by",
     "skeleton_planner",
     "valid",
@@ -220,6 +223,9 @@ def outcome_fields(outcome: Any, wall: float, validation: Validation | None = No
         "iterations": se.get("iterations"),
         "evaluations": se.get("evaluations"),
         "cache_hits": se.get("cache_hits"),
+        # the evaluators' own time, per stream kind (JSON) and in all
+        "eval_s": sum(float(v.get("seconds", 0.0)) for v in (se.get("stream_time") or {}).values()),
+        "stream_time": json.dumps(se.get("stream_time") or {}, sort_keys=True),
         "stopped_by": se.get("stopped_by"),
         "skeleton_planner": sk.get("planner"),
         "valid": None if not ok else int(valid),
@@ -331,7 +337,7 @@ def read_csv(path: Path) -> list[dict[str, Any]]:
         "cache_hits",
         "valid",
     }
-    floats = {"budget_s", "time_s", "wall_s", "cost", "skeleton_s", "validation_s"}
+    floats = {"budget_s", "time_s", "wall_s", "cost", "skeleton_s", "validation_s", "eval_s"}
     rows = []
     with path.open(newline="") as f:
         for raw in csv.DictReader(f):

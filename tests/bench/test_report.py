@@ -113,10 +113,15 @@ def test_outcome_fields_and_csv_round_trip(tmp_path) -> None:
                 "cache_hits": 1,
                 "skeletons_tried": 2,
                 "stopped_by": "first",
+                "stream_time": {
+                    "inverse-kinematics": {"evaluations": 6, "seconds": 0.12, "mean_ms": 20.0},
+                    "plan-base-motion": {"evaluations": 3, "seconds": 0.006, "mean_ms": 2.0},
+                },
             },
         },
     )
     fields = outcome_fields(ok, wall=1.3, validation=Validation(True, "", 0.2))
+    assert abs(fields["eval_s"] - 0.126) < 1e-12 and '"inverse-kinematics"' in fields["stream_time"]
     assert fields["success"] == 1 and fields["time_s"] == 1.25 and fields["cost"] == 4.5
     assert fields["valid"] == 1 and fields["validation_s"] == 0.2 and fields["validation_issue"] == ""
     assert fields["skeleton_s"] == 0.5 and fields["skeletons_tried"] == 2
@@ -138,6 +143,7 @@ def test_outcome_fields_and_csv_round_trip(tmp_path) -> None:
     assert back[0]["time_s"] == 1.25 and back[0]["iterations"] == 3 and back[1]["cost"] is None
     assert back[1]["reason"] == "no skeleton: x" and back[0]["workers"] == 0
     assert back[0]["valid"] == 1 and back[1]["valid"] is None and back[0]["validation_s"] == 0.2
+    assert abs(back[0]["eval_s"] - 0.126) < 1e-12 and back[1]["eval_s"] == 0.0
 
 
 def test_a_plan_the_validator_rejects_is_no_success() -> None:
@@ -169,24 +175,36 @@ def test_plan_table_targets_met_only_with_full_success() -> None:
 
     rows = [
         row("transport-1", "eTAMP", True, 0.3, workers=0),
-        row("transport-2", "eTAMP", True, 1.0, workers=0),
+        row("transport-2", "eTAMP", True, 0.2, workers=0),
         row("transport-2", "eTAMP", False, 10.0, workers=0),
         row("transport-1", "single-skeleton", True, 0.4),
+        row("cook-6", "eTAMP", True, 4.0, workers=2),
     ]
     for r in rows:
-        r.update(skeleton_s=0.1, skeleton_planner="kstar")
+        r.update(skeleton_s=0.1, skeleton_planner="kstar", evaluations=10, eval_s=0.1, stream_time="{}")
     text = table(rows, "etamp bench plan")
     assert (
-        "| transport-1 | eTAMP | 1 | 100% | 0.30 | 0.30 | 0.10 | kstar | >= 100%, < 0.3 s | no | 3.94 |"
-        in text
+        "| transport-1 | eTAMP | 0 | 1 | 100% | 0.30 | 0.30 | 0.10 | 10 | 10.00 | kstar | >= 100%, <= 0.16 s "
+        "| no | yes | 3.94 |" in text
     )
     assert (
-        "| transport-2 | eTAMP | 2 | 50% | 1.00 | 1.00 | 0.10 | kstar | >= 100%, < 0.5 s | no | 11.95 |"
+        "| transport-2 | eTAMP | 0 | 2 | 50% | 0.20 | 0.20 | 0.10 | 10.0 | 10.00 | kstar "
+        "| >= 100%, <= 0.38 s "
+        "| no | yes | 11.95 |" in text
+    )
+    assert (
+        "| transport-1 | single-skeleton | 1 | 1 | 100% | 0.40 | 0.40 | 0.10 | 10 | 10.00 | kstar |  |  |"
         in text
     )
-    assert "| transport-1 | single-skeleton | 1 | 100% | 0.40 | 0.40 | 0.10 | kstar |  |  |  |" in text
-    rows[0]["time_s"] = 0.25
+    # cook-6 needs its evaluations under 15 ms as well
     assert (
-        "| transport-1 | eTAMP | 1 | 100% | 0.25 | 0.25 | 0.10 | kstar | >= 100%, < 0.3 s | yes |"
-        in table(rows, "x")
+        "| cook-6 | eTAMP | 2 | 1 | 100% | 4.00 | 4.00 | 0.10 | 10 | 10.00 | kstar "
+        "| >= 100%, < 5 s, eval < 15 ms | yes |" in text
+    )
+    rows[-1]["eval_s"] = 0.2
+    assert "eval < 15 ms | no |" in table(rows, "x")
+    rows[0]["time_s"] = 0.16  # no slower than the earlier median is enough
+    assert (
+        "| transport-1 | eTAMP | 0 | 1 | 100% | 0.16 | 0.16 | 0.10 | 10 | 10.00 | kstar "
+        "| >= 100%, <= 0.16 s | yes |" in table(rows, "x")
     )
