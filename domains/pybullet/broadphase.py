@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
+from domains.poses import pose_quat
 from domains.pybullet.chain import LinkChain, rotation, transform
 from domains.pybullet.selfpairs import STEP, PairTable, table_for
 
@@ -47,6 +48,7 @@ class Pair:
     body_b: int
     link_b: int
     exact: bool = False
+    mode: int | None = None  # of a combined phase: 0 the body resting, 1 the body in the hand, None both
 
 
 def _aabb_ext(rot: np.ndarray, half: np.ndarray) -> np.ndarray:
@@ -94,17 +96,26 @@ class BroadPhase:
     ``confs[i]``; else (``states[k]``, ``pairs[k]``) lists the pairs (indices into ``self.pairs``) that are
     not, state by state."""
 
-    def __init__(self, world: Any, chain: LinkChain, moving: Sequence[int]):
+    def __init__(
+        self, world: Any, chain: LinkChain, moving: Sequence[int], resting: Sequence[float] | None = None
+    ):
+        """``resting``: the pose of the held body where it rests, for a phase of both modes at once (the
+        body resting there, an obstacle of the links; and the body in the hand): build it with the body
+        held, and read each pair's ``mode``."""
         self.chain = chain
         self.moving = frozenset(moving)
         obstacles = _obstacles(world)
+        if resting is not None:
+            body = next(b for b in world.scene.bodies if world.ids[b.name] == world.held)
+            pos, quat = pose_quat(resting)
+            obstacles.append((world.held, np.array(pos, float), rotation(quat), body_half(body)))
         self.oc = np.array([o[1] for o in obstacles]).reshape(-1, 3)
         self.orot = np.array([o[2] for o in obstacles]).reshape(-1, 3, 3)
         self.oh = np.array([o[3] for o in obstacles]).reshape(-1, 3)
         self.oext = _aabb_ext(self.orot, self.oh)
         # the rest depends on the robot, what it holds and which bodies are obstacles: made once per chain
         grasp = tuple(world.held_grasp["tf"]) if world.held is not None and world.held_grasp else None
-        key = ("broadphase", self.moving, world.held, grasp, tuple(o[0] for o in obstacles))
+        key = ("broadphase", self.moving, world.held, grasp, tuple(o[0] for o in obstacles), resting is None)
         layout = chain.memo(key, lambda: _Layout(world, chain, self.moving, [o[0] for o in obstacles]))
         self.layout = layout
         self.pairs = layout.pairs
@@ -248,9 +259,12 @@ class _Layout:
             for o, uid in enumerate(obstacle_uids):
                 if uid == world.floor and body == robot and link == -1:
                     continue  # the base stands on the floor (the checker excuses it)
+                if body == uid:
+                    continue  # the held body and its own resting place (a phase of both modes)
                 exact = chain.mobile and body == robot and link == -1 and uid in surfaces
+                mode = 1 if body == world.held else (0 if uid == world.held else None)
                 obstacle_pairs.append((e, o, len(self.pairs)))
-                self.pairs.append(Pair(body, link, uid, -1, exact))
+                self.pairs.append(Pair(body, link, uid, -1, exact, mode))
         parent = {link.index: link.parent for link in links}
         allowed = world.checker.allowed_self
         self.tables: list[tuple[PairTable, int]] = []  # self pairs told apart by a distance table
@@ -270,7 +284,7 @@ class _Layout:
                     self.tables.append((table, len(self.pairs)))
                 else:
                     element_pairs.append((a, b, len(self.pairs)))
-                self.pairs.append(Pair(ba, la, bb, lb))
+                self.pairs.append(Pair(ba, la, bb, lb, mode=1 if world.held in (ba, bb) else None))
         self.obstacle_pairs = np.array(obstacle_pairs, int).reshape(-1, 3)
         self.element_pairs = np.array(element_pairs, int).reshape(-1, 3)
         # the piece pairs of each element pair, flattened: sub[at[k]:at[k + 1]]
@@ -360,6 +374,7 @@ class PlanarPhase:
             Pair(own[a][0], own[a][1], ids[b], -1, base[a] and ids[b] in surfaces)
             for a, b in zip(e.tolist(), o.tolist(), strict=True)
         ]
+        self._footprints: list[tuple[float, float, float, float, float, float]] | None = None
         # circumscribed radii: a pair whose centres are farther apart than theirs is apart
         self._radius = np.hypot(el[e, 2], el[e, 3]) + np.hypot(ob[o, 3], ob[o, 4]) + MARGIN
 
@@ -395,6 +410,11 @@ class PlanarPhase:
     def footprints(self) -> list[tuple[float, float, float, float, float, float]]:
         """The obstacles some piece can reach, as (x, y, yaw, hx, hy, reach): ``reach`` is how far from the
         base's centre those pieces extend, whatever the yaw (plus the margin)."""
+        if self._footprints is None:
+            self._footprints = self._make_footprints()
+        return self._footprints
+
+    def _make_footprints(self) -> list[tuple[float, float, float, float, float, float]]:
         out = []
         for o in sorted(set(self._rows[:, 1].tolist())):
             el = self.elements[self._rows[self._rows[:, 1] == o, 0]]

@@ -26,10 +26,11 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
-from domains.pybullet.broadphase import MARGIN, BroadPhase, PlanarPhase
+from domains.pybullet.broadphase import MARGIN, BroadPhase, Pair, PlanarPhase
 
 NARROW_PAIRS = 4  # more pairs in doubt than this: the full check straight away
 FEW = 3  # paths of this many states or fewer are checked in full, state by state
+SPLIT = 100  # arm paths this long are screened a fifth first
 Mode = Callable[[], None] | None  # puts the world in a mode (what is held, the target); None: as it is
 
 
@@ -41,11 +42,22 @@ BASE_COLUMNS = [0, 1, 2]
 
 
 class Validity:
-    def __init__(self, world: Any, moving: Sequence[int], modes: Sequence[Mode] = (None,)):
+    def __init__(
+        self,
+        world: Any,
+        moving: Sequence[int],
+        modes: Sequence[Mode] = (None,),
+        resting: Sequence[float] | None = None,
+    ):
+        """``resting``: with two modes, the first the held body resting at this pose, the second the body
+        in the hand: one broad phase screens both (the links' pairs with the rest of the world are the same
+        in both)."""
         self.world = world
         self.moving = list(moving)
         self.modes = list(modes)
+        self.resting = list(resting) if resting is not None else None
         self._phases: list[BroadPhase | PlanarPhase | None] = [None] * len(self.modes)
+        self._combined: BroadPhase | None = None
         self._fixed = [c for c in range(world.dof) if c not in self.moving]
         self._reference: np.ndarray | None = None  # the fixed entries' values
         # state -> None (free) or (what it hit, the movable body, the robot's link)
@@ -119,7 +131,9 @@ class Validity:
                     return i
             return None
         index = np.arange(n)
-        for part in (index[::5], index[index % 5 != 0]):  # a blocked path is found in its first fifth
+        # an arm's path a fifth first (a blocked one is found there); the planar test is cheap enough whole
+        parts = [index] if self._planar() or n < SPLIT else [index[::5], index[index % 5 != 0]]
+        for part in parts:
             if not len(part):
                 continue
             sub = arr[part]
@@ -141,15 +155,15 @@ class Validity:
             clear[i] = self.settled and pairs is not None and self._narrow(arr[i], pairs)
         return clear
 
-    def _screen(self, arr: np.ndarray) -> tuple[np.ndarray, Callable[[int], list[list[int]] | None]]:
+    def _screen(self, arr: np.ndarray) -> tuple[np.ndarray, Callable[[int], list[list[Pair]] | None]]:
         """The broad phase over a batch: which states are free by the boxes, and for each other state the
         pairs in doubt per mode (None: a state this object's pairs do not fit)."""
         n = len(arr)
         fits = self._fits(arr)
         clear = fits.copy()
-        doubt: list[dict[int, list[int]]] = [{} for _ in self.modes]  # per mode: twin -> pairs in doubt
+        doubt: list[dict[int, list[Pair]]] = [{} for _ in self.modes]  # per mode: twin -> pairs in doubt
         # each distinct state once (an arm's path and its way back), the links' frames once for every mode
-        planar = self.world.mobile and set(self.moving) == set(BASE_COLUMNS)
+        planar = self._planar()
         if planar or n < 64:  # twins come from long paths and their way back
             first = inverse = np.arange(int(fits.sum()))
         else:
@@ -159,24 +173,32 @@ class Validity:
         frames = None if planar or not len(where) else self.world.chain().frames(arr[where])
         shared: dict[int, np.ndarray] = {}
         ok = np.ones(len(where), bool)
-        for m in range(len(self.modes)):
-            if len(where):
-                free, si, pk = self._phase(m).test(arr[where], frames, shared)
+        if len(where) and self.resting is not None:  # both modes at once; each pair says its mode
+            combined = self._both()
+            free, si, pk = combined.test(arr[where], frames, shared)
+            ok &= free
+            for i, k in zip(si.tolist(), pk.tolist(), strict=True):
+                pair = combined.pairs[k]
+                doubt[1 if pair.mode == 1 else 0].setdefault(i, []).append(pair)
+        elif len(where):
+            for m in range(len(self.modes)):
+                phase = self._phase(m)
+                free, si, pk = phase.test(arr[where], frames, shared)
                 ok &= free
                 for i, k in zip(si.tolist(), pk.tolist(), strict=True):
-                    doubt[m].setdefault(i, []).append(k)
+                    doubt[m].setdefault(i, []).append(phase.pairs[k])
         clear[np.nonzero(fits)[0]] = ok[inverse.reshape(-1)] if len(where) else True
         twin = np.full(n, -1)  # each state's distinct twin
         twin[np.nonzero(fits)[0]] = inverse.reshape(-1)
         if not self.settled:  # nothing is cleared before a full check passed
             clear[:] = False
 
-        def doubts(i: int) -> list[list[int]] | None:
+        def doubts(i: int) -> list[list[Pair]] | None:
             return [d.get(int(twin[i]), []) for d in doubt] if fits[i] else None
 
         return clear, doubts
 
-    def _state(self, arr: np.ndarray, i: int, doubts: list[list[int]] | None) -> str | None:
+    def _state(self, arr: np.ndarray, i: int, doubts: list[list[Pair]] | None) -> str | None:
         """One state of a path: the memo, Bullet on the pairs in doubt (``doubts``: per mode; None: not
         fit for them), else the full check."""
         key = _keys(arr[i : i + 1])[0]
@@ -188,21 +210,19 @@ class Validity:
             return None
         return self._full(key, arr[i])
 
-    def _narrow(self, conf: np.ndarray, doubts: list[list[int]]) -> bool:
+    def _narrow(self, conf: np.ndarray, doubts: list[list[Pair]]) -> bool:
         """Whether Bullet finds every pair in doubt apart by the margin (mode by mode)."""
-        doubts = [sorted(set(d)) for d in doubts]
+        doubts = [list(dict.fromkeys(d)) for d in doubts]
         if sum(len(d) for d in doubts) > NARROW_PAIRS:
             return False
         cid = self.world.cid
         for m, pairs in enumerate(doubts):
             if not pairs:
                 continue
-            phase = self._phase(m)
-            if any(phase.pairs[k].exact for k in pairs):
+            if any(pr.exact for pr in pairs):
                 return False
             self._pose(m, conf.tolist())
-            for k in pairs:
-                pr = phase.pairs[k]
+            for pr in pairs:
                 if p.getClosestPoints(
                     pr.body_a, pr.body_b, MARGIN, pr.link_a, pr.link_b, physicsClientId=cid
                 ):
@@ -218,13 +238,22 @@ class Validity:
             if mode is not None:
                 mode()
             chain = self.world.chain()
-            if self.world.mobile and set(self.moving) == set(BASE_COLUMNS):
+            if self._planar():
                 assert self._reference is not None
-                phase = PlanarPhase(self.world, chain, self._reference.tolist())
+                phase = _planar_phase(self.world, chain, self._reference.tolist())
             else:
                 phase = BroadPhase(self.world, chain, self.moving)
             self._phases[m] = phase
         return phase
+
+    def _both(self) -> BroadPhase:
+        """The phase of both modes (``resting``), built with the body in the hand."""
+        if self._combined is None:
+            mode = self.modes[1]
+            if mode is not None:
+                mode()
+            self._combined = BroadPhase(self.world, self.world.chain(), self.moving, resting=self.resting)
+        return self._combined
 
     def planar(self, conf: Sequence[float]) -> PlanarPhase:
         """The planar broad phase of a base-moving object (its footprints serve the base's path planner),
@@ -235,11 +264,35 @@ class Validity:
             raise ValueError("only an object whose moving entries are the mobile base's has a planar phase")
         return phase
 
+    def _planar(self) -> bool:
+        return bool(self.world.mobile) and set(self.moving) == set(BASE_COLUMNS)
+
     def _fits(self, arr: np.ndarray) -> np.ndarray:
         """Which states keep the fixed entries of the first state this object saw."""
         if self._reference is None:
             self._reference = arr[0, self._fixed].copy()
         return np.all(arr[:, self._fixed] == self._reference, axis=1)
+
+
+PLANAR_KEPT = 32  # planar phases kept per world: base motions are asked in the same state many times
+
+
+def _planar_phase(world: Any, chain: Any, arm: list[float]) -> PlanarPhase:
+    """The planar phase of the world's current state (bodies, what is held, the arm), kept for the next
+    base motion in the same state (the least recently made goes first)."""
+    grasp = tuple(world.held_grasp["tf"]) if world.held is not None and world.held_grasp else None
+    bodies = tuple(
+        tuple(v for part in p.getBasePositionAndOrientation(u, physicsClientId=world.cid) for v in part)
+        for u in world.ids.values()
+        if u != world.held
+    )
+    key = (tuple(arm), world.held, grasp, bodies)
+    kept: dict[Any, PlanarPhase] = chain.memo("planar-phases", dict)
+    if key not in kept:
+        if len(kept) >= PLANAR_KEPT:
+            kept.pop(next(iter(kept)))
+        kept[key] = PlanarPhase(world, chain, arm)
+    return kept[key]
 
 
 def _keys(arr: np.ndarray) -> list[tuple[float, ...]]:

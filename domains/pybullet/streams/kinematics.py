@@ -46,7 +46,7 @@ def both_modes(world: World, body: str, pose: Sequence[float], grasp: dict) -> V
         world.set_target(body, pose, grasp)
         world.attach(body, grasp)  # the body follows the hand
 
-    return Validity(world, arm_columns(world), [resting, held])
+    return Validity(world, arm_columns(world), [resting, held], resting=pose)
 
 
 def _at_the_grasp(valid: Validity, world: World) -> bool:
