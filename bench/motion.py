@@ -1,8 +1,9 @@
 """``etamp bench motion``: one motion plan, the stream against the old path, in one process.
 
 The problems are realistic: base poses and arm configurations that the inverse-kinematics stream finds
-for every body of each scene (at its pose, and at a sampled placement in another region), paired the
-way a plan pairs them. For each problem, the stream (``plan-base-motion`` / ``plan-holding-base-motion``
+for every body of each scene (at its pose, and at a sampled placement in every region, with the same
+grasp), paired the way a plan pairs them: from the previous stop to the body, and carrying it from its
+pose to each placement. For each problem, the stream (``plan-base-motion`` / ``plan-holding-base-motion``
 on cook, ``plan-free-motion`` / ``plan-holding-motion`` on transport) against the path before issue 23,
 run right after it on the same problem: the straight line, else RRTConnect, shortcutting and the dense
 re-check, every state checked by the full pybullet check (``World.collision``). Times are this
@@ -22,6 +23,7 @@ from typing import Any
 from bench import report
 
 TARGET_BASE_MS = 2.0  # issue 23: base motion median
+GRASPS = 4  # grasps tried per body until one reaches it
 
 
 def parser() -> argparse.ArgumentParser:
@@ -37,35 +39,38 @@ def _problems(backend: Any, world: Any, model: Any, rng: Any, seed: int) -> list
     from services.planner.evaluation import EvalRequest
 
     state = model.initial_state()
-    stops: list[tuple[str, Any, Any, Any]] = []  # (body, pose, grasp, configuration)
-    regions = [r.name for r in world.scene.regions]
+    start = list(world.initial_conf()[:3]) if world.mobile else list(world.initial_conf())
+    stream = "sample-grasp-direction" if world.scene.family == "regrasp" else "sample-grasp"
+    out: list[dict[str, Any]] = []
+    prev = start
     for k, body in enumerate(sorted(state["bodies"])):
         pose = state["bodies"][body]
-        stream = "sample-grasp-direction" if world.scene.family == "regrasp" else "sample-grasp"
         grasps = [c[0] for c in model.discrete_choices(stream, [body, pose], state)]
-        grasp = grasps[int(rng.integers(len(grasps)))]
-        places = [pose]
-        res = backend.evaluate(world, EvalRequest("sample-pose", (body, regions[-1]), state, seed + k, 1))
-        if res.ok:
-            places.append(res.outputs[0][0])
-        for n, place in enumerate(places):
-            ik = backend.evaluate(
-                world,
-                EvalRequest("inverse-kinematics", (body, place, grasp), state, seed * 100 + k * 7 + n, 1),
+        order = rng.permutation(len(grasps))[:GRASPS]
+        for n, g in enumerate(grasps[i] for i in order):
+            seed_ik = seed * 1000 + k * 37 + n * 7
+            here = backend.evaluate(
+                world, EvalRequest("inverse-kinematics", (body, pose, g), state, seed_ik, 1)
             )
-            if ik.ok:
-                stops.append((body, place, grasp, ik.outputs[0][0]))
-    start = list(world.initial_conf()[:3]) if world.mobile else list(world.initial_conf())
-    out = []
-    prev = start
-    for body, place, grasp, conf in stops:
-        out.append({"state": state, "q1": prev, "q2": conf, "held": None})
-        if place == state["bodies"][body]:  # carry the body from its pose to the next stop
-            nxt = next((s for s in stops if s[0] == body and s[1] != place), None)
-            if nxt is not None:
-                held_state = {**state, "held": {"body": body, "grasp": grasp}}
-                out.append({"state": held_state, "q1": conf, "q2": nxt[3], "held": (body, grasp)})
-        prev = conf
+            if not here.ok:
+                continue
+            conf = here.outputs[0][0]
+            out.append({"state": state, "q1": prev, "q2": conf, "held": None})  # drive or reach to it
+            prev = conf
+            held_state = {**state, "held": {"body": body, "grasp": g}}
+            for m, region in enumerate(r.name for r in world.scene.regions):
+                place = backend.evaluate(
+                    world, EvalRequest("sample-pose", (body, region), state, seed_ik + m, 1)
+                )
+                if not place.ok:
+                    continue
+                req = EvalRequest("inverse-kinematics", (body, place.outputs[0][0], g), state, seed_ik + m, 1)
+                there = backend.evaluate(world, req)
+                if there.ok:  # carry the body from its pose to the placement
+                    out.append(
+                        {"state": held_state, "q1": conf, "q2": there.outputs[0][0], "held": (body, g)}
+                    )
+            break  # one grasp that reaches the body is enough
     return out
 
 

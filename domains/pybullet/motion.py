@@ -86,8 +86,9 @@ def path_length(path: Sequence[Sequence[float]], base: bool = False) -> float:
 
 
 class _DenseMotions(ob.MotionValidator):
-    """RRTConnect's edges checked as a whole, densely (``DENSE_STEP``), by a :class:`PathCheck`: its broad
-    phase sees every state of an edge at once instead of one validity call per state."""
+    """RRTConnect's edges checked as a whole at ``RESOLUTION`` (as OMPL's own validator does) by a
+    :class:`PathCheck`: its broad phase sees every state of an edge at once instead of one validity call per
+    state. The path it returns is re-checked at ``DENSE_STEP`` as every path is."""
 
     def __init__(self, si: ob.SpaceInformation, valid: PathCheck, dim: int):
         super().__init__(si)
@@ -97,7 +98,7 @@ class _DenseMotions(ob.MotionValidator):
     def checkMotion(self, s1, s2, *last_valid) -> bool:  # OMPL calls it by this name
         a = [s1[i] for i in range(self.dim)]
         b = [s2[i] for i in range(self.dim)]
-        return self.valid.first_invalid(dense([a, b])) is None
+        return self.valid.first_invalid(dense([a, b], RESOLUTION)) is None
 
 
 def _shortcut(path: Path, valid: Valid, rng: np.random.Generator, tries: int = 20) -> Path:

@@ -29,7 +29,7 @@ import pybullet as p
 from domains.pybullet.broadphase import MARGIN, BroadPhase, Pair, PlanarPhase
 
 NARROW_PAIRS = 4  # more pairs in doubt than this: the full check straight away
-FEW = 3  # paths of this many states or fewer are checked in full, state by state
+FEW = 12  # paths of this many states or fewer are checked in full, state by state (cheaper than a screen)
 SPLIT = 100  # arm paths this long are screened a fifth first
 Mode = Callable[[], None] | None  # puts the world in a mode (what is held, the target); None: as it is
 
