@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
-from domains.pybullet.broadphase import MARGIN, BroadPhase, Pair, PlanarPhase
+from domains.pybullet.broadphase import MARGIN, BroadPhase, Pair
+from domains.pybullet.planar import PlanarPhase
 
 NARROW_PAIRS = 4  # more pairs in doubt than this: the full check straight away
 FEW = 12  # paths of this many states or fewer are checked in full, state by state (cheaper than a screen)
