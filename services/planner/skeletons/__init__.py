@@ -71,6 +71,23 @@ class SymbolicTask:
     min_level: int = 0  # never plan below this expansion level (a family may want deeper expansions)
     warnings: list[str] = field(default_factory=list)
     costs: CostSpec = field(default_factory=CostSpec)  # (:function ...)s, their values, optimistic values
+    # stream instances (stream, inputs) evaluated before planning (eager tests: their facts are in the
+    # problem's :init), and streams never assumed on optimistic inputs (p_success=0): see Expansion
+    settled: frozenset[tuple[str, tuple[str, ...]]] = frozenset()
+    concrete_only: frozenset[str] = frozenset()
+
+    def expansion(self, **kw: Any) -> Expansion:
+        """The optimistic expansion of this task (``kw``: Expansion's options; ``dead`` adds to settled)."""
+        dead = frozenset(kw.pop("dead", ())) | self.settled
+        return Expansion(
+            self.domain,
+            self.streams,
+            self.problem,
+            dead=dead,
+            concrete_only=self.concrete_only,
+            cost_spec=self.costs,
+            **kw,
+        )
 
     @staticmethod
     def from_files(domain: Path, stream: Path, problem: Path) -> SymbolicTask:
@@ -180,7 +197,7 @@ def top_k_skeletons(
     timings = {"expansion": 0.0, "topk": 0.0, "retrace": 0.0, "total": 0.0, "ground": 0.0}
     stats: dict[str, Any] = {"planner_calls": 0, "plans": 0, "duplicates": 0, "extensions": 0, "loops": 0}
     dom = task.domain
-    exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level, cost_spec=task.costs)
+    exp = task.expansion(fresh_per_level=fresh_per_level)
     guarded, goal_consts = stop_at_goal(dom, task.problem.goal, exp.objects, exp.uncertain)
     skeletons: list[Skeleton] = []
     reached_once = False

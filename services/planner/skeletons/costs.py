@@ -8,7 +8,8 @@
    ``(:function ...)`` implementations) give concrete values, asked only for terms over original objects;
 3. the function's optimistic value, for a term over optimistic objects (nothing is known of them before
    the streams run) or over a stream file's ``(:function ...)`` that no implementation supplied:
-   :attr:`CostSpec.optimistic` (a declared default, PDDLStream's ``FunctionInfo(opt_fn=...)``) or unit.
+   :attr:`CostSpec.optimistic` (a value given for the job), else :attr:`CostSpec.opt_fn` (a domain
+   package's PDDLStream ``FunctionInfo(opt_fn=...)``), else unit.
    (PDDLStream's own ``Function`` defaults to 0; unit keeps an optimistic move from being free, so the
    top-k order still counts actions.)
 
@@ -49,6 +50,8 @@ from services.planner.pddl.writer import (
 )
 
 FunctionValues = Callable[[str, tuple[str, ...]], float | None]
+# (function, its argument names, which of them are optimistic) -> optimistic value, or None for the default
+OptimisticFunction = Callable[[str, tuple[str, ...], tuple[bool, ...]], float | None]
 UNIT = 1.0
 COST_SCALE = 1000  # PDDLStream's: costs become integer thousandths when any of them is fractional
 
@@ -68,6 +71,9 @@ class CostSpec:
     optimistic: dict[str, float] = field(
         default_factory=dict
     )  # function name -> optimistic value (default unit)
+    opt_fn: OptimisticFunction | None = (
+        None  # a domain package's FunctionInfo(opt_fn=...), after `optimistic`
+    )
 
 
 class CostModel:
@@ -96,7 +102,11 @@ class CostModel:
         literals = [e for e in exprs if isinstance(e, str)]
         if len(literals) == len(exprs):
             return all(float(e).is_integer() for e in literals)
-        if self.spec.values is not None or any("/" in to_text(e) for e in exprs):
+        if (
+            self.spec.values is not None
+            or self.spec.opt_fn is not None
+            or any("/" in to_text(e) for e in exprs)
+        ):
             return False
         numbers = [*self.init_values.values(), *self.spec.optimistic.values()]
         numbers += [float(x) for e in exprs for x in _numbers(e)]
@@ -117,11 +127,27 @@ class CostModel:
                     )
                 return float(value)
         if not concrete or term[0] in self.external:
-            return float(self.spec.optimistic.get(term[0], UNIT))
+            return self._optimistic(term, owner)
         raise CostError(
             f"{owner}: the cost {to_text(term)} has no value; give it in the problem's :init as "
             f"(= {to_text(term)} N), or declare {term[0]} with a (:function ...) in the stream file"
         )
+
+    def _optimistic(self, term: tuple[str, ...], owner: str) -> float:
+        """A term's value before its arguments are computed: a given value, the package's opt_fn, unit."""
+        if term[0] in self.spec.optimistic:
+            return float(self.spec.optimistic[term[0]])
+        if self.spec.opt_fn is not None:
+            args = term[1:]
+            value = self.spec.opt_fn(term[0], args, tuple(self.is_optimistic(a) for a in args))
+            if value is not None:
+                if not math.isfinite(value) or value < 0:
+                    raise CostError(
+                        f"{owner}: the optimistic value of {to_text(term)} (opt_fn) is {value}, not a "
+                        "non-negative number"
+                    )
+                return float(value)
+        return UNIT
 
     def value(self, expr: Formula | str, env: dict[str, str], owner: str) -> float:
         if isinstance(expr, str):
@@ -207,4 +233,12 @@ def _top_atoms(f: Formula) -> list[Formula]:
     return [f]
 
 
-__all__ = ["COST_SCALE", "CostError", "CostModel", "CostSpec", "FunctionValues", "uses_costs"]
+__all__ = [
+    "COST_SCALE",
+    "CostError",
+    "CostModel",
+    "CostSpec",
+    "FunctionValues",
+    "OptimisticFunction",
+    "uses_costs",
+]

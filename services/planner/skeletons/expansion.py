@@ -16,7 +16,10 @@ again at every level with new outputs. It multiplies plans that are equal up to 
 default; the skeleton stage removes those duplicates either way. ``fresh_streams`` limits the refiring to
 some streams (the skeleton producer turns it on for the continuous decision streams once the single-output
 expansion is complete, so that a body may again take two poses in one region). ``dead`` names stream
-instances (stream, inputs) known never to produce anything (a certain failure): they never fire.
+instances (stream, inputs) known never to produce anything (a certain failure), or already evaluated
+(a PDDLStream eager test, whose answer is in the problem's facts): they never fire. ``concrete_only``
+names streams never assumed on optimistic inputs (PDDLStream's ``p_success=0``): only instances over
+original objects fire.
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ class Expansion:
     fresh_per_level: bool = False
     fresh_streams: frozenset[str] | None = None  # with fresh_per_level: which streams refire (None: all)
     dead: frozenset[tuple[str, tuple[str, ...]]] = frozenset()
+    concrete_only: frozenset[str] = frozenset()
     cost_spec: CostSpec | None = None  # external functions, their values and optimistic values
     level: int = 0
     objects: dict[str, str] = field(default_factory=dict)  # name -> type
@@ -124,6 +128,8 @@ class Expansion:
                 for full in self._complete(free, env):
                     inputs = tuple(full[v] for v in s.inputs)
                     if (s.name, inputs) in self.dead:
+                        continue
+                    if s.name in self.concrete_only and any(x in self.producer for x in inputs):
                         continue
                     key = (s.name, inputs, self.level if self._refires(s) else 0)
                     if key not in self._fired:

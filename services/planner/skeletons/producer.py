@@ -231,14 +231,7 @@ class SkeletonProducer:
 
     # ---- expansion levels -------------------------------------------------------------------------------
     def _expansion(self) -> Expansion:
-        return Expansion(
-            self.task.domain,
-            self.task.streams,
-            self.task.problem,
-            fresh_streams=self.fresh_streams,
-            dead=frozenset(self.dead),
-            cost_spec=self.task.costs,
-        )
+        return self.task.expansion(fresh_streams=self.fresh_streams, dead=frozenset(self.dead))
 
     def _reachable(self) -> bool:
         guarded, _, closure = self._guarded()
