@@ -36,18 +36,22 @@ instance is the n-th item of its generator, so a plan does not depend on which w
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
+import math
 import threading
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from domains.pddlstream import StreamFn
 from services.planner.domain_model import DecisionKind  # "continuous" | "discrete"
 
 ENTRY_POINT_GROUP = "etamp.domains"
 CONTEXT_KEYWORDS = ("fluents", "world", "state", "seed", "samples")
+DEFAULT_TIMEOUT_S = 30.0  # EVAL_TIMEOUT_S: below the worker pool's request timeout (60 s)
 
 
 class PackageError(ValueError):
@@ -68,10 +72,21 @@ class Failure(Exception):
 
 @dataclass(frozen=True)
 class Output:
-    """An output tuple with the motion cost it adds (eq. 13): ``yield Output((path,), cost=1.5)``."""
+    """An output tuple with the motion cost it adds (eq. 13): ``yield Output((path,), cost=1.5)``.
+    (``domains.pddlstream.Output(path, cost=1.5)`` is the same in PDDLStream's spelling.)"""
 
     values: tuple[Any, ...]
     cost: float = 0.0
+
+
+@dataclass(frozen=True)
+class Declared:
+    """What the package's PDDL files declare, for the checks of its Python side."""
+
+    streams: dict[str, Any]  # name -> services.planner.pddl.model.Stream (rules left out)
+    functions: dict[str, Any]  # the stream file's (:function ...) declarations by name
+    domain_functions: frozenset[str]  # the domain's (:functions ...)
+    used_functions: frozenset[str]  # the functions some action's cost uses
 
 
 @dataclass
@@ -82,11 +97,19 @@ class DomainPackage:
     module: Any
     domain_pddl: Path
     stream_pddl: Path
-    streams: dict[str, Callable[..., Any]]
+    streams: dict[str, Callable[..., Any]]  # {} when STREAMS is a function of the world
     functions: dict[str, Callable[..., float]] = field(default_factory=dict)
     decisions: dict[str, DecisionKind] = field(default_factory=dict)
     description: str = ""
     context: tuple[str, ...] = ()  # CONTEXT: values besides the objects' (a built-in family's scene)
+    declared: Declared = field(default_factory=lambda: Declared({}, {}, frozenset(), frozenset()))
+    stream_map: Callable[[Any], Mapping[str, Any]] | None = (
+        None  # STREAMS(world), PDDLStream's per-problem map
+    )
+    info: dict[str, Any] = field(default_factory=dict)  # STREAM_INFO (domains.pddlstream.StreamInfo)
+    numpy: bool = False  # NUMPY: numeric lists reach the package's functions as numpy arrays
+    timeout_s: float = DEFAULT_TIMEOUT_S  # EVAL_TIMEOUT_S: one evaluation past this is cut
+    problems: dict[str, Callable[[], Any]] = field(default_factory=dict)  # PROBLEMS: name -> (init, goal)
 
     @property
     def domain_text(self) -> str:
@@ -96,18 +119,46 @@ class DomainPackage:
     def stream_text(self) -> str:
         return self.stream_pddl.read_text()
 
+    @property
+    def per_world(self) -> bool:
+        """STREAMS is a function of the world: the stream map exists only once a world is made."""
+        return self.stream_map is not None
+
     def hook(self, name: str) -> Callable[..., Any] | None:
         fn = getattr(self.module, name, None)
         return fn if callable(fn) else None
 
     def keywords(self, stream: str) -> frozenset[str]:
         """The context keywords (fluents, world, ...) the stream's function accepts."""
-        return _keywords(self.streams[stream])
+        return keywords_of(self.streams[stream])
+
+    def eager(self) -> list[str]:
+        """The test streams STREAM_INFO marks eager (evaluated before planning on concrete inputs)."""
+        return sorted(s for s, i in self.info.items() if getattr(i, "eager", False))
+
+    def concrete_only(self) -> frozenset[str]:
+        """The streams with ``p_success=0``: never assumed to succeed on inputs not computed yet."""
+        return frozenset(s for s, i in self.info.items() if getattr(i, "p_success", None) == 0)
+
+    def opt_fns(self) -> dict[str, Callable[..., float]]:
+        """FunctionInfo(opt_fn=...) by function name."""
+        return {s: i.opt_fn for s, i in self.info.items() if getattr(i, "opt_fn", None) is not None}
 
 
-def _keywords(fn: Callable[..., Any]) -> frozenset[str]:
+def inner(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """The user's own function behind a wrapper (domains.pddlstream's from_fn, ...)."""
+    return fn.fn if isinstance(fn, StreamFn) else fn
+
+
+def kind_of(fn: Any) -> str | None:
+    """``gen``, ``fn``, ``test`` or ``list`` for a wrapped stream function, None for a plain one."""
+    return fn.kind if isinstance(fn, StreamFn) else None
+
+
+def keywords_of(fn: Callable[..., Any]) -> frozenset[str]:
+    """The context keywords (fluents, world, ...) a stream function accepts."""
     try:
-        params = inspect.signature(fn).parameters.values()
+        params = inspect.signature(inner(fn)).parameters.values()
     except (TypeError, ValueError):
         return frozenset()
     if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
@@ -153,11 +204,23 @@ def _load(name: str) -> DomainPackage:
         if not path.is_file():
             raise PackageError(f"domain package {name!r}: {attr} = {path} is not a file")
         files.append(path)
-    streams = _mapping(name, module, "STREAMS", required=True)
-    for stream, fn in streams.items():
-        if not callable(fn):
-            raise PackageError(f"domain package {name!r}: STREAMS[{stream!r}] is not callable")
-    functions = _mapping(name, module, "FUNCTIONS")
+    declared = _declared(name, files[0], files[1])
+    numpy = getattr(module, "NUMPY", False)
+    if not isinstance(numpy, bool):
+        raise PackageError(f"domain package {name!r}: NUMPY must be True or False, got {numpy!r}")
+    raw = module.STREAMS
+    stream_map = None
+    streams: dict[str, Callable[..., Any]] = {}
+    functions = {k.lower(): v for k, v in _mapping(name, module, "FUNCTIONS").items()}
+    if callable(raw) and not isinstance(raw, Mapping):
+        stream_map = raw  # checked when a world is made (split_stream_map)
+    else:
+        streams, from_map = split_stream_map(name, declared, _mapping(name, module, "STREAMS", required=True))
+        twice = sorted(set(from_map) & set(functions))
+        if twice:
+            raise PackageError(f"domain package {name!r}: {twice[0]!r} is in both STREAMS and FUNCTIONS")
+        functions.update(from_map)
+    check_functions(name, declared, functions, final=stream_map is None)
     decisions = _mapping(name, module, "DECISIONS")
     for stream, kind in decisions.items():
         if kind not in ("continuous", "discrete"):
@@ -171,11 +234,17 @@ def _load(name: str) -> DomainPackage:
         module,
         files[0],
         files[1],
-        {k.lower(): v for k, v in streams.items()},
-        {k.lower(): v for k, v in functions.items()},
+        streams,
+        arrays_in(functions) if numpy else functions,
         {k.lower(): v for k, v in decisions.items()},
         doc[0] if doc else "",
         context,
+        declared,
+        stream_map,
+        _stream_info(name, declared, module),
+        numpy,
+        _timeout(name, module),
+        _problems(name, module),
     )
 
 
@@ -188,40 +257,272 @@ def _mapping(name: str, module: Any, attr: str, *, required: bool = False) -> di
     return dict(value)
 
 
-def check_streams(package: DomainPackage, streams: Iterable[Any], functions: Iterable[Any]) -> None:
-    """Every stream the stream file declares has an implementation, and the other way round; likewise
-    for the stream file's ``(:function ...)`` declarations."""
-    declared = {s.name for s in streams if not s.is_rule}
-    missing = sorted(declared - set(package.streams))
+def _declared(name: str, domain_pddl: Path, stream_pddl: Path) -> Declared:
+    from services.planner.pddl.model import cost_expressions, function_terms
+    from services.planner.pddl.reader import parse_domain, parse_stream_file
+    from services.planner.pddl.sexpr import PddlSyntaxError
+
+    try:
+        dom = parse_domain(domain_pddl.read_text(), str(domain_pddl))
+        sfile = parse_stream_file(stream_pddl.read_text(), str(stream_pddl))
+    except PddlSyntaxError as exc:
+        raise PackageError(f"domain package {name!r}: {exc}") from None
+    used = {
+        term[0]
+        for act in dom.actions.values()
+        for expr in cost_expressions(act.effect)
+        for term in function_terms(expr)
+    }
+    return Declared(
+        {s.name: s for s in sfile.streams if not s.is_rule},
+        {f.name: f for f in sfile.functions},
+        frozenset(dom.function_params),
+        frozenset(used),
+    )
+
+
+def split_stream_map(
+    name: str, declared: Declared, mapping: Mapping[str, Any]
+) -> tuple[dict[str, Callable[..., Any]], dict[str, Callable[..., float]]]:
+    """(streams, functions) of a stream map, checked against the stream file: every stream it declares has
+    a function taking its inputs, and every name is declared (a ``(:function ...)`` goes with FUNCTIONS,
+    as in a PDDLStream stream map)."""
+    streams: dict[str, Callable[..., Any]] = {}
+    functions: dict[str, Callable[..., float]] = {}
+    for key, fn in mapping.items():
+        low = str(key).lower()
+        if not callable(fn):
+            raise PackageError(f"domain package {name!r}: STREAMS[{key!r}] is not callable")
+        if low not in declared.streams and (low in declared.functions or low in declared.domain_functions):
+            functions[low] = fn
+        else:
+            streams[low] = fn
+    where = "stream.pddl"
+    missing = sorted(set(declared.streams) - set(streams))
     if missing:
         raise PackageError(
-            f"domain package {package.name!r}: STREAMS has no function for {', '.join(missing)} "
-            f"(declared in {package.stream_pddl.name}); add STREAMS[{missing[0]!r}] = ..."
+            f"domain package {name!r}: STREAMS has no function for {', '.join(missing)} "
+            f"(declared in {where}); add STREAMS[{missing[0]!r}] = ..."
         )
-    extra = sorted(set(package.streams) - declared)
+    extra = sorted(set(streams) - set(declared.streams))
     if extra:
         raise PackageError(
-            f"domain package {package.name!r}: STREAMS names {', '.join(extra)}, which "
-            f"{package.stream_pddl.name} does not declare; declare it with (:stream {extra[0]} ...)"
+            f"domain package {name!r}: STREAMS names {', '.join(extra)}, which {where} does not "
+            f"declare; declare it with (:stream {extra[0]} ...)"
         )
-    for fn in functions:
-        if fn.name not in package.functions:
+    for low, fn in streams.items():
+        stream = declared.streams[low]
+        kind = kind_of(fn)
+        if kind == "test" and stream.outputs:
             raise PackageError(
-                f"domain package {package.name!r}: FUNCTIONS has no implementation of "
-                f"(:function ({fn.name} ...)) from {package.stream_pddl.name}"
+                f"domain package {name!r}: STREAMS[{low!r}] is from_test, but {where} declares outputs "
+                f"{' '.join(stream.outputs)} for it; wrap it with from_fn or from_gen_fn"
+            )
+        if kind not in (None, "test") and not stream.outputs:
+            raise PackageError(
+                f"domain package {name!r}: {low} declares no :outputs in {where} (a test); wrap its "
+                f"function with from_test"
+            )
+        _check_arity(name, f"STREAMS[{low!r}]", fn, stream.inputs, f"{low}'s :inputs")
+    return streams, functions
+
+
+def check_functions(
+    name: str, declared: Declared, functions: Mapping[str, Callable[..., Any]], *, final: bool = True
+) -> None:
+    """FUNCTIONS against the stream file: each takes its function's arguments; ``final``: every declared
+    function an action's cost uses has one (one that no cost uses may be left out)."""
+    for low, fn in functions.items():
+        if not callable(fn):
+            raise PackageError(f"domain package {name!r}: FUNCTIONS[{low!r}] is not callable")
+        decl = declared.functions.get(low)
+        if decl is not None:
+            _check_arity(name, f"FUNCTIONS[{low!r}]", fn, decl.params, f"(:function ({decl.name} ...))")
+    if not final:
+        return
+    for low in sorted(declared.functions):
+        if low not in functions and low in declared.used_functions:
+            raise PackageError(
+                f"domain package {name!r}: FUNCTIONS has no implementation of "
+                f"(:function ({low} ...)) from stream.pddl, which an action's cost uses; add "
+                f"FUNCTIONS[{low!r}] = ... (or {low!r} in STREAMS, as a PDDLStream stream map)"
             )
 
 
-def decision_kinds(package: DomainPackage, streams: Iterable[Any]) -> dict[str, DecisionKind]:
-    """DECISIONS, or the default: free generators (outputs, a :domain of facts no stream certifies) are
-    continuous decisions; every other stream is a transition."""
+def _check_arity(name: str, what: str, fn: Callable[..., Any], inputs: tuple[str, ...], decl: str) -> None:
+    """``fn`` must take ``len(inputs)`` positional values (context keywords aside)."""
+    try:
+        sig = inspect.signature(inner(fn))
+    except (TypeError, ValueError):
+        return  # a builtin without a signature: its first call will tell
+    P = inspect.Parameter
+    params = [p for p in sig.parameters.values() if p.name not in CONTEXT_KEYWORDS]
+    positional = [p for p in params if p.kind in (P.POSITIONAL_ONLY, P.POSITIONAL_OR_KEYWORD)]
+    required = [p for p in positional if p.default is P.empty]
+    star = any(p.kind is P.VAR_POSITIONAL for p in params)
+    keyword_only = [p.name for p in params if p.kind is P.KEYWORD_ONLY and p.default is P.empty]
+    n = len(inputs)
+    if len(required) > n or (not star and len(positional) < n) or keyword_only:
+        takes = ", ".join(p.name for p in positional) + (", *" if star else "")
+        raise PackageError(
+            f"domain package {name!r}: {what} takes ({takes}) but {decl} are {n} value(s) "
+            f"({' '.join(inputs) or 'none'}); make them agree"
+            + (f" (it also requires keyword {keyword_only[0]!r})" if keyword_only else "")
+        )
+
+
+def _stream_info(name: str, declared: Declared, module: Any) -> dict[str, Any]:
+    """STREAM_INFO, checked: names the stream file declares, PDDLStream's StreamInfo/FunctionInfo."""
+    info = {str(k).lower(): v for k, v in _mapping(name, module, "STREAM_INFO").items()}
+    for key, value in info.items():
+        if key not in declared.streams and key not in declared.functions:
+            raise PackageError(
+                f"domain package {name!r}: STREAM_INFO names {key!r}, which stream.pddl does not declare"
+            )
+        if not hasattr(value, "eager") or not hasattr(value, "p_success"):
+            raise PackageError(
+                f"domain package {name!r}: STREAM_INFO[{key!r}] is a {type(value).__name__}; use "
+                "domains.pddlstream.StreamInfo(...) or FunctionInfo(...)"
+            )
+        p = value.p_success
+        if p is not None and (isinstance(p, bool) or not isinstance(p, int | float) or not 0 <= p <= 1):
+            raise PackageError(
+                f"domain package {name!r}: STREAM_INFO[{key!r}].p_success is {p!r}; give a number in [0, 1]"
+            )
+        stream = declared.streams.get(key)
+        if value.eager and (stream is None or stream.outputs or stream.fluents):
+            raise PackageError(
+                f"domain package {name!r}: STREAM_INFO[{key!r}] is eager, which applies to test streams "
+                "(no :outputs, no :fluents) here; drop eager=True"
+            )
+        if getattr(value, "opt_fn", None) is not None and key not in declared.functions:
+            raise PackageError(
+                f"domain package {name!r}: STREAM_INFO[{key!r}] has an opt_fn, which applies to a "
+                "(:function ...) of stream.pddl"
+            )
+    return info
+
+
+def _timeout(name: str, module: Any) -> float:
+    value = getattr(module, "EVAL_TIMEOUT_S", DEFAULT_TIMEOUT_S)
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not math.isfinite(value)
+        or value <= 0
+    ):
+        raise PackageError(
+            f"domain package {name!r}: EVAL_TIMEOUT_S must be a positive number, got {value!r}"
+        )
+    return float(value)
+
+
+def _problems(name: str, module: Any) -> dict[str, Callable[[], Any]]:
+    """PROBLEMS: a dict of name -> function, or a list of functions (named by ``__name__``, as PDDLStream's
+    examples list theirs)."""
+    value = getattr(module, "PROBLEMS", None)
+    if value is None:
+        return {}
+    items = value.items() if isinstance(value, Mapping) else ((getattr(f, "__name__", ""), f) for f in value)
+    out = {}
+    for key, fn in items:
+        if not key or not callable(fn):
+            raise PackageError(
+                f"domain package {name!r}: PROBLEMS gives {fn!r}; give name -> a function that returns "
+                "(init, goal)"
+            )
+        out[str(key)] = fn
+    return out
+
+
+def jsonable(value: Any) -> Any:
+    """numpy arrays and numbers as lists and numbers, tuples as lists: what travels as JSON."""
+    if isinstance(value, tuple | list):
+        return [jsonable(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if hasattr(value, "tolist") and type(value).__module__ == "numpy":  # an array or a numpy scalar
+        return jsonable(value.tolist())
+    return value
+
+
+class seeded:
+    """Python's ``random`` and (once loaded) numpy's global generator set from ``seed`` inside, restored
+    after. numpy is never imported for it: a package that does not use numpy does not pay for it."""
+
+    def __init__(self, seed: int) -> None:
+        self.seed = int(seed) % (2**32)
+
+    def __enter__(self) -> None:
+        import random
+        import sys
+
+        self.saved = random.getstate()
+        random.seed(self.seed)
+        self.np = sys.modules.get("numpy")
+        if self.np is not None:
+            self.np_saved = self.np.random.get_state()
+            self.np.random.seed(self.seed)
+
+    def __exit__(self, *exc: object) -> None:
+        import random
+
+        random.setstate(self.saved)
+        if self.np is not None:
+            self.np.random.set_state(self.np_saved)
+
+
+def as_arrays(value: Any) -> Any:
+    """A JSON value with its numeric lists as numpy arrays (a rectangular list of lists: a 2-D array):
+    what a NUMPY package's functions get."""
+    import numpy as np
+
+    if isinstance(value, list | tuple):
+        if value and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+            return np.asarray(value)
+        items = [as_arrays(v) for v in value]
+        if items and all(isinstance(v, np.ndarray) for v in items) and len({v.shape for v in items}) == 1:
+            return np.stack(items)
+        return items
+    if isinstance(value, dict):
+        return {k: as_arrays(v) for k, v in value.items()}
+    return value
+
+
+def arrays_in(functions: Mapping[str, Callable[..., Any]]) -> dict[str, Callable[..., Any]]:
+    """The functions, each getting its arguments through :func:`as_arrays` (a NUMPY package's)."""
+
+    def wrap(fn: Callable[..., Any]) -> Callable[..., Any]:
+        @functools.wraps(fn)
+        def call(*args: Any) -> Any:
+            return fn(*(as_arrays(a) for a in args))
+
+        return call
+
+    return {k: wrap(fn) for k, fn in functions.items()}
+
+
+def decision_kinds(
+    package: DomainPackage, streams: Iterable[Any], fns: Mapping[str, Any] | None = None
+) -> dict[str, DecisionKind]:
+    """DECISIONS, or the default: a free generator (outputs, a :domain of facts no stream certifies) is a
+    continuous decision, a free ``from_list_fn`` a discrete one; every other stream is a transition, and
+    so is a ``from_fn`` stream (one output) whatever its domain. ``fns``: the stream functions (default:
+    the package's STREAMS)."""
     streams = [s for s in streams if not s.is_rule]
     if package.decisions:
         return {s.name: package.decisions[s.name] for s in streams if s.name in package.decisions}
+    fns = package.streams if fns is None else fns
     certified = {a[0] for s in streams for a in s.certified}
-    return {
-        s.name: "continuous" for s in streams if s.outputs and not any(a[0] in certified for a in s.domain)
-    }
+    kinds: dict[str, DecisionKind] = {}
+    for s in streams:
+        if not s.outputs or any(a[0] in certified for a in s.domain):
+            continue
+        kind = kind_of(fns.get(s.name))
+        if kind == "fn":
+            continue
+        kinds[s.name] = "discrete" if kind == "list" else "continuous"
+    return kinds
 
 
 def resolve_values(
@@ -253,11 +554,15 @@ def resolve_values(
 
 
 def example_problem(package: DomainPackage) -> tuple[str, dict[str, Any]] | None:
-    """(problem text, values) of the package's ``EXAMPLE = ("problem.pddl", "values.json")``,
-    if it has one."""
+    """(problem text, values) of the package's ``EXAMPLE = ("problem.pddl", "values.json")``, else of the
+    first of its ``PROBLEMS``, if it has one."""
     import json
 
     example = getattr(package.module, "EXAMPLE", None)
+    if not example and package.problems:
+        from domains.package_problem import python_problem
+
+        return python_problem(package, next(iter(package.problems)))
     if not example:
         return None
     base = package.domain_pddl.parent

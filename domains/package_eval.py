@@ -20,16 +20,30 @@ from __future__ import annotations
 
 import json
 import random
+import sys
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from itertools import islice
 from typing import Any
 
-import numpy as np
-
-from domains.package import DomainPackage, Failure, Output, PackageError, load
+from domains.deadline import DeadlineExceeded, deadline
+from domains.package import (
+    DomainPackage,
+    Failure,
+    Output,
+    PackageError,
+    arrays_in,
+    as_arrays,
+    check_functions,
+    decision_kinds,
+    jsonable,
+    keywords_of,
+    load,
+    seeded,
+    split_stream_map,
+)
 from services.planner.evaluation import EvalRequest, EvalResult, EvaluatorUnavailable
 
 MAX_LIVE = 512  # live generators kept per world (least recently used go first)
@@ -40,12 +54,13 @@ class StreamBroken(EvaluatorUnavailable):
 
 
 class _Live:
-    """A generator in progress with its own random states."""
+    """A generator in progress with its own random states (numpy's only when numpy is loaded)."""
 
-    __slots__ = ("gen", "np_state", "pos", "py_state")
+    __slots__ = ("ended", "gen", "np_state", "pos", "py_state")
 
     def __init__(self, gen: Iterator[Any], py_state: Any, np_state: Any) -> None:
         self.gen, self.py_state, self.np_state, self.pos = gen, py_state, np_state, 0
+        self.ended: int | None = None  # how many items it gave before it ended
 
 
 class PackageWorld:
@@ -60,10 +75,38 @@ class PackageWorld:
         self.outputs = {s.name: len(s.outputs) for s in parsed.streams}
         self.fluents = {s.name: s.fluents for s in parsed.streams}
         make = self.package.hook("make_world")
-        self.world = make(self.values) if make is not None else None
+        self.world = None
+        if make is not None:
+            self.world = make(as_arrays(self.values) if self.package.numpy else self.values)
+        self.streams, self.functions = self._stream_map()
+        self.decisions = decision_kinds(self.package, parsed.streams, self.streams)
         self._live: OrderedDict[tuple[Any, ...], _Live] = OrderedDict()
         self._lock = threading.Lock()
-        self._accepts = {name: self.package.keywords(name) for name in self.package.streams}  # inspect once
+        self._accepts = {name: keywords_of(fn) for name, fn in self.streams.items()}  # inspect once
+
+    def _stream_map(self) -> tuple[dict[str, Callable[..., Any]], dict[str, Callable[..., float]]]:
+        """The package's STREAMS and FUNCTIONS; a STREAMS function of the world is called (and checked
+        against the stream file) here, once per world."""
+        pkg = self.package
+        if pkg.stream_map is None:
+            return pkg.streams, pkg.functions
+        try:
+            mapping = pkg.stream_map(self.world)
+        except Exception as exc:
+            raise PackageError(
+                f"domain package {pkg.name!r}: STREAMS(world) raised {type(exc).__name__}: {exc}"
+            ) from exc
+        if not hasattr(mapping, "items"):
+            raise PackageError(
+                f"domain package {pkg.name!r}: STREAMS(world) returned {type(mapping).__name__}; "
+                "return the stream map, a dict of stream name -> function"
+            )
+        streams, functions = split_stream_map(pkg.name, pkg.declared, mapping)
+        functions = {**pkg.functions, **functions}
+        check_functions(pkg.name, pkg.declared, functions)
+        if pkg.numpy:  # the package's own FUNCTIONS are wrapped already
+            functions.update(arrays_in({k: v for k, v in functions.items() if k not in pkg.functions}))
+        return streams, functions
 
     def close(self) -> None:
         close = self.package.hook("close_world")
@@ -73,16 +116,17 @@ class PackageWorld:
     # ---- one request ---------------------------------------------------------------------------------
     def evaluate(self, request: EvalRequest) -> EvalResult:
         name = request.stream
-        fn = self.package.streams.get(name)
+        fn = self.streams.get(name)
         if fn is None:
             raise StreamBroken(f"stream {name!r} is not in STREAMS of domain package {self.package.name!r}")
         kw = self._context(name, request)
         try:
-            if request.verify is not None:
-                return self._verify(fn, name, request, kw)
-            if name in self.outputs and self.outputs[name] == 0:
-                return self._test(fn, name, request, kw)
-            return self._generate(fn, name, request, kw)
+            with deadline(self.package.timeout_s):
+                if request.verify is not None:
+                    return self._verify(fn, name, request, kw)
+                if name in self.outputs and self.outputs[name] == 0:
+                    return self._test(fn, name, request, kw)
+                return self._generate(fn, name, request, kw)
         except Failure as failure:
             return EvalResult(
                 ok=False,
@@ -90,6 +134,12 @@ class PackageWorld:
                 blockers=failure.blockers,
                 certain=failure.certain,
             )
+        except DeadlineExceeded:
+            raise StreamBroken(
+                f"stream {name!r} of domain package {self.package.name!r} did not return within "
+                f"{self.package.timeout_s:g} s on {_short(request.inputs)} (the package's EVAL_TIMEOUT_S: "
+                "a stream that may take longer sets a larger one)"
+            ) from None
 
     def _context(self, name: str, request: EvalRequest) -> dict[str, Any]:
         accepted = self._accepts[name]
@@ -97,7 +147,7 @@ class PackageWorld:
         if "fluents" in accepted:
             wanted = set(self.fluents.get(name, ()))
             facts = (request.state or {}).get("facts", []) if isinstance(request.state, dict) else []
-            kw["fluents"] = [tuple(f) for f in facts if f and f[0] in wanted]
+            kw["fluents"] = [self._inputs(tuple(f)) for f in facts if f and f[0] in wanted]
         if "world" in accepted:
             kw["world"] = self.world
         if "state" in accepted:
@@ -108,21 +158,24 @@ class PackageWorld:
             kw["samples"] = request.samples
         return kw
 
+    def _inputs(self, values: tuple[Any, ...]) -> tuple[Any, ...]:
+        return tuple(as_arrays(v) for v in values) if self.package.numpy else values
+
     def _call(self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any]) -> Any:
         try:
-            return fn(*request.inputs, **kw)
+            return fn(*self._inputs(request.inputs), **kw)
         except Failure:
             raise
         except Exception as exc:
             raise StreamBroken(_broken(self.package.name, name, request.inputs, exc)) from exc
 
     def _test(self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any]) -> EvalResult:
-        with _seeded(request.instance_seed):
+        with seeded(request.instance_seed):
             answer = self._call(fn, name, request, kw)
-        if not isinstance(answer, bool | np.bool_):
+        if not isinstance(answer, bool) and type(answer).__name__ != "bool_":
             raise StreamBroken(
                 f"test stream {name!r} of {self.package.name!r} returned {type(answer).__name__}; a "
-                "test (no :outputs) returns True or False"
+                "test (no :outputs) returns True or False (or wrap it with from_test)"
             )
         if answer:
             return EvalResult(ok=True, outputs=[[]])
@@ -150,24 +203,43 @@ class PackageWorld:
 
     def _generate(self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any]) -> EvalResult:
         want = max(1, request.samples)
+        ended: int | None = None
         if "seed" in kw:  # seeded by the request itself: a fresh call per request
             items = list(islice(self._iterate(fn, name, request, kw), want))
+            ended = None if items else 0
         else:
-            items = self._items(fn, name, request, kw, want)
-        if not items:
-            first = request.index == 0 and not self.fluents.get(name)
-            return EvalResult(
-                ok=False,
-                reason=f"{name} produced nothing for {_short(request.inputs)}"
-                + ("" if first else f" past sample {request.index}"),
-                certain=first,
-            )
+            items, ended = self._items(fn, name, request, kw, want)
         outputs, cost = [], 0.0
         for item in items:
+            if item is None:  # PDDLStream's "no output at this sample"
+                continue
             values, c = self._checked(name, item)
             outputs.append(values)
             cost = max(cost, c)
+        if not outputs:
+            return self._nothing(fn, name, request, ended)
         return EvalResult(ok=True, outputs=outputs, cost=cost)
+
+    def _nothing(self, fn: Any, name: str, request: EvalRequest, ended: int | None) -> EvalResult:
+        """The failure of a sample without output; a generator that has ended says so, and a decision that
+        keeps asking it for new samples is pointed to DECISIONS."""
+        first = request.index == 0 and not self.fluents.get(name)
+        if ended is None or (ended == 0 and request.index == 0):
+            return EvalResult(
+                ok=False,
+                reason=f"{name} produced nothing for {_short(request.inputs)}"
+                + ("" if request.index == 0 else f" at sample {request.index}"),
+                certain=first and ended == 0,
+            )
+        reason = f"{name} has no output past its first {ended} for {_short(request.inputs)}"
+        kind = self.decisions.get(name)
+        if kind == "continuous":
+            reason += (
+                f": a continuous decision asks it for new samples again and again; if its outputs are all "
+                f"it has, make it DECISIONS[{name!r}] = 'discrete' (or a transition: from_fn for one "
+                "output)"
+            )
+        return EvalResult(ok=False, reason=reason, certain=False)
 
     def _iterate(self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any]) -> Iterator[Any]:
         result = self._call(fn, name, request, kw)
@@ -178,22 +250,27 @@ class PackageWorld:
         except TypeError:
             raise StreamBroken(
                 f"stream {name!r} of {self.package.name!r} returned {type(result).__name__}; a stream "
-                "with :outputs returns an iterable of output tuples (a generator is fine)"
+                "with :outputs returns an iterable of output tuples (a generator is fine; or wrap a "
+                "function of one output tuple with from_fn)"
             ) from None
 
-    def _items(self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any], want: int) -> list[Any]:
-        """Items ``index .. index + want`` of the stream instance's generator, resuming a live one."""
+    def _items(
+        self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any], want: int
+    ) -> tuple[list[Any], int | None]:
+        """Items ``index .. index + want`` of the stream instance's generator, resuming a live one; and how
+        many items the generator had in all if it has ended."""
         key = (name, json.dumps(request.inputs, sort_keys=True, default=repr), request.instance_seed)
         with self._lock:
             live = self._live.pop(key, None)
             if live is None or live.pos > request.index:
-                with _seeded(request.instance_seed):
+                with seeded(request.instance_seed):
                     gen = self._iterate(fn, name, request, kw)
-                    live = _Live(gen, random.getstate(), np.random.get_state())
+                    live = _Live(gen, random.getstate(), _np_state())
             out: list[Any] = []
-            while live.pos < request.index + want:
+            while live.ended is None and live.pos < request.index + want:
                 item = self._next(live, name, request)
                 if item is _END:
+                    live.ended = live.pos
                     break
                 if live.pos >= request.index:
                     out.append(item)
@@ -201,12 +278,14 @@ class PackageWorld:
             self._live[key] = live
             while len(self._live) > MAX_LIVE:
                 self._live.popitem(last=False)
-            return out
+            return out, live.ended
 
     def _next(self, live: _Live, name: str, request: EvalRequest) -> Any:
-        saved = random.getstate(), np.random.get_state()
+        np = sys.modules.get("numpy")
+        saved = random.getstate(), (np.random.get_state() if np is not None else None)
         random.setstate(live.py_state)
-        np.random.set_state(live.np_state)
+        if np is not None and live.np_state is not None:
+            np.random.set_state(live.np_state)
         try:
             return next(live.gen, _END)
         except Failure:
@@ -214,26 +293,29 @@ class PackageWorld:
         except Exception as exc:
             raise StreamBroken(_broken(self.package.name, name, request.inputs, exc)) from exc
         finally:
-            live.py_state, live.np_state = random.getstate(), np.random.get_state()
+            live.py_state, live.np_state = random.getstate(), _np_state()
             random.setstate(saved[0])
-            np.random.set_state(saved[1])
+            if np is not None and saved[1] is not None:
+                np.random.set_state(saved[1])
 
     def _checked(self, name: str, item: Any) -> tuple[list[Any], float]:
         cost = 0.0
         if isinstance(item, Output):
             item, cost = item.values, float(item.cost)
+        elif isinstance(item, tuple) and hasattr(item, "cost"):  # domains.pddlstream.Output
+            cost = float(item.cost)
         expected = self.outputs.get(name)
         if not isinstance(item, tuple | list):
             raise StreamBroken(
-                f"stream {name!r} of {self.package.name!r} yielded {_short(item)}; yield a tuple of its "
-                f"{expected} output value(s), e.g. ({_short(item)},)"
+                f"stream {name!r} of {self.package.name!r} yielded {_show(item)}; yield a tuple of its "
+                f"{expected} output value(s), e.g. ({_show(item)},)"
             )
         if expected is not None and len(item) != expected:
             raise StreamBroken(
                 f"stream {name!r} of {self.package.name!r} yielded {len(item)} value(s); its :outputs "
                 f"declare {expected}"
             )
-        values = [_jsonable(v) for v in item]
+        values = [jsonable(v) for v in item]
         try:
             json.dumps(values, allow_nan=False)
         except (TypeError, ValueError) as exc:
@@ -247,42 +329,27 @@ class PackageWorld:
 _END = object()
 
 
-class _seeded:
-    """Python's and numpy's global generators set from ``seed`` inside, restored after."""
-
-    def __init__(self, seed: int) -> None:
-        self.seed = int(seed) % (2**32)
-
-    def __enter__(self) -> None:
-        self.saved = random.getstate(), np.random.get_state()
-        random.seed(self.seed)
-        np.random.seed(self.seed)
-
-    def __exit__(self, *exc: object) -> None:
-        random.setstate(self.saved[0])
-        np.random.set_state(self.saved[1])
+def _np_state() -> Any:
+    np = sys.modules.get("numpy")
+    return np.random.get_state() if np is not None else None
 
 
 def _verify_keyword(fn: Any) -> frozenset[str]:
     import inspect
 
+    from domains.package import inner
+
     try:
-        params = inspect.signature(fn).parameters
+        params = inspect.signature(inner(fn)).parameters
     except (TypeError, ValueError):
         return frozenset()
     return frozenset(p for p in params if p == "verify")
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, tuple | list):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    return value
+def _show(value: Any, limit: int = 80) -> str:
+    """A value as Python would write it (a numpy array as ``array([...])``), shortened."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _short(value: Any, limit: int = 80) -> str:

@@ -3,7 +3,9 @@
 ``replay(plan)`` applies each action to the concrete state (the problem's fluent facts with their values)
 after checking its precondition there: fluent facts must hold in the state, static facts in the problem's
 ``:init``, derived predicates by their definition, and facts that a *test* stream certifies (``CFree``,
-``Contained``...) by calling that test on the concrete values. Facts certified by generators (a pose, the
+``Contained``...) by evaluating that test on the concrete values, in the world the plan was made in (the
+package's ``make_world`` on the plan's values, the state of that moment for ``:fluents`` tests: the
+evaluation a worker makes, domains/package_eval.py). Facts certified by generators (a pose, the
 configuration of an IK solution) are taken from the plan: only the package knows how to re-derive them,
 and its ``validate(plan)`` hook, when it has one, adds its own checks. The goal must hold at the end.
 Problems come back as messages naming the action and the fact.
@@ -16,6 +18,8 @@ from collections.abc import Iterator, Mapping
 from typing import Any
 
 from domains.package import DomainPackage, load
+from domains.package_eval import PackageWorld
+from services.planner.evaluation import EvalRequest
 
 
 def _key(value: Any) -> str:
@@ -35,6 +39,7 @@ class Replay:
         )
         self.values = {str(k).lower(): v for k, v in (scene.get("values") or {}).items()}
         self.model = GenericModel(self.task, self.values, {})
+        self.world = PackageWorld({"package": scene["package"], "values": self.values})
         self.domain = self.task.domain
         self.derived = {a.name: a for a in self.domain.axioms}
         self.tests: dict[str, tuple[Any, tuple[str, ...]]] = {}  # predicate -> (stream, its certified atom)
@@ -75,6 +80,7 @@ class Replay:
         hook = self.package.hook("validate")
         if hook is not None:
             problems += [str(p) for p in hook(dict(self.plan))]
+        self.world.close()
         return problems
 
     def _violations(self, formula: Any, env: dict[str, Any], state: Mapping[str, Any]) -> list[str]:
@@ -133,16 +139,16 @@ class Replay:
         if pred in self.model.fluent:
             return _key(fact) in {_key(x) for x in state["facts"]}
         if pred in self.tests:
-            return self._test(pred, fact[1:])
+            return self._test(pred, fact[1:], state)
         if pred in self.generated:
             return True  # a generator's fact: the plan's values came from it
         return _key(fact) in self.static
 
-    def _test(self, pred: str, args: list[Any]) -> bool:
+    def _test(self, pred: str, args: list[Any], state: Mapping[str, Any]) -> bool:
         stream, certified = self.tests[pred]
         slot = {v: args[i] for i, v in enumerate(certified[1:])}
-        inputs = [slot.get(v) for v in stream.inputs]
-        return bool(self.package.streams[stream.name](*inputs))
+        inputs = tuple(slot.get(v) for v in stream.inputs)
+        return self.world.evaluate(EvalRequest(stream.name, inputs, dict(state), seed=0)).ok
 
     def _bind(
         self, body: Any, variables: list[str], env: dict[str, Any], state: Mapping[str, Any]
