@@ -9,6 +9,7 @@ Infinity). Here come what depends on this service's settings and what only the c
    preparation of the task (``services.coordinator.problem.prepare``: ``validate_scene``, the PDDL of the
    goal, the domain model), exactly what the job would run at its start.
 2. A domain package's task: the package on the allow-list, its problem parsed, its values, its streams.
+3. ``optimistic_values``: each a function the task declares.
 """
 
 from __future__ import annotations
@@ -27,7 +28,11 @@ _PREDICATE = re.compile(r"predicate '([^']+)'|the goal: (\S+) expects")
 def check_job(spec: JobSpec, settings: Settings) -> list[dict[str, Any]]:
     """Problems as FastAPI validation errors (loc, msg, type); empty when the job is acceptable."""
     if isinstance(spec.task, PackageTask):
-        return package_errors(spec.task, settings)
+        return package_errors(spec.task, settings, spec.optimistic_values)
+    if spec.optimistic_values:
+        errors = optimistic_errors(spec)
+        if errors:
+            return errors
     if not isinstance(spec.task, CustomTask):
         return []
     scene = spec.task.scene
@@ -69,7 +74,9 @@ def _prepare_errors(task: CustomTask) -> list[dict[str, Any]]:
 PACKAGE_LOC: tuple[str, ...] = ("body", "task", "package")
 
 
-def package_errors(task: PackageTask, settings: Settings) -> list[dict[str, Any]]:
+def package_errors(
+    task: PackageTask, settings: Settings, optimistic: dict[str, float] | None = None
+) -> list[dict[str, Any]]:
     """A package task: the package on the allow-list, its problem parsed against its domain, the values
     naming objects of the problem, every stream implemented (the coordinator's own preparation)."""
     from services.coordinator.problem import JobInputError, prepare
@@ -89,11 +96,36 @@ def package_errors(task: PackageTask, settings: Settings) -> list[dict[str, Any]
             )
         ]
     try:
-        prepare(task)
+        prepare(task, optimistic)
     except JobInputError as exc:
         msg = str(exc)
+        if msg.startswith(OPTIMISTIC_PREFIX):
+            return [_error(OPTIMISTIC_LOC, msg, "optimistic_value_invalid")]
         field = "values" if msg.startswith("values ") else "problem" if "problem.pddl:" in msg else "package"
+        if task.problem_name is not None and field != "values":
+            field = "problem_name" if "PROBLEMS" in msg else field
         return [_error((*PACKAGE_LOC, field), msg, "package_invalid")]
+    return []
+
+
+OPTIMISTIC_LOC: tuple[str, ...] = ("body", "optimistic_values")
+OPTIMISTIC_PREFIX = "optimistic value "  # services.coordinator.problem.optimistic_values's messages
+
+
+def optimistic_errors(spec: JobSpec) -> list[dict[str, Any]]:
+    """``optimistic_values`` of a family's or a custom scene's task: functions its PDDL declares."""
+    from domains.families import CUSTOM_FAMILY_OF_ROBOT
+    from domains.symbolic import symbolic_task
+    from services.coordinator.problem import JobInputError, optimistic_values
+
+    task = spec.task
+    family = (
+        CUSTOM_FAMILY_OF_ROBOT.get(task.scene.robot.kind) if isinstance(task, CustomTask) else task.family
+    )
+    try:
+        optimistic_values(symbolic_task(str(family)), spec.optimistic_values)
+    except (JobInputError, KeyError) as exc:
+        return [_error(OPTIMISTIC_LOC, str(exc).strip("'\""), "optimistic_value_invalid")]
     return []
 
 

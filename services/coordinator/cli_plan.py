@@ -34,6 +34,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--problem", type=Path, default=None, help="the PDDL problem of --package")
     p.add_argument(
+        "--problem-name",
+        default=None,
+        metavar="NAME",
+        help="a problem of --package's PROBLEMS (Python (init, goal), made with --seed) instead of --problem",
+    )
+    p.add_argument(
         "--values",
         type=Path,
         default=None,
@@ -50,7 +56,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
             if not f.fixed_bodies
         ),
     )
-    p.add_argument("--seed", type=int, default=0, help="scene instance of the family (default 0)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="scene instance of the family, or the seed of --problem-name's function (default 0)",
+    )
     p.add_argument("--search-seed", type=int, default=0, help="seed of the search (default 0)")
     p.add_argument("--scene", type=Path, help="scene JSON for the custom family")
     p.add_argument(
@@ -76,6 +87,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="auto",
         help="skeleton planner: auto (default: K* for short plans, SymK for longer ones, randomized greedy "
         "plans for very long ones), symk, kstar or greedy",
+    )
+    p.add_argument(
+        "--optimistic-value",
+        action="append",
+        default=[],
+        metavar="FUNCTION=VALUE",
+        help="the value a cost function takes before the streams run (over optimistic objects); default: "
+        "the package's opt_fn, else 1; repeatable",
     )
     p.add_argument(
         "--in-flight", type=int, default=None, help="playouts in flight (default: evaluator capacity)"
@@ -110,12 +129,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def package_task(args: argparse.Namespace) -> dict[str, Any]:
-    """The task of ``--package MODULE --problem P.pddl [--values V.json]``;
-    a CliError says what is missing."""
+    """The task of ``--package MODULE --problem P.pddl [--values V.json]`` or ``--package MODULE
+    --problem-name NAME [--seed N]``; a CliError says what is missing."""
     if args.family is not None:
         raise CliError("give either a task family or --package MODULE, not both")
+    name = getattr(args, "problem_name", None)
+    if name is not None:
+        if args.problem is not None or args.values is not None:
+            raise CliError("--problem-name brings its own problem and values: drop --problem and --values")
+        return {"family": "package", "package": args.package, "problem_name": name, "seed": args.seed}
     if args.problem is None:
-        raise CliError("--package needs --problem P.pddl (a PDDL problem of that domain)")
+        raise CliError(
+            "--package needs --problem P.pddl (a PDDL problem of that domain) or --problem-name NAME "
+            "(a problem of its PROBLEMS)"
+        )
     try:
         problem = args.problem.read_text()
     except (OSError, UnicodeDecodeError) as exc:
@@ -141,8 +168,8 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
         task = package_task(args)
     elif args.family is None:
         raise CliError("name a task family (transport, cook, regrasp, custom) or give --package MODULE")
-    elif args.problem is not None or args.values is not None:
-        raise CliError("--problem and --values go with --package MODULE")
+    elif args.problem is not None or args.values is not None or getattr(args, "problem_name", None):
+        raise CliError("--problem, --problem-name and --values go with --package MODULE")
     elif args.family == "custom":
         if args.scene is None:
             raise CliError("the custom family needs --scene FILE (a scene JSON; `GET /tasks` has its schema)")
@@ -159,6 +186,9 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
         elif args.bodies not in (None, fam.min_bodies):
             count = "one body" if fam.min_bodies == 1 else f"{fam.min_bodies} bodies"
             raise CliError(f"{fam.name} has exactly {count}; drop --bodies")
+    from services.coordinator.cli_skeletons import parse_optimistic_values
+
+    optimistic = parse_optimistic_values(getattr(args, "optimistic_value", None) or [])
     try:
         return JobSpec(
             task=task,
@@ -168,6 +198,7 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
             seed=args.search_seed,
             in_flight=args.in_flight,
             max_skeletons=args.max_skeletons,
+            optimistic_values=optimistic,
         )
     except ValidationError as exc:
         flags = {
@@ -179,6 +210,8 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
             "package": "--package",
             "problem": "--problem",
             "values": "--values",
+            "problem_name": "--problem-name",
+            "optimistic_values": "--optimistic-value",
         }
         parts = []
         for err in exc.errors():
@@ -203,7 +236,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("--workers must be >= 0")
     if args.viewer is not None and not args.view:
         raise CliError("--viewer is the viewer command of --view; add --view")
-    check_task(spec, problem_file=str(args.problem) if args.problem is not None else None)
+    job = check_task(spec, problem_file=str(args.problem) if args.problem is not None else None)
     packages = [spec.task.package] if spec.task.family == "package" else []
     recorder = _open_recorder(args.record, spec, live=args.view)
     with contextlib.ExitStack() as stack:
@@ -226,6 +259,7 @@ def run(args: argparse.Namespace) -> int:
                     planner=args.planner,
                     recorder=recorder,
                     progress=_log_progress if args.verbose else None,
+                    prepared=job,
                 )
         finally:
             if recorder is not None:
@@ -243,17 +277,23 @@ def run(args: argparse.Namespace) -> int:
     return 0 if outcome.status == "succeeded" else 1
 
 
-def check_task(spec: JobSpec, problem_file: str | None = None) -> None:
-    """Bad input is exit 2 with its message before anything starts (a job that cannot run, exit 1, is
-    for tasks that are well formed but have no plan). ``problem_file`` names --problem in messages."""
+def check_task(spec: JobSpec, problem_file: str | None = None) -> Any:
+    """The prepared task (services.coordinator.problem.PreparedJob); bad input is exit 2 with its message
+    before anything starts (a job that cannot run, exit 1, is for tasks that are well formed but have no
+    plan). ``problem_file`` names --problem in messages."""
     from services.coordinator.problem import JobInputError, prepare, prepare_package
 
     try:
         task = spec.task
         if task.family == "package" and problem_file is not None:
-            prepare_package(task.package, task.problem, task.values, problem_file=problem_file)
-        else:
-            prepare(task)
+            return prepare_package(
+                task.package,
+                task.problem,
+                task.values,
+                problem_file=problem_file,
+                optimistic=spec.optimistic_values,
+            )
+        return prepare(task, spec.optimistic_values)
     except JobInputError as exc:
         raise CliError(f"invalid task: {exc}") from None
 

@@ -81,21 +81,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
 
 
-def _optimistic_values(items: list[str], task: SymbolicTask) -> dict[str, float]:
+def parse_optimistic_values(items: list[str]) -> dict[str, float]:
+    """``--optimistic-value FUNCTION=VALUE`` items (repeatable) as a dict; a CliError names a bad one."""
     from services.errors import CliError
 
-    declared = (set(task.domain.function_params) | {f.name for f in task.costs.functions}) - {"total-cost"}
     out: dict[str, float] = {}
     for item in items:
         name, sep, value = item.partition("=")
         name = name.strip().lower()
         if not sep or not name:
             raise CliError(f"--optimistic-value {item!r}: expected FUNCTION=VALUE, e.g. Distance=0.5")
-        if name not in declared:
-            known = ", ".join(sorted(declared)) or "none"
-            raise CliError(
-                f"--optimistic-value {item!r}: {name!r} is not a declared function (declared: {known})"
-            )
         try:
             number = float(value)
         except ValueError:
@@ -104,6 +99,21 @@ def _optimistic_values(items: list[str], task: SymbolicTask) -> dict[str, float]
             raise CliError(f"--optimistic-value {item!r}: the value must be a non-negative number")
         out[name] = number
     return out
+
+
+def _optimistic_values(items: list[str], task: SymbolicTask) -> dict[str, float]:
+    from services.errors import CliError
+
+    declared = (set(task.domain.function_params) | {f.name for f in task.costs.functions}) - {"total-cost"}
+    values = parse_optimistic_values(items)
+    for item in items:
+        name = item.partition("=")[0].strip().lower()
+        if name not in declared:
+            known = ", ".join(sorted(declared)) or "none"
+            raise CliError(
+                f"--optimistic-value {item!r}: {name!r} is not a declared function (declared: {known})"
+            )
+    return values
 
 
 def _task(args: argparse.Namespace) -> SymbolicTask:

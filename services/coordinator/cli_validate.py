@@ -87,6 +87,7 @@ def _package_plan(data: dict[str, Any], args: argparse.Namespace) -> int:
     """A domain package's plan: replayed with the package's semantics (domains/package_replay.py) and
     checked by its ``validate`` hook, when it has one."""
     from domains.package import PackageError
+    from domains.package_eval import StreamBroken
     from domains.package_replay import replay
 
     if args.pybullet:
@@ -96,7 +97,7 @@ def _package_plan(data: dict[str, Any], args: argparse.Namespace) -> int:
         )
     try:
         issues = replay(data)
-    except (PackageError, KeyError, TypeError, ValueError) as exc:
+    except (PackageError, StreamBroken, KeyError, TypeError, ValueError) as exc:
         raise CliError(
             f"cannot replay the plan of domain package {data['scene'].get('package')!r}: {exc}"
         ) from None

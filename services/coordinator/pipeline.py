@@ -41,11 +41,13 @@ def run_pipeline(
     recorder: Any | None = None,
     planner: str = "auto",
     in_flight: int | None = None,
+    prepared: Any | None = None,
 ) -> JobOutcome:
     """Run one job within ``spec.budget_s``. A planning failure is an outcome, never an exception.
 
     The skeleton producer starts at once and keeps planning in the background; the search starts with its
-    first skeleton and asks it for more as the root widens (Alg. 7 with the skeleton stage on demand)."""
+    first skeleton and asks it for more as the root widens (Alg. 7 with the skeleton stage on demand).
+    ``prepared``: the task already prepared by the caller (``etamp plan`` checks it first), else here."""
     from domains.plan_file import action_text, build_package_plan_file, build_plan_file
     from services.planner import plan as plan_task
     from services.planner.facade import start_skeletons
@@ -58,7 +60,7 @@ def run_pipeline(
         return time.monotonic() - started
 
     try:
-        job = prepare(spec.task)
+        job = prepared if prepared is not None else prepare(spec.task, spec.optimistic_values)
     except JobInputError as exc:
         return JobOutcome(status="failed", reason=f"invalid task: {exc}")
     if recorder is not None:

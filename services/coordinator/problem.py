@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -28,18 +29,51 @@ class PreparedJob:
     package: Any = None  # domains.package.DomainPackage of a package task
 
 
-def prepare(task: Any) -> PreparedJob:
-    """Build and validate the scene of ``task`` (a TaskSpec), its symbolic task and its domain model."""
+def prepare(task: Any, optimistic: dict[str, float] | None = None) -> PreparedJob:
+    """Build and validate the scene of ``task`` (a TaskSpec), its symbolic task and its domain model.
+    ``optimistic``: function name -> the value its terms take before the streams run (a job's
+    ``optimistic_values``), checked against the functions the task declares."""
     data = task.model_dump() if hasattr(task, "model_dump") else dict(task)
     if data.get("family") == "package":
-        return prepare_package(data["package"], data["problem"], data.get("values") or {})
+        return prepare_package(
+            data["package"],
+            data.get("problem"),
+            data.get("values") or {},
+            problem_name=data.get("problem_name"),
+            seed=int(data.get("seed") or 0),
+            optimistic=optimistic,
+        )
     try:
         scene = registry.scene_from_task(task)
         symbolic = symbolic_task_for_scene(scene)
         model = registry.make_model(scene)
     except (SceneError, ValueError, KeyError) as exc:
         raise JobInputError(str(exc).strip("'\"")) from exc
+    symbolic.costs.optimistic.update(optimistic_values(symbolic, optimistic or {}))
     return PreparedJob(scene, scene.model_dump(mode="json"), symbolic, model)
+
+
+def optimistic_values(task: Any, given: dict[str, float]) -> dict[str, float]:
+    """``given`` (function name -> value) by lower-case name, each a function the task declares and a
+    non-negative number; a JobInputError names the first that is not."""
+    declared = (set(task.domain.function_params) | {f.name for f in task.costs.functions}) - {"total-cost"}
+    out: dict[str, float] = {}
+    for key, value in given.items():
+        name = str(key).strip().lower()
+        if name not in declared:
+            known = ", ".join(sorted(declared)) or "none"
+            raise JobInputError(
+                f"optimistic value {key!r}: the task declares no such function (declared: {known})"
+            )
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+            or value < 0
+        ):
+            raise JobInputError(f"optimistic value {key!r}: {value!r} is not a non-negative number")
+        out[name] = float(value)
+    return out
 
 
 def symbolic_task_for_scene(scene: Scene) -> Any:
@@ -75,16 +109,35 @@ def _support_region(scene: Scene, body: Any) -> str | None:
 
 
 def prepare_package(
-    name: str, problem: str, values: dict[str, Any], *, problem_file: str = "problem.pddl"
+    name: str,
+    problem: str | None,
+    values: dict[str, Any],
+    *,
+    problem_file: str = "problem.pddl",
+    problem_name: str | None = None,
+    seed: int = 0,
+    optimistic: dict[str, float] | None = None,
 ) -> PreparedJob:
-    """A domain package's problem: the parsed task (its streams all implemented), the values by object and
-    a state model (the package's own ``model`` hook, else the generic PDDL semantics)."""
-    from domains.package import PackageError, check_streams, decision_kinds, load, resolve_values
+    """A domain package's problem (PDDL text, or ``problem_name`` from its ``PROBLEMS``, run with ``seed``):
+    the parsed task, the values by object, what STREAM_INFO asks for before planning (eager tests,
+    optimistic values) and a state model (the package's own ``state_model`` hook, else the generic PDDL
+    semantics)."""
+    from domains.package import PackageError, decision_kinds, load, resolve_values
+    from domains.package_problem import python_problem
     from services.planner.pddl.sexpr import PddlSyntaxError
     from services.planner.skeletons import SymbolicTask
 
     try:
         package = load(name)
+        context = list(package.context)
+        if problem_name is not None:
+            if problem is not None or values:
+                raise JobInputError("give either a problem (and its values) or a problem_name, not both")
+            problem, values = python_problem(package, problem_name, seed)
+            problem_file = f"PROBLEMS[{problem_name!r}]"
+            context += list(values)  # the problem's own context values are no objects
+        if problem is None:
+            raise JobInputError("a package task needs a problem (PDDL text) or a problem_name")
         task = SymbolicTask.from_texts(
             package.domain_text,
             package.stream_text,
@@ -92,28 +145,75 @@ def prepare_package(
             name=f"{name}-problem",
             files=(str(package.domain_pddl), str(package.stream_pddl), problem_file),
         )
-        sfile_functions = task.costs.functions
-        check_streams(package, task.streams, sfile_functions)
         resolved = resolve_values(
-            [o for o, _ in (*task.domain.constants, *task.problem.objects)],
-            values,
-            problem_file,
-            package.context,
+            [o for o, _ in (*task.domain.constants, *task.problem.objects)], values, problem_file, context
         )
+        world = _coordinator_world(package, task, resolved)
     except (PackageError, PddlSyntaxError) as exc:
         raise JobInputError(str(exc)) from exc
-    task.costs.values = _function_values(package, resolved)
-    decisions = decision_kinds(package, task.streams)
-    model = _package_model(package, task, resolved, decisions)
+    functions = world.functions if world is not None else package.functions
+    task.costs.values = _function_values(package, functions, resolved)
+    task.costs.optimistic.update(optimistic_values(task, optimistic or {}))
+    task.costs.opt_fn = _opt_fn(package, resolved)
+    task.concrete_only = package.concrete_only()
+    if package.eager():
+        from services.coordinator.eager import evaluate_eager
+
+        assert world is not None
+        try:
+            evaluate_eager(task, world, package.eager(), resolved)
+        except PackageError as exc:
+            raise JobInputError(str(exc)) from exc
+    decisions = world.decisions if world is not None else decision_kinds(package, task.streams)
+    model = _package_model(package, task, resolved, decisions, world, functions)
     scene = {"family": "package", "package": name, "problem": problem, "values": resolved}
     return PreparedJob(None, scene, task, model, package)
 
 
-def _function_values(package: Any, values: dict[str, Any]) -> Any:
+def _coordinator_world(package: Any, task: Any, values: dict[str, Any]) -> Any:
+    """The package's world here on the coordinator, when planning needs it before the search: a stream
+    map that is a function of the world (to check it, and for its FUNCTIONS), eager tests, discrete
+    decisions (their choices). None otherwise (a world may be costly: pybullet)."""
+    from domains.package import decision_kinds
+    from domains.package_eval import PackageWorld
+
+    discrete = not package.per_world and "discrete" in decision_kinds(package, task.streams).values()
+    if not (package.per_world or package.eager() or discrete):
+        return None
+    return PackageWorld({"package": package.name, "values": values})
+
+
+def _opt_fn(package: Any, values: dict[str, Any]) -> Any:
+    """CostSpec.opt_fn from STREAM_INFO's FunctionInfo(opt_fn=...): called with the concrete values, an
+    argument not computed yet as domains.pddlstream.Unknown."""
+    fns = package.opt_fns()
+    if not fns:
+        return None
+    from domains.package import as_arrays
+    from domains.pddlstream import Unknown
+
+    def value(function: str, args: tuple[str, ...], optimistic: tuple[bool, ...]) -> float | None:
+        fn = fns.get(function)
+        if fn is None:
+            return None
+        concrete = [Unknown(a) if o else values.get(a, a) for a, o in zip(args, optimistic, strict=True)]
+        if package.numpy:
+            concrete = [c if isinstance(c, Unknown) else as_arrays(c) for c in concrete]
+        try:
+            return float(fn(*concrete))
+        except Exception as exc:
+            raise JobInputError(
+                f"STREAM_INFO[{function!r}].opt_fn of {package.name!r} raised {type(exc).__name__}: {exc}"
+            ) from exc
+
+    return value
+
+
+def _function_values(package: Any, functions: dict[str, Any], values: dict[str, Any]) -> Any:
     """``CostSpec.values``: FUNCTIONS on the concrete values of original objects (for the top-k order)."""
 
     def value(function: str, args: tuple[str, ...]) -> float | None:
-        fn = package.functions.get(function)
+        fn = functions.get(function)
         if fn is None:
             return None
         try:
@@ -127,16 +227,18 @@ def _function_values(package: Any, values: dict[str, Any]) -> Any:
 
 
 def _package_model(
-    package: Any, task: Any, values: dict[str, Any], decisions: dict[str, DecisionKind]
+    package: Any,
+    task: Any,
+    values: dict[str, Any],
+    decisions: dict[str, DecisionKind],
+    world: Any,
+    functions: dict[str, Any],
 ) -> Any:
-    from domains.package_eval import PackageWorld
     from services.planner.generic_model import GenericModel
 
     own = package.hook("state_model")
     if own is not None:
         return own(values, task)
-    discrete = [s for s, kind in decisions.items() if kind == "discrete"]
-    world = PackageWorld({"package": package.name, "values": values}) if discrete else None
 
     def choices(stream: str, inputs: Any, state: Any) -> list[Any]:
         """The whole output space of a discrete decision: every item of its (finite) generator."""
@@ -147,6 +249,4 @@ def _package_model(
         return result.outputs if result.ok else []
 
     distance = package.hook("distance")
-    return GenericModel(
-        task, values, decisions, choices=choices, distance=distance, functions=package.functions
-    )
+    return GenericModel(task, values, decisions, choices=choices, distance=distance, functions=functions)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, Strict
+from pydantic import BaseModel, ConfigDict, Field, Strict, model_validator
 
 from domains.families import FAMILIES
 from domains.scene import Scene
@@ -60,7 +60,8 @@ MAX_PROBLEM_CHARS = 200_000
 
 class PackageTask(BaseModel):
     """A problem of a domain package (``domains/package.py``): PDDL problem text plus the concrete values of
-    its objects. Only packages on the service's allow-list run (``GET /tasks`` lists them)."""
+    its objects, or the name of a problem of the package's ``PROBLEMS`` (Python ``(init, goal)``, made with
+    ``seed``). Only packages on the service's allow-list run (``GET /tasks`` lists them)."""
 
     model_config = ConfigDict(extra="forbid")
     family: Literal["package"]
@@ -70,12 +71,32 @@ class PackageTask(BaseModel):
         pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$",
         description="the domain package's module name, e.g. examples.blocks1d",
     )
-    problem: str = Field(min_length=1, max_length=MAX_PROBLEM_CHARS, description="the PDDL problem text")
+    problem: str | None = Field(
+        None,
+        min_length=1,
+        max_length=MAX_PROBLEM_CHARS,
+        description="the PDDL problem text (or give problem_name)",
+    )
     values: dict[str, Any] = Field(
         default_factory=dict,
         description="concrete values of the problem's objects by name (any JSON); "
         "an object without one stands for itself",
     )
+    problem_name: str | None = Field(
+        None,
+        min_length=1,
+        max_length=200,
+        description="a problem of the package's PROBLEMS (instead of problem and values)",
+    )
+    seed: Int = Field(0, ge=0, le=2**31 - 1, description="the seed a problem_name's function runs with")
+
+    @model_validator(mode="after")
+    def _one_problem(self) -> PackageTask:
+        if (self.problem is None) == (self.problem_name is None):
+            raise ValueError("give either problem (PDDL text, with its values) or problem_name")
+        if self.problem_name is not None and self.values:
+            raise ValueError("values go with problem; a problem_name brings its own")
+        return self
 
 
 TaskSpec = Annotated[
@@ -110,6 +131,11 @@ class JobSpec(BaseModel):
         True,
         description="failure-directed skeleton choice: skeletons that move the objects "
         "a failure names first (issue 12; off: the paper's cost order)",
+    )
+    optimistic_values: dict[str, Annotated[float, Strict(), Field(ge=0, allow_inf_nan=False)]] = Field(
+        default_factory=dict,
+        description="function name -> the value its cost terms take before the streams run (over "
+        "optimistic objects); default: the package's opt_fn, else 1",
     )
 
 
