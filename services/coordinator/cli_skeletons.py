@@ -58,6 +58,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "FUNCTIONS give the costs), with --problem [--values]",
     )
     parser.add_argument("--values", type=Path, help="with --package: JSON values of the problem's objects")
+    parser.add_argument(
+        "--problem-name",
+        metavar="NAME",
+        help="with --package: a problem of its PROBLEMS (Python (init, goal)) instead of --problem",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="the seed of --problem-name's function (default 0)"
+    )
     parser.add_argument("--k", "-k", type=int, default=50, help="number of skeletons (default 50)")
     parser.add_argument(
         "--planner",
@@ -124,8 +132,8 @@ def _task(args: argparse.Namespace) -> SymbolicTask:
     try:
         if getattr(args, "package", None):
             return _package_task(args)
-        if args.values is not None:
-            raise CliError("--values goes with --package MODULE")
+        if args.values is not None or args.problem_name is not None:
+            raise CliError("--values and --problem-name go with --package MODULE")
         if any(files):
             if args.family:
                 raise CliError("give either a family or --domain/--stream/--problem, not both")
@@ -159,8 +167,17 @@ def _package_task(args: argparse.Namespace) -> SymbolicTask:
 
     if args.family or args.domain or args.stream:
         raise CliError("--package brings its own domain and streams: drop the family, --domain and --stream")
+    if args.problem_name is not None:
+        if args.problem is not None or args.values is not None:
+            raise CliError("--problem-name brings its own problem and values: drop --problem and --values")
+        try:
+            return prepare_package(
+                args.package, None, {}, problem_name=args.problem_name, seed=args.seed
+            ).symbolic
+        except JobInputError as exc:
+            raise CliError(str(exc)) from None
     if args.problem is None or not args.problem.is_file():
-        raise CliError("--package needs --problem P.pddl (an existing file)")
+        raise CliError("--package needs --problem P.pddl (an existing file) or --problem-name NAME")
     values = {}
     if args.values is not None:
         try:
