@@ -44,3 +44,36 @@ def get_backend(family: str) -> WorldBackend:
         module, cls = spec.split(":")
         _instances[spec] = getattr(importlib.import_module(module), cls)()
     return _instances[spec]
+
+
+class WorldPool:
+    """``size`` worlds of one scene built by ``backend``, so that ``evaluate`` may be called from ``size``
+    threads at once (a pybullet client must not be used by two threads). For
+    ``InProcessEvaluator(pool.evaluate, workers=n)`` use ``WorldPool(scene, n, backend)``; with
+    ``workers=0`` one world is enough.
+
+    Determinism: every result depends only on (scene, state, stream, inputs, seed), except that OMPL's seed
+    is process-global: two RRTConnect calls running at the same moment in two threads may draw from each
+    other's generator. Use ``workers=0`` (or worker processes) for bit-reproducible runs.
+    """
+
+    def __init__(self, scene: dict[str, Any], size: int, backend: WorldBackend) -> None:
+        import queue
+
+        self.backend = backend
+        self._free: queue.Queue[Any] = queue.Queue()
+        self._all = [self.backend.build_world(scene) for _ in range(max(1, size))]
+        for w in self._all:
+            self._free.put(w)
+
+    def evaluate(self, request: EvalRequest) -> EvalResult:
+        world = self._free.get()
+        try:
+            return self.backend.evaluate(world, request)
+        finally:
+            self._free.put(world)
+
+    def close(self) -> None:
+        for w in self._all:
+            self.backend.close_world(w)
+        self._all = []

@@ -11,11 +11,12 @@ import itertools
 import json
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from domains.scene import Scene, scene_to_json
+if TYPE_CHECKING:
+    from domains.scene import Scene
 
 PLAN_FILE_VERSION = 1
 
@@ -115,6 +116,8 @@ def build_plan_file(
 
     ``cost`` defaults to the joint-space length of all trajectories (the motion cost proxy); ``start`` (the
     robot's configuration before the first action) to the family's initial configuration."""
+    from domains.scene import Scene, scene_to_json  # the families' scenes: not loaded for a package's plan
+
     scene_json = scene_to_json(scene) if isinstance(scene, Scene) else dict(scene)
     bound = [bind_action(a[0], a[1], a[2] if len(a) > 2 else ()) for a in actions]
     if cost is None:

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
+from domains import backends
 from domains.pybullet.streams import STREAMS
 from domains.pybullet.streams.verify import verify
 from domains.pybullet.world import World
@@ -51,36 +52,11 @@ class PybulletBackend:
         world.close()
 
 
-class WorldPool:
-    """``size`` worlds of one scene, so that ``evaluate`` may be called from ``size`` threads at once (a
-    pybullet client must not be used by two threads). For ``InProcessEvaluator(pool.evaluate, workers=n)``
-    use ``WorldPool(scene, n)``; with ``workers=0`` one world is enough.
-
-    Determinism: every result depends only on (scene, state, stream, inputs, seed), except that OMPL's seed
-    is process-global: two RRTConnect calls running at the same moment in two threads may draw from each
-    other's generator. Use ``workers=0`` (or worker processes) for bit-reproducible runs.
-    """
+class WorldPool(backends.WorldPool):
+    """:class:`domains.backends.WorldPool` of pybullet worlds (the default backend here)."""
 
     def __init__(self, scene: dict[str, Any], size: int = 1, backend: Any | None = None):
-        import queue
-
-        self.backend = backend if backend is not None else PybulletBackend()
-        self._free: queue.Queue[World] = queue.Queue()
-        self._all = [self.backend.build_world(scene) for _ in range(max(1, size))]
-        for w in self._all:
-            self._free.put(w)
-
-    def evaluate(self, request: EvalRequest) -> EvalResult:
-        world = self._free.get()
-        try:
-            return self.backend.evaluate(world, request)
-        finally:
-            self._free.put(world)
-
-    def close(self) -> None:
-        for w in self._all:
-            self.backend.close_world(w)
-        self._all = []
+        super().__init__(scene, size, backend if backend is not None else PybulletBackend())
 
 
 __all__ = ["PybulletBackend", "SceneError", "WorldPool"]

@@ -228,7 +228,6 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
 def run(args: argparse.Namespace) -> int:
     from services.coordinator.evaluator_factory import evaluator_factory
     from services.coordinator.pipeline import run_pipeline
-    from services.recording.native import ViewerUnavailable, watch
 
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s")
     spec = job_spec(args)
@@ -242,6 +241,8 @@ def run(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         viewer = None
         if args.view:
+            from services.recording.native import ViewerUnavailable, watch  # rerun: only when asked for
+
             if recorder.live_url is None:
                 raise CliError("the recording could not be served live (see the warning above); drop --view")
             try:

@@ -13,8 +13,7 @@ class LocalWorldEvaluator(InProcessEvaluator):
     deterministic with ``threads=0``, else one world per evaluation thread (domains.pybullet.backend)."""
 
     def __init__(self, scene: dict[str, Any], threads: int = 0) -> None:
-        from domains.backends import get_backend
-        from domains.pybullet.backend import WorldPool
+        from domains.backends import WorldPool, get_backend
 
         self._worlds = WorldPool(scene, max(1, threads), backend=get_backend(str(scene.get("family"))))
         super().__init__(self._worlds.evaluate, workers=threads)
