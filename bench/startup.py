@@ -1,0 +1,163 @@
+"""``etamp bench startup``: the whole ``etamp plan`` process on a tiny domain package (its start-up).
+
+The package (bench/packages/tiny: one stream, one action) plans in a few milliseconds, so the process's
+wall time is what the command costs before and after planning: the interpreter, the imports, reading the
+package, the first skeleton, the output. Each row is the median of ``--repeats`` fresh processes, with
+``python -c pass`` (the interpreter alone) measured in the same rounds as the floor; ``--against SRC``
+runs another source tree of the project too (e.g. ``git archive main | tar -x -C /tmp/main``), ABAB, for
+the ratio this / SRC. One more process of each tree runs under ``python -X importtime`` for the import
+time and the heaviest top-level imports. Bytecode is cached first (a run with ``PYTHONDONTWRITEBYTECODE``
+unset), as in any installation. Target (issue 28): under 0.4 s. Writes ``startup.md`` and ``.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from bench import report
+
+HERE = Path(__file__).resolve().parents[1]
+TINY = HERE / "bench" / "packages" / "tiny"
+MODULE = "etamp_startup_tiny"  # the tiny package under a name both trees can import
+TARGET_S = 0.4
+
+
+def _env(tree: Path, extra: Path) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPATH"] = os.pathsep.join([str(extra), str(tree)])
+    return env
+
+
+def _plan_args(pkg: Path) -> list[str]:
+    return [
+        "-m",
+        "services.cli",
+        "plan",
+        "--package",
+        MODULE,
+        "--problem",
+        str(pkg / "problem.pddl"),
+        "--values",
+        str(pkg / "values.json"),
+    ]
+
+
+def _wall(cmd: list[str], cwd: Path, env: dict[str, str]) -> float:
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} in {cwd}: exit {proc.returncode}: {proc.stderr.strip()[-500:]}")
+    return wall
+
+
+def importtime(tree: Path, extra: Path, pkg: Path) -> dict[str, Any]:
+    """Total import time and the heaviest top-level imports of one ``etamp plan`` process."""
+    proc = subprocess.run(
+        [sys.executable, "-X", "importtime", *_plan_args(pkg)],
+        cwd=tree,
+        env=_env(tree, extra),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    top: list[tuple[int, str]] = []
+    for line in proc.stderr.splitlines():
+        m = re.match(r"import time:\s+\d+ \|\s+(\d+) \|( *)(\S+)", line)
+        if m and len(m.group(2)) <= 1:
+            top.append((int(m.group(1)), m.group(3)))
+    top.sort(reverse=True)
+    return {
+        "imports_s": round(sum(us for us, _ in top) / 1e6, 3),
+        "heaviest": [{"module": name, "s": round(us / 1e6, 3)} for us, name in top[:8]],
+        "numpy": "numpy" in proc.stderr,
+        "pybullet": "pybullet" in proc.stderr,
+        "rerun": re.search(r"\| +rerun$", proc.stderr, re.M) is not None,
+    }
+
+
+def measure(repeats: int, against: Path | None) -> dict[str, Any]:
+    with tempfile.TemporaryDirectory(prefix="etamp-startup-") as tmp:
+        extra = Path(tmp)
+        pkg = extra / MODULE
+        shutil.copytree(TINY, pkg)
+        trees = {"this": HERE, **({"against": against} if against is not None else {})}
+        for tree in trees.values():  # cache the bytecode, as an installation has it
+            _wall([sys.executable, *_plan_args(pkg)], tree, _env(tree, extra))
+        walls: dict[str, list[float]] = {"python -c pass": [], **{name: [] for name in trees}}
+        for i in range(repeats):
+            order = list(trees) if i % 2 == 0 else list(reversed(trees))
+            walls["python -c pass"].append(_wall([sys.executable, "-c", "pass"], HERE, _env(HERE, extra)))
+            for name in order:
+                walls[name].append(
+                    _wall([sys.executable, *_plan_args(pkg)], trees[name], _env(trees[name], extra))
+                )
+        imports = {name: importtime(tree, extra, pkg) for name, tree in trees.items()}
+    data: dict[str, Any] = {
+        "repeats": repeats,
+        "median_s": {k: round(statistics.median(v), 3) for k, v in walls.items()},
+        "walls_s": {k: [round(x, 3) for x in v] for k, v in walls.items()},
+        "imports": imports,
+        "load_average": list(os.getloadavg()),
+    }
+    if against is not None:
+        data["ratio"] = round(data["median_s"]["this"] / data["median_s"]["against"], 3)
+    return data
+
+
+def table(data: dict[str, Any], command: str, against: Path | None) -> str:
+    med = data["median_s"]
+    lines = [
+        f"# `etamp plan` on a tiny domain package, whole process (median of {data['repeats']})",
+        "",
+        f"Command: `{command}`",
+        "",
+        f"Load average during the run: {', '.join(f'{x:.2f}' for x in data['load_average'])}.",
+        "",
+        "| process | wall (s) | imports (s) | numpy / pybullet / rerun loaded | < 0.4 s |",
+        "|---|---:|---:|---|---|",
+        f"| `python -c pass` (the floor) | {med['python -c pass']} | | | |",
+    ]
+    for name in ("this", "against"):
+        if name not in med:
+            continue
+        imp = data["imports"][name]
+        label = "this tree" if name == "this" else f"`{against}`"
+        loaded = " / ".join("yes" if imp[k] else "no" for k in ("numpy", "pybullet", "rerun"))
+        met = "yes" if med[name] < TARGET_S else "no"
+        lines.append(f"| etamp plan, {label} | {med[name]} | {imp['imports_s']} | {loaded} | {met} |")
+    if "ratio" in data:
+        lines += ["", f"Ratio this / against: x{data['ratio']:.2f} (same rounds, alternating)."]
+    lines += ["", "Heaviest top-level imports of this tree (`python -X importtime`, cumulative):", ""]
+    lines += [f"- {h['module']}: {h['s']} s" for h in data["imports"]["this"]["heaviest"]]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="etamp bench startup", description=__doc__.splitlines()[0])
+    p.add_argument("--repeats", type=int, default=9, help="fresh processes per row (default 9)")
+    p.add_argument("--against", type=Path, default=None, help="another source tree to compare with")
+    p.add_argument("--out", type=Path, default=None)
+    args = p.parse_args(argv)
+    if args.repeats < 1:
+        p.error("--repeats must be at least 1")
+    if args.against is not None and not (args.against / "services" / "planner").is_dir():
+        p.error(f"--against {args.against}: not a source tree of this project (no services/planner)")
+    data = measure(args.repeats, args.against)
+    command = "etamp bench startup " + " ".join(argv if argv is not None else sys.argv[1:])
+    report.write_table(args.out, "startup", table(data, command.strip(), args.against), data)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
