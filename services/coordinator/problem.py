@@ -157,13 +157,14 @@ def prepare_package(
     task.costs.opt_fn = _opt_fn(package, resolved)
     task.concrete_only = package.concrete_only()
     if package.eager():
+        from domains.package_eval import StreamBroken
         from services.coordinator.eager import evaluate_eager
 
         assert world is not None
         try:
             evaluate_eager(task, world, package.eager(), resolved)
-        except PackageError as exc:
-            raise JobInputError(str(exc)) from exc
+        except (PackageError, StreamBroken) as exc:
+            raise JobInputError(f"evaluating the eager tests before planning: {exc}") from exc
     decisions = world.decisions if world is not None else decision_kinds(package, task.streams)
     model = _package_model(package, task, resolved, decisions, world, functions)
     scene = {"family": "package", "package": name, "problem": problem, "values": resolved}
@@ -175,12 +176,12 @@ def _coordinator_world(package: Any, task: Any, values: dict[str, Any]) -> Any:
     map that is a function of the world (to check it, and for its FUNCTIONS), eager tests, discrete
     decisions (their choices). None otherwise (a world may be costly: pybullet)."""
     from domains.package import decision_kinds
-    from domains.package_eval import PackageWorld
+    from domains.package_eval import PackageBackend
 
     discrete = not package.per_world and "discrete" in decision_kinds(package, task.streams).values()
     if not (package.per_world or package.eager() or discrete):
         return None
-    return PackageWorld({"package": package.name, "values": values})
+    return PackageBackend().build_world({"package": package.name, "values": values})
 
 
 def _opt_fn(package: Any, values: dict[str, Any]) -> Any:

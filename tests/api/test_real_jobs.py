@@ -96,7 +96,11 @@ def test_a_domain_package_job_plans_through_the_workers(service) -> None:
     }
     tasks = service.client.get("/tasks").json()
     package = next(f for f in tasks["families"] if f["family"] == "package")
-    assert package["parameters"]["properties"]["package"]["enum"] == ["examples.blocks1d", "examples.kitchen"]
+    assert package["parameters"]["properties"]["package"]["enum"] == [
+        "examples.blocks1d",
+        "examples.kitchen",
+        "examples.sorting2d",
+    ]
     assert package["example"]["problem"] == task["problem"]
     job_id = submit(service.client, task=task, budget_s=60)
     final = wait_state(service.client, job_id, {"succeeded", "failed"}, timeout=90)
@@ -109,6 +113,33 @@ def test_a_domain_package_job_plans_through_the_workers(service) -> None:
     assert rejected.json()["detail"][0]["loc"] == ["body", "task", "package", "package"]
     bad = service.client.post("/jobs", json={"task": {**task, "values": {"zz": 1}}})
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "task", "package", "values"]
+
+
+def test_a_python_problem_of_a_pddlstream_style_package_through_the_job_api(service) -> None:
+    # examples.sorting2d: numpy streams in PDDLStream's wrappers, its problem named from PROBLEMS (Python
+    # (init, goal)), an optimistic value for its cost function; planned by the workers, replayed in its world
+    from domains.package_replay import replay
+
+    task = {"family": "package", "package": "examples.sorting2d", "problem_name": "crowded", "seed": 0}
+    job_id = submit(service.client, task=task, budget_s=60, optimistic_values={"Distance": 1.0})
+    final = wait_state(service.client, job_id, {"succeeded", "failed"}, timeout=90)
+    assert final["state"] == "succeeded", final
+    plan = service.client.get(f"/jobs/{job_id}/plan").json()
+    assert [a["symbols"][0] for a in plan["actions"] if a["name"] == "lift"] == ["p2", "p1"]
+    assert replay(plan) == []
+    bad = service.client.post("/jobs", json={"task": task, "optimistic_values": {"speed": 1}})
+    assert bad.status_code == 422, bad.text
+    assert bad.json()["detail"][0]["loc"] == ["body", "optimistic_values"]
+    assert "'speed': the task declares no such function" in bad.json()["detail"][0]["msg"]
+    both = service.client.post("/jobs", json={"task": {**task, "problem": "(define (problem p))"}})
+    assert both.status_code == 422 and "either problem" in both.text
+    unknown = service.client.post("/jobs", json={"task": {**task, "problem_name": "nope"}})
+    assert unknown.status_code == 422
+    assert unknown.json()["detail"][0]["loc"] == ["body", "task", "package", "problem_name"]
+    family = service.client.post(
+        "/jobs", json={"task": {"family": "transport", "bodies": 1}, "optimistic_values": {"dist": 1}}
+    )
+    assert family.status_code == 422 and family.json()["detail"][0]["loc"] == ["body", "optimistic_values"]
 
 
 def test_the_pybullet_kitchen_package_through_the_job_api(service) -> None:

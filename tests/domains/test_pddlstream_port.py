@@ -1,0 +1,72 @@
+"""The port of PDDLStream's continuous_tamp (examples/pddlstream_tamp): its files and functions read from a
+PDDLStream checkout, unchanged, planned and replayed (issue 28). Without a checkout (CI has none) these
+tests skip, saying where the checkout was looked for; the one on a missing checkout always runs."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from examples.pddlstream_checkout import ENV, home, missing
+
+REPO = Path(__file__).resolve().parents[2]
+ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())"]
+PORT = "examples.pddlstream_tamp"
+pytestmark = pytest.mark.timeout(300)
+needs_checkout = pytest.mark.skipif(missing() is not None, reason=str(missing()))
+
+
+def etamp(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*ETAMP, *args],
+        cwd=REPO,
+        env={**os.environ, "PYTHONPATH": str(REPO), **(env or {})},
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+
+
+def test_without_a_checkout_the_port_says_where_it_looked(tmp_path: Path) -> None:
+    res = etamp("plan", "--package", PORT, "--problem-name", "mirror", env={ENV: str(tmp_path / "none")})
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert f"no PDDLStream checkout at {tmp_path / 'none'}" in res.stderr and ENV in res.stderr
+
+
+@needs_checkout
+def test_the_port_is_pddlstreams_own_files_and_functions() -> None:
+    from domains.package import load
+    from domains.package_eval import PackageWorld
+    from domains.package_problem import python_problem
+    from examples.pddlstream_checkout import example_module
+
+    pkg = load(PORT)
+    example = home() / "examples" / "continuous_tamp"
+    assert pkg.domain_pddl == example / "domain.pddl" and pkg.stream_pddl == example / "stream.pddl"
+    primitives = example_module("continuous_tamp", "primitives")
+    assert list(pkg.problems) == [fn.__name__ for fn in primitives.PROBLEMS]  # mirror, tight, blocked, ...
+    assert {"mirror", "tight", "blocked", "blocked_cost", "dual", "cook"} <= set(pkg.problems)
+    text, values = python_problem(pkg, "mirror")  # run.py's create_problem(mirror(2))
+    world = PackageWorld({"package": PORT, "problem": text, "values": values})
+    assert world.streams["s-ik"].fn is primitives.inverse_kin_fn  # their function, wrapped, not rewritten
+    assert world.streams["s-motion"].fn is primitives.plan_motion
+    assert world.functions["dist"].__wrapped__ is primitives.distance_fn
+    assert world.decisions == {"s-region": "continuous"}  # s-grasp is a from_fn: a transition
+    assert pkg.info["t-region"].eager and pkg.info["t-region"].p_success == 0
+
+
+@needs_checkout
+@pytest.mark.parametrize("problem", ["mirror", "blocked_cost"])
+def test_the_ports_problems_plan_and_replay(tmp_path: Path, problem: str) -> None:
+    out = tmp_path / "plan.json"
+    res = etamp("plan", "--package", PORT, "--problem-name", problem, "--budget", "120", "--out", str(out))
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    plan = json.loads(out.read_text())
+    assert plan["status"] == "succeeded" and plan["actions"]
+    res = etamp("validate", str(out))
+    assert res.returncode == 0 and res.stdout.startswith("VALID"), res.stdout + res.stderr
