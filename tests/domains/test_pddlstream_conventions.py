@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from domains.package import PackageError, as_arrays, decision_kinds, load
-from domains.package_eval import PackageWorld, StreamBroken
+from domains.package_eval import PackageWorld
 from domains.package_problem import python_problem, to_pddl
 from domains.package_replay import replay
 from domains.pddlstream import (
@@ -278,8 +278,8 @@ def test_the_example_plans_making_room_first_and_its_plan_replays_in_its_world(
     res = etamp("validate", str(out))  # replayed with the world it was made in (its bins and widths)
     assert res.returncode == 0 and res.stdout.startswith("VALID"), res.stdout + res.stderr
     bad = json.loads(out.read_text())
-    last = [a for a in bad["actions"] if a["name"] == "drop"][-1]
-    first = [a for a in bad["actions"] if a["name"] == "drop"][0]
+    drops = [a for a in bad["actions"] if a["name"] == "drop"]
+    first, last = drops[0], drops[-1]
     last["values"]["p"] = last["args"][1] = first["values"]["p"]  # p1 dropped onto p2
     issues = replay(bad)
     assert any('(not (blocked "P1" [' in i for i in issues)  # the test-clear it rests on, in the plan's world
