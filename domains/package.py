@@ -5,33 +5,72 @@ never travels over HTTP or Zenoh), with:
 
 - ``DOMAIN_PDDL``, ``STREAM_PDDL``: paths of its domain and stream files (relative paths are relative to
   the module's own file);
-- ``STREAMS: dict[str, callable]``: stream name -> function called with the concrete input values. As
-  PDDLStream's ``from_gen_fn``, a stream with outputs returns an iterable (a generator is fine, it may be
-  infinite) of output tuples, one tuple per new sample; an empty iterable is a failure. A test stream (no
-  outputs) returns a bool. A stream declared with ``:fluents`` also gets ``fluents=[(predicate, value,
-  ...), ...]``: the current facts of those predicates, with concrete values. To say why it failed (and
-  which objects were in the way) a stream may raise :class:`Failure`;
+- ``STREAMS``: the stream map, stream name -> function of the concrete input values, as a PDDLStream
+  example's run.py writes it: wrapped with ``domains.pddlstream``'s ``from_gen_fn`` (a generator of output
+  tuples), ``from_fn`` (one output tuple, or None), ``from_test`` (true or false) or ``from_list_fn`` (the
+  list of all output tuples), or plain: a function that returns an iterable of output tuples (as
+  ``from_gen_fn``; an empty one is a failure) for a stream with outputs, a bool for a test. An item ``None``
+  is a sample without output. A name the stream file declares as a ``(:function ...)`` goes with
+  ``FUNCTIONS`` (``"dist": distance_fn``, as in PDDLStream's map). ``STREAMS`` may also be a function of the
+  world, ``STREAMS(world) -> dict``: the map PDDLStream builds per problem (run.py's closures over
+  ``tamp_problem.regions``), made once per world. A stream declared with ``:fluents`` also gets
+  ``fluents=[(predicate, value, ...), ...]``: the current facts of those predicates, with concrete values.
+  To say why it failed (and which objects were in the way) a stream may raise :class:`Failure`;
 - optional ``FUNCTIONS: dict[str, callable]``: ``(:function (Dist ?q1 ?q2))`` -> ``fn(q1, q2) -> float``,
-  the action costs the top-k planner orders by (concrete for original objects, optimistic otherwise);
+  the action costs the top-k planner orders by (concrete for original objects, optimistic otherwise). A
+  declared function that no action's cost uses may be left out;
+- optional ``NUMPY = True``: every numeric list among the values a function gets (stream inputs,
+  ``fluents``, FUNCTIONS' arguments, ``make_world``'s values) arrives as a numpy array (a rectangular list
+  of lists as a 2-D one), as in a PDDLStream problem whose values are arrays. Outputs may be numpy values
+  either way: they travel as JSON lists;
+- optional ``STREAM_INFO: dict[str, StreamInfo | FunctionInfo]`` (``domains.pddlstream``), PDDLStream's
+  per-stream settings with its meanings: ``eager=True`` on a test stream evaluates it before planning on
+  every concrete input the problem's ``:init`` allows (its facts become the problem's; what it refuses is
+  never assumed there); ``p_success=0``: never assumed to succeed on inputs not computed yet (only
+  evaluated instances hold); ``FunctionInfo(opt_fn=fn)``: a function's value before its arguments are
+  computed (a job's ``optimistic_values``, ``etamp plan --optimistic-value NAME=V``, overrides it; default
+  1). Other settings (``defer_fn``, ``overhead``, ...) are accepted and have no effect;
 - optional ``DECISIONS: dict[str, "continuous" | "discrete"]``: the streams that are decision nodes of the
-  search tree. Without it: a stream with outputs whose ``:domain`` uses no fact that a stream certifies
-  (a free generator: placements, grasps) is a continuous decision, every other stream a transition (IK,
-  motions, tests). A discrete decision's generator must be finite: it is the whole choice;
+  search tree. Without it: a free generator (a stream with outputs whose ``:domain`` uses no fact that a
+  stream certifies: placements, grasps) is a continuous decision, or a discrete one when it is a
+  ``from_list_fn``; a ``from_fn`` stream (one output: a constant grasp, an IK solution) and every other
+  stream are transitions (IK, motions, tests). A discrete decision's generator must be finite: it is the
+  whole choice. A continuous decision whose generator has run out fails saying so and naming DECISIONS;
+- optional ``PROBLEMS``: name -> function, or a list of functions (named by ``__name__``), returning a
+  problem as PDDLStream's examples build one, ``(init, goal)`` with any values (numpy arrays too), or
+  ``domains.pddlstream.Problem(init, goal, context)``: ``etamp plan --package M --problem-name NAME
+  [--seed N]``, ``{"problem_name": NAME, "seed": N}`` in a job (domains/package_problem.py turns it into
+  PDDL text and values, checked like any problem; the function runs with ``random`` and numpy seeded);
+- optional ``EVAL_TIMEOUT_S`` (default 30): an evaluation that runs longer is cut, and the job stops with
+  a message naming the stream and its inputs (in process and on the workers);
 - optional hooks: ``make_world(values) -> world`` (built once per job on each worker; every stream then
   also gets ``world=``), ``close_world(world)``, ``distance(stream, a, b) -> float`` (Voronoi sampling of
   continuous decisions; default: Euclidean over the numbers of the output tuples), ``draw_state(
   recording, state)`` (the job's Rerun recording of a state), ``validate(plan) -> list[str]`` (problems
   of a plan file, for ``etamp validate``), ``state_model(values, task) -> DomainModel`` (the package's own
   state model instead of the generic PDDL semantics), ``CONTEXT`` (names of values that are no object of
-  the problem, which ``make_world`` needs: the built-in families take their scene so).
+  the problem, which ``make_world`` needs: the built-in families take their scene so; a PROBLEMS
+  function's ``context`` values are such values).
+
+A package is checked when it is loaded, before any problem: a stream the stream file declares without a
+function, a function for a stream it does not declare, a function that takes another number of inputs
+than the stream's ``:inputs``, ``from_test`` on a stream with outputs (or a generator wrapper on a test), a
+used ``(:function ...)`` without an implementation, a STREAM_INFO entry for an undeclared name: each is a
+:class:`PackageError` naming the stream and what to change. (A ``STREAMS`` function of the world is
+checked when the world is made, on the coordinator before the job starts.)
 
 A problem is PDDL problem text plus ``values``: a JSON object from problem object names (matched
 case-insensitively, as PDDL names are) to their concrete values (any JSON); an object without a value
-stands for itself (its name, as written in the problem).
+stands for itself (its name, as written in the problem); or a problem of ``PROBLEMS``.
 
 A plain stream function is seeded per evaluation: Python's ``random`` and numpy's global generator start
 from the job's seed and the evaluation's identity (stream and inputs), and the n-th sample of a stream
 instance is the n-th item of its generator, so a plan does not depend on which worker served what.
+(numpy's generator is seeded once numpy is loaded: a package that imports it at the top is covered.)
+``etamp validate`` replays a plan in the world it was made in: ``make_world`` on the plan's values, each
+test evaluated as a worker evaluates it.
+
+Porting a PDDLStream example: docs/porting-from-pddlstream.md.
 """
 
 from __future__ import annotations
