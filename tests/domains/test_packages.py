@@ -4,9 +4,7 @@ in process and over Zenoh workers, replay of its plan, seeding; with the real pl
 from __future__ import annotations
 
 import json
-import os
 import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
@@ -16,19 +14,11 @@ from domains.package import PackageError, decision_kinds, load, resolve_values
 from domains.package_eval import PackageWorld, StreamBroken
 from domains.package_replay import replay
 from services.planner.evaluation import EvalRequest
+from tests.domains.package_support import etamp, write_package
 
 REPO = Path(__file__).resolve().parents[2]
 EXAMPLE = REPO / "examples" / "blocks1d"
-ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())"]
 pytestmark = pytest.mark.timeout(240)
-
-
-def etamp(
-    *args: str, pythonpath: Path | None = None, timeout: float = 180
-) -> subprocess.CompletedProcess[str]:
-    path = os.pathsep.join(str(p) for p in (REPO, pythonpath) if p is not None)
-    env = {**os.environ, "PYTHONPATH": path}
-    return subprocess.run([*ETAMP, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout)
 
 
 def plan_example(
@@ -136,12 +126,7 @@ def test_exit_codes_no_plan_and_bad_input(tmp_path: Path) -> None:
 
 
 def _broken_package(root: Path, name: str, body: str) -> Path:
-    pkg = root / name
-    pkg.mkdir(parents=True)
-    for f in ("domain.pddl", "stream.pddl"):
-        (pkg / f).write_text((EXAMPLE / f).read_text())
-    (pkg / "__init__.py").write_text(textwrap.dedent(body))
-    return root
+    return write_package(root, name, EXAMPLE, body)
 
 
 BASE = """

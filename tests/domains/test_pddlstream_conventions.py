@@ -5,9 +5,6 @@ example examples/sorting2d through the CLI, in process and over Zenoh workers, a
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
@@ -30,19 +27,11 @@ from domains.pddlstream import (
     from_test,
 )
 from services.planner.evaluation import EvalRequest
+from tests.domains.package_support import etamp, write_package
 
 REPO = Path(__file__).resolve().parents[2]
 SORTING = REPO / "examples" / "sorting2d"
-ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())"]
 pytestmark = pytest.mark.timeout(240)
-
-
-def etamp(
-    *args: str, pythonpath: Path | None = None, timeout: float = 180
-) -> subprocess.CompletedProcess[str]:
-    path = os.pathsep.join(str(p) for p in (REPO, pythonpath) if p is not None)
-    env = {**os.environ, "PYTHONPATH": path}
-    return subprocess.run([*ETAMP, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout)
 
 
 def world(problem: str = "crowded") -> PackageWorld:
@@ -143,12 +132,7 @@ def test_eager_tests_run_before_planning_and_optimistic_values_from_opt_fn() -> 
 
 # ---- checks at load ---------------------------------------------------------------------------------------
 def _package(root: Path, name: str, body: str) -> Path:
-    pkg = root / name
-    pkg.mkdir(parents=True)
-    for f in ("domain.pddl", "stream.pddl"):
-        (pkg / f).write_text((SORTING / f).read_text())
-    (pkg / "__init__.py").write_text(textwrap.dedent(body))
-    return root
+    return write_package(root, name, SORTING, body)
 
 
 BASE = """
