@@ -129,14 +129,9 @@ def table(rows: list[dict[str, Any]], command: str, repeats: int, against: Path 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="etamp bench first_skeleton", description=__doc__.splitlines()[0])
     p.add_argument("--tasks", nargs="+", default=ROWS, help=f"rows (default: {' '.join(ROWS)})")
-    p.add_argument("--repeats", type=int, default=5, help="fresh processes per row and tree (default 5)")
-    p.add_argument("--against", type=Path, default=None, help="another source tree to compare with")
-    p.add_argument("--out", type=Path, default=None)
+    report.comparison_arguments(p, 5, "fresh processes per row and tree")
     args = p.parse_args(argv)
-    if args.repeats < 1:
-        p.error("--repeats must be at least 1")
-    if args.against is not None and not (args.against / "services" / "planner").is_dir():
-        p.error(f"--against {args.against}: not a source tree of this project (no services/planner)")
+    report.check_comparison(p, args)
     rows = measure(args.tasks, args.repeats, args.against)
     command = "etamp bench first_skeleton " + " ".join(argv if argv is not None else sys.argv[1:])
     text = table(rows, command.strip(), args.repeats, args.against)

@@ -240,6 +240,22 @@ def write_machine(path: Path) -> dict[str, Any]:
     return info
 
 
+def comparison_arguments(parser: Any, repeats: int, what: str) -> None:
+    """``--repeats`` (``what`` per row, default ``repeats``), ``--against SRC`` and ``--out`` of a benchmark
+    that may run another source tree beside this one."""
+    parser.add_argument("--repeats", type=int, default=repeats, help=f"{what} (default {repeats})")
+    parser.add_argument("--against", type=Path, default=None, help="another source tree to compare with")
+    parser.add_argument("--out", type=Path, default=None)
+
+
+def check_comparison(parser: Any, args: Any) -> None:
+    """At least one repeat; ``--against SRC`` a source tree of this project (argparse errors otherwise)."""
+    if args.repeats < 1:
+        parser.error("--repeats must be at least 1")
+    if args.against is not None and not (args.against / "services" / "planner").is_dir():
+        parser.error(f"--against {args.against}: not a source tree of this project (no services/planner)")
+
+
 def write_table(out: Path | None, name: str, text: str, data: Any) -> Path:
     """``NAME.md`` (the table, also printed) and ``NAME.json`` (the data) in ``out``, by default today's
     folder of bench/results; returns the folder."""

@@ -145,14 +145,9 @@ def table(data: dict[str, Any], command: str, against: Path | None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="etamp bench startup", description=__doc__.splitlines()[0])
-    p.add_argument("--repeats", type=int, default=9, help="fresh processes per row (default 9)")
-    p.add_argument("--against", type=Path, default=None, help="another source tree to compare with")
-    p.add_argument("--out", type=Path, default=None)
+    report.comparison_arguments(p, 9, "fresh processes per row")
     args = p.parse_args(argv)
-    if args.repeats < 1:
-        p.error("--repeats must be at least 1")
-    if args.against is not None and not (args.against / "services" / "planner").is_dir():
-        p.error(f"--against {args.against}: not a source tree of this project (no services/planner)")
+    report.check_comparison(p, args)
     data = measure(args.repeats, args.against)
     command = "etamp bench startup " + " ".join(argv if argv is not None else sys.argv[1:])
     report.write_table(args.out, "startup", table(data, command.strip(), args.against), data)
