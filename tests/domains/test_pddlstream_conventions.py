@@ -276,3 +276,47 @@ def test_a_problem_without_a_plan_fails_naming_the_stream() -> None:
     )
     assert res.returncode == 1
     assert "plan-travel" in json.loads(res.stdout)["reason"]
+
+
+def test_a_decision_whose_generator_ran_out_names_decisions(tmp_path: Path, monkeypatch) -> None:
+    body = BASE + textwrap.dedent("""\
+        def one_place(o, b):
+            yield (np.array([-4.0, 0.0]),)  # a plain generator with one output: by default a decision
+        import numpy as np
+        STREAMS['sample-place'] = one_place
+        """)
+    monkeypatch.syspath_prepend(str(_package(tmp_path, "oneplace", body)))
+    text, values = python_problem(load("oneplace"), "single")
+    w = PackageWorld({"package": "oneplace", "problem": text, "values": values})
+    assert w.decisions["sample-place"] == "continuous"
+    assert w.evaluate(request("sample-place", "P1", "floor")).ok
+    again = w.evaluate(request("sample-place", "P1", "floor", index=1))
+    assert not again.ok and not again.certain
+    assert "sample-place has no output past its first 1" in again.reason
+    assert "DECISIONS['sample-place'] = 'discrete'" in again.reason
+
+
+def test_validate_replays_tests_that_take_the_world(tmp_path: Path) -> None:
+    # the test streams read the problem's data from world= (make_world), as a port of PDDLStream's closures
+    body = BASE + textwrap.dedent("""\
+        from examples.sorting2d.primitives import parcel_interval
+
+        def inside(o, p, b, world):
+            lo, hi = parcel_interval(world["widths"][o], p)
+            return world["bins"][b][0] <= lo and hi <= world["bins"][b][1]
+
+        def clear(o1, p1, o2, p2, world):
+            a, b = parcel_interval(world["widths"][o1], p1), parcel_interval(world["widths"][o2], p2)
+            return o1 == o2 or not (a[0] < b[1] and b[0] < a[1])
+
+        STREAMS['test-inside'] = from_test(inside)
+        STREAMS['test-clear'] = from_test(clear)
+        """)
+    root = _package(tmp_path, "worldtests", body)
+    out = tmp_path / "plan.json"
+    res = etamp(
+        "plan", "--package", "worldtests", "--problem-name", "crowded", "--out", str(out), pythonpath=root
+    )
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    res = etamp("validate", str(out), pythonpath=root)
+    assert res.returncode == 0 and res.stdout.startswith("VALID"), res.stdout + res.stderr
