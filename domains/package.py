@@ -142,9 +142,8 @@ class DomainPackage:
     description: str = ""
     context: tuple[str, ...] = ()  # CONTEXT: values besides the objects' (a built-in family's scene)
     declared: Declared = field(default_factory=lambda: Declared({}, {}, frozenset(), frozenset()))
-    stream_map: Callable[[Any], Mapping[str, Any]] | None = (
-        None  # STREAMS(world), PDDLStream's per-problem map
-    )
+    # STREAMS(world): the stream map of one problem's world (PDDLStream builds its map per problem)
+    stream_map: Callable[[Any], Mapping[str, Any]] | None = None
     info: dict[str, Any] = field(default_factory=dict)  # STREAM_INFO (domains.pddlstream.StreamInfo)
     numpy: bool = False  # NUMPY: numeric lists reach the package's functions as numpy arrays
     timeout_s: float = DEFAULT_TIMEOUT_S  # EVAL_TIMEOUT_S: one evaluation past this is cut
