@@ -7,7 +7,9 @@ package, the first skeleton, the output. Each row is the median of ``--repeats``
 runs another source tree of the project too (e.g. ``git archive main | tar -x -C /tmp/main``), ABAB, for
 the ratio this / SRC. One more process of each tree runs under ``python -X importtime`` for the import
 time and the heaviest top-level imports. Bytecode is cached first (a run with ``PYTHONDONTWRITEBYTECODE``
-unset), as in any installation. Target (issue 28): under 0.4 s. Writes ``startup.md`` and ``.json``.
+unset), as in any installation. Target (issue 28): under 0.4 s. ``--port`` adds, for this tree, the port of
+PDDLStream's continuous_tamp (``--problem-name mirror``; it needs a PDDLStream checkout) with the share of
+its imports that is numpy's and PDDLStream's own modules'. Writes ``startup.md`` and ``.json``.
 """
 
 from __future__ import annotations
@@ -52,6 +54,18 @@ def _plan_args(pkg: Path) -> list[str]:
     ]
 
 
+PORT_ARGS = [
+    "-m",
+    "services.cli",
+    "plan",
+    "--package",
+    "examples.pddlstream_tamp",
+    "--problem-name",
+    "mirror",
+]
+THEIRS = ("pddlstream", "examples.continuous_tamp")  # PDDLStream's own modules, imported by the port
+
+
 def _wall(cmd: list[str], cwd: Path, env: dict[str, str]) -> float:
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
@@ -61,24 +75,29 @@ def _wall(cmd: list[str], cwd: Path, env: dict[str, str]) -> float:
     return wall
 
 
-def importtime(tree: Path, extra: Path, pkg: Path) -> dict[str, Any]:
-    """Total import time and the heaviest top-level imports of one ``etamp plan`` process."""
+def importtime(tree: Path, extra: Path, args: list[str]) -> dict[str, Any]:
+    """Total import time, the heaviest top-level imports and numpy's and PDDLStream's shares (their own
+    time, wherever they were imported from) of one ``etamp plan`` process."""
     proc = subprocess.run(
-        [sys.executable, "-X", "importtime", *_plan_args(pkg)],
+        [sys.executable, "-X", "importtime", *args],
         cwd=tree,
         env=_env(tree, extra),
         capture_output=True,
         text=True,
         timeout=120,
     )
-    top: list[tuple[int, str]] = []
+    rows: list[tuple[int, int, str]] = []  # (depth, cumulative us, module), children before parents
     for line in proc.stderr.splitlines():
         m = re.match(r"import time:\s+\d+ \|\s+(\d+) \|( *)(\S+)", line)
-        if m and len(m.group(2)) <= 1:
-            top.append((int(m.group(1)), m.group(3)))
+        if m:
+            rows.append((len(m.group(2)) // 2, int(m.group(1)), m.group(3)))
+    top = [(us, name) for depth, us, name in rows if depth == 0]
+    own = {"numpy": _outermost(rows, ("numpy",)), "pddlstream": _outermost(rows, THEIRS)}
     top.sort(reverse=True)
     return {
         "imports_s": round(sum(us for us, _ in top) / 1e6, 3),
+        "numpy_s": round(own["numpy"] / 1e6, 3),
+        "pddlstream_s": round(own["pddlstream"] / 1e6, 3),
         "heaviest": [{"module": name, "s": round(us / 1e6, 3)} for us, name in top[:8]],
         "numpy": "numpy" in proc.stderr,
         "pybullet": "pybullet" in proc.stderr,
@@ -86,23 +105,39 @@ def importtime(tree: Path, extra: Path, pkg: Path) -> dict[str, Any]:
     }
 
 
-def measure(repeats: int, against: Path | None) -> dict[str, Any]:
+def _outermost(rows: list[tuple[int, int, str]], prefixes: tuple[str, ...]) -> int:
+    """The cumulative import time of the modules named ``prefixes``, counted where the first of them
+    was imported (whatever they import is theirs; nested ones are not counted twice)."""
+    total, open_depth = 0, None  # walking backwards: parents come before their children
+    for depth, us, name in reversed(rows):
+        if open_depth is not None and depth <= open_depth:
+            open_depth = None
+        if open_depth is None and name.startswith(prefixes):
+            total, open_depth = total + us, depth
+    return total
+
+
+def measure(repeats: int, against: Path | None, port: bool = False) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="etamp-startup-") as tmp:
         extra = Path(tmp)
         pkg = extra / MODULE
         shutil.copytree(TINY, pkg)
-        trees = {"this": HERE, **({"against": against} if against is not None else {})}
-        for tree in trees.values():  # cache the bytecode, as an installation has it
-            _wall([sys.executable, *_plan_args(pkg)], tree, _env(tree, extra))
-        walls: dict[str, list[float]] = {"python -c pass": [], **{name: [] for name in trees}}
+        # row -> (source tree, etamp arguments)
+        rows = {"this": (HERE, _plan_args(pkg))}
+        if against is not None:
+            rows["against"] = (against, _plan_args(pkg))
+        if port:
+            rows["port"] = (HERE, PORT_ARGS)
+        for tree, args in rows.values():  # cache the bytecode, as an installation has it
+            _wall([sys.executable, *args], tree, _env(tree, extra))
+        walls: dict[str, list[float]] = {"python -c pass": [], **{name: [] for name in rows}}
         for i in range(repeats):
-            order = list(trees) if i % 2 == 0 else list(reversed(trees))
+            order = list(rows) if i % 2 == 0 else list(reversed(rows))
             walls["python -c pass"].append(_wall([sys.executable, "-c", "pass"], HERE, _env(HERE, extra)))
             for name in order:
-                walls[name].append(
-                    _wall([sys.executable, *_plan_args(pkg)], trees[name], _env(trees[name], extra))
-                )
-        imports = {name: importtime(tree, extra, pkg) for name, tree in trees.items()}
+                tree, args = rows[name]
+                walls[name].append(_wall([sys.executable, *args], tree, _env(tree, extra)))
+        imports = {name: importtime(tree, extra, args) for name, (tree, args) in rows.items()}
     data: dict[str, Any] = {
         "repeats": repeats,
         "median_s": {k: round(statistics.median(v), 3) for k, v in walls.items()},
@@ -128,14 +163,20 @@ def table(data: dict[str, Any], command: str, against: Path | None) -> str:
         "|---|---:|---:|---|---|",
         f"| `python -c pass` (the floor) | {med['python -c pass']} | | | |",
     ]
-    for name in ("this", "against"):
+    labels = {
+        "this": "etamp plan, this tree",
+        "against": f"etamp plan, `{against}`",
+        "port": "etamp plan, this tree: continuous_tamp's mirror through the port (not tiny)",
+    }
+    for name in ("this", "against", "port"):
         if name not in med:
             continue
         imp = data["imports"][name]
-        label = "this tree" if name == "this" else f"`{against}`"
         loaded = " / ".join("yes" if imp[k] else "no" for k in ("numpy", "pybullet", "rerun"))
         met = "yes" if med[name] < TARGET_S else "no"
-        lines.append(f"| etamp plan, {label} | {med[name]} | {imp['imports_s']} | {loaded} | {met} |")
+        if name == "port":
+            met = f"(numpy {imp['numpy_s']} s, PDDLStream's modules {imp['pddlstream_s']} s of the imports)"
+        lines.append(f"| {labels[name]} | {med[name]} | {imp['imports_s']} | {loaded} | {met} |")
     if "ratio" in data:
         lines += ["", f"Ratio this / against: x{data['ratio']:.2f} (same rounds, alternating)."]
     lines += ["", "Heaviest top-level imports of this tree (`python -X importtime`, cumulative):", ""]
@@ -146,9 +187,15 @@ def table(data: dict[str, Any], command: str, against: Path | None) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="etamp bench startup", description=__doc__.splitlines()[0])
     report.comparison_arguments(p, 9, "fresh processes per row")
+    p.add_argument("--port", action="store_true", help="also the continuous_tamp port's mirror (a checkout)")
     args = p.parse_args(argv)
     report.check_comparison(p, args)
-    data = measure(args.repeats, args.against)
+    if args.port:
+        from examples.pddlstream_checkout import missing
+
+        if missing() is not None:
+            p.error(f"--port: {missing()}")
+    data = measure(args.repeats, args.against, args.port)
     command = "etamp bench startup " + " ".join(argv if argv is not None else sys.argv[1:])
     report.write_table(args.out, "startup", table(data, command.strip(), args.against), data)
     return 0
