@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import resource
 import shutil
 import statistics
 import subprocess
@@ -66,13 +67,20 @@ PORT_ARGS = [
 THEIRS = ("pddlstream", "examples.continuous_tamp")  # PDDLStream's own modules, imported by the port
 
 
-def _wall(cmd: list[str], cwd: Path, env: dict[str, str]) -> float:
-    t0 = time.perf_counter()
+def _run(cmd: list[str], cwd: Path, env: dict[str, str]) -> tuple[float, float]:
+    """(wall, CPU) seconds of one process: CPU is user + system of it and its children (the planner's
+    subprocess), which a loaded machine inflates far less than the wall time."""
+    c0, t0 = _children_cpu(), time.perf_counter()
     proc = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} in {cwd}: exit {proc.returncode}: {proc.stderr.strip()[-500:]}")
-    return wall
+    return wall, cpu
+
+
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def importtime(tree: Path, extra: Path, args: list[str]) -> dict[str, Any]:
@@ -129,39 +137,44 @@ def measure(repeats: int, against: Path | None, port: bool = False) -> dict[str,
         if port:
             rows["port"] = (HERE, PORT_ARGS)
         for tree, args in rows.values():  # cache the bytecode, as an installation has it
-            _wall([sys.executable, *args], tree, _env(tree, extra))
+            _run([sys.executable, *args], tree, _env(tree, extra))
         walls: dict[str, list[float]] = {"python -c pass": [], **{name: [] for name in rows}}
+        cpus: dict[str, list[float]] = {name: [] for name in walls}
         for i in range(repeats):
             order = list(rows) if i % 2 == 0 else list(reversed(rows))
-            walls["python -c pass"].append(_wall([sys.executable, "-c", "pass"], HERE, _env(HERE, extra)))
-            for name in order:
-                tree, args = rows[name]
-                walls[name].append(_wall([sys.executable, *args], tree, _env(tree, extra)))
+            runs = [("python -c pass", HERE, ["-c", "pass"]), *((n, *rows[n]) for n in order)]
+            for name, tree, args in runs:
+                wall, cpu = _run([sys.executable, *args], tree, _env(tree, extra))
+                walls[name].append(wall)
+                cpus[name].append(cpu)
         imports = {name: importtime(tree, extra, args) for name, (tree, args) in rows.items()}
     data: dict[str, Any] = {
         "repeats": repeats,
         "median_s": {k: round(statistics.median(v), 3) for k, v in walls.items()},
+        "median_cpu_s": {k: round(statistics.median(v), 3) for k, v in cpus.items()},
         "walls_s": {k: [round(x, 3) for x in v] for k, v in walls.items()},
         "imports": imports,
         "load_average": list(os.getloadavg()),
     }
     if against is not None:
         data["ratio"] = round(data["median_s"]["this"] / data["median_s"]["against"], 3)
+        data["cpu_ratio"] = round(data["median_cpu_s"]["this"] / data["median_cpu_s"]["against"], 3)
     return data
 
 
 def table(data: dict[str, Any], command: str, against: Path | None) -> str:
-    med = data["median_s"]
+    med, cpu = data["median_s"], data["median_cpu_s"]
     lines = [
         f"# `etamp plan` on a tiny domain package, whole process (median of {data['repeats']})",
         "",
         f"Command: `{command}`",
         "",
-        f"Load average during the run: {', '.join(f'{x:.2f}' for x in data['load_average'])}.",
+        f"Load average during the run: {', '.join(f'{x:.2f}' for x in data['load_average'])} (2 cores: "
+        "above 2, every process waits for a core, and the wall times grow with it; the CPU times much less).",
         "",
-        "| process | wall (s) | imports (s) | numpy / pybullet / rerun loaded | < 0.4 s |",
-        "|---|---:|---:|---|---|",
-        f"| `python -c pass` (the floor) | {med['python -c pass']} | | | |",
+        "| process | wall (s) | CPU (s) | imports (s) | numpy / pybullet / rerun loaded | wall < 0.4 s |",
+        "|---|---:|---:|---:|---|---|",
+        f"| `python -c pass` (the floor) | {med['python -c pass']} | {cpu['python -c pass']} | | | |",
     ]
     labels = {
         "this": "etamp plan, this tree",
@@ -176,9 +189,15 @@ def table(data: dict[str, Any], command: str, against: Path | None) -> str:
         met = "yes" if med[name] < TARGET_S else "no"
         if name == "port":
             met = f"(numpy {imp['numpy_s']} s, PDDLStream's modules {imp['pddlstream_s']} s of the imports)"
-        lines.append(f"| {labels[name]} | {med[name]} | {imp['imports_s']} | {loaded} | {met} |")
+        lines.append(
+            f"| {labels[name]} | {med[name]} | {cpu[name]} | {imp['imports_s']} | {loaded} | {met} |"
+        )
     if "ratio" in data:
-        lines += ["", f"Ratio this / against: x{data['ratio']:.2f} (same rounds, alternating)."]
+        lines += [
+            "",
+            f"Ratio this / against: wall x{data['ratio']:.2f}, CPU x{data['cpu_ratio']:.2f} (same rounds, "
+            "alternating).",
+        ]
     lines += ["", "Heaviest top-level imports of this tree (`python -X importtime`, cumulative):", ""]
     lines += [f"- {h['module']}: {h['s']} s" for h in data["imports"]["this"]["heaviest"]]
     return "\n".join(lines) + "\n"
