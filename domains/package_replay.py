@@ -18,7 +18,7 @@ from collections.abc import Iterator, Mapping
 from typing import Any
 
 from domains.package import DomainPackage, load
-from domains.package_eval import PackageWorld
+from domains.package_eval import PackageBackend, PackageWorld
 from services.planner.evaluation import EvalRequest
 
 
@@ -39,7 +39,9 @@ class Replay:
         )
         self.values = {str(k).lower(): v for k, v in (scene.get("values") or {}).items()}
         self.model = GenericModel(self.task, self.values, {})
-        self.world = PackageWorld({"package": scene["package"], "values": self.values})
+        self.world: PackageWorld = PackageBackend().build_world(
+            {"package": scene["package"], "values": self.values}
+        )  # make_world on the plan's values; a failure is a PackageError naming the package
         self.domain = self.task.domain
         self.derived = {a.name: a for a in self.domain.axioms}
         self.tests: dict[str, tuple[Any, tuple[str, ...]]] = {}  # predicate -> (stream, its certified atom)
