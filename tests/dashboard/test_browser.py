@@ -95,6 +95,7 @@ def test_submit_watch_succeed_and_open_the_recording(server, page, artifacts) ->
         "in_flight": None,
         "max_skeletons": None,
         "directed": True,
+        "optimistic_values": {},
     }
     page.screenshot(path=str(artifacts / "jobs.png"))
 
