@@ -319,3 +319,27 @@ def test_arithmetic_of_costs() -> None:
     assert arithmetic("/", [3.0, 2.0]) == 1.5
     with pytest.raises(ZeroDivisionError):
         arithmetic("/", [1.0, 0.0])
+
+
+def test_nesting_past_the_limit_is_a_syntax_error_naming_the_line_and_the_limit():
+    from services.planner.pddl.sexpr import MAX_DEPTH
+
+    def problem(depth: int) -> str:  # define, :goal and the atom are 3 of the levels
+        goal = "(and " * (depth - 3) + "(p a)" + ")" * (depth - 3)
+        return f"(define (problem p) (:domain d) (:objects a)\n (:init)\n (:goal {goal}))"
+
+    assert parse_problem(problem(MAX_DEPTH), "p.pddl").goal[0] == "and"
+    with pytest.raises(PddlSyntaxError) as info:
+        parse_problem(problem(MAX_DEPTH + 1), "p.pddl")
+    assert info.value.line == 3 and f"nested more than {MAX_DEPTH} deep" in str(info.value)
+    assert "inside '(:goal' opened on line 3" in str(info.value)
+    with pytest.raises(PddlSyntaxError, match="the limit is 64"):  # 5000 levels: no RecursionError
+        parse_problem(problem(5000), "p.pddl")
+
+
+def test_a_duplicate_among_many_objects_is_found():
+    names = " ".join(f"o{i}" for i in range(20_000))
+    prob = parse_problem(f"(define (problem p) (:domain d) (:objects {names}) (:init) (:goal (p o1)))")
+    assert len(prob.objects) == 20_000
+    with pytest.raises(PddlSyntaxError, match="'o7' appears twice in the object list"):
+        parse_problem(f"(define (problem p) (:domain d) (:objects {names} o7) (:init) (:goal (p o1)))")

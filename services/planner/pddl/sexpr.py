@@ -9,6 +9,9 @@ Unbalanced parentheses are located with PDDL's one structural rule: a keyword (`
 ``:inputs``...) only ever appears directly inside a section of the ``(define ...)`` form. A keyword found
 deeper means the form around it was not closed; one found outside every section means a ``)`` too many
 closed a form early. Either way the error names that form's line, not the end of the file.
+
+Nesting deeper than :data:`MAX_DEPTH` is refused here, before any recursive reader or planner pass sees the
+tree (a goal of 500 nested ``(and`` would otherwise end in Python's recursion limit).
 """
 
 from __future__ import annotations
@@ -48,6 +51,9 @@ class SList(list["Sym | SList"]):
 SExpr = Sym | SList
 
 _SECTION_DEPTH = 2  # (define ...) is depth 1; its sections, where keywords live, depth 2
+# deepest nesting of parentheses accepted: real domains stay under 15; the readers and planner passes recurse
+# a few frames per level, so this stays far below Python's recursion limit (1000)
+MAX_DEPTH = 64
 
 
 def _tokens(text: str) -> Iterator[tuple[str, int]]:
@@ -114,6 +120,15 @@ def parse_sexprs(text: str, file: str = "<string>") -> list[SExpr]:
     for tok, line in _tokens(text):
         last_line = line
         if tok == "(":
+            if len(stack) > MAX_DEPTH:
+                outer = stack[min(2, len(stack) - 1)]  # the section: (:goal, (:action ...
+                raise PddlSyntaxError(
+                    file,
+                    line,
+                    f"parentheses nested more than {MAX_DEPTH} deep (inside '{_head(outer)}' opened on line "
+                    f"{outer.line}); the limit is {MAX_DEPTH} levels: flatten the formula "
+                    "(one (and ...) holds any number of conditions)",
+                )
             stack.append(SList([], line))
         elif tok == ")":
             if len(stack) == 1:
