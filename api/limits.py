@@ -88,13 +88,50 @@ def package_errors(task: PackageTask, settings: Settings) -> list[dict[str, Any]
                 "package_not_allowed",
             )
         ]
+    objects = problem_objects(task.problem)  # the cheap size check first: a parse is linear, planning is not
+    if objects is not None and objects > settings.max_problem_objects:
+        return [
+            _error(
+                (*PACKAGE_LOC, "problem"),
+                f"the problem declares {objects} objects; this service allows at most "
+                f"{settings.max_problem_objects} (ETAMP_MAX_PROBLEM_OBJECTS)",
+                "too_long",
+            )
+        ]
     try:
         prepare(task)
     except JobInputError as exc:
+        by_object = getattr(exc.__cause__, "problems", None)  # domains.package_values: one per object
+        if isinstance(by_object, dict):
+            keys = {str(k).lower(): str(k) for k in task.values}  # the names as the user wrote them
+            return [
+                _error((*PACKAGE_LOC, "values", keys.get(obj, obj)), msg, "value_type")
+                for obj, msg in by_object.items()
+            ]
         msg = str(exc)
         field = "values" if msg.startswith("values ") else "problem" if "problem.pddl:" in msg else "package"
         return [_error((*PACKAGE_LOC, field), msg, "package_invalid")]
     return []
+
+
+def problem_objects(text: str) -> int | None:
+    """How many objects a PDDL problem's ``(:objects ...)`` declares, from its s-expressions alone (no
+    model, no grounding); None when it does not parse (the full check then says where)."""
+    from services.planner.pddl.sexpr import PddlSyntaxError, SList, parse_sexprs
+
+    try:
+        exprs = parse_sexprs(text)
+    except PddlSyntaxError:
+        return None
+    for top in exprs:
+        if not isinstance(top, SList):
+            continue
+        for section in top[2:]:
+            if isinstance(section, SList) and section and section[0] == ":objects":
+                items = section[1:]
+                types = sum(1 for item in items if item == "-")  # '- type' names no object
+                return len(items) - 2 * types
+    return 0
 
 
 def _goal_loc(goal: list[list[str]], msg: str) -> tuple[Any, ...]:

@@ -91,6 +91,9 @@ class Settings(BaseModel):
     max_body_bytes: int = Field(1 * MIB, ge=1024, description="largest accepted request body")
     max_scene_bytes: int = Field(256 * 1024, ge=1024, description="largest custom scene (as JSON)")
     max_scene_bodies: int = Field(32, ge=1, description="most movable bodies in a custom scene")
+    max_problem_objects: int = Field(
+        5000, ge=1, description="most objects a domain package's problem may declare (counted before parsing)"
+    )
     persist_interval_s: float = Field(1.0, gt=0, description="how often a running job's progress is saved")
     event_interval_s: float = Field(0.2, ge=0, description="least time between two progress events")
     shutdown_grace_s: float = Field(5.0, ge=0, description="how long stopping waits for running jobs")

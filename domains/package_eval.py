@@ -114,7 +114,7 @@ class PackageWorld:
         except Failure:
             raise
         except Exception as exc:
-            raise StreamBroken(_broken(self.package.name, name, request.inputs, exc)) from exc
+            raise StreamBroken(_broken(self.package.name, name, request.inputs, exc, self.values)) from exc
 
     def _test(self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any]) -> EvalResult:
         with _seeded(request.instance_seed):
@@ -212,7 +212,7 @@ class PackageWorld:
         except Failure:
             raise
         except Exception as exc:
-            raise StreamBroken(_broken(self.package.name, name, request.inputs, exc)) from exc
+            raise StreamBroken(_broken(self.package.name, name, request.inputs, exc, self.values)) from exc
         finally:
             live.py_state, live.np_state = random.getstate(), np.random.get_state()
             random.setstate(saved[0])
@@ -290,7 +290,11 @@ def _short(value: Any, limit: int = 80) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _broken(package: str, stream: str, inputs: Any, exc: BaseException) -> str:
+def _broken(
+    package: str, stream: str, inputs: Any, exc: BaseException, values: dict[str, Any] | None = None
+) -> str:
+    """The message of a stream that raised: where, on which inputs, and which problem objects those are
+    (a wrong value in the problem is then found by its name)."""
     where = ""
     tb = exc.__traceback__
     while tb is not None and tb.tb_next is not None:
@@ -299,8 +303,20 @@ def _broken(package: str, stream: str, inputs: Any, exc: BaseException) -> str:
         where = f" ({tb.tb_frame.f_code.co_filename}:{tb.tb_lineno})"
     return (
         f"stream {stream!r} of domain package {package!r} raised {type(exc).__name__}: "
-        f"{exc}{where} on {_short(inputs)}"
+        f"{exc}{where} on {_short(inputs)}{_objects_of(inputs, values or {})}"
     )
+
+
+def _objects_of(inputs: Any, values: dict[str, Any]) -> str:
+    """' (the values of objects pa, red)': the problem objects whose values are among ``inputs``."""
+    names = []
+    for value in inputs if isinstance(inputs, list | tuple) else ():
+        named = next((o for o, v in values.items() if _jsonable(v) == _jsonable(value)), None)
+        if named is not None and named not in names:
+            names.append(named)
+    if not names:
+        return ""
+    return f" (the values of problem object{'s' if len(names) > 1 else ''} {', '.join(names)}: check them)"
 
 
 class PackageBackend:

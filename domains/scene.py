@@ -69,6 +69,13 @@ class Surface(_Model):
     pose: Pose4
     color: RGBA = (0.8, 0.7, 0.55, 1.0)
 
+    @field_validator("size")
+    @classmethod
+    def _positive(cls, v: Vec3) -> Vec3:
+        if min(v) <= 0:
+            raise ValueError(f"size {list(v)} must be positive in every dimension")
+        return v
+
 
 class Region(_Model):
     """A named area on top of ``surface``: bodies supported there have their bottom at the surface top and
@@ -79,6 +86,13 @@ class Region(_Model):
     center: tuple[Real, Real]
     size: tuple[Real, Real]
     color: RGBA = (0.5, 0.5, 0.9, 1.0)
+
+    @field_validator("size")
+    @classmethod
+    def _positive(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if min(v) <= 0:
+            raise ValueError(f"size {list(v)} must be positive in x and y (the region's extents in metres)")
+        return v
 
 
 class Robot(_Model):

@@ -56,6 +56,7 @@ def list_tasks(service: ServiceDep) -> TasksView:
             "request_body_bytes": s.max_body_bytes,
             "scene_bytes": s.max_scene_bytes,
             "scene_bodies": s.max_scene_bodies,
+            "problem_objects": s.max_problem_objects,
         },
     )
 

@@ -2,7 +2,8 @@
 
 Values: a block is ``{"name": ..., "width": w}``, a region ``[lo, hi]``, a pose or a configuration a number
 (the x of a block's centre, of the gripper). The gripper grasps a block from above its centre, so the
-configuration for a pose is the pose itself. See README.md.
+configuration for a pose is the pose itself. See README.md. The type hints of the stream functions are
+checked against the problem's values at submission (domains/package_values.py).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ DECISIONS = {"sample-pose": "continuous"}
 EXAMPLE = ("problems/blocked.pddl", "problems/blocked.json")  # what GET /tasks offers as an example
 
 
-def sample_pose(block, region):
+def sample_pose(block: dict, region: tuple[float, float]):
     """Centres at which the whole block lies inside the region: an endless uniform generator."""
     lo, hi = region[0] + block["width"] / 2, region[1] - block["width"] / 2
     if lo > hi:
@@ -24,19 +25,19 @@ def sample_pose(block, region):
         yield (round(random.uniform(lo, hi), 4),)
 
 
-def inverse_kinematics(block, pose):
+def inverse_kinematics(block: dict, pose: float):
     yield (pose,)
 
 
-def test_cfree(block1, pose1, block2, pose2):
+def test_cfree(block1: dict, pose1: float, block2: dict, pose2: float):
     return abs(pose1 - pose2) >= (block1["width"] + block2["width"]) / 2
 
 
-def test_region(block, pose, region):
+def test_region(block: dict, pose: float, region: tuple[float, float]):
     return region[0] <= pose - block["width"] / 2 and pose + block["width"] / 2 <= region[1]
 
 
-def dist(q1, q2):
+def dist(q1: float, q2: float):
     return abs(q1 - q2)
 
 

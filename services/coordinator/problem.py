@@ -80,6 +80,7 @@ def prepare_package(
     """A domain package's problem: the parsed task (its streams all implemented), the values by object and
     a state model (the package's own ``model`` hook, else the generic PDDL semantics)."""
     from domains.package import PackageError, check_streams, decision_kinds, load, resolve_values
+    from domains.package_values import check_values
     from services.planner.pddl.sexpr import PddlSyntaxError
     from services.planner.skeletons import SymbolicTask
 
@@ -100,6 +101,7 @@ def prepare_package(
             problem_file,
             package.context,
         )
+        check_values(package, task.streams, task.problem.init, resolved)
     except (PackageError, PddlSyntaxError) as exc:
         raise JobInputError(str(exc)) from exc
     task.costs.values = _function_values(package, resolved)

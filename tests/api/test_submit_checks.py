@@ -1,5 +1,6 @@
 """Every defect of a custom scene, and every value the strict JSON rule refuses, is a 422 at submission that
-names the field and quotes the value sent; nothing is queued. (The outside probe's cases, issue 17.)"""
+names the field and quotes the value sent; nothing is queued.
+(The outside probes' cases, issues 17 and 24.)"""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import pytest
 
 from domains.registry import make_scene
 from domains.scene import scene_to_json
+from tests.api.package_support import package
 
 SCENE_LOC = "body.task.custom.scene"
 
@@ -167,6 +169,42 @@ CASES: list[tuple[str, str, str, list[str]]] = [
         ["nested too deeply"],
     ),
     ("duplicate key", '{"task": {"family": "transport"}, "k": 5, "k": 6}', "body.k", ["twice"]),
+    (
+        "a region of negative size",
+        json.dumps(edited(_set(["regions", 1, "size"], [-0.1, 0.2]))),
+        f"{SCENE_LOC}.regions.1.size",
+        ["must be positive", "-0.1"],
+    ),
+    (
+        "a surface of zero thickness",
+        json.dumps(edited(_set(["surfaces", 0, "size", 2], 0.0))),
+        f"{SCENE_LOC}.surfaces.0.size",
+        ["must be positive"],
+    ),
+    (
+        "a string for a pose of a package problem",
+        json.dumps(package(pa="abc")),
+        "body.task.package.values.pa",
+        ["'inverse-kinematics'", "'pose'", "float", "valid number", '"abc"'],
+    ),
+    (
+        "null for a region of a package problem",
+        json.dumps(package(red=None)),
+        "body.task.package.values.red",
+        ["'region'", "tuple[float, float]", "null"],
+    ),
+    (
+        "a PDDL goal of 600 nested (and",
+        json.dumps(package(goal="(and " * 600 + "(In a red)" + ")" * 600)),
+        "body.task.package.problem",
+        ["nested more than 64", "the limit is 64", "problem.pddl:9"],
+    ),
+    (
+        "a problem of 20,000 extra objects",
+        json.dumps(package(objects=20_000)),
+        "body.task.package.problem",
+        ["20007 objects", "at most 5000"],
+    ),
 ]
 
 
@@ -187,6 +225,13 @@ def test_defect_is_422_naming_field_and_value(service, case, text, field, words)
 def test_a_valid_custom_scene_is_accepted_and_runs(service):
     resp = service.client.post("/jobs", json=custom(base_scene()))
     assert resp.status_code == 202, resp.text
+
+
+def test_the_package_problem_within_the_limits_is_accepted(service):
+    deep = "(and " * 55 + "(In a red)" + ")" * 55  # 55 + define + :goal + the atom: under 64 levels
+    for job in (package(), package(goal=deep), package(objects=4000), package(pa=0.25)):
+        resp = service.client.post("/jobs", json=job)
+        assert resp.status_code == 202, resp.text
 
 
 def test_the_strict_rule_accepts_integers_for_floats(service):
