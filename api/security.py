@@ -222,7 +222,8 @@ class HostGuard(TrustedHostMiddleware):
                     status_code=400,
                 )(scope, receive, send)
                 return
-        await super().__call__(scope, receive, send)
+        # not TrustedHostMiddleware's own check: it cuts '[::1]:8000' at the first ':' and refuses IPv6
+        await self.app(scope, receive, send)
 
 
 def _host_name(header: str) -> str:

@@ -247,8 +247,13 @@ async def job_events(
             )
 
 
+MAX_EVENT_ID_DIGITS = 18  # a sample's seq is a 64-bit integer of the store: 18 digits always fit
+
+
 def _event_id(raw: str | None) -> int | None:
-    """A Last-Event-ID this service sent (a sample's seq); anything else starts the stream afresh."""
-    if raw is None or not raw.strip().isdigit():
+    """A Last-Event-ID this service sent (a sample's seq: ASCII digits that fit the store's 64-bit
+    integers); anything else (20 digits, 2**63, a non-ASCII digit) starts the stream afresh."""
+    text = (raw or "").strip()
+    if not text or len(text) > MAX_EVENT_ID_DIGITS or not (text.isascii() and text.isdigit()):
         return None
-    return int(raw.strip())
+    return int(text)

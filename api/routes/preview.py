@@ -24,10 +24,11 @@ from api.limits import check_job
 from api.schemas import ErrorBody, ValidationErrorBody
 from api.service import Service, ServiceDep
 from api.store import to_json
+from api.strict_route import StrictJsonRoute
 from services.coordinator.problem import JobInputError
 from services.coordinator.spec import CustomTask, JobSpec, TaskSpec
 
-router = APIRouter(tags=["tasks"])
+router = APIRouter(tags=["tasks"], route_class=StrictJsonRoute)  # the strict JSON reader, as POST /jobs
 
 KEEP = 32
 _DIGEST = re.compile(r"^[0-9a-f]{16}$")

@@ -167,3 +167,37 @@ def test_submit_with_and_without_the_token(make_service, tmp_path, capsys, monke
     assert main(["submit", "transport", "--url", live.url, "--no-follow"]) == 0
     job = live.client.get("/jobs").json()["items"][0]
     wait_state(live.client, job["id"], "succeeded")
+
+
+def test_serve_on_every_ipv6_address_answers_at_the_bracketed_loopback(tmp_path):
+    """`etamp serve --host :: --token-file T`, then `curl -g http://[::1]:P/health` (issue 24: the host
+    check cut '[::1]:P' at its first ':' and answered 400 "Invalid host header")."""
+    token = tmp_path / "token"
+    token.write_text(TOKEN)
+    cmd = [
+        sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())",
+        "serve", "--host", "::", "--port", "0", "--token-file", str(token), "--data-dir", str(tmp_path / "d"),
+        "--runner-factory", "tests.api.runner_support:make_runner", "--log-level", "warning",
+    ]  # fmt: skip
+    env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("etamp serve: http://"), line + proc.stderr.read()
+        port = int(line.split()[2].rsplit(":", 1)[1])
+        url = f"http://[::1]:{port}"
+        health = httpx.get(f"{url}/health", timeout=10)
+        assert health.status_code == 200, health.text
+        assert health.json()["status"] == "ok"
+        headers = {"Authorization": f"Bearer {TOKEN}"}
+        jobs = httpx.get(f"{url}/jobs", headers=headers, timeout=10)
+        assert jobs.status_code == 200, jobs.text
+        assert httpx.get(f"{url}/jobs", timeout=10).status_code == 401, "off loopback, reads need the token"
+        other = httpx.get(f"{url}/health", headers={"Host": "[fe80::dead]:1"}, timeout=10)
+        assert other.status_code == 400 and "--allowed-host fe80::dead" in other.json()["detail"]
+    finally:
+        proc.terminate()
+        proc.wait(20)
+        for stream in (proc.stdout, proc.stderr):
+            if stream is not None:
+                stream.close()
