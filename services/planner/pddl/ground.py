@@ -9,9 +9,10 @@ ignored, so "unreachable" here means unreachable for real).
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any, Protocol
 
+from services.planner.checkpoint import never
 from services.planner.pddl.model import Domain, Formula, variables
 
 Fact = tuple[str, ...]
@@ -101,7 +102,8 @@ def match_conjunction(atoms: tuple[Fact, ...], index: Candidates, env: Env | Non
 class Relaxed:
     """Delete-relaxed evaluation of a domain's formulas over typed objects."""
 
-    def __init__(self, dom: Domain, objects: dict[str, str]) -> None:
+    def __init__(self, dom: Domain, objects: dict[str, str], check: Callable[[], None] = never) -> None:
+        self.check = check  # called per binding: a services.planner.checkpoint.Checkpoint stops a long run
         self._sites: dict[str, list[tuple[tuple[str, ...], dict[str, list[tuple[str, int]]]]]] | None = None
         self.dom = dom
         self.by_type: dict[str, list[str]] = defaultdict(list)
@@ -149,7 +151,9 @@ class Relaxed:
             for e in self.satisfy(f[2], env, index):
                 yield {k: v for k, v in e.items() if k not in local or k in env}
         else:
-            yield from match_atom(f, index, env)
+            for e in match_atom(f, index, env):
+                self.check()
+                yield e
 
     def _conj(self, parts: list[Formula], env: Env, index: FactIndex) -> Iterator[Env]:
         if not parts:
@@ -164,6 +168,7 @@ class Relaxed:
         """Bind the parameters a precondition left free to every object of their type (or of ``ranges``)."""
         free = [(v, t) for v, t in params if v not in env]
         if not free:
+            self.check()
             yield env
             return
         v, t = free[0]

@@ -22,10 +22,11 @@ instances (stream, inputs) known never to produce anything (a certain failure): 
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from services.planner.checkpoint import never
 from services.planner.pddl.certainty import dependencies, sure_predicate, uncertain_predicates
 from services.planner.pddl.ground import Fact, FactIndex, match_conjunction
 from services.planner.pddl.model import Domain, Problem, Stream
@@ -59,6 +60,7 @@ class Expansion:
     fresh_streams: frozenset[str] | None = None  # with fresh_per_level: which streams refire (None: all)
     dead: frozenset[tuple[str, tuple[str, ...]]] = frozenset()
     cost_spec: CostSpec | None = None  # external functions, their values and optimistic values
+    check: Callable[[], None] = never  # called per stream binding: a checkpoint stops a long level
     level: int = 0
     objects: dict[str, str] = field(default_factory=dict)  # name -> type
     facts: FactIndex = field(default_factory=FactIndex)
@@ -122,6 +124,7 @@ class Expansion:
             free = [v for v in s.inputs if not any(v in a[1:] for a in s.domain)]
             for env in match_conjunction(tuple(s.domain), self.facts):
                 for full in self._complete(free, env):
+                    self.check()
                     inputs = tuple(full[v] for v in s.inputs)
                     if (s.name, inputs) in self.dead:
                         continue
@@ -141,6 +144,7 @@ class Expansion:
         self._rounds += 1
         pending = []
         for inst in list(self.instances):
+            self.check()
             s = self._by_name[inst.stream]
             if not s.outputs or (streams is not None and s.name not in streams):
                 continue

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from services.planner.checkpoint import never
 from services.planner.pddl.ground import FactIndex, Relaxed
 from services.planner.pddl.model import Domain, PddlWarning
 from services.planner.pddl.writer import domain_text, planner_goal, problem_text, uses_costs
@@ -53,17 +55,19 @@ def ground(
     grounder: str,
     deadline: float,
     closure: FactIndex | None = None,
+    check: Callable[[], None] = never,
 ) -> Grounded:
     """The SAS+ task of ``guarded`` (the task's domain with the goal guard, maybe with hint constraints)
-    over the objects and facts of ``exp``; ``closure``: its delete-relaxed closure, when already known."""
+    over the objects and facts of ``exp``; ``closure``: its delete-relaxed closure, when already known.
+    ``check`` is called per binding of our own grounder (a checkpoint raises to stop it at the budget)."""
     t = time.perf_counter()
     small = len(exp.facts.order) <= OWN_SAS_MAX_FACTS
     fallback = None
     if grounder == "own" or (grounder == "auto" and (planner != "symk" or small)):
         try:
             if closure is None:
-                closure = Relaxed(guarded, exp.objects).closure(exp.facts.order)
-            own = write_sas(guarded, exp.objects, exp.facts.order, closure, exp.costs)
+                closure = Relaxed(guarded, exp.objects, check).closure(exp.facts.order)
+            own = write_sas(guarded, exp.objects, exp.facts.order, closure, exp.costs, check)
             return Grounded(own.text, operators=own.operators, seconds=time.perf_counter() - t)
         except Unsupported as exc:
             fallback = str(exc)

@@ -18,9 +18,10 @@ Anything else (conditional effects) raises :class:`Unsupported` and the caller f
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
+from services.planner.checkpoint import never
 from services.planner.pddl.certainty import fluent_predicates
 from services.planner.pddl.ground import Fact, FactIndex, Relaxed, match_conjunction
 from services.planner.pddl.model import Domain, Formula, variables
@@ -83,9 +84,16 @@ class SasTask:
 
 
 class _Grounder:
-    def __init__(self, dom: Domain, objects: dict[str, str], index: FactIndex, init: set[Fact]) -> None:
+    def __init__(
+        self,
+        dom: Domain,
+        objects: dict[str, str],
+        index: FactIndex,
+        init: set[Fact],
+        check: Callable[[], None] = never,
+    ) -> None:
         self.dom, self.index, self.init = dom, index, init
-        self.relaxed = Relaxed(dom, objects)
+        self.relaxed = Relaxed(dom, objects, check)  # its bindings call check(): a budget stops the grounding
         self.fluent = _fluent_predicates(dom)
         self.derived = dom.derived
         self.var: dict[Fact, int] = {}
@@ -190,13 +198,14 @@ def write_sas(
     init: list[Fact],
     relaxed_index: FactIndex,
     costs: CostModel | None = None,
+    check: Callable[[], None] = never,
 ) -> SasTask:
     """The SAS+ task of ``dom`` (from :func:`~services.planner.pddl.writer.stop_at_goal`)
     from the full relaxed fixpoint; ``costs`` gives each ground action's cost
     (default: the domain's constants, unit without)."""
     init_set = set(init)
     costs = costs or CostModel(dom, None, None, lambda _name: False)
-    g = _Grounder(dom, objects, relaxed_index, init_set)
+    g = _Grounder(dom, objects, relaxed_index, init_set, check)
     goal_var = g.var.get((PLAN_END if PLAN_END in dom.predicates else GOAL_REACHED,))
     if goal_var is None:
         raise Unsupported("the goal is not in the relaxed fixpoint")
