@@ -31,6 +31,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from services.planner.checkpoint import Checkpoint, Interrupted
 from services.planner.pddl.ground import FactIndex, Relaxed
 from services.planner.pddl.model import Domain
 from services.planner.pddl.writer import stop_at_goal
@@ -116,12 +117,16 @@ class SkeletonProducer:
         self.fresh_streams = frozenset(fresh_streams) if fresh_streams is not None else None
         self.nice = nice
         self.deadline = time.perf_counter() + budget_s
+        self._closed = False
+        # the expansion, closure and grounding loops stop at the deadline or on close (Interrupted)
+        self._check = Checkpoint(self.deadline, lambda: self._closed)
         self.touch = touch_positions(task.domain)
         self.collector = Collector(task.domain)
         self.produced = 0
         self.exhausted = False
         self.exhausted_reason = ""
         self.refreshable = False  # the plain expansion is complete and exhausted: a refresh round may follow
+        self.interrupted_at: str | None = None  # what the deadline (or close) stopped half way, if anything
         self.dead: dict[tuple[str, tuple[str, ...]], str] = {}
         self.hints: list[Hint] = []
         self.stats: dict[str, float | int | str] = {
@@ -143,7 +148,6 @@ class SkeletonProducer:
         self._results: dict[int, Batch] = {}
         self._done = threading.Condition()
         self._ids = 0
-        self._closed = False
         self._thread = threading.Thread(target=self._loop, name="etamp-skeletons", daemon=True)
 
     # ---- the search's side --------------------------------------------------------------------------
@@ -188,6 +192,8 @@ class SkeletonProducer:
             else:
                 try:
                     batch = self._serve(rid, kind, args)
+                except Interrupted as stop:
+                    batch = self._interrupted(rid, kind, stop)
                 except Exception as exc:  # a planner or grounding bug ends this request, with its cause
                     log.exception("skeleton request %s failed", kind)
                     batch = Batch(rid, kind, status="error", message=f"{type(exc).__name__}: {exc}")
@@ -198,6 +204,21 @@ class SkeletonProducer:
             with self._done:
                 self._results[rid] = batch
                 self._done.notify_all()
+
+    def _interrupted(self, rid: int, kind: str, stop: Interrupted) -> Batch:
+        """A request whose expansion, closure or grounding was stopped half way: nothing more can come (the
+        expansion is left incomplete), so the producer is exhausted with the reason."""
+        exp = self._exp
+        self.interrupted_at = (
+            f"expanding and grounding the symbolic task at expansion level {exp.level} "
+            f"({len(exp.objects)} objects, {len(exp.facts.order)} facts)"
+        )
+        if stop.why == "closed":
+            self._exhaust("the search has ended")
+            return Batch(rid, kind, status="closed", message=f"stopped {self.interrupted_at}")
+        why = f"the skeleton stage ran out of time {self.interrupted_at}"
+        self._exhaust(why)
+        return Batch(rid, kind, status="timeout", message=why)
 
     def _serve(self, rid: int, kind: str, args: tuple[Any, ...]) -> Batch:
         if kind == "first":
@@ -238,11 +259,16 @@ class SkeletonProducer:
             fresh_streams=self.fresh_streams,
             dead=frozenset(self.dead),
             cost_spec=self.task.costs,
+            check=self._check,
         )
+
+    def _relaxed(self, exp: Expansion) -> Relaxed:
+        """The delete relaxation of the task's domain over the objects ``exp`` has now."""
+        return Relaxed(self.task.domain, exp.objects, self._check)
 
     def _reachable(self) -> bool:
         guarded, _, closure = self._guarded()
-        return Relaxed(guarded, self._exp.objects).holds(self.task.problem.goal, closure)
+        return Relaxed(guarded, self._exp.objects, self._check).holds(self.task.problem.goal, closure)
 
     def _guarded(self) -> tuple[Domain, set[str], FactIndex]:
         """The domain the planners see at this expansion (:func:`stop_at_goal`) and its delete-relaxed
@@ -255,7 +281,7 @@ class SkeletonProducer:
             guarded, consts = stop_at_goal(
                 self.task.domain, self.task.problem.goal, exp.objects, exp.uncertain
             )
-            closure = Relaxed(guarded, exp.objects).closure(exp.facts.order)
+            closure = Relaxed(guarded, exp.objects, self._check).closure(exp.facts.order)
             self._guard = (exp, state, guarded, consts, closure)
         return self._guard[2], self._guard[3], self._guard[4]
 
@@ -342,6 +368,7 @@ class SkeletonProducer:
                 grounder=self.grounder,
                 deadline=self.deadline,
                 closure=None if hints else closure,
+                check=self._check,
             )
         return self._grounded[key]
 
@@ -504,9 +531,9 @@ class SkeletonProducer:
         # the goal must stay reachable in the complete expansion (copies do not help a relaxed plan)
         probe = self._expansion()
         while probe.next_layer():
-            if Relaxed(self.task.domain, probe.objects).reachable(probe.facts.order, self.task.problem.goal):
+            if self._relaxed(probe).reachable(probe.facts.order, self.task.problem.goal):
                 return Batch(rid, "dead")
-        if Relaxed(self.task.domain, probe.objects).reachable(probe.facts.order, self.task.problem.goal):
+        if self._relaxed(probe).reachable(probe.facts.order, self.task.problem.goal):
             return Batch(rid, "dead")
         why = self._unreachable_reason()
         self._exhaust(why)
