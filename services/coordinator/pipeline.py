@@ -61,6 +61,15 @@ def run_pipeline(
         job = prepare(spec.task)
     except JobInputError as exc:
         return JobOutcome(status="failed", reason=f"invalid task: {exc}")
+    if cancel.is_set():  # preparing a large problem takes a while: a cancel or the budget may come first
+        return JobOutcome(status="cancelled", reason="cancelled by request", stats={"elapsed_s": elapsed()})
+    if elapsed() >= spec.budget_s:
+        return JobOutcome(
+            status="failed",
+            reason=f"the budget of {spec.budget_s:g} s ran out while the task was read and checked "
+            f"({elapsed():.2f} s), before the skeleton stage started; give the job a longer budget_s",
+            stats={"elapsed_s": elapsed()},
+        )
     if recorder is not None:
         if job.scene is not None:
             recorder.world(job.scene_dict)
@@ -77,7 +86,7 @@ def run_pipeline(
         k=spec.k,
         planner=planner,
         max_skeletons=spec.max_skeletons,
-        budget_s=spec.budget_s,
+        budget_s=max(0.001, spec.budget_s - elapsed()),  # the job's budget, not a fresh one
     )
     try:
         evaluator = evaluator_factory(job.scene_dict)
@@ -127,9 +136,10 @@ def run_pipeline(
         stats["skeletons"] = [s.to_json() for s in result.skeletons]
         if result.status == "cancelled":
             return JobOutcome(status="cancelled", reason="cancelled by request", stats=stats)
+        reason = first_skeleton_late(result, producer, spec) or result.reason or "no concrete plan found"
         if recorder is not None and not result.searched:
-            recorder.failure("skeletons", result.reason or "no skeleton")
-        return JobOutcome(status="failed", reason=result.reason or "no concrete plan found", stats=stats)
+            recorder.failure("skeletons", reason)
+        return JobOutcome(status="failed", reason=reason, stats=stats)
     skeleton = result.searched[result.plan.skeleton_index]
     actions = [(s.name, list(s.values), list(s.symbols)) for s in result.plan.steps if s.type == "action"]
     fields: dict[str, Any] = {
@@ -156,6 +166,21 @@ def run_pipeline(
             )
     return JobOutcome(
         status="succeeded", plan=plan_json, stats=stats, warning=early_stop_warning(result.stats, spec)
+    )
+
+
+def first_skeleton_late(result: Any, producer: Any, spec: JobSpec) -> str | None:
+    """The reason of a search that ended with no skeleton because the budget ran out first (the skeleton
+    stage was still expanding, grounding or planning), or None when that is not why it found none."""
+    if result.searched or result.stats.get("stopped_by") not in ("budget", "no skeletons"):
+        return None
+    stage = producer.interrupted_at
+    if result.stats.get("stopped_by") == "no skeletons" and not stage:
+        return None  # the stage ended on its own (no plan exists, or it failed): its reason stands
+    return (
+        f"the budget of {spec.budget_s:g} s ran out before the skeleton stage found a first skeleton (it "
+        f"was {stage or 'still planning'}); this says nothing about whether a plan exists: give the job a "
+        "longer budget_s"
     )
 
 
