@@ -19,7 +19,10 @@ from __future__ import annotations
 
 import builtins
 import json
+import logging
 import math
+import threading
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -31,6 +34,8 @@ from api.history import ProgressSample
 
 if TYPE_CHECKING:
     from api.notify import Notifier
+
+log = logging.getLogger(__name__)
 
 JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 STATES: tuple[JobState, ...] = ("queued", "running", "succeeded", "failed", "cancelled")
@@ -58,6 +63,44 @@ class StoreLocked(RuntimeError):
 
 class StoreUnavailable(RuntimeError):
     """The database cannot be reached or refused the request; the message says which and what to check."""
+
+
+class StoreFull(StoreUnavailable):
+    """The database cannot write: its disk is full (SQLite's "database or disk is full", PostgreSQL's
+    SQLSTATE 53100). Reads still work; writes get through again once space is freed."""
+
+
+class WriteHealth:
+    """Whether a store's writes get through: failing from the first failed write until a write that
+    changes a row lands again (a statement that matched nothing proves nothing). Logged once each way."""
+
+    def __init__(self, where: str) -> None:
+        self.where = where
+        self._lock = threading.Lock()
+        self._since: float | None = None  # time.monotonic() of the first failure of this outage
+        self._message = ""
+
+    def failed(self, message: str) -> None:
+        with self._lock:
+            first = self._since is None
+            if first:
+                self._since = time.monotonic()
+            self._message = message
+        if first:
+            log.error("the job store cannot write: %s", message)
+
+    def wrote(self) -> None:
+        with self._lock:
+            since, self._since = self._since, None
+        if since is not None:
+            log.warning("the job store %s writes again after %.1f s", self.where, time.monotonic() - since)
+
+    def problem(self) -> str | None:
+        """What is wrong, for /health; None while writes get through."""
+        with self._lock:
+            if self._since is None:
+                return None
+            return f"the job store cannot write (for {time.monotonic() - self._since:.0f} s): {self._message}"
 
 
 @dataclass(frozen=True)
@@ -254,9 +297,11 @@ class JobStore(ABC):
         from_states: Iterable[str] = ("running",),
         coordinator: str | None = None,
         attempt: int | None = None,
+        recording: str | None = None,
     ) -> bool:
         """Move a job to a finished state, once; False if it was not in one of ``from_states`` (or, with
-        ``coordinator`` and ``attempt``, no longer that coordinator's run)."""
+        ``coordinator`` and ``attempt``, no longer that coordinator's run). ``recording``: its recording's
+        file name, when the run could not record it at its start."""
 
     @abstractmethod
     def release(self, job_id: str, coordinator: str, attempt: int) -> bool:
@@ -302,6 +347,11 @@ class JobStore(ABC):
     @abstractmethod
     def clock(self) -> float:
         """The store's clock (seconds since the epoch) that leases are measured with."""
+
+    @property
+    @abstractmethod
+    def writes(self) -> WriteHealth:
+        """Whether this store's writes get through (/health says degraded while they do not)."""
 
 
 # -- URLs -------------------------------------------------------------------------------------------------

@@ -15,13 +15,14 @@ from typing import Any
 
 from api import migrations
 from api.notify import Notifier, PostgresNotifier
-from api.store import StoreUnavailable, redact
+from api.store import StoreFull, StoreUnavailable, redact
 from api.store_sql import Rows, SqlJobStore
 
 log = logging.getLogger(__name__)
 
 CONNECT_TIMEOUT_S = 5
 MIGRATE_LOCK = 0x6574616D70  # 'etamp': one migration at a time per database
+DISK_FULL = "53100"  # SQLSTATE disk_full
 
 
 def _psycopg() -> Any:
@@ -195,9 +196,13 @@ class PostgresJobStore(SqlJobStore):
                     f"{self.where} is unreachable (no connection within 10 s): {exc}"
                 ) from None
             except psycopg.OperationalError as exc:
-                raise StoreUnavailable(
-                    f"{self.where} failed: {str(exc).strip() or type(exc).__name__}"
-                ) from None
+                detail = str(exc).strip() or type(exc).__name__
+                if getattr(exc, "sqlstate", None) == DISK_FULL:
+                    raise StoreFull(
+                        f"{self.where} cannot write: the database server's disk is full ({detail}); free "
+                        "space there: queued and running jobs resume by themselves"
+                    ) from None
+                raise StoreUnavailable(f"{self.where} failed: {detail}") from None
         raise StoreUnavailable(f"{self.where} dropped two connections in a row")
 
     def close(self) -> None:

@@ -9,6 +9,7 @@ measured by one clock however many hosts renew them. Only the claim differs: Pos
 from __future__ import annotations
 
 import builtins
+import functools
 import json
 from abc import abstractmethod
 from collections.abc import Iterable, Sequence
@@ -28,6 +29,8 @@ from api.store import (
     JobStore,
     LeaseStatus,
     Page,
+    StoreUnavailable,
+    WriteHealth,
     lost_reason,
     to_json,
 )
@@ -37,6 +40,7 @@ COLUMNS = (
     "started_at, finished_at, coordinator, lease_expires_at, cancel_requested, recording"
 )
 Rows = Sequence[Sequence[Any]]
+_WRITES = frozenset({"INSERT", "UPDATE", "DELETE"})
 
 
 class SqlJobStore(JobStore):
@@ -51,11 +55,28 @@ class SqlJobStore(JobStore):
         ``durable=False``: a write whose loss in a crash of the database is harmless (progress, lease
         renewals, heartbeats): it need not wait for its commit to reach the disk."""
 
+    @functools.cached_property
+    def writes(self) -> WriteHealth:
+        return WriteHealth(self.where)
+
+    def _tracked(self, sql: str, args: Sequence[Any], durable: bool) -> tuple[Rows, int]:
+        """``_run``, noting in ``writes`` whether a write got through."""
+        write = sql.lstrip()[:6].upper() in _WRITES
+        try:
+            rows, changed = self._run(sql, args, durable=durable)
+        except StoreUnavailable as exc:
+            if write:
+                self.writes.failed(str(exc))
+            raise
+        if write and changed > 0:
+            self.writes.wrote()
+        return rows, changed
+
     def _rows(self, sql: str, args: Sequence[Any] = (), *, durable: bool = True) -> Rows:
-        return self._run(sql, args, durable=durable)[0]
+        return self._tracked(sql, args, durable)[0]
 
     def _changed(self, sql: str, args: Sequence[Any] = (), *, durable: bool = True) -> int:
-        return self._run(sql, args, durable=durable)[1]
+        return self._tracked(sql, args, durable)[1]
 
     def _fmt(self, sql: str) -> str:
         return sql.replace("{now}", self.clock_sql)
@@ -217,6 +238,7 @@ class SqlJobStore(JobStore):
         from_states: Iterable[str] = ("running",),
         coordinator: str | None = None,
         attempt: int | None = None,
+        recording: str | None = None,
     ) -> bool:
         assert state in FINISHED
         from_states = tuple(from_states)
@@ -240,6 +262,9 @@ class SqlJobStore(JobStore):
         if progress is not None:
             sets.append("progress=?")
             args.append(to_json(progress))
+        if recording is not None:
+            sets.append("recording=?")
+            args.append(recording)
         fence, fence_args = _fence(coordinator, attempt)
         return (
             self._changed(

@@ -17,7 +17,7 @@ from typing import Any
 
 from api import migrations
 from api.notify import LocalNotifier, Notifier
-from api.store import StoreLocked
+from api.store import StoreFull, StoreLocked, StoreUnavailable
 from api.store_sql import Rows, SqlJobStore
 
 
@@ -83,9 +83,25 @@ class SqliteJobStore(SqlJobStore):
     def _run(self, sql: str, args: Sequence[Any] = (), *, durable: bool = True) -> tuple[Rows, int]:
         # WAL with synchronous=NORMAL: no commit waits for the disk (a power cut may lose the last ones)
         with self._lock:
-            cur = self._db.execute(self._fmt(sql), tuple(args))
-            rows = cur.fetchall() if cur.description else []
+            try:
+                cur = self._db.execute(self._fmt(sql), tuple(args))
+                rows = cur.fetchall() if cur.description else []
+            except sqlite3.OperationalError as exc:
+                raise self._unavailable(exc) from None
             return rows, cur.rowcount
+
+    def _unavailable(self, exc: sqlite3.OperationalError) -> Exception:
+        """The store's own error for what SQLite reports about its file; other errors stay as they are
+        (a bug in a statement)."""
+        text = str(exc)
+        if "disk is full" in text or getattr(exc, "sqlite_errorcode", None) == sqlite3.SQLITE_FULL:
+            return StoreFull(
+                f"{self.path} cannot be written: the disk holding it is full ({text}); free space on "
+                f"that filesystem (df {self.path.parent}): queued and running jobs resume by themselves"
+            )
+        if "locked" in text or "disk I/O error" in text or "unable to open" in text:
+            return StoreUnavailable(f"{self.path} failed: {text}")
+        return exc
 
     def close(self) -> None:
         self._notifier.close()
