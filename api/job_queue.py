@@ -2,18 +2,20 @@
 
 The same slots run inside ``etamp serve`` (the embedded coordinator) and in every ``etamp coordinator``
 process. The store is the truth: a slot takes a job only by the store's claim (oldest first; two claims
-never get the same job), holds a lease on it that the keeper thread renews every ``lease_s / 3`` seconds,
-and writes progress and the outcome fenced by its coordinator id and attempt, so a coordinator that lost
-the lease (cut off from the database long enough for another to take the job over) cannot overwrite the
-new run. The keeper also hears of cancels (a signal, and the durable flag at each renewal), sends the
-coordinator's heartbeat and sweeps expired leases of dead coordinators (re-queued, or failed after
-``max_attempts`` starts).
+never get the same job), holds a lease on it that is renewed every ``lease_s / 3`` seconds, and writes
+progress and the outcome fenced by its coordinator id and attempt, so a coordinator that lost the lease
+(cut off from the database long enough for another to take the job over) cannot overwrite the new run.
+
+The rules (when to claim, renew, sweep, stop a run, and what a run's end becomes) are
+:class:`api.lifecycle.Lifecycle`, a state machine without I/O; this module is its thin adapter: one thread
+per slot carries out the slot's actions (claim, run, finish, release), a keeper thread the timed ones
+(renewals, heartbeat, sweep), and each result goes back in as an event. A store that cannot write (its
+disk full, the database down) never costs a slot: the write is retried with a backoff and the queue goes
+on by itself once it gets through (``store.writes`` says meanwhile what is wrong, for /health).
 
 Progress goes to the store's ``events`` signal (throttled to ``event_interval_s``; every API process
-passes it to its SSE streams) and to the store itself (every ``persist_interval_s``); the last one is
-saved with the outcome. On stop, running jobs are asked to stop; one that does not end with a result is
-given back to the queue at once on a shared store (another coordinator resumes it) or, on the embedded
-SQLite store, left 'running' for the next start's ``--on-restart`` policy.
+passes it to its SSE streams) and to the store itself (every ``persist_interval_s``, best effort); the
+last one is saved with the outcome.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import queue
 import socket
 import threading
 import time
@@ -31,14 +34,13 @@ from typing import Any, TypedDict
 
 from pydantic import ValidationError
 
+from api import lifecycle as lc
 from api.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
 from api.runner_protocol import JobRunner
 from api.settings import Settings
 from api.store import (
     CANCELLED_REASON,
     CoordinatorInfo,
-    JobRecord,
-    JobState,
     JobStore,
     StoreUnavailable,
     to_json,
@@ -51,6 +53,7 @@ __all__ = ["CANCELLED_REASON", "JobQueue", "plan_summary", "queue_from_settings"
 
 DEFAULT_LEASE_S = 10.0
 DEFAULT_MAX_ATTEMPTS = 3
+MAX_KEEPER_SLEEP_S = 1.0  # the keeper looks at the timers at least this often
 
 
 def new_coordinator_id() -> str:
@@ -63,14 +66,19 @@ def recording_name(job_id: str, attempt: int) -> str:
     return f"{job_id}.rrd" if attempt <= 1 else f"{job_id}.{attempt}.rrd"
 
 
+def monotonic_ms() -> int:
+    return int(time.monotonic() * 1000)
+
+
 @dataclass
 class _Live:
-    """A running job's in-memory side: its cancel event, its lease and its newest progress."""
+    """A running job's in-memory side: its cancel event, its newest progress and, once it ended, its
+    outcome waiting to be written."""
 
     attempt: int
-    lease_deadline: float  # monotonic time at which the lease surely ran out without a renewal
+    spec: dict[str, Any]  # as claimed
+    started_at: float | None = None
     cancel: threading.Event = field(default_factory=threading.Event)
-    user_cancelled: bool = False
     lost: bool = False  # the lease is gone: another coordinator may run the job now; write nothing
     progress: dict[str, Any] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
@@ -79,6 +87,8 @@ class _Live:
     unsaved: bool = False  # progress newer than the store's
     unsampled: bool = False  # progress newer than the last stored sample (api.history)
     sampler: ProgressSampler | None = None
+    recording: str | None = None  # its recording's name, when setting it at the start did not get through
+    outcome: JobOutcome | None = None
 
 
 class _Fence(TypedDict):
@@ -118,11 +128,21 @@ class JobQueue:
         self.progress_interval_s = progress_interval_s
         self.max_progress_samples = max_progress_samples
         self.started_at = time.time()
+        rules = lc.Rules(
+            max_running=max_running,
+            lease_ms=max(1, int(lease_s * 1000)),
+            poll_ms=max(1, int(poll_interval_s * 1000)),
+            exclusive=not store.shared,
+        )
+        self._machine = lc.Lifecycle(rules, monotonic_ms)
+        self._lock = threading.Lock()  # around the machine
         self._live: dict[str, _Live] = {}
-        self._cond = threading.Condition()
-        self._wakes = 0  # bumped by each "a job is queued" signal
-        self._stopping = False
-        self._threads: list[threading.Thread] = []
+        self._inboxes: list[queue.SimpleQueue[lc.Action]] = [queue.SimpleQueue() for _ in range(max_running)]
+        self._keeper_inbox: queue.SimpleQueue[lc.Action | None] = queue.SimpleQueue()
+        self._threads = [
+            threading.Thread(target=self._slot, args=(i,), name=f"etamp-job-slot-{i}", daemon=True)
+            for i in range(max_running)
+        ]
         self._stop_helpers = threading.Event()
         self._helpers = [
             threading.Thread(target=self._flusher, name="etamp-progress-flusher", daemon=True),
@@ -137,30 +157,22 @@ class JobQueue:
             self.recordings_dir.mkdir(parents=True, exist_ok=True)
         notifier = self.store.notifier
         self._unsubscribe = [
-            notifier.subscribe("jobs", lambda _payload: self._wake()),
+            notifier.subscribe("jobs", lambda _payload: self._feed(lc.Wake())),
             notifier.subscribe("cancel", self._on_cancel_signal),
-            notifier.subscribe("reconnected", lambda _payload: self._wake()),
+            notifier.subscribe("reconnected", lambda _payload: self._feed(lc.Wake())),
         ]
-        self._heartbeat()
-        for i in range(self.max_running):
-            t = threading.Thread(target=self._slot, name=f"etamp-job-slot-{i}", daemon=True)
+        for t in (*self._threads, *self._helpers):
             t.start()
-            self._threads.append(t)
-        for t in self._helpers:
-            t.start()
+        self._feed(lc.Start())
 
     def stop(self, timeout: float = 10.0) -> None:
-        """Stop taking jobs and ask running ones to stop; see the module's docstring for what happens to
-        jobs that do not finish with a result."""
-        with self._cond:
-            self._stopping = True
-            for live in self._live.values():
-                live.cancel.set()
-            self._cond.notify_all()
+        """Stop taking jobs and ask running ones to stop (see api.lifecycle for what becomes of them)."""
+        self._feed(lc.Stop())
         deadline = time.monotonic() + timeout
         for t in self._threads:
             t.join(max(0.0, deadline - time.monotonic()))
         self._stop_helpers.set()
+        self._keeper_inbox.put(None)
         for t in self._helpers:
             if t.is_alive():
                 t.join(2.0)
@@ -188,8 +200,8 @@ class JobQueue:
             return dict(live.progress)
 
     def running(self) -> list[str]:
-        with self._cond:
-            return list(self._live)
+        with self._lock:
+            return self._machine.running()
 
     def info(self) -> CoordinatorInfo:
         try:
@@ -207,77 +219,101 @@ class JobQueue:
             workers=workers,
         )
 
-    # -- signals ----------------------------------------------------------------------------------------
+    # -- the machine ------------------------------------------------------------------------------------
 
-    def _wake(self) -> None:
-        with self._cond:
-            self._wakes += 1
-            self._cond.notify_all()
+    def _feed(self, event: lc.Event) -> None:
+        """One event into the machine; its actions to the threads that carry them out."""
+        with self._lock:
+            actions = self._machine.handle(event)
+        for action in actions:
+            if isinstance(action, lc.StopRun):
+                live = self._live.get(action.job_id)
+                if live is not None:
+                    live.lost = live.lost or action.why == "lost"
+                    live.cancel.set()
+                if action.why == "lost":
+                    log.warning(
+                        "job %s: its lease is no longer ours (it lapsed and may be re-queued, or the job "
+                        "ended); stopping this run",
+                        action.job_id,
+                    )
+            elif isinstance(action, lc.Leave):
+                self._leave(action)
+            elif isinstance(action, lc.SLOT_ACTIONS):
+                self._inboxes[action.slot].put(action)
+            else:
+                self._keeper_inbox.put(action)
 
     def _on_cancel_signal(self, payload: dict[str, Any]) -> None:
-        live = self._live.get(str(payload.get("job")))
-        if live is not None:
-            live.user_cancelled = True
-            live.cancel.set()
+        self._feed(lc.CancelAsked(str(payload.get("job"))))
 
     # -- the slots --------------------------------------------------------------------------------------
 
-    def _slot(self) -> None:
-        backoff = 0.2
+    def _slot(self, index: int) -> None:
+        inbox = self._inboxes[index]
         while True:
-            with self._cond:
-                if self._stopping:
-                    return
-                wakes = self._wakes
-            try:
-                record = self.store.claim(self.id, self.lease_s, time.time())
-                backoff = 0.2
-            except StoreUnavailable as exc:
-                log.warning("cannot claim jobs: %s; retrying in %.1f s", exc, backoff)
-                record = None
-                time.sleep(backoff)
-                backoff = min(5.0, backoff * 2)
-                continue
-            if record is None:
-                with self._cond:
-                    if not self._stopping and self._wakes == wakes:
-                        self._cond.wait(self.poll_interval_s)
-                continue
-            with self._cond:
-                live = self._live[record.id] = _Live(record.attempts, time.monotonic() + self.lease_s)
-                # claimed while stopping: give it straight back (stop() sets _stopping on another thread
-                # during the claim; mypy keeps it narrowed to False from the loop's first check)
-                if self._stopping:
-                    live.cancel.set()  # type: ignore[unreachable]
-            try:
-                self._run(record, live)
-            except Exception:  # never lose a job or a slot to a bug here
-                log.exception("job %s: unexpected error in the job slot", record.id)
-                self._finish(
-                    record.id, live, "failed", reason="internal error in the job coordinator; see its log"
-                )
-            finally:
-                with self._cond:
-                    self._live.pop(record.id, None)
+            action = inbox.get()
+            if isinstance(action, lc.Exit):
+                return
+            self._feed(self._carry_out(action))
 
-    def _run(self, record: JobRecord, live: _Live) -> None:
-        job_id = record.id
+    def _carry_out(self, action: lc.Action) -> lc.Event:
+        """A slot's action against the store or the runner, and what came of it (never an exception: a bug
+        or a store error here must cost neither the job nor the slot)."""
+        match action:
+            case lc.Claim(slot):
+                try:
+                    record = self.store.claim(self.id, self.lease_s, time.time())
+                except Exception as exc:
+                    _log_store_error("claiming a job", exc)
+                    return lc.StoreFailed("claim", str(exc), slot=slot)
+                if record is None:
+                    return lc.NothingQueued(slot)
+                with self._lock:
+                    self._live[record.id] = _Live(record.attempts, record.spec, record.started_at)
+                return lc.Claimed(slot, record.id, record.attempts)
+            case lc.Run(slot, job_id, _attempt):
+                try:
+                    status, reason = self._run(job_id, self._live[job_id])
+                except Exception:
+                    log.exception("job %s: unexpected error in the job slot", job_id)
+                    self._live[job_id].outcome = JobOutcome(status="failed")
+                    status, reason = "failed", "internal error in the job coordinator; see its log"
+                return lc.RunEnded(slot, job_id, status, reason)
+            case lc.Finish() | lc.Release():
+                try:
+                    landed = self._write(action)
+                except Exception as exc:
+                    _log_store_error(f"recording the end of job {action.job_id}", exc)
+                    return lc.StoreFailed(
+                        "finish" if isinstance(action, lc.Finish) else "release",
+                        str(exc),
+                        slot=action.slot,
+                        job_id=action.job_id,
+                    )
+                with self._lock:
+                    self._live.pop(action.job_id, None)
+                return lc.Written(action.slot, action.job_id, landed)
+        raise AssertionError(f"not a slot action: {action!r}")
+
+    def _run(self, job_id: str, live: _Live) -> tuple[lc.Finished, str | None]:
+        """Run the job; its outcome waits in ``live`` for the machine's write."""
         fence = _Fence(coordinator=self.id, attempt=live.attempt)
         self.store.notifier.event(
             job_id,
             "state",
             {
                 "state": "running",
-                "started_at": record.started_at,
-                "attempts": record.attempts,
+                "started_at": live.started_at,
+                "attempts": live.attempt,
                 "coordinator": self.id,
             },
         )
         try:
-            spec = JobSpec.model_validate(record.spec)
+            spec = JobSpec.model_validate(live.spec)
         except ValidationError as exc:
-            self._finish(job_id, live, "failed", reason=f"the stored job is no longer valid: {exc}")
-            return
+            live.outcome = JobOutcome(status="failed", reason=f"the stored job is no longer valid: {exc}")
+            return "failed", live.outcome.reason
         with live.lock:
             live.sampler = ProgressSampler(
                 spec.budget_s, min_interval_s=self.progress_interval_s, max_samples=self.max_progress_samples
@@ -285,83 +321,97 @@ class JobQueue:
         recording = None
         if self.recordings_dir is not None:
             name = recording_name(job_id, live.attempt)
-            self.store.set_recording(job_id, name, **fence)
+            if not _best_effort(
+                f"naming job {job_id}'s recording", lambda: self.store.set_recording(job_id, name, **fence)
+            ):
+                live.recording = name  # written with the outcome instead
             recording = self.recordings_dir / name
         outcome = self._call_runner(job_id, spec, live, recording)
-
         with live.lock:
             progress = dict(live.progress)
-        if live.lost:
-            log.warning(
-                "job %s: its lease was lost during attempt %d; this run's outcome (%s) is dropped",
-                job_id,
-                live.attempt,
-                outcome.status,
+        if (
+            progress and not live.lost
+        ):  # the run's last report closes its curve (and, like every sample, is an event)
+            seq = _best_effort(
+                f"saving job {job_id}'s last progress sample",
+                lambda: self.store.append_progress(job_id, live.attempt, sample_of(progress)),
             )
-            return
-        if live.cancel.is_set() and not live.user_cancelled and outcome.status != "succeeded":
-            # stopped by a shutdown, not by a user
-            self._guard(lambda: self.store.save_progress(job_id, progress, **fence))
-            if self.store.shared and self._guard(lambda: self.store.release(job_id, self.id, live.attempt)):
+            self.store.notifier.event(job_id, "progress", json.loads(to_json(progress)), event_id=seq)
+        live.outcome = outcome
+        return outcome.status, outcome.reason
+
+    def _write(self, action: lc.Finish | lc.Release) -> bool:
+        """The machine's write of a run's end; False when the fence refused it (the lease was lost)."""
+        job_id = action.job_id
+        live = self._live.get(job_id) or _Live(action.attempt, {})
+        with live.lock:
+            progress = dict(live.progress)
+        if isinstance(action, lc.Release):
+            _best_effort(
+                f"saving job {job_id}'s progress",
+                lambda: self.store.save_progress(
+                    job_id, progress, coordinator=self.id, attempt=action.attempt
+                ),
+            )
+            released = self.store.release(job_id, self.id, action.attempt)
+            if released:
                 log.info("job %s: stopped by shutdown; given back to the queue", job_id)
                 self.store.notifier.event(job_id, "state", {"state": "queued", "released": True})
-            else:
-                log.info("job %s: stopped by shutdown; it resumes per --on-restart", job_id)
-            return
-        state = outcome.status
-        reason = outcome.reason
-        if live.user_cancelled and state != "succeeded":
-            state, reason = "cancelled", reason or CANCELLED_REASON
-        elif state == "failed" and not reason:
-            reason = "the planner failed without giving a reason; see the coordinator's log"
-        if progress:  # the run's last report closes its curve (and, like every sample, is an event)
-            seq = self._guard(lambda: self.store.append_progress(job_id, live.attempt, sample_of(progress)))
-            self.store.notifier.event(job_id, "progress", json.loads(to_json(progress)), event_id=seq)
-        self._finish(
-            job_id,
-            live,
-            state,
-            reason=reason,
-            plan=outcome.plan,
-            stats=outcome.stats,
-            summary=plan_summary(outcome),
-            progress=progress,
-        )
-
-    def _finish(self, job_id: str, live: _Live, state: JobState, **fields: Any) -> None:
-        def write() -> bool:
-            return self.store.finish(
-                job_id,
-                state,
-                time.time(),
-                coordinator=self.id,
-                attempt=live.attempt,
-                **fields,
+            return released
+        outcome = live.outcome or JobOutcome(status="failed")
+        fields: dict[str, Any] = {
+            "reason": action.reason,
+            "plan": outcome.plan,
+            "stats": outcome.stats,
+            "summary": plan_summary(outcome),
+            "progress": progress,
+            "recording": live.recording,
+        }
+        state: lc.Finished = action.state
+        try:
+            done = self._finish(job_id, action.attempt, state, fields)
+        except StoreUnavailable as exc:
+            if action.fallback is None:
+                raise
+            log.error("job %s: its outcome could not be stored (%s); recording it as failed", job_id, exc)
+            state = "failed"
+            done = self._finish(
+                job_id, action.attempt, state, {"reason": action.fallback, "recording": live.recording}
             )
-
-        done = self._guard(write, retries=8)
         if done:
             self.store.notifier.event(job_id, "end", {"state": state})
-        elif done is False:
+        else:
             log.warning(
                 "job %s: not recorded as %s: it is no longer this coordinator's run (lease lost)",
                 job_id,
                 state,
             )
+        return done
 
-    def _guard(self, write: Any, retries: int = 3) -> Any:
-        """A write that survives a short database outage; None if it never got through."""
-        delay = 0.2
-        for attempt in range(retries):
-            try:
-                return write()
-            except StoreUnavailable as exc:
-                if attempt == retries - 1:
-                    log.error("giving up a store write after %d tries: %s", retries, exc)
-                    return None
-                time.sleep(delay)
-                delay = min(5.0, delay * 2)
-        return None
+    def _finish(self, job_id: str, attempt: int, state: lc.Finished, fields: dict[str, Any]) -> bool:
+        return self.store.finish(job_id, state, time.time(), coordinator=self.id, attempt=attempt, **fields)
+
+    def _leave(self, action: lc.Leave) -> None:
+        with self._lock:
+            live = self._live.pop(action.job_id, None)
+        if action.lost:
+            status = live.outcome.status if live is not None and live.outcome is not None else "?"
+            log.warning(
+                "job %s: its lease was lost during this run; its outcome (%s) is dropped",
+                action.job_id,
+                status,
+            )
+            return
+        if live is not None:
+            with live.lock:
+                progress = dict(live.progress)
+            _best_effort(
+                f"saving job {action.job_id}'s progress",
+                lambda: self.store.save_progress(
+                    action.job_id, progress, coordinator=self.id, attempt=live.attempt
+                ),
+            )
+        log.info("job %s: stopped by shutdown; it resumes per --on-restart", action.job_id)
 
     def _call_runner(self, job_id: str, spec: JobSpec, live: _Live, recording: Path | None) -> JobOutcome:
         def progress(update: dict[str, Any]) -> None:
@@ -408,11 +458,13 @@ class JobQueue:
             save = time.monotonic() - last_save >= self.persist_interval_s
             if save:
                 last_save = time.monotonic()
-            with self._cond:
-                lives = list(self._live.items())
             now = time.monotonic()
+            with self._lock:
+                lives = list(self._live.items())
             for job_id, live in lives:
                 with live.lock:
+                    if live.outcome is not None:
+                        continue  # ended: the outcome's write carries its last progress
                     send, live.unsent = live.unsent, False
                     store, live.unsaved = save and live.unsaved, live.unsaved and not save
                     sample = False
@@ -442,75 +494,80 @@ class JobQueue:
                             coordinator=self.id,
                             attempt=live.attempt,
                         )
+                except StoreUnavailable as exc:  # best effort: the store logs the outage once
+                    log.debug("job %s: saving progress failed: %s", job_id, exc)
                 except Exception:  # keep flushing the other jobs
                     log.exception("job %s: saving progress failed", job_id)
 
     # -- leases, heartbeat, sweep -----------------------------------------------------------------------
 
     def _keeper(self) -> None:
-        tick = max(0.05, self.lease_s / 3)
-        while not self._stop_helpers.wait(tick):
-            self._renew_all()
-            self._heartbeat()
-            self._sweep()
-
-    def _renew_all(self) -> None:
-        with self._cond:
-            lives = list(self._live.items())
-        for job_id, live in lives:
-            if live.lost:
-                continue
+        """The timed actions: renewals, heartbeats, sweeps, fed a Tick whenever the machine has one due."""
+        while True:
+            with self._lock:
+                due_ms = self._machine.next_due_ms()
+            # at least 10 ms: a timer the machine cannot act on yet never makes this loop spin
+            wait_s = min(MAX_KEEPER_SLEEP_S, max(0.01, (due_ms - monotonic_ms()) / 1000))
             try:
-                status = self.store.renew(job_id, self.id, live.attempt, self.lease_s)
-            except StoreUnavailable as exc:
-                if time.monotonic() >= live.lease_deadline:
-                    log.error(
-                        "job %s: the store was unreachable for the whole lease (%s); stopping it: "
-                        "another coordinator may run it now",
-                        job_id,
-                        exc,
-                    )
-                    live.lost = True
-                    live.cancel.set()
-                else:
-                    log.warning("job %s: renewing its lease failed (%s); retrying", job_id, exc)
+                action = self._keeper_inbox.get(timeout=wait_s)
+            except queue.Empty:
+                self._feed(lc.Tick())
                 continue
-            if status == "lost":
-                if live.cancel.is_set() and self._stopping:
-                    continue
-                log.warning(
-                    "job %s: its lease is no longer ours (it expired and was re-queued, or the job "
-                    "ended); stopping this run",
-                    job_id,
-                )
-                live.lost = True
-                live.cancel.set()
-                continue
-            live.lease_deadline = time.monotonic() + self.lease_s
-            if status == "cancel" and not live.user_cancelled:
-                live.user_cancelled = True
-                live.cancel.set()
+            if action is None:
+                return
+            self._feed(self._keep(action))
 
-    def _heartbeat(self) -> None:
-        try:
-            self.store.heartbeat(self.info())
-        except StoreUnavailable as exc:
-            log.warning("heartbeat failed: %s", exc)
+    def _keep(self, action: lc.Action) -> lc.Event:
+        match action:
+            case lc.Renew(job_id, attempt):
+                try:
+                    status = self.store.renew(job_id, self.id, attempt, self.lease_s)
+                except Exception as exc:
+                    _log_store_error(f"renewing job {job_id}'s lease", exc)
+                    return lc.StoreFailed("renew", str(exc), job_id=job_id)
+                return lc.Renewed(job_id, status)
+            case lc.Heartbeat():
+                try:
+                    self.store.heartbeat(self.info())
+                except Exception as exc:
+                    _log_store_error("the heartbeat", exc)
+                    return lc.StoreFailed("heartbeat", str(exc))
+                return lc.StoreDone("heartbeat")
+            case lc.Sweep():
+                try:
+                    self._sweep()
+                except Exception as exc:
+                    _log_store_error("sweeping expired leases", exc)
+                    return lc.StoreFailed("sweep", str(exc))
+                return lc.StoreDone("sweep")
+        raise AssertionError(f"not a keeper action: {action!r}")
 
     def _sweep(self) -> None:
-        try:
-            for job in self.store.expire_leases(time.time(), self.max_attempts):
-                log.warning(
-                    "job %s: the lease of coordinator %s expired after attempt %d: %s",
-                    job.id,
-                    job.coordinator,
-                    job.attempts,
-                    {"queued": "re-queued", "failed": "failed", "cancelled": "cancelled (as asked)"}[
-                        job.state
-                    ],
-                )
-        except StoreUnavailable as exc:
-            log.warning("sweeping expired leases failed: %s", exc)
+        for job in self.store.expire_leases(time.time(), self.max_attempts):
+            log.warning(
+                "job %s: the lease of coordinator %s expired after attempt %d: %s",
+                job.id,
+                job.coordinator,
+                job.attempts,
+                {"queued": "re-queued", "failed": "failed", "cancelled": "cancelled (as asked)"}[job.state],
+            )
+
+
+def _log_store_error(what: str, exc: Exception) -> None:
+    """A store error is expected in an outage (the store logs the outage once); anything else is a bug."""
+    if isinstance(exc, StoreUnavailable):
+        log.debug("%s failed: %s", what, exc)
+    else:
+        log.error("%s failed", what, exc_info=exc)
+
+
+def _best_effort(what: str, write: Any) -> Any:
+    """A store call whose failure the run survives; None if it did not get through."""
+    try:
+        return write()
+    except Exception as exc:
+        _log_store_error(what, exc)
+        return None
 
 
 def plan_summary(outcome: JobOutcome) -> dict[str, Any]:
