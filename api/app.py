@@ -28,7 +28,7 @@ from api.routes import health, jobs, live, preview, progress, tasks, workers
 from api.runner_protocol import JobRunner
 from api.service import Service
 from api.settings import Settings
-from api.store import JobStore, StoreUnavailable, open_store
+from api.store import JobStore, StoreFull, StoreUnavailable, open_store
 
 log = logging.getLogger(__name__)
 
@@ -134,7 +134,15 @@ def _document_bearer_token(app: FastAPI) -> None:
 
 
 async def _store_unavailable(request: Request, exc: Exception) -> JSONResponse:
+    """503 while the database cannot be reached; 507 Insufficient Storage while its disk is full (nothing
+    was changed: the request may be sent again once space is freed)."""
     log.warning("%s %s: %s", request.method, request.url.path, exc)
+    if isinstance(exc, StoreFull):
+        return JSONResponse(
+            status_code=507,
+            content={"detail": f"the job store cannot write, so nothing was changed: {exc}"},
+            headers={"Retry-After": "10"},
+        )
     return JSONResponse(
         status_code=503,
         content={"detail": f"the job store is unavailable: {exc}"},

@@ -26,8 +26,8 @@ def version() -> str:
 
 
 def health_of(service: Service) -> Health:
-    """``degraded`` (with the reasons) while no coordinator or no worker is live: a job submitted now would
-    wait (or fail)."""
+    """``degraded`` (with the reasons) while no coordinator or no worker is live, or the job store cannot
+    write (a full disk): a job submitted now would wait, fail, or not be taken."""
     problems: list[str] = []
     coordinators = []
     live = 0
@@ -42,6 +42,9 @@ def health_of(service: Service) -> Health:
             )
     except StoreUnavailable as exc:
         problems.append(f"the job store is unavailable: {exc}")
+    unwritable = service.store.writes.problem()  # reads work on a full disk; writes (new jobs) do not
+    if unwritable is not None:
+        problems.append(unwritable)
     try:
         workers: list[dict[str, Any]] = service.workers() if coordinators else []
         live = sum(1 for w in workers if w.get("alive", True) and not w.get("draining", False))

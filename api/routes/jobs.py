@@ -31,6 +31,10 @@ NOT_FOUND: Responses = {404: {"model": ErrorBody, "description": "no such job"}}
 INVALID: Responses = {
     422: {"model": ValidationErrorBody, "description": "invalid request; each problem names its field"}
 }
+STORE: Responses = {
+    503: {"model": ErrorBody, "description": "the job store is unreachable; nothing was changed"},
+    507: {"model": ErrorBody, "description": "the job store's disk is full; nothing was changed"},
+}
 
 
 def view(service: Service, record: JobRecord) -> JobView:
@@ -48,7 +52,7 @@ def view(service: Service, record: JobRecord) -> JobView:
     "",
     status_code=202,
     response_model=JobCreated,
-    responses={**INVALID, 413: {"model": ErrorBody, "description": "request body too large"}},
+    responses={**INVALID, **STORE, 413: {"model": ErrorBody, "description": "request body too large"}},
     summary="submit a planning job",
 )
 def submit_job(spec: JobSpec, service: ServiceDep, response: Response) -> Any:
@@ -104,6 +108,7 @@ class CancelRequest(BaseModel):
     response_model=JobView,
     responses={
         **NOT_FOUND,
+        **STORE,
         409: {"model": ErrorBody, "description": "the job already finished"},
         415: {"model": ErrorBody, "description": "neither a JSON body nor an X-Requested-With header"},
     },
