@@ -1,17 +1,20 @@
 """One store test suite, run against both implementations: the SQLite file and PostgreSQL (a private
-cluster, tests/conftest.py). Every behaviour the queue and the coordinators rely on is here."""
+cluster, tests/conftest.py). Every behaviour the queue and the coordinators rely on is here.
+
+Leases run on the store's own clock, which a test cannot advance; a lease that has run out is made by
+giving it a negative length (its end lies in the past at once), so no test sleeps for a lease to pass."""
 
 from __future__ import annotations
 
 import sqlite3
 import threading
-import time
 
 import pytest
 
 from api import migrations
 from api.store import CANCELLED_REASON, INTERRUPTED_REASON, CoordinatorInfo, JobStore, open_store
 from api.store_sqlite import SqliteJobStore
+from tests.api.process_support import wait_for
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])
@@ -116,9 +119,9 @@ def test_cancel_queued_running_finished_missing(store):
 def test_an_expired_lease_requeues_the_job_in_its_place(make_store):
     store = make_store()
     _jobs(store, "a", "b")
-    assert store.claim("c1", 0.3, 2.0).id == "a"
+    assert store.claim("c1", 30, 2.0).id == "a"
     assert store.expire_leases(3.0, max_attempts=3) == [], "the lease still runs"
-    time.sleep(0.5)
+    assert store.renew("a", "c1", 1, -1.0) == "held"  # its last renewal ends in the past: it ran out
     expired = store.expire_leases(3.0, max_attempts=3)
     assert [(e.id, e.state, e.attempts, e.coordinator) for e in expired] == [("a", "queued", 1, "c1")]
     assert store.ids_in_state("queued") == ["a", "b"], "re-queued in its place"
@@ -133,8 +136,7 @@ def test_an_expired_lease_requeues_the_job_in_its_place(make_store):
 def test_a_job_is_failed_after_max_attempts_and_cancel_wins_over_requeue(store):
     _jobs(store, "a", "b")
     for attempt in (1, 2):
-        assert store.claim("c1", 0.2, 2.0).id == "a"
-        time.sleep(0.3)
+        assert store.claim("c1", -1.0, 2.0).id == "a"  # a lease that has run out already
         assert [e.state for e in store.expire_leases(3.0, max_attempts=2)] == (
             ["queued"] if attempt == 1 else ["failed"]
         )
@@ -145,9 +147,8 @@ def test_a_job_is_failed_after_max_attempts_and_cancel_wins_over_requeue(store):
         and "2 attempt" in rec.reason
         and "coordinator" in rec.reason
     )
-    assert store.claim("c1", 0.2, 4.0).id == "b"
+    assert store.claim("c1", -1.0, 4.0).id == "b"
     store.cancel("b", 4.0)
-    time.sleep(0.3)
     assert [(e.id, e.state) for e in store.expire_leases(5.0, max_attempts=3)] == [("b", "cancelled")]
 
 
@@ -226,8 +227,9 @@ def test_coordinator_heartbeats(store):
     info.running = []
     store.heartbeat(info)
     assert store.coordinators(10)[0].running == []
-    time.sleep(0.3)
-    assert store.coordinators(max_age_s=0.2) == [], "silent coordinators drop out"
+    # a window that ends before the last heartbeats (the store's clock cannot be advanced): silent
+    # coordinators drop out
+    assert store.coordinators(max_age_s=-1.0) == [], "silent coordinators drop out"
     store.remove_coordinator("c1")
     assert [c.id for c in store.coordinators(10)] == ["c2"]
 
@@ -235,16 +237,22 @@ def test_coordinator_heartbeats(store):
 def test_signals_reach_other_handles(make_store):
     sender, listener = make_store(), make_store()
     got: dict[str, list] = {"jobs": [], "cancel": [], "events": []}
-    for channel in got:
-        listener.notifier.subscribe(channel, got[channel].append)
+    both_events = threading.Event()
+
+    def on_event(payload: dict) -> None:
+        got["events"].append(payload)
+        if len(got["events"]) >= 2:
+            both_events.set()
+
+    listener.notifier.subscribe("jobs", got["jobs"].append)
+    listener.notifier.subscribe("cancel", got["cancel"].append)
+    listener.notifier.subscribe("events", on_event)
     sender.create("a", {}, 1.0)
     sender.claim("c1", 30, 2.0)
     sender.cancel("a", 3.0)
     sender.notifier.event("a", "progress", {"iterations": 3})
     sender.notifier.event("a", "progress", {"big": "x" * 10_000})  # over NOTIFY's limit: sent without data
-    deadline = time.monotonic() + 5
-    while len(got["events"]) < 2 and time.monotonic() < deadline:
-        time.sleep(0.02)
+    assert both_events.wait(30), got  # signals go in order: the jobs and cancel ones came before
     assert got["jobs"] == [{"job": "a"}] and got["cancel"] == [{"job": "a"}]
     assert got["events"][0] == {"job": "a", "kind": "progress", "data": {"iterations": 3}}
     assert got["events"][1]["job"] == "a" and (
@@ -324,20 +332,23 @@ def test_postgres_store_and_signals_survive_a_database_restart(pg_cluster, pg_ur
     from api.store import StoreUnavailable
 
     def retry(call):
-        for _ in range(20):
+        def attempt():
             try:
-                return call()
+                return (call(),)
             except StoreUnavailable:
-                time.sleep(0.2)
-        raise AssertionError("the store did not come back")
+                return None
+
+        return wait_for(attempt, 60, "the store to come back", interval=0.2)[0]
 
     assert retry(lambda: store.get("a")).state == "queued", "committed before the restart: kept"
     retry(lambda: store.create("b", {}, 2.0))
-    deadline = time.monotonic() + 10
-    while not got and time.monotonic() < deadline:  # the listener reconnects by itself
+
+    def heard() -> bool:  # the listener reconnects by itself; an event sent before that is not heard
         store.notifier.event("b", "progress", {"i": 1})
-        time.sleep(0.3)
-    assert got and got[0]["job"] == "b"
+        return bool(got)
+
+    wait_for(heard, 60, "an event through the reconnected listener", interval=0.3)
+    assert got[0]["job"] == "b"
     store.close()
 
 
