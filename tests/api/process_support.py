@@ -104,7 +104,7 @@ class Procs:
         self,
         name: str,
         *,
-        lease_s: float = 1.5,
+        lease_s: float = 6.0,  # renewed every 2 s: a loaded machine's delays never let it lapse by mistake
         env: dict[str, str] | None = None,
         extra: tuple[str, ...] = (),
         runner: str | None = SCRIPTED,

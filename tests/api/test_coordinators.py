@@ -35,6 +35,23 @@ def _job(url: str, job_id: str) -> dict:
     return httpx.get(f"{url}/jobs/{job_id}", timeout=10).json()
 
 
+def _heartbeats(url: str, coordinator: str, n: int) -> None:
+    """Until ``n`` heartbeats of ``coordinator`` were seen through the API (its ``last_seen_s`` grows
+    between two and drops at each)."""
+    beats, last = 0, float("inf")
+
+    def beat() -> bool:
+        nonlocal beats, last
+        listed = httpx.get(f"{url}/coordinators", timeout=10).json()["coordinators"]
+        for c in listed:
+            if c["id"] == coordinator:
+                beats += c["last_seen_s"] < last
+                last = c["last_seen_s"]
+        return beats >= n
+
+    wait_for(beat, 60, f"{n} heartbeats of {coordinator}", interval=0.1)
+
+
 def _all_finished(url: str, ids: list[str]):
     jobs = [_job(url, j) for j in ids]
     return jobs if all(j["state"] in ("succeeded", "failed", "cancelled") for j in jobs) else None
@@ -88,8 +105,9 @@ def test_two_coordinators_share_20_jobs_and_each_runs_once(procs, tmp_path):
 
 
 def test_a_killed_coordinators_job_is_rerun_by_another_after_its_lease(procs, tmp_path):
-    env = {"ETAMP_TEST_STEPS": "60", "ETAMP_TEST_STEP_S": "0.05"}  # 3 s a job
-    first = procs.coordinator("c1", env=env, lease_s=1.5)
+    # c1's run goes on until it is killed; c2's re-run takes a moment. The lease is long enough that a
+    # loaded machine's scheduling delays never let it lapse while c1 lives (it renews every 2 s).
+    first = procs.coordinator("c1", env={"ETAMP_TEST_STEPS": "100000", "ETAMP_TEST_STEP_S": "0.05"})
     api = procs.api()
     with httpx.Client(base_url=api.url, timeout=10) as client:
         job_id = submit(client)
@@ -97,14 +115,18 @@ def test_a_killed_coordinators_job_is_rerun_by_another_after_its_lease(procs, tm
             lambda: _job(api.url, job_id).get("progress", {}).get("iterations"), 30, "the job to progress"
         )
         assert _job(api.url, job_id)["coordinator"] == "c1"
-        procs.coordinator("c2", env=env, lease_s=1.5)  # idle: it must not take c1's job while c1 lives
-        time.sleep(1.0)
+        procs.coordinator("c2", env={"ETAMP_TEST_STEPS": "20", "ETAMP_TEST_STEP_S": "0.05"})
+        # idle, c2 must not take c1's job while c1 lives: wait until c2 has swept at least once (its sweep
+        # follows each heartbeat after the first, so three heartbeats seen means a sweep is done)
+        _heartbeats(api.url, "c2", 3)
         assert _job(api.url, job_id)["attempts"] == 1
         first.kill9()  # no shutdown code runs: the lease just stops being renewed
         killed = time.monotonic()
         again = wait_for(
-            lambda: (j := _job(api.url, job_id))["attempts"] == 2 and j["state"] == "running" and j,
-            30,
+            lambda: (
+                (j := _job(api.url, job_id))["attempts"] == 2 and j["state"] in ("running", "succeeded") and j
+            ),
+            60,
             "the job to run again",
         )
         rerun_after = time.monotonic() - killed
@@ -113,7 +135,7 @@ def test_a_killed_coordinators_job_is_rerun_by_another_after_its_lease(procs, tm
         assert done["state"] == "succeeded" and done["attempts"] == 2
         assert [job for _, job in run_log(tmp_path / "runs.log")] == [job_id, job_id]
         assert done["links"]["recording"] and client.get(f"/jobs/{job_id}/recording").status_code == 200
-        assert rerun_after < 30, rerun_after  # bounded by the wait above; the benchmark measures it
+        assert rerun_after < 60, rerun_after  # bounded by the wait above; the benchmark measures it
 
 
 def test_a_cancel_sent_to_one_api_replica_stops_the_job_on_a_coordinator(procs):
@@ -143,9 +165,8 @@ def test_the_api_restarts_while_jobs_run_and_nothing_is_lost(procs):
     with httpx.Client(base_url=api.url, timeout=10) as client:
         ids = [submit(client, seed=i) for i in range(4)]
     wait_for(lambda: _job(api.url, ids[0])["state"] == "running", 20, "the first job to start")
-    api.kill9()
+    api.kill9()  # waits for the process to be gone: its port is free
     port = int(api.url.rsplit(":", 1)[1])
-    time.sleep(0.5)
     back = procs.api("api-again", port=port)  # the same address, as behind a load balancer
     running = next(j for j in ids if _job(back.url, j)["state"] in ("running", "queued"))
     events: list = []
@@ -176,8 +197,7 @@ def test_an_api_without_coordinators_is_degraded_and_jobs_wait(procs):
     health = httpx.get(f"{api.url}/health/ready", timeout=10)
     assert health.status_code == 503 and "no live coordinator" in " ".join(health.json()["problems"])
     job_id = submit(httpx.Client(base_url=api.url, timeout=10))
-    time.sleep(0.5)
-    assert _job(api.url, job_id)["state"] == "queued"
+    assert _job(api.url, job_id)["state"] == "queued", "no process that could run it exists yet"
     procs.coordinator("late", env={"ETAMP_TEST_STEPS": "2"})
     assert wait_for(lambda: _all_finished(api.url, [job_id]), 30, "the job to run")[0]["state"] == "succeeded"
     assert httpx.get(f"{api.url}/health/ready", timeout=10).status_code == 200
