@@ -38,8 +38,9 @@ def test_a_viewer_that_comes_before_the_file_waits_and_follows_it_to_the_end(tmp
 
     async def main() -> list[tuple[float, bytes]]:
         viewer = asyncio.ensure_future(_collect(relay, "j1", path, done.is_set))
-        await asyncio.sleep(0.2)  # the job has not started: no file yet, the viewer waits
-        assert relay.viewers("j1") == 1 and not path.exists()
+        while relay.viewers("j1") == 0:  # the viewer is connected; the job has not started: no file yet
+            await asyncio.sleep(0.01)
+        assert not path.exists()
         writer = threading.Thread(
             target=_writer, args=(path, done), kwargs={"events": 30, "gap_s": 0.05, "started": started}
         )
@@ -71,7 +72,8 @@ def test_a_replaced_recording_ends_the_stream_of_the_old_one(tmp_path) -> None:
 
     async def main() -> list[tuple[float, bytes]]:
         viewer = asyncio.ensure_future(_collect(relay, "j3", path, lambda: False))
-        await asyncio.sleep(0.1)
+        while relay.stats.bytes_sent < len(b"first attempt's bytes"):  # the viewer has the first file
+            await asyncio.sleep(0.01)
         fresh = tmp_path / "new.rrd"
         fresh.write_bytes(b"second attempt")
         fresh.replace(path)  # a re-queued job writes its recording anew

@@ -78,9 +78,10 @@ def test_the_history_of_a_real_job_is_its_whole_curve(service) -> None:
     history = service.client.get(job["links"]["progress"]).json()
     samples = history["samples"]
     assert history["complete"] and history["interval_s"] == pytest.approx(0.5)
-    # throttled: about one sample per interval over the run, not one per report
+    # throttled: at most one sample per interval over the run, not one per report (how many the run gets
+    # depends on how long it searched on this machine: the sampling rule itself is the unit test below's)
     run_s = job["progress"]["elapsed_s"]
-    assert 0.5 * run_s / history["interval_s"] <= len(samples) <= run_s / history["interval_s"] + 6
+    assert 2 <= len(samples) <= run_s / history["interval_s"] + 6
     seqs = [s["seq"] for s in samples]
     assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
     elapsed = [s["elapsed_s"] for s in samples]
@@ -103,7 +104,15 @@ def test_events_resume_after_the_last_event_id(service) -> None:
             first = _events(resp, stop_after=2)  # then the connection drops
         ids = [int(i) for k, i, _ in first if k == "progress" and i]
         assert first[0][0] == "snapshot" and len(ids) == 2
-        time.sleep(1.5)  # samples are stored meanwhile
+
+        def stored_after() -> int:  # samples stored since the connection dropped
+            samples = service.client.get(f"/jobs/{job_id}/progress", params={"after": ids[-1]}).json()
+            return len(samples["samples"])
+
+        deadline = time.monotonic() + 60
+        while stored_after() < 3:
+            assert time.monotonic() < deadline, "no samples were stored after the stream dropped"
+            time.sleep(0.05)
         with client.stream("GET", f"/jobs/{job_id}/events", headers={"Last-Event-ID": str(ids[-1])}) as resp:
             resumed = _events(resp)
     assert resumed[-1][0] == "end"

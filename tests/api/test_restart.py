@@ -3,8 +3,10 @@ and the one that was running is re-queued or marked interrupted (--on-restart)."
 
 from __future__ import annotations
 
+import json
 import os
 import signal
+import sqlite3
 import subprocess
 import sys
 import threading
@@ -43,7 +45,11 @@ def test_graceful_restart_loses_nothing(make_service, policy):
     first.hold = threading.Event()
     running = submit(live.client)
     wait_state(live.client, running, "running")
-    time.sleep(0.2)  # let its progress be saved
+    store = live.server.config.app.state.service.store
+    deadline = time.monotonic() + 30
+    while not store.get(running).progress.get("iterations"):  # its progress saved
+        assert time.monotonic() < deadline, "the running job's progress was never saved"
+        time.sleep(0.02)
     queued = [submit(live.client, seed=i) for i in (5, 6)]
     live.stop()
     assert first.cancelled == [running], "stopping asked the running job to stop"
@@ -52,6 +58,21 @@ def test_graceful_restart_loses_nothing(make_service, policy):
     _check_after_restart(
         make_service(second, max_running=1, on_restart=policy), second, policy, done, running, queued
     )
+
+
+def _wait_saved_progress(data_dir, job_id: str, timeout_s: float = 30) -> None:
+    """Until the job's progress is in the SQLite file (read beside the service, as WAL allows)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        db = sqlite3.connect(f"file:{data_dir / 'jobs.sqlite3'}?mode=ro", uri=True, timeout=10)
+        try:
+            row = db.execute("SELECT progress FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        finally:
+            db.close()
+        if row and json.loads(row[0]).get("iterations"):
+            return
+        assert time.monotonic() < deadline, "the running job's progress was never saved"
+        time.sleep(0.05)
 
 
 def _serve_subprocess(data_dir, env_extra):
@@ -99,7 +120,7 @@ def test_crash_restart_loses_nothing(make_service, data_dir, policy):
             while not client.get(f"/jobs/{running}").json()["progress"].get("iterations"):
                 assert time.monotonic() < deadline
                 time.sleep(0.05)
-            time.sleep(0.2)  # a save of its progress
+            _wait_saved_progress(data_dir, running)  # read from the file the killed service leaves
             queued = [submit(client, seed=i) for i in (5, 6)]
             assert job["attempts"] == 1
         proc.send_signal(signal.SIGKILL)  # no shutdown code runs
