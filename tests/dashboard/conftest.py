@@ -17,6 +17,10 @@ import pytest
 from tests.dashboard.runner_support import RecordingRunner
 
 CHROMIUM = Path("/usr/bin/chromium")
+# how long a browser test waits for a condition before it fails: a bound, never a duration waited out. The
+# software-rendered viewer and the page share 2 cores with the whole suite; at a load average of 12 the
+# default 5 s (and 30 s) ran out while the page was merely slow
+PATIENCE_MS = 90_000
 REPO = Path(__file__).resolve().parents[2]
 ARTIFACTS = REPO / "artifacts" / "dashboard"
 CHROMIUM_ARGS = [
@@ -114,7 +118,11 @@ def browser() -> Iterator[object]:
 @pytest.fixture
 def page(browser) -> Iterator[object]:
     """A fresh page whose console errors and uncaught exceptions (in any frame) are in ``page.errors``."""
+    from playwright.sync_api import expect
+
     context = browser.new_context(viewport={"width": 1360, "height": 900})
+    context.set_default_timeout(PATIENCE_MS)  # wait_for_function, clicks, fills ...
+    expect.set_options(timeout=PATIENCE_MS)  # ... and every expect() without its own timeout
     page = context.new_page()
     errors: list[str] = []
     page.on("console", lambda m: errors.append(f"console.{m.type}: {m.text}") if m.type == "error" else None)

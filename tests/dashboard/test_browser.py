@@ -11,10 +11,10 @@ from urllib.parse import parse_qs, urlsplit
 import httpx
 import pytest
 
-from tests.dashboard.conftest import serve
+from tests.dashboard.conftest import PATIENCE_MS, serve
 from tests.dashboard.runner_support import FAIL_REASON, RecordingRunner
 
-pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(400)]  # a bound: see conftest.PATIENCE_MS
 
 
 def expect():
@@ -23,7 +23,10 @@ def expect():
     return playwright_expect
 
 
-def wait_state(server, job_id: str, states: set[str], timeout_s: float = 30.0) -> dict:
+PATIENCE_S = PATIENCE_MS / 1000
+
+
+def wait_state(server, job_id: str, states: set[str], timeout_s: float = PATIENCE_S) -> dict:
     deadline = time.monotonic() + timeout_s
     while True:
         job = httpx.get(f"{server.url}/jobs/{job_id}").json()
@@ -54,7 +57,7 @@ def fill_form(page, **fields: str) -> None:
             page.fill(ids[name], value)
 
 
-def viewer_frame(page, timeout_s: float = 30.0):
+def viewer_frame(page, timeout_s: float = PATIENCE_S):
     """The embedded viewer's frame, once the iframe has navigated to it (it is in the page before that)."""
     deadline = time.monotonic() + timeout_s
     while not (frames := [f for f in page.frames if "/viewer/" in f.url]):
@@ -70,6 +73,14 @@ def not_blank(png: bytes) -> float:
     return float(matplotlib.image.imread(io.BytesIO(png), format="png")[..., :3].std())
 
 
+def wait_drawn(page, element, timeout_s: float = PATIENCE_S) -> None:
+    """Until ``element``'s screenshot is more than one colour (the software rasterizer drew a frame)."""
+    deadline = time.monotonic() + timeout_s
+    while not_blank(element.screenshot()) <= 0.05:
+        assert time.monotonic() < deadline, "the viewer drew nothing"
+        page.wait_for_timeout(250)
+
+
 def test_submit_watch_succeed_and_open_the_recording(server, page, artifacts) -> None:
     recordings: list[tuple[str, int]] = []
     page.on("response", lambda r: recordings.append((r.url, r.status)) if "recording" in r.url else None)
@@ -81,7 +92,7 @@ def test_submit_watch_succeed_and_open_the_recording(server, page, artifacts) ->
     page.click("#f-submit")
     job_id = page.locator("#form-ok a").inner_text()
     row = page.locator(f'tr[data-job-id="{job_id}"]')
-    expect()(row.locator("td.state .badge")).to_have_text("succeeded", timeout=30_000)
+    expect()(row.locator("td.state .badge")).to_have_text("succeeded")
     expect()(row.locator("td.cost")).to_have_text("10")
     expect()(row.locator("td.task")).to_have_text("transport · 2 bodies · seed 3")
     assert page.evaluate("window.__sameDocument") is True  # the table updated itself
@@ -116,16 +127,14 @@ def test_submit_watch_succeed_and_open_the_recording(server, page, artifacts) ->
     assert urlsplit(src).path == "/viewer/"
     assert parse_qs(urlsplit(src).query)["url"] == [f"{server.url}/viewer/recordings/{job_id}.rrd"]
     frame = viewer_frame(page)
-    frame.wait_for_function("window._handle !== undefined", timeout=60_000)
+    frame.wait_for_function("window._handle !== undefined")
     frame.wait_for_function(
         "(() => { try { return window._handle.save_recording().length > 1000 } "
-        "catch (e) { return false } })()",
-        timeout=60_000,
+        "catch (e) { return false } })()"
     )
     assert (f"{server.url}/jobs/{job_id}/recording", 200) in recordings
     expect()(frame.locator("canvas")).to_be_visible()
-    time.sleep(2.0)  # a few frames on the software rasterizer
-    assert not_blank(frame_el.screenshot()) > 0.05
+    wait_drawn(page, frame_el)
     page.screenshot(path=str(artifacts / "job.png"), full_page=True)
     assert page.errors == []
 
@@ -162,8 +171,7 @@ def test_live_progress_chart_then_cancel(server, page, artifacts) -> None:
     # progress arrives over server-sent events: the chart grows while the page stays open
     page.wait_for_function(
         "(document.querySelector('path[data-series=tree_nodes]')?.getAttribute('d') ?? '')"
-        ".split('L').length > 5",
-        timeout=30_000,
+        ".split('L').length > 5"
     )
     expect()(page.locator('[data-tile="phase"]')).to_have_text("search")
     first = int(page.locator('[data-tile="iterations"]').inner_text().replace(",", ""))
@@ -172,7 +180,7 @@ def test_live_progress_chart_then_cancel(server, page, artifacts) -> None:
     )
     page.screenshot(path=str(artifacts / "running.png"), full_page=True)
     page.click("#cancel")
-    expect()(page.locator("#job-state .badge")).to_have_text("cancelled", timeout=15_000)
+    expect()(page.locator("#job-state .badge")).to_have_text("cancelled")
     expect()(page.locator("#job-reason")).to_contain_text("cancelled by request")
     expect()(page.locator("#cancel")).to_be_hidden()
     assert httpx.get(f"{server.url}/jobs/{job_id}").json()["state"] == "cancelled"

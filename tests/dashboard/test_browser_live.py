@@ -15,16 +15,16 @@ import pytest
 
 from services.coordinator.pipeline_runner import make_runner
 from services.recording import read_recording
-from tests.dashboard.test_browser import expect, open_index, viewer_frame, wait_state
+from tests.dashboard.test_browser import PATIENCE_S, expect, open_index, viewer_frame, wait_state
 
-pytestmark = [pytest.mark.browser, pytest.mark.timeout(300)]
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(500)]  # a bound: see conftest.PATIENCE_MS
 
 # runs for its whole budget (anytime): a job to watch (the software-rendered viewer is slow, on a busy machine
-# very slow); the live test ends it with a cancel once it has seen enough
+# very slow); the live test ends it with a cancel once it has seen enough, however long that took
 LONG_JOB = {
     "task": {"family": "transport", "bodies": 2, "seed": 1},
     "k": 20,
-    "budget_s": 120,
+    "budget_s": 900,
     "stop": "budget",
     "in_flight": 1,
 }
@@ -71,25 +71,27 @@ def test_a_running_job_is_watched_live_then_shown_from_its_file(server, page, ar
     wait_state(server, job_id, {"running"})
     page.goto(f"{server.url}/ui/jobs/{job_id}")
     # the page first loads the viewer's assets (software-rendered here): on a busy machine past 5 s
-    expect()(page.locator("#viewer")).to_have_attribute("data-source", "live", timeout=30_000)
+    expect()(page.locator("#viewer")).to_have_attribute("data-source", "live")
     expect()(page.locator("#viewer-live")).to_be_visible()
     live_url = f"{server.url}/jobs/{job_id}/live.rrd"
     assert page.locator("#viewer").get_attribute("data-url") == live_url
     frame = viewer_frame(page)
-    frame.wait_for_function("window._handle !== undefined", timeout=60_000)
+    frame.wait_for_function("window._handle !== undefined")
     frame.evaluate("window.__sameViewer = true")  # gone if the viewer reloads
 
     # before the job ends: the viewer is connected to the live stream, and what it holds grows (each read
-    # of the viewer's recording costs it a moment: read it twice, a few seconds apart)
+    # of the viewer's recording costs it a moment: read it every few seconds until the tree grew)
     frame.wait_for_function(
         "(() => { try { return window._handle.save_recording().length > 100000 } "
         "catch (e) { return false } })()",
         polling=2000,
-        timeout=90_000,
+        timeout=PATIENCE_S * 1000,
     )
     first = viewer_content(frame, tmp_path, "live-1")
-    page.wait_for_timeout(3000)
-    second = viewer_content(frame, tmp_path, "live-2")
+    deadline = time.monotonic() + PATIENCE_S
+    while tree_size(second := viewer_content(frame, tmp_path, "live-2")) <= tree_size(first):
+        assert time.monotonic() < deadline, "the tree did not grow in the live viewer"
+        page.wait_for_timeout(2000)
     running = httpx.get(f"{server.url}/jobs/{job_id}").json()
     assert running["state"] == "running", (
         "the job ended before the live view could be checked: raise its budget"
@@ -105,18 +107,18 @@ def test_a_running_job_is_watched_live_then_shown_from_its_file(server, page, ar
     # opens the finished file; the page does not reload either
     page.evaluate("window.__samePage = true")
     assert httpx.post(f"{server.url}/jobs/{job_id}/cancel", json={}).status_code == 200
-    final = wait_state(server, job_id, {"cancelled", "succeeded", "failed"}, timeout_s=60)
+    final = wait_state(server, job_id, {"cancelled", "succeeded", "failed"})
     assert final["state"] == "cancelled", final["reason"]
-    expect()(page.locator("#viewer")).to_have_attribute("data-source", "recording", timeout=30_000)
+    expect()(page.locator("#viewer")).to_have_attribute("data-source", "recording")
     expect()(page.locator("#viewer-live")).to_be_hidden()
     assert page.evaluate("window.__samePage") is True
     assert frame.evaluate("window.__sameViewer") is True
-    deadline = time.monotonic() + 30
+    deadline = time.monotonic() + PATIENCE_S
     while not any(url.endswith(f"/jobs/{job_id}/recording") and status == 200 for url, status in streams):
         assert time.monotonic() < deadline, f"the viewer never fetched the finished file: {streams}"
         page.wait_for_timeout(200)
     file_content = read_recording(server.data_dir / "recordings" / f"{job_id}.rrd")
-    deadline = time.monotonic() + 30
+    deadline = time.monotonic() + PATIENCE_S
     while tree_size(shown := viewer_content(frame, tmp_path, "final")) != tree_size(file_content):
         assert time.monotonic() < deadline, (tree_size(shown), tree_size(file_content))
         page.wait_for_timeout(250)
@@ -133,14 +135,16 @@ def test_a_running_job_is_watched_live_then_shown_from_its_file(server, page, ar
 def test_the_whole_curve_is_drawn_when_the_page_is_opened_after_the_end(server, page) -> None:
     body = {**LONG_JOB, "budget_s": 8}
     job_id = httpx.post(f"{server.url}/jobs", json=body).json()["id"]
-    wait_state(server, job_id, {"succeeded"}, timeout_s=120)
+    wait_state(server, job_id, {"succeeded"}, timeout_s=2 * PATIENCE_S)
     history = httpx.get(f"{server.url}/jobs/{job_id}/progress").json()["samples"]
     drawable = {
         s["elapsed_s"]
         for s in history
         if isinstance(s.get("tree_nodes"), int) or isinstance(s.get("best_reward"), float)
     }
-    assert len(drawable) >= 8  # the job's whole run, sampled about twice a second
+    # however many samples the run left (how long it searched depends on the machine's load; the sampling
+    # rule is tests/api/test_progress_history.py's), the page draws all of them
+    assert len(drawable) >= 2, history
     page.goto(f"{server.url}/ui/jobs/{job_id}")
     expect()(page.locator("#job-state .badge")).to_have_text("succeeded")
     expect()(page.locator("#chart")).to_have_attribute("data-points", str(len(drawable)))
@@ -162,10 +166,10 @@ def test_a_custom_scene_from_the_form_previewed_then_planned(server, page, artif
     assert scene["family"] == "custom" and len(scene["bodies"]) == 2
     page.click("#f-preview-button")
     preview = page.locator("#f-preview-frame")
-    expect()(preview).to_be_visible(timeout=30_000)
+    expect()(preview).to_be_visible()
     frame = viewer_frame(page)
-    frame.wait_for_function("window._handle !== undefined", timeout=60_000)
-    deadline = time.monotonic() + 60
+    frame.wait_for_function("window._handle !== undefined")
+    deadline = time.monotonic() + PATIENCE_S
     while (
         content := viewer_content(frame, tmp_path, "preview")
     ) is None or "world/bodies/body2/geometry" not in content.entities:
@@ -177,17 +181,15 @@ def test_a_custom_scene_from_the_form_previewed_then_planned(server, page, artif
     before = httpx.get(f"{server.url}/jobs").json()["total"]
     page.fill("#f-budget", "60")
     page.click("#f-submit")
-    job_id = page.locator("#form-ok a").inner_text(timeout=30_000)
-    job = wait_state(server, job_id, {"succeeded", "failed"}, timeout_s=120)
+    job_id = page.locator("#form-ok a").inner_text()
+    job = wait_state(server, job_id, {"succeeded", "failed"}, timeout_s=2 * PATIENCE_S)
     assert job["state"] == "succeeded", job["reason"]
     assert (
         job["spec"]["task"]["family"] == "custom"
         and job["spec"]["task"]["scene"]["bodies"] == scene["bodies"]
     )
     assert httpx.get(f"{server.url}/jobs").json()["total"] == before + 1
-    expect()(page.locator(f'tr[data-job-id="{job_id}"] td.state .badge')).to_have_text(
-        "succeeded", timeout=30_000
-    )
+    expect()(page.locator(f'tr[data-job-id="{job_id}"] td.state .badge')).to_have_text("succeeded")
     assert page.errors == []
 
 
@@ -219,8 +221,10 @@ def test_a_custom_scene_with_errors_shows_them_at_the_field(server, page, artifa
     # valid for the schema, but the planner's rules reject it: body1 floats; the API says so at the field
     floating = json.loads(json.dumps(scene))
     floating["bodies"][0]["pose"][2] += 0.3
+    checks = scene_box.get_attribute("data-checked")
     scene_box.fill(json.dumps(floating, indent=2))
-    page.wait_for_timeout(600)  # past the check-as-you-type pause: nothing to say yet
+    # the check as you type ran (once you paused) and has nothing to say: the schema allows it
+    expect()(scene_box).not_to_have_attribute("data-checked", checks or "")
     expect()(error).to_be_hidden()
     page.click("#f-submit")
     expect()(error).to_contain_text("floats")

@@ -3,16 +3,14 @@ search and pybullet, watched to the end in the table, its plan on its page and i
 
 from __future__ import annotations
 
-import time
-
 import httpx
 import pytest
 
 from services.coordinator.pipeline_runner import make_runner
-from tests.dashboard.test_browser import expect, fill_form, not_blank, open_index, viewer_frame
+from tests.dashboard.test_browser import expect, fill_form, open_index, viewer_frame, wait_drawn
 from tests.validator.validate_support import assert_valid
 
-pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(400)]
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +28,7 @@ def test_a_real_job_from_the_form_to_the_viewer(server, page, artifacts) -> None
     page.click("#f-submit")
     job_id = page.locator("#form-ok a").inner_text()
     row = page.locator(f'tr[data-job-id="{job_id}"]')
-    expect()(row.locator("td.state .badge")).to_have_text("succeeded", timeout=120_000)
+    expect()(row.locator("td.state .badge")).to_have_text("succeeded", timeout=180_000)
     job = httpx.get(f"{server.url}/jobs/{job_id}").json()
     plan = httpx.get(f"{server.url}/jobs/{job_id}/plan").json()
     assert next(a["args"][0] for a in plan["actions"] if a["name"] == "pick") == "body2"  # the blocker first
@@ -46,11 +44,9 @@ def test_a_real_job_from_the_form_to_the_viewer(server, page, artifacts) -> None
     frame = viewer_frame(page)
     frame.wait_for_function(
         "(() => { try { return window._handle.save_recording().length > 1000 } "
-        "catch (e) { return false } })()",
-        timeout=90_000,
+        "catch (e) { return false } })()"
     )
     expect()(frame.locator("canvas")).to_be_visible()
-    time.sleep(2.0)  # a few frames on the software rasterizer
-    assert not_blank(frame_el.screenshot()) > 0.05
+    wait_drawn(page, frame_el)
     page.screenshot(path=str(artifacts / "real-job.png"), full_page=True)
     assert page.errors == []

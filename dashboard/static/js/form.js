@@ -182,7 +182,10 @@ export class JobForm {
         this.clearField(`task.${name}`);
         if (kind === "document") {
           clearTimeout(timer);
-          timer = setTimeout(() => this.checkDocument(name), 400); // as you type, once you pause
+          timer = setTimeout(() => {
+            this.checkDocument(name); // as you type, once you pause
+            input.dataset.checked = String(Number(input.dataset.checked ?? 0) + 1); // a test waits for it
+          }, 400);
         }
       });
     }
