@@ -17,7 +17,7 @@ import re
 from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator
 
 from domains.families import SCENE_FAMILIES
 from domains.panda import ROBOT_KINDS
@@ -32,6 +32,16 @@ FAMILIES = SCENE_FAMILIES  # what a scene's family may say (the table: domains.f
 SceneFamily = Literal[SCENE_FAMILIES]  # type: ignore[valid-type]  # the table's names, as the schema's enum
 
 
+def positive_size(v: tuple[float, ...]) -> tuple[float, ...]:
+    """A body's, surface's or region's extents (metres): each one positive."""
+    if min(v) <= 0:
+        raise ValueError(f"size {list(v)} must be positive in every dimension")
+    return v
+
+
+Size3 = Annotated[Vec3, AfterValidator(positive_size)]
+
+
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -41,7 +51,7 @@ class Body(_Model):
 
     name: str
     shape: Literal["box", "cylinder"] = "box"
-    size: Vec3 = Field(description="box: x, y, z extents; cylinder: diameter, diameter, height (metres)")
+    size: Size3 = Field(description="box: x, y, z extents; cylinder: diameter, diameter, height (metres)")
     pose: Pose4
     color: RGBA = (0.6, 0.6, 0.6, 1.0)
     mass: Real = Field(0.2, gt=0)
@@ -53,28 +63,14 @@ class Body(_Model):
             raise ValueError(f"body name {v!r} must be non-empty without '#' or spaces")
         return v
 
-    @field_validator("size")
-    @classmethod
-    def _positive(cls, v: Vec3) -> Vec3:
-        if min(v) <= 0:
-            raise ValueError(f"size {v} must be positive in every dimension")
-        return v
-
 
 class Surface(_Model):
     """A fixed box (table top, counter, wall, drawer side, shelf board)."""
 
     name: str
-    size: Vec3
+    size: Size3
     pose: Pose4
     color: RGBA = (0.8, 0.7, 0.55, 1.0)
-
-    @field_validator("size")
-    @classmethod
-    def _positive(cls, v: Vec3) -> Vec3:
-        if min(v) <= 0:
-            raise ValueError(f"size {list(v)} must be positive in every dimension")
-        return v
 
 
 class Region(_Model):
@@ -84,15 +80,8 @@ class Region(_Model):
     name: str
     surface: str
     center: tuple[Real, Real]
-    size: tuple[Real, Real]
+    size: Annotated[tuple[Real, Real], AfterValidator(positive_size)]
     color: RGBA = (0.5, 0.5, 0.9, 1.0)
-
-    @field_validator("size")
-    @classmethod
-    def _positive(cls, v: tuple[float, float]) -> tuple[float, float]:
-        if min(v) <= 0:
-            raise ValueError(f"size {list(v)} must be positive in x and y (the region's extents in metres)")
-        return v
 
 
 class Robot(_Model):
