@@ -17,7 +17,7 @@ from services.coordinator.pipeline_runner import make_runner
 from services.recording import read_recording
 from tests.dashboard.test_browser import PATIENCE_S, expect, open_index, viewer_frame, wait_state
 
-pytestmark = [pytest.mark.browser, pytest.mark.timeout(500)]  # a bound: see conftest.PATIENCE_MS
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(900)]  # a bound: see conftest.PATIENCE_MS
 
 # runs for its whole budget (anytime): a job to watch (the software-rendered viewer is slow, on a busy machine
 # very slow); the live test ends it with a cancel once it has seen enough, however long that took
@@ -87,7 +87,10 @@ def test_a_running_job_is_watched_live_then_shown_from_its_file(server, page, ar
         polling=2000,
         timeout=PATIENCE_S * 1000,
     )
-    first = viewer_content(frame, tmp_path, "live-1")
+    deadline = time.monotonic() + PATIENCE_S
+    while tree_size(first := viewer_content(frame, tmp_path, "live-1")) == 0:
+        assert time.monotonic() < deadline, "no search tree in the live viewer"
+        page.wait_for_timeout(2000)
     deadline = time.monotonic() + PATIENCE_S
     while tree_size(second := viewer_content(frame, tmp_path, "live-2")) <= tree_size(first):
         assert time.monotonic() < deadline, "the tree did not grow in the live viewer"
@@ -118,10 +121,16 @@ def test_a_running_job_is_watched_live_then_shown_from_its_file(server, page, ar
         assert time.monotonic() < deadline, f"the viewer never fetched the finished file: {streams}"
         page.wait_for_timeout(200)
     file_content = read_recording(server.data_dir / "recordings" / f"{job_id}.rrd")
-    deadline = time.monotonic() + PATIENCE_S
-    while tree_size(shown := viewer_content(frame, tmp_path, "final")) != tree_size(file_content):
-        assert time.monotonic() < deadline, (tree_size(shown), tree_size(file_content))
-        page.wait_for_timeout(250)
+    # the viewer loads the file at its own pace (software-rendered, on a busy machine slowly): wait while
+    # what it shows keeps growing towards the file's tree, and fail only once it stalls for PATIENCE_S
+    deadline, seen = time.monotonic() + PATIENCE_S, -1
+    while (shown_size := tree_size(shown := viewer_content(frame, tmp_path, "final"))) != tree_size(
+        file_content
+    ):
+        if shown_size > seen:
+            deadline, seen = time.monotonic() + PATIENCE_S, shown_size
+        assert time.monotonic() < deadline, (shown_size, tree_size(file_content))
+        page.wait_for_timeout(2000)  # each read of the viewer's recording costs it a moment
     # the tree's size as the file tells it (a snapshot shows at most 5000 nodes; the count is of all)
     assert shown.latest("metrics/progress/tree_nodes", "Scalars:scalars") == [
         float(final["progress"]["tree_nodes"])
