@@ -18,7 +18,8 @@ stop() {
   kill "${hogs[@]}" "$sampler" 2>/dev/null
   wait "${hogs[@]}" "$sampler" 2>/dev/null
 }
-trap stop EXIT INT TERM
+trap stop EXIT
+trap "exit 130" INT TERM  # the EXIT trap then stops the hogs; never go on to the next run
 {
   echo "# make test, $runs runs in a row beside two CPU-bound processes"
   echo

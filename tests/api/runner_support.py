@@ -141,4 +141,18 @@ def make_runner(
     log_path = os.environ.get("ETAMP_TEST_RUN_LOG")
     if log_path:
         runner.run_log = Path(log_path)
+    hold_file = os.environ.get("ETAMP_TEST_HOLD_FILE")
+    if hold_file:
+        runner.hold = FileHold(Path(hold_file))  # an Event's wait() is all it needs
     return runner
+
+
+class FileHold:
+    """``hold`` across processes: runs wait after their steps until the test creates the file."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def wait(self, timeout: float) -> bool:
+        time.sleep(timeout)
+        return self.path.exists()

@@ -159,8 +159,10 @@ def test_a_cancel_sent_to_one_api_replica_stops_the_job_on_a_coordinator(procs):
         assert job["state"] == "cancelled" and job["progress"]["iterations"] < 100000
 
 
-def test_the_api_restarts_while_jobs_run_and_nothing_is_lost(procs):
-    procs.coordinator("c1", env={"ETAMP_TEST_STEPS": "20", "ETAMP_TEST_STEP_S": "0.05"})  # 1 s a job
+def test_the_api_restarts_while_jobs_run_and_nothing_is_lost(procs, tmp_path):
+    release = tmp_path / "release"  # each job runs its steps, then waits for this file
+    env = {"ETAMP_TEST_STEPS": "5", "ETAMP_TEST_STEP_S": "0.02", "ETAMP_TEST_HOLD_FILE": str(release)}
+    procs.coordinator("c1", env=env)
     api = procs.api("api")
     with httpx.Client(base_url=api.url, timeout=10) as client:
         ids = [submit(client, seed=i) for i in range(4)]
@@ -168,9 +170,13 @@ def test_the_api_restarts_while_jobs_run_and_nothing_is_lost(procs):
     api.kill9()  # waits for the process to be gone: its port is free
     port = int(api.url.rsplit(":", 1)[1])
     back = procs.api("api-again", port=port)  # the same address, as behind a load balancer
-    running = next(j for j in ids if _job(back.url, j)["state"] in ("running", "queued"))
+    running = ids[0]
+    assert _job(back.url, running)["state"] == "running", "held until the file exists"
     events: list = []
-    _events(back.url, running, events).join(60)
+    reader = _events(back.url, running, events)
+    wait_for(lambda: any(k == "snapshot" for k, _ in events), 30, "the new replica's event stream")
+    release.touch()
+    reader.join(60)
     assert events and events[-1][0] == "end" and events[-1][1]["state"] == "succeeded"
     jobs = wait_for(lambda: _all_finished(back.url, ids), 60, "every job to finish")
     assert [j["state"] for j in jobs] == ["succeeded"] * 4 and all(j["attempts"] == 1 for j in jobs)
@@ -178,8 +184,11 @@ def test_the_api_restarts_while_jobs_run_and_nothing_is_lost(procs):
 
 
 def test_a_stopping_coordinator_gives_its_job_back_at_once(procs):
+    # c1's run would go on until stopped; c2's re-run ends after 100 steps
+    first = procs.coordinator(
+        "c1", env={"ETAMP_TEST_STEPS": "100000", "ETAMP_TEST_STEP_S": "0.05"}, lease_s=60
+    )
     env = {"ETAMP_TEST_STEPS": "100", "ETAMP_TEST_STEP_S": "0.05"}
-    first = procs.coordinator("c1", env=env, lease_s=60)  # a lease far longer than the test
     api = procs.api()
     job_id = submit(httpx.Client(base_url=api.url, timeout=10))
     wait_for(lambda: _job(api.url, job_id).get("progress", {}).get("iterations"), 30, "the job to progress")
@@ -215,11 +224,11 @@ def test_embedded_coordinator_on_postgres_works_beside_external_ones(make_servic
 
 
 def test_jobs_survive_a_database_restart(procs, pg_cluster):
-    procs.coordinator("c1", env={"ETAMP_TEST_STEPS": "60", "ETAMP_TEST_STEP_S": "0.05"}, lease_s=6)
+    procs.coordinator("c1", env={"ETAMP_TEST_STEPS": "60", "ETAMP_TEST_STEP_S": "0.05"}, lease_s=30)
     api = procs.api()
     job_id = submit(httpx.Client(base_url=api.url, timeout=10))
     wait_for(lambda: _job(api.url, job_id).get("progress", {}).get("iterations"), 30, "the job to progress")
-    pg_cluster.restart()  # shorter than the lease: the job goes on
+    pg_cluster.restart()  # far shorter than the lease, even on a loaded machine: the job goes on
     later = wait_for(lambda: _try_submit(api.url), 30, "the API to take jobs again")
     jobs = wait_for(lambda: _all_finished(api.url, [job_id, later]), 60, "both jobs to finish")
     assert [j["state"] for j in jobs] == ["succeeded", "succeeded"] and jobs[0]["attempts"] == 1

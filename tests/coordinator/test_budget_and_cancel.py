@@ -36,8 +36,8 @@ def large_job(budget_s: float, confs: int = 3000) -> JobSpec:
     return JobSpec.model_validate({"task": task, "budget_s": budget_s, "k": 5})
 
 
-def producers() -> list[threading.Thread]:
-    return [t for t in threading.enumerate() if t.name == "etamp-skeletons"]
+def producers() -> set[threading.Thread]:
+    return {t for t in threading.enumerate() if t.name == "etamp-skeletons"}
 
 
 def wait_until(condition, timeout_s: float, what: str) -> None:
@@ -53,18 +53,20 @@ def run(spec: JobSpec, cancel: threading.Event | None = None, progress=None) -> 
 
 
 def test_the_budget_stops_a_long_grounding_and_the_reason_says_so():
-    wait_until(lambda: not producers(), 60, "no skeleton producer left from another test")
-    outcome = run(large_job(budget_s=2.0))
+    others = producers()  # of earlier tests in this process (a producer may wait on a planner's budget)
+    # 10 s: far more than reading and checking the problem takes on a loaded machine, far less than its
+    # grounding would
+    outcome = run(large_job(budget_s=10.0))
     assert outcome.status == "failed"
-    assert outcome.reason.startswith("the budget of 2 s ran out before the skeleton stage found a first")
+    assert outcome.reason.startswith("the budget of 10 s ran out before the skeleton stage found a first")
     assert "expanding and grounding the symbolic task" in outcome.reason and "3007 objects" in outcome.reason
     assert "check the goal and the PDDL" not in outcome.reason
     # the producer's thread stops at its checkpoint, not after the minutes its grounding would take
-    wait_until(lambda: not producers(), 60, "the skeleton producer stopped")
+    wait_until(lambda: not producers() - others, 60, "the skeleton producer stopped")
 
 
 def test_a_cancel_stops_the_skeleton_stage_of_a_large_problem():
-    wait_until(lambda: not producers(), 60, "no skeleton producer left from another test")
+    others = producers()
     cancel = threading.Event()
     phases: list[str] = []
     result: list[JobOutcome] = []
@@ -75,11 +77,11 @@ def test_a_cancel_stops_the_skeleton_stage_of_a_large_problem():
     )
     job.start()
     wait_until(lambda: "search" in phases, 60, "the search started (the producer grounding)")
-    assert producers(), "the skeleton producer runs"
+    assert producers() - others, "the skeleton producer runs"
     cancel.set()
     job.join(60)
     assert not job.is_alive() and result[0].status == "cancelled", result
-    wait_until(lambda: not producers(), 60, "the skeleton producer stopped")
+    wait_until(lambda: not producers() - others, 60, "the skeleton producer stopped")
 
 
 @pytest.mark.parametrize(("family", "bodies", "budget_s"), [("transport", 2, 0.01), ("cook", 8, 0.1)])
@@ -88,5 +90,6 @@ def test_a_budget_shorter_than_the_first_skeleton_is_named_as_the_reason(family,
         JobSpec.model_validate({"task": {"family": family, "bodies": bodies}, "budget_s": budget_s})
     )
     assert outcome.status == "failed"
-    assert f"the budget of {budget_s:g} s ran out before the skeleton stage found a first" in outcome.reason
-    assert "found no symbolic plan" not in outcome.reason
+    assert outcome.reason.startswith(f"the budget of {budget_s:g} s ran out "), outcome.reason
+    # before the first skeleton, or (a loaded machine) already while the task was read and checked
+    assert "before the skeleton stage" in outcome.reason and "found no symbolic plan" not in outcome.reason
