@@ -95,9 +95,28 @@ def package_errors(
                 "package_not_allowed",
             )
         ]
+    # the cheap size check first: a parse is linear, planning is not (a problem_name's problem is the
+    # installed package's own)
+    objects = problem_objects(task.problem) if task.problem is not None else None
+    if objects is not None and objects > settings.max_problem_objects:
+        return [
+            _error(
+                (*PACKAGE_LOC, "problem"),
+                f"the problem declares {objects} objects; this service allows at most "
+                f"{settings.max_problem_objects} (ETAMP_MAX_PROBLEM_OBJECTS)",
+                "too_long",
+            )
+        ]
     try:
         prepare(task, optimistic)
     except JobInputError as exc:
+        by_object = getattr(exc.__cause__, "problems", None)  # domains.package_values: one per object
+        if isinstance(by_object, dict):
+            keys = {str(k).lower(): str(k) for k in task.values}  # the names as the user wrote them
+            return [
+                _error((*PACKAGE_LOC, "values", keys.get(obj, obj)), msg, "value_type")
+                for obj, msg in by_object.items()
+            ]
         msg = str(exc)
         if msg.startswith(OPTIMISTIC_PREFIX):
             return [_error(OPTIMISTIC_LOC, msg, "optimistic_value_invalid")]
@@ -127,6 +146,26 @@ def optimistic_errors(spec: JobSpec) -> list[dict[str, Any]]:
     except (JobInputError, KeyError) as exc:
         return [_error(OPTIMISTIC_LOC, str(exc).strip("'\""), "optimistic_value_invalid")]
     return []
+
+
+def problem_objects(text: str) -> int | None:
+    """How many objects a PDDL problem's ``(:objects ...)`` declares, from its s-expressions alone (no
+    model, no grounding); None when it does not parse (the full check then says where)."""
+    from services.planner.pddl.sexpr import PddlSyntaxError, SList, parse_sexprs
+
+    try:
+        exprs = parse_sexprs(text)
+    except PddlSyntaxError:
+        return None
+    for top in exprs:
+        if not isinstance(top, SList):
+            continue
+        for section in top[2:]:
+            if isinstance(section, SList) and section and section[0] == ":objects":
+                items = section[1:]
+                types = sum(1 for item in items if item == "-")  # '- type' names no object
+                return len(items) - 2 * types
+    return 0
 
 
 def _goal_loc(goal: list[list[str]], msg: str) -> tuple[Any, ...]:

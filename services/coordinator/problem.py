@@ -119,11 +119,12 @@ def prepare_package(
     optimistic: dict[str, float] | None = None,
 ) -> PreparedJob:
     """A domain package's problem (PDDL text, or ``problem_name`` from its ``PROBLEMS``, run with ``seed``):
-    the parsed task, the values by object, what STREAM_INFO asks for before planning (eager tests,
-    optimistic values) and a state model (the package's own ``state_model`` hook, else the generic PDDL
-    semantics)."""
+    the parsed task, the values by object (checked against the stream functions' type hints), what
+    STREAM_INFO asks for before planning (eager tests, optimistic values) and a state model (the package's
+    own ``state_model`` hook, else the generic PDDL semantics)."""
     from domains.package import PackageError, decision_kinds, load, resolve_values
     from domains.package_problem import python_problem
+    from domains.package_values import check_values
     from services.planner.pddl.sexpr import PddlSyntaxError
     from services.planner.skeletons import SymbolicTask
 
@@ -148,7 +149,11 @@ def prepare_package(
         resolved = resolve_values(
             [o for o, _ in (*task.domain.constants, *task.problem.objects)], values, problem_file, context
         )
+        if not package.per_world:  # before make_world, which may trip over a wrong value
+            check_values(package, task.streams, task.problem.init, resolved)
         world = _coordinator_world(package, task, resolved)
+        if world is not None and package.per_world:  # the stream map exists once the world does
+            check_values(package, task.streams, task.problem.init, resolved, world.streams)
     except (PackageError, PddlSyntaxError) as exc:
         raise JobInputError(str(exc)) from exc
     functions = world.functions if world is not None else package.functions
