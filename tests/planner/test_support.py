@@ -7,7 +7,7 @@ from services.planner.pddl.certainty import Certainty, uncertain_predicates
 from services.planner.pddl.ground import FactIndex
 from services.planner.pddl.reader import parse_domain, parse_streams
 from services.planner.pddl.rewrite import compile_universals, forbid_self_moves
-from services.planner.skeletons.support import Support
+from services.planner.skeletons.support import Support, normalize
 
 DOMAIN = """(define (domain d)
   (:requirements :strips :negative-preconditions :derived-predicates)
@@ -46,6 +46,22 @@ def test_forall_imply_and_the_cheapest_witness():
     assert list(sup.of(state, formula, {})) == [("ok", "p2")]
     # exists: a witness that needs no certified fact is preferred
     assert sup.of(state, ("exists", ("?p",), ("near", "?p")), {}) == {}
+
+
+def test_negation_normal_form():
+    # the negation is pushed down to atoms and quantifiers, so a universal's bindings are the matches of
+    # its plain atoms (what stands in the state), not every tuple of objects
+    f = ("forall", ("?b",), ("imply", ("and", ("pose", "?b"), ("at", "?b")), ("free", "?b")))
+    assert normalize(f) == (
+        "not",
+        (
+            "exists*",
+            (("?b", "object"),),
+            ("and", ("and", ("pose", "?b"), ("at", "?b")), ("not", ("free", "?b"))),
+        ),
+    )
+    assert normalize(("not", ("or", ("p",), ("not", ("q",))))) == ("and", ("not", ("p",)), ("q",))
+    assert normalize(("not", ())) == ("or",)
 
 
 def test_effects_give_the_next_state_and_successors_are_shared():

@@ -49,6 +49,9 @@ class FactIndex:
     def __contains__(self, fact: Fact) -> bool:
         return fact in self.facts
 
+    def contains(self, fact: Fact) -> bool:
+        return fact in self.facts
+
     def candidates(self, atom: Fact, env: Env) -> list[tuple[str, ...]]:
         best: list[tuple[str, ...]] | None = None
         for i, a in enumerate(atom[1:]):
@@ -68,6 +71,13 @@ def _bound(term: str, env: Env) -> str | None:
 
 def match_atom(atom: Fact, index: Candidates, env: Env) -> Iterator[Env]:
     terms = atom[1:]
+    contains = getattr(index, "contains", None)
+    if contains is not None:  # a fully bound atom is one set lookup, not a scan of its candidates
+        ground = tuple(_bound(t, env) for t in terms)
+        if None not in ground:
+            if contains((atom[0], *ground)):
+                yield env
+            return
     for args in index.candidates(atom, env):
         if len(args) != len(terms):
             continue

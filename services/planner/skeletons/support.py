@@ -31,20 +31,29 @@ Facts = dict[Fact, None]  # an ordered set
 _EXISTS = "exists*"  # internal node: (_EXISTS, ((var, type), ...), body)
 
 
-def normalize(f: Formula) -> Formula:
-    """``imply`` and ``forall`` rewritten; quantifiers as ``(exists*, typed vars, body)``."""
+def normalize(f: Formula, negate: bool = False) -> Formula:
+    """``imply`` and ``forall`` rewritten, negation pushed down to atoms and quantifiers (negation normal
+    form); quantifiers as ``(exists*, typed vars, body)``. Pushing the negation in matters for speed:
+    ``forall (?b ?p) (imply (and (Pose ?b ?p) (AtPose ?b ?p)) (CFree ...))`` becomes ``not exists (?b ?p)
+    (and (Pose ?b ?p) (AtPose ?b ?p) (not (CFree ...)))``, whose bindings are the matches of its plain
+    atoms instead of every pair of objects."""
     if not isinstance(f, tuple) or not f:
-        return f
+        return ("or",) if negate else f  # the empty conjunction is true; negated, an empty disjunction
     head = f[0]
     if head == "imply":
-        return normalize(("or", ("not", f[1]), f[2]))
-    if head == "forall":
-        return ("not", (_EXISTS, variables(f[1]), normalize(("not", f[2]))))
+        return normalize(("or", ("not", f[1]), f[2]), negate)
+    if head == "not":
+        return normalize(f[1], not negate)
+    if head == "forall":  # forall x. B  =  not exists x. not B
+        inner = (_EXISTS, variables(f[1]), normalize(f[2], True))
+        return inner if negate else ("not", inner)
     if head == "exists":
-        return (_EXISTS, variables(f[1]), normalize(f[2]))
-    if head in ("and", "or", "not"):
-        return (head, *(normalize(x) for x in f[1:]))
-    return f
+        inner = (_EXISTS, variables(f[1]), normalize(f[2]))
+        return ("not", inner) if negate else inner
+    if head in ("and", "or"):
+        flipped = {"and": "or", "or": "and"}[head] if negate else head
+        return (flipped, *(normalize(x, negate) for x in f[1:]))
+    return ("not", f) if negate else f
 
 
 def _plain_atoms(body: Formula, derived: set[str]) -> tuple[Fact, ...]:
@@ -79,6 +88,11 @@ class _StateIndex:
         if atom[0] in self.fluent_preds:
             return self.state.by_pred().get(atom[0], [])
         return self.static.candidates(atom, env)
+
+    def contains(self, fact: Fact) -> bool:
+        if fact[0] in self.fluent_preds:
+            return fact in self.state.fluents
+        return fact in self.static
 
 
 class State:
