@@ -89,7 +89,8 @@ def test_duplicates_up_to_renaming_are_removed():
     # plans differ only in which copy they use; the planner is asked for more plans, then the level rises
     paper = top_k_skeletons(task, k=3, max_level=4, fresh_per_level=True)
     assert paper.status == "level-limit" and paper.level == 4
-    assert paper.stats["duplicates"] > 0 and paper.stats["planner_calls"] > 2
+    # copies of one stream instance are interchangeable: such plans are recognised before retracing
+    assert paper.stats["equivalent"] > 0 and paper.stats["planner_calls"] > 2
     plain = top_k_skeletons(task, k=3)
     assert len(plain.skeletons) == 2  # all that exist: straight to region2, or via region1
     assert [sk.steps for sk in paper.skeletons] == [sk.steps for sk in plain.skeletons]
@@ -103,7 +104,8 @@ def test_symk_and_kstar_agree_on_the_costs(transport3):
 
 def test_cook_cleans_before_cooking():
     result = top_k_skeletons(symbolic_task("cook", 2), k=5)
-    assert result.status == "ok" and len(result.skeletons) == 5
+    # (fewer than 5 among the first 40 plans: most are orders of the same independent steps, merged)
+    assert result.status == "ok" and 2 <= len(result.skeletons) <= 5
     for sk in result.skeletons:
         acts = [(a.action, a.args[0]) for a in sk.actions]
         for b in ("body1", "body2"):

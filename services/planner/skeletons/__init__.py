@@ -156,6 +156,7 @@ def top_k_skeletons(
     timeout_s: float = 60.0,
     fresh_per_level: bool = False,
     grounder: str = "auto",
+    merge_equivalent: bool = True,
 ) -> SkeletonResult:
     """The ``k`` cheapest distinct skeletons of ``task`` (Alg. 2), raising the expansion level up to
     ``max_level``. ``fresh_per_level`` selects the paper's expansion that re-fires every stream at
@@ -167,7 +168,8 @@ def top_k_skeletons(
     the translator's multi-valued variables and mutexes make SymK's BDDs several times smaller (cook 5:
     3.7 s instead of 18.7 s of search; cook 3: 0.8 s instead of 4 s). On small tasks with fewer than k
     plans, SymK's bidirectional search over the translator's task was seen not to terminate (transport 1);
-    over ours it does."""
+    over ours it does. ``merge_equivalent``: plans equal up to the order of independent steps count as one
+    skeleton (:mod:`.equivalence`; False counts each order apart, as before issue 27)."""
     if grounder not in GROUNDERS:
         raise ValueError(f"unknown grounder {grounder!r}; choose 'auto', 'own' or 'translator'")
     if k < 1:
@@ -178,7 +180,14 @@ def top_k_skeletons(
     deadline = start + timeout_s
     # "ground" (writing the top-k problem) is part of the top-k stage; reported apart as well
     timings = {"expansion": 0.0, "topk": 0.0, "retrace": 0.0, "total": 0.0, "ground": 0.0}
-    stats: dict[str, Any] = {"planner_calls": 0, "plans": 0, "duplicates": 0, "extensions": 0, "loops": 0}
+    stats: dict[str, Any] = {
+        "planner_calls": 0,
+        "plans": 0,
+        "duplicates": 0,
+        "extensions": 0,
+        "equivalent": 0,
+        "loops": 0,
+    }
     dom = task.domain
     exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level, cost_spec=task.costs)
     guarded, goal_consts = stop_at_goal(dom, task.problem.goal, exp.objects, exp.uncertain)
@@ -204,7 +213,18 @@ def top_k_skeletons(
         if reachable and exp.level >= task.min_level:
             reached_once = True
             status, exhausted = _plan_level(
-                task, exp, guarded, goal_consts, grounder, k, planner, deadline, timings, stats, skeletons
+                task,
+                exp,
+                guarded,
+                goal_consts,
+                grounder,
+                k,
+                planner,
+                deadline,
+                timings,
+                stats,
+                skeletons,
+                merge_equivalent,
             )
             if status == "timeout":
                 return finish(
@@ -277,6 +297,7 @@ def _plan_level(
     timings: dict[str, float],
     stats: dict[str, Any],
     skeletons: list[Skeleton],
+    merge_equivalent: bool = True,
 ) -> tuple[str, bool]:
     """Collect distinct skeletons at the current level; returns (status, planner exhausted)."""
     grounded = ground(task, exp, guarded, goal_consts, planner=planner, grounder=grounder, deadline=deadline)
@@ -316,7 +337,7 @@ def _plan_level(
             return out.status, False
         t = time.perf_counter()
         # the plans of a higher level or a bigger request include the earlier ones: collect afresh
-        collector = Collector(task.domain)
+        collector = Collector(task.domain, merge_equivalent)
         skeletons[:] = collector.add(out.plans, exp)
         stats.update(collector.counts)
         timings["retrace"] += time.perf_counter() - t
