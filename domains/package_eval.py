@@ -125,12 +125,13 @@ class PackageWorld:
                 "test (no :outputs) returns True or False"
             )
         if answer:
-            return EvalResult(ok=True, outputs=[[]])
+            return EvalResult(ok=True, outputs=[[]], exhausted=True)  # a test has one answer
         # a test of a stream without :fluents is a function of its inputs: false now, false forever
         return EvalResult(
             ok=False,
             reason=f"{name} is false for {_short(request.inputs)}",
             certain=not self.fluents.get(name),
+            exhausted=True,
         )
 
     def _verify(self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any]) -> EvalResult:
@@ -150,7 +151,8 @@ class PackageWorld:
 
     def _generate(self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any]) -> EvalResult:
         want = max(1, request.samples)
-        if "seed" in kw:  # seeded by the request itself: a fresh call per request
+        fresh_call = "seed" in kw  # seeded by the request itself: a fresh call per request, never "ended"
+        if fresh_call:
             items = list(islice(self._iterate(fn, name, request, kw), want))
         else:
             items = self._items(fn, name, request, kw, want)
@@ -161,13 +163,15 @@ class PackageWorld:
                 reason=f"{name} produced nothing for {_short(request.inputs)}"
                 + ("" if first else f" past sample {request.index}"),
                 certain=first,
+                exhausted=not fresh_call,
             )
         outputs, cost = [], 0.0
         for item in items:
             values, c = self._checked(name, item)
             outputs.append(values)
             cost = max(cost, c)
-        return EvalResult(ok=True, outputs=outputs, cost=cost)
+        # fewer items than asked for: the generator ended (a function of its inputs yields one)
+        return EvalResult(ok=True, outputs=outputs, cost=cost, exhausted=not fresh_call and len(items) < want)
 
     def _iterate(self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any]) -> Iterator[Any]:
         result = self._call(fn, name, request, kw)

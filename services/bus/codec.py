@@ -4,7 +4,8 @@ Requests (coordinator -> worker ``.../eval``):
     {"v":1,"type":"hello"}                                   -> hello reply (worker id, concurrency, ...)
     {"v":1,"type":"eval","task":..,"job":..,"digest":..,"stream":..,"inputs":[..],"state":..,"seed":..,"samples":..,
      "verify"?:[..]}                                         -> result reply (a failure may add
-                                                                "blockers", "certain")
+                                                                "blockers", "certain"; a result whose
+                                                                stream instance has ended, "exhausted")
 Replies: ``{"v":1,"type":"result",...}``, ``{"v":1,"type":"hello",...}``, ``{"v":1,"type":"scene",...}``, and
 errors ``{"v":1,"type":"error","code":..,"reason":..,"task":..}`` sent with ``reply_err``.
 
@@ -98,6 +99,7 @@ class ResultReply(_Msg):
     worker: str | None = None
     blockers: list[str] = Field(default_factory=list)
     certain: bool = False
+    exhausted: bool = False
 
     def to_result(self) -> EvalResult:
         return EvalResult(
@@ -109,6 +111,7 @@ class ResultReply(_Msg):
             worker=self.worker,
             blockers=list(self.blockers),
             certain=self.certain,
+            exhausted=self.exhausted,
         )
 
 
@@ -241,6 +244,8 @@ def result_message(task: str, result: EvalResult) -> bytes:
     }
     if not result.ok:
         msg.update(blockers=list(result.blockers), certain=result.certain)
+    if result.exhausted:
+        msg["exhausted"] = True
     return dumps(msg)
 
 

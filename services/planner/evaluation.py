@@ -41,7 +41,9 @@ class EvalRequest:
 class EvalResult:
     """``ok`` with one output tuple per candidate (values in the stream's declared output order), or a
     failure with a ``reason``. ``cost`` is the motion cost this evaluation adds (eq. 13's motionCost).
-    A failure may name its ``blockers`` and say it is ``certain`` (e.g. a body larger than the region)."""
+    A failure may name its ``blockers`` and say it is ``certain`` (e.g. a body larger than the region).
+    ``exhausted``: the instance's generator has ended, so no later sample exists (the search then stops
+    asking for more: a decision over it becomes a finite choice, a transition over it a fixed step)."""
 
     ok: bool
     outputs: list[list[JSON]] = field(default_factory=list)
@@ -53,6 +55,9 @@ class EvalResult:
     # them first), and whether the failure is certain: no output exists for these inputs in any state
     blockers: list[str] = field(default_factory=list)
     certain: bool = False
+    # the stream instance has no outputs past these: its generator ended (a test, a function of its inputs
+    # such as PDDLStream's from_fn, a finite generator), so asking for a later sample would bring nothing
+    exhausted: bool = False
 
 
 class EvaluatorUnavailable(RuntimeError):

@@ -31,6 +31,7 @@ from services.planner.pddl.model import (
     is_number,
     variables,
 )
+from services.planner.search.cache import digest
 
 Choices = Callable[[str, Sequence[Any], Any], Sequence[Any]]
 Distance = Callable[[str, Sequence[Any], Sequence[Any]], float]
@@ -62,6 +63,9 @@ class GenericModel:
         self._distance = distance
         self.fluent = _fluent_predicates(self.domain)
         self.fluent_streams = {s.name for s in task.streams if s.fluents}
+        self.stream_fluents = {
+            s.name: frozenset(f.lower() for f in s.fluents) for s in task.streams if s.fluents
+        }
         self.objects: dict[str, str] = dict((*self.domain.constants, *task.problem.objects))
         self.static = {self._fact(a) for a in task.problem.init if a[0] not in self.fluent}
         self.functions = {k.lower(): v for k, v in (functions or {}).items()}
@@ -98,6 +102,13 @@ class GenericModel:
 
     def world_key(self, state: Any) -> str:
         return _key(state)
+
+    def stream_key(self, stream: str, state: Any) -> str:
+        """What a ``:fluents`` stream's results depend on in ``state``: the facts of its fluents only."""
+        wanted = self.stream_fluents.get(stream)
+        if wanted is None:
+            return digest(state)
+        return digest([f for f in state["facts"] if f and f[0] in wanted])
 
     def apply_action(self, state: Any, action: str, args: Sequence[Any]) -> Any:
         act = self.domain.actions.get(action)

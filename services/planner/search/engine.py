@@ -24,12 +24,15 @@ from ..domain_model import DomainModel
 from ..evaluation import EvalResult, EvaluatorUnavailable, StreamEvaluator
 from ..skeleton import ActionStep, Skeleton, StreamStep, is_optimistic
 from ..skeletons.hints import Hint, minimal, score, touched_by
+from .admission import RootWork
 from .cache import EvalCache, canonical, derive_seed, digest
+from .closure import is_closed, open_children
 from .config import SearchConfig
 from .observer import Notifier, SearchObserver
 from .outcome import failure_reason, skeleton_reports
 from .result import ConcretePlan, ConcreteStep, SearchResult, SearchStatus, SkeletonReport
 from .reward import reward
+from .samples import Draws, OutputCounts, instance_key, next_sample
 from .segments import split, unbound_placeholder
 from .source import SkeletonSource, SourceBatch, StaticSource
 from .tree import DECISION, FAILURE, ROOT, SUCCESS, TRANSITION, Node, SkeletonEntry
@@ -40,7 +43,9 @@ CANCEL_POLL_S = 0.05  # while every playout waits on a worker, look at the budge
 LOW_WATER = 2  # ask the source for the next batch once fewer skeletons than this wait to be admitted
 REFRESH_PATIENCE = 400  # evaluations (see Search._refresh_due)
 MAX_DIRECTED = 16  # failure-directed requests per search (each one plans under the hints so far)
-Playout = Generator[Future[EvalResult], EvalResult, bool]  # yields futures; returns False if it stalled
+# yields futures; returns True when it ended at a leaf, False if it stalled on children in creation, None if
+# it found its path closed (nothing new below: see .closure) and ended without a leaf
+Playout = Generator[Future[EvalResult], EvalResult, bool | None]
 HintKey = tuple[str, tuple[tuple[int, str], ...]]  # (blocked action, its fixed (position, object) arguments)
 
 
@@ -70,6 +75,7 @@ class Search:
         # action costs on concrete values (a domain package's total-cost); the families price motions instead
         self._action_cost = getattr(model, "action_cost", None)
         self.cache = EvalCache(evaluator, config.seed)
+        self.counts = OutputCounts()  # outputs of stream instances whose generators ended (see .samples)
         self.notify = Notifier(observer)
         self.cancel = cancel
         self.in_flight = config.in_flight or max(1, evaluator.capacity)
@@ -78,7 +84,10 @@ class Search:
         )
         self._pending: list[tuple[int, Skeleton]] = []  # answered, not yet admitted: (arrival, skeleton)
         self._arrivals = 0
-        self._outstanding: deque[tuple[int, str]] = deque()  # requests asked and not yet taken, in order
+        # requests asked and not yet taken, in order: (request id, kind, the root's work when asked)
+        self._outstanding: deque[tuple[int, str, int]] = deque()
+        self.root_work = RootWork()  # what widens the root (see .admission)
+        self.waiting_s = 0.0  # time spent waiting for the skeleton source
         self._ask("first")
         self.unsolvable: str | None = None  # the source proved that no skeleton can work, and why
         self.dead_instances: dict[tuple[str, tuple[str, ...]], str] = {}
@@ -113,6 +122,7 @@ class Search:
         )
         self.iterations = 0
         self.stalls = 0
+        self.closed_walks = 0  # playouts that found their path closed and ended without a leaf
         self.best: ConcretePlan | None = None
         self.best_reward: float | None = None
         self.best_over_time: list[tuple[float, float]] = []
@@ -187,18 +197,29 @@ class Search:
 
     # ---- the skeleton source ----------------------------------------------------------------------
     def _ask(self, kind: str, *args: Any) -> None:
-        self._outstanding.append((self.source.request(kind, *args), kind))
+        self._outstanding.append((self.source.request(kind, *args), kind, self.root_work.work))
 
     def _asking(self, kind: str) -> bool:
-        return any(k == kind for _, k in self._outstanding)
+        return any(k == kind for _, k, _ in self._outstanding)
 
-    def _sync(self, block: bool = True) -> None:
-        """Take the outstanding answers, oldest first. Blocking (the deterministic mode), the admitted
-        skeletons depend on what was asked, not on how fast it was answered; otherwise only the answers
-        that are in."""
+    def _sync(self, stuck: bool) -> None:
+        """Take the outstanding answers, oldest first (see :mod:`.admission`). The deterministic mode waits
+        for the oldest answer when it needs one (nothing pending, or ``stuck``: no live skeleton) or when its
+        patience is up, and otherwise does not look: what it admits depends on what it asked and on counted
+        work, never on how fast the source answered. Otherwise it takes the answers that are in, and waits
+        only when stuck."""
         while self._outstanding and not self._interrupted():
-            rid, _kind = self._outstanding[0]
+            rid, _kind, asked_at = self._outstanding[0]
+            if self.deterministic:
+                block = stuck or not self._pending or self.root_work.due(asked_at)
+                if not block:
+                    return
+            else:
+                block = stuck
+            started = time.monotonic()
             batch = self.source.take(rid, timeout=CANCEL_POLL_S if block else 0.0)
+            if block:
+                self.waiting_s += time.monotonic() - started
             if batch is None:
                 if not block:
                     return
@@ -233,8 +254,7 @@ class Search:
         to admit (or soon: asking ahead). The deterministic mode (one playout in flight) waits for the
         answers it asked for; otherwise the search waits only when no skeleton it has can still succeed."""
         stuck = not self._live(self.root)
-        block = self.deterministic or stuck
-        self._sync(block)
+        self._sync(stuck)
         if not self._pending and not self.source.exhausted and not self._outstanding:
             kind = "more"
             if self.source.refreshable:
@@ -244,7 +264,7 @@ class Search:
                     return False
                 kind = "refresh"
             self._ask(kind)
-            self._sync(block)
+            self._sync(stuck)
         if (
             len(self._pending) < LOW_WATER
             and not self.source.exhausted
@@ -279,7 +299,16 @@ class Search:
         return None
 
     def _live(self, node: Node) -> list[Node]:
-        return [c for c in node.children if c.entry is None or c.entry.dead is None]
+        """The root's skeletons that can still succeed and have something left to evaluate."""
+        return [c for c in node.children if not c.closed and (c.entry is None or c.entry.dead is None)]
+
+    def _closed(self, node: Node) -> bool:
+        return is_closed(node, node.kind == DECISION and self._discrete(node))
+
+    def _discrete(self, node: Node) -> bool:
+        assert node.entry is not None
+        step = node.entry.segments[node.seg].steps[0]
+        return isinstance(step, StreamStep) and self._kind(step.stream) == "discrete"
 
     # ---- learning from failures ---------------------------------------------------------------------
     def _learn(
@@ -379,9 +408,9 @@ class Search:
     def _expand_test(self, node: Node) -> bool:
         alpha = self.config.alpha
         if node.kind == ROOT:
-            # PW over the skeletons that can still succeed; a dead one makes room for the next
-            live = len(self._live(node))
-            if live and live + node.pending >= math.floor(node.visits**self.config.root_alpha):
+            # PW over the skeletons that can still succeed, counted in work (see .admission); a dead or
+            # closed one makes room for the next
+            if not self.root_work.allows(len(self._live(node)), node.pending, self.config.root_alpha):
                 return False
             return self._widen_root()
         entry = node.entry
@@ -394,10 +423,17 @@ class Search:
                 choices = self._choices(node, step)
                 # untried choices left; an empty output space still gets one (failure) child
                 return len(node.tried or ()) < len(choices) or not (node.children or node.pending)
-            return node.widening_allows(alpha)
+            return not node.saturated and (node.widening_allows(alpha) or self._all_closed(node))
         if not segment.streams:  # only actions: deterministic, one child
             return not node.children and not node.pending
-        return node.widening_allows(self.config.transition_alpha)
+        if node.saturated:
+            return False
+        return node.widening_allows(self.config.transition_alpha) or self._all_closed(node)
+
+    @staticmethod
+    def _all_closed(node: Node) -> bool:
+        """Every child is closed: widening is the only way on, whatever the PW law says."""
+        return bool(node.children) and not node.pending and all(c.closed for c in node.children)
 
     def _choices(self, node: Node, step: StreamStep) -> list[Any]:
         if node.choices is None:
@@ -411,7 +447,7 @@ class Search:
 
     # ---- CHILD-SELECT (Alg. 4, eq. 14) ------------------------------------------------------------
     def _select(self, node: Node) -> Node | None:
-        children = self._live(node) if node.kind == ROOT else node.children
+        children = self._live(node) if node.kind == ROOT else open_children(node)
         if not children:
             return None
         if node.kind == TRANSITION:  # LEAST-SELECT
@@ -427,7 +463,8 @@ class Search:
         return best
 
     # ---- NEW-CHILD (Alg. 5) -----------------------------------------------------------------------
-    def _new_child(self, node: Node) -> Generator[Future[EvalResult], EvalResult, Node]:
+    def _new_child(self, node: Node) -> Generator[Future[EvalResult], EvalResult, Node | None]:
+        """A new child of ``node``; None when it would repeat an existing one (the node is saturated)."""
         n = node.expansions
         node.expansions += 1
         if node.kind == ROOT:
@@ -457,7 +494,7 @@ class Search:
             label=lambda: f"skeleton {index} (cost {skeleton.cost:g})",
         )
 
-    def _new_decision(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node]:
+    def _new_decision(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node | None]:
         entry = node.entry
         assert entry is not None
         step = entry.segments[node.seg].steps[0]
@@ -474,15 +511,31 @@ class Search:
             tried.add(canonical(chosen))
             cost = 0.0
         else:
-            samples = self.config.voronoi_candidates
-            result = yield self.cache.request(
-                step.stream, inputs, *self._where(step.stream, node.state, node.state_digest), n, samples
-            )
-            if not result.ok or not result.outputs:
-                self._learn(entry, step, result, inputs)
-                return self._fail(node, step.stream, result.reason or "no output", node.cost, ())
-            chosen = self._farthest(node, step.stream, result.outputs)
-            cost = result.cost
+            if node.pool is None:
+                samples = self.config.voronoi_candidates
+                where = self._where(step.stream, node.state, node.state_digest)
+                key = instance_key(step.stream, inputs, where[1])
+                known = self.counts.get(key)
+                if known is not None and n * samples >= known:
+                    node.saturated = True  # its generator ended: every output it has is a sibling
+                    return None
+                result = yield self.cache.request(step.stream, inputs, *where, n, samples)
+                self.counts.learn(key, n * samples, result)
+                if not result.ok or not result.outputs:
+                    if result.exhausted and n > 0:
+                        node.saturated = True
+                        return None
+                    self._learn(entry, step, result, inputs)
+                    return self._fail(node, step.stream, result.reason or "no output", node.cost, ())
+                if result.exhausted:  # a finite output space: the choices are these, each taken once
+                    node.pool = (result.cost, [list(c) for c in result.outputs])
+                candidates, cost = result.outputs, result.cost
+            else:
+                cost, candidates = node.pool
+            chosen = self._farthest(node, step.stream, candidates)
+            if node.pool is not None:
+                node.pool[1].remove(chosen)
+                node.saturated = not node.pool[1]
         if len(chosen) != len(step.outputs):
             return self._fail(
                 node,
@@ -530,7 +583,7 @@ class Search:
             node = node.parent
         return path[::-1]
 
-    def _new_transition(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node]:
+    def _new_transition(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node | None]:
         entry = node.entry
         assert entry is not None
         if entry.problem:
@@ -542,15 +595,23 @@ class Search:
         cost = node.cost
         records: list[ConcreteStep] = []
         copied = False
+        draws = node.draws = node.draws or Draws()
+        varied = False  # did a stream take a sample no sibling took? If not, this child repeats one
         for step in segment.steps:
             if state_digest is None:
                 state_digest = digest(state)
             if isinstance(step, StreamStep):
                 inputs = tuple(self._value(x, bindings) for x in step.inputs)
-                result = yield self.cache.request(
-                    step.stream, inputs, *self._where(step.stream, state, state_digest), n
+                where = self._where(step.stream, state, state_digest)
+                key = instance_key(step.stream, inputs, where[1])
+                result, fresh = yield from next_sample(
+                    self.cache, self.counts, draws, key, step, inputs, where
                 )
+                varied = varied or fresh
                 if not result.ok or not result.outputs:
+                    if not varied:
+                        node.saturated = True
+                        return None
                     self._learn(entry, step, result, inputs)
                     return self._fail(node, step.stream, result.reason or "no output", cost, tuple(records))
                 out = result.outputs[0]
@@ -568,7 +629,9 @@ class Search:
                     bindings, origins, copied = dict(bindings), dict(origins), True
                 bindings.update(zip(step.outputs, out, strict=True))
                 origins.update(
-                    dict.fromkeys(step.outputs, (step, inputs, self._world_key(state, state_digest)))
+                    dict.fromkeys(
+                        step.outputs, (step, inputs, self._world_key(step.stream, state, state_digest))
+                    )
                 )
                 cost += result.cost
                 records.append(
@@ -578,12 +641,10 @@ class Search:
                 )
             else:
                 assert isinstance(step, ActionStep)
-                world = self._world_key(state, state_digest)
-                for ostep, oinputs in self._reused(step, origins, world):
+                for ostep, oinputs, world in self._reused(step, origins, state, state_digest):
                     outs = tuple(bindings[o] for o in ostep.outputs)
-                    result = yield self.cache.request(
-                        ostep.stream, oinputs, state, state_digest, 0, verify=outs
-                    )
+                    where = self._where(ostep.stream, state, state_digest)
+                    result = yield self.cache.request(ostep.stream, oinputs, *where, 0, verify=outs)
                     if not result.ok:
                         if result.blockers and self.config.directed:
                             self._hint(entry, ostep, result.blockers)
@@ -601,6 +662,9 @@ class Search:
                 state_digest = None
                 cost += step_cost
                 records.append(ConcreteStep("action", step.action, step.args, args, cost=step_cost))
+        if segment.streams and not varied:
+            node.saturated = True
+            return None
         if state_digest is None:
             state_digest = digest(state)
         last = node.seg == len(entry.segments) - 1
@@ -639,32 +703,45 @@ class Search:
         return child
 
     def _where(self, stream: str, state: Any, state_digest: str) -> tuple[Any, str]:
-        """The state a stream's evaluation sees: none at all for a stream the model says is a function of
-        its inputs (its results are then shared across states)."""
+        """The state a stream's evaluation sees, and the digest its results are cached under: none at all
+        for a stream the model says is a function of its inputs (its results are then shared across
+        states); the digest of only what the stream reads where the model says so (PDDLStream's
+        ``:fluents``: an IK planned around the blocks is the same question whether or not a block was
+        cleaned, so near-copies of a skeleton share it)."""
         dependent = getattr(self.model, "state_dependent", None)
         if dependent is not None and not dependent(stream):
             return None, "-"
+        narrow = getattr(self.model, "stream_key", None)
+        if narrow is not None:
+            return state, narrow(stream, state)
         return state, state_digest
 
-    def _world_key(self, state: Any, state_digest: str) -> str:
-        """What stream results depend on besides their inputs (the model may narrow it: the bodies' poses,
-        not the robot's own configuration); by default the whole state."""
+    def _world_key(self, stream: str, state: Any, state_digest: str) -> str:
+        """What ``stream``'s results depend on besides their inputs (the model may narrow it: what the
+        stream reads, or the bodies' poses and not the robot's own configuration); by default the whole
+        state."""
+        narrow = getattr(self.model, "stream_key", None)
+        if narrow is not None:
+            return str(narrow(stream, state))
         key = getattr(self.model, "world_key", None)
         return state_digest if key is None else key(state)
 
     def _reused(
-        self, action: ActionStep, origins: dict[str, Any], world: str
-    ) -> list[tuple[StreamStep, Any]]:
-        """Stream results this action uses that were computed in another world (each stream step once)."""
-        out: list[tuple[StreamStep, Any]] = []
+        self, action: ActionStep, origins: dict[str, Any], state: Any, state_digest: str
+    ) -> list[tuple[StreamStep, Any, str]]:
+        """Stream results this action uses that were computed in another world (each stream step once),
+        with the world they are checked in now."""
+        out: list[tuple[StreamStep, Any, str]] = []
         dependent = getattr(self.model, "state_dependent", None)
         for x in action.args:
             origin = origins.get(x)
-            if origin is None or origin[2] == world or any(o[0] is origin[0] for o in out):
+            if origin is None or any(o[0] is origin[0] for o in out):
                 continue
             if dependent is not None and not dependent(origin[0].stream):
                 continue
-            out.append((origin[0], origin[1]))
+            world = self._world_key(origin[0].stream, state, state_digest)
+            if origin[2] != world:
+                out.append((origin[0], origin[1], world))
         return out
 
     def _found(self, leaf: Node) -> None:
@@ -688,37 +765,54 @@ class Search:
         path: list[Node] = []
         node = self.root
         notify = self.notify.active
+        evaluations = self.cache.evaluations
+        deepest = -1  # how deep the skeleton had been bound before this playout
         while True:
             node.visits += 1  # RECEIVE-VISIT (the state travels with the node)
             path.append(node)
+            if len(path) == 2 and node.entry is not None:
+                deepest = node.entry.report.deepest if node.visits > 1 else 0
             if notify:
                 self.notify("on_visit", node.id, node.visits, node.value)
             if node.terminal:
                 break
+            child: Node | None = None
             if self._expand_test(node):
                 node.pending += 1
                 try:
-                    child = yield from self._new_child(node)
+                    child = yield from self._new_child(node)  # None: it would repeat a sibling
                 finally:
                     node.pending -= 1
-            else:
-                selected = self._select(node)
-                if selected is None:  # every child is still being created by other playouts
-                    for p in path:
-                        p.visits -= 1
+            if child is None:
+                child = self._select(node)
+            if child is None:  # no open child: all in creation by other playouts, or all closed
+                for p in path:
+                    p.visits -= 1
+                self._close(path)
+                if node.pending or node.kind == ROOT:
                     self.stalls += 1
                     return False
-                child = selected
+                self.closed_walks += 1
+                return None
             node = child
         r = node.reward
         for p in path:  # backup of mean values (eq. 15): value = value_sum / visits
             p.value_sum += r
             if notify:
                 self.notify("on_backup", p.id, p.visits, p.value)
+        self._close(path)
         self.iterations += 1
+        evaluated = self.cache.evaluations > evaluations  # else every result came from the cache
+        self.root_work.count(evaluated, node.entry is not None and node.depth > deepest >= 0)
         if notify:
             self.notify("on_iteration", self.iterations, self.stats())
         return True
+
+    def _close(self, path: list[Node]) -> None:
+        """Closure, bottom-up along a playout's path (see :mod:`.closure`)."""
+        for p in reversed(path):
+            if not p.closed:
+                p.closed = self._closed(p)
 
     # ---- the loop ---------------------------------------------------------------------------------
     def _should_stop(self) -> str | None:
@@ -745,13 +839,13 @@ class Search:
         self, playout: Playout, value: EvalResult | None, waiting: dict[Future[EvalResult], list[Playout]]
     ) -> str:
         """Run ``playout`` until it waits on an unfinished future (registered in ``waiting``) or ends.
-        Returns "waiting", "done" or "stalled"."""
+        Returns "waiting", "done", "stalled" or "closed" (its path closed before a leaf)."""
         try:
             future = playout.send(value) if value is not None else next(playout)
             while future.done():
                 future = playout.send(_result_of(future))
         except StopIteration as stop:
-            return "done" if stop.value else "stalled"
+            return "closed" if stop.value is None else "done" if stop.value else "stalled"
         waiting.setdefault(future, []).append(playout)
         return "waiting"
 
@@ -808,6 +902,12 @@ class Search:
             "skeletons_dead": sum(1 for e in self.entries if e.dead is not None),
             "hints": [str(h) for h, _ in self.hints.values()],
             "stalls": self.stalls,
+            "closed_walks": self.closed_walks,
+            "root_work": self.root_work.work,
+            "waiting_s": round(self.waiting_s, 4),
+            "idle_iterations": self.root_work.idle,
+            "evaluations_per_iteration": round(self.cache.evaluations / max(1, self.iterations), 4),
+            "skeletons_closed": sum(1 for c in self.root.children if c.closed),
             "in_flight": self.in_flight,
             "elapsed_s": round(self.elapsed(), 6),
         }

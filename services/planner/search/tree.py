@@ -9,6 +9,7 @@ from typing import Any
 
 from ..skeleton import Skeleton
 from .result import ConcreteStep, SkeletonReport
+from .samples import Draws
 from .segments import Segment
 
 ROOT, DECISION, TRANSITION, SUCCESS, FAILURE = "root", "decision", "transition", "success", "failure"
@@ -42,9 +43,11 @@ class Node:
         "bindings",
         "children",
         "choices",
+        "closed",
         "cost",
         "decision",
         "depth",
+        "draws",
         "entry",
         "expansions",
         "id",
@@ -52,10 +55,12 @@ class Node:
         "origins",
         "parent",
         "pending",
+        "pool",
         "rank",
         "reason",
         "records",
         "reward",
+        "saturated",
         "seg",
         "state",
         "state_digest",
@@ -104,6 +109,11 @@ class Node:
         self.records: tuple[ConcreteStep, ...] = ()  # concrete steps bound on the edge into this node
         self.reward = 0.0  # terminal nodes
         self.reason: str | None = None  # failure nodes
+        self.closed = kind in (SUCCESS, FAILURE)  # nothing new can be evaluated below (see .closure)
+        self.saturated = False  # no new child can differ from the existing ones (see .samples)
+        self.draws: Draws | None = None  # transition nodes: samples of each instance its children took
+        # decisions over an ended generator: (its cost, the outputs not chosen yet)
+        self.pool: tuple[float, list[Any]] | None = None
 
     @property
     def terminal(self) -> bool:

@@ -68,16 +68,30 @@ def test_root_widening_follows_floor_m_alpha_and_pulls_skeletons_lazily():
         s = Search(skeletons(), model, ev, config)
         s.run()
         assert s.root.visits == iters
-        assert len(s.root.children) == math.floor(iters**alpha_root)
+        # the root's count is its work: playouts that evaluated something new and made no skeleton deeper
+        # (see services/planner/search/admission.py); closed or dead skeletons make room for new ones
+        work = s.root_work
+        assert work.work + work.deeper + work.idle == iters and work.work > 0
+        live = [c for c in s.root.children if not c.closed and c.entry.dead is None]
+        assert len(live) == max(1, math.floor(work.work**alpha_root))
         assert len(pulled) <= len(s.root.children) + 1  # at most one skeleton read ahead
         for node in walk(s.root):
             segment = node.entry.segments[node.seg] if node.entry else None
             continuous = node.kind == DECISION and segment.steps[0].stream == "sample-pose"
             stochastic = node.kind == TRANSITION and segment.streams
+            # floor(M^alpha) children, more only where every child was closed when the next one came
+            # (a widening forced by closure: nothing new below the existing children)
             if continuous:
-                assert len(node.children) == math.floor(node.visits**alpha), node.id
+                assert _pw_law(node, alpha), node.id
             if stochastic:
-                assert len(node.children) == math.floor(node.visits**alpha_t), node.id
+                assert _pw_law(node, alpha_t), node.id
+
+
+def _pw_law(node, alpha):
+    limit = math.floor(node.visits**alpha)
+    if len(node.children) == limit:
+        return True
+    return len(node.children) > limit and all(c.closed for c in node.children[:-1])
 
 
 def test_discrete_choices_are_exhausted_and_never_repeated():
@@ -151,19 +165,18 @@ def test_budget_mode_is_no_worse_than_first_and_improves_over_time():
 
 def test_a_skeleton_sharing_a_prefix_reuses_the_cached_results():
     # plan1 (body1 -> region2) and plan3 (body1 -> region2, then body2 -> region2) share their first
-    # transfer. Playouts 1-3 explore plan1; the 4th admits plan3 (floor(4**0.5) = 2), whose first IK is
-    # the very request plan1 already made.
+    # transfer: once the root admits plan3, its first IK is the very request plan1 already made
     skeletons = [two_body_skeletons()[0], two_body_skeletons()[2]]
-    _world, model, ev = toy(2)
-    s = Search(skeletons, model, ev, SearchConfig(max_iterations=3, budget_s=10, alpha_root=0.5))
-    s.run()
-    assert len(s.root.children) == 1 and s.cache.hits == 0
-    assert ev.submitted == 2  # the IK of body1's pick, for each of the two grasps (both blocked)
-    _world, model, ev = toy(2)
-    s = Search(skeletons, model, ev, SearchConfig(max_iterations=4, budget_s=10, alpha_root=0.5))
-    s.run()
-    assert len(s.root.children) == 2 and s.cache.hits == 1
-    assert ev.submitted == 2  # plan3's first IK was answered from the cache
+    for iterations in range(1, 40):
+        _world, model, ev = toy(2)
+        s = Search(skeletons, model, ev, SearchConfig(max_iterations=iterations, budget_s=10, alpha_root=0.5))
+        s.run()
+        if len(s.root.children) == 2:
+            break
+    assert len(s.root.children) == 2
+    second = s.root.children[1]
+    assert second.visits == 1 and s.cache.hits >= 1  # its first playout began with a cached IK
+    assert ev.submitted == len(s.cache)  # nothing was evaluated twice
 
 
 def test_cancel_stops_the_search_and_says_so():
@@ -254,7 +267,8 @@ def test_slow_workers_many_in_flight_keep_the_tree_laws():
             decisions = [tuple(c.decision) for c in node.children if c.decision is not None]
             assert len(decisions) == len(set(decisions))
         elif node.kind in (DECISION, TRANSITION) and node.entry.segments[node.seg].streams:
-            assert len(node.children) <= math.floor(node.visits**0.5)
+            limit = math.floor(node.visits**0.5)  # more only where widening was forced by closure
+            assert len(node.children) <= limit or all(c.closed for c in node.children[:-1])
 
 
 def test_one_in_flight_is_deterministic_whatever_the_evaluator():
@@ -283,9 +297,8 @@ def test_an_empty_discrete_output_space_fails_the_branch_without_spinning():
             return []
 
     world, _model, ev = toy(1)
-    result = search([plan(("body1", "region2"))], NoGrasps(world), ev, SearchConfig(budget_s=0.3))
-    assert result.status == "failed" and result.stats["stopped_by"] == "budget"
+    result = search([plan(("body1", "region2"))], NoGrasps(world), ev, SearchConfig(budget_s=30))
+    # the branch closes at its one failure, and with no other skeleton the search ends at once
+    assert result.status == "failed" and result.stats["stopped_by"] == "exhausted"
     assert result.skeletons[0].top_stream == "sample-grasp" and result.skeletons[0].top_reason == "no choices"
-    assert (
-        result.stats["iterations"] > 100 and result.stats["tree_nodes"] == 4
-    )  # root, T0, the decision, its failure
+    assert result.stats["iterations"] == 1 and result.stats["tree_nodes"] == 4  # root, T0, decision, failure

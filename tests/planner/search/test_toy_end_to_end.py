@@ -79,8 +79,11 @@ def test_many_in_flight_on_real_skeletons_gives_a_valid_plan(skeletons):
 def test_real_skeletons_sharing_a_prefix_share_evaluations(skeletons):
     # skeleton 0 (body1 straight to region2) and skeleton 1 (the same, then re-placed) share a prefix
     sk = skeletons(2, 50)
-    _world, model, ev = toy(2)
-    s = Search(sk, model, ev, SearchConfig(max_iterations=4, budget_s=10))
-    s.run()
+    for iterations in range(1, 40):  # until the root admits the second skeleton
+        _world, model, ev = toy(2)
+        s = Search(sk, model, ev, SearchConfig(max_iterations=iterations, budget_s=10))
+        s.run()
+        if len(s.root.children) == 2:
+            break
     assert len(s.root.children) == 2 and s.cache.hits >= 1
-    assert ev.submitted == s.cache.evaluations == 2
+    assert ev.submitted == s.cache.evaluations == len(s.cache)  # nothing evaluated twice
