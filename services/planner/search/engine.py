@@ -25,6 +25,7 @@ from ..evaluation import EvalResult, EvaluatorUnavailable, StreamEvaluator
 from ..skeleton import ActionStep, Skeleton, StreamStep, is_optimistic
 from ..skeletons.hints import Hint, minimal, score, touched_by
 from .admission import RootWork
+from .blocking_tests import FailingTests, action_after
 from .cache import EvalCache, canonical, derive_seed, digest
 from .closure import is_closed, open_children
 from .config import SearchConfig
@@ -99,6 +100,7 @@ class Search:
         ] = {}  # hint key -> sets seen to free the action
         self._sites: dict[tuple[int, StreamStep], tuple[HintKey, frozenset[str]] | None] = {}
         self._blocker_names: set[str] = set()  # every object a failure was blocked by
+        self._test_evidence = FailingTests()  # failing tests whose unmoved objects may be blockers
         self.directed_requests = 0
         self.deterministic = self.in_flight == 1  # answers are taken in the order asked, waiting for each
         self._refreshable_at: int | None = None
@@ -320,6 +322,18 @@ class Search:
             self._kill((step.stream, step.inputs), result.reason or "no output exists")
         if result.blockers and self.config.directed:
             self._hint(entry, step, result.blockers)
+        elif not step.outputs and self.config.directed:
+            self._test_hint(entry, step, inputs)
+
+    def _test_hint(self, entry: SkeletonEntry, step: StreamStep, inputs: tuple[Any, ...]) -> None:
+        """A test that keeps failing against objects that have not moved names them (see .blocking_tests)."""
+        action = action_after([s for seg in entry.segments for s in seg.steps], step)
+        if action is None:
+            return
+        unmoved = FailingTests.unmoved(step, action)
+        site = self._site_of(entry, action)
+        if unmoved and self._test_evidence.add((site[0], unmoved), inputs):
+            self._hint(entry, step, list(unmoved), site=site)
 
     def _kill(self, instance: tuple[str, tuple[str, ...]], reason: str) -> None:
         if instance in self.dead_instances:
@@ -331,13 +345,20 @@ class Search:
         self._pending = [(i, sk) for i, sk in self._pending if self._dead_reason(sk) is None]
         self._ask("dead", instance[0], instance[1], reason)
 
-    def _hint(self, entry: SkeletonEntry, step: StreamStep, blockers: list[str] | None) -> None:
+    def _hint(
+        self,
+        entry: SkeletonEntry,
+        step: StreamStep,
+        blockers: list[str] | None,
+        site: tuple[HintKey, frozenset[str]] | None = None,
+    ) -> None:
         """Evidence about the action ``step`` serves: touching ``blockers`` (as well as what the skeleton
         touched before the step) would free it; ``None``: the step worked with just what was touched before.
         Each observation is an alternative; the smallest ones make the hint. Only a step pinned down by the
         original objects and discrete choices is evidence about the skeleton: IK of body1 at its initial
-        pose, not IK of body3 at a sampled placement (another sample may be free)."""
-        site = self._hint_site(entry, step)
+        pose, not IK of body3 at a sampled placement (another sample may be free); ``site``: the blocked
+        action's, given (a test's unmoved objects are evidence whatever was sampled)."""
+        site = site or self._hint_site(entry, step)
         if site is None:
             return
         key, touched = site
@@ -371,17 +392,18 @@ class Search:
         cache_key = (entry.index, step)
         if cache_key not in self._sites:
             action = self._blocked_action(entry, step)
-            site = None
-            if action is not None:
-                fixed = tuple((i, a) for i, a in enumerate(action.args) if not is_optimistic(a))
-                before: set[str] = set()
-                for s in entry.skeleton.actions:
-                    if s is action or s == action:
-                        break
-                    before |= touched_by(s, self.source.touch)
-                site = ((action.action, fixed), frozenset(before - {a for _, a in fixed}))
-            self._sites[cache_key] = site
+            self._sites[cache_key] = None if action is None else self._site_of(entry, action)
         return self._sites[cache_key]
+
+    def _site_of(self, entry: SkeletonEntry, action: ActionStep) -> tuple[HintKey, frozenset[str]]:
+        """(the hint key of ``action``, the original objects the skeleton touched before it)."""
+        fixed = tuple((i, a) for i, a in enumerate(action.args) if not is_optimistic(a))
+        before: set[str] = set()
+        for s in entry.skeleton.actions:
+            if s is action or s == action:
+                break
+            before |= touched_by(s, self.source.touch)
+        return (action.action, fixed), frozenset(before - {a for _, a in fixed})
 
     def _blocked_action(self, entry: SkeletonEntry, step: StreamStep) -> ActionStep | None:
         """The action the failed stream was for: the first to use its outputs and every original object among
