@@ -206,14 +206,14 @@ class Search:
 
     def _sync(self, stuck: bool) -> None:
         """Take the outstanding answers, oldest first (see :mod:`.admission`). The deterministic mode waits
-        for the oldest answer when it needs one (nothing pending, or ``stuck``: no live skeleton) or when its
+        for the oldest answer when it cannot go on without it (``stuck``: no live skeleton) or when its
         patience is up, and otherwise does not look: what it admits depends on what it asked and on counted
         work, never on how fast the source answered. Otherwise it takes the answers that are in, and waits
         only when stuck."""
         while self._outstanding and not self._interrupted():
             rid, _kind, asked_at = self._outstanding[0]
             if self.deterministic:
-                block = stuck or not self._pending or self.root_work.due(asked_at)
+                block = stuck or self.root_work.due(asked_at)
                 if not block:
                     return
             else:
@@ -257,7 +257,7 @@ class Search:
         answers it asked for; otherwise the search waits only when no skeleton it has can still succeed."""
         stuck = not self._live(self.root)
         self._sync(stuck)
-        if not self._pending and not self.source.exhausted and not self._outstanding:
+        while not self._pending and not self.source.exhausted and not self._outstanding:
             kind = "more"
             if self.source.refreshable:
                 # a refresh round grows the task several times: only when the search is stuck or
@@ -267,6 +267,8 @@ class Search:
                 kind = "refresh"
             self._ask(kind)
             self._sync(stuck)
+            if not stuck or self._interrupted():  # an empty answer: ask again when stuck, else later
+                break
         if (
             len(self._pending) < LOW_WATER
             and not self.source.exhausted

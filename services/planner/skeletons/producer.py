@@ -52,6 +52,10 @@ SYMK_MAX_STEPS = 36  # ... SymK up to this many, randomized greedy search beyond
 DIRECTED_K = 16  # top-k size of a directed batch
 GREEDY_BATCH = 4  # plans per greedy batch at first (it doubles)
 GREEDY_TRIES = 4  # randomized greedy calls per wanted plan before the level counts as exhausted
+CALLS_PER_REQUEST = 3  # top-k calls one "more" may make: the requests queued behind it must not wait long
+LOW_YIELD = 0.05  # a top-k batch of at least k plans giving fewer new skeletons per plan than this ...
+# ... (loops of reversible moves, orders of independent steps) switches the batches to randomized greedy
+# plans, which never revisit a state
 NICE = 10  # background planner calls yield the CPU to the search and the local workers
 
 
@@ -415,6 +419,7 @@ class SkeletonProducer:
                 )
                 return Batch(rid, kind, status="exhausted", message=self.exhausted_reason)
             self.refreshable = False
+        calls = 0
         while self._left() > 0:
             why = self._to_planning_level()
             if why is not None:
@@ -426,15 +431,22 @@ class SkeletonProducer:
             if self.planner == GREEDY:
                 new, level_done = self._greedy(sas.sas)
             else:
+                if calls >= CALLS_PER_REQUEST:  # nothing new yet: answer, and go on at the next request
+                    return Batch(rid, kind, status="ok", message="no new skeleton in this batch yet")
+                calls += 1
                 out = self._call(run_sas, self.planner, sas.sas, self._size, self._left(), nice=self.nice)
                 if out.status == "error" or (out.status == "timeout" and not out.plans):
                     return Batch(rid, kind, status=out.status, message=out.message)
+                fresh = sum(1 for p in out.plans if p.actions not in self.collector.plans_seen)
                 new = self.collector.add(out.plans, self._exp)
                 level_done = out.status == "unsolvable" or (
                     out.status == "ok" and len(out.plans) < self._size
                 )
                 if out.status == "timeout":
                     return self._batch(rid, kind, new, "timeout", out.message)
+                if fresh >= self.k and len(new) < LOW_YIELD * fresh and not level_done:
+                    self.stats["switched_to_greedy"] = f"{len(new)} new skeletons in {fresh} plans"
+                    self.planner = GREEDY
                 self._size *= 2
             if new:
                 return self._batch(rid, kind, new)
