@@ -10,10 +10,13 @@ set of blockers per discrete choice the failures were seen with (the top grasp t
 by the bodies on the flanks, turned the other way by those in front and behind): touching every blocker
 of one alternative frees the action.
 
-``constrained(domain, hints, objects)`` is a copy of the domain whose plans obey every hint: each action
-records what it touched in ``etamp-touched``, and the blocked action may only apply once every blocker
-has been touched. Its plans are plans of the original domain (the added facts only restrict), so the
-skeletons they retrace to are ordinary skeletons of the task.
+``constrained(domain, hints, objects, init)`` is a copy of the domain whose plans obey every hint: each
+action records what it touched in ``etamp-touched``, and the blocked action may only apply once every
+blocker has been touched; where blockers together are the arguments of a fluent fact of the initial state
+(a collision test that failed against block ``b`` at its initial pose ``p1`` names both), that fact must no
+longer hold either: picking ``b`` and putting it back on ``p1`` touches both and frees nothing. Its plans
+are plans of the original domain (the added facts only restrict), so the skeletons they retrace to are
+ordinary skeletons of the task.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
+from services.planner.pddl.certainty import fluent_predicates
 from services.planner.pddl.model import Action, Domain, Formula, Predicate
 from services.planner.skeleton import ActionStep, Skeleton, is_optimistic
 
@@ -118,9 +122,17 @@ def merge(hints: Sequence[Hint]) -> list[Hint]:
     return list(by_key.values())
 
 
-def constrained(domain: Domain, hints: Sequence[Hint], objects: dict[str, str]) -> tuple[Domain, set[str]]:
-    """A copy of ``domain`` whose plans obey every hint; returns it and the objects it made constants."""
+def constrained(
+    domain: Domain,
+    hints: Sequence[Hint],
+    objects: dict[str, str],
+    init: Iterable[tuple[str, ...]] = (),
+) -> tuple[Domain, set[str]]:
+    """A copy of ``domain`` whose plans obey every hint; returns it and the objects it made constants.
+    ``init``: the problem's initial facts (the fluent ones among a blocker set's objects must be gone)."""
     touch = touch_positions(domain)
+    fluent = fluent_predicates(domain)
+    initial = [f for f in init if f[0] in fluent and len(f) > 1]
     hints = merge(hints)
     names = {obj for h in hints for _, obj in h.fixed} | {b for h in hints for b in h.blockers}
     consts = dict(domain.constants)
@@ -137,7 +149,12 @@ def constrained(domain: Domain, hints: Sequence[Hint], objects: dict[str, str]) 
                 continue
             escape = tuple(("not", ("=", act.params[i][0], obj)) for i, obj in h.fixed if i < len(act.params))
             need = tuple(
-                ("and", *((TOUCHED, b) for b in sorted(alt))) for alt in sorted(h.alternatives, key=sorted)
+                (
+                    "and",
+                    *((TOUCHED, b) for b in sorted(alt)),
+                    *(("not", f) for f in initial if set(f[1:]) <= alt),
+                )
+                for alt in sorted(h.alternatives, key=sorted)
             )
             pre = ("and", pre, ("or", *escape, *need))
         actions[name] = Action(act.name, act.params, pre, effect)

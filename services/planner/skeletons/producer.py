@@ -335,7 +335,7 @@ class SkeletonProducer:
             guarded, consts, closure = self._guarded()
             consts = set(consts)
             if hints:  # another domain: its own closure
-                guarded, more = constrained(guarded, hints, self._exp.objects)
+                guarded, more = constrained(guarded, hints, self._exp.objects, self.task.problem.init)
                 consts |= more
             self._grounded[key] = ground(
                 self.task,
