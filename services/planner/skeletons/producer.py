@@ -472,7 +472,11 @@ class SkeletonProducer:
         self._greedy_batches += 1
         new: list[Skeleton] = []
         tries = 0
+        # the batch returns once it has something after as many tries as it wants plans: the search is
+        # waiting, and the next batch goes on from here (the seeds continue)
         while len(new) < wanted and tries < wanted * GREEDY_TRIES and self._left() > 0:
+            if new and tries >= wanted:
+                break
             self._greedy_seed += 1
             tries += 1
             out = self._call(first_plan, sas, self._left(), seed=self._greedy_seed, nice=self.nice)
