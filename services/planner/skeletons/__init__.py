@@ -335,6 +335,7 @@ def _plan_level(
         if out.status == "error" or (out.status == "timeout" and not out.plans):
             stats["error_message"] = out.message
             return out.status, False
+        stats["plans_total"] = stats.get("plans_total", 0) + len(out.plans)  # over every request
         t = time.perf_counter()
         # the plans of a higher level or a bigger request include the earlier ones: collect afresh
         collector = Collector(task.domain, merge_equivalent)
