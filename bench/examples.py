@@ -1,7 +1,8 @@
 """``etamp bench examples``: the example domain packages planned end to end, every plan replayed.
 
 Each row is one problem of ``examples/`` (blocks1d: one block makes room for another, pure Python;
-kitchen: a Kuka iiwa washes and cooks two blocks in pybullet), planned ``--seeds`` times in this process
+kitchen: a Kuka iiwa washes and cooks two blocks in pybullet; fill1d: two blocks into a region a third
+fills, pure Python in PDDLStream's shape), planned ``--seeds`` times in this process
 (workers 0, the planner's ``auto`` choice, ``stop=first``) as ``etamp plan --package`` does. A success is a
 plan that the package's replay (its semantics and its ``validate`` hook, as ``etamp validate`` runs them)
 accepts. Writes ``examples.md`` and ``.json`` to ``--out`` (default bench/results/<date>/).
@@ -23,6 +24,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 PROBLEMS = {  # row -> (package, problem file without its suffix)
     "blocks1d/blocked": ("examples.blocks1d", EXAMPLES / "blocks1d" / "problems" / "blocked"),
     "kitchen/cook2": ("examples.kitchen", EXAMPLES / "kitchen" / "problems" / "cook2"),
+    "fill1d/fill": ("examples.fill1d", EXAMPLES / "fill1d" / "problems" / "fill"),
 }
 
 
