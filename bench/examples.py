@@ -28,7 +28,9 @@ PROBLEMS = {  # row -> (package, problem file without its suffix)
 }
 
 
-def plan_once(package: str, problem: Path, seed: int, budget_s: float, factory: Any) -> dict[str, Any]:
+def plan_once(
+    package: str, problem: Path, seed: int, budget_s: float, factory: Any, root_widening: str = "work"
+) -> dict[str, Any]:
     """One planned run: its status, wall time, plan length and cost, and the replay's verdict."""
     from domains.package_replay import replay
     from services.coordinator.pipeline import run_pipeline
@@ -42,7 +44,7 @@ def plan_once(package: str, problem: Path, seed: int, budget_s: float, factory: 
     }
     spec = JobSpec(task=task, budget_s=budget_s, stop="first", seed=seed)
     started = time.perf_counter()
-    outcome = run_pipeline(spec, factory)
+    outcome = run_pipeline(spec, factory, root_widening=root_widening)
     wall = time.perf_counter() - started
     issues = replay(outcome.plan) if outcome.status == "succeeded" and outcome.plan else None
     return {
@@ -100,6 +102,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, default=5, help="seeds per problem (default 5)")
     p.add_argument("--budget", type=float, default=60.0, help="budget per run in seconds (default 60)")
     p.add_argument("--problems", nargs="+", choices=sorted(PROBLEMS), default=sorted(PROBLEMS))
+    p.add_argument(
+        "--root-widening",
+        choices=["work", "visits", "both"],
+        default="work",
+        help="what the root's widening counts (default work; both: each seed with visits, then work)",
+    )
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     if args.seeds < 1 or args.budget <= 0:
@@ -107,16 +115,21 @@ def main(argv: list[str] | None = None) -> int:
     from services.coordinator.evaluator_factory import evaluator_factory
 
     rows, runs = [], {}
+    variants = ["visits", "work"] if args.root_widening == "both" else [args.root_widening]
     with evaluator_factory(workers=0) as factory:
         for row in args.problems:
             package, problem = PROBLEMS[row]
             plan_once(
                 package, problem, 0, args.budget, factory
             )  # warm-up: imports, worlds, first planner call
-            runs[row] = [
-                plan_once(package, problem, s, args.budget, factory) for s in range(1, args.seeds + 1)
-            ]
-            rows.append(summary(row, runs[row]))
+            by_variant: dict[str, list[dict[str, Any]]] = {v: [] for v in variants}
+            for s in range(1, args.seeds + 1):  # the variants alternate per seed
+                for v in variants:
+                    by_variant[v].append(plan_once(package, problem, s, args.budget, factory, v))
+            for v in variants:
+                name = row if len(variants) == 1 else f"{row} (root: {v})"
+                runs[name] = by_variant[v]
+                rows.append(summary(name, runs[name]))
     command = "etamp bench examples " + " ".join(argv if argv is not None else sys.argv[1:])
     text = table(rows, command.strip())
     report.write_table(args.out, "examples", text, {"summary": rows, "runs": runs})

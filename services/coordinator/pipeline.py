@@ -10,7 +10,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Literal
 
 from services.coordinator.problem import JobInputError, prepare
 from services.coordinator.spec import JobOutcome, JobSpec
@@ -41,6 +41,7 @@ def run_pipeline(
     recorder: Any | None = None,
     planner: str = "auto",
     in_flight: int | None = None,
+    root_widening: Literal["work", "visits"] = "work",
 ) -> JobOutcome:
     """Run one job within ``spec.budget_s``. A planning failure is an outcome, never an exception.
 
@@ -99,6 +100,7 @@ def run_pipeline(
             stop=spec.stop,
             in_flight=spec.in_flight or in_flight or evaluator.capacity,
             directed=spec.directed,
+            root_widening=root_widening,
             observer=observer,
             cancel=cancel,
             skeletons=producer,

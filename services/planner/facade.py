@@ -71,6 +71,7 @@ def plan(
     max_skeletons: int | None = None,
     in_flight: int = 1,
     directed: bool = True,
+    root_widening: Literal["work", "visits"] = "work",
     observer: SearchObserver | None = None,
     cancel: threading.Event | None = None,
     skeletons: SkeletonProducer | None = None,
@@ -83,6 +84,7 @@ def plan(
     ``stop="first"`` returns the first concrete plan, ``"budget"`` keeps improving it until the budget
     ends. ``in_flight`` playouts run at once (0: the evaluator's capacity); with 1 and a ``seed`` the same
     task gives the same plan. ``directed``: failures that name their blockers steer the skeleton choice.
+    ``root_widening``: what the root's progressive widening counts (see :class:`SearchConfig`).
     ``observer`` sees the tree grow (:class:`~services.planner.search.SearchObserver`); ``cancel`` stops
     the search (status ``cancelled``, the best plan kept). ``skeletons``: a producer from
     :func:`start_skeletons` to use instead of starting one (``k``, ``planner`` and ``max_skeletons`` then
@@ -91,7 +93,14 @@ def plan(
     The result carries the skeletons the search admitted (``result.searched``, ``result.skeleton`` for the
     plan's) and what the skeleton stage did (``result.skeleton_stage``).
     """
-    config = SearchConfig(budget_s=budget_s, stop=stop, seed=seed, in_flight=in_flight, directed=directed)
+    config = SearchConfig(
+        budget_s=budget_s,
+        stop=stop,
+        seed=seed,
+        in_flight=in_flight,
+        directed=directed,
+        root_widening=root_widening,
+    )
     config.validate()  # before the skeleton stage starts: bad arguments start nothing
     producer = (
         skeletons

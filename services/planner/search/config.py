@@ -40,6 +40,10 @@ class SearchConfig:
       blocked by body2) puts the skeletons that move the blockers before the blocked step first in line at
       the root, and asks the skeleton source for skeletons planned under that constraint (see
       :mod:`services.planner.skeletons.hints`). Measured in bench/results/.../directed.md.
+    - ``root_widening = "work"``: what the root's progressive widening counts. ``"work"``: playouts that
+      evaluated something new and made no skeleton deeper (depth before breadth, :mod:`.admission`);
+      ``"visits"``: every playout, Alg. 8 as in the paper (kept to measure the difference: ``etamp bench
+      examples --root-widening both``).
     - ``max_nodes = 500_000``: a memory guard (a node costs about 2 KB): the search stops when its tree
       reaches this size, keeping its best plan. The toy family grows ~20k nodes/s; pybullet families are
       bounded by stream time long before this.
@@ -58,6 +62,7 @@ class SearchConfig:
     max_iterations: int | None = None
     max_nodes: int = 500_000
     directed: bool = True
+    root_widening: Literal["work", "visits"] = "work"
 
     @property
     def root_alpha(self) -> float:
@@ -89,6 +94,8 @@ class SearchConfig:
             raise ValueError(f"motion_scale must be > 0, got {self.motion_scale}")
         if self.max_nodes < 10:
             raise ValueError(f"max_nodes must be >= 10, got {self.max_nodes}")
+        if self.root_widening not in ("work", "visits"):
+            raise ValueError(f"root_widening must be 'work' or 'visits', got {self.root_widening!r}")
         if self.max_iterations is not None and self.max_iterations < 1:
             raise ValueError(f"max_iterations must be >= 1 or None, got {self.max_iterations}")
 

@@ -434,7 +434,11 @@ class Search:
         if node.kind == ROOT:
             # PW over the skeletons that can still succeed, counted in work (see .admission); a dead or
             # closed one makes room for the next
-            if not self.root_work.allows(len(self._live(node)), node.pending, self.config.root_alpha):
+            live = len(self._live(node))
+            if self.config.root_widening == "visits":  # Alg. 8 on the root's visits
+                if live and live + node.pending >= math.floor(node.visits**self.config.root_alpha):
+                    return False
+            elif not self.root_work.allows(live, node.pending, self.config.root_alpha):
                 return False
             return self._widen_root()
         entry = node.entry
