@@ -213,7 +213,8 @@ class Search:
         while self._outstanding and not self._interrupted():
             rid, _kind, asked_at = self._outstanding[0]
             if self.deterministic:
-                block = stuck or self.root_work.due(asked_at)
+                # a source whose answers are ready when asked (a list) is taken at once: that never waits
+                block = stuck or self.root_work.due(asked_at) or getattr(self.source, "immediate", False)
                 if not block:
                     return
             else:

@@ -57,6 +57,7 @@ class StaticSource:
         self.exhausted = False
         self.exhausted_reason = "all skeletons that were given have been tried"
         self.refreshable = False
+        self.immediate = True  # every answer is ready when asked: taking it never waits
         self.touch: dict[str, tuple[int, ...]] = {}
 
     def request(self, kind: str, *args: Any) -> int:
