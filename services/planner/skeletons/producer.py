@@ -53,9 +53,9 @@ DIRECTED_K = 16  # top-k size of a directed batch
 GREEDY_BATCH = 4  # plans per greedy batch at first (it doubles)
 GREEDY_TRIES = 4  # randomized greedy calls per wanted plan before the level counts as exhausted
 CALLS_PER_REQUEST = 3  # top-k calls one "more" may make: the requests queued behind it must not wait long
-LOW_YIELD = 0.05  # a top-k batch of at least k plans giving fewer new skeletons per plan than this ...
-# ... (loops of reversible moves, orders of independent steps) switches the batches to randomized greedy
-# plans, which never revisit a state
+LOW_YIELD = 0.05  # a top-k batch of at least k new plans nearly all of which revisit a state (loops of
+# reversible moves: all but this share) switches the batches to randomized greedy plans, which never do;
+# orders of independent steps do not count (a bigger top-k batch still brings new arrangements)
 NICE = 10  # background planner calls yield the CPU to the search and the local workers
 
 
@@ -438,14 +438,16 @@ class SkeletonProducer:
                 if out.status == "error" or (out.status == "timeout" and not out.plans):
                     return Batch(rid, kind, status=out.status, message=out.message)
                 fresh = sum(1 for p in out.plans if p.actions not in self.collector.plans_seen)
+                loops = self.collector.counts["loops"]
                 new = self.collector.add(out.plans, self._exp)
+                loops = self.collector.counts["loops"] - loops
                 level_done = out.status == "unsolvable" or (
                     out.status == "ok" and len(out.plans) < self._size
                 )
                 if out.status == "timeout":
                     return self._batch(rid, kind, new, "timeout", out.message)
-                if fresh >= self.k and len(new) < LOW_YIELD * fresh and not level_done:
-                    self.stats["switched_to_greedy"] = f"{len(new)} new skeletons in {fresh} plans"
+                if fresh >= self.k and loops > (1 - LOW_YIELD) * fresh and not level_done:
+                    self.stats["switched_to_greedy"] = f"{loops} of {fresh} new plans had loops"
                     self.planner = GREEDY
                 self._size *= 2
             if new:
