@@ -5,8 +5,8 @@ whose choices are all taken, a decision over a stream instance whose outputs ran
 streams all repeat what its children already took: see :mod:`.samples`) and every child is closed. The
 search never selects a closed child, so it does not spend playouts re-walking exhausted discrete choices,
 one-output streams or tests already known false; a skeleton whose top node is closed leaves the root like
-a dead one. When every child of a node that can still widen is closed, it widens whatever the
-progressive-widening law says (there is nothing else to do there).
+a dead one. Where every child of a node that can still widen is closed, a visit still walks one of them
+(the progressive-widening law counts visits before the next child): a cheap playout that evaluates nothing.
 """
 
 from __future__ import annotations

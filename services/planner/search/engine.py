@@ -452,17 +452,10 @@ class Search:
                 choices = self._choices(node, step)
                 # untried choices left; an empty output space still gets one (failure) child
                 return len(node.tried or ()) < len(choices) or not (node.children or node.pending)
-            return not node.saturated and (node.widening_allows(alpha) or self._all_closed(node))
+            return not node.saturated and node.widening_allows(alpha)
         if not segment.streams:  # only actions: deterministic, one child
             return not node.children and not node.pending
-        if node.saturated:
-            return False
-        return node.widening_allows(self.config.transition_alpha) or self._all_closed(node)
-
-    @staticmethod
-    def _all_closed(node: Node) -> bool:
-        """Every child is closed: widening is the only way on, whatever the PW law says."""
-        return bool(node.children) and not node.pending and all(c.closed for c in node.children)
+        return not node.saturated and node.widening_allows(self.config.transition_alpha)
 
     def _choices(self, node: Node, step: StreamStep) -> list[Any]:
         if node.choices is None:
@@ -476,7 +469,10 @@ class Search:
 
     # ---- CHILD-SELECT (Alg. 4, eq. 14) ------------------------------------------------------------
     def _select(self, node: Node) -> Node | None:
-        children = self._live(node) if node.kind == ROOT else open_children(node)
+        # closed children are skipped; where all are closed but the node may still widen, a visit walks
+        # one again (a cheap playout that evaluates nothing: it counts towards the node's widening, never
+        # towards the root's), as Alg. 8 wants the visits before the next child
+        children = self._live(node) if node.kind == ROOT else (open_children(node) or node.children)
         if not children:
             return None
         if node.kind == TRANSITION:  # LEAST-SELECT

@@ -79,7 +79,7 @@ def test_many_in_flight_on_real_skeletons_gives_a_valid_plan(skeletons):
 def test_real_skeletons_sharing_a_prefix_share_evaluations(skeletons):
     # skeleton 0 (body1 straight to region2) and skeleton 1 (the same, then re-placed) share a prefix
     sk = skeletons(2, 50)
-    for iterations in range(1, 40):  # until the root admits the second skeleton
+    for iterations in (2, 5, 10, 20, 50, 100, 200, 400, 1000):  # until the root admits the second skeleton
         _world, model, ev = toy(2)
         s = Search(sk, model, ev, SearchConfig(max_iterations=iterations, budget_s=10))
         s.run()
