@@ -79,8 +79,7 @@ def test_root_widening_follows_floor_m_alpha_and_pulls_skeletons_lazily():
             segment = node.entry.segments[node.seg] if node.entry else None
             continuous = node.kind == DECISION and segment.steps[0].stream == "sample-pose"
             stochastic = node.kind == TRANSITION and segment.streams
-            # floor(M^alpha) children, more only where every child was closed when the next one came
-            # (a widening forced by closure: nothing new below the existing children)
+            # floor(M^alpha) children, fewer only where no new child can differ (saturated)
             if continuous:
                 assert _pw_law(node, alpha), node.id
             if stochastic:
@@ -89,9 +88,7 @@ def test_root_widening_follows_floor_m_alpha_and_pulls_skeletons_lazily():
 
 def _pw_law(node, alpha):
     limit = math.floor(node.visits**alpha)
-    if len(node.children) == limit:
-        return True
-    return len(node.children) > limit and all(c.closed for c in node.children[:-1])
+    return len(node.children) == limit or (node.saturated and len(node.children) < limit)
 
 
 def test_discrete_choices_are_exhausted_and_never_repeated():
@@ -266,8 +263,7 @@ def test_slow_workers_many_in_flight_keep_the_tree_laws():
             decisions = [tuple(c.decision) for c in node.children if c.decision is not None]
             assert len(decisions) == len(set(decisions))
         elif node.kind in (DECISION, TRANSITION) and node.entry.segments[node.seg].streams:
-            limit = math.floor(node.visits**0.5)  # more only where widening was forced by closure
-            assert len(node.children) <= limit or all(c.closed for c in node.children[:-1])
+            assert len(node.children) <= math.floor(node.visits**0.5)
 
 
 def test_one_in_flight_is_deterministic_whatever_the_evaluator():
