@@ -17,7 +17,7 @@ from typing import Any
 from ..skeleton import ActionStep, Step, StreamStep, is_optimistic
 from .cache import canonical
 
-EVIDENCE = 3  # distinct failing inputs before a test's unmoved objects count as blockers
+EVIDENCE = 2  # distinct failing inputs before a test's unmoved objects count as blockers
 
 
 def action_after(steps: Sequence[Step], step: StreamStep) -> ActionStep | None:
