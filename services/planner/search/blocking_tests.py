@@ -6,7 +6,7 @@ for ``EVIDENCE`` different concrete inputs (other samples of the skeleton's own 
 objects among its inputs that the action does not itself take (block ``b`` at its initial pose ``p1``)
 are the same every time, those objects are in the action's way as surely as a named blocker: the search
 turns them into a failure hint (:mod:`services.planner.skeletons.hints`), so skeletons that move them first
-are planned and preferred. One or two failures are about the samples (another placement may be free).
+are planned and preferred. One failure is about its sample (another placement may be free).
 """
 
 from __future__ import annotations
