@@ -7,8 +7,9 @@
 
 The level search starts at the first expansion level at which the goal is reachable in the delete
 relaxation (a pure-Python check, no planner call), and raises the level only while fewer than ``k``
-distinct skeletons exist. Plans equal up to renaming of optimistic objects count once; when duplicates
-leave fewer than ``k``, the planner is asked for more plans at the same level first.
+distinct skeletons exist. Plans equal up to renaming of optimistic objects or the order of independent
+steps count once (:mod:`.equivalence`); when duplicates leave fewer than ``k``, the planner is asked for
+more plans at the same level first.
 """
 
 from __future__ import annotations

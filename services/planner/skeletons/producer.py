@@ -11,6 +11,8 @@ the sequence of skeletons is a function of the task and of the requests, never o
   complete (every stream instance fired once), fresh outputs of the continuous decision streams per level
   (a body may then take two poses in one region), so that every skeleton is produced eventually as the
   batches grow (the paper's Property 1). With the greedy planner a batch is a few randomized greedy plans.
+  One request makes at most ``CALLS_PER_REQUEST`` top-k calls (the requests queued behind it are served),
+  and a top-k planner whose batches are nearly all loops (reversible moves) gives way to greedy plans.
 - ``directed``: skeletons that obey failure hints (:mod:`.hints`): "touch body2 and body3 before picking
   body1", planned under that constraint.
 - ``dead``: a stream instance over original objects can never succeed (a certain failure, e.g. a body
