@@ -272,6 +272,7 @@ class Search:
                 break
         if (
             len(self._pending) < LOW_WATER
+            and len(self.source_log) > 1  # not on the first skeleton alone: its failures may ask for hints
             and not self.source.exhausted
             and not self.source.refreshable
             and not self._asking("more")
