@@ -18,6 +18,7 @@ searching on around a bug.
 
 from __future__ import annotations
 
+import itertools
 import json
 import random
 import sys
@@ -178,12 +179,13 @@ class PackageWorld:
                 "test (no :outputs) returns True or False (or wrap it with from_test)"
             )
         if answer:
-            return EvalResult(ok=True, outputs=[[]])
+            return EvalResult(ok=True, outputs=[[]], exhausted=True)  # a test has one answer
         # a test of a stream without :fluents is a function of its inputs: false now, false forever
         return EvalResult(
             ok=False,
             reason=f"{name} is false for {_short(request.inputs)}",
             certain=not self.fluents.get(name),
+            exhausted=True,
         )
 
     def _verify(self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any]) -> EvalResult:
@@ -218,7 +220,8 @@ class PackageWorld:
             cost = max(cost, c)
         if not outputs:
             return self._nothing(fn, name, request, ended)
-        return EvalResult(ok=True, outputs=outputs, cost=cost)
+        # ``ended``: the generator has ended (a function of its inputs yields one): no later sample exists
+        return EvalResult(ok=True, outputs=outputs, cost=cost, exhausted=ended is not None)
 
     def _nothing(self, fn: Any, name: str, request: EvalRequest, ended: int | None) -> EvalResult:
         """The failure of a sample without output; a generator that has ended says so, and a decision that
@@ -230,6 +233,7 @@ class PackageWorld:
                 reason=f"{name} produced nothing for {_short(request.inputs)}"
                 + ("" if request.index == 0 else f" at sample {request.index}"),
                 certain=first and ended == 0,
+                exhausted=ended is not None,
             )
         reason = f"{name} has no output past its first {ended} for {_short(request.inputs)}"
         kind = self.decisions.get(name)
@@ -239,7 +243,7 @@ class PackageWorld:
                 f"it has, make it DECISIONS[{name!r}] = 'discrete' (or a transition: from_fn for one "
                 "output)"
             )
-        return EvalResult(ok=False, reason=reason, certain=False)
+        return EvalResult(ok=False, reason=reason, certain=False, exhausted=True)
 
     def _iterate(self, fn: Any, name: str, request: EvalRequest, kw: dict[str, Any]) -> Iterator[Any]:
         result = self._call(fn, name, request, kw)
@@ -275,6 +279,14 @@ class PackageWorld:
                 if live.pos >= request.index:
                     out.append(item)
                 live.pos += 1
+            if live.ended is None and getattr(fn, "finite", False):
+                # from_fn / from_list_fn: the whole output came with the first call, so whether it has more
+                # costs nothing to know, and the search then never asks for a sample it does not have
+                item = self._next(live, name, request)
+                if item is _END:
+                    live.ended = live.pos
+                else:
+                    live.gen = itertools.chain([item], live.gen)
             self._live[key] = live
             while len(self._live) > MAX_LIVE:
                 self._live.popitem(last=False)

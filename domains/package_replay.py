@@ -50,7 +50,7 @@ class Replay:
             for atom in s.certified:
                 if s.is_test:
                     self.tests[atom[0]] = (s, tuple(atom))
-                elif not s.is_rule:
+                else:  # a generator's, or a rule's over what generators certified (Conf from Kin)
                     self.generated.add(atom[0])
         self.static = {
             _key(self.model._concrete(a)) for a in self.task.problem.init if a[0] not in self.model.fluent

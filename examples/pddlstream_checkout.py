@@ -29,7 +29,8 @@ def home() -> Path:
 def missing(example: str = "continuous_tamp") -> str | None:
     """Why the checkout cannot serve ``example`` (None when it can): for a test's skip and an error."""
     root = home()
-    for need in ("pddlstream/__init__.py", f"examples/{example}/run.py"):
+    folder = example.replace(".", "/")  # a nested example: "pybullet.kuka"
+    for need in ("pddlstream/__init__.py", f"examples/{folder}/run.py"):
         if not (root / need).is_file():
             return (
                 f"no PDDLStream checkout at {root} ({need} is missing): clone caelan/pddlstream there or "
@@ -41,7 +42,7 @@ def missing(example: str = "continuous_tamp") -> str | None:
 def example_file(example: str, name: str) -> Path:
     """A file of a PDDLStream example, e.g. ``example_file("continuous_tamp", "domain.pddl")``."""
     _require(example)
-    return home() / "examples" / example / name
+    return home() / "examples" / example.replace(".", "/") / name
 
 
 def example_module(example: str, module: str) -> ModuleType:
