@@ -11,6 +11,8 @@ the sequence of skeletons is a function of the task and of the requests, never o
   complete (every stream instance fired once), fresh outputs of the continuous decision streams per level
   (a body may then take two poses in one region), so that every skeleton is produced eventually as the
   batches grow (the paper's Property 1). With the greedy planner a batch is a few randomized greedy plans.
+  One request makes at most ``CALLS_PER_REQUEST`` top-k calls (the requests queued behind it are served),
+  and a top-k planner whose batches are nearly all loops (reversible moves) gives way to greedy plans.
 - ``directed``: skeletons that obey failure hints (:mod:`.hints`): "touch body2 and body3 before picking
   body1", planned under that constraint.
 - ``dead``: a stream instance over original objects can never succeed (a certain failure, e.g. a body
@@ -31,6 +33,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from services.planner.checkpoint import Checkpoint, Interrupted
 from services.planner.pddl.ground import FactIndex, Relaxed
 from services.planner.pddl.model import Domain
 from services.planner.pddl.writer import stop_at_goal
@@ -52,6 +55,10 @@ SYMK_MAX_STEPS = 36  # ... SymK up to this many, randomized greedy search beyond
 DIRECTED_K = 16  # top-k size of a directed batch
 GREEDY_BATCH = 4  # plans per greedy batch at first (it doubles)
 GREEDY_TRIES = 4  # randomized greedy calls per wanted plan before the level counts as exhausted
+CALLS_PER_REQUEST = 3  # top-k calls one "more" may make: the requests queued behind it must not wait long
+LOW_YIELD = 0.05  # a top-k batch of at least k new plans nearly all of which revisit a state (loops of
+# reversible moves: all but this share) switches the batches to randomized greedy plans, which never do;
+# orders of independent steps do not count (a bigger top-k batch still brings new arrangements)
 NICE = 10  # background planner calls yield the CPU to the search and the local workers
 
 
@@ -116,12 +123,16 @@ class SkeletonProducer:
         self.fresh_streams = frozenset(fresh_streams) if fresh_streams is not None else None
         self.nice = nice
         self.deadline = time.perf_counter() + budget_s
+        self._closed = False
+        # the expansion, closure and grounding loops stop at the deadline or on close (Interrupted)
+        self._check = Checkpoint(self.deadline, lambda: self._closed)
         self.touch = touch_positions(task.domain)
         self.collector = Collector(task.domain)
         self.produced = 0
         self.exhausted = False
         self.exhausted_reason = ""
         self.refreshable = False  # the plain expansion is complete and exhausted: a refresh round may follow
+        self.interrupted_at: str | None = None  # what the deadline (or close) stopped half way, if anything
         self.dead: dict[tuple[str, tuple[str, ...]], str] = {}
         self.hints: list[Hint] = []
         self.stats: dict[str, float | int | str] = {
@@ -143,7 +154,6 @@ class SkeletonProducer:
         self._results: dict[int, Batch] = {}
         self._done = threading.Condition()
         self._ids = 0
-        self._closed = False
         self._thread = threading.Thread(target=self._loop, name="etamp-skeletons", daemon=True)
 
     # ---- the search's side --------------------------------------------------------------------------
@@ -188,6 +198,8 @@ class SkeletonProducer:
             else:
                 try:
                     batch = self._serve(rid, kind, args)
+                except Interrupted as stop:
+                    batch = self._interrupted(rid, kind, stop)
                 except Exception as exc:  # a planner or grounding bug ends this request, with its cause
                     log.exception("skeleton request %s failed", kind)
                     batch = Batch(rid, kind, status="error", message=f"{type(exc).__name__}: {exc}")
@@ -198,6 +210,21 @@ class SkeletonProducer:
             with self._done:
                 self._results[rid] = batch
                 self._done.notify_all()
+
+    def _interrupted(self, rid: int, kind: str, stop: Interrupted) -> Batch:
+        """A request whose expansion, closure or grounding was stopped half way: nothing more can come (the
+        expansion is left incomplete), so the producer is exhausted with the reason."""
+        exp = self._exp
+        self.interrupted_at = (
+            f"expanding and grounding the symbolic task at expansion level {exp.level} "
+            f"({len(exp.objects)} objects, {len(exp.facts.order)} facts)"
+        )
+        if stop.why == "closed":
+            self._exhaust("the search has ended")
+            return Batch(rid, kind, status="closed", message=f"stopped {self.interrupted_at}")
+        why = f"the skeleton stage ran out of time {self.interrupted_at}"
+        self._exhaust(why)
+        return Batch(rid, kind, status="timeout", message=why)
 
     def _serve(self, rid: int, kind: str, args: tuple[Any, ...]) -> Batch:
         if kind == "first":
@@ -231,18 +258,17 @@ class SkeletonProducer:
 
     # ---- expansion levels -------------------------------------------------------------------------------
     def _expansion(self) -> Expansion:
-        return Expansion(
-            self.task.domain,
-            self.task.streams,
-            self.task.problem,
-            fresh_streams=self.fresh_streams,
-            dead=frozenset(self.dead),
-            cost_spec=self.task.costs,
+        return self.task.expansion(
+            fresh_streams=self.fresh_streams, dead=frozenset(self.dead), check=self._check
         )
+
+    def _relaxed(self, exp: Expansion) -> Relaxed:
+        """The delete relaxation of the task's domain over the objects ``exp`` has now."""
+        return Relaxed(self.task.domain, exp.objects, self._check)
 
     def _reachable(self) -> bool:
         guarded, _, closure = self._guarded()
-        return Relaxed(guarded, self._exp.objects).holds(self.task.problem.goal, closure)
+        return Relaxed(guarded, self._exp.objects, self._check).holds(self.task.problem.goal, closure)
 
     def _guarded(self) -> tuple[Domain, set[str], FactIndex]:
         """The domain the planners see at this expansion (:func:`stop_at_goal`) and its delete-relaxed
@@ -255,7 +281,7 @@ class SkeletonProducer:
             guarded, consts = stop_at_goal(
                 self.task.domain, self.task.problem.goal, exp.objects, exp.uncertain
             )
-            closure = Relaxed(guarded, exp.objects).closure(exp.facts.order)
+            closure = Relaxed(guarded, exp.objects, self._check).closure(exp.facts.order)
             self._guard = (exp, state, guarded, consts, closure)
         return self._guard[2], self._guard[3], self._guard[4]
 
@@ -331,7 +357,7 @@ class SkeletonProducer:
             guarded, consts, closure = self._guarded()
             consts = set(consts)
             if hints:  # another domain: its own closure
-                guarded, more = constrained(guarded, hints, self._exp.objects)
+                guarded, more = constrained(guarded, hints, self._exp.objects, self.task.problem.init)
                 consts |= more
             self._grounded[key] = ground(
                 self.task,
@@ -342,6 +368,7 @@ class SkeletonProducer:
                 grounder=self.grounder,
                 deadline=self.deadline,
                 closure=None if hints else closure,
+                check=self._check,
             )
         return self._grounded[key]
 
@@ -415,6 +442,7 @@ class SkeletonProducer:
                 )
                 return Batch(rid, kind, status="exhausted", message=self.exhausted_reason)
             self.refreshable = False
+        calls = 0
         while self._left() > 0:
             why = self._to_planning_level()
             if why is not None:
@@ -426,15 +454,24 @@ class SkeletonProducer:
             if self.planner == GREEDY:
                 new, level_done = self._greedy(sas.sas)
             else:
+                if calls >= CALLS_PER_REQUEST:  # nothing new yet: answer, and go on at the next request
+                    return Batch(rid, kind, status="ok", message="no new skeleton in this batch yet")
+                calls += 1
                 out = self._call(run_sas, self.planner, sas.sas, self._size, self._left(), nice=self.nice)
                 if out.status == "error" or (out.status == "timeout" and not out.plans):
                     return Batch(rid, kind, status=out.status, message=out.message)
+                fresh = sum(1 for p in out.plans if p.actions not in self.collector.plans_seen)
+                loops = self.collector.counts["loops"]
                 new = self.collector.add(out.plans, self._exp)
+                loops = self.collector.counts["loops"] - loops
                 level_done = out.status == "unsolvable" or (
                     out.status == "ok" and len(out.plans) < self._size
                 )
                 if out.status == "timeout":
                     return self._batch(rid, kind, new, "timeout", out.message)
+                if fresh >= self.k and loops > (1 - LOW_YIELD) * fresh and not level_done:
+                    self.stats["switched_to_greedy"] = f"{loops} of {fresh} new plans had loops"
+                    self.planner = GREEDY
                 self._size *= 2
             if new:
                 return self._batch(rid, kind, new)
@@ -460,7 +497,11 @@ class SkeletonProducer:
         self._greedy_batches += 1
         new: list[Skeleton] = []
         tries = 0
+        # the batch returns once it has something after as many tries as it wants plans: the search is
+        # waiting, and the next batch goes on from here (the seeds continue)
         while len(new) < wanted and tries < wanted * GREEDY_TRIES and self._left() > 0:
+            if new and tries >= wanted:
+                break
             self._greedy_seed += 1
             tries += 1
             out = self._call(first_plan, sas, self._left(), seed=self._greedy_seed, nice=self.nice)
@@ -504,9 +545,9 @@ class SkeletonProducer:
         # the goal must stay reachable in the complete expansion (copies do not help a relaxed plan)
         probe = self._expansion()
         while probe.next_layer():
-            if Relaxed(self.task.domain, probe.objects).reachable(probe.facts.order, self.task.problem.goal):
+            if self._relaxed(probe).reachable(probe.facts.order, self.task.problem.goal):
                 return Batch(rid, "dead")
-        if Relaxed(self.task.domain, probe.objects).reachable(probe.facts.order, self.task.problem.goal):
+        if self._relaxed(probe).reachable(probe.facts.order, self.task.problem.goal):
             return Batch(rid, "dead")
         why = self._unreachable_reason()
         self._exhaust(why)
