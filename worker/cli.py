@@ -3,7 +3,9 @@
 A worker stops by itself, as on SIGTERM (it drains first), when the process that started it is gone
 (``--parent-pid``: the service's local workers, even after a ``kill -9`` of the service), and exits with
 status 3 when it has had no connection to its router or coordinator for ``--router-grace`` seconds (a
-supervisor such as compose's restart policy starts it again).
+supervisor such as compose's restart policy starts it again). It waits as long as its router is not
+reachable, but exits at once with status 4 when the router is there and refuses its credentials (or its
+TLS CA does not vouch for the router): waiting would not fix that.
 """
 
 from __future__ import annotations
@@ -20,16 +22,20 @@ from typing import TYPE_CHECKING
 from services.bus.config import (
     DEFAULT_ROUTER_ENDPOINT,
     BusConfig,
+    CredentialsRefused,
     SecurityError,
     check_endpoint,
+    open_session,
     worker_config,
 )
+from services.bus.dispatcher import DEFAULT_ROUTER_GRACE_S
 from services.bus.security_cli import add_security_arguments, security_from_args
 
 if TYPE_CHECKING:
     from worker.server import WorkerServer
 
 ROUTER_LOST = 3  # exit status: the router stayed unreachable past --router-grace
+CREDENTIALS_REFUSED = 4  # exit status: the router refused this worker's credentials (or TLS CA)
 WATCH_S = 0.25  # how often the worker looks at its parent and its links
 
 
@@ -84,10 +90,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--router-grace",
         type=float,
-        default=30.0,
+        default=DEFAULT_ROUTER_GRACE_S,
         metavar="SECONDS",
         help=f"exit with status {ROUTER_LOST} after this long without a connection to the router "
-        "or coordinator (default 30)",
+        f"or coordinator (default {DEFAULT_ROUTER_GRACE_S:g}; a pool waits twice the default for workers "
+        "before it fails what waits)",
     )
     add_security_arguments(parser)
 
@@ -141,8 +148,18 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr,
         flush=True,
     )
+    _warn_role(security.user)
     try:
-        server.start()
+        session = open_session(config, on_wait=lambda msg: print(f"etamp worker: {msg}", file=sys.stderr))
+    except CredentialsRefused as exc:
+        print(
+            f"etamp worker: error: refused: {exc}; exiting with status {CREDENTIALS_REFUSED}",
+            file=sys.stderr,
+            flush=True,
+        )
+        return CREDENTIALS_REFUSED
+    try:
+        server.start(session)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     stop = threading.Event()
@@ -159,6 +176,20 @@ def run(args: argparse.Namespace) -> int:
     )
     server.shutdown(timeout_s=10.0 if code == 0 else 2.0)
     return code
+
+
+def _warn_role(user: str | None) -> None:
+    """A router binds users to roles by name (services/bus/roles.py): say so before waiting in vain."""
+    from services.bus.roles import WORKER, role_of
+
+    if user is not None and role_of(user) != WORKER:
+        print(
+            f"etamp worker: warning: Zenoh user {user!r} is not a worker's: a router started with "
+            "--zenoh-users admits it as a coordinator and drops what a worker declares (use the worker "
+            "user, e.g. --zenoh-user worker --zenoh-password-file certs/worker.password)",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def served_packages(named: list[str]) -> list[str]:
@@ -209,6 +240,7 @@ def health_check(config: BusConfig, deployment: str, worker_id: str | None, time
     """Exit 0 if this host's worker (``--id``, else any ``<hostname>-*``)
     holds its token and answers hello."""
     import dataclasses
+    import secrets
     import socket
 
     from services.bus import codec, keys
@@ -225,7 +257,9 @@ def health_check(config: BusConfig, deployment: str, worker_id: str | None, time
         mine = [w for w in live if w == worker_id or (worker_id is None and w.startswith(f"{host}-"))]
         for wid in mine:
             for reply in session.get(
-                keys.worker_eval(deployment, wid), payload=codec.HELLO, timeout=timeout_s
+                keys.worker_eval(deployment, wid),
+                payload=codec.hello_request(f"health-{secrets.token_hex(3)}"),
+                timeout=timeout_s,
             ):
                 if reply.ok is not None:
                     print(f"healthy: worker {wid}", file=sys.stderr)

@@ -1,34 +1,43 @@
-"""The stream-evaluation worker: a Zenoh session, a liveliness token, its own queryable, its own executor.
+"""The stream-evaluation worker: a Zenoh session, a liveliness token, an inbox, its own evaluation threads.
 
-Zenoh runs query callbacks on its own threads; a slow handler there would stall the whole session, so the
-callback only decodes the request and hands it to this worker's thread pool, which evaluates and replies.
-Each executor thread keeps its own small LRU cache of worlds (a pybullet client must not be used by two
-threads at once), keyed by (job, scene digest). On a miss the thread fetches the job's scene from the
-coordinator's scene queryable, builds the world once via the family's backend, and reuses it; the state of
-every request travels with it, so any worker can serve any request.
+Pools publish batches of evaluations to the worker's inbox (``etamp/<dep>/workers/<id>/in``); one receiver
+thread reads them from a FIFO channel, resolves each request's world state (sent along the first time,
+named by digest afterwards: a small LRU cache the pool mirrors, updated here in the order batches arrive)
+and queues the evaluations for ``concurrency`` threads (with concurrency 1 it evaluates them itself: one
+thread hand-off less per evaluation). Each result goes to the pool's key as soon as it ends; results that
+end while the previous message is being sent go together in the next one (nothing waits to be grouped).
+Each thread keeps its own small LRU cache of worlds (a pybullet client must not be used by two threads at
+once), keyed by (job, scene digest); on a miss it fetches the job's scene from the coordinator's scene
+queryable, builds the world once via the family's backend and reuses it. The ``.../eval`` queryable answers
+``hello`` (version, concurrency, packages, load); a coordinator of the old JSON protocol that queries it is
+told, in JSON it can read, that versions differ.
 
-Shutdown (SIGTERM): drop the liveliness token first (the pool stops sending), answer late arrivals with a
-``draining`` error (the pool re-sends them elsewhere), finish the evaluations already held, then close.
+Shutdown (SIGTERM): tell the pools it drains, drop the liveliness token (the pools stop sending), answer late
+arrivals with a ``draining`` error (the pool re-sends them elsewhere), finish the evaluations already held,
+then close.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import queue
 import socket
 import threading
 import time
 from collections import OrderedDict
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import zenoh
 
 from domains.backends import BACKENDS, WorldBackend, get_backend
 from services.bus import codec, keys
-from services.bus.config import BusConfig
+from services.bus.config import BusConfig, open_session
 
 log = logging.getLogger("etamp.worker")
+
+STATE_CACHE = 512  # world states kept (the pool mirrors this many)
+POOL_PUBLISHERS = 64  # pools this worker keeps a publisher for
 
 
 def default_worker_id() -> str:
@@ -55,6 +64,13 @@ class _World:
         self.backend, self.world = backend, world
 
 
+class _Work:
+    __slots__ = ("item", "pool", "state")
+
+    def __init__(self, item: codec.EvalItem, state: Any, pool: str) -> None:
+        self.item, self.state, self.pool = item, state, pool
+
+
 class WorkerServer:
     def __init__(
         self,
@@ -66,6 +82,7 @@ class WorkerServer:
         scene_timeout_s: float = 10.0,
         linger_s: float = 0.3,
         packages: list[str] | None = None,
+        state_cache: int = STATE_CACHE,
     ) -> None:
         if concurrency < 1:
             raise ValueError(f"concurrency must be at least 1, got {concurrency}")
@@ -79,7 +96,10 @@ class WorkerServer:
         self.max_worlds = max_worlds
         self.scene_timeout_s = scene_timeout_s
         self.linger_s = linger_s
-        self._executor = ThreadPoolExecutor(max_workers=concurrency, thread_name_prefix="etamp-eval")
+        self.state_cache = state_cache
+        self._work: queue.SimpleQueue[_Work | None] = queue.SimpleQueue()
+        self._threads: list[threading.Thread] = []
+        self._receiver: threading.Thread | None = None
         self._local = threading.local()
         self._lock = threading.Lock()
         self._draining = False
@@ -88,15 +108,25 @@ class WorkerServer:
         self._errors = 0
         self._worlds_built = 0
         self._all_worlds: list[OrderedDict[tuple[str, str], _World]] = []  # every thread's cache, for close
+        self._states: OrderedDict[str, Any] = OrderedDict()  # receiver thread only
+        self._publishers: OrderedDict[str, Any] = OrderedDict()  # pool id -> publisher of its results
+        self._pools: OrderedDict[str, None] = OrderedDict()  # the pools that sent it work, latest last
+        self._out_lock = threading.Lock()
+        self._outbox: dict[str, list[bytes]] = {}  # pool id -> entries not sent yet
+        self._sending = False  # a thread is sending the outbox: others only add to it
+        self._idle = threading.Condition(self._lock)  # notified when nothing is held any more
+        self._legacy_told = False
         self._session: zenoh.Session | None = None
         self._queryable: Any = None
+        self._inbox: Any = None
         self._token: Any = None
 
     # -- lifecycle --------------------------------------------------------------------------------------
-    def start(self) -> None:
-        self._session = self.config.open()
+    def start(self, session: zenoh.Session | None = None) -> None:
+        """Serve on ``session`` (opened from the config if not given)."""
+        self._session = session if session is not None else open_session(self.config)
         token_key = keys.worker_token(self.deployment, self.worker_id)
-        # two workers with one id would share a queryable key: every request would run on both
+        # two workers with one id would share an inbox: every request would run on both
         if any(r.ok is not None for r in self._session.liveliness().get(token_key, timeout=2.0)):
             self._session.close()
             self._session = None
@@ -104,13 +134,21 @@ class WorkerServer:
                 f"worker id {self.worker_id!r} is already live in deployment {self.deployment!r}: "
                 "give this worker another --id"
             )
-        # queryable before token: when the pool sees the token, the queryable is already reachable
-        # indirect=False: _on_query only decodes and hands off, so it runs on Zenoh's thread directly
-        # (the default routes every query through one more Python thread)
+        # queryable and inbox before the token: when a pool sees the token, both are reachable.
+        # indirect=False: _on_query only decodes and answers, so it runs on Zenoh's thread directly
         self._queryable = self._session.declare_queryable(
             keys.worker_eval(self.deployment, self.worker_id),
             zenoh.handlers.Callback(self._on_query, indirect=False),
         )
+        self._inbox = self._session.declare_subscriber(
+            keys.worker_in(self.deployment, self.worker_id), zenoh.handlers.FifoChannel(4096)
+        )
+        for i in range(self.concurrency if self.concurrency > 1 else 0):
+            t = threading.Thread(target=self._evaluate_loop, name=f"etamp-eval-{i}", daemon=True)
+            t.start()
+            self._threads.append(t)
+        self._receiver = threading.Thread(target=self._receive, name="etamp-inbox", daemon=True)
+        self._receiver.start()
         self._token = self._session.liveliness().declare_token(token_key)
         log.info(
             "worker %s serving deployment %r (concurrency %d)",
@@ -124,19 +162,30 @@ class WorkerServer:
         close the session."""
         with self._lock:
             self._draining = True
+        for pool in list(self._pools):  # the pools keep what it holds for it: it answers them
+            self._send(pool, codec.DRAINING_ENTRY)
         if self._token is not None:
             self._token.undeclare()
             self._token = None
-        drained = threading.Thread(target=self._executor.shutdown, kwargs={"wait": True}, daemon=True)
-        drained.start()
-        drained.join(timeout_s)  # an evaluation still running after this is abandoned (the process exits)
-        # keep answering "draining" a little longer: a request the pool sent just before it saw the token go
-        # may still be on its way, and a vanished queryable would make it look lost
+        deadline = time.monotonic() + timeout_s
+        with self._idle:  # the held evaluations are finished first
+            while self._busy and time.monotonic() < deadline:
+                self._idle.wait(max(0.01, min(0.5, deadline - time.monotonic())))
+            drained = not self._busy
+        for _ in self._threads:
+            self._work.put(None)
+        for t in self._threads:
+            t.join(max(0.0, deadline - time.monotonic()))
+        # keep answering "draining" a little longer: a batch a pool sent just before it saw the token go
+        # may still be on its way, and an inbox that vanished would make it look lost
         time.sleep(self.linger_s)
-        if self._queryable is not None:
-            self._queryable.undeclare()
-            self._queryable = None
-        for cache in self._all_worlds if not drained.is_alive() else ():  # never under a running evaluation
+        for handle in (self._inbox, self._queryable):
+            if handle is not None:
+                handle.undeclare()
+        self._inbox = self._queryable = None
+        if self._receiver is not None:
+            self._receiver.join(2.0)
+        for cache in self._all_worlds if drained else ():  # never under a running evaluation
             for w in cache.values():
                 _close_world(w)
             cache.clear()
@@ -158,14 +207,13 @@ class WorkerServer:
     def info(self) -> dict[str, Any]:
         with self._lock:
             return {
-                "v": codec.VERSION,
-                "type": "hello",
                 "worker": self.worker_id,
                 "concurrency": self.concurrency,
                 "pid": os.getpid(),
                 "host": socket.gethostname(),
                 "families": sorted(BACKENDS),
                 "packages": self.packages,
+                "states": self.state_cache,
                 "busy": self._busy,
                 "served": self._served,
                 "errors": self._errors,
@@ -175,79 +223,189 @@ class WorkerServer:
                 "draining": self._draining,
             }
 
-    # -- Zenoh callback thread: decode and hand off ---------------------------------------------------
+    # -- control queries (Zenoh's thread) -------------------------------------------------------------
     def _on_query(self, query: zenoh.Query) -> None:
         data = query.payload.to_bytes() if query.payload is not None else b""
         try:
-            msg = codec.decode_request(data)
-        except codec.ProtocolError as exc:
-            self._reply_error(query, exc.code, exc.reason, exc.task)
-            return
-        if isinstance(msg, codec.HelloRequest):
-            query.reply(query.key_expr, codec.dumps(self.info()))
+            try:
+                codec.decode_control(data)
+            except codec.ProtocolError as exc:
+                if data[:1] == b"{":  # the old JSON protocol: answer in JSON it reads as a version mismatch
+                    self._tell_legacy(exc.reason)
+                    query.reply_err(codec.legacy_version_error(f"worker {self.worker_id}: {exc.reason}"))
+                else:
+                    query.reply_err(codec.error_reply(exc.code, f"worker {self.worker_id}: {exc.reason}"))
+                return
+            query.reply(query.key_expr, codec.hello_reply(self.info()))
+        finally:
             query.drop()
-            return
-        with self._lock:
-            if self._draining:
-                draining = True
-            else:
-                draining = False
-                self._busy += 1
-        if draining:
-            self._reply_error(query, codec.DRAINING, f"worker {self.worker_id} is shutting down", msg.task)
+
+    def _tell_legacy(self, reason: str) -> None:
+        if not self._legacy_told:
+            self._legacy_told = True
+            log.error("a coordinator cannot use this worker: %s", reason)
+
+    # -- the inbox (receiver thread) ------------------------------------------------------------------
+    def _receive(self) -> None:
+        inbox = self._inbox
+        if inbox is None:
             return
         try:
-            self._executor.submit(self._evaluate, query, msg)
-        except RuntimeError:  # executor already shut down
-            with self._lock:
-                self._busy -= 1
-            self._reply_error(query, codec.DRAINING, f"worker {self.worker_id} is shutting down", msg.task)
+            for sample in inbox:
+                self._on_batch(sample.payload.to_bytes())
+        except Exception:  # the subscriber was undeclared under us: we are stopping
+            if self._inbox is not None:
+                log.exception("the inbox of worker %s failed", self.worker_id)
 
-    def _reply_error(self, query: zenoh.Query, code: str, reason: str, task: str | None) -> None:
+    def _on_batch(self, data: bytes) -> None:
+        try:
+            batch = codec.decode_batch(data)
+        except codec.ProtocolError as exc:
+            with self._lock:
+                self._errors += 1
+            head = codec.peek_batch(data)
+            if head is None:
+                log.error("worker %s: unreadable message in its inbox: %s", self.worker_id, exc.reason)
+                return
+            self._send(head.pool, codec.batch_error(head.bid, exc.code, exc.reason))
+            return
+        pool = batch.pool
+        self._pools[pool] = None
+        self._pools.move_to_end(pool)
+        while len(self._pools) > POOL_PUBLISHERS:
+            self._pools.popitem(last=False)
+        for bad in batch.bad:
+            with self._lock:
+                self._errors += 1
+            self._send(pool, codec.item_error(bad.tid, bad.attempt, bad.code, bad.reason))
+        with self._lock:
+            draining = self._draining
+        inline: list[_Work] = []
+        for item in batch.items:
+            # the state cache first, for every item in order: the pool mirrors exactly these steps
+            ref = item.state_ref
+            if ref is None:
+                state = None
+            elif ref in batch.states:
+                state = batch.states[ref]
+                self._remember(ref, state)
+            elif ref in self._states:
+                state = self._states[ref]
+                self._states.move_to_end(ref)
+            else:
+                self._refuse(pool, item, codec.STATE, f"worker {self.worker_id} does not hold state {ref}")
+                continue
+            if draining:
+                self._refuse(pool, item, codec.DRAINING, f"worker {self.worker_id} is shutting down")
+                continue
+            with self._lock:
+                self._busy += 1
+            work = _Work(item, state, pool)
+            if self._threads:
+                self._work.put(work)
+            else:
+                inline.append(work)
+        for work in inline:  # concurrency 1: this thread evaluates (the states are all resolved first)
+            self._run(work)
+
+    def _remember(self, digest: str, state: Any) -> None:
+        if not self.state_cache:
+            return
+        self._states[digest] = state
+        self._states.move_to_end(digest)
+        while len(self._states) > self.state_cache:
+            self._states.popitem(last=False)
+
+    def _send(self, pool: str, entry: bytes) -> None:
+        """Queue ``entry`` for ``pool`` and send the outbox unless another thread is sending it: that thread
+        takes this entry along with its next message (group commit: no waiting, fewer messages)."""
+        with self._out_lock:
+            self._outbox.setdefault(pool, []).append(entry)
+            if self._sending:
+                return
+            self._sending = True
+        while True:
+            with self._out_lock:
+                box, self._outbox = self._outbox, {}
+                if not box:
+                    self._sending = False
+                    return
+            for target, entries in box.items():
+                try:
+                    self._publisher(target).put(codec.replies_message(self.worker_id, entries))
+                except Exception:  # the session is closing: the pool's timers re-send what it misses
+                    log.warning("could not answer pool %s", target, exc_info=True)
+
+    def _publisher(self, pool: str) -> Any:
+        """Only the sending thread (``_send``) calls this, so the cache needs no lock of its own."""
+        pub = self._publishers.get(pool)
+        if pub is not None:
+            self._publishers.move_to_end(pool)
+            return pub
+        assert self._session is not None
+        pub = self._session.declare_publisher(
+            keys.pool_out(self.deployment, pool),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            express=True,
+        )
+        self._publishers[pool] = pub
+        while len(self._publishers) > POOL_PUBLISHERS:
+            _, old = self._publishers.popitem(last=False)
+            old.undeclare()
+        return pub
+
+    def _refuse(self, pool: str, item: codec.EvalItem, code: str, reason: str) -> None:
         with self._lock:
             self._errors += 1
-        try:
-            query.reply_err(codec.error_message(code, reason, task))
-        finally:
-            query.drop()
+        self._send(pool, codec.item_error(item.tid, item.attempt, code, reason))
 
-    # -- executor thread: evaluate and reply ----------------------------------------------------------
-    def _evaluate(self, query: zenoh.Query, msg: codec.EvalMessage) -> None:
+    # -- evaluation threads ---------------------------------------------------------------------------
+    def _evaluate_loop(self) -> None:
+        while (work := self._work.get()) is not None:
+            self._run(work)
+
+    def _run(self, work: _Work) -> None:
         try:
-            try:
-                world = self._world(msg.job, msg.digest)
-            except codec.ProtocolError as exc:
-                self._reply_error(query, exc.code, exc.reason, msg.task)
-                return
-            try:
-                result = world.backend.evaluate(world.world, msg.to_request())
-            except Exception as exc:  # a bug in a stream implementation: report it, keep serving
-                log.exception("stream %s raised", msg.stream)
-                self._reply_error(
-                    query,
-                    codec.BACKEND,
-                    f"stream {msg.stream!r} raised on worker {self.worker_id}: {type(exc).__name__}: {exc}",
-                    msg.task,
-                )
-                return
-            result.worker = self.worker_id
-            try:
-                payload = codec.result_message(msg.task, result)
-            except (TypeError, ValueError) as exc:
-                self._reply_error(
-                    query,
-                    codec.BACKEND,
-                    f"stream {msg.stream!r} returned a value that is not JSON: {exc}",
-                    msg.task,
-                )
-                return
-            with self._lock:  # count before replying, so a hello right after the reply sees it
-                self._served += 1
-            query.reply(query.key_expr, payload)
-            query.drop()
+            self._evaluate(work)
+        except Exception:  # a reply that could not be published: the pool's timeout re-sends it
+            log.exception("evaluation of %s failed to answer", work.item.stream)
         finally:
-            with self._lock:
+            with self._idle:
                 self._busy -= 1
+                if not self._busy:
+                    self._idle.notify_all()
+
+    def _evaluate(self, work: _Work) -> None:
+        item, pool = work.item, work.pool
+        try:
+            world = self._world(item.job, item.digest)
+        except codec.ProtocolError as exc:
+            self._refuse(pool, item, exc.code, exc.reason)
+            return
+        try:
+            result = world.backend.evaluate(world.world, item.to_request(work.state))
+        except Exception as exc:  # a bug in a stream implementation: report it, keep serving
+            log.exception("stream %s raised", item.stream)
+            self._refuse(
+                pool,
+                item,
+                codec.BACKEND,
+                f"stream {item.stream!r} raised on worker {self.worker_id}: {type(exc).__name__}: {exc}",
+            )
+            return
+        try:
+            entry = codec.result_entry(item.tid, item.attempt, result)
+        except ValueError as exc:
+            self._refuse(
+                pool,
+                item,
+                codec.BACKEND,
+                f"stream {item.stream!r} returned outputs the bus cannot carry: {exc}",
+            )
+            return
+        with self._lock:  # count before replying, so a hello right after the reply sees it
+            self._served += 1
+        self._send(pool, entry)
 
     def _cache(self) -> OrderedDict[tuple[str, str], _World]:
         cache = getattr(self._local, "worlds", None)
@@ -309,17 +467,17 @@ class WorkerServer:
                 reasons.append(reply.result.payload.to_bytes().decode(errors="replace"))
                 continue
             try:
-                msg = codec.decode_reply(sample.payload.to_bytes())
+                _job, got, scene = codec.decode_scene(sample.payload.to_bytes())
             except codec.ProtocolError as exc:
                 reasons.append(exc.reason)
                 continue
-            if not isinstance(msg, codec.SceneReply) or msg.digest != digest:
+            if got != digest:
                 reasons.append("scene reply does not match the request's digest")
                 continue
-            if codec.scene_digest(msg.scene) != digest:
+            if codec.scene_digest(scene) != digest:
                 reasons.append("scene content does not match its digest")
                 continue
-            return msg.scene
+            return scene
         why = "; ".join(reasons) or f"no reply within {self.scene_timeout_s:g} s (is the job still running?)"
         raise codec.ProtocolError(codec.SCENE, f"job {job}: could not fetch its scene: {why}")
 

@@ -14,12 +14,15 @@ written over it.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import secrets
 import shutil
 import socket
+import ssl
 import tempfile
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
@@ -34,8 +37,16 @@ PROTOCOLS = ("tcp", "udp", "tls", "quic", "unixsock-stream", "ws")
 LOCAL_WORKER_USER = "local-worker"
 
 
+log = logging.getLogger("etamp.bus")
+PROBE_TIMEOUTS_MS = (3000, 6000)  # a client's tries to open before it calls a reachable router's refusal
+
+
 class SecurityError(ValueError):
     """A TLS or authentication setting a person must fix; the message names the flag."""
+
+
+class CredentialsRefused(SecurityError):
+    """The router is reachable but will not admit this session (its credentials, or its TLS CA)."""
 
 
 @dataclass(frozen=True)
@@ -165,7 +176,7 @@ class BusConfig:
     extra: dict[str, object] = field(default_factory=dict)  # more json5 settings, key path -> value
     security: BusSecurity = NO_SECURITY
 
-    def to_zenoh(self) -> zenoh.Config:
+    def to_zenoh(self, *, connect_timeout_ms: int | None = None) -> zenoh.Config:
         for ep in (*self.connect, *self.listen):
             check_endpoint(ep)
         if self.mode == "client" and not self.connect:
@@ -182,7 +193,12 @@ class BusConfig:
         c.insert_json5("scouting/multicast/enabled", "false")
         c.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         c.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
-        if self.wait_for_connect and self.connect:
+        if connect_timeout_ms is not None and self.connect:
+            # one try of this long, failing (open_session decides whether to try again)
+            timeouts = dict.fromkeys(("router", "peer", "client"), connect_timeout_ms)
+            c.insert_json5("connect/timeout_ms", json.dumps(timeouts))
+            c.insert_json5("connect/exit_on_failure", json.dumps(dict.fromkeys(timeouts, True)))
+        elif self.wait_for_connect and self.connect:
             # -1: retry forever (a container may start before the router); per mode in Zenoh 1.x
             c.insert_json5("connect/timeout_ms", json.dumps({"router": -1, "peer": -1, "client": -1}))
         if self.lease_ms is not None:
@@ -194,6 +210,72 @@ class BusConfig:
 
     def open(self) -> zenoh.Session:
         return zenoh.open(self.to_zenoh())
+
+
+def open_session(config: BusConfig, on_wait: Callable[[str], None] | None = None) -> zenoh.Session:
+    """Open a session. A client that waits for its router (``wait_for_connect``) waits as long as the router
+    is unreachable, but raises :class:`CredentialsRefused` at once when the router answers and will not
+    admit it: Zenoh itself would retry such a refusal forever without saying why."""
+    if config.mode != "client" or not config.connect or not config.wait_for_connect:
+        return config.open()
+    refusals = 0
+    waiting_told = False
+    while True:
+        started = time.monotonic()
+        try:
+            return zenoh.open(config.to_zenoh(connect_timeout_ms=PROBE_TIMEOUTS_MS[min(refusals, 1)]))
+        except zenoh.ZError:
+            pass
+        verdict = refusal(config)
+        if verdict is None:  # nobody there yet: keep waiting
+            refusals = 0
+            if not waiting_told and on_wait is not None:
+                on_wait(f"{', '.join(config.connect)} is not reachable yet; waiting for it")
+                waiting_told = True
+            time.sleep(max(0.0, 0.5 - (time.monotonic() - started)))
+            continue
+        refusals += 1  # twice, the second time with longer to answer: a loaded router is not a refusal
+        if refusals >= len(PROBE_TIMEOUTS_MS):
+            raise CredentialsRefused(verdict)
+
+
+def refusal(config: BusConfig, timeout_s: float = 3.0) -> str | None:
+    """Why a reachable router would not open a session for ``config`` (None: no endpoint answers at all)."""
+    sec = config.security
+    for ep in config.connect:
+        proto, _, rest = ep.partition("/")
+        if proto not in ("tcp", "tls"):
+            continue
+        host, _, port = rest.rpartition(":")
+        host = host.strip("[]")
+        try:
+            sock = socket.create_connection((host, int(port)), timeout=timeout_s)
+        except OSError:
+            continue
+        with sock:
+            if proto == "tls" and sec.tls_ca is not None:
+                context = ssl.create_default_context(cafile=str(sec.tls_ca))
+                try:
+                    with context.wrap_socket(sock, server_hostname=host):
+                        pass
+                except ssl.SSLCertVerificationError as exc:
+                    return (
+                        f"the router at {ep} was refused: its TLS certificate is not one --tls-ca "
+                        f"{sec.tls_ca} vouches for ({exc.verify_message}); use the CA that signed it, "
+                        "and a name or address the certificate lists"
+                    )
+                except (ssl.SSLError, OSError):
+                    continue
+        if sec.user is None:
+            return (
+                f"the router at {ep} refused this session: it admits only the users of its --zenoh-users "
+                "file; give --zenoh-user NAME and --zenoh-password-file FILE"
+            )
+        return (
+            f"the router at {ep} refused the credentials of Zenoh user {sec.user!r}: wrong password, or a "
+            "user its --zenoh-users file does not list (check --zenoh-user and --zenoh-password-file)"
+        )
+    return None
 
 
 def check_endpoint(endpoint: str) -> str:

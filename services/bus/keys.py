@@ -3,8 +3,11 @@
 Everything lives under ``etamp/<deployment>/`` so two deployments on one network never mix:
 
 - ``etamp/<dep>/workers/<worker-id>``        liveliness token of a live worker
-- ``etamp/<dep>/workers/<worker-id>/eval``   that worker's own queryable (one key per worker: several
-                                             queryables on one key do not form a work queue)
+- ``etamp/<dep>/workers/<worker-id>/eval``   that worker's control queryable: hello (its concurrency,
+                                             packages, load, wire protocol version)
+- ``etamp/<dep>/workers/<worker-id>/in``     that worker's inbox: batches of evaluations (one key per
+                                             worker: several subscribers on one key are no work queue)
+- ``etamp/<dep>/pools/<pool-id>/out``        a coordinator pool's inbox: results, as each evaluation ends
 - ``etamp/<dep>/jobs/<job-id>/scene``        the coordinator's queryable a worker fetches a job's scene
                                              from on a world-cache miss (keeps eval requests small)
 """
@@ -38,6 +41,14 @@ def worker_token(deployment: str, worker_id: str) -> str:
 
 def worker_eval(deployment: str, worker_id: str) -> str:
     return worker_token(deployment, worker_id) + "/eval"
+
+
+def worker_in(deployment: str, worker_id: str) -> str:
+    return worker_token(deployment, worker_id) + "/in"
+
+
+def pool_out(deployment: str, pool_id: str) -> str:
+    return f"{PREFIX}/{check_name('deployment', deployment)}/pools/{check_name('pool id', pool_id)}/out"
 
 
 def job_scene(deployment: str, job_id: str) -> str:

@@ -1,17 +1,23 @@
 """The coordinator's worker pool: a StreamEvaluator that fans evaluations out to Zenoh workers.
 
-The rules (least-loaded dispatch, re-dispatch on loss, draining, the grace periods, routing a domain
-package's evaluations to the workers that serve it) are :class:`services.bus.dispatcher.Dispatcher`'s, which
-does no I/O. This module is the thin Zenoh side of it:
+The rules (least-loaded dispatch, batches, the world-state mirror, re-dispatch on loss, draining, the grace
+periods, routing a domain package's evaluations to the workers that serve it) are
+:class:`services.bus.dispatcher.Dispatcher`'s, which does no I/O. This module is the thin Zenoh side of it:
 
 - discovery and loss by liveliness (``etamp/<dep>/workers/*``, with history so workers already running
-  are seen at once), each worker greeted with a ``hello`` query that tells its concurrency and packages;
-- one query per dispatch to the worker's own key, its replies and its end turned into events;
+  are seen at once), each worker greeted with a ``hello`` query that tells its protocol version,
+  concurrency, packages and state cache;
+- batches published to each worker's inbox, results read from this pool's own key as each evaluation ends
+  (a publication costs a few microseconds where a query per evaluation cost about a hundred);
 - the futures the callers hold, settled as the dispatcher decides.
 
-Zenoh callbacks only enqueue; one pool thread decodes, feeds the dispatcher and carries out its actions,
-so there is no lock juggling between Zenoh's threads. Futures resolve on that thread outside its lock
-(a done-callback may submit more); done-callbacks should be short.
+Each event is handled where it arrives, under one lock, with no hand-off between threads (a hand-off costs
+a wake-up and a GIL transfer per evaluation): a submission on the caller's thread (sent at once if a worker
+has room), the results on the receiver thread, which reads them from a FIFO channel (a Python callback per
+message costs ~12 us of GIL hand-off; the channel ~2) and feeds the dispatcher every message waiting at once;
+liveliness, hello replies and the timers on a control thread, fed by enqueue-only Zenoh callbacks. Batches
+go out under the lock, in the order decided (the state mirror relies on it); futures resolve outside it (a
+done-callback may submit more); done-callbacks should be short.
 Several jobs share one pool: ``bind_job(job_id, scene)`` returns that job's evaluator view.
 ``connected_pool`` is a pool on a client session of a router; the coordinator's ``embedded_pool``
 (services.coordinator.local_workers) is one on a loopback peer with local worker processes.
@@ -26,7 +32,7 @@ import queue
 import secrets
 import threading
 import time
-from collections import deque
+from collections import OrderedDict
 from collections.abc import Iterator
 from concurrent.futures import Future, InvalidStateError
 from dataclasses import dataclass
@@ -35,8 +41,11 @@ from typing import Any
 import zenoh
 
 from services.bus import codec, keys
-from services.bus.config import BusConfig, BusSecurity, coordinator_config
+from services.bus.config import BusConfig, BusSecurity, coordinator_config, open_session
 from services.bus.dispatcher import (
+    DEFAULT_NO_WORKER_GRACE_S,
+    Action,
+    BatchRefused,
     Cancelled,
     Dispatcher,
     EvaluationError,
@@ -47,17 +56,19 @@ from services.bus.dispatcher import (
     JobOpened,
     PoolClosed,
     PoolError,
-    QueryEnded,
     Refused,
     ResultArrived,
     Rules,
-    SendEvaluation,
+    SendBatch,
     SendFailed,
     SendHello,
     Settle,
     Shutdown,
+    StateRef,
     Submitted,
     Tick,
+    WorkerDraining,
+    WorkerIncompatible,
     WorkerJoined,
     WorkerLeft,
     WorkersUnavailable,
@@ -78,7 +89,11 @@ __all__ = [
 ]
 
 TICK_MS = 50  # how often the dispatcher's timers run
+DRAIN_MAX = 512  # results handled in one go by the receiver
 HELLO_TIMEOUT_S = 5.0
+INBOX_DEPTH = 1 << 16  # messages Zenoh may hold for the receiver thread before it waits
+STATE_BLOBS = 2048  # packed world states kept, so a state is packed once, not per request
+MAX_REQUEST_BYTES = codec.MAX_MESSAGE_BYTES // 2
 
 
 def monotonic_ms() -> int:
@@ -99,18 +114,9 @@ class _Job:
 
 
 @dataclass(frozen=True)
-class _RawReply:
-    """A reply as Zenoh gave it: decoded on the pool thread, not on Zenoh's."""
-
-    tid: str
-    attempt: int
-    wid: str
-    ok: bool
-    data: bytes
-
-
-@dataclass(frozen=True)
 class _RawHello:
+    """A hello reply as Zenoh gave it: decoded on the pool thread, not on Zenoh's."""
+
     wid: str
     data: bytes
 
@@ -132,17 +138,17 @@ class WorkerPool:
         config: BusConfig | None = None,
         deployment: str = "default",
         request_timeout_s: float = 60.0,
-        no_worker_grace_s: float = 10.0,
+        no_worker_grace_s: float = DEFAULT_NO_WORKER_GRACE_S,
         per_slot: int = 2,
         max_attempts: int = 3,
-        lost_grace_s: float = 5.0,
+        lost_grace_s: float = 15.0,
         connect_hint: str | None = None,
         refresh_s: float = 5.0,
+        forget_s: float = 10.0,
     ) -> None:
         if (session is None) == (config is None):
             raise ValueError("give exactly one of session= or config=")
         self.deployment = keys.check_name("deployment", deployment)
-        self.request_timeout_s = request_timeout_s
         if connect_hint is None and config is not None:
             eps = config.connect or config.listen
             connect_hint = eps[0].replace("0.0.0.0", "<this host>") if eps else None
@@ -156,28 +162,42 @@ class WorkerPool:
             max_attempts=max_attempts,
             lost_grace_ms=_ms(lost_grace_s),
             refresh_ms=_ms(refresh_s),
+            forget_ms=_ms(forget_s),
         )
         self._owns_session = session is None
         if session is None:
             assert config is not None
-            session = config.open()
+            session = open_session(config)
         self._session: zenoh.Session = session
-        self._nonce = secrets.token_hex(4)
+        self.pool_id = secrets.token_hex(6)
+        self._hello_payload = codec.hello_request(self.pool_id)
+        self._batch_prefix = codec.batch_prefix(self.pool_id)
         self._ids = itertools.count(1)
         self._events: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._lock = threading.Lock()  # guards the dispatcher's state against readers (stats, workers)
         self._changed = threading.Condition(self._lock)
         self._dispatcher = Dispatcher(self.rules, clock=monotonic_ms)
         self._wall_offset_s = time.time() - monotonic_ms() / 1000  # the dispatcher's clock -> wall clock
-        self._futures: dict[str, Future[EvalResult]] = {}
-        self._worker_keys: dict[str, str] = {}
+        self._futures: dict[int, Future[EvalResult]] = {}
+        self._publishers: dict[str, Any] = {}  # worker -> its inbox's publisher
+        self._hello_keys: dict[str, str] = {}
+        self._blobs: OrderedDict[str, bytes] = OrderedDict()
+        self._blob_lock = threading.Lock()
         self._jobs: dict[str, _Job] = {}
         self._default_job: JobEvaluator | None = None
         self._closed = False
-        self._thread = threading.Thread(target=self._loop, name="etamp-pool", daemon=True)
+        self._shut = False  # the dispatcher has handled Shutdown: nothing more goes out
+        self._bad_replies = 0
+        # the results' inbox first: a worker may answer as soon as it gets a batch
+        self._inbox = self._session.declare_subscriber(
+            keys.pool_out(self.deployment, self.pool_id), zenoh.handlers.FifoChannel(INBOX_DEPTH)
+        )
+        self._receiver = threading.Thread(target=self._receive, name="etamp-pool-rx", daemon=True)
+        self._receiver.start()
+        self._thread = threading.Thread(target=self._control, name="etamp-pool", daemon=True)
         self._thread.start()
         # indirect=False: run the (enqueue-only) callbacks on Zenoh's thread; the default hands each one to a
-        # fresh Python thread, which cost ~3.5 ms per evaluation here
+        # fresh Python thread
         self._liveliness = self._session.liveliness().declare_subscriber(
             keys.workers_alive_pattern(self.deployment),
             zenoh.handlers.Callback(self._on_liveliness, indirect=False),
@@ -192,9 +212,7 @@ class WorkerPool:
         job = _Job(
             job_id,
             digest,
-            codec.dumps(
-                {"v": codec.VERSION, "type": "scene", "job": job_id, "digest": digest, "scene": scene}
-            ),
+            codec.scene_message(job_id, digest, scene),
             package=str(scene["package"]) if scene.get("family") == "package" else None,
         )
         with self._lock:
@@ -203,7 +221,7 @@ class WorkerPool:
             if job_id in self._jobs:
                 raise ValueError(f"job {job_id!r} is already bound to this pool")
             self._jobs[job_id] = job
-            self._events.put(JobOpened(job_id, job.package))
+        self._run([JobOpened(job_id, job.package)])
 
         def serve_scene(query: zenoh.Query) -> None:
             query.reply(query.key_expr, job.scene_reply)
@@ -258,6 +276,7 @@ class WorkerPool:
                     "alive": w.alive,
                     "draining": w.draining,
                     "suspect": w.suspect,
+                    "incompatible": w.incompatible,
                     "concurrency": w.concurrency,
                     "in_flight": len(w.in_flight),
                     "dispatched": w.dispatched,
@@ -284,10 +303,10 @@ class WorkerPool:
     def probe(self, worker_id: str, timeout_s: float = 5.0) -> dict[str, Any]:
         """Ask one worker for its current ``hello`` (busy, cached worlds, RSS)."""
         for reply in self._session.get(
-            keys.worker_eval(self.deployment, worker_id), payload=codec.HELLO, timeout=timeout_s
+            keys.worker_eval(self.deployment, worker_id), payload=self._hello_payload, timeout=timeout_s
         ):
             if reply.ok is not None:
-                return dict(codec.decode_reply(reply.ok.payload.to_bytes()).model_dump())
+                return dict(codec.decode_hello_reply(reply.ok.payload.to_bytes()).info)
         raise PoolError(f"worker {worker_id!r} did not answer within {timeout_s:g} s")
 
     @property
@@ -295,17 +314,25 @@ class WorkerPool:
         return self._session
 
     def close(self) -> None:
-        """Fail what is outstanding, stop the pool thread, undeclare everything and close an owned session."""
+        """Fail what is outstanding, stop the pool's threads, undeclare everything, close an owned session."""
         with self._lock:
             if self._closed:
                 return
             self._closed = True
             self._events.put(_CLOSE)
         self._thread.join(timeout=5.0)
-        with contextlib.suppress(Exception):
-            self._liveliness.undeclare()
+        if self._thread.is_alive():  # the control thread is stuck: shut the dispatcher down from here
+            self._run([Shutdown()], closing=True)
+        for handle in (self._liveliness, self._inbox, *self._publishers.values()):
+            with contextlib.suppress(Exception):
+                handle.undeclare()
+        self._receiver.join(timeout=2.0)
         for job in list(self._jobs.values()):
             self._undeclare_job(job)
+        for fut in list(self._futures.values()):  # submitted while it closed: never reached the thread
+            with contextlib.suppress(InvalidStateError):
+                fut.set_exception(PoolClosed("the worker pool was closed"))
+        self._futures.clear()
         if self._owns_session:
             with contextlib.suppress(Exception):
                 self._session.close()
@@ -319,25 +346,62 @@ class WorkerPool:
     # -- called by JobEvaluator -------------------------------------------------------------------------
     def _submit(self, job: _Job, request: EvalRequest) -> Future[EvalResult]:
         fut: Future[EvalResult] = Future()
-        tid = f"{self._nonce}-{next(self._ids)}"
-        payload = codec.eval_message(tid, job.job_id, job.digest, request)
-        with self._lock:
-            if self._closed:
-                fut.set_exception(PoolClosed("the worker pool is closed"))
-                return fut
-            self._futures[tid] = fut
-            self._events.put(Submitted(tid, job.job_id, request.stream, payload))  # before any close: ordered
+        if self._closed:
+            fut.set_exception(PoolClosed("the worker pool is closed"))
+            return fut
+        tid = next(self._ids)
+        try:
+            state = self._state_ref(request)
+            payload = codec.eval_item(
+                tid, job.job_id, job.digest, request, None if state is None else state[0]
+            )
+        except (TypeError, ValueError, OverflowError) as exc:
+            fut.set_exception(
+                EvaluationError(f"stream {request.stream!r}: the request cannot be sent to a worker: {exc}")
+            )
+            return fut
+        size = len(payload) + (0 if state is None else len(state[1]))
+        if size > MAX_REQUEST_BYTES:
+            fut.set_exception(
+                EvaluationError(
+                    f"stream {request.stream!r}: a request of {size} bytes exceeds the bus's "
+                    f"{MAX_REQUEST_BYTES}-byte limit (inputs and world state)"
+                )
+            )
+            return fut
+        self._futures[tid] = fut
         fut.add_done_callback(lambda f: self._on_cancel(tid) if f.cancelled() else None)
+        self._run([Submitted(tid, job.job_id, request.stream, payload, state)])
         return fut
 
-    def _on_cancel(self, tid: str) -> None:
+    def _state_ref(self, request: EvalRequest) -> StateRef | None:
+        """(digest, packed state): packed once per state, named by its content."""
+        if request.state is None:
+            return None
+        digest = request.state_digest
+        if digest is not None:
+            with self._blob_lock:
+                blob = self._blobs.get(digest)
+                if blob is not None:
+                    self._blobs.move_to_end(digest)
+                    return digest, blob
+        blob = codec.pack(request.state)
+        if digest is None:
+            digest = codec.state_digest(blob)
+        with self._blob_lock:
+            self._blobs[digest] = blob
+            while len(self._blobs) > STATE_BLOBS:
+                self._blobs.popitem(last=False)
+        return digest, blob
+
+    def _on_cancel(self, tid: int) -> None:
         self._futures.pop(tid, None)
-        self._events.put(Cancelled(tid))
+        self._run([Cancelled(tid)])
 
     def _close_job(self, job: _Job) -> None:
         with self._lock:
             self._jobs.pop(job.job_id, None)
-            self._events.put(JobClosed(job.job_id))
+        self._run([JobClosed(job.job_id)])
         self._undeclare_job(job)
 
     def _undeclare_job(self, job: _Job) -> None:
@@ -346,48 +410,41 @@ class WorkerPool:
                 job.queryable.undeclare()
             job.queryable = None
 
-    # -- Zenoh callbacks: enqueue only ------------------------------------------------------------------
+    # -- Zenoh's side: hand bytes over ------------------------------------------------------------------
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
         wid = keys.worker_id_of(str(sample.key_expr))
         self._events.put(WorkerJoined(wid) if sample.kind == zenoh.SampleKind.PUT else WorkerLeft(wid))
 
-    # -- the pool thread --------------------------------------------------------------------------------
-    def _loop(self) -> None:
+    def _receive(self) -> None:
+        """The results' inbox: every message waiting, handled at once (ends when the subscriber goes)."""
+        inbox = self._inbox
+        with contextlib.suppress(Exception):
+            for sample in inbox:
+                events = self._replies(sample.payload.to_bytes())
+                while len(events) < DRAIN_MAX and (more := inbox.try_recv()) is not None:
+                    events += self._replies(more.payload.to_bytes())
+                if events:
+                    self._run(events)
+
+    # -- the control thread: liveliness, hellos, timers ---------------------------------------------------
+    def _control(self) -> None:
         next_tick = 0
         closing = False
         while not closing:
-            batch = self._next_batch()
-            settles: list[Settle] = []
-            with self._changed:
-                work: deque[Event] = deque()
-                for item in batch:
-                    if item is _CLOSE:
-                        closing = True
-                    elif (event := self._decode(item)) is not None:
-                        work.append(event)
-                now = monotonic_ms()
-                if closing:
-                    work.append(Shutdown())
-                elif now >= next_tick:
-                    work.append(Tick())
-                    next_tick = now + TICK_MS
-                while work:
-                    event = work.popleft()
-                    for action in self._handle(event):
-                        if isinstance(action, Settle):
-                            settles.append(action)
-                        elif closing:  # nothing more goes out: Shutdown fails what is outstanding
-                            continue
-                        elif isinstance(action, SendEvaluation):
-                            failed = self._send(action)
-                            if failed is not None:
-                                work.appendleft(failed)
-                        else:
-                            self._hello(action)
-                self._changed.notify_all()
-            # outside the lock: a done-callback may call back into the pool (submit, stats, capacity)
-            for settle in settles:
-                self._settle(settle)
+            events: list[Event] = []
+            for item in self._next_batch():
+                if item is _CLOSE:
+                    closing = True
+                elif (event := self._decode(item)) is not None:
+                    events.append(event)
+            now = monotonic_ms()
+            if closing:
+                events.append(Shutdown())
+            elif now >= next_tick:
+                events.append(Tick())
+                next_tick = now + TICK_MS
+            if events:
+                self._run(events, closing=closing)
 
     def _next_batch(self) -> list[Any]:
         try:
@@ -399,91 +456,125 @@ class WorkerPool:
                 batch.append(self._events.get_nowait())
         return batch
 
-    def _handle(self, event: Event) -> list[Any]:
+    def _run(self, events: list[Event], *, closing: bool = False) -> None:
+        """Handle ``events`` and carry out what the dispatcher decides: batches and hellos go out under the
+        lock, in order; futures are settled after it (a done-callback may call back into the pool)."""
+        settles: list[Settle] = []
+        with self._changed:
+            if self._shut:
+                for event in events:  # after Shutdown nothing is dispatched: fail what still comes
+                    if type(event) is Submitted:
+                        settles.append(Settle(event.tid, error=PoolClosed("the worker pool is closed")))
+            else:
+                while events:
+                    failed: list[Event] = []
+                    for action in self._handle_all(events):
+                        if type(action) is Settle:
+                            settles.append(action)
+                        elif closing:  # Shutdown fails what is outstanding; nothing more goes out
+                            continue
+                        elif type(action) is SendBatch:
+                            if (lost := self._send(action)) is not None:
+                                failed.append(lost)
+                        elif type(action) is SendHello:
+                            self._hello(action)
+                    events = failed
+                self._shut = closing
+                self._changed.notify_all()
+        for settle in settles:
+            self._settle(settle)
+
+    def _handle_all(self, events: list[Event]) -> list[Action]:
         try:
-            return self._dispatcher.handle(event)
+            return self._dispatcher.handle_all(events)
         except Exception:  # never let one bad event kill the pool thread, or every job hangs
-            log.exception("pool event %s failed", type(event).__name__)
+            log.exception("pool events failed: %s", ", ".join(sorted({type(e).__name__ for e in events})))
             return self._dispatcher.take_actions()
 
-    def _decode(self, item: Event | _RawHello | _RawReply) -> Event | None:
-        """Zenoh's bytes as the dispatcher's events (None: nothing to tell it)."""
-        if isinstance(item, _RawHello):
+    def _replies(self, data: bytes) -> list[Event]:
+        """A message from a worker as the dispatcher's events."""
+        if not data:
+            return []
+        try:
+            replies = codec.decode_replies(data)
+        except codec.ProtocolError as exc:
+            self._bad_replies += 1
+            if self._bad_replies <= 10 or self._bad_replies % 1000 == 0:
+                log.warning(
+                    "unreadable message on pool %s (%d so far): %s",
+                    self.pool_id,
+                    self._bad_replies,
+                    exc.reason,
+                )
+            return []
+        events: list[Event] = []
+        for msg in replies:
+            if type(msg) is codec.ResultMsg:
+                events.append(ResultArrived(msg.tid, msg.attempt, msg.wid, msg.result))
+            elif type(msg) is codec.ItemError:
+                events.append(Refused(msg.tid, msg.attempt, msg.wid, msg.code, msg.reason))
+            elif type(msg) is codec.BatchError:
+                events.append(BatchRefused(msg.bid, msg.wid, msg.code, msg.reason))
+            elif type(msg) is codec.Draining:
+                events.append(WorkerDraining(msg.wid))
+        return events
+
+    def _decode(self, item: Any) -> Event | None:
+        """A control item as the dispatcher's event (None: nothing to tell it)."""
+        if type(item) is _RawHello:
             try:
-                msg = codec.decode_reply(item.data)
+                hello = codec.decode_hello_reply(item.data)
             except codec.ProtocolError as exc:
+                if exc.code == codec.VERSION_MISMATCH:
+                    return WorkerIncompatible(item.wid, exc.reason)
                 log.warning("worker %s answered hello badly: %s", item.wid, exc.reason)
                 return None
-            if not isinstance(msg, codec.HelloReply):
-                return None
-            return HelloAnswered(item.wid, msg.concurrency, tuple(msg.packages), msg.model_dump())
-        if isinstance(item, _RawReply):
-            try:
-                msg = codec.decode_reply(item.data)
-            except codec.ProtocolError as exc:
-                if not item.ok:  # Zenoh's own error reply (e.g. b"Timeout"): the query's end decides
-                    log.debug("zenoh error reply for %s from %s: %r", item.tid, item.wid, item.data[:80])
-                    return None
-                return Refused(
-                    item.tid, item.attempt, item.wid, exc.code, f"bad reply from {item.wid}: {exc.reason}"
-                )
-            if isinstance(msg, codec.ResultReply):
-                return ResultArrived(item.tid, item.attempt, item.wid, msg.to_result())
-            if isinstance(msg, codec.ErrorReply):
-                return Refused(item.tid, item.attempt, item.wid, msg.code, msg.reason)
-            return Refused(
-                item.tid,
-                item.attempt,
-                item.wid,
-                codec.MALFORMED,
-                f"unexpected {msg.type} reply from {item.wid}",
+            return HelloAnswered(item.wid, hello.concurrency, hello.packages, hello.info, hello.states)
+        return item  # type: ignore[no-any-return]
+
+    def _publisher(self, wid: str) -> Any:
+        pub = self._publishers.get(wid)
+        if pub is None:
+            pub = self._publishers[wid] = self._session.declare_publisher(
+                keys.worker_in(self.deployment, wid),
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                express=True,
             )
-        return item
+            if len(self._publishers) > 2 * len(self._dispatcher.workers) + 16:
+                self._prune_publishers()
+        return pub
 
-    def _key(self, wid: str) -> str:
-        key = self._worker_keys.get(wid)
-        if key is None:
-            key = self._worker_keys[wid] = keys.worker_eval(self.deployment, wid)
-        return key
+    def _prune_publishers(self) -> None:
+        known = set(self._dispatcher.workers)
+        for wid in [w for w in self._publishers if w not in known]:
+            with contextlib.suppress(Exception):
+                self._publishers.pop(wid).undeclare()
 
-    def _send(self, action: SendEvaluation) -> SendFailed | None:
-        tid, attempt, wid = action.tid, action.attempt, action.wid
-
-        def on_reply(reply: zenoh.Reply) -> None:
-            sample = reply.ok
-            if sample is not None:
-                self._events.put(_RawReply(tid, attempt, wid, True, sample.payload.to_bytes()))
-            else:  # the worker's or Zenoh's error reply (reply.result is then its ReplyError)
-                self._events.put(_RawReply(tid, attempt, wid, False, reply.result.payload.to_bytes()))
-
-        def on_done() -> None:
-            self._events.put(QueryEnded(tid, attempt, wid))
-
+    def _send(self, action: SendBatch) -> SendFailed | None:
         try:
-            self._session.get(
-                self._key(wid),
-                zenoh.handlers.Callback(on_reply, on_done, indirect=False),
-                payload=action.payload,
-                timeout=self.request_timeout_s,
-                consolidation=zenoh.ConsolidationMode.NONE,
-            )
-        except Exception as exc:  # session closing: the dispatcher treats it as a lost dispatch
-            return SendFailed(tid, attempt, wid, str(exc))
+            data = codec.batch_message(self._batch_prefix, action.bid, action.items, action.states)
+            self._publisher(action.wid).put(data)
+        except Exception as exc:  # session closing: the dispatcher treats it as a lost batch
+            return SendFailed(action.bid, action.wid, str(exc))
         return None
 
     def _hello(self, action: SendHello) -> None:
         wid = action.wid
+        key = self._hello_keys.get(wid)
+        if key is None:
+            key = self._hello_keys[wid] = keys.worker_eval(self.deployment, wid)
 
         def on_reply(reply: zenoh.Reply) -> None:
             sample = reply.ok
-            if sample is not None:
-                self._events.put(_RawHello(wid, sample.payload.to_bytes()))
+            # an error reply (an old worker's JSON error, say) tells the version it speaks
+            payload = sample.payload if sample is not None else reply.result.payload
+            self._events.put(_RawHello(wid, payload.to_bytes()))
 
         try:
             self._session.get(
-                self._key(wid),
+                key,
                 zenoh.handlers.Callback(on_reply, lambda: None, indirect=False),
-                payload=codec.HELLO,
+                payload=self._hello_payload,
                 timeout=HELLO_TIMEOUT_S,
             )
         except Exception as exc:

@@ -35,6 +35,9 @@ class EvalRequest:
     # for all its samples): a generator-style stream gives item ``index`` of one seeded generator
     index: int = 0
     instance_seed: int = 0
+    # a content address of ``state`` (equal states, equal digests), when the caller has one: the bus then
+    # sends a state to each worker once instead of with every request; ``None`` lets the bus compute it
+    state_digest: str | None = None
 
 
 @dataclass

@@ -89,16 +89,23 @@ def test_done_callbacks_may_call_back_into_the_pool() -> None:
 
 
 def test_a_slow_evaluation_times_out_and_is_retried_elsewhere_then_given_up() -> None:
+    # an evaluation may wait behind one other per slot: the deadline is 2 x the request timeout (1.2 s)
     with embedded_pool(2, "t-timeout", request_timeout_s=0.6, max_attempts=2) as (pool, workers):
         job = pool.bind_job("job-t", SLEEP_SCENE)
-        with pytest.raises(EvaluationLost, match=r"lost 2 times: .*timed out after .*timed out after"):
-            job.submit(EvalRequest("sleep", (1500,), None, seed=0)).result(timeout=20)
+        with pytest.raises(
+            EvaluationLost, match=r"lost 2 times: .*did not answer within .*did not answer within"
+        ):
+            job.submit(EvalRequest("sleep", (3000,), None, seed=0)).result(timeout=20)
         stats = pool.stats()
         assert stats["timeouts"] == 2 and stats["redispatched"] == 1
         rows = {w["id"]: w for w in pool.workers()}
         assert [rows[w]["timeouts"] for w in workers.ids] == [1, 1]  # tried on both, not twice on one
-        time.sleep(1.2)  # let the workers finish the abandoned sleeps
+        # the abandoned sleeps end: their late answers count as duplicates, and both serve again
+        wait_until(lambda: pool.stats()["duplicates"] == 2, 20, "the late answers")
         assert job.submit(sleeps(1, 1)[0]).result(timeout=10).ok
+        # an evaluation only slower than its deadline: retried elsewhere, and the first answer wins
+        slow = job.submit(EvalRequest("sleep", (1500,), None, seed=1)).result(timeout=20)
+        assert slow.ok and pool.stats()["timeouts"] == 3
 
 
 def test_two_jobs_share_one_pool() -> None:
@@ -182,7 +189,7 @@ def test_a_request_that_crashes_workers_is_given_up_after_max_attempts() -> None
     with embedded_pool(3, "t-crash", request_timeout_s=10, max_attempts=2) as (pool, workers):
         job = pool.bind_job("job-c", SLEEP_SCENE)
         with pytest.raises(
-            EvaluationLost, match=r"lost 2 times: .*(died|without a reply).*; .*(died|without a reply)"
+            EvaluationLost, match=r"lost 2 times: .*left the deployment.*; .*left the deployment"
         ):
             job.submit(EvalRequest("crash", (70,), None, seed=0)).result(timeout=20)
         wait_until(lambda: sum(p.poll() is not None for p in workers.procs) == 2, 10, "two crashed workers")

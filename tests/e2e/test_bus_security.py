@@ -5,7 +5,6 @@ past its grace exits."""
 from __future__ import annotations
 
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
@@ -13,12 +12,13 @@ import zenoh
 
 from services.bus import keys
 from services.bus.certs_cli import make_all
-from services.bus.config import DEFAULT_ROUTER_LISTEN, BusConfig, BusSecurity, free_port
+from services.bus.config import BusConfig, BusSecurity, free_port
 from services.bus.pool import connected_pool
 from services.coordinator.pipeline import run_pipeline
 from services.coordinator.spec import JobSpec
 from services.planner.evaluation import EvalRequest
-from tests.e2e.bus_support import SLEEP_SCENE, processes, spawn, wait_until, worker_args
+from tests.e2e.bus_support import SLEEP_SCENE, processes, spawn, worker_args
+from worker.cli import CREDENTIALS_REFUSED, ROUTER_LOST
 
 pytestmark = pytest.mark.timeout(120)
 DEP = "t-secure"
@@ -75,9 +75,9 @@ def test_only_workers_with_the_credentials_join(certs: Path) -> None:
                 for f in [job.submit(EvalRequest("sleep", (2,), None, seed=i)) for i in range(20)]
             ]
             assert {r.worker for r in results} == {"good"}
-            time.sleep(3.0)  # the rogues keep trying to connect; they never get in
+            # the rogues are refused, say so and stop (waiting would not make their password right)
+            assert [procs[i].wait(timeout=90) for i in (2, 3)] == [CREDENTIALS_REFUSED] * 2
             assert {w["id"] for w in pool.workers()} == {"good"}
-            assert procs[2].poll() is None and procs[3].poll() is None, "the rogues wait, refused"
 
             # a session without credentials cannot open, so it can neither list workers nor read scenes
             stranger = BusConfig(
@@ -128,7 +128,7 @@ def test_a_worker_exits_when_its_router_is_gone_past_the_grace(certs: Path) -> N
             pass
         router.kill()
         router.wait(5)
-        assert worker.wait(timeout=30) == 3  # ROUTER_LOST: a supervisor (compose, systemd) restarts it
+        assert worker.wait(timeout=30) == ROUTER_LOST  # a supervisor (compose, systemd) restarts it
 
 
 def test_bad_security_flags_are_refused_with_a_message(certs: Path) -> None:
@@ -151,10 +151,19 @@ def spawn_cmd(args: list[str]) -> list[str]:
     return [*ETAMP, *args]
 
 
-def test_the_router_listens_on_loopback_unless_told_and_warns_when_open(tmp_path: Path) -> None:
-    assert DEFAULT_ROUTER_LISTEN.startswith("tcp/127.0.0.1:")
-    log = tmp_path / "router.log"
+def test_a_worker_whose_credentials_are_refused_says_so_and_exits_at_once(
+    certs: Path, tmp_path: Path
+) -> None:
+    assert CREDENTIALS_REFUSED not in (0, 1, 2, ROUTER_LOST)
+    port = free_port()
+    endpoint = f"tls/localhost:{port}"
     with processes() as procs:
-        procs.append(spawn(["router", "--listen", f"tcp/0.0.0.0:{free_port()}"], log=log))
-        wait_until(lambda: "listening on" in log.read_text(), 30, "the router to listen")
-        assert "reachable from other machines and admits anyone" in log.read_text()
+        procs.append(spawn(_router_args(certs, f"tls/127.0.0.1:{port}")))
+        for name, password in (("wrongpass", "wrong.password"), ("nopass", None)):
+            log = tmp_path / f"{name}.log"
+            worker = spawn(_worker(certs, endpoint, name, password, "--router-grace", "600"), log=log)
+            procs.append(worker)
+            assert worker.wait(timeout=90) == CREDENTIALS_REFUSED, log.read_text()
+            text = log.read_text()
+            assert "refused" in text and "connected to" not in text, text
+            assert "Traceback" not in text, text

@@ -86,6 +86,7 @@ class EvalCache:
             verify=verify,
             index=n * samples,
             instance_seed=instance,
+            state_digest=None if state is None else state_digest,
         )
         future = self._evaluator.submit(request)
         self.evaluations += 1
