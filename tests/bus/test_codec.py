@@ -7,7 +7,7 @@ import json
 import msgpack
 import pytest
 
-from services.bus import codec, keys
+from services.bus import codec, keys, roles
 from services.bus.config import BusConfig, check_endpoint, coordinator_config, worker_config
 from services.planner.evaluation import EvalRequest, EvalResult
 
@@ -179,6 +179,38 @@ def test_keys_follow_design() -> None:
     for bad in ("", "a/b", "x*", "$y", "with space"):
         with pytest.raises(ValueError, match="invalid deployment"):
             keys.worker_token(bad, "w")
+
+
+def test_users_are_bound_to_roles_by_name() -> None:
+    assert [
+        roles.role_of(u) for u in ("worker", "worker-7", "worker_gpu", "api", "coordinator", "workers")
+    ] == [
+        "worker",
+        "worker",
+        "worker",
+        "coordinator",
+        "coordinator",
+        "coordinator",
+    ]
+    acl = roles.access_control(["api", "coordinator", "worker"])
+    assert acl["enabled"] and acl["default_permission"] == "deny"
+    subjects = {s["id"]: s["usernames"] for s in acl["subjects"]}
+    assert subjects == {"worker": ["worker"], "coordinator": ["api", "coordinator"]}
+    rules = {r["id"]: r for r in acl["rules"]}
+    worker_rules = [rules[r] for p in acl["policies"] if p["subjects"] == ["worker"] for r in p["rules"]]
+    coordinator_rules = [
+        rules[r] for p in acl["policies"] if p["subjects"] == ["coordinator"] for r in p["rules"]
+    ]
+
+    def allows(rules_: list[dict], flow: str, message: str, key: str) -> bool:
+        return any(flow in r["flows"] and message in r["messages"] and key in r["key_exprs"] for r in rules_)
+
+    # only a worker may hold a worker's token and inbox; only a coordinator may dispatch to one
+    assert allows(worker_rules, "ingress", "liveliness_token", roles.TOKENS)
+    assert not allows(coordinator_rules, "ingress", "liveliness_token", roles.TOKENS)
+    assert allows(coordinator_rules, "ingress", "put", roles.INBOX)
+    assert not allows(worker_rules, "ingress", "put", roles.INBOX)
+    assert not allows(worker_rules, "ingress", "declare_liveliness_subscriber", roles.TOKENS)
 
 
 def test_endpoints_are_checked() -> None:

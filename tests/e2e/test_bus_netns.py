@@ -77,7 +77,8 @@ def test_workers_in_two_namespaces_serve_through_a_router(hosts) -> None:
     port = free_port()
     listen = [f"tcp/{host_ip}:{port}" for _, host_ip, _, _ in hosts] + [f"tcp/127.0.0.1:{port}"]
     with processes() as procs:
-        procs.append(spawn(["router", *[a for ep in listen for a in ("--listen", ep)]]))
+        # an isolated network of test namespaces: plain TCP off loopback is a choice made here
+        procs.append(spawn(["router", "--insecure", *[a for ep in listen for a in ("--listen", ep)]]))
         for ns, host_ip, _, _ in hosts:
             # the worker runs inside the namespace: it can reach the router only over its veth
             cmd = worker_args(f"tcp/{host_ip}:{port}", DEP, f"{ns}-w", mode="client")

@@ -10,14 +10,14 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from services.bus import keys
+from services.bus import codec, keys
 from services.bus.certs_cli import make_all
-from services.bus.config import BusConfig, BusSecurity, free_port
+from services.bus.config import DEFAULT_ROUTER_LISTEN, BusConfig, BusSecurity, free_port
 from services.bus.pool import connected_pool
 from services.coordinator.pipeline import run_pipeline
 from services.coordinator.spec import JobSpec
 from services.planner.evaluation import EvalRequest
-from tests.e2e.bus_support import SLEEP_SCENE, processes, spawn, worker_args
+from tests.e2e.bus_support import SLEEP_SCENE, processes, spawn, wait_until, worker_args
 from worker.cli import CREDENTIALS_REFUSED, ROUTER_LOST
 
 pytestmark = pytest.mark.timeout(120)
@@ -151,6 +151,25 @@ def spawn_cmd(args: list[str]) -> list[str]:
     return [*ETAMP, *args]
 
 
+def test_the_router_listens_on_loopback_unless_told_and_refuses_to_open_up_unprotected(
+    tmp_path: Path, certs: Path
+) -> None:
+    assert DEFAULT_ROUTER_LISTEN.startswith("tcp/127.0.0.1:")
+    open_tcp = f"tcp/0.0.0.0:{free_port()}"
+    for args in (
+        ["router", "--listen", open_tcp],  # neither TLS nor users
+        ["router", "--listen", open_tcp, "--zenoh-users", str(certs / "users.txt")],  # users, no TLS
+    ):
+        result = subprocess.run(spawn_cmd(args), capture_output=True, text=True, timeout=60)
+        assert result.returncode == 2, (args, result.stderr)
+        assert "--insecure" in result.stderr and "Traceback" not in result.stderr, result.stderr
+    log = tmp_path / "router.log"
+    with processes() as procs:
+        procs.append(spawn(["router", "--listen", open_tcp, "--insecure"], log=log))
+        wait_until(lambda: "listening on" in log.read_text(), 30, "the router to listen")
+        assert "reachable from other machines and admits anyone" in log.read_text()
+
+
 def test_a_worker_whose_credentials_are_refused_says_so_and_exits_at_once(
     certs: Path, tmp_path: Path
 ) -> None:
@@ -167,3 +186,34 @@ def test_a_worker_whose_credentials_are_refused_says_so_and_exits_at_once(
             text = log.read_text()
             assert "refused" in text and "connected to" not in text, text
             assert "Traceback" not in text, text
+
+
+def test_zenoh_users_are_bound_to_their_roles(certs: Path, tmp_path: Path) -> None:
+    """The api user's password opens a session, but not as a worker: the router drops what a worker
+    declares under another role's name; and a session holding a worker's password cannot dispatch."""
+    port = free_port()
+    endpoint = f"tls/localhost:{port}"
+    with processes() as procs:
+        procs.append(spawn(_router_args(certs, f"tls/127.0.0.1:{port}")))
+        log = tmp_path / "as-api.log"
+        as_api = [*worker_args(endpoint, DEP, "as-api", mode="client"), "--tls-ca", str(certs / "ca.pem")]
+        as_api += ["--zenoh-user", "api", "--zenoh-password-file", str(certs / "api.password")]
+        procs.append(spawn(as_api, log=log))
+        wait_until(lambda: "connected to" in log.read_text(), 60, "the worker holding the api password")
+        procs.append(spawn(_worker(certs, endpoint, "good", "worker.password")))
+        with connected_pool([endpoint], DEP, wait_for=1, wait_s=40, security=_api(certs)) as pool:
+            job = pool.bind_job("job-roles", SLEEP_SCENE)
+            results = [
+                f.result(timeout=20)
+                for f in [job.submit(EvalRequest("sleep", (1,), None, seed=i)) for i in range(10)]
+            ]
+            assert {r.worker for r in results} == {"good"}
+            seen = pool.session.liveliness().get(keys.workers_alive_pattern(DEP), timeout=5)
+            assert [keys.worker_id_of(str(r.ok.key_expr)) for r in seen if r.ok is not None] == ["good"]
+        # a session holding a worker's password cannot dispatch: the router drops its queries to workers
+        worker_password = (certs / "worker.password").read_text().strip()
+        as_worker = BusSecurity(tls_ca=certs / "ca.pem", user="worker", password=worker_password)
+        with connected_pool([endpoint], DEP, security=as_worker) as pool:
+            hello = codec.hello_request("rogue")
+            replies = list(pool.session.get(keys.worker_eval(DEP, "good"), payload=hello, timeout=5))
+            assert [r for r in replies if r.ok is not None] == []

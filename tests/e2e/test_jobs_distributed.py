@@ -104,7 +104,8 @@ def test_a_job_uses_workers_on_two_hosts(hosts) -> None:  # noqa: F811
     port = free_port()
     listen = [f"tcp/{host_ip}:{port}" for _, host_ip, _, _ in hosts] + [f"tcp/127.0.0.1:{port}"]
     with processes() as procs:
-        procs.append(spawn(["router", *[a for ep in listen for a in ("--listen", ep)]]))
+        # an isolated network of test namespaces: plain TCP off loopback is a choice made here
+        procs.append(spawn(["router", "--insecure", *[a for ep in listen for a in ("--listen", ep)]]))
         for ns, host_ip, _, _ in hosts:
             cmd = worker_args(f"tcp/{host_ip}:{port}", "t-hosts-job", f"{ns}-w", mode="client")
             procs.append(
