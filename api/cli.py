@@ -33,6 +33,7 @@ from api.runner_protocol import RunnerUnavailable, make_runner_from
 from api.settings import Settings, SettingsError
 from services.bus.config import BusSecurity, SecurityError
 from services.bus.security_cli import add_security_arguments, security_from_args
+from services.coordinator.evaluator_factory import add_worker_grace_argument, worker_grace_option
 from services.errors import CliError
 
 log = logging.getLogger("etamp.serve")
@@ -45,7 +46,12 @@ class Terminated(BaseException):
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--workers", type=int, help="local worker processes (default: CPU count)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        help="local worker processes (default: CPU count); with --connect, how many remote workers the log "
+        "calls ready (the service starts at once and never waits for them)",
+    )
     parser.add_argument(
         "--connect", metavar="ENDPOINT", help="use remote workers via this Zenoh router (tcp/HOST:7447)"
     )
@@ -112,6 +118,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="allow jobs of this domain package (repeatable; see domains/package.py); local workers serve it",
     )
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    add_worker_grace_argument(parser)
     add_security_arguments(parser)
 
 
@@ -151,7 +158,8 @@ def run(args: argparse.Namespace) -> int:
                 "the Zenoh security flags are for --connect (a router); local workers are "
                 "admitted with a password made for each start"
             )
-    except (SettingsError, SecurityError) as exc:
+        grace = worker_grace_option(args)
+    except (SettingsError, SecurityError, ValueError) as exc:
         raise CliError(str(exc)) from None
     if not settings.loopback_only and settings.api_token is None:
         raise CliError(
@@ -173,6 +181,7 @@ def run(args: argparse.Namespace) -> int:
             extra: dict[str, Any] = {"security": security} if security.enabled else {}
             if settings.packages:
                 extra["packages"] = settings.packages
+            extra.update(grace)
             if settings.coordinators > 0:
                 runner = make_runner_from(
                     settings.runner_factory,

@@ -36,6 +36,7 @@ from api.runner_protocol import RunnerUnavailable, make_runner_from
 from api.settings import Settings, SettingsError
 from services.bus.config import SecurityError
 from services.bus.security_cli import add_security_arguments, security_from_args
+from services.coordinator.evaluator_factory import add_worker_grace_argument, worker_grace_option
 from services.errors import CliError
 
 log = logging.getLogger("etamp.coordinator")
@@ -89,6 +90,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--parent-pid", type=int, metavar="PID", help="stop when this process is gone")
     parser.add_argument("--runner-factory", metavar="MODULE:FUNC", help=argparse.SUPPRESS)  # tests and tools
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    add_worker_grace_argument(parser)
     add_security_arguments(parser)
 
 
@@ -116,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
                 "the Zenoh security flags are for --connect (a router); local workers are "
                 "admitted with a password made for each start"
             )
-    except (SettingsError, SecurityError) as exc:
+        grace = worker_grace_option(args)
+    except (SettingsError, SecurityError, ValueError) as exc:
         raise CliError(str(exc)) from None
     if settings.db is None:
         raise CliError("give the shared job store: --db postgresql://USER@HOST/DB (or ETAMP_DB)")
@@ -148,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
             extra: dict[str, Any] = {"security": security} if security.enabled else {}
             if settings.packages:
                 extra["packages"] = settings.packages
+            extra.update(grace)
             # behind a router, --workers would be a number to wait for at start: a coordinator starts at once
             # and uses the workers as they join (/health says when none is live)
             workers = settings.workers if settings.connect is None else (settings.workers or 0)

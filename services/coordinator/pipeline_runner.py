@@ -36,6 +36,7 @@ class PipelineRunner:
         planner: str = "auto",
         security: Any | None = None,
         packages: tuple[str, ...] = (),
+        worker_grace_s: float | None = None,
     ) -> None:
         self._stack = ExitStack()
         self._pool: WorkerPool | None = None
@@ -44,7 +45,8 @@ class PipelineRunner:
         if connect is not None or n > 0:
             from services.coordinator.evaluator_factory import worker_pool
 
-            # local workers that die are started again (respawn); security: TLS and credentials for the router
+            # local workers that die are started again (respawn); security: TLS and credentials for the
+            # router; with connect, ``n`` is only how many workers the log calls ready: nothing waits for them
             self._pool = self._stack.enter_context(
                 worker_pool(
                     workers=n,
@@ -53,6 +55,7 @@ class PipelineRunner:
                     respawn=True,
                     security=security,
                     packages=packages,
+                    worker_grace_s=worker_grace_s,
                 )
             )
 
@@ -121,10 +124,17 @@ def make_runner(
     deployment: str = "default",
     security: Any | None = None,
     packages: tuple[str, ...] = (),
+    worker_grace_s: float | None = None,
 ) -> PipelineRunner:
     """The production runner: ``workers`` local worker processes (default: CPU count; 0 = evaluate in the
     service's own process), or the workers of ``deployment`` behind the router at ``connect`` (with
-    ``security``, a ``services.bus.config.BusSecurity``: TLS and credentials)."""
+    ``security``, a ``services.bus.config.BusSecurity``: TLS and credentials). ``worker_grace_s``: how long
+    evaluations wait for a live worker before they fail (default: twice the workers' router grace)."""
     return PipelineRunner(
-        workers=workers, connect=connect, deployment=deployment, security=security, packages=tuple(packages)
+        workers=workers,
+        connect=connect,
+        deployment=deployment,
+        security=security,
+        packages=tuple(packages),
+        worker_grace_s=worker_grace_s,
     )
