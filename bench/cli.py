@@ -13,7 +13,7 @@ def available() -> list[str]:
     return sorted(
         m.name
         for m in pkgutil.iter_modules(bench.__path__)
-        if m.name not in ("cli", "common", "runs", "report", "pgcluster")
+        if m.name not in ("cli", "common", "runs", "report", "pgcluster", "dispatch_round")
     )
 
 

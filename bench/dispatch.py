@@ -1,24 +1,29 @@
-"""``etamp bench dispatch``: how well the Zenoh worker pool spreads stream evaluations over processes.
+"""``etamp bench dispatch``: how far one coordinator's worker pool carries a fleet of workers over Zenoh.
 
-1. Capacity: evaluations/s through the pool with the CPU-free 20 ms ``sleep`` stream for 1, 2, 4, 8 local
-   worker processes (concurrency 1 each), and the speed-up against 1 worker (target >= 0.8 x N).
-2. Overhead: the cost per evaluation of going through Zenoh against calling the backend in-process, both
-   one at a time (round trip) and pipelined (the pool keeps 2 in flight per worker).
+1. Fleet: ``--workers`` processes x ``--concurrency`` evaluation slots each (e.g. ``--workers 32
+   --concurrency 8``: 256 slots on 2 cores, each slot a real evaluation over the real bus) on the CPU-free
+   ``--ms`` sleep stream, run closed-loop as the tree search runs them (``bench/dispatch_round.py``): per row
+   evaluations/s against the ideal, the coordinator's CPU per evaluation (its process's CPU time over the
+   run), the workers' (and with ``--mode router`` the router's) CPU per evaluation, p50/p99 latency, the load
+   average; the knee is the largest fleet still at 0.9 of ideal.
+2. Overhead: the cost per evaluation of going through Zenoh against calling the backend in-process, one at a
+   time (round trip) and all at once (pipelined), on one worker.
 3. Memory: worker RSS idle and after building worlds (``--world-family`` picks the backend).
 4. Real streams: a batch of transport / cook stream evaluations (IK and motions) in-process vs through
-   the pool with 1 and 2 workers: the Zenoh overhead (target < 10%) and the 2-worker speed-up.
+   the pool with 1 and 2 workers: the Zenoh overhead and the 2-worker speed-up.
 
 Medians over ``--repeats`` runs; this machine is shared, so read the ratios, not the absolute numbers.
 
 ``--against SRC`` compares the pool of this checkout with another source tree of the project (e.g.
-``git archive main | tar -x -C /tmp/main``): the overhead and capacity rows run in fresh processes of
-either tree, alternating ABBA so both see the same load, and the table gives the ratios this / SRC.
+``git archive main | tar -x -C /tmp/main``): the same round script runs in fresh processes of either tree,
+alternating ABBA so both see the same load, and the table gives the ratios this / SRC.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import datetime as dt
 import json
 import os
 import platform
@@ -29,6 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bench import dispatch_round
 from domains.backends import get_backend
 from services.bus.pool import PoolError
 from services.coordinator.local_workers import embedded_pool
@@ -36,31 +42,8 @@ from services.planner.evaluation import EvalRequest
 
 HERE = Path(__file__).resolve().parents[1]
 RESULTS = HERE / "bench" / "results"
-SLEEP_SCENE = {"family": "sleep", "seed": 0}
-
-
-def capacity(n_workers: int, evals_per_worker: int, ms: float, repeats: int) -> dict[str, Any]:
-    """Throughput of ``n_workers`` processes on the ``ms`` sleep stream (median of ``repeats``)."""
-    rates = []
-    with embedded_pool(n_workers, f"bench-cap{n_workers}", request_timeout_s=60) as (pool, _):
-        job = pool.bind_job("bench", SLEEP_SCENE)
-        _run(job, 2 * n_workers, ms)  # warm: every worker builds its world
-        for _ in range(repeats):
-            n = evals_per_worker * n_workers
-            t0 = time.perf_counter()
-            _run(job, n, ms)
-            rates.append(n / (time.perf_counter() - t0))
-        stats = pool.stats()
-        job.close()
-    rate = statistics.median(rates)
-    return {
-        "workers": n_workers,
-        "evals_per_s": rate,
-        "ideal_per_s": n_workers * 1000.0 / ms,
-        "efficiency": rate / (n_workers * 1000.0 / ms),
-        "redispatched": stats["redispatched"],
-        "per_worker_completed": sorted(stats["per_worker_completed"].values()),
-    }
+SLEEP_SCENE = dispatch_round.SLEEP_SCENE
+KNEE = 0.9  # the share of ideal a fleet must keep to be below the knee
 
 
 def _run(job: Any, n: int, ms: float) -> None:
@@ -68,40 +51,6 @@ def _run(job: Any, n: int, ms: float) -> None:
     for f in futs:
         if not f.result(timeout=120).ok:
             raise RuntimeError("a sleep evaluation failed")
-
-
-def overhead(n: int, repeats: int) -> dict[str, Any]:
-    """Per-evaluation cost of the 0 ms stream: in-process vs one worker over Zenoh (sequential, pipelined)."""
-    backend = get_backend("sleep")
-    world = backend.build_world(SLEEP_SCENE)
-    req = [EvalRequest("sleep", (0,), None, seed=i) for i in range(n)]
-    direct = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for r in req:
-            backend.evaluate(world, r)
-        direct.append((time.perf_counter() - t0) / n)
-    seq, piped = [], []
-    with embedded_pool(1, "bench-ovh", request_timeout_s=60) as (pool, _):
-        job = pool.bind_job("bench", SLEEP_SCENE)
-        _run(job, 10, 0)
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            for r in req:
-                job.submit(r).result(timeout=30)
-            seq.append((time.perf_counter() - t0) / n)
-            t0 = time.perf_counter()
-            _run(job, n, 0)
-            piped.append((time.perf_counter() - t0) / n)
-        job.close()
-    d, s, p = (statistics.median(x) for x in (direct, seq, piped))
-    return {
-        "direct_us": d * 1e6,
-        "zenoh_round_trip_us": s * 1e6,
-        "zenoh_pipelined_us": p * 1e6,
-        "overhead_round_trip_us": (s - d) * 1e6,
-        "overhead_pipelined_us": (p - d) * 1e6,
-    }
 
 
 def memory(family: str, scenes: list[dict[str, Any]]) -> dict[str, Any]:
@@ -314,97 +263,118 @@ def security_main(args: argparse.Namespace) -> int:
                 ],
             ),
             "",
-            "Target (issue 17): under +10% on the stream workload. Both deployments run in the same process, "
-            "interleaved within each repeat.",
+            "Target (issues 17, 26): under +10% on the stream workload. Both deployments run in the same "
+            f"process, interleaved within each repeat; {_machine()} at the end.",
         ]
     )
     print(text)
     if args.write:
-        RESULTS.mkdir(exist_ok=True)
-        (RESULTS / "dispatch-security.md").write_text(text + "\n")
-        (RESULTS / "dispatch-security.json").write_text(
-            json.dumps({"security": row, "args": vars(args)}, indent=2) + "\n"
+        out = args.out or RESULTS / dt.date.today().isoformat()
+        out.mkdir(parents=True, exist_ok=True)
+        (out / f"{args.name}.md").write_text(text + "\n")
+        (out / f"{args.name}.json").write_text(
+            json.dumps({"security": row, "args": vars(args), "load": os.getloadavg()}, indent=2, default=str)
+            + "\n"
         )
     return 0 if row["cost_sleep"] < 0.10 else 1
 
 
-_ONE_ROUND = """
-import json, sys
-from bench.dispatch import capacity, overhead
-n_ovh, workers, evals, ms = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4])
-print(json.dumps({"overhead": overhead(n_ovh, 1), "capacity": capacity(workers, evals, ms, 1)}))
-"""
-
-
-def _round_in(tree: Path, n_ovh: int, workers: int, evals: int, ms: float) -> dict[str, Any]:
+def _round_in(tree: Path, spec: dict[str, Any]) -> dict[str, Any]:
+    """One round of bench/dispatch_round.py against ``tree``'s pool, in a fresh process."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     proc = subprocess.run(
-        [sys.executable, "-c", _ONE_ROUND, str(n_ovh), str(workers), str(evals), str(ms)],
+        [sys.executable, str(Path(dispatch_round.__file__)), json.dumps(spec)],
         cwd=tree,
         env=env,
         capture_output=True,
         text=True,
-        timeout=600,
+        timeout=1800,
     )
     if proc.returncode != 0:
-        raise RuntimeError(f"{tree}: the dispatch round failed: {proc.stderr.strip()[-500:]}")
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+        raise RuntimeError(f"{tree}: the dispatch round failed: {proc.stderr.strip()[-800:]}")
+    return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
 
 
-def compare(against: Path, n_ovh: int, workers: int, evals: int, ms: float, repeats: int) -> dict[str, Any]:
-    """The pool's per-evaluation overhead and its throughput here and in ``against``, ABBA, as ratios."""
-    runs: dict[str, list[dict[str, Any]]] = {"this": [], "other": []}
-    for i in range(repeats):  # neither tree always runs first
-        order = (("this", HERE), ("other", against)) if i % 2 == 0 else (("other", against), ("this", HERE))
-        for name, tree in order:
-            runs[name].append(_round_in(tree, n_ovh, workers, evals, ms))
-    keys = {
-        "round trip us": ("overhead", "zenoh_round_trip_us"),
-        "pipelined us": ("overhead", "zenoh_pipelined_us"),
-        f"{workers} workers evals/s": ("capacity", "evals_per_s"),
-    }
-    rows = []
-    for label, (part, key) in keys.items():
-        mine, other = (statistics.median(r[part][key] for r in runs[n]) for n in ("this", "other"))
-        rows.append({"measure": label, "this": mine, "other": other, "ratio": mine / other})
-    return {
-        "rows": rows,
-        "runs": runs,
-        "against": str(against),
-        "repeats": repeats,
-        "machine": platform.machine(),
-        "cores": os.cpu_count(),
-        "load": os.getloadavg()[0],
-    }
+def _median_rows(rounds: list[dict[str, Any]]) -> tuple[dict[str, Any] | None, list[dict[str, Any]]]:
+    """The overhead and the fleet rows, each figure the median over the rounds."""
+    overhead = None
+    if rounds and "overhead" in rounds[0]:
+        overhead = {k: statistics.median(r["overhead"][k] for r in rounds) for k in rounds[0]["overhead"]}
+    fleet = []
+    for i, first in enumerate(rounds[0]["fleet"] if rounds else []):
+        rows = [r["fleet"][i] for r in rounds]
+        row = dict(first)
+        for k, v in first.items():
+            if isinstance(v, float):
+                values = [r[k] for r in rows if r[k] is not None]
+                row[k] = statistics.median(values) if values else None
+        row["loads"] = [round(r["load_before"], 1) for r in rows]
+        fleet.append(row)
+    return overhead, fleet
 
 
-def compare_text(result: dict[str, Any], n_ovh: int, workers: int, ms: float) -> str:
-    head = (
-        f"## The pool: this tree / {result['against']} (ABBA, median of {result['repeats']} fresh processes "
-        f"each; {result['machine']}, {result['cores']} cores, load {result['load']:.1f})\n\n"
-        f"Overhead: {n_ovh} evaluations of the 0 ms sleep stream on 1 worker; capacity: "
-        f"{workers} workers on the {ms:g} ms sleep stream.\n"
-    )
-    return (
-        head
-        + "\n"
-        + table(
-            result["rows"],
-            [
-                ("measure", "measure", "s"),
-                ("this", "this tree", ".1f"),
-                ("other", "other tree", ".1f"),
-                ("ratio", "ratio", ".2f"),
-            ],
-        )
-    )
+def knee(fleet: list[dict[str, Any]]) -> str:
+    """Where the pool stops keeping up: the largest fleet at KNEE of ideal, and the first below it."""
+    rows = sorted(fleet, key=lambda r: (r["slots"], r["workers"]))
+    above = [r for r in rows if r["efficiency"] >= KNEE]
+    below = [r for r in rows if r["efficiency"] < KNEE]
+    name = lambda r: f"{r['workers']} x {r['concurrency']} ({r['slots']} slots, {r['efficiency']:.2f})"  # noqa: E731
+    if not below:
+        return f"no knee up to {name(rows[-1])}: every fleet at {KNEE} of ideal or better" if rows else "-"
+    if not above:
+        return f"below {KNEE} of ideal already at {name(below[0])}"
+    return f"last at {KNEE} of ideal: {name(above[-1])}; first below: {name(below[0])}"
+
+
+FLEET_COLS = [
+    ("workers", "workers", "d"),
+    ("concurrency", "x slots", "d"),
+    ("slots", "slots", "d"),
+    ("evals_per_s", "evals/s", ".0f"),
+    ("ideal_per_s", "ideal", ".0f"),
+    ("efficiency", "of ideal", ".2f"),
+    ("coordinator_us", "coordinator CPU us/eval", ".0f"),
+    ("workers_us", "workers CPU us/eval", ".0f"),
+    ("p50_ms", "p50 ms", ".1f"),
+    ("p99_ms", "p99 ms", ".1f"),
+]
+OVERHEAD_COLS = [
+    ("direct_us", "in-process us", ".1f"),
+    ("zenoh_round_trip_us", "Zenoh one at a time us", ".0f"),
+    ("zenoh_pipelined_us", "Zenoh pipelined us", ".0f"),
+    ("overhead_round_trip_us", "overhead RT us", ".0f"),
+    ("overhead_pipelined_us", "overhead pipelined us", ".0f"),
+    ("pipelined_coordinator_us", "coordinator CPU us/eval (pipelined)", ".0f"),
+]
+
+
+def _fmt(value: Any, f: str) -> str:
+    return "-" if value is None else format(value, f)
 
 
 def table(rows: list[dict[str, Any]], cols: list[tuple[str, str, str]]) -> str:
     head = "| " + " | ".join(t for _, t, _ in cols) + " |"
     sep = "|" + "|".join("---:" for _ in cols) + "|"
-    body = ["| " + " | ".join(format(r[k], f) for k, _, f in cols) + " |" for r in rows]
+    body = ["| " + " | ".join(_fmt(r.get(k), f) for k, _, f in cols) + " |" for r in rows]
     return "\n".join([head, sep, *body])
+
+
+def _spec(args: argparse.Namespace) -> dict[str, Any]:
+    counts = [int(x) for x in args.workers.split(",") if x.strip()]
+    concurrencies = [int(x) for x in args.concurrency.split(",") if x.strip()]
+    return {
+        "overhead_evals": args.overhead_evals,
+        "fleet": [[n, c] for c in concurrencies for n in counts],
+        "evals_per_slot": args.evals_per_worker,
+        "ms": args.ms,
+        "mode": args.mode,
+    }
+
+
+def _machine() -> str:
+    load = os.getloadavg()
+    loads = " / ".join(f"{x:.1f}" for x in load)
+    return f"{platform.machine()}, {os.cpu_count()} cores, load average {loads}"
 
 
 def against_main(args: argparse.Namespace) -> int:
@@ -415,26 +385,107 @@ def against_main(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    workers = int(args.workers.split(",")[0])
-    result = compare(src, args.overhead_evals, workers, args.evals_per_worker, args.ms, args.repeats)
-    text = compare_text(result, args.overhead_evals, workers, args.ms)
+    spec = _spec(args)
+    runs: dict[str, list[dict[str, Any]]] = {"this": [], "other": []}
+    for i in range(args.repeats):  # neither tree always runs first
+        order = (("this", HERE), ("other", src)) if i % 2 == 0 else (("other", src), ("this", HERE))
+        for name, tree in order:
+            runs[name].append(_round_in(tree, spec))
+    mine_ovh, mine = _median_rows(runs["this"])
+    other_ovh, other = _median_rows(runs["other"])
+    rows = []
+    for a, b in zip(mine, other, strict=True):
+        label = f"{a['workers']} x {a['concurrency']}"
+        for key, what in (
+            ("efficiency", "of ideal"),
+            ("coordinator_us", "coordinator CPU us/eval"),
+            ("p50_ms", "p50 ms"),
+            ("p99_ms", "p99 ms"),
+        ):
+            rows.append(
+                {"measure": f"{label}: {what}", "this": a[key], "other": b[key], "ratio": a[key] / b[key]}
+            )
+    if mine_ovh and other_ovh:
+        for key, what in (
+            ("overhead_round_trip_us", "overhead one at a time us"),
+            ("overhead_pipelined_us", "overhead pipelined us"),
+            ("pipelined_coordinator_us", "coordinator CPU us/eval, pipelined"),
+        ):
+            rows.append(
+                {
+                    "measure": what,
+                    "this": mine_ovh[key],
+                    "other": other_ovh[key],
+                    "ratio": mine_ovh[key] / other_ovh[key],
+                }
+            )
+    text = "\n".join(
+        [
+            f"## The pool: this tree / {src} (ABBA, median of {args.repeats} fresh processes each; "
+            f"{_machine()} at the end)",
+            "",
+            f"Fleets on the {args.ms:g} ms sleep stream ({args.mode}), {args.evals_per_worker} evaluations "
+            f"per slot, closed loop; overhead: {args.overhead_evals} evaluations of the 0 ms stream on one "
+            "worker.",
+            "",
+            table(
+                rows,
+                [
+                    ("measure", "measure", "s"),
+                    ("this", "this tree", ".2f"),
+                    ("other", "other tree", ".2f"),
+                    ("ratio", "ratio", ".2f"),
+                ],
+            ),
+            "",
+            "### This tree",
+            "",
+            table(mine, [*FLEET_COLS, ("loads", "load per round", "")]),
+            "",
+            "### The other tree",
+            "",
+            table(other, [*FLEET_COLS, ("loads", "load per round", "")]),
+            "",
+        ]
+    )
     print(text)
     if args.write:
-        RESULTS.mkdir(exist_ok=True)
-        (RESULTS / "dispatch-against.md").write_text(text + "\n")
-        (RESULTS / "dispatch-against.json").write_text(
-            json.dumps({**result, "args": {**vars(args), "against": str(src)}}, indent=2, default=str) + "\n"
+        out = args.out or RESULTS / dt.date.today().isoformat()
+        out.mkdir(parents=True, exist_ok=True)
+        (out / f"{args.name}.md").write_text(text)
+        (out / f"{args.name}.json").write_text(
+            json.dumps({"runs": runs, "args": {**vars(args), "against": str(src)}}, indent=1, default=str)
+            + "\n"
         )
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="etamp bench dispatch", description=__doc__.splitlines()[0])
-    ap.add_argument("--workers", default="1,2,4,8", help="worker counts (default 1,2,4,8)")
+    ap.add_argument("--workers", default="1,2,4,8", help="worker process counts (default 1,2,4,8)")
+    ap.add_argument(
+        "--concurrency",
+        default="1",
+        help="evaluation slots per worker process, one thread each (default 1; several: each with every "
+        "--workers count)",
+    )
     ap.add_argument("--ms", type=float, default=20.0, help="sleep per evaluation in ms (default 20)")
-    ap.add_argument("--evals-per-worker", type=int, default=100)
+    ap.add_argument(
+        "--evals-per-worker",
+        "--evals-per-slot",
+        dest="evals_per_worker",
+        type=int,
+        default=100,
+        help="evaluations per slot in a fleet row (default 100)",
+    )
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--overhead-evals", type=int, default=300)
+    ap.add_argument(
+        "--mode",
+        choices=("peer", "router"),
+        default="peer",
+        help="the fleets on the embedded loopback peer (default) or through an `etamp router` process",
+    )
     ap.add_argument(
         "--world-family", default="transport", help="backend for the memory rows (sleep, transport, cook)"
     )
@@ -448,36 +499,35 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--security",
         action="store_true",
-        help="only compare plain and authenticated (TLS + user/password) deployments through a router; "
-        "--write writes bench/results/dispatch-security.{md,json}",
+        help="only compare plain and authenticated (TLS + user/password) deployments through a router",
     )
     ap.add_argument(
         "--security-workers", type=int, default=2, help="worker processes for --security (default 2)"
     )
-    ap.add_argument("--write", action="store_true", help="also write bench/results/dispatch.{md,json}")
+    ap.add_argument("--write", action="store_true", help="also write NAME.md and NAME.json to --out")
+    ap.add_argument("--out", type=Path, help="folder for --write (default bench/results/<today>)")
+    ap.add_argument(
+        "--name", default=None, help="file name for --write (default dispatch, dispatch-security, ...)"
+    )
     ap.add_argument(
         "--against",
         type=Path,
         metavar="SRC",
-        help="only compare the pool's overhead and capacity with another source tree (ratios; first of "
-        "--workers; --write writes bench/results/dispatch-against.{md,json})",
+        help="only compare the fleets and the overhead with another source tree (ABBA, ratios)",
     )
     args = ap.parse_args(argv)
+    if args.name is None:
+        args.name = (
+            "dispatch-security" if args.security else ("dispatch-against" if args.against else "dispatch")
+        )
     if args.security:
         return security_main(args)
     if args.against is not None:
         return against_main(args)
-    counts = [int(x) for x in args.workers.split(",") if x.strip()]
 
-    cap = [capacity(n, args.evals_per_worker, args.ms, args.repeats) for n in counts]
-    base = next(
-        (r["evals_per_s"] for r in cap if r["workers"] == 1), cap[0]["evals_per_s"] / cap[0]["workers"]
-    )
-    for r in cap:
-        r["speedup"] = r["evals_per_s"] / base
-        r["target"] = 0.8 * r["workers"]
-        r["meets"] = "yes" if r["speedup"] >= r["target"] else "NO"
-    ovh = overhead(args.overhead_evals, args.repeats)
+    rounds = [dispatch_round.main(_spec(args)) for _ in range(args.repeats)]
+    ovh, fleet = _median_rows(rounds)
+    assert ovh is not None
     mem = memory(args.world_family, _scenes(args.world_family, args.worlds))
     reals = [
         real(spec.split(":")[0], int(spec.split(":")[1]), args.real_poses, args.repeats)
@@ -488,34 +538,18 @@ def main(argv: list[str] | None = None) -> int:
         r["overhead_est"] = ovh["overhead_pipelined_us"] * 1e-6 * r["evals"] / r["in_process_s"]
 
     md = [
-        f"## Dispatch capacity ({args.ms:g} ms sleep stream, concurrency 1 per worker, "
-        f"median of {args.repeats})",
+        f"## Fleets ({args.ms:g} ms sleep stream, {args.mode}, closed loop, median of {args.repeats}; "
+        f"{_machine()} at the end)",
         "",
         table(
-            cap,
-            [
-                ("workers", "workers", "d"),
-                ("evals_per_s", "evals/s", ".1f"),
-                ("ideal_per_s", "ideal", ".0f"),
-                ("efficiency", "of ideal", ".2f"),
-                ("speedup", "speed-up", ".2f"),
-                ("target", "target", ".1f"),
-                ("meets", "meets", "s"),
-            ],
+            fleet, [*FLEET_COLS, ("router_us", "router CPU us/eval", ".0f"), ("loads", "load per round", "")]
         ),
+        "",
+        f"Knee: {knee(fleet)}.",
         "",
         "## Per-evaluation overhead (0 ms stream, 1 worker)",
         "",
-        table(
-            [ovh],
-            [
-                ("direct_us", "in-process us", ".1f"),
-                ("zenoh_round_trip_us", "Zenoh one at a time us", ".0f"),
-                ("zenoh_pipelined_us", "Zenoh pipelined us", ".0f"),
-                ("overhead_round_trip_us", "overhead RT us", ".0f"),
-                ("overhead_pipelined_us", "overhead pipelined us", ".0f"),
-            ],
-        ),
+        table([ovh], OVERHEAD_COLS),
         "",
         f"## Worker memory ({mem['family']} worlds)",
         "",
@@ -545,15 +579,25 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join(md)
     print(text)
     if args.write:
-        RESULTS.mkdir(exist_ok=True)
-        (RESULTS / "dispatch.md").write_text(text + "\n")
-        (RESULTS / "dispatch.json").write_text(
+        out = args.out or RESULTS / dt.date.today().isoformat()
+        out.mkdir(parents=True, exist_ok=True)
+        (out / f"{args.name}.md").write_text(text + "\n")
+        (out / f"{args.name}.json").write_text(
             json.dumps(
-                {"capacity": cap, "overhead": ovh, "memory": mem, "real": reals, "args": vars(args)}, indent=2
+                {
+                    "rounds": rounds,
+                    "fleet": fleet,
+                    "overhead": ovh,
+                    "memory": mem,
+                    "real": reals,
+                    "args": vars(args),
+                },
+                indent=1,
+                default=str,
             )
             + "\n"
         )
-    return 0 if all(r["meets"] == "yes" for r in cap) else 1
+    return 0
 
 
 if __name__ == "__main__":
