@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 
 ROUTER_LOST = 3  # exit status: the router stayed unreachable past --router-grace
 CREDENTIALS_REFUSED = 4  # exit status: the router refused this worker's credentials (or TLS CA)
-WATCH_S = 0.25  # how often the worker looks at its parent and its links
+WATCH_S = 0.5  # how often the worker looks at its parent and its links (each look costs the idle fleet CPU)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -88,7 +88,7 @@ __all__ = [
     "connected_pool",
 ]
 
-TICK_MS = 50  # how often the dispatcher's timers run
+TICK_MS = 100  # how often the dispatcher's timers run (their rules count in seconds)
 DRAIN_MAX = 512  # results handled in one go by the receiver
 HELLO_TIMEOUT_S = 5.0
 INBOX_DEPTH = 1 << 16  # messages Zenoh may hold for the receiver thread before it waits
@@ -187,6 +187,7 @@ class WorkerPool:
         self._default_job: JobEvaluator | None = None
         self._closed = False
         self._shut = False  # the dispatcher has handled Shutdown: nothing more goes out
+        self._waiting = 0  # threads in wait_for_workers (notified when the workers change)
         self._bad_replies = 0
         # the results' inbox first: a worker may answer as soon as it gets a batch
         self._inbox = self._session.declare_subscriber(
@@ -253,18 +254,22 @@ class WorkerPool:
         """Block until ``n`` workers are live and have answered ``hello``; return their ids."""
         deadline = time.monotonic() + timeout_s
         with self._changed:
-            while True:
-                ready = self._dispatcher.ready()
-                if len(ready) >= n:
-                    return ready
-                left = deadline - time.monotonic()
-                if left <= 0 or self._closed:
-                    raise WorkersUnavailable(
-                        f"only {len(ready)} of {n} workers joined deployment {self.deployment!r} within "
-                        f"{timeout_s:g} s: start `etamp worker --connect {self.connect_hint} "
-                        f"--deployment {self.deployment}`"
-                    )
-                self._changed.wait(min(left, 0.2))
+            self._waiting += 1
+            try:
+                while True:
+                    ready = self._dispatcher.ready()
+                    if len(ready) >= n:
+                        return ready
+                    left = deadline - time.monotonic()
+                    if left <= 0 or self._closed:
+                        raise WorkersUnavailable(
+                            f"only {len(ready)} of {n} workers joined deployment {self.deployment!r} within "
+                            f"{timeout_s:g} s: start `etamp worker --connect {self.connect_hint} "
+                            f"--deployment {self.deployment}`"
+                        )
+                    self._changed.wait(min(left, 0.2))
+            finally:
+                self._waiting -= 1
 
     def workers(self) -> list[dict[str, Any]]:
         """One row per known worker (live ones first): for GET /workers and the dashboard."""
@@ -480,7 +485,8 @@ class WorkerPool:
                             self._hello(action)
                     events = failed
                 self._shut = closing
-                self._changed.notify_all()
+                if self._waiting:  # someone waits for workers (wait_for_workers)
+                    self._changed.notify_all()
         for settle in settles:
             self._settle(settle)
 
