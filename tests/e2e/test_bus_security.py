@@ -13,7 +13,7 @@ import zenoh
 from services.bus import codec, keys
 from services.bus.certs_cli import make_all
 from services.bus.config import DEFAULT_ROUTER_LISTEN, BusConfig, BusSecurity, free_port
-from services.bus.pool import connected_pool
+from services.bus.pool import WorkerPool, connected_pool
 from services.coordinator.pipeline import run_pipeline
 from services.coordinator.spec import JobSpec
 from services.planner.evaluation import EvalRequest
@@ -60,6 +60,16 @@ def _api(certs: Path) -> BusSecurity:
     )
 
 
+def _served_by(pool: WorkerPool, job_id: str, n: int) -> set[str]:
+    """The workers that served ``n`` sleep evaluations of a new job (each ok)."""
+    job = pool.bind_job(job_id, SLEEP_SCENE)
+    results = [
+        f.result(timeout=20) for f in [job.submit(EvalRequest("sleep", (1,), None, seed=i)) for i in range(n)]
+    ]
+    assert all(r.ok for r in results)
+    return {str(r.worker) for r in results}
+
+
 def test_only_workers_with_the_credentials_join(certs: Path) -> None:
     port = free_port()
     endpoint = f"tls/localhost:{port}"
@@ -69,12 +79,7 @@ def test_only_workers_with_the_credentials_join(certs: Path) -> None:
         procs.append(spawn(_worker(certs, endpoint, "rogue-nopass", None)))
         procs.append(spawn(_worker(certs, endpoint, "rogue-wrongpass", "wrong.password")))
         with connected_pool([endpoint], DEP, wait_for=1, wait_s=40, security=_api(certs)) as pool:
-            job = pool.bind_job("job-s", SLEEP_SCENE)
-            results = [
-                f.result(timeout=20)
-                for f in [job.submit(EvalRequest("sleep", (2,), None, seed=i)) for i in range(20)]
-            ]
-            assert {r.worker for r in results} == {"good"}
+            assert _served_by(pool, "job-s", 20) == {"good"}
             # the rogues are refused, say so and stop (waiting would not make their password right)
             assert [procs[i].wait(timeout=90) for i in (2, 3)] == [CREDENTIALS_REFUSED] * 2
             assert {w["id"] for w in pool.workers()} == {"good"}
@@ -202,12 +207,7 @@ def test_zenoh_users_are_bound_to_their_roles(certs: Path, tmp_path: Path) -> No
         wait_until(lambda: "connected to" in log.read_text(), 60, "the worker holding the api password")
         procs.append(spawn(_worker(certs, endpoint, "good", "worker.password")))
         with connected_pool([endpoint], DEP, wait_for=1, wait_s=40, security=_api(certs)) as pool:
-            job = pool.bind_job("job-roles", SLEEP_SCENE)
-            results = [
-                f.result(timeout=20)
-                for f in [job.submit(EvalRequest("sleep", (1,), None, seed=i)) for i in range(10)]
-            ]
-            assert {r.worker for r in results} == {"good"}
+            assert _served_by(pool, "job-roles", 10) == {"good"}
             seen = pool.session.liveliness().get(keys.workers_alive_pattern(DEP), timeout=5)
             assert [keys.worker_id_of(str(r.ok.key_expr)) for r in seen if r.ok is not None] == ["good"]
         # a session holding a worker's password cannot dispatch: the router drops its queries to workers
