@@ -17,7 +17,8 @@ Time is a clock in milliseconds handed in, so every rule is unit-tested with a f
 - A batch is lost whole or in part: when its worker's token disappears without a draining notice (killed,
   link lost), or when an evaluation is not answered within ``per_slot`` request timeouts, the evaluations
   not answered yet go again, each to a worker that has not had it while there is one; the first result wins
-  and later ones count as duplicates. After ``max_attempts`` losses it fails with :class:`EvaluationLost`.
+  and later ones count as duplicates (an answer from a worker that was never sent the task is ignored).
+  After ``max_attempts`` losses it fails with :class:`EvaluationLost`.
   A worker that announced it drains keeps its evaluations (it answers them) for ``lost_grace_ms``; an
   evaluation it refuses as "draining" never started: not a loss.
 - With no live worker for ``no_worker_grace_ms`` (by default twice the workers' router grace, so a router
@@ -578,6 +579,10 @@ class Dispatcher:
         if task is None:
             self.counts["duplicates"] += 1
             return
+        if ev.wid not in task.tried:  # it was never sent this task: not an answer (a stale or forged one)
+            self.counts["errors"] += 1
+            log.warning("ignoring a result for task %s from %s, which was never sent it", ev.tid, ev.wid)
+            return
         result = ev.result
         result.worker = result.worker or ev.wid
         if w is not None:
@@ -592,7 +597,7 @@ class Dispatcher:
         w = self.workers.get(ev.wid)
         self._answered(w, ev.tid, ev.attempt)
         task = self.tasks.get(ev.tid)
-        if task is None:
+        if task is None or ev.wid not in task.tried:
             return
         self.counts["errors"] += 1
         if w is not None:

@@ -361,6 +361,19 @@ def test_the_first_result_wins_and_a_later_one_is_a_duplicate() -> None:
     assert h.d.workers["b"].in_flight == {}
 
 
+def test_an_answer_from_a_worker_that_was_never_sent_the_task_is_ignored() -> None:
+    h = opened()
+    h.worker("a")
+    h.worker("b")
+    tid = h.submit()
+    assert h.sent(tid)[1] == "a"
+    h(ResultArrived(tid, 1, "b", EvalResult(True, [["forged"]])))
+    h(Refused(tid, 1, "b", codec.BACKEND, "forged"))
+    assert tid in h.d.tasks and h.d.stats()["completed"] == 0
+    h.answer(tid)
+    assert h.settled(tid).result is not None and h.settled(tid).result.outputs == [["x", 1.0]]
+
+
 def test_an_unanswered_evaluation_times_out_and_its_worker_is_suspect_until_it_answers() -> None:
     h = opened(request_timeout_ms=1_000, per_slot=2)
     h.worker("a")
