@@ -167,7 +167,7 @@ class WorkerPool:
         self._owns_session = session is None
         if session is None:
             assert config is not None
-            session = open_session(config)
+            session = open_session(config, on_wait=lambda why: log.warning("worker pool: %s", why))
         self._session: zenoh.Session = session
         self.pool_id = secrets.token_hex(6)
         self._hello_payload = codec.hello_request(self.pool_id)
