@@ -146,6 +146,24 @@ def test_sigkill_one_of_three_mid_run_loses_nothing() -> None:
         assert sum(stats["per_worker_completed"].values()) == 150
 
 
+def test_sigkill_of_a_worker_holding_batches_loses_nothing() -> None:
+    """Workers of 4 slots get their evaluations in batches; one killed mid-run leaves batches answered in
+    part: the rest goes to the others, every future resolves once, with the value it would have had."""
+    with embedded_pool(3, "t-killb", concurrency=4, request_timeout_s=10) as (pool, workers):
+        job = pool.bind_job("job-kb", SLEEP_SCENE)
+        reqs = sleeps(240, 20)
+        futs = [job.submit(r) for r in reqs]
+        wait_until(lambda: pool.stats()["completed"] >= 40, 30, "40 completions")
+        assert pool.stats()["batches"] < pool.stats()["dispatched"], "several evaluations per message"
+        victim = workers.ids[2]
+        os.kill(workers.procs[2].pid, signal.SIGKILL)
+        results = [f.result(timeout=60) for f in futs]
+        assert [r.outputs[0][1] for r in results] == expected(reqs)
+        stats = pool.stats()
+        assert stats["completed"] == 240 and stats["failed"] == 0 and stats["redispatched"] >= 1, stats
+        assert {w["id"]: w for w in pool.workers()}[victim]["redispatched_from"] >= 1
+
+
 def test_sigterm_mid_run_hands_nothing_back_twice() -> None:
     with embedded_pool(2, "t-term", request_timeout_s=10) as (pool, workers):
         job = pool.bind_job("job-t", SLEEP_SCENE)
