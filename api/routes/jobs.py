@@ -31,6 +31,10 @@ NOT_FOUND: Responses = {404: {"model": ErrorBody, "description": "no such job"}}
 INVALID: Responses = {
     422: {"model": ValidationErrorBody, "description": "invalid request; each problem names its field"}
 }
+STORE: Responses = {
+    503: {"model": ErrorBody, "description": "the job store is unreachable; nothing was changed"},
+    507: {"model": ErrorBody, "description": "the job store's disk is full; nothing was changed"},
+}
 
 
 def view(service: Service, record: JobRecord) -> JobView:
@@ -48,7 +52,7 @@ def view(service: Service, record: JobRecord) -> JobView:
     "",
     status_code=202,
     response_model=JobCreated,
-    responses={**INVALID, 413: {"model": ErrorBody, "description": "request body too large"}},
+    responses={**INVALID, **STORE, 413: {"model": ErrorBody, "description": "request body too large"}},
     summary="submit a planning job",
 )
 def submit_job(spec: JobSpec, service: ServiceDep, response: Response) -> Any:
@@ -104,6 +108,7 @@ class CancelRequest(BaseModel):
     response_model=JobView,
     responses={
         **NOT_FOUND,
+        **STORE,
         409: {"model": ErrorBody, "description": "the job already finished"},
         415: {"model": ErrorBody, "description": "neither a JSON body nor an X-Requested-With header"},
     },
@@ -247,8 +252,13 @@ async def job_events(
             )
 
 
+MAX_EVENT_ID_DIGITS = 18  # a sample's seq is a 64-bit integer of the store: 18 digits always fit
+
+
 def _event_id(raw: str | None) -> int | None:
-    """A Last-Event-ID this service sent (a sample's seq); anything else starts the stream afresh."""
-    if raw is None or not raw.strip().isdigit():
+    """A Last-Event-ID this service sent (a sample's seq: ASCII digits that fit the store's 64-bit
+    integers); anything else (20 digits, 2**63, a non-ASCII digit) starts the stream afresh."""
+    text = (raw or "").strip()
+    if not text or len(text) > MAX_EVENT_ID_DIGITS or not (text.isascii() and text.isdigit()):
         return None
-    return int(raw.strip())
+    return int(text)

@@ -9,7 +9,7 @@ Data plane, publications (no query per evaluation: a query costs the coordinator
                 index, instance seed]
     worker -> pool ``etamp/<dep>/pools/<pool>/out`` (keys.pool_out), as evaluations end:
         [2, "m", worker, [ENTRY, ...]], each ENTRY one of
-        ["r", task, attempt, ok, outputs, cost, reason, elapsed_s, blockers, certain]   a result
+        ["r", task, attempt, ok, outputs, cost, reason, elapsed_s, blockers, certain, exhausted]   a result
         ["e", task, attempt, code, reason]     the worker cannot evaluate this item
         ["b", batch, code, reason]             the worker cannot read the batch at all
         ["d"]                                  the worker drains: what it holds is still answered
@@ -428,6 +428,7 @@ def result_entry(tid: int, attempt: int, result: EvalResult) -> bytes:
                 result.elapsed_s,
                 list(result.blockers),
                 result.certain,
+                result.exhausted,
             ]
         )
     except (TypeError, OverflowError) as exc:
@@ -521,8 +522,8 @@ def _entry(wid: str, e: Any) -> Reply:
     if type(e) is not list or not e:
         raise ProtocolError(MALFORMED, "a reply entry is a non-empty array")
     kind = e[0]
-    if kind == "r" and len(e) == 10:
-        _, tid, attempt, ok, outputs, cost, reason, elapsed, blockers, certain = e
+    if kind == "r" and len(e) == 11:
+        _, tid, attempt, ok, outputs, cost, reason, elapsed, blockers, certain, exhausted = e
         if (
             type(tid) is not int
             or type(attempt) is not int
@@ -533,6 +534,7 @@ def _entry(wid: str, e: Any) -> Reply:
             or type(elapsed) not in _NUMBER
             or type(blockers) is not list
             or type(certain) is not bool
+            or type(exhausted) is not bool
         ):
             raise ProtocolError(MALFORMED, "a result has fields of the wrong type", task=tid)
         for o in outputs:
@@ -542,7 +544,10 @@ def _entry(wid: str, e: Any) -> Reply:
             if type(b) is not str:
                 raise ProtocolError(MALFORMED, "a result's blockers are names", task=tid)
         return ResultMsg(
-            wid, tid, attempt, EvalResult(ok, outputs, cost, reason, elapsed, wid, blockers, certain)
+            wid,
+            tid,
+            attempt,
+            EvalResult(ok, outputs, cost, reason, elapsed, wid, blockers, certain, exhausted),
         )
     if kind == "e" and len(e) == 5:
         _, tid, attempt, code, reason = e

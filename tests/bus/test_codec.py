@@ -49,7 +49,7 @@ def test_batches_are_built_by_concatenation_as_msgpack_reads_them() -> None:
 
 
 def test_replies_round_trip_every_kind_of_entry() -> None:
-    ok = EvalResult(ok=True, outputs=[[1.5, "x"]], cost=0.25, elapsed_s=0.01, worker="w0")
+    ok = EvalResult(ok=True, outputs=[[1.5, "x"]], cost=0.25, elapsed_s=0.01, worker="w0", exhausted=True)
     failed = EvalResult(ok=False, reason="blocked", blockers=["body2", "body3"], certain=True, worker="w0")
     entries = [
         codec.result_entry(1, 2, ok),
@@ -151,7 +151,7 @@ def test_outputs_that_are_not_finite_numbers_or_not_values_are_refused() -> None
 
 
 def test_a_result_with_fields_of_the_wrong_type_is_refused() -> None:
-    bad = codec.pack(["r", 5, 1, "yes", [], 0.0, None, 0.0, [], False])
+    bad = codec.pack(["r", 5, 1, "yes", [], 0.0, None, 0.0, [], False, False])
     with pytest.raises(codec.ProtocolError) as info:
         codec.decode_replies(codec.replies_message("w0", [bad]))
     assert info.value.code == codec.MALFORMED and info.value.task == 5
