@@ -29,6 +29,7 @@ from api.runner_protocol import JobRunner
 from api.service import Service
 from api.settings import Settings
 from api.store import JobStore, StoreFull, StoreUnavailable, open_store
+from services.version import version
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +84,7 @@ def create_app(settings: Settings, runner: JobRunner | None) -> FastAPI:
 
     app = FastAPI(
         title="eTAMP job service",
-        version=health.version(),
+        version=version(),
         description=DESCRIPTION,
         lifespan=lifespan,
         docs_url=None,  # served by install_docs, from local files instead of a CDN

@@ -17,6 +17,7 @@ from api import migrations
 from api.notify import Notifier, PostgresNotifier
 from api.store import StoreFull, StoreUnavailable, redact
 from api.store_sql import Rows, SqlJobStore
+from services.version import version as etamp_version
 
 log = logging.getLogger(__name__)
 
@@ -66,8 +67,6 @@ def schema_version(conn: Any) -> int:
 
 def migrate(url: str, password: str | None = None, *, target: int = migrations.LATEST) -> tuple[int, int]:
     """Bring the database to ``target`` (default: the latest version); returns (before, after)."""
-    from api.routes.health import version as etamp_version
-
     if target > migrations.LATEST:
         raise ValueError(f"schema version {target} does not exist (latest {migrations.LATEST})")
     conn = connect(url, password)

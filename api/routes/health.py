@@ -11,18 +11,10 @@ from fastapi.responses import JSONResponse
 from api.schemas import Health
 from api.service import Service, ServiceDep
 from api.store import StoreUnavailable
+from services.version import version
 
 router = APIRouter(tags=["health"])
 log = logging.getLogger(__name__)
-
-
-def version() -> str:
-    try:
-        from importlib.metadata import version as dist_version
-
-        return dist_version("etamp")
-    except Exception:  # not pip-installed: run from the source tree
-        return "0.1.0"
 
 
 def health_of(service: Service) -> Health:
