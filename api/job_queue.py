@@ -7,9 +7,9 @@ progress and the outcome fenced by its coordinator id and attempt, so a coordina
 (cut off from the database long enough for another to take the job over) cannot overwrite the new run.
 
 The rules (when to claim, renew, sweep, stop a run, and what a run's end becomes) are
-:class:`api.lifecycle.Lifecycle`, a state machine without I/O; this module is its thin adapter: one thread
-per slot carries out the slot's actions (claim, run, finish, release), a keeper thread the timed ones
-(renewals, heartbeat, sweep), and each result goes back in as an event. A store that cannot write (its
+:class:`services.jobs.lifecycle.Lifecycle`, a state machine without I/O; this module is its thin adapter:
+one thread per slot carries out the slot's actions (claim, run, finish, release), a keeper thread the timed
+ones (renewals, heartbeat, sweep), and each result goes back in as an event. A store that cannot write (its
 disk full, the database down) never costs a slot: the write is retried with a backoff and the queue goes
 on by itself once it gets through (``store.writes`` says meanwhile what is wrong, for /health).
 
@@ -34,7 +34,6 @@ from typing import Any, TypedDict
 
 from pydantic import ValidationError
 
-from api import lifecycle as lc
 from api.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
 from api.runner_protocol import JobRunner
 from api.settings import Settings
@@ -46,6 +45,7 @@ from api.store import (
     to_json,
 )
 from services.coordinator.spec import JobOutcome, JobSpec
+from services.jobs import lifecycle as lc
 
 log = logging.getLogger(__name__)
 
@@ -166,7 +166,8 @@ class JobQueue:
         self._feed(lc.Start())
 
     def stop(self, timeout: float = 10.0) -> None:
-        """Stop taking jobs and ask running ones to stop (see api.lifecycle for what becomes of them)."""
+        """Stop taking jobs and ask running ones to stop (services.jobs.lifecycle says what becomes of
+        them)."""
         self._feed(lc.Stop())
         deadline = time.monotonic() + timeout
         for t in self._threads:

@@ -1,13 +1,14 @@
-"""The job lifecycle's rules (api.lifecycle): claims, leases, sweeps and the end of a run, event by event on
-a fake clock in milliseconds. No store, no threads, no sleeping: the same rules run against SQLite and
-PostgreSQL through the thread adapter in tests/api/test_jobs.py, test_full_disk.py and test_coordinators.py.
+"""The job lifecycle's rules (services.jobs.lifecycle): claims, leases, sweeps and the end of a run, event by
+event on a fake clock in milliseconds. No store, no threads, no sleeping: the same rules run against SQLite
+and PostgreSQL through the thread adapter in tests/api/test_jobs.py, test_full_disk.py and
+test_coordinators.py.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from api.lifecycle import (
+from services.jobs.lifecycle import (
     CANCELLED_REASON,
     NO_REASON,
     Action,
