@@ -34,7 +34,6 @@ from typing import Any, TypedDict
 
 from pydantic import ValidationError
 
-from api.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
 from api.runner_protocol import JobRunner
 from api.settings import Settings
 from api.store import (
@@ -46,6 +45,7 @@ from api.store import (
 )
 from services.coordinator.spec import JobOutcome, JobSpec
 from services.jobs import lifecycle as lc
+from services.jobs.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +85,7 @@ class _Live:
     last_phase: Any = None
     unsent: bool = False  # progress newer than the last event
     unsaved: bool = False  # progress newer than the store's
-    unsampled: bool = False  # progress newer than the last stored sample (api.history)
+    unsampled: bool = False  # progress newer than the last stored sample (services.jobs.history)
     sampler: ProgressSampler | None = None
     recording: str | None = None  # its recording's name, when setting it at the start did not get through
     outcome: JobOutcome | None = None

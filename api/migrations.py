@@ -1,7 +1,7 @@
 """The job store's schema, version by version, for both dialects (SQLite and PostgreSQL).
 
 Version 1 is the schema of the first job service (one SQLite file). Version 2 adds the progress history
-(``progress_samples``: throttled samples of each run, api.history). Version 3 adds what several
+(``progress_samples``: throttled samples of each run, services.jobs.history). Version 3 adds what several
 coordinators on one database need: the coordinator holding a running job and when its lease expires, a
 durable cancel request, the recording file of each job and a table of live coordinators. A store is
 upgraded one version at a time, in order; a store written by a newer etamp is refused, never guessed at.

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 from urllib.parse import urlsplit, urlunsplit
 
-from api.history import ProgressSample
+from services.jobs.history import ProgressSample
 
 if TYPE_CHECKING:
     from api.notify import Notifier
@@ -320,7 +320,7 @@ class JobStore(ABC):
         service are re-queued (failed once they reached ``max_attempts``) or marked interrupted. Returns
         the ids it changed."""
 
-    # -- progress history (api.history) -----------------------------------------------------------------
+    # -- progress history (services.jobs.history) ------------------------------------------------------------
 
     @abstractmethod
     def append_progress(self, job_id: str, attempt: int, sample: dict[str, Any]) -> int:

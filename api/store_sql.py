@@ -15,7 +15,6 @@ from abc import abstractmethod
 from collections.abc import Iterable, Sequence
 from typing import Any, Literal
 
-from api.history import ProgressSample
 from api.store import (
     CANCELLED_REASON,
     FINISHED,
@@ -34,6 +33,7 @@ from api.store import (
     lost_reason,
     to_json,
 )
+from services.jobs.history import ProgressSample
 
 COLUMNS = (
     "seq, id, state, spec, progress, reason, plan IS NOT NULL, stats, summary, attempts, created_at, "
@@ -356,7 +356,7 @@ class SqlJobStore(JobStore):
                 )
         return [r[0] for r in rows]
 
-    # -- progress history (api.history) -----------------------------------------------------------------
+    # -- progress history (services.jobs.history) ------------------------------------------------------------
 
     def append_progress(self, job_id: str, attempt: int, sample: dict[str, Any]) -> int:
         elapsed = sample.get("elapsed_s")

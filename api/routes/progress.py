@@ -7,10 +7,10 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query
 from pydantic import BaseModel, Field
 
-from api.history import ProgressSampler
 from api.schemas import ErrorBody
 from api.service import JobDep, ServiceDep
 from api.store import JobState
+from services.jobs.history import ProgressSampler
 
 router = APIRouter(tags=["jobs"])
 

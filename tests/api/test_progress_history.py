@@ -1,5 +1,5 @@
 """A job's stored progress history: GET /jobs/{id}/progress during and after a real job, SSE resume with
-Last-Event-ID, and the store's and sampler's bounds."""
+Last-Event-ID, and the store's bounds (the sampler's: tests/jobs/test_history.py)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ from collections.abc import Iterator
 import httpx
 import pytest
 
-from api.history import ProgressSampler, sample_of
 from api.store_sqlite import SqliteJobStore as JobStore
 from services.coordinator.pipeline_runner import make_runner
 from tests.api.server_support import submit, wait_state
@@ -155,24 +154,3 @@ def test_the_store_keeps_runs_apart(tmp_path) -> None:
         assert len(reopened.progress_history("j1", 1)) == 3
     finally:
         reopened.close()
-
-
-def test_the_sampler_bounds_a_run() -> None:
-    short = ProgressSampler(60.0, min_interval_s=0.5, max_samples=2000)
-    assert short.interval_s == 0.5
-    long = ProgressSampler(3600.0, min_interval_s=0.5, max_samples=2000)
-    assert long.interval_s == pytest.approx(1.8)  # 3600 s / 2000 samples
-    capped = ProgressSampler(1.0, min_interval_s=0.001, max_samples=3)
-    t, taken = 0.0, 0
-    while t < 10.0:
-        if capped.due(t):
-            capped.take(t)
-            taken += 1
-        t += 0.01
-    assert taken == 3
-    assert sample_of({"a": 1, "b": float("nan"), "c": [1, 2], "d": {"x": 1}, "e": "search", "f": None}) == {
-        "a": 1,
-        "b": None,
-        "e": "search",
-        "f": None,
-    }
