@@ -118,7 +118,7 @@ class JobBoard:
             elif kind == "end" or (kind == "state" and data.get("state") == "queued"):
                 self._progress.pop(job_id, None)
         if kind == "progress" and not data:
-            return  # too big to travel (api.notify); views read the stored progress
+            return  # too big to travel (services.jobs.notify); views read the stored progress
         event_id = payload.get("id")
         if isinstance(event_id, int):  # a stored progress sample's seq (a hub that gives SSE ids takes it)
             self.hub.publish(job_id, kind, data, event_id=event_id)

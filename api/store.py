@@ -33,7 +33,7 @@ from urllib.parse import urlsplit, urlunsplit
 from services.jobs.history import ProgressSample
 
 if TYPE_CHECKING:
-    from api.notify import Notifier
+    from services.jobs.notify import Notifier
 
 log = logging.getLogger(__name__)
 
@@ -214,7 +214,7 @@ class JobStore(ABC):
     @property
     @abstractmethod
     def notifier(self) -> Notifier:
-        """Cross-process signals: new jobs, cancels, job events (api.notify)."""
+        """Cross-process signals: new jobs, cancels, job events (services.jobs.notify)."""
 
     @abstractmethod
     def close(self) -> None: ...

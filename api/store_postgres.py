@@ -3,8 +3,8 @@ replicas and ``etamp coordinator`` processes.
 
 Claims use ``SELECT ... FOR UPDATE SKIP LOCKED``, so concurrent coordinators take different jobs without
 waiting on each other; leases use the server's clock. Signals between processes go by LISTEN/NOTIFY
-(api.notify). The schema is changed only by ``etamp db migrate`` (:func:`migrate`), which holds an advisory
-lock; opening a database at another version is refused with the command to run.
+(services.jobs.notify). The schema is changed only by ``etamp db migrate`` (:func:`migrate`), which holds an
+advisory lock; opening a database at another version is refused with the command to run.
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from api import migrations
-from api.notify import Notifier, PostgresNotifier
 from api.store import StoreFull, StoreUnavailable, redact
 from api.store_sql import Rows, SqlJobStore
+from services.jobs.notify import Notifier, PostgresNotifier
 from services.version import version as etamp_version
 
 log = logging.getLogger(__name__)

@@ -16,9 +16,9 @@ from pathlib import Path
 from typing import Any
 
 from api import migrations
-from api.notify import LocalNotifier, Notifier
 from api.store import StoreFull, StoreLocked, StoreUnavailable
 from api.store_sql import Rows, SqlJobStore
+from services.jobs.notify import LocalNotifier, Notifier
 
 
 class SqliteJobStore(SqlJobStore):
