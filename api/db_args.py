@@ -6,10 +6,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from api.migrations import SchemaError
 from api.settings import Settings
 from api.store import JobStore, StoreLocked, StoreUnavailable, open_store
 from services.errors import CliError
+from services.jobs.migrations import SchemaError
 
 EXIT_DB_UNREACHABLE = 3
 EXIT_DB_SCHEMA = 4

@@ -12,11 +12,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from api import migrations
 from api.db_args import EXIT_DB_SCHEMA, EXIT_DB_UNREACHABLE, add_db_arguments, open_checked
 from api.settings import Settings, SettingsError
 from api.store import StoreUnavailable, parse_db_url, redact
 from services.errors import CliError
+from services.jobs import migrations
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

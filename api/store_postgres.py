@@ -13,9 +13,9 @@ import logging
 from collections.abc import Sequence
 from typing import Any
 
-from api import migrations
 from api.store import StoreFull, StoreUnavailable, redact
 from api.store_sql import Rows, SqlJobStore
+from services.jobs import migrations
 from services.jobs.notify import Notifier, PostgresNotifier
 from services.version import version as etamp_version
 

@@ -3,7 +3,7 @@
 One connection is shared behind a lock; every statement is short, and a crash loses nothing committed (WAL
 keeps committed transactions across a process crash). The file is locked (``flock``) for as long as the
 store is open: a second service on the same data directory would run the same queued jobs twice. Its
-schema is upgraded when the file is opened (api.migrations); a file from a newer etamp is refused.
+schema is upgraded when the file is opened (services.jobs.migrations); a file from a newer etamp is refused.
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from api import migrations
 from api.store import StoreFull, StoreLocked, StoreUnavailable
 from api.store_sql import Rows, SqlJobStore
+from services.jobs import migrations
 from services.jobs.notify import LocalNotifier, Notifier
 
 

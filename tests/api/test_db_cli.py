@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from api import migrations
+from services.jobs import migrations
 
 
 def etamp(*args: str, env: dict[str, str] | None = None, timeout: float = 60) -> subprocess.CompletedProcess:

@@ -11,9 +11,9 @@ import threading
 
 import pytest
 
-from api import migrations
 from api.store import CANCELLED_REASON, INTERRUPTED_REASON, CoordinatorInfo, JobStore, open_store
 from api.store_sqlite import SqliteJobStore
+from services.jobs import migrations
 from tests.api.process_support import wait_for
 
 
