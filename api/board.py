@@ -20,8 +20,8 @@ from typing import Any
 
 from api.events import EventHub
 from api.job_queue import JobQueue
-from api.store import CANCELLED_REASON, JobRecord, JobStore, StoreUnavailable
 from services.coordinator.spec import JobSpec
+from services.jobs.store import CANCELLED_REASON, JobRecord, JobStore, StoreUnavailable
 
 log = logging.getLogger(__name__)
 

@@ -14,9 +14,9 @@ import sys
 
 from api.db_args import EXIT_DB_SCHEMA, EXIT_DB_UNREACHABLE, add_db_arguments, open_checked
 from api.settings import Settings, SettingsError
-from api.store import StoreUnavailable, parse_db_url, redact
 from services.errors import CliError
 from services.jobs import migrations
+from services.jobs.store import StoreUnavailable, parse_db_url, redact
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
 def _migrate(settings: Settings, dialect: str) -> int:
     assert settings.db is not None
     if dialect == "sqlite":
-        from api.store_sqlite import SqliteJobStore
+        from services.jobs.store_sqlite import SqliteJobStore
 
         before = _sqlite_version(settings)
         store = open_checked(settings)  # opening upgrades the file
@@ -53,7 +53,7 @@ def _migrate(settings: Settings, dialect: str) -> int:
         after = store.schema_version()
         store.close()
     else:
-        from api.store_postgres import migrate
+        from services.jobs.store_postgres import migrate
 
         try:
             before, after = migrate(settings.db, settings.db_secret)

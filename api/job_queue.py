@@ -36,16 +36,16 @@ from pydantic import ValidationError
 
 from api.runner_protocol import JobRunner
 from api.settings import Settings
-from api.store import (
+from services.coordinator.spec import JobOutcome, JobSpec
+from services.jobs import lifecycle as lc
+from services.jobs.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
+from services.jobs.store import (
     CANCELLED_REASON,
     CoordinatorInfo,
     JobStore,
     StoreUnavailable,
     to_json,
 )
-from services.coordinator.spec import JobOutcome, JobSpec
-from services.jobs import lifecycle as lc
-from services.jobs.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
 
 log = logging.getLogger(__name__)
 

@@ -1,4 +1,4 @@
-"""Request and response shapes of the HTTP API, apart from the stored records (api.store.JobRecord).
+"""Request and response shapes of the HTTP API, apart from the stored records (services.jobs.store.JobRecord).
 
 The request body of POST /jobs is ``services.coordinator.spec.JobSpec`` itself (one definition shared with
 the CLI and the coordinator); everything here is what the API answers.
@@ -12,8 +12,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from api.store import JobRecord, JobState
 from services.coordinator.spec import JobSpec
+from services.jobs.store import JobRecord, JobState
 
 
 class ErrorBody(BaseModel):

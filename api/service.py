@@ -14,7 +14,7 @@ from api.events import EventHub
 from api.job_queue import JobQueue, recording_name
 from api.runner_protocol import JobRunner
 from api.settings import Settings
-from api.store import CoordinatorInfo, JobRecord, JobStore
+from services.jobs.store import CoordinatorInfo, JobRecord, JobStore
 
 log = logging.getLogger(__name__)
 

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, SecretStr, ValidationError, field_validator
 
 if TYPE_CHECKING:
-    from api.store import DbUrl
+    from services.jobs.store import DbUrl
 
 ENV_PREFIX = "ETAMP_"
 MIB = 1024 * 1024
@@ -148,7 +148,7 @@ class Settings(BaseModel):
     @classmethod
     def _db_url(cls, v: str | None) -> str | None:
         if v is not None:
-            from api.store import parse_db_url
+            from services.jobs.store import parse_db_url
 
             parse_db_url(v)  # ValueError names the accepted forms
         return v
@@ -172,7 +172,7 @@ class Settings(BaseModel):
     @property
     def db_url(self) -> DbUrl:
         """The store: ``--db``, else the SQLite file in the data directory."""
-        from api.store import DbUrl, parse_db_url
+        from services.jobs.store import DbUrl, parse_db_url
 
         if self.db is None:
             return DbUrl("sqlite", f"sqlite:{self.data_dir / 'jobs.sqlite3'}", self.data_dir / "jobs.sqlite3")
@@ -230,7 +230,7 @@ class Settings(BaseModel):
                 field = str(err["loc"][0]) if err["loc"] else "?"
                 shown = "***" if field in ("token", "db_password") else repr(values.get(field))
                 if field == "db" and isinstance(values.get(field), str):
-                    from api.store import redact
+                    from services.jobs.store import redact
 
                     shown = repr(redact(values[field]))
                 problems.append(f"{origin.get(field, field)}={shown}: {err['msg']}")

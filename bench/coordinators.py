@@ -189,8 +189,8 @@ def throughput(
 ) -> list[dict[str, Any]]:
     """``rounds`` rounds, each running every coordinator count once in turn: a burst of load from the
     machine's other users then falls on every configuration alike (the report takes medians)."""
-    from api.store_postgres import migrate
     from services.bus.config import free_port
+    from services.jobs.store_postgres import migrate
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="etamp-bench-coord-") as d:
@@ -383,8 +383,8 @@ def _queue_jobs(store: Any, n: int) -> list[float]:
 
 
 def store_overhead(cluster: Any, *, jobs: int) -> dict[str, Any]:
-    from api.store_postgres import PostgresJobStore, migrate
-    from api.store_sqlite import SqliteJobStore
+    from services.jobs.store_postgres import PostgresJobStore, migrate
+    from services.jobs.store_sqlite import SqliteJobStore
 
     result: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="etamp-bench-store-") as d:
@@ -429,7 +429,7 @@ def _p90(xs: list[float]) -> float:
 
 
 def failover(cluster: Any, *, repeats: int, lease_s: float, job_s: float) -> list[dict[str, Any]]:
-    from api.store_postgres import migrate
+    from services.jobs.store_postgres import migrate
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="etamp-bench-failover-") as d:

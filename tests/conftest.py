@@ -29,7 +29,7 @@ def pg_cluster():
 @pytest.fixture
 def pg_url(pg_cluster):
     """A fresh database at the current schema version, dropped after the test."""
-    from api.store_postgres import migrate
+    from services.jobs.store_postgres import migrate
 
     url = pg_cluster.create_database()
     migrate(url)

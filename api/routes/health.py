@@ -10,7 +10,7 @@ from fastapi.responses import JSONResponse
 
 from api.schemas import Health
 from api.service import Service, ServiceDep
-from api.store import StoreUnavailable
+from services.jobs.store import StoreUnavailable
 from services.version import version
 
 router = APIRouter(tags=["health"])

@@ -17,9 +17,9 @@ from api.limits import check_job
 from api.recordings import is_complete
 from api.schemas import ErrorBody, JobCreated, JobPage, JobView, ValidationErrorBody, job_view, links_for
 from api.service import JobDep, Service, ServiceDep
-from api.store import JobRecord, JobState
 from api.strict_route import StrictJsonRoute
 from services.coordinator.spec import JobSpec
+from services.jobs.store import JobRecord, JobState
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], route_class=StrictJsonRoute)
 EVENT_SILENCE_S = 5.0  # an event stream re-reads its job after this long without an event

@@ -23,10 +23,10 @@ from api.errors import validation_response
 from api.limits import check_job
 from api.schemas import ErrorBody, ValidationErrorBody
 from api.service import Service, ServiceDep
-from api.store import to_json
 from api.strict_route import StrictJsonRoute
 from services.coordinator.problem import JobInputError
 from services.coordinator.spec import CustomTask, JobSpec, TaskSpec
+from services.jobs.store import to_json
 
 router = APIRouter(tags=["tasks"], route_class=StrictJsonRoute)  # the strict JSON reader, as POST /jobs
 

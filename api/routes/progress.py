@@ -9,8 +9,8 @@ from pydantic import BaseModel, Field
 
 from api.schemas import ErrorBody
 from api.service import JobDep, ServiceDep
-from api.store import JobState
 from services.jobs.history import ProgressSampler
+from services.jobs.store import JobState
 
 router = APIRouter(tags=["jobs"])
 

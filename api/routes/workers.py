@@ -10,7 +10,7 @@ from fastapi import APIRouter, HTTPException
 
 from api.schemas import CoordinatorsView, CoordinatorView, ErrorBody, WorkersView
 from api.service import ServiceDep
-from api.store import to_json
+from services.jobs.store import to_json
 
 router = APIRouter(tags=["workers"])
 log = logging.getLogger(__name__)

@@ -1,5 +1,6 @@
 """A job's stored progress history: GET /jobs/{id}/progress during and after a real job, SSE resume with
-Last-Event-ID, and the store's bounds (the sampler's: tests/jobs/test_history.py)."""
+Last-Event-ID (the store's side: tests/jobs/test_store_shared.py; the sampler's: tests/jobs/test_history.py).
+"""
 
 from __future__ import annotations
 
@@ -10,7 +11,6 @@ from collections.abc import Iterator
 import httpx
 import pytest
 
-from api.store_sqlite import SqliteJobStore as JobStore
 from services.coordinator.pipeline_runner import make_runner
 from tests.api.server_support import submit, wait_state
 
@@ -134,23 +134,3 @@ def test_events_resume_after_the_last_event_id(service) -> None:
         client.stream("GET", f"/jobs/{job_id}/events", headers={"Last-Event-ID": "not-a-number"}) as resp,
     ):
         assert [k for k, _, _ in _events(resp)] == ["end"]
-
-
-def test_the_store_keeps_runs_apart(tmp_path) -> None:
-    store = JobStore(tmp_path / "jobs.sqlite3")
-    try:
-        a = [store.append_progress("j1", 1, {"elapsed_s": float(i), "iterations": i}) for i in range(3)]
-        b = store.append_progress("j1", 2, {"elapsed_s": 0.1, "iterations": 1})  # re-queued: a new run
-        store.append_progress("j2", 1, {"elapsed_s": 9.0})
-        first = store.progress_history("j1", 1)
-        assert [s.seq for s in first] == a and [s.data["iterations"] for s in first] == [0, 1, 2]
-        assert [s.elapsed_s for s in first] == [0.0, 1.0, 2.0] and "elapsed_s" not in first[0].data
-        assert [s.seq for s in store.progress_history("j1", 2)] == [b]
-        assert [s.seq for s in store.progress_history("j1", 1, after=a[0], limit=1)] == [a[1]]
-    finally:
-        store.close()
-    reopened = JobStore(tmp_path / "jobs.sqlite3")  # the history survives a restart
-    try:
-        assert len(reopened.progress_history("j1", 1)) == 3
-    finally:
-        reopened.close()

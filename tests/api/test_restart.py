@@ -15,7 +15,7 @@ import time
 import httpx
 import pytest
 
-from api.store import INTERRUPTED_REASON
+from services.jobs.store import INTERRUPTED_REASON
 from tests.api.runner_support import ScriptedRunner
 from tests.api.server_support import submit, wait_state
 

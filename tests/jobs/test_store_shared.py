@@ -11,9 +11,9 @@ import threading
 
 import pytest
 
-from api.store import CANCELLED_REASON, INTERRUPTED_REASON, CoordinatorInfo, JobStore, open_store
-from api.store_sqlite import SqliteJobStore
 from services.jobs import migrations
+from services.jobs.store import CANCELLED_REASON, INTERRUPTED_REASON, CoordinatorInfo, JobStore, open_store
+from services.jobs.store_sqlite import SqliteJobStore
 from tests.api.process_support import wait_for
 
 
@@ -296,7 +296,7 @@ def test_sqlite_file_of_a_newer_release_is_refused(tmp_path):
 
 
 def test_postgres_schema_is_migrated_explicitly(pg_empty_url):
-    from api.store_postgres import migrate
+    from services.jobs.store_postgres import migrate
 
     with pytest.raises(migrations.SchemaError, match=r"no etamp tables.*etamp db migrate"):
         open_store(pg_empty_url)
@@ -329,7 +329,7 @@ def test_postgres_store_and_signals_survive_a_database_restart(pg_cluster, pg_ur
     store.notifier.subscribe("events", got.append)
     store.create("a", {}, 1.0)
     pg_cluster.restart()
-    from api.store import StoreUnavailable
+    from services.jobs.store import StoreUnavailable
 
     def retry(call):
         def attempt():

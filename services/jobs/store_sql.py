@@ -1,4 +1,5 @@
-"""The job store's statements, written once for both dialects (api.store_sqlite, api.store_postgres).
+"""The job store's statements, written once for both dialects (services.jobs.store_sqlite and
+services.jobs.store_postgres).
 
 Statements use ``?`` placeholders (PostgreSQL's driver gets ``%s``) and ``{now}`` for the store's clock
 (SQLite: its own ``julianday('now')``; PostgreSQL: the server's ``clock_timestamp()``), so leases are
@@ -15,7 +16,8 @@ from abc import abstractmethod
 from collections.abc import Iterable, Sequence
 from typing import Any, Literal
 
-from api.store import (
+from services.jobs.history import ProgressSample
+from services.jobs.store import (
     CANCELLED_REASON,
     FINISHED,
     INTERRUPTED_REASON,
@@ -33,7 +35,6 @@ from api.store import (
     lost_reason,
     to_json,
 )
-from services.jobs.history import ProgressSample
 
 COLUMNS = (
     "seq, id, state, spec, progress, reason, plan IS NOT NULL, stats, summary, attempts, created_at, "

@@ -1,10 +1,10 @@
 """The job store: one interface, two implementations.
 
-- ``SqliteJobStore`` (api.store_sqlite): one SQLite file in WAL mode, owned by one ``etamp serve`` (the
-  embedded default: nothing to install).
-- ``PostgresJobStore`` (api.store_postgres): a PostgreSQL database shared by any number of API replicas and
-  ``etamp coordinator`` processes on any hosts; jobs are claimed with ``SELECT ... FOR UPDATE SKIP LOCKED``
-  and cancels, progress and new jobs travel between processes by LISTEN/NOTIFY.
+- ``SqliteJobStore`` (services.jobs.store_sqlite): one SQLite file in WAL mode, owned by one ``etamp serve``
+  (the embedded default: nothing to install).
+- ``PostgresJobStore`` (services.jobs.store_postgres): a PostgreSQL database shared by any number of API
+  replicas and ``etamp coordinator`` processes on any hosts; jobs are claimed with ``SELECT ... FOR UPDATE
+  SKIP LOCKED`` and cancels, progress and new jobs travel between processes by LISTEN/NOTIFY.
 
 State changes are conditional updates (``... WHERE state = 'queued'``): whoever changes a job's state first
 wins, which makes "cancel a queued job" and "claim the next job" safe against each other without a lock
@@ -417,15 +417,15 @@ def open_store(url: str | Path, *, password: str | None = None, migrate: bool | 
     SQLite files are created and upgraded as they are opened; a PostgreSQL database must be at the current
     schema version (``etamp db migrate``) unless ``migrate`` is true."""
     if isinstance(url, Path):
-        from api.store_sqlite import SqliteJobStore
+        from services.jobs.store_sqlite import SqliteJobStore
 
         return SqliteJobStore(url)
     db = parse_db_url(url)
     if db.dialect == "sqlite":
-        from api.store_sqlite import SqliteJobStore
+        from services.jobs.store_sqlite import SqliteJobStore
 
         assert db.path is not None
         return SqliteJobStore(db.path)
-    from api.store_postgres import PostgresJobStore
+    from services.jobs.store_postgres import PostgresJobStore
 
     return PostgresJobStore(db.url, password=password, auto_migrate=bool(migrate))

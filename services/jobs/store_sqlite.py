@@ -15,10 +15,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from api.store import StoreFull, StoreLocked, StoreUnavailable
-from api.store_sql import Rows, SqlJobStore
 from services.jobs import migrations
 from services.jobs.notify import LocalNotifier, Notifier
+from services.jobs.store import StoreFull, StoreLocked, StoreUnavailable
+from services.jobs.store_sql import Rows, SqlJobStore
 
 
 class SqliteJobStore(SqlJobStore):

@@ -13,10 +13,10 @@ import logging
 from collections.abc import Sequence
 from typing import Any
 
-from api.store import StoreFull, StoreUnavailable, redact
-from api.store_sql import Rows, SqlJobStore
 from services.jobs import migrations
 from services.jobs.notify import Notifier, PostgresNotifier
+from services.jobs.store import StoreFull, StoreUnavailable, redact
+from services.jobs.store_sql import Rows, SqlJobStore
 from services.version import version as etamp_version
 
 log = logging.getLogger(__name__)
