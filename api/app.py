@@ -28,7 +28,8 @@ from api.routes import health, jobs, live, preview, progress, tasks, workers
 from api.runner_protocol import JobRunner
 from api.service import Service
 from api.settings import Settings
-from services.jobs.store import JobStore, StoreFull, StoreUnavailable, open_store
+from services.jobs.store import JobStore, StoreFull, StoreUnavailable
+from services.jobs.stores import open_store
 from services.version import version
 
 log = logging.getLogger(__name__)

@@ -9,7 +9,8 @@ from pathlib import Path
 from api.settings import Settings
 from services.errors import CliError
 from services.jobs.migrations import SchemaError
-from services.jobs.store import JobStore, StoreLocked, StoreUnavailable, open_store
+from services.jobs.store import JobStore, StoreLocked, StoreUnavailable
+from services.jobs.stores import open_store
 
 EXIT_DB_UNREACHABLE = 3
 EXIT_DB_SCHEMA = 4

@@ -409,23 +409,3 @@ def redact(url: str) -> str:
     netloc = parts.netloc.rsplit("@", 1)
     user = netloc[0].split(":", 1)[0]
     return urlunsplit(parts._replace(netloc=f"{user}:***@{netloc[1]}"))
-
-
-def open_store(url: str | Path, *, password: str | None = None, migrate: bool | None = None) -> JobStore:
-    """The store behind ``url`` (a ``DbUrl`` form, or a plain path to a SQLite file).
-
-    SQLite files are created and upgraded as they are opened; a PostgreSQL database must be at the current
-    schema version (``etamp db migrate``) unless ``migrate`` is true."""
-    if isinstance(url, Path):
-        from services.jobs.store_sqlite import SqliteJobStore
-
-        return SqliteJobStore(url)
-    db = parse_db_url(url)
-    if db.dialect == "sqlite":
-        from services.jobs.store_sqlite import SqliteJobStore
-
-        assert db.path is not None
-        return SqliteJobStore(db.path)
-    from services.jobs.store_postgres import PostgresJobStore
-
-    return PostgresJobStore(db.url, password=password, auto_migrate=bool(migrate))

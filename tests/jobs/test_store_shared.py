@@ -12,8 +12,9 @@ import threading
 import pytest
 
 from services.jobs import migrations
-from services.jobs.store import CANCELLED_REASON, INTERRUPTED_REASON, CoordinatorInfo, JobStore, open_store
+from services.jobs.store import CANCELLED_REASON, INTERRUPTED_REASON, CoordinatorInfo, JobStore
 from services.jobs.store_sqlite import SqliteJobStore
+from services.jobs.stores import open_store
 from tests.api.process_support import wait_for
 
 
