@@ -42,6 +42,7 @@ from services.jobs.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, 
 from services.jobs.store import (
     CANCELLED_REASON,
     CoordinatorInfo,
+    Ending,
     JobStore,
     StoreUnavailable,
     to_json,
@@ -360,37 +361,35 @@ class JobQueue:
                 self.store.notifier.event(job_id, "state", {"state": "queued", "released": True})
             return released
         outcome = live.outcome or JobOutcome(status="failed")
-        fields: dict[str, Any] = {
-            "reason": action.reason,
-            "plan": outcome.plan,
-            "stats": outcome.stats,
-            "summary": plan_summary(outcome),
-            "progress": progress,
-            "recording": live.recording,
-        }
-        state: lc.Finished = action.state
+        end = Ending(
+            action.state,
+            reason=action.reason,
+            plan=outcome.plan,
+            stats=outcome.stats,
+            summary=plan_summary(outcome),
+            progress=progress,
+            recording=live.recording,
+        )
         try:
-            done = self._finish(job_id, action.attempt, state, fields)
+            done = self._finish(job_id, action.attempt, end)
         except StoreUnavailable as exc:
             if action.fallback is None:
                 raise
             log.error("job %s: its outcome could not be stored (%s); recording it as failed", job_id, exc)
-            state = "failed"
-            done = self._finish(
-                job_id, action.attempt, state, {"reason": action.fallback, "recording": live.recording}
-            )
+            end = Ending("failed", reason=action.fallback, recording=live.recording)
+            done = self._finish(job_id, action.attempt, end)
         if done:
-            self.store.notifier.event(job_id, "end", {"state": state})
+            self.store.notifier.event(job_id, "end", {"state": end.state})
         else:
             log.warning(
                 "job %s: not recorded as %s: it is no longer this coordinator's run (lease lost)",
                 job_id,
-                state,
+                end.state,
             )
         return done
 
-    def _finish(self, job_id: str, attempt: int, state: lc.Finished, fields: dict[str, Any]) -> bool:
-        return self.store.finish(job_id, state, time.time(), coordinator=self.id, attempt=attempt, **fields)
+    def _finish(self, job_id: str, attempt: int, end: Ending) -> bool:
+        return self.store.finish(job_id, end, time.time(), coordinator=self.id, attempt=attempt)
 
     def _leave(self, action: lc.Leave) -> None:
         with self._lock:

@@ -311,6 +311,8 @@ def _post(client: httpx.Client, *, seed: int, budget_s: float) -> str:
 
 def _store_ops(store: Any, n: int, tag: str) -> list[float]:
     """Seconds of the store's statements for each of ``n`` jobs, as the service makes them."""
+    from services.jobs.store import Ending
+
     out = []
     for i in range(n):
         job_id = f"{tag}{i:05d}"
@@ -328,11 +330,13 @@ def _store_ops(store: Any, n: int, tag: str) -> list[float]:
             )
         store.finish(
             rec.id,
-            "succeeded",
+            Ending(
+                "succeeded",
+                plan={"actions": [{"name": "pick"}] * 4, "cost": 1.0},
+                stats={"iterations": 3},
+                summary={"cost": 1.0, "actions": 4},
+            ),
             time.time(),
-            plan={"actions": [{"name": "pick"}] * 4, "cost": 1.0},
-            stats={"iterations": 3},
-            summary={"cost": 1.0, "actions": 4},
             coordinator="bench",
             attempt=rec.attempts,
         )

@@ -130,6 +130,19 @@ class JobRecord:
         return self.state in FINISHED
 
 
+@dataclass(frozen=True)
+class Ending:
+    """How a job ended, as ``JobStore.finish`` records it."""
+
+    state: JobState  # one of FINISHED
+    reason: str | None = None
+    plan: dict[str, Any] | None = None
+    stats: dict[str, Any] = field(default_factory=dict)
+    summary: dict[str, Any] = field(default_factory=dict)  # the plan's cost and length (listings)
+    progress: dict[str, Any] | None = None  # the run's last progress; None keeps the stored one
+    recording: str | None = None  # its recording's file name, when the run could not record it at its start
+
+
 @dataclass
 class Page:
     items: list[JobRecord]
@@ -286,22 +299,15 @@ class JobStore(ABC):
     def finish(
         self,
         job_id: str,
-        state: JobState,
+        end: Ending,
         now: float,
         *,
-        reason: str | None = None,
-        plan: dict[str, Any] | None = None,
-        stats: dict[str, Any] | None = None,
-        summary: dict[str, Any] | None = None,
-        progress: dict[str, Any] | None = None,
         from_states: Iterable[str] = ("running",),
         coordinator: str | None = None,
         attempt: int | None = None,
-        recording: str | None = None,
     ) -> bool:
-        """Move a job to a finished state, once; False if it was not in one of ``from_states`` (or, with
-        ``coordinator`` and ``attempt``, no longer that coordinator's run). ``recording``: its recording's
-        file name, when the run could not record it at its start."""
+        """Move a job to the finished state ``end`` says, once; False if it was not in one of
+        ``from_states`` (or, with ``coordinator`` and ``attempt``, no longer that coordinator's run)."""
 
     @abstractmethod
     def release(self, job_id: str, coordinator: str, attempt: int) -> bool:

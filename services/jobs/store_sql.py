@@ -24,6 +24,7 @@ from services.jobs.store import (
     STATES,
     CancelResult,
     CoordinatorInfo,
+    Ending,
     Expired,
     JobRecord,
     JobState,
@@ -228,20 +229,14 @@ class SqlJobStore(JobStore):
     def finish(
         self,
         job_id: str,
-        state: JobState,
+        end: Ending,
         now: float,
         *,
-        reason: str | None = None,
-        plan: dict[str, Any] | None = None,
-        stats: dict[str, Any] | None = None,
-        summary: dict[str, Any] | None = None,
-        progress: dict[str, Any] | None = None,
         from_states: Iterable[str] = ("running",),
         coordinator: str | None = None,
         attempt: int | None = None,
-        recording: str | None = None,
     ) -> bool:
-        assert state in FINISHED
+        assert end.state in FINISHED
         from_states = tuple(from_states)
         sets = [
             "state=?",
@@ -253,19 +248,19 @@ class SqlJobStore(JobStore):
             "lease_expires_at=NULL",
         ]
         args: list[Any] = [
-            state,
+            end.state,
             now,
-            reason,
-            None if plan is None else to_json(plan),
-            to_json(stats or {}),
-            to_json(summary or {}),
+            end.reason,
+            None if end.plan is None else to_json(end.plan),
+            to_json(end.stats),
+            to_json(end.summary),
         ]
-        if progress is not None:
+        if end.progress is not None:
             sets.append("progress=?")
-            args.append(to_json(progress))
-        if recording is not None:
+            args.append(to_json(end.progress))
+        if end.recording is not None:
             sets.append("recording=?")
-            args.append(recording)
+            args.append(end.recording)
         fence, fence_args = _fence(coordinator, attempt)
         return (
             self._changed(
@@ -346,9 +341,9 @@ class SqlJobStore(JobStore):
         rows = self._rows("SELECT id, attempts FROM jobs WHERE state='running' ORDER BY seq")
         for job_id, attempts in rows:
             if policy == "interrupt":
-                self.finish(job_id, "failed", now, reason=INTERRUPTED_REASON)
+                self.finish(job_id, Ending("failed", reason=INTERRUPTED_REASON), now)
             elif max_attempts is not None and attempts >= max_attempts:
-                self.finish(job_id, "failed", now, reason=lost_reason(int(attempts)))
+                self.finish(job_id, Ending("failed", reason=lost_reason(int(attempts))), now)
             else:
                 self._changed(
                     "UPDATE jobs SET state='queued', started_at=NULL, lease_expires_at=NULL "

@@ -12,7 +12,7 @@ import threading
 import pytest
 
 from services.jobs import migrations
-from services.jobs.store import CANCELLED_REASON, INTERRUPTED_REASON, CoordinatorInfo, JobStore
+from services.jobs.store import CANCELLED_REASON, INTERRUPTED_REASON, CoordinatorInfo, Ending, JobStore
 from services.jobs.store_sqlite import SqliteJobStore
 from services.jobs.stores import open_store
 from tests.api.process_support import wait_for
@@ -84,11 +84,10 @@ def test_state_changes_happen_once_and_writes_are_fenced(store):
     assert not store.save_progress("a", {"i": 1}, coordinator="c1", attempt=2), "not this attempt"
     assert store.save_progress("a", {"i": 1}, coordinator="c1", attempt=job.attempts)
     assert store.set_recording("a", "a.rrd", coordinator="c1", attempt=1)
-    assert not store.finish("a", "succeeded", 3.0, coordinator="c2", attempt=1)
-    assert store.finish(
-        "a", "succeeded", 3.0, plan={"actions": []}, summary={"cost": 1.5}, coordinator="c1", attempt=1
-    )
-    assert not store.finish("a", "failed", 4.0, reason="late"), "a finished job stays finished"
+    assert not store.finish("a", Ending("succeeded"), 3.0, coordinator="c2", attempt=1)
+    end = Ending("succeeded", plan={"actions": []}, summary={"cost": 1.5})
+    assert store.finish("a", end, 3.0, coordinator="c1", attempt=1)
+    assert not store.finish("a", Ending("failed", reason="late"), 4.0), "a finished job stays finished"
     rec = store.get("a")
     assert rec.state == "succeeded" and rec.has_plan and rec.summary == {"cost": 1.5}
     assert rec.progress == {"i": 1} and rec.recording == "a.rrd" and rec.lease_expires_at is None
@@ -112,7 +111,7 @@ def test_cancel_queued_running_finished_missing(store):
     assert res.outcome == "requested" and res.record.state == "running" and res.record.cancel_requested
     assert store.renew("r", "c1", 1, 30) == "cancel", "the coordinator hears of it at its next renewal"
     assert store.renew("q", "c1", 1, 30) == "held"
-    store.finish("r", "cancelled", 6.0, reason=CANCELLED_REASON, coordinator="c1", attempt=1)
+    store.finish("r", Ending("cancelled", reason=CANCELLED_REASON), 6.0, coordinator="c1", attempt=1)
     assert store.cancel("r", 7.0).outcome == "finished"
     assert store.cancel("nope", 7.0).outcome == "missing"
 
@@ -130,8 +129,10 @@ def test_an_expired_lease_requeues_the_job_in_its_place(make_store):
     other = make_store()  # another process's handle (PostgreSQL), the same one (SQLite)
     again = other.claim("c2", 30, 4.0)
     assert again.id == "a" and again.attempts == 2 and again.coordinator == "c2"
-    assert not store.finish("a", "succeeded", 5.0, coordinator="c1", attempt=1), "a zombie cannot finish it"
-    assert other.finish("a", "succeeded", 5.0, coordinator="c2", attempt=2)
+    assert not store.finish("a", Ending("succeeded"), 5.0, coordinator="c1", attempt=1), (
+        "a zombie cannot finish it"
+    )
+    assert other.finish("a", Ending("succeeded"), 5.0, coordinator="c2", attempt=2)
 
 
 def test_a_job_is_failed_after_max_attempts_and_cancel_wins_over_requeue(store):

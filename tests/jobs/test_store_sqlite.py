@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from services.jobs.store import StoreLocked
+from services.jobs.store import Ending, StoreLocked
 from services.jobs.store_sqlite import SqliteJobStore as JobStore
 
 
@@ -15,12 +15,12 @@ def test_state_changes_happen_once(tmp_path):
     store.create("a", {"task": {"family": "transport"}}, 1.0)
     assert store.mark_running("a", 2.0)
     assert not store.mark_running("a", 3.0), "a running job is not started twice"
-    assert store.finish("a", "succeeded", 4.0, plan={"actions": []}, summary={"cost": 1.5})
-    assert not store.finish("a", "failed", 5.0, reason="late"), "a finished job stays finished"
+    assert store.finish("a", Ending("succeeded", plan={"actions": []}, summary={"cost": 1.5}), 4.0)
+    assert not store.finish("a", Ending("failed", reason="late"), 5.0), "a finished job stays finished"
     rec = store.get("a")
     assert rec.state == "succeeded" and rec.has_plan and rec.summary == {"cost": 1.5} and rec.attempts == 1
     store.create("b", {}, 6.0)
-    assert store.finish("b", "cancelled", 7.0, from_states=("queued",))
+    assert store.finish("b", Ending("cancelled"), 7.0, from_states=("queued",))
     assert not store.mark_running("b", 8.0), "a cancelled queued job never starts"
     store.close()
 
