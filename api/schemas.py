@@ -13,7 +13,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from services.coordinator.spec import JobSpec
-from services.jobs.store import JobRecord, JobState
+from services.jobs.store import JobRecord, JobStateName
 
 
 class ErrorBody(BaseModel):
@@ -68,7 +68,7 @@ class JobResultSummary(BaseModel):
 
 class JobView(BaseModel):
     id: str
-    state: JobState
+    state: JobStateName
     family: str
     spec: JobSpec
     progress: Progress
@@ -90,7 +90,7 @@ class JobView(BaseModel):
 
 class JobCreated(BaseModel):
     id: str
-    state: JobState
+    state: JobStateName
     links: JobLinks
 
 

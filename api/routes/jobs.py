@@ -19,7 +19,7 @@ from api.schemas import ErrorBody, JobCreated, JobPage, JobView, ValidationError
 from api.service import JobDep, Service, ServiceDep
 from api.strict_route import StrictJsonRoute
 from services.coordinator.spec import JobSpec
-from services.jobs.store import JobRecord, JobState
+from services.jobs.store import JobRecord, JobStateName
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], route_class=StrictJsonRoute)
 EVENT_SILENCE_S = 5.0  # an event stream re-reads its job after this long without an event
@@ -72,7 +72,7 @@ def submit_job(spec: JobSpec, service: ServiceDep, response: Response) -> Any:
 def list_jobs(
     service: ServiceDep,
     state: Annotated[
-        list[JobState] | None, Query(description="only jobs in these states (repeatable)")
+        list[JobStateName] | None, Query(description="only jobs in these states (repeatable)")
     ] = None,
     limit: Annotated[int, Query(ge=1, le=200)] = 50,
     offset: Annotated[int, Query(ge=0, le=2**31)] = 0,

@@ -10,7 +10,7 @@ from pydantic import BaseModel, Field
 from api.schemas import ErrorBody
 from api.service import JobDep, ServiceDep
 from services.jobs.history import ProgressSampler
-from services.jobs.store import JobState
+from services.jobs.store import JobStateName
 
 router = APIRouter(tags=["jobs"])
 
@@ -19,7 +19,7 @@ MAX_PAGE = 5000
 
 class ProgressHistory(BaseModel):
     job_id: str
-    state: JobState
+    state: JobStateName
     attempt: int = Field(
         description="the run the samples belong to (more than 1 after a re-queue on restart)"
     )

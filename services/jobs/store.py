@@ -37,8 +37,9 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
-STATES: tuple[JobState, ...] = ("queued", "running", "succeeded", "failed", "cancelled")
+# the name of a job's state (services.bus.dispatcher.JobState is another thing: the pool's record of a job)
+JobStateName = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+STATES: tuple[JobStateName, ...] = ("queued", "running", "succeeded", "failed", "cancelled")
 FINISHED: frozenset[str] = frozenset({"succeeded", "failed", "cancelled"})
 
 INTERRUPTED_REASON = (
@@ -109,7 +110,7 @@ class JobRecord:
 
     seq: int
     id: str
-    state: JobState
+    state: JobStateName
     spec: dict[str, Any]
     progress: dict[str, Any]
     reason: str | None
@@ -134,7 +135,7 @@ class JobRecord:
 class Ending:
     """How a job ended, as ``JobStore.finish`` records it."""
 
-    state: JobState  # one of FINISHED
+    state: JobStateName  # one of FINISHED
     reason: str | None = None
     plan: dict[str, Any] | None = None
     stats: dict[str, Any] = field(default_factory=dict)
@@ -247,7 +248,7 @@ class JobStore(ABC):
         """Newest first. ``before`` (a cursor: the seq of the last item seen) takes precedence over offset."""
 
     @abstractmethod
-    def ids_in_state(self, state: JobState) -> builtins.list[str]:
+    def ids_in_state(self, state: JobStateName) -> builtins.list[str]:
         """Job ids in one state, oldest first (the queue's order)."""
 
     @abstractmethod

@@ -27,7 +27,7 @@ from services.jobs.store import (
     Ending,
     Expired,
     JobRecord,
-    JobState,
+    JobStateName,
     JobStore,
     LeaseStatus,
     Page,
@@ -117,7 +117,7 @@ class SqlJobStore(JobStore):
         next_cursor = items[-1].seq if len(rows) > limit and items else None
         return Page(items=items, total=int(total), next_cursor=next_cursor)
 
-    def ids_in_state(self, state: JobState) -> builtins.list[str]:
+    def ids_in_state(self, state: JobStateName) -> builtins.list[str]:
         return [r[0] for r in self._rows("SELECT id FROM jobs WHERE state = ? ORDER BY seq", (state,))]
 
     def counts(self) -> dict[str, int]:
