@@ -25,9 +25,9 @@ from api.events import EventHub
 from api.job_queue import queue_from_settings
 from api.live import LiveRelay
 from api.routes import health, jobs, live, preview, progress, tasks, workers
-from api.runner_protocol import JobRunner
 from api.service import Service
 from api.settings import Settings
+from services.jobs.runner_protocol import JobRunner
 from services.jobs.store import JobStore, StoreFull, StoreUnavailable
 from services.jobs.stores import open_store
 from services.version import version

@@ -29,11 +29,11 @@ from typing import Any
 import uvicorn
 
 from api.db_args import add_db_arguments, open_checked
-from api.runner_protocol import RunnerUnavailable, make_runner_from
 from api.settings import Settings, SettingsError
 from services.bus.config import BusSecurity, SecurityError
 from services.bus.security_cli import add_security_arguments, security_from_args
 from services.errors import CliError
+from services.jobs.runner_protocol import RunnerUnavailable, make_runner_from
 
 log = logging.getLogger("etamp.serve")
 GRACEFUL_HTTP_S = 2  # open connections get this long to finish once the service stops (uvicorn: whole s)

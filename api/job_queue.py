@@ -34,11 +34,11 @@ from typing import Any, TypedDict
 
 from pydantic import ValidationError
 
-from api.runner_protocol import JobRunner
 from api.settings import Settings
 from services.coordinator.spec import JobOutcome, JobSpec
 from services.jobs import lifecycle as lc
 from services.jobs.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
+from services.jobs.runner_protocol import JobRunner
 from services.jobs.store import (
     CANCELLED_REASON,
     CoordinatorInfo,

@@ -10,8 +10,8 @@ from typing import Any
 
 import pytest
 
-from api.runner_protocol import JobRunner
 from api.settings import Settings
+from services.jobs.runner_protocol import JobRunner
 from tests.api.runner_support import ScriptedRunner
 from tests.api.server_support import LiveService, start_service
 

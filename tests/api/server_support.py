@@ -14,8 +14,8 @@ import uvicorn
 from fastapi import FastAPI
 
 from api.app import create_app
-from api.runner_protocol import JobRunner
 from api.settings import Settings
+from services.jobs.runner_protocol import JobRunner
 
 
 @dataclass

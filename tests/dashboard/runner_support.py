@@ -1,8 +1,8 @@
 """A deterministic job runner for the dashboard's tests, until the real coordinator is wired in.
 
-It follows the ``api.runner_protocol.JobRunner`` contract like ``tests/api/runner_support.py`` and adds what
-the dashboard shows: growing best reward and tree size, skeleton summaries, a plan in the plan-file layout
-(``domains/plan_file.py``: actions with ``values`` and ``trajectory``, the plan's ``skeleton``), and a
+It follows the ``services.jobs.runner_protocol.JobRunner`` contract like ``tests/api/runner_support.py`` and
+adds what the dashboard shows: growing best reward and tree size, skeleton summaries, a plan in the plan-file
+layout (``domains/plan_file.py``: actions with ``values`` and ``trajectory``, the plan's ``skeleton``), and a
 real Rerun recording written with rerun-sdk (a table, two boxes, the arm's trajectory, the reward curve)
 so that the embedded viewer has something to load. The ``runner`` fixture in conftest.py builds it;
 swap that fixture for the coordinator's runner to run the same browser tests end to end.

@@ -1,6 +1,7 @@
-"""What the API needs from the coordinator: a ``JobRunner`` that runs one job to its outcome.
+"""What the job service needs from the coordinator: a ``JobRunner`` that runs one job to its outcome.
 
-The API depends on this protocol only. The production runner comes from
+The queue (services.jobs.job_queue) and the API depend on this protocol only; the coordinator's runner meets
+it structurally, without importing it. The production runner comes from
 ``services.coordinator.pipeline_runner.make_runner`` (or whatever ``Settings.runner_factory`` names),
 imported when the service starts so that importing ``api`` never pulls in the planner, pybullet or Zenoh.
 """
