@@ -6,9 +6,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from api.settings import Settings
 from services.errors import CliError
 from services.jobs.migrations import SchemaError
+from services.jobs.settings import JobSettings
 from services.jobs.store import JobStore, StoreLocked, StoreUnavailable
 from services.jobs.stores import open_store
 
@@ -31,7 +31,7 @@ def add_db_arguments(parser: argparse.ArgumentParser, *, required_hint: str = ""
     )
 
 
-def open_checked(settings: Settings) -> JobStore:
+def open_checked(settings: JobSettings) -> JobStore:
     """The store of ``settings``; CliError (exit 2, 3 or 4) when it is locked, unreachable or at another
     schema version."""
     try:

@@ -34,11 +34,11 @@ from typing import Any, TypedDict
 
 from pydantic import ValidationError
 
-from api.settings import Settings
 from services.coordinator.spec import JobOutcome, JobSpec
 from services.jobs import lifecycle as lc
 from services.jobs.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
 from services.jobs.runner_protocol import JobRunner
+from services.jobs.settings import JobSettings
 from services.jobs.store import (
     CANCELLED_REASON,
     CoordinatorInfo,
@@ -588,7 +588,7 @@ def plan_summary(outcome: JobOutcome) -> dict[str, Any]:
     return summary
 
 
-def queue_from_settings(store: JobStore, runner: JobRunner, settings: Settings) -> JobQueue:
+def queue_from_settings(store: JobStore, runner: JobRunner, settings: JobSettings) -> JobQueue:
     """The coordinator's queue as the service's settings describe it (etamp serve, etamp coordinator)."""
     return JobQueue(
         store,
