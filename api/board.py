@@ -19,8 +19,8 @@ import uuid
 from typing import Any
 
 from api.events import EventHub
-from api.job_queue import JobQueue
 from services.coordinator.spec import JobSpec
+from services.jobs.job_queue import JobQueue
 from services.jobs.store import CANCELLED_REASON, JobRecord, JobStore, StoreUnavailable
 
 log = logging.getLogger(__name__)

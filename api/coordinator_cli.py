@@ -3,9 +3,9 @@ store and run them (skeleton stage, search, recording) with the workers of its d
 
 Any number of coordinators, on any hosts, share one PostgreSQL store: each claims jobs with ``SELECT ...
 FOR UPDATE SKIP LOCKED``, holds a lease on each job it runs and renews it; the job of a coordinator that
-dies is re-queued once its lease runs out and another coordinator runs it (api.job_queue). Progress and
-outcomes go to the store, and the API processes pass them on to their clients; a cancel sent to any API
-reaches the coordinator that runs the job.
+dies is re-queued once its lease runs out and another coordinator runs it (services.jobs.job_queue).
+Progress and outcomes go to the store, and the API processes pass them on to their clients; a cancel sent to
+any API reaches the coordinator that runs the job.
 
 Without ``--connect`` the coordinator starts ``--workers N`` local worker processes (default: CPU count),
 as ``etamp serve`` does; with it, it uses the workers behind that Zenoh router. Recordings go to
@@ -160,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
             )
         except RunnerUnavailable as exc:
             raise CliError(str(exc)) from None
-        from api.job_queue import queue_from_settings
+        from services.jobs.job_queue import queue_from_settings
 
         queue = queue_from_settings(store, runner, settings)
         queue.start()

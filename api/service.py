@@ -11,8 +11,8 @@ from fastapi import Depends, HTTPException, Request
 
 from api.board import JobBoard
 from api.events import EventHub
-from api.job_queue import JobQueue, recording_name
 from api.settings import Settings
+from services.jobs.job_queue import JobQueue, recording_name
 from services.jobs.runner_protocol import JobRunner
 from services.jobs.store import CoordinatorInfo, JobRecord, JobStore
 

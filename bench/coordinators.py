@@ -350,8 +350,8 @@ def _store_ops(store: Any, n: int, tag: str) -> list[float]:
 def _queue_jobs(store: Any, n: int) -> list[float]:
     """Seconds from submission to the API side's end event, one job at a time, with an instant runner."""
     from api.board import JobBoard
-    from api.job_queue import JobQueue
     from services.coordinator.spec import JobSpec
+    from services.jobs.job_queue import JobQueue
 
     ended: dict[str, threading.Event] = {}
     lock = threading.Lock()

@@ -3,7 +3,7 @@
 
 :class:`Lifecycle` decides when each job slot claims a job, when leases are renewed, when the coordinator
 sends its heartbeat and sweeps the expired leases of others, when a run is stopped, and what becomes of a
-run that ended. The thread adapter (``api/job_queue.py``) carries the actions out against the store and the
+run that ended. The thread adapter (``job_queue.py``) carries the actions out against the store and the
 runner and feeds back what happened. Time is a clock in milliseconds handed in, so every rule is
 unit-tested on a fake clock (``tests/jobs/test_lifecycle.py``); nothing here imports FastAPI, a store or a
 thread.
