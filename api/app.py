@@ -19,13 +19,13 @@ from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 
 from api import errors, limits, recordings, security
-from api.board import JobBoard
 from api.docs import install_docs
 from api.events import EventHub
 from api.live import LiveRelay
 from api.routes import health, jobs, live, preview, progress, tasks, workers
 from api.service import Service
 from api.settings import Settings
+from services.jobs.board import JobBoard
 from services.jobs.job_queue import queue_from_settings
 from services.jobs.runner_protocol import JobRunner
 from services.jobs.store import JobStore, StoreFull, StoreUnavailable

@@ -9,9 +9,9 @@ from typing import Annotated, Any
 
 from fastapi import Depends, HTTPException, Request
 
-from api.board import JobBoard
 from api.events import EventHub
 from api.settings import Settings
+from services.jobs.board import JobBoard
 from services.jobs.job_queue import JobQueue, recording_name
 from services.jobs.runner_protocol import JobRunner
 from services.jobs.store import CoordinatorInfo, JobRecord, JobStore

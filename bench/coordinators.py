@@ -349,8 +349,8 @@ def _store_ops(store: Any, n: int, tag: str) -> list[float]:
 
 def _queue_jobs(store: Any, n: int) -> list[float]:
     """Seconds from submission to the API side's end event, one job at a time, with an instant runner."""
-    from api.board import JobBoard
     from services.coordinator.spec import JobSpec
+    from services.jobs.board import JobBoard
     from services.jobs.job_queue import JobQueue
 
     ended: dict[str, threading.Event] = {}
@@ -360,7 +360,7 @@ def _queue_jobs(store: Any, n: int) -> list[float]:
         with lock:
             return ended.setdefault(job_id, threading.Event())
 
-    class _Hub:  # the API side's event sink (api.events.EventHub without an event loop)
+    class _Hub:  # the board's EventSink (as api.events.EventHub, without an event loop)
         def publish(
             self, job_id: str, kind: str, data: dict[str, Any], *, event_id: int | None = None
         ) -> None:

@@ -11,7 +11,6 @@ from fastapi.responses import FileResponse, JSONResponse
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, ConfigDict
 
-from api.board import JobFinished, JobNotFound
 from api.errors import validation_response
 from api.limits import check_job
 from api.recordings import is_complete
@@ -19,6 +18,7 @@ from api.schemas import ErrorBody, JobCreated, JobPage, JobView, ValidationError
 from api.service import JobDep, Service, ServiceDep
 from api.strict_route import StrictJsonRoute
 from services.coordinator.spec import JobSpec
+from services.jobs.board import JobFinished, JobNotFound
 from services.jobs.store import JobRecord, JobStateName
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], route_class=StrictJsonRoute)

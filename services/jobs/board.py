@@ -3,10 +3,10 @@
 It holds nothing a request needs but what the store holds, so any number of API processes can serve the
 same jobs: a submission is a row (and a ``jobs`` signal that wakes the coordinators), a cancel is the
 store's conditional update or its durable request flag (and a ``cancel`` signal to the coordinator that
-runs the job), and the ``events`` signal of every job is handed to this process's SSE streams (api.events).
-The newest progress of each running job is kept from those events for job views; on a shared store the
-board also sweeps expired leases, so a job whose coordinators all died is re-queued (or failed after its
-attempts) even while no coordinator runs.
+runs the job), and the ``events`` signal of every job is handed to this process's SSE streams (an
+``EventSink``: the API's api.events.EventHub). The newest progress of each running job is kept from those
+events for job views; on a shared store the board also sweeps expired leases, so a job whose coordinators
+all died is re-queued (or failed after its attempts) even while no coordinator runs.
 """
 
 from __future__ import annotations
@@ -16,9 +16,8 @@ import logging
 import threading
 import time
 import uuid
-from typing import Any
+from typing import Any, Literal, Protocol
 
-from api.events import EventHub
 from services.coordinator.spec import JobSpec
 from services.jobs.job_queue import JobQueue
 from services.jobs.store import CANCELLED_REASON, JobRecord, JobStore, StoreUnavailable
@@ -26,6 +25,17 @@ from services.jobs.store import CANCELLED_REASON, JobRecord, JobStore, StoreUnav
 log = logging.getLogger(__name__)
 
 MAX_TRACKED = 10_000  # running jobs whose newest progress is kept
+
+JobEventKind = Literal["progress", "state", "end"]
+
+
+class EventSink(Protocol):
+    """Where the board hands every job event: the API's event hub, which passes it on to its server-sent-event
+    streams. Thread-safe, never raises."""
+
+    def publish(
+        self, job_id: str, kind: JobEventKind, data: dict[str, Any], *, event_id: int | None = None
+    ) -> None: ...
 
 
 class JobNotFound(LookupError):
@@ -40,7 +50,7 @@ class JobBoard:
     def __init__(
         self,
         store: JobStore,
-        hub: EventHub,
+        hub: EventSink,
         *,
         queue: JobQueue | None = None,
         max_attempts: int = 3,
