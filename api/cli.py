@@ -33,6 +33,7 @@ from api.settings import Settings, SettingsError
 from services.bus.config import BusSecurity, SecurityError
 from services.bus.security_cli import add_security_arguments, security_from_args
 from services.errors import CliError
+from services.jobs.children import stop_children
 from services.jobs.runner_protocol import RunnerUnavailable, make_runner_from
 
 log = logging.getLogger("etamp.serve")
@@ -206,7 +207,7 @@ def run(args: argparse.Namespace) -> int:
         t0 = time.monotonic()
         if runner is not None:
             runner.close()
-        _stop_children()
+        stop_children()
         signal.signal(signal.SIGTERM, previous)
         log.info("stopped the workers and helpers in %.1f s", time.monotonic() - t0)
 
@@ -224,25 +225,6 @@ class _Server(uvicorn.Server):
         if service is not None:
             service.hub.close()
         await super().shutdown(sockets=sockets)
-
-
-def _stop_children(timeout_s: float = 3.0) -> None:
-    """Whatever this process started and still runs (a planner subprocess of a job that did not stop in
-    time): SIGTERM, then SIGKILL. The local workers are gone already (runner.close)."""
-    try:
-        import psutil
-    except ImportError:
-        return
-    children = psutil.Process().children(recursive=True)
-    for child in children:
-        with contextlib.suppress(psutil.Error):
-            child.terminate()
-    _, alive = psutil.wait_procs(children, timeout=timeout_s)
-    for child in alive:
-        with contextlib.suppress(psutil.Error):
-            child.kill()
-    if alive:
-        psutil.wait_procs(alive, timeout=2.0)
 
 
 def _check_roles(settings: Settings, args: argparse.Namespace) -> None:

@@ -36,6 +36,7 @@ from api.settings import Settings, SettingsError
 from services.bus.config import SecurityError
 from services.bus.security_cli import add_security_arguments, security_from_args
 from services.errors import CliError
+from services.jobs.children import stop_children
 from services.jobs.runner_protocol import RunnerUnavailable, make_runner_from
 
 log = logging.getLogger("etamp.coordinator")
@@ -186,9 +187,7 @@ def run(args: argparse.Namespace) -> int:
         if runner is not None:
             runner.close()
         store.close()
-        from api.cli import _stop_children
-
-        _stop_children()
+        stop_children()
         for sig, handler in previous.items():
             with contextlib.suppress(ValueError, TypeError):
                 signal.signal(sig, handler)
