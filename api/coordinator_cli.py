@@ -31,12 +31,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from api.db_args import add_db_arguments, open_checked
 from api.settings import Settings, SettingsError
 from services.bus.config import SecurityError
 from services.bus.security_cli import add_security_arguments, security_from_args
 from services.errors import CliError
 from services.jobs.children import stop_children
+from services.jobs.db_args import add_db_arguments, open_checked
 from services.jobs.runner_protocol import RunnerUnavailable, make_runner_from
 
 log = logging.getLogger("etamp.coordinator")

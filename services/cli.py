@@ -25,7 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "certs": ("services.bus.certs_cli", "make the TLS certificates and credentials of a deployment"),
     "serve": ("api.cli", "run the HTTP job service (API, coordinator, local workers)"),
     "coordinator": ("api.coordinator_cli", "claim and run queued jobs from a shared job store"),
-    "db": ("api.db_cli", "the job store: schema version and migrations"),
+    "db": ("services.jobs.db_cli", "the job store: schema version and migrations"),
     "submit": ("api.client_cli", "submit a job to a running service and follow it"),
     "bench": ("bench.cli", "run a benchmark (etamp bench --help)"),
 }

@@ -12,10 +12,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from api.db_args import EXIT_DB_SCHEMA, EXIT_DB_UNREACHABLE, add_db_arguments, open_checked
-from api.settings import Settings, SettingsError
 from services.errors import CliError
 from services.jobs import migrations
+from services.jobs.db_args import EXIT_DB_SCHEMA, EXIT_DB_UNREACHABLE, add_db_arguments, open_checked
+from services.jobs.settings import JobSettings, SettingsError
 from services.jobs.store import StoreUnavailable, parse_db_url, redact
 
 
@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        settings = Settings.load(db=args.db, db_password_file=args.db_password_file)
+        settings = JobSettings.load(db=args.db, db_password_file=args.db_password_file)
     except SettingsError as exc:
         raise CliError(str(exc)) from None
     if settings.db is None:
@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     return _status(settings)
 
 
-def _migrate(settings: Settings, dialect: str) -> int:
+def _migrate(settings: JobSettings, dialect: str) -> int:
     assert settings.db is not None
     if dialect == "sqlite":
         from services.jobs.store_sqlite import SqliteJobStore
@@ -69,7 +69,7 @@ def _migrate(settings: Settings, dialect: str) -> int:
     return 0
 
 
-def _sqlite_version(settings: Settings) -> int:
+def _sqlite_version(settings: JobSettings) -> int:
     import sqlite3
 
     path = settings.db_path
@@ -85,7 +85,7 @@ def _sqlite_version(settings: Settings) -> int:
         raise CliError(f"{path} is not a job store: {exc}") from None
 
 
-def _status(settings: Settings) -> int:
+def _status(settings: JobSettings) -> int:
     if not settings.shared_store:
         return _sqlite_status(settings)
     try:
@@ -111,7 +111,7 @@ def _status(settings: Settings) -> int:
     return 0
 
 
-def _sqlite_status(settings: Settings) -> int:
+def _sqlite_status(settings: JobSettings) -> int:
     """Read-only: the file may belong to a running service (which holds its lock)."""
     import sqlite3
 
