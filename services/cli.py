@@ -24,7 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "router": ("services.bus.router_cli", "run a Zenoh router for multi-host deployments"),
     "certs": ("services.bus.certs_cli", "make the TLS certificates and credentials of a deployment"),
     "serve": ("api.cli", "run the HTTP job service (API, coordinator, local workers)"),
-    "coordinator": ("api.coordinator_cli", "claim and run queued jobs from a shared job store"),
+    "coordinator": ("services.jobs.coordinator_cli", "claim and run queued jobs from a shared job store"),
     "db": ("services.jobs.db_cli", "the job store: schema version and migrations"),
     "submit": ("api.client_cli", "submit a job to a running service and follow it"),
     "bench": ("bench.cli", "run a benchmark (etamp bench --help)"),

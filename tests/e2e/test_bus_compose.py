@@ -12,9 +12,8 @@ import pytest
 import yaml
 
 from api import cli as serve_cli
-from api import coordinator_cli
 from services.bus import router_cli
-from services.jobs import db_cli
+from services.jobs import coordinator_cli, db_cli
 from worker import cli as worker_cli
 
 REPO = Path(__file__).resolve().parents[2]

@@ -1,7 +1,7 @@
 """The job lifecycle's rules (services.jobs.lifecycle): claims, leases, sweeps and the end of a run, event by
 event on a fake clock in milliseconds. No store, no threads, no sleeping: the same rules run against SQLite
-and PostgreSQL through the thread adapter in tests/api/test_jobs.py, test_full_disk.py and
-test_coordinators.py.
+and PostgreSQL through the thread adapter in tests/api/test_jobs.py, tests/api/test_full_disk.py and
+tests/jobs/test_coordinators.py.
 """
 
 from __future__ import annotations

@@ -31,13 +31,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from api.settings import Settings, SettingsError
 from services.bus.config import SecurityError
 from services.bus.security_cli import add_security_arguments, security_from_args
 from services.errors import CliError
 from services.jobs.children import stop_children
 from services.jobs.db_args import add_db_arguments, open_checked
 from services.jobs.runner_protocol import RunnerUnavailable, make_runner_from
+from services.jobs.settings import JobSettings, SettingsError
 
 log = logging.getLogger("etamp.coordinator")
 
@@ -95,7 +95,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        settings = Settings.load(
+        settings = JobSettings.load(
             db=args.db,
             db_password_file=args.db_password_file,
             connect=args.connect,
