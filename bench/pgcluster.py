@@ -15,7 +15,6 @@ import os
 import pwd
 import shutil
 import signal
-import socket
 import subprocess
 import tempfile
 import time
@@ -50,18 +49,16 @@ def bindir() -> Path:
     raise ClusterError("PostgreSQL is not installed: apt-get install postgresql (or set ETAMP_PG_BINDIR)")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class PgCluster:
     def __init__(self, *, durable: bool = True, port: int | None = None) -> None:
         """``durable=False`` turns fsync off (tests: faster, nothing to keep); benchmarks keep it on."""
         self.bin = bindir()
         self.durable = durable
-        self.port = port or _free_port()
+        if not port:
+            from services.bus.config import free_port  # not at the top: the bus's module loads zenoh (0.2 s)
+
+            port = free_port()
+        self.port = port
         self.dir = Path(tempfile.mkdtemp(prefix="etamp-pg-"))
         self.data = self.dir / "data"
         self.proc: subprocess.Popen[bytes] | None = None

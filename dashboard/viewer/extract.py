@@ -12,7 +12,6 @@ import contextlib
 import os
 import re
 import signal
-import socket
 import subprocess
 import tempfile
 import time
@@ -101,7 +100,9 @@ def extract_viewer(dest: Path, *, binary: Path | None = None, timeout_s: float =
     binary = binary or find_rerun_binary()
     last_error = ""
     for _attempt in range(3):  # a free port can be taken between choosing it and the binary binding it
-        web_port, grpc_port = _free_port(), _free_port()
+        from services.bus.config import free_port  # not at the top: the bus's module loads zenoh (0.2 s)
+
+        web_port, grpc_port = free_port(), free_port()
         with tempfile.TemporaryFile() as log:
             proc = subprocess.Popen(
                 [
@@ -194,12 +195,6 @@ def _stop(proc: subprocess.Popen[bytes]) -> None:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(5)
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _env() -> dict[str, str]:

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
-import socket
 
 import pytest
 
 from api.settings import Settings, SettingsError
+from services.bus.config import free_port
 from services.cli import main
 from tests.api.runner_support import ScriptedRunner
 
@@ -63,9 +63,7 @@ def test_submit_reports_a_failed_job(make_service, capsys):
 
 
 def test_submit_to_an_unreachable_service(capsys):
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]  # closed when the block ends: nothing listens there
+    port = free_port()  # nothing listens there
     rc = main(["submit", "transport", "--url", f"http://127.0.0.1:{port}"])
     assert rc == 2
     assert "cannot reach the service" in capsys.readouterr().err

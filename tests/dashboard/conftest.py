@@ -4,7 +4,6 @@ Debian's chromium through Playwright (never a downloaded browser)."""
 from __future__ import annotations
 
 import os
-import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -14,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from services.bus.config import free_port
 from tests.dashboard.runner_support import RecordingRunner
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -40,12 +40,6 @@ class Server:
     url: str
     runner: RecordingRunner
     data_dir: Path
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def viewer_directory() -> Path:
@@ -75,7 +69,7 @@ def serve(runner: RecordingRunner, data_dir: Path, viewer: Path) -> Iterator[Ser
     )
     app = create_app(settings, runner)
     mount_dashboard(app, viewer_directory=viewer)
-    port = _free_port()
+    port = free_port()
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, name="dashboard-test-server", daemon=True)
     thread.start()

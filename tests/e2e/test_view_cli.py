@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from api.settings import Settings
+from services.bus.config import free_port
 from services.cli import main
 from services.coordinator.pipeline_runner import make_runner
 from services.recording import read_recording
@@ -28,12 +29,6 @@ ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.e
 pytestmark = pytest.mark.timeout(240)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _port_in_use(port: int) -> bool:
     with socket.socket() as s:
         return s.connect_ex(("127.0.0.1", port)) == 0
@@ -41,7 +36,7 @@ def _port_in_use(port: int) -> bool:
 
 def _saving_viewer(out: Path) -> tuple[str, int]:
     """A viewer command that receives the stream without a window: the wheel's binary with --save."""
-    port = _free_port()  # its own gRPC server: not rerun's default 9876, which another test may hold
+    port = free_port()  # its own gRPC server: not rerun's default 9876, which another test may hold
     return f"{rerun_binary()} --save {out} --port {port}", port
 
 

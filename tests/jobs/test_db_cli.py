@@ -4,12 +4,12 @@ message naming the fix and a distinct exit code (2 usage, 3 unreachable, 4 schem
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 
 import pytest
 
+from services.bus.config import free_port
 from services.jobs import migrations
 
 
@@ -21,12 +21,6 @@ def etamp(*args: str, env: dict[str, str] | None = None, timeout: float = 60) ->
         timeout=timeout,
         env={**os.environ, **(env or {})},
     )
-
-
-def _closed_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def test_migrate_creates_then_keeps_the_schema_and_status_reports(pg_empty_url):
@@ -50,7 +44,7 @@ def test_roles_refuse_a_database_without_the_schema(pg_empty_url, tmp_path):
 
 
 def test_an_unreachable_database_is_exit_3_with_the_address(tmp_path):
-    url = f"postgresql://etamp@127.0.0.1:{_closed_port()}/etamp"
+    url = f"postgresql://etamp@127.0.0.1:{free_port()}/etamp"
     for args in (
         ["coordinator", "--db", url],
         ["db", "migrate", "--db", url],
