@@ -21,7 +21,7 @@ from typing import Any
 
 from pydantic import TypeAdapter, ValidationError
 
-from domains.package import DomainPackage, PackageError
+from domains.package import DomainPackage, PackageError, inner
 
 
 class ValueProblems(PackageError):
@@ -33,25 +33,35 @@ class ValueProblems(PackageError):
 
 
 def check_values(
-    package: DomainPackage, streams: Iterable[Any], init: Iterable[tuple[str, ...]], values: Mapping[str, Any]
+    package: DomainPackage,
+    streams: Iterable[Any],
+    init: Iterable[tuple[str, ...]],
+    values: Mapping[str, Any],
+    fns: Mapping[str, Any] | None = None,
 ) -> None:
-    """Raise :class:`ValueProblems` naming every object whose value does not fit (see the module)."""
-    problems = value_problems(package, streams, init, values)
+    """Raise :class:`ValueProblems` naming every object whose value does not fit (see the module);
+    ``fns``: the stream functions (default: the package's STREAMS; a STREAMS(world)'s map)."""
+    problems = value_problems(package, streams, init, values, fns)
     if problems:
         raise ValueProblems(problems)
 
 
 def value_problems(
-    package: DomainPackage, streams: Iterable[Any], init: Iterable[tuple[str, ...]], values: Mapping[str, Any]
+    package: DomainPackage,
+    streams: Iterable[Any],
+    init: Iterable[tuple[str, ...]],
+    values: Mapping[str, Any],
+    fns: Mapping[str, Any] | None = None,
 ) -> dict[str, str]:
     """Object -> the message of its value's first mismatch with a stream parameter it reaches."""
+    fns = package.streams if fns is None else fns
     facts: dict[str, list[tuple[str, ...]]] = {}
     for fact in init:
         facts.setdefault(str(fact[0]), []).append(tuple(str(x) for x in fact))
     problems: dict[str, str] = {}
     for stream in streams:
-        fn = package.streams.get(stream.name)
-        hints = _hints(fn) if fn is not None else ()
+        fn = fns.get(stream.name)
+        hints = _hints(inner(fn)) if fn is not None else ()  # a wrapped function's own hints
         for atom in stream.domain:
             for fact in facts.get(str(atom[0]), ()):
                 if len(fact) != len(atom):

@@ -10,7 +10,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Literal
 
 from services.coordinator.problem import JobInputError, prepare
 from services.coordinator.spec import JobOutcome, JobSpec
@@ -41,11 +41,14 @@ def run_pipeline(
     recorder: Any | None = None,
     planner: str = "auto",
     in_flight: int | None = None,
+    prepared: Any | None = None,
+    root_widening: Literal["work", "visits"] = "work",
 ) -> JobOutcome:
     """Run one job within ``spec.budget_s``. A planning failure is an outcome, never an exception.
 
     The skeleton producer starts at once and keeps planning in the background; the search starts with its
-    first skeleton and asks it for more as the root widens (Alg. 7 with the skeleton stage on demand)."""
+    first skeleton and asks it for more as the root widens (Alg. 7 with the skeleton stage on demand).
+    ``prepared``: the task already prepared by the caller (``etamp plan`` checks it first), else here."""
     from domains.plan_file import action_text, build_package_plan_file, build_plan_file
     from services.planner import plan as plan_task
     from services.planner.facade import start_skeletons
@@ -58,7 +61,7 @@ def run_pipeline(
         return time.monotonic() - started
 
     try:
-        job = prepare(spec.task)
+        job = prepared if prepared is not None else prepare(spec.task, spec.optimistic_values)
     except JobInputError as exc:
         return JobOutcome(status="failed", reason=f"invalid task: {exc}")
     if cancel.is_set():  # preparing a large problem takes a while: a cancel or the budget may come first
@@ -108,6 +111,7 @@ def run_pipeline(
             stop=spec.stop,
             in_flight=spec.in_flight or in_flight or evaluator.capacity,
             directed=spec.directed,
+            root_widening=root_widening,
             observer=observer,
             cancel=cancel,
             skeletons=producer,

@@ -7,8 +7,9 @@
 
 The level search starts at the first expansion level at which the goal is reachable in the delete
 relaxation (a pure-Python check, no planner call), and raises the level only while fewer than ``k``
-distinct skeletons exist. Plans equal up to renaming of optimistic objects count once; when duplicates
-leave fewer than ``k``, the planner is asked for more plans at the same level first.
+distinct skeletons exist. Plans equal up to renaming of optimistic objects or the order of independent
+steps count once (:mod:`.equivalence`); when duplicates leave fewer than ``k``, the planner is asked for
+more plans at the same level first.
 """
 
 from __future__ import annotations
@@ -71,6 +72,23 @@ class SymbolicTask:
     min_level: int = 0  # never plan below this expansion level (a family may want deeper expansions)
     warnings: list[str] = field(default_factory=list)
     costs: CostSpec = field(default_factory=CostSpec)  # (:function ...)s, their values, optimistic values
+    # stream instances (stream, inputs) evaluated before planning (eager tests: their facts are in the
+    # problem's :init), and streams never assumed on optimistic inputs (p_success=0): see Expansion
+    settled: frozenset[tuple[str, tuple[str, ...]]] = frozenset()
+    concrete_only: frozenset[str] = frozenset()
+
+    def expansion(self, **kw: Any) -> Expansion:
+        """The optimistic expansion of this task (``kw``: Expansion's options; ``dead`` adds to settled)."""
+        dead = frozenset(kw.pop("dead", ())) | self.settled
+        return Expansion(
+            self.domain,
+            self.streams,
+            self.problem,
+            dead=dead,
+            concrete_only=self.concrete_only,
+            cost_spec=self.costs,
+            **kw,
+        )
 
     @staticmethod
     def from_files(domain: Path, stream: Path, problem: Path) -> SymbolicTask:
@@ -156,6 +174,7 @@ def top_k_skeletons(
     timeout_s: float = 60.0,
     fresh_per_level: bool = False,
     grounder: str = "auto",
+    merge_equivalent: bool = True,
 ) -> SkeletonResult:
     """The ``k`` cheapest distinct skeletons of ``task`` (Alg. 2), raising the expansion level up to
     ``max_level``. ``fresh_per_level`` selects the paper's expansion that re-fires every stream at
@@ -167,7 +186,8 @@ def top_k_skeletons(
     the translator's multi-valued variables and mutexes make SymK's BDDs several times smaller (cook 5:
     3.7 s instead of 18.7 s of search; cook 3: 0.8 s instead of 4 s). On small tasks with fewer than k
     plans, SymK's bidirectional search over the translator's task was seen not to terminate (transport 1);
-    over ours it does."""
+    over ours it does. ``merge_equivalent``: plans equal up to the order of independent steps count as one
+    skeleton (:mod:`.equivalence`; False counts each order apart, as before issue 27)."""
     if grounder not in GROUNDERS:
         raise ValueError(f"unknown grounder {grounder!r}; choose 'auto', 'own' or 'translator'")
     if k < 1:
@@ -178,9 +198,16 @@ def top_k_skeletons(
     deadline = start + timeout_s
     # "ground" (writing the top-k problem) is part of the top-k stage; reported apart as well
     timings = {"expansion": 0.0, "topk": 0.0, "retrace": 0.0, "total": 0.0, "ground": 0.0}
-    stats: dict[str, Any] = {"planner_calls": 0, "plans": 0, "duplicates": 0, "extensions": 0, "loops": 0}
+    stats: dict[str, Any] = {
+        "planner_calls": 0,
+        "plans": 0,
+        "duplicates": 0,
+        "extensions": 0,
+        "equivalent": 0,
+        "loops": 0,
+    }
     dom = task.domain
-    exp = Expansion(dom, task.streams, task.problem, fresh_per_level=fresh_per_level, cost_spec=task.costs)
+    exp = task.expansion(fresh_per_level=fresh_per_level)
     guarded, goal_consts = stop_at_goal(dom, task.problem.goal, exp.objects, exp.uncertain)
     skeletons: list[Skeleton] = []
     reached_once = False
@@ -204,7 +231,18 @@ def top_k_skeletons(
         if reachable and exp.level >= task.min_level:
             reached_once = True
             status, exhausted = _plan_level(
-                task, exp, guarded, goal_consts, grounder, k, planner, deadline, timings, stats, skeletons
+                task,
+                exp,
+                guarded,
+                goal_consts,
+                grounder,
+                k,
+                planner,
+                deadline,
+                timings,
+                stats,
+                skeletons,
+                merge_equivalent,
             )
             if status == "timeout":
                 return finish(
@@ -277,6 +315,7 @@ def _plan_level(
     timings: dict[str, float],
     stats: dict[str, Any],
     skeletons: list[Skeleton],
+    merge_equivalent: bool = True,
 ) -> tuple[str, bool]:
     """Collect distinct skeletons at the current level; returns (status, planner exhausted)."""
     grounded = ground(task, exp, guarded, goal_consts, planner=planner, grounder=grounder, deadline=deadline)
@@ -314,9 +353,10 @@ def _plan_level(
         if out.status == "error" or (out.status == "timeout" and not out.plans):
             stats["error_message"] = out.message
             return out.status, False
+        stats["plans_total"] = stats.get("plans_total", 0) + len(out.plans)  # over every request
         t = time.perf_counter()
         # the plans of a higher level or a bigger request include the earlier ones: collect afresh
-        collector = Collector(task.domain)
+        collector = Collector(task.domain, merge_equivalent)
         skeletons[:] = collector.add(out.plans, exp)
         stats.update(collector.counts)
         timings["retrace"] += time.perf_counter() - t

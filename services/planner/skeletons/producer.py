@@ -11,6 +11,8 @@ the sequence of skeletons is a function of the task and of the requests, never o
   complete (every stream instance fired once), fresh outputs of the continuous decision streams per level
   (a body may then take two poses in one region), so that every skeleton is produced eventually as the
   batches grow (the paper's Property 1). With the greedy planner a batch is a few randomized greedy plans.
+  One request makes at most ``CALLS_PER_REQUEST`` top-k calls (the requests queued behind it are served),
+  and a top-k planner whose batches are nearly all loops (reversible moves) gives way to greedy plans.
 - ``directed``: skeletons that obey failure hints (:mod:`.hints`): "touch body2 and body3 before picking
   body1", planned under that constraint.
 - ``dead``: a stream instance over original objects can never succeed (a certain failure, e.g. a body
@@ -53,6 +55,10 @@ SYMK_MAX_STEPS = 36  # ... SymK up to this many, randomized greedy search beyond
 DIRECTED_K = 16  # top-k size of a directed batch
 GREEDY_BATCH = 4  # plans per greedy batch at first (it doubles)
 GREEDY_TRIES = 4  # randomized greedy calls per wanted plan before the level counts as exhausted
+CALLS_PER_REQUEST = 3  # top-k calls one "more" may make: the requests queued behind it must not wait long
+LOW_YIELD = 0.05  # a top-k batch of at least k new plans nearly all of which revisit a state (loops of
+# reversible moves: all but this share) switches the batches to randomized greedy plans, which never do;
+# orders of independent steps do not count (a bigger top-k batch still brings new arrangements)
 NICE = 10  # background planner calls yield the CPU to the search and the local workers
 
 
@@ -252,14 +258,8 @@ class SkeletonProducer:
 
     # ---- expansion levels -------------------------------------------------------------------------------
     def _expansion(self) -> Expansion:
-        return Expansion(
-            self.task.domain,
-            self.task.streams,
-            self.task.problem,
-            fresh_streams=self.fresh_streams,
-            dead=frozenset(self.dead),
-            cost_spec=self.task.costs,
-            check=self._check,
+        return self.task.expansion(
+            fresh_streams=self.fresh_streams, dead=frozenset(self.dead), check=self._check
         )
 
     def _relaxed(self, exp: Expansion) -> Relaxed:
@@ -357,7 +357,7 @@ class SkeletonProducer:
             guarded, consts, closure = self._guarded()
             consts = set(consts)
             if hints:  # another domain: its own closure
-                guarded, more = constrained(guarded, hints, self._exp.objects)
+                guarded, more = constrained(guarded, hints, self._exp.objects, self.task.problem.init)
                 consts |= more
             self._grounded[key] = ground(
                 self.task,
@@ -442,6 +442,7 @@ class SkeletonProducer:
                 )
                 return Batch(rid, kind, status="exhausted", message=self.exhausted_reason)
             self.refreshable = False
+        calls = 0
         while self._left() > 0:
             why = self._to_planning_level()
             if why is not None:
@@ -453,15 +454,24 @@ class SkeletonProducer:
             if self.planner == GREEDY:
                 new, level_done = self._greedy(sas.sas)
             else:
+                if calls >= CALLS_PER_REQUEST:  # nothing new yet: answer, and go on at the next request
+                    return Batch(rid, kind, status="ok", message="no new skeleton in this batch yet")
+                calls += 1
                 out = self._call(run_sas, self.planner, sas.sas, self._size, self._left(), nice=self.nice)
                 if out.status == "error" or (out.status == "timeout" and not out.plans):
                     return Batch(rid, kind, status=out.status, message=out.message)
+                fresh = sum(1 for p in out.plans if p.actions not in self.collector.plans_seen)
+                loops = self.collector.counts["loops"]
                 new = self.collector.add(out.plans, self._exp)
+                loops = self.collector.counts["loops"] - loops
                 level_done = out.status == "unsolvable" or (
                     out.status == "ok" and len(out.plans) < self._size
                 )
                 if out.status == "timeout":
                     return self._batch(rid, kind, new, "timeout", out.message)
+                if fresh >= self.k and loops > (1 - LOW_YIELD) * fresh and not level_done:
+                    self.stats["switched_to_greedy"] = f"{loops} of {fresh} new plans had loops"
+                    self.planner = GREEDY
                 self._size *= 2
             if new:
                 return self._batch(rid, kind, new)
@@ -487,7 +497,11 @@ class SkeletonProducer:
         self._greedy_batches += 1
         new: list[Skeleton] = []
         tries = 0
+        # the batch returns once it has something after as many tries as it wants plans: the search is
+        # waiting, and the next batch goes on from here (the seeds continue)
         while len(new) < wanted and tries < wanted * GREEDY_TRIES and self._left() > 0:
+            if new and tries >= wanted:
+                break
             self._greedy_seed += 1
             tries += 1
             out = self._call(first_plan, sas, self._left(), seed=self._greedy_seed, nice=self.nice)
