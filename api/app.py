@@ -19,16 +19,18 @@ from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 
 from api import errors, limits, recordings, security
-from api.board import JobBoard
 from api.docs import install_docs
 from api.events import EventHub
-from api.job_queue import queue_from_settings
 from api.live import LiveRelay
 from api.routes import health, jobs, live, preview, progress, tasks, workers
-from api.runner_protocol import JobRunner
 from api.service import Service
 from api.settings import Settings
-from api.store import JobStore, StoreFull, StoreUnavailable, open_store
+from services.jobs.board import JobBoard
+from services.jobs.job_queue import queue_from_settings
+from services.jobs.runner_protocol import JobRunner
+from services.jobs.store import JobStore, StoreFull, StoreUnavailable
+from services.jobs.stores import open_store
+from services.version import version
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +85,7 @@ def create_app(settings: Settings, runner: JobRunner | None) -> FastAPI:
 
     app = FastAPI(
         title="eTAMP job service",
-        version=health.version(),
+        version=version(),
         description=DESCRIPTION,
         lifespan=lifespan,
         docs_url=None,  # served by install_docs, from local files instead of a CDN

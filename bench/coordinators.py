@@ -189,8 +189,8 @@ def throughput(
 ) -> list[dict[str, Any]]:
     """``rounds`` rounds, each running every coordinator count once in turn: a burst of load from the
     machine's other users then falls on every configuration alike (the report takes medians)."""
-    from api.store_postgres import migrate
     from services.bus.config import free_port
+    from services.jobs.store_postgres import migrate
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="etamp-bench-coord-") as d:
@@ -311,6 +311,8 @@ def _post(client: httpx.Client, *, seed: int, budget_s: float) -> str:
 
 def _store_ops(store: Any, n: int, tag: str) -> list[float]:
     """Seconds of the store's statements for each of ``n`` jobs, as the service makes them."""
+    from services.jobs.store import Ending
+
     out = []
     for i in range(n):
         job_id = f"{tag}{i:05d}"
@@ -328,11 +330,13 @@ def _store_ops(store: Any, n: int, tag: str) -> list[float]:
             )
         store.finish(
             rec.id,
-            "succeeded",
+            Ending(
+                "succeeded",
+                plan={"actions": [{"name": "pick"}] * 4, "cost": 1.0},
+                stats={"iterations": 3},
+                summary={"cost": 1.0, "actions": 4},
+            ),
             time.time(),
-            plan={"actions": [{"name": "pick"}] * 4, "cost": 1.0},
-            stats={"iterations": 3},
-            summary={"cost": 1.0, "actions": 4},
             coordinator="bench",
             attempt=rec.attempts,
         )
@@ -345,9 +349,9 @@ def _store_ops(store: Any, n: int, tag: str) -> list[float]:
 
 def _queue_jobs(store: Any, n: int) -> list[float]:
     """Seconds from submission to the API side's end event, one job at a time, with an instant runner."""
-    from api.board import JobBoard
-    from api.job_queue import JobQueue
     from services.coordinator.spec import JobSpec
+    from services.jobs.board import JobBoard
+    from services.jobs.job_queue import JobQueue
 
     ended: dict[str, threading.Event] = {}
     lock = threading.Lock()
@@ -356,7 +360,7 @@ def _queue_jobs(store: Any, n: int) -> list[float]:
         with lock:
             return ended.setdefault(job_id, threading.Event())
 
-    class _Hub:  # the API side's event sink (api.events.EventHub without an event loop)
+    class _Hub:  # the board's EventSink (as api.events.EventHub, without an event loop)
         def publish(
             self, job_id: str, kind: str, data: dict[str, Any], *, event_id: int | None = None
         ) -> None:
@@ -383,8 +387,8 @@ def _queue_jobs(store: Any, n: int) -> list[float]:
 
 
 def store_overhead(cluster: Any, *, jobs: int) -> dict[str, Any]:
-    from api.store_postgres import PostgresJobStore, migrate
-    from api.store_sqlite import SqliteJobStore
+    from services.jobs.store_postgres import PostgresJobStore, migrate
+    from services.jobs.store_sqlite import SqliteJobStore
 
     result: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="etamp-bench-store-") as d:
@@ -429,7 +433,7 @@ def _p90(xs: list[float]) -> float:
 
 
 def failover(cluster: Any, *, repeats: int, lease_s: float, job_s: float) -> list[dict[str, Any]]:
-    from api.store_postgres import migrate
+    from services.jobs.store_postgres import migrate
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="etamp-bench-failover-") as d:

@@ -11,15 +11,15 @@ from fastapi.responses import FileResponse, JSONResponse
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, ConfigDict
 
-from api.board import JobFinished, JobNotFound
 from api.errors import validation_response
 from api.limits import check_job
 from api.recordings import is_complete
 from api.schemas import ErrorBody, JobCreated, JobPage, JobView, ValidationErrorBody, job_view, links_for
 from api.service import JobDep, Service, ServiceDep
-from api.store import JobRecord, JobState
 from api.strict_route import StrictJsonRoute
 from services.coordinator.spec import JobSpec
+from services.jobs.board import JobFinished, JobNotFound
+from services.jobs.store import JobRecord, JobStateName
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], route_class=StrictJsonRoute)
 EVENT_SILENCE_S = 5.0  # an event stream re-reads its job after this long without an event
@@ -72,7 +72,7 @@ def submit_job(spec: JobSpec, service: ServiceDep, response: Response) -> Any:
 def list_jobs(
     service: ServiceDep,
     state: Annotated[
-        list[JobState] | None, Query(description="only jobs in these states (repeatable)")
+        list[JobStateName] | None, Query(description="only jobs in these states (repeatable)")
     ] = None,
     limit: Annotated[int, Query(ge=1, le=200)] = 50,
     offset: Annotated[int, Query(ge=0, le=2**31)] = 0,

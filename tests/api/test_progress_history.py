@@ -1,5 +1,6 @@
 """A job's stored progress history: GET /jobs/{id}/progress during and after a real job, SSE resume with
-Last-Event-ID, and the store's and sampler's bounds."""
+Last-Event-ID (the store's side: tests/jobs/test_store_shared.py; the sampler's: tests/jobs/test_history.py).
+"""
 
 from __future__ import annotations
 
@@ -10,8 +11,6 @@ from collections.abc import Iterator
 import httpx
 import pytest
 
-from api.history import ProgressSampler, sample_of
-from api.store_sqlite import SqliteJobStore as JobStore
 from services.coordinator.pipeline_runner import make_runner
 from tests.api.server_support import submit, wait_state
 
@@ -135,44 +134,3 @@ def test_events_resume_after_the_last_event_id(service) -> None:
         client.stream("GET", f"/jobs/{job_id}/events", headers={"Last-Event-ID": "not-a-number"}) as resp,
     ):
         assert [k for k, _, _ in _events(resp)] == ["end"]
-
-
-def test_the_store_keeps_runs_apart(tmp_path) -> None:
-    store = JobStore(tmp_path / "jobs.sqlite3")
-    try:
-        a = [store.append_progress("j1", 1, {"elapsed_s": float(i), "iterations": i}) for i in range(3)]
-        b = store.append_progress("j1", 2, {"elapsed_s": 0.1, "iterations": 1})  # re-queued: a new run
-        store.append_progress("j2", 1, {"elapsed_s": 9.0})
-        first = store.progress_history("j1", 1)
-        assert [s.seq for s in first] == a and [s.data["iterations"] for s in first] == [0, 1, 2]
-        assert [s.elapsed_s for s in first] == [0.0, 1.0, 2.0] and "elapsed_s" not in first[0].data
-        assert [s.seq for s in store.progress_history("j1", 2)] == [b]
-        assert [s.seq for s in store.progress_history("j1", 1, after=a[0], limit=1)] == [a[1]]
-    finally:
-        store.close()
-    reopened = JobStore(tmp_path / "jobs.sqlite3")  # the history survives a restart
-    try:
-        assert len(reopened.progress_history("j1", 1)) == 3
-    finally:
-        reopened.close()
-
-
-def test_the_sampler_bounds_a_run() -> None:
-    short = ProgressSampler(60.0, min_interval_s=0.5, max_samples=2000)
-    assert short.interval_s == 0.5
-    long = ProgressSampler(3600.0, min_interval_s=0.5, max_samples=2000)
-    assert long.interval_s == pytest.approx(1.8)  # 3600 s / 2000 samples
-    capped = ProgressSampler(1.0, min_interval_s=0.001, max_samples=3)
-    t, taken = 0.0, 0
-    while t < 10.0:
-        if capped.due(t):
-            capped.take(t)
-            taken += 1
-        t += 0.01
-    assert taken == 3
-    assert sample_of({"a": 1, "b": float("nan"), "c": [1, 2], "d": {"x": 1}, "e": "search", "f": None}) == {
-        "a": 1,
-        "b": None,
-        "e": "search",
-        "f": None,
-    }

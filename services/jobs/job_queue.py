@@ -7,9 +7,9 @@ progress and the outcome fenced by its coordinator id and attempt, so a coordina
 (cut off from the database long enough for another to take the job over) cannot overwrite the new run.
 
 The rules (when to claim, renew, sweep, stop a run, and what a run's end becomes) are
-:class:`api.lifecycle.Lifecycle`, a state machine without I/O; this module is its thin adapter: one thread
-per slot carries out the slot's actions (claim, run, finish, release), a keeper thread the timed ones
-(renewals, heartbeat, sweep), and each result goes back in as an event. A store that cannot write (its
+:class:`services.jobs.lifecycle.Lifecycle`, a state machine without I/O; this module is its thin adapter:
+one thread per slot carries out the slot's actions (claim, run, finish, release), a keeper thread the timed
+ones (renewals, heartbeat, sweep), and each result goes back in as an event. A store that cannot write (its
 disk full, the database down) never costs a slot: the write is retried with a backoff and the queue goes
 on by itself once it gets through (``store.writes`` says meanwhile what is wrong, for /health).
 
@@ -34,18 +34,19 @@ from typing import Any, TypedDict
 
 from pydantic import ValidationError
 
-from api import lifecycle as lc
-from api.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
-from api.runner_protocol import JobRunner
-from api.settings import Settings
-from api.store import (
+from services.coordinator.spec import JobOutcome, JobSpec
+from services.jobs import lifecycle as lc
+from services.jobs.history import MAX_SAMPLES, MIN_INTERVAL_S, ProgressSampler, sample_of
+from services.jobs.runner_protocol import JobRunner
+from services.jobs.settings import JobSettings
+from services.jobs.store import (
     CANCELLED_REASON,
     CoordinatorInfo,
+    Ending,
     JobStore,
     StoreUnavailable,
     to_json,
 )
-from services.coordinator.spec import JobOutcome, JobSpec
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +86,7 @@ class _Live:
     last_phase: Any = None
     unsent: bool = False  # progress newer than the last event
     unsaved: bool = False  # progress newer than the store's
-    unsampled: bool = False  # progress newer than the last stored sample (api.history)
+    unsampled: bool = False  # progress newer than the last stored sample (services.jobs.history)
     sampler: ProgressSampler | None = None
     recording: str | None = None  # its recording's name, when setting it at the start did not get through
     outcome: JobOutcome | None = None
@@ -166,7 +167,8 @@ class JobQueue:
         self._feed(lc.Start())
 
     def stop(self, timeout: float = 10.0) -> None:
-        """Stop taking jobs and ask running ones to stop (see api.lifecycle for what becomes of them)."""
+        """Stop taking jobs and ask running ones to stop (services.jobs.lifecycle says what becomes of
+        them)."""
         self._feed(lc.Stop())
         deadline = time.monotonic() + timeout
         for t in self._threads:
@@ -359,37 +361,35 @@ class JobQueue:
                 self.store.notifier.event(job_id, "state", {"state": "queued", "released": True})
             return released
         outcome = live.outcome or JobOutcome(status="failed")
-        fields: dict[str, Any] = {
-            "reason": action.reason,
-            "plan": outcome.plan,
-            "stats": outcome.stats,
-            "summary": plan_summary(outcome),
-            "progress": progress,
-            "recording": live.recording,
-        }
-        state: lc.Finished = action.state
+        end = Ending(
+            action.state,
+            reason=action.reason,
+            plan=outcome.plan,
+            stats=outcome.stats,
+            summary=plan_summary(outcome),
+            progress=progress,
+            recording=live.recording,
+        )
         try:
-            done = self._finish(job_id, action.attempt, state, fields)
+            done = self._finish(job_id, action.attempt, end)
         except StoreUnavailable as exc:
             if action.fallback is None:
                 raise
             log.error("job %s: its outcome could not be stored (%s); recording it as failed", job_id, exc)
-            state = "failed"
-            done = self._finish(
-                job_id, action.attempt, state, {"reason": action.fallback, "recording": live.recording}
-            )
+            end = Ending("failed", reason=action.fallback, recording=live.recording)
+            done = self._finish(job_id, action.attempt, end)
         if done:
-            self.store.notifier.event(job_id, "end", {"state": state})
+            self.store.notifier.event(job_id, "end", {"state": end.state})
         else:
             log.warning(
                 "job %s: not recorded as %s: it is no longer this coordinator's run (lease lost)",
                 job_id,
-                state,
+                end.state,
             )
         return done
 
-    def _finish(self, job_id: str, attempt: int, state: lc.Finished, fields: dict[str, Any]) -> bool:
-        return self.store.finish(job_id, state, time.time(), coordinator=self.id, attempt=attempt, **fields)
+    def _finish(self, job_id: str, attempt: int, end: Ending) -> bool:
+        return self.store.finish(job_id, end, time.time(), coordinator=self.id, attempt=attempt)
 
     def _leave(self, action: lc.Leave) -> None:
         with self._lock:
@@ -588,7 +588,7 @@ def plan_summary(outcome: JobOutcome) -> dict[str, Any]:
     return summary
 
 
-def queue_from_settings(store: JobStore, runner: JobRunner, settings: Settings) -> JobQueue:
+def queue_from_settings(store: JobStore, runner: JobRunner, settings: JobSettings) -> JobQueue:
     """The coordinator's queue as the service's settings describe it (etamp serve, etamp coordinator)."""
     return JobQueue(
         store,

@@ -1,4 +1,5 @@
-"""The job store's statements, written once for both dialects (api.store_sqlite, api.store_postgres).
+"""The job store's statements, written once for both dialects (services.jobs.store_sqlite and
+services.jobs.store_postgres).
 
 Statements use ``?`` placeholders (PostgreSQL's driver gets ``%s``) and ``{now}`` for the store's clock
 (SQLite: its own ``julianday('now')``; PostgreSQL: the server's ``clock_timestamp()``), so leases are
@@ -15,17 +16,18 @@ from abc import abstractmethod
 from collections.abc import Iterable, Sequence
 from typing import Any, Literal
 
-from api.history import ProgressSample
-from api.store import (
+from services.jobs.history import ProgressSample
+from services.jobs.store import (
     CANCELLED_REASON,
     FINISHED,
     INTERRUPTED_REASON,
     STATES,
     CancelResult,
     CoordinatorInfo,
+    Ending,
     Expired,
     JobRecord,
-    JobState,
+    JobStateName,
     JobStore,
     LeaseStatus,
     Page,
@@ -115,7 +117,7 @@ class SqlJobStore(JobStore):
         next_cursor = items[-1].seq if len(rows) > limit and items else None
         return Page(items=items, total=int(total), next_cursor=next_cursor)
 
-    def ids_in_state(self, state: JobState) -> builtins.list[str]:
+    def ids_in_state(self, state: JobStateName) -> builtins.list[str]:
         return [r[0] for r in self._rows("SELECT id FROM jobs WHERE state = ? ORDER BY seq", (state,))]
 
     def counts(self) -> dict[str, int]:
@@ -227,20 +229,14 @@ class SqlJobStore(JobStore):
     def finish(
         self,
         job_id: str,
-        state: JobState,
+        end: Ending,
         now: float,
         *,
-        reason: str | None = None,
-        plan: dict[str, Any] | None = None,
-        stats: dict[str, Any] | None = None,
-        summary: dict[str, Any] | None = None,
-        progress: dict[str, Any] | None = None,
         from_states: Iterable[str] = ("running",),
         coordinator: str | None = None,
         attempt: int | None = None,
-        recording: str | None = None,
     ) -> bool:
-        assert state in FINISHED
+        assert end.state in FINISHED
         from_states = tuple(from_states)
         sets = [
             "state=?",
@@ -252,19 +248,19 @@ class SqlJobStore(JobStore):
             "lease_expires_at=NULL",
         ]
         args: list[Any] = [
-            state,
+            end.state,
             now,
-            reason,
-            None if plan is None else to_json(plan),
-            to_json(stats or {}),
-            to_json(summary or {}),
+            end.reason,
+            None if end.plan is None else to_json(end.plan),
+            to_json(end.stats),
+            to_json(end.summary),
         ]
-        if progress is not None:
+        if end.progress is not None:
             sets.append("progress=?")
-            args.append(to_json(progress))
-        if recording is not None:
+            args.append(to_json(end.progress))
+        if end.recording is not None:
             sets.append("recording=?")
-            args.append(recording)
+            args.append(end.recording)
         fence, fence_args = _fence(coordinator, attempt)
         return (
             self._changed(
@@ -345,9 +341,9 @@ class SqlJobStore(JobStore):
         rows = self._rows("SELECT id, attempts FROM jobs WHERE state='running' ORDER BY seq")
         for job_id, attempts in rows:
             if policy == "interrupt":
-                self.finish(job_id, "failed", now, reason=INTERRUPTED_REASON)
+                self.finish(job_id, Ending("failed", reason=INTERRUPTED_REASON), now)
             elif max_attempts is not None and attempts >= max_attempts:
-                self.finish(job_id, "failed", now, reason=lost_reason(int(attempts)))
+                self.finish(job_id, Ending("failed", reason=lost_reason(int(attempts))), now)
             else:
                 self._changed(
                     "UPDATE jobs SET state='queued', started_at=NULL, lease_expires_at=NULL "
@@ -356,7 +352,7 @@ class SqlJobStore(JobStore):
                 )
         return [r[0] for r in rows]
 
-    # -- progress history (api.history) -----------------------------------------------------------------
+    # -- progress history (services.jobs.history) ------------------------------------------------------------
 
     def append_progress(self, job_id: str, attempt: int, sample: dict[str, Any]) -> int:
         elapsed = sample.get("elapsed_s")

@@ -3,9 +3,9 @@ store and run them (skeleton stage, search, recording) with the workers of its d
 
 Any number of coordinators, on any hosts, share one PostgreSQL store: each claims jobs with ``SELECT ...
 FOR UPDATE SKIP LOCKED``, holds a lease on each job it runs and renews it; the job of a coordinator that
-dies is re-queued once its lease runs out and another coordinator runs it (api.job_queue). Progress and
-outcomes go to the store, and the API processes pass them on to their clients; a cancel sent to any API
-reaches the coordinator that runs the job.
+dies is re-queued once its lease runs out and another coordinator runs it (services.jobs.job_queue).
+Progress and outcomes go to the store, and the API processes pass them on to their clients; a cancel sent to
+any API reaches the coordinator that runs the job.
 
 Without ``--connect`` the coordinator starts ``--workers N`` local worker processes (default: CPU count),
 as ``etamp serve`` does; with it, it uses the workers behind that Zenoh router. Recordings go to
@@ -31,13 +31,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from api.db_args import add_db_arguments, open_checked
-from api.runner_protocol import RunnerUnavailable, make_runner_from
-from api.settings import Settings, SettingsError
 from services.bus.config import SecurityError
 from services.bus.security_cli import add_security_arguments, security_from_args
 from services.coordinator.evaluator_factory import add_worker_grace_argument, worker_grace_option
 from services.errors import CliError
+from services.jobs.children import stop_children
+from services.jobs.db_args import add_db_arguments, open_checked
+from services.jobs.runner_protocol import RunnerUnavailable, make_runner_from
+from services.jobs.settings import JobSettings, SettingsError
 
 log = logging.getLogger("etamp.coordinator")
 
@@ -96,7 +97,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        settings = Settings.load(
+        settings = JobSettings.load(
             db=args.db,
             db_password_file=args.db_password_file,
             connect=args.connect,
@@ -164,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
             )
         except RunnerUnavailable as exc:
             raise CliError(str(exc)) from None
-        from api.job_queue import queue_from_settings
+        from services.jobs.job_queue import queue_from_settings
 
         queue = queue_from_settings(store, runner, settings)
         queue.start()
@@ -190,9 +191,7 @@ def run(args: argparse.Namespace) -> int:
         if runner is not None:
             runner.close()
         store.close()
-        from api.cli import _stop_children
-
-        _stop_children()
+        stop_children()
         for sig, handler in previous.items():
             with contextlib.suppress(ValueError, TypeError):
                 signal.signal(sig, handler)

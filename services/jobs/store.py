@@ -1,10 +1,10 @@
 """The job store: one interface, two implementations.
 
-- ``SqliteJobStore`` (api.store_sqlite): one SQLite file in WAL mode, owned by one ``etamp serve`` (the
-  embedded default: nothing to install).
-- ``PostgresJobStore`` (api.store_postgres): a PostgreSQL database shared by any number of API replicas and
-  ``etamp coordinator`` processes on any hosts; jobs are claimed with ``SELECT ... FOR UPDATE SKIP LOCKED``
-  and cancels, progress and new jobs travel between processes by LISTEN/NOTIFY.
+- ``SqliteJobStore`` (services.jobs.store_sqlite): one SQLite file in WAL mode, owned by one ``etamp serve``
+  (the embedded default: nothing to install).
+- ``PostgresJobStore`` (services.jobs.store_postgres): a PostgreSQL database shared by any number of API
+  replicas and ``etamp coordinator`` processes on any hosts; jobs are claimed with ``SELECT ... FOR UPDATE
+  SKIP LOCKED`` and cancels, progress and new jobs travel between processes by LISTEN/NOTIFY.
 
 State changes are conditional updates (``... WHERE state = 'queued'``): whoever changes a job's state first
 wins, which makes "cancel a queued job" and "claim the next job" safe against each other without a lock
@@ -30,15 +30,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 from urllib.parse import urlsplit, urlunsplit
 
-from api.history import ProgressSample
+from services.jobs.history import ProgressSample
 
 if TYPE_CHECKING:
-    from api.notify import Notifier
+    from services.jobs.notify import Notifier
 
 log = logging.getLogger(__name__)
 
-JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
-STATES: tuple[JobState, ...] = ("queued", "running", "succeeded", "failed", "cancelled")
+# the name of a job's state (services.bus.dispatcher.JobState is another thing: the pool's record of a job)
+JobStateName = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+STATES: tuple[JobStateName, ...] = ("queued", "running", "succeeded", "failed", "cancelled")
 FINISHED: frozenset[str] = frozenset({"succeeded", "failed", "cancelled"})
 
 INTERRUPTED_REASON = (
@@ -109,7 +110,7 @@ class JobRecord:
 
     seq: int
     id: str
-    state: JobState
+    state: JobStateName
     spec: dict[str, Any]
     progress: dict[str, Any]
     reason: str | None
@@ -128,6 +129,19 @@ class JobRecord:
     @property
     def finished(self) -> bool:
         return self.state in FINISHED
+
+
+@dataclass(frozen=True)
+class Ending:
+    """How a job ended, as ``JobStore.finish`` records it."""
+
+    state: JobStateName  # one of FINISHED
+    reason: str | None = None
+    plan: dict[str, Any] | None = None
+    stats: dict[str, Any] = field(default_factory=dict)
+    summary: dict[str, Any] = field(default_factory=dict)  # the plan's cost and length (listings)
+    progress: dict[str, Any] | None = None  # the run's last progress; None keeps the stored one
+    recording: str | None = None  # its recording's file name, when the run could not record it at its start
 
 
 @dataclass
@@ -214,7 +228,7 @@ class JobStore(ABC):
     @property
     @abstractmethod
     def notifier(self) -> Notifier:
-        """Cross-process signals: new jobs, cancels, job events (api.notify)."""
+        """Cross-process signals: new jobs, cancels, job events (services.jobs.notify)."""
 
     @abstractmethod
     def close(self) -> None: ...
@@ -234,7 +248,7 @@ class JobStore(ABC):
         """Newest first. ``before`` (a cursor: the seq of the last item seen) takes precedence over offset."""
 
     @abstractmethod
-    def ids_in_state(self, state: JobState) -> builtins.list[str]:
+    def ids_in_state(self, state: JobStateName) -> builtins.list[str]:
         """Job ids in one state, oldest first (the queue's order)."""
 
     @abstractmethod
@@ -286,22 +300,15 @@ class JobStore(ABC):
     def finish(
         self,
         job_id: str,
-        state: JobState,
+        end: Ending,
         now: float,
         *,
-        reason: str | None = None,
-        plan: dict[str, Any] | None = None,
-        stats: dict[str, Any] | None = None,
-        summary: dict[str, Any] | None = None,
-        progress: dict[str, Any] | None = None,
         from_states: Iterable[str] = ("running",),
         coordinator: str | None = None,
         attempt: int | None = None,
-        recording: str | None = None,
     ) -> bool:
-        """Move a job to a finished state, once; False if it was not in one of ``from_states`` (or, with
-        ``coordinator`` and ``attempt``, no longer that coordinator's run). ``recording``: its recording's
-        file name, when the run could not record it at its start."""
+        """Move a job to the finished state ``end`` says, once; False if it was not in one of
+        ``from_states`` (or, with ``coordinator`` and ``attempt``, no longer that coordinator's run)."""
 
     @abstractmethod
     def release(self, job_id: str, coordinator: str, attempt: int) -> bool:
@@ -320,7 +327,7 @@ class JobStore(ABC):
         service are re-queued (failed once they reached ``max_attempts``) or marked interrupted. Returns
         the ids it changed."""
 
-    # -- progress history (api.history) -----------------------------------------------------------------
+    # -- progress history (services.jobs.history) ------------------------------------------------------------
 
     @abstractmethod
     def append_progress(self, job_id: str, attempt: int, sample: dict[str, Any]) -> int:
@@ -409,23 +416,3 @@ def redact(url: str) -> str:
     netloc = parts.netloc.rsplit("@", 1)
     user = netloc[0].split(":", 1)[0]
     return urlunsplit(parts._replace(netloc=f"{user}:***@{netloc[1]}"))
-
-
-def open_store(url: str | Path, *, password: str | None = None, migrate: bool | None = None) -> JobStore:
-    """The store behind ``url`` (a ``DbUrl`` form, or a plain path to a SQLite file).
-
-    SQLite files are created and upgraded as they are opened; a PostgreSQL database must be at the current
-    schema version (``etamp db migrate``) unless ``migrate`` is true."""
-    if isinstance(url, Path):
-        from api.store_sqlite import SqliteJobStore
-
-        return SqliteJobStore(url)
-    db = parse_db_url(url)
-    if db.dialect == "sqlite":
-        from api.store_sqlite import SqliteJobStore
-
-        assert db.path is not None
-        return SqliteJobStore(db.path)
-    from api.store_postgres import PostgresJobStore
-
-    return PostgresJobStore(db.url, password=password, auto_migrate=bool(migrate))
