@@ -85,3 +85,34 @@ def test_a_decision_over_a_one_output_stream_closes_after_its_one_output(tmp_pat
     grasps = [r for r in asked if r.stream == "grasp"]
     assert grasps and all(r.index == 0 for r in grasps)
     assert len(grasps) == len({json.dumps(r.inputs) for r in grasps})
+
+
+IK_FAILS_SOMETIMES = """
+from examples.fill1d import *  # noqa: F403
+import examples.fill1d as _base
+DOMAIN_PDDL = str(Path(_base.__file__).parent / "domain.pddl")
+STREAM_PDDL = str(Path(_base.__file__).parent / "stream.pddl")
+
+
+def ik(block, pose, grasp):  # no configuration above a quarter of b's placements
+    if block["name"] == "b" and round(pose * 10000) % 4 == 1:
+        return
+    yield (round(pose, 6),)
+
+
+STREAMS = {**_base.STREAMS, "ik": ik}
+"""
+
+
+def test_a_known_failure_under_a_new_node_is_a_child_and_the_search_does_not_spin(tmp_path, monkeypatch):
+    # b's placement decision sits under each of a's placements; its first sample (the same instance and
+    # index, a cache hit) fails ik, known from the first branch: the new node got no child at all, closed
+    # with nothing to walk to, and its parent's widening never grew (PDDLStream's kuka, seed 2: 524,067
+    # walks in 30 s, 6 iterations). Now the known failure is its one child.
+    pkg = tmp_path / "fill1d_ik_fails"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("from pathlib import Path\n" + textwrap.dedent(IK_FAILS_SOMETIMES))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    _job, result, _asked = _run("fill1d_ik_fails", seed=1)
+    assert result.status == "succeeded", result.reason
+    assert result.stats["closed_walks"] == 0, result.stats

@@ -544,11 +544,13 @@ class Search:
                 known = self.counts.get(key)
                 if known is not None and n * samples >= known:
                     node.saturated = True  # its generator ended: every output it has is a sibling
+                    if not node.children:  # none at all (another node learnt it): a closed failure
+                        return self._fail(node, step.stream, f"{step.stream} has no output", node.cost, ())
                     return None
                 result = yield self.cache.request(step.stream, inputs, *where, n, samples)
                 self.counts.learn(key, n * samples, result)
                 if not result.ok or not result.outputs:
-                    if result.exhausted and n > 0:
+                    if result.exhausted and n > 0 and node.children:
                         node.saturated = True
                         return None
                     self._learn(entry, step, result, inputs)
@@ -637,7 +639,11 @@ class Search:
                 if not result.ok or not result.outputs:
                     if not varied:
                         node.saturated = True
-                        return None
+                        # a child would repeat this known failure; with no child yet it is the one child
+                        # (a saturated node without children would close with nothing to walk to, and
+                        # its parent's widening, which counts walks, would never grow: the search spun)
+                        if node.children:
+                            return None
                     self._learn(entry, step, result, inputs)
                     return self._fail(node, step.stream, result.reason or "no output", cost, tuple(records))
                 out = result.outputs[0]
