@@ -4,32 +4,22 @@ tests skip, saying where the checkout was looked for; the one on a missing check
 
 from __future__ import annotations
 
-import json
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from examples.pddlstream_checkout import ENV, home, missing
+from tests.domains.package_support import etamp as run_etamp
+from tests.domains.package_support import plan_and_validate
 
-REPO = Path(__file__).resolve().parents[2]
-ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())"]
 PORT = "examples.pddlstream_tamp"
 pytestmark = pytest.mark.timeout(300)
 needs_checkout = pytest.mark.skipif(missing() is not None, reason=str(missing()))
 
 
 def etamp(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [*ETAMP, *args],
-        cwd=REPO,
-        env={**os.environ, "PYTHONPATH": str(REPO), **(env or {})},
-        capture_output=True,
-        text=True,
-        timeout=240,
-    )
+    return run_etamp(*args, env=env, timeout=240)
 
 
 def test_without_a_checkout_the_port_says_where_it_looked(tmp_path: Path) -> None:
@@ -63,10 +53,4 @@ def test_the_port_is_pddlstreams_own_files_and_functions() -> None:
 @needs_checkout
 @pytest.mark.parametrize("problem", ["mirror", "blocked_cost"])
 def test_the_ports_problems_plan_and_replay(tmp_path: Path, problem: str) -> None:
-    out = tmp_path / "plan.json"
-    res = etamp("plan", "--package", PORT, "--problem-name", problem, "--budget", "120", "--out", str(out))
-    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
-    plan = json.loads(out.read_text())
-    assert plan["status"] == "succeeded" and plan["actions"]
-    res = etamp("validate", str(out))
-    assert res.returncode == 0 and res.stdout.startswith("VALID"), res.stdout + res.stderr
+    plan_and_validate(tmp_path, PORT, problem, timeout=240)

@@ -4,18 +4,15 @@ examples/pddlstream_kuka): their files and functions read from a PDDLStream chec
 
 from __future__ import annotations
 
-import json
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from examples.pddlstream_checkout import ENV, home, missing
+from tests.domains.package_support import etamp as run_etamp
+from tests.domains.package_support import plan_and_validate
 
-REPO = Path(__file__).resolve().parents[2]
-ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())"]
 pytestmark = pytest.mark.timeout(300)
 PORTS = [
     ("examples.pddlstream_discrete_tamp", "discrete_tamp", "shift_one"),
@@ -24,14 +21,7 @@ PORTS = [
 
 
 def etamp(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [*ETAMP, *args],
-        cwd=REPO,
-        env={**os.environ, "PYTHONPATH": str(REPO), **(env or {})},
-        capture_output=True,
-        text=True,
-        timeout=240,
-    )
+    return run_etamp(*args, env=env, timeout=240)
 
 
 @pytest.mark.parametrize(("port", "example", "problem"), PORTS)
@@ -59,10 +49,4 @@ def test_the_ports_problem_plans_and_replays(tmp_path: Path, port, example, prob
     why = missing(example)
     if why is not None:
         pytest.skip(why)
-    out = tmp_path / "plan.json"
-    res = etamp("plan", "--package", port, "--problem-name", problem, "--budget", "120", "--out", str(out))
-    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
-    plan = json.loads(out.read_text())
-    assert plan["status"] == "succeeded" and plan["actions"]
-    res = etamp("validate", str(out))
-    assert res.returncode == 0 and res.stdout.startswith("VALID"), res.stdout + res.stderr
+    plan_and_validate(tmp_path, port, problem, timeout=240)

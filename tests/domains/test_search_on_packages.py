@@ -64,6 +64,15 @@ def test_the_same_seed_gives_the_same_plan():
     assert plans[0] == plans[1]
 
 
+def _variant(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, name: str, body: str) -> str:
+    """A package ``name`` (importable for this test) with ``body`` as its __init__.py."""
+    pkg = tmp_path / name
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("from pathlib import Path\n" + textwrap.dedent(body))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return name
+
+
 GRASP_AS_DECISION = """
 from examples.fill1d import *  # noqa: F403
 from examples.fill1d import DOMAIN_PDDL, STREAM_PDDL, STREAMS, FUNCTIONS
@@ -75,11 +84,7 @@ DECISIONS = {"sample-pose": "continuous", "grasp": "continuous"}  # the grasp, a
 
 
 def test_a_decision_over_a_one_output_stream_closes_after_its_one_output(tmp_path, monkeypatch):
-    pkg = tmp_path / "fill1d_grasp_decision"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text("from pathlib import Path\n" + textwrap.dedent(GRASP_AS_DECISION))
-    monkeypatch.syspath_prepend(str(tmp_path))
-    _job, result, asked = _run("fill1d_grasp_decision", seed=1)
+    _job, result, asked = _run(_variant(tmp_path, monkeypatch, "fill1d_grasp_decision", GRASP_AS_DECISION), 1)
     assert result.status == "succeeded", result.reason
     # the first request for 8 candidates brought 1: the decision has that one choice, and is never asked again
     grasps = [r for r in asked if r.stream == "grasp"]
@@ -109,10 +114,6 @@ def test_a_known_failure_under_a_new_node_is_a_child_and_the_search_does_not_spi
     # index, a cache hit) fails ik, known from the first branch: the new node got no child at all, closed
     # with nothing to walk to, and its parent's widening never grew (PDDLStream's kuka, seed 2: 524,067
     # walks in 30 s, 6 iterations). Now the known failure is its one child.
-    pkg = tmp_path / "fill1d_ik_fails"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text("from pathlib import Path\n" + textwrap.dedent(IK_FAILS_SOMETIMES))
-    monkeypatch.syspath_prepend(str(tmp_path))
-    _job, result, _asked = _run("fill1d_ik_fails", seed=1)
+    _job, result, _asked = _run(_variant(tmp_path, monkeypatch, "fill1d_ik_fails", IK_FAILS_SOMETIMES), 1)
     assert result.status == "succeeded", result.reason
     assert result.stats["closed_walks"] == 0, result.stats
