@@ -11,7 +11,6 @@ and every random choice derives from the seed and the node, so the search is det
 from __future__ import annotations
 
 import logging
-import math
 import random
 import threading
 import time
@@ -27,10 +26,10 @@ from ..skeletons.hints import Hint, minimal, score, touched_by
 from .admission import RootWork
 from .blocking_tests import FailingTests, action_after
 from .cache import EvalCache, canonical, derive_seed, digest
-from .closure import is_closed, open_children
 from .config import SearchConfig
 from .observer import Notifier, SearchObserver
 from .outcome import failure_reason, skeleton_reports
+from .policy import TreePolicy, live_skeletons
 from .result import ConcretePlan, ConcreteStep, SearchResult, SearchStatus, SkeletonReport
 from .reward import reward
 from .samples import Draws, OutputCounts, instance_key, next_sample
@@ -88,6 +87,7 @@ class Search:
         # requests asked and not yet taken, in order: (request id, kind, the root's work when asked)
         self._outstanding: deque[tuple[int, str, int]] = deque()
         self.root_work = RootWork()  # what widens the root (see .admission)
+        self.policy = TreePolicy(config, model, self._kind, self._value, self.root_work)
         self.waiting_s = 0.0  # time spent waiting for the skeleton source
         self._ask("first")
         self.unsolvable: str | None = None  # the source proved that no skeleton can work, and why
@@ -256,7 +256,7 @@ class Search:
         """Is a skeleton ready to be admitted? Takes the answers in, and asks for more when nothing is left
         to admit (or soon: asking ahead). The deterministic mode (one playout in flight) waits for the
         answers it asked for; otherwise the search waits only when no skeleton it has can still succeed."""
-        stuck = not self._live(self.root)
+        stuck = not live_skeletons(self.root)
         self._sync(stuck)
         while not self._pending and not self.source.exhausted and not self._outstanding:
             kind = "more"
@@ -303,18 +303,6 @@ class Search:
             if reason is not None:
                 return f"{step} can never succeed: {reason}"
         return None
-
-    def _live(self, node: Node) -> list[Node]:
-        """The root's skeletons that can still succeed and have something left to evaluate."""
-        return [c for c in node.children if not c.closed and (c.entry is None or c.entry.dead is None)]
-
-    def _closed(self, node: Node) -> bool:
-        return is_closed(node, node.kind == DECISION and self._discrete(node))
-
-    def _discrete(self, node: Node) -> bool:
-        assert node.entry is not None
-        step = node.entry.segments[node.seg].steps[0]
-        return isinstance(step, StreamStep) and self._kind(step.stream) == "discrete"
 
     # ---- learning from failures ---------------------------------------------------------------------
     def _learn(
@@ -430,63 +418,11 @@ class Search:
                 return s
         return None
 
-    # ---- EXPAND-TEST (Alg. 3, Alg. 8) -------------------------------------------------------------
+    # ---- EXPAND-TEST (the tree policy: see .policy) ---------------------------------------------
     def _expand_test(self, node: Node) -> bool:
-        alpha = self.config.alpha
         if node.kind == ROOT:
-            # PW over the skeletons that can still succeed, counted in work (see .admission); a dead or
-            # closed one makes room for the next
-            live = len(self._live(node))
-            if self.config.root_widening == "visits":  # Alg. 8 on the root's visits
-                if live and live + node.pending >= math.floor(node.visits**self.config.root_alpha):
-                    return False
-            elif not self.root_work.allows(live, node.pending, self.config.root_alpha):
-                return False
-            return self._widen_root()
-        entry = node.entry
-        assert entry is not None
-        segment = entry.segments[node.seg]
-        if node.kind == DECISION:
-            step = segment.steps[0]
-            assert isinstance(step, StreamStep)  # a decision segment starts with its free generator
-            if self._kind(step.stream) == "discrete":
-                choices = self._choices(node, step)
-                # untried choices left; an empty output space still gets one (failure) child
-                return len(node.tried or ()) < len(choices) or not (node.children or node.pending)
-            return not node.saturated and node.widening_allows(alpha)
-        if not segment.streams:  # only actions: deterministic, one child
-            return not node.children and not node.pending
-        return not node.saturated and node.widening_allows(self.config.transition_alpha)
-
-    def _choices(self, node: Node, step: StreamStep) -> list[Any]:
-        if node.choices is None:
-            inputs = tuple(self._value(n, node.bindings) for n in step.inputs)
-            try:
-                node.choices = [list(c) for c in self.model.discrete_choices(step.stream, inputs, node.state)]
-            except Exception as exc:  # a model bug fails this decision, with its cause, not the search
-                node.choices = []
-                node.reason = f"discrete_choices raised {type(exc).__name__}: {exc}"
-        return node.choices
-
-    # ---- CHILD-SELECT (Alg. 4, eq. 14) ------------------------------------------------------------
-    def _select(self, node: Node) -> Node | None:
-        # closed children are skipped; where all are closed but the node may still widen, a visit walks
-        # one again (a cheap playout that evaluates nothing: it counts towards the node's widening, never
-        # towards the root's), as Alg. 8 wants the visits before the next child
-        children = self._live(node) if node.kind == ROOT else (open_children(node) or node.children)
-        if not children:
-            return None
-        if node.kind == TRANSITION:  # LEAST-SELECT
-            return min(children, key=lambda c: c.visits)
-        log_n = math.log(max(1, node.visits))
-        c = self.config.ucb_c
-        best, best_score = None, -math.inf
-        for child in children:
-            v = child.visits
-            score = math.inf if v == 0 else child.value_sum / v + c * math.sqrt(log_n / v)
-            if score > best_score:
-                best, best_score = child, score
-        return best
+            return self.policy.root_may_widen(node) and self._widen_root()
+        return self.policy.expand_test(node)
 
     # ---- NEW-CHILD (Alg. 5) -----------------------------------------------------------------------
     def _new_child(self, node: Node) -> Generator[Future[EvalResult], EvalResult, Node | None]:
@@ -527,7 +463,7 @@ class Search:
         assert isinstance(step, StreamStep)
         inputs = tuple(self._value(x, node.bindings) for x in step.inputs)
         if self._kind(step.stream) == "discrete":
-            choices = self._choices(node, step)
+            choices = self.policy.choices(node, step)
             tried = node.tried = node.tried or set()
             untried = [c for c in choices if canonical(c) not in tried]
             if not untried:
@@ -810,11 +746,11 @@ class Search:
                 finally:
                     node.pending -= 1
             if child is None:
-                child = self._select(node)
+                child = self.policy.select(node)
             if child is None:  # no open child: all in creation by other playouts, or all closed
                 for p in path:
                     p.visits -= 1
-                self._close(path)
+                self.policy.close(path)
                 if node.pending or node.kind == ROOT:
                     self.stalls += 1
                     return False
@@ -826,19 +762,13 @@ class Search:
             p.value_sum += r
             if notify:
                 self.notify("on_backup", p.id, p.visits, p.value)
-        self._close(path)
+        self.policy.close(path)
         self.iterations += 1
         evaluated = self.cache.evaluations > evaluations  # else every result came from the cache
         self.root_work.count(evaluated, node.entry is not None and node.depth > deepest >= 0)
         if notify:
             self.notify("on_iteration", self.iterations, self.stats())
         return True
-
-    def _close(self, path: list[Node]) -> None:
-        """Closure, bottom-up along a playout's path (see :mod:`.closure`)."""
-        for p in reversed(path):
-            if not p.closed:
-                p.closed = self._closed(p)
 
     # ---- the loop ---------------------------------------------------------------------------------
     def _should_stop(self) -> str | None:
@@ -854,7 +784,7 @@ class Search:
             not self._outstanding
             and not self._pending
             and self.source.exhausted
-            and not self._live(self.root)
+            and not live_skeletons(self.root)
         ):
             return "unsolvable" if self.unsolvable else "exhausted" if self.entries else "no skeletons"
         if self.nodes >= self.config.max_nodes:
