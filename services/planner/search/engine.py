@@ -2,10 +2,11 @@
 
 Each playout is a generator that walks from the root to a terminal node (RECEIVE-VISIT, EXPAND-TEST,
 NEW-CHILD or CHILD-SELECT at every node) and yields a future whenever it needs a stream evaluated. The
-loop below owns the tree: only it touches nodes, so no locks. Visits are counted on the way down and
-rewards on the way up, so a playout in flight is a virtual loss (a visit with reward 0 so far) that
-steers concurrent playouts elsewhere. With one playout in flight every step happens in a fixed order,
-and every random choice derives from the seed and the node, so the search is deterministic.
+loop that drives them (:mod:`.inflight`) owns the tree: only it touches nodes, so no locks. Visits are
+counted on the way down and rewards on the way up, so a playout in flight is a virtual loss (a visit with
+reward 0 so far) that steers concurrent playouts elsewhere. With one playout in flight every step happens
+in a fixed order, and every random choice derives from the seed and the node, so the search is
+deterministic.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Generator, Iterable
-from concurrent.futures import FIRST_COMPLETED, Future, wait
+from concurrent.futures import Future
 from typing import Any, cast
 
 from ..domain_model import DomainModel
@@ -27,6 +28,7 @@ from .admission import RootWork
 from .blocking_tests import FailingTests, action_after
 from .cache import EvalCache, canonical, derive_seed, digest
 from .config import SearchConfig
+from .inflight import Playout, drive
 from .observer import Notifier, SearchObserver
 from .outcome import failure_reason, skeleton_reports
 from .policy import TreePolicy, live_skeletons
@@ -43,19 +45,7 @@ CANCEL_POLL_S = 0.05  # while every playout waits on a worker, look at the budge
 LOW_WATER = 2  # ask the source for the next batch once fewer skeletons than this wait to be admitted
 REFRESH_PATIENCE = 400  # evaluations (see Search._refresh_due)
 MAX_DIRECTED = 16  # failure-directed requests per search (each one plans under the hints so far)
-# yields futures; returns True when it ended at a leaf, False if it stalled on children in creation, None if
-# it found its path closed (nothing new below: see .closure) and ended without a leaf
-Playout = Generator[Future[EvalResult], EvalResult, bool | None]
 HintKey = tuple[str, tuple[tuple[int, str], ...]]  # (blocked action, its fixed (position, object) arguments)
-
-
-def _result_of(future: Future[EvalResult]) -> EvalResult:
-    try:
-        return future.result()
-    except EvaluatorUnavailable:
-        raise  # nothing can be evaluated any more: the search ends (see Search.run)
-    except Exception as exc:  # an evaluator that breaks its contract still only fails this stream
-        return EvalResult(ok=False, reason=f"evaluator error {type(exc).__name__}: {exc}")
 
 
 class Search:
@@ -791,20 +781,6 @@ class Search:
             return "node limit"
         return None
 
-    def _advance(
-        self, playout: Playout, value: EvalResult | None, waiting: dict[Future[EvalResult], list[Playout]]
-    ) -> str:
-        """Run ``playout`` until it waits on an unfinished future (registered in ``waiting``) or ends.
-        Returns "waiting", "done", "stalled" or "closed" (its path closed before a leaf)."""
-        try:
-            future = playout.send(value) if value is not None else next(playout)
-            while future.done():
-                future = playout.send(_result_of(future))
-        except StopIteration as stop:
-            return "closed" if stop.value is None else "done" if stop.value else "stalled"
-        waiting.setdefault(future, []).append(playout)
-        return "waiting"
-
     def run(self) -> SearchResult:
         try:
             return self._run()
@@ -815,36 +791,11 @@ class Search:
             return self._result("evaluator unavailable")
 
     def _run(self) -> SearchResult:
-        waiting: dict[Future[EvalResult], list[Playout]] = {}
-        active = 0  # playouts waiting on a future
-        while True:
-            why = self._should_stop()
-            while why is None and active < self.in_flight:
-                outcome = self._advance(self._playout(), None, waiting)
-                if outcome == "waiting":
-                    active += 1
-                elif outcome == "stalled":
-                    if not waiting:  # nothing in flight can unblock it: never spin on it
-                        why = self._should_stop() or "no progress"
-                    break  # wait for a creation in flight to finish before starting more
-                why = self._should_stop()
-            if why is not None:
-                break
-            if not waiting:
-                continue
-            timeout = min(CANCEL_POLL_S, max(0.0, self.config.budget_s - self.elapsed()))
-            done, _ = wait(list(waiting), timeout=timeout, return_when=FIRST_COMPLETED)
-            for future in done:
-                for playout in waiting.pop(future):
-                    active -= 1
-                    if self._advance(playout, _result_of(future), waiting) == "waiting":
-                        active += 1
-        for future in waiting:
-            future.cancel()
-        for playouts in waiting.values():
-            for playout in playouts:
-                playout.close()
-        return self._result(why)
+        return self._result(drive(self._playout, self._should_stop, self.in_flight, self._poll_s))
+
+    def _poll_s(self) -> float:
+        """How long to wait for an evaluation before looking at the budget and cancel again."""
+        return min(CANCEL_POLL_S, max(0.0, self.config.budget_s - self.elapsed()))
 
     # ---- the answer -------------------------------------------------------------------------------
     def stats(self) -> dict[str, Any]:
