@@ -38,6 +38,7 @@ from .samples import Draws, OutputCounts, instance_key, next_sample
 from .segments import split, unbound_placeholder
 from .source import SkeletonSource, SourceBatch, StaticSource
 from .tree import DECISION, FAILURE, ROOT, SUCCESS, TRANSITION, Node, SkeletonEntry
+from .worlds import StreamWorlds
 
 log = logging.getLogger(__name__)
 
@@ -65,6 +66,7 @@ class Search:
         # action costs on concrete values (a domain package's total-cost); the families price motions instead
         self._action_cost = getattr(model, "action_cost", None)
         self.cache = EvalCache(evaluator, config.seed)
+        self.worlds = StreamWorlds(model)  # which world a stream's result belongs to
         self.counts = OutputCounts()  # outputs of stream instances whose generators ended (see .samples)
         self.notify = Notifier(observer)
         self.cancel = cancel
@@ -465,7 +467,7 @@ class Search:
         else:
             if node.pool is None:
                 samples = self.config.voronoi_candidates
-                where = self._where(step.stream, node.state, node.state_digest)
+                where = self.worlds.where(step.stream, node.state, node.state_digest)
                 key = instance_key(step.stream, inputs, where[1])
                 known = self.counts.get(key)
                 if known is not None and n * samples >= known:
@@ -554,7 +556,7 @@ class Search:
                 state_digest = digest(state)
             if isinstance(step, StreamStep):
                 inputs = tuple(self._value(x, bindings) for x in step.inputs)
-                where = self._where(step.stream, state, state_digest)
+                where = self.worlds.where(step.stream, state, state_digest)
                 key = instance_key(step.stream, inputs, where[1])
                 result, fresh = yield from next_sample(
                     self.cache, self.counts, draws, key, step, inputs, where
@@ -582,7 +584,7 @@ class Search:
                 bindings.update(zip(step.outputs, out, strict=True))
                 origins.update(
                     dict.fromkeys(
-                        step.outputs, (step, inputs, self._world_key(step.stream, state, state_digest))
+                        step.outputs, (step, inputs, self.worlds.world_key(step.stream, state, state_digest))
                     )
                 )
                 cost += result.cost
@@ -593,9 +595,9 @@ class Search:
                 )
             else:
                 assert isinstance(step, ActionStep)
-                for ostep, oinputs, world in self._reused(step, origins, state, state_digest):
+                for ostep, oinputs, world in self.worlds.reused(step, origins, state, state_digest):
                     outs = tuple(bindings[o] for o in ostep.outputs)
-                    where = self._where(ostep.stream, state, state_digest)
+                    where = self.worlds.where(ostep.stream, state, state_digest)
                     result = yield self.cache.request(ostep.stream, oinputs, *where, 0, verify=outs)
                     if not result.ok:
                         if result.blockers and self.config.directed:
@@ -653,48 +655,6 @@ class Search:
         if last:
             self._found(child)
         return child
-
-    def _where(self, stream: str, state: Any, state_digest: str) -> tuple[Any, str]:
-        """The state a stream's evaluation sees, and the digest its results are cached under: none at all
-        for a stream the model says is a function of its inputs (its results are then shared across
-        states); the digest of only what the stream reads where the model says so (PDDLStream's
-        ``:fluents``: an IK planned around the blocks is the same question whether or not a block was
-        cleaned, so near-copies of a skeleton share it)."""
-        dependent = getattr(self.model, "state_dependent", None)
-        if dependent is not None and not dependent(stream):
-            return None, "-"
-        narrow = getattr(self.model, "stream_key", None)
-        if narrow is not None:
-            return state, narrow(stream, state)
-        return state, state_digest
-
-    def _world_key(self, stream: str, state: Any, state_digest: str) -> str:
-        """What ``stream``'s results depend on besides their inputs (the model may narrow it: what the
-        stream reads, or the bodies' poses and not the robot's own configuration); by default the whole
-        state."""
-        narrow = getattr(self.model, "stream_key", None)
-        if narrow is not None:
-            return str(narrow(stream, state))
-        key = getattr(self.model, "world_key", None)
-        return state_digest if key is None else key(state)
-
-    def _reused(
-        self, action: ActionStep, origins: dict[str, Any], state: Any, state_digest: str
-    ) -> list[tuple[StreamStep, Any, str]]:
-        """Stream results this action uses that were computed in another world (each stream step once),
-        with the world they are checked in now."""
-        out: list[tuple[StreamStep, Any, str]] = []
-        dependent = getattr(self.model, "state_dependent", None)
-        for x in action.args:
-            origin = origins.get(x)
-            if origin is None or any(o[0] is origin[0] for o in out):
-                continue
-            if dependent is not None and not dependent(origin[0].stream):
-                continue
-            world = self._world_key(origin[0].stream, state, state_digest)
-            if origin[2] != world:
-                out.append((origin[0], origin[1], world))
-        return out
 
     def _found(self, leaf: Node) -> None:
         entry = leaf.entry
