@@ -23,11 +23,10 @@ from typing import Any, cast
 from ..domain_model import DomainModel
 from ..evaluation import EvalResult, EvaluatorUnavailable, StreamEvaluator
 from ..skeleton import ActionStep, Skeleton, StreamStep, is_optimistic
-from ..skeletons.hints import Hint, minimal, score, touched_by
 from .admission import RootWork
-from .blocking_tests import FailingTests, action_after
 from .cache import EvalCache, canonical, derive_seed, digest
 from .config import SearchConfig
+from .failure_hints import FailureHints
 from .inflight import Playout, drive
 from .observer import Notifier, SearchObserver
 from .outcome import failure_reason, skeleton_reports
@@ -45,8 +44,6 @@ log = logging.getLogger(__name__)
 CANCEL_POLL_S = 0.05  # while every playout waits on a worker, look at the budget and cancel this often
 LOW_WATER = 2  # ask the source for the next batch once fewer skeletons than this wait to be admitted
 REFRESH_PATIENCE = 400  # evaluations (see Search._refresh_due)
-MAX_DIRECTED = 16  # failure-directed requests per search (each one plans under the hints so far)
-HintKey = tuple[str, tuple[tuple[int, str], ...]]  # (blocked action, its fixed (position, object) arguments)
 
 
 class Search:
@@ -83,17 +80,10 @@ class Search:
         self.waiting_s = 0.0  # time spent waiting for the skeleton source
         self._ask("first")
         self.unsolvable: str | None = None  # the source proved that no skeleton can work, and why
-        self.dead_instances: dict[tuple[str, tuple[str, ...]], str] = {}
-        self.hints: dict[
-            HintKey, tuple[Hint, int]
-        ] = {}  # (action, fixed) -> (hint with all blockers, failures)
-        self._alternatives: dict[
-            HintKey, set[frozenset[str]]
-        ] = {}  # hint key -> sets seen to free the action
-        self._sites: dict[tuple[int, StreamStep], tuple[HintKey, frozenset[str]] | None] = {}
-        self._blocker_names: set[str] = set()  # every object a failure was blocked by
-        self._test_evidence = FailingTests()  # failing tests whose unmoved objects may be blockers
-        self.directed_requests = 0
+        # dead stream instances and blocker hints (see .failure_hints)
+        self.failure_hints = FailureHints(
+            config.directed, self.source, self._kind, self._ask, self._drop_dead
+        )
         self.deterministic = self.in_flight == 1  # answers are taken in the order asked, waiting for each
         self._refreshable_at: int | None = None
         self.source_log: list[dict[str, Any]] = []  # what every answer brought (for the job's statistics)
@@ -226,7 +216,7 @@ class Search:
         return (self.cancel is not None and self.cancel.is_set()) or self.elapsed() >= self.config.budget_s
 
     def _receive(self, batch: SourceBatch) -> None:
-        fresh = [sk for sk in batch.skeletons if self._dead_reason(sk) is None]
+        fresh = [sk for sk in batch.skeletons if self.failure_hints.dead_reason(sk) is None]
         for sk in fresh:
             self._pending.append((self._arrivals, sk))
             self._arrivals += 1
@@ -281,134 +271,14 @@ class Search:
 
     def _take_skeleton(self) -> Skeleton:
         """The pending skeleton with the most failure evidence in its favour, earliest first."""
-        if not self.hints:
-            best = 0
-        else:
-            weighted = list(self.hints.values())
-            scores = [score(sk, weighted, self.source.touch) for _, sk in self._pending]
-            best = max(range(len(self._pending)), key=lambda i: (scores[i], -self._pending[i][0]))
-        return self._pending.pop(best)[1]
+        return self._pending.pop(self.failure_hints.pick(self._pending))[1]
 
-    def _dead_reason(self, skeleton: Skeleton) -> str | None:
-        for step in skeleton.streams:
-            reason = self.dead_instances.get((step.stream, step.inputs))
-            if reason is not None:
-                return f"{step} can never succeed: {reason}"
-        return None
-
-    # ---- learning from failures ---------------------------------------------------------------------
-    def _learn(
-        self, entry: SkeletonEntry, step: StreamStep, result: EvalResult, inputs: tuple[Any, ...]
-    ) -> None:
-        """A certain failure over original objects kills every skeleton with that stream instance; named
-        blockers become a hint for skeletons that move them first."""
-        if result.certain and not any(is_optimistic(x) for x in step.inputs):
-            self._kill((step.stream, step.inputs), result.reason or "no output exists")
-        if result.blockers and self.config.directed:
-            self._hint(entry, step, result.blockers)
-        elif not step.outputs and self.config.directed:
-            self._test_hint(entry, step, inputs)
-
-    def _test_hint(self, entry: SkeletonEntry, step: StreamStep, inputs: tuple[Any, ...]) -> None:
-        """A test that keeps failing against objects that have not moved names them (see .blocking_tests)."""
-        action = action_after([s for seg in entry.segments for s in seg.steps], step)
-        if action is None:
-            return
-        unmoved = FailingTests.unmoved(step, action)
-        site = self._site_of(entry, action)
-        if unmoved and self._test_evidence.add((site[0], unmoved), inputs):
-            self._hint(entry, step, list(unmoved), site=site)
-
-    def _kill(self, instance: tuple[str, tuple[str, ...]], reason: str) -> None:
-        if instance in self.dead_instances:
-            return
-        self.dead_instances[instance] = reason
+    def _drop_dead(self) -> None:
+        """A stream instance died (see .failure_hints): every skeleton that uses it is dead."""
         for entry in self.entries:
             if entry.dead is None:
-                entry.dead = self._dead_reason(entry.skeleton)
-        self._pending = [(i, sk) for i, sk in self._pending if self._dead_reason(sk) is None]
-        self._ask("dead", instance[0], instance[1], reason)
-
-    def _hint(
-        self,
-        entry: SkeletonEntry,
-        step: StreamStep,
-        blockers: list[str] | None,
-        site: tuple[HintKey, frozenset[str]] | None = None,
-    ) -> None:
-        """Evidence about the action ``step`` serves: touching ``blockers`` (as well as what the skeleton
-        touched before the step) would free it; ``None``: the step worked with just what was touched before.
-        Each observation is an alternative; the smallest ones make the hint. Only a step pinned down by the
-        original objects and discrete choices is evidence about the skeleton: IK of body1 at its initial
-        pose, not IK of body3 at a sampled placement (another sample may be free); ``site``: the blocked
-        action's, given (a test's unmoved objects are evidence whatever was sampled)."""
-        site = site or self._hint_site(entry, step)
-        if site is None:
-            return
-        key, touched = site
-        if blockers is None:
-            if key not in self.hints:
-                return
-            named: set[str] = set()
-        else:
-            objects = getattr(self.source, "objects", None)
-            named = {b for b in blockers if objects is None or b in objects} - {a for _, a in key[1]}
-            self._blocker_names |= named
-        before = touched & self._blocker_names  # what was moved out of the way (not the robot's own moves)
-        if blockers is not None and not named - before:
-            return
-        alternative = frozenset(before | named)
-        seen = self._alternatives.setdefault(key, set())
-        if alternative in seen:
-            return
-        seen.add(alternative)
-        old, weight = self.hints.get(key, (None, 0))
-        hint = Hint(key[0], key[1], minimal(seen))
-        self.hints[key] = (hint, weight + 1)
-        if old is None and frozenset() in hint.alternatives:
-            return  # nothing was ever in the way
-        if (old is None or hint.alternatives != old.alternatives) and self.directed_requests < MAX_DIRECTED:
-            self.directed_requests += 1  # also when it became free: the source must forget what it asked
-            self._ask("directed", [hint])
-
-    def _hint_site(self, entry: SkeletonEntry, step: StreamStep) -> tuple[HintKey, frozenset[str]] | None:
-        """(hint key, the original objects the skeleton touched before ``step``), cached per skeleton step."""
-        cache_key = (entry.index, step)
-        if cache_key not in self._sites:
-            action = self._blocked_action(entry, step)
-            self._sites[cache_key] = None if action is None else self._site_of(entry, action)
-        return self._sites[cache_key]
-
-    def _site_of(self, entry: SkeletonEntry, action: ActionStep) -> tuple[HintKey, frozenset[str]]:
-        """(the hint key of ``action``, the original objects the skeleton touched before it)."""
-        fixed = tuple((i, a) for i, a in enumerate(action.args) if not is_optimistic(a))
-        before: set[str] = set()
-        for s in entry.skeleton.actions:
-            if s is action or s == action:
-                break
-            before |= touched_by(s, self.source.touch)
-        return (action.action, fixed), frozenset(before - {a for _, a in fixed})
-
-    def _blocked_action(self, entry: SkeletonEntry, step: StreamStep) -> ActionStep | None:
-        """The action the failed stream was for: the first to use its outputs and every original object among
-        its inputs; None when an input is a continuous decision (the failure is about that sample)."""
-        steps = [s for seg in entry.segments for s in seg.steps]
-        if step not in steps:
-            return None
-        producer = {o: s for s in steps if isinstance(s, StreamStep) for o in s.outputs}
-        for x in step.inputs:
-            if is_optimistic(x) and (x not in producer or self._kind(producer[x].stream) != "discrete"):
-                return None
-        originals = {x for x in step.inputs if not is_optimistic(x)}
-        outputs = set(step.outputs)
-        for s in steps[steps.index(step) + 1 :]:
-            if (
-                isinstance(s, ActionStep)
-                and (outputs & set(s.args) or not outputs)
-                and originals <= set(s.args)
-            ):
-                return s
-        return None
+                entry.dead = self.failure_hints.dead_reason(entry.skeleton)
+        self._pending = [(i, sk) for i, sk in self._pending if self.failure_hints.dead_reason(sk) is None]
 
     # ---- EXPAND-TEST (the tree policy: see .policy) ---------------------------------------------
     def _expand_test(self, node: Node) -> bool:
@@ -479,7 +349,7 @@ class Search:
                     if result.exhausted and n > 0:
                         node.saturated = True
                         return None
-                    self._learn(entry, step, result, inputs)
+                    self.failure_hints.learn(entry, step, result, inputs)
                     return self._fail(node, step.stream, result.reason or "no output", node.cost, ())
                 if result.exhausted:  # a finite output space: the choices are these, each taken once
                     node.pool = (result.cost, [list(c) for c in result.outputs])
@@ -566,7 +436,7 @@ class Search:
                     if not varied:
                         node.saturated = True
                         return None
-                    self._learn(entry, step, result, inputs)
+                    self.failure_hints.learn(entry, step, result, inputs)
                     return self._fail(node, step.stream, result.reason or "no output", cost, tuple(records))
                 out = result.outputs[0]
                 if len(out) != len(step.outputs):
@@ -577,8 +447,8 @@ class Search:
                         cost,
                         tuple(records),
                     )
-                if self.hints:
-                    self._hint(entry, step, None)
+                if self.failure_hints.hints:
+                    self.failure_hints.hint(entry, step, None)
                 if not copied:
                     bindings, origins, copied = dict(bindings), dict(origins), True
                 bindings.update(zip(step.outputs, out, strict=True))
@@ -601,7 +471,7 @@ class Search:
                     result = yield self.cache.request(ostep.stream, oinputs, *where, 0, verify=outs)
                     if not result.ok:
                         if result.blockers and self.config.directed:
-                            self._hint(entry, ostep, result.blockers)
+                            self.failure_hints.hint(entry, ostep, result.blockers)
                         why = f"reused in a changed world: {result.reason or 'no longer valid'}"
                         return self._fail(node, ostep.stream, why, cost, tuple(records))
                     if not copied:
@@ -768,7 +638,7 @@ class Search:
             "skeletons_tried": len(self.entries),
             "skeletons_received": self._arrivals,
             "skeletons_dead": sum(1 for e in self.entries if e.dead is not None),
-            "hints": [str(h) for h, _ in self.hints.values()],
+            "hints": [str(h) for h, _ in self.failure_hints.hints.values()],
             "stalls": self.stalls,
             "closed_walks": self.closed_walks,
             "root_work": self.root_work.work,
