@@ -11,11 +11,9 @@ deterministic.
 
 from __future__ import annotations
 
-import logging
 import random
 import threading
 import time
-from collections import deque
 from collections.abc import Callable, Generator, Iterable
 from concurrent.futures import Future
 from typing import Any, cast
@@ -27,6 +25,7 @@ from .admission import RootWork
 from .cache import EvalCache, canonical, derive_seed, digest
 from .config import SearchConfig
 from .failure_hints import FailureHints
+from .feed import SkeletonFeed
 from .inflight import Playout, drive
 from .observer import Notifier, SearchObserver
 from .outcome import failure_reason, skeleton_reports
@@ -35,15 +34,11 @@ from .result import ConcretePlan, ConcreteStep, SearchResult, SearchStatus, Skel
 from .reward import reward
 from .samples import Draws, OutputCounts, instance_key, next_sample
 from .segments import split, unbound_placeholder
-from .source import SkeletonSource, SourceBatch, StaticSource
+from .source import SkeletonSource, StaticSource
 from .tree import DECISION, FAILURE, ROOT, SUCCESS, TRANSITION, Node, SkeletonEntry
 from .worlds import StreamWorlds
 
-log = logging.getLogger(__name__)
-
 CANCEL_POLL_S = 0.05  # while every playout waits on a worker, look at the budget and cancel this often
-LOW_WATER = 2  # ask the source for the next batch once fewer skeletons than this wait to be admitted
-REFRESH_PATIENCE = 400  # evaluations (see Search._refresh_due)
 
 
 class Search:
@@ -71,22 +66,24 @@ class Search:
         self.source: SkeletonSource = (
             cast(SkeletonSource, skeletons) if hasattr(skeletons, "take") else StaticSource(skeletons)
         )
-        self._pending: list[tuple[int, Skeleton]] = []  # answered, not yet admitted: (arrival, skeleton)
-        self._arrivals = 0
-        # requests asked and not yet taken, in order: (request id, kind, the root's work when asked)
-        self._outstanding: deque[tuple[int, str, int]] = deque()
         self.root_work = RootWork()  # what widens the root (see .admission)
         self.policy = TreePolicy(config, model, self._kind, self._value, self.root_work)
-        self.waiting_s = 0.0  # time spent waiting for the skeleton source
-        self._ask("first")
-        self.unsolvable: str | None = None  # the source proved that no skeleton can work, and why
         # dead stream instances and blocker hints (see .failure_hints)
         self.failure_hints = FailureHints(
             config.directed, self.source, self._kind, self._ask, self._drop_dead
         )
-        self.deterministic = self.in_flight == 1  # answers are taken in the order asked, waiting for each
-        self._refreshable_at: int | None = None
-        self.source_log: list[dict[str, Any]] = []  # what every answer brought (for the job's statistics)
+        self.feed = SkeletonFeed(  # the source's answers and the skeletons waiting to be admitted
+            self.source,
+            self.root_work,
+            self.cache,
+            deterministic=self.in_flight == 1,
+            poll_s=CANCEL_POLL_S,
+            interrupted=self._interrupted,
+            elapsed=self.elapsed,
+            dead_reason=self.failure_hints.dead_reason,
+            pick=self.failure_hints.pick,
+        )
+        self.feed.ask("first")
         self._values = dict(model.initial_values())
         self._decision_kinds: dict[str, Any] = {}
         self.entries: list[SkeletonEntry] = []
@@ -179,111 +176,29 @@ class Search:
         node.reward = reward(parent.depth, entry.decisions, cost, False, self.config.motion_scale)
         return node
 
-    # ---- the skeleton source ----------------------------------------------------------------------
+    # ---- the skeleton source (see .feed) ----------------------------------------------------------
+    @property
+    def source_log(self) -> list[dict[str, Any]]:
+        """What every answer of the skeleton source brought (for the job's statistics)."""
+        return self.feed.log
+
     def _ask(self, kind: str, *args: Any) -> None:
-        self._outstanding.append((self.source.request(kind, *args), kind, self.root_work.work))
-
-    def _asking(self, kind: str) -> bool:
-        return any(k == kind for _, k, _ in self._outstanding)
-
-    def _sync(self, stuck: bool) -> None:
-        """Take the outstanding answers, oldest first (see :mod:`.admission`). The deterministic mode waits
-        for the oldest answer when it cannot go on without it (``stuck``: no live skeleton) or when its
-        patience is up, and otherwise does not look: what it admits depends on what it asked and on counted
-        work, never on how fast the source answered. Otherwise it takes the answers that are in, and waits
-        only when stuck."""
-        while self._outstanding and not self._interrupted():
-            rid, _kind, asked_at = self._outstanding[0]
-            if self.deterministic:
-                # a source whose answers are ready when asked (a list) is taken at once: that never waits
-                block = stuck or self.root_work.due(asked_at) or getattr(self.source, "immediate", False)
-                if not block:
-                    return
-            else:
-                block = stuck
-            started = time.monotonic()
-            batch = self.source.take(rid, timeout=CANCEL_POLL_S if block else 0.0)
-            if block:
-                self.waiting_s += time.monotonic() - started
-            if batch is None:
-                if not block:
-                    return
-                continue
-            self._outstanding.popleft()
-            self._receive(batch)
+        self.feed.ask(kind, *args)
 
     def _interrupted(self) -> bool:
         return (self.cancel is not None and self.cancel.is_set()) or self.elapsed() >= self.config.budget_s
-
-    def _receive(self, batch: SourceBatch) -> None:
-        fresh = [sk for sk in batch.skeletons if self.failure_hints.dead_reason(sk) is None]
-        for sk in fresh:
-            self._pending.append((self._arrivals, sk))
-            self._arrivals += 1
-        self.source_log.append(
-            {
-                "kind": batch.kind,
-                "status": batch.status,
-                "skeletons": len(batch.skeletons),
-                "at_s": round(self.elapsed(), 4),
-                "message": batch.message[:300],
-            }
-        )
-        if batch.status == "unsolvable":
-            self.unsolvable = batch.message
-        elif batch.status in ("error", "timeout"):
-            log.warning("skeleton source: %s request %s: %s", batch.kind, batch.status, batch.message)
-
-    def _widen_root(self) -> bool:
-        """Is a skeleton ready to be admitted? Takes the answers in, and asks for more when nothing is left
-        to admit (or soon: asking ahead). The deterministic mode (one playout in flight) waits for the
-        answers it asked for; otherwise the search waits only when no skeleton it has can still succeed."""
-        stuck = not live_skeletons(self.root)
-        self._sync(stuck)
-        while not self._pending and not self.source.exhausted and not self._outstanding:
-            kind = "more"
-            if self.source.refreshable:
-                # a refresh round grows the task several times: only when the search is stuck or
-                # patience is up
-                if not (stuck or self.cache.evaluations >= self._refresh_due()):
-                    return False
-                kind = "refresh"
-            self._ask(kind)
-            self._sync(stuck)
-            if not stuck or self._interrupted():  # an empty answer: ask again when stuck, else later
-                break
-        if (
-            len(self._pending) < LOW_WATER
-            and len(self.source_log) > 1  # not on the first skeleton alone: its failures may ask for hints
-            and not self.source.exhausted
-            and not self.source.refreshable
-            and not self._asking("more")
-        ):
-            self._ask("more")
-        return bool(self._pending)
-
-    def _refresh_due(self) -> int:
-        """Evaluations after which a refresh round is asked for: twice as many as when the plain expansion's
-        skeletons ran out, plus REFRESH_PATIENCE (deterministic: counted in the search's own work)."""
-        if self._refreshable_at is None:
-            self._refreshable_at = self.cache.evaluations
-        return 2 * self._refreshable_at + REFRESH_PATIENCE
-
-    def _take_skeleton(self) -> Skeleton:
-        """The pending skeleton with the most failure evidence in its favour, earliest first."""
-        return self._pending.pop(self.failure_hints.pick(self._pending))[1]
 
     def _drop_dead(self) -> None:
         """A stream instance died (see .failure_hints): every skeleton that uses it is dead."""
         for entry in self.entries:
             if entry.dead is None:
                 entry.dead = self.failure_hints.dead_reason(entry.skeleton)
-        self._pending = [(i, sk) for i, sk in self._pending if self.failure_hints.dead_reason(sk) is None]
+        self.feed.drop_dead()
 
     # ---- EXPAND-TEST (the tree policy: see .policy) ---------------------------------------------
     def _expand_test(self, node: Node) -> bool:
         if node.kind == ROOT:
-            return self.policy.root_may_widen(node) and self._widen_root()
+            return self.policy.root_may_widen(node) and self.feed.widen(not live_skeletons(node))
         return self.policy.expand_test(node)
 
     # ---- NEW-CHILD (Alg. 5) -----------------------------------------------------------------------
@@ -298,7 +213,7 @@ class Search:
         return (yield from self._new_transition(node, n))
 
     def _new_skeleton(self, root: Node) -> Node:
-        skeleton = self._take_skeleton()
+        skeleton = self.feed.take()
         index = len(self.entries)
         segments = split(skeleton, lambda s: self._kind(s) is not None)
         report = SkeletonReport(index=index, cost=skeleton.cost, decisions=len(segments) // 2)
@@ -600,13 +515,8 @@ class Search:
             return "budget"
         if self.config.max_iterations is not None and self.iterations >= self.config.max_iterations:
             return "iterations"
-        if (
-            not self._outstanding
-            and not self._pending
-            and self.source.exhausted
-            and not live_skeletons(self.root)
-        ):
-            return "unsolvable" if self.unsolvable else "exhausted" if self.entries else "no skeletons"
+        if self.feed.idle and not live_skeletons(self.root):
+            return "unsolvable" if self.feed.unsolvable else "exhausted" if self.entries else "no skeletons"
         if self.nodes >= self.config.max_nodes:
             return "node limit"
         return None
@@ -636,13 +546,13 @@ class Search:
             "cache_hits": self.cache.hits,
             "stream_time": self.cache.stream_time(),
             "skeletons_tried": len(self.entries),
-            "skeletons_received": self._arrivals,
+            "skeletons_received": self.feed.arrivals,
             "skeletons_dead": sum(1 for e in self.entries if e.dead is not None),
             "hints": [str(h) for h, _ in self.failure_hints.hints.values()],
             "stalls": self.stalls,
             "closed_walks": self.closed_walks,
             "root_work": self.root_work.work,
-            "waiting_s": round(self.waiting_s, 4),
+            "waiting_s": round(self.feed.waiting_s, 4),
             "idle_iterations": self.root_work.idle,
             "evaluations_per_iteration": round(self.cache.evaluations / max(1, self.iterations), 4),
             "skeletons_closed": sum(1 for c in self.root.children if c.closed),
@@ -679,7 +589,7 @@ class Search:
                 dead=sorted({e.dead for e in self.entries if e.dead}),
                 failures=self.failures,
                 unavailable=self.unavailable,
-                unsolvable=self.unsolvable,
+                unsolvable=self.feed.unsolvable,
                 budget_s=self.config.budget_s,
                 iterations=self.iterations,
                 max_nodes=self.config.max_nodes,
