@@ -22,15 +22,16 @@ from ..domain_model import DomainModel
 from ..evaluation import EvalResult, EvaluatorUnavailable, StreamEvaluator
 from ..skeleton import ActionStep, Skeleton, StreamStep, is_optimistic
 from .admission import RootWork
+from .answer import Incumbent, build_result
 from .cache import EvalCache, canonical, derive_seed, digest
 from .config import SearchConfig
 from .failure_hints import FailureHints
 from .feed import SkeletonFeed
 from .inflight import Playout, drive
 from .observer import Notifier, SearchObserver
-from .outcome import failure_reason, skeleton_reports
+from .outcome import skeleton_reports
 from .policy import TreePolicy, live_skeletons
-from .result import ConcretePlan, ConcreteStep, SearchResult, SearchStatus, SkeletonReport
+from .result import ConcreteStep, SearchResult, SkeletonReport
 from .reward import reward
 from .samples import Draws, OutputCounts, instance_key, next_sample
 from .segments import split, unbound_placeholder
@@ -104,9 +105,7 @@ class Search:
         self.iterations = 0
         self.stalls = 0
         self.closed_walks = 0  # playouts that found their path closed and ended without a leaf
-        self.best: ConcretePlan | None = None
-        self.best_reward: float | None = None
-        self.best_over_time: list[tuple[float, float]] = []
+        self.incumbent = Incumbent(self.elapsed)  # the best plan so far (see .answer)
         self.failures: dict[tuple[str, str], int] = {}
         self._start = time.monotonic()
 
@@ -442,20 +441,8 @@ class Search:
         return child
 
     def _found(self, leaf: Node) -> None:
-        entry = leaf.entry
-        assert entry is not None
-        entry.report.solved = True
-        if self.best is not None and leaf.cost >= self.best.cost:
-            return
-        steps: list[ConcreteStep] = []
-        node: Node | None = leaf
-        while node is not None:
-            steps[:0] = node.records
-            node = node.parent
-        self.best = ConcretePlan(entry.index, tuple(steps), leaf.cost)
-        self.best_reward = leaf.reward
-        self.best_over_time.append((self.elapsed(), leaf.cost))
-        self.notify("on_improved", leaf.cost, self.best)
+        if self.incumbent.offer(leaf):
+            self.notify("on_improved", leaf.cost, self.incumbent.plan)
 
     # ---- one playout (the inner loop of Alg. 6) ---------------------------------------------------
     def _playout(self) -> Playout:
@@ -509,7 +496,7 @@ class Search:
     def _should_stop(self) -> str | None:
         if self.cancel is not None and self.cancel.is_set():
             return "cancelled"
-        if self.config.stop == "first" and self.best is not None:
+        if self.config.stop == "first" and self.incumbent.plan is not None:
             return "first"
         if self.elapsed() >= self.config.budget_s:
             return "budget"
@@ -561,40 +548,21 @@ class Search:
         }
 
     def _result(self, why: str) -> SearchResult:
-        reports = skeleton_reports(self.root)
-        stats = self.stats()
-        stats["stopped_by"] = why
-        if self.unavailable:
-            stats["unavailable"] = self.unavailable  # why the evaluator gave up (the job's warning says it)
-        status: SearchStatus = (
-            "cancelled" if why == "cancelled" else "succeeded" if self.best is not None else "failed"
-        )
-        result = SearchResult(
-            status=status,
-            plan=self.best,
-            cost=self.best.cost if self.best else None,
-            reward=self.best_reward,
-            best_over_time=list(self.best_over_time),
-            stats=stats,
-            skeletons=reports,
+        reports = skeleton_reports(self.root)  # completes each skeleton's report from its tallies
+        return build_result(
+            why,
+            reports,
+            self.stats(),
+            best=self.incumbent,
             searched=[e.skeleton for e in self.entries],
+            dead=sorted({e.dead for e in self.entries if e.dead}),
+            failures=self.failures,
+            source=self.source,
+            config=self.config,
+            iterations=self.iterations,
+            unavailable=self.unavailable,
+            unsolvable=self.feed.unsolvable,
         )
-        if status == "cancelled":
-            result.reason = "cancelled" + (" (the best plan so far is kept)" if self.best else "")
-        elif status == "failed":
-            result.reason = failure_reason(
-                why,
-                reports,
-                source=self.source,
-                dead=sorted({e.dead for e in self.entries if e.dead}),
-                failures=self.failures,
-                unavailable=self.unavailable,
-                unsolvable=self.feed.unsolvable,
-                budget_s=self.config.budget_s,
-                iterations=self.iterations,
-                max_nodes=self.config.max_nodes,
-            )
-        return result
 
 
 def search(
