@@ -11,32 +11,33 @@ deterministic.
 
 from __future__ import annotations
 
-import random
 import threading
 import time
-from collections.abc import Callable, Generator, Iterable
+from collections.abc import Generator, Iterable
 from concurrent.futures import Future
 from typing import Any, cast
 
 from ..domain_model import DomainModel
 from ..evaluation import EvalResult, EvaluatorUnavailable, StreamEvaluator
-from ..skeleton import ActionStep, Skeleton, StreamStep, is_optimistic
+from ..skeleton import Skeleton
 from .admission import RootWork
 from .answer import Incumbent, build_result
-from .cache import EvalCache, canonical, derive_seed, digest
+from .builder import TreeBuilder
+from .cache import EvalCache, digest
 from .config import SearchConfig
+from .decisions import DecisionExpander
 from .failure_hints import FailureHints
 from .feed import SkeletonFeed
 from .inflight import Playout, drive
+from .model_view import ModelView
 from .observer import Notifier, SearchObserver
 from .outcome import skeleton_reports
 from .policy import TreePolicy, live_skeletons
-from .result import ConcreteStep, SearchResult, SkeletonReport
-from .reward import reward
-from .samples import Draws, OutputCounts, instance_key, next_sample
-from .segments import split, unbound_placeholder
+from .result import SearchResult
+from .samples import OutputCounts
 from .source import SkeletonSource, StaticSource
-from .tree import DECISION, FAILURE, ROOT, SUCCESS, TRANSITION, Node, SkeletonEntry
+from .transitions import TransitionExpander
+from .tree import DECISION, ROOT, SUCCESS, Node, SkeletonEntry
 from .worlds import StreamWorlds
 
 CANCEL_POLL_S = 0.05  # while every playout waits on a worker, look at the budget and cancel this often
@@ -56,8 +57,6 @@ class Search:
         self.unavailable: str | None = None  # why the evaluator stopped serving, if it did
         self.config = config
         self.model = model
-        # action costs on concrete values (a domain package's total-cost); the families price motions instead
-        self._action_cost = getattr(model, "action_cost", None)
         self.cache = EvalCache(evaluator, config.seed)
         self.worlds = StreamWorlds(model)  # which world a stream's result belongs to
         self.counts = OutputCounts()  # outputs of stream instances whose generators ended (see .samples)
@@ -68,10 +67,11 @@ class Search:
             cast(SkeletonSource, skeletons) if hasattr(skeletons, "take") else StaticSource(skeletons)
         )
         self.root_work = RootWork()  # what widens the root (see .admission)
-        self.policy = TreePolicy(config, model, self._kind, self._value, self.root_work)
+        self.view = ModelView(model)  # decision kinds and objects' values, asked once
+        self.policy = TreePolicy(config, model, self.view.kind, self.view.value, self.root_work)
         # dead stream instances and blocker hints (see .failure_hints)
         self.failure_hints = FailureHints(
-            config.directed, self.source, self._kind, self._ask, self._drop_dead
+            config.directed, self.source, self.view.kind, self._ask, self._drop_dead
         )
         self.feed = SkeletonFeed(  # the source's answers and the skeletons waiting to be admitted
             self.source,
@@ -85,12 +85,13 @@ class Search:
             pick=self.failure_hints.pick,
         )
         self.feed.ask("first")
-        self._values = dict(model.initial_values())
-        self._decision_kinds: dict[str, Any] = {}
-        self.entries: list[SkeletonEntry] = []
-        self.nodes = 0
+        # the tree's nodes, and the children NEW-CHILD makes of evaluations
+        self.tree = TreeBuilder(config, self.notify, self.view.kind)
+        parts = (config, model, self.view, self.worlds, self.cache, self.counts)
+        self.decisions = DecisionExpander(*parts, self.policy.choices, self.failure_hints, self.tree)
+        self.transitions = TransitionExpander(*parts, self.failure_hints, self.tree)
         state = model.initial_state()
-        self.root = self._node(
+        self.root = self.tree.node(
             ROOT,
             parent=None,
             entry=None,
@@ -106,74 +107,20 @@ class Search:
         self.stalls = 0
         self.closed_walks = 0  # playouts that found their path closed and ended without a leaf
         self.incumbent = Incumbent(self.elapsed)  # the best plan so far (see .answer)
-        self.failures: dict[tuple[str, str], int] = {}
         self._start = time.monotonic()
-
-    # ---- helpers --------------------------------------------------------------------------------
-    def _node(
-        self,
-        kind: str,
-        *,
-        parent: Node | None,
-        entry: SkeletonEntry | None,
-        seg: int,
-        state: Any,
-        state_digest: str,
-        bindings: dict[str, Any],
-        cost: float,
-        depth: int,
-        label: Callable[[], str],
-    ) -> Node:
-        """A new node below ``parent`` at segment ``seg`` of ``entry``'s skeleton, in ``state``, with what
-        its path bound (``bindings``, motion ``cost``, ``depth`` decisions); ``label`` runs when observed."""
-        node = Node(self.nodes, kind, parent, entry, seg, state, state_digest, bindings, cost, depth)
-        self.nodes += 1
-        if parent is not None:
-            node.rank = len(parent.children)
-            parent.children.append(node)
-        if entry is not None and depth > entry.report.deepest:
-            entry.report.deepest = depth
-        if self.notify.active:
-            self.notify("on_node_added", node.id, parent.id if parent else None, kind, label())
-        return node
-
-    def _kind(self, stream: str) -> Any:
-        if stream not in self._decision_kinds:
-            self._decision_kinds[stream] = self.model.decision_kind(stream)
-        return self._decision_kinds[stream]
-
-    def _value(self, name: str, bindings: dict[str, Any]) -> Any:
-        if is_optimistic(name):
-            return bindings[name]
-        return self._values.get(name, name)
 
     def elapsed(self) -> float:
         return time.monotonic() - self._start
 
-    def _fail(
-        self, parent: Node, stream: str, reason: str, cost: float, records: tuple[ConcreteStep, ...]
-    ) -> Node:
-        entry = parent.entry
-        assert entry is not None
-        entry.note_failure(stream, reason)
-        self.failures[(stream, reason)] = self.failures.get((stream, reason), 0) + 1
-        self.notify("on_failure", stream, reason)
-        node = self._node(
-            FAILURE,
-            parent=parent,
-            entry=entry,
-            seg=parent.seg,
-            state=parent.state,
-            state_digest=parent.state_digest,
-            bindings=parent.bindings,
-            cost=cost,
-            depth=parent.depth,
-            label=lambda: f"{stream}: {reason}",
-        )
-        node.reason = f"{stream}: {reason}"
-        node.records = records
-        node.reward = reward(parent.depth, entry.decisions, cost, False, self.config.motion_scale)
-        return node
+    @property
+    def nodes(self) -> int:
+        """Nodes in the tree."""
+        return self.tree.nodes
+
+    @property
+    def entries(self) -> list[SkeletonEntry]:
+        """The skeletons admitted at the root, in order."""
+        return self.tree.entries
 
     # ---- the skeleton source (see .feed) ----------------------------------------------------------
     @property
@@ -200,243 +147,17 @@ class Search:
             return self.policy.root_may_widen(node) and self.feed.widen(not live_skeletons(node))
         return self.policy.expand_test(node)
 
-    # ---- NEW-CHILD (Alg. 5) -----------------------------------------------------------------------
+    # ---- NEW-CHILD (Alg. 5: see .builder, .decisions, .transitions) -------------------------------
     def _new_child(self, node: Node) -> Generator[Future[EvalResult], EvalResult, Node | None]:
         """A new child of ``node``; None when it would repeat an existing one (the node is saturated)."""
         n = node.expansions
         node.expansions += 1
         if node.kind == ROOT:
-            return self._new_skeleton(node)
+            return self.tree.admit(self.feed.take(), node)
         if node.kind == DECISION:
-            return (yield from self._new_decision(node, n))
-        return (yield from self._new_transition(node, n))
-
-    def _new_skeleton(self, root: Node) -> Node:
-        skeleton = self.feed.take()
-        index = len(self.entries)
-        segments = split(skeleton, lambda s: self._kind(s) is not None)
-        report = SkeletonReport(index=index, cost=skeleton.cost, decisions=len(segments) // 2)
-        entry = SkeletonEntry(index, skeleton, segments, report, problem=unbound_placeholder(segments))
-        self.entries.append(entry)
-        self.notify("on_skeleton_added", index, skeleton)
-        return self._node(
-            TRANSITION,
-            parent=root,
-            entry=entry,
-            seg=0,
-            state=root.state,
-            state_digest=root.state_digest,
-            bindings={},
-            cost=0.0,
-            depth=0,
-            label=lambda: f"skeleton {index} (cost {skeleton.cost:g})",
-        )
-
-    def _new_decision(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node | None]:
-        entry = node.entry
-        assert entry is not None
-        step = entry.segments[node.seg].steps[0]
-        assert isinstance(step, StreamStep)
-        inputs = tuple(self._value(x, node.bindings) for x in step.inputs)
-        if self._kind(step.stream) == "discrete":
-            choices = self.policy.choices(node, step)
-            tried = node.tried = node.tried or set()
-            untried = [c for c in choices if canonical(c) not in tried]
-            if not untried:
-                return self._fail(node, step.stream, node.reason or "no choices", node.cost, ())
-            rng = random.Random(derive_seed(self.config.seed, "choice", entry.index, self._path(node), n))
-            chosen = rng.choice(untried)
-            tried.add(canonical(chosen))
-            cost = 0.0
-        else:
-            if node.pool is None:
-                samples = self.config.voronoi_candidates
-                where = self.worlds.where(step.stream, node.state, node.state_digest)
-                key = instance_key(step.stream, inputs, where[1])
-                known = self.counts.get(key)
-                if known is not None and n * samples >= known:
-                    node.saturated = True  # its generator ended: every output it has is a sibling
-                    return None
-                result = yield self.cache.request(step.stream, inputs, *where, n, samples)
-                self.counts.learn(key, n * samples, result)
-                if not result.ok or not result.outputs:
-                    if result.exhausted and n > 0:
-                        node.saturated = True
-                        return None
-                    self.failure_hints.learn(entry, step, result, inputs)
-                    return self._fail(node, step.stream, result.reason or "no output", node.cost, ())
-                if result.exhausted:  # a finite output space: the choices are these, each taken once
-                    node.pool = (result.cost, [list(c) for c in result.outputs])
-                candidates, cost = result.outputs, result.cost
-            else:
-                cost, candidates = node.pool
-            chosen = self._farthest(node, step.stream, candidates)
-            if node.pool is not None:
-                node.pool[1].remove(chosen)
-                node.saturated = not node.pool[1]
-        if len(chosen) != len(step.outputs):
-            return self._fail(
-                node,
-                step.stream,
-                f"returned {len(chosen)} outputs, expected {len(step.outputs)}",
-                node.cost,
-                (),
-            )
-        bindings = dict(node.bindings)
-        bindings.update(zip(step.outputs, chosen, strict=True))
-        record = ConcreteStep("stream", step.stream, step.inputs, inputs, tuple(chosen), step.outputs, cost)
-        child = self._node(
-            TRANSITION,
-            parent=node,
-            entry=entry,
-            seg=node.seg + 1,
-            state=node.state,
-            state_digest=node.state_digest,
-            bindings=bindings,
-            cost=node.cost + cost,
-            depth=node.depth + 1,
-            label=lambda: f"{step.stream} = {canonical(chosen)[:60]}",
-        )
-        child.decision = chosen
-        child.records = (record,)
-        return child
-
-    def _farthest(self, node: Node, stream: str, candidates: list[list[Any]]) -> list[Any]:
-        """Voronoi-style choice (Alg. 5): the candidate whose nearest sibling decision is farthest."""
-        siblings = [c.decision for c in node.children if c.decision is not None]
-        if not siblings:
-            return list(candidates[0])
-        best, best_d = candidates[0], -1.0
-        for cand in candidates:
-            d = min(self.model.distance(stream, cand, s) for s in siblings)
-            if d > best_d:
-                best, best_d = cand, d
-        return list(best)
-
-    def _path(self, node: Node) -> list[int]:
-        """Child ranks from the root: a node's stable address, whatever the creation order elsewhere."""
-        path: list[int] = []
-        while node.parent is not None:
-            path.append(node.rank)
-            node = node.parent
-        return path[::-1]
-
-    def _new_transition(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node | None]:
-        entry = node.entry
-        assert entry is not None
-        if entry.problem:
-            return self._fail(node, "skeleton", entry.problem, node.cost, ())
-        segment = entry.segments[node.seg]
-        state = node.state
-        state_digest: str | None = node.state_digest
-        bindings, origins = node.bindings, node.origins
-        cost = node.cost
-        records: list[ConcreteStep] = []
-        copied = False
-        draws = node.draws = node.draws or Draws()
-        varied = False  # did a stream take a sample no sibling took? If not, this child repeats one
-        for step in segment.steps:
-            if state_digest is None:
-                state_digest = digest(state)
-            if isinstance(step, StreamStep):
-                inputs = tuple(self._value(x, bindings) for x in step.inputs)
-                where = self.worlds.where(step.stream, state, state_digest)
-                key = instance_key(step.stream, inputs, where[1])
-                result, fresh = yield from next_sample(
-                    self.cache, self.counts, draws, key, step, inputs, where
-                )
-                varied = varied or fresh
-                if not result.ok or not result.outputs:
-                    if not varied:
-                        node.saturated = True
-                        return None
-                    self.failure_hints.learn(entry, step, result, inputs)
-                    return self._fail(node, step.stream, result.reason or "no output", cost, tuple(records))
-                out = result.outputs[0]
-                if len(out) != len(step.outputs):
-                    return self._fail(
-                        node,
-                        step.stream,
-                        f"returned {len(out)} outputs, expected {len(step.outputs)}",
-                        cost,
-                        tuple(records),
-                    )
-                if self.failure_hints.hints:
-                    self.failure_hints.hint(entry, step, None)
-                if not copied:
-                    bindings, origins, copied = dict(bindings), dict(origins), True
-                bindings.update(zip(step.outputs, out, strict=True))
-                origins.update(
-                    dict.fromkeys(
-                        step.outputs, (step, inputs, self.worlds.world_key(step.stream, state, state_digest))
-                    )
-                )
-                cost += result.cost
-                records.append(
-                    ConcreteStep(
-                        "stream", step.stream, step.inputs, inputs, tuple(out), step.outputs, result.cost
-                    )
-                )
-            else:
-                assert isinstance(step, ActionStep)
-                for ostep, oinputs, world in self.worlds.reused(step, origins, state, state_digest):
-                    outs = tuple(bindings[o] for o in ostep.outputs)
-                    where = self.worlds.where(ostep.stream, state, state_digest)
-                    result = yield self.cache.request(ostep.stream, oinputs, *where, 0, verify=outs)
-                    if not result.ok:
-                        if result.blockers and self.config.directed:
-                            self.failure_hints.hint(entry, ostep, result.blockers)
-                        why = f"reused in a changed world: {result.reason or 'no longer valid'}"
-                        return self._fail(node, ostep.stream, why, cost, tuple(records))
-                    if not copied:
-                        bindings, origins, copied = dict(bindings), dict(origins), True
-                    origins.update(dict.fromkeys(ostep.outputs, (ostep, oinputs, world)))
-                args = tuple(self._value(x, bindings) for x in step.args)
-                try:
-                    state = self.model.apply_action(state, step.action, args)
-                    step_cost = self._action_cost(step.action, args) if self._action_cost else 0.0
-                except Exception as exc:  # an inapplicable action ends this branch, with its reason
-                    return self._fail(node, step.action, f"{type(exc).__name__}: {exc}", cost, tuple(records))
-                state_digest = None
-                cost += step_cost
-                records.append(ConcreteStep("action", step.action, step.args, args, cost=step_cost))
-        if segment.streams and not varied:
-            node.saturated = True
-            return None
-        if state_digest is None:
-            state_digest = digest(state)
-        last = node.seg == len(entry.segments) - 1
-        if last:
-            child = self._node(
-                SUCCESS,
-                parent=node,
-                entry=entry,
-                seg=node.seg,
-                state=state,
-                state_digest=state_digest,
-                bindings=bindings,
-                cost=cost,
-                depth=node.depth,
-                label=lambda: f"plan, cost {cost:.3f}",
-            )
-            child.reward = reward(entry.decisions, entry.decisions, cost, True, self.config.motion_scale)
-        else:
-            nxt = entry.segments[node.seg + 1].steps[0]
-            child = self._node(
-                DECISION,
-                parent=node,
-                entry=entry,
-                seg=node.seg + 1,
-                state=state,
-                state_digest=state_digest,
-                bindings=bindings,
-                cost=cost,
-                depth=node.depth,
-                label=lambda: str(nxt),
-            )
-        child.records = tuple(records)
-        child.origins = origins
-        if last:
+            return (yield from self.decisions.new_child(node, n))
+        child = yield from self.transitions.new_child(node, n)
+        if child is not None and child.kind == SUCCESS:
             self._found(child)
         return child
 
@@ -556,7 +277,7 @@ class Search:
             best=self.incumbent,
             searched=[e.skeleton for e in self.entries],
             dead=sorted({e.dead for e in self.entries if e.dead}),
-            failures=self.failures,
+            failures=self.tree.failures,
             source=self.source,
             config=self.config,
             iterations=self.iterations,
