@@ -1,18 +1,25 @@
 """Adds nodes to the tree: numbers them, tells the observer, admits skeletons at the root and ends
-branches in failure leaves (with the tallies a failed search's reason is made of)."""
+branches in failure leaves (with the tallies a failed search's reason is made of); and what the makers of
+new children (:mod:`.decisions`, :mod:`.transitions`) work with."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from typing import Any
 
+from ..domain_model import DomainModel
 from ..skeleton import Skeleton
+from .cache import EvalCache
 from .config import SearchConfig
+from .failure_hints import FailureHints
+from .model_view import ModelView
 from .observer import Notifier
 from .result import ConcreteStep, SkeletonReport
 from .reward import reward
+from .samples import OutputCounts
 from .segments import split, unbound_placeholder
 from .tree import FAILURE, TRANSITION, Node, SkeletonEntry
+from .worlds import StreamWorlds
 
 
 class TreeBuilder:
@@ -97,3 +104,27 @@ class TreeBuilder:
         node.records = records
         node.reward = reward(parent.depth, entry.decisions, cost, False, self.config.motion_scale)
         return node
+
+
+class Expander:
+    """What NEW-CHILD works with: the base of :mod:`.decisions` and :mod:`.transitions`."""
+
+    def __init__(
+        self,
+        config: SearchConfig,
+        model: DomainModel,
+        view: ModelView,
+        worlds: StreamWorlds,
+        cache: EvalCache,
+        counts: OutputCounts,
+        hints: FailureHints,
+        tree: TreeBuilder,
+    ) -> None:
+        self.config = config
+        self.model = model
+        self.view = view  # decision kinds, objects' values, discrete choices
+        self.worlds = worlds  # which world a stream's result belongs to
+        self.cache = cache
+        self.counts = counts  # outputs of stream instances whose generators ended (see .samples)
+        self.hints = hints  # what failures teach (see .failure_hints)
+        self.tree = tree

@@ -9,47 +9,20 @@ decisions (Voronoi bias); a generator that ended gives a finite pool, each outpu
 from __future__ import annotations
 
 import random
-from collections.abc import Callable, Generator
+from collections.abc import Generator
 from concurrent.futures import Future
 from typing import Any
 
-from ..domain_model import DomainModel
 from ..evaluation import EvalResult
 from ..skeleton import StreamStep
-from .builder import TreeBuilder
-from .cache import EvalCache, canonical, derive_seed
-from .config import SearchConfig
-from .failure_hints import FailureHints
-from .model_view import ModelView
+from .builder import Expander
+from .cache import canonical, derive_seed
 from .result import ConcreteStep
-from .samples import OutputCounts, instance_key
+from .samples import instance_key
 from .tree import TRANSITION, Node
-from .worlds import StreamWorlds
 
 
-class DecisionExpander:
-    def __init__(
-        self,
-        config: SearchConfig,
-        model: DomainModel,
-        view: ModelView,
-        worlds: StreamWorlds,
-        cache: EvalCache,
-        counts: OutputCounts,
-        choices: Callable[[Node, StreamStep], list[Any]],
-        hints: FailureHints,
-        tree: TreeBuilder,
-    ) -> None:
-        self.config = config
-        self.model = model
-        self.view = view
-        self.worlds = worlds
-        self.cache = cache
-        self.counts = counts  # outputs of stream instances whose generators ended (see .samples)
-        self.choices = choices  # a discrete decision's output space (see .policy)
-        self.hints = hints
-        self.tree = tree
-
+class DecisionExpander(Expander):
     def new_child(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node | None]:
         """The ``n``-th child of decision ``node``; None when it would repeat a sibling (saturated)."""
         entry = node.entry
@@ -58,7 +31,7 @@ class DecisionExpander:
         assert isinstance(step, StreamStep)
         inputs = tuple(self.view.value(x, node.bindings) for x in step.inputs)
         if self.view.kind(step.stream) == "discrete":
-            choices = self.choices(node, step)
+            choices = self.view.choices(node, step)
             tried = node.tried = node.tried or set()
             untried = [c for c in choices if canonical(c) not in tried]
             if not untried:

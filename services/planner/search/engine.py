@@ -68,7 +68,7 @@ class Search:
         )
         self.root_work = RootWork()  # what widens the root (see .admission)
         self.view = ModelView(model)  # decision kinds and objects' values, asked once
-        self.policy = TreePolicy(config, model, self.view.kind, self.view.value, self.root_work)
+        self.policy = TreePolicy(config, self.view, self.root_work)
         # dead stream instances and blocker hints (see .failure_hints)
         self.failure_hints = FailureHints(
             config.directed, self.source, self.view.kind, self._ask, self._drop_dead
@@ -88,7 +88,7 @@ class Search:
         # the tree's nodes, and the children NEW-CHILD makes of evaluations
         self.tree = TreeBuilder(config, self.notify, self.view.kind)
         parts = (config, model, self.view, self.worlds, self.cache, self.counts)
-        self.decisions = DecisionExpander(*parts, self.policy.choices, self.failure_hints, self.tree)
+        self.decisions = DecisionExpander(*parts, self.failure_hints, self.tree)
         self.transitions = TransitionExpander(*parts, self.failure_hints, self.tree)
         state = model.initial_state()
         self.root = self.tree.node(

@@ -4,21 +4,19 @@ EXPAND-TEST is progressive widening: a node may have ``floor(visits ** alpha)`` 
 creation (the root's count is its work, see :mod:`.admission`, or its visits); a discrete decision takes
 each of its choices once; a transition of actions only has one child. CHILD-SELECT is UCB1 over mean
 values at the root and at decisions, LEAST-SELECT at transitions, never a closed child (see
-:mod:`.closure`). The policy only reads the tree, apart from what it caches on a node (a discrete
-decision's choices, why they could not be listed) and the closure it marks along a playout's path.
+:mod:`.closure`). The policy only reads the tree, apart from the closure it marks along a playout's path
+(and a discrete decision's choices, cached on its node by :mod:`.model_view`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Any
 
-from ..domain_model import DomainModel
 from ..skeleton import StreamStep
 from .admission import RootWork
 from .closure import is_closed, open_children
 from .config import SearchConfig
+from .model_view import ModelView
 from .tree import DECISION, ROOT, TRANSITION, Node
 
 
@@ -28,18 +26,9 @@ def live_skeletons(root: Node) -> list[Node]:
 
 
 class TreePolicy:
-    def __init__(
-        self,
-        config: SearchConfig,
-        model: DomainModel,
-        kind: Callable[[str], Any],
-        value: Callable[[str, dict[str, Any]], Any],
-        root_work: RootWork,
-    ) -> None:
+    def __init__(self, config: SearchConfig, view: ModelView, root_work: RootWork) -> None:
         self.config = config
-        self.model = model
-        self.kind = kind  # a stream's decision kind (None, "continuous" or "discrete")
-        self.value = value  # the concrete value of an object or placeholder on a path
+        self.view = view  # decision kinds and discrete choices
         self.root_work = root_work
 
     # ---- EXPAND-TEST (Alg. 3, Alg. 8) -------------------------------------------------------------
@@ -59,25 +48,14 @@ class TreePolicy:
         if node.kind == DECISION:
             step = segment.steps[0]
             assert isinstance(step, StreamStep)  # a decision segment starts with its free generator
-            if self.kind(step.stream) == "discrete":
-                choices = self.choices(node, step)
+            if self.view.kind(step.stream) == "discrete":
+                choices = self.view.choices(node, step)
                 # untried choices left; an empty output space still gets one (failure) child
                 return len(node.tried or ()) < len(choices) or not (node.children or node.pending)
             return not node.saturated and node.widening_allows(self.config.alpha)
         if not segment.streams:  # only actions: deterministic, one child
             return not node.children and not node.pending
         return not node.saturated and node.widening_allows(self.config.transition_alpha)
-
-    def choices(self, node: Node, step: StreamStep) -> list[Any]:
-        """A discrete decision's whole output space, asked of the model once per node."""
-        if node.choices is None:
-            inputs = tuple(self.value(n, node.bindings) for n in step.inputs)
-            try:
-                node.choices = [list(c) for c in self.model.discrete_choices(step.stream, inputs, node.state)]
-            except Exception as exc:  # a model bug fails this decision, with its cause, not the search
-                node.choices = []
-                node.reason = f"discrete_choices raised {type(exc).__name__}: {exc}"
-        return node.choices
 
     # ---- CHILD-SELECT (Alg. 4, eq. 14) ------------------------------------------------------------
     def select(self, node: Node) -> Node | None:
@@ -109,4 +87,4 @@ class TreePolicy:
     def _discrete(self, node: Node) -> bool:
         assert node.entry is not None
         step = node.entry.segments[node.seg].steps[0]
-        return isinstance(step, StreamStep) and self.kind(step.stream) == "discrete"
+        return isinstance(step, StreamStep) and self.view.kind(step.stream) == "discrete"

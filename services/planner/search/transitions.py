@@ -9,24 +9,20 @@ the next decision, or a success leaf at the skeleton's end.
 
 from __future__ import annotations
 
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 from concurrent.futures import Future
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, NamedTuple
 
-from ..domain_model import DomainModel
 from ..evaluation import EvalResult
 from ..skeleton import ActionStep, StreamStep
-from .builder import TreeBuilder
-from .cache import EvalCache, digest
-from .config import SearchConfig
-from .failure_hints import FailureHints
-from .model_view import ModelView
+from .builder import Expander
+from .cache import digest
 from .result import ConcreteStep
 from .reward import reward
-from .samples import Draws, OutputCounts, instance_key, next_sample
+from .samples import Draws, instance_key, next_sample
 from .tree import DECISION, SUCCESS, Node, SkeletonEntry
-from .worlds import StreamWorlds
 
 Steps = Generator[Future[EvalResult], EvalResult, "Ended | None"]
 
@@ -55,28 +51,12 @@ class _Walk:
             self.bindings, self.origins, self.copied = dict(self.bindings), dict(self.origins), True
 
 
-class TransitionExpander:
-    def __init__(
-        self,
-        config: SearchConfig,
-        model: DomainModel,
-        view: ModelView,
-        worlds: StreamWorlds,
-        cache: EvalCache,
-        counts: OutputCounts,
-        hints: FailureHints,
-        tree: TreeBuilder,
-    ) -> None:
-        self.config = config
-        self.model = model
-        # action costs on concrete values (a domain package's total-cost); the families price motions instead
-        self._action_cost = getattr(model, "action_cost", None)
-        self.view = view
-        self.worlds = worlds
-        self.cache = cache
-        self.counts = counts  # outputs of stream instances whose generators ended (see .samples)
-        self.hints = hints
-        self.tree = tree
+class TransitionExpander(Expander):
+    @cached_property
+    def _action_cost(self) -> Callable[[str, tuple[Any, ...]], float] | None:
+        """Action costs on concrete values (a domain package's total-cost); the families price motions
+        instead."""
+        return getattr(self.model, "action_cost", None)
 
     def new_child(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node | None]:
         """The next child of transition ``node``; None when it would repeat a sibling (saturated)."""
