@@ -47,6 +47,7 @@ class _Walk:
     varied: bool = False  # did a stream take a sample no sibling took? If not, this child repeats one
 
     def own(self) -> None:
+        """Copy on first write: the child's bindings and origins become its own."""
         if not self.copied:
             self.bindings, self.origins, self.copied = dict(self.bindings), dict(self.origins), True
 
@@ -85,6 +86,7 @@ class TransitionExpander(Expander):
     def _stream(
         self, node: Node, entry: SkeletonEntry, step: StreamStep, walk: _Walk, state_digest: str, draws: Draws
     ) -> Steps:
+        """One stream of the segment: its sample bound on ``walk``, or the branch ended (see Ended)."""
         inputs = tuple(self.view.value(x, walk.bindings) for x in step.inputs)
         where = self.worlds.where(step.stream, walk.state, state_digest)
         key = instance_key(step.stream, inputs, where[1])
@@ -116,6 +118,7 @@ class TransitionExpander(Expander):
     def _action(
         self, node: Node, entry: SkeletonEntry, step: ActionStep, walk: _Walk, state_digest: str
     ) -> Steps:
+        """One action: what it reuses from another world verified again, then the state it leads to."""
         for ostep, oinputs, world in self.worlds.reused(step, walk.origins, walk.state, state_digest):
             outs = tuple(walk.bindings[o] for o in ostep.outputs)
             where = self.worlds.where(ostep.stream, walk.state, state_digest)
