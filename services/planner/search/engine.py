@@ -2,61 +2,45 @@
 
 Each playout is a generator that walks from the root to a terminal node (RECEIVE-VISIT, EXPAND-TEST,
 NEW-CHILD or CHILD-SELECT at every node) and yields a future whenever it needs a stream evaluated. The
-loop below owns the tree: only it touches nodes, so no locks. Visits are counted on the way down and
-rewards on the way up, so a playout in flight is a virtual loss (a visit with reward 0 so far) that
-steers concurrent playouts elsewhere. With one playout in flight every step happens in a fixed order,
-and every random choice derives from the seed and the node, so the search is deterministic.
+loop that drives them (:mod:`.inflight`) owns the tree: only it touches nodes, so no locks. Visits are
+counted on the way down and rewards on the way up, so a playout in flight is a virtual loss (a visit with
+reward 0 so far) that steers concurrent playouts elsewhere. With one playout in flight every step happens
+in a fixed order, and every random choice derives from the seed and the node, so the search is
+deterministic.
 """
 
 from __future__ import annotations
 
-import logging
-import math
-import random
 import threading
 import time
-from collections import deque
-from collections.abc import Callable, Generator, Iterable
-from concurrent.futures import FIRST_COMPLETED, Future, wait
+from collections.abc import Generator, Iterable
+from concurrent.futures import Future
 from typing import Any, cast
 
 from ..domain_model import DomainModel
 from ..evaluation import EvalResult, EvaluatorUnavailable, StreamEvaluator
-from ..skeleton import ActionStep, Skeleton, StreamStep, is_optimistic
-from ..skeletons.hints import Hint, minimal, score, touched_by
+from ..skeleton import Skeleton
 from .admission import RootWork
-from .blocking_tests import FailingTests, action_after
-from .cache import EvalCache, canonical, derive_seed, digest
-from .closure import is_closed, open_children
+from .answer import Incumbent, build_result
+from .builder import TreeBuilder
+from .cache import EvalCache, digest
 from .config import SearchConfig
+from .decisions import DecisionExpander
+from .failure_hints import FailureHints
+from .feed import SkeletonFeed
+from .inflight import Playout, drive
+from .model_view import ModelView
 from .observer import Notifier, SearchObserver
-from .outcome import failure_reason, skeleton_reports
-from .result import ConcretePlan, ConcreteStep, SearchResult, SearchStatus, SkeletonReport
-from .reward import reward
-from .samples import Draws, OutputCounts, instance_key, next_sample
-from .segments import split, unbound_placeholder
-from .source import SkeletonSource, SourceBatch, StaticSource
-from .tree import DECISION, FAILURE, ROOT, SUCCESS, TRANSITION, Node, SkeletonEntry
-
-log = logging.getLogger(__name__)
+from .outcome import skeleton_reports
+from .policy import TreePolicy, live_skeletons
+from .result import SearchResult
+from .samples import OutputCounts
+from .source import SkeletonSource, StaticSource
+from .transitions import TransitionExpander
+from .tree import DECISION, ROOT, SUCCESS, Node, SkeletonEntry
+from .worlds import StreamWorlds
 
 CANCEL_POLL_S = 0.05  # while every playout waits on a worker, look at the budget and cancel this often
-LOW_WATER = 2  # ask the source for the next batch once fewer skeletons than this wait to be admitted
-REFRESH_PATIENCE = 400  # evaluations (see Search._refresh_due)
-MAX_DIRECTED = 16  # failure-directed requests per search (each one plans under the hints so far)
-# yields futures; returns True when it ended at a leaf, False if it stalled on children in creation, None if
-# it found its path closed (nothing new below: see .closure) and ended without a leaf
-Playout = Generator[Future[EvalResult], EvalResult, bool | None]
-HintKey = tuple[str, tuple[tuple[int, str], ...]]  # (blocked action, its fixed (position, object) arguments)
-
-
-def _result_of(future: Future[EvalResult]) -> EvalResult:
-    try:
-        return future.result()
-    except EvaluatorUnavailable:
-        raise  # nothing can be evaluated any more: the search ends (see Search.run)
-    except Exception as exc:  # an evaluator that breaks its contract still only fails this stream
-        return EvalResult(ok=False, reason=f"evaluator error {type(exc).__name__}: {exc}")
 
 
 class Search:
@@ -73,9 +57,8 @@ class Search:
         self.unavailable: str | None = None  # why the evaluator stopped serving, if it did
         self.config = config
         self.model = model
-        # action costs on concrete values (a domain package's total-cost); the families price motions instead
-        self._action_cost = getattr(model, "action_cost", None)
         self.cache = EvalCache(evaluator, config.seed)
+        self.worlds = StreamWorlds(model)  # which world a stream's result belongs to
         self.counts = OutputCounts()  # outputs of stream instances whose generators ended (see .samples)
         self.notify = Notifier(observer)
         self.cancel = cancel
@@ -83,34 +66,32 @@ class Search:
         self.source: SkeletonSource = (
             cast(SkeletonSource, skeletons) if hasattr(skeletons, "take") else StaticSource(skeletons)
         )
-        self._pending: list[tuple[int, Skeleton]] = []  # answered, not yet admitted: (arrival, skeleton)
-        self._arrivals = 0
-        # requests asked and not yet taken, in order: (request id, kind, the root's work when asked)
-        self._outstanding: deque[tuple[int, str, int]] = deque()
         self.root_work = RootWork()  # what widens the root (see .admission)
-        self.waiting_s = 0.0  # time spent waiting for the skeleton source
-        self._ask("first")
-        self.unsolvable: str | None = None  # the source proved that no skeleton can work, and why
-        self.dead_instances: dict[tuple[str, tuple[str, ...]], str] = {}
-        self.hints: dict[
-            HintKey, tuple[Hint, int]
-        ] = {}  # (action, fixed) -> (hint with all blockers, failures)
-        self._alternatives: dict[
-            HintKey, set[frozenset[str]]
-        ] = {}  # hint key -> sets seen to free the action
-        self._sites: dict[tuple[int, StreamStep], tuple[HintKey, frozenset[str]] | None] = {}
-        self._blocker_names: set[str] = set()  # every object a failure was blocked by
-        self._test_evidence = FailingTests()  # failing tests whose unmoved objects may be blockers
-        self.directed_requests = 0
-        self.deterministic = self.in_flight == 1  # answers are taken in the order asked, waiting for each
-        self._refreshable_at: int | None = None
-        self.source_log: list[dict[str, Any]] = []  # what every answer brought (for the job's statistics)
-        self._values = dict(model.initial_values())
-        self._decision_kinds: dict[str, Any] = {}
-        self.entries: list[SkeletonEntry] = []
-        self.nodes = 0
+        self.view = ModelView(model)  # decision kinds and objects' values, asked once
+        self.policy = TreePolicy(config, self.view, self.root_work)
+        # dead stream instances and blocker hints (see .failure_hints)
+        self.failure_hints = FailureHints(
+            config.directed, self.source, self.view.kind, self._ask, self._drop_dead
+        )
+        self.feed = SkeletonFeed(  # the source's answers and the skeletons waiting to be admitted
+            self.source,
+            self.root_work,
+            self.cache,
+            deterministic=self.in_flight == 1,
+            poll_s=CANCEL_POLL_S,
+            interrupted=self._interrupted,
+            elapsed=self.elapsed,
+            dead_reason=self.failure_hints.dead_reason,
+            pick=self.failure_hints.pick,
+        )
+        self.feed.ask("first")
+        # the tree's nodes, and the children NEW-CHILD makes of evaluations
+        self.tree = TreeBuilder(config, self.notify, self.view.kind)
+        parts = (config, model, self.view, self.worlds, self.cache, self.counts)
+        self.decisions = DecisionExpander(*parts, self.failure_hints, self.tree)
+        self.transitions = TransitionExpander(*parts, self.failure_hints, self.tree)
         state = model.initial_state()
-        self.root = self._node(
+        self.root = self.tree.node(
             ROOT,
             parent=None,
             entry=None,
@@ -125,672 +106,64 @@ class Search:
         self.iterations = 0
         self.stalls = 0
         self.closed_walks = 0  # playouts that found their path closed and ended without a leaf
-        self.best: ConcretePlan | None = None
-        self.best_reward: float | None = None
-        self.best_over_time: list[tuple[float, float]] = []
-        self.failures: dict[tuple[str, str], int] = {}
+        self.incumbent = Incumbent(self.elapsed)  # the best plan so far (see .answer)
         self._start = time.monotonic()
-
-    # ---- helpers --------------------------------------------------------------------------------
-    def _node(
-        self,
-        kind: str,
-        *,
-        parent: Node | None,
-        entry: SkeletonEntry | None,
-        seg: int,
-        state: Any,
-        state_digest: str,
-        bindings: dict[str, Any],
-        cost: float,
-        depth: int,
-        label: Callable[[], str],
-    ) -> Node:
-        """A new node below ``parent`` at segment ``seg`` of ``entry``'s skeleton, in ``state``, with what
-        its path bound (``bindings``, motion ``cost``, ``depth`` decisions); ``label`` runs when observed."""
-        node = Node(self.nodes, kind, parent, entry, seg, state, state_digest, bindings, cost, depth)
-        self.nodes += 1
-        if parent is not None:
-            node.rank = len(parent.children)
-            parent.children.append(node)
-        if entry is not None and depth > entry.report.deepest:
-            entry.report.deepest = depth
-        if self.notify.active:
-            self.notify("on_node_added", node.id, parent.id if parent else None, kind, label())
-        return node
-
-    def _kind(self, stream: str) -> Any:
-        if stream not in self._decision_kinds:
-            self._decision_kinds[stream] = self.model.decision_kind(stream)
-        return self._decision_kinds[stream]
-
-    def _value(self, name: str, bindings: dict[str, Any]) -> Any:
-        if is_optimistic(name):
-            return bindings[name]
-        return self._values.get(name, name)
 
     def elapsed(self) -> float:
         return time.monotonic() - self._start
 
-    def _fail(
-        self, parent: Node, stream: str, reason: str, cost: float, records: tuple[ConcreteStep, ...]
-    ) -> Node:
-        entry = parent.entry
-        assert entry is not None
-        entry.note_failure(stream, reason)
-        self.failures[(stream, reason)] = self.failures.get((stream, reason), 0) + 1
-        self.notify("on_failure", stream, reason)
-        node = self._node(
-            FAILURE,
-            parent=parent,
-            entry=entry,
-            seg=parent.seg,
-            state=parent.state,
-            state_digest=parent.state_digest,
-            bindings=parent.bindings,
-            cost=cost,
-            depth=parent.depth,
-            label=lambda: f"{stream}: {reason}",
-        )
-        node.reason = f"{stream}: {reason}"
-        node.records = records
-        node.reward = reward(parent.depth, entry.decisions, cost, False, self.config.motion_scale)
-        return node
+    @property
+    def nodes(self) -> int:
+        """Nodes in the tree."""
+        return self.tree.nodes
 
-    # ---- the skeleton source ----------------------------------------------------------------------
+    @property
+    def entries(self) -> list[SkeletonEntry]:
+        """The skeletons admitted at the root, in order."""
+        return self.tree.entries
+
+    # ---- the skeleton source (see .feed) ----------------------------------------------------------
+    @property
+    def source_log(self) -> list[dict[str, Any]]:
+        """What every answer of the skeleton source brought (for the job's statistics)."""
+        return self.feed.log
+
     def _ask(self, kind: str, *args: Any) -> None:
-        self._outstanding.append((self.source.request(kind, *args), kind, self.root_work.work))
-
-    def _asking(self, kind: str) -> bool:
-        return any(k == kind for _, k, _ in self._outstanding)
-
-    def _sync(self, stuck: bool) -> None:
-        """Take the outstanding answers, oldest first (see :mod:`.admission`). The deterministic mode waits
-        for the oldest answer when it cannot go on without it (``stuck``: no live skeleton) or when its
-        patience is up, and otherwise does not look: what it admits depends on what it asked and on counted
-        work, never on how fast the source answered. Otherwise it takes the answers that are in, and waits
-        only when stuck."""
-        while self._outstanding and not self._interrupted():
-            rid, _kind, asked_at = self._outstanding[0]
-            if self.deterministic:
-                # a source whose answers are ready when asked (a list) is taken at once: that never waits
-                block = stuck or self.root_work.due(asked_at) or getattr(self.source, "immediate", False)
-                if not block:
-                    return
-            else:
-                block = stuck
-            started = time.monotonic()
-            batch = self.source.take(rid, timeout=CANCEL_POLL_S if block else 0.0)
-            if block:
-                self.waiting_s += time.monotonic() - started
-            if batch is None:
-                if not block:
-                    return
-                continue
-            self._outstanding.popleft()
-            self._receive(batch)
+        self.feed.ask(kind, *args)
 
     def _interrupted(self) -> bool:
         return (self.cancel is not None and self.cancel.is_set()) or self.elapsed() >= self.config.budget_s
 
-    def _receive(self, batch: SourceBatch) -> None:
-        fresh = [sk for sk in batch.skeletons if self._dead_reason(sk) is None]
-        for sk in fresh:
-            self._pending.append((self._arrivals, sk))
-            self._arrivals += 1
-        self.source_log.append(
-            {
-                "kind": batch.kind,
-                "status": batch.status,
-                "skeletons": len(batch.skeletons),
-                "at_s": round(self.elapsed(), 4),
-                "message": batch.message[:300],
-            }
-        )
-        if batch.status == "unsolvable":
-            self.unsolvable = batch.message
-        elif batch.status in ("error", "timeout"):
-            log.warning("skeleton source: %s request %s: %s", batch.kind, batch.status, batch.message)
-
-    def _widen_root(self) -> bool:
-        """Is a skeleton ready to be admitted? Takes the answers in, and asks for more when nothing is left
-        to admit (or soon: asking ahead). The deterministic mode (one playout in flight) waits for the
-        answers it asked for; otherwise the search waits only when no skeleton it has can still succeed."""
-        stuck = not self._live(self.root)
-        self._sync(stuck)
-        while not self._pending and not self.source.exhausted and not self._outstanding:
-            kind = "more"
-            if self.source.refreshable:
-                # a refresh round grows the task several times: only when the search is stuck or
-                # patience is up
-                if not (stuck or self.cache.evaluations >= self._refresh_due()):
-                    return False
-                kind = "refresh"
-            self._ask(kind)
-            self._sync(stuck)
-            if not stuck or self._interrupted():  # an empty answer: ask again when stuck, else later
-                break
-        if (
-            len(self._pending) < LOW_WATER
-            and len(self.source_log) > 1  # not on the first skeleton alone: its failures may ask for hints
-            and not self.source.exhausted
-            and not self.source.refreshable
-            and not self._asking("more")
-        ):
-            self._ask("more")
-        return bool(self._pending)
-
-    def _refresh_due(self) -> int:
-        """Evaluations after which a refresh round is asked for: twice as many as when the plain expansion's
-        skeletons ran out, plus REFRESH_PATIENCE (deterministic: counted in the search's own work)."""
-        if self._refreshable_at is None:
-            self._refreshable_at = self.cache.evaluations
-        return 2 * self._refreshable_at + REFRESH_PATIENCE
-
-    def _take_skeleton(self) -> Skeleton:
-        """The pending skeleton with the most failure evidence in its favour, earliest first."""
-        if not self.hints:
-            best = 0
-        else:
-            weighted = list(self.hints.values())
-            scores = [score(sk, weighted, self.source.touch) for _, sk in self._pending]
-            best = max(range(len(self._pending)), key=lambda i: (scores[i], -self._pending[i][0]))
-        return self._pending.pop(best)[1]
-
-    def _dead_reason(self, skeleton: Skeleton) -> str | None:
-        for step in skeleton.streams:
-            reason = self.dead_instances.get((step.stream, step.inputs))
-            if reason is not None:
-                return f"{step} can never succeed: {reason}"
-        return None
-
-    def _live(self, node: Node) -> list[Node]:
-        """The root's skeletons that can still succeed and have something left to evaluate."""
-        return [c for c in node.children if not c.closed and (c.entry is None or c.entry.dead is None)]
-
-    def _closed(self, node: Node) -> bool:
-        return is_closed(node, node.kind == DECISION and self._discrete(node))
-
-    def _discrete(self, node: Node) -> bool:
-        assert node.entry is not None
-        step = node.entry.segments[node.seg].steps[0]
-        return isinstance(step, StreamStep) and self._kind(step.stream) == "discrete"
-
-    # ---- learning from failures ---------------------------------------------------------------------
-    def _learn(
-        self, entry: SkeletonEntry, step: StreamStep, result: EvalResult, inputs: tuple[Any, ...]
-    ) -> None:
-        """A certain failure over original objects kills every skeleton with that stream instance; named
-        blockers become a hint for skeletons that move them first."""
-        if result.certain and not any(is_optimistic(x) for x in step.inputs):
-            self._kill((step.stream, step.inputs), result.reason or "no output exists")
-        if result.blockers and self.config.directed:
-            self._hint(entry, step, result.blockers)
-        elif not step.outputs and self.config.directed:
-            self._test_hint(entry, step, inputs)
-
-    def _test_hint(self, entry: SkeletonEntry, step: StreamStep, inputs: tuple[Any, ...]) -> None:
-        """A test that keeps failing against objects that have not moved names them (see .blocking_tests)."""
-        action = action_after([s for seg in entry.segments for s in seg.steps], step)
-        if action is None:
-            return
-        unmoved = FailingTests.unmoved(step, action)
-        site = self._site_of(entry, action)
-        if unmoved and self._test_evidence.add((site[0], unmoved), inputs):
-            self._hint(entry, step, list(unmoved), site=site)
-
-    def _kill(self, instance: tuple[str, tuple[str, ...]], reason: str) -> None:
-        if instance in self.dead_instances:
-            return
-        self.dead_instances[instance] = reason
+    def _drop_dead(self) -> None:
+        """A stream instance died (see .failure_hints): every skeleton that uses it is dead."""
         for entry in self.entries:
             if entry.dead is None:
-                entry.dead = self._dead_reason(entry.skeleton)
-        self._pending = [(i, sk) for i, sk in self._pending if self._dead_reason(sk) is None]
-        self._ask("dead", instance[0], instance[1], reason)
+                entry.dead = self.failure_hints.dead_reason(entry.skeleton)
+        self.feed.drop_dead()
 
-    def _hint(
-        self,
-        entry: SkeletonEntry,
-        step: StreamStep,
-        blockers: list[str] | None,
-        site: tuple[HintKey, frozenset[str]] | None = None,
-    ) -> None:
-        """Evidence about the action ``step`` serves: touching ``blockers`` (as well as what the skeleton
-        touched before the step) would free it; ``None``: the step worked with just what was touched before.
-        Each observation is an alternative; the smallest ones make the hint. Only a step pinned down by the
-        original objects and discrete choices is evidence about the skeleton: IK of body1 at its initial
-        pose, not IK of body3 at a sampled placement (another sample may be free); ``site``: the blocked
-        action's, given (a test's unmoved objects are evidence whatever was sampled)."""
-        site = site or self._hint_site(entry, step)
-        if site is None:
-            return
-        key, touched = site
-        if blockers is None:
-            if key not in self.hints:
-                return
-            named: set[str] = set()
-        else:
-            objects = getattr(self.source, "objects", None)
-            named = {b for b in blockers if objects is None or b in objects} - {a for _, a in key[1]}
-            self._blocker_names |= named
-        before = touched & self._blocker_names  # what was moved out of the way (not the robot's own moves)
-        if blockers is not None and not named - before:
-            return
-        alternative = frozenset(before | named)
-        seen = self._alternatives.setdefault(key, set())
-        if alternative in seen:
-            return
-        seen.add(alternative)
-        old, weight = self.hints.get(key, (None, 0))
-        hint = Hint(key[0], key[1], minimal(seen))
-        self.hints[key] = (hint, weight + 1)
-        if old is None and frozenset() in hint.alternatives:
-            return  # nothing was ever in the way
-        if (old is None or hint.alternatives != old.alternatives) and self.directed_requests < MAX_DIRECTED:
-            self.directed_requests += 1  # also when it became free: the source must forget what it asked
-            self._ask("directed", [hint])
-
-    def _hint_site(self, entry: SkeletonEntry, step: StreamStep) -> tuple[HintKey, frozenset[str]] | None:
-        """(hint key, the original objects the skeleton touched before ``step``), cached per skeleton step."""
-        cache_key = (entry.index, step)
-        if cache_key not in self._sites:
-            action = self._blocked_action(entry, step)
-            self._sites[cache_key] = None if action is None else self._site_of(entry, action)
-        return self._sites[cache_key]
-
-    def _site_of(self, entry: SkeletonEntry, action: ActionStep) -> tuple[HintKey, frozenset[str]]:
-        """(the hint key of ``action``, the original objects the skeleton touched before it)."""
-        fixed = tuple((i, a) for i, a in enumerate(action.args) if not is_optimistic(a))
-        before: set[str] = set()
-        for s in entry.skeleton.actions:
-            if s is action or s == action:
-                break
-            before |= touched_by(s, self.source.touch)
-        return (action.action, fixed), frozenset(before - {a for _, a in fixed})
-
-    def _blocked_action(self, entry: SkeletonEntry, step: StreamStep) -> ActionStep | None:
-        """The action the failed stream was for: the first to use its outputs and every original object among
-        its inputs; None when an input is a continuous decision (the failure is about that sample)."""
-        steps = [s for seg in entry.segments for s in seg.steps]
-        if step not in steps:
-            return None
-        producer = {o: s for s in steps if isinstance(s, StreamStep) for o in s.outputs}
-        for x in step.inputs:
-            if is_optimistic(x) and (x not in producer or self._kind(producer[x].stream) != "discrete"):
-                return None
-        originals = {x for x in step.inputs if not is_optimistic(x)}
-        outputs = set(step.outputs)
-        for s in steps[steps.index(step) + 1 :]:
-            if (
-                isinstance(s, ActionStep)
-                and (outputs & set(s.args) or not outputs)
-                and originals <= set(s.args)
-            ):
-                return s
-        return None
-
-    # ---- EXPAND-TEST (Alg. 3, Alg. 8) -------------------------------------------------------------
+    # ---- EXPAND-TEST (the tree policy: see .policy) ---------------------------------------------
     def _expand_test(self, node: Node) -> bool:
-        alpha = self.config.alpha
         if node.kind == ROOT:
-            # PW over the skeletons that can still succeed, counted in work (see .admission); a dead or
-            # closed one makes room for the next
-            live = len(self._live(node))
-            if self.config.root_widening == "visits":  # Alg. 8 on the root's visits
-                if live and live + node.pending >= math.floor(node.visits**self.config.root_alpha):
-                    return False
-            elif not self.root_work.allows(live, node.pending, self.config.root_alpha):
-                return False
-            return self._widen_root()
-        entry = node.entry
-        assert entry is not None
-        segment = entry.segments[node.seg]
-        if node.kind == DECISION:
-            step = segment.steps[0]
-            assert isinstance(step, StreamStep)  # a decision segment starts with its free generator
-            if self._kind(step.stream) == "discrete":
-                choices = self._choices(node, step)
-                # untried choices left; an empty output space still gets one (failure) child
-                return len(node.tried or ()) < len(choices) or not (node.children or node.pending)
-            return not node.saturated and node.widening_allows(alpha)
-        if not segment.streams:  # only actions: deterministic, one child
-            return not node.children and not node.pending
-        return not node.saturated and node.widening_allows(self.config.transition_alpha)
+            return self.policy.root_may_widen(node) and self.feed.widen(not live_skeletons(node))
+        return self.policy.expand_test(node)
 
-    def _choices(self, node: Node, step: StreamStep) -> list[Any]:
-        if node.choices is None:
-            inputs = tuple(self._value(n, node.bindings) for n in step.inputs)
-            try:
-                node.choices = [list(c) for c in self.model.discrete_choices(step.stream, inputs, node.state)]
-            except Exception as exc:  # a model bug fails this decision, with its cause, not the search
-                node.choices = []
-                node.reason = f"discrete_choices raised {type(exc).__name__}: {exc}"
-        return node.choices
-
-    # ---- CHILD-SELECT (Alg. 4, eq. 14) ------------------------------------------------------------
-    def _select(self, node: Node) -> Node | None:
-        # closed children are skipped; where all are closed but the node may still widen, a visit walks
-        # one again (a cheap playout that evaluates nothing: it counts towards the node's widening, never
-        # towards the root's), as Alg. 8 wants the visits before the next child
-        children = self._live(node) if node.kind == ROOT else (open_children(node) or node.children)
-        if not children:
-            return None
-        if node.kind == TRANSITION:  # LEAST-SELECT
-            return min(children, key=lambda c: c.visits)
-        log_n = math.log(max(1, node.visits))
-        c = self.config.ucb_c
-        best, best_score = None, -math.inf
-        for child in children:
-            v = child.visits
-            score = math.inf if v == 0 else child.value_sum / v + c * math.sqrt(log_n / v)
-            if score > best_score:
-                best, best_score = child, score
-        return best
-
-    # ---- NEW-CHILD (Alg. 5) -----------------------------------------------------------------------
+    # ---- NEW-CHILD (Alg. 5: see .builder, .decisions, .transitions) -------------------------------
     def _new_child(self, node: Node) -> Generator[Future[EvalResult], EvalResult, Node | None]:
         """A new child of ``node``; None when it would repeat an existing one (the node is saturated)."""
         n = node.expansions
         node.expansions += 1
         if node.kind == ROOT:
-            return self._new_skeleton(node)
+            return self.tree.admit(self.feed.take(), node)
         if node.kind == DECISION:
-            return (yield from self._new_decision(node, n))
-        return (yield from self._new_transition(node, n))
-
-    def _new_skeleton(self, root: Node) -> Node:
-        skeleton = self._take_skeleton()
-        index = len(self.entries)
-        segments = split(skeleton, lambda s: self._kind(s) is not None)
-        report = SkeletonReport(index=index, cost=skeleton.cost, decisions=len(segments) // 2)
-        entry = SkeletonEntry(index, skeleton, segments, report, problem=unbound_placeholder(segments))
-        self.entries.append(entry)
-        self.notify("on_skeleton_added", index, skeleton)
-        return self._node(
-            TRANSITION,
-            parent=root,
-            entry=entry,
-            seg=0,
-            state=root.state,
-            state_digest=root.state_digest,
-            bindings={},
-            cost=0.0,
-            depth=0,
-            label=lambda: f"skeleton {index} (cost {skeleton.cost:g})",
-        )
-
-    def _new_decision(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node | None]:
-        entry = node.entry
-        assert entry is not None
-        step = entry.segments[node.seg].steps[0]
-        assert isinstance(step, StreamStep)
-        inputs = tuple(self._value(x, node.bindings) for x in step.inputs)
-        if self._kind(step.stream) == "discrete":
-            choices = self._choices(node, step)
-            tried = node.tried = node.tried or set()
-            untried = [c for c in choices if canonical(c) not in tried]
-            if not untried:
-                return self._fail(node, step.stream, node.reason or "no choices", node.cost, ())
-            rng = random.Random(derive_seed(self.config.seed, "choice", entry.index, self._path(node), n))
-            chosen = rng.choice(untried)
-            tried.add(canonical(chosen))
-            cost = 0.0
-        else:
-            if node.pool is None:
-                samples = self.config.voronoi_candidates
-                where = self._where(step.stream, node.state, node.state_digest)
-                key = instance_key(step.stream, inputs, where[1])
-                known = self.counts.get(key)
-                if known is not None and n * samples >= known:
-                    node.saturated = True  # its generator ended: every output it has is a sibling
-                    if not node.children:  # none at all (another node learnt it): a closed failure
-                        return self._fail(node, step.stream, f"{step.stream} has no output", node.cost, ())
-                    return None
-                result = yield self.cache.request(step.stream, inputs, *where, n, samples)
-                self.counts.learn(key, n * samples, result)
-                if not result.ok or not result.outputs:
-                    if result.exhausted and n > 0 and node.children:
-                        node.saturated = True
-                        return None
-                    self._learn(entry, step, result, inputs)
-                    return self._fail(node, step.stream, result.reason or "no output", node.cost, ())
-                if result.exhausted:  # a finite output space: the choices are these, each taken once
-                    node.pool = (result.cost, [list(c) for c in result.outputs])
-                candidates, cost = result.outputs, result.cost
-            else:
-                cost, candidates = node.pool
-            chosen = self._farthest(node, step.stream, candidates)
-            if node.pool is not None:
-                node.pool[1].remove(chosen)
-                node.saturated = not node.pool[1]
-        if len(chosen) != len(step.outputs):
-            return self._fail(
-                node,
-                step.stream,
-                f"returned {len(chosen)} outputs, expected {len(step.outputs)}",
-                node.cost,
-                (),
-            )
-        bindings = dict(node.bindings)
-        bindings.update(zip(step.outputs, chosen, strict=True))
-        record = ConcreteStep("stream", step.stream, step.inputs, inputs, tuple(chosen), step.outputs, cost)
-        child = self._node(
-            TRANSITION,
-            parent=node,
-            entry=entry,
-            seg=node.seg + 1,
-            state=node.state,
-            state_digest=node.state_digest,
-            bindings=bindings,
-            cost=node.cost + cost,
-            depth=node.depth + 1,
-            label=lambda: f"{step.stream} = {canonical(chosen)[:60]}",
-        )
-        child.decision = chosen
-        child.records = (record,)
-        return child
-
-    def _farthest(self, node: Node, stream: str, candidates: list[list[Any]]) -> list[Any]:
-        """Voronoi-style choice (Alg. 5): the candidate whose nearest sibling decision is farthest."""
-        siblings = [c.decision for c in node.children if c.decision is not None]
-        if not siblings:
-            return list(candidates[0])
-        best, best_d = candidates[0], -1.0
-        for cand in candidates:
-            d = min(self.model.distance(stream, cand, s) for s in siblings)
-            if d > best_d:
-                best, best_d = cand, d
-        return list(best)
-
-    def _path(self, node: Node) -> list[int]:
-        """Child ranks from the root: a node's stable address, whatever the creation order elsewhere."""
-        path: list[int] = []
-        while node.parent is not None:
-            path.append(node.rank)
-            node = node.parent
-        return path[::-1]
-
-    def _new_transition(self, node: Node, n: int) -> Generator[Future[EvalResult], EvalResult, Node | None]:
-        entry = node.entry
-        assert entry is not None
-        if entry.problem:
-            return self._fail(node, "skeleton", entry.problem, node.cost, ())
-        segment = entry.segments[node.seg]
-        state = node.state
-        state_digest: str | None = node.state_digest
-        bindings, origins = node.bindings, node.origins
-        cost = node.cost
-        records: list[ConcreteStep] = []
-        copied = False
-        draws = node.draws = node.draws or Draws()
-        varied = False  # did a stream take a sample no sibling took? If not, this child repeats one
-        for step in segment.steps:
-            if state_digest is None:
-                state_digest = digest(state)
-            if isinstance(step, StreamStep):
-                inputs = tuple(self._value(x, bindings) for x in step.inputs)
-                where = self._where(step.stream, state, state_digest)
-                key = instance_key(step.stream, inputs, where[1])
-                result, fresh = yield from next_sample(
-                    self.cache, self.counts, draws, key, step, inputs, where
-                )
-                varied = varied or fresh
-                if not result.ok or not result.outputs:
-                    if not varied:
-                        node.saturated = True
-                        # a child would repeat this known failure; with no child yet it is the one child
-                        # (a saturated node without children would close with nothing to walk to, and
-                        # its parent's widening, which counts walks, would never grow: the search spun)
-                        if node.children:
-                            return None
-                    self._learn(entry, step, result, inputs)
-                    return self._fail(node, step.stream, result.reason or "no output", cost, tuple(records))
-                out = result.outputs[0]
-                if len(out) != len(step.outputs):
-                    return self._fail(
-                        node,
-                        step.stream,
-                        f"returned {len(out)} outputs, expected {len(step.outputs)}",
-                        cost,
-                        tuple(records),
-                    )
-                if self.hints:
-                    self._hint(entry, step, None)
-                if not copied:
-                    bindings, origins, copied = dict(bindings), dict(origins), True
-                bindings.update(zip(step.outputs, out, strict=True))
-                origins.update(
-                    dict.fromkeys(
-                        step.outputs, (step, inputs, self._world_key(step.stream, state, state_digest))
-                    )
-                )
-                cost += result.cost
-                records.append(
-                    ConcreteStep(
-                        "stream", step.stream, step.inputs, inputs, tuple(out), step.outputs, result.cost
-                    )
-                )
-            else:
-                assert isinstance(step, ActionStep)
-                for ostep, oinputs, world in self._reused(step, origins, state, state_digest):
-                    outs = tuple(bindings[o] for o in ostep.outputs)
-                    where = self._where(ostep.stream, state, state_digest)
-                    result = yield self.cache.request(ostep.stream, oinputs, *where, 0, verify=outs)
-                    if not result.ok:
-                        if result.blockers and self.config.directed:
-                            self._hint(entry, ostep, result.blockers)
-                        why = f"reused in a changed world: {result.reason or 'no longer valid'}"
-                        return self._fail(node, ostep.stream, why, cost, tuple(records))
-                    if not copied:
-                        bindings, origins, copied = dict(bindings), dict(origins), True
-                    origins.update(dict.fromkeys(ostep.outputs, (ostep, oinputs, world)))
-                args = tuple(self._value(x, bindings) for x in step.args)
-                try:
-                    state = self.model.apply_action(state, step.action, args)
-                    step_cost = self._action_cost(step.action, args) if self._action_cost else 0.0
-                except Exception as exc:  # an inapplicable action ends this branch, with its reason
-                    return self._fail(node, step.action, f"{type(exc).__name__}: {exc}", cost, tuple(records))
-                state_digest = None
-                cost += step_cost
-                records.append(ConcreteStep("action", step.action, step.args, args, cost=step_cost))
-        if segment.streams and not varied:
-            node.saturated = True
-            return None
-        if state_digest is None:
-            state_digest = digest(state)
-        last = node.seg == len(entry.segments) - 1
-        if last:
-            child = self._node(
-                SUCCESS,
-                parent=node,
-                entry=entry,
-                seg=node.seg,
-                state=state,
-                state_digest=state_digest,
-                bindings=bindings,
-                cost=cost,
-                depth=node.depth,
-                label=lambda: f"plan, cost {cost:.3f}",
-            )
-            child.reward = reward(entry.decisions, entry.decisions, cost, True, self.config.motion_scale)
-        else:
-            nxt = entry.segments[node.seg + 1].steps[0]
-            child = self._node(
-                DECISION,
-                parent=node,
-                entry=entry,
-                seg=node.seg + 1,
-                state=state,
-                state_digest=state_digest,
-                bindings=bindings,
-                cost=cost,
-                depth=node.depth,
-                label=lambda: str(nxt),
-            )
-        child.records = tuple(records)
-        child.origins = origins
-        if last:
+            return (yield from self.decisions.new_child(node, n))
+        child = yield from self.transitions.new_child(node, n)
+        if child is not None and child.kind == SUCCESS:
             self._found(child)
         return child
 
-    def _where(self, stream: str, state: Any, state_digest: str) -> tuple[Any, str]:
-        """The state a stream's evaluation sees, and the digest its results are cached under: none at all
-        for a stream the model says is a function of its inputs (its results are then shared across
-        states); the digest of only what the stream reads where the model says so (PDDLStream's
-        ``:fluents``: an IK planned around the blocks is the same question whether or not a block was
-        cleaned, so near-copies of a skeleton share it)."""
-        dependent = getattr(self.model, "state_dependent", None)
-        if dependent is not None and not dependent(stream):
-            return None, "-"
-        narrow = getattr(self.model, "stream_key", None)
-        if narrow is not None:
-            return state, narrow(stream, state)
-        return state, state_digest
-
-    def _world_key(self, stream: str, state: Any, state_digest: str) -> str:
-        """What ``stream``'s results depend on besides their inputs (the model may narrow it: what the
-        stream reads, or the bodies' poses and not the robot's own configuration); by default the whole
-        state."""
-        narrow = getattr(self.model, "stream_key", None)
-        if narrow is not None:
-            return str(narrow(stream, state))
-        key = getattr(self.model, "world_key", None)
-        return state_digest if key is None else key(state)
-
-    def _reused(
-        self, action: ActionStep, origins: dict[str, Any], state: Any, state_digest: str
-    ) -> list[tuple[StreamStep, Any, str]]:
-        """Stream results this action uses that were computed in another world (each stream step once),
-        with the world they are checked in now."""
-        out: list[tuple[StreamStep, Any, str]] = []
-        dependent = getattr(self.model, "state_dependent", None)
-        for x in action.args:
-            origin = origins.get(x)
-            if origin is None or any(o[0] is origin[0] for o in out):
-                continue
-            if dependent is not None and not dependent(origin[0].stream):
-                continue
-            world = self._world_key(origin[0].stream, state, state_digest)
-            if origin[2] != world:
-                out.append((origin[0], origin[1], world))
-        return out
-
     def _found(self, leaf: Node) -> None:
-        entry = leaf.entry
-        assert entry is not None
-        entry.report.solved = True
-        if self.best is not None and leaf.cost >= self.best.cost:
-            return
-        steps: list[ConcreteStep] = []
-        node: Node | None = leaf
-        while node is not None:
-            steps[:0] = node.records
-            node = node.parent
-        self.best = ConcretePlan(entry.index, tuple(steps), leaf.cost)
-        self.best_reward = leaf.reward
-        self.best_over_time.append((self.elapsed(), leaf.cost))
-        self.notify("on_improved", leaf.cost, self.best)
+        if self.incumbent.offer(leaf):
+            self.notify("on_improved", leaf.cost, self.incumbent.plan)
 
     # ---- one playout (the inner loop of Alg. 6) ---------------------------------------------------
     def _playout(self) -> Playout:
@@ -816,11 +189,11 @@ class Search:
                 finally:
                     node.pending -= 1
             if child is None:
-                child = self._select(node)
+                child = self.policy.select(node)
             if child is None:  # no open child: all in creation by other playouts, or all closed
                 for p in path:
                     p.visits -= 1
-                self._close(path)
+                self.policy.close(path)
                 if node.pending or node.kind == ROOT:
                     self.stalls += 1
                     return False
@@ -832,7 +205,7 @@ class Search:
             p.value_sum += r
             if notify:
                 self.notify("on_backup", p.id, p.visits, p.value)
-        self._close(path)
+        self.policy.close(path)
         self.iterations += 1
         evaluated = self.cache.evaluations > evaluations  # else every result came from the cache
         self.root_work.count(evaluated, node.entry is not None and node.depth > deepest >= 0)
@@ -840,46 +213,21 @@ class Search:
             self.notify("on_iteration", self.iterations, self.stats())
         return True
 
-    def _close(self, path: list[Node]) -> None:
-        """Closure, bottom-up along a playout's path (see :mod:`.closure`)."""
-        for p in reversed(path):
-            if not p.closed:
-                p.closed = self._closed(p)
-
     # ---- the loop ---------------------------------------------------------------------------------
     def _should_stop(self) -> str | None:
         if self.cancel is not None and self.cancel.is_set():
             return "cancelled"
-        if self.config.stop == "first" and self.best is not None:
+        if self.config.stop == "first" and self.incumbent.plan is not None:
             return "first"
         if self.elapsed() >= self.config.budget_s:
             return "budget"
         if self.config.max_iterations is not None and self.iterations >= self.config.max_iterations:
             return "iterations"
-        if (
-            not self._outstanding
-            and not self._pending
-            and self.source.exhausted
-            and not self._live(self.root)
-        ):
-            return "unsolvable" if self.unsolvable else "exhausted" if self.entries else "no skeletons"
+        if self.feed.idle and not live_skeletons(self.root):
+            return "unsolvable" if self.feed.unsolvable else "exhausted" if self.entries else "no skeletons"
         if self.nodes >= self.config.max_nodes:
             return "node limit"
         return None
-
-    def _advance(
-        self, playout: Playout, value: EvalResult | None, waiting: dict[Future[EvalResult], list[Playout]]
-    ) -> str:
-        """Run ``playout`` until it waits on an unfinished future (registered in ``waiting``) or ends.
-        Returns "waiting", "done", "stalled" or "closed" (its path closed before a leaf)."""
-        try:
-            future = playout.send(value) if value is not None else next(playout)
-            while future.done():
-                future = playout.send(_result_of(future))
-        except StopIteration as stop:
-            return "closed" if stop.value is None else "done" if stop.value else "stalled"
-        waiting.setdefault(future, []).append(playout)
-        return "waiting"
 
     def run(self) -> SearchResult:
         try:
@@ -891,36 +239,11 @@ class Search:
             return self._result("evaluator unavailable")
 
     def _run(self) -> SearchResult:
-        waiting: dict[Future[EvalResult], list[Playout]] = {}
-        active = 0  # playouts waiting on a future
-        while True:
-            why = self._should_stop()
-            while why is None and active < self.in_flight:
-                outcome = self._advance(self._playout(), None, waiting)
-                if outcome == "waiting":
-                    active += 1
-                elif outcome == "stalled":
-                    if not waiting:  # nothing in flight can unblock it: never spin on it
-                        why = self._should_stop() or "no progress"
-                    break  # wait for a creation in flight to finish before starting more
-                why = self._should_stop()
-            if why is not None:
-                break
-            if not waiting:
-                continue
-            timeout = min(CANCEL_POLL_S, max(0.0, self.config.budget_s - self.elapsed()))
-            done, _ = wait(list(waiting), timeout=timeout, return_when=FIRST_COMPLETED)
-            for future in done:
-                for playout in waiting.pop(future):
-                    active -= 1
-                    if self._advance(playout, _result_of(future), waiting) == "waiting":
-                        active += 1
-        for future in waiting:
-            future.cancel()
-        for playouts in waiting.values():
-            for playout in playouts:
-                playout.close()
-        return self._result(why)
+        return self._result(drive(self._playout, self._should_stop, self.in_flight, self._poll_s))
+
+    def _poll_s(self) -> float:
+        """How long to wait for an evaluation before looking at the budget and cancel again."""
+        return min(CANCEL_POLL_S, max(0.0, self.config.budget_s - self.elapsed()))
 
     # ---- the answer -------------------------------------------------------------------------------
     def stats(self) -> dict[str, Any]:
@@ -931,13 +254,13 @@ class Search:
             "cache_hits": self.cache.hits,
             "stream_time": self.cache.stream_time(),
             "skeletons_tried": len(self.entries),
-            "skeletons_received": self._arrivals,
+            "skeletons_received": self.feed.arrivals,
             "skeletons_dead": sum(1 for e in self.entries if e.dead is not None),
-            "hints": [str(h) for h, _ in self.hints.values()],
+            "hints": [str(h) for h, _ in self.failure_hints.hints.values()],
             "stalls": self.stalls,
             "closed_walks": self.closed_walks,
             "root_work": self.root_work.work,
-            "waiting_s": round(self.waiting_s, 4),
+            "waiting_s": round(self.feed.waiting_s, 4),
             "idle_iterations": self.root_work.idle,
             "evaluations_per_iteration": round(self.cache.evaluations / max(1, self.iterations), 4),
             "skeletons_closed": sum(1 for c in self.root.children if c.closed),
@@ -946,40 +269,21 @@ class Search:
         }
 
     def _result(self, why: str) -> SearchResult:
-        reports = skeleton_reports(self.root)
-        stats = self.stats()
-        stats["stopped_by"] = why
-        if self.unavailable:
-            stats["unavailable"] = self.unavailable  # why the evaluator gave up (the job's warning says it)
-        status: SearchStatus = (
-            "cancelled" if why == "cancelled" else "succeeded" if self.best is not None else "failed"
-        )
-        result = SearchResult(
-            status=status,
-            plan=self.best,
-            cost=self.best.cost if self.best else None,
-            reward=self.best_reward,
-            best_over_time=list(self.best_over_time),
-            stats=stats,
-            skeletons=reports,
+        reports = skeleton_reports(self.root)  # completes each skeleton's report from its tallies
+        return build_result(
+            why,
+            reports,
+            self.stats(),
+            best=self.incumbent,
             searched=[e.skeleton for e in self.entries],
+            dead=sorted({e.dead for e in self.entries if e.dead}),
+            failures=self.tree.failures,
+            source=self.source,
+            config=self.config,
+            iterations=self.iterations,
+            unavailable=self.unavailable,
+            unsolvable=self.feed.unsolvable,
         )
-        if status == "cancelled":
-            result.reason = "cancelled" + (" (the best plan so far is kept)" if self.best else "")
-        elif status == "failed":
-            result.reason = failure_reason(
-                why,
-                reports,
-                source=self.source,
-                dead=sorted({e.dead for e in self.entries if e.dead}),
-                failures=self.failures,
-                unavailable=self.unavailable,
-                unsolvable=self.unsolvable,
-                budget_s=self.config.budget_s,
-                iterations=self.iterations,
-                max_nodes=self.config.max_nodes,
-            )
-        return result
 
 
 def search(
