@@ -1,4 +1,5 @@
-"""Which code evaluates the streams of a family, looked up by the scene's ``family``.
+"""Which code evaluates the streams of a family, looked up by the scene's ``family`` (in the one table,
+``domains.families.DOMAINS``).
 
 A backend builds a world from a scene (heavy, cached by the worker per job) and evaluates one stream
 request against it. Backends are imported lazily so a worker for one family never loads another's deps.
@@ -9,7 +10,7 @@ from __future__ import annotations
 import importlib
 from typing import Any, Protocol
 
-from domains.families import SCENE_FAMILIES
+from domains.families import DOMAINS, PYBULLET
 from services.planner.evaluation import EvalRequest, EvalResult
 
 
@@ -25,13 +26,10 @@ class WorldBackend(Protocol):
     def close_world(self, world: Any) -> None: ...
 
 
-# family -> "module:Class"
-PYBULLET = "domains.pybullet.backend:PybulletBackend"
-BACKENDS: dict[str, str] = {
-    **dict.fromkeys(SCENE_FAMILIES, PYBULLET),  # the built-in families and custom scenes, by their scenes
-    "package": "domains.package_eval:PackageBackend",  # a domain package's streams (domains/package.py)
-    "sleep": "domains.sleep_backend:SleepBackend",  # CPU-free test streams (dispatch benchmark, fault tests)
-}
+# family -> "module:Class": the built-in families and custom scenes by their scenes (pybullet), a domain
+# package's streams (domains/package.py), CPU-free test streams (dispatch benchmark, fault tests)
+BACKENDS: dict[str, str] = {name: d.backend for name, d in DOMAINS.items()}
+__all__ = ["BACKENDS", "PYBULLET", "WorldBackend", "WorldPool", "get_backend"]
 
 _instances: dict[str, WorldBackend] = {}
 

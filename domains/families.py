@@ -1,9 +1,13 @@
-"""The built-in task families, in one table: every part that knows a family reads it from here.
+"""The domains, in one table: every part that knows a task's ``family`` reads it from here.
 
-Each family is a domain package (``domains/package.py``) under ``domains/<name>``: its PDDL files, its
-decision streams, its pybullet streams and world, its state model. The table adds what the job service
-needs besides: the number of bodies it takes (and its default), the scene generator, a description, and
-the lowest expansion level worth planning at.
+``DOMAINS`` names every value a task's (or a worker's scene's) ``family`` may take: the built-in families,
+``custom`` (a scene the user writes), ``package`` (a domain package's problem) and the test-only ``sleep``,
+each with the backend that evaluates its streams and the function that prepares its tasks.
+
+Each built-in family is a domain package (``domains/package.py``) under ``domains/<name>``: its PDDL files,
+its decision streams, its pybullet streams and world, its state model. Its row adds what the job service
+needs besides: the number of bodies it takes (and its default), the scene generator, a description, the
+lowest expansion level worth planning at, and the robot a custom scene plans with its PDDL.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ class Family:
     max_bodies: int = 1
     min_level: int = 0  # never plan below this optimistic-expansion level
     blurb: str = ""  # one phrase for the bodies parameter
+    robot: str | None = None  # a custom scene with this robot kind plans with this family's PDDL
 
     @property
     def package(self) -> str:
@@ -52,6 +57,7 @@ FAMILIES: dict[str, Family] = {
             2,
             6,
             blurb="1 target plus up to 5 taller blockers",
+            robot="panda",
         ),
         Family(
             "cook",
@@ -60,6 +66,7 @@ FAMILIES: dict[str, Family] = {
             2,
             8,
             blurb="bodies to clean on the sink and cook on the stove",
+            robot="mobile_panda",
         ),
         # A regrasp with a *new* grasp direction needs the grasp sampled at the intermediate table pose (level
         # 2), its IK (3) and the holding motion to the shelf (4); the goal is already reachable at level 3
@@ -73,11 +80,50 @@ FAMILIES: dict[str, Family] = {
     )
 }
 CUSTOM = "custom"  # a scene the user writes, planned with the PDDL of its robot's family
-CUSTOM_FAMILY_OF_ROBOT = {"panda": "transport", "mobile_panda": "cook"}
-SCENE_FAMILIES = (*FAMILIES, CUSTOM)  # what a scene's ``family`` may say
+PACKAGE = "package"  # a domain package's problem (domains/package.py)
+SLEEP = "sleep"  # CPU-free test streams (domains/sleep_backend.py): the dispatch benchmark, fault tests
+
+PYBULLET = "domains.pybullet.backend:PybulletBackend"
+
+
+@dataclass(frozen=True)
+class Domain:
+    """One value a task's ``family`` may take."""
+
+    name: str
+    backend: str  # "module:Class" of the WorldBackend that evaluates its streams (domains/backends.py)
+    family: Family | None = None  # a built-in family's row
+    scene: bool = True  # its tasks and worker scenes are scenes (domains/scene.py)
+
+
+DOMAINS: dict[str, Domain] = {
+    **{name: Domain(name, PYBULLET, fam) for name, fam in FAMILIES.items()},
+    CUSTOM: Domain(CUSTOM, PYBULLET),
+    PACKAGE: Domain(PACKAGE, "domains.package_eval:PackageBackend", scene=False),
+    SLEEP: Domain(SLEEP, "domains.sleep_backend:SleepBackend", scene=False),
+}
+CUSTOM_FAMILY_OF_ROBOT = {f.robot: f.name for f in FAMILIES.values() if f.robot is not None}
+SCENE_FAMILIES = tuple(d.name for d in DOMAINS.values() if d.scene)  # what a scene's ``family`` may say
 
 
 def family(name: str) -> Family:
     if name not in FAMILIES:
         raise KeyError(f"unknown task family {name!r}; choose from {', '.join(FAMILIES)}")
     return FAMILIES[name]
+
+
+def domain(name: str) -> Domain:
+    """The row of a task's or a worker scene's ``family``."""
+    if name not in DOMAINS:
+        raise KeyError(f"unknown family {name!r}; known: {', '.join(DOMAINS)}")
+    return DOMAINS[name]
+
+
+def scene_family(scene_family: str, robot: str) -> Family:
+    """The built-in family whose PDDL and state model a scene plans with: its own, or (a custom scene) its
+    robot's."""
+    if scene_family in FAMILIES:
+        return FAMILIES[scene_family]
+    if robot not in CUSTOM_FAMILY_OF_ROBOT:
+        raise KeyError(f"no PDDL domain for robot {robot!r}; use one of {', '.join(CUSTOM_FAMILY_OF_ROBOT)}")
+    return FAMILIES[CUSTOM_FAMILY_OF_ROBOT[robot]]

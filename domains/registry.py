@@ -12,7 +12,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from domains.families import CUSTOM_FAMILY_OF_ROBOT, FAMILIES
+from domains.families import FAMILIES, scene_family
 from domains.scene import Scene, SceneError, parse_scene
 
 
@@ -42,8 +42,8 @@ def make_model(scene: Scene | dict[str, Any]) -> Any:
     """The state model of a scene: its family package's ``model`` hook (a custom scene:
     its robot's family)."""
     scene = scene if isinstance(scene, Scene) else parse_scene(scene)
-    name = scene.family if scene.family in FAMILIES else CUSTOM_FAMILY_OF_ROBOT[scene.robot.kind]
-    return importlib.import_module(FAMILIES[name].package).state_model({"scene": scene})
+    package = scene_family(scene.family, scene.robot.kind).package
+    return importlib.import_module(package).state_model({"scene": scene})
 
 
 def scene_from_task(task: Any) -> Scene:
