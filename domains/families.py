@@ -2,7 +2,8 @@
 
 ``DOMAINS`` names every value a task's (or a worker's scene's) ``family`` may take: the built-in families,
 ``custom`` (a scene the user writes), ``package`` (a domain package's problem) and the test-only ``sleep``,
-each with the backend that evaluates its streams and the function that prepares its tasks.
+each with the backend that evaluates its streams and its ``prepare`` (task -> symbolic task, state model,
+what the workers get: ``domains/prepare.py``).
 
 Each built-in family is a domain package (``domains/package.py``) under ``domains/<name>``: its PDDL files,
 its decision streams, its pybullet streams and world, its state model. Its row adds what the job service
@@ -84,6 +85,7 @@ PACKAGE = "package"  # a domain package's problem (domains/package.py)
 SLEEP = "sleep"  # CPU-free test streams (domains/sleep_backend.py): the dispatch benchmark, fault tests
 
 PYBULLET = "domains.pybullet.backend:PybulletBackend"
+PREPARE_SCENE = "domains.prepare_scene:prepare_scene"
 
 
 @dataclass(frozen=True)
@@ -92,15 +94,23 @@ class Domain:
 
     name: str
     backend: str  # "module:Class" of the WorldBackend that evaluates its streams (domains/backends.py)
+    # "module:function(task, optimistic, *, problem_file) -> PreparedJob" (domains/prepare.py); None: the
+    # family is a worker scene's only, no job's task
+    prepare: str | None
     family: Family | None = None  # a built-in family's row
     scene: bool = True  # its tasks and worker scenes are scenes (domains/scene.py)
 
 
 DOMAINS: dict[str, Domain] = {
-    **{name: Domain(name, PYBULLET, fam) for name, fam in FAMILIES.items()},
-    CUSTOM: Domain(CUSTOM, PYBULLET),
-    PACKAGE: Domain(PACKAGE, "domains.package_eval:PackageBackend", scene=False),
-    SLEEP: Domain(SLEEP, "domains.sleep_backend:SleepBackend", scene=False),
+    **{name: Domain(name, PYBULLET, PREPARE_SCENE, fam) for name, fam in FAMILIES.items()},
+    CUSTOM: Domain(CUSTOM, PYBULLET, PREPARE_SCENE),
+    PACKAGE: Domain(
+        PACKAGE,
+        "domains.package_eval:PackageBackend",
+        "domains.prepare_package:prepare_package_task",
+        scene=False,
+    ),
+    SLEEP: Domain(SLEEP, "domains.sleep_backend:SleepBackend", None, scene=False),
 }
 CUSTOM_FAMILY_OF_ROBOT = {f.robot: f.name for f in FAMILIES.values() if f.robot is not None}
 SCENE_FAMILIES = tuple(d.name for d in DOMAINS.values() if d.scene)  # what a scene's ``family`` may say

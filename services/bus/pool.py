@@ -214,7 +214,7 @@ class WorkerPool:
             job_id,
             digest,
             codec.scene_message(job_id, digest, scene),
-            package=str(scene["package"]) if scene.get("family") == "package" else None,
+            package=None if scene.get("package") is None else str(scene["package"]),  # a package job's
         )
         with self._lock:
             if self._closed:

@@ -236,7 +236,7 @@ def run(args: argparse.Namespace) -> int:
     if args.viewer is not None and not args.view:
         raise CliError("--viewer is the viewer command of --view; add --view")
     job = check_task(spec, problem_file=str(args.problem) if args.problem is not None else None)
-    packages = [spec.task.package] if spec.task.family == "package" else []
+    packages = list(job.worker_packages)
     recorder = _open_recorder(args.record, spec, live=args.view)
     with contextlib.ExitStack() as stack:
         viewer = None
@@ -282,19 +282,10 @@ def check_task(spec: JobSpec, problem_file: str | None = None) -> Any:
     """The prepared task (services.coordinator.problem.PreparedJob); bad input is exit 2 with its message
     before anything starts (a job that cannot run, exit 1, is for tasks that are well formed but have no
     plan). ``problem_file`` names --problem in messages."""
-    from services.coordinator.problem import JobInputError, prepare, prepare_package
+    from services.coordinator.problem import JobInputError, prepare
 
     try:
-        task = spec.task
-        if task.family == "package" and problem_file is not None:
-            return prepare_package(
-                task.package,
-                task.problem,
-                task.values,
-                problem_file=problem_file,
-                optimistic=spec.optimistic_values,
-            )
-        return prepare(task, spec.optimistic_values)
+        return prepare(spec.task, spec.optimistic_values, problem_file=problem_file)
     except JobInputError as exc:
         raise CliError(f"invalid task: {exc}") from None
 

@@ -9,9 +9,10 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any, Literal
 
+from domains.prepare import plan_actions
 from services.coordinator.problem import JobInputError, prepare
 from services.coordinator.spec import JobOutcome, JobSpec
 from services.planner.evaluation import StreamEvaluator
@@ -48,8 +49,8 @@ def run_pipeline(
 
     The skeleton producer starts at once and keeps planning in the background; the search starts with its
     first skeleton and asks it for more as the root widens (Alg. 7 with the skeleton stage on demand).
-    ``prepared``: the task already prepared by the caller (``etamp plan`` checks it first), else here."""
-    from domains.plan_file import action_text, build_package_plan_file, build_plan_file
+    ``prepared``: the task already prepared by the caller (``etamp plan`` checks it first), else here: once
+    per job, by its domain (domains/prepare.py); what the job does next it asks of the prepared job."""
     from services.planner import plan as plan_task
     from services.planner.facade import start_skeletons
 
@@ -74,12 +75,7 @@ def run_pipeline(
             stats={"elapsed_s": elapsed()},
         )
     if recorder is not None:
-        if job.scene is not None:
-            recorder.world(job.scene_dict)
-            if hasattr(recorder, "plans_from"):  # animate each plan the moment the search finds it
-                recorder.plans_from(lambda plan: recorded_plan(job.scene, plan))
-        else:
-            recorder.event(f"domain package {job.scene_dict['package']}: problem {job.symbolic.problem.name}")
+        job.start_recording(recorder)  # a scene's world, or a package problem's line
 
     emit({"phase": "skeletons", "elapsed_s": elapsed()})
     # the skeleton stage plans while the evaluator is set up (worlds built, the job bound to the workers)
@@ -145,29 +141,15 @@ def run_pipeline(
             recorder.failure("skeletons", reason)
         return JobOutcome(status="failed", reason=reason, stats=stats)
     skeleton = result.searched[result.plan.skeleton_index]
-    actions = [(s.name, list(s.values), list(s.symbols)) for s in result.plan.steps if s.type == "action"]
     fields: dict[str, Any] = {
         "time_s": elapsed(),
         "cost": result.plan.cost,
         "skeleton": skeleton.to_json(),
         "stats": stats,
     }
-    if job.scene is None:  # a domain package's problem
-        params: dict[str, Sequence[str]] = {
-            a.name: [v for v, _ in a.params] for a in job.symbolic.domain.actions.values()
-        }
-        plan = build_package_plan_file(job.scene_dict, params, actions, **fields)
-    else:
-        plan = build_plan_file(job.scene, actions, **fields)
-    plan_json = plan.model_dump(mode="json")
+    plan_json = job.plan_file(plan_actions(result.plan), **fields).model_dump(mode="json")
     if recorder is not None:
-        if job.scene is not None:
-            recorder.plan(plan_json)
-        else:
-            recorder.event(
-                "plan:\n"
-                + "\n".join(f"{i + 1}. {action_text(a)}" for i, a in enumerate(plan_json["actions"]))
-            )
+        job.record_plan(recorder, plan_json)
     return JobOutcome(
         status="succeeded", plan=plan_json, stats=stats, warning=early_stop_warning(result.stats, spec)
     )
@@ -219,14 +201,6 @@ def _pool_delta(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]
     }
     delta["workers_alive"] = after.get("workers_alive")
     return delta
-
-
-def recorded_plan(scene: Any, plan: Any) -> dict[str, Any]:
-    """A plan the search found (a ``ConcretePlan``) as a plan file, for the recording's animation."""
-    from domains.plan_file import build_plan_file
-
-    actions = [(s.name, list(s.values), list(s.symbols)) for s in plan.steps if s.type == "action"]
-    return build_plan_file(scene, actions, cost=plan.cost).model_dump(mode="json")
 
 
 def skeleton_summary(skeleton: Any) -> dict[str, Any]:
