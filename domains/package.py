@@ -126,6 +126,9 @@ class Declared:
     functions: dict[str, Any]  # the stream file's (:function ...) declarations by name
     domain_functions: frozenset[str]  # the domain's (:functions ...)
     used_functions: frozenset[str]  # the functions some action's cost uses
+    # the stream file as parsed when the package was loaded (services.planner.pddl.reader.StreamFile,
+    # rules included): every world of every job in this process reads it instead of parsing it again
+    stream_file: Any = None
 
 
 @dataclass
@@ -316,6 +319,7 @@ def _declared(name: str, domain_pddl: Path, stream_pddl: Path) -> Declared:
         {f.name: f for f in sfile.functions},
         frozenset(dom.function_params),
         frozenset(used),
+        sfile,
     )
 
 

@@ -68,11 +68,10 @@ class PackageWorld:
     """One job's package evaluation state on one worker thread."""
 
     def __init__(self, scene: dict[str, Any]) -> None:
-        from services.planner.pddl.reader import parse_stream_file
-
+        # the package is loaded once per process (domains.package.load) and its stream file parsed then
         self.package: DomainPackage = load(str(scene.get("package")))
         self.values: dict[str, Any] = {str(k).lower(): v for k, v in (scene.get("values") or {}).items()}
-        parsed = parse_stream_file(self.package.stream_text, str(self.package.stream_pddl))
+        parsed = self.package.declared.stream_file
         self.outputs = {s.name: len(s.outputs) for s in parsed.streams}
         self.fluents = {s.name: s.fluents for s in parsed.streams}
         make = self.package.hook("make_world")
