@@ -423,11 +423,12 @@ class WorkerServer:
             return cache[key]
         scene = self._fetch_scene(job, digest)
         family = scene.get("family")
-        if family == "package" and scene.get("package") not in self.packages:
+        package = scene.get("package")  # the domain package a package job's scene names
+        if package is not None and package not in self.packages:
             raise codec.ProtocolError(
                 codec.SCENE,
                 f"job {job}: worker {self.worker_id} does not serve domain package "
-                f"{scene.get('package')!r} (start it with --package {scene.get('package')})",
+                f"{package!r} (start it with --package {package})",
             )
         try:
             backend = get_backend(str(family))

@@ -44,7 +44,8 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"{path} is not a text file") from None
     if not args.step > 0:
         raise CliError("--step must be positive")
-    if isinstance(data, dict) and (data.get("scene") or {}).get("family") == "package":
+    scene = data.get("scene") if isinstance(data, dict) else None
+    if isinstance(scene, dict) and scene.get("package") is not None:  # replayed by the package it names
         return _package_plan(data, args)
     from services.validator import validate_plan
 
