@@ -24,7 +24,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bench import use_test_helpers
 from services.recording import JobRecording
 
 
@@ -79,8 +78,7 @@ def observer_overhead(tmp: Path, events: int) -> dict[str, float]:
 
 
 def plan_logging(tmp: Path) -> dict[str, float]:
-    use_test_helpers()
-    from tests.recording.plan_support import plan_file, scene
+    from domains.pybullet.sample_plan import plan_file, scene
 
     plan = plan_file()
     out = {}
@@ -103,11 +101,9 @@ def plan_logging(tmp: Path) -> dict[str, float]:
 
 
 def _toy_search(iterations: int, observer: Any) -> tuple[float, Any]:
+    from domains.toy.in_process import toy
+    from domains.toy.skeletons import two_body_skeletons
     from services.planner.search import Search, SearchConfig
-
-    use_test_helpers()
-    from tests.planner.search.search_support import toy
-    from tests.planner.search.skeleton_support import two_body_skeletons
 
     _world, model, ev = toy(2)
     with ev:

@@ -1,7 +1,7 @@
 """``etamp bench streams``: stream evaluation times, world build time and memory per cached world.
 
 Run: ``etamp bench streams [--n 15]`` (pybullet + OMPL in this process; the plans are composed by hand,
-tests/domains/pybullet/compose_support.py, no search). Figures are medians on this machine;
+domains/pybullet/compose.py, no search). Figures are medians on this machine;
 compare them as ratios within one run.
 """
 
@@ -13,13 +13,10 @@ import subprocess
 import sys
 import time
 
-from bench import use_test_helpers
 from domains.pybullet.backend import PybulletBackend
+from domains.pybullet.compose import Composer, StreamFailed
 from domains.registry import make_scene
 from domains.scene import scene_to_json
-
-use_test_helpers()
-from tests.domains.pybullet.compose_support import Composer, StreamFailed  # noqa: E402  (after the path is set)
 
 
 def rss_mb() -> float:
@@ -36,6 +33,7 @@ from domains.registry import make_scene
 from domains.scene import scene_to_json
 from bench.streams import rss_mb
 from domains.pybullet.backend import PybulletBackend
+from domains.pybullet.compose import Composer, StreamFailed
 be = PybulletBackend()
 scene = scene_to_json(make_scene(sys.argv[1], int(sys.argv[2]), 0))
 be.build_world(scene)  # the first world pays for imports and shared caches

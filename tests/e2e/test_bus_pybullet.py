@@ -9,11 +9,11 @@ from __future__ import annotations
 import pytest
 
 from domains.backends import get_backend
+from domains.pybullet.compose import Composer
 from domains.registry import make_model, make_scene
 from domains.scene import scene_to_json
 from services.coordinator.local_workers import embedded_pool
 from services.planner.evaluation import EvalRequest, EvalResult
-from tests.domains.pybullet.compose_support import Composer
 from tests.e2e.bus_support import spawn
 
 pytestmark = pytest.mark.timeout(120)

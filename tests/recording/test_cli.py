@@ -7,9 +7,9 @@ import json
 
 import pytest
 
+from domains.pybullet.sample_plan import plan_file
 from services.errors import CliError
 from services.recording import cli, read_recording
-from tests.recording.plan_support import plan_file
 
 
 def _args(*argv: str) -> argparse.Namespace:

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
+from domains.pybullet.sample_plan import TOP_GRASP, mobile_plan_file, plan_file, scene
 from services.recording import JobRecording, read_recording
 from services.recording.robot import quat_conj, quat_mul, quat_rotate
-from tests.recording.plan_support import TOP_GRASP, mobile_plan_file, plan_file, scene
 
 LINKS = [
     "panda_link0",

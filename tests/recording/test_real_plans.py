@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from domains.plan_file import PlanFile
+from domains.pybullet.compose import Composer
 from domains.pybullet.world import World
 from domains.registry import make_scene
 from domains.scene import Scene, scene_to_json
 from services.recording import JobRecording, read_recording
-from tests.domains.pybullet.compose_support import Composer
 from tests.validator.validate_support import assert_valid
 
 

@@ -11,11 +11,11 @@ import textwrap
 import pytest
 import rerun as rr
 
+from domains.pybullet.sample_plan import scene
+from domains.toy.in_process import toy
+from domains.toy.skeletons import two_body_skeletons
 from services.planner.search import Search, SearchConfig
 from services.recording import JobRecording, read_recording
-from tests.planner.search.search_support import toy
-from tests.planner.search.skeleton_support import two_body_skeletons
-from tests.recording.plan_support import scene
 
 
 def _binary_tree(rec: JobRecording, n: int) -> None:
@@ -128,7 +128,7 @@ def test_a_killed_job_leaves_what_it_wrote_while_running(tmp_path):
         import sys, time
         sys.path.insert(0, {os.getcwd()!r})
         from services.recording import JobRecording
-        from tests.recording.plan_support import scene
+        from domains.pybullet.sample_plan import scene
         rec = JobRecording({str(path)!r}, "job-killed", tree_interval_s=0.0, snapshot_duty=0)
         rec.world(scene())
         for i in range(25):

@@ -8,12 +8,12 @@ import copy
 import numpy as np
 import pytest
 
+from domains.pybullet.sample_plan import plan_file, scene
+from domains.toy.skeletons import two_body_skeletons
 from services.recording import JobRecording, read_recording
 from services.recording.plan import animate, step_index
 from services.recording.robot import Kinematics
 from services.recording.world import start_conf_of
-from tests.planner.search.skeleton_support import two_body_skeletons
-from tests.recording.plan_support import plan_file, scene
 
 
 def _table_rows(doc: str) -> list[list[str]]:

@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 
 from domains.plan_file import PlanFile, build_plan_file
+from domains.pybullet.compose import Composer, StreamFailed
 from domains.pybullet.replay import validate_plan as replay_in_pybullet
 from domains.registry import make_scene
 from services.validator import Report
 from services.validator import validate_plan as independent
-from tests.domains.pybullet.compose_support import Composer, StreamFailed
 
 REPO = Path(__file__).resolve().parents[3]
 

@@ -8,11 +8,12 @@ import threading
 
 import pytest
 
+from domains.toy.in_process import toy
 from domains.toy.model import check_plan
+from domains.toy.skeletons import plan, two_body_skeletons
 from services.planner.search import Search, SearchConfig, search
 from services.planner.search.tree import DECISION, ROOT, TRANSITION
-from tests.planner.search.search_support import toy, walk
-from tests.planner.search.skeleton_support import plan, two_body_skeletons
+from tests.planner.search.search_support import walk
 
 
 def test_one_body_is_solved_with_a_valid_plan():

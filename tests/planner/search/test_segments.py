@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+from domains.toy.skeletons import plan
 from services.planner.search.segments import sink_streams, split
 from services.planner.skeleton import ActionStep, Skeleton, StreamStep
-from tests.planner.search.skeleton_support import plan
 
 DECISIONS = {"sample-pose", "sample-grasp"}
 

@@ -7,15 +7,15 @@ from __future__ import annotations
 
 import dataclasses
 
+from domains.toy.in_process import toy
 from domains.toy.model import ToyModel, check_plan
 from domains.toy.problem import make_world, pddl_texts
+from domains.toy.skeletons import two_body_skeletons
 from domains.toy.streams import make_evaluate
 from services.planner.in_process import InProcessEvaluator
 from services.planner.search import Search, SearchConfig
 from services.planner.skeletons import SymbolicTask
 from services.planner.skeletons.producer import GREEDY, SkeletonProducer, choose_planner
-from tests.planner.search.search_support import toy
-from tests.planner.search.skeleton_support import two_body_skeletons
 
 
 def _task(world):

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 
+from domains.toy.in_process import toy
 from domains.toy.model import check_plan
 from domains.toy.problem import make_world, pddl_texts
 from services.planner.search import Search, SearchConfig, search
 from services.planner.skeletons import SymbolicTask, top_k_skeletons
-from tests.planner.search.search_support import toy
 
 BUDGET_S = 1.5
 

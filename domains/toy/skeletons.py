@@ -1,7 +1,8 @@
 """Hand-written toy skeletons (what the skeleton stage retraces from the top-k action plans of Table III).
 
 ``transfer(body, pose, region, conf, tag)`` is one pick-and-place in the contract's transport vocabulary;
-``plan(*moves)`` chains transfers into a skeleton whose cost is its number of actions.
+``plan(*moves)`` chains transfers into a skeleton whose cost is its number of actions. Used by the
+search tests and ``etamp bench recording`` (a toy search without the skeleton stage).
 """
 
 from __future__ import annotations

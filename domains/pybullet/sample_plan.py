@@ -1,7 +1,8 @@
 """A small transport-like scene and a hand-made plan for it, consistent with the robot's kinematics.
 
 The plan's grasp configuration is found with pybullet IK here (a fresh Panda, not the recording's FK),
-so the held body's pose in the recording can be checked against the hand independently.
+so the held body's pose in the recording can be checked against the hand independently. Used by the
+recording tests and ``etamp bench recording`` (the cost of logging a world and a plan).
 """
 
 from __future__ import annotations

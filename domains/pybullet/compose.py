@@ -3,6 +3,7 @@
 ``Composer(scene).transfer("body1", "region2")`` runs sample-grasp, inverse-kinematics at the current
 pose, plan-free-motion, pick, sample-pose, inverse-kinematics there, plan-holding-motion and place, each
 in the state that the previous actions produced (the mobile variant uses the base motion streams).
+Used by the pybullet tests and ``etamp bench streams`` (stream times on plans known to work).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from services.planner.evaluation import EvalRequest, EvalResult
 
 
 class StreamFailed(AssertionError):
-    pass
+    """A stream of the composed plan failed (an assertion: in a test, a plan known to work broke)."""
 
 
 class Composer:
