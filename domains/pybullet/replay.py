@@ -21,6 +21,7 @@ from domains.pybullet.streams.vision import visible
 from domains.pybullet.world import World
 from domains.registry import make_model
 from domains.scene import Scene, SceneError, parse_scene, supported_in
+from domains.verdict import verdict
 
 CONTINUITY_TOL = 1e-4  # joint units between the end of one trajectory and the start of the next
 GRASP_POS_TOL = 5e-3
@@ -41,14 +42,11 @@ class Report:
         self.issues.append(f"{where}: {msg}")
 
     def text(self) -> str:
-        head = "VALID" if self.ok else "INVALID"
-        lines = [
-            f"{head}: {self.actions} actions, {self.states_checked} states checked at {self.step} rad/m steps"
-        ]
-        if self.ok:
-            lines.append(f"  goal reached: {self.goal}")
-        lines += [f"  - {i}" for i in self.issues]
-        return "\n".join(lines)
+        """The verdict as ``etamp validate`` prints it (domains/verdict.py; the independent validator keeps
+        its own copy, services/validator/report.py, to share no code with the planner)."""
+        checked = f"{self.actions} actions, {self.states_checked} states checked at {self.step} rad/m steps"
+        text = verdict(self.ok, checked, self.issues)
+        return f"{text}\n  goal reached: {self.goal}" if self.ok else text  # ok: no issues to list
 
 
 def _same_grasp(a: dict | None, b: dict | None) -> bool:

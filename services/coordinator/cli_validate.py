@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from domains.verdict import verdict
 from services.errors import CliError
 
 EXIT_DISAGREE = 3
@@ -66,16 +67,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(report.text())
         if second is not None:
-            print(
-                f"second opinion (pybullet replay): {'VALID' if second.ok else 'INVALID'}, "
-                f"{second.states_checked} states checked"
-            )
-            for issue in second.issues:
-                print(f"  - {issue}")
+            checked = f"{second.states_checked} states checked"
+            print("second opinion (pybullet replay): " + verdict(second.ok, checked, second.issues, sep=", "))
     if second is not None and second.ok != report.ok:
-        verdict = "valid" if report.ok else "invalid"
+        found = "valid" if report.ok else "invalid"
         print(
-            f"etamp validate: the independent validator finds the plan {verdict}, the pybullet replay does "
+            f"etamp validate: the independent validator finds the plan {found}, the pybullet replay does "
             "not: one of them has a bug; please report it with this plan file",
             file=sys.stderr,
         )
@@ -115,10 +112,7 @@ def _package_plan(data: dict[str, Any], args: argparse.Namespace) -> int:
             )
         )
     else:
-        print(
-            f"{'VALID' if ok else 'INVALID'}: {len(data.get('actions', []))} actions of domain package "
-            f"{data['scene'].get('package')} replayed"
-        )
-        for issue in issues:
-            print(f"  - {issue}")
+        package = data["scene"].get("package")
+        checked = f"{len(data.get('actions', []))} actions of domain package {package} replayed"
+        print(verdict(ok, checked, issues))
     return 0 if ok else 1

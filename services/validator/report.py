@@ -52,6 +52,9 @@ class Report:
         return self.issues[0].text() if self.issues else ""
 
     def text(self) -> str:
+        # The planner's side writes the same shape (domains/verdict.py). This copy stays on purpose: the
+        # validator is the independent check and shares no code with the planner (contract
+        # validator-independent), so a bug there can neither hide nor fake one here.
         head = "VALID" if self.ok else "INVALID"
         lines = [
             f"{head}: {self.actions} actions, {self.states_checked} states checked at {self.step} rad/m steps"
