@@ -55,9 +55,9 @@ def evaluator_factory(
     ``packages``: domain packages the local workers serve (besides the built-in families).
     """
     if connect is None and workers == 0:
-        from services.coordinator.in_process_worlds import LocalWorldEvaluator
+        from services.coordinator.in_process_worlds import InProcessWorldEvaluator
 
-        yield lambda scene: LocalWorldEvaluator(scene)
+        yield lambda scene: InProcessWorldEvaluator(scene)
         return
     with worker_pool(workers=workers, connect=connect, deployment=deployment, packages=packages) as pool:
         if connect is not None:

@@ -1,5 +1,7 @@
-"""Stream evaluation in pybullet worlds inside this process (``etamp plan``, ``etamp serve --workers 0``); the
-other places streams run are local worker processes (local_workers.py) and remote workers."""
+"""Stream evaluation in pybullet worlds inside this process (``etamp plan``, ``etamp serve --workers 0``): the
+in-process evaluator. The other places streams run are local workers, worker processes this machine starts
+(local_workers.py), and remote workers behind a router; "local" always means those processes, never this one.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +10,7 @@ from typing import Any
 from services.planner.in_process import InProcessEvaluator
 
 
-class LocalWorldEvaluator(InProcessEvaluator):
+class InProcessWorldEvaluator(InProcessEvaluator):
     """An InProcessEvaluator whose streams run in pybullet worlds of ``scene``: synchronous and
     deterministic with ``threads=0``, else one world per evaluation thread (domains.pybullet.backend)."""
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from services.coordinator.in_process_worlds import LocalWorldEvaluator
+from services.coordinator.in_process_worlds import InProcessWorldEvaluator
 from services.coordinator.pipeline import run_pipeline
 from services.coordinator.spec import JobSpec
 from services.recording import JobRecording, read_recording
@@ -26,7 +26,7 @@ def test_anytime_job_animates_each_plan_when_found_and_ends_on_the_best(tmp_path
     )
     rec = JobRecording(path, "job-anytime")
     try:
-        outcome = run_pipeline(spec, lambda scene: LocalWorldEvaluator(scene), recorder=rec)
+        outcome = run_pipeline(spec, lambda scene: InProcessWorldEvaluator(scene), recorder=rec)
     finally:
         rec.close()
     assert outcome.status == "succeeded", outcome.reason
