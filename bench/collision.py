@@ -8,7 +8,6 @@ costs. Writes ``table.md`` and ``results.json`` to ``bench/results/collision/`` 
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
@@ -78,23 +77,26 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or RESULTS
     out.mkdir(parents=True, exist_ok=True)
     report.write_machine(out / "machine.json")
-    lines = [
-        "| task | checks/s with the floor | without | ratio | configurations rejected (with / without) |",
-        "|---|---:|---:|---:|---:|",
-    ]
-    lines += [
-        f"| {r['task']} | {r['checks_per_s_floor']:.0f} | {r['checks_per_s_no_floor']:.0f} | "
-        f"{r['ratio']:.2f} | {r['rejected_floor']} / {r['rejected_no_floor']} of {r['confs']} |"
-        for r in rows
-    ]
+    table = report.markdown_table(
+        ["task", "checks/s with the floor", "without", "ratio", "configurations rejected (with / without)"],
+        (
+            [
+                r["task"],
+                f"{r['checks_per_s_floor']:.0f}",
+                f"{r['checks_per_s_no_floor']:.0f}",
+                f"{r['ratio']:.2f}",
+                f"{r['rejected_floor']} / {r['rejected_no_floor']} of {r['confs']}",
+            ]
+            for r in rows
+        ),
+        "lrrrr",
+    )
     text = (
         f"# Collision check cost of the floor\n\nCommand: `{command}`\n\n"
         f"Median of {args.repeats} sweeps over the same {args.confs} random configurations per setting, "
-        "in one process. Machine: machine.json.\n\n" + "\n".join(lines) + "\n"
+        "in one process. Machine: machine.json.\n\n" + table + "\n"
     )
-    (out / "table.md").write_text(text)
-    (out / "results.json").write_text(json.dumps({"command": command, "rows": rows}, indent=1) + "\n")
-    print(text)
+    report.write_table(out, "table", text, {"command": command, "rows": rows}, data_name="results")
     return 0
 
 

@@ -35,6 +35,8 @@ from typing import Any
 import httpx
 import psutil
 
+from bench import report
+
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results"
 ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())"]
@@ -509,20 +511,27 @@ def render(result: dict[str, Any], command: str) -> str:
             f"coordinators with --max-running 1; {len(rows) // len(counts)} round(s), "
             "each running every configuration in turn.",
             "",
-            "| coordinators | median wall s | jobs/min | x of the fewest | wall s per round "
-            "| machine CPU busy | CPU s per job | succeeded |",
-            "|---:|---:|---:|---:|---|---|---:|---:|",
         ]
+        cells = []
         for n in counts:
             mine = [r for r in rows if r["coordinators"] == n]
-            busy = ", ".join(f"{r.get('machine_busy', 0):.0%}" for r in mine)
-            lines.append(
-                f"| {n} | {med[n]:.2f} | {60 * first['jobs'] / med[n]:.1f} | {med[counts[0]] / med[n]:.2f} | "
-                f"{', '.join(str(r['wall_s']) for r in mine)} | "
-                f"{busy} | "
-                f"{statistics.median(r.get('cpu_s_per_job', 0) for r in mine):.3f} | "
-                f"{sum(r['succeeded'] for r in mine)}/{sum(r['jobs'] for r in mine)} |"
+            cells.append(
+                [
+                    *(
+                        n,
+                        f"{med[n]:.2f}",
+                        f"{60 * first['jobs'] / med[n]:.1f}",
+                        report.ratio(med[counts[0]], med[n]),
+                    ),
+                    ", ".join(str(r["wall_s"]) for r in mine),
+                    ", ".join(f"{r.get('machine_busy', 0):.0%}" for r in mine),
+                    f"{statistics.median(r.get('cpu_s_per_job', 0) for r in mine):.3f}",
+                    f"{sum(r['succeeded'] for r in mine)}/{sum(r['jobs'] for r in mine)}",
+                ]
             )
+        header = ["coordinators", "median wall s", "jobs/min", "x of the fewest", "wall s per round"]
+        header += ["machine CPU busy", "CPU s per job", "succeeded"]
+        lines.append(report.markdown_table(header, cells, "rrrrllrr"))
         lines += [
             "",
             "Machine CPU busy: all cores, every process of the machine (other users' too) during each "
@@ -535,17 +544,24 @@ def render(result: dict[str, Any], command: str) -> str:
         lines += [
             "## Store overhead per job: SQLite file vs PostgreSQL (target: < 20 ms more)",
             "",
-            "| store | statements of one job, median ms (p90) | one job through the queue, median ms (p90) |",
-            "|---|---:|---:|",
         ]
-        for name in ("sqlite", "postgresql"):
-            lines.append(
-                f"| {name} | {s[name]['store_ms']} ({s[name]['store_p90_ms']}) | "
-                f"{s[name]['queue_ms']} ({s[name]['queue_p90_ms']}) |"
-            )
         d = s["difference_ms"]
+        cells = [
+            [
+                name,
+                f"{s[name]['store_ms']} ({s[name]['store_p90_ms']})",
+                f"{s[name]['queue_ms']} ({s[name]['queue_p90_ms']})",
+            ]
+            for name in ("sqlite", "postgresql")
+        ]
+        cells.append(["PostgreSQL - SQLite", f"{d['store_ms']:+}", f"{d['queue_ms']:+}"])
+        header = [
+            "store",
+            "statements of one job, median ms (p90)",
+            "one job through the queue, median ms (p90)",
+        ]
         lines += [
-            f"| PostgreSQL - SQLite | {d['store_ms']:+} | {d['queue_ms']:+} |",
+            report.markdown_table(header, cells, "lrr"),
             "",
             f"Statements: create, claim, recording name, lease renewal, 3 progress saves, finish, 2 reads, "
             f"a listing ({s['sqlite']['jobs']} jobs each). Through the queue: submit, new-job signal, claim, "
@@ -560,12 +576,11 @@ def render(result: dict[str, Any], command: str) -> str:
             f"## Failover: a coordinator killed with SIGKILL mid-job (lease {result['lease_s']:g} s, "
             "target < 15 s)",
             "",
-            "| repeat | re-run by | seconds until re-run | state | seconds until done |",
-            "|---:|---|---:|---|---:|",
-        ]
-        lines += [
-            f"| {r['repeat']} | {r['rerun_by']} | {r['rerun_s']} | {r['state']} | {r['done_s']} |"
-            for r in rows
+            report.markdown_table(
+                ["repeat", "re-run by", "seconds until re-run", "state", "seconds until done"],
+                ([r[k] for k in ("repeat", "rerun_by", "rerun_s", "state", "done_s")] for r in rows),
+                "rlrlr",
+            ),
         ]
         lines += [
             "",
@@ -606,9 +621,8 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= args.jobs <= 150:
         ap.error("--jobs: 1 to 150 (one listing page holds a batch and its warm-ups)")
     from bench.pgcluster import running_cluster
-    from bench.report import machine
 
-    result: dict[str, Any] = {"lease_s": args.lease_s, "job_s": args.job_s, "machine": machine()}
+    result: dict[str, Any] = {"lease_s": args.lease_s, "job_s": args.job_s, "machine": report.machine()}
     with running_cluster(durable=True) as cluster:
         if "store" in args.parts:
             result["store"] = store_overhead(cluster, jobs=args.store_jobs)
@@ -626,12 +640,9 @@ def main(argv: list[str] | None = None) -> int:
                 rounds=args.rounds,
             )
     command = "etamp bench coordinators " + " ".join(argv if argv is not None else sys.argv[1:])
-    text = render(result, command.strip())
-    print(text)
+    text = render(result, command.strip()) + "\n"
     if args.write:
-        RESULTS.mkdir(parents=True, exist_ok=True)
-        (RESULTS / "coordinators.md").write_text(text + "\n")
-        (RESULTS / "coordinators.json").write_text(
-            json.dumps({"command": command.strip(), **result}, indent=1) + "\n"
-        )
+        report.write_table(RESULTS, "coordinators", text, {"command": command.strip(), **result})
+    else:
+        print(text)
     return 0

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import datetime as dt
 import json
 import os
 import platform
@@ -34,14 +33,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bench import dispatch_round
+from bench import dispatch_round, report
 from domains.backends import get_backend
 from services.bus.pool import PoolError
 from services.coordinator.local_workers import embedded_pool
 from services.planner.evaluation import EvalRequest
 
 HERE = Path(__file__).resolve().parents[1]
-RESULTS = HERE / "bench" / "results"
 SLEEP_SCENE = dispatch_round.SLEEP_SCENE
 KNEE = 0.9  # the share of ideal a fleet must keep to be below the knee
 
@@ -267,15 +265,7 @@ def security_main(args: argparse.Namespace) -> int:
             f"process, interleaved within each repeat; {_machine()} at the end.",
         ]
     )
-    print(text)
-    if args.write:
-        out = args.out or RESULTS / dt.date.today().isoformat()
-        out.mkdir(parents=True, exist_ok=True)
-        (out / f"{args.name}.md").write_text(text + "\n")
-        (out / f"{args.name}.json").write_text(
-            json.dumps({"security": row, "args": vars(args), "load": os.getloadavg()}, indent=2, default=str)
-            + "\n"
-        )
+    _write(args, text + "\n", {"security": row, "args": vars(args), "load": os.getloadavg()})
     return 0 if row["cost_sleep"] < 0.10 else 1
 
 
@@ -348,15 +338,16 @@ OVERHEAD_COLS = [
 ]
 
 
-def _fmt(value: Any, f: str) -> str:
-    return "-" if value is None else format(value, f)
+table = report.columns_table
 
 
-def table(rows: list[dict[str, Any]], cols: list[tuple[str, str, str]]) -> str:
-    head = "| " + " | ".join(t for _, t, _ in cols) + " |"
-    sep = "|" + "|".join("---:" for _ in cols) + "|"
-    body = ["| " + " | ".join(_fmt(r.get(k), f) for k, _, f in cols) + " |" for r in rows]
-    return "\n".join([head, sep, *body])
+def _write(args: argparse.Namespace, text: str, data: dict[str, Any]) -> None:
+    """With ``--write``: ``NAME.md`` and ``NAME.json`` in ``--out`` (default today's results folder, via
+    report.write_table, which prints the table); else the table on stdout."""
+    if args.write:
+        report.write_table(args.out, args.name, text, data)
+    else:
+        print(text)
 
 
 def _spec(args: argparse.Namespace) -> dict[str, Any]:
@@ -448,15 +439,7 @@ def against_main(args: argparse.Namespace) -> int:
             "",
         ]
     )
-    print(text)
-    if args.write:
-        out = args.out or RESULTS / dt.date.today().isoformat()
-        out.mkdir(parents=True, exist_ok=True)
-        (out / f"{args.name}.md").write_text(text)
-        (out / f"{args.name}.json").write_text(
-            json.dumps({"runs": runs, "args": {**vars(args), "against": str(src)}}, indent=1, default=str)
-            + "\n"
-        )
+    _write(args, text, {"runs": runs, "args": {**vars(args), "against": str(src)}})
     return 0
 
 
@@ -576,27 +559,8 @@ def main(argv: list[str] | None = None) -> int:
                 ],
             ),
         ]
-    text = "\n".join(md)
-    print(text)
-    if args.write:
-        out = args.out or RESULTS / dt.date.today().isoformat()
-        out.mkdir(parents=True, exist_ok=True)
-        (out / f"{args.name}.md").write_text(text + "\n")
-        (out / f"{args.name}.json").write_text(
-            json.dumps(
-                {
-                    "rounds": rounds,
-                    "fleet": fleet,
-                    "overhead": ovh,
-                    "memory": mem,
-                    "real": reals,
-                    "args": vars(args),
-                },
-                indent=1,
-                default=str,
-            )
-            + "\n"
-        )
+    data = {"rounds": rounds, "fleet": fleet, "overhead": ovh, "memory": mem, "real": reals}
+    _write(args, "\n".join(md) + "\n", {**data, "args": vars(args)})
     return 0
 
 

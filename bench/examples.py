@@ -79,16 +79,19 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
         "",
         f"Command: `{command}`",
         "",
-        "| problem | seeds | valid plans | median (s) | max (s) | actions | costs |",
-        "|---|---:|---:|---:|---:|---|---|",
+        report.markdown_table(
+            ["problem", "seeds", "valid plans", "median (s)", "max (s)", "actions", "costs"],
+            (
+                [
+                    *(s[k] for k in ("problem", "seeds", "valid", "median_s", "max_s")),
+                    ", ".join(map(str, s["actions"])),
+                    ", ".join(f"{c:.2f}" for c in s["costs"]),
+                ]
+                for s in rows
+            ),
+            "lrrrrll",
+        ),
     ]
-    for s in rows:
-        costs = ", ".join(f"{c:.2f}" for c in s["costs"])
-        actions = ", ".join(map(str, s["actions"]))
-        lines.append(
-            f"| {s['problem']} | {s['seeds']} | {s['valid']} | {s['median_s']} | {s['max_s']} | "
-            f"{actions} | {costs} |"
-        )
     failures = [f"- {s['problem']}: {why}" for s in rows for why in s["failures"]]
     lines += ["", "A valid plan: one that the package's replay and validate hook accept (`etamp validate`)."]
     lines += ["Time: the whole job in process (skeleton stage, search, plan file), after one warm-up run."]

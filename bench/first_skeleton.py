@@ -97,32 +97,33 @@ def table(rows: list[dict[str, Any]], command: str, repeats: int, against: Path 
         f"Command: `{command}`",
         "",
     ]
+
+    def met(r: dict[str, Any]) -> str:
+        return "yes" if r["wall_s"] < TARGET_S else "no"
+
     if against is None:
-        lines += [
-            "| task | wall (s) | Python CPU (s) | planner CPU (s) | < 1 s |",
-            "|---|---:|---:|---:|---|",
-        ]
-        for r in rows:
-            met = "yes" if r["wall_s"] < TARGET_S else "no"
-            lines.append(
-                f"| {r['task']} | {r['wall_s']} | {r['python_cpu_s']} | {r['planner_cpu_s']} | {met} |"
-            )
+        header = ["task", "wall (s)", "Python CPU (s)", "planner CPU (s)", "< 1 s"]
+        cells = [[r["task"], r["wall_s"], r["python_cpu_s"], r["planner_cpu_s"], met(r)] for r in rows]
+        lines.append(report.markdown_table(header, cells, "lrrrl"))
     else:
-        lines += [
-            f"This tree against `{against}` (alternating ABBA).",
-            "",
-            "| task | wall (s) | wall, other (s) | wall ratio | Python CPU (s) | other (s) | CPU ratio "
-            "| same first plan | < 1 s |",
-            "|---|---:|---:|---:|---:|---:|---:|---|---|",
+        header = ["task", "wall (s)", "wall, other (s)", "wall ratio", "Python CPU (s)", "other (s)"]
+        header += ["CPU ratio", "same first plan", "< 1 s"]
+        cells = [
+            [
+                r["task"],
+                r["wall_s"],
+                r["wall_other_s"],
+                report.ratio(r["wall_s"], r["wall_other_s"]),
+                r["python_cpu_s"],
+                r["python_cpu_other_s"],
+                report.ratio(r["python_cpu_s"], r["python_cpu_other_s"]),
+                "yes" if r["same_first_plan"] else "no",
+                met(r),
+            ]
+            for r in rows
         ]
-        for r in rows:
-            met = "yes" if r["wall_s"] < TARGET_S else "no"
-            lines.append(
-                f"| {r['task']} | {r['wall_s']} | {r['wall_other_s']} | "
-                f"{r['wall_s'] / r['wall_other_s']:.2f} | {r['python_cpu_s']} | {r['python_cpu_other_s']} | "
-                f"{r['python_cpu_s'] / r['python_cpu_other_s']:.2f} | "
-                f"{'yes' if r['same_first_plan'] else 'no'} | {met} |"
-            )
+        lines += [f"This tree against `{against}` (alternating ABBA).", ""]
+        lines.append(report.markdown_table(header, cells, "lrrrrrrll"))
     return "\n".join(lines) + "\n"
 
 

@@ -29,6 +29,8 @@ from typing import Any
 import httpx
 import psutil
 
+from bench import report
+
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results"
 ETAMP = [sys.executable, "-c", "import sys; from services.cli import main; sys.exit(main())"]
@@ -250,14 +252,6 @@ def submission(posts: int) -> list[dict[str, Any]]:
     return rows
 
 
-def table(rows: list[dict[str, Any]], cols: list[tuple[str, str, str]]) -> str:
-    head = "| " + " | ".join(t for _, t, _ in cols) + " |"
-    sep = "|" + "|".join("---:" for _ in cols) + "|"
-    return "\n".join(
-        [head, sep, *("| " + " | ".join(format(r[k], f) for k, _, f in cols) + " |" for r in rows)]
-    )
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="etamp bench hardening", description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=4, help="local workers of `etamp serve` (default 4)")
@@ -271,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         f"## Shutdown and supervision (`etamp serve --workers {args.workers}`, median of {args.repeats}, "
         "max in brackets)",
         "",
-        table(
+        report.columns_table(
             [
                 {"what": k, "s": f"{life[k]:.2f} ({life['max'][k]:.2f})", "target": t}
                 for k, t in (
@@ -292,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
         f"## Submission checks (POST /jobs answered, median and max of {args.posts}; "
         "target < 50 ms for a 422)",
         "",
-        table(
+        report.columns_table(
             subs,
             [
                 ("case", "defect", "s"),
@@ -302,14 +296,12 @@ def main(argv: list[str] | None = None) -> int:
             ],
         ),
     ]
-    text = "\n".join(md)
-    print(text)
+    text = "\n".join(md) + "\n"
     if args.write:
-        RESULTS.mkdir(exist_ok=True)
-        (RESULTS / "hardening.md").write_text(text + "\n")
-        (RESULTS / "hardening.json").write_text(
-            json.dumps({"lifecycle": life, "submission": subs, "args": vars(args)}, indent=2) + "\n"
-        )
+        data = {"lifecycle": life, "submission": subs, "args": vars(args)}
+        report.write_table(RESULTS, "hardening", text, data)
+    else:
+        print(text)
     ok = (
         life["max"]["sigterm_job_s"] < 10
         and life["max"]["respawn_live_s"] < 5

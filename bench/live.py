@@ -380,30 +380,42 @@ def table(cost: list[dict[str, Any]], lat: list[dict[str, Any]], command: str) -
         "extra CPU with viewers over the planning's CPU. All in this one run. Targets: the relay adds < 5%",
         "(1 viewer), 5 viewers < 5%.",
         "",
-        "| task | viewers | runs | planning (s) | ratio | planning CPU (s) | loop CPU (s) | relay share | "
-        "recording (KiB) | relayed (MiB) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for r in cost:
-        lines.append(
-            f"| {r['task']} | {r['viewers']} | {r['runs']} | {r['planning_s']:.2f} | "
-            f"{r['planning_ratio']:.3f} | {r['planning_cpu_s']:.2f} | {r['loop_cpu_s']:.3f} | "
-            f"{r['relay_share']:+.2%} | {r['recording_kb']:.0f} | {r['relayed_mb']:.1f} |"
-        )
-    lines += [
+        report.markdown_table(
+            [
+                *("task", "viewers", "runs", "planning (s)", "ratio", "planning CPU (s)", "loop CPU (s)"),
+                *("relay share", "recording (KiB)", "relayed (MiB)"),
+            ],
+            (
+                [
+                    r["task"],
+                    r["viewers"],
+                    r["runs"],
+                    f"{r['planning_s']:.2f}",
+                    f"{r['planning_ratio']:.3f}",
+                    f"{r['planning_cpu_s']:.2f}",
+                    f"{r['loop_cpu_s']:.3f}",
+                    f"{r['relay_share']:+.2%}",
+                    f"{r['recording_kb']:.0f}",
+                    f"{r['relayed_mb']:.1f}",
+                ]
+                for r in cost
+            ),
+            "lrrrrrrrrr",
+        ),
         "",
         "Latency from a logged event (its log call) to the first piece of the live stream after it, at an",
         "HTTP client and in chromium (the dashboard's job page; a piece counts when the embedded viewer",
         "takes it from the stream, so a viewer busy drawing adds its delay). Target < 1 s.",
         "",
-        "| where | events | median (ms) | p90 (ms) | max (ms) |",
-        "|---|---:|---:|---:|---:|",
+        report.markdown_table(
+            ["where", "events", "median (ms)", "p90 (ms)", "max (ms)"],
+            (
+                [x["where"], x["received"], *(f"{x[k] * 1e3:.0f}" for k in ("median_s", "p90_s", "max_s"))]
+                for x in lat
+            ),
+            "lrrrr",
+        ),
     ]
-    for x in lat:
-        lines.append(
-            f"| {x['where']} | {x['received']} | {x['median_s'] * 1e3:.0f} | {x['p90_s'] * 1e3:.0f} | "
-            f"{x['max_s'] * 1e3:.0f} |"
-        )
     return "\n".join(lines) + "\n"
 
 
@@ -445,15 +457,8 @@ def main(argv: list[str] | None = None) -> int:
         print("relay cost ...", file=sys.stderr, flush=True)
         cost = relay_cost(args.tasks, args.viewers, args.repeats, tmp)
     out = args.out or RESULTS / dt.date.today().isoformat() / "live"
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "live.json").write_text(
-        json.dumps(
-            {"relay_cost": cost, "latency": lat, "command": command, "machine": report.machine()}, indent=1
-        )
-    )
-    text = table(cost, lat, command)
-    (out / "table.md").write_text(text)
-    print(text)
+    data = {"relay_cost": cost, "latency": lat, "command": command, "machine": report.machine()}
+    report.write_table(out, "table", table(cost, lat, command), data, data_name="live")
     return 0
 
 

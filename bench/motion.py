@@ -176,11 +176,7 @@ def measure(task: str, seeds: int) -> list[dict[str, Any]]:
 
 
 def table(rows: list[dict[str, Any]], command: str) -> str:
-    lines = [
-        "| task | kind | problems | solved (new / old) | CPU median ms (new / old) | ratio | CPU p90 ms "
-        "(new / old) | wall median ms (new / old) | rejected by the full check |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
-    ]
+    cells: list[list[Any]] = []
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["task"], r["kind"]), []).append(r)
@@ -190,12 +186,22 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
         p90 = {k: report.percentile([r[f"{k}_cpu_ms"] for r in grp], 90) for k in ("new", "old")}
         wall = {k: statistics.median(r[f"{k}_wall_ms"] for r in grp) for k in ("new", "old")}
         solved = f"{sum(r['new_ok'] for r in grp)} / {sum(r['old_ok'] for r in grp)}"
-        lines.append(
-            f"| {task} | {kind} | {len(grp)} | {solved} "
-            f"| {med['new']:.2f} / {med['old']:.2f} | x{med['old'] / max(med['new'], 1e-9):.1f} "
-            f"| {p90['new']:.2f} / {p90['old']:.2f} | {wall['new']:.2f} / {wall['old']:.2f} "
-            f"| {sum(r['rejected'] for r in grp)} |"
+        cells.append(
+            [
+                task,
+                kind,
+                len(grp),
+                solved,
+                f"{med['new']:.2f} / {med['old']:.2f}",
+                f"x{med['old'] / max(med['new'], 1e-9):.1f}",
+                f"{p90['new']:.2f} / {p90['old']:.2f}",
+                f"{wall['new']:.2f} / {wall['old']:.2f}",
+                sum(r["rejected"] for r in grp),
+            ]
         )
+    header = ["task", "kind", "problems", "solved (new / old)", "CPU median ms (new / old)", "ratio"]
+    header += ["CPU p90 ms (new / old)", "wall median ms (new / old)", "rejected by the full check"]
+    lines = [report.markdown_table(header, cells, "llrrrrrrr")]
     base = [r["new_cpu_ms"] for r in rows if r["kind"].startswith("base")]
     verdict = ""
     if base:

@@ -99,10 +99,10 @@ def main(argv: list[str] | None = None) -> int:
     text = (
         f"# The package layer's cost per evaluation (medians of {args.repeats} x {args.n})\n\n"
         f"Command: `{command}`\n\n"
-        "| stream | function alone (us) | through the package layer (us) | overhead (us) |\n"
-        "|---|---:|---:|---:|\n"
-        + "\n".join(
-            f"| {r['stream']} | {r['direct_us']} | {r['package_us']} | {r['overhead_us']} |" for r in rows
+        + report.markdown_table(
+            ["stream", "function alone (us)", "through the package layer (us)", "overhead (us)"],
+            ([r["stream"], r["direct_us"], r["package_us"], r["overhead_us"]] for r in rows),
+            "lrrr",
         )
         + "\n\nTarget: under 1 ms (1000 us) of overhead per evaluation.\n"
     )

@@ -131,7 +131,7 @@ def write_report(rows: list[dict[str, Any]], out: Path, command: str) -> str:
         "for its timeouts); the dotted line is the budget; a label gives the success rate where below 100%.\n"
         + (f"\nFailures by kind:\n\n{notes}\n" if notes else "")
     )
-    (out / "table.md").write_text(text)
+    report.write_table(out, "table", text)  # the data: runs.csv, written as it ran
     return text
 
 
@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         rows = [row for f in args.from_csv for row in read_csv(f)]
         if len(args.from_csv) > 1:  # keep the merged rows beside the table they make
             write_csv(rows, out / "runs.csv")
-        print(write_report(rows, out, command))
+        write_report(rows, out, command)
         return 0
     quick = QUICK if args.quick else {}
     try:
@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     report.write_machine(out / "machine.json")
     print(f"{len(runs)} runs, at most {len(runs) * budget / 60:.0f} min; results in {out}", flush=True)
     rows = run_series(runs, csv_path=out / "runs.csv", progress=not args.no_progress, title="paper suite")
-    print(write_report(rows, out, command))
+    write_report(rows, out, command)
     return 0
 
 

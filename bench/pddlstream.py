@@ -200,13 +200,19 @@ def table(cells: list[dict[str, Any]], command: str, rounds: int, budget: float,
         f"Machine: {os.cpu_count()} cores, load average {load[0]:.1f} at the start and {load[1]:.1f} at the",
         "end (a shared machine: other work ran beside both systems alike).",
         "",
-        "| problem | PDDLStream Adaptive | etamp | etamp / PDDLStream | met |",
-        "|---|---|---|---:|---|",
+        report.markdown_table(
+            ["problem", "PDDLStream Adaptive", "etamp", "etamp / PDDLStream", "met"],
+            (
+                [
+                    *(c["row"], _cell(c["pddlstream"]), _cell(c["etamp"])),
+                    f"x{c['ratio']:.2f}" if c["ratio"] is not None else "",
+                    {True: "yes", False: "no", None: ""}[c["met"]],
+                ]
+                for c in cells
+            ),
+            "lllrl",
+        ),
     ]
-    for c in cells:
-        ratio = f"x{c['ratio']:.2f}" if c["ratio"] is not None else ""
-        met = {True: "yes", False: "no", None: ""}[c["met"]]
-        lines.append(f"| {c['row']} | {_cell(c['pddlstream'])} | {_cell(c['etamp'])} | {ratio} | {met} |")
     return "\n".join(lines) + "\n"
 
 

@@ -120,13 +120,10 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
     for r in rows:
         r.setdefault("workers", 0)
     summaries = report.summarize(rows, ("task", "planner", "workers"))
-    head = (
-        "| task | planner | workers | seeds | success | median (s) | p90 (s) | first skeleton (s) | "
-        "evaluations (median) | eval ms (mean) | skeleton planner | target | met | first < 1 s | "
-        "paper (s) |\n"
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---|---|---:|"
-    )
-    lines, kinds = [], []
+    header = ["task", "planner", "workers", "seeds", "success", "median (s)", "p90 (s)", "first skeleton (s)"]
+    header += ["evaluations (median)", "eval ms (mean)", "skeleton planner", "target", "met", "first < 1 s"]
+    lines: list[list[Any]] = []
+    kinds: list[list[Any]] = []
     for s in summaries:
         runs = [
             r
@@ -155,14 +152,16 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
         fast_first = "" if first is None else ("yes" if first < FIRST_SKELETON_TARGET_S else "no")
         paper = PAPER_S.get(s["task"]) if s["planner"] == "eTAMP" else None
         lines.append(
-            f"| {s['task']} | {s['planner']} | {s['workers']} | {s['runs']} | {s['success_rate']:.0%} | "
-            f"{report._fmt(s['median_s'])} | {report._fmt(s['p90_s'])} | {report._fmt(first)} | "
-            f"{statistics.median(evals) if evals else ''} | {report._fmt(eval_ms)} | "
-            f"{', '.join(used)} | {want} | {met} | {fast_first} | {'' if paper is None else f'{paper:g}'} |"
+            [
+                *(s["task"], s["planner"], s["workers"], s["runs"], f"{s['success_rate']:.0%}"),
+                *(report._fmt(s["median_s"]), report._fmt(s["p90_s"]), report._fmt(first)),
+                *(statistics.median(evals) if evals else "", report._fmt(eval_ms), ", ".join(used)),
+                *(want, met, fast_first, "" if paper is None else f"{paper:g}"),
+            ]
         )
         per_kind = ", ".join(f"{k} {1000 * sec / n:.1f} ms x{n}" for k, (n, sec) in _kinds(runs).items() if n)
         if per_kind:
-            kinds.append(f"| {s['task']} | {s['workers']} | {per_kind} |")
+            kinds.append([s["task"], s["workers"], per_kind])
     notes = report.failure_notes(summaries)
     return (
         f"# Planning benchmark\n\nCommand: `{command}`\n\n"
@@ -173,13 +172,12 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
         "success rate and the median under the target (and the evaluation cost where one is set). Budget\n"
         "per run: "
         f"{max(float(r['budget_s']) for r in rows):g} s.\n\n"
-        + head
-        + "\n"
-        + "\n".join(lines)
+        + report.markdown_table([*header, "paper (s)"], lines, "llrrrrrrrrllllr")
         + "\n"
         + (
             "\nTime per stream kind (mean per evaluation x evaluations, all runs of the row):\n\n"
-            "| task | workers | stream kinds |\n|---|---:|---|\n" + "\n".join(kinds) + "\n"
+            + report.markdown_table(["task", "workers", "stream kinds"], kinds, "lrl")
+            + "\n"
             if kinds
             else ""
         )
@@ -194,10 +192,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.from_csv.is_file():
             print(f"error: no such runs.csv: {args.from_csv}", file=sys.stderr)
             return 2
-        text = table(read_csv(args.from_csv), command)
-        (args.out or args.from_csv.parent).mkdir(parents=True, exist_ok=True)
-        ((args.out or args.from_csv.parent) / "table.md").write_text(text)
-        print(text)
+        report.write_table(args.out or args.from_csv.parent, "table", table(read_csv(args.from_csv), command))
         return 0
     try:
         tasks = [parse_task(t) for t in args.tasks]
@@ -224,9 +219,7 @@ def main(argv: list[str] | None = None) -> int:
     report.write_machine(out / "machine.json")
     print(f"{len(runs)} runs, at most {len(runs) * args.budget / 60:.0f} min; results in {out}", flush=True)
     rows = run_series(runs, csv_path=out / "runs.csv", progress=not args.no_progress, title="bench plan")
-    text = table(rows, command)
-    (out / "table.md").write_text(text)
-    print(text)
+    report.write_table(out, "table", table(rows, command))  # the data: runs.csv, written as it ran
     return 0
 
 

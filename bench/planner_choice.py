@@ -57,8 +57,6 @@ def table(rows: list[dict[str, Any]], k: int, timeout_s: float, command: str) ->
         f"# Which top-k planner (`--planner auto`): top-{k} at the first planning level, "
         f"{timeout_s:g} s limit\n\n"
         f"Command: `{command}`\n\n"
-        "| task | first plan (actions) | first plan (s) | objects | operators | K* (s) | SymK (s) | auto |\n"
-        "|---|---:|---:|---:|---:|---:|---:|---|"
     )
 
     def t(r: dict[str, Any], planner: str) -> str:
@@ -66,12 +64,21 @@ def table(rows: list[dict[str, Any]], k: int, timeout_s: float, command: str) ->
             return f"{r[f'{planner}_status']} ({r[f'{planner}_plans']} plans)"
         return f"{r[f'{planner}_s']:.2f}"
 
-    lines = [
-        f"| {r['task']} | {r['first_plan_steps']} | {r['first_plan_s']:.2f} | {r['objects']} | "
-        f"{r['operators']} | {t(r, 'kstar')} | {t(r, 'symk')} | {r['auto']} |"
+    header = ["task", "first plan (actions)", "first plan (s)", "objects", "operators", "K* (s)", "SymK (s)"]
+    cells = [
+        [
+            r["task"],
+            r["first_plan_steps"],
+            f"{r['first_plan_s']:.2f}",
+            r["objects"],
+            r["operators"],
+            t(r, "kstar"),
+            t(r, "symk"),
+            r["auto"],
+        ]
         for r in rows
     ]
-    return head + "\n" + "\n".join(lines) + "\n"
+    return head + report.markdown_table([*header, "auto"], cells, "lrrrrrrl") + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:

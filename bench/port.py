@@ -87,20 +87,18 @@ def table(rows: list[dict[str, Any]], command: str, seeds: int, budget: float) -
         + ", ".join(f"{x:.2f}" for x in os.getloadavg())
         + ".",
         "",
-        "| problem | valid plans | median wall (s) | median job time (s) | start-up and exit (s) "
-        "| failures |",
-        "|---|---:|---:|---:|---:|---|",
     ]
+    cells = []
     for problem in dict.fromkeys(r["problem"] for r in rows):
         runs = [r for r in rows if r["problem"] == problem]
         ok = [r for r in runs if r["valid"]]
         wall = statistics.median(r["wall_s"] for r in ok) if ok else None
         job = statistics.median(r["job_s"] for r in ok) if ok else None
         why = sorted({(r["reason"] or "")[:90] for r in runs if not r["valid"]})
-        lines.append(
-            f"| {problem} | {len(ok)}/{len(runs)} | {_f(wall)} | {_f(job)} | "
-            f"{_f(wall - job if wall is not None and job is not None else None)} | {'; '.join(why)} |"
-        )
+        startup = wall - job if wall is not None and job is not None else None
+        cells.append([problem, f"{len(ok)}/{len(runs)}", _f(wall), _f(job), _f(startup), "; ".join(why)])
+    header = ["problem", "valid plans", "median wall (s)", "median job time (s)", "start-up and exit (s)"]
+    lines.append(report.markdown_table([*header, "failures"], cells, "lrrrrl"))
     return "\n".join(lines) + "\n"
 
 

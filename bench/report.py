@@ -9,7 +9,7 @@ import os
 import platform
 import statistics
 import subprocess
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -108,18 +108,18 @@ def _fmt(x: float | None) -> str:
 
 def paper_table(summaries: list[dict[str, Any]]) -> str:
     """The paper-suite table: ours per task/planner/workers, the paper's eTAMP and Adaptive figures beside."""
-    head = (
-        "| task | planner | workers | runs | success | median (s) | mean (s) | p90 (s) | "
-        "paper eTAMP (s) | paper Adaptive PDDLStream (s) |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"
-    )
-    lines = [
-        f"| {s['task']} | {s['planner']} | {s['workers']} | {s['runs']} | {s['success_rate']:.0%} | "
-        f"{_fmt(s['median_s'])} | {_fmt(s['mean_s'])} | {_fmt(s['p90_s'])} | "
-        f"{PAPER_ETAMP.get(s['task'], '') if s['planner'] == 'eTAMP' else ''} | "
-        f"{PAPER_ADAPTIVE.get(s['task'], '') if s['planner'] == 'eTAMP' else ''} |"
+    header = ["task", "planner", "workers", "runs", "success", "median (s)", "mean (s)", "p90 (s)"]
+    cells = [
+        [
+            *(s["task"], s["planner"], s["workers"], s["runs"], f"{s['success_rate']:.0%}"),
+            *(_fmt(s["median_s"]), _fmt(s["mean_s"]), _fmt(s["p90_s"])),
+            PAPER_ETAMP.get(s["task"], "") if s["planner"] == "eTAMP" else "",
+            PAPER_ADAPTIVE.get(s["task"], "") if s["planner"] == "eTAMP" else "",
+        ]
         for s in summaries
     ]
-    return head + "\n" + "\n".join(lines) + "\n"
+    header += ["paper eTAMP (s)", "paper Adaptive PDDLStream (s)"]
+    return markdown_table(header, cells, "llrrrrrrrr") + "\n"
 
 
 def failure_notes(summaries: list[dict[str, Any]]) -> str:
@@ -256,12 +256,45 @@ def check_comparison(parser: Any, args: Any) -> None:
         parser.error(f"--against {args.against}: not a source tree of this project (no services/planner)")
 
 
-def write_table(out: Path | None, name: str, text: str, data: Any) -> Path:
-    """``NAME.md`` (the table, also printed) and ``NAME.json`` (the data) in ``out``, by default today's
-    folder of bench/results; returns the folder."""
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]], align: str) -> str:
+    """A markdown table (no trailing newline): the ``header`` cells, then a line per row, each cell as
+    ``str``; ``align`` has a letter per column, ``l`` (left) or ``r`` (right, for numbers)."""
+    if len(align) != len(header) or set(align) - {"l", "r"}:
+        raise ValueError(f"align {align!r}: one l or r for each of the {len(header)} columns")
+    lines = [
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join("---:" if a == "r" else "---" for a in align) + "|",
+    ]
+    for row in rows:
+        cells = [str(c) for c in row]
+        if len(cells) != len(header):
+            raise ValueError(f"a row of {len(cells)} cells in a table of {len(header)} columns: {cells}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def columns_table(rows: Iterable[dict[str, Any]], cols: Sequence[tuple[str, str, str]]) -> str:
+    """A markdown table of ``rows`` by column specs ``(key, title, format spec)``, all right-aligned; a
+    missing or None value reads ``-``."""
+    cells = (["-" if r.get(k) is None else format(r[k], f) for k, _, f in cols] for r in rows)
+    return markdown_table([t for _, t, _ in cols], cells, "r" * len(cols))
+
+
+def ratio(this: float, other: float) -> str:
+    """``this / other`` to two decimals: the cell of a comparison table (this tree against another)."""
+    return f"{this / other:.2f}"
+
+
+def write_table(
+    out: Path | None, name: str, text: str, data: Any = None, *, data_name: str | None = None
+) -> Path:
+    """``NAME.md`` (the table, also printed) and ``DATA_NAME.json`` (the data, ``NAME`` by default; none
+    when ``data`` is None) in ``out``, by default today's folder of bench/results; returns the folder."""
     folder = out or RESULTS / dt.date.today().isoformat()
     folder.mkdir(parents=True, exist_ok=True)
     (folder / f"{name}.md").write_text(text)
-    (folder / f"{name}.json").write_text(json.dumps(data, indent=1))
+    if data is not None:
+        text_of = json.dumps(data, indent=1, default=str)  # default: paths and the like among the arguments
+        (folder / f"{data_name or name}.json").write_text(text_of + "\n")
     print(text)
     return folder

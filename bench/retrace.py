@@ -96,9 +96,8 @@ def main(argv: list[str] | None = None) -> int:
         "(a bigger request returns the earlier plans again and the stage collects afresh).",
         f"Machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end.",
         "",
-        "| task | tree | plans | skeletons | top-k (s) | retrace (s) | per plan (ms) | total (s) |",
-        "|---|---|---:|---:|---:|---:|---:|---:|",
     ]
+    cells = []
     for name, by_tree in results.items():
         for label, runs in by_tree.items():
 
@@ -106,10 +105,20 @@ def main(argv: list[str] | None = None) -> int:
                 return statistics.median(float(r.get(key, r["plans"])) for r in runs)
 
             per = 1000 * med("retrace") / max(1.0, med("plans_total"))
-            lines.append(
-                f"| {name} | {label} | {med('plans'):.0f} | {med('skeletons'):.0f} | {med('topk'):.3f} | "
-                f"{med('retrace'):.3f} | {per:.2f} | {med('total'):.3f} |"
+            cells.append(
+                [
+                    name,
+                    label,
+                    f"{med('plans'):.0f}",
+                    f"{med('skeletons'):.0f}",
+                    f"{med('topk'):.3f}",
+                    f"{med('retrace'):.3f}",
+                    f"{per:.2f}",
+                    f"{med('total'):.3f}",
+                ]
             )
+    header = ["task", "tree", "plans", "skeletons", "top-k (s)", "retrace (s)", "per plan (ms)", "total (s)"]
+    lines.append(report.markdown_table(header, cells, "llrrrrrr"))
     if args.against:
         lines += ["", f"'against': {args.against}"]
     text = "\n".join(lines + ([""] + [f"- {n}" for n in notes] if notes else [])) + "\n"

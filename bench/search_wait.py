@@ -50,9 +50,11 @@ def main(argv: list[str] | None = None) -> int:
         f"`etamp bench search_wait --calls {args.calls}`; {os.cpu_count()} cores, load average "
         f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f}",
         "",
-        "| in flight | CPU us per wait() | wake-ups/s one core allows |",
-        "|---:|---:|---:|",
-        *(f"| {r['in_flight']} | {r['us_per_wait']:.1f} | {r['max_wakeups_per_s']:.0f} |" for r in rows),
+        report.markdown_table(
+            ["in flight", "CPU us per wait()", "wake-ups/s one core allows"],
+            ([r["in_flight"], f"{r['us_per_wait']:.1f}", f"{r['max_wakeups_per_s']:.0f}"] for r in rows),
+            "rrr",
+        ),
         "",
     ]
     report.write_table(args.out, "search_wait", "\n".join(lines), {"rows": rows, "load": load})

@@ -24,6 +24,8 @@ import sys
 import time
 from pathlib import Path
 
+from bench import report
+
 HERE = Path(__file__).resolve().parents[1]
 
 ROWS: list[tuple[str, int]] = [
@@ -76,16 +78,15 @@ def table(rows: list[dict], planner: str, k: int, repeats: int) -> str:
         f"Skeleton stage, k={k}, planner={planner}, median of {repeats} "
         f"({platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, "
         f"Python {platform.python_version()})\n\n"
-        "| task | wall (s) | min wall (s) | CPU (s) | expansion (s) | top-k (s) | retrace (s) "
-        "| skeletons | level | objects |\n"
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     )
-    lines = [
-        f"| {r['task']} | {r['wall']:.3f} | {r['min']:.3f} | {r['cpu']:.3f} | {r['expansion']:.3f} | "
-        f"{r['topk']:.3f} | {r['retrace']:.3f} | {r['skeletons']} | {r['level']} | {r['objects']} |"
-        for r in rows
+    timed = ("wall", "min", "cpu", "expansion", "topk", "retrace")
+    cells = [
+        [r["task"], *(f"{r[k]:.3f}" for k in timed), r["skeletons"], r["level"], r["objects"]] for r in rows
     ]
-    return head + "\n" + "\n".join(lines) + "\n"
+    header = ["task", "wall (s)", "min wall (s)", "CPU (s)", "expansion (s)", "top-k (s)", "retrace (s)"]
+    return (
+        head + report.markdown_table([*header, "skeletons", "level", "objects"], cells, "lrrrrrrrrr") + "\n"
+    )
 
 
 _ONE_RUN = """
@@ -129,11 +130,8 @@ def compare(
         f"Python {platform.python_version()})\n\n"
         "Python: CPU of the process itself (parsing, expansion, grounding, retracing); planner: CPU of its "
         "subprocesses (translator, search), whose run time on one and the same input varies by 2x here.\n\n"
-        "| task | wall (s) | wall, other (s) | wall ratio | Python CPU (s) | other (s) "
-        "| Python ratio | planner CPU (s) | other (s) | planner ratio | skeletons | same costs |\n"
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"
     )
-    lines = []
+    cells = []
     for family, bodies in rows:
         mine, other = [], []
         for i in range(repeats):  # ABBA: neither tree always runs first (after the other's memory use)
@@ -146,13 +144,28 @@ def compare(
         statuses = {r["status"] for r in (*mine, *other)}
         same = all(r["costs"] == other[0]["costs"] for r in (*mine, *other)) and statuses == {"ok"}
         note = "yes" if same else f"no ({', '.join(sorted(statuses))})"
-        lines.append(
-            f"| {family} {bodies} | {w[0]:.3f} | {w[1]:.3f} | {w[0] / w[1]:.2f} | {c[0]:.3f} | {c[1]:.3f} | "
-            f"{c[0] / c[1]:.2f} | {p[0]:.3f} | {p[1]:.3f} | {p[0] / max(p[1], 1e-9):.2f} | "
-            f"{len(mine[-1]['costs'])} | {note} |"
+        cells.append(
+            [
+                f"{family} {bodies}",
+                *(f"{w[0]:.3f}", f"{w[1]:.3f}", report.ratio(w[0], w[1])),
+                *(f"{c[0]:.3f}", f"{c[1]:.3f}", report.ratio(c[0], c[1])),
+                *(f"{p[0]:.3f}", f"{p[1]:.3f}", report.ratio(p[0], max(p[1], 1e-9))),
+                len(mine[-1]["costs"]),
+                note,
+            ]
         )
-        print(lines[-1], file=sys.stderr)
-    return head + "\n" + "\n".join(lines) + "\n"
+        print(" | ".join(map(str, cells[-1])), file=sys.stderr)  # progress: the row as it is measured
+    header = [
+        "task",
+        "wall (s)",
+        "wall, other (s)",
+        "wall ratio",
+        "Python CPU (s)",
+        "other (s)",
+        "Python ratio",
+    ]
+    header += ["planner CPU (s)", "other (s)", "planner ratio", "skeletons", "same costs"]
+    return head + report.markdown_table(header, cells, "lrrrrrrrrrrl") + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:

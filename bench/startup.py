@@ -172,10 +172,8 @@ def table(data: dict[str, Any], command: str, against: Path | None) -> str:
         f"Load average during the run: {', '.join(f'{x:.2f}' for x in data['load_average'])} (2 cores: "
         "above 2, every process waits for a core, and the wall times grow with it; the CPU times much less).",
         "",
-        "| process | wall (s) | CPU (s) | imports (s) | numpy / pybullet / rerun loaded | wall < 0.4 s |",
-        "|---|---:|---:|---:|---|---|",
-        f"| `python -c pass` (the floor) | {med['python -c pass']} | {cpu['python -c pass']} | | | |",
     ]
+    cells = [["`python -c pass` (the floor)", med["python -c pass"], cpu["python -c pass"], "", "", ""]]
     labels = {
         "this": "etamp plan, this tree",
         "against": f"etamp plan, `{against}`",
@@ -189,9 +187,16 @@ def table(data: dict[str, Any], command: str, against: Path | None) -> str:
         met = "yes" if med[name] < TARGET_S else "no"
         if name == "port":
             met = f"(numpy {imp['numpy_s']} s, PDDLStream's modules {imp['pddlstream_s']} s of the imports)"
-        lines.append(
-            f"| {labels[name]} | {med[name]} | {cpu[name]} | {imp['imports_s']} | {loaded} | {met} |"
-        )
+        cells.append([labels[name], med[name], cpu[name], imp["imports_s"], loaded, met])
+    header = [
+        "process",
+        "wall (s)",
+        "CPU (s)",
+        "imports (s)",
+        "numpy / pybullet / rerun loaded",
+        "wall < 0.4 s",
+    ]
+    lines.append(report.markdown_table(header, cells, "lrrrll"))
     if "ratio" in data:
         lines += [
             "",

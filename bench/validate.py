@@ -83,28 +83,24 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or RESULTS
     out.mkdir(parents=True, exist_ok=True)
     report.write_machine(out / "machine.json")
-    lines = [
-        "| plan | actions | states | valid (independent / pybullet) | independent (s) | pybullet replay (s) "
-        "| ratio | target (s) |",
-        "|---|---:|---:|---|---:|---:|---:|---:|",
+    header = ["plan", "actions", "states", "valid (independent / pybullet)", "independent (s)"]
+    header += ["pybullet replay (s)", "ratio", "target (s)"]
+    cells = [
+        [
+            *(r["plan"], r["actions"], r["states"], f"{r['valid']} / {r['pybullet_valid']}"),
+            *(f"{r['independent_s']:.3f}", f"{r['pybullet_s']:.3f}", f"{r['ratio']:.2f}"),
+            "" if r["target_s"] is None else f"< {r['target_s']:g}",
+        ]
+        for r in rows
     ]
-    for r in rows:
-        target = "" if r["target_s"] is None else f"< {r['target_s']:g}"
-        lines.append(
-            f"| {r['plan']} | {r['actions']} | {r['states']} | {r['valid']} / {r['pybullet_valid']} | "
-            f"{r['independent_s']:.3f} | {r['pybullet_s']:.3f} | {r['ratio']:.2f} | {target} |"
-        )
     text = (
         f"# Plan validation time\n\nCommand: `{command}`\n\n"
         f"Medians of {args.repeat} runs per plan and checker in one process, step {args.step}; "
         f"the validator's first call in the process (URDF and meshes read) took {cold:.2f} s. "
-        "Machine: machine.json.\n\n" + "\n".join(lines) + "\n"
+        "Machine: machine.json.\n\n" + report.markdown_table(header, cells, "lrrlrrrr") + "\n"
     )
-    (out / "table.md").write_text(text)
-    (out / "results.json").write_text(
-        json.dumps({"command": command, "cold_s": cold, "rows": rows}, indent=1) + "\n"
-    )
-    print(text)
+    data = {"command": command, "cold_s": cold, "rows": rows}
+    report.write_table(out, "table", text, data, data_name="results")
     return 0
 
 
