@@ -1,9 +1,9 @@
 """``etamp bench pddlstream``: eTAMP and PDDLStream itself, side by side on PDDLStream's own examples.
 
 A benchmark, never a test dependency: it uses an existing PDDLStream installation and skips, saying what it
-looked for, when there is none. Nothing of PDDLStream is in this tree; setting one up is described in the
-team's notes (a clone of caelan/pddlstream with Fast Downward built in ``downward/builds/release``, and a
-Python with numpy, scipy and pybullet for it). Where it looks:
+looked for, when there is none. Nothing of PDDLStream is in this tree; ``bash bench/pddlstream_setup.sh``
+sets one up in the cache below (a clone of caelan/pddlstream with Fast Downward built in
+``downward/builds/release``, and a Python with numpy, scipy and pybullet for it). Where it looks:
 
 - ``$ETAMP_PDDLSTREAM_HOME`` (default ``~/.cache/etamp/pddlstream/pddlstream``): the checkout, which the
   ports (``examples/pddlstream_*``) also read their domain and stream files from;

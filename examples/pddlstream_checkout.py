@@ -3,7 +3,7 @@
 A port reads the example's files from the checkout and imports its Python modules from there, unchanged:
 nothing of PDDLStream is copied into this tree. Where: ``$ETAMP_PDDLSTREAM_HOME``, by default
 ``~/.cache/etamp/pddlstream/pddlstream``, a clone of caelan/pddlstream (2c7d6f5 is the commit the ports
-were tried with; ../shared/notes/pddlstream.md says how to set one up). Its Python examples import each
+were tried with; ``bash bench/pddlstream_setup.sh`` sets one up there). Its Python examples import each
 other as ``examples.<name>...`` (PDDLStream's own ``examples`` package), so the checkout's ``examples``
 folder is added to this package's ``__path__``, after ours (our ``examples.kitchen`` stays ours), and the
 checkout to ``sys.path`` (after everything else) for its ``pddlstream`` package.
@@ -33,8 +33,8 @@ def missing(example: str = "continuous_tamp") -> str | None:
     for need in ("pddlstream/__init__.py", f"examples/{folder}/run.py"):
         if not (root / need).is_file():
             return (
-                f"no PDDLStream checkout at {root} ({need} is missing): clone caelan/pddlstream there or "
-                f"set {ENV} to a checkout"
+                f"no PDDLStream checkout at {root} ({need} is missing): run `bash bench/pddlstream_setup.sh` "
+                f"or set {ENV} to a checkout"
             )
     return None
 
