@@ -12,9 +12,9 @@ queryable, builds the world once via the family's backend and reuses it. The ``.
 ``hello`` (version, concurrency, packages, load); a coordinator of the old JSON protocol that queries it is
 told, in JSON it can read, that versions differ.
 
-Shutdown (SIGTERM): tell the pools it drains, drop the liveliness token (the pools stop sending), answer late
-arrivals with a ``draining`` error (the pool re-sends them elsewhere), finish the evaluations already held,
-then close.
+Shutdown (SIGTERM): tell the pools it drains (they stop sending), answer late arrivals with a ``draining``
+error (the pool re-sends them elsewhere), finish the evaluations already held, then drop the liveliness
+token and close.
 """
 
 from __future__ import annotations
@@ -114,6 +114,7 @@ class WorkerServer:
         self._out_lock = threading.Lock()
         self._outbox: dict[str, list[bytes]] = {}  # pool id -> entries not sent yet
         self._sending = False  # a thread is sending the outbox: others only add to it
+        self._sent = threading.Condition(self._out_lock)  # notified when the outbox has been sent
         self._idle = threading.Condition(self._lock)  # notified when nothing is held any more
         self._legacy_told = False
         self._session: zenoh.Session | None = None
@@ -162,12 +163,10 @@ class WorkerServer:
         close the session."""
         with self._lock:
             self._draining = True
+        deadline = time.monotonic() + timeout_s
         for pool in list(self._pools):  # the pools keep what it holds for it: it answers them
             self._send(pool, codec.DRAINING_ENTRY)
-        if self._token is not None:
-            self._token.undeclare()
-            self._token = None
-        deadline = time.monotonic() + timeout_s
+        self._flush(deadline)  # on the wire before anything else changes (another thread may hold the outbox)
         with self._idle:  # the held evaluations are finished first
             while self._busy and time.monotonic() < deadline:
                 self._idle.wait(max(0.01, min(0.5, deadline - time.monotonic())))
@@ -176,6 +175,13 @@ class WorkerServer:
             self._work.put(None)
         for t in self._threads:
             t.join(max(0.0, deadline - time.monotonic()))
+        # The token goes only now, after the notice and the answers: a pool hears of the token on another
+        # thread than of its messages, and a token gone before the notice reads as a worker killed mid-batch
+        # (its evaluations sent again elsewhere, run twice).
+        self._flush(deadline)
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
         # keep answering "draining" a little longer: a batch a pool sent just before it saw the token go
         # may still be on its way, and an inbox that vanished would make it look lost
         time.sleep(self.linger_s)
@@ -329,12 +335,20 @@ class WorkerServer:
                 box, self._outbox = self._outbox, {}
                 if not box:
                     self._sending = False
+                    self._sent.notify_all()
                     return
             for target, entries in box.items():
                 try:
                     self._publisher(target).put(codec.replies_message(self.worker_id, entries))
                 except Exception:  # the session is closing: the pool's timers re-send what it misses
                     log.warning("could not answer pool %s", target, exc_info=True)
+
+    def _flush(self, deadline: float) -> None:
+        """Wait until what was queued is sent, by whichever thread sends it (at most until ``deadline``)."""
+        with self._sent:
+            self._sent.wait_for(
+                lambda: not self._sending and not self._outbox, max(0.0, deadline - time.monotonic())
+            )
 
     def _publisher(self, pool: str) -> Any:
         """Only the sending thread (``_send``) calls this, so the cache needs no lock of its own."""
