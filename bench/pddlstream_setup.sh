@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up PDDLStream itself (caelan/pddlstream, Fast Downward, the pybullet examples' utilities and its own
 # Python) in a cache outside this tree, for `etamp bench pddlstream` and the ports in examples/pddlstream_*.
-# It follows ../shared/notes/pddlstream.md; nothing of PDDLStream is committed here. About 12 min on 2 cores,
+# It follows ../shared/notes/pddlstream.md; nothing of PDDLStream is committed here. A few minutes on 2 cores,
 # most of it Fast Downward (a release build with only the plugins PDDLStream's search configurations use).
 #
 #   bash bench/pddlstream_setup.sh            # into ${XDG_CACHE_HOME:-~/.cache}/etamp/pddlstream
@@ -75,7 +75,7 @@ if [[ ! -x $BUILD/bin/downward ]]; then
   )
   flags=(-DCMAKE_BUILD_TYPE=Release -DDISABLE_PLUGINS_BY_DEFAULT=YES -DUSE_LP=NO)
   for plugin in "${plugins[@]}"; do flags+=("-DPLUGIN_${plugin}_ENABLED=TRUE"); done
-  say "building Fast Downward into $BUILD (about 10 min on 2 cores)"
+  say "building Fast Downward into $BUILD (a few minutes)"
   mkdir -p "$BUILD"
   (cd "$BUILD" && cmake -G "Unix Makefiles" "${flags[@]}" ../../src > cmake.log && nice make -j"$JOBS" > make.log)
 fi
