@@ -40,15 +40,15 @@ def write_package(root: Path, name: str, example: Path, body: str) -> Path:
     return root
 
 
-def plan_and_validate(tmp_path: Path, port: str, problem: str, **kw: Any) -> None:
-    """``etamp plan --package port --problem-name problem`` succeeds and ``etamp validate`` replays the plan
-    as valid (``kw``: for :func:`etamp`)."""
+def plan_and_validate(tmp_path: Path, port: str, problem: str, *args: str, **kw: Any) -> dict[str, Any]:
+    """``etamp plan --package port --problem-name problem ARGS`` succeeds and ``etamp validate`` replays the
+    plan as valid (``kw``: for :func:`etamp`); returns the plan file."""
     out = tmp_path / "plan.json"
-    res = etamp(
-        "plan", "--package", port, "--problem-name", problem, "--budget", "120", "--out", str(out), **kw
-    )
+    plan_args = ("--package", port, "--problem-name", problem, "--budget", "120", "--out", str(out), *args)
+    res = etamp("plan", *plan_args, **kw)
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
     plan = json.loads(out.read_text())
     assert plan["status"] == "succeeded" and plan["actions"]
     res = etamp("validate", str(out), **kw)
     assert res.returncode == 0 and res.stdout.startswith("VALID"), res.stdout + res.stderr
+    return plan

@@ -54,3 +54,14 @@ def test_the_port_is_pddlstreams_own_files_and_functions() -> None:
 @pytest.mark.parametrize("problem", ["mirror", "blocked_cost"])
 def test_the_ports_problems_plan_and_replay(tmp_path: Path, problem: str) -> None:
     plan_and_validate(tmp_path, PORT, problem, timeout=240)
+
+
+@needs_checkout
+def test_cook_where_the_blocker_must_wait_for_the_goal_body(tmp_path: Path) -> None:
+    """continuous_tamp's cook, seed 4: B stands on the table where A must end and no ground pose beside A is
+    free, so A goes to the stove before B moves. The two failure hints ("move b before place(a)", "move a
+    before place(b)") are at odds taken strictly; the newest strictly and the older weakly find the plan
+    (it found none in 60 s before)."""
+    plan = plan_and_validate(tmp_path, PORT, "cook", "--seed", "4", "--search-seed", "4", timeout=240)
+    order = [(a["name"], a["symbols"][1]) for a in plan["actions"] if a["name"] in ("pick", "place")]
+    assert order[-1] == ("place", "a") and ("place", "b") in order[:-1], order  # a ends after b moved

@@ -6,9 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from services.planner.pddl.reader import parse_domain
+from services.planner.pddl.writer import GOAL_REACHED, stop_at_goal
 from services.planner.search.blocking_tests import EVIDENCE, FailingTests, action_after
 from services.planner.skeleton import ActionStep, StreamStep
-from services.planner.skeletons.hints import Hint, constrained
+from services.planner.skeletons.hints import FREED, Hint, constrained, weak_goal
 
 FILL = Path(__file__).resolve().parents[2] / "examples" / "fill1d"
 
@@ -39,3 +40,30 @@ def test_a_test_names_its_unmoved_objects_after_enough_samples():
     seen = [evidence.add(key, ({"name": "a"}, 7.0 + i, {"name": "c"}, 7.6)) for i in range(EVIDENCE + 2)]
     assert seen == [False] * (EVIDENCE - 1) + [True, False, False]  # once, at the EVIDENCE-th sample
     assert not evidence.add(("other", ()), (1,))  # per blocked action and objects
+
+
+def test_a_weak_hint_asks_for_its_last_step_freed_before_the_goal():
+    domain = parse_domain((FILL / "domain.pddl").read_text())
+    objects = {o: "object" for o in ("r0", "a", "b", "c", "pc", "red")}
+    guarded, _ = stop_at_goal(domain, ("in", "a", "red"), objects)
+    newest = Hint("place", ((0, "r0"), (1, "c")), frozenset({frozenset({"a"})}))
+    older = Hint("place", ((0, "r0"), (1, "a")), frozenset({frozenset({"c", "pc"})}))
+    init = [("atpose", "c", "pc"), ("handempty", "r0")]
+    weak, _ = constrained(guarded, [newest], objects, init, weak=[older])
+    flag = f"{FREED}-0"
+    assert weak_goal([older]) == ("and", (flag,))
+    # the newest is obeyed as before: its step waits for a
+    assert "('etamp-touched', 'a')" in str(weak.actions["place"].precondition)
+    # the older one: placing a with c gone from pc sets the flag, placing a otherwise clears it; placing
+    # another body leaves it alone
+    effect = weak.actions["place"].effect
+    when = [e for e in effect[1:] if isinstance(e, tuple) and e[0] == "when"]
+    assert [w[2] for w in when] == [(flag,), ("not", (flag,))]
+    for w in when:
+        assert ("=", "?b", "a") in w[1][1:] and "('not', ('atpose', 'c', 'pc'))" in str(w[1])
+    # the goal holds (for the guard and for our grounder) only with the flag
+    goal_axiom = next(ax for ax in weak.axioms if ax.name == GOAL_REACHED)
+    assert goal_axiom.body[-1] == ("and", (flag,))
+    assert weak.predicates[flag].params == ()
+    strict, _ = constrained(guarded, [newest, older], objects, init)
+    assert "etamp-freed" not in str(strict.actions["place"].effect)

@@ -17,6 +17,13 @@ blocker has been touched; where blockers together are the arguments of a fluent 
 longer hold either: picking ``b`` and putting it back on ``p1`` touches both and frees nothing. Its plans
 are plans of the original domain (the added facts only restrict), so the skeletons they retrace to are
 ordinary skeletons of the task.
+
+A ``weak`` hint asks for less: the last step of its name taken freed (the earlier ones as they come). A hint
+names its blocked step by the original objects among its arguments, so it blocks every step of that name:
+"move b before place(a)", learnt where ``a`` goes onto the table, also blocks placing ``a`` on the stove.
+Two such hints can be at odds ("move a before place(b)" as well, with one hand: b would be held until a is
+picked), while the plan they point to (a to the stove, b away, a to the table) obeys the newest strictly and
+the older weakly. The latest such step sets or clears a flag (conditional effects) that the goal needs.
 """
 
 from __future__ import annotations
@@ -26,10 +33,12 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from services.planner.pddl.certainty import fluent_predicates
-from services.planner.pddl.model import Action, Domain, Formula, Predicate
+from services.planner.pddl.model import Action, Axiom, Domain, Formula, Predicate
+from services.planner.pddl.writer import GOAL_MAYBE, GOAL_REACHED
 from services.planner.skeleton import ActionStep, Skeleton, is_optimistic
 
 TOUCHED = "etamp-touched"
+FREED = "etamp-freed"  # FREED-k: the k-th weak hint's step was taken freed
 
 
 @dataclass(frozen=True)
@@ -127,14 +136,18 @@ def constrained(
     hints: Sequence[Hint],
     objects: dict[str, str],
     init: Iterable[tuple[str, ...]] = (),
+    weak: Sequence[Hint] = (),
 ) -> tuple[Domain, set[str]]:
     """A copy of ``domain`` whose plans obey every hint; returns it and the objects it made constants.
-    ``init``: the problem's initial facts (the fluent ones among a blocker set's objects must be gone)."""
+    ``init``: the problem's initial facts (the fluent ones among a blocker set's objects must be gone).
+    ``weak``: hints whose last blocked step must be taken freed before the goal holds (the goal of the
+    planners must then add :func:`weak_goal`; ``domain`` comes from
+    :func:`~services.planner.pddl.writer.stop_at_goal`, whose goal guard gets it too)."""
     touch = touch_positions(domain)
     fluent = fluent_predicates(domain)
     initial = [f for f in init if f[0] in fluent and len(f) > 1]
-    hints = merge(hints)
-    names = {obj for h in hints for _, obj in h.fixed} | {b for h in hints for b in h.blockers}
+    hints, weak = merge(hints), merge(weak)
+    names = {obj for h in hints for _, obj in h.fixed} | {b for h in (*hints, *weak) for b in h.blockers}
     consts = dict(domain.constants)
     added = {n for n in names if n not in consts and n in objects}
     for n in sorted(added):
@@ -142,21 +155,53 @@ def constrained(
     actions: dict[str, Action] = {}
     for name, act in domain.actions.items():
         marks = tuple((TOUCHED, act.params[i][0]) for i in touch.get(name, ()))
+        for flag, h in zip(_flags(weak), weak, strict=True):
+            if h.action == name:  # the flag: the latest such step was taken freed
+                same = tuple(("=", act.params[i][0], obj) for i, obj in h.fixed if i < len(act.params))
+                freed = ("or", *_freed(h, initial))
+                marks += (
+                    ("when", ("and", *same, freed), (flag,)),
+                    ("when", ("and", *same, ("not", freed)), ("not", (flag,))),
+                )
         effect = ("and", act.effect, *marks) if marks else act.effect
         pre = act.precondition
         for h in hints:
             if h.action != name:
                 continue
             escape = tuple(("not", ("=", act.params[i][0], obj)) for i, obj in h.fixed if i < len(act.params))
-            need = tuple(
-                (
-                    "and",
-                    *((TOUCHED, b) for b in sorted(alt)),
-                    *(("not", f) for f in initial if set(f[1:]) <= alt),
-                )
-                for alt in sorted(h.alternatives, key=sorted)
-            )
-            pre = ("and", pre, ("or", *escape, *need))
+            pre = ("and", pre, ("or", *escape, *_freed(h, initial)))
         actions[name] = Action(act.name, act.params, pre, effect)
     preds = {**domain.predicates, TOUCHED: Predicate(TOUCHED, (("?o", "object"),))}
-    return replace(domain, constants=tuple(consts.items()), predicates=preds, actions=actions), added
+    preds.update({flag: Predicate(flag, ()) for flag in _flags(weak)})
+    axioms = domain.axioms
+    if weak:  # the goal holds (for certain or optimistically) only once every weak hint was freed
+        freed = weak_goal(weak)
+        guards = (GOAL_REACHED, GOAL_MAYBE)
+        axioms = tuple(
+            Axiom(ax.name, ax.params, ("and", ax.body, freed)) if ax.name in guards else ax for ax in axioms
+        )
+    return (
+        replace(domain, constants=tuple(consts.items()), predicates=preds, actions=actions, axioms=axioms),
+        added,
+    )
+
+
+def weak_goal(weak: Sequence[Hint]) -> Formula:
+    """What the planners' goal adds for ``weak`` hints (:func:`constrained`): each one's last step freed."""
+    return ("and", *((flag,) for flag in _flags(merge(weak))))
+
+
+def _flags(weak: Sequence[Hint]) -> list[str]:
+    return [f"{FREED}-{k}" for k in range(len(weak))]
+
+
+def _freed(hint: Hint, initial: Sequence[tuple[str, ...]]) -> tuple[Formula, ...]:
+    """One condition per alternative of ``hint``: its blockers touched and their initial facts gone."""
+    return tuple(
+        (
+            "and",
+            *((TOUCHED, b) for b in sorted(alt)),
+            *(("not", f) for f in initial if set(f[1:]) <= alt),
+        )
+        for alt in sorted(hint.alternatives, key=sorted)
+    )

@@ -30,7 +30,7 @@ import queue
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 from services.planner.checkpoint import Checkpoint, Interrupted
@@ -41,7 +41,7 @@ from services.planner.skeleton import Skeleton
 from services.planner.skeletons.collect import Collector
 from services.planner.skeletons.expansion import Expansion
 from services.planner.skeletons.grounding import Grounded, ground
-from services.planner.skeletons.hints import Hint, constrained, merge, touch_positions
+from services.planner.skeletons.hints import Hint, constrained, merge, touch_positions, weak_goal
 from services.planner.skeletons.topk import GREEDY, PLANNERS, TopKOutcome, first_plan, run_sas
 
 if TYPE_CHECKING:
@@ -351,23 +351,30 @@ class SkeletonProducer:
             "optimistic outputs (delete relaxation)"
         )
 
-    def _sas(self, hints: Sequence[Hint] = ()) -> Grounded:
-        key = (self._exp.level, self.planner, tuple(hints))
+    def _sas(self, hints: Sequence[Hint] = (), weak: Sequence[Hint] = ()) -> Grounded:
+        """The SAS+ task at this level; with ``hints`` (obeyed) and ``weak`` ones (freed by the end, see
+        :func:`~services.planner.skeletons.hints.constrained`)."""
+        key = (self._exp.level, self.planner, tuple(hints), tuple(weak))
         if key not in self._grounded:
             guarded, consts, closure = self._guarded()
             consts = set(consts)
-            if hints:  # another domain: its own closure
-                guarded, more = constrained(guarded, hints, self._exp.objects, self.task.problem.init)
+            task = self.task
+            init = task.problem.init
+            if weak:  # the translator reads the goal from the problem, our grounder from the guard
+                goal = ("and", task.problem.goal, weak_goal(weak))
+                task = replace(task, problem=replace(task.problem, goal=goal))
+            if hints or weak:  # another domain: its own closure
+                guarded, more = constrained(guarded, hints, self._exp.objects, init, weak)
                 consts |= more
             self._grounded[key] = ground(
-                self.task,
+                task,
                 self._exp,
                 guarded,
                 consts,
                 planner=self.planner or GREEDY,
                 grounder=self.grounder,
                 deadline=self.deadline,
-                closure=None if hints else closure,
+                closure=None if hints or weak else closure,
                 check=self._check,
             )
         return self._grounded[key]
@@ -519,17 +526,27 @@ class SkeletonProducer:
         if sas.sas is None:
             return self._ground_failure(rid, "directed", sas)
         out = self._call(first_plan, sas.sas, self._left(), nice=self.nice)
-        if (
-            out.status == "unsolvable" and len(self.hints) > 1
-        ):  # hints at odds with each other: the newest alone
+        weakened = False
+        if out.status == "unsolvable" and len(self.hints) > 1:
+            # hints at odds with each other: the newest obeyed, the older ones' blockers moved by the end
+            # (an older hint blocks every step of its name, not only the one it was learnt at), else the
+            # newest alone; the newest alone is what later requests build on
+            older = [h for h in self.hints if (h.action, h.fixed) not in {(n.action, n.fixed) for n in hints}]
             self.hints = merge(hints)
-            sas = self._sas(tuple(self.hints))
-            if sas.sas is None:
-                return self._ground_failure(rid, "directed", sas)
-            out = self._call(first_plan, sas.sas, self._left(), nice=self.nice)
+            for weak in (older, []):
+                sas = self._sas(tuple(self.hints), tuple(weak))
+                if sas.sas is None:
+                    return self._ground_failure(rid, "directed", sas)
+                out = self._call(first_plan, sas.sas, self._left(), nice=self.nice)
+                if out.status != "unsolvable":
+                    weakened = bool(weak)
+                    break
         new = self.collector.add(out.plans, self._exp) if out.status == "ok" else []
-        if out.status == "ok" and self.planner in PLANNERS:
-            top = self._call(run_sas, self.planner, sas.sas, DIRECTED_K, self._left(), nice=self.nice)
+        # a greedy plan of weak hints may take the blocked step twice (blocked, then freed): the cheapest
+        # plans do not, so a top-k batch follows it even where the batches are greedy
+        planner = self.planner if self.planner in PLANNERS else ("kstar" if weakened else "")
+        if out.status == "ok" and planner:
+            top = self._call(run_sas, planner, sas.sas, DIRECTED_K, self._left(), nice=self.nice)
             new += self.collector.add(top.plans, self._exp)
         message = "; ".join(str(h) for h in self.hints)
         if out.status == "unsolvable":
