@@ -154,7 +154,7 @@ def constrained(
         consts[n] = objects[n]
     actions: dict[str, Action] = {}
     for name, act in domain.actions.items():
-        marks = tuple((TOUCHED, act.params[i][0]) for i in touch.get(name, ()))
+        marks: tuple[Formula, ...] = tuple((TOUCHED, act.params[i][0]) for i in touch.get(name, ()))
         for flag, h in zip(_flags(weak), weak, strict=True):
             if h.action == name:  # the flag: the latest such step was taken freed
                 same = tuple(("=", act.params[i][0], obj) for i, obj in h.fixed if i < len(act.params))
