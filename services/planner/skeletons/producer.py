@@ -528,9 +528,9 @@ class SkeletonProducer:
         out = self._call(first_plan, sas.sas, self._left(), nice=self.nice)
         weakened = False
         if out.status == "unsolvable" and len(self.hints) > 1:
-            # hints at odds with each other: the newest obeyed, the older ones' blockers moved by the end
-            # (an older hint blocks every step of its name, not only the one it was learnt at), else the
-            # newest alone; the newest alone is what later requests build on
+            # hints at odds with each other: the newest obeyed and the older ones weakly (an older hint
+            # blocks every step of its name, not only the one it was learnt at; weakly, only the last such
+            # step waits for its blockers), else the newest alone; later requests build on the newest
             older = [h for h in self.hints if (h.action, h.fixed) not in {(n.action, n.fixed) for n in hints}]
             self.hints = merge(hints)
             for weak in (older, []):
