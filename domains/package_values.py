@@ -17,11 +17,12 @@ import json
 import typing
 from collections.abc import Iterable, Mapping
 from functools import lru_cache
-from typing import Any
-
-from pydantic import TypeAdapter, ValidationError
+from typing import TYPE_CHECKING, Any
 
 from domains.package import DomainPackage, PackageError, inner
+
+if TYPE_CHECKING:
+    from pydantic import TypeAdapter
 
 
 class ValueProblems(PackageError):
@@ -104,6 +105,8 @@ def _hints(fn: Any) -> tuple[tuple[str, Any] | None, ...]:
 def _adapter(hint: Any) -> TypeAdapter[Any] | None:
     if hint is None or hint is Any:
         return None
+    from pydantic import TypeAdapter  # only for a hint to check by: without one, no pydantic
+
     try:
         return TypeAdapter(hint)
     except Exception:  # a hint pydantic cannot build a check for
@@ -114,6 +117,8 @@ def _mismatch(hint: Any, value: Any) -> str | None:
     adapter = _adapter(hint)
     if adapter is None:
         return None
+    from pydantic import ValidationError
+
     try:
         adapter.validate_json(json.dumps(value), strict=True)
     except ValidationError as exc:

@@ -3,6 +3,8 @@
 ``build_plan_file(scene, actions, ...)`` turns a sequence of bound actions (action name + concrete args
 in the CONTRACT.md order, optionally the symbolic argument names) into a :class:`PlanFile`; each action's
 joint-space trajectory (its ``?t`` argument) is lifted out into ``trajectory``. ``etamp validate`` reads it.
+A domain package's plan file is written from plain data by ``domains.plan_json`` (no pydantic on that
+path) as the JSON this model reads and dumps unchanged.
 """
 
 from __future__ import annotations
@@ -15,23 +17,20 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from domains.plan_json import ACTION_PARAMS, PLAN_FILE_VERSION, action_text
+
 if TYPE_CHECKING:
     from domains.scene import Scene
 
-PLAN_FILE_VERSION = 1
-
-# action -> parameter names, in the contract's order (all families)
-ACTION_PARAMS: dict[str, tuple[str, ...]] = {
-    "move_free": ("q1", "q2", "t"),
-    "move_holding": ("q1", "q2", "b", "g", "t"),
-    "move_base": ("bq1", "bq2", "t"),
-    "move_base_holding": ("bq1", "bq2", "b", "g", "t"),
-    "pick": ("b", "p", "g", "q", "t"),
-    "place": ("b", "p", "g", "q", "t"),
-    "clean": ("b", "r"),
-    "cook": ("b", "r"),
-    "detect-body": ("b", "p", "c"),
-}
+__all__ = [
+    "ACTION_PARAMS",
+    "PLAN_FILE_VERSION",
+    "PlanAction",
+    "PlanFile",
+    "action_text",
+    "bind_action",
+    "build_plan_file",
+]
 
 
 class PlanAction(BaseModel):
@@ -150,36 +149,3 @@ def _length(path: list[list[float]]) -> float:
     for a, b in itertools.pairwise(path):
         total += sum((x - y) ** 2 for x, y in zip(a, b, strict=True)) ** 0.5
     return total
-
-
-def action_text(action: dict[str, Any]) -> str:
-    """``"place(body1, #p2, ...)"``: an action of a plan file (as JSON) by its symbolic arguments (a domain
-    package's ``symbols``, the families' ``args``); without them, the values that are object names."""
-    names = (
-        action.get("symbols")
-        or action.get("args")
-        or [v for v in (action.get("values") or {}).values() if isinstance(v, str)]
-    )
-    return f"{action.get('name', '?')}({', '.join(map(str, names))})"
-
-
-def build_package_plan_file(
-    scene: dict[str, Any],
-    params: dict[str, Sequence[str]],
-    actions: Sequence[tuple[str, Sequence[Any], Sequence[str]]],
-    **fields: Any,
-) -> PlanFile:
-    """The plan file of a domain package's problem: each action's ``args`` are the concrete values of its
-    parameters in order, ``values`` the same by parameter name (``params``: action -> parameter names, from
-    the domain), ``symbols`` the skeleton's names."""
-    bound = []
-    for name, values, names in actions:
-        keys = [p.lstrip("?") for p in params[name]]
-        bound.append(
-            PlanAction(
-                name=name, args=list(values), symbols=list(names), values=dict(zip(keys, values, strict=True))
-            )
-        )
-    return PlanFile(
-        status=fields.pop("status", "succeeded"), scene=dict(scene), robot_dof=0, actions=bound, **fields
-    )

@@ -51,6 +51,10 @@ class PreparedJob:
         """The plan file of the search's plan (``fields``: time_s, cost, skeleton, stats)."""
         raise NotImplementedError
 
+    def plan_json(self, actions: Actions, **fields: Any) -> dict[str, Any]:
+        """:meth:`plan_file` as JSON data (what ``etamp plan --out`` writes)."""
+        return self.plan_file(actions, **fields).model_dump(mode="json")
+
     def record_plan(self, recorder: Any, plan: dict[str, Any]) -> None:
         """The final plan (a plan file as JSON) in the recording."""
 
@@ -85,14 +89,20 @@ class PackagePreparedJob(PreparedJob):
         recorder.event(f"domain package {self.scene_dict['package']}: problem {self.symbolic.problem.name}")
 
     def plan_file(self, actions: Actions, **fields: Any) -> PlanFile:
-        from domains.plan_file import build_package_plan_file
+        from domains.plan_file import PlanFile
+
+        return PlanFile.model_validate(self.plan_json(actions, **fields))
+
+    def plan_json(self, actions: Actions, **fields: Any) -> dict[str, Any]:
+        """Written from plain data (domains.plan_json): a package's job runs without pydantic."""
+        from domains.plan_json import package_plan_json
 
         actions_of = self.symbolic.domain.actions.values()
         params: dict[str, Sequence[str]] = {a.name: [v for v, _ in a.params] for a in actions_of}
-        return build_package_plan_file(self.scene_dict, params, actions, **fields)
+        return package_plan_json(self.scene_dict, params, actions, **fields)
 
     def record_plan(self, recorder: Any, plan: dict[str, Any]) -> None:
-        from domains.plan_file import action_text
+        from domains.plan_json import action_text
 
         lines = (f"{i + 1}. {action_text(a)}" for i, a in enumerate(plan["actions"]))
         recorder.event("plan:\n" + "\n".join(lines))

@@ -8,16 +8,17 @@ import contextlib
 import json
 import logging
 from pathlib import Path
-from typing import Any
-
-from pydantic import ValidationError
+from typing import TYPE_CHECKING, Any
 
 from domains.families import FAMILIES as BUILT_IN
-from domains.plan_file import action_text
-from domains.scene import FAMILIES
+from domains.families import SCENE_FAMILIES as FAMILIES
+from domains.plan_json import action_text
 from services import strict_json
-from services.coordinator.spec import JobOutcome, JobSpec
+from services.coordinator.job import JobOutcome, JobParams, plain_job_spec, task_field
 from services.errors import CliError
+
+if TYPE_CHECKING:
+    from services.coordinator.spec import JobSpec
 
 PLANNER_CHOICES = ("auto", "symk", "kstar", "greedy")  # services.planner.skeletons.producer.CHOICES
 
@@ -161,8 +162,10 @@ def package_task(args: argparse.Namespace) -> dict[str, Any]:
     return {"family": "package", "package": args.package, "problem": problem, "values": values}
 
 
-def job_spec(args: argparse.Namespace) -> JobSpec:
-    """The JobSpec these flags describe; a bad value is a CliError naming the flag."""
+def job_spec(args: argparse.Namespace) -> JobSpec | JobParams:
+    """The job these flags describe; a bad value is a CliError naming the flag. Plain data when it is
+    certainly valid (services.coordinator.job: no pydantic), else the service's JobSpec model (a custom
+    scene, or a value its messages are needed for)."""
     task: dict[str, Any]
     if getattr(args, "package", None) is not None:
         task = package_task(args)
@@ -189,17 +192,24 @@ def job_spec(args: argparse.Namespace) -> JobSpec:
     from services.coordinator.cli_skeletons import parse_optimistic_values
 
     optimistic = parse_optimistic_values(getattr(args, "optimistic_value", None) or [])
+    fields: dict[str, Any] = {
+        "k": args.k,
+        "budget_s": args.budget,
+        "stop": args.stop,
+        "seed": args.search_seed,
+        "in_flight": args.in_flight,
+        "max_skeletons": args.max_skeletons,
+        "optimistic_values": optimistic,
+    }
+    plain = plain_job_spec(task, **fields)
+    if plain is not None:
+        return plain
+    from pydantic import ValidationError
+
+    from services.coordinator.spec import JobSpec
+
     try:
-        return JobSpec(
-            task=task,
-            k=args.k,
-            budget_s=args.budget,
-            stop=args.stop,
-            seed=args.search_seed,
-            in_flight=args.in_flight,
-            max_skeletons=args.max_skeletons,
-            optimistic_values=optimistic,
-        )
+        return JobSpec(task=task, **fields)
     except ValidationError as exc:
         flags = {
             "k": "--k",
@@ -270,7 +280,7 @@ def run(args: argparse.Namespace) -> int:
                 json.dumps(outcome.plan if outcome.plan is not None else _failed_plan(outcome), indent=1)
             )
         if args.json:
-            print(outcome.model_dump_json(indent=1))
+            print(outcome_json(outcome))
         else:
             print(summary(outcome, args), flush=True)
         if viewer is not None:
@@ -278,7 +288,7 @@ def run(args: argparse.Namespace) -> int:
     return 0 if outcome.status == "succeeded" else 1
 
 
-def check_task(spec: JobSpec, problem_file: str | None = None) -> Any:
+def check_task(spec: JobSpec | JobParams, problem_file: str | None = None) -> Any:
     """The prepared task (services.coordinator.problem.PreparedJob); bad input is exit 2 with its message
     before anything starts (a job that cannot run, exit 1, is for tasks that are well formed but have no
     plan). ``problem_file`` names --problem in messages."""
@@ -290,17 +300,24 @@ def check_task(spec: JobSpec, problem_file: str | None = None) -> Any:
         raise CliError(f"invalid task: {exc}") from None
 
 
-def _open_recorder(path: Path | None, spec: JobSpec, *, live: bool = False) -> Any:
+def _open_recorder(path: Path | None, spec: JobSpec | JobParams, *, live: bool = False) -> Any:
     if path is None and not live:
         return None
     from services.recording import JobRecording
 
-    job_id = f"plan-{spec.task.family}-{getattr(spec.task, 'seed', 0)}-{spec.seed}"
+    job_id = f"plan-{task_field(spec.task, 'family')}-{task_field(spec.task, 'seed', 0)}-{spec.seed}"
     return JobRecording(path, job_id=job_id, live=live)
 
 
 def _log_progress(p: dict[str, Any]) -> None:
     logging.info("progress: %s", {k: v for k, v in p.items() if v is not None})
+
+
+def outcome_json(outcome: JobOutcome) -> str:
+    """The outcome as ``--json`` prints it (pydantic's JSON, as the service's; imported only for it)."""
+    from pydantic import TypeAdapter
+
+    return TypeAdapter(JobOutcome).dump_json(outcome, indent=1).decode()
 
 
 def _failed_plan(outcome: JobOutcome) -> dict[str, Any]:

@@ -10,12 +10,15 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from domains.prepare import plan_actions
+from services.coordinator.job import JobOutcome, JobParams
 from services.coordinator.problem import JobInputError, prepare
-from services.coordinator.spec import JobOutcome, JobSpec
 from services.planner.evaluation import StreamEvaluator
+
+if TYPE_CHECKING:
+    from services.coordinator.spec import JobSpec  # the HTTP edge's model (pydantic): the service's jobs
 
 log = logging.getLogger(__name__)
 
@@ -34,7 +37,7 @@ MAX_LISTED_SKELETONS = 50  # skeletons listed in the progress report (the dashbo
 
 
 def run_pipeline(
-    spec: JobSpec,
+    spec: JobSpec | JobParams,
     evaluator_factory: EvaluatorFactory,
     *,
     progress: Progress | None = None,
@@ -46,6 +49,7 @@ def run_pipeline(
     root_widening: Literal["work", "visits"] = "work",
 ) -> JobOutcome:
     """Run one job within ``spec.budget_s``. A planning failure is an outcome, never an exception.
+    ``spec``: the service's validated request, or ``etamp plan``'s checked flags (plain data).
 
     The skeleton producer starts at once and keeps planning in the background; the search starts with its
     first skeleton and asks it for more as the root widens (Alg. 7 with the skeleton stage on demand).
@@ -147,7 +151,7 @@ def run_pipeline(
         "skeleton": skeleton.to_json(),
         "stats": stats,
     }
-    plan_json = job.plan_file(plan_actions(result.plan), **fields).model_dump(mode="json")
+    plan_json = job.plan_json(plan_actions(result.plan), **fields)
     if recorder is not None:
         job.record_plan(recorder, plan_json)
     return JobOutcome(
@@ -155,7 +159,7 @@ def run_pipeline(
     )
 
 
-def first_skeleton_late(result: Any, producer: Any, spec: JobSpec) -> str | None:
+def first_skeleton_late(result: Any, producer: Any, spec: JobSpec | JobParams) -> str | None:
     """The reason of a search that ended with no skeleton because the budget ran out first (the skeleton
     stage was still expanding, grounding or planning), or None when that is not why it found none."""
     if result.searched or result.stats.get("stopped_by") not in ("budget", "no skeletons"):
@@ -177,7 +181,7 @@ EARLY_STOPS = {
 }
 
 
-def early_stop_warning(search_stats: dict[str, Any], spec: JobSpec) -> str | None:
+def early_stop_warning(search_stats: dict[str, Any], spec: JobSpec | JobParams) -> str | None:
     """Why a successful search ended before it was meant to (its budget, or its first plan), or None."""
     why = search_stats.get("stopped_by")
     if why not in EARLY_STOPS:

@@ -15,11 +15,12 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from services.coordinator.job import JobOutcome
 from services.coordinator.pipeline import run_pipeline
-from services.coordinator.spec import JobOutcome, JobSpec
 
 if TYPE_CHECKING:
     from services.bus.pool import WorkerPool
+    from services.coordinator.spec import JobSpec
 
 log = logging.getLogger(__name__)
 

@@ -8,6 +8,8 @@ the work is the domains': ``domains/prepare.py`` (the dispatch by the one table,
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 from domains.prepare import (
     JobInputError,
     PackagePreparedJob,
@@ -17,7 +19,9 @@ from domains.prepare import (
     prepare,
 )
 from domains.prepare_package import prepare_package
-from domains.prepare_scene import symbolic_task_for_scene
+
+if TYPE_CHECKING:
+    from domains.scene import Scene
 
 __all__ = [
     "JobInputError",
@@ -29,3 +33,11 @@ __all__ = [
     "prepare_package",
     "symbolic_task_for_scene",
 ]
+
+
+def symbolic_task_for_scene(scene: Scene) -> Any:
+    """``domains.prepare_scene.symbolic_task_for_scene``, imported when asked for: the scenes' modules
+    (pydantic) stay out of a domain package's job."""
+    from domains.prepare_scene import symbolic_task_for_scene as for_scene
+
+    return for_scene(scene)

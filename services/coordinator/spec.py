@@ -5,6 +5,9 @@ models say everything the schema can: the task union is told apart by a required
 strict (no ``true`` for 1, no ``"20"`` for 20; an integer is a fine number), and a custom task's scene is a
 ``domains.scene.Scene``. What a schema cannot say (a scene's geometry, a package's PDDL) is checked at
 submission by the coordinator's own preparation of the task (``api/limits.py``).
+
+The bounds are ``services.coordinator.job``'s constants; that module is the job in plain data (no pydantic):
+``JobOutcome``, what a job ends with, and the fast path of ``etamp plan``'s flags.
 """
 
 from __future__ import annotations
@@ -15,9 +18,32 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, model_validator
 
 from domains.families import FAMILIES
 from domains.scene import Scene
+from services.coordinator.job import (
+    INT_BOUNDS,
+    MAX_BUDGET_S,
+    MAX_K,
+    MAX_NAME_CHARS,
+    MAX_PROBLEM_CHARS,
+    MAX_SEED,
+    PACKAGE_NAME,
+    JobOutcome,
+    JobStatus,
+)
 
-MAX_K = 1000
-MAX_BUDGET_S = 3600.0
+__all__ = [
+    "MAX_BUDGET_S",
+    "MAX_K",
+    "MAX_PROBLEM_CHARS",
+    "CookTask",
+    "CustomTask",
+    "JobOutcome",
+    "JobSpec",
+    "JobStatus",
+    "PackageTask",
+    "RegraspTask",
+    "TaskSpec",
+    "TransportTask",
+]
 
 Int = Annotated[int, Strict()]  # not true for 1, not "5" for 5, not 2.0 for 2
 Number = Annotated[float, Strict()]  # an integer is a fine number; a boolean or a string is not
@@ -26,7 +52,7 @@ Flag = Annotated[bool, Strict()]  # true or false, not 1 or "yes"
 
 class _Task(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    seed: Int = Field(0, ge=0, le=2**31 - 1, description="seed of the random scene instance")
+    seed: Int = Field(0, ge=0, le=MAX_SEED, description="seed of the random scene instance")
 
 
 def _bodies(name: str) -> Any:
@@ -55,9 +81,6 @@ class CustomTask(BaseModel):
     scene: Scene = Field(description="a scene description (GET /tasks has its JSON schema as scene_schema)")
 
 
-MAX_PROBLEM_CHARS = 200_000
-
-
 class PackageTask(BaseModel):
     """A problem of a domain package (``domains/package.py``): PDDL problem text plus the concrete values of
     its objects, or the name of a problem of the package's ``PROBLEMS`` (Python ``(init, goal)``, made with
@@ -67,8 +90,8 @@ class PackageTask(BaseModel):
     family: Literal["package"]
     package: str = Field(
         min_length=1,
-        max_length=200,
-        pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$",
+        max_length=MAX_NAME_CHARS,
+        pattern=f"^{PACKAGE_NAME}$",
         description="the domain package's module name, e.g. examples.blocks1d",
     )
     problem: str | None = Field(
@@ -85,10 +108,10 @@ class PackageTask(BaseModel):
     problem_name: str | None = Field(
         None,
         min_length=1,
-        max_length=200,
+        max_length=MAX_NAME_CHARS,
         description="a problem of the package's PROBLEMS (instead of problem and values)",
     )
-    seed: Int = Field(0, ge=0, le=2**31 - 1, description="the seed a problem_name's function runs with")
+    seed: Int = Field(0, ge=0, le=MAX_SEED, description="the seed a problem_name's function runs with")
 
     @model_validator(mode="after")
     def _one_problem(self) -> PackageTask:
@@ -110,12 +133,15 @@ class JobSpec(BaseModel):
     model_config = ConfigDict(extra="forbid")
     task: TaskSpec
     k: Int = Field(
-        50, ge=1, le=MAX_K, description="size of the first top-k batch of skeletons (more follow on demand)"
+        50,
+        ge=INT_BOUNDS["k"][0],
+        le=INT_BOUNDS["k"][1],
+        description="size of the first top-k batch of skeletons (more follow on demand)",
     )
     max_skeletons: Int | None = Field(
         None,
-        ge=1,
-        le=100_000,
+        ge=INT_BOUNDS["max_skeletons"][0],
+        le=INT_BOUNDS["max_skeletons"][1],
         description="stop producing skeletons after this many (default: no ceiling; "
         "equal to k reproduces the paper's fixed top-k)",
     )
@@ -123,9 +149,12 @@ class JobSpec(BaseModel):
     stop: Literal["first", "budget"] = Field(
         "first", description="stop at the first plan, or improve until the budget ends"
     )
-    seed: Int = Field(0, ge=0, le=2**31 - 1, description="seed of the search")
+    seed: Int = Field(0, ge=INT_BOUNDS["seed"][0], le=INT_BOUNDS["seed"][1], description="seed of the search")
     in_flight: Int | None = Field(
-        None, ge=1, le=256, description="playouts in flight (default: sized to the workers)"
+        None,
+        ge=INT_BOUNDS["in_flight"][0],
+        le=INT_BOUNDS["in_flight"][1],
+        description="playouts in flight (default: sized to the workers)",
     )
     directed: Flag = Field(
         True,
@@ -137,16 +166,3 @@ class JobSpec(BaseModel):
         description="function name -> the value its cost terms take before the streams run (over "
         "optimistic objects); default: the package's opt_fn, else 1",
     )
-
-
-JobStatus = Literal["succeeded", "failed", "cancelled"]
-
-
-class JobOutcome(BaseModel):
-    status: JobStatus
-    reason: str | None = None  # for failed: what went wrong and what to try
-    # for succeeded: set when the search stopped before its budget or first plan for a reason other than
-    # the user's (workers unreachable, the node limit), so a degraded result is never a plain success
-    warning: str | None = None
-    plan: dict[str, Any] | None = None  # the plan file (see `etamp plan --out`)
-    stats: dict[str, Any] = Field(default_factory=dict)

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypedDict
 
-from pydantic import ValidationError
+from pydantic import TypeAdapter, ValidationError
 
 from services.coordinator.spec import JobOutcome, JobSpec
 from services.jobs import lifecycle as lc
@@ -429,8 +429,8 @@ class JobQueue:
             return JobOutcome(status="failed", reason=str(exc) or type(exc).__name__)
         if isinstance(result, JobOutcome):
             return result
-        try:
-            return JobOutcome.model_validate(result)
+        try:  # a plain dataclass: pydantic checks it as it checks a model (a dict of its fields, typed)
+            return TypeAdapter(JobOutcome).validate_python(result)
         except ValidationError as exc:
             log.error("job %s: the runner returned an invalid outcome: %s", job_id, exc)
             return JobOutcome(status="failed", reason=f"the coordinator returned an invalid outcome: {exc}")
