@@ -55,13 +55,17 @@ class WorldPool:
     other's generator. Use ``workers=0`` (or worker processes) for bit-reproducible runs.
     """
 
-    def __init__(self, scene: dict[str, Any], size: int, backend: WorldBackend) -> None:
+    def __init__(self, scene: dict[str, Any], size: int, backend: WorldBackend, world: Any = None) -> None:
+        """``world``: a world of ``scene`` built already (``size`` 1), used instead of building one and left
+        to its owner to close."""
         import queue
 
+        if world is not None and size != 1:
+            raise ValueError(f"a given world makes a pool of one, not {size}")
         self.backend = backend
         self._free: queue.Queue[Any] = queue.Queue()
-        self._all = [self.backend.build_world(scene) for _ in range(max(1, size))]
-        for w in self._all:
+        self._all = [self.backend.build_world(scene) for _ in range(max(1, size))] if world is None else []
+        for w in self._all if world is None else [world]:
             self._free.put(w)
 
     def evaluate(self, request: EvalRequest) -> EvalResult:

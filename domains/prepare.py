@@ -38,6 +38,9 @@ class PreparedJob:
     symbolic: SymbolicTask
     model: Any  # a DomainModel
     package: Any = None  # domains.package.DomainPackage of a package task
+    # the evaluation world preparing built here (a package's PackageWorld, for its eager tests, discrete
+    # choices or STREAMS(world)), which the model's discrete choices keep using; None when it built none
+    world: Any = None
 
     @property
     def worker_packages(self) -> tuple[str, ...]:

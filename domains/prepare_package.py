@@ -93,7 +93,7 @@ def prepare_package(
     decisions = world.decisions if world is not None else decision_kinds(package, task.streams)
     model = _package_model(package, task, resolved, decisions, world, functions)
     scene = {"family": PACKAGE, "package": name, "problem": problem, "values": resolved}
-    return PackagePreparedJob(None, scene, task, model, package)
+    return PackagePreparedJob(None, scene, task, model, package, world)
 
 
 def _coordinator_world(package: Any, task: Any, values: dict[str, Any]) -> Any:

@@ -47,7 +47,8 @@ def evaluator_factory(
 ) -> Iterator[EvaluatorFactory]:
     """Yield ``scene -> evaluator``.
 
-    - no ``connect`` and ``workers == 0``: in this process, synchronous and deterministic;
+    - no ``connect`` and ``workers == 0``: in this process, synchronous and deterministic (in the world the
+      job's preparation built, where it built one: see ``InProcessWorlds``);
     - no ``connect`` and ``workers > 0``: start that many local worker processes on loopback (embedded);
     - ``connect``: the workers of ``deployment`` reachable through that Zenoh router (waiting for ``workers``
       of them before the first job, at least one).
@@ -55,9 +56,9 @@ def evaluator_factory(
     ``packages``: domain packages the local workers serve (besides the built-in families).
     """
     if connect is None and workers == 0:
-        from services.coordinator.in_process_worlds import InProcessWorldEvaluator
+        from services.coordinator.in_process_worlds import InProcessWorlds
 
-        yield lambda scene: InProcessWorldEvaluator(scene)
+        yield InProcessWorlds()  # run_pipeline evaluates in the world the job's preparation built, if any
         return
     with worker_pool(workers=workers, connect=connect, deployment=deployment, packages=packages) as pool:
         if connect is not None:

@@ -91,8 +91,10 @@ def run_pipeline(
         max_skeletons=spec.max_skeletons,
         budget_s=max(0.001, spec.budget_s - elapsed()),  # the job's budget, not a fresh one
     )
+    # an in-process factory evaluates in the world the preparation built (in_process_worlds.InProcessWorlds)
+    bind_prepared = getattr(evaluator_factory, "prepared", None)
     try:
-        evaluator = evaluator_factory(job.scene_dict)
+        evaluator = bind_prepared(job) if bind_prepared is not None else evaluator_factory(job.scene_dict)
     except BaseException:
         producer.close()
         raise

@@ -63,9 +63,9 @@ class PipelineRunner:
     def _evaluator(self, job_id: str) -> Callable[[dict[str, Any]], Any]:
         pool = self._pool
         if pool is None:
-            from services.coordinator.in_process_worlds import InProcessWorldEvaluator
+            from services.coordinator.in_process_worlds import InProcessWorlds
 
-            return lambda scene: InProcessWorldEvaluator(scene)
+            return InProcessWorlds()
         return lambda scene: pool.bind_job(job_id, scene)
 
     def run(

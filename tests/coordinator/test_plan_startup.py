@@ -131,3 +131,37 @@ def test_the_flags_of_every_family_and_package_take_the_plain_path() -> None:
         assert isinstance(plain, JobParams) and asdict(plain) == _spec_dump(
             task, {"k": 3, "budget_s": 60.0, "optimistic_values": {"dist": 1.0}}
         )
+
+
+@pytest.mark.timeout(300)
+def test_the_in_process_evaluator_evaluates_in_the_prepared_world(monkeypatch: pytest.MonkeyPatch) -> None:
+    """etamp plan's in-process evaluator takes the world the job's preparation built (the kitchen
+    package's pybullet world: built once, not twice), and plans what an evaluator of its own world plans."""
+    from domains.package_eval import PackageBackend
+    from services.coordinator.in_process_worlds import InProcessWorldEvaluator, InProcessWorlds
+    from services.coordinator.pipeline import run_pipeline
+
+    kitchen = REPO / "examples" / "kitchen" / "problems"
+    task = {
+        "family": "package",
+        "package": "examples.kitchen",
+        "problem": (kitchen / "cook2.pddl").read_text(),
+        "values": json.loads((kitchen / "cook2.json").read_text()),
+    }
+    spec = plain_job_spec(task, budget_s=120.0)
+    assert spec is not None
+    built: list[object] = []
+    original = PackageBackend.build_world
+
+    def counted(self: PackageBackend, scene: dict[str, Any]) -> Any:
+        built.append(scene)
+        return original(self, scene)
+
+    monkeypatch.setattr(PackageBackend, "build_world", counted)
+    shared = run_pipeline(spec, InProcessWorlds())
+    assert shared.status == "succeeded", shared.reason
+    assert len(built) == 1  # the preparation's world, evaluated in by the search too
+    own = run_pipeline(spec, lambda scene: InProcessWorldEvaluator(scene))
+    assert len(built) == 3  # a world of its own: built again
+    assert shared.plan is not None and own.plan is not None
+    assert shared.plan["actions"] == own.plan["actions"] and shared.plan["cost"] == own.plan["cost"]
