@@ -51,11 +51,12 @@ def start_skeletons(
     """The skeleton stage, started: a producer planning in its own thread until its search ends or
     ``budget_s`` passes; once the plain expansion is exhausted it refreshes the outputs of the model's
     continuous decision streams. Pass it to :func:`plan` as ``skeletons=`` to overlap it with setting up
-    the evaluator (building worlds, binding workers)."""
+    the evaluator (building worlds, binding workers): it plans the first skeleton from the start (the
+    search's first request takes it)."""
     fresh = [s.name for s in task.streams if model.decision_kind(s.name) == "continuous"]
     return SkeletonProducer(
         task, k=k, planner=planner, max_skeletons=max_skeletons, fresh_streams=fresh, budget_s=budget_s
-    ).start()
+    ).start(first=True)
 
 
 def plan(

@@ -67,6 +67,30 @@ def test_a_given_producer_is_used_and_closed():
     assert batch is None or batch.status == "closed"  # a closed producer plans nothing more
 
 
+def test_the_first_skeleton_is_planned_before_the_search_asks_for_it():
+    """start_skeletons asks for the first skeleton at once (it plans while the caller builds its evaluator);
+    the search's first request is that one, and the search finds what it finds without it."""
+    _world, task, model, evaluator = _toy(2)
+    producer = start_skeletons(task, model, k=10, budget_s=BUDGET_S)
+    rid = producer._asked_first
+    assert rid is not None
+    for _ in range(200):  # no one has asked yet: the producer is on it (or done)
+        if rid in producer._results:
+            break
+        threading.Event().wait(0.05)
+    assert rid in producer._results and producer.stats["first_skeleton_s"] > 0
+    try:
+        with evaluator:
+            result = Search(producer, model, evaluator, SearchConfig(budget_s=BUDGET_S, seed=3)).run()
+    finally:
+        producer.close()
+    assert producer._asked_first is None and result.stats["skeletons_received"] >= 1
+    _world, task, model, evaluator = _toy(2)
+    with evaluator:
+        again = plan(task, model, evaluator, k=10, budget_s=BUDGET_S, seed=3)
+    assert result.status == again.status == "succeeded" and result.plan.actions == again.plan.actions
+
+
 def test_bad_arguments_are_refused_before_anything_starts():
     _world, task, model, evaluator = _toy(1)
     before = {t.ident for t in threading.enumerate()}

@@ -154,15 +154,24 @@ class SkeletonProducer:
         self._results: dict[int, Batch] = {}
         self._done = threading.Condition()
         self._ids = 0
+        self._asked_first: int | None = None  # the id of a "first" asked at start, not yet claimed
         self._thread = threading.Thread(target=self._loop, name="etamp-skeletons", daemon=True)
 
     # ---- the search's side --------------------------------------------------------------------------
-    def start(self) -> SkeletonProducer:
+    def start(self, *, first: bool = False) -> SkeletonProducer:
+        """Start the producer's thread. ``first``: ask for the first skeleton now, so that it is planned
+        while the caller sets up its search (a search's first request is ``first``: it gets this one,
+        which is what it would have asked for, so nothing it receives changes)."""
+        if first:
+            self._asked_first = self.request("first")
         self._thread.start()
         return self
 
     def request(self, kind: str, *args: object) -> int:
         """Queue a request (``first``, ``more``, ``directed`` hints, ``dead`` stream inputs reason)."""
+        if kind == "first" and self._asked_first is not None:  # asked at start: the same request
+            rid, self._asked_first = self._asked_first, None
+            return rid
         with self._done:
             self._ids += 1
             rid = self._ids
