@@ -165,3 +165,29 @@ def test_the_in_process_evaluator_evaluates_in_the_prepared_world(monkeypatch: p
     assert len(built) == 3  # a world of its own: built again
     assert shared.plan is not None and own.plan is not None
     assert shared.plan["actions"] == own.plan["actions"] and shared.plan["cost"] == own.plan["cost"]
+
+
+def test_the_json_outcome_is_what_the_model_printed() -> None:
+    """`etamp plan --json` prints the plain outcome as the pydantic JobOutcome model printed it."""
+    from pydantic import BaseModel, Field
+
+    from services.coordinator.cli_plan import outcome_json
+    from services.coordinator.job import JobOutcome, JobStatus
+
+    class Model(BaseModel):  # JobOutcome as it was: a pydantic model
+        status: JobStatus
+        reason: str | None = None
+        warning: str | None = None
+        plan: dict[str, Any] | None = None
+        stats: dict[str, Any] = Field(default_factory=dict)
+
+    fields: dict[str, Any] = {
+        "status": "succeeded",
+        "warning": "stopped early: é",
+        "plan": {"cost": 1e-5, "actions": [{"values": (1, 2.5e16)}], "inf": float("inf")},
+        "stats": {"elapsed_s": 0.1 + 0.2, "n": 3},
+    }
+    assert outcome_json(JobOutcome(**fields)) == Model(**fields).model_dump_json(indent=1)
+    assert outcome_json(JobOutcome("failed", "why")) == Model(status="failed", reason="why").model_dump_json(
+        indent=1
+    )
