@@ -15,11 +15,12 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from services.coordinator.job import JobOutcome
 from services.coordinator.pipeline import run_pipeline
-from services.coordinator.spec import JobOutcome, JobSpec
 
 if TYPE_CHECKING:
     from services.bus.pool import WorkerPool
+    from services.coordinator.spec import JobSpec
 
 log = logging.getLogger(__name__)
 
@@ -62,9 +63,9 @@ class PipelineRunner:
     def _evaluator(self, job_id: str) -> Callable[[dict[str, Any]], Any]:
         pool = self._pool
         if pool is None:
-            from services.coordinator.in_process_worlds import InProcessWorldEvaluator
+            from services.coordinator.in_process_worlds import InProcessWorlds
 
-            return lambda scene: InProcessWorldEvaluator(scene)
+            return InProcessWorlds()
         return lambda scene: pool.bind_job(job_id, scene)
 
     def run(
