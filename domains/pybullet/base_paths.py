@@ -28,6 +28,7 @@ EXIT_MAX = 0.9  # the longest slide out of a footprint
 EXIT_TURNS = (0, 45, -45, 90, -90, 135, -135, 180)
 
 Footprint = tuple[float, float, float, float, float, float]  # x, y, yaw, hx, hy, reach
+_EXIT_STEPS = np.arange(EXIT_STEP, EXIT_MAX + 1e-9, EXIT_STEP).tolist()  # Python floats: no numpy per step
 
 
 def _grown(fp: Sequence[Footprint]) -> list[tuple[float, float, float, float, float, float]]:
@@ -75,14 +76,15 @@ def _crosses(rects, a: tuple[float, float], b: tuple[float, float]) -> bool:
 def _exits(rects, pose: Sequence[float]) -> list[tuple[float, float]]:
     """Points outside every grown footprint that the base reaches from ``pose`` by sliding at its yaw:
     the nearest along each direction, the backward direction first. The pose itself when it is outside."""
-    x, y, yaw = pose
+    x, y, yaw = (float(v) for v in pose)
     if not _inside(rects, x, y):
         return [(x, y)]
     out = []
     for turn in EXIT_TURNS:
         ang = yaw + math.pi + math.radians(turn)
-        for d in np.arange(EXIT_STEP, EXIT_MAX + 1e-9, EXIT_STEP):
-            px, py = x + d * math.cos(ang), y + d * math.sin(ang)
+        ca, sa = math.cos(ang), math.sin(ang)
+        for d in _EXIT_STEPS:
+            px, py = x + d * ca, y + d * sa
             if not _inside(rects, px, py):
                 out.append((px, py))
                 break

@@ -65,8 +65,9 @@ def interpolate(path: Sequence[Sequence[float]], step: float = DENSE_STEP) -> Pa
 def first_invalid(path: Sequence[Sequence[float]], valid: Valid, step: float = DENSE_STEP) -> int | None:
     """Index (in the densified path) of an invalid state, or None. Every 5th state is checked first so a
     colliding path fails fast; a valid one costs the same as a plain sweep."""
-    if isinstance(valid, PathCheck):
-        return valid.first_invalid(dense(path, step)) if len(path) else None
+    check = getattr(valid, "first_invalid", None)  # a PathCheck (isinstance on a Protocol costs 20 us)
+    if check is not None:
+        return check(dense(path, step)) if len(path) else None
     states = interpolate(path, step)
     for i in [*range(0, len(states), 5), *(k for k in range(len(states)) if k % 5)]:
         if not valid(states[i]):
@@ -128,9 +129,12 @@ def plan(
     from start to goal to try, in order, after the straight line and before RRTConnect."""
     if not valid(start):
         return None, "start configuration in collision"
+    # the goal is checked as the last state of the straight line: on its own only when that line fails
+    if first_invalid([start, goal], valid) is None:
+        return [list(start), list(goal)], ""
     if not valid(goal):
         return None, "goal configuration in collision"
-    for path in itertools.chain([[start, goal]], candidates):  # the candidates made as they are needed
+    for path in candidates:  # made as they are needed
         if first_invalid(path, valid) is None:
             return [list(q) for q in path], ""
     dim = len(start)

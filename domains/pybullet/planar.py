@@ -30,15 +30,7 @@ class PlanarPhase:
         grasp = tuple(world.held_grasp["tf"]) if world.held is not None and world.held_grasp else None
         key = ("planar", tuple(float(v) for v in arm), world.held, grasp)
         self.elements, owners = chain.memo(key, lambda: _planar_elements(world, chain, arm))
-        obstacles = []  # uid, x, y, yaw, hx, hy, z0, z1
-        for uid, c, rot, half in obstacles_of(world):
-            if abs(rot[2, 2]) > 1 - 1e-9:  # upright: its own yaw
-                yaw, (hx, hy, hz) = float(np.arctan2(rot[1, 0], rot[0, 0])), half
-            else:  # tilted: its axis-aligned bounds
-                yaw, (hx, hy, hz) = 0.0, aabb_ext(rot, half)
-            obstacles.append((uid, c[0], c[1], yaw, hx, hy, c[2] - hz, c[2] + hz))
-        self.obstacles = np.array([o[1:] for o in obstacles], float).reshape(-1, 7)
-        uids = np.array([o[0] for o in obstacles], int)
+        self.obstacles, uids = _obstacles(world)  # x, y, yaw, hx, hy, z0, z1 and the uids
         el, ob = self.elements, self.obstacles
         # pairs that can meet: heights within the margin, and not the base on the floor it stands on
         meet = (
@@ -61,7 +53,12 @@ class PlanarPhase:
         ]
         self._footprints: list[tuple[float, float, float, float, float, float]] | None = None
         # circumscribed radii: a pair whose centres are farther apart than theirs is apart
-        self._radius = np.hypot(el[e, 2], el[e, 3]) + np.hypot(ob[o, 3], ob[o, 4]) + MARGIN
+        radius = np.hypot(el[e, 2], el[e, 3]) + np.hypot(ob[o, 3], ob[o, 4]) + MARGIN
+        # the pairs' columns, gathered once: ``test`` runs per path
+        self._el, self._ob, self._r2 = el[e], ob[o], radius**2
+        self._ex, self._ey = self._el[:, 0], self._el[:, 1]
+        self._ox, self._oy = self._ob[:, 0], self._ob[:, 1]
+        self._cb, self._sb = np.cos(self._ob[:, 2]), np.sin(self._ob[:, 2])
 
     def test(
         self, confs, frames: None = None, shared: None = None
@@ -70,16 +67,13 @@ class PlanarPhase:
         free = np.ones(len(confs), bool)
         if not len(self._rows):
             return free, np.zeros(0, int), np.zeros(0, int)
-        e, o = self._rows[:, 0], self._rows[:, 1]
-        el, ob = self.elements[e], self.obstacles[o]
         ct, st = np.cos(confs[:, 2:3]), np.sin(confs[:, 2:3])
-        ax = confs[:, 0:1] + ct * el[:, 0] - st * el[:, 1]  # (n, pairs): the pieces' centres in the plane
-        ay = confs[:, 1:2] + st * el[:, 0] + ct * el[:, 1]
-        dx, dy = ob[:, 0] - ax, ob[:, 1] - ay
-        i, k = np.nonzero(dx * dx + dy * dy <= self._radius**2)  # the rest are apart
+        ax = confs[:, 0:1] + ct * self._ex - st * self._ey  # (n, pairs): the pieces' centres in the plane
+        ay = confs[:, 1:2] + st * self._ex + ct * self._ey
+        dx, dy = self._ox - ax, self._oy - ay
+        i, k = np.nonzero(dx * dx + dy * dy <= self._r2)  # the rest are apart
         dx, dy, ct, st = dx[i, k], dy[i, k], ct[i, 0], st[i, 0]
-        el, ob = el[k], ob[k]
-        cb, sb = np.cos(ob[:, 2]), np.sin(ob[:, 2])
+        el, ob, cb, sb = self._el[k], self._ob[k], self._cb[k], self._sb[k]
         c = np.abs(ct * cb + st * sb)  # |cos| and |sin| of the yaw between them
         s = np.abs(sb * ct - cb * st)
         ahx, ahy, bhx, bhy = el[:, 2], el[:, 3], ob[:, 3], ob[:, 4]
@@ -139,24 +133,56 @@ def _dominated(el: np.ndarray, ob: np.ndarray, meet: np.ndarray, exact: np.ndarr
     return out
 
 
+def _obstacles(world: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The obstacles as upright boxes (x, y, yaw, hx, hy, z0, z1): an upright one with its own yaw, a
+    tilted one by its axis-aligned bounds; and their uids."""
+    found = obstacles_of(world)
+    if not found:
+        return np.zeros((0, 7)), np.zeros(0, int)
+    uids = np.array([o[0] for o in found], int)
+    c = np.array([o[1] for o in found], float)
+    rot = np.array([o[2] for o in found], float)
+    half = np.array([o[3] for o in found], float)
+    upright = np.abs(rot[:, 2, 2]) > 1 - 1e-9
+    yaw = np.where(upright, np.arctan2(rot[:, 1, 0], rot[:, 0, 0]), 0.0)
+    ext = np.where(upright[:, None], half, aabb_ext(rot, half))
+    boxes = np.column_stack(
+        [c[:, 0], c[:, 1], yaw, ext[:, 0], ext[:, 1], c[:, 2] - ext[:, 2], c[:, 2] + ext[:, 2]]
+    )
+    return boxes, uids
+
+
 def _planar_elements(world: Any, chain: LinkChain, arm: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
     """The robot's pieces and the held body as upright boxes in the base frame (cx, cy, hx, hy, z0, z1, in
     world heights), with their (body, link)."""
-    frames = chain.frames(np.array([[0.0, 0.0, 0.0, *arm]]))[0]  # the base at the origin of the plane
-    owners, boxes = [], []
-    for pc in chain.pieces:
-        boxes.append(_upright(frames[pc.link], pc.centre, pc.half))
-        owners.append((world.robot, chain.links[pc.link].index))
+    # the base at the origin of the plane; the arm's frames are shared by whatever is held
+    arm_key = ("planar-frames", tuple(float(v) for v in arm))
+    frames = chain.memo(arm_key, lambda: chain.frames(np.array([[0.0, 0.0, 0.0, *arm]]))[0])
+    links, centres, halves = chain.memo("piece-arrays", lambda: _piece_arrays(chain))
+    owners = [(world.robot, chain.links[k].index) for k in links.tolist()]
+    boxes = _upright(frames[links], centres, halves)
     if world.held is not None:
         body = next(b for b in world.scene.bodies if world.ids[b.name] == world.held)
         f = frames[chain.order[world.spec.grasp_link]] @ transform(*world.held_in_grasp())
-        boxes.append(_upright(f, np.zeros(3), body_half(body)))
+        boxes = np.vstack([boxes, _upright(f[None], np.zeros((1, 3)), body_half(body)[None])])
         owners.append((world.held, -1))
-    return np.array(boxes), np.array(owners, int)
+    return boxes, np.array(owners, int)
 
 
-def _upright(frame: np.ndarray, centre: np.ndarray, half: np.ndarray) -> list[float]:
-    """An oriented box (in ``frame``) bounded by an upright box: (cx, cy, hx, hy, z0, z1)."""
-    c = frame[:3, :3] @ centre + frame[:3, 3]
-    ext = aabb_ext(frame[:3, :3], half)
-    return [c[0], c[1], ext[0], ext[1], c[2] - ext[2], c[2] + ext[2]]
+def _piece_arrays(chain: LinkChain) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The chain's pieces as arrays: their links' positions in ``chain.links``, centres, half extents."""
+    pieces = chain.pieces
+    return (
+        np.array([pc.link for pc in pieces], int),
+        np.array([pc.centre for pc in pieces], float).reshape(-1, 3),
+        np.array([pc.half for pc in pieces], float).reshape(-1, 3),
+    )
+
+
+def _upright(frames: np.ndarray, centres: np.ndarray, halves: np.ndarray) -> np.ndarray:
+    """Oriented boxes (each in its frame of ``frames``, (k, 4, 4)) bounded by upright boxes: (k, 6) rows of
+    (cx, cy, hx, hy, z0, z1)."""
+    rot = frames[:, :3, :3]
+    c = np.einsum("kij,kj->ki", rot, centres) + frames[:, :3, 3]
+    ext = aabb_ext(rot, halves)
+    return np.column_stack([c[:, 0], c[:, 1], ext[:, 0], ext[:, 1], c[:, 2] - ext[:, 2], c[:, 2] + ext[:, 2]])

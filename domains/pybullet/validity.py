@@ -60,6 +60,11 @@ class Validity:
         self._phases: list[BroadPhase | PlanarPhase | None] = [None] * len(self.modes)
         self._combined: BroadPhase | None = None
         self._fixed = [c for c in range(world.dof) if c not in self.moving]
+        # the fixed entries as a slice when they are one run (the arm behind the base): no gather per path
+        run = bool(self._fixed) and self._fixed == list(range(self._fixed[0], self._fixed[-1] + 1))
+        self._fixed_cols: slice | list[int] = (
+            slice(self._fixed[0], self._fixed[-1] + 1) if run else self._fixed
+        )
         self._reference: np.ndarray | None = None  # the fixed entries' values
         # state -> None (free) or (what it hit, the movable body, the robot's link)
         self.memo: dict[tuple[float, ...], tuple[str, str | None, int | None] | None] = {}
@@ -99,10 +104,17 @@ class Validity:
 
     def _full(self, key: tuple[float, ...], conf: Sequence[float]) -> str | None:
         self.counts["full"] += 1
-        hit = None
-        for m in range(len(self.modes)):
+        # the platform's rule comes first in every mode and needs nothing posed: a base through a counter
+        # (most rejected base states) costs no Bullet detection; a caller that looks at a rejected state
+        # (on_hit) gets the world posed there as before
+        early = self.world.mobile and self.on_hit is None
+        hit = self.world.platform_hit(conf[0], conf[1], conf[2]) if early else None
+        if hit is not None:
+            self.last_hit, self.last_blocker = hit, self.world.last_blocker()
+            self.last_link = self.world.checker.last_link
+        for m in range(len(self.modes) if hit is None else 0):
             self._pose(m, conf)
-            hit = self.world.collision()
+            hit = self.world.collision(platform=not early)
             if hit is not None:
                 self.last_hit, self.last_blocker = hit, self.world.last_blocker()
                 self.last_link = self.world.checker.last_link
@@ -162,7 +174,6 @@ class Validity:
         n = len(arr)
         fits = self._fits(arr)
         clear = fits.copy()
-        doubt: list[dict[int, list[Pair]]] = [{} for _ in self.modes]  # per mode: twin -> pairs in doubt
         # each distinct state once (an arm's path and its way back), the links' frames once for every mode
         planar = self._planar()
         if planar or n < 64:  # twins come from long paths and their way back
@@ -170,10 +181,15 @@ class Validity:
         else:
             rounded = np.round(arr[fits], 9)
             _unique, first, inverse = np.unique(rounded, axis=0, return_index=True, return_inverse=True)
-        where = np.nonzero(fits)[0][first]
+        fit = np.nonzero(fits)[0]
+        where = fit[first]
         frames = None if planar or not len(where) else self.world.chain().frames(arr[where])
         shared: dict[int, np.ndarray] = {}
         ok = np.ones(len(where), bool)
+        # per mode, the pairs in doubt as (distinct state, pair) rows sorted by state, looked up on demand:
+        # a path's loop stops at its first colliding state, so most states in doubt are never asked about
+        found: list[tuple[np.ndarray, np.ndarray, list[Pair]]] = []
+        doubt: list[dict[int, list[Pair]]] = [{} for _ in self.modes]  # combined: per mode, twin -> pairs
         if len(where) and self.resting is not None:  # both modes at once; each pair says its mode
             combined = self._both()
             free, si, pk = combined.test(arr[where], frames, shared)
@@ -186,16 +202,25 @@ class Validity:
                 phase = self._phase(m)
                 free, si, pk = phase.test(arr[where], frames, shared)
                 ok &= free
-                for i, k in zip(si.tolist(), pk.tolist(), strict=True):
-                    doubt[m].setdefault(i, []).append(phase.pairs[k])
-        clear[np.nonzero(fits)[0]] = ok[inverse.reshape(-1)] if len(where) else True
+                order = np.argsort(si, kind="stable")  # (nonzero's row order sorts them already)
+                found.append((si[order], pk[order], phase.pairs))
+        clear[fit] = ok[inverse.reshape(-1)] if len(where) else True
         twin = np.full(n, -1)  # each state's distinct twin
-        twin[np.nonzero(fits)[0]] = inverse.reshape(-1)
+        twin[fit] = inverse.reshape(-1)
         if not self.settled:  # nothing is cleared before a full check passed
             clear[:] = False
 
         def doubts(i: int) -> list[list[Pair]] | None:
-            return [d.get(int(twin[i]), []) for d in doubt] if fits[i] else None
+            if not fits[i]:
+                return None
+            t = int(twin[i])
+            if self.resting is not None:
+                return [d.get(t, []) for d in doubt]
+            out = []
+            for si, pk, pairs in found:
+                lo, hi = np.searchsorted(si, [t, t + 1])
+                out.append([pairs[k] for k in pk[lo:hi].tolist()])
+            return out
 
         return clear, doubts
 
@@ -271,8 +296,8 @@ class Validity:
     def _fits(self, arr: np.ndarray) -> np.ndarray:
         """Which states keep the fixed entries of the first state this object saw."""
         if self._reference is None:
-            self._reference = arr[0, self._fixed].copy()
-        return np.all(arr[:, self._fixed] == self._reference, axis=1)
+            self._reference = arr[0, self._fixed_cols].copy()
+        return np.all(arr[:, self._fixed_cols] == self._reference, axis=1)
 
 
 PLANAR_KEPT = 32  # planar phases kept per world: base motions are asked in the same state many times
@@ -314,4 +339,6 @@ class WithTail:
 
     def first_invalid(self, states: Sequence[Sequence[float]]) -> int | None:
         arr = np.asarray(states, float).reshape(len(states), -1)
-        return self.validity.first_invalid(np.hstack([arr, np.tile(self.tail, (len(arr), 1))]))
+        full = np.empty((len(arr), arr.shape[1] + len(self.tail)))
+        full[:, : arr.shape[1]], full[:, arr.shape[1] :] = arr, self.tail
+        return self.validity.first_invalid(full)

@@ -231,16 +231,20 @@ class World:
         hit = self.checker.touching(movers, [uid for uid in self.ids.values() if uid not in skip])
         return sorted(self.checker.names[uid] for uid in hit)
 
-    def collision(self, ignore: Sequence[str] = ()) -> str | None:
+    def collision(self, ignore: Sequence[str] = (), platform: bool = True) -> str | None:
+        """None when the robot (and what it holds) is free where it stands, else what it hits: first the
+        platform against the surfaces (``platform``; False: the caller has asked :meth:`platform_hit`),
+        then Bullet."""
         ign = frozenset(self.ids[n] for n in ignore)
-        if self.mobile:
-            hit = self._platform_collision()
+        if self.mobile and platform:
+            hit = self.platform_hit(*self._base_pose)
             if hit is not None:
                 return hit
         return self.checker.collision(self.held, ign, self.target)
 
-    def _platform_collision(self) -> str | None:
-        x, y, yaw = self._base_pose
+    def platform_hit(self, x: float, y: float, yaw: float) -> str | None:
+        """The first rule of :meth:`collision` for the base at (x, y, yaw), without posing anything: the
+        platform's exact upright box against the fixed surfaces'."""
         lx, ly, lz = PLATFORM
         platform = UprightBox(x, y, yaw, lx / 2, ly / 2, self.base_z, self.base_z + lz)
         for name, box in self._surface_boxes:
