@@ -10,10 +10,10 @@ from __future__ import annotations
 import time
 from typing import Any
 
-import numpy as np
 import pybullet as p
 
 from domains import backends
+from domains.pybullet.lazy_rng import lazy_rng
 from domains.pybullet.streams import STREAMS
 from domains.pybullet.streams.verify import verify
 from domains.pybullet.world import World
@@ -33,7 +33,7 @@ class PybulletBackend:
             return EvalResult(
                 False, reason=f"unknown stream {request.stream!r}; known: {', '.join(sorted(STREAMS))}"
             )
-        rng = np.random.default_rng(request.seed)
+        rng = lazy_rng(request.seed)
         try:
             if request.verify is not None:  # re-check an earlier output in this state
                 result = verify(world, request)

@@ -337,19 +337,35 @@ def _groups(chain: LinkChain, moving: frozenset[int]) -> list[int]:
 def obstacles_of(world: Any) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
     """What the robot may hit, as oriented boxes (uid, centre, rotation, half extents): the fixed surfaces,
     the bodies not in the hand, the floor (a slab under its plane)."""
-    out = []
-    for s in world.scene.surfaces:
-        rot = rotation(p.getQuaternionFromEuler([0, 0, s.pose[3]]))
-        out.append((world.fixed[s.name], np.array(s.pose[:3], float), rot, np.array(s.size, float) / 2))
+    fixed, halves = world.chain().memo("fixed-obstacles", lambda: _fixed_obstacles(world))
+    out = list(fixed[:-1] if world.floor is not None else fixed)
     for b in world.scene.bodies:
         uid = world.ids[b.name]
         if uid != world.held:
             pos, quat = p.getBasePositionAndOrientation(uid, physicsClientId=world.cid)
-            out.append((uid, np.array(pos, float), rotation(quat), body_half(b)))
+            out.append((uid, np.array(pos, float), rotation(quat), halves[b.name]))
+    if world.floor is not None:
+        out.append(fixed[-1])
+    return out
+
+
+def _fixed_obstacles(world: Any) -> tuple[list[tuple[int, np.ndarray, np.ndarray, np.ndarray]], dict]:
+    """What never moves in a world (the surfaces, then the floor), and the bodies' half extents: read once.
+    The arrays are shared: read-only."""
+    out = []
+    for s in world.scene.surfaces:
+        rot = rotation(p.getQuaternionFromEuler([0, 0, s.pose[3]]))
+        out.append((world.fixed[s.name], np.array(s.pose[:3], float), rot, np.array(s.size, float) / 2))
     if world.floor is not None:
         z = world.scene.floor.z - FLOOR_DEPTH
         out.append((world.floor, np.array([0.0, 0.0, z]), np.eye(3), np.full(3, FLOOR_DEPTH)))
-    return out
+    for _uid, *arrays in out:
+        for a in arrays:
+            a.setflags(write=False)
+    halves = {b.name: body_half(b) for b in world.scene.bodies}
+    for h in halves.values():
+        h.setflags(write=False)
+    return out, halves
 
 
 def _flatten(groups: list[list[Any]], pairs: bool | None) -> tuple[np.ndarray, np.ndarray]:

@@ -14,16 +14,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from domains.package import Failure, Output
+from domains.pybullet.lazy_rng import lazy_rng
 
 CONTEXT = ("scene",)
 
 
 def _adapt(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
     def stream(*inputs: Any, world: Any, state: Any, seed: int, samples: int = 1) -> list[Output]:
-        result = fn(world, state, list(inputs), np.random.default_rng(seed), max(1, samples), seed)
+        result = fn(world, state, list(inputs), lazy_rng(seed), max(1, samples), seed)
         if not result.ok:
             raise Failure(
                 result.reason or f"{name}: no output", blockers=result.blockers, certain=result.certain

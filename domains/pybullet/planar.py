@@ -107,10 +107,8 @@ def _dominated(el: np.ndarray, ob: np.ndarray, meet: np.ndarray, exact: np.ndarr
     """(elements, obstacles) booleans: pair (e, o) need not be tested because an exact pair (d, o2) covers it:
     e's box lies in d's (in the base frame) and o's in o2's (in the plane), so d apart from o2 in the plane
     puts e apart from o."""
-    out = np.zeros_like(meet)
-    ds, o2s = np.nonzero(exact)
-    if not len(ds):
-        return out
+    if not exact.any():
+        return np.zeros_like(meet)
     # e within d: both upright in the base frame
     e_in_d = (np.abs(el[:, None, 0] - el[None, :, 0]) + el[:, None, 2] <= el[None, :, 2]) & (
         np.abs(el[:, None, 1] - el[None, :, 1]) + el[:, None, 3] <= el[None, :, 3]
@@ -126,11 +124,11 @@ def _dominated(el: np.ndarray, ob: np.ndarray, meet: np.ndarray, exact: np.ndarr
         & (np.abs(-du * sn[None, :, None] + dv * c[None, :, None]) <= ob[None, :, 4, None]),
         axis=2,
     )  # [o, o2]
-    for d, o2 in zip(ds.tolist(), o2s.tolist(), strict=True):
-        cover = e_in_d[:, d][:, None] & o_in_o2[:, o2][None, :]
-        cover[d, o2] = False  # not itself
-        out |= cover & meet
-    return out
+    # covers[e, o]: how many exact pairs (d, o2) hold (e, o), itself counted when it is exact
+    ind, ino = e_in_d.astype(np.int64), o_in_o2.astype(np.int64)
+    covers = ind @ exact.astype(np.int64) @ ino.T
+    itself = exact & np.diag(e_in_d)[:, None] & np.diag(o_in_o2)[None, :]
+    return (covers - itself > 0) & meet
 
 
 def _obstacles(world: Any) -> tuple[np.ndarray, np.ndarray]:
