@@ -67,18 +67,45 @@ class Validity:
         )
         self._reference: np.ndarray | None = None  # the fixed entries' values
         # state -> None (free) or (what it hit, the movable body, the robot's link)
-        self.memo: dict[tuple[float, ...], tuple[str, str | None, int | None] | None] = {}
-        self.settled = False  # a full check passed: the pairs that never change are free
+        self.memo: dict[tuple[float, ...], Verdict] = {}
+        self._settled = False  # a full check passed: the pairs that never change are free
+        self._shared: BaseState | None = None  # a base motion's: what others in its world state learnt
+        self._bound = False
         self.last_hit: str | None = None
         self.last_blocker: str | None = None  # the movable body of the last hit (World.last_blocker)
         self.last_link: int | None = None  # the robot's link in the last hit (None: the held body's)
         self.on_hit: Callable[[], None] | None = None  # called with the world posed at a rejected state
         self.counts = {"states": 0, "memo": 0, "boxes": 0, "pairs": 0, "full": 0}
 
+    @property
+    def settled(self) -> bool:
+        return self._shared.settled if self._shared is not None else self._settled
+
+    @settled.setter
+    def settled(self, value: bool) -> None:
+        if self._shared is not None:
+            self._shared.settled = value
+        self._settled = value
+
+    def _bind(self, conf: Sequence[float]) -> None:
+        """On the first state this object sees: a base motion (only the base moves, the world as it is)
+        shares the memo and the settled pairs of every base motion in the same world state, so the start
+        of one motion that another already checked is not checked again."""
+        if self._bound:
+            return
+        self._bound = True
+        if not (self._planar() and self.modes == [None] and self.world.target is None):
+            return
+        self._fits(np.asarray(conf, float)[None])  # the arm: part of the world state
+        assert self._reference is not None
+        self._shared = _base_state(self.world, self.world.chain(), self._reference.tolist())
+        self.memo = self._shared.memo
+
     # ------------------------------------------------------------ one state
 
     def check(self, conf: Sequence[float]) -> str | None:
         """None when ``conf`` is free in every mode, else what it collides with (always the full check)."""
+        self._bind(conf)
         key = tuple(np.round(np.asarray(conf, float), 9).tolist())  # as _keys
         self.counts["states"] += 1
         if key in self.memo:
@@ -135,6 +162,7 @@ class Validity:
         n = len(arr)
         if n == 0:
             return None
+        self._bind(arr[0])
         self.counts["states"] += n
         if not self.settled and self._state(arr, 0, []) is not None:
             return 0  # the first full check, which settles the pairs that never change
@@ -162,6 +190,8 @@ class Validity:
         pairs in doubt): every one of them must pass the full check (tests/domains/pybullet/
         test_broadphase.py). None before a full check has passed."""
         arr = np.asarray(states, float).reshape(len(states), -1)
+        if len(arr):
+            self._bind(arr[0])
         clear, doubts = self._screen(arr)
         for i in np.nonzero(~clear)[0].tolist():
             pairs = doubts(i)
@@ -266,7 +296,10 @@ class Validity:
             chain = self.world.chain()
             if self._planar():
                 assert self._reference is not None
-                phase = _planar_phase(self.world, chain, self._reference.tolist())
+                state = self._shared or _base_state(self.world, chain, self._reference.tolist())
+                if state.phase is None:
+                    state.phase = PlanarPhase(self.world, chain, self._reference.tolist())
+                phase = state.phase
             else:
                 phase = BroadPhase(self.world, chain, self.moving)
             self._phases[m] = phase
@@ -284,6 +317,7 @@ class Validity:
     def planar(self, conf: Sequence[float]) -> PlanarPhase:
         """The planar broad phase of a base-moving object (its footprints serve the base's path planner),
         for configurations that share ``conf``'s arm."""
+        self._bind(conf)
         self._fits(np.asarray(conf, float)[None])
         phase = self._phase(0)
         if not isinstance(phase, PlanarPhase):
@@ -300,12 +334,23 @@ class Validity:
         return np.all(arr[:, self._fixed_cols] == self._reference, axis=1)
 
 
-PLANAR_KEPT = 32  # planar phases kept per world: base motions are asked in the same state many times
+PLANAR_KEPT = 32  # world states kept per world: base motions are asked in the same state many times
+Verdict = tuple[str, str | None, int | None] | None  # None: free; else what it hit, the body, the link
 
 
-def _planar_phase(world: Any, chain: Any, arm: list[float]) -> PlanarPhase:
-    """The planar phase of the world's current state (bodies, what is held, the arm), kept for the next
-    base motion in the same state (the least recently made goes first)."""
+class BaseState:
+    """What the base motions in one world state (the bodies, what is held and how, the arm) share: the
+    planar phase (built on first use) and the full checks' verdicts."""
+
+    def __init__(self) -> None:
+        self.phase: PlanarPhase | None = None
+        self.memo: dict[tuple[float, ...], Verdict] = {}
+        self.settled = False
+
+
+def _base_state(world: Any, chain: Any, arm: list[float]) -> BaseState:
+    """The world's current state as base motions see it, kept for the next base motion in the same state
+    (the least recently made goes first)."""
     grasp = tuple(world.held_grasp["tf"]) if world.held is not None and world.held_grasp else None
     bodies = tuple(
         tuple(v for part in p.getBasePositionAndOrientation(u, physicsClientId=world.cid) for v in part)
@@ -313,11 +358,11 @@ def _planar_phase(world: Any, chain: Any, arm: list[float]) -> PlanarPhase:
         if u != world.held
     )
     key = (tuple(arm), world.held, grasp, bodies)
-    kept: dict[Any, PlanarPhase] = chain.memo("planar-phases", dict)
+    kept: dict[Any, BaseState] = chain.memo("base-states", dict)
     if key not in kept:
         if len(kept) >= PLANAR_KEPT:
             kept.pop(next(iter(kept)))
-        kept[key] = PlanarPhase(world, chain, arm)
+        kept[key] = BaseState()
     return kept[key]
 
 

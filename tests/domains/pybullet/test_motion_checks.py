@@ -11,7 +11,7 @@ import numpy as np
 from domains.pybullet import base_paths, motion
 from domains.pybullet.backend import PybulletBackend
 from domains.pybullet.streams.kinematics import both_modes
-from domains.pybullet.validity import Validity, arm_columns
+from domains.pybullet.validity import BASE_COLUMNS, Validity, arm_columns
 from domains.registry import make_model, make_scene
 from domains.scene import scene_to_json
 from services.planner.evaluation import EvalRequest
@@ -129,5 +129,36 @@ def test_a_base_motion_goes_around_the_counter_in_the_way() -> None:
 
         world.set_state(state)
         assert motion.first_invalid(path, valid) is None  # the full check, every 0.01 m / rad
+    finally:
+        world.close()
+
+
+def test_base_motions_in_one_world_state_share_their_full_checks() -> None:
+    world = PybulletBackend().build_world(scene_to_json(make_scene("cook", 2, 0)))
+    try:
+        state = make_model(world.scene).initial_state()
+        world.set_state(state)
+        arm = list(state["robot"][3:])
+        start = [0.0, 0.0, 0.0, *arm]
+        first = Validity(world, BASE_COLUMNS)
+        assert first.check(start) is None and first.counts["full"] == 1
+        again = Validity(world, BASE_COLUMNS)  # another motion from the same start, same world state
+        assert again.check(start) is None
+        assert again.counts["full"] == 0 and again.counts["memo"] == 1 and again.settled
+        body = next(iter(state["bodies"]))
+        moved = {**state, "bodies": {**state["bodies"], body: [0.3, 1.9, *state["bodies"][body][2:]]}}
+        world.set_state(moved)  # a body elsewhere: another world state, checked afresh
+        other = Validity(world, BASE_COLUMNS)
+        assert other.check(start) is None and other.counts["full"] == 1
+        world.set_state(state)
+        world.attach(
+            body,
+            make_model(world.scene).discrete_choices(  # holding it: another state too
+                "sample-grasp", [body, state["bodies"][body]], state
+            )[0][0],
+        )
+        held = Validity(world, BASE_COLUMNS)
+        held.check(start)
+        assert held.counts["full"] == 1
     finally:
         world.close()
