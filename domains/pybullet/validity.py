@@ -60,20 +60,52 @@ class Validity:
         self._phases: list[BroadPhase | PlanarPhase | None] = [None] * len(self.modes)
         self._combined: BroadPhase | None = None
         self._fixed = [c for c in range(world.dof) if c not in self.moving]
+        # the fixed entries as a slice when they are one run (the arm behind the base): no gather per path
+        run = bool(self._fixed) and self._fixed == list(range(self._fixed[0], self._fixed[-1] + 1))
+        self._fixed_cols: slice | list[int] = (
+            slice(self._fixed[0], self._fixed[-1] + 1) if run else self._fixed
+        )
         self._reference: np.ndarray | None = None  # the fixed entries' values
         # state -> None (free) or (what it hit, the movable body, the robot's link)
-        self.memo: dict[tuple[float, ...], tuple[str, str | None, int | None] | None] = {}
-        self.settled = False  # a full check passed: the pairs that never change are free
+        self.memo: dict[tuple[float, ...], Verdict] = {}
+        self._settled = False  # a full check passed: the pairs that never change are free
+        self._shared: BaseState | None = None  # a base motion's: what others in its world state learnt
+        self._bound = False
         self.last_hit: str | None = None
         self.last_blocker: str | None = None  # the movable body of the last hit (World.last_blocker)
         self.last_link: int | None = None  # the robot's link in the last hit (None: the held body's)
         self.on_hit: Callable[[], None] | None = None  # called with the world posed at a rejected state
         self.counts = {"states": 0, "memo": 0, "boxes": 0, "pairs": 0, "full": 0}
 
+    @property
+    def settled(self) -> bool:
+        return self._shared.settled if self._shared is not None else self._settled
+
+    @settled.setter
+    def settled(self, value: bool) -> None:
+        if self._shared is not None:
+            self._shared.settled = value
+        self._settled = value
+
+    def _bind(self, conf: Sequence[float]) -> None:
+        """On the first state this object sees: a base motion (only the base moves, the world as it is)
+        shares the memo and the settled pairs of every base motion in the same world state, so the start
+        of one motion that another already checked is not checked again."""
+        if self._bound:
+            return
+        self._bound = True
+        if not (self._planar() and self.modes == [None] and self.world.target is None):
+            return
+        self._fits(np.asarray(conf, float)[None])  # the arm: part of the world state
+        assert self._reference is not None
+        self._shared = _base_state(self.world, self.world.chain(), self._reference.tolist())
+        self.memo = self._shared.memo
+
     # ------------------------------------------------------------ one state
 
     def check(self, conf: Sequence[float]) -> str | None:
         """None when ``conf`` is free in every mode, else what it collides with (always the full check)."""
+        self._bind(conf)
         key = tuple(np.round(np.asarray(conf, float), 9).tolist())  # as _keys
         self.counts["states"] += 1
         if key in self.memo:
@@ -99,10 +131,17 @@ class Validity:
 
     def _full(self, key: tuple[float, ...], conf: Sequence[float]) -> str | None:
         self.counts["full"] += 1
-        hit = None
-        for m in range(len(self.modes)):
+        # the platform's rule comes first in every mode and needs nothing posed: a base through a counter
+        # (most rejected base states) costs no Bullet detection; a caller that looks at a rejected state
+        # (on_hit) gets the world posed there as before
+        early = self.world.mobile and self.on_hit is None
+        hit = self.world.platform_hit(conf[0], conf[1], conf[2]) if early else None
+        if hit is not None:
+            self.last_hit, self.last_blocker = hit, self.world.last_blocker()
+            self.last_link = self.world.checker.last_link
+        for m in range(len(self.modes) if hit is None else 0):
             self._pose(m, conf)
-            hit = self.world.collision()
+            hit = self.world.collision(platform=not early)
             if hit is not None:
                 self.last_hit, self.last_blocker = hit, self.world.last_blocker()
                 self.last_link = self.world.checker.last_link
@@ -123,6 +162,7 @@ class Validity:
         n = len(arr)
         if n == 0:
             return None
+        self._bind(arr[0])
         self.counts["states"] += n
         if not self.settled and self._state(arr, 0, []) is not None:
             return 0  # the first full check, which settles the pairs that never change
@@ -150,6 +190,8 @@ class Validity:
         pairs in doubt): every one of them must pass the full check (tests/domains/pybullet/
         test_broadphase.py). None before a full check has passed."""
         arr = np.asarray(states, float).reshape(len(states), -1)
+        if len(arr):
+            self._bind(arr[0])
         clear, doubts = self._screen(arr)
         for i in np.nonzero(~clear)[0].tolist():
             pairs = doubts(i)
@@ -162,7 +204,6 @@ class Validity:
         n = len(arr)
         fits = self._fits(arr)
         clear = fits.copy()
-        doubt: list[dict[int, list[Pair]]] = [{} for _ in self.modes]  # per mode: twin -> pairs in doubt
         # each distinct state once (an arm's path and its way back), the links' frames once for every mode
         planar = self._planar()
         if planar or n < 64:  # twins come from long paths and their way back
@@ -170,10 +211,15 @@ class Validity:
         else:
             rounded = np.round(arr[fits], 9)
             _unique, first, inverse = np.unique(rounded, axis=0, return_index=True, return_inverse=True)
-        where = np.nonzero(fits)[0][first]
+        fit = np.nonzero(fits)[0]
+        where = fit[first]
         frames = None if planar or not len(where) else self.world.chain().frames(arr[where])
         shared: dict[int, np.ndarray] = {}
         ok = np.ones(len(where), bool)
+        # per mode, the pairs in doubt as (distinct state, pair) rows sorted by state, looked up on demand:
+        # a path's loop stops at its first colliding state, so most states in doubt are never asked about
+        found: list[tuple[np.ndarray, np.ndarray, list[Pair]]] = []
+        doubt: list[dict[int, list[Pair]]] = [{} for _ in self.modes]  # combined: per mode, twin -> pairs
         if len(where) and self.resting is not None:  # both modes at once; each pair says its mode
             combined = self._both()
             free, si, pk = combined.test(arr[where], frames, shared)
@@ -186,16 +232,25 @@ class Validity:
                 phase = self._phase(m)
                 free, si, pk = phase.test(arr[where], frames, shared)
                 ok &= free
-                for i, k in zip(si.tolist(), pk.tolist(), strict=True):
-                    doubt[m].setdefault(i, []).append(phase.pairs[k])
-        clear[np.nonzero(fits)[0]] = ok[inverse.reshape(-1)] if len(where) else True
+                order = np.argsort(si, kind="stable")  # (nonzero's row order sorts them already)
+                found.append((si[order], pk[order], phase.pairs))
+        clear[fit] = ok[inverse.reshape(-1)] if len(where) else True
         twin = np.full(n, -1)  # each state's distinct twin
-        twin[np.nonzero(fits)[0]] = inverse.reshape(-1)
+        twin[fit] = inverse.reshape(-1)
         if not self.settled:  # nothing is cleared before a full check passed
             clear[:] = False
 
         def doubts(i: int) -> list[list[Pair]] | None:
-            return [d.get(int(twin[i]), []) for d in doubt] if fits[i] else None
+            if not fits[i]:
+                return None
+            t = int(twin[i])
+            if self.resting is not None:
+                return [d.get(t, []) for d in doubt]
+            out = []
+            for si, pk, pairs in found:
+                lo, hi = np.searchsorted(si, [t, t + 1])
+                out.append([pairs[k] for k in pk[lo:hi].tolist()])
+            return out
 
         return clear, doubts
 
@@ -241,7 +296,10 @@ class Validity:
             chain = self.world.chain()
             if self._planar():
                 assert self._reference is not None
-                phase = _planar_phase(self.world, chain, self._reference.tolist())
+                state = self._shared or _base_state(self.world, chain, self._reference.tolist())
+                if state.phase is None:
+                    state.phase = PlanarPhase(self.world, chain, self._reference.tolist())
+                phase = state.phase
             else:
                 phase = BroadPhase(self.world, chain, self.moving)
             self._phases[m] = phase
@@ -259,6 +317,7 @@ class Validity:
     def planar(self, conf: Sequence[float]) -> PlanarPhase:
         """The planar broad phase of a base-moving object (its footprints serve the base's path planner),
         for configurations that share ``conf``'s arm."""
+        self._bind(conf)
         self._fits(np.asarray(conf, float)[None])
         phase = self._phase(0)
         if not isinstance(phase, PlanarPhase):
@@ -271,16 +330,27 @@ class Validity:
     def _fits(self, arr: np.ndarray) -> np.ndarray:
         """Which states keep the fixed entries of the first state this object saw."""
         if self._reference is None:
-            self._reference = arr[0, self._fixed].copy()
-        return np.all(arr[:, self._fixed] == self._reference, axis=1)
+            self._reference = arr[0, self._fixed_cols].copy()
+        return np.all(arr[:, self._fixed_cols] == self._reference, axis=1)
 
 
-PLANAR_KEPT = 32  # planar phases kept per world: base motions are asked in the same state many times
+PLANAR_KEPT = 32  # world states kept per world: base motions are asked in the same state many times
+Verdict = tuple[str, str | None, int | None] | None  # None: free; else what it hit, the body, the link
 
 
-def _planar_phase(world: Any, chain: Any, arm: list[float]) -> PlanarPhase:
-    """The planar phase of the world's current state (bodies, what is held, the arm), kept for the next
-    base motion in the same state (the least recently made goes first)."""
+class BaseState:
+    """What the base motions in one world state (the bodies, what is held and how, the arm) share: the
+    planar phase (built on first use) and the full checks' verdicts."""
+
+    def __init__(self) -> None:
+        self.phase: PlanarPhase | None = None
+        self.memo: dict[tuple[float, ...], Verdict] = {}
+        self.settled = False
+
+
+def _base_state(world: Any, chain: Any, arm: list[float]) -> BaseState:
+    """The world's current state as base motions see it, kept for the next base motion in the same state
+    (the least recently made goes first)."""
     grasp = tuple(world.held_grasp["tf"]) if world.held is not None and world.held_grasp else None
     bodies = tuple(
         tuple(v for part in p.getBasePositionAndOrientation(u, physicsClientId=world.cid) for v in part)
@@ -288,11 +358,11 @@ def _planar_phase(world: Any, chain: Any, arm: list[float]) -> PlanarPhase:
         if u != world.held
     )
     key = (tuple(arm), world.held, grasp, bodies)
-    kept: dict[Any, PlanarPhase] = chain.memo("planar-phases", dict)
+    kept: dict[Any, BaseState] = chain.memo("base-states", dict)
     if key not in kept:
         if len(kept) >= PLANAR_KEPT:
             kept.pop(next(iter(kept)))
-        kept[key] = PlanarPhase(world, chain, arm)
+        kept[key] = BaseState()
     return kept[key]
 
 
@@ -314,4 +384,6 @@ class WithTail:
 
     def first_invalid(self, states: Sequence[Sequence[float]]) -> int | None:
         arr = np.asarray(states, float).reshape(len(states), -1)
-        return self.validity.first_invalid(np.hstack([arr, np.tile(self.tail, (len(arr), 1))]))
+        full = np.empty((len(arr), arr.shape[1] + len(self.tail)))
+        full[:, : arr.shape[1]], full[:, arr.shape[1] :] = arr, self.tail
+        return self.validity.first_invalid(full)
