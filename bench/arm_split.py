@@ -130,17 +130,9 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     command = "etamp bench arm_split " + " ".join(argv if argv is not None else sys.argv[1:])
-    from bench.runs import parse_task
+    from bench.motion import refused
 
-    try:
-        for t in args.tasks:
-            if parse_task(t).family not in ("transport", "regrasp"):
-                raise ValueError(f"{t} (fixed-base arm tasks only: transport-N, regrasp)")
-    except ValueError as exc:
-        print(f"error: --tasks: {exc}", file=sys.stderr)
-        return 2
-    if args.seeds < 1:
-        print("error: --seeds must be >= 1", file=sys.stderr)
+    if refused(args.tasks, ("transport", "regrasp"), args.seeds):
         return 2
     rows = [r for t in args.tasks for r in measure(t, args.seeds)]
     report.write_table(args.out, "arm_split", table(rows, command), {"command": command, "rows": rows})

@@ -218,20 +218,27 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
-    command = "etamp bench motion " + " ".join(argv if argv is not None else sys.argv[1:])
+def refused(tasks: list[str], families: tuple[str, ...], seeds: int) -> bool:
+    """Whether ``--tasks`` names a task outside ``families`` or ``--seeds`` is below 1 (said on stderr)."""
     from bench.runs import parse_task
 
     try:
-        for t in args.tasks:
-            if parse_task(t).family not in ("cook", "transport", "regrasp"):
-                raise ValueError(t)
+        for t in tasks:
+            if parse_task(t).family not in families:
+                raise ValueError(f"{t} (one of the families {', '.join(families)})")
     except ValueError as exc:
         print(f"error: --tasks: {exc}", file=sys.stderr)
-        return 2
-    if args.seeds < 1:
+        return True
+    if seeds < 1:
         print("error: --seeds must be >= 1", file=sys.stderr)
+        return True
+    return False
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    command = "etamp bench motion " + " ".join(argv if argv is not None else sys.argv[1:])
+    if refused(args.tasks, ("cook", "transport", "regrasp"), args.seeds):
         return 2
     rows = [r for t in args.tasks for r in measure(t, args.seeds)]
     report.write_table(args.out, "motion", table(rows, command), {"command": command, "rows": rows})

@@ -23,4 +23,4 @@ def test_arm_split_accounts_for_each_motion(tmp_path) -> None:
 
 def test_arm_split_refuses_a_mobile_task(capsys) -> None:
     assert main(["bench", "arm_split", "--tasks", "cook-2"]) == 2
-    assert "fixed-base" in capsys.readouterr().err
+    assert "--tasks: cook-2" in capsys.readouterr().err
