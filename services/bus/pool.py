@@ -36,6 +36,7 @@ from collections import OrderedDict
 from collections.abc import Iterator
 from concurrent.futures import Future, InvalidStateError
 from dataclasses import dataclass
+from threading import get_ident
 from typing import Any
 
 import zenoh
@@ -124,6 +125,20 @@ class _RawHello:
 _CLOSE = object()
 
 
+class _PoolFuture(Future[EvalResult]):
+    """A task's future: cancelling it tells the pool (in place of a done-callback on every future)."""
+
+    _pool: WorkerPool | None = None
+    _tid = 0
+
+    def cancel(self) -> bool:
+        if not super().cancel():
+            return False
+        if self._pool is not None:
+            self._pool._on_cancel(self._tid)
+        return True
+
+
 class WorkerPool:
     """Evaluate streams on the workers of one deployment.
 
@@ -189,6 +204,10 @@ class WorkerPool:
         self._shut = False  # the dispatcher has handled Shutdown: nothing more goes out
         self._waiting = 0  # threads in wait_for_workers (notified when the workers change)
         self._bad_replies = 0
+        # submissions made by done-callbacks while the receiver thread settles futures: dispatched together
+        # once the settling is over (one pass of the dispatcher, one batch per worker), not one by one
+        self._rx_ident: int | None = None
+        self._deferred: list[Event] | None = None
         # the results' inbox first: a worker may answer as soon as it gets a batch
         self._inbox = self._session.declare_subscriber(
             keys.pool_out(self.deployment, self.pool_id), zenoh.handlers.FifoChannel(INBOX_DEPTH)
@@ -350,7 +369,7 @@ class WorkerPool:
 
     # -- called by JobEvaluator -------------------------------------------------------------------------
     def _submit(self, job: _Job, request: EvalRequest) -> Future[EvalResult]:
-        fut: Future[EvalResult] = Future()
+        fut = _PoolFuture()
         if self._closed:
             fut.set_exception(PoolClosed("the worker pool is closed"))
             return fut
@@ -374,9 +393,14 @@ class WorkerPool:
                 )
             )
             return fut
+        fut._pool, fut._tid = self, tid
         self._futures[tid] = fut
-        fut.add_done_callback(lambda f: self._on_cancel(tid) if f.cancelled() else None)
-        self._run([Submitted(tid, job.job_id, request.stream, payload, state)])
+        event = Submitted(tid, job.job_id, request.stream, payload, state)
+        deferred = self._deferred
+        if deferred is not None and get_ident() == self._rx_ident:
+            deferred.append(event)  # a done-callback on the receiver thread: sent with the others after it
+        else:
+            self._run([event])
         return fut
 
     def _state_ref(self, request: EvalRequest) -> StateRef | None:
@@ -421,15 +445,30 @@ class WorkerPool:
         self._events.put(WorkerJoined(wid) if sample.kind == zenoh.SampleKind.PUT else WorkerLeft(wid))
 
     def _receive(self) -> None:
-        """The results' inbox: every message waiting, handled at once (ends when the subscriber goes)."""
+        """The results' inbox: every message waiting, handled at once (ends when the subscriber goes).
+        What the done-callbacks submit meanwhile is dispatched in one go after them."""
         inbox = self._inbox
+        self._rx_ident = get_ident()
+        replies = self._replies
         with contextlib.suppress(Exception):
             for sample in inbox:
-                events = self._replies(sample.payload.to_bytes())
+                events = replies(sample.payload.to_bytes())
                 while len(events) < DRAIN_MAX and (more := inbox.try_recv()) is not None:
-                    events += self._replies(more.payload.to_bytes())
+                    events += replies(more.payload.to_bytes())
                 if events:
-                    self._run(events)
+                    self._received(events)
+
+    def _received(self, events: list[Event]) -> None:
+        """The receiver thread's events; what done-callbacks submit while it settles their futures is
+        collected and dispatched in one go after them (until no callback submits more)."""
+        while events:
+            deferred: list[Event] = []
+            self._deferred = deferred
+            try:
+                self._run(events)
+            finally:
+                self._deferred = None
+            events = deferred
 
     # -- the control thread: liveliness, hellos, timers ---------------------------------------------------
     def _control(self) -> None:
@@ -465,7 +504,7 @@ class WorkerPool:
         """Handle ``events`` and carry out what the dispatcher decides: batches and hellos go out under the
         lock, in order; futures are settled after it (a done-callback may call back into the pool)."""
         settles: list[Settle] = []
-        with self._changed:
+        with self._lock:  # the lock of self._changed (a Condition's own __enter__ is Python code)
             if self._shut:
                 for event in events:  # after Shutdown nothing is dispatched: fail what still comes
                     if type(event) is Submitted:
@@ -474,21 +513,23 @@ class WorkerPool:
                 while events:
                     failed: list[Event] = []
                     for action in self._handle_all(events):
-                        if type(action) is Settle:
-                            settles.append(action)
+                        kind = type(action)
+                        if kind is Settle:
+                            settles.append(action)  # type: ignore[arg-type]
                         elif closing:  # Shutdown fails what is outstanding; nothing more goes out
                             continue
-                        elif type(action) is SendBatch:
-                            if (lost := self._send(action)) is not None:
+                        elif kind is SendBatch:
+                            if (lost := self._send(action)) is not None:  # type: ignore[arg-type]
                                 failed.append(lost)
-                        elif type(action) is SendHello:
-                            self._hello(action)
+                        elif kind is SendHello:
+                            self._hello(action)  # type: ignore[arg-type]
                     events = failed
                 self._shut = closing
                 if self._waiting:  # someone waits for workers (wait_for_workers)
                     self._changed.notify_all()
-        for settle in settles:
-            self._settle(settle)
+        settle = self._settle
+        for action in settles:
+            settle(action)
 
     def _handle_all(self, events: list[Event]) -> list[Action]:
         try:
@@ -590,12 +631,14 @@ class WorkerPool:
         fut = self._futures.pop(settle.tid, None)
         if fut is None:  # cancelled by the caller meanwhile
             return
-        with contextlib.suppress(InvalidStateError):  # cancelled by the caller meanwhile
+        try:
             if settle.error is not None:
                 fut.set_exception(settle.error)
             else:
                 assert settle.result is not None
                 fut.set_result(settle.result)
+        except InvalidStateError:  # cancelled by the caller meanwhile
+            pass
 
 
 class JobEvaluator:
