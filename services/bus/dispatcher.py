@@ -263,7 +263,7 @@ Action = SendBatch | SendHello | Settle
 
 
 # -- state -------------------------------------------------------------------------------------------------
-@dataclass
+@dataclass(slots=True)
 class WorkerState:
     wid: str
     joined_ms: int
@@ -288,7 +288,7 @@ class WorkerState:
     version: int = 0  # bumped on every change of its load or usability: older heap entries are stale
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class TaskState:
     tid: int
     job_id: str
@@ -664,8 +664,13 @@ class Dispatcher:
                     continue
                 w = chosen
             self._assign(task, w, now)
-            self._touch(w, quantum=False)  # in this round it may take all its room
-            assigned.setdefault(w.wid, []).append(task)
+            if pending:  # in this round it may take all its room (with nothing left, the round is over)
+                self._touch(w, quantum=False)
+            mine = assigned.get(w.wid)
+            if mine is None:
+                assigned[w.wid] = [task]
+            else:
+                mine.append(task)
         pending.extendleft(reversed(waiting))
         for wid, tasks in assigned.items():
             w = self.workers[wid]
