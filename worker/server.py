@@ -115,8 +115,10 @@ class WorkerServer:
         self._outbox: dict[str, list[bytes]] = {}  # pool id -> entries not sent yet
         self._sending = False  # a thread is sending the outbox: others only add to it
         self._sent = threading.Condition(self._out_lock)  # notified when the outbox has been sent
+        self._flushing = 0  # threads waiting on self._sent
         self._idle = threading.Condition(self._lock)  # notified when nothing is held any more
         self._legacy_told = False
+        self._reply_prefix = codec.replies_prefix(self.worker_id)
         self._session: zenoh.Session | None = None
         self._queryable: Any = None
         self._inbox: Any = None
@@ -286,7 +288,7 @@ class WorkerServer:
             self._send(pool, codec.item_error(bad.tid, bad.attempt, bad.code, bad.reason))
         with self._lock:
             draining = self._draining
-        inline: list[_Work] = []
+        works: list[_Work] = []
         for item in batch.items:
             # the state cache first, for every item in order: the pool mirrors exactly these steps
             ref = item.state_ref
@@ -304,15 +306,18 @@ class WorkerServer:
             if draining:
                 self._refuse(pool, item, codec.DRAINING, f"worker {self.worker_id} is shutting down")
                 continue
-            with self._lock:
-                self._busy += 1
-            work = _Work(item, state, pool)
-            if self._threads:
-                self._work.put(work)
-            else:
-                inline.append(work)
-        for work in inline:  # concurrency 1: this thread evaluates (the states are all resolved first)
-            self._run(work)
+            works.append(_Work(item, state, pool))
+        if not works:
+            return
+        with self._lock:  # once per batch
+            self._busy += len(works)
+        if self._threads:
+            put = self._work.put
+            for work in works:
+                put(work)
+        else:  # concurrency 1: this thread evaluates (the states are all resolved first)
+            for work in works:
+                self._run(work)
 
     def _remember(self, digest: str, state: Any) -> None:
         if not self.state_cache:
@@ -326,7 +331,11 @@ class WorkerServer:
         """Queue ``entry`` for ``pool`` and send the outbox unless another thread is sending it: that thread
         takes this entry along with its next message (group commit: no waiting, fewer messages)."""
         with self._out_lock:
-            self._outbox.setdefault(pool, []).append(entry)
+            queued = self._outbox.get(pool)
+            if queued is None:
+                self._outbox[pool] = [entry]
+            else:
+                queued.append(entry)
             if self._sending:
                 return
             self._sending = True
@@ -335,26 +344,34 @@ class WorkerServer:
                 box, self._outbox = self._outbox, {}
                 if not box:
                     self._sending = False
-                    self._sent.notify_all()
+                    if self._flushing:  # only _flush waits for it
+                        self._sent.notify_all()
                     return
             for target, entries in box.items():
                 try:
-                    self._publisher(target).put(codec.replies_message(self.worker_id, entries))
+                    self._publisher(target).put(
+                        codec.replies_message(self.worker_id, entries, self._reply_prefix)
+                    )
                 except Exception:  # the session is closing: the pool's timers re-send what it misses
                     log.warning("could not answer pool %s", target, exc_info=True)
 
     def _flush(self, deadline: float) -> None:
         """Wait until what was queued is sent, by whichever thread sends it (at most until ``deadline``)."""
         with self._sent:
-            self._sent.wait_for(
-                lambda: not self._sending and not self._outbox, max(0.0, deadline - time.monotonic())
-            )
+            self._flushing += 1
+            try:
+                self._sent.wait_for(
+                    lambda: not self._sending and not self._outbox, max(0.0, deadline - time.monotonic())
+                )
+            finally:
+                self._flushing -= 1
 
     def _publisher(self, pool: str) -> Any:
         """Only the sending thread (``_send``) calls this, so the cache needs no lock of its own."""
         pub = self._publishers.get(pool)
         if pub is not None:
-            self._publishers.move_to_end(pool)
+            if len(self._publishers) > 1:
+                self._publishers.move_to_end(pool)
             return pub
         assert self._session is not None
         pub = self._session.declare_publisher(
@@ -384,9 +401,9 @@ class WorkerServer:
         except Exception:  # a reply that could not be published: the pool's timeout re-sends it
             log.exception("evaluation of %s failed to answer", work.item.stream)
         finally:
-            with self._idle:
+            with self._lock:  # the lock of self._idle
                 self._busy -= 1
-                if not self._busy:
+                if not self._busy and self._draining:  # only shutdown waits for it, once draining
                     self._idle.notify_all()
 
     def _evaluate(self, work: _Work) -> None:

@@ -362,7 +362,9 @@ def decode_batch(data: bytes) -> Batch:
     bid = _int(bid, "batch: id")
     if type(raw_items) is not list or not 0 < len(raw_items) <= MAX_ITEMS:
         raise ProtocolError(MALFORMED, f"batch: items must be a list of 1-{MAX_ITEMS} evaluations")
-    if type(states) is not dict or not all(type(d) is str and len(d) <= MAX_DIGEST for d in states):
+    if type(states) is not dict or (
+        states and not all(type(d) is str and len(d) <= MAX_DIGEST for d in states)
+    ):
         raise ProtocolError(MALFORMED, "batch: states must map digests to states")
     items: list[EvalItem] = []
     bad: list[BadItem] = []
@@ -379,8 +381,47 @@ def decode_batch(data: bytes) -> Batch:
     return Batch(pool, bid, items, states, bad)
 
 
+_MIN_SEED: Final = -(1 << 63)
+
+
 def _item(attempt: Any, fields: list[Any]) -> EvalItem:
     tid, job, digest, stream, inputs, state_ref, seed, samples, verify, index, instance_seed = fields
+    if (  # the common case in one expression; what fails is diagnosed field by field below
+        type(tid) is int
+        and tid >= 0
+        and type(attempt) is int
+        and attempt >= 0
+        and type(job) is str
+        and 0 < len(job) <= MAX_NAME
+        and type(digest) is str
+        and 0 < len(digest) <= MAX_DIGEST
+        and type(stream) is str
+        and 0 < len(stream) <= MAX_NAME
+        and type(inputs) is list
+        and (state_ref is None or (type(state_ref) is str and 0 < len(state_ref) <= MAX_DIGEST))
+        and type(seed) is int
+        and type(samples) is int
+        and 1 <= samples <= MAX_SAMPLES
+        and (verify is None or type(verify) is list)
+        and type(index) is int
+        and index >= 0
+        and type(instance_seed) is int
+        and instance_seed >= _MIN_SEED
+    ):
+        return EvalItem(
+            tid,
+            attempt,
+            job,
+            digest,
+            stream,
+            tuple(inputs),
+            state_ref,
+            seed,
+            samples,
+            None if verify is None else tuple(verify),
+            index,
+            instance_seed,
+        )
     task = tid if type(tid) is int else None
     try:
         if type(inputs) is not list:
@@ -403,7 +444,7 @@ def _item(attempt: Any, fields: list[Any]) -> EvalItem:
             samples=_int(samples, "samples", 1, MAX_SAMPLES),
             verify=None if verify is None else tuple(verify),
             index=_int(index, "index"),
-            instance_seed=_int(instance_seed, "instance seed", -(1 << 63)),
+            instance_seed=_int(instance_seed, "instance seed", _MIN_SEED),
         )
     except ProtocolError as exc:
         raise ProtocolError(exc.code, f"invalid evaluation: {exc.reason}", task=task) from None
@@ -464,10 +505,19 @@ def batch_error(bid: int, code: str, reason: str) -> bytes:
 DRAINING_ENTRY: Final = pack(["d"])  # the worker drains: what it holds is still answered
 
 
-def replies_message(wid: str, entries: Sequence[bytes]) -> bytes:
+def replies_prefix(wid: str) -> bytes:
+    """The bytes every message of one worker starts with (packed once per worker)."""
+    return b"".join([b"\x94", _SMALL[VERSION], pack("m"), pack(wid)])
+
+
+def replies_message(wid: str, entries: Sequence[bytes], prefix: bytes | None = None) -> bytes:
     """What a worker sends a pool: ``[2, "m", worker, [entry, ...]]``, the entries that ended since its last
-    message (each one is sent as soon as the previous message is out: nothing waits to be grouped)."""
-    return b"".join([b"\x94", _SMALL[VERSION], pack("m"), pack(wid), _array_header(len(entries)), *entries])
+    message (each one is sent as soon as the previous message is out: nothing waits to be grouped);
+    ``prefix``: :func:`replies_prefix` of ``wid``, when the caller keeps it."""
+    head = replies_prefix(wid) if prefix is None else prefix
+    if len(entries) == 1:
+        return b"".join((head, b"\x91", entries[0]))  # a one-entry array
+    return b"".join([head, _array_header(len(entries)), *entries])
 
 
 @dataclass(frozen=True, slots=True)
