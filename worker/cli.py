@@ -37,6 +37,14 @@ if TYPE_CHECKING:
 ROUTER_LOST = 3  # exit status: the router stayed unreachable past --router-grace
 CREDENTIALS_REFUSED = 4  # exit status: the router refused this worker's credentials (or TLS CA)
 WATCH_S = 0.5  # how often the worker looks at its parent and its links (each look costs the idle fleet CPU)
+# Zenoh's runtimes (app, acc, tx, rx, net) each have threads of their own; a worker has one link, and a
+# message through it woke several of them in turn (5.7 thread wake-ups an evaluation measured on the sleep
+# fleet). One thread for all of them: 13% less worker CPU an evaluation at 64 workers. An operator's own
+# ZENOH_RUNTIME (its syntax: Zenoh's) wins.
+WORKER_RUNTIME = (
+    "(app: (worker_threads: 1), acc: (handover: app), tx: (handover: app), rx: (handover: app), "
+    "net: (handover: app))"
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -106,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(
         level=args.log_level, stream=sys.stderr, format="%(asctime)s %(name)s %(levelname)s %(message)s"
     )
+    os.environ.setdefault("ZENOH_RUNTIME", WORKER_RUNTIME)  # read when the first session opens
     endpoints = args.connect or [DEFAULT_ROUTER_ENDPOINT]
     try:
         for ep in endpoints:
