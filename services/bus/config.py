@@ -177,6 +177,11 @@ class BusConfig:
     security: BusSecurity = NO_SECURITY
 
     def to_zenoh(self, *, connect_timeout_ms: int | None = None) -> zenoh.Config:
+        if os.environ.get("ZENOH_RUNTIME") == "":  # Zenoh panics opening a session with it empty
+            raise ValueError(
+                "ZENOH_RUNTIME is set but empty: unset it, or give Zenoh's runtime configuration, "
+                "e.g. ZENOH_RUNTIME='(app: (worker_threads: 2))'"
+            )
         for ep in (*self.connect, *self.listen):
             check_endpoint(ep)
         if self.mode == "client" and not self.connect:
