@@ -60,19 +60,48 @@ def test_killing_one_of_three_workers_mid_job_still_plans() -> None:
             )
         )
         job.start()
-        # SIGKILL a worker while it holds an evaluation of this job
-        wait_until(
-            lambda: any(w["in_flight"] > 0 for w in pool.workers()) and pool.stats()["completed"] > 3,
-            60,
-            "the job to keep the workers busy",
-        )
-        busy = next(w for w in pool.workers() if w["in_flight"] > 0)
-        os.kill(busy["pid"], signal.SIGKILL)
+        # SIGKILL a worker while it holds an evaluation of this job. A busy worker can answer between the
+        # look and the kill (an evaluation takes milliseconds), so: until the pool has re-sent something a
+        # killed worker held, kill another busy one (two of the three at most; one worker plans alone)
+        resent = 0
+        for _ in range(2):
+            wait_until(
+                lambda: (
+                    not job.is_alive()
+                    or (
+                        any(w["alive"] and w["in_flight"] > 0 for w in pool.workers())
+                        and pool.stats()["completed"] > 3
+                    )
+                ),
+                60,
+                "the job to keep the workers busy",
+            )
+            busy = next((w for w in pool.workers() if w["alive"] and w["in_flight"] > 0), None)
+            if busy is None:
+                break  # the job ended first
+            os.kill(busy["pid"], signal.SIGKILL)
+            gone: dict[str, Any] = {}
+            wait_until(
+                lambda busy=busy, gone=gone: _left(pool, busy["id"], gone), 60, "the pool to see the kill"
+            )
+            resent += gone.get("redispatched_from", 0)
+            if resent:
+                break
         job.join(150)
         assert not job.is_alive()
+    assert resent >= 1, "no killed worker held an evaluation: the kills missed every busy moment"
     outcome = box["outcome"]
     _valid(outcome)
     assert outcome.stats["workers"]["redispatched"] >= 1  # the coordinator reports what it re-sent
+
+
+def _left(pool: Any, worker_id: str, gone: dict[str, Any]) -> bool:
+    """Whether the pool has seen the worker go (its row, while it is still listed, into ``gone``)."""
+    row = next((w for w in pool.workers() if w["id"] == worker_id), None)
+    if row is not None and row["alive"]:
+        return False
+    gone.update(row or {})
+    return True
 
 
 def test_killing_every_worker_fails_the_job_with_a_reason() -> None:
