@@ -513,16 +513,15 @@ class WorkerPool:
                 while events:
                     failed: list[Event] = []
                     for action in self._handle_all(events):
-                        kind = type(action)
-                        if kind is Settle:
-                            settles.append(action)  # type: ignore[arg-type]
+                        if type(action) is Settle:
+                            settles.append(action)
                         elif closing:  # Shutdown fails what is outstanding; nothing more goes out
                             continue
-                        elif kind is SendBatch:
-                            if (lost := self._send(action)) is not None:  # type: ignore[arg-type]
+                        elif type(action) is SendBatch:
+                            if (lost := self._send(action)) is not None:
                                 failed.append(lost)
-                        elif kind is SendHello:
-                            self._hello(action)  # type: ignore[arg-type]
+                        elif type(action) is SendHello:
+                            self._hello(action)
                     events = failed
                 self._shut = closing
                 if self._waiting:  # someone waits for workers (wait_for_workers)
